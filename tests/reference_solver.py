@@ -1,0 +1,521 @@
+"""Independent reference integrator for the two-body stick-slip model, eqs. (6)-(8).
+
+This module is deliberately *independent* of ``vibrobot_env.dynamics``: it shares no code and
+uses a completely different method (adaptive high-order Runge-Kutta with event location instead
+of closed-form segment solutions), so that the fast core can be checked against it.
+
+Model (dimensionless)::
+
+    x1'' + x1 - x2 = eps*beta*nu1^2*cos(phi1) + r1
+    x2'' + x2 - x1 = eps*beta*nu2^2*cos(phi2) + r2
+    phi_i(t) = phi_i(0) + nu_i t
+    f1 = eps*beta*nu1^2*cos(phi1) - x1 + x2,   f2 = eps*beta*nu2^2*cos(phi2) + x1 - x2
+    n_i = 1 - alpha*nu_i^2*sin(phi_i)
+
+with the full Coulomb law (7)::
+
+    v_i != 0                      : r_i = -eps n_i sgn(v_i)         (sliding)
+    v_i == 0 and |f_i| <= eps n_i : r_i = -f_i                      (stuck, stays at rest)
+    v_i == 0 and |f_i| >  eps n_i : r_i = -eps n_i sgn(f_i)         (departs in direction sgn f_i)
+
+Method
+------
+The motion is a sequence of *segments* of constant contact mode ``(m1, m2)``, ``m_i`` in
+``{-1, 0, +1}`` (0 = stuck).  In each segment ``scipy.integrate.solve_ivp`` (DOP853) integrates
+the mode's smooth ODE on ``y = (x1, x2, v1, v2)``:
+
+* sliding body i (m_i = +-1): ``x_i' = v_i``, ``v_i' = f_i - eps n_i m_i``;
+* stuck body i (m_i = 0): ``x_i' = v_i' = 0`` (so ``v_i`` stays exactly 0).
+
+Terminal events end the segment:
+
+* sliding body i: ``g = m_i v_i`` decreasing through 0 (the velocity reaches zero);
+* stuck body i: ``eps n_i - f_i`` or ``eps n_i + f_i`` decreasing through 0 (``|f_i|`` reaches
+  the friction limit ``eps n_i``).
+
+Because every event function is given a crossing *direction*, a function that is exactly zero
+at the start of a segment (the velocity of a body that has just started to slide from rest)
+and grows cannot re-trigger.  At an event the modes are resolved by the Coulomb law: at a
+velocity zero, ``v_i`` is set to exactly 0 and the body sticks if ``|f_i| <= eps n_i`` or
+slides in direction ``sgn f_i`` otherwise; at a stick -> slip event the body slides in direction
+``sgn f_i``.  After each event all other bodies are re-checked for consistency (handles
+simultaneous events, e.g. the symmetric case ``phi0 = 0``).
+
+``solve_ivp`` only detects sign changes of an event function between step end points, so an
+event function that dips below zero and back within one step would be missed.  To guard
+against this, each segment's dense output is additionally sampled on a fine grid; a violation
+found there is located by ``brentq`` and treated as an event (counted in ``n_grid_events``).
+
+The public entry points are :func:`reference_simulate` (constant rotor speeds) and
+:func:`reference_advance` (piecewise-constant rotor speeds with continuous angles).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+from scipy.integrate import solve_ivp
+from scipy.optimize import brentq
+
+__all__ = [
+    "ReferenceSolverError",
+    "body_forces",
+    "reference_advance",
+    "reference_simulate",
+]
+
+#: Kinds of events recorded in ``result["events"]``.
+EVENT_KINDS = ("start", "stick", "reverse", "pass", "depart")
+
+# A grid sample counts as a missed event only if the violation exceeds this (absolute) margin.
+_GRID_MARGIN = 1e-13
+
+
+class ReferenceSolverError(RuntimeError):
+    """The reference integration failed (integrator failure or too many events)."""
+
+
+def _sgn(x: float) -> int:
+    x = float(x)
+    return int(x > 0.0) - int(x < 0.0)
+
+
+def body_forces(
+    eps: float,
+    alpha: float,
+    beta: float,
+    nu: Sequence[float],
+    phi_0: Sequence[float],
+    t: float | np.ndarray,
+    x1: float | np.ndarray,
+    x2: float | np.ndarray,
+) -> tuple:
+    """``(f1, f2, eps*n1, eps*n2)`` of eq. (8) at time ``t`` for angles ``phi_i(0) + nu_i t``.
+
+    Works elementwise on arrays.  Exposed so tests can evaluate the friction limits.
+    """
+    nu1, nu2 = nu
+    p1 = phi_0[0] + nu1 * t
+    p2 = phi_0[1] + nu2 * t
+    f1 = eps * beta * nu1 * nu1 * np.cos(p1) - x1 + x2
+    f2 = eps * beta * nu2 * nu2 * np.cos(p2) + x1 - x2
+    en1 = eps * (1.0 - alpha * nu1 * nu1 * np.sin(p1))
+    en2 = eps * (1.0 - alpha * nu2 * nu2 * np.sin(p2))
+    return f1, f2, en1, en2
+
+
+class _Model:
+    """Forces, mode ODEs and event functions for constant rotor speeds."""
+
+    def __init__(self, eps, alpha, beta, nu1, nu2, phi1_0, phi2_0):
+        self.eps = float(eps)
+        self.alpha = float(alpha)
+        self.beta = float(beta)
+        self.nu = (float(nu1), float(nu2))
+        self.phi_0 = (float(phi1_0), float(phi2_0))
+        # forcing amplitudes eps*beta*nu_i^2 and normal-force modulation alpha*nu_i^2
+        self._amp = tuple(self.eps * self.beta * w * w for w in self.nu)
+        self._mod = tuple(self.alpha * w * w for w in self.nu)
+        self._rhs_cache: dict = {}
+        self._event_cache: dict = {}
+
+    # -- forces --------------------------------------------------------------------------
+    def force(self, i: int, t: float, y) -> tuple[float, float]:
+        """``(f_i, eps*n_i)`` for body ``i`` (0 or 1) at time t and state y."""
+        phase = self.phi_0[i] + self.nu[i] * t
+        spring = y[1] - y[0] if i == 0 else y[0] - y[1]
+        f = self._amp[i] * math.cos(phase) + spring
+        en = self.eps * (1.0 - self._mod[i] * math.sin(phase))
+        return f, en
+
+    def coulomb_at_rest(self, i: int, t: float, y) -> int:
+        """Mode of body i at rest (v_i = 0) by eq. (7): 0 (stick) or sgn f_i (depart)."""
+        f, en = self.force(i, t, y)
+        return 0 if abs(f) <= en else _sgn(f)
+
+    # -- mode ODE -------------------------------------------------------------------------
+    def rhs(self, modes: tuple[int, int]):
+        if modes in self._rhs_cache:
+            return self._rhs_cache[modes]
+        m1, m2 = modes
+        eps = self.eps
+        a1, a2 = self._amp
+        b1, b2 = self._mod
+        nu1, nu2 = self.nu
+        p10, p20 = self.phi_0
+
+        def fun(t, y):
+            x1, x2, v1, v2 = y
+            acc1 = acc2 = 0.0
+            if m1:
+                p1 = p10 + nu1 * t
+                acc1 = a1 * math.cos(p1) - x1 + x2 - eps * (1.0 - b1 * math.sin(p1)) * m1
+            if m2:
+                p2 = p20 + nu2 * t
+                acc2 = a2 * math.cos(p2) + x1 - x2 - eps * (1.0 - b2 * math.sin(p2)) * m2
+            return [v1 if m1 else 0.0, v2 if m2 else 0.0, acc1, acc2]
+
+        self._rhs_cache[modes] = fun
+        return fun
+
+    # -- events ---------------------------------------------------------------------------
+    def events(self, modes: tuple[int, int]):
+        """Terminal event functions of a mode and their meaning ``(body, kind, sign)``.
+
+        kind "v": velocity of a sliding body reaches zero; kind "f": ``f_i`` of a stuck body
+        reaches ``sign * eps n_i``.
+        """
+        if modes in self._event_cache:
+            return self._event_cache[modes]
+        funcs, meta = [], []
+        for i, m in enumerate(modes):
+            if m:
+
+                def g_v(t, y, i=i, m=m):
+                    return m * y[2 + i]
+
+                funcs.append(g_v)
+                meta.append((i, "v", m))
+            else:
+                for s in (1, -1):
+
+                    def g_f(t, y, i=i, s=s):
+                        f, en = self.force(i, t, y)
+                        return en - s * f
+
+                    funcs.append(g_f)
+                    meta.append((i, "f", s))
+        for g in funcs:
+            g.terminal = True
+            g.direction = -1.0
+        self._event_cache[modes] = (funcs, meta)
+        return funcs, meta
+
+    def event_value(self, meta, t: float, y) -> float:
+        i, kind, s = meta
+        if kind == "v":
+            return s * y[2 + i]
+        f, en = self.force(i, t, y)
+        return en - s * f
+
+
+def _initial_modes(model: _Model, y, modes0) -> tuple[list[int], list[tuple]]:
+    modes, events = [0, 0], []
+    for i in range(2):
+        v = y[2 + i]
+        if v != 0.0:
+            modes[i] = _sgn(v)
+            if modes0 is not None and int(modes0[i]) != modes[i]:
+                raise ValueError(f"mode0[{i}] = {modes0[i]} inconsistent with velocity {v}")
+        else:
+            modes[i] = model.coulomb_at_rest(i, 0.0, y)
+            if modes[i]:
+                events.append((0.0, i + 1, "start"))
+    return modes, events
+
+
+def reference_simulate(
+    eps: float,
+    alpha: float,
+    beta: float,
+    nu1: float,
+    nu2: float,
+    phi1_0: float,
+    phi2_0: float,
+    t_eval,
+    x0=(0.0, 0.0),
+    v0=(0.0, 0.0),
+    rtol: float = 1e-11,
+    atol: float = 1e-12,
+    *,
+    max_step: float = 0.25,
+    grid_step: float = 0.02,
+    max_events: int | None = None,
+    modes0=None,
+) -> dict:
+    """Integrate eqs. (6)-(8) with the full Coulomb law from t = 0 and sample at ``t_eval``.
+
+    Parameters
+    ----------
+    eps, alpha, beta:
+        Dimensionless parameters of eq. (5).
+    nu1, nu2:
+        Constant rotor speeds; ``phi_i(t) = phi_i_0 + nu_i t``.
+    phi1_0, phi2_0:
+        Rotor angles at t = 0.
+    t_eval:
+        Increasing sample times, ``t_eval[0] >= 0``.  The state (x0, v0) is given at t = 0.
+    x0, v0:
+        Initial positions and velocities of the two bodies.  A body with ``v = 0`` starts
+        stuck or departs according to eq. (7).
+    rtol, atol:
+        Tolerances of DOP853 (``rtol <= 1e-10`` recommended).
+    max_step:
+        Largest integrator step (also bounds how long an event function can stay hidden
+        between step end points).
+    grid_step:
+        Spacing of the dense-output grid used to detect events missed between steps.
+    max_events:
+        Raise :class:`ReferenceSolverError` if more events occur (default ``1000 + 50 T``).
+    modes0:
+        Optional initial modes, only used to check consistency with ``v0``.
+
+    Returns
+    -------
+    dict with numpy arrays ``t, x1, x2, v1, v2, X`` (float) and ``mode1, mode2`` (int, +1/-1
+    sliding direction, 0 stuck) at ``t_eval``; ``events``: list of ``(time, body, kind)`` with
+    body 1 or 2 and kind one of ``"start"`` (departure at t = 0), ``"stick"`` (velocity
+    reached zero, body sticks), ``"reverse"`` (velocity reached zero, slides back), ``"pass"``
+    (velocity touched zero, keeps direction), ``"depart"`` (stuck body starts sliding);
+    ``final``: ``(x1, x2, v1, v2)`` at ``t_eval[-1]``; ``final_modes``; ``stuck_time``:
+    time each body spent stuck in ``[0, t_eval[-1]]``; ``n_segments``; ``n_grid_events``
+    (events found only by the grid check, normally 0).
+    """
+    t_eval = np.asarray(t_eval, dtype=float)
+    if t_eval.ndim != 1 or t_eval.size == 0:
+        raise ValueError("t_eval must be a non-empty 1-D array")
+    if t_eval[0] < 0.0 or np.any(np.diff(t_eval) < 0.0):
+        raise ValueError("t_eval must be non-decreasing and start at >= 0")
+    if rtol > 1e-10:
+        raise ValueError("the reference solver is meant to run with rtol <= 1e-10")
+    T = float(t_eval[-1])
+    if max_events is None:
+        max_events = int(1000 + 50 * T)
+
+    model = _Model(eps, alpha, beta, nu1, nu2, phi1_0, phi2_0)
+    y = np.array([x0[0], x0[1], v0[0], v0[1]], dtype=float)
+    modes, events = _initial_modes(model, y, modes0)
+
+    n = t_eval.size
+    out = np.empty((4, n))
+    out_modes = np.empty((2, n), dtype=np.int64)
+    stuck_time = np.zeros(2)
+    t = 0.0
+    k = 0  # next sample index
+    n_segments = 0
+    n_grid_events = 0
+
+    while True:
+        n_segments += 1
+        if len(events) > max_events:
+            raise ReferenceSolverError(f"more than {max_events} events before t = {t}")
+        mode_t = (modes[0], modes[1])
+        if t >= T:
+            te, status, hits, seg = T, 0, [], None
+        else:
+            funcs, meta = model.events(mode_t)
+            span = T - t
+            sol = solve_ivp(
+                model.rhs(mode_t),
+                (t, T),
+                y,
+                method="DOP853",
+                rtol=rtol,
+                atol=atol,
+                events=funcs,
+                dense_output=True,
+                max_step=max_step,
+                first_step=min(1e-3, max_step, span),
+            )
+            if sol.status == -1:
+                raise ReferenceSolverError(f"solve_ivp failed at t = {t}: {sol.message}")
+            seg = sol.sol
+            te = float(sol.t[-1])
+            status = sol.status
+            hits = [meta[j] for j, tj in enumerate(sol.t_events) if tj.size]
+            # Guard against events hidden between step end points.
+            tm, mm = _grid_check(model, seg, meta, t, te, grid_step)
+            if tm is not None:
+                te, status, hits = tm, 1, [mm]
+                n_grid_events += 1
+            if status == 1 and not hits:
+                raise ReferenceSolverError(f"terminal status without an event at t = {te}")
+
+        # Samples in [t, te) belong to this segment; at the end of the run include T itself.
+        last = status == 0
+        k_end = np.searchsorted(t_eval, te, side="right" if last else "left")
+        if k_end > k:
+            ts = t_eval[k:k_end]
+            if seg is None:
+                out[:, k:k_end] = y[:, None]
+            else:
+                out[:, k:k_end] = seg(ts)
+            for i in range(2):
+                if modes[i] == 0:  # stuck bodies are exactly at rest
+                    out[i, k:k_end] = y[i]
+                    out[2 + i, k:k_end] = 0.0
+            out_modes[:, k:k_end] = np.array(modes)[:, None]
+            k = k_end
+        for i in range(2):
+            if modes[i] == 0:
+                stuck_time[i] += te - t
+
+        if last:
+            if seg is not None:
+                y_end = np.asarray(seg(te), dtype=float)
+                for i in range(2):
+                    if modes[i] == 0:
+                        y_end[i], y_end[2 + i] = y[i], 0.0
+                y = y_end
+            break
+
+        # --- resolve the event(s) at te by the Coulomb law ---------------------------------
+        y = np.asarray(seg(te), dtype=float)
+        for i in range(2):
+            if modes[i] == 0:
+                y[i], y[2 + i] = y[i], 0.0
+        done = set()
+        for i, kind, s in hits:
+            if i in done:
+                continue
+            done.add(i)
+            if kind == "v":
+                y[2 + i] = 0.0
+                new = model.coulomb_at_rest(i, te, y)
+                events.append((te, i + 1, _velocity_zero_kind(modes[i], new)))
+                modes[i] = new
+            else:
+                modes[i] = s  # |f_i| reached eps n_i: slide in direction sgn f_i
+                events.append((te, i + 1, "depart"))
+        for i in range(2):  # consistency of the bodies that did not trigger
+            if i in done:
+                continue
+            if modes[i] == 0:
+                f, en = model.force(i, te, y)
+                if abs(f) > en:
+                    modes[i] = _sgn(f)
+                    events.append((te, i + 1, "depart"))
+            elif modes[i] * y[2 + i] < 0.0:
+                y[2 + i] = 0.0
+                new = model.coulomb_at_rest(i, te, y)
+                events.append((te, i + 1, _velocity_zero_kind(modes[i], new)))
+                modes[i] = new
+        t = te
+
+    x1, x2, v1, v2 = out
+    return {
+        "t": t_eval.copy(),
+        "x1": x1,
+        "x2": x2,
+        "v1": v1,
+        "v2": v2,
+        "X": 0.5 * (x1 + x2),
+        "mode1": out_modes[0],
+        "mode2": out_modes[1],
+        "events": events,
+        "final": y.copy(),
+        "final_modes": (modes[0], modes[1]),
+        "stuck_time": stuck_time,
+        "n_segments": n_segments,
+        "n_grid_events": n_grid_events,
+    }
+
+
+def _velocity_zero_kind(old: int, new: int) -> str:
+    if new == 0:
+        return "stick"
+    return "pass" if new == old else "reverse"
+
+
+def _grid_check(model: _Model, seg, meta, t0: float, t1: float, h: float):
+    """First crossing of an event function on a grid over (t0, t1) missed by solve_ivp."""
+    if t1 - t0 <= 2 * h:
+        return None, None
+    grid = np.arange(t0 + h, t1 - 0.5 * h, h)
+    Y = seg(grid)
+    first_t, first_meta = None, None
+    for mt in meta:
+        i, kind, s = mt
+        if kind == "v":
+            g = s * Y[2 + i]
+        else:
+            f1, f2, en1, en2 = body_forces(
+                model.eps, model.alpha, model.beta, model.nu, model.phi_0, grid, Y[0], Y[1]
+            )
+            g = (en1 - s * f1) if i == 0 else (en2 - s * f2)
+        bad = np.nonzero(g < -_GRID_MARGIN)[0]
+        if bad.size == 0:
+            continue
+        j = bad[0]
+        lo = t0 if j == 0 else grid[j - 1]
+        hi = grid[j]
+        glo = model.event_value(mt, lo, seg(lo))
+        if glo < 0.0:  # segment start already violating: take it as the event time
+            root = lo
+        else:
+            root = brentq(lambda tt, mt=mt: model.event_value(mt, tt, seg(tt)), lo, hi,
+                          xtol=1e-15, rtol=4 * np.finfo(float).eps)
+        if first_t is None or root < first_t:
+            first_t, first_meta = root, mt
+    return first_t, first_meta
+
+
+def reference_advance(
+    eps: float,
+    alpha: float,
+    beta: float,
+    state,
+    speeds,
+    durations,
+    n_samples: int = 0,
+    **kwargs,
+) -> dict:
+    """Piecewise-constant rotor speeds: chain :func:`reference_simulate` over pieces.
+
+    Parameters
+    ----------
+    state:
+        ``[x1, x2, v1, v2, phi1, phi2, mode1, mode2]`` (the core's state layout).
+    speeds:
+        ``(K, 2)`` rotor speeds ``(nu1, nu2)`` of the K pieces.
+    durations:
+        ``(K,)`` durations of the pieces.
+    n_samples:
+        If > 0, also return ``samples``: a dict of concatenated trajectories sampled with
+        ``n_samples`` points per piece (end points included), with a global time axis.
+
+    Returns
+    -------
+    dict with ``state`` (final state, same layout; angles continuous, not wrapped),
+    ``mean_velocity`` ((X_end - X_0) / total duration), ``stuck_fraction`` (2,),
+    ``events`` (global times) and optionally ``samples``.
+    """
+    s = np.asarray(state, dtype=float).copy()
+    speeds = np.atleast_2d(np.asarray(speeds, dtype=float))
+    durations = np.atleast_1d(np.asarray(durations, dtype=float))
+    if speeds.shape != (durations.size, 2):
+        raise ValueError("speeds must have shape (K, 2) matching durations (K,)")
+    X0 = 0.5 * (s[0] + s[1])
+    t_start = 0.0
+    stuck = np.zeros(2)
+    events = []
+    pieces = []
+    for (w1, w2), d in zip(speeds, durations, strict=True):
+        te = np.linspace(0.0, d, n_samples) if n_samples > 0 else np.array([d])
+        res = reference_simulate(
+            eps, alpha, beta, w1, w2, s[4], s[5], te,
+            x0=(s[0], s[1]), v0=(s[2], s[3]), modes0=(s[6], s[7]), **kwargs,
+        )
+        x1, x2, v1, v2 = res["final"]
+        s = np.array([x1, x2, v1, v2, s[4] + w1 * d, s[5] + w2 * d, *res["final_modes"]])
+        stuck += res["stuck_time"]
+        events.extend((t_start + ev_t, b, kind) for ev_t, b, kind in res["events"])
+        if n_samples > 0:
+            piece = {key: res[key] for key in ("x1", "x2", "v1", "v2", "X", "mode1", "mode2")}
+            piece["t"] = t_start + res["t"]
+            pieces.append(piece)
+        t_start += d
+    total = float(durations.sum())
+    result = {
+        "state": s,
+        "mean_velocity": (0.5 * (s[0] + s[1]) - X0) / total,
+        "stuck_fraction": stuck / total,
+        "events": events,
+    }
+    if n_samples > 0:
+        result["samples"] = {
+            key: np.concatenate([p[key] for p in pieces]) for key in pieces[0]
+        }
+    return result

@@ -1,0 +1,39 @@
+"""vibrobot_env: exact physics, averaged theory and a Gymnasium environment for the two-body
+vibration-driven robot (Bolotnik, Zeidis, Zimmermann et al., "Dynamics and control of a
+two-degree-of-freedom vibration-driven system").
+
+Layers, each importing only the ones before it::
+
+    params -> dynamics (exact stick-slip core) -> averaged (the paper's theory)
+           -> exact_map (measured steady states) -> envs (Gymnasium)
+
+Importing this package registers ``vibrobot_env/VibroBot-v0`` with Gymnasium.  It never
+imports torch or stable-baselines3.
+"""
+
+from vibrobot_env.dynamics import (
+    STATE_SIZE,
+    StepResult,
+    SwitchAccumulationError,
+    Trajectory,
+    advance,
+    advance_batch,
+    make_state,
+    rest_state,
+    simulate,
+)
+from vibrobot_env.params import VibroParams
+
+__all__ = [
+    "STATE_SIZE",
+    "StepResult",
+    "SwitchAccumulationError",
+    "Trajectory",
+    "VibroParams",
+    "advance",
+    "advance_batch",
+    "make_state",
+    "rest_state",
+    "simulate",
+]
+__version__ = "0.1.0"
