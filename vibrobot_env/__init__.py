@@ -37,3 +37,8 @@ __all__ = [
     "simulate",
 ]
 __version__ = "0.1.0"
+
+from vibrobot_env.registration import ENV_ID, register_envs
+
+register_envs()
+__all__ += ["ENV_ID", "register_envs"]

@@ -1,0 +1,95 @@
+"""Native vector version of VibroBot-v0: all copies advance in one parallel compiled call."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from vibrobot_env.envs import kernel
+from vibrobot_env.envs.core import VibroBotCore, check_action
+
+INFO_KEYS = ("time", "X", "mean_velocity", "target", "phase_shift", "detuning_sign",
+             "stuck_fraction", "amplitude", "n_switches")
+
+
+class VibroBotVectorEnv(VectorEnv):
+    """``num_envs`` copies of :class:`~vibrobot_env.envs.vibrobot.VibroBotEnv`.
+
+    Autoreset follows gymnasium's NEXT_STEP mode: the step after a copy's truncation resets
+    it (its action is ignored, reward 0) and returns the first observation of the new
+    episode.  Truncation is done by the env itself after ``max_episode_steps``.  ``info`` is a
+    dict of arrays (keys :data:`INFO_KEYS`, each with its ``_key`` mask); after a reset the
+    entries of the reset copies describe the new episode's start.
+
+    ``reset(seed=s)`` seeds copy ``i`` with ``s + i``; ``reset(options={"reset_mask": mask,
+    ...})`` resets only the masked copies.  Other options are those of the single env and
+    apply to every reset copy.
+    """
+
+    metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(self, num_envs: int = 1, config: dict[str, Any] | None = None,
+                 render_mode: str | None = None):
+        if render_mode is not None:
+            raise ValueError("VibroBotVectorEnv does not render; use the single env "
+                             f"(got render_mode={render_mode!r})")
+        self.core = VibroBotCore(num_envs, config)
+        self.num_envs = num_envs
+        self.config = self.core.config
+        self.render_mode = None
+        self.single_action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
+        self.single_observation_space = spaces.Box(kernel.OBS_LOW, kernel.OBS_HIGH,
+                                                   dtype=np.float32)
+        self.action_space = batch_space(self.single_action_space, num_envs)
+        self.observation_space = batch_space(self.single_observation_space, num_envs)
+        self._needs_reset = np.zeros(num_envs, dtype=np.bool_)
+        self._started = False
+
+    def reset(self, *, seed: int | list[int | None] | None = None,
+              options: dict[str, Any] | None = None):
+        options = dict(options or {})
+        mask = options.pop("reset_mask", None)
+        mask = np.ones(self.num_envs, dtype=np.bool_) if mask is None else \
+            np.asarray(mask, dtype=np.bool_)
+        if mask.shape != (self.num_envs,):
+            raise ValueError(f"reset_mask must have shape ({self.num_envs},), got {mask.shape}")
+        if seed is None:
+            seeds = [None] * self.num_envs
+        elif isinstance(seed, int | np.integer):
+            seeds = [int(seed) + i for i in range(self.num_envs)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != self.num_envs:
+                raise ValueError(f"got {len(seeds)} seeds for {self.num_envs} envs")
+        for i in np.flatnonzero(mask):
+            self.core.reset_one(int(i), seeds[i], options)
+        self._needs_reset[mask] = False
+        self._started = True
+        return self.core.obs.copy(), self._with_masks(self.core.infos(), mask)
+
+    def step(self, actions: Any):
+        if not self._started:
+            raise RuntimeError("call reset() before step()")
+        acts = check_action(actions, self.num_envs)
+        resetting = self._needs_reset.copy()
+        obs, rewards, truncated = self.core.step_all(acts)
+        if resetting.any():
+            # NEXT_STEP autoreset: copies truncated last step start over; their step is void
+            for i in np.flatnonzero(resetting):
+                obs[i], _ = self.core.reset_one(int(i))
+            rewards[resetting] = 0.0
+            truncated[resetting] = False
+        self._needs_reset = truncated.copy()
+        terminated = np.zeros(self.num_envs, dtype=np.bool_)
+        mask = np.ones(self.num_envs, dtype=np.bool_)
+        return obs, rewards, terminated, truncated, self._with_masks(self.core.infos(), mask)
+
+    @staticmethod
+    def _with_masks(infos: dict[str, np.ndarray], mask: np.ndarray) -> dict[str, np.ndarray]:
+        for key in INFO_KEYS:
+            infos["_" + key] = mask.copy()
+        return infos
