@@ -11,6 +11,18 @@ Importing this package registers ``vibrobot_env/VibroBot-v0`` with Gymnasium.  I
 imports torch or stable-baselines3.
 """
 
+from vibrobot_env.averaged import (
+    AveragedTrajectory,
+    Controls,
+    SteadyState,
+    approximate_steady_state,
+    controls_for_velocity,
+    integrate_averaged,
+    max_velocity,
+    steady_state,
+    steady_states,
+    steady_velocity,
+)
 from vibrobot_env.dynamics import (
     STATE_SIZE,
     StepResult,
@@ -26,15 +38,25 @@ from vibrobot_env.params import VibroParams
 
 __all__ = [
     "STATE_SIZE",
+    "AveragedTrajectory",
+    "Controls",
+    "SteadyState",
     "StepResult",
     "SwitchAccumulationError",
     "Trajectory",
     "VibroParams",
     "advance",
     "advance_batch",
+    "approximate_steady_state",
+    "controls_for_velocity",
+    "integrate_averaged",
     "make_state",
+    "max_velocity",
     "rest_state",
     "simulate",
+    "steady_state",
+    "steady_states",
+    "steady_velocity",
 ]
 __version__ = "0.1.0"
 

@@ -269,8 +269,13 @@ class VibroBotCore:
         self.obs[i] = obs
         return obs, float(aux[9]), bool(k + 1 >= self.max_steps)
 
-    def step_all(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Step all copies in one parallel compiled call; returns obs, rewards, truncated."""
+    def step_all(self, actions: np.ndarray, active: np.ndarray | None = None
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Step all copies (or those with ``active[i]``) in one parallel compiled call.
+
+        Returns obs, rewards, truncated; inactive copies keep their observation, reward 0.
+        """
+        active = np.ones(self.n, dtype=np.bool_) if active is None else active
         last = self.max_steps - 1
         k = np.minimum(self.mem[:, kernel.MEM_STEPS].astype(np.int64), last)
         rows = np.arange(self.n)
@@ -278,16 +283,17 @@ class VibroBotCore:
         if nz["velocity"] == 0.0 and nz["amplitude"] == 0.0:
             noise = np.zeros((self.n, 2))
         else:
-            noise = np.array([self._noise(i) for i in range(self.n)])
-        obs = np.empty((self.n, kernel.OBS_SIZE), dtype=np.float32)
+            noise = np.array([self._noise(i) if active[i] else (0.0, 0.0) for i in range(self.n)])
+        obs = self.obs.copy()
         ok = np.zeros(self.n, dtype=np.bool_)
         kernel.env_step_many(self.states, actions, self.p, self.targets[rows, k],
                              self.targets[rows, np.minimum(k + 1, last)], self.mem, noise, obs,
-                             self.aux, ok)
+                             self.aux, ok, active)
         if not ok.all():
             raise self._failure(int(np.flatnonzero(~ok)[0]))
         self.obs[:] = obs
-        return obs, self.aux[:, 9].copy(), k + 1 >= self.max_steps
+        rewards = np.where(active, self.aux[:, 9], 0.0)
+        return obs, rewards, active & (k + 1 >= self.max_steps)
 
     def _failure(self, i: int) -> Exception:
         from vibrobot_env.dynamics import SwitchAccumulationError

@@ -178,9 +178,12 @@ def write_obs(obs, v_meas, target_n, amp_n, phase, sign, v_prev_n, stuck):
 
 
 @nb.njit(cache=True, parallel=True)
-def env_step_many(states, actions, p, targets, next_targets, mem, noise, obs, aux, ok):
-    """``env_step`` for N envs in parallel (one compiled call)."""
+def env_step_many(states, actions, p, targets, next_targets, mem, noise, obs, aux, ok, active):
+    """``env_step`` for the N envs with ``active[i]`` in parallel (one compiled call)."""
     for i in nb.prange(states.shape[0]):
+        if not active[i]:
+            ok[i] = True
+            continue
         ok[i] = env_step(states[i], actions[i, 0], actions[i, 1], p[i], targets[i],
                          next_targets[i], mem[i], noise[i, 0], noise[i, 1], obs[i], aux[i])
 

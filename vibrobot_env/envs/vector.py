@@ -76,13 +76,10 @@ class VibroBotVectorEnv(VectorEnv):
             raise RuntimeError("call reset() before step()")
         acts = check_action(actions, self.num_envs)
         resetting = self._needs_reset.copy()
-        obs, rewards, truncated = self.core.step_all(acts)
-        if resetting.any():
-            # NEXT_STEP autoreset: copies truncated last step start over; their step is void
-            for i in np.flatnonzero(resetting):
-                obs[i], _ = self.core.reset_one(int(i))
-            rewards[resetting] = 0.0
-            truncated[resetting] = False
+        # NEXT_STEP autoreset: copies truncated last step start over; their action is ignored
+        obs, rewards, truncated = self.core.step_all(acts, active=~resetting)
+        for i in np.flatnonzero(resetting):
+            obs[i], _ = self.core.reset_one(int(i))
         self._needs_reset = truncated.copy()
         terminated = np.zeros(self.num_envs, dtype=np.bool_)
         mask = np.ones(self.num_envs, dtype=np.bool_)

@@ -1,0 +1,3 @@
+from vibrobot_cli.main import main
+
+raise SystemExit(main())
