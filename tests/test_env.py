@@ -392,3 +392,18 @@ def test_render_rgb_array():
     frame = env.render()
     assert frame.dtype == np.uint8 and frame.shape == (200, 320, 3)
     assert len(np.unique(frame.reshape(-1, 3), axis=0)) > 3  # something was drawn
+
+
+def test_record_video_wrapper(tmp_path):
+    from gymnasium.wrappers import RecordVideo
+
+    env = gym.make(ENV_ID, render_mode="rgb_array",
+                   config={"max_episode_steps": 6, "render": {"width": 160, "height": 96}})
+    folder = tmp_path / "videos"
+    env = RecordVideo(env, str(folder), episode_trigger=lambda ep: True, disable_logger=True)
+    env.reset(seed=0)
+    for _ in range(6):
+        env.step(env.action_space.sample())
+    env.close()
+    videos = list(folder.glob("*.mp4"))
+    assert videos and videos[0].stat().st_size > 0

@@ -141,10 +141,22 @@ from functools import lru_cache
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.integrate import solve_ivp
-from scipy.optimize import brentq
 
 from vibrobot_env.params import VibroParams, check_detuning_sign, check_phase_shift
+
+
+def _brentq(*args, **kwargs):
+    """``scipy.optimize.brentq``, imported on first use (keeps ``import vibrobot_env`` fast)."""
+    from scipy.optimize import brentq
+
+    return brentq(*args, **kwargs)
+
+
+def _solve_ivp(*args, **kwargs):
+    """``scipy.integrate.solve_ivp``, imported on first use."""
+    from scipy.integrate import solve_ivp
+
+    return solve_ivp(*args, **kwargs)
 
 __all__ = [
     "DEFAULT_START_AMPLITUDE",
@@ -379,7 +391,7 @@ def integrate_averaged(
     collapse.terminal = True  # type: ignore[attr-defined]
     collapse.direction = -1  # type: ignore[attr-defined]
 
-    sol = solve_ivp(
+    sol = _solve_ivp(
         averaged_rhs,
         (0.0, float(times[-1])),
         [float(V0), float(a0), float(psi0), chi0],
@@ -498,7 +510,7 @@ def approximate_steady_state(params: VibroParams, detuning_sign: int) -> Approxi
     """
     sign = check_detuning_sign(detuning_sign)
     alpha, beta = params.alpha, params.beta
-    u = brentq(lambda x: math.asin(x) - 2.0 * alpha * math.sqrt(1.0 - x * x), 0.0, 1.0, xtol=1e-15)
+    u = _brentq(lambda x: math.asin(x) - 2.0 * alpha * math.sqrt(1.0 - x * x), 0.0, 1.0, xtol=1e-15)
     p, w = math.asin(u), math.sqrt(1.0 - u * u)
     offset = 2.0 / (PI * beta) * (alpha * p - (alpha * u + 1.0) * w)
     a = (PI * beta + 2.0 * alpha * offset * (p + u * w)) / (PI * params.delta * SQRT2)
@@ -560,7 +572,7 @@ def _scan_roots(params: VibroParams, gamma: float) -> list[float]:
             roots.append(float(grid[k]))
         elif f0 * f1 < 0.0:
             roots.append(
-                brentq(
+                _brentq(
                     lambda x: float(gamma_squared_from_u(x, params)) - target,
                     grid[k],
                     grid[k + 1],
@@ -572,7 +584,7 @@ def _scan_roots(params: VibroParams, gamma: float) -> list[float]:
     if vals[-1] < 0.0:
         hi = math.nextafter(1.0, 0.0)
         roots.append(
-            brentq(lambda x: float(gamma_squared_from_u(x, params)) - target, grid[-1], hi)
+            _brentq(lambda x: float(gamma_squared_from_u(x, params)) - target, grid[-1], hi)
         )
     return roots
 
@@ -686,7 +698,7 @@ def _branch(params: VibroParams) -> _Branch:
             "phi0); the inverse is only implemented for a single branch"
         )
     u_max = (
-        brentq(lambda x: float(gamma_squared_from_u(x, params)) - 1.0, 0.0, scan_u[-1])
+        _brentq(lambda x: float(gamma_squared_from_u(x, params)) - 1.0, 0.0, scan_u[-1])
         if (scan_g2[0] < 1.0 < scan_g2[-1])
         else math.nan
     )

@@ -87,7 +87,7 @@ class Renderer:
         first = math.floor(centre - 12)
         for k in range(first, first + 26):
             px = w / 2 + (k - centre) * scale
-            self._rect(img, px, ground_y + 3, px + 1, ground_y + (10 if k % 5 == 0 else 6), GROUND)
+            self._rect(img, px - 1, ground_y + 3, px + 1, ground_y + (14 if k % 5 == 0 else 8), GROUND)
         size = 2.2 * scale
         bodies = []
         for xi, phi, side in ((x1, phi1, -1.0), (x2, phi2, 1.0)):

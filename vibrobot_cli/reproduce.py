@@ -1,0 +1,56 @@
+"""``vibrobot reproduce``: the paper's section 4 -- Figs. 3-6, table.md and numbers.json.
+
+The computation lives in :mod:`vibrobot_env.reproduce` (definitions of "steady", amplitude
+etc. in its docstring); this module only parses options, times the run and prints the table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    from vibrobot_env.reproduce import DEFAULT_N_PERIODS
+
+    p = sub.add_parser(
+        "reproduce",
+        help="reproduce the paper's section 4: Figs. 3-6 (PNG), table.md, numbers.json",
+        description="Compute every number of the paper's section 4 with the averaged model and "
+        "the exact ODE (from rest, detuning +1), write Figs. 3-6 as PNG, DIR/table.md and "
+        "DIR/numbers.json, and print the table.",
+    )
+    p.add_argument("--out", default="out/reproduce", help="output folder (default: out/reproduce)")
+    p.add_argument(
+        "--periods",
+        type=int,
+        default=DEFAULT_N_PERIODS,
+        help=f"length of each exact run from rest, in excitation periods 2π/ν "
+        f"(default: {DEFAULT_N_PERIODS}, about 1700 time units)",
+    )
+    p.add_argument("--no-figures", action="store_true", help="skip the PNGs (no matplotlib needed)")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from vibrobot_env.reproduce import reproduce, table_markdown, write_outputs
+
+    t0 = time.perf_counter()
+    out = Path(args.out)
+    rep = reproduce(n_periods=args.periods)
+    t_compute = time.perf_counter() - t0
+    figures = not args.no_figures
+    if figures:
+        try:
+            import matplotlib  # noqa: F401
+        except ImportError:
+            print("matplotlib is not installed (pip install 'vibrobot[plot]'): no figures written")
+            figures = False
+    paths = write_outputs(rep, out, figures=figures)
+    elapsed = time.perf_counter() - t0
+    print(table_markdown(rep))
+    for path in paths.values():
+        print(f"wrote {path}")
+    print(f"computed in {t_compute:.1f} s, total {elapsed:.1f} s")
+    return 0
