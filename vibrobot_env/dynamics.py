@@ -345,13 +345,16 @@ def _resolve_start(state, nu1, nu2, eps, alpha, beta):
 
 
 @nb.njit(cache=True)
-def _integrate(state, speeds, durations, eps, alpha, beta, t_samples, samples, max_switches):
+def _integrate(state, speeds, durations, eps, alpha, beta, t_samples, samples, max_switches,
+               events):
     """Advance ``state`` in place through consecutive constant-speed pieces.
 
     ``samples[i] = (x1, x2, v1, v2, mode1, mode2)`` at ``t_samples[i]`` (time since the call
-    start, increasing, within the total duration).  Returns ``(status, dX, stuck1, stuck2,
+    start, increasing, within the total duration).  The first ``events.shape[0]`` switches are
+    logged as ``events[k] = (time, body, new mode)``.  Returns ``(status, dX, stuck1, stuck2,
     n_switches)``.
     """
+    n_log = events.shape[0]
     coef = np.zeros((2, 9))
     w = np.zeros(3)
     bnd = np.zeros((2, 3))
@@ -369,7 +372,15 @@ def _integrate(state, speeds, durations, eps, alpha, beta, t_samples, samples, m
         nu2 = speeds[piece, 1]
         duration = durations[piece]
         same = nu1 == nu2
-        n_sw += _resolve_start(state, nu1, nu2, eps, alpha, beta)
+        m_before = (state[MODE1], state[MODE2])
+        _resolve_start(state, nu1, nu2, eps, alpha, beta)
+        for b in range(2):
+            if state[MODE1 + b] != m_before[b]:
+                if n_sw < n_log:
+                    events[n_sw, 0] = t_piece
+                    events[n_sw, 1] = b
+                    events[n_sw, 2] = state[MODE1 + b]
+                n_sw += 1
         t_seg = 0.0  # time of the current segment start within the piece
         while True:
             _build_segment(state, nu1, nu2, eps, alpha, beta, coef, w)
@@ -505,6 +516,10 @@ def _integrate(state, speeds, durations, eps, alpha, beta, t_samples, samples, m
                         state[MODE1 + b] = 1.0 if f > 0.0 else -1.0
                 else:
                     state[MODE1 + b] = 1.0 if f > 0.0 else -1.0
+                if n_sw < n_log:
+                    events[n_sw, 0] = t_piece + t_seg
+                    events[n_sw, 1] = b
+                    events[n_sw, 2] = state[MODE1 + b]
                 n_sw += 1
             if n_sw > max_switches:
                 return STATUS_TOO_MANY_SWITCHES, 0.0, 0.0, 0.0, n_sw
@@ -529,9 +544,10 @@ def _advance_one(state, speeds, durations, eps, alpha, beta, max_switches, out):
     """``out = (status, mean_velocity, amplitude, stuck1, stuck2, n_switches)``; state in place."""
     empty_t = np.zeros(0)
     empty_s = np.zeros((0, 6))
+    empty_e = np.zeros((0, 3))
     work = state.copy()
     status, dx, st1, st2, n_sw = _integrate(work, speeds, durations, eps, alpha, beta,
-                                            empty_t, empty_s, max_switches)
+                                            empty_t, empty_s, max_switches, empty_e)
     total = 0.0
     for k in range(durations.shape[0]):
         total += durations[k]
@@ -768,7 +784,8 @@ class Trajectory:
     Arrays have the length of ``t``.  ``X = (x1 + x2)/2`` is the centre of the robot;
     ``mode1``/``mode2`` are the contact modes (+1/-1 sliding, 0 stuck); ``phi1``/``phi2`` the
     rotor angles.  ``final_state`` is the state at ``t[-1]`` and ``n_switches`` the number of
-    contact-mode switches in ``[0, t[-1]]``.
+    contact-mode switches in ``[0, t[-1]]``.  Every switch is logged: ``switch_times`` (when),
+    ``switch_bodies`` (0 or 1) and ``switch_modes`` (the body's new mode: +1/-1 sliding, 0 stuck).
     """
 
     t: np.ndarray
@@ -783,6 +800,9 @@ class Trajectory:
     phi2: np.ndarray
     final_state: np.ndarray
     n_switches: int
+    switch_times: np.ndarray
+    switch_bodies: np.ndarray
+    switch_modes: np.ndarray
 
     def mean_velocity(self, t_start: float, t_end: float | None = None) -> float:
         """Average velocity ``(X(t_end) - X(t_start)) / (t_end - t_start)`` (nearest samples)."""
@@ -833,13 +853,18 @@ def simulate(
     samples = np.zeros((t.size, 6))
     speeds = np.array([[nu, nu]])
     durations = np.array([t[-1]])
+    max_sw = _max_switches(t[-1])
+    events = np.zeros((max_sw + 2, 3))
     status, _, _, _, n_sw = _integrate(st, speeds, durations, params.eps, params.alpha,
-                                       params.beta, t, samples, _max_switches(t[-1]))
+                                       params.beta, t, samples, max_sw, events)
     if status != STATUS_OK:
         raise _status_error(status, n_sw)
+    events = events[:n_sw]
     x1, x2 = samples[:, 0], samples[:, 1]
     return Trajectory(
         t=t, x1=x1.copy(), x2=x2.copy(), v1=samples[:, 2].copy(), v2=samples[:, 3].copy(),
         X=0.5 * (x1 + x2), mode1=samples[:, 4].astype(np.int8), mode2=samples[:, 5].astype(np.int8),
         phi1=phi_init[0] + nu * t, phi2=phi_init[1] + nu * t, final_state=st, n_switches=n_sw,
+        switch_times=events[:, 0].copy(), switch_bodies=events[:, 1].astype(np.int8),
+        switch_modes=events[:, 2].astype(np.int8),
     )
