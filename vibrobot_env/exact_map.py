@@ -110,7 +110,6 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.interpolate import PchipInterpolator
 
 from vibrobot_env.averaged import Controls
 from vibrobot_env.dynamics import STATE_SIZE, advance_batch, make_state, rest_state
@@ -518,7 +517,9 @@ class VelocityMap:
         return SIGNS.index(check_detuning_sign(detuning_sign))
 
     @cached_property
-    def _interp(self) -> dict[str, tuple[PchipInterpolator, PchipInterpolator]]:
+    def _interp(self) -> dict[str, tuple[Any, Any]]:
+        from scipy.interpolate import PchipInterpolator  # lazy: keeps the package import fast
+
         g = self.phi0_grid
         return {
             "velocity": tuple(PchipInterpolator(g, self.velocity_grid[r]) for r in range(2)),
@@ -632,9 +633,10 @@ class VelocityMap:
 
         1. A target covered by a primary part is inverted there; if both cover it, the forward
            branch is used for ``v_target >= 0`` and the backward branch otherwise.
-        2. Otherwise (a gap between the primary parts; at the prototype about 0.079 < v <
-           0.098, plus the slow positive speeds of the small-phi0 region) the first other
-           monotone run that covers it is used, same branch preference, larger phi0 first.
+        2. Otherwise (a gap between the primary parts; at the prototype about
+           0.079 < v < 0.098) the first other monotone run that covers it is used, same branch
+           preference, larger phi0 first (at the prototype: sign -1, phi0 ~ 0.18-0.2 rad, in
+           the stick-slip region).
         3. Otherwise the target is unreachable and the controls of the nearest reachable node
            velocity are returned with ``saturated = True``: ``v_max`` above the range,
            ``v_min`` below it.
@@ -677,8 +679,8 @@ class VelocityMap:
         if saturated.any():
             nodes = vg.reshape(-1)
             for i in np.flatnonzero(saturated):
-                k = int(np.argmin(np.abs(nodes - flat[i])))
-                row[i], phi[i] = divmod(k, g.size)[0], g[k % g.size]
+                row[i], j = divmod(int(np.argmin(np.abs(nodes - flat[i]))), g.size)
+                phi[i] = g[j]
         sign = np.asarray(SIGNS, dtype=np.int64)[row]
         if t.ndim == 0:
             return Controls(phi0=float(phi[0]), detuning_sign=int(sign[0]),
