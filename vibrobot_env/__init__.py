@@ -34,6 +34,7 @@ from vibrobot_env.dynamics import (
     rest_state,
     simulate,
 )
+from vibrobot_env.exact_map import VelocityMap, exact_velocity_map
 from vibrobot_env.params import VibroParams
 
 __all__ = [
@@ -44,11 +45,13 @@ __all__ = [
     "StepResult",
     "SwitchAccumulationError",
     "Trajectory",
+    "VelocityMap",
     "VibroParams",
     "advance",
     "advance_batch",
     "approximate_steady_state",
     "controls_for_velocity",
+    "exact_velocity_map",
     "integrate_averaged",
     "make_state",
     "max_velocity",
