@@ -10,10 +10,12 @@ import argparse
 import time
 from pathlib import Path
 
+#: Same as vibrobot_env.reproduce.DEFAULT_N_PERIODS (not imported here: building the parser must
+#: not import the package).
+DEFAULT_N_PERIODS = 400
+
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    from vibrobot_env.reproduce import DEFAULT_N_PERIODS
-
     p = sub.add_parser(
         "reproduce",
         help="reproduce the paper's section 4: Figs. 3-6 (PNG), table.md, numbers.json",

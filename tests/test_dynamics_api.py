@@ -1,0 +1,208 @@
+"""Parameters, public API contracts and bad input of the physics core."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from vibrobot_env import (
+    STATE_SIZE,
+    SwitchAccumulationError,
+    VibroParams,
+    advance,
+    advance_batch,
+    dynamics,
+    make_state,
+    rest_state,
+    simulate,
+)
+
+PROTO = VibroParams.prototype()
+
+
+# ----------------------------------------------------------------------------- parameters
+def test_prototype_matches_eq_36():
+    # the paper prints eps = 0.052, alpha = 0.44, beta = 4.41
+    assert PROTO.eps == pytest.approx(0.052, abs=5e-4)
+    assert PROTO.alpha == pytest.approx(0.44, abs=5e-3)
+    assert PROTO.beta == pytest.approx(4.41, abs=5e-3)
+    assert PROTO.delta == 1.0
+
+
+def test_from_physical_is_eq_5_with_omega_the_time_scale():
+    M, m, l, omega, k, g = 0.1, 0.03, 0.03, 25.0, 0.1, 9.81
+    c = (M + m) * omega**2  # omega = sqrt(c / (M + m))
+    p = VibroParams.from_physical(M, m, l, omega, k, g)
+    assert p.eps == pytest.approx((M + m) * k * g / (c * l), rel=1e-14)
+    assert p.alpha == pytest.approx(m * c * l / ((M + m) ** 2 * g), rel=1e-14)
+    assert p.beta == pytest.approx(p.alpha / k, rel=1e-14)
+    assert p.mass_ratio == pytest.approx(m / (M + m), rel=1e-14)  # eps * beta, below eq. (9)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "name"),
+    [({"eps": -0.1}, "eps"), ({"alpha": 0.0}, "alpha"), ({"beta": math.nan}, "beta"),
+     ({"delta": math.inf}, "delta"), ({"delta": -1.0}, "delta")],
+)
+def test_invalid_params_name_the_parameter(kwargs, name):
+    base = {"eps": 0.05, "alpha": 0.4, "beta": 4.0, "delta": 1.0}
+    with pytest.raises(ValueError, match=name):
+        VibroParams(**{**base, **kwargs})
+
+
+def test_lift_off_condition_is_checked():
+    # alpha * (sqrt(2) + eps delta)^2 > 1: the bodies would leave the plane (eq. 9)
+    with pytest.raises(ValueError, match=r"no-lift-off condition \(9\)"):
+        VibroParams(eps=0.05, alpha=0.48, beta=4.0, delta=1.0)
+    with pytest.raises(ValueError, match="omega"):
+        VibroParams.from_physical(M=0.1, m=0.03, l=0.03, omega=-25.0, k=0.1)
+
+
+def test_params_are_frozen():
+    with pytest.raises(AttributeError):
+        PROTO.eps = 0.1  # type: ignore[misc]
+
+
+# ----------------------------------------------------------------------------- API contracts
+def test_default_start_is_rest_with_phase_shift():
+    traj = simulate(PROTO, 1.0, -1, [0.0, 1.0])
+    np.testing.assert_allclose([traj.x1[0], traj.x2[0], traj.v1[0], traj.v2[0]], 0.0, atol=1e-15)
+    assert traj.phi1[0] == 0.0 and traj.phi2[0] == 1.0
+    nu = PROTO.rotor_speed(-1)
+    assert traj.phi1[1] == pytest.approx(nu)
+    np.testing.assert_allclose(traj.X, 0.5 * (traj.x1 + traj.x2))
+
+
+def test_simulate_and_advance_agree():
+    nu = PROTO.rotor_speed(+1)
+    t = np.array([0.0, 50.0, 123.4])
+    traj = simulate(PROTO, math.pi, +1, t)
+    st = rest_state(PROTO, math.pi, +1)
+    for k in range(1, t.size):
+        st = advance(PROTO, st, [nu, nu], t[k] - t[k - 1]).state
+        assert st[0] == pytest.approx(traj.x1[k], abs=1e-10)
+        assert st[3] == pytest.approx(traj.v2[k], abs=1e-10)
+
+
+def test_batch_equals_single_calls():
+    rng = np.random.default_rng(0)
+    params = [PROTO, PROTO.replace(eps=0.08), PROTO.replace(beta=3.0, delta=0.5)]
+    states = np.array([rest_state(p, phi, 1) for p, phi in zip(params, rng.uniform(0, 6, 3),
+                                                                strict=True)])
+    nu = [p.rotor_speed(1) for p in params]
+    speeds = np.array([[[n, n - 0.05], [n, n]] for n in nu])
+    durations = np.array([[7.0, 30.0]] * 3)
+    batch = advance_batch(params, states, speeds, durations)
+    for i, p in enumerate(params):
+        single = advance(p, states[i], speeds[i], durations[i])
+        np.testing.assert_array_equal(batch.states[i], single.state)
+        assert batch.mean_velocity[i] == single.mean_velocity
+        assert batch.amplitude[i] == single.amplitude
+
+
+def test_advance_does_not_modify_its_input():
+    st = rest_state(PROTO, 2.0, 1)
+    copy = st.copy()
+    advance(PROTO, st, [1.4, 1.4], 10.0)
+    np.testing.assert_array_equal(st, copy)
+
+
+def test_angles_are_continuous_across_calls():
+    """Changing the speeds between calls keeps the rotor angles continuous (no forcing jump)."""
+    st = rest_state(PROTO, 0.5, 1)
+    nu = PROTO.rotor_speed(1)
+    r1 = advance(PROTO, st, [nu, nu - 0.1], 3.0)
+    phase = (r1.state[5] - r1.state[4]) % (2 * math.pi)
+    assert phase == pytest.approx(0.5 - 0.3, abs=1e-12)
+    one_call = advance(PROTO, st, [[nu, nu - 0.1], [nu, nu]], [3.0, 4.0])
+    two_calls = advance(PROTO, r1.state, [nu, nu], 4.0)
+    np.testing.assert_allclose(two_calls.state[:4], one_call.state[:4], atol=1e-12)
+
+
+def test_switch_log_is_consistent_with_samples():
+    """Strong friction, weak forcing: long stick phases; the log brackets the stuck samples."""
+    p = VibroParams(eps=0.3, alpha=0.3, beta=0.3, delta=1.0)
+    t = np.linspace(0.0, 200.0, 4001)
+    traj = simulate(p, math.pi, +1, t)
+    assert (traj.mode1 == 0).mean() > 0.2
+    assert np.all(np.diff(traj.switch_times) >= 0.0)
+    # replay the log: the mode of body 0 at every sample follows from the switches before it
+    for body, modes in ((0, traj.mode1), (1, traj.mode2)):
+        sel = traj.switch_bodies == body
+        times, new = traj.switch_times[sel], traj.switch_modes[sel]
+        idx = np.searchsorted(times, t, side="left") - 1
+        ok = idx >= 0
+        far = np.min(np.abs(t[:, None] - times[None, :]), axis=1) > 1e-9
+        np.testing.assert_array_equal(new[idx[ok & far]], modes[ok & far])
+
+
+# ----------------------------------------------------------------------------- bad input
+def test_non_finite_state_raises():
+    st = rest_state(PROTO, 1.0, 1)
+    st[2] = np.nan
+    with pytest.raises(ValueError, match="finite"):
+        advance(PROTO, st, [1.4, 1.4], 1.0)
+    with pytest.raises(ValueError, match="finite"):
+        simulate(PROTO, 1.0, 1, [0.0, 1.0], state0=st)
+    with pytest.raises(ValueError, match="finite"):
+        make_state(PROTO, x1=np.inf)
+
+
+@pytest.mark.parametrize("t_eval", [[0.0, 2.0, 1.0], [0.0, 1.0, 1.0], [-1.0, 1.0], [], [[0, 1]],
+                                    [0.0, np.nan]])
+def test_bad_t_eval_raises(t_eval):
+    with pytest.raises(ValueError, match="t_eval"):
+        simulate(PROTO, 1.0, 1, t_eval)
+
+
+def test_negative_interval_raises():
+    with pytest.raises(ValueError, match="durations"):
+        advance(PROTO, rest_state(PROTO), [1.4, 1.4], -1.0)
+    with pytest.raises(ValueError, match="durations"):
+        advance_batch(PROTO, np.tile(rest_state(PROTO), (2, 1)), [[1.4, 1.4]], [-0.5])
+
+
+@pytest.mark.parametrize("shape", [(7,), (9,), (2, 8)])
+def test_wrong_state_shape_raises(shape):
+    with pytest.raises(ValueError, match="shape"):
+        advance(PROTO, np.zeros(shape), [1.4, 1.4], 1.0)
+    with pytest.raises(ValueError, match="shape"):
+        advance_batch(PROTO, np.zeros((3, STATE_SIZE + 1)), [[1.4, 1.4]], [1.0])
+
+
+def test_inconsistent_mode_raises():
+    st = rest_state(PROTO)
+    st[2] = 0.5   # moving forwards ...
+    st[6] = -1.0  # ... but marked as sliding backwards
+    with pytest.raises(ValueError, match="mode"):
+        advance(PROTO, st, [1.4, 1.4], 1.0)
+
+
+@pytest.mark.parametrize("sign", [0, 2, 0.5, "+", None, np.nan])
+def test_bad_detuning_sign_raises(sign):
+    with pytest.raises(ValueError, match="detuning_sign"):
+        simulate(PROTO, 1.0, sign, [0.0, 1.0])
+
+
+def test_bad_rotor_speed_raises():
+    with pytest.raises(ValueError, match=r"\(9\)"):
+        advance(PROTO, rest_state(PROTO), [1.4, 1.6], 1.0)  # alpha * 1.6^2 > 1
+    with pytest.raises(ValueError, match="natural frequency"):
+        advance(PROTO, rest_state(PROTO), [math.sqrt(2), 1.4], 1.0)
+    with pytest.raises(ValueError, match="shape"):
+        advance(PROTO, rest_state(PROTO), [[1.4, 1.4, 1.4]], 1.0)
+
+
+def test_switch_accumulation_raises_and_loses_nothing(monkeypatch):
+    monkeypatch.setattr(dynamics, "_max_switches", lambda duration: 5)
+    st = rest_state(PROTO, math.pi, 1)
+    copy = st.copy()
+    with pytest.raises(SwitchAccumulationError, match="switches"):
+        advance(PROTO, st, [1.4, 1.4], 100.0)
+    np.testing.assert_array_equal(st, copy)
+    with pytest.raises(SwitchAccumulationError, match="system 0"):
+        advance_batch(PROTO, st[None, :], [[1.4, 1.4]], [100.0])
+    with pytest.raises(SwitchAccumulationError):
+        simulate(PROTO, math.pi, 1, [0.0, 100.0])
