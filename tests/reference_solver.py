@@ -33,13 +33,19 @@ Terminal events end the segment:
 * stuck body i: ``eps n_i - f_i`` or ``eps n_i + f_i`` decreasing through 0 (``|f_i|`` reaches
   the friction limit ``eps n_i``).
 
-Because every event function is given a crossing *direction*, a function that is exactly zero
-at the start of a segment (the velocity of a body that has just started to slide from rest)
-and grows cannot re-trigger.  At an event the modes are resolved by the Coulomb law: at a
+Every event function is given the crossing *direction* -1, so a function that is exactly
+zero at the start of a segment and grows cannot re-trigger.  The velocity of a body that
+departs from rest at the segment start t0 is zero there; if it came back to zero within the
+first step, brentq would return the bracket end t0 itself, so for such a body the event
+function is ``m_i v_i / (t - t0)`` (equal to the initial acceleration ``|f_i| - eps n_i >= 0`` at
+t0, same zeros as ``v_i`` later).  At an event the modes are resolved by the Coulomb law: at a
 velocity zero, ``v_i`` is set to exactly 0 and the body sticks if ``|f_i| <= eps n_i`` or
 slides in direction ``sgn f_i`` otherwise; at a stick -> slip event the body slides in direction
 ``sgn f_i``.  After each event all other bodies are re-checked for consistency (handles
-simultaneous events, e.g. the symmetric case ``phi0 = 0``).
+simultaneous events, e.g. the symmetric case ``phi0 = 0``).  If a departing body's velocity
+returns to zero with no progress in time (force and friction limit both at round-off level,
+e.g. zero normal force when ``alpha nu^2 = 1``), the law is re-evaluated 1e-9 later (counted in
+``n_degenerate``).  The number of events is bounded (:class:`ReferenceSolverError`).
 
 ``solve_ivp`` only detects sign changes of an event function between step end points, so an
 event function that dips below zero and back within one step would be missed.  To guard
@@ -71,6 +77,10 @@ EVENT_KINDS = ("start", "stick", "reverse", "pass", "depart")
 
 # A grid sample counts as a missed event only if the violation exceeds this (absolute) margin.
 _GRID_MARGIN = 1e-13
+# A velocity zero this soon (relative to max(1, t)) after a departure means the departure
+# direction was decided by round-off; the law is then re-evaluated _NUDGE later.
+_ZERO_PROGRESS = 1e-12
+_NUDGE = 1e-9
 
 
 class ReferenceSolverError(RuntimeError):
@@ -119,7 +129,6 @@ class _Model:
         self._amp = tuple(self.eps * self.beta * w * w for w in self.nu)
         self._mod = tuple(self.alpha * w * w for w in self.nu)
         self._rhs_cache: dict = {}
-        self._event_cache: dict = {}
 
     # -- forces --------------------------------------------------------------------------
     def force(self, i: int, t: float, y) -> tuple[float, float]:
@@ -147,7 +156,7 @@ class _Model:
         p10, p20 = self.phi_0
 
         def fun(t, y):
-            x1, x2, v1, v2 = y
+            x1, x2, v1, v2 = y.tolist()  # plain floats: much faster than numpy scalars
             acc1 = acc2 = 0.0
             if m1:
                 p1 = p10 + nu1 * t
@@ -161,22 +170,39 @@ class _Model:
         return fun
 
     # -- events ---------------------------------------------------------------------------
-    def events(self, modes: tuple[int, int]):
-        """Terminal event functions of a mode and their meaning ``(body, kind, sign)``.
+    def events(self, modes: tuple[int, int], t0: float, y0):
+        """Terminal event functions of a segment starting at ``(t0, y0)``, and their meaning.
 
-        kind "v": velocity of a sliding body reaches zero; kind "f": ``f_i`` of a stuck body
-        reaches ``sign * eps n_i``.
+        Returns ``(funcs, meta)`` with ``meta[j] = (body, kind, sign)``: kind ``"v"``, the
+        velocity of a sliding body (direction ``sign``) reaches zero; kind ``"f"``, ``f_i`` of a
+        stuck body reaches ``sign * eps n_i``.  Every function is >= 0 while the mode is valid
+        and the event is its decrease through zero (``direction = -1``).
+
+        A body that *departs from rest* at t0 (``v_i(t0) = 0``, mode != 0) has ``m v_i = 0`` at
+        the segment start; brentq would return the bracket end t0 as the root if the velocity
+        came back to zero within the first step.  For such a body the velocity function is
+        divided by ``t - t0``: ``m v_i / (t - t0)``, whose value at t0 is the initial
+        acceleration ``m a_i(t0) = |f_i| - eps n_i >= 0``, and which has the same zeros as
+        ``v_i`` for t > t0.
         """
-        if modes in self._event_cache:
-            return self._event_cache[modes]
         funcs, meta = [], []
         for i, m in enumerate(modes):
-            if m:
+            if m and y0[2 + i] != 0.0:
 
                 def g_v(t, y, i=i, m=m):
                     return m * y[2 + i]
 
                 funcs.append(g_v)
+                meta.append((i, "v", m))
+            elif m:
+                f0, en0 = self.force(i, t0, y0)
+                acc0 = m * (f0 - en0 * m)
+
+                def g_dep(t, y, i=i, m=m, acc0=acc0):
+                    dt = t - t0
+                    return acc0 if dt <= 0.0 else m * y[2 + i] / dt
+
+                funcs.append(g_dep)
                 meta.append((i, "v", m))
             else:
                 for s in (1, -1):
@@ -190,15 +216,7 @@ class _Model:
         for g in funcs:
             g.terminal = True
             g.direction = -1.0
-        self._event_cache[modes] = (funcs, meta)
         return funcs, meta
-
-    def event_value(self, meta, t: float, y) -> float:
-        i, kind, s = meta
-        if kind == "v":
-            return s * y[2 + i]
-        f, en = self.force(i, t, y)
-        return en - s * f
 
 
 def _initial_modes(model: _Model, y, modes0) -> tuple[list[int], list[tuple]]:
@@ -211,8 +229,12 @@ def _initial_modes(model: _Model, y, modes0) -> tuple[list[int], list[tuple]]:
                 raise ValueError(f"mode0[{i}] = {modes0[i]} inconsistent with velocity {v}")
         else:
             modes[i] = model.coulomb_at_rest(i, 0.0, y)
-            if modes[i]:
-                events.append((0.0, i + 1, "start"))
+            given = None if modes0 is None else int(modes0[i])
+            if given is None or given == modes[i]:
+                if modes[i]:  # departure from rest at t = 0, already part of the state
+                    events.append((0.0, i + 1, "start"))
+            else:  # the given mode is overruled by the Coulomb law: a switch at t = 0
+                events.append((0.0, i + 1, "depart" if modes[i] else "stick"))
     return modes, events
 
 
@@ -231,7 +253,7 @@ def reference_simulate(
     atol: float = 1e-12,
     *,
     max_step: float = 0.25,
-    grid_step: float = 0.02,
+    grid_step: float = 0.01,
     max_events: int | None = None,
     modes0=None,
 ) -> dict:
@@ -256,22 +278,33 @@ def reference_simulate(
         Largest integrator step (also bounds how long an event function can stay hidden
         between step end points).
     grid_step:
-        Spacing of the dense-output grid used to detect events missed between steps.
+        Spacing h of the dense-output grid used to detect events missed between steps.  A
+        dip of an event function below zero that falls between grid points has a depth of at
+        most ``max|g''| h^2 / 8`` (~1e-5) and a duration below h, so missing it would change
+        positions by ~1e-9 at most.
     max_events:
         Raise :class:`ReferenceSolverError` if more events occur (default ``1000 + 50 T``).
     modes0:
-        Optional initial modes, only used to check consistency with ``v0``.
+        Optional initial modes (e.g. from a state array).  For a moving body they must equal
+        ``sgn v``; for a body at rest the Coulomb law decides, and if it overrules the given
+        mode the change is recorded as a switch at t = 0 (``"depart"`` or ``"stick"``).
 
     Returns
     -------
     dict with numpy arrays ``t, x1, x2, v1, v2, X`` (float) and ``mode1, mode2`` (int, +1/-1
     sliding direction, 0 stuck) at ``t_eval``; ``events``: list of ``(time, body, kind)`` with
-    body 1 or 2 and kind one of ``"start"`` (departure at t = 0), ``"stick"`` (velocity
-    reached zero, body sticks), ``"reverse"`` (velocity reached zero, slides back), ``"pass"``
-    (velocity touched zero, keeps direction), ``"depart"`` (stuck body starts sliding);
+    body 1 or 2 and kind one of ``"start"`` (departure from rest at t = 0 that agrees with
+    ``modes0``, i.e. not a switch), ``"stick"`` (velocity reached zero, body sticks),
+    ``"reverse"`` (velocity reached zero, slides back), ``"pass"`` (velocity touched zero,
+    keeps direction), ``"depart"`` (stuck body starts sliding);
+    ``event_states``: ``(n_events, 4)`` state ``(x1, x2, v1, v2)`` at each event time *before*
+    the Coulomb law was applied (so the event function can be evaluated there);
+    ``event_modes``: the body's mode right after each event;
     ``final``: ``(x1, x2, v1, v2)`` at ``t_eval[-1]``; ``final_modes``; ``stuck_time``:
     time each body spent stuck in ``[0, t_eval[-1]]``; ``n_segments``; ``n_grid_events``
-    (events found only by the grid check, normally 0).
+    (events found only by the grid check, normally 0); ``n_degenerate`` (departures whose
+    direction had to be decided an instant later because force and friction limit were both
+    at round-off level, e.g. zero normal force at alpha nu^2 = 1; normally 0).
     """
     t_eval = np.asarray(t_eval, dtype=float)
     if t_eval.ndim != 1 or t_eval.size == 0:
@@ -287,6 +320,8 @@ def reference_simulate(
     model = _Model(eps, alpha, beta, nu1, nu2, phi1_0, phi2_0)
     y = np.array([x0[0], x0[1], v0[0], v0[1]], dtype=float)
     modes, events = _initial_modes(model, y, modes0)
+    event_states = [y.copy() for _ in events]
+    event_modes = [modes[b - 1] for _, b, _ in events]
 
     n = t_eval.size
     out = np.empty((4, n))
@@ -296,6 +331,7 @@ def reference_simulate(
     k = 0  # next sample index
     n_segments = 0
     n_grid_events = 0
+    n_degenerate = 0
 
     while True:
         n_segments += 1
@@ -305,7 +341,8 @@ def reference_simulate(
         if t >= T:
             te, status, hits, seg = T, 0, [], None
         else:
-            funcs, meta = model.events(mode_t)
+            departing = [modes[i] != 0 and y[2 + i] == 0.0 for i in range(2)]
+            funcs, meta = model.events(mode_t, t, y)
             span = T - t
             sol = solve_ivp(
                 model.rhs(mode_t),
@@ -326,7 +363,7 @@ def reference_simulate(
             status = sol.status
             hits = [meta[j] for j, tj in enumerate(sol.t_events) if tj.size]
             # Guard against events hidden between step end points.
-            tm, mm = _grid_check(model, seg, meta, t, te, grid_step)
+            tm, mm = _grid_check(model, seg, funcs, meta, t, te, grid_step)
             if tm is not None:
                 te, status, hits = tm, 1, [mm]
                 n_grid_events += 1
@@ -362,10 +399,12 @@ def reference_simulate(
             break
 
         # --- resolve the event(s) at te by the Coulomb law ---------------------------------
-        y = np.asarray(seg(te), dtype=float)
+        y_seg = np.asarray(seg(te), dtype=float)
         for i in range(2):
-            if modes[i] == 0:
-                y[i], y[2 + i] = y[i], 0.0
+            if modes[i] == 0:  # stuck bodies are exactly where they were
+                y_seg[i], y_seg[2 + i] = y[i], 0.0
+        y = y_seg.copy()
+        n_before = len(events)
         done = set()
         for i, kind, s in hits:
             if i in done:
@@ -374,6 +413,18 @@ def reference_simulate(
             if kind == "v":
                 y[2 + i] = 0.0
                 new = model.coulomb_at_rest(i, te, y)
+                if departing[i] and te - t <= _ZERO_PROGRESS * max(1.0, abs(t)):
+                    # The body departed at t and its velocity came back to zero at once:
+                    # |f_i| and eps n_i were both at round-off level at t (e.g. n_i = 0 at
+                    # alpha nu^2 = 1), so the law at t is ill-conditioned and would repeat
+                    # itself forever.  Decide by the law an instant later instead (the
+                    # positions do not change in between).
+                    new = model.coulomb_at_rest(i, te + _NUDGE, y)
+                    n_degenerate += 1
+                    if new == modes[i]:
+                        raise ReferenceSolverError(
+                            f"cannot resolve the contact of body {i + 1} at t = {te}"
+                        )
                 events.append((te, i + 1, _velocity_zero_kind(modes[i], new)))
                 modes[i] = new
             else:
@@ -392,6 +443,8 @@ def reference_simulate(
                 new = model.coulomb_at_rest(i, te, y)
                 events.append((te, i + 1, _velocity_zero_kind(modes[i], new)))
                 modes[i] = new
+        event_states.extend([y_seg] * (len(events) - n_before))
+        event_modes.extend(modes[b - 1] for _, b, _ in events[n_before:])  # <= 1 per body
         t = te
 
     x1, x2, v1, v2 = out
@@ -405,11 +458,14 @@ def reference_simulate(
         "mode1": out_modes[0],
         "mode2": out_modes[1],
         "events": events,
+        "event_states": np.array(event_states).reshape(-1, 4),
+        "event_modes": np.array(event_modes, dtype=np.int64),
         "final": y.copy(),
         "final_modes": (modes[0], modes[1]),
         "stuck_time": stuck_time,
         "n_segments": n_segments,
         "n_grid_events": n_grid_events,
+        "n_degenerate": n_degenerate,
     }
 
 
@@ -419,21 +475,26 @@ def _velocity_zero_kind(old: int, new: int) -> str:
     return "pass" if new == old else "reverse"
 
 
-def _grid_check(model: _Model, seg, meta, t0: float, t1: float, h: float):
-    """First crossing of an event function on a grid over (t0, t1) missed by solve_ivp."""
+def _grid_check(model: _Model, seg, funcs, meta, t0: float, t1: float, h: float):
+    """First zero crossing of an event function missed by solve_ivp, found on a grid.
+
+    The segment's dense output is sampled every ``h`` in (t0, t1); if an event function is
+    negative (beyond a 1e-13 margin) somewhere, its first crossing is located by brentq in
+    the grid interval before and returned as ``(time, meta)``; otherwise ``(None, None)``.
+    """
     if t1 - t0 <= 2 * h:
         return None, None
     grid = np.arange(t0 + h, t1 - 0.5 * h, h)
     Y = seg(grid)
+    f1, f2, en1, en2 = body_forces(
+        model.eps, model.alpha, model.beta, model.nu, model.phi_0, grid, Y[0], Y[1]
+    )
     first_t, first_meta = None, None
-    for mt in meta:
+    for g_fun, mt in zip(funcs, meta, strict=True):
         i, kind, s = mt
         if kind == "v":
             g = s * Y[2 + i]
         else:
-            f1, f2, en1, en2 = body_forces(
-                model.eps, model.alpha, model.beta, model.nu, model.phi_0, grid, Y[0], Y[1]
-            )
             g = (en1 - s * f1) if i == 0 else (en2 - s * f2)
         bad = np.nonzero(g < -_GRID_MARGIN)[0]
         if bad.size == 0:
@@ -441,11 +502,10 @@ def _grid_check(model: _Model, seg, meta, t0: float, t1: float, h: float):
         j = bad[0]
         lo = t0 if j == 0 else grid[j - 1]
         hi = grid[j]
-        glo = model.event_value(mt, lo, seg(lo))
-        if glo < 0.0:  # segment start already violating: take it as the event time
+        if g_fun(lo, seg(lo)) < 0.0:  # already violated at the bracket start
             root = lo
         else:
-            root = brentq(lambda tt, mt=mt: model.event_value(mt, tt, seg(tt)), lo, hi,
+            root = brentq(lambda tt, g_fun=g_fun: g_fun(tt, seg(tt)), lo, hi,
                           xtol=1e-15, rtol=4 * np.finfo(float).eps)
         if first_t is None or root < first_t:
             first_t, first_meta = root, mt

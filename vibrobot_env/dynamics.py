@@ -273,6 +273,19 @@ def _eval_body(coef, w, b, tau, cs, sn):
 
 
 @nb.njit(cache=True)
+def _position_velocity(coef, w, b, tau, cs, sn, mode, x_init, v_init):
+    """Position and velocity of body b for output: the segment's initial values at tau = 0
+    exactly, zero velocity when stuck, and no round-off velocity against the sliding direction
+    (the safeguarded search guarantees no sign change before an event)."""
+    if tau == 0.0:
+        return x_init, v_init
+    x, v, _, _ = _eval_body(coef, w, b, tau, cs, sn)
+    if mode == 0.0 or mode * v < 0.0:
+        v = 0.0
+    return x, v
+
+
+@nb.njit(cache=True)
 def _safe_step(g, g1, bound):
     """Largest s with ``g + g1 s - bound s^2/2 >= 0`` on [0, s] (bound >= |g''|), for g >= 0."""
     if g < 0.0:
@@ -390,14 +403,21 @@ def _integrate(state, speeds, durations, eps, alpha, beta, t_samples, samples, m
             s_phi = (math.sin(state[PHI1]), math.sin(state[PHI2]))
             departing = (m[0] != 0.0 and state[V1] == 0.0, m[1] != 0.0 and state[V2] == 0.0)
             remaining = duration - t_seg
+            x_init = (state[X1], state[X2])
+            v_init = (state[V1], state[V2])
+            # both stuck: eps n_i -/+ f_i are periodic in time (period 2 pi / nu_i), so no
+            # departure within one period of each rotor means none at all in this piece
+            both_stuck = m[0] == 0.0 and m[1] == 0.0
+            t_periodic = 2.0 * math.pi / min(nu1, nu2)
             tau = 0.0
             t_event = -1.0
             ev0 = False
             ev1 = False
             it = 0
+            max_iter = _MAX_ITER + int(100.0 * remaining)
             while True:
                 it += 1
-                if it > _MAX_ITER:
+                if it > max_iter:
                     return STATUS_DEGENERATE, 0.0, 0.0, 0.0, n_sw
                 _trig(w, tau, same, cs, sn)
                 step = remaining - tau
@@ -465,7 +485,7 @@ def _integrate(state, speeds, durations, eps, alpha, beta, t_samples, samples, m
                         t_event = -1.0
                         tau = remaining
                     break
-                if step >= remaining - tau:
+                if step >= remaining - tau or (both_stuck and tau >= t_periodic):
                     tau = remaining
                     break
                 if step < _MIN_STEP:
@@ -481,17 +501,17 @@ def _integrate(state, speeds, durations, eps, alpha, beta, t_samples, samples, m
                     ts = 0.0
                 _trig(w, ts, same, cs, sn)
                 for b in range(2):
-                    xb, vb, _, _ = _eval_body(coef, w, b, ts, cs, sn)
+                    xb, vb = _position_velocity(coef, w, b, ts, cs, sn, m[b], x_init[b], v_init[b])
                     samples[i_sample, b] = xb
-                    samples[i_sample, 2 + b] = vb if m[b] != 0.0 else 0.0
+                    samples[i_sample, 2 + b] = vb
                     samples[i_sample, 4 + b] = m[b]
                 i_sample += 1
             # state at the segment end
             _trig(w, seg_end, same, cs, sn)
             for b in range(2):
-                xb, vb, _, _ = _eval_body(coef, w, b, seg_end, cs, sn)
+                xb, vb = _position_velocity(coef, w, b, seg_end, cs, sn, m[b], x_init[b], v_init[b])
                 state[X1 + b] = xb
-                state[V1 + b] = vb if m[b] != 0.0 else 0.0
+                state[V1 + b] = vb
                 if m[b] == 0.0:
                     stuck[b] += seg_end
             state[PHI1] += nu1 * seg_end
