@@ -286,6 +286,18 @@ def _position_velocity(coef, w, b, tau, cs, sn, mode, x_init, v_init):
 
 
 @nb.njit(cache=True)
+def _crossing(g, g1, tau):
+    """Newton distance to the zero of a decreasing switching function that is within _G_TOL of
+    it (not before the segment start); ``inf`` if g is not at a crossing."""
+    if g > _G_TOL or g1 >= 0.0:
+        return np.inf
+    dlt = g / (-g1)
+    if dlt > _NEWTON_MAX:
+        return np.inf
+    return max(dlt, -tau)
+
+
+@nb.njit(cache=True)
 def _safe_step(g, g1, bound):
     """Largest s with ``g + g1 s - bound s^2/2 >= 0`` on [0, s] (bound >= |g''|), for g >= 0."""
     if g < 0.0:
@@ -421,7 +433,6 @@ def _integrate(state, speeds, durations, eps, alpha, beta, t_samples, samples, m
                     return STATUS_DEGENERATE, 0.0, 0.0, 0.0, n_sw
                 _trig(w, tau, same, cs, sn)
                 step = remaining - tau
-                d_best = np.inf
                 cand0 = np.inf
                 cand1 = np.inf
                 for b in range(2):
@@ -434,16 +445,11 @@ def _integrate(state, speeds, durations, eps, alpha, beta, t_samples, samples, m
                         else:
                             g = mb * v
                             g1 = mb * a
-                            if g <= _G_TOL and g1 < 0.0:
-                                dlt = g / (-g1)
-                                if dlt <= _NEWTON_MAX:
-                                    if dlt < -tau:
-                                        dlt = -tau
-                                    if b == 0:
-                                        cand0 = dlt
-                                    else:
-                                        cand1 = dlt
-                                    d_best = min(d_best, dlt)
+                            dlt = _crossing(g, g1, tau)
+                            if b == 0:
+                                cand0 = min(cand0, dlt)
+                            else:
+                                cand1 = min(cand1, dlt)
                             sb = _safe_step(g, g1, bnd[b, 1])
                     else:
                         # stuck body: watch eps n -/+ f (friction limit reached)
@@ -464,18 +470,14 @@ def _integrate(state, speeds, durations, eps, alpha, beta, t_samples, samples, m
                         for sg in (1.0, -1.0):
                             g = lim - sg * f
                             g1 = dlim - sg * df
-                            if g <= _G_TOL and g1 < 0.0:
-                                dlt = g / (-g1)
-                                if dlt <= _NEWTON_MAX:
-                                    if dlt < -tau:
-                                        dlt = -tau
-                                    if b == 0:
-                                        cand0 = min(cand0, dlt)
-                                    else:
-                                        cand1 = min(cand1, dlt)
-                                    d_best = min(d_best, dlt)
+                            dlt = _crossing(g, g1, tau)
+                            if b == 0:
+                                cand0 = min(cand0, dlt)
+                            else:
+                                cand1 = min(cand1, dlt)
                             sb = min(sb, _safe_step(g, g1, gb))
                     step = min(step, sb)
+                d_best = min(cand0, cand1)
                 if d_best < np.inf:
                     t_event = tau + d_best
                     ev0 = cand0 <= d_best + _SIMULTANEOUS
