@@ -64,7 +64,9 @@ Newton's step to second order, so the iteration converges quadratically from the
 when ``g`` falls below ``1e-11`` with ``g' < 0`` a final Newton step lands on the root.  Switch
 instants are located to about ``1e-14`` in time (see ``tests/``).  A body that has just
 unstuck starts with ``g = g' = 0`` and ``g'' > 0``; its first step uses the third-order bound
-``g(s) >= g' s + g'' s^2/2 - G3 s^3/6``.
+``g(s) >= g' s + g'' s^2/2 - G3 s^3/6``; a zero of its velocity within ``1e-12`` of its start
+is rounding noise of the closed form (``|v| ~ 1e-16``) and is not taken, so time always
+advances (this matters at degenerate starts such as ``n_i = f_i = 0`` exactly).
 
 Simultaneous switches of both bodies
 ------------------------------------
@@ -116,6 +118,8 @@ _NEWTON_MAX = 1e-7
 _SIMULTANEOUS = 1e-9
 #: Tolerance for consistency checks of a departing body's acceleration.
 _CONSISTENT = 1e-12
+#: A body that left rest cannot switch again within this time [time units] (rounding guard).
+_DEPART_GAP = 1e-12
 #: Smallest forward step when no event is accepted (only binds at degenerate grazing contact).
 _MIN_STEP = 1e-14
 #: Largest number of root-finding iterations in one segment before it is declared degenerate.
@@ -286,14 +290,21 @@ def _position_velocity(coef, w, b, tau, cs, sn, mode, x_init, v_init):
 
 
 @nb.njit(cache=True)
-def _crossing(g, g1, tau):
+def _crossing(g, g1, tau, departing):
     """Newton distance to the zero of a decreasing switching function that is within _G_TOL of
-    it (not before the segment start); ``inf`` if g is not at a crossing."""
+    it (not before the segment start); ``inf`` if g is not at a crossing.
+
+    For a body that left rest at the segment start, a zero within ``_DEPART_GAP`` of the start
+    is rounding noise of the closed form (|v| ~ 1e-16) and is not taken: this guarantees that
+    time advances.  A real immediate reversal is then found, a little later, as a clear sign
+    change of the velocity."""
     if g > _G_TOL or g1 >= 0.0:
         return np.inf
     dlt = g / (-g1)
     if dlt > _NEWTON_MAX:
         return np.inf
+    if departing:
+        return np.inf if tau + dlt < _DEPART_GAP else dlt
     return max(dlt, -tau)
 
 
@@ -445,7 +456,7 @@ def _integrate(state, speeds, durations, eps, alpha, beta, t_samples, samples, m
                         else:
                             g = mb * v
                             g1 = mb * a
-                            dlt = _crossing(g, g1, tau)
+                            dlt = _crossing(g, g1, tau, departing[b])
                             if b == 0:
                                 cand0 = min(cand0, dlt)
                             else:
@@ -470,7 +481,7 @@ def _integrate(state, speeds, durations, eps, alpha, beta, t_samples, samples, m
                         for sg in (1.0, -1.0):
                             g = lim - sg * f
                             g1 = dlim - sg * df
-                            dlt = _crossing(g, g1, tau)
+                            dlt = _crossing(g, g1, tau, False)
                             if b == 0:
                                 cand0 = min(cand0, dlt)
                             else:
