@@ -150,7 +150,7 @@ def _forcing(eps, alpha, beta, nu, phi, s):
 
 @nb.njit(cache=True)
 def _build_segment(state, nu1, nu2, eps, alpha, beta, coef, w):
-    """Fill ``coef`` (2 bodies x [p0, p1, p2, C0, C1, C2, S0, S1, S2]) and ``w`` (3 frequencies)."""
+    """Fill ``coef`` (2 bodies x [p0, p1, p2, C0, C1, C2, S0, S1, S2, x(0), v(0)]) and ``w``."""
     x1 = state[X1]
     x2 = state[X2]
     v1 = state[V1]
@@ -220,6 +220,9 @@ def _build_segment(state, nu1, nu2, eps, alpha, beta, coef, w):
         coef[b, 6 + b] = sf
         coef[b, 5] = xb - cpart - cf
         coef[b, 8] = vb - sf * nu
+    for b in range(2):
+        coef[b, 9] = state[X1 + b]
+        coef[b, 10] = state[V1 + b] if state[MODE1 + b] != 0.0 else 0.0
 
 
 @nb.njit(cache=True)
@@ -241,7 +244,16 @@ def _bounds(coef, w, bnd):
 
 
 @nb.njit(cache=True)
+def _cos_minus_one(c, s):
+    """``cos(t) - 1`` from ``c = cos t``, ``s = sin t`` without cancellation near t = 0."""
+    if c > 0.0:
+        return -s * s / (1.0 + c)
+    return c - 1.0
+
+
+@nb.njit(cache=True)
 def _trig(w, tau, same, cs, sn):
+    """``cs[k] = cos(w_k tau)``, ``sn[k] = sin(w_k tau)``."""
     cs[0] = math.cos(w[0] * tau)
     sn[0] = math.sin(w[0] * tau)
     if same:
@@ -256,7 +268,7 @@ def _trig(w, tau, same, cs, sn):
 
 @nb.njit(cache=True)
 def _eval_body(coef, w, b, tau, cs, sn):
-    """Position, velocity, acceleration and jerk of body b at ``tau``."""
+    """Position, velocity, acceleration and jerk of body b at ``tau`` (for the event search)."""
     x = coef[b, 0] + tau * (coef[b, 1] + tau * coef[b, 2])
     v = coef[b, 1] + 2.0 * tau * coef[b, 2]
     a = 2.0 * coef[b, 2]
@@ -277,13 +289,24 @@ def _eval_body(coef, w, b, tau, cs, sn):
 
 
 @nb.njit(cache=True)
-def _position_velocity(coef, w, b, tau, cs, sn, mode, x_init, v_init):
-    """Position and velocity of body b for output: the segment's initial values at tau = 0
-    exactly, zero velocity when stuck, and no round-off velocity against the sliding direction
-    (the safeguarded search guarantees no sign change before an event)."""
-    if tau == 0.0:
-        return x_init, v_init
-    x, v, _, _ = _eval_body(coef, w, b, tau, cs, sn)
+def _position_velocity(coef, w, b, tau, cs, sn, mode):
+    """Position and velocity of body b for output (samples, segment ends).
+
+    Evaluated as increments from the segment's initial values ``coef[b, 9:11]`` with
+    ``cos - 1 = -sin^2 / (1 + cos)`` (no cancellation), so they are exact at ``tau = 0`` and
+    accurate for tiny ``tau``; zero velocity when stuck, and no round-off velocity against the
+    sliding direction (the safeguarded search guarantees no sign change before an event).
+    """
+    x = coef[b, 9] + tau * (coef[b, 1] + tau * coef[b, 2])
+    v = coef[b, 10] + 2.0 * tau * coef[b, 2]
+    for k in range(3):
+        c = coef[b, 3 + k]
+        s = coef[b, 6 + k]
+        if c == 0.0 and s == 0.0:
+            continue
+        cm = -sn[k] * sn[k] / (1.0 + cs[k]) if cs[k] > 0.0 else cs[k] - 1.0
+        x += c * cm + s * sn[k]
+        v += w[k] * (s * cm - c * sn[k])
     if mode == 0.0 or mode * v < 0.0:
         v = 0.0
     return x, v
@@ -391,7 +414,7 @@ def _integrate(state, speeds, durations, eps, alpha, beta, t_samples, samples, m
     n_switches)``.
     """
     n_log = events.shape[0]
-    coef = np.zeros((2, 9))
+    coef = np.zeros((2, 11))
     w = np.zeros(3)
     bnd = np.zeros((2, 3))
     cs = np.zeros(3)
@@ -426,8 +449,6 @@ def _integrate(state, speeds, durations, eps, alpha, beta, t_samples, samples, m
             s_phi = (math.sin(state[PHI1]), math.sin(state[PHI2]))
             departing = (m[0] != 0.0 and state[V1] == 0.0, m[1] != 0.0 and state[V2] == 0.0)
             remaining = duration - t_seg
-            x_init = (state[X1], state[X2])
-            v_init = (state[V1], state[V2])
             # both stuck: eps n_i -/+ f_i are periodic in time (period 2 pi / nu_i), so no
             # departure within one period of each rotor means none at all in this piece
             both_stuck = m[0] == 0.0 and m[1] == 0.0
@@ -514,7 +535,7 @@ def _integrate(state, speeds, durations, eps, alpha, beta, t_samples, samples, m
                     ts = 0.0
                 _trig(w, ts, same, cs, sn)
                 for b in range(2):
-                    xb, vb = _position_velocity(coef, w, b, ts, cs, sn, m[b], x_init[b], v_init[b])
+                    xb, vb = _position_velocity(coef, w, b, ts, cs, sn, m[b])
                     samples[i_sample, b] = xb
                     samples[i_sample, 2 + b] = vb
                     samples[i_sample, 4 + b] = m[b]
@@ -522,7 +543,7 @@ def _integrate(state, speeds, durations, eps, alpha, beta, t_samples, samples, m
             # state at the segment end
             _trig(w, seg_end, same, cs, sn)
             for b in range(2):
-                xb, vb = _position_velocity(coef, w, b, seg_end, cs, sn, m[b], x_init[b], v_init[b])
+                xb, vb = _position_velocity(coef, w, b, seg_end, cs, sn, m[b])
                 state[X1 + b] = xb
                 state[V1 + b] = vb
                 if m[b] == 0.0:
