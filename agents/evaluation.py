@@ -1,0 +1,196 @@
+"""Batched closed-loop evaluation of policies on the exact plant, and tracking metrics.
+
+:func:`rollout` runs N episodes at once in one :class:`~vibrobot_env.envs.core.VibroBotCore`
+(all copies advance in one parallel compiled call), so a policy is evaluated on a whole
+scenario group with one ``predict`` call per control step.  :func:`tracking_metrics` turns
+the recorded trajectories into the benchmark's metrics (defined in :mod:`agents.benchmark`).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from vibrobot_env.envs.core import VibroBotCore, check_action
+from vibrobot_env.params import VibroParams
+
+__all__ = ["Episode", "Rollout", "rollout", "segments", "tracking_metrics"]
+
+#: Phase commands closer than this [rad] count as the same control (see ``control_changes``).
+PHASE_CHANGE_TOL = 0.05
+#: Default settling band, in units of v_top.
+SETTLE_BAND = 0.05
+#: Default number of final steps of a constant-target segment used for the steady-state error.
+STEADY_WINDOW = 10
+
+
+@dataclass(frozen=True)
+class Episode:
+    """One evaluation episode.
+
+    Attributes
+    ----------
+    schedule: target schedule in the env's ``target_schedule`` format (a number, per-step
+        targets or ``[(start_step, value), ...]``), velocities in dimensionless units.
+    seed: reset seed (draws the plant parameters when the env config randomizes them, and the
+        observation noise).
+    params: plant parameters for this episode (overrides the randomization), or None.
+    label: free text, e.g. ``"constant +1.50"``.
+    """
+
+    schedule: Any
+    seed: int
+    params: VibroParams | dict[str, float] | None = None
+    label: str = ""
+
+    def options(self) -> dict[str, Any]:
+        opts: dict[str, Any] = {"target_schedule": self.schedule}
+        if self.params is not None:
+            opts["params"] = self.params
+        return opts
+
+
+@dataclass
+class Rollout:
+    """Recorded trajectories of N episodes of T control steps (all arrays (N, T) unless noted).
+
+    ``velocity`` is the mean velocity of X over each interval, ``target`` the interval's
+    target, ``phase_command`` the commanded phase shift [rad] in [0, pi], ``phase`` the actual
+    (folded) phase shift at the interval's end, ``sign`` the detuning sign, ``time`` the time at
+    the interval's end, ``amplitude`` the spring amplitude, ``stuck`` the stuck fraction,
+    ``reward`` the env's reward.  ``params`` lists each episode's plant; ``v_top`` is the env's
+    velocity normaliser.
+    """
+
+    velocity: NDArray[np.float64]
+    target: NDArray[np.float64]
+    phase_command: NDArray[np.float64]
+    phase: NDArray[np.float64]
+    sign: NDArray[np.int64]
+    time: NDArray[np.float64]
+    amplitude: NDArray[np.float64]
+    stuck: NDArray[np.float64]
+    reward: NDArray[np.float64]
+    params: list[VibroParams]
+    v_top: float
+    wall_time: float = 0.0
+    episodes: list[Episode] = field(default_factory=list)
+
+    @property
+    def n_episodes(self) -> int:
+        return self.velocity.shape[0]
+
+
+def rollout(policy: Any, episodes: list[Episode], config: dict[str, Any] | None = None,
+            steps: int | None = None, deterministic: bool = True) -> Rollout:
+    """Run ``policy`` on ``episodes`` of the env ``config`` (its ``max_episode_steps`` unless
+    ``steps`` is given), all at once.  ``policy`` has the SB3 ``predict`` interface; its state is
+    threaded through and reset at the start (``episode_start`` True on the first step only).
+    """
+    import time as _time
+
+    if not episodes:
+        raise ValueError("rollout needs at least one episode")
+    cfg = dict(config or {})
+    if steps is not None:
+        cfg["max_episode_steps"] = int(steps)
+    core = VibroBotCore(len(episodes), cfg)
+    n, t_steps = core.n, core.max_steps
+    t0 = _time.perf_counter()
+    for i, ep in enumerate(episodes):
+        core.reset_one(i, seed=ep.seed, options=ep.options())
+    obs = core.obs.copy()
+    rec = {k: np.zeros((n, t_steps)) for k in ("velocity", "target", "phase_command", "phase",
+                                                "sign", "time", "amplitude", "stuck", "reward")}
+    state = None
+    starts = np.ones(n, dtype=np.bool_)
+    for k in range(t_steps):
+        actions, state = policy.predict(obs, state=state, episode_start=starts,
+                                        deterministic=deterministic)
+        starts = np.zeros(n, dtype=np.bool_)
+        acts = check_action(np.asarray(actions, dtype=np.float64).reshape(n, 2), n)
+        obs, rewards, _ = core.step_all(acts)
+        info = core.infos()
+        rec["velocity"][:, k] = info["mean_velocity"]
+        rec["target"][:, k] = info["target"]
+        rec["phase_command"][:, k] = core.aux[:, 10]
+        rec["phase"][:, k] = info["phase_shift"]
+        rec["sign"][:, k] = info["detuning_sign"]
+        rec["time"][:, k] = info["time"]
+        rec["amplitude"][:, k] = info["amplitude"]
+        rec["stuck"][:, k] = info["stuck_fraction"]
+        rec["reward"][:, k] = rewards
+    wall = _time.perf_counter() - t0
+    rec["sign"] = rec["sign"].astype(np.int64)
+    return Rollout(**rec, params=list(core.episode_params), v_top=float(core.scales.velocity),
+                   wall_time=wall, episodes=list(episodes))
+
+
+def segments(target: NDArray[np.float64]) -> list[tuple[int, int]]:
+    """Constant-target runs ``[start, stop)`` of one episode's target sequence."""
+    change = np.flatnonzero(np.diff(target) != 0.0) + 1
+    bounds = [0, *change.tolist(), target.size]
+    return list(itertools.pairwise(bounds))
+
+
+def tracking_metrics(ro: Rollout, settle_band: float = SETTLE_BAND,
+                     steady_window: int = STEADY_WINDOW,
+                     phase_tol: float = PHASE_CHANGE_TOL) -> dict[str, NDArray[np.float64]]:
+    """Per-episode metrics (arrays of length N); see :mod:`agents.benchmark` for definitions."""
+    err = np.abs(ro.velocity - ro.target) / ro.v_top
+    n, t_steps = err.shape
+    mae = err.mean(axis=1)
+    sse = np.zeros(n)
+    settle = np.zeros(n)
+    settled_frac = np.zeros(n)
+    n_seg = np.zeros(n)
+    t_start = np.concatenate([np.zeros((n, 1)), ro.time[:, :-1]], axis=1)
+    for i in range(n):
+        segs = segments(ro.target[i])
+        s_err, s_time, s_ok = [], [], []
+        for a, b in segs:
+            e = err[i, a:b]
+            w = min(steady_window, max(1, (b - a) // 3))
+            s_err.append(e[-w:].mean())
+            outside = np.flatnonzero(e > settle_band)
+            if outside.size == 0:
+                k, ok = 0, True
+            elif outside[-1] == e.size - 1:
+                k, ok = e.size, False
+            else:
+                k, ok = int(outside[-1]) + 1, True
+            # time from the target change to the start of the first interval of the final
+            # in-band run (censored at the segment's end when it never settles)
+            end = t_start[i, a + k] if a + k < t_steps else ro.time[i, -1]
+            s_time.append(end - t_start[i, a])
+            s_ok.append(ok)
+        sse[i] = float(np.mean(s_err))
+        settle[i] = float(np.mean(s_time))
+        settled_frac[i] = float(np.mean(s_ok))
+        n_seg[i] = len(segs)
+    dphase = np.abs(np.diff(ro.phase_command, axis=1)) > phase_tol
+    dsign = np.diff(ro.sign, axis=1) != 0
+    changes = (dphase | dsign).sum(axis=1).astype(np.float64)
+    return {
+        "mean_abs_error": mae,
+        "steady_state_error": sse,
+        "settling_time": settle,
+        "settled_fraction": settled_frac,
+        "control_changes": changes,
+        "sign_changes": dsign.sum(axis=1).astype(np.float64),
+        "segments": n_seg,
+    }
+
+
+def summarize(metrics: dict[str, NDArray[np.float64]]) -> dict[str, float]:
+    """Mean of each per-episode metric (NaN-free floats for JSON)."""
+    out = {}
+    for key, arr in metrics.items():
+        value = float(np.mean(arr)) if len(arr) else math.nan
+        out[key] = value
+    return out

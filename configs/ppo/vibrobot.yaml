@@ -1,0 +1,23 @@
+# PPO hyperparameters for VibroBot-v0, rl-baselines3-zoo format; the file behind agents/pretrained/
+# (`vibrobot train --hyperparams configs/ppo/vibrobot.yaml --seed 0`, the CLI's default file).
+# The training reward carries a small penalty on control changes (reward.control_change_weight;
+# the evaluation callback still measures the tracking error alone).  Without it PPO learns to
+# toggle the detuning sign every step (see vibrobot_no_penalty.yaml and agents/README.md).
+vibrobot_env/VibroBot-v0:
+  n_envs: 16
+  n_timesteps: !!float 1.5e6
+  policy: MlpPolicy
+  n_steps: 256
+  batch_size: 256
+  n_epochs: 10
+  gamma: 0.95
+  gae_lambda: 0.95
+  learning_rate: lin_3e-4
+  clip_range: 0.2
+  ent_coef: 0.0
+  normalize: "dict(norm_obs=True, norm_reward=False)"
+  policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), activation_fn=nn.Tanh, log_std_init=-1.0)"
+  env_kwargs:
+    config_file: ../env/domain_randomized.yaml
+    config:
+      reward: {control_change_weight: 0.02}

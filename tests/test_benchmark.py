@@ -1,0 +1,152 @@
+"""The benchmark: suite files, a one-episode suite end to end, JSON schema, table, plots, CLI."""
+
+from __future__ import annotations
+
+import json
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from agents.benchmark import (
+    JSON_SCHEMA,
+    METRICS,
+    Group,
+    Suite,
+    default_suite,
+    load_suite,
+    plot_results,
+    results_table,
+    run_benchmark,
+    standard_policies,
+    validate_results,
+)
+
+warnings.filterwarnings("ignore", message="packaged exact map", category=RuntimeWarning)
+
+ROOT = Path(__file__).resolve().parents[1]
+DR = {"domain_randomization": {"eps": [0.045, 0.06], "alpha": [0.4, 0.44],
+                               "beta": [4.0, 4.8], "delta": [0.9, 1.1]}}
+
+
+def tiny_suite() -> Suite:
+    return Suite("tiny", [
+        Group("constant", "constant", 1, 12, 0),
+        Group("steps", "steps", 1, 16, 10, n_changes=1, fixed=True),
+        Group("steps_dr", "steps", 1, 16, 20, n_changes=1, env_overrides=DR),
+    ])
+
+
+@pytest.fixture(scope="module")
+def tiny_results():
+    pols = standard_policies(None, ["averaged", "feedback", "constant"])
+    return run_benchmark(pols, tiny_suite(), command="pytest")
+
+
+def test_one_episode_suite_follows_the_schema(tiny_results):
+    data, rollouts = tiny_results
+    validate_results(data)
+    again = json.loads(json.dumps(data))        # plain JSON (no NaN/inf, no numpy types)
+    validate_results(again)
+    assert set(data["results"]) == {"averaged", "feedback", "constant"}
+    for res in data["results"].values():
+        assert set(res) == {"constant", "steps", "steps_dr", "overall"}
+        for block in res.values():
+            assert set(METRICS) <= set(block)
+    assert data["ratio_to_averaged"]["averaged"]["overall"] == pytest.approx(1.0)
+    assert data["targets"]["feedback"]["max_ratio"] == 0.5
+    assert data["targets"]["ppo"]["ratio"] is None
+    groups = {g["name"]: g for g in data["suite"]["groups"]}
+    assert groups["steps_dr"]["plant"] == "randomized" and groups["steps"]["plant"] == "nominal"
+    # the randomized group ran on an off-nominal plant, drawn from the episode's seed
+    p = data["episodes"]["averaged"]["steps_dr"]["params"][0]
+    assert 0.045 <= p["eps"] <= 0.06 and p != data["episodes"]["averaged"]["steps"]["params"][0]
+    assert rollouts["feedback"]["steps"].velocity.shape == (1, 16)
+
+
+def test_schema_validator_rejects_broken_results(tiny_results):
+    data = json.loads(json.dumps(tiny_results[0]))
+    del data["results"]["feedback"]["steps"]["settling_time"]
+    with pytest.raises(ValueError, match="settling_time"):
+        validate_results(data)
+    data = json.loads(json.dumps(tiny_results[0]))
+    data["schema_version"] = 99
+    with pytest.raises(ValueError, match="schema_version"):
+        validate_results(data)
+    assert JSON_SCHEMA["properties"]["schema_version"]["const"] == 1
+
+
+def test_benchmark_is_deterministic(tiny_results):
+    pols = standard_policies(None, ["feedback"])
+    data, _ = run_benchmark(pols, tiny_suite())
+    assert data["results"]["feedback"] == tiny_results[0]["results"]["feedback"]
+
+
+def test_table_and_plots(tiny_results, tmp_path):
+    from rich.console import Console
+
+    data, rollouts = tiny_results
+    console = Console(width=150, record=True)
+    console.print(results_table(data))
+    text = console.export_text()
+    assert "feedback" in text and "overall" in text
+    paths = plot_results(rollouts, data, tmp_path)
+    names = {p.name for p in paths}
+    assert {"velocity_averaged.png", "velocity_feedback.png",
+            "steady_velocity_vs_target.png"} <= names
+    assert all(p.stat().st_size > 1000 for p in paths)
+
+
+def test_suite_files_match_the_builtin_suites():
+    for quick, name in ((False, "default.yaml"), (True, "quick.yaml")):
+        from_file = load_suite(ROOT / "configs" / "benchmark" / name)
+        builtin = default_suite(quick=quick)
+        assert [g.__dict__ for g in from_file.groups] == [g.__dict__ for g in builtin.groups]
+        assert from_file.seed_base == builtin.seed_base == 9_000_000
+
+
+def test_suite_episodes_are_seeded_and_span_both_directions():
+    suite = default_suite()
+    g = suite.groups[0]
+    eps = g.episodes((-2.0, 3.0))
+    targets = [e.schedule for e in eps]
+    assert min(targets) == -2.0 and max(targets) == 3.0
+    steps = suite.groups[1].episodes((-2.0, 3.0))
+    again = suite.groups[1].episodes((-2.0, 3.0))
+    assert [e.schedule for e in steps] == [e.schedule for e in again]
+    assert steps[0].schedule == [(0, 3.0), (50, -2.0), (100, 1.5), (150, -1.0)]
+    assert all(e.seed >= 9_000_000 for e in steps)
+
+
+def test_bad_suite_file(tmp_path):
+    p = tmp_path / "bad.yaml"
+    p.write_text("groups:\n  - {name: a, kind: constant, colour: red}\n")
+    with pytest.raises(ValueError, match="colour"):
+        load_suite(p)
+    p.write_text("groups:\n  - {name: a, kind: ramps}\n")
+    with pytest.raises(ValueError, match="kind"):
+        load_suite(p)
+
+
+def test_cli_benchmark(tmp_path):
+    from vibrobot_cli.main import main
+
+    suite = tmp_path / "suite.yaml"
+    suite.write_text(
+        "name: cli\nrange_fraction: 0.8\ngroups:\n"
+        "  - {name: constant, kind: constant, n_episodes: 1, steps: 8}\n"
+        "  - {name: dr, kind: steps, n_episodes: 1, steps: 10, n_changes: 1,\n"
+        f"     env_config: {ROOT / 'configs' / 'env' / 'domain_randomized.yaml'}}}\n")
+    out = tmp_path / "out"
+    rc = main(["benchmark", "--suite", str(suite), "--no-ppo", "--policies",
+               "averaged,exact_map,random", "--out", str(out), "--no-plots"])
+    assert rc == 0
+    data = json.loads((out / "results.json").read_text())
+    validate_results(data)
+    assert data["suite"]["name"] == "cli" and data["suite"]["range_fraction"] == 0.8
+    assert list(data["results"]) == ["averaged", "exact_map", "random"]
+    assert np.isfinite(data["results"]["random"]["overall"]["mean_abs_error"])
+    rc = main(["benchmark", "--suite", str(suite), "--ppo", str(tmp_path / "missing.zip"),
+               "--out", str(out)])
+    assert rc == 2

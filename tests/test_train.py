@@ -1,0 +1,248 @@
+"""PPO training: zoo hyperparameters, smoke training, save/load, resume, Ctrl-C, bad files."""
+
+from __future__ import annotations
+
+import json
+import warnings
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+
+from agents.ppo import (
+    META_NAME,
+    PPOPolicy,
+    interrupt_after,
+    load_hyperparams,
+    load_model,
+    parse_hyperparams,
+    read_metadata,
+    train,
+    vecnormalize_path,
+)
+
+warnings.filterwarnings("ignore", message="packaged exact map", category=RuntimeWarning)
+
+ROOT = Path(__file__).resolve().parents[1]
+ENV_ID = "vibrobot_env/VibroBot-v0"
+TINY = {
+    "n_envs": 2, "n_timesteps": 128, "policy": "MlpPolicy", "n_steps": 32, "batch_size": 32,
+    "n_epochs": 1, "gamma": 0.9, "learning_rate": "lin_3e-4",
+    "normalize": "dict(norm_obs=True, norm_reward=False)",
+    "policy_kwargs": "dict(net_arch=[16, 16], activation_fn=nn.Tanh)",
+    "env_kwargs": {"config": {"max_episode_steps": 16,
+                              "target": {"min_hold": 4, "n_changes": 2}}},
+}
+
+
+def tiny_hp(**changes):
+    return parse_hyperparams({**TINY, **changes})
+
+
+def run_tiny(out, **kw):
+    kw = {"seed": 3, "eval_freq": 64, "n_eval_episodes": 2, "checkpoint_freq": 64,
+          "progress_bar": False, "tensorboard": False, "references": False, **kw}
+    return train(tiny_hp(), out, **kw)
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    out = tmp_path_factory.mktemp("ppo")
+    return run_tiny(out, tensorboard=True)
+
+
+# ------------------------------------------------------------------------- hyperparameters
+def test_shipped_hyperparameter_files_parse():
+    files = sorted((ROOT / "configs" / "ppo").glob("*.yaml"))
+    assert files
+    for f in files:
+        hp = load_hyperparams(f)
+        assert hp.n_envs >= 1 and hp.n_timesteps >= 1 and "policy_kwargs" in hp.ppo_kwargs
+
+
+def test_zoo_format_details():
+    hp = tiny_hp()
+    assert hp.normalize["norm_obs"] is True and hp.normalize["norm_reward"] is False
+    assert callable(hp.ppo_kwargs["learning_rate"])
+    assert hp.ppo_kwargs["learning_rate"](0.5) == pytest.approx(1.5e-4)
+    assert hp.ppo_kwargs["policy_kwargs"]["net_arch"] == [16, 16]
+    assert hp.env_config["max_episode_steps"] == 16
+    with pytest.raises(ValueError, match="colour"):
+        parse_hyperparams({**TINY, "colour": 1})
+    with pytest.raises(ValueError, match="frame_stack"):
+        parse_hyperparams({**TINY, "frame_stack": 4})
+    with pytest.raises(ValueError, match="policy_kwargs"):
+        parse_hyperparams({**TINY, "policy_kwargs": "dict(net_arch=[16,"})
+    with pytest.raises(ValueError, match="lin_"):
+        parse_hyperparams({**TINY, "learning_rate": "lin_fast"})
+
+
+def test_missing_env_entry(tmp_path):
+    p = tmp_path / "hp.yaml"
+    p.write_text("CartPole-v1: {n_envs: 1}\n")
+    with pytest.raises(ValueError, match="no entry"):
+        load_hyperparams(p)
+
+
+# ------------------------------------------------------------------------- training
+def test_smoke_training_saves_reloads_and_predicts_identically(trained):
+    res = trained
+    out = res.out_dir
+    assert not res.interrupted and res.num_timesteps >= 128
+    for name in ("final_model.zip", "final_model_vecnormalize.pkl", "best_model.zip",
+                 "best_model_vecnormalize.pkl", "eval_log.csv", "eval/evaluations.npz",
+                 "train_info.json", "learning_curve.png"):
+        assert (out / name).exists(), name
+    assert list((out / "checkpoints").glob("ckpt_*_steps.zip"))
+    assert list((out / "tb").iterdir())                       # TensorBoard event files
+    info = json.loads((out / "train_info.json").read_text())
+    assert info["seed"] == 3 and info["num_timesteps"] == res.num_timesteps
+    meta = read_metadata(out / "final_model.zip")
+    assert meta["obs_layout_version"] == 1 and meta["normalize"]["norm_obs"] is True
+
+    rng = np.random.default_rng(0)
+    obs = rng.uniform(-1, 1, (6, 8)).astype(np.float32)
+    obs[:, 3] = np.abs(obs[:, 3])
+    p1 = PPOPolicy.load(out / "final_model.zip")
+    p2 = PPOPolicy.load(out / "final_model.zip")
+    a1, _ = p1.predict(obs)
+    a2, _ = p2.predict(obs)
+    np.testing.assert_array_equal(a1, a2)
+    assert a1.shape == (6, 2) and p1.predict(obs[0])[0].shape == (2,)
+    # identical to the SB3 model fed with VecNormalize-normalised observations
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from agents.sb3_vec_env import VibroBotSB3VecEnv
+
+    vn = VecNormalize.load(str(vecnormalize_path(out / "final_model.zip")),
+                           VibroBotSB3VecEnv(1, tiny_hp().env_config))
+    raw, _ = p1.model.predict(vn.normalize_obs(obs), deterministic=True)
+    np.testing.assert_allclose(a1, np.clip(raw, -1, 1), atol=1e-6)
+    # the metadata copy of the statistics gives the same actions without the .pkl
+    vecnormalize_path(out / "best_model.zip").rename(out / "stats.bak")
+    try:
+        pb = PPOPolicy.load(out / "best_model.zip")
+        assert pb.obs_mean is not None
+    finally:
+        (out / "stats.bak").rename(vecnormalize_path(out / "best_model.zip"))
+
+
+def test_training_is_deterministic(trained, tmp_path):
+    res = run_tiny(tmp_path, eval_freq=0, checkpoint_freq=0)
+    obs = np.zeros((3, 8), dtype=np.float32)
+    obs[:, 1] = [-0.5, 0.2, 0.7]
+    a = PPOPolicy.load(res.model_path).predict(obs)[0]
+    b = PPOPolicy.load(trained.model_path).predict(obs)[0]
+    np.testing.assert_array_equal(a, b)
+
+
+def test_resume_from_checkpoint(trained, tmp_path):
+    ckpts = sorted((trained.out_dir / "checkpoints").glob("ckpt_*_steps.zip"),
+                   key=lambda p: int(p.stem.split("_")[1]))
+    first = ckpts[0]
+    start = read_metadata(first)["num_timesteps"]
+    assert vecnormalize_path(first).exists()
+    res = run_tiny(tmp_path, resume=first, n_timesteps=start + 64, eval_freq=0)
+    assert res.num_timesteps == start + 64 and not res.interrupted
+    info = json.loads((tmp_path / "train_info.json").read_text())
+    assert info["resumed_at"] == start
+
+
+def test_keyboard_interrupt_saves_everything(tmp_path):
+    res = run_tiny(tmp_path, n_timesteps=100_000, extra_callbacks=[interrupt_after(70)])
+    assert res.interrupted and res.num_timesteps < 200
+    assert res.model_path.name == "interrupted.zip"
+    assert vecnormalize_path(res.model_path).exists()
+    pol = PPOPolicy.load(res.model_path)
+    assert pol.meta["num_timesteps"] == res.num_timesteps
+    assert pol.predict(np.zeros(8, dtype=np.float32))[0].shape == (2,)
+
+
+def test_cli_train_and_interrupt(tmp_path, monkeypatch):
+    import yaml
+
+    from vibrobot_cli.main import main
+
+    hp = tmp_path / "hp.yaml"
+    hp.write_text(yaml.safe_dump({ENV_ID: {**TINY, "n_timesteps": 64}}))
+    rc = main(["train", "-c", str(hp), "--out", str(tmp_path / "run"), "--eval-freq", "0",
+               "--checkpoint-freq", "0", "--no-progress", "--no-tensorboard"])
+    assert rc == 0 and (tmp_path / "run" / "final_model.zip").exists()
+
+    import agents.ppo as ppo
+
+    real = ppo.train
+
+    def interrupted(*a, **kw):
+        return real(*a, **{**kw, "extra_callbacks": [interrupt_after(40)]})
+
+    monkeypatch.setattr(ppo, "train", interrupted)
+    rc = main(["train", "-c", str(hp), "--out", str(tmp_path / "run2"), "--timesteps", "1e5",
+               "--eval-freq", "0", "--no-progress", "--no-tensorboard"])
+    assert rc == 130 and (tmp_path / "run2" / "interrupted.zip").exists()
+
+
+# ------------------------------------------------------------------------- bad model files
+def test_corrupt_and_foreign_model_files(trained, tmp_path):
+    good = trained.model_path
+    garbage = tmp_path / "garbage.zip"
+    garbage.write_bytes(b"this is not a zip file at all")
+    with pytest.raises(ValueError, match="corrupt"):
+        PPOPolicy.load(garbage)
+    truncated = tmp_path / "truncated.zip"
+    truncated.write_bytes(good.read_bytes()[: good.stat().st_size // 2])
+    with pytest.raises(ValueError, match="corrupt"):
+        PPOPolicy.load(truncated)
+    with pytest.raises(ValueError, match="does not exist"):
+        PPOPolicy.load(tmp_path / "nothing.zip")
+
+    def rewrite(path, meta_change=None, drop_meta=False):
+        with zipfile.ZipFile(good) as src, zipfile.ZipFile(path, "w") as dst:
+            for item in src.infolist():
+                data = src.read(item.filename)
+                if item.filename == META_NAME:
+                    if drop_meta:
+                        continue
+                    meta = json.loads(data)
+                    meta.update(meta_change or {})
+                    data = json.dumps(meta).encode()
+                dst.writestr(item, data)
+
+    plain = tmp_path / "plain.zip"
+    rewrite(plain, drop_meta=True)
+    with pytest.raises(ValueError, match="not saved by vibrobot"):
+        PPOPolicy.load(plain)
+    other = tmp_path / "other_layout.zip"
+    rewrite(other, {"obs_layout_version": 0, "obs_shape": [6]})
+    with pytest.raises(ValueError, match="another observation layout"):
+        PPOPolicy.load(other)
+    with pytest.raises(ValueError, match="another observation layout"):
+        load_model(other)
+    v_top = read_metadata(good)["v_top"]
+    with pytest.raises(ValueError, match="v_top"):
+        PPOPolicy.load(good, v_top=1.1 * v_top)
+    PPOPolicy.load(good, v_top=v_top)
+    bad_stats = tmp_path / "stats.zip"
+    bad_stats.write_bytes(good.read_bytes())
+    vecnormalize_path(bad_stats).write_bytes(b"not a pickle")
+    with pytest.raises(ValueError, match="corrupt"):
+        PPOPolicy.load(bad_stats)
+
+
+def test_pretrained_policy_matches_this_env():
+    path = ROOT / "agents" / "pretrained" / "ppo_vibrobot.zip"
+    if not path.exists():
+        pytest.skip("no pretrained policy yet")
+    from vibrobot_env.envs.core import VibroBotCore
+
+    core = VibroBotCore(1, None)
+    assert path.stat().st_size < 1_000_000
+    pol = PPOPolicy.load(path, v_top=core.scales.velocity)
+    obs, _ = core.reset_one(0, seed=0, options={"target_schedule": 1.0})
+    a, _ = pol.predict(obs)
+    assert a.shape == (2,) and np.all(np.isfinite(a))
+    card = json.loads((path.parent / "ppo_vibrobot.json").read_text())
+    assert {"command", "seed", "wall_time_s"} <= set(card)

@@ -1,0 +1,100 @@
+"""``vibrobot benchmark``: every policy on a fixed, seeded tracking suite on the exact env.
+
+Prints a rich table, writes ``results.json`` (schema in :mod:`agents.benchmark`) and PNG
+plots of the mean velocity vs the target per policy into ``--out``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shlex
+import sys
+from pathlib import Path
+
+DEFAULT_PPO = Path(__file__).resolve().parents[1] / "agents" / "pretrained" / "ppo_vibrobot.zip"
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("benchmark", help="benchmark all policies on the tracking suite",
+                       description=__doc__.splitlines()[0])
+    p.add_argument("--suite", default=None,
+                   help="suite YAML (default: the built-in suite = configs/benchmark/default.yaml)")
+    p.add_argument("--quick", action="store_true",
+                   help="small suite (6 episodes per group) for a fast check")
+    p.add_argument("--ppo", default=None, metavar="MODEL.zip",
+                   help=f"PPO model (default: {DEFAULT_PPO.relative_to(DEFAULT_PPO.parents[2])} "
+                   "if present)")
+    p.add_argument("--no-ppo", action="store_true", help="leave PPO out")
+    p.add_argument("--policies", default=None,
+                   help="comma-separated subset of: averaged, exact_map, feedback, "
+                   "feedback_averaged, ppo, random, constant")
+    p.add_argument("--out", "-o", default="out/benchmark",
+                   help="output folder (default: out/benchmark)")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    p.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from rich.console import Console
+
+    from agents.benchmark import (
+        default_suite,
+        load_suite,
+        plot_results,
+        results_table,
+        run_benchmark,
+        standard_policies,
+    )
+
+    console = Console()
+    if console.width < 130:
+        console = Console(width=130)
+    if args.suite:
+        suite = load_suite(args.suite)
+    else:
+        suite = default_suite(quick=args.quick)
+    include = None if args.policies is None else [s.strip() for s in args.policies.split(",")
+                                                  if s.strip()]
+    ppo_path = None
+    if not args.no_ppo and (include is None or "ppo" in include):
+        ppo_path = Path(args.ppo) if args.ppo else DEFAULT_PPO
+        if not ppo_path.exists():
+            if args.ppo:
+                raise ValueError(f"PPO model {str(ppo_path)!r} does not exist")
+            console.print(f"[yellow]no PPO model at {ppo_path}; PPO left out[/yellow]")
+            ppo_path = None
+    if ppo_path is not None:
+        import torch
+
+        from agents.ppo import _start_numba_threads
+
+        _start_numba_threads()
+        torch.set_num_threads(max(1, args.threads))
+    if include is not None and ppo_path is None and "ppo" in include:
+        include = [n for n in include if n != "ppo"]
+    policies = standard_policies(ppo_path, include)
+    command = "vibrobot " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    with console.status("benchmark") as status:
+        def progress(p: str, g: str) -> None:
+            status.update(f"benchmark: {p} on {g}")
+
+        data, rollouts = run_benchmark(policies, suite, command=command, progress=progress)
+    console.print(results_table(data))
+    if data["suite"]["name"] != "default":
+        console.print("[dim]the targets below refer to the default suite[/dim]")
+    for name, t in data["targets"].items():
+        if t["ratio"] is not None:
+            mark = "[green]met[/green]" if t["met"] else "[red]NOT met[/red]"
+            console.print(f"target {name}: mean |e| = {t['ratio']:.2f} x averaged "
+                          f"(required <= {t['max_ratio']}) {mark}")
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / "results.json"
+    path.write_text(json.dumps(data, indent=1))
+    console.print(f"wrote {path} ({data['wall_time_s']:.0f} s)")
+    if not args.no_plots:
+        for p in plot_results(rollouts, data, out):
+            console.print(f"wrote {p}")
+    return 0

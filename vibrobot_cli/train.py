@@ -1,0 +1,72 @@
+"""``vibrobot train``: PPO on VibroBot-v0 from a zoo-style hyperparameter file.
+
+Example (the command behind agents/pretrained/)::
+
+    vibrobot train --hyperparams configs/ppo/vibrobot.yaml --seed 0 --out runs/ppo
+
+See :mod:`agents.ppo` for the file format and the files written.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("train", help="train PPO (stable-baselines3) on the exact env",
+                       description=__doc__.splitlines()[0])
+    p.add_argument("--hyperparams", "-c", default="configs/ppo/vibrobot.yaml",
+                   help="rl-zoo style YAML (default: configs/ppo/vibrobot.yaml)")
+    p.add_argument("--env-id", default="vibrobot_env/VibroBot-v0",
+                   help="entry of the hyperparameter file to use")
+    p.add_argument("--env-config", default=None,
+                   help="env config YAML (replaces the file's env_kwargs)")
+    p.add_argument("--out", "-o", default="runs/ppo", help="output folder (default: runs/ppo)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
+    p.add_argument("--timesteps", "-n", type=float, default=None,
+                   help="total timesteps (default: n_timesteps of the file)")
+    p.add_argument("--resume", default=None, metavar="CHECKPOINT.zip",
+                   help="continue from a checkpoint saved by vibrobot train")
+    p.add_argument("--eval-freq", type=float, default=20_000,
+                   help="evaluate every this many timesteps (0: never; default 20000)")
+    p.add_argument("--eval-episodes", type=int, default=32,
+                   help="held-out evaluation episodes (default 32)")
+    p.add_argument("--checkpoint-freq", type=float, default=100_000,
+                   help="checkpoint every this many timesteps (0: never; default 100000)")
+    p.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--no-tensorboard", action="store_true", help="no TensorBoard logs")
+    p.add_argument("--verbose", type=int, default=0, help="SB3 verbosity (0, 1, 2)")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from agents.ppo import load_hyperparams, train
+    from vibrobot_env.config import load_config
+
+    env_config = load_config(args.env_config) if args.env_config else None
+    hp = load_hyperparams(args.hyperparams, env_id=args.env_id, env_config=env_config)
+    command = "vibrobot " + " ".join(shlex.quote(a) for a in sys.argv[1:]) \
+        if sys.argv and sys.argv[0].endswith("vibrobot") else \
+        "vibrobot train " + " ".join(f"{k}={v}" for k, v in sorted(vars(args).items())
+                                     if k not in ("func", "command"))
+    total = None if args.timesteps is None else int(args.timesteps)
+    print(f"training PPO: {hp.n_envs} envs, {total or hp.n_timesteps} timesteps, seed "
+          f"{args.seed}, output {args.out}")
+    res = train(hp, args.out, seed=args.seed, n_timesteps=total, resume=args.resume,
+                eval_freq=int(args.eval_freq), n_eval_episodes=args.eval_episodes,
+                checkpoint_freq=int(args.checkpoint_freq), progress_bar=not args.no_progress,
+                tensorboard=not args.no_tensorboard, threads=args.threads,
+                verbose=args.verbose, command=command)
+    ev = res.info.get("eval", {})
+    print(f"{'interrupted' if res.interrupted else 'done'} after {res.num_timesteps} timesteps, "
+          f"{res.wall_time:.0f} s; model: {res.model_path}")
+    if ev:
+        print(f"held-out eval: last mean |e|/v_top = {float(ev['last']['mean_abs_error']):.4f}, "
+              f"best = {float(ev['best']['mean_abs_error']):.4f} at {ev['best']['timesteps']} steps")
+    if res.info.get("reference_levels"):
+        refs = ", ".join(f"{k} {v:.4f}" for k, v in res.info["reference_levels"].items())
+        print(f"same eval episodes: {refs}")
+    return 130 if res.interrupted else 0
