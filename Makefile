@@ -3,21 +3,39 @@ PYTHON ?= python3
 VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
+# RLlib pins gymnasium==1.2.2, so it gets its own environment (scripts/rllib_ppo.py, tests/rllib).
+RLLIB_VENV  := .venv-rllib
+RLLIB_PY    := $(RLLIB_VENV)/bin/python
+RLLIB_STAMP := $(RLLIB_VENV)/.installed
 
-.PHONY: demo test test-all lint bench reproduce clean
+.PHONY: demo test test-all test-rllib rllib-venv lint bench reproduce clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet "torch==2.13.0"
-	$(PY) -m pip install --quiet -e ".[train,plot,dev]"
+	$(PY) -m pip install --quiet -e ".[train,plot,dev,ray]"
 	touch $(STAMP)
+
+# torch first, from the local CPU wheel (else pip pulls a CUDA build); the package itself keeps
+# RLlib's gymnasium 1.2.2 (it needs gymnasium >= 1.1, for gymnasium.vector.AutoresetMode).
+$(RLLIB_STAMP): pyproject.toml
+	$(PYTHON) -m venv $(RLLIB_VENV)
+	$(RLLIB_PY) -m pip install --quiet "torch==2.13.0"
+	$(RLLIB_PY) -m pip install --quiet "ray[rllib]>=2.40" "gymnasium==1.2.2" "pytest>=8" -e .
+	touch $(RLLIB_STAMP)
+
+rllib-venv: $(RLLIB_STAMP)
 
 demo: $(STAMP)
 	$(VENV)/bin/vibrobot demo --out out/demo
 
-test: $(STAMP)
+test: $(STAMP) $(RLLIB_STAMP)
 	$(VENV)/bin/ruff check .
 	$(PY) -m pytest -q
+	$(RLLIB_PY) -m pytest -q tests/rllib
+
+test-rllib: $(RLLIB_STAMP)
+	$(RLLIB_PY) -m pytest -q tests/rllib
 
 test-all: $(STAMP)
 	$(PY) -m pytest -q -m "slow or not slow"
@@ -32,4 +50,4 @@ reproduce: $(STAMP)
 	$(VENV)/bin/vibrobot reproduce --out out/reproduce
 
 clean:
-	rm -rf $(VENV) out build *.egg-info
+	rm -rf $(VENV) $(RLLIB_VENV) out build *.egg-info

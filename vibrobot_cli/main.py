@@ -10,7 +10,7 @@ import argparse
 import importlib
 import sys
 
-SUBCOMMANDS = ("demo", "reproduce", "bench", "train", "benchmark")
+SUBCOMMANDS = ("demo", "reproduce", "bench", "train", "benchmark", "sweep", "map")
 
 
 def build_parser() -> argparse.ArgumentParser:

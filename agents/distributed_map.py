@@ -1,0 +1,234 @@
+"""The exact steady-state map over a parameter grid, computed as Ray tasks.
+
+For every pair (Delta, eps) of a grid, one Ray task calls
+:func:`vibrobot_env.exact_map.compute_velocity_map` for
+``VibroParams(eps, alpha, beta, delta=Delta)`` (``alpha``, ``beta`` from a base plant, the
+prototype by default), which measures the steady velocity and amplitude of the exact ODE on
+its phi0 grid for both detuning signs.  The grid is therefore phi0 x sign x Delta x eps.
+
+Output folder
+-------------
+* ``exact_map/exact_map_v<FORMAT_VERSION>_<key>.npz`` -- one map per pair, written by
+  :meth:`~vibrobot_env.exact_map.VelocityMap.save` in the package's own file format (version
+  1, documented in :mod:`vibrobot_env.exact_map`), under the very name of the disk cache.  So
+  the folder is a cache directory: ``exact_velocity_map(params, n_phi=..., settings=...,
+  cache_directory=OUT)`` (or ``VIBROBOT_CACHE_DIR=OUT``) loads these maps instead of
+  recomputing them, and :func:`~vibrobot_env.exact_map.load_velocity_map` reads any file.
+* ``index.json`` -- ``{"schema": "vibrobot-map-grid", "schema_version": 1, "base": {alpha,
+  beta}, "deltas", "eps", "n_phi", "settings", "grid_sha256", "maps": [{"delta", "eps",
+  "file", "key", "v_min", "v_max", "converged", "unique", "n_nodes", "compute_seconds"}]}``
+  with ``maps`` ordered Delta-major (as the ``deltas`` x ``eps`` product).
+
+Each map is written as soon as its task returns, so an interrupted run keeps what it has; a
+rerun with the same arguments skips the pairs whose file is already there (and valid).
+Ray is imported only by :func:`compute_map_grid`; ``import vibrobot_env`` never imports it.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from vibrobot_env.exact_map import (
+    FORMAT_VERSION,
+    MapSettings,
+    VelocityMap,
+    _cache_file,
+    _check_grid,
+    _grid_hash,
+    _map_key,
+    compute_velocity_map,
+    load_velocity_map,
+)
+from vibrobot_env.params import VibroParams
+
+__all__ = ["INDEX_FILE", "MapJob", "compute_map_grid", "load_map_grid", "map_jobs"]
+
+INDEX_FILE = "index.json"
+SCHEMA_VERSION = 1
+
+
+class MapJob:
+    """One (Delta, eps) pair: its parameters, cache key and output file."""
+
+    def __init__(self, delta: float, eps: float, base: VibroParams, grid: np.ndarray,
+                 settings: MapSettings, out: Path):
+        self.delta, self.eps = float(delta), float(eps)
+        self.params = VibroParams(eps=self.eps, alpha=base.alpha, beta=base.beta,
+                                  delta=self.delta)
+        self.key = _map_key(self.params, grid, settings)
+        self.path = _cache_file(self.key, out)
+
+    def done(self) -> VelocityMap | None:
+        """The map already in the output folder, if it is there and matches."""
+        if not self.path.exists():
+            return None
+        try:
+            vmap = load_velocity_map(self.path)
+        except ValueError:
+            return None
+        return vmap if vmap.meta.get("key") == self.key else None
+
+
+def _values(values: Any, name: str) -> list[float]:
+    out = [float(v) for v in np.atleast_1d(np.asarray(values, dtype=np.float64))]
+    if not out or not all(math.isfinite(v) and v > 0.0 for v in out):
+        raise ValueError(f"{name} must be a non-empty list of positive numbers, got {values!r}")
+    if len(set(out)) != len(out):
+        raise ValueError(f"{name} has duplicates: {out}")
+    return out
+
+
+def map_jobs(deltas: Any, eps: Any, out_dir: str | os.PathLike[str],
+             base: VibroParams | None = None, grid: Any = None, n_phi: int | None = None,
+             settings: MapSettings | None = None) -> tuple[list[MapJob], np.ndarray, MapSettings]:
+    """The jobs of a grid, Delta-major.  Raises ``ValueError`` listing every (Delta, eps)
+    pair whose plant is invalid (e.g. the bodies would lift off, eq. 9)."""
+    base = VibroParams.prototype() if base is None else base
+    settings = MapSettings() if settings is None else settings
+    g = _check_grid(grid, n_phi)
+    deltas, eps = _values(deltas, "deltas"), _values(eps, "eps")
+    out = Path(out_dir)
+    jobs, bad = [], []
+    for d in deltas:
+        for e in eps:
+            try:
+                jobs.append(MapJob(d, e, base, g, settings, out))
+            except ValueError as err:
+                bad.append(f"(Delta={d:g}, eps={e:g}): {err}")
+    if bad:
+        raise ValueError("invalid plant for " + "; ".join(bad))
+    return jobs, g, settings
+
+
+def _task(params: dict[str, float], grid: list[float], settings: dict[str, Any]) -> VelocityMap:
+    """The body of one Ray task (warnings about non-converged nodes are kept in the map's
+    ``converged``/``unique`` arrays)."""
+    import warnings
+
+    import numba
+
+    # one thread per task (the task holds one CPU): numba's OpenMP pool would otherwise
+    # spin on cores that the other tasks hold
+    numba.set_num_threads(1)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return compute_velocity_map(VibroParams(**params), grid=np.asarray(grid),
+                                    settings=MapSettings(**settings))
+
+
+def _entry(job: MapJob, vmap: VelocityMap, out: Path) -> dict[str, Any]:
+    return {"delta": job.delta, "eps": job.eps, "file": str(job.path.relative_to(out)),
+            "key": job.key, "v_min": vmap.v_min, "v_max": vmap.v_max,
+            "converged": int(vmap.converged.sum()), "unique": int(vmap.unique.sum()),
+            "n_nodes": int(vmap.converged.size),
+            "compute_seconds": float(vmap.meta.get("compute_seconds", math.nan))}
+
+
+def _write_index(out: Path, base: VibroParams, deltas: list[float], eps: list[float],
+                 grid: np.ndarray, settings: MapSettings, entries: dict[str, Any],
+                 jobs: list[MapJob], wall: float) -> Path:
+    index = {
+        "schema": "vibrobot-map-grid", "schema_version": SCHEMA_VERSION,
+        "format_version": FORMAT_VERSION,
+        "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        "base": {"alpha": base.alpha, "beta": base.beta},
+        "deltas": deltas, "eps": eps, "n_phi": int(grid.size),
+        "grid_sha256": _grid_hash(grid), "settings": asdict(settings),
+        "complete": all(j.key in entries for j in jobs), "wall_time_s": round(wall, 2),
+        "maps": [entries[j.key] for j in jobs if j.key in entries],
+    }
+    path = out / INDEX_FILE
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(index, indent=1))
+    os.replace(tmp, path)
+    return path
+
+
+def compute_map_grid(deltas: Any, eps: Any, out_dir: str | os.PathLike[str],
+                     base: VibroParams | None = None, grid: Any = None,
+                     n_phi: int | None = None, settings: MapSettings | None = None,
+                     address: str | None = None, num_cpus: int | None = 2,
+                     progress: bool = True) -> dict[str, Any]:
+    """Compute the maps of every (Delta, eps) pair as Ray tasks into ``out_dir``; returns
+    the index (see the module docstring).
+
+    ``address`` joins a running Ray cluster (``"auto"``, ``"HOST:6379"``); otherwise a local
+    Ray instance with ``num_cpus`` CPUs is started (unless Ray is already initialised).
+    ``progress`` shows a tqdm progress bar over the pairs.
+    """
+    import ray
+
+    t0 = time.perf_counter()
+    base = VibroParams.prototype() if base is None else base
+    jobs, g, settings = map_jobs(deltas, eps, out_dir, base, grid, n_phi, settings)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    deltas_l, eps_l = _values(deltas, "deltas"), _values(eps, "eps")
+    entries: dict[str, Any] = {}
+    todo = []
+    for job in jobs:
+        vmap = job.done()
+        if vmap is not None:
+            entries[job.key] = _entry(job, vmap, out)
+        else:
+            todo.append(job)
+
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=len(jobs), initial=len(jobs) - len(todo), unit="map",
+                   desc="exact map (Delta, eps)")
+    try:
+        if todo:
+            if not ray.is_initialized():
+                os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
+                if address:
+                    ray.init(address=address, include_dashboard=False)
+                else:
+                    ray.init(num_cpus=num_cpus, include_dashboard=False,
+                             object_store_memory=256 * 2**20)
+            remote = ray.remote(num_cpus=1, max_retries=2)(_task)
+            grid_ref = ray.put(g.tolist())
+            settings_d = asdict(settings)
+            pending = {}
+            for job in todo:
+                params = {"eps": job.params.eps, "alpha": job.params.alpha,
+                          "beta": job.params.beta, "delta": job.params.delta}
+                pending[remote.remote(params, grid_ref, settings_d)] = job
+            while pending:
+                ready, _ = ray.wait(list(pending), num_returns=1)
+                for ref in ready:
+                    job = pending.pop(ref)
+                    vmap = ray.get(ref)
+                    vmap.save(job.path)
+                    entries[job.key] = _entry(job, vmap, out)
+                    _write_index(out, base, deltas_l, eps_l, g, settings, entries, jobs,
+                                 time.perf_counter() - t0)
+                    if bar is not None:
+                        bar.set_postfix_str(f"Delta={job.delta:g} eps={job.eps:g}")
+                        bar.update(1)
+    finally:
+        if bar is not None:
+            bar.close()
+        _write_index(out, base, deltas_l, eps_l, g, settings, entries, jobs,
+                     time.perf_counter() - t0)
+    return json.loads((out / INDEX_FILE).read_text())
+
+
+def load_map_grid(out_dir: str | os.PathLike[str]) -> tuple[dict[str, Any], list[VelocityMap]]:
+    """Read ``index.json`` and every map it lists (in its order)."""
+    out = Path(out_dir)
+    try:
+        index = json.loads((out / INDEX_FILE).read_text())
+    except (OSError, json.JSONDecodeError) as err:
+        raise ValueError(f"{str(out)!r} holds no readable {INDEX_FILE}: {err}") from None
+    return index, [load_velocity_map(out / m["file"]) for m in index["maps"]]
