@@ -26,8 +26,12 @@ $(RLLIB_STAMP): pyproject.toml
 
 rllib-venv: $(RLLIB_STAMP)
 
+# The main job: the paper reproduced, the exact ODE demo, and every controller (incl. the
+# pretrained PPO policy) benchmarked on the exact plant.  Writes out/.
 demo: $(STAMP)
+	$(VENV)/bin/vibrobot reproduce --out out/reproduce
 	$(VENV)/bin/vibrobot demo --out out/demo
+	$(VENV)/bin/vibrobot benchmark --out out/benchmark
 
 test: $(STAMP) $(RLLIB_STAMP)
 	$(VENV)/bin/ruff check .

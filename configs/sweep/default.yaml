@@ -3,7 +3,7 @@
 name: default
 hyperparams: ../ppo/vibrobot.yaml     # the zoo file behind agents/pretrained (relative to this file)
 env_id: vibrobot_env/VibroBot-v0
-n_timesteps: !!float 5e5              # per trial (the pretrained model had 3e6)
+n_timesteps: !!float 5e5              # per trial (the pretrained model had 1.5e6)
 seeds: [0, 1, 2]
 grid:                                 # full product; values replace the file's entries
   learning_rate: [lin_3e-4, lin_1e-3]
