@@ -764,6 +764,23 @@ def max_velocity(params: VibroParams) -> float:
     return br.v_max
 
 
+def _finite_array(values: ArrayLike, name: str) -> NDArray[np.float64]:
+    """``values`` as a float array, or ``ValueError`` naming the first non-finite entry."""
+    arr = np.asarray(values, dtype=float)
+    if not np.all(np.isfinite(arr)):
+        bad = arr[~np.isfinite(arr)].flat[0]
+        raise ValueError(f"{name} must be finite, got {bad!r}")
+    return arr
+
+
+def _usable_branch(params: VibroParams, caller: str):
+    """The tabulated steady branch of ``params``, or ``ValueError`` saying why there is none."""
+    br = _branch(params)
+    if br.problem is not None:
+        raise ValueError(f"{caller} not available for {params!r}: {br.problem}")
+    return br
+
+
 def steady_velocity(
     params: VibroParams, phi0: ArrayLike, detuning_sign: int
 ) -> NDArray[np.float64] | float:
@@ -774,13 +791,8 @@ def steady_velocity(
     branch (true at the prototype), otherwise raises ValueError.
     """
     sign = check_detuning_sign(detuning_sign)
-    phis = np.asarray(phi0, dtype=float)
-    if not np.all(np.isfinite(phis)):
-        bad = phis[~np.isfinite(phis)].flat[0]
-        raise ValueError(f"phi0 must be finite, got {bad!r}")
-    br = _branch(params)
-    if br.problem is not None:
-        raise ValueError(f"steady_velocity not available for {params!r}: {br.problem}")
+    phis = _finite_array(phi0, "phi0")
+    br = _usable_branch(params, "steady_velocity")
     g = np.abs(np.sin(0.5 * phis))
     moving = g > br.gamma_min
     gm = np.where(moving, np.minimum(g, 1.0), 1.0)
@@ -830,13 +842,8 @@ def controls_for_velocity(params: VibroParams, v_target: ArrayLike) -> Controls:
     ValueError: for NaN or infinite targets (naming the value), or when the parameters do not
         have a single monotone stable branch.
     """
-    v = np.asarray(v_target, dtype=float)
-    if not np.all(np.isfinite(v)):
-        bad = v[~np.isfinite(v)].flat[0]
-        raise ValueError(f"v_target must be finite, got {bad!r}")
-    br = _branch(params)
-    if br.problem is not None:
-        raise ValueError(f"controls_for_velocity not available for {params!r}: {br.problem}")
+    v = _finite_array(v_target, "v_target")
+    br = _usable_branch(params, "controls_for_velocity")
     speed = np.abs(v)
     saturated = speed >= br.v_max
     moving = (speed > 0.0) & ~saturated
