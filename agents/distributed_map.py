@@ -152,6 +152,20 @@ def _write_index(out: Path, base: VibroParams, deltas: list[float], eps: list[fl
     return path
 
 
+
+def init_ray(address: str | None, num_cpus: int | None) -> None:
+    """Join the Ray cluster at ``address``, or start a local instance with ``num_cpus``
+    (no dashboard, 256 MiB object store); nothing if Ray is already initialised."""
+    import ray
+
+    if ray.is_initialized():
+        return
+    os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
+    if address:
+        ray.init(address=address, include_dashboard=False)
+    else:
+        ray.init(num_cpus=num_cpus, include_dashboard=False, object_store_memory=256 * 2**20)
+
 def compute_map_grid(deltas: Any, eps: Any, out_dir: str | os.PathLike[str],
                      base: VibroParams | None = None, grid: Any = None,
                      n_phi: int | None = None, settings: MapSettings | None = None,
@@ -189,13 +203,7 @@ def compute_map_grid(deltas: Any, eps: Any, out_dir: str | os.PathLike[str],
                    desc="exact map (Delta, eps)")
     try:
         if todo:
-            if not ray.is_initialized():
-                os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
-                if address:
-                    ray.init(address=address, include_dashboard=False)
-                else:
-                    ray.init(num_cpus=num_cpus, include_dashboard=False,
-                             object_store_memory=256 * 2**20)
+            init_ray(address, num_cpus)
             remote = ray.remote(num_cpus=1, max_retries=2)(_task)
             grid_ref = ray.put(g.tolist())
             settings_d = asdict(settings)

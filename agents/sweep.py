@@ -584,18 +584,11 @@ def run_trial(config: dict[str, Any], spec: dict[str, Any],
 
 # ============================================================================ driver
 def _init_ray(address: str | None, num_cpus: int | None) -> None:
-    import ray
+    from agents.distributed_map import init_ray
 
-    if ray.is_initialized():
-        return
-    os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
     # tiny trials checkpoint often; Tune's warning about frequent state snapshots is noise here
     os.environ.setdefault("TUNE_WARN_EXCESSIVE_EXPERIMENT_CHECKPOINT_SYNC_THRESHOLD_S", "0")
-    if address:
-        ray.init(address=address, include_dashboard=False)
-    else:
-        ray.init(num_cpus=num_cpus, include_dashboard=False,
-                 object_store_memory=256 * 2**20)
+    init_ray(address, num_cpus)
 
 
 def compute_baselines(spec: SweepSpec) -> dict[str, Any]:
