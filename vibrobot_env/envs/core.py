@@ -17,13 +17,10 @@ import numpy as np
 from vibrobot_env.config import make_config, plant_params
 from vibrobot_env.dynamics import PHI1, PHI2, STATE_SIZE, check_state, make_state
 from vibrobot_env.envs import kernel
+from vibrobot_env.exact_map import exact_velocity_map
 from vibrobot_env.params import VibroParams
 
 RESET_OPTION_KEYS = ("state", "target_schedule", "params")
-
-#: Used when no steady-state map can be computed for the plant: a speed range every plant
-#: near the prototype reaches (about 60 % of the prototype's steady speeds).
-FALLBACK_RANGE = (-1.5, 1.9)
 
 
 @dataclass(frozen=True)
@@ -44,10 +41,6 @@ def plant_scales(params: VibroParams) -> PlantScales:
     """Reachable steady-velocity range from the exact steady-state map, and the amplitude scale
     ``beta / (sqrt(2) delta)`` (eq. 35 at delta -> 0: the steady amplitude at phi0 = pi)."""
     amp = params.beta / (math.sqrt(2.0) * params.delta)
-    try:
-        from vibrobot_env.exact_map import exact_velocity_map
-    except ImportError:  # pragma: no cover - only before the map exists
-        return PlantScales(*FALLBACK_RANGE, amp)
     vmap = exact_velocity_map(params)
     return PlantScales(float(vmap.v_min), float(vmap.v_max), amp)
 
