@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from vibrobot_env.config import make_config, plant_params
-from vibrobot_env.dynamics import PHI1, PHI2, STATE_SIZE, check_state, make_state
+from vibrobot_env.dynamics import PHI1, PHI2, STATE_SIZE, amplitude_of, check_state, make_state
 from vibrobot_env.envs import kernel
 from vibrobot_env.exact_map import exact_velocity_map
 from vibrobot_env.params import VibroParams
@@ -222,7 +222,7 @@ class VibroBotCore:
         self.targets[i] = targets
         phase = float(kernel.phase_shift_of(st))
         self.mem[i] = (phase, 1.0, 0.0, 0.0, 0.0)
-        amp = float(np.hypot(0.5 * (st[1] - st[0]), 0.5 * (st[3] - st[2]) / nu))
+        amp = amplitude_of(st, nu)
         kernel.write_obs(self.obs[i], 0.0, targets[0] / self.scales.velocity,
                          amp / self.scales.amplitude, phase, 1.0, 0.0, 0.0)
         self.aux[i] = 0.0
