@@ -4,7 +4,7 @@ Suite
 -----
 A suite (``configs/benchmark/*.yaml``, or :func:`default_suite`) is a list of *groups*; each
 group runs ``n_episodes`` episodes of ``steps`` control intervals, all at once in one batched
-:class:`~vibrobot_env.envs.core.VibroBotCore`:
+:class:`~vibrobot_env.envs.VibroBotEngine`:
 
 * ``kind: constant`` -- one constant target per episode, evenly spaced over the reachable
   range ``range_fraction * [v_min, v_max]`` of the nominal exact map (both directions),
@@ -242,9 +242,9 @@ def load_suite(path: str | Path) -> Suite:
 
 # ============================================================================ running
 def _v_range(suite: Suite) -> tuple[float, tuple[float, float]]:
-    from vibrobot_env.envs.core import VibroBotCore
+    from vibrobot_env.envs import VibroBotEngine
 
-    core = VibroBotCore(1, None)
+    core = VibroBotEngine(1, None)
     sc = core.scales
     return float(sc.velocity), (suite.range_fraction * sc.v_min, suite.range_fraction * sc.v_max)
 
@@ -545,9 +545,9 @@ def standard_policies(ppo_path: str | Path | None = None, include: list[str] | N
         FeedbackController,
         RandomPolicy,
     )
-    from vibrobot_env.envs.core import VibroBotCore
+    from vibrobot_env.envs import VibroBotEngine
 
-    core = VibroBotCore(1, None)
+    core = VibroBotEngine(1, None)
     makers = {
         "averaged": lambda: AveragedModelController.from_env(core),
         "exact_map": lambda: ExactMapController.from_env(core),

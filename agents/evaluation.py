@@ -1,6 +1,6 @@
 """Batched closed-loop evaluation of policies on the exact plant, and tracking metrics.
 
-:func:`rollout` runs N episodes at once in one :class:`~vibrobot_env.envs.core.VibroBotCore`
+:func:`rollout` runs N episodes at once in one :class:`~vibrobot_env.envs.VibroBotEngine`
 (all copies advance in one parallel compiled call), so a policy is evaluated on a whole
 scenario group with one ``predict`` call per control step.  :func:`tracking_metrics` turns
 the recorded trajectories into the benchmark's metrics (defined in :mod:`agents.benchmark`).
@@ -16,7 +16,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from vibrobot_env.envs.core import VibroBotCore, check_action
+from vibrobot_env.envs import VibroBotEngine, check_action
+from vibrobot_env.envs.layout import O_PHASE_COMMAND
 from vibrobot_env.params import VibroParams
 
 __all__ = ["Episode", "Rollout", "rollout", "segments", "tracking_metrics"]
@@ -99,7 +100,7 @@ def rollout(policy: Any, episodes: list[Episode], config: dict[str, Any] | None 
     cfg = dict(config or {})
     if steps is not None:
         cfg["max_episode_steps"] = int(steps)
-    core = VibroBotCore(len(episodes), cfg)
+    core = VibroBotEngine(len(episodes), cfg)
     n, t_steps = core.n, core.max_steps
     t0 = _time.perf_counter()
     for i, ep in enumerate(episodes):
@@ -114,11 +115,11 @@ def rollout(policy: Any, episodes: list[Episode], config: dict[str, Any] | None 
                                         deterministic=deterministic)
         starts = np.zeros(n, dtype=np.bool_)
         acts = check_action(np.asarray(actions, dtype=np.float64).reshape(n, 2), n)
-        obs, rewards, _ = core.step_all(acts)
+        obs, rewards, _, _ = core.step_all(acts)
         info = core.infos()
         rec["velocity"][:, k] = info["mean_velocity"]
         rec["target"][:, k] = info["target"]
-        rec["phase_command"][:, k] = core.aux[:, 10]
+        rec["phase_command"][:, k] = core.outputs[:, O_PHASE_COMMAND]
         rec["phase"][:, k] = info["phase_shift"]
         rec["sign"][:, k] = info["detuning_sign"]
         rec["time"][:, k] = info["time"]

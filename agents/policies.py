@@ -18,7 +18,7 @@ Every policy here (and :class:`agents.ppo.PPOPolicy`) implements::
   at it.
 
 The model-based controllers read the target from the observation, ``v_target = obs[1] *
-v_top``, so they need the env's velocity normaliser ``v_top`` (``env.core.scales.velocity``;
+v_top``, so they need the env's velocity normaliser ``v_top`` (``env.engine.scales.velocity``;
 note that it belongs to the env's *nominal* parameters even when the plant is
 domain-randomized).  Pass it as ``v_top=`` or build the controller with ``from_env(env)``; by
 default it is computed from the exact steady-state map of ``params`` the way the env does.
@@ -62,7 +62,7 @@ OBS_V, OBS_TARGET, OBS_ERROR, OBS_AMP, OBS_PHASE, OBS_SIGN, OBS_V_PREV, OBS_STUC
 
 
 def env_core(env: Any):
-    """The :class:`~vibrobot_env.envs.core.VibroBotCore` behind a single env (also wrapped by
+    """The :class:`~vibrobot_env.envs.VibroBotEngine` behind a single env (also wrapped by
     ``gym.make``), the native vector env, the SB3 adapter (also under ``VecMonitor`` /
     ``VecNormalize``) or a core itself."""
     seen = 0
@@ -70,8 +70,8 @@ def env_core(env: Any):
         seen += 1
         if hasattr(env, "scales") and hasattr(env, "step_all"):
             return env
-        if hasattr(env, "core"):
-            return env.core
+        if hasattr(env, "engine"):
+            return env.engine
         if hasattr(env, "venv"):
             env = env.venv
         elif hasattr(env, "unwrapped") and env.unwrapped is not env:
@@ -83,7 +83,7 @@ def env_core(env: Any):
 
 def default_v_top(params: VibroParams) -> float:
     """The env's velocity normaliser for a plant with nominal parameters ``params``."""
-    from vibrobot_env.envs.core import plant_scales
+    from vibrobot_env.envs import plant_scales
 
     return float(plant_scales(params).velocity)
 

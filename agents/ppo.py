@@ -280,7 +280,7 @@ def build_metadata(model: Any, env_config: dict[str, Any], v_top: float, amplitu
     import stable_baselines3
     import torch
 
-    from vibrobot_env.envs import kernel
+    from vibrobot_env.envs import layout
 
     meta: dict[str, Any] = {
         "format": MODEL_FORMAT,
@@ -290,8 +290,8 @@ def build_metadata(model: Any, env_config: dict[str, Any], v_top: float, amplitu
         "obs_layout": list(OBS_LAYOUT),
         "obs_layout_version": OBS_LAYOUT_VERSION,
         "obs_shape": [OBS_SIZE],
-        "obs_low": kernel.OBS_LOW.astype(float).tolist(),
-        "obs_high": kernel.OBS_HIGH.astype(float).tolist(),
+        "obs_low": layout.OBS_LOW.astype(float).tolist(),
+        "obs_high": layout.OBS_HIGH.astype(float).tolist(),
         "action_shape": [2],
         "v_top": float(v_top),
         "amplitude_scale": float(amplitude_scale),
@@ -378,7 +378,7 @@ def check_compatible(meta: dict[str, Any], v_top: float | None = None, source: s
                      ) -> None:
     """Raise ``ValueError`` if ``meta`` describes another observation layout (or, given
     ``v_top``, another velocity normalisation) than this library's env."""
-    from vibrobot_env.envs import kernel
+    from vibrobot_env.envs import layout
 
     if meta.get("format_version") != MODEL_FORMAT_VERSION:
         raise ValueError(f"{source}: model format version {meta.get('format_version')!r}, this "
@@ -391,7 +391,7 @@ def check_compatible(meta: dict[str, Any], v_top: float | None = None, source: s
         problems.append(f"observation components {meta.get('obs_layout')!r} != {list(OBS_LAYOUT)}")
     if list(meta.get("obs_shape", [])) != [OBS_SIZE]:
         problems.append(f"observation shape {meta.get('obs_shape')!r} != [{OBS_SIZE}]")
-    for key, ref in (("obs_low", kernel.OBS_LOW), ("obs_high", kernel.OBS_HIGH)):
+    for key, ref in (("obs_low", layout.OBS_LOW), ("obs_high", layout.OBS_HIGH)):
         got = meta.get(key)
         if got is None or len(got) != ref.size or not np.allclose(got, ref):
             problems.append(f"observation bounds {key} {got!r} != {ref.tolist()}")
@@ -446,7 +446,7 @@ class PPOPolicy(BasePolicy):
     observation statistics applied (from ``<stem>_vecnormalize.pkl`` when it exists, else
     from the copy in the model's metadata).
 
-    ``PPOPolicy.load(path, v_top=env.core.scales.velocity)`` also checks the velocity
+    ``PPOPolicy.load(path, v_top=env.engine.scales.velocity)`` also checks the velocity
     normalisation.  Observations may be single (8,) or batched (N, 8).
     """
 
@@ -610,9 +610,9 @@ def _reference_levels(env_config: dict[str, Any], n: int) -> dict[str, float]:
     """Mean absolute tracking error of the model-based controllers on the eval episodes."""
     from agents.evaluation import Episode, rollout, tracking_metrics
     from agents.policies import AveragedModelController, ExactMapController, FeedbackController
-    from vibrobot_env.envs.core import VibroBotCore
+    from vibrobot_env.envs import VibroBotEngine
 
-    core = VibroBotCore(1, env_config)
+    core = VibroBotEngine(1, env_config)
     episodes = [Episode(None, EVAL_SEED + i) for i in range(n)]
     out = {}
     for cls in (AveragedModelController, ExactMapController, FeedbackController):
@@ -675,9 +675,9 @@ def _start_numba_threads() -> None:
     """Run one parallel env step on a throw-away core.  Numba's OpenMP thread pool starts on
     the first parallel call and resets torch's intra-op thread count to the number of cores;
     starting it before ``torch.set_num_threads`` keeps the requested count."""
-    from vibrobot_env.envs.core import VibroBotCore
+    from vibrobot_env.envs import VibroBotEngine
 
-    core = VibroBotCore(1, None)
+    core = VibroBotEngine(1, None)
     core.reset_one(0, seed=0, options={"target_schedule": 0.0})
     core.step_all(np.zeros((1, 2)))
 
@@ -721,7 +721,7 @@ def train(hyperparams: Hyperparams, out_dir: str | os.PathLike[str], seed: int =
         check_compatible(resume_meta, source=f"checkpoint {str(resume)!r}")
         start_steps = int(resume_meta.get("num_timesteps", 0))
     venv = make_sb3_vec_env(hp.n_envs, env_config, seed=seed + start_steps)
-    core = venv.venv.core
+    core = venv.venv.engine
     v_top, a_scale = float(core.scales.velocity), float(core.scales.amplitude)
     # the evaluation measures the tracking error alone (no control-change penalty)
     eval_config = _deep_merge(env_config, {"reward": {"control_change_weight": 0.0}})

@@ -16,48 +16,45 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecEnv, VecMonitor
 
-from vibrobot_env.envs import kernel
-from vibrobot_env.envs.core import VibroBotCore, check_action
+from vibrobot_env.envs import VibroBotEngine, action_space, observation_space
 
 
 class VibroBotSB3VecEnv(VecEnv):
     """``num_envs`` VibroBot-v0 copies as one SB3 ``VecEnv`` (see the module docstring)."""
 
     def __init__(self, num_envs: int, config: dict[str, Any] | None = None):
-        self.core = VibroBotCore(num_envs, config)
-        self.config = self.core.config
+        self.engine = VibroBotEngine(num_envs, config)
+        self.config = self.engine.config
         self.render_mode = None
-        obs_space = spaces.Box(kernel.OBS_LOW, kernel.OBS_HIGH, dtype=np.float32)
-        act_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
-        super().__init__(num_envs, obs_space, act_space)
+        super().__init__(num_envs, observation_space(), action_space())
         self._actions: np.ndarray | None = None
 
     # ------------------------------------------------------------------ VecEnv API
     def reset(self) -> np.ndarray:
         for i in range(self.num_envs):
-            _, self.reset_infos[i] = self.core.reset_one(i, self._seeds[i], self._options[i] or None)
+            _, self.reset_infos[i] = self.engine.reset_one(i, self._seeds[i], self._options[i] or None)
         self._reset_seeds()
         self._reset_options()
-        return self.core.obs.copy()
+        return self.engine.obs.copy()
 
     def step_async(self, actions: np.ndarray) -> None:
-        self._actions = check_action(np.asarray(actions).reshape(self.num_envs, 2), self.num_envs)
+        self._actions = np.asarray(actions).reshape(self.num_envs, 2)
 
     def step_wait(self):
         if self._actions is None:
             raise RuntimeError("step_async() must be called before step_wait()")
-        obs, rewards, truncated = self.core.step_all(self._actions)
+        obs, rewards, terminated, truncated = self.engine.step_all(self._actions)
         self._actions = None
-        infos: list[dict[str, Any]] = [self.core.info(i) for i in range(self.num_envs)]
-        for i in np.flatnonzero(truncated):
+        infos: list[dict[str, Any]] = [self.engine.info(i) for i in range(self.num_envs)]
+        dones = terminated | truncated
+        for i in np.flatnonzero(dones):
             infos[i]["terminal_observation"] = obs[i].copy()
-            infos[i]["TimeLimit.truncated"] = True
-            obs[i], self.reset_infos[i] = self.core.reset_one(int(i))
-        self.core.obs[:] = obs
-        return obs.copy(), rewards.astype(np.float32), truncated.copy(), infos
+            infos[i]["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
+            obs[i], self.reset_infos[i] = self.engine.reset_one(int(i))
+        self.engine.obs[:] = obs
+        return obs.copy(), rewards.astype(np.float32), dones, infos
 
     def close(self) -> None:
         pass
@@ -72,9 +69,9 @@ class VibroBotSB3VecEnv(VecEnv):
     def get_attr(self, attr_name: str, indices=None) -> list[Any]:
         if attr_name == "render_mode":
             return [None for _ in self._indices(indices)]
-        if not hasattr(self, attr_name) and not hasattr(self.core, attr_name):
+        if not hasattr(self, attr_name) and not hasattr(self.engine, attr_name):
             raise AttributeError(f"VibroBotSB3VecEnv has no attribute {attr_name!r}")
-        value = getattr(self, attr_name) if hasattr(self, attr_name) else getattr(self.core,
+        value = getattr(self, attr_name) if hasattr(self, attr_name) else getattr(self.engine,
                                                                                    attr_name)
         return [value for _ in self._indices(indices)]
 

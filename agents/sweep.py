@@ -506,7 +506,7 @@ def run_trial(config: dict[str, Any], spec: dict[str, Any],
 
     from agents.benchmark import run_benchmark
     from agents.ppo import PPOPolicy, train
-    from vibrobot_env.envs.core import VibroBotCore
+    from vibrobot_env.envs import VibroBotEngine
 
     sp = SweepSpec.from_dict(spec)
     seed = int(config["seed"])
@@ -566,7 +566,7 @@ def run_trial(config: dict[str, Any], spec: dict[str, Any],
         report({"phase": "trained", **info}, final)
     _inject_faults(spec, config, "trained")
 
-    core = VibroBotCore(1, None)
+    core = VibroBotEngine(1, None)
     policy = PPOPolicy.load(final, v_top=core.scales.velocity)
     t1 = time.perf_counter()
     data, _ = run_benchmark({"ppo": policy}, sp.make_suite(),

@@ -8,7 +8,7 @@ absolute tracking error (normalised by v_top), i.e. the benchmark's headline met
 
 All candidate gain sets are simulated together: :class:`FeedbackGains` fields may be arrays
 with one value per env copy, so ``n_candidates * n_episodes`` copies run in one
-:class:`~vibrobot_env.envs.core.VibroBotCore` per plant config.  :func:`coordinate_search`
+:class:`~vibrobot_env.envs.VibroBotEngine` per plant config.  :func:`coordinate_search`
 sweeps one gain at a time over a value list, keeps the best value, and repeats.
 
 Run ``python -m agents.tuning`` to reproduce the default gains (a few minutes on 2 cores).
@@ -72,7 +72,7 @@ def training_scenarios(n_constant: int = 12, n_steps: int = 24, seed: int = TUNI
                        ) -> list[tuple[str, dict[str, Any] | None, list[Episode], int]]:
     """``(group, env config, episodes, steps)`` for the four tuning groups."""
     if v_range is None:
-        from vibrobot_env.envs.core import plant_scales
+        from vibrobot_env.envs import plant_scales
 
         sc = plant_scales(VibroParams.prototype())
         v_range = (0.9 * sc.v_min, 0.9 * sc.v_max)

@@ -20,7 +20,7 @@ from agents.policies import (
     TabulatedInverse,
 )
 from vibrobot_env import VibroParams, controls_for_velocity
-from vibrobot_env.envs.core import VibroBotCore
+from vibrobot_env.envs import VibroBotEngine
 from vibrobot_env.envs.vibrobot import action_to_controls
 
 warnings.filterwarnings("ignore", message="packaged exact map", category=RuntimeWarning)
@@ -30,7 +30,7 @@ P = VibroParams.prototype()
 
 @pytest.fixture(scope="module")
 def core():
-    return VibroBotCore(1, None)
+    return VibroBotEngine(1, None)
 
 
 @pytest.fixture(scope="module")

@@ -197,7 +197,7 @@ def test_reward_matches_direct_simulation():
     traj = simulate(params, math.pi, +1, t)
     v_ref = np.diff(traj.X) / np.diff(t)
     np.testing.assert_allclose(vels, v_ref, rtol=1e-9, atol=1e-9)
-    v_top = env.core.scales.velocity
+    v_top = env.engine.scales.velocity
     np.testing.assert_allclose(rewards, -np.abs(v_ref - target) / v_top, rtol=1e-9, atol=1e-9)
     assert obs[0] == pytest.approx(v_ref[-1] / v_top, rel=1e-6)
 
@@ -208,14 +208,14 @@ def test_phase_continuity_and_bounded_slew():
     params = env.params
     nu = params.rotor_speed(+1)
     duration = env.config["periods_per_step"] * 2 * math.pi / nu
-    st_before = env.core.states[0].copy()
+    st_before = env.engine.states[0].copy()
     env.step(np.array([0.0, 1.0], dtype=np.float32))  # command phi0 = pi/2 from 0
-    st_after = env.core.states[0]
+    st_after = env.engine.states[0]
     # rotor 1 keeps its nominal speed: its angle advances by exactly nu * T (mod 2 pi)
     d1 = (st_after[4] - st_before[4] - nu * duration) % (2 * math.pi)
     assert min(d1, 2 * math.pi - d1) < 1e-9
     # the phase shift moved towards pi/2 by at most slew * T
-    moved = env.core.phase_shift(0)
+    moved = (st_after[5] - st_after[4]) % (2 * math.pi)
     moved = min(moved, 2 * math.pi - moved)
     assert moved <= 0.05 * duration + 1e-9
     assert moved == pytest.approx(min(math.pi / 2, 0.05 * duration), abs=1e-9)
@@ -246,27 +246,27 @@ def test_target_kinds_and_user_schedule():
     env = VibroBotEnv(config={"target": {"kind": "steps", "n_changes": 3, "min_hold": 10},
                               "max_episode_steps": 100})
     env.reset(seed=2)
-    tg = env.core.targets[0]
+    tg = env.engine.targets[0]
     changes = np.flatnonzero(np.diff(tg) != 0)
     assert 1 <= changes.size <= 3 and np.diff(np.r_[0, changes + 1, 100]).min() >= 10
-    lo, hi = env.core.target_range
+    lo, hi = env.engine.target_range
     assert lo < 0 < hi and tg.min() >= lo and tg.max() <= hi
     env.reset(options={"target_schedule": [(0, 1.0), (30, -1.5)]})
-    assert env.core.targets[0, 29] == 1.0 and env.core.targets[0, 30] == -1.5
+    assert env.engine.targets[0, 29] == 1.0 and env.engine.targets[0, 30] == -1.5
     env2 = VibroBotEnv(config={"target": {"kind": "schedule"}})
     with pytest.raises(ValueError, match="target_schedule"):
         env2.reset(seed=0)
     const = VibroBotEnv(config={"target": {"kind": "constant"}})
     const.reset(seed=1)
-    assert np.ptp(const.core.targets[0]) == 0.0
+    assert np.ptp(const.engine.targets[0]) == 0.0
 
 
 def test_domain_randomization_changes_plant_per_episode():
     env = VibroBotEnv(config={"domain_randomization": {"eps": [0.04, 0.06], "beta": [4, 5]}})
     env.reset(seed=0)
-    p1 = env.core.episode_params[0]
+    p1 = env.engine.episode_params[0]
     env.reset()
-    p2 = env.core.episode_params[0]
+    p2 = env.engine.episode_params[0]
     assert p1 != p2 and 0.04 <= p1.eps <= 0.06 and 4 <= p2.beta <= 5
 
 
@@ -286,10 +286,10 @@ def test_action_helpers_round_trip():
 def test_non_finite_action_raises(bad):
     env = VibroBotEnv()
     env.reset(seed=0)
-    state = env.core.states[0].copy()
+    state = env.engine.states[0].copy()
     with pytest.raises(ValueError, match="finite"):
         env.step(np.array(bad))
-    np.testing.assert_array_equal(env.core.states[0], state)  # nothing lost
+    np.testing.assert_array_equal(env.engine.states[0], state)  # nothing lost
 
 
 @pytest.mark.parametrize("bad", [[0.0], [0.0, 0.0, 0.0], [[0.0, 0.0]]])

@@ -236,9 +236,9 @@ def test_pretrained_policy_matches_this_env():
     path = ROOT / "agents" / "pretrained" / "ppo_vibrobot.zip"
     if not path.exists():
         pytest.skip("no pretrained policy yet")
-    from vibrobot_env.envs.core import VibroBotCore
+    from vibrobot_env.envs import VibroBotEngine
 
-    core = VibroBotCore(1, None)
+    core = VibroBotEngine(1, None)
     assert path.stat().st_size < 1_000_000
     pol = PPOPolicy.load(path, v_top=core.scales.velocity)
     obs, _ = core.reset_one(0, seed=0, options={"target_schedule": 1.0})

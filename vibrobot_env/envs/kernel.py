@@ -1,22 +1,10 @@
 """Compiled step of the VibroBot environment, shared by the single and the vector env.
 
 One call turns an action into rotor-speed pieces, advances the exact plant
-(:mod:`vibrobot_env.dynamics`) over one control interval and writes the observation, so
-that the single env, the native vector env and the SB3 adapter run the very same code and
-give bit-identical trajectories.
-
-Parameter vector ``p`` (float64, :data:`N_PARAM`)::
-
-    0 eps   1 alpha   2 beta   3 delta   4 periods_per_step   5 phase_slew
-    6 velocity_scale   7 amplitude_scale   8 control_change_weight
-
-Auxiliary output ``aux`` (float64, :data:`N_AUX`)::
-
-    0 status  1 mean_velocity  2 amplitude  3 stuck_fraction  4 n_switches  5 duration
-    6 phase_shift (folded to [0, pi])  7 detuning_sign  8 X  9 reward  10 commanded phase
-
-Per-copy memory ``mem`` (float64, :data:`N_MEM`): last phase command, last detuning sign,
-last mean velocity, time since reset, steps since reset.
+(:mod:`vibrobot_env.dynamics`) over one control interval, scores it and writes the
+observation, so that the single env, the native vector env and the SB3 adapter run the very
+same code and give bit-identical trajectories.  Every array is indexed through the slot
+names of :mod:`vibrobot_env.envs.layout`.
 """
 
 from __future__ import annotations
@@ -27,24 +15,70 @@ import numba as nb
 import numpy as np
 
 from vibrobot_env.dynamics import PHI1, PHI2, STATUS_OK, X1, X2, _advance_one
+from vibrobot_env.envs.layout import (
+    ACTION_DIRECTION,
+    ACTION_PHASE,
+    M_DETUNING_SIGN,
+    M_MEAN_VELOCITY,
+    M_PHASE_COMMAND,
+    M_STEPS,
+    M_TIME,
+    O_AMPLITUDE,
+    O_DETUNING_SIGN,
+    O_DURATION,
+    O_MEAN_VELOCITY,
+    O_N_SWITCHES,
+    O_PHASE_COMMAND,
+    O_PHASE_SHIFT,
+    O_REWARD,
+    O_STATUS,
+    O_STUCK_FRACTION,
+    O_TARGET,
+    O_TERMINAL_EVENT,
+    O_TIME,
+    O_X,
+    OBS_DETUNING_SIGN,
+    OBS_HIGH,
+    OBS_LOW,
+    OBS_MEAN_VELOCITY,
+    OBS_PHASE_SHIFT,
+    OBS_PREVIOUS_MEAN_VELOCITY,
+    OBS_SIZE,
+    OBS_SPRING_AMPLITUDE,
+    OBS_STUCK_FRACTION,
+    OBS_TARGET_VELOCITY,
+    OBS_TRACKING_ERROR,
+    P_ALPHA,
+    P_AMPLITUDE_SCALE,
+    P_BETA,
+    P_CONTROL_CHANGE_WEIGHT,
+    P_DELTA,
+    P_EPS,
+    P_PERIODS_PER_STEP,
+    P_PHASE_SLEW,
+    P_VELOCITY_SCALE,
+    R_MEMORY,
+    R_NOISE,
+    R_OUTPUTS,
+    R_PARAMS,
+    R_SCRATCH,
+    R_STATE,
+    TERMINAL_NONE,
+)
 from vibrobot_env.params import SQRT2
 
-N_PARAM = 9
-N_AUX = 11
-OBS_SIZE = 8
 TWO_PI = 2.0 * math.pi
 #: Fraction of the no-lift-off headroom ``1/sqrt(alpha) - nu`` that rotor 2 may use to speed up.
 LIFT_OFF_HEADROOM = 0.98
-
-OBS_LOW = np.array([-10.0, -10.0, -20.0, 0.0, -1.0, -1.0, -10.0, 0.0], dtype=np.float32)
-OBS_HIGH = np.array([10.0, 10.0, 20.0, 10.0, 1.0, 1.0, 10.0, 1.0], dtype=np.float32)
+#: Status of a step refused because its action was not finite (nothing was changed).
+STATUS_BAD_ACTION = -1
 
 
 @nb.njit(cache=True)
-def action_to_controls(a0, a1):
+def command_from_action(a0, a1):
     """Action -> (phase_shift in [0, pi], detuning_sign): a0 in [-1, 1] maps linearly, a1 >= 0 -> +1.
 
-    Out-of-range a0 is clipped to [-1, 1].
+    Out-of-range a0 is clipped to [-1, 1] (compiled twin of ``layout.action_to_controls``).
     """
     if a0 < -1.0:
         a0 = -1.0
@@ -96,78 +130,17 @@ def plan_slew(state, phase_target, nu, alpha, slew):
     return best_rate, best_t
 
 
-#: Per-copy memory ``mem``: last phase command, last sign, last mean velocity, time, steps.
-MEM_PHASE, MEM_SIGN, MEM_V, MEM_TIME, MEM_STEPS = range(5)
-N_MEM = 5
-
-
-@nb.njit(cache=True)
-def env_step(state, a0, a1, p, target, next_target, mem, noise_v, noise_a, obs, aux):
-    """Advance one env by one control interval; returns False if the plant integration failed.
-
-    ``state`` and ``mem`` are updated in place, ``obs`` (float32, OBS_SIZE) and ``aux`` are
-    written.  ``target`` is the interval's target (reward), ``next_target`` the one shown in
-    the observation for the coming interval.
-    """
-    eps, alpha, beta, delta = p[0], p[1], p[2], p[3]
-    phase_target, sign = action_to_controls(a0, a1)
-    nu = SQRT2 + sign * eps * delta
-    duration = p[4] * TWO_PI / nu
-    rate, t_slew = plan_slew(state, phase_target, nu, alpha, p[5])
-    if t_slew > duration:
-        t_slew = duration
-    speeds = np.empty((2, 2))
-    durations = np.empty(2)
-    speeds[0, 0] = nu
-    speeds[0, 1] = nu + rate
-    speeds[1, 0] = nu
-    speeds[1, 1] = nu
-    durations[0] = t_slew
-    durations[1] = duration - t_slew
-    out = np.zeros(6)
-    max_switches = 10_000 + 1_000 * int(math.ceil(duration))
-    _advance_one(state, speeds, durations, eps, alpha, beta, max_switches, out)
-    aux[0] = out[0]
-    if out[0] != STATUS_OK:
-        return False
-    v = out[1]
-    amp = out[2]
-    stuck = 0.5 * (out[3] + out[4])
-    reward = -abs(v - target) / p[6]
-    if p[8] > 0.0:
-        reward -= p[8] * (abs(phase_target - mem[MEM_PHASE]) / math.pi
-                          + 0.5 * abs(sign - mem[MEM_SIGN]))
-    aux[1] = v
-    aux[2] = amp
-    aux[3] = stuck
-    aux[4] = out[5]
-    aux[5] = duration
-    aux[6] = phase_shift_of(state)
-    aux[7] = sign
-    aux[8] = 0.5 * (state[X1] + state[X2])
-    aux[9] = reward
-    aux[10] = phase_target
-    write_obs(obs, v / p[6] + noise_v, next_target / p[6], amp / p[7] + noise_a, aux[6], sign,
-              mem[MEM_V] / p[6], stuck)
-    mem[MEM_PHASE] = phase_target
-    mem[MEM_SIGN] = sign
-    mem[MEM_V] = v
-    mem[MEM_TIME] += duration
-    mem[MEM_STEPS] += 1.0
-    return True
-
-
 @nb.njit(cache=True)
 def write_obs(obs, v_meas, target_n, amp_n, phase, sign, v_prev_n, stuck):
-    """Fill the normalised observation (see the env docstring), clipped to its bounds."""
-    obs[0] = v_meas
-    obs[1] = target_n
-    obs[2] = target_n - v_meas
-    obs[3] = amp_n
-    obs[4] = 2.0 * phase / math.pi - 1.0
-    obs[5] = sign
-    obs[6] = v_prev_n
-    obs[7] = stuck
+    """Fill the normalised observation (layout.OBS_COMPONENTS), clipped to its bounds."""
+    obs[OBS_MEAN_VELOCITY] = v_meas
+    obs[OBS_TARGET_VELOCITY] = target_n
+    obs[OBS_TRACKING_ERROR] = target_n - v_meas
+    obs[OBS_SPRING_AMPLITUDE] = amp_n
+    obs[OBS_PHASE_SHIFT] = 2.0 * phase / math.pi - 1.0
+    obs[OBS_DETUNING_SIGN] = sign
+    obs[OBS_PREVIOUS_MEAN_VELOCITY] = v_prev_n
+    obs[OBS_STUCK_FRACTION] = stuck
     for i in range(OBS_SIZE):
         lo = OBS_LOW[i]
         hi = OBS_HIGH[i]
@@ -177,34 +150,113 @@ def write_obs(obs, v_meas, target_n, amp_n, phase, sign, v_prev_n, stuck):
             obs[i] = hi
 
 
+@nb.njit(cache=True)
+def step_copy(record, action, targets, obs):
+    """Advance one env copy by one control interval; returns the status (STATUS_OK on success).
+
+    ``record`` is the copy's record (layout.RECORD_FIELDS: state, params, memory, noise,
+    outputs, scratch), updated in place, and ``obs`` (float32) is written.  The interval is
+    scored against ``targets[k]`` and the observation shows ``targets[k + 1]`` (the target of
+    the coming interval), ``k`` being the steps since reset (both capped at the last entry).
+    The noise field holds the measurement noise of the velocity and the amplitude
+    (normalised units).  On failure nothing but the output ``status`` changes.
+    """
+    state = record[R_STATE:R_PARAMS]
+    params = record[R_PARAMS:R_MEMORY]
+    memory = record[R_MEMORY:R_NOISE]
+    noise = record[R_NOISE:R_OUTPUTS]
+    outputs = record[R_OUTPUTS:R_SCRATCH]
+    a0 = action[ACTION_PHASE]
+    a1 = action[ACTION_DIRECTION]
+    if not (math.isfinite(a0) and math.isfinite(a1)):
+        outputs[O_STATUS] = STATUS_BAD_ACTION
+        return STATUS_BAD_ACTION
+    last = targets.shape[0] - 1
+    k = min(int(memory[M_STEPS]), last)
+    target = targets[k]
+    next_target = targets[min(k + 1, last)]
+    eps, alpha, beta = params[P_EPS], params[P_ALPHA], params[P_BETA]
+    v_scale = params[P_VELOCITY_SCALE]
+    phase_target, sign = command_from_action(a0, a1)
+    nu = SQRT2 + sign * eps * params[P_DELTA]
+    duration = params[P_PERIODS_PER_STEP] * TWO_PI / nu
+    rate, t_slew = plan_slew(state, phase_target, nu, alpha, params[P_PHASE_SLEW])
+    if t_slew > duration:
+        t_slew = duration
+    # a slew piece at speeds (nu, nu + rate), then the hold at (nu, nu); no slew piece when
+    # the phase shift is already at its target (t_slew = 0)
+    n_pieces = 2 if t_slew > 0.0 else 1
+    speeds = record[R_SCRATCH:R_SCRATCH + 2 * n_pieces].reshape((n_pieces, 2))
+    durations = record[R_SCRATCH + 4:R_SCRATCH + 4 + n_pieces]
+    out = record[R_SCRATCH + 6:R_SCRATCH + 12]
+    speeds[0, 0] = nu
+    speeds[0, 1] = nu + rate
+    durations[0] = t_slew
+    speeds[n_pieces - 1, 0] = nu
+    speeds[n_pieces - 1, 1] = nu
+    durations[n_pieces - 1] = duration - t_slew
+    out[:] = 0.0
+    max_switches = 10_000 + 1_000 * int(math.ceil(duration))
+    _advance_one(state, speeds, durations, eps, alpha, beta, max_switches, out)
+    status = int(out[0])
+    outputs[O_STATUS] = status
+    if status != STATUS_OK:
+        return status
+    v = out[1]
+    amp = out[2]
+    stuck = 0.5 * (out[3] + out[4])
+    reward = -abs(v - target) / v_scale
+    weight = params[P_CONTROL_CHANGE_WEIGHT]
+    if weight > 0.0:
+        reward -= weight * (abs(phase_target - memory[M_PHASE_COMMAND]) / math.pi
+                            + 0.5 * abs(sign - memory[M_DETUNING_SIGN]))
+    phase = phase_shift_of(state)
+    write_obs(obs, v / v_scale + noise[0], next_target / v_scale,
+              amp / params[P_AMPLITUDE_SCALE] + noise[1], phase, sign,
+              memory[M_MEAN_VELOCITY] / v_scale, stuck)
+    memory[M_PHASE_COMMAND] = phase_target
+    memory[M_DETUNING_SIGN] = sign
+    memory[M_MEAN_VELOCITY] = v
+    memory[M_TIME] += duration
+    memory[M_STEPS] += 1.0
+    outputs[O_MEAN_VELOCITY] = v
+    outputs[O_AMPLITUDE] = amp
+    outputs[O_STUCK_FRACTION] = stuck
+    outputs[O_N_SWITCHES] = out[5]
+    outputs[O_DURATION] = duration
+    outputs[O_PHASE_SHIFT] = phase
+    outputs[O_DETUNING_SIGN] = sign
+    outputs[O_X] = 0.5 * (state[X1] + state[X2])
+    outputs[O_REWARD] = reward
+    outputs[O_PHASE_COMMAND] = phase_target
+    outputs[O_TARGET] = target
+    outputs[O_TIME] = memory[M_TIME]
+    outputs[O_TERMINAL_EVENT] = TERMINAL_NONE
+    return STATUS_OK
+
+
 @nb.njit(cache=True, parallel=True)
-def env_step_many(states, actions, p, targets, next_targets, mem, noise, obs, aux, ok, active):
-    """``env_step`` for the N envs with ``active[i]`` in parallel (one compiled call)."""
-    for i in nb.prange(states.shape[0]):
+def step_copies(records, actions, targets, obs, active):
+    """:func:`step_copy` for every copy ``i`` with ``active[i]``, in parallel (one compiled call).
+
+    Statuses are in the records' output ``status`` (inactive copies: STATUS_OK, nothing else
+    changes).
+    """
+    for i in nb.prange(records.shape[0]):
         if not active[i]:
-            ok[i] = True
+            records[i, R_OUTPUTS + O_STATUS] = STATUS_OK
             continue
-        ok[i] = env_step(states[i], actions[i, 0], actions[i, 1], p[i], targets[i],
-                         next_targets[i], mem[i], noise[i, 0], noise[i, 1], obs[i], aux[i])
+        step_copy(records[i], actions[i], targets[i], obs[i])
 
 
 __all__ = [
-    "MEM_PHASE",
-    "MEM_SIGN",
-    "MEM_STEPS",
-    "MEM_TIME",
-    "MEM_V",
-    "N_AUX",
-    "N_MEM",
-    "N_PARAM",
-    "OBS_HIGH",
-    "OBS_LOW",
-    "OBS_SIZE",
-    "action_to_controls",
-    "env_step",
-    "env_step_many",
+    "LIFT_OFF_HEADROOM",
+    "STATUS_BAD_ACTION",
+    "command_from_action",
     "phase_shift_of",
     "plan_slew",
     "slew_rates",
+    "step_copies",
+    "step_copy",
     "write_obs",
 ]

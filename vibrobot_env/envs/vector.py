@@ -5,21 +5,18 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from vibrobot_env.envs import kernel
-from vibrobot_env.envs.core import VibroBotCore, check_action
-
-INFO_KEYS = ("time", "X", "mean_velocity", "target", "phase_shift", "detuning_sign",
-             "stuck_fraction", "amplitude", "n_switches")
+from vibrobot_env.envs import layout
+from vibrobot_env.envs.engine import VibroBotEngine
+from vibrobot_env.envs.layout import INFO_KEYS
 
 
 class VibroBotVectorEnv(VectorEnv):
     """``num_envs`` copies of :class:`~vibrobot_env.envs.vibrobot.VibroBotEnv`.
 
-    Autoreset follows gymnasium's NEXT_STEP mode: the step after a copy's truncation resets
+    Autoreset follows gymnasium's NEXT_STEP mode: the step after a copy's episode end resets
     it (its action is ignored, reward 0) and returns the first observation of the new
     episode.  Truncation is done by the env itself after ``max_episode_steps``.  ``info`` is a
     dict of arrays (keys :data:`INFO_KEYS`, each with its ``_key`` mask); after a reset the
@@ -37,13 +34,12 @@ class VibroBotVectorEnv(VectorEnv):
         if render_mode is not None:
             raise ValueError("VibroBotVectorEnv does not render; use the single env "
                              f"(got render_mode={render_mode!r})")
-        self.core = VibroBotCore(num_envs, config)
+        self.engine = VibroBotEngine(num_envs, config)
         self.num_envs = num_envs
-        self.config = self.core.config
+        self.config = self.engine.config
         self.render_mode = None
-        self.single_action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
-        self.single_observation_space = spaces.Box(kernel.OBS_LOW, kernel.OBS_HIGH,
-                                                   dtype=np.float32)
+        self.single_action_space = layout.action_space()
+        self.single_observation_space = layout.observation_space()
         self.action_space = batch_space(self.single_action_space, num_envs)
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self._needs_reset = np.zeros(num_envs, dtype=np.bool_)
@@ -66,24 +62,22 @@ class VibroBotVectorEnv(VectorEnv):
             if len(seeds) != self.num_envs:
                 raise ValueError(f"got {len(seeds)} seeds for {self.num_envs} envs")
         for i in np.flatnonzero(mask):
-            self.core.reset_one(int(i), seeds[i], options)
+            self.engine.reset_one(int(i), seeds[i], options)
         self._needs_reset[mask] = False
         self._started = True
-        return self.core.obs.copy(), self._with_masks(self.core.infos(), mask)
+        return self.engine.obs.copy(), self._with_masks(self.engine.infos(), mask)
 
     def step(self, actions: Any):
         if not self._started:
             raise RuntimeError("call reset() before step()")
-        acts = check_action(actions, self.num_envs)
         resetting = self._needs_reset.copy()
-        # NEXT_STEP autoreset: copies truncated last step start over; their action is ignored
-        obs, rewards, truncated = self.core.step_all(acts, active=~resetting)
+        # NEXT_STEP autoreset: copies that ended last step start over; their action is ignored
+        obs, rewards, terminated, truncated = self.engine.step_all(actions, active=~resetting)
         for i in np.flatnonzero(resetting):
-            obs[i], _ = self.core.reset_one(int(i))
-        self._needs_reset = truncated.copy()
-        terminated = np.zeros(self.num_envs, dtype=np.bool_)
+            obs[i], _ = self.engine.reset_one(int(i))
+        self._needs_reset = terminated | truncated
         mask = np.ones(self.num_envs, dtype=np.bool_)
-        return obs, rewards, terminated, truncated, self._with_masks(self.core.infos(), mask)
+        return obs, rewards, terminated, truncated, self._with_masks(self.engine.infos(), mask)
 
     @staticmethod
     def _with_masks(infos: dict[str, np.ndarray], mask: np.ndarray) -> dict[str, np.ndarray]:

@@ -2,41 +2,16 @@
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import gymnasium as gym
-import numpy as np
-from gymnasium import spaces
 
-from vibrobot_env.envs import kernel
-from vibrobot_env.envs.core import VibroBotCore, check_action
+from vibrobot_env.envs import layout
+from vibrobot_env.envs.engine import VibroBotEngine
+from vibrobot_env.envs.layout import action_to_controls, controls_to_action
 from vibrobot_env.envs.render import Renderer
 
-
-def action_to_controls(action: Any) -> tuple[float, int]:
-    """``action`` (2,) -> ``(phase_shift [rad] in [0, pi], detuning_sign in {-1, +1})``.
-
-    Component 0 is clipped to [-1, 1] and mapped linearly to [0, pi]; component 1 >= 0 gives +1.
-    """
-    a = check_action(action)
-    phase, sign = kernel.action_to_controls(float(a[0]), float(a[1]))
-    return float(phase), int(sign)
-
-
-def controls_to_action(phase_shift: Any, detuning_sign: Any) -> np.ndarray:
-    """Inverse of :func:`action_to_controls`: ``phase_shift`` in [0, pi] (arrays allowed)."""
-    phase = np.asarray(phase_shift, dtype=np.float64)
-    sign = np.asarray(detuning_sign, dtype=np.float64)
-    if not (np.isfinite(phase).all() and np.isfinite(sign).all()):
-        raise ValueError(f"phase_shift and detuning_sign must be finite, got {phase_shift!r}, "
-                         f"{detuning_sign!r}")
-    if np.any(phase < 0.0) or np.any(phase > math.pi):
-        raise ValueError(f"phase_shift must lie in [0, pi], got {phase_shift!r}")
-    if not np.isin(sign, (-1.0, 1.0)).all():
-        raise ValueError(f"detuning_sign must be +1 or -1, got {detuning_sign!r}")
-    a0 = 2.0 * phase / math.pi - 1.0
-    return np.stack(np.broadcast_arrays(a0, sign), axis=-1).astype(np.float32)
+__all__ = ["VibroBotEnv", "action_to_controls", "controls_to_action"]
 
 
 class VibroBotEnv(gym.Env):
@@ -85,26 +60,33 @@ class VibroBotEnv(gym.Env):
     exact steady-state map), ``a_scale = beta / (sqrt(2) Delta)``.  Everything is measurable on
     the robot (odometry, a spring-deflection sensor, the rotor encoders).
 
-    | Num | Observation                                   | Normalisation        | Bounds    |
-    |-----|-----------------------------------------------|----------------------|-----------|
-    | 0   | mean velocity of X over the last interval     | / v_top              | [-10, 10] |
-    | 1   | target velocity for the coming interval       | / v_top              | [-10, 10] |
-    | 2   | tracking error, obs[1] - obs[0]               | / v_top              | [-20, 20] |
-    | 3   | spring-deflection amplitude at interval end   | / a_scale            | [0, 10]   |
-    | 4   | current phase shift phi0 (folded to [0, pi])  | 2 phi0 / pi - 1      | [-1, 1]   |
-    | 5   | current detuning sign                         | +-1                  | [-1, 1]   |
-    | 6   | mean velocity of the interval before the last | / v_top              | [-10, 10] |
-    | 7   | fraction of the last interval spent stuck     | mean of both bodies  | [0, 1]    |
+    | Num | Name                     | Meaning                                  | Scale      | Bounds    |
+    |-----|--------------------------|------------------------------------------|------------|-----------|
+    | 0   | `mean_velocity`          | mean velocity of X over the last interval | / v_top    | [-10, 10] |
+    | 1   | `target_velocity`        | target for the coming interval           | / v_top    | [-10, 10] |
+    | 2   | `tracking_error`         | `target_velocity - mean_velocity`        | / v_top    | [-20, 20] |
+    | 3   | `spring_amplitude`       | spring-deflection amplitude at the end   | / a_scale  | [0, 10]   |
+    | 4   | `phase_shift`            | current phi0, folded to [0, pi]          | 2phi0/pi-1 | [-1, 1]   |
+    | 5   | `detuning_sign`          | current detuning sign                    | +-1        | [-1, 1]   |
+    | 6   | `previous_mean_velocity` | mean velocity of the interval before     | / v_top    | [-10, 10] |
+    | 7   | `stuck_fraction`         | fraction of the last interval stuck      | both bodies | [0, 1]   |
 
-    Component 6 gives a memoryless policy the velocity trend (the plant's slow dynamics in
-    ``(V, a)`` are second order); component 7 flags stick-dominated motion.  Optional Gaussian
-    noise (``observation_noise``) is added to components 0, 2 and 3.
+    The names, bounds and the layout version (:data:`~vibrobot_env.envs.layout.OBS_LAYOUT`,
+    ``OBS_LAYOUT_VERSION``; index constants ``OBS_MEAN_VELOCITY`` ...) are in
+    :mod:`vibrobot_env.envs.layout`.
+
+    ``previous_mean_velocity`` gives a memoryless policy the velocity trend (the plant's slow
+    dynamics in ``(V, a)`` are second order); ``stuck_fraction`` flags stick-dominated motion.
+    Optional Gaussian noise (``observation_noise``) is added to the measured ``mean_velocity``
+    (and so to ``tracking_error``) and ``spring_amplitude``.
 
     ## Rewards
 
     ``r = -|v - v_target| / v_top - w (|dphi0| / pi + |ds| / 2)``, with ``v`` the interval's
-    mean velocity, ``v_target`` its target and ``w = reward.control_change_weight`` (default
-    0).  The reward is a Python ``float``.
+    mean velocity, ``v_target`` the target of that same interval (the ``target_velocity`` the
+    previous observation showed) and ``w = reward.control_change_weight`` (default 0); ``dphi0``
+    and ``ds`` are the changes of the commanded phase shift and detuning sign.  The reward is
+    a Python ``float``.
 
     ## Starting State
 
@@ -115,7 +97,8 @@ class VibroBotEnv(gym.Env):
     ## Episode End
 
     No termination.  Truncation after ``max_episode_steps`` intervals (default 200, about
-    4300 time units, enough for three settled target changes).
+    4300 time units, enough for three settled target changes).  The single env, the vector
+    env and the SB3 adapter all take this decision from ``VibroBotEngine.episode_end``.
 
     ## Arguments
 
@@ -126,7 +109,9 @@ class VibroBotEnv(gym.Env):
     ``params`` a :class:`~vibrobot_env.VibroParams` or a dict of its fields for this episode.
 
     ``info`` holds ``time, X, mean_velocity, target, phase_shift, detuning_sign,
-    stuck_fraction, amplitude, n_switches`` in the paper's dimensionless units.
+    stuck_fraction, amplitude, n_switches`` in the paper's dimensionless units
+    (:data:`~vibrobot_env.envs.layout.INFO_FIELDS`); ``target`` is the target the last
+    interval was scored against.
 
     ## Vectorized environment
 
@@ -146,38 +131,37 @@ class VibroBotEnv(gym.Env):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or "
                              f"None, got {render_mode!r}")
-        self.core = VibroBotCore(1, config)
-        self.config = self.core.config
-        self.params = self.core.params
+        self.engine = VibroBotEngine(1, config)
+        self.config = self.engine.config
+        self.params = self.engine.params
         self.render_mode = render_mode
-        self.action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
-        self.observation_space = spaces.Box(kernel.OBS_LOW, kernel.OBS_HIGH, dtype=np.float32)
+        self.action_space = layout.action_space()
+        self.observation_space = layout.observation_space()
         self._renderer: Renderer | None = None
         if render_mode == "rgb_array":
-            self._renderer = Renderer(self.config["render"], self.core.scales.velocity)
+            self._renderer = Renderer(self.config["render"], self.engine.scales.velocity)
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
-        obs, info = self.core.reset_one(0, seed=seed, options=options)
+        obs, info = self.engine.reset_one(0, seed=seed, options=options)
         if self._renderer is not None:
             self._renderer.clear()
         return obs, info
 
     def step(self, action: Any):
-        a = check_action(action)
-        obs, reward, truncated = self.core.step_one(0, a)
-        info = self.core.info(0)
+        obs, reward, terminated, truncated = self.engine.step_one(0, action)
+        info = self.engine.info(0)
         if self._renderer is not None:
             self._renderer.record(info)
-        return obs, reward, False, truncated, info
+        return obs, reward, terminated, truncated, info
 
     def render(self):
         if self.render_mode is None:
             gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array'")
             return None
         assert self._renderer is not None
-        return self._renderer.draw(self.core.states[0], self.core.info(0) if self.core.steps[0]
-                                   else None)
+        return self._renderer.draw(self.engine.states[0],
+                                   self.engine.info(0) if self.engine.steps[0] else None)
 
     def close(self):
         self._renderer = None

@@ -1,0 +1,295 @@
+"""Batched engine behind :class:`VibroBotEnv`, :class:`VibroBotVectorEnv` and the SB3 adapter.
+
+It owns N copies of the plant: states, per-episode parameters, target schedules, random
+generators and step counters, all laid out as :mod:`vibrobot_env.envs.layout` names them.
+All three front ends call it, so a given seed and action sequence produce the same
+trajectory in each of them, and :meth:`VibroBotEngine.episode_end` decides for all of them
+when an episode ends.  Copy ``i`` of a vector env seeded with ``seed`` uses ``seed + i``,
+like gymnasium's ``SyncVectorEnv``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from vibrobot_env.config import make_config, plant_params
+from vibrobot_env.dynamics import SwitchAccumulationError, amplitude_of, check_state
+from vibrobot_env.dynamics import make_state as make_plant_state
+from vibrobot_env.envs import kernel, layout
+from vibrobot_env.envs.layout import (
+    M_DETUNING_SIGN,
+    M_PHASE_COMMAND,
+    M_STEPS,
+    M_TIME,
+    O_AMPLITUDE,
+    O_DETUNING_SIGN,
+    O_PHASE_COMMAND,
+    O_PHASE_SHIFT,
+    O_REWARD,
+    O_STATUS,
+    O_TARGET,
+    O_TERMINAL_EVENT,
+    O_X,
+)
+from vibrobot_env.envs.targets import sample_schedule, schedule_from_option
+from vibrobot_env.exact_map import exact_velocity_map
+from vibrobot_env.params import VibroParams
+
+RESET_OPTION_KEYS = ("state", "target_schedule", "params")
+
+
+@dataclass(frozen=True)
+class PlantScales:
+    """Normalisation of the observation: reachable steady velocities and the amplitude scale."""
+
+    v_min: float
+    v_max: float
+    amplitude: float
+
+    @property
+    def velocity(self) -> float:
+        """Top speed ``max(|v_min|, |v_max|)``: the reward and velocity normaliser."""
+        return max(abs(self.v_min), abs(self.v_max))
+
+
+def plant_scales(params: VibroParams) -> PlantScales:
+    """Reachable steady-velocity range from the exact steady-state map, and the amplitude scale
+    ``beta / (sqrt(2) delta)`` (eq. 35 at delta -> 0: the steady amplitude at phi0 = pi)."""
+    amp = params.beta / (math.sqrt(2.0) * params.delta)
+    vmap = exact_velocity_map(params)
+    return PlantScales(float(vmap.v_min), float(vmap.v_max), amp)
+
+
+class VibroBotEngine:
+    """N plants stepped by one compiled call; see :mod:`vibrobot_env.envs.vibrobot`.
+
+    Per-copy arrays (rows are copies; columns are the slots of :mod:`~vibrobot_env.envs.layout`):
+    ``records`` holds the float64 fields of each copy, viewed as ``states`` (plant states),
+    ``copy_params``, ``memory``, ``noise`` (the measurement noise of the coming step) and
+    ``outputs``; ``obs`` (float32) and ``targets`` (per-step schedules) are separate arrays.
+    """
+
+    params: VibroParams
+    """The nominal plant (a copy's episode may differ: :attr:`episode_params`)."""
+
+    def __init__(self, num_envs: int, config: dict[str, Any] | None = None):
+        if not isinstance(num_envs, int) or num_envs < 1:
+            raise ValueError(f"num_envs must be a positive int, got {num_envs!r}")
+        self.n = num_envs
+        self.config = make_config(config)
+        self.params = plant_params(self.config)
+        self.scales = plant_scales(self.params)
+        cfg_t = self.config["target"]
+        if cfg_t["range"] is not None:
+            self.target_range = (float(cfg_t["range"][0]), float(cfg_t["range"][1]))
+        else:
+            m = cfg_t["range_margin"]
+            self.target_range = (m * self.scales.v_min, m * self.scales.v_max)
+        self.max_steps = int(self.config["max_episode_steps"])
+        self.randomized = {k: v for k, v in self.config["domain_randomization"].items()
+                           if v is not None}
+        noise = self.config["observation_noise"]
+        self.noise_std = (float(noise["velocity"]), float(noise["amplitude"]))
+        self._check_speeds()
+        self.records = np.zeros((self.n, layout.RECORD_SIZE))
+        self.states = layout.record_field(self.records, "state")
+        self.copy_params = layout.record_field(self.records, "params")
+        self.memory = layout.record_field(self.records, "memory")
+        self.noise = layout.record_field(self.records, "noise")
+        self.outputs = layout.record_field(self.records, "outputs")
+        self.episode_params: list[VibroParams] = [self.params] * self.n
+        self.targets = np.zeros((self.n, self.max_steps))
+        self.obs = np.zeros((self.n, layout.OBS_SIZE), dtype=np.float32)
+        self.rngs = [np.random.default_rng() for _ in range(self.n)]
+        # row views for the single-copy fast path (the arrays above are never reallocated)
+        self._rows = [(self.records[i], self.targets[i], self.obs[i], self.outputs[i],
+                       self.memory[i]) for i in range(self.n)]
+        for i in range(self.n):
+            self._set_params(i, self.params)
+
+    # ------------------------------------------------------------------ set-up helpers
+    def _check_speeds(self) -> None:
+        """Eq. (9) and non-resonance for every rotor speed the env can use (construction time)."""
+        slew = float(self.config["phase_slew"])
+        prm0 = self.params
+        corners = [prm0]
+        if self.randomized:
+            lo = {k: v[0] for k, v in self.randomized.items()}
+            hi = {k: v[1] for k, v in self.randomized.items()}
+            try:
+                corners = [prm0.replace(**lo), prm0.replace(**hi),
+                           prm0.replace(**{**lo, "alpha": hi.get("alpha", prm0.alpha)})]
+            except ValueError as err:
+                raise ValueError(f"config key 'domain_randomization': {err}") from None
+        for prm in corners:
+            for sign in (1, -1):
+                nu = prm.rotor_speed(sign)
+                up, down = kernel.slew_rates(prm.alpha, nu, slew)
+                for speed in (nu, nu + up, nu - down):
+                    try:
+                        prm.check_rotor_speed(speed, f"rotor speed (sign {sign:+d}, slew)")
+                    except ValueError as err:
+                        raise ValueError(f"config key 'phase_slew' = {slew}: {err}") from None
+
+    def _set_params(self, i: int, prm: VibroParams) -> None:
+        self.episode_params[i] = prm
+        c = self.config
+        values = {"eps": prm.eps, "alpha": prm.alpha, "beta": prm.beta, "delta": prm.delta,
+                  "periods_per_step": c["periods_per_step"], "phase_slew": c["phase_slew"],
+                  "velocity_scale": self.scales.velocity,
+                  "amplitude_scale": self.scales.amplitude,
+                  "control_change_weight": c["reward"]["control_change_weight"]}
+        self.copy_params[i] = [values[name] for name in layout.PARAM_SLOTS]
+
+    def _sample_params(self, rng: np.random.Generator) -> VibroParams:
+        if not self.randomized:
+            return self.params
+        draws = {k: float(rng.uniform(lo, hi)) for k, (lo, hi) in sorted(self.randomized.items())}
+        return self.params.replace(**draws)
+
+    def _params_from_option(self, prm: Any) -> VibroParams:
+        if isinstance(prm, dict):
+            try:
+                prm = self.params.replace(**prm)
+            except (TypeError, ValueError) as err:
+                raise ValueError(f"reset option 'params': {err}") from None
+        if not isinstance(prm, VibroParams):
+            raise ValueError(f"reset option 'params' must be VibroParams or a dict, got {prm!r}")
+        return prm
+
+    def _state_from_option(self, state: Any, prm: VibroParams, nu: float) -> np.ndarray:
+        st = np.asarray(state, dtype=np.float64)
+        if st.shape == (6,):
+            if not np.isfinite(st).all():
+                raise ValueError(f"reset option 'state' must be finite, got {st.tolist()}")
+            return make_plant_state(prm, *st, rotor_speeds=(nu, nu))
+        try:
+            return check_state(st, "reset option 'state'")
+        except ValueError as err:
+            raise ValueError(f"{err} (or give 6 values x1, x2, v1, v2, phi1, phi2)") from None
+
+    # ------------------------------------------------------------------ reset / step
+    def reset_one(self, i: int, seed: int | None = None,
+                  options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+        """Start a new episode in copy ``i``; returns its observation and info."""
+        if seed is not None:
+            self.rngs[i] = np.random.default_rng(seed)
+        options = dict(options or {})
+        unknown = set(options) - set(RESET_OPTION_KEYS)
+        if unknown:
+            raise ValueError(f"unknown reset option(s) {sorted(unknown)}; known: "
+                             f"{list(RESET_OPTION_KEYS)}")
+        rng = self.rngs[i]
+        prm = self._sample_params(rng)
+        if options.get("params") is not None:
+            prm = self._params_from_option(options["params"])
+        if options.get("target_schedule") is None:
+            targets = sample_schedule(rng, self.config["target"], self.target_range,
+                                      self.max_steps)
+        else:
+            targets = schedule_from_option(options["target_schedule"], self.max_steps)
+        self._set_params(i, prm)
+        nu = prm.rotor_speed(+1)
+        if options.get("state") is not None:
+            st = self._state_from_option(options["state"], prm, nu)
+        else:
+            st = make_plant_state(prm, rotor_speeds=(nu, nu))
+        self.states[i] = st
+        self.targets[i] = targets
+        phase = float(kernel.phase_shift_of(st))
+        mem = self.memory[i]
+        mem[:] = 0.0
+        mem[M_PHASE_COMMAND] = phase
+        mem[M_DETUNING_SIGN] = 1.0
+        amp = amplitude_of(st, nu)
+        kernel.write_obs(self.obs[i], 0.0, targets[0] / self.scales.velocity,
+                         amp / self.scales.amplitude, phase, 1.0, 0.0, 0.0)
+        out = self.outputs[i]
+        out[:] = 0.0
+        out[O_AMPLITUDE] = amp
+        out[O_PHASE_SHIFT] = phase
+        out[O_DETUNING_SIGN] = 1.0
+        out[O_X] = 0.5 * (st[0] + st[1])
+        out[O_PHASE_COMMAND] = phase
+        out[O_TARGET] = targets[0]
+        return self.obs[i].copy(), self.info(i)
+
+    @property
+    def steps(self) -> np.ndarray:
+        """Steps since reset, per copy."""
+        return self.memory[:, M_STEPS].astype(np.int64)
+
+    def _draw_noise(self, i: int) -> None:
+        """Measurement noise of copy ``i``'s coming step, from its generator."""
+        std_v, std_a = self.noise_std
+        rng = self.rngs[i]
+        self.noise[i, 0] = float(rng.normal(0.0, std_v)) if std_v > 0 else 0.0
+        self.noise[i, 1] = float(rng.normal(0.0, std_a)) if std_a > 0 else 0.0
+
+    def episode_end(self, i: int | None = None) -> tuple[Any, Any]:
+        """``(terminated, truncated)`` of copy ``i`` (bools) or of all copies (bool arrays),
+        by :func:`layout.episode_end`."""
+        if i is None:
+            return layout.episode_end(self.outputs[:, O_TERMINAL_EVENT], self.memory[:, M_STEPS],
+                                      self.max_steps)
+        terminated, truncated = layout.episode_end(self.outputs[i, O_TERMINAL_EVENT],
+                                                   self.memory[i, M_STEPS], self.max_steps)
+        return bool(terminated), bool(truncated)
+
+    def step_one(self, i: int, action: Any) -> tuple[np.ndarray, float, bool, bool]:
+        """Step copy ``i`` (fast path for the single env); returns obs, reward, terminated,
+        truncated.  ``action`` is validated as :func:`layout.check_action` says."""
+        if (type(action) is not np.ndarray or action.shape != (2,)
+                or action.dtype not in (np.float32, np.float64)):
+            action = layout.check_action(action)
+        if self.noise_std != (0.0, 0.0):
+            self._draw_noise(i)
+        record, targets, obs, outputs, memory = self._rows[i]
+        status = kernel.step_copy(record, action, targets, obs)
+        if status != 0:
+            raise self._failure(i, status, action)
+        terminated, truncated = layout.episode_end(outputs[O_TERMINAL_EVENT], memory[M_STEPS],
+                                                   self.max_steps)
+        return obs.copy(), float(outputs[O_REWARD]), bool(terminated), bool(truncated)
+
+    def step_all(self, actions: np.ndarray, active: np.ndarray | None = None
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Step all copies (or those with ``active[i]``) in one parallel compiled call.
+
+        Returns obs, rewards, terminated, truncated; inactive copies keep their observation,
+        reward 0 and are neither terminated nor truncated.
+        """
+        actions = layout.check_action(actions, self.n)
+        active = np.ones(self.n, dtype=np.bool_) if active is None else active
+        if self.noise_std != (0.0, 0.0):
+            for i in np.flatnonzero(active):
+                self._draw_noise(int(i))
+        kernel.step_copies(self.records, actions, self.targets, self.obs, active)
+        failed = np.flatnonzero(self.outputs[:, O_STATUS] != 0)
+        if failed.size:
+            raise self._failure(int(failed[0]), int(self.outputs[failed[0], O_STATUS]),
+                                actions[failed[0]])
+        rewards = np.where(active, self.outputs[:, O_REWARD], 0.0)
+        terminated, truncated = self.episode_end()
+        return self.obs.copy(), rewards, terminated & active, truncated & active
+
+    def _failure(self, i: int, status: int, action: np.ndarray) -> Exception:
+        if status == kernel.STATUS_BAD_ACTION:
+            return ValueError(f"action must be finite, got {np.asarray(action).tolist()}")
+        return SwitchAccumulationError(
+            f"plant integration failed in env copy {i} (status {status}) at "
+            f"t = {self.memory[i, M_TIME]:.6g}: switches accumulated; "
+            f"params {self.episode_params[i]}"
+        )
+
+    def info(self, i: int) -> dict[str, Any]:
+        """Physical quantities of copy ``i`` after its last step (dimensionless units)."""
+        return layout.info_from_outputs(self.outputs[i])
+
+    def infos(self) -> dict[str, np.ndarray]:
+        """:meth:`info` of all copies as arrays."""
+        return layout.infos_from_outputs(self.outputs)

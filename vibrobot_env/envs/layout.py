@@ -1,0 +1,266 @@
+"""The VibroBot env's data contract, by name: parameter, output and memory slots, the
+observation layout and its version, the spaces, the action mapping and the ``info`` table.
+
+The compiled step (:mod:`vibrobot_env.envs.kernel`) and the batch engine
+(:mod:`vibrobot_env.envs.engine`) index their float arrays only through the slot names
+defined here, and agents read the observation layout from here.  The slot numbers are an
+implementation detail; the names are the contract.
+
+Per-copy arrays of the engine (float64 unless noted):
+
+* ``params`` (:data:`PARAM_SLOTS`): the plant and env settings of the copy's episode.
+* ``outputs`` (:data:`OUTPUT_SLOTS`): what the last step measured and decided.
+* ``memory`` (:data:`MEMORY_SLOTS`): what the next step needs to remember.
+* ``noise``: the measurement noise of the coming step (velocity, amplitude).
+* ``obs`` (float32, :data:`OBS_COMPONENTS`): the observation.
+
+The float64 arrays of one copy are consecutive fields of one record, a row of the engine's
+``records`` array (:data:`RECORD_FIELDS`), so that the compiled step takes one argument for
+all of them and allocates nothing.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+
+from vibrobot_env.dynamics import STATE_SIZE
+
+# ----------------------------------------------------------------------------- parameters
+#: Names of the per-copy parameter slots, in slot order.
+PARAM_SLOTS = (
+    "eps",  # eq. (5): friction-to-spring force ratio
+    "alpha",  # eq. (5): rotor-mass ratio
+    "beta",  # eq. (5): unbalance forcing
+    "delta",  # detuning |Delta| of eq. (11)
+    "periods_per_step",  # excitation periods 2 pi / nu per control interval
+    "phase_slew",  # largest rotor-2 speed offset while the phase shift changes
+    "velocity_scale",  # v_top: velocity normaliser of observation and reward
+    "amplitude_scale",  # a_scale: spring-amplitude normaliser of the observation
+    "control_change_weight",  # reward weight on control changes
+)
+(P_EPS, P_ALPHA, P_BETA, P_DELTA, P_PERIODS_PER_STEP, P_PHASE_SLEW, P_VELOCITY_SCALE,
+ P_AMPLITUDE_SCALE, P_CONTROL_CHANGE_WEIGHT) = range(len(PARAM_SLOTS))
+N_PARAM = len(PARAM_SLOTS)
+
+# ----------------------------------------------------------------------------- step outputs
+#: Names of the per-copy output slots written by every step (and by reset), in slot order.
+OUTPUT_SLOTS = (
+    "status",  # plant integration status (dynamics.STATUS_OK on success)
+    "mean_velocity",  # mean velocity of X = (x1 + x2) / 2 over the interval
+    "amplitude",  # spring-deflection amplitude at the interval's end
+    "stuck_fraction",  # fraction of the interval spent stuck, mean of both bodies
+    "n_switches",  # contact-mode switches during the interval
+    "duration",  # length of the interval [time units]
+    "phase_shift",  # actual phase shift at the interval's end, folded to [0, pi]
+    "detuning_sign",  # detuning sign used during the interval
+    "X",  # position of the centre at the interval's end
+    "reward",  # reward of the interval
+    "phase_command",  # commanded phase shift [rad] in [0, pi]
+    "target",  # target velocity the interval was scored against
+    "time",  # time since reset at the interval's end
+    "terminal_event",  # why the episode ended early (TERMINAL_NONE: it did not)
+)
+(O_STATUS, O_MEAN_VELOCITY, O_AMPLITUDE, O_STUCK_FRACTION, O_N_SWITCHES, O_DURATION,
+ O_PHASE_SHIFT, O_DETUNING_SIGN, O_X, O_REWARD, O_PHASE_COMMAND, O_TARGET, O_TIME,
+ O_TERMINAL_EVENT) = range(len(OUTPUT_SLOTS))
+#: ``outputs[O_TERMINAL_EVENT]`` of a step after which the episode goes on.
+TERMINAL_NONE = 0
+N_OUTPUT = len(OUTPUT_SLOTS)
+
+# ----------------------------------------------------------------------------- memory
+#: Names of the per-copy memory slots carried from one step to the next, in slot order.
+MEMORY_SLOTS = (
+    "phase_command",  # last commanded phase shift (the control-change penalty's reference)
+    "detuning_sign",  # last detuning sign
+    "mean_velocity",  # last interval's mean velocity (observation "previous_mean_velocity")
+    "time",  # time since reset
+    "steps",  # control steps since reset
+)
+M_PHASE_COMMAND, M_DETUNING_SIGN, M_MEAN_VELOCITY, M_TIME, M_STEPS = range(len(MEMORY_SLOTS))
+N_MEMORY = len(MEMORY_SLOTS)
+
+
+# ----------------------------------------------------------------------------- records
+#: Per-copy record: ``(field, length)`` in order; each field is a slice of the record.
+#: ``scratch`` is working space of the compiled step (rotor-speed pieces and core outputs).
+RECORD_FIELDS = (
+    ("state", STATE_SIZE),  # the plant state (vibrobot_env.dynamics)
+    ("params", N_PARAM),
+    ("memory", N_MEMORY),
+    ("noise", 2),
+    ("outputs", N_OUTPUT),
+    ("scratch", 12),
+)
+R_STATE = 0
+R_PARAMS = R_STATE + STATE_SIZE
+R_MEMORY = R_PARAMS + N_PARAM
+R_NOISE = R_MEMORY + N_MEMORY
+R_OUTPUTS = R_NOISE + 2
+R_SCRATCH = R_OUTPUTS + N_OUTPUT
+RECORD_SIZE = R_SCRATCH + 12
+
+
+def record_field(records: np.ndarray, name: str) -> np.ndarray:
+    """The view of field ``name`` in ``records`` (one record (RECORD_SIZE,) or (N, RECORD_SIZE))."""
+    start = 0
+    for field, length in RECORD_FIELDS:
+        if field == name:
+            return records[..., start:start + length]
+        start += length
+    raise KeyError(f"no record field {name!r}; fields: {[f for f, _ in RECORD_FIELDS]}")
+
+
+# ----------------------------------------------------------------------------- observation
+@dataclass(frozen=True)
+class ObsComponent:
+    """One observation component: its name, meaning, normalisation and bounds."""
+
+    name: str
+    meaning: str
+    normalisation: str
+    low: float
+    high: float
+
+
+#: The observation, component by component (see the env docstring for the physics).
+OBS_COMPONENTS = (
+    ObsComponent("mean_velocity", "mean velocity of X over the last interval", "/ v_top",
+                 -10.0, 10.0),
+    ObsComponent("target_velocity", "target velocity for the coming interval", "/ v_top",
+                 -10.0, 10.0),
+    ObsComponent("tracking_error", "target_velocity - mean_velocity", "/ v_top", -20.0, 20.0),
+    ObsComponent("spring_amplitude", "spring-deflection amplitude at the interval's end",
+                 "/ a_scale", 0.0, 10.0),
+    ObsComponent("phase_shift", "current phase shift phi0, folded to [0, pi]",
+                 "2 phi0 / pi - 1", -1.0, 1.0),
+    ObsComponent("detuning_sign", "current detuning sign", "+-1", -1.0, 1.0),
+    ObsComponent("previous_mean_velocity", "mean velocity of the interval before the last",
+                 "/ v_top", -10.0, 10.0),
+    ObsComponent("stuck_fraction", "fraction of the last interval spent stuck",
+                 "mean of both bodies", 0.0, 1.0),
+)
+#: Component names in observation order.
+OBS_LAYOUT = tuple(c.name for c in OBS_COMPONENTS)
+#: Bumped whenever the meaning, order or normalisation of the observation changes; stored
+#: with trained models so that a model trained on another layout is refused when loaded.
+OBS_LAYOUT_VERSION = 1
+OBS_SIZE = len(OBS_COMPONENTS)
+(OBS_MEAN_VELOCITY, OBS_TARGET_VELOCITY, OBS_TRACKING_ERROR, OBS_SPRING_AMPLITUDE,
+ OBS_PHASE_SHIFT, OBS_DETUNING_SIGN, OBS_PREVIOUS_MEAN_VELOCITY,
+ OBS_STUCK_FRACTION) = range(OBS_SIZE)
+OBS_LOW = np.array([c.low for c in OBS_COMPONENTS], dtype=np.float32)
+OBS_HIGH = np.array([c.high for c in OBS_COMPONENTS], dtype=np.float32)
+
+# ----------------------------------------------------------------------------- info
+#: ``info`` keys, each read from the named output slot and converted with the given type.
+INFO_FIELDS = (
+    ("time", O_TIME, float),
+    ("X", O_X, float),
+    ("mean_velocity", O_MEAN_VELOCITY, float),
+    ("target", O_TARGET, float),
+    ("phase_shift", O_PHASE_SHIFT, float),
+    ("detuning_sign", O_DETUNING_SIGN, int),
+    ("stuck_fraction", O_STUCK_FRACTION, float),
+    ("amplitude", O_AMPLITUDE, float),
+    ("n_switches", O_N_SWITCHES, int),
+)
+INFO_KEYS = tuple(name for name, _, _ in INFO_FIELDS)
+
+
+def _info_builder():
+    """``info_from_outputs``, generated from :data:`INFO_FIELDS` as one dict display.
+
+    The single env builds an ``info`` every step; a generated literal costs half of a loop
+    over the table (about 0.6 us against 1.4 us), and the table stays the only statement.
+    """
+    items = ", ".join(f"{name!r}: {'int' if kind is int else ''}(row[{slot}])"
+                      for name, slot, kind in INFO_FIELDS)
+    source = f"def info_from_outputs(outputs):\n    row = outputs.tolist()\n    return {{{items}}}\n"
+    namespace: dict[str, Any] = {}
+    exec(source, namespace)  # built from the constant table above, no outside input
+    builder = namespace["info_from_outputs"]
+    builder.__doc__ = "The ``info`` dict of one copy from its output row (Python scalars)."
+    return builder
+
+
+info_from_outputs = _info_builder()
+
+
+def infos_from_outputs(outputs: np.ndarray) -> dict[str, np.ndarray]:
+    """The ``info`` dict of N copies from their output rows (arrays of length N)."""
+    return {name: outputs[:, slot].astype(np.int64 if kind is int else np.float64)
+            for name, slot, kind in INFO_FIELDS}
+
+
+# ----------------------------------------------------------------------------- spaces
+def action_space() -> spaces.Box:
+    """``Box(-1, 1, (2,), float32)``: phase command and direction (see :func:`action_to_controls`)."""
+    return spaces.Box(-1.0, 1.0, (2,), np.float32)
+
+
+def observation_space() -> spaces.Box:
+    """``Box(OBS_LOW, OBS_HIGH, (OBS_SIZE,), float32)``."""
+    return spaces.Box(OBS_LOW, OBS_HIGH, dtype=np.float32)
+
+
+# ----------------------------------------------------------------------------- actions
+#: Action component 0 is the phase command, component 1 the direction.
+ACTION_PHASE, ACTION_DIRECTION = 0, 1
+
+
+def check_action(action: Any, n: int | None = None) -> np.ndarray:
+    """Validate an action (shape (2,), or (n, 2) for n copies) as float64; NaN/inf raise.
+
+    Out-of-range values are allowed: component 0 is clipped to [-1, 1], component 1 only
+    matters by its sign.
+    """
+    arr = np.asarray(action, dtype=np.float64)
+    shape = (2,) if n is None else (n, 2)
+    if arr.shape != shape:
+        raise ValueError(f"action must have shape {shape}, got {arr.shape}")
+    if not np.isfinite(arr).all():
+        raise ValueError(f"action must be finite, got {arr.tolist()}")
+    return arr
+
+
+def action_to_controls(action: Any) -> tuple[float, int]:
+    """``action`` (2,) -> ``(phase_shift [rad] in [0, pi], detuning_sign in {-1, +1})``.
+
+    Component 0 is clipped to [-1, 1] and mapped linearly, ``phi0 = (a0 + 1) pi / 2``;
+    component 1 >= 0 gives detuning sign +1, < 0 gives -1.
+    """
+    a = check_action(action)
+    a0 = min(max(float(a[ACTION_PHASE]), -1.0), 1.0)
+    return 0.5 * (a0 + 1.0) * math.pi, 1 if a[ACTION_DIRECTION] >= 0.0 else -1
+
+
+def controls_to_action(phase_shift: Any, detuning_sign: Any) -> np.ndarray:
+    """Inverse of :func:`action_to_controls`: ``phase_shift`` in [0, pi] (arrays allowed)."""
+    phase = np.asarray(phase_shift, dtype=np.float64)
+    sign = np.asarray(detuning_sign, dtype=np.float64)
+    if not (np.isfinite(phase).all() and np.isfinite(sign).all()):
+        raise ValueError(f"phase_shift and detuning_sign must be finite, got {phase_shift!r}, "
+                         f"{detuning_sign!r}")
+    if np.any(phase < 0.0) or np.any(phase > math.pi):
+        raise ValueError(f"phase_shift must lie in [0, pi], got {phase_shift!r}")
+    if not np.isin(sign, (-1.0, 1.0)).all():
+        raise ValueError(f"detuning_sign must be +1 or -1, got {detuning_sign!r}")
+    a0 = 2.0 * phase / math.pi - 1.0
+    return np.stack(np.broadcast_arrays(a0, sign), axis=-1).astype(np.float32)
+
+
+# ----------------------------------------------------------------------------- episode end
+def episode_end(terminal_event: Any, steps: Any, max_steps: int) -> tuple[Any, Any]:
+    """``(terminated, truncated)`` from the output slot ``terminal_event`` and the steps taken
+    since reset (scalars or arrays over copies).
+
+    An episode terminates when its last step reported a terminal event (VibroBot-v0 has
+    none) and is truncated after ``max_steps`` control intervals.  The single env, the
+    native vector env and the SB3 adapter all decide the episode end here.
+    """
+    return terminal_event != TERMINAL_NONE, steps >= max_steps
