@@ -13,7 +13,6 @@ imports torch or stable-baselines3.
 
 from vibrobot_env.averaged import (
     AveragedTrajectory,
-    Controls,
     SteadyState,
     approximate_steady_state,
     controls_for_velocity,
@@ -23,6 +22,7 @@ from vibrobot_env.averaged import (
     steady_states,
     steady_velocity,
 )
+from vibrobot_env.controls import Controls
 from vibrobot_env.dynamics import (
     STATE_SIZE,
     StepResult,

@@ -142,6 +142,7 @@ from functools import lru_cache
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from vibrobot_env.controls import Controls
 from vibrobot_env.params import VibroParams, check_detuning_sign, check_phase_shift
 
 
@@ -806,24 +807,6 @@ def steady_velocity(
 
 
 # ===================================================================== controls (inverse)
-@dataclass(frozen=True)
-class Controls:
-    """Rotor settings the averaged model prescribes for a target steady velocity.
-
-    Attributes
-    ----------
-    phi0: phase shift(s) between the rotors [rad], in [0, pi].
-    detuning_sign: sign(s) of the detuning Delta, in {-1, +1} (rotor speed
-        ``sqrt(2) + detuning_sign * eps * delta``).
-    saturated: True where ``|v_target|`` exceeds :func:`max_velocity`; then phi0 = pi and the
-        model's steady velocity is ``+-max_velocity`` instead of the target.
-    """
-
-    phi0: NDArray[np.float64] | float
-    detuning_sign: NDArray[np.int64] | int
-    saturated: NDArray[np.bool_] | bool
-
-
 def controls_for_velocity(params: VibroParams, v_target: ArrayLike) -> Controls:
     """Invert the averaged model: the (phi0, detuning_sign) whose stable steady velocity is
     ``v_target`` (scalar or array; the result has the same shape).
