@@ -40,12 +40,12 @@ from vibrobot_env.exact_map import (
     FORMAT_VERSION,
     MapSettings,
     VelocityMap,
-    _cache_file,
-    _check_grid,
-    _grid_hash,
-    _map_key,
+    cache_file_path,
     compute_velocity_map,
+    grid_sha256,
     load_velocity_map,
+    map_key,
+    resolve_grid,
 )
 from vibrobot_env.params import VibroParams
 
@@ -63,8 +63,8 @@ class MapJob:
         self.delta, self.eps = float(delta), float(eps)
         self.params = VibroParams(eps=self.eps, alpha=base.alpha, beta=base.beta,
                                   delta=self.delta)
-        self.key = _map_key(self.params, grid, settings)
-        self.path = _cache_file(self.key, out)
+        self.key = map_key(self.params, grid, settings)
+        self.path = cache_file_path(self.key, out)
 
     def done(self) -> VelocityMap | None:
         """The map already in the output folder, if it is there and matches."""
@@ -93,7 +93,7 @@ def map_jobs(deltas: Any, eps: Any, out_dir: str | os.PathLike[str],
     pair whose plant is invalid (e.g. the bodies would lift off, eq. 9)."""
     base = VibroParams.prototype() if base is None else base
     settings = MapSettings() if settings is None else settings
-    g = _check_grid(grid, n_phi)
+    g = resolve_grid(grid, n_phi)
     deltas, eps = _values(deltas, "deltas"), _values(eps, "eps")
     out = Path(out_dir)
     jobs, bad = [], []
@@ -141,7 +141,7 @@ def _write_index(out: Path, base: VibroParams, deltas: list[float], eps: list[fl
         "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
         "base": {"alpha": base.alpha, "beta": base.beta},
         "deltas": deltas, "eps": eps, "n_phi": int(grid.size),
-        "grid_sha256": _grid_hash(grid), "settings": asdict(settings),
+        "grid_sha256": grid_sha256(grid), "settings": asdict(settings),
         "complete": all(j.key in entries for j in jobs), "wall_time_s": round(wall, 2),
         "maps": [entries[j.key] for j in jobs if j.key in entries],
     }

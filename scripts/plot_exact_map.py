@@ -15,12 +15,8 @@ import argparse
 import math
 from pathlib import Path
 
-from vibrobot_env.exact_map import (
-    compare_with_averaged,
-    comparison_markdown,
-    exact_velocity_map,
-    plot_exact_vs_averaged,
-)
+from vibrobot_env.exact_map import exact_velocity_map
+from vibrobot_env.paper import compare_with_averaged, comparison_markdown, plot_exact_vs_averaged
 
 
 def main() -> None:

@@ -1,5 +1,6 @@
 """Tests of vibrobot_env.exact_map: the packaged exact steady-state map, its interpolation,
-inverse, symmetry handling, file format and caches.
+inverse, symmetry handling, file format and caches (its comparison with the averaged theory is
+tested in test_paper_comparison.py).
 
 Reference values are computed here with the exact core directly (``simulate`` from rest over a
 long horizon, averaged over the last whole periods), independent of the map's chunk loop and
@@ -18,7 +19,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from vibrobot_env import exact_map as em
-from vibrobot_env.averaged import Controls
+from vibrobot_env.controls import Controls
 from vibrobot_env.dynamics import amplitude_of, make_state, simulate
 from vibrobot_env.params import VibroParams
 
@@ -350,6 +351,9 @@ def test_non_prototype_map_computes_and_caches(cache_tmp, monkeypatch):
     assert m1.converged.all()
     files = cache_files(cache_tmp)
     assert len(files) == 1
+    # the file is named by the public naming contract (as `vibrobot map` names its files)
+    key = em.map_key(OTHER, em.resolve_grid(n_phi=7), FAST)
+    assert m1.meta["key"] == key and files == [em.cache_file_path(key, cache_tmp)]
     # independent check of one node with the core
     v_ref, _ = steady_from_rest(OTHER, m1.phi0_grid[5], -1)
     assert m1.velocity_grid[1, 5] == pytest.approx(v_ref, rel=1e-3, abs=1e-4)
@@ -361,7 +365,7 @@ def test_non_prototype_map_computes_and_caches(cache_tmp, monkeypatch):
         raise AssertionError("recomputed although a valid cache file exists")
 
     em.clear_memory_cache()
-    monkeypatch.setattr(em, "compute_velocity_map", boom)
+    monkeypatch.setattr(em.cache, "compute_velocity_map", boom)  # where exact_velocity_map calls it
     m2 = em.exact_velocity_map(OTHER, n_phi=7, settings=FAST)
     np.testing.assert_array_equal(m2.velocity_grid, m1.velocity_grid)
     # a different grid is a different key
@@ -411,28 +415,3 @@ def test_cache_dir_resolution(monkeypatch, tmp_path):
     assert em.cache_dir() == tmp_path / "vibrobot"
     monkeypatch.delenv("XDG_CACHE_HOME")
     assert em.cache_dir().parts[-2:] == (".cache", "vibrobot")
-
-
-# ============================================================================ comparison
-def test_compare_with_averaged(vmap):
-    rows = em.compare_with_averaged(vmap, [0.0, math.pi / 2, math.pi])
-    assert len(rows) == 6
-    at0 = [r for r in rows if r["phi0"] == 0.0]
-    assert all(math.isnan(r["v_averaged"]) for r in at0)  # no averaged steady state at 0
-    for r in rows:
-        assert r["v_exact"] == vmap.velocity(r["phi0"], r["sign"])
-    table = em.comparison_markdown(rows)
-    assert table.count("\n") == len(rows) + 1 and "π/2" in table
-
-
-def test_plot(vmap):
-    matplotlib = pytest.importorskip("matplotlib")
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots()
-    assert em.plot_exact_vs_averaged(ax, vmap, n_points=40) is ax
-    assert em.plot_exact_vs_averaged(ax, vmap, quantity="amplitude", n_points=40) is ax
-    with pytest.raises(ValueError, match="quantity"):
-        em.plot_exact_vs_averaged(ax, vmap, quantity="nope")
-    plt.close(fig)

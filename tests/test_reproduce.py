@@ -1,4 +1,4 @@
-"""Tests of ``vibrobot reproduce`` (vibrobot_env.reproduce, vibrobot_cli.reproduce).
+"""Tests of ``vibrobot reproduce`` (vibrobot_env.paper, vibrobot_cli.reproduce).
 
 The command is run once, with its default settings (the real output), into a temporary folder.
 Expected values are the paper's printed numbers (typed in below from section 4), compared with
@@ -17,8 +17,8 @@ from scipy.optimize import brentq
 
 from vibrobot_cli.main import main
 from vibrobot_env.dynamics import advance, rest_state
+from vibrobot_env.paper import steady_onset
 from vibrobot_env.params import VibroParams
-from vibrobot_env.reproduce import steady_onset
 
 P = VibroParams.prototype()
 SQ2 = math.sqrt(2.0)
@@ -192,6 +192,6 @@ def test_short_run_reports_not_steady(tmp_path, capsys):
 
 def test_cli_default_periods_matches_library():
     from vibrobot_cli.reproduce import DEFAULT_N_PERIODS as cli_default
-    from vibrobot_env.reproduce import DEFAULT_N_PERIODS
+    from vibrobot_env.paper import DEFAULT_N_PERIODS
 
     assert cli_default == DEFAULT_N_PERIODS

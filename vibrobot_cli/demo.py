@@ -1,6 +1,6 @@
 """``vibrobot demo``: the paper's prototype from rest, exact ODE, phi0 = pi and pi/2.
 
-"Steady" is defined as in :func:`vibrobot_env.reproduce.measure_exact`: from the first
+"Steady" is defined as in :func:`vibrobot_env.paper.measure_exact`: from the first
 excitation period after which every run of 20 consecutive period means (up to the end of the
 run) spreads by at most 1e-4 of its mean.  The steady velocity is the mean over that window.
 """
@@ -22,7 +22,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from vibrobot_env import VibroParams, steady_state
-    from vibrobot_env.reproduce import measure_exact
+    from vibrobot_env.paper import measure_exact
 
     if args.periods < 40:
         raise ValueError(f"--periods must be >= 40, got {args.periods}")

@@ -1,7 +1,8 @@
 """``vibrobot reproduce``: the paper's section 4 -- Figs. 3-6, table.md and numbers.json.
 
-The computation lives in :mod:`vibrobot_env.reproduce` (definitions of "steady", amplitude
-etc. in its docstring); this module only parses options, times the run and prints the table.
+The computation lives in :mod:`vibrobot_env.paper` (definitions of "steady", amplitude etc.
+in :mod:`vibrobot_env.paper.exact_runs`); this module only parses options, times the run and
+prints the table.
 """
 
 from __future__ import annotations
@@ -10,7 +11,7 @@ import argparse
 import time
 from pathlib import Path
 
-#: Same as vibrobot_env.reproduce.DEFAULT_N_PERIODS (not imported here: building the parser must
+#: Same as vibrobot_env.paper.DEFAULT_N_PERIODS (not imported here: building the parser must
 #: not import the package).
 DEFAULT_N_PERIODS = 400
 
@@ -36,7 +37,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from vibrobot_env.reproduce import reproduce, table_markdown, write_outputs
+    from vibrobot_env.paper import reproduce, table_markdown, write_outputs
 
     t0 = time.perf_counter()
     out = Path(args.out)

@@ -4,11 +4,12 @@ two-degree-of-freedom vibration-driven system").
 
 Layers, each importing only the ones before it::
 
-    params -> dynamics (exact stick-slip core) -> averaged (the paper's theory)
-           -> exact_map (measured steady states) -> envs (Gymnasium)
+    params -> dynamics (exact stick-slip core) -> controls -> averaged (the paper's theory)
+           -> exact_map (measured steady states) -> paper (section 4 reproduced, exact map
+           vs averaged theory) -> envs (Gymnasium)
 
 Importing this package registers ``vibrobot_env/VibroBot-v0`` with Gymnasium.  It never
-imports torch or stable-baselines3.
+imports torch or stable-baselines3, nor ``vibrobot_env.paper`` (imported where it is used).
 """
 
 from vibrobot_env.averaged import (
