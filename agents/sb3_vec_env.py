@@ -57,7 +57,7 @@ class VibroBotSB3VecEnv(VecEnv):
         return obs.copy(), rewards.astype(np.float32), dones, infos
 
     def close(self) -> None:
-        pass
+        self.engine.close()
 
     def _indices(self, indices) -> Sequence[int]:
         if indices is None:

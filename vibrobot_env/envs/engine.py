@@ -11,6 +11,8 @@ like gymnasium's ``SyncVectorEnv``.
 from __future__ import annotations
 
 import math
+import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any
 
@@ -40,6 +42,18 @@ from vibrobot_env.exact_map import exact_velocity_map
 from vibrobot_env.params import VibroParams
 
 RESET_OPTION_KEYS = ("state", "target_schedule", "params")
+#: Steps of fewer excitation periods than this (copies x periods per step) run on one thread:
+#: below it, handing the work to a second thread costs more than it saves.
+THREADED_MIN_PERIODS = 256
+
+
+def default_num_threads() -> int:
+    """Threads a batched step may use: the CPUs this process may run on, at most 2."""
+    try:
+        cpus = len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        cpus = os.cpu_count() or 1
+    return max(1, min(2, cpus))
 
 
 @dataclass(frozen=True)
@@ -76,10 +90,15 @@ class VibroBotEngine:
     params: VibroParams
     """The nominal plant (a copy's episode may differ: :attr:`episode_params`)."""
 
-    def __init__(self, num_envs: int, config: dict[str, Any] | None = None):
+    def __init__(self, num_envs: int, config: dict[str, Any] | None = None,
+                 num_threads: int | None = None):
         if not isinstance(num_envs, int) or num_envs < 1:
             raise ValueError(f"num_envs must be a positive int, got {num_envs!r}")
+        if num_threads is not None and (not isinstance(num_threads, int) or num_threads < 1):
+            raise ValueError(f"num_threads must be a positive int or None, got {num_threads!r}")
         self.n = num_envs
+        self.num_threads = default_num_threads() if num_threads is None else num_threads
+        self._pool: ThreadPoolExecutor | None = None
         self.config = make_config(config)
         self.params = plant_params(self.config)
         self.scales = plant_scales(self.params)
@@ -105,6 +124,8 @@ class VibroBotEngine:
         self.targets = np.zeros((self.n, self.max_steps))
         self.obs = np.zeros((self.n, layout.OBS_SIZE), dtype=np.float32)
         self.rngs = [np.random.default_rng() for _ in range(self.n)]
+        self._all_active = np.ones(self.n, dtype=np.bool_)
+        self._all_active.flags.writeable = False
         # row views for the single-copy fast path (the arrays above are never reallocated)
         self._rows = [(self.records[i], self.targets[i], self.obs[i], self.outputs[i],
                        self.memory[i]) for i in range(self.n)]
@@ -264,18 +285,45 @@ class VibroBotEngine:
         reward 0 and are neither terminated nor truncated.
         """
         actions = layout.check_action(actions, self.n)
-        active = np.ones(self.n, dtype=np.bool_) if active is None else active
+        everyone = active is None
+        if everyone:
+            active = self._all_active
         if self.noise_std != (0.0, 0.0):
             for i in np.flatnonzero(active):
                 self._draw_noise(int(i))
-        kernel.step_copies(self.records, actions, self.targets, self.obs, active)
-        failed = np.flatnonzero(self.outputs[:, O_STATUS] != 0)
-        if failed.size:
-            raise self._failure(int(failed[0]), int(self.outputs[failed[0], O_STATUS]),
-                                actions[failed[0]])
-        rewards = np.where(active, self.outputs[:, O_REWARD], 0.0)
+        self._run_kernel(actions, active)
+        status = self.outputs[:, O_STATUS]
+        if status.any():
+            i = int(np.flatnonzero(status)[0])
+            raise self._failure(i, int(status[i]), actions[i])
         terminated, truncated = self.episode_end()
+        if everyone:
+            return self.obs.copy(), self.outputs[:, O_REWARD].copy(), terminated, truncated
+        rewards = np.where(active, self.outputs[:, O_REWARD], 0.0)
         return self.obs.copy(), rewards, terminated & active, truncated & active
+
+    def _run_kernel(self, actions: np.ndarray, active: np.ndarray) -> None:
+        """One compiled call over all copies, split over this engine's own threads when the
+        batch is large enough (the kernel releases the GIL; nothing global is configured)."""
+        periods = self.n * int(self.config["periods_per_step"])
+        threads = min(self.num_threads, self.n)
+        if threads == 1 or periods < THREADED_MIN_PERIODS:
+            kernel.step_copies(self.records, actions, self.targets, self.obs, active, 0, self.n)
+            return
+        if self._pool is None:
+            self._pool = ThreadPoolExecutor(threads, thread_name_prefix="vibrobot-engine")
+        bounds = np.linspace(0, self.n, threads + 1).astype(int)
+        jobs = [self._pool.submit(kernel.step_copies, self.records, actions, self.targets,
+                                  self.obs, active, int(a), int(b))
+                for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
+        for job in jobs:
+            job.result()
+
+    def close(self) -> None:
+        """Stop this engine's worker threads (if any were started)."""
+        if self._pool is not None:
+            self._pool.shutdown(wait=True)
+            self._pool = None
 
     def _failure(self, i: int, status: int, action: np.ndarray) -> Exception:
         if status == kernel.STATUS_BAD_ACTION:

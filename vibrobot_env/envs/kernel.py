@@ -235,14 +235,15 @@ def step_copy(record, action, targets, obs):
     return STATUS_OK
 
 
-@nb.njit(cache=True, parallel=True)
-def step_copies(records, actions, targets, obs, active):
-    """:func:`step_copy` for every copy ``i`` with ``active[i]``, in parallel (one compiled call).
+@nb.njit(cache=True, nogil=True)
+def step_copies(records, actions, targets, obs, active, start, stop):
+    """:func:`step_copy` for the copies ``start <= i < stop`` with ``active[i]``, serially.
 
     Statuses are in the records' output ``status`` (inactive copies: STATUS_OK, nothing else
-    changes).
+    changes).  The GIL is released, so threads stepping disjoint ranges run in parallel; no
+    threading layer (OpenMP, TBB) is involved, so no process-wide thread setting changes.
     """
-    for i in nb.prange(records.shape[0]):
+    for i in range(start, stop):
         if not active[i]:
             records[i, R_OUTPUTS + O_STATUS] = STATUS_OK
             continue

@@ -191,10 +191,14 @@ def _info_builder():
 info_from_outputs = _info_builder()
 
 
+_INFO_SLOTS = np.array([slot for _, slot, _ in INFO_FIELDS])
+
+
 def infos_from_outputs(outputs: np.ndarray) -> dict[str, np.ndarray]:
     """The ``info`` dict of N copies from their output rows (arrays of length N)."""
-    return {name: outputs[:, slot].astype(np.int64 if kind is int else np.float64)
-            for name, slot, kind in INFO_FIELDS}
+    columns = outputs[:, _INFO_SLOTS].T.copy()
+    return {name: columns[j].astype(np.int64) if kind is int else columns[j]
+            for j, (name, _, kind) in enumerate(INFO_FIELDS)}
 
 
 # ----------------------------------------------------------------------------- spaces

@@ -70,17 +70,26 @@ class VibroBotVectorEnv(VectorEnv):
     def step(self, actions: Any):
         if not self._started:
             raise RuntimeError("call reset() before step()")
-        resetting = self._needs_reset.copy()
+        resetting = self._needs_reset
         # NEXT_STEP autoreset: copies that ended last step start over; their action is ignored
-        obs, rewards, terminated, truncated = self.engine.step_all(actions, active=~resetting)
-        for i in np.flatnonzero(resetting):
-            obs[i], _ = self.engine.reset_one(int(i))
+        if resetting.any():
+            obs, rewards, terminated, truncated = self.engine.step_all(actions, active=~resetting)
+            for i in np.flatnonzero(resetting):
+                obs[i], _ = self.engine.reset_one(int(i))
+        else:
+            obs, rewards, terminated, truncated = self.engine.step_all(actions)
         self._needs_reset = terminated | truncated
         mask = np.ones(self.num_envs, dtype=np.bool_)
         return obs, rewards, terminated, truncated, self._with_masks(self.engine.infos(), mask)
 
     @staticmethod
     def _with_masks(infos: dict[str, np.ndarray], mask: np.ndarray) -> dict[str, np.ndarray]:
+        """Gymnasium's ``_key`` masks; one read-only mask array serves every key."""
+        mask.flags.writeable = False
         for key in INFO_KEYS:
-            infos["_" + key] = mask.copy()
+            infos["_" + key] = mask
         return infos
+
+    def close_extras(self, **kwargs: Any) -> None:
+        """Stop the engine's worker threads."""
+        self.engine.close()
