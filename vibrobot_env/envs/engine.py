@@ -10,6 +10,7 @@ like gymnasium's ``SyncVectorEnv``.
 
 from __future__ import annotations
 
+import itertools
 import math
 import os
 from concurrent.futures import ThreadPoolExecutor
@@ -314,8 +315,8 @@ class VibroBotEngine:
             self._pool = ThreadPoolExecutor(threads, thread_name_prefix="vibrobot-engine")
         bounds = np.linspace(0, self.n, threads + 1).astype(int)
         jobs = [self._pool.submit(kernel.step_copies, self.records, actions, self.targets,
-                                  self.obs, active, int(a), int(b))
-                for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
+                                  self.obs, active, a, b)
+                for a, b in itertools.pairwise(bounds.tolist())]
         for job in jobs:
             job.result()
 
