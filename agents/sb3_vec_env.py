@@ -18,7 +18,8 @@ import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnv, VecMonitor
 
-from vibrobot_env.envs import VibroBotEngine, action_space, observation_space
+from vibrobot_env.envs import VibroBotEngine, VibroBotEnv, action_space, observation_space
+from vibrobot_env.registration import ENV_ID
 
 
 class VibroBotSB3VecEnv(VecEnv):
@@ -28,7 +29,9 @@ class VibroBotSB3VecEnv(VecEnv):
         self.engine = VibroBotEngine(num_envs, config)
         self.config = self.engine.config
         self.render_mode = None
-        super().__init__(num_envs, observation_space(), action_space())
+        obs_space, act_space = observation_space(), action_space()
+        self.copies = [EngineCopy(self.engine, i, obs_space, act_space) for i in range(num_envs)]
+        super().__init__(num_envs, obs_space, act_space)
         self._actions: np.ndarray | None = None
 
     # ------------------------------------------------------------------ VecEnv API
@@ -62,30 +65,77 @@ class VibroBotSB3VecEnv(VecEnv):
     def _indices(self, indices) -> Sequence[int]:
         if indices is None:
             return range(self.num_envs)
-        if isinstance(indices, int):
-            return [indices]
-        return list(indices)
+        if isinstance(indices, int | np.integer):
+            return [int(indices)]
+        return [int(i) for i in indices]
 
+    # Like DummyVecEnv, the per-env calls go to one object per copy (EngineCopy).
     def get_attr(self, attr_name: str, indices=None) -> list[Any]:
-        if attr_name == "render_mode":
-            return [None for _ in self._indices(indices)]
-        if not hasattr(self, attr_name) and not hasattr(self.engine, attr_name):
-            raise AttributeError(f"VibroBotSB3VecEnv has no attribute {attr_name!r}")
-        value = getattr(self, attr_name) if hasattr(self, attr_name) else getattr(self.engine,
-                                                                                   attr_name)
-        return [value for _ in self._indices(indices)]
+        return [self.copies[i].get_wrapper_attr(attr_name) for i in self._indices(indices)]
 
     def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
-        raise AttributeError(f"VibroBotSB3VecEnv does not support setting {attr_name!r}")
+        for i in self._indices(indices):
+            setattr(self.copies[i], attr_name, value)
 
     def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs):
-        raise AttributeError(f"VibroBotSB3VecEnv has no per-env method {method_name!r}")
+        return [self.copies[i].get_wrapper_attr(method_name)(*method_args, **method_kwargs)
+                for i in self._indices(indices)]
 
     def env_is_wrapped(self, wrapper_class: type[gym.Wrapper], indices=None) -> list[bool]:
         return [False for _ in self._indices(indices)]
 
     def get_images(self):
         return [None for _ in range(self.num_envs)]
+
+
+class EngineCopy:
+    """One copy of the adapter's engine, standing where DummyVecEnv has an env object.
+
+    ``get_attr``, ``set_attr`` and ``env_method`` act on these: attributes of the copy
+    (``spec``, ``render_mode``, ``config``, ``params`` of its current episode, the spaces,
+    ``metadata``) and of the engine are readable; attributes set through ``set_attr`` are
+    stored on the copy; ``reset(seed=None, options=None)`` starts a new episode in this copy.
+    """
+
+    metadata = VibroBotEnv.metadata
+    render_mode = None
+
+    def __init__(self, engine: VibroBotEngine, index: int, observation_space: gym.Space,
+                 action_space: gym.Space):
+        self.engine = engine
+        self.index = index
+        self.spec = gym.spec(ENV_ID)
+        self.observation_space = observation_space
+        self.action_space = action_space
+
+    @property
+    def unwrapped(self) -> EngineCopy:
+        return self
+
+    @property
+    def config(self) -> dict[str, Any]:
+        return self.engine.config
+
+    @property
+    def params(self) -> Any:
+        """The plant parameters of this copy's current episode."""
+        return self.engine.episode_params[self.index]
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        return self.engine.reset_one(self.index, seed, options)
+
+    def has_wrapper_attr(self, name: str) -> bool:
+        return hasattr(self, name) or hasattr(self.engine, name)
+
+    def get_wrapper_attr(self, name: str) -> Any:
+        if hasattr(self, name):
+            return getattr(self, name)
+        if hasattr(self.engine, name):
+            return getattr(self.engine, name)
+        raise AttributeError(f"VibroBot env copy {self.index} has no attribute {name!r}")
+
+    def set_wrapper_attr(self, name: str, value: Any) -> None:
+        setattr(self, name, value)
 
 
 def make_sb3_vec_env(num_envs: int, config: dict[str, Any] | None = None,
