@@ -407,3 +407,34 @@ def test_record_video_wrapper(tmp_path):
     env.close()
     videos = list(folder.glob("*.mp4"))
     assert videos and videos[0].stat().st_size > 0
+
+
+def test_render_human_shows_frames_in_a_pygame_window(monkeypatch):
+    pytest.importorskip("pygame")
+    monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")
+    env = gym.make(ENV_ID, render_mode="human", config={"max_episode_steps": 3,
+                                                       "render": {"width": 160, "height": 96}})
+    env.reset(seed=0)
+    window = env.unwrapped._window
+    assert window is not None and window._screen is not None  # reset rendered
+    for _ in range(3):
+        env.step(np.array([1.0, 1.0], dtype=np.float32))
+    assert window._screen.get_size() == (160, 96)
+    assert env.render() is None  # human mode returns nothing
+    env.close()
+    assert window._screen is None
+
+
+def test_render_human_without_pygame_is_refused_at_make(monkeypatch):
+    import builtins
+
+    real_import = builtins.__import__
+
+    def no_pygame(name, *args, **kwargs):
+        if name == "pygame" or name.startswith("pygame."):
+            raise ImportError("no pygame here")
+        return real_import(name, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "__import__", no_pygame)
+    with pytest.raises(gym.error.DependencyNotInstalled, match=r"vibrobot\[human\]"):
+        gym.make(ENV_ID, render_mode="human")

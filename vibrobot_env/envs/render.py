@@ -121,3 +121,53 @@ class Renderer:
         for col, color in ((1, TARGET), (0, VELOCITY)):
             ys = mid - hist[:, col] / span * (y1 - y0) / 2
             self._line(img, np.column_stack([xs, ys]), color, 2)
+
+
+class HumanWindow:
+    """Shows ``rgb_array`` frames in a pygame window (``render_mode="human"``).
+
+    pygame is optional (``pip install 'vibrobot[human]'``); without it the env refuses
+    ``render_mode="human"`` when it is made, saying what to install.
+    """
+
+    @staticmethod
+    def require() -> Any:
+        """The pygame module, or ``DependencyNotInstalled`` saying what to install."""
+        try:
+            import pygame
+        except ImportError:
+            from gymnasium.error import DependencyNotInstalled
+
+            raise DependencyNotInstalled(
+                "render_mode='human' needs pygame: pip install 'vibrobot[human]' (or pip "
+                "install pygame); render_mode='rgb_array' needs nothing"
+            ) from None
+        return pygame
+
+    def __init__(self, width: int, height: int, fps: int):
+        self._pygame = self.require()
+        self.size = (int(width), int(height))
+        self.fps = int(fps)
+        self._screen = None
+        self._clock = None
+
+    def show(self, frame: np.ndarray) -> None:
+        """Display one frame (H, W, 3) and keep the window responsive, at most ``fps`` frames/s."""
+        pg = self._pygame
+        if self._screen is None:
+            pg.init()
+            pg.display.init()
+            pg.display.set_caption("VibroBot")
+            self._screen = pg.display.set_mode(self.size)
+            self._clock = pg.time.Clock()
+        surface = pg.surfarray.make_surface(np.transpose(frame, (1, 0, 2)))
+        self._screen.blit(surface, (0, 0))
+        pg.event.pump()
+        pg.display.flip()
+        self._clock.tick(self.fps)
+
+    def close(self) -> None:
+        if self._screen is not None:
+            self._pygame.display.quit()
+            self._pygame.quit()
+            self._screen = None

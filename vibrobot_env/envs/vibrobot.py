@@ -9,7 +9,7 @@ import gymnasium as gym
 from vibrobot_env.envs import layout
 from vibrobot_env.envs.engine import VibroBotEngine
 from vibrobot_env.envs.layout import action_to_controls, controls_to_action
-from vibrobot_env.envs.render import Renderer
+from vibrobot_env.envs.render import HumanWindow, Renderer
 
 __all__ = ["VibroBotEnv", "action_to_controls", "controls_to_action"]
 
@@ -125,12 +125,14 @@ class VibroBotEnv(gym.Env):
     * v0: initial version.
     """
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 10}
 
     def __init__(self, config: dict[str, Any] | None = None, render_mode: str | None = None):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or "
                              f"None, got {render_mode!r}")
+        if render_mode == "human":
+            HumanWindow.require()  # refused at make time, not at reset, if pygame is missing
         self.engine = VibroBotEngine(1, config)
         self.config = self.engine.config
         self.params = self.engine.params
@@ -138,14 +140,21 @@ class VibroBotEnv(gym.Env):
         self.action_space = layout.action_space()
         self.observation_space = layout.observation_space()
         self._renderer: Renderer | None = None
-        if render_mode == "rgb_array":
+        self._window: HumanWindow | None = None
+        if render_mode is not None:
             self._renderer = Renderer(self.config["render"], self.engine.scales.velocity)
+        if render_mode == "human":
+            self._window = HumanWindow(self.config["render"]["width"],
+                                       self.config["render"]["height"],
+                                       self.metadata["render_fps"])
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
         obs, info = self.engine.reset_one(0, seed=seed, options=options)
         if self._renderer is not None:
             self._renderer.clear()
+            if self._window is not None:
+                self.render()
         return obs, info
 
     def step(self, action: Any):
@@ -153,6 +162,8 @@ class VibroBotEnv(gym.Env):
         info = self.engine.info(0)
         if self._renderer is not None:
             self._renderer.record(info)
+            if self._window is not None:
+                self.render()
         return obs, reward, terminated, truncated, info
 
     def render(self):
@@ -160,8 +171,15 @@ class VibroBotEnv(gym.Env):
             gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array'")
             return None
         assert self._renderer is not None
-        return self._renderer.draw(self.engine.states[0],
-                                   self.engine.info(0) if self.engine.steps[0] else None)
+        frame = self._renderer.draw(self.engine.states[0],
+                                    self.engine.info(0) if self.engine.steps[0] else None)
+        if self._window is not None:
+            self._window.show(frame)
+            return None
+        return frame
 
     def close(self):
+        if self._window is not None:
+            self._window.close()
         self._renderer = None
+        self.engine.close()
