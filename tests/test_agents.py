@@ -2,14 +2,15 @@
 
 from __future__ import annotations
 
+import json
 import math
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from agents.evaluation import Episode, rollout, segments, tracking_metrics
-from agents.policies import (
+from agents.controllers import (
     OBS_SIZE,
     AveragedModelController,
     ConstantPolicy,
@@ -19,6 +20,8 @@ from agents.policies import (
     RandomPolicy,
     TabulatedInverse,
 )
+from agents.evaluation.metrics import segments, tracking_metrics
+from agents.evaluation.rollout import Episode, rollout
 from vibrobot_env import VibroParams, controls_for_velocity
 from vibrobot_env.envs.core import VibroBotCore
 from vibrobot_env.envs.vibrobot import action_to_controls
@@ -26,6 +29,7 @@ from vibrobot_env.envs.vibrobot import action_to_controls
 warnings.filterwarnings("ignore", message="packaged exact map", category=RuntimeWarning)
 
 P = VibroParams.prototype()
+ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")
@@ -178,7 +182,7 @@ def test_feedback_on_an_off_nominal_plant(core):
 
 
 def test_metrics_on_a_synthetic_rollout():
-    from agents.evaluation import Rollout
+    from agents.evaluation.rollout import Rollout
 
     t = np.arange(1, 11, dtype=float) * 20.0
     target = np.array([[1.0] * 5 + [-1.0] * 5])
@@ -193,3 +197,32 @@ def test_metrics_on_a_synthetic_rollout():
     assert m["settling_time"][0] == pytest.approx((40.0 + 20.0) / 2)
     assert m["control_changes"][0] == 1 and m["sign_changes"][0] == 1
     assert segments(target[0]) == [(0, 5), (5, 10)]
+
+
+def test_default_gains_are_the_tuned_gains():
+    """FeedbackGains() is the result of the tuning (its log agents/feedback_tuning.json), the
+    tuning starts from TUNING_START (the log's start), and one changed gain changes only it."""
+    from agents.controllers.feedback import TUNED_GAINS
+    from agents.controllers.tuning import TUNING_START
+
+    log = json.loads((ROOT / "agents" / "feedback_tuning.json").read_text())
+    best = {k: float(v) for k, v in log["best"].items()}     # "inf" is stored as a string
+    assert FeedbackGains().to_dict() == best
+    assert TUNED_GAINS == FeedbackGains()
+    assert TUNING_START.to_dict() == {k: float(v) for k, v in log["start"].items()}
+    changed = FeedbackGains(ki=0.3).to_dict()
+    assert {k for k in best if changed[k] != best[k]} == {"ki"}
+    assert FeedbackController(P, gains=FeedbackGains(ki=0.3)).gains.kp == best["kp"]
+
+
+def test_former_module_paths_still_export_their_names():
+    import agents.benchmark
+    import agents.policies
+    import agents.scenarios
+    import agents.tuning
+    from agents.controllers import FeedbackController as new
+
+    assert agents.policies.FeedbackController is new
+    assert agents.benchmark.run_benchmark.__module__ == "agents.evaluation.benchmark"
+    assert agents.scenarios.BENCHMARK_SEED == 9_000_000
+    assert callable(agents.tuning.main)

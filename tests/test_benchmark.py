@@ -9,19 +9,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from agents.benchmark import (
-    JSON_SCHEMA,
-    METRICS,
-    Group,
-    Suite,
-    default_suite,
-    load_suite,
-    plot_results,
-    results_table,
-    run_benchmark,
-    standard_policies,
-    validate_results,
-)
+from agents.evaluation.benchmark import METRICS, run_benchmark
+from agents.evaluation.registry import standard_policies
+from agents.evaluation.report import plot_results, results_table
+from agents.evaluation.schema import JSON_SCHEMA, validate_results
+from agents.evaluation.suite import Group, Suite, default_suite, load_suite
 
 warnings.filterwarnings("ignore", message="packaged exact map", category=RuntimeWarning)
 
@@ -100,7 +92,7 @@ def test_table_and_plots(tiny_results, tmp_path):
 
 def test_suite_files_match_the_builtin_suites():
     for quick, name in ((False, "default.yaml"), (True, "quick.yaml")):
-        from_file = load_suite(ROOT / "configs" / "benchmark" / name)
+        from_file = load_suite(ROOT / "agents" / "configs" / "benchmark" / name)
         builtin = default_suite(quick=quick)
         assert [g.__dict__ for g in from_file.groups] == [g.__dict__ for g in builtin.groups]
         assert from_file.seed_base == builtin.seed_base == 9_000_000
@@ -137,7 +129,7 @@ def test_cli_benchmark(tmp_path):
         "name: cli\nrange_fraction: 0.8\ngroups:\n"
         "  - {name: constant, kind: constant, n_episodes: 1, steps: 8}\n"
         "  - {name: dr, kind: steps, n_episodes: 1, steps: 10, n_changes: 1,\n"
-        f"     env_config: {ROOT / 'configs' / 'env' / 'domain_randomized.yaml'}}}\n")
+        f"     env_config: {ROOT / 'vibrobot_env' / 'configs' / 'domain_randomized.yaml'}}}\n")
     out = tmp_path / "out"
     rc = main(["benchmark", "--suite", str(suite), "--no-ppo", "--policies",
                "averaged,exact_map,random", "--out", str(out), "--no-plots"])

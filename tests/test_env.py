@@ -143,7 +143,7 @@ def test_single_vector_and_sb3_adapter_agree_exactly():
                 used[i] += 1
         prev_trunc = trunc
     # SB3 adapter (same-step reset)
-    from agents.sb3_vec_env import VibroBotSB3VecEnv
+    from agents.rl.sb3_vec_env import VibroBotSB3VecEnv
 
     sb3 = VibroBotSB3VecEnv(n, config=cfg)
     sb3.seed(seed)
@@ -330,9 +330,9 @@ def test_bad_config_names_the_key(override, message):
 
 def test_yaml_configs_load(tmp_path):
     for name in ("default", "domain_randomized", "one_period"):
-        cfg = load_config(f"configs/env/{name}.yaml")
+        cfg = load_config(f"vibrobot_env/configs/{name}.yaml")
         VibroBotEnv(config=cfg)
-    assert load_config("configs/env/default.yaml") == make_config()
+    assert load_config("vibrobot_env/configs/default.yaml") == make_config()
     bad = tmp_path / "bad.yaml"
     bad.write_text("env:\n  target: {kind: constant, hold: 3}\n")
     with pytest.raises(ValueError, match="target.hold"):

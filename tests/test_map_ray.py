@@ -1,4 +1,4 @@
-"""``vibrobot map`` (agents.distributed_map): the exact map over (Delta, eps) as Ray tasks, in the
+"""``vibrobot map`` (agents.distributed.map_grid): the exact map over (Delta, eps) as Ray tasks, in the
 package's file format; and ``import vibrobot_env`` stays free of Ray."""
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from agents.distributed_map import map_jobs
+from agents.distributed.map_grid import map_jobs
 from vibrobot_env.exact_map import (
     MapSettings,
     compute_velocity_map,
@@ -31,8 +31,8 @@ FIELDS = ("phi0_grid", "velocity_grid", "amplitude_grid", "settle_time", "conver
 
 
 def test_import_vibrobot_env_imports_no_ray():
-    code = ("import sys, vibrobot_env, vibrobot_env.exact_map, agents.sweep, "
-            "agents.distributed_map, vibrobot_cli.main\n"
+    code = ("import sys, vibrobot_env, vibrobot_env.exact_map, agents.distributed.sweep, "
+            "agents.distributed.map_grid, vibrobot_cli.main\n"
             "vibrobot_cli.main.build_parser()\n"
             "bad = sorted(m for m in sys.modules if m == 'ray' or m.startswith('ray.'))\n"
             "assert not bad, bad\n"
@@ -63,7 +63,7 @@ def ray_local():
 
 @pytest.mark.ray
 def test_map_grid_as_ray_tasks(ray_local, tmp_path):
-    from agents.distributed_map import compute_map_grid, load_map_grid
+    from agents.distributed.map_grid import compute_map_grid, load_map_grid
 
     deltas, eps = [0.8, 1.2], [0.045, 0.0523]
     index = compute_map_grid(deltas, eps, tmp_path, n_phi=N_PHI, settings=SETTINGS,

@@ -1,4 +1,4 @@
-"""``vibrobot sweep`` (agents.sweep): sweep files, the summary, and a real Ray Tune sweep with a
+"""``vibrobot sweep`` (agents.distributed.sweep): sweep files, the summary, and a real Ray Tune sweep with a
 crashing trial, a trial that keeps failing, an interrupted driver and the resume."""
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from agents.sweep import SweepSpec, load_sweep, parse_sweep, summarize
+from agents.distributed.sweep import SweepSpec, load_sweep, parse_sweep, summarize
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY_HP = {
@@ -48,7 +48,7 @@ def write_sweep(tmp_path: Path, **changes) -> Path:
 
 # ----------------------------------------------------------------------------- files
 def test_shipped_sweep_files_parse():
-    files = sorted((ROOT / "configs" / "sweep").glob("*.yaml"))
+    files = sorted((ROOT / "agents" / "configs" / "sweep").glob("*.yaml"))
     assert {f.name for f in files} >= {"default.yaml", "smoke.yaml"}
     for f in files:
         spec = load_sweep(f)
@@ -56,7 +56,7 @@ def test_shipped_sweep_files_parse():
         assert spec.suite["groups"]
         json.dumps(spec.to_dict())
         assert SweepSpec.from_dict(json.loads(json.dumps(spec.to_dict()))).n_trials == spec.n_trials
-    default = load_sweep(ROOT / "configs" / "sweep" / "default.yaml")
+    default = load_sweep(ROOT / "agents" / "configs" / "sweep" / "default.yaml")
     assert default.n_trials == 3 * 2 * 2
     assert default.env_configs["randomized"]["domain_randomization"]["eps"] is not None
     assert default.env_configs["nominal"]["domain_randomization"]["eps"] is None
@@ -132,10 +132,14 @@ def test_summary_statistics(tmp_path):
 
 
 # ----------------------------------------------------------------------------- Ray Tune
-def _cli(args, **kw):
-    env = {**os.environ, "RAY_USAGE_STATS_ENABLED": "0", "PYTHONUNBUFFERED": "1"}
-    return subprocess.Popen([sys.executable, "-m", "vibrobot_cli", *args], cwd=ROOT, env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, **kw)
+def _cli(args, faults=(), **kw):
+    """``vibrobot ARGS`` in a subprocess, with ``faults`` injected into the sweep's trials
+    (tests/sweep_faults.py)."""
+    env = {**os.environ, "RAY_USAGE_STATS_ENABLED": "0", "PYTHONUNBUFFERED": "1",
+           "VIBROBOT_TEST_FAULTS": json.dumps(list(faults))}
+    return subprocess.Popen([sys.executable, str(ROOT / "tests" / "sweep_faults.py"), *args],
+                            cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True, **kw)
 
 
 def _results(trial_dir: Path) -> list[dict]:
@@ -160,12 +164,12 @@ def test_sweep_crash_retry_interrupt_and_resume(tmp_path):
         {"kind": "crash", "seed": 1, "phase": "trained", "times": 1, "marker_dir": str(markers)},
         {"kind": "crash", "seed": 2, "phase": "start", "times": 99, "marker_dir": str(markers)},
     ]
-    sweep = write_sweep(tmp_path, seeds=[0, 1, 2], faults=faults)
+    sweep = write_sweep(tmp_path, seeds=[0, 1, 2])
     out = tmp_path / "out"
     exp = out / "t"
 
     t0 = time.perf_counter()
-    proc = _cli(["sweep", str(sweep), "--out", str(out), "--quiet"])
+    proc = _cli(["sweep", str(sweep), "--out", str(out), "--quiet"], faults)
     try:
         hang_marker = markers / "fault0_hang_seed1_start_0"
         deadline = time.monotonic() + 300
@@ -191,7 +195,7 @@ def test_sweep_crash_retry_interrupt_and_resume(tmp_path):
     assert phases0 == ["training", "training", "trained", "benchmarked"]
     t_first = time.perf_counter() - t0
 
-    proc = _cli(["sweep", "--resume", str(exp), "--quiet"])
+    proc = _cli(["sweep", "--resume", str(exp), "--quiet"], faults)
     try:
         log2, _ = proc.communicate(timeout=600)
     finally:

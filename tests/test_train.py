@@ -12,17 +12,12 @@ import pytest
 
 pytest.importorskip("stable_baselines3")
 
-from agents.ppo import (
-    META_NAME,
-    PPOPolicy,
-    interrupt_after,
-    load_hyperparams,
-    load_model,
-    parse_hyperparams,
-    read_metadata,
-    train,
-    vecnormalize_path,
-)
+from stable_baselines3.common.callbacks import BaseCallback
+
+from agents.rl.hyperparams import load_hyperparams, parse_hyperparams
+from agents.rl.model_files import META_NAME, load_model, read_metadata, vecnormalize_path
+from agents.rl.policy import PPOPolicy
+from agents.rl.training import train
 
 warnings.filterwarnings("ignore", message="packaged exact map", category=RuntimeWarning)
 
@@ -36,6 +31,24 @@ TINY = {
     "env_kwargs": {"config": {"max_episode_steps": 16,
                               "target": {"min_hold": 4, "n_changes": 2}}},
 }
+
+
+class RaiseAfter(BaseCallback):
+    """Raise ``KeyboardInterrupt`` after ``n_steps`` timesteps (a simulated Ctrl-C)."""
+
+    def __init__(self, n_steps: int):
+        super().__init__()
+        self.n_steps = n_steps
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps >= self.n_steps:
+            raise KeyboardInterrupt(f"simulated Ctrl-C after {self.num_timesteps} steps")
+        return True
+
+
+def interrupt_after(n_steps: int) -> RaiseAfter:
+    """A callback raising ``KeyboardInterrupt`` once ``n_steps`` timesteps are done."""
+    return RaiseAfter(n_steps)
 
 
 def tiny_hp(**changes):
@@ -56,7 +69,7 @@ def trained(tmp_path_factory):
 
 # ------------------------------------------------------------------------- hyperparameters
 def test_shipped_hyperparameter_files_parse():
-    files = sorted((ROOT / "configs" / "ppo").glob("*.yaml"))
+    files = sorted((ROOT / "agents" / "configs" / "ppo").glob("*.yaml"))
     assert files
     for f in files:
         hp = load_hyperparams(f)
@@ -115,7 +128,7 @@ def test_smoke_training_saves_reloads_and_predicts_identically(trained):
     # identical to the SB3 model fed with VecNormalize-normalised observations
     from stable_baselines3.common.vec_env import VecNormalize
 
-    from agents.sb3_vec_env import VibroBotSB3VecEnv
+    from agents.rl.sb3_vec_env import VibroBotSB3VecEnv
 
     vn = VecNormalize.load(str(vecnormalize_path(out / "final_model.zip")),
                            VibroBotSB3VecEnv(1, tiny_hp().env_config))
@@ -172,14 +185,14 @@ def test_cli_train_and_interrupt(tmp_path, monkeypatch):
                "--checkpoint-freq", "0", "--no-progress", "--no-tensorboard"])
     assert rc == 0 and (tmp_path / "run" / "final_model.zip").exists()
 
-    import agents.ppo as ppo
+    import agents.rl.training as training
 
-    real = ppo.train
+    real = training.train
 
     def interrupted(*a, **kw):
         return real(*a, **{**kw, "extra_callbacks": [interrupt_after(40)]})
 
-    monkeypatch.setattr(ppo, "train", interrupted)
+    monkeypatch.setattr(training, "train", interrupted)
     rc = main(["train", "-c", str(hp), "--out", str(tmp_path / "run2"), "--timesteps", "1e5",
                "--eval-freq", "0", "--no-progress", "--no-tensorboard"])
     assert rc == 130 and (tmp_path / "run2" / "interrupted.zip").exists()

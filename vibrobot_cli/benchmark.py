@@ -1,7 +1,7 @@
 """``vibrobot benchmark``: every policy on a fixed, seeded tracking suite on the exact env.
 
-Prints a rich table, writes ``results.json`` (schema in :mod:`agents.benchmark`) and PNG
-plots of the mean velocity vs the target per policy into ``--out``.
+Prints a rich table, writes ``results.json`` (schema in :mod:`agents.evaluation.schema`) and
+PNG plots of the mean velocity vs the target per policy into ``--out``.
 """
 
 from __future__ import annotations
@@ -12,23 +12,28 @@ import shlex
 import sys
 from pathlib import Path
 
-DEFAULT_PPO = Path(__file__).resolve().parents[1] / "agents" / "pretrained" / "ppo_vibrobot.zip"
+from vibrobot_env.files import packaged_file
+
+#: The pretrained model shipped with the package.
+DEFAULT_PPO = packaged_file("agents", "pretrained", "ppo_vibrobot.zip")
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
+    from agents.evaluation.registry import POLICY_NAMES
+
     p = sub.add_parser("benchmark", help="benchmark all policies on the tracking suite",
                        description=__doc__.splitlines()[0])
     p.add_argument("--suite", default=None,
-                   help="suite YAML (default: the built-in suite = configs/benchmark/default.yaml)")
+                   help="suite YAML, or the name of a packaged suite (default, quick; default: "
+                   "agents/configs/benchmark/default.yaml)")
     p.add_argument("--quick", action="store_true",
                    help="small suite (6 episodes per group) for a fast check")
     p.add_argument("--ppo", default=None, metavar="MODEL.zip",
-                   help=f"PPO model (default: {DEFAULT_PPO.relative_to(DEFAULT_PPO.parents[2])} "
+                   help="PPO model (default: the packaged agents/pretrained/ppo_vibrobot.zip "
                    "if present)")
     p.add_argument("--no-ppo", action="store_true", help="leave PPO out")
     p.add_argument("--policies", default=None,
-                   help="comma-separated subset of: averaged, exact_map, feedback, "
-                   "feedback_averaged, ppo, random, constant")
+                   help=f"comma-separated subset of: {', '.join(POLICY_NAMES)}")
     p.add_argument("--out", "-o", default="out/benchmark",
                    help="output folder (default: out/benchmark)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
@@ -39,14 +44,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from rich.console import Console
 
-    from agents.benchmark import (
-        default_suite,
-        load_suite,
-        plot_results,
-        results_table,
-        run_benchmark,
-        standard_policies,
-    )
+    from agents.evaluation.benchmark import run_benchmark
+    from agents.evaluation.registry import standard_policies
+    from agents.evaluation.report import plot_results, results_table
+    from agents.evaluation.suite import default_suite, load_suite
 
     console = Console()
     if console.width < 130:
@@ -68,9 +69,9 @@ def run(args: argparse.Namespace) -> int:
     if ppo_path is not None:
         import torch
 
-        from agents.ppo import _start_numba_threads
+        from agents.rl.threads import start_numba_threads
 
-        _start_numba_threads()
+        start_numba_threads()
         torch.set_num_threads(max(1, args.threads))
     if include is not None and ppo_path is None and "ppo" in include:
         include = [n for n in include if n != "ppo"]

@@ -8,7 +8,7 @@ Examples::
 One Ray task per (Delta, eps) pair runs :func:`vibrobot_env.exact_map.compute_velocity_map`;
 each map is written in the package's ``.npz`` format (version 1) under
 ``OUT/exact_map/`` with the disk-cache file name, so ``OUT`` works as ``VIBROBOT_CACHE_DIR``,
-plus ``OUT/index.json`` and ``OUT/map_grid.png`` (see :mod:`agents.distributed_map`).  A rerun
+plus ``OUT/index.json`` and ``OUT/map_grid.png`` (see :mod:`agents.distributed.map_grid`).  A rerun
 skips the maps already there.  Needs the ``ray`` extra.
 """
 
@@ -95,7 +95,7 @@ def plot_grid(index: dict, maps: list, path: Path) -> Path | None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from agents.distributed_map import compute_map_grid, load_map_grid
+    from agents.distributed.map_grid import compute_map_grid, load_map_grid
     from vibrobot_env.exact_map import MapSettings
     from vibrobot_env.params import VibroParams
 

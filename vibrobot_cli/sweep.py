@@ -2,12 +2,12 @@
 
 Examples::
 
-    vibrobot sweep configs/sweep/default.yaml                 # local Ray instance, 2 CPUs
-    vibrobot sweep configs/sweep/default.yaml --address auto  # join a running cluster
-    vibrobot sweep --resume out/sweep/default                 # continue an interrupted sweep
+    vibrobot sweep default                    # agents/configs/sweep/default.yaml, local Ray, 2 CPUs
+    vibrobot sweep my_sweep.yaml --address auto   # a sweep file; join a running cluster
+    vibrobot sweep --resume out/sweep/default     # continue an interrupted sweep
 
 Writes into the experiment folder ``<out>/<name>``: Ray Tune's state and one folder per trial,
-``sweep_results.json``, ``sweep_table.txt`` and ``sweep.png`` (see :mod:`agents.sweep`).
+``sweep_results.json``, ``sweep_table.txt`` and ``sweep.png`` (see :mod:`agents.distributed.sweep`).
 Exit status: 0 when every trial succeeded, 1 when some failed (after their retries; the
 results of the others are written), 130 when the sweep was interrupted (resume it).
 Needs the ``ray`` extra (``pip install -e ".[train,ray]"``).
@@ -25,7 +25,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("sweep", help="PPO sweep over seeds x hyperparameters x env settings "
                        "(Ray Tune), with the benchmark", description=__doc__.splitlines()[0])
     p.add_argument("sweep_file", nargs="?", default=None,
-                   help="sweep YAML (e.g. configs/sweep/default.yaml); not with --resume")
+                   help="sweep YAML, or the name of a packaged one (default, smoke = "
+                   "agents/configs/sweep/*.yaml); not with --resume")
     p.add_argument("--resume", default=None, metavar="EXPERIMENT_DIR",
                    help="continue the sweep in this experiment folder (Tuner.restore)")
     p.add_argument("--retry-failed", action="store_true",
@@ -67,10 +68,10 @@ def _last_line(text: str | None) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    import yaml
     from rich.console import Console
 
-    from agents.sweep import parse_sweep, resume_sweep, run_sweep, sweep_table
+    from agents.distributed.sweep import parse_sweep, resume_sweep, run_sweep, sweep_table
+    from agents.distributed.sweep_spec import read_sweep_file
 
     try:
         import ray.tune  # noqa: F401
@@ -97,13 +98,7 @@ def run(args: argparse.Namespace) -> int:
     else:
         if not args.sweep_file:
             raise ValueError("a sweep file is required (or --resume EXPERIMENT_DIR)")
-        path = Path(args.sweep_file)
-        try:
-            data = yaml.safe_load(path.read_text())
-        except OSError as err:
-            raise ValueError(f"cannot read sweep file {str(path)!r}: {err}") from None
-        if not isinstance(data, dict):
-            raise ValueError(f"sweep file {str(path)!r} must hold a mapping")
+        data, path = read_sweep_file(args.sweep_file)
         if args.seeds is not None:
             data["seeds"] = _seeds(args.seeds)
         if args.timesteps is not None:

@@ -2,9 +2,11 @@
 
 Example (the command behind agents/pretrained/)::
 
-    vibrobot train --hyperparams configs/ppo/vibrobot.yaml --seed 0 --out runs/ppo
+    vibrobot train --hyperparams vibrobot --seed 0 --out runs/ppo
 
-See :mod:`agents.ppo` for the file format and the files written.
+(``vibrobot``: agents/configs/ppo/vibrobot.yaml, shipped with the package; any file path works
+too.)  See :mod:`agents.rl.hyperparams` for the file format and :mod:`agents.rl.training` for
+the files written.
 """
 
 from __future__ import annotations
@@ -17,12 +19,14 @@ import sys
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("train", help="train PPO (stable-baselines3) on the exact env",
                        description=__doc__.splitlines()[0])
-    p.add_argument("--hyperparams", "-c", default="configs/ppo/vibrobot.yaml",
-                   help="rl-zoo style YAML (default: configs/ppo/vibrobot.yaml)")
+    p.add_argument("--hyperparams", "-c", default="vibrobot",
+                   help="rl-zoo style YAML, or the name of a packaged one (vibrobot, "
+                   "vibrobot_no_penalty; default: vibrobot = agents/configs/ppo/vibrobot.yaml)")
     p.add_argument("--env-id", default="vibrobot_env/VibroBot-v0",
                    help="entry of the hyperparameter file to use")
     p.add_argument("--env-config", default=None,
-                   help="env config YAML (replaces the file's env_kwargs)")
+                   help="env config YAML, or the name of a packaged one (default, "
+                   "domain_randomized, one_period); replaces the file's env_kwargs")
     p.add_argument("--out", "-o", default="runs/ppo", help="output folder (default: runs/ppo)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
     p.add_argument("--timesteps", "-n", type=float, default=None,
@@ -43,7 +47,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from agents.ppo import load_hyperparams, train
+    from agents.rl.hyperparams import load_hyperparams
+    from agents.rl.training import train
     from vibrobot_env.config import load_config
 
     env_config = load_config(args.env_config) if args.env_config else None

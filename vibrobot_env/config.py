@@ -4,19 +4,20 @@ Overrides are nested dicts merged into the defaults (HighwayEnv style)::
 
     gym.make("vibrobot_env/VibroBot-v0", config={"periods_per_step": 2, "target": {"kind": "constant"}})
 
-or YAML files loaded with :func:`load_config`.  Unknown keys, wrong types and out-of-range
-values raise ``ValueError`` naming the full key, e.g. ``config key 'target.kind'``.
+or YAML files loaded with :func:`load_config` (a path, or the name of a config shipped in
+``vibrobot_env/configs/``: ``default``, ``domain_randomized``, ``one_period``; see
+:func:`packaged_config_names`).  Unknown keys, wrong types and out-of-range values raise
+``ValueError`` naming the full key, e.g. ``config key 'target.kind'``.
 """
 
 from __future__ import annotations
 
-import copy
 import math
+import os
 from pathlib import Path
 from typing import Any
 
-import yaml
-
+from vibrobot_env.files import deep_merge, find_file, packaged_names, read_yaml
 from vibrobot_env.params import VibroParams
 
 TARGET_KINDS = ("constant", "steps", "schedule")
@@ -72,7 +73,9 @@ def _is_number(value: Any) -> bool:
     return isinstance(value, int | float) and not isinstance(value, bool)
 
 
-def _merge(base: dict, override: dict, prefix: str) -> None:
+def _check_override(base: dict, override: Any, prefix: str) -> None:
+    """Raise ``ValueError`` naming the full key if ``override`` has a key that ``base`` lacks,
+    or a scalar where ``base`` has a mapping (``plant.physical`` is the one optional key)."""
     if not isinstance(override, dict):
         raise ValueError(f"config key '{prefix or '<root>'}' must be a mapping, got {override!r}")
     for key, value in override.items():
@@ -86,14 +89,11 @@ def _merge(base: dict, override: dict, prefix: str) -> None:
                     f"unknown config key(s) {sorted('plant.physical.' + k for k in unknown)}; "
                     f"known: {sorted(_PHYSICAL_KEYS)}"
                 )
-            base["physical"] = dict(value)
             continue
         if key not in base:
             raise ValueError(f"unknown config key '{full}'; known at this level: {sorted(base)}")
         if isinstance(base[key], dict):
-            _merge(base[key], value, full)
-        else:
-            base[key] = value
+            _check_override(base[key], value, full)
 
 
 def _require_number(cfg: dict, key: str, full: str, *, lo=None, hi=None, integer=False,
@@ -140,7 +140,8 @@ def make_config(overrides: dict[str, Any] | None = None) -> dict[str, Any]:
     """Merge ``overrides`` into :func:`default_config` and validate the result."""
     cfg = default_config()
     if overrides:
-        _merge(cfg, copy.deepcopy(overrides), "")
+        _check_override(cfg, overrides, "")
+        cfg = deep_merge(cfg, overrides)
     validate_config(cfg)
     return cfg
 
@@ -170,22 +171,36 @@ def validate_config(cfg: dict[str, Any]) -> None:
                         integer=True)
 
 
-def load_config(path: str | Path) -> dict[str, Any]:
-    """Load a YAML env config (a mapping of overrides, optionally under a top-level ``env:``)."""
-    path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as err:
-        raise ValueError(f"cannot read config file {str(path)!r}: {err}") from None
-    try:
-        data = yaml.safe_load(text) or {}
-    except yaml.YAMLError as err:
-        raise ValueError(f"config file {str(path)!r} is not valid YAML: {err}") from None
+def packaged_config_names() -> list[str]:
+    """Names of the env configs shipped in ``vibrobot_env/configs/``."""
+    return packaged_names("vibrobot_env", "configs")
+
+
+def config_file(ref: str | os.PathLike[str], base_dir: str | os.PathLike[str] | None = None
+                ) -> Path:
+    """The env config file ``ref`` names: a path (relative to ``base_dir``, default the
+    working directory) or the name of a packaged config (``"domain_randomized"``)."""
+    return find_file(ref, "vibrobot_env", "configs", base_dir)
+
+
+def load_config(path: str | os.PathLike[str], base_dir: str | os.PathLike[str] | None = None
+                ) -> dict[str, Any]:
+    """Load a YAML env config (a mapping of overrides, optionally under a top-level ``env:``):
+    a file path (relative to ``base_dir``) or a packaged name (:func:`config_file`)."""
+    return make_config(load_overrides(path, base_dir))
+
+
+def load_overrides(path: str | os.PathLike[str], base_dir: str | os.PathLike[str] | None = None
+                   ) -> dict[str, Any]:
+    """The overrides of a YAML env config (validated, but not merged into the defaults)."""
+    path = config_file(path, base_dir)
+    data = read_yaml(path, "config file") or {}
     if not isinstance(data, dict):
         raise ValueError(f"config file {str(path)!r} must hold a mapping, got {type(data).__name__}")
     if "env" in data:
         data = data["env"] or {}
     try:
-        return make_config(data)
+        make_config(data)
     except ValueError as err:
         raise ValueError(f"config file {str(path)!r}: {err}") from None
+    return data

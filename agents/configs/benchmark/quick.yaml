@@ -1,7 +1,8 @@
-# The default tracking suite of `vibrobot benchmark` (identical to agents.benchmark.default_suite()).
+# `vibrobot benchmark --quick`: 6 episodes per group, all step schedules drawn at random
+# (agents.benchmark.default_suite(quick=True)).  The project's targets refer to the default suite.
 # Episode j of a group is reset with seed = seed_base + seed_offset + j (held out: PPO training,
 # its eval callback and the feedback tuning use other seeds, see agents/scenarios.py).
-name: default
+name: quick
 range_fraction: 0.9        # targets within 0.9 * [v_min, v_max] of the nominal exact map
 settle_band: 0.05          # |v - target| / v_top band of the settling time
 steady_window: 10          # final steps of a segment used for the steady-state error
@@ -10,31 +11,31 @@ seed_base: 9000000
 groups:
   - name: constant
     kind: constant
-    n_episodes: 24
+    n_episodes: 6
     steps: 100
     seed_offset: 0
     description: constant targets across the reachable range, nominal plant
   - name: steps
     kind: steps
-    n_episodes: 48
+    n_episodes: 6
     steps: 200
     n_changes: 3
-    fixed: true
+    fixed: false
     seed_offset: 1000
     description: 3 step changes incl. reversals, nominal plant
   - name: constant_dr
     kind: constant
-    n_episodes: 24
+    n_episodes: 6
     steps: 100
     seed_offset: 2000
-    env_config: ../env/domain_randomized.yaml
+    env_config: domain_randomized   # shipped in vibrobot_env/configs/ (or a path relative to this file)
     description: constant targets, domain-randomized plant (held-out seeds)
   - name: steps_dr
     kind: steps
-    n_episodes: 48
+    n_episodes: 6
     steps: 200
     n_changes: 3
-    fixed: true
+    fixed: false
     seed_offset: 3000
-    env_config: ../env/domain_randomized.yaml
+    env_config: domain_randomized   # shipped in vibrobot_env/configs/ (or a path relative to this file)
     description: step changes, domain-randomized plant (held-out seeds)

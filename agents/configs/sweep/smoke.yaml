@@ -12,7 +12,7 @@ hyperparams:                          # an inline zoo entry (instead of a file p
   normalize: "dict(norm_obs=True, norm_reward=False)"
   policy_kwargs: "dict(net_arch=[32, 32], activation_fn=nn.Tanh)"
   env_kwargs:
-    config_file: ../env/domain_randomized.yaml
+    config_file: domain_randomized   # an env config shipped in vibrobot_env/configs/ (or a path)
 seeds: 2
 grid:
   learning_rate: [lin_3e-4, lin_1e-3]

@@ -1,15 +1,13 @@
-"""Batched closed-loop evaluation of policies on the exact plant, and tracking metrics.
+"""Batched closed-loop evaluation of a policy on the exact plant: :func:`rollout`.
 
 :func:`rollout` runs N episodes at once in one :class:`~vibrobot_env.envs.core.VibroBotCore`
 (all copies advance in one parallel compiled call), so a policy is evaluated on a whole
-scenario group with one ``predict`` call per control step.  :func:`tracking_metrics` turns
-the recorded trajectories into the benchmark's metrics (defined in :mod:`agents.benchmark`).
+scenario group with one ``predict`` call per control step.  The recorded :class:`Rollout`
+goes to :func:`agents.evaluation.metrics.tracking_metrics`.
 """
 
 from __future__ import annotations
 
-import itertools
-import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -19,14 +17,7 @@ from numpy.typing import NDArray
 from vibrobot_env.envs.core import VibroBotCore, check_action
 from vibrobot_env.params import VibroParams
 
-__all__ = ["Episode", "Rollout", "rollout", "segments", "tracking_metrics"]
-
-#: Phase commands closer than this [rad] count as the same control (see ``control_changes``).
-PHASE_CHANGE_TOL = 0.05
-#: Default settling band, in units of v_top.
-SETTLE_BAND = 0.05
-#: Default number of final steps of a constant-target segment used for the steady-state error.
-STEADY_WINDOW = 10
+__all__ = ["Episode", "Rollout", "rollout"]
 
 
 @dataclass(frozen=True)
@@ -129,68 +120,3 @@ def rollout(policy: Any, episodes: list[Episode], config: dict[str, Any] | None 
     rec["sign"] = rec["sign"].astype(np.int64)
     return Rollout(**rec, params=list(core.episode_params), v_top=float(core.scales.velocity),
                    wall_time=wall, episodes=list(episodes))
-
-
-def segments(target: NDArray[np.float64]) -> list[tuple[int, int]]:
-    """Constant-target runs ``[start, stop)`` of one episode's target sequence."""
-    change = np.flatnonzero(np.diff(target) != 0.0) + 1
-    bounds = [0, *change.tolist(), target.size]
-    return list(itertools.pairwise(bounds))
-
-
-def tracking_metrics(ro: Rollout, settle_band: float = SETTLE_BAND,
-                     steady_window: int = STEADY_WINDOW,
-                     phase_tol: float = PHASE_CHANGE_TOL) -> dict[str, NDArray[np.float64]]:
-    """Per-episode metrics (arrays of length N); see :mod:`agents.benchmark` for definitions."""
-    err = np.abs(ro.velocity - ro.target) / ro.v_top
-    n, t_steps = err.shape
-    mae = err.mean(axis=1)
-    sse = np.zeros(n)
-    settle = np.zeros(n)
-    settled_frac = np.zeros(n)
-    n_seg = np.zeros(n)
-    t_start = np.concatenate([np.zeros((n, 1)), ro.time[:, :-1]], axis=1)
-    for i in range(n):
-        segs = segments(ro.target[i])
-        s_err, s_time, s_ok = [], [], []
-        for a, b in segs:
-            e = err[i, a:b]
-            w = min(steady_window, max(1, (b - a) // 3))
-            s_err.append(e[-w:].mean())
-            outside = np.flatnonzero(e > settle_band)
-            if outside.size == 0:
-                k, ok = 0, True
-            elif outside[-1] == e.size - 1:
-                k, ok = e.size, False
-            else:
-                k, ok = int(outside[-1]) + 1, True
-            # time from the target change to the start of the first interval of the final
-            # in-band run (censored at the segment's end when it never settles)
-            end = t_start[i, a + k] if a + k < t_steps else ro.time[i, -1]
-            s_time.append(end - t_start[i, a])
-            s_ok.append(ok)
-        sse[i] = float(np.mean(s_err))
-        settle[i] = float(np.mean(s_time))
-        settled_frac[i] = float(np.mean(s_ok))
-        n_seg[i] = len(segs)
-    dphase = np.abs(np.diff(ro.phase_command, axis=1)) > phase_tol
-    dsign = np.diff(ro.sign, axis=1) != 0
-    changes = (dphase | dsign).sum(axis=1).astype(np.float64)
-    return {
-        "mean_abs_error": mae,
-        "steady_state_error": sse,
-        "settling_time": settle,
-        "settled_fraction": settled_frac,
-        "control_changes": changes,
-        "sign_changes": dsign.sum(axis=1).astype(np.float64),
-        "segments": n_seg,
-    }
-
-
-def summarize(metrics: dict[str, NDArray[np.float64]]) -> dict[str, float]:
-    """Mean of each per-episode metric (NaN-free floats for JSON)."""
-    out = {}
-    for key, arr in metrics.items():
-        value = float(np.mean(arr)) if len(arr) else math.nan
-        out[key] = value
-    return out

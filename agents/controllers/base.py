@@ -1,0 +1,145 @@
+"""The ``predict`` plumbing of every VibroBot-v0 policy (Stable-Baselines3's interface).
+
+Every policy here (and :class:`agents.rl.PPOPolicy`) implements::
+
+    action, state = policy.predict(observation, state=None, episode_start=None,
+                                   deterministic=True)
+
+* ``observation``: one observation of shape (8,) or a batch of shape (N, 8), laid out as in
+  :class:`vibrobot_env.envs.vibrobot.VibroBotEnv` (:data:`OBS_LAYOUT`).
+* ``action``: float32, shape (2,) for a single observation, (N, 2) for a batch, in the env's
+  action convention (``phi0 = (a0 + 1) pi / 2``, ``a1 >= 0`` -> detuning sign +1).
+* ``state``: ``None`` for stateless policies.  A stateful policy (:class:`FeedbackController`)
+  returns its internal state, an array of shape (N, S) for a batch or (S,) for a single
+  observation, and expects it back on the next call, SB3 recurrent-policy style.  Rows where
+  ``episode_start`` is True (a bool or an array of N bools) are re-initialised, and so is
+  everything when ``state`` is None.
+* ``deterministic``: only :class:`RandomPolicy` (ignores it: it is always random) and PPO look
+  at it.
+
+The model-based controllers read the target from the observation, ``v_target = obs[1] *
+v_top``, so they need the env's velocity normaliser ``v_top`` (``env.core.scales.velocity``;
+note that it belongs to the env's *nominal* parameters even when the plant is
+domain-randomized).  Pass it as ``v_top=`` or build the controller with ``from_env(env)``; by
+default it is computed from the exact steady-state map of ``params`` the way the env does.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from vibrobot_env.params import VibroParams
+
+__all__ = ["OBS_LAYOUT", "OBS_LAYOUT_VERSION", "OBS_SIZE", "BasePolicy", "default_v_top",
+           "env_core"]
+
+#: Names of the observation components the policies rely on (see the env docstring).
+OBS_LAYOUT = ("v_last/v_top", "target/v_top", "error/v_top", "amplitude/a_scale",
+              "2*phi0/pi-1", "detuning_sign", "v_prev/v_top", "stuck_fraction")
+#: Bumped whenever the meaning, order or normalisation of :data:`OBS_LAYOUT` changes; stored with
+#: trained models so that a model trained on another layout is refused when loaded.
+OBS_LAYOUT_VERSION = 1
+OBS_SIZE = len(OBS_LAYOUT)
+
+OBS_V, OBS_TARGET, OBS_ERROR, OBS_AMP, OBS_PHASE, OBS_SIGN, OBS_V_PREV, OBS_STUCK = range(OBS_SIZE)
+
+
+def env_core(env: Any):
+    """The :class:`~vibrobot_env.envs.core.VibroBotCore` behind a single env (also wrapped by
+    ``gym.make``), the native vector env, the SB3 adapter (also under ``VecMonitor`` /
+    ``VecNormalize``) or a core itself."""
+    seen = 0
+    while seen < 20:
+        seen += 1
+        if hasattr(env, "scales") and hasattr(env, "step_all"):
+            return env
+        if hasattr(env, "core"):
+            return env.core
+        if hasattr(env, "venv"):
+            env = env.venv
+        elif hasattr(env, "unwrapped") and env.unwrapped is not env:
+            env = env.unwrapped
+        else:
+            break
+    raise ValueError(f"cannot find a VibroBot core in {env!r}")
+
+
+def default_v_top(params: VibroParams) -> float:
+    """The env's velocity normaliser for a plant with nominal parameters ``params``."""
+    from vibrobot_env.envs.core import plant_scales
+
+    return float(plant_scales(params).velocity)
+
+
+def _as_batch(observation: ArrayLike) -> tuple[NDArray[np.float64], bool]:
+    obs = np.asarray(observation, dtype=np.float64)
+    single = obs.ndim == 1
+    if single:
+        obs = obs[None, :]
+    if obs.ndim != 2 or obs.shape[1] != OBS_SIZE:
+        raise ValueError(f"observation must have shape ({OBS_SIZE},) or (N, {OBS_SIZE}), got "
+                         f"{np.shape(observation)}")
+    if not np.isfinite(obs).all():
+        raise ValueError("observation must be finite")
+    return obs, single
+
+
+def _episode_starts(episode_start: Any, n: int) -> NDArray[np.bool_]:
+    if episode_start is None:
+        return np.zeros(n, dtype=np.bool_)
+    starts = np.asarray(episode_start, dtype=np.bool_).reshape(-1)
+    if starts.size == 1:
+        return np.full(n, bool(starts[0]))
+    if starts.size != n:
+        raise ValueError(f"episode_start must have {n} entries, got {starts.size}")
+    return starts
+
+
+class BasePolicy:
+    """Common ``predict`` plumbing: single/batched observations and recurrent-style state.
+
+    Subclasses implement :meth:`_act` on a batch (N, 8) of float64 observations and return
+    actions (N, 2); stateful ones set :attr:`state_size` > 0 and implement
+    :meth:`initial_state` too.
+    """
+
+    #: Short name used in benchmark tables.
+    name = "policy"
+    #: Number of state variables per env copy (0: stateless, ``state`` is always None).
+    state_size = 0
+
+    def predict(self, observation: ArrayLike, state: Any = None, episode_start: Any = None,
+                deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        """SB3-style predict; see the module docstring."""
+        obs, single = _as_batch(observation)
+        n = obs.shape[0]
+        if self.state_size == 0:
+            actions = self._act(obs, None, deterministic)[0]
+            new_state = None
+        else:
+            starts = _episode_starts(episode_start, n)
+            if state is None:
+                st = self.initial_state(n)
+            else:
+                st = np.array(state, dtype=np.float64).reshape(n, self.state_size)
+                if starts.any():
+                    st[starts] = self.initial_state(int(starts.sum()))
+            actions, new_state = self._act(obs, st, deterministic)
+            if single:
+                new_state = new_state[0]
+        actions = np.asarray(actions, dtype=np.float32)
+        return (actions[0] if single else actions), new_state
+
+    def initial_state(self, n: int) -> NDArray[np.float64]:
+        """State of ``n`` fresh episodes, shape (n, state_size)."""
+        return np.zeros((n, self.state_size))
+
+    def _act(self, obs: NDArray[np.float64], state: NDArray[np.float64] | None,
+             deterministic: bool) -> tuple[np.ndarray, Any]:
+        raise NotImplementedError
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}()"

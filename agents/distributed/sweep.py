@@ -1,0 +1,258 @@
+"""Sweeps of PPO training on Ray Tune: seeds x hyperparameters x env settings, then the benchmark.
+
+A *trial* (:mod:`agents.distributed.sweep_trial`) is one PPO training run
+(:func:`agents.rl.train`, stable-baselines3 on the batched SB3 adapter of VibroBot-v0) followed
+by the tracking benchmark (:func:`agents.evaluation.benchmark.run_benchmark`) of the trained
+policy.  A *sweep* runs one trial per combination of seed,
+hyperparameter values and env setting on a Ray cluster -- a local Ray instance by default --
+and summarises the benchmark metrics over the seeds of each configuration (mean, standard
+deviation, min, max) against the model-based baselines
+(:class:`~agents.controllers.AveragedModelController`,
+:class:`~agents.controllers.FeedbackController`), which are deterministic and run once per
+sweep.  ``vibrobot sweep`` is the command line.  The sweep file is parsed by
+:mod:`agents.distributed.sweep_spec`, the results summarised by
+:mod:`agents.distributed.sweep_summary`; this module is the driver.
+
+Sweep file (e.g. ``agents/configs/sweep/*.yaml``)
+-------------------------------------------------
+::
+
+    name: lr_x_env                 # experiment folder name (default: the file's stem)
+    hyperparams: vibrobot          # zoo-style file (relative to this file, or the name of one in
+                                   # agents/configs/ppo/; default: vibrobot) or an inline entry
+    env_id: vibrobot_env/VibroBot-v0    # entry of that file
+    n_timesteps: 200000            # per trial (default: the file's n_timesteps)
+    seeds: [0, 1, 2]               # or an integer n: seeds 0 .. n-1
+    grid:                          # hyperparameter axes, full product; values replace the entry's
+      learning_rate: [lin_3e-4, lin_1e-3]
+      n_epochs: [5, 10]
+    env_settings:                  # named training-env variants (default: {default: {}})
+      randomized: {}               # {} = the hyperparameter file's env
+      nominal: {config_file: default}   # an env config (a path or a name in
+                                        # vibrobot_env/configs/) replaces it first,
+      noisy: {observation_noise: {velocity: 0.03}}  # then these overrides are merged in
+    train: {eval_freq: 50000, n_eval_episodes: 16, checkpoint_freq: 50000, threads: 1}
+    benchmark:
+      suite: quick                 # default | quick | a suite YAML (relative to this file)
+      baselines: [averaged, feedback]   # agents.evaluation.registry.BASELINE_NAMES
+    resources: {cpus_per_trial: 1, max_concurrent: null}
+    failure: {max_failures: 2}     # Ray Tune FailureConfig: retries of a crashing trial
+
+Env settings change the *training* env only; every trial and baseline is benchmarked on the
+same suite (so the numbers are comparable).  A setting may not change the nominal plant
+(``plant``): the benchmark and the PPO model's velocity normalisation are defined on the
+prototype -- vary the plant with ``domain_randomization`` instead.
+
+Fault tolerance
+---------------
+* A trial reports a Ray Tune checkpoint (the SB3 checkpoint files written by
+  :func:`agents.rl.train` every ``train.checkpoint_freq`` timesteps, then the final model).
+  A crashing trial is retried up to ``failure.max_failures`` times (Tune's ``FailureConfig``),
+  from its latest checkpoint: training resumes from the last SB3 checkpoint, a trial that
+  had finished training only reruns the benchmark.  The other trials go on; a trial that
+  still fails is reported (``status: error`` with the error) and the sweep completes.
+* Everything lives in the experiment folder ``<out>/<name>``: Tune's experiment state, one
+  folder per trial (``params.json``, ``result.json``, checkpoints), and this module's
+  ``sweep_spec.json``, ``baselines.json`` and results.  An interrupted sweep (Ctrl-C, a
+  killed driver) is resumed with ``vibrobot sweep --resume <out>/<name>``
+  (:func:`resume_sweep`, ``Tuner.restore``): finished trials are kept, unfinished ones restart
+  from their latest checkpoint; ``--retry-failed`` also reruns the trials that errored.
+
+Results (in the experiment folder)
+----------------------------------
+``sweep_results.json`` (``schema`` "vibrobot-sweep", version 1)::
+
+    {"schema", "schema_version", "name", "created", "command", "experiment_path",
+     "complete": bool,                  # every trial finished (ok or error)
+     "metrics": [...], "groups": [...], # benchmark metric and group names ("overall" last)
+     "baselines": {policy: {group: {metric: float}}},
+     "configs": [{"label", "hyperparams", "env_setting", "seeds", "n_ok", "failed_seeds",
+                  "metrics": {group: {metric: {"mean", "std", "min", "max", "n", "values"}}},
+                  "ratio_to": {baseline: {"mean", "std", "min", "max", "n", "values"}}}],
+     "trials": [{"trial_id", "label", "seed", "hyperparams", "env_setting", "status",
+                 "error", "failures", "path", "num_timesteps", "train_time_s", "overall"}],
+     "n_trials", "n_ok", "n_error", "n_unfinished"}
+
+``std`` is the sample standard deviation over seeds (null for one seed); ``ratio_to`` is the
+per-seed ratio of the overall ``mean_abs_error`` to each baseline's.  Also written:
+``sweep_table.txt`` (the table printed by ``vibrobot sweep``) and ``sweep.png`` (overall
+tracking error per configuration: every seed, mean +- std, and the baselines).
+
+This module imports Ray only inside the functions that need it; loading a sweep file does not.
+The fault injection of the tests is a test-only trainable wrapper (tests/sweep_faults.py),
+not part of the sweep file.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+from agents.distributed.sweep_spec import SweepSpec, config_label, load_sweep, parse_sweep
+from agents.distributed.sweep_summary import (
+    SCHEMA_VERSION,
+    plot_sweep,
+    summarize,
+    sweep_table,
+    write_outputs,
+)
+from agents.distributed.sweep_trial import DONE_KEY, TrialFailure, run_trial
+
+__all__ = [
+    "SCHEMA_VERSION",
+    "SweepSpec",
+    "TrialFailure",
+    "compute_baselines",
+    "config_label",
+    "load_sweep",
+    "parse_sweep",
+    "plot_sweep",
+    "resume_sweep",
+    "run_sweep",
+    "run_trial",
+    "summarize",
+    "sweep_table",
+    "write_outputs",
+]
+
+SPEC_FILE = "sweep_spec.json"
+BASELINES_FILE = "baselines.json"
+
+
+def _trial_dirname(trial: Any) -> str:
+    cfg = trial.config
+    return f"{trial.trial_id}_seed{cfg.get('seed')}_{cfg.get('env_setting')}"
+
+
+def _init_ray(address: str | None, num_cpus: int | None) -> None:
+    from agents.distributed.map_grid import init_ray
+
+    # tiny trials checkpoint often; Tune's warning about frequent state snapshots is noise here
+    os.environ.setdefault("TUNE_WARN_EXCESSIVE_EXPERIMENT_CHECKPOINT_SYNC_THRESHOLD_S", "0")
+    init_ray(address, num_cpus)
+
+
+def compute_baselines(spec: SweepSpec) -> dict[str, Any]:
+    """Benchmark results of the baseline policies on the sweep's suite (deterministic)."""
+    from agents.evaluation.benchmark import run_benchmark
+    from agents.evaluation.registry import standard_policies
+
+    policies = standard_policies(None, include=list(spec.baselines))
+    data, _ = run_benchmark(policies, spec.make_suite(), command=f"vibrobot sweep ({spec.name})")
+    return {"results": data["results"], "suite": data["suite"], "wall_time_s": data["wall_time_s"]}
+
+
+def _load_or_compute_baselines(spec: SweepSpec, exp: Path) -> dict[str, Any]:
+    path = exp / BASELINES_FILE
+    if path.exists():
+        data = json.loads(path.read_text())
+        if set(data.get("results", {})) >= set(spec.baselines):
+            return data
+    data = compute_baselines(spec)
+    path.write_text(json.dumps(data, indent=1))
+    return data
+
+
+def _trainable(spec: SweepSpec, baselines: dict[str, Any]) -> Any:
+    from ray import tune
+
+    overall = {name: res["overall"]["mean_abs_error"]
+               for name, res in baselines["results"].items()}
+    fn = tune.with_parameters(run_trial, spec=spec.to_dict(), baselines=overall)
+    return tune.with_resources(fn, {"cpu": spec.cpus_per_trial})
+
+
+def _run_config(spec: SweepSpec, exp: Path, verbose: int) -> Any:
+    from ray import tune
+
+    return tune.RunConfig(
+        name=exp.name, storage_path=str(exp.parent),
+        failure_config=tune.FailureConfig(max_failures=spec.max_failures),
+        checkpoint_config=tune.CheckpointConfig(num_to_keep=2), verbose=verbose)
+
+
+def run_sweep(spec: SweepSpec, out_dir: str | os.PathLike[str] = "out/sweep",
+              address: str | None = None, num_cpus: int | None = 2, verbose: int = 1,
+              command: str = "") -> dict[str, Any]:
+    """Run a sweep into the experiment folder ``<out_dir>/<spec.name>``; returns the summary
+    (also written there, see the module docstring).  Raises ``ValueError`` if that folder
+    already holds an experiment (resume it with :func:`resume_sweep`)."""
+    from ray import tune
+
+    exp = Path(out_dir).resolve() / spec.name
+    if (exp / SPEC_FILE).exists() or (exp.exists() and tune.Tuner.can_restore(str(exp))):
+        raise ValueError(f"{str(exp)!r} already holds a sweep; resume it with "
+                         f"'vibrobot sweep --resume {exp}' or choose another --out/--name")
+    exp.mkdir(parents=True, exist_ok=True)
+    (exp / SPEC_FILE).write_text(json.dumps(spec.to_dict(), indent=1))
+    _init_ray(address, num_cpus)
+    baselines = _load_or_compute_baselines(spec, exp)
+    tuner = tune.Tuner(
+        _trainable(spec, baselines),
+        param_space=spec.param_space(),
+        tune_config=tune.TuneConfig(max_concurrent_trials=spec.max_concurrent,
+                                    trial_dirname_creator=_trial_dirname),
+        run_config=_run_config(spec, exp, verbose),
+    )
+    grid = tuner.fit()
+    return _finish(spec, exp, grid, baselines, command)
+
+
+def resume_sweep(experiment: str | os.PathLike[str], address: str | None = None,
+                 num_cpus: int | None = 2, retry_failed: bool = False, command: str = "",
+                 ) -> dict[str, Any]:
+    """Continue an interrupted sweep from its experiment folder (``Tuner.restore``).
+
+    Finished trials are kept; unfinished ones restart from their latest checkpoint;
+    ``retry_failed`` also reruns the trials that had errored.  A sweep that had completed
+    is only summarised again.
+    """
+    from ray import tune
+
+    exp = Path(experiment).resolve()
+    spec_path = exp / SPEC_FILE
+    if not spec_path.exists():
+        raise ValueError(f"{str(exp)!r} is not a sweep experiment folder (no {SPEC_FILE})")
+    spec = SweepSpec.from_dict(json.loads(spec_path.read_text()))
+    _init_ray(address, num_cpus)
+    baselines = _load_or_compute_baselines(spec, exp)
+    trainable = _trainable(spec, baselines)
+    if not tune.Tuner.can_restore(str(exp)):
+        raise ValueError(f"{str(exp)!r} has no Ray Tune experiment state to restore (the sweep "
+                         "was stopped before Tune started); delete the folder and start again")
+    tuner = tune.Tuner.restore(str(exp), trainable=trainable, resume_unfinished=True,
+                               resume_errored=retry_failed, restart_errored=False)
+    grid = tuner.fit()
+    return _finish(spec, exp, grid, baselines, command)
+
+
+def _finish(spec: SweepSpec, exp: Path, grid: Any, baselines: dict[str, Any], command: str,
+            ) -> dict[str, Any]:
+    failures = {}
+    analysis = getattr(grid, "_experiment_analysis", None)
+    for trial in getattr(analysis, "trials", []) or []:
+        failures[trial.trial_id] = int(getattr(trial, "num_failures", 0) or 0)
+    trials = []
+    for res in grid:
+        cfg = res.config or {}
+        metrics = dict(res.metrics or {})
+        trial_id = metrics.get("trial_id") or Path(res.path).name.split("_")[0]
+        done = bool(metrics.get(DONE_KEY))
+        status = "ok" if done and res.error is None else ("error" if res.error is not None
+                                                         else "unfinished")
+        trials.append({
+            "trial_id": trial_id, "seed": cfg.get("seed"),
+            "hyperparams": dict(cfg.get("hyperparams") or {}),
+            "env_setting": cfg.get("env_setting"),
+            "status": status,
+            "error": None if res.error is None else f"{type(res.error).__name__}: {res.error}",
+            "failures": failures.get(trial_id, 0), "path": str(res.path),
+            "num_timesteps": metrics.get("num_timesteps"),
+            "train_time_s": metrics.get("train_time_s"),
+            "metrics": {k: v for k, v in metrics.items() if "/" in k} if done else {},
+        })
+    summary = summarize(spec, trials, baselines, exp, command)
+    write_outputs(summary, exp)
+    return summary

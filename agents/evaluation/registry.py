@@ -1,0 +1,62 @@
+"""The one registry of named policies: the benchmark's line-up and the sweep's baselines.
+
+:data:`POLICY_NAMES` lists every name :func:`standard_policies` knows, in the benchmark's
+order; :data:`BASELINE_NAMES` are the ones that need no trained model (the sweep's
+``benchmark.baselines`` choose among them).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from typing import Any
+
+__all__ = ["BASELINE_NAMES", "POLICY_NAMES", "standard_policies"]
+
+#: Every policy name, in the benchmark's order.
+POLICY_NAMES = ("averaged", "exact_map", "feedback", "feedback_averaged", "ppo", "random",
+                "constant")
+#: The policies that need no trained model (all but ``ppo``).
+BASELINE_NAMES = tuple(n for n in POLICY_NAMES if n != "ppo")
+
+
+def _makers(ppo_path: str | os.PathLike[str] | None, seed: int) -> dict[str, Callable[[], Any] | None]:
+    from agents.controllers import (
+        AveragedModelController,
+        ConstantPolicy,
+        ExactMapController,
+        FeedbackController,
+        RandomPolicy,
+    )
+    from vibrobot_env.envs.core import VibroBotCore
+
+    core = VibroBotCore(1, None)
+    makers: dict[str, Callable[[], Any] | None] = {
+        "averaged": lambda: AveragedModelController.from_env(core),
+        "exact_map": lambda: ExactMapController.from_env(core),
+        "feedback": lambda: FeedbackController.from_env(core),
+        "feedback_averaged": lambda: FeedbackController.from_env(core, feedforward="averaged"),
+        "ppo": None,
+        "random": lambda: RandomPolicy(seed),
+        "constant": lambda: ConstantPolicy(),
+    }
+    if ppo_path is not None:
+        from agents.rl.policy import PPOPolicy
+
+        makers["ppo"] = lambda: PPOPolicy.load(ppo_path, v_top=core.scales.velocity)
+    assert tuple(makers) == POLICY_NAMES
+    return makers
+
+
+def standard_policies(ppo_path: str | os.PathLike[str] | None = None,
+                      include: list[str] | None = None, seed: int = 0) -> dict[str, Any]:
+    """The benchmark's policies for the nominal prototype env: averaged, exact_map, feedback,
+    feedback_averaged (feedback on the averaged-model feedforward), ppo (if ``ppo_path`` is
+    given), random, constant.  ``include`` selects a subset by name (``ValueError`` for a
+    name not in :data:`POLICY_NAMES`)."""
+    names = list(POLICY_NAMES) if include is None else list(include)
+    unknown = [n for n in names if n not in POLICY_NAMES]
+    if unknown:
+        raise ValueError(f"unknown policy name(s) {unknown}; known: {list(POLICY_NAMES)}")
+    makers = _makers(ppo_path, seed)
+    return {n: makers[n]() for n in names if makers[n] is not None}

@@ -1,0 +1,120 @@
+"""The benchmark results as a rich table and as PNG plots."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from agents.evaluation.rollout import Rollout
+
+__all__ = ["plot_results", "results_table"]
+
+
+def results_table(data: dict[str, Any]) -> Any:
+    """A rich Table: one row per policy and group (+ overall)."""
+    from rich.table import Table
+
+    suite = data["suite"]
+    table = Table(title=f"vibrobot benchmark '{suite['name']}' (v_top = {suite['v_top']:.3f}; "
+                  f"errors / v_top; settling band {suite['settle_band']:g})")
+    for col, just in (("policy", "left"), ("group", "left"), ("mean |e|", "right"),
+                      ("x averaged", "right"), ("steady |e|", "right"), ("settle t", "right"),
+                      ("settled", "right"), ("changes", "right"), ("sign flips", "right")):
+        table.add_column(col, justify=just)
+    groups = [g["name"] for g in suite["groups"]] + ["overall"]
+    for pi, (pname, res) in enumerate(data["results"].items()):
+        for gi, gname in enumerate(groups):
+            r = res[gname]
+            ratio = data["ratio_to_averaged"].get(pname, {}).get(gname)
+            style = "bold" if gname == "overall" else None
+            table.add_row(pname if gi == 0 else "", gname, f"{r['mean_abs_error']:.4f}",
+                          "" if ratio is None else f"{ratio:.2f}",
+                          f"{r['steady_state_error']:.4f}", f"{r['settling_time']:.0f}",
+                          f"{100 * r['settled_fraction']:.0f}%", f"{r['control_changes']:.1f}",
+                          f"{r['sign_changes']:.1f}", style=style,
+                          end_section=gi == len(groups) - 1 and pi < len(data["results"]) - 1)
+    return table
+
+
+def plot_results(rollouts: dict[str, dict[str, Rollout]], data: dict[str, Any],
+                 out_dir: str | Path) -> list[Path]:
+    """PNG plots: per policy ``velocity_<policy>.png`` (steady velocity vs target for the
+    constant groups, velocity and target vs time for the first episodes of the step groups),
+    and ``steady_velocity_vs_target.png`` comparing all policies.  Returns the paths written
+    (none without matplotlib)."""
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return []
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    window = int(data["suite"]["steady_window"])
+    written = []
+    groups = data["suite"]["groups"]
+    for pname, by_group in rollouts.items():
+        n = len(groups)
+        cols = 2
+        rows = math.ceil(n / cols)
+        fig, axes = plt.subplots(rows, cols, figsize=(11, 3.6 * rows), squeeze=False)
+        for ax, g in zip(axes.flat, groups, strict=False):
+            ro = by_group[g["name"]]
+            r = data["results"][pname][g["name"]]
+            if g["kind"] == "constant":
+                tgt = ro.target[:, -1]
+                v = ro.velocity[:, -window:].mean(axis=1)
+                lim = [min(tgt.min(), v.min()) - 0.2, max(tgt.max(), v.max()) + 0.2]
+                ax.plot(lim, lim, color="gray", lw=0.8, ls="--", label="v = target")
+                ax.plot(tgt, v, "o", ms=4, label=f"steady mean velocity (last {window} steps)")
+                ax.set_xlabel("target velocity")
+                ax.set_ylabel("mean velocity")
+            else:
+                k = min(2, ro.n_episodes)
+                t = np.arange(ro.velocity.shape[1])
+                for i in range(k):
+                    line, = ax.plot(t, ro.velocity[i], lw=1.2, label=f"velocity, episode {i}")
+                    ax.plot(t, ro.target[i], ls="--", lw=1.0, color=line.get_color(),
+                            label=f"target, episode {i}")
+                ax.set_xlabel("control step")
+                ax.set_ylabel("mean velocity per interval")
+            ax.set_title(f"{g['name']} ({g['plant']}): mean |e| = {r['mean_abs_error']:.3f}",
+                         fontsize=10)
+            ax.grid(alpha=0.3)
+            ax.legend(fontsize=7)
+        for ax in list(axes.flat)[n:]:
+            ax.set_visible(False)
+        fig.suptitle(f"{pname}: mean velocity vs target")
+        fig.tight_layout()
+        path = out / f"velocity_{pname}.png"
+        fig.savefig(path, dpi=100)
+        plt.close(fig)
+        written.append(path)
+    const = [g["name"] for g in groups if g["kind"] == "constant"]
+    if const:
+        fig, axes = plt.subplots(1, len(const), figsize=(5.5 * len(const), 4.5), squeeze=False)
+        for ax, gname in zip(axes.flat, const, strict=True):
+            lim = None
+            for pname, by_group in rollouts.items():
+                ro = by_group[gname]
+                tgt = ro.target[:, -1]
+                v = ro.velocity[:, -window:].mean(axis=1)
+                order = np.argsort(tgt)
+                ax.plot(tgt[order], v[order], "o-", ms=3, lw=1, label=pname)
+                lim = [tgt.min(), tgt.max()] if lim is None else lim
+            ax.plot(lim, lim, color="gray", lw=0.8, ls="--")
+            ax.set_xlabel("target velocity")
+            ax.set_ylabel("steady mean velocity")
+            ax.set_title(gname)
+            ax.grid(alpha=0.3)
+            ax.legend(fontsize=7)
+        fig.tight_layout()
+        path = out / "steady_velocity_vs_target.png"
+        fig.savefig(path, dpi=100)
+        plt.close(fig)
+        written.append(path)
+    return written

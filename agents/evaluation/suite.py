@@ -1,0 +1,138 @@
+"""Benchmark suites: groups of seeded scenarios (see :mod:`agents.evaluation.benchmark`).
+
+A suite file (``agents/configs/benchmark/default.yaml`` is the default suite, ``quick.yaml``
+the ``--quick`` one) holds the metric settings and a list of groups; a group's
+``env_config`` is an env config path (relative to the suite file) or the name of one shipped
+in ``vibrobot_env/configs/`` (``domain_randomized``), ``env`` inline overrides on top.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from agents.evaluation.metrics import PHASE_CHANGE_TOL, SETTLE_BAND, STEADY_WINDOW
+from agents.evaluation.rollout import Episode
+from agents.evaluation.scenarios import BENCHMARK_SEED, constant_episodes, step_episodes
+from vibrobot_env.config import load_overrides, make_config
+from vibrobot_env.files import deep_merge, find_file, packaged_file, read_yaml
+
+__all__ = ["Group", "Suite", "default_suite", "load_suite"]
+
+
+@dataclass
+class Group:
+    """One scenario group (see the module docstring)."""
+
+    name: str
+    kind: str = "constant"
+    n_episodes: int = 16
+    steps: int = 100
+    seed_offset: int = 0
+    n_changes: int = 3
+    reversal_probability: float = 0.5
+    fixed: bool = False
+    env_overrides: dict[str, Any] = field(default_factory=dict)
+    description: str = ""
+
+    def __post_init__(self) -> None:
+        if self.kind not in ("constant", "steps"):
+            raise ValueError(f"group {self.name!r}: kind must be 'constant' or 'steps', got "
+                             f"{self.kind!r}")
+        if int(self.n_episodes) < 1 or int(self.steps) < 1:
+            raise ValueError(f"group {self.name!r}: n_episodes and steps must be >= 1")
+        self.n_episodes, self.steps = int(self.n_episodes), int(self.steps)
+
+    @property
+    def config(self) -> dict[str, Any]:
+        return make_config(self.env_overrides)
+
+    @property
+    def randomized(self) -> bool:
+        return any(v is not None for v in self.config["domain_randomization"].values())
+
+    def episodes(self, v_range: tuple[float, float], seed_base: int = BENCHMARK_SEED
+                 ) -> list[Episode]:
+        seed = seed_base + self.seed_offset
+        lo, hi = v_range
+        if self.kind == "constant":
+            if self.n_episodes == 1:
+                return constant_episodes([0.5 * hi], seed)
+            return constant_episodes(np.linspace(lo, hi, self.n_episodes), seed)
+        fixed = [[hi, lo, 0.5 * hi, 0.5 * lo], [lo, hi, lo / 3, hi / 3],
+                 [hi / 3, hi, hi / 3, 0.0], [lo / 3, lo, 0.0, hi / 3]] if self.fixed else None
+        fixed = [f[: self.n_changes + 1] for f in fixed] if fixed else None
+        return step_episodes(self.n_episodes, seed, v_range, self.steps, self.n_changes,
+                             self.reversal_probability, fixed=fixed)
+
+
+@dataclass
+class Suite:
+    """A benchmark suite: groups plus metric settings."""
+
+    name: str
+    groups: list[Group]
+    range_fraction: float = 0.9
+    settle_band: float = SETTLE_BAND
+    steady_window: int = STEADY_WINDOW
+    phase_change_tol: float = PHASE_CHANGE_TOL
+    seed_base: int = BENCHMARK_SEED
+    source: str | None = None
+
+
+def default_suite(quick: bool = False) -> Suite:
+    """The built-in suite: ``agents/configs/benchmark/default.yaml`` (or ``quick.yaml``)."""
+    return load_suite("quick" if quick else "default")
+
+
+def load_suite(path: str | os.PathLike[str], base_dir: str | os.PathLike[str] | None = None
+               ) -> Suite:
+    """Read a suite YAML: a file path (relative to ``base_dir``) or the name of a suite
+    shipped in ``agents/configs/benchmark/`` (``default``, ``quick``)."""
+    path = find_file(path, "agents", "configs/benchmark", base_dir)
+    data = read_yaml(path, "benchmark suite")
+    if not isinstance(data, dict) or not isinstance(data.get("groups"), list) or not data["groups"]:
+        raise ValueError(f"benchmark suite {str(path)!r} needs a non-empty list 'groups'")
+    groups = [_parse_group(g, path) for g in data["groups"]]
+    top = {k: data[k] for k in ("range_fraction", "settle_band", "steady_window",
+                                "phase_change_tol", "seed_base") if k in data}
+    return Suite(str(data.get("name", path.stem)), groups, **top, source=_source(path))
+
+
+def _source(path: Path) -> str:
+    """The suite's ``source`` in the results: ``agents:configs/benchmark/<name>.yaml`` for a
+    packaged suite (the same on every machine), else the path as given."""
+    folder = packaged_file("agents", "configs", "benchmark")
+    if path.parent.resolve() == folder.resolve():
+        return f"agents:configs/benchmark/{path.name}"
+    return str(path)
+
+
+_GROUP_KEYS = {"name", "kind", "n_episodes", "steps", "seed_offset", "n_changes",
+               "reversal_probability", "fixed", "env", "env_config", "description"}
+
+
+def _parse_group(g: Any, path: Path) -> Group:
+    """One entry of a suite file's ``groups``."""
+    if not isinstance(g, dict) or "name" not in g:
+        raise ValueError(f"benchmark suite {str(path)!r}: every group needs a name, got {g!r}")
+    unknown = set(g) - _GROUP_KEYS
+    if unknown:
+        raise ValueError(f"benchmark suite {str(path)!r}, group {g['name']!r}: unknown "
+                         f"key(s) {sorted(unknown)}; known: {sorted(_GROUP_KEYS)}")
+    env: dict[str, Any] = {}
+    if g.get("env_config"):
+        env = load_overrides(g["env_config"], path.parent)
+    if g.get("env"):
+        env = deep_merge(env, g["env"])
+    kw = {k: v for k, v in g.items() if k not in ("env", "env_config")}
+    try:
+        group = Group(**kw, env_overrides=env)
+        group.config  # noqa: B018 - validate the env overrides now
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"benchmark suite {str(path)!r}, group {g['name']!r}: {err}") from None
+    return group

@@ -1,0 +1,74 @@
+"""Stable-Baselines3 callbacks of :func:`agents.rl.training.train` (importing this module
+imports SB3)."""
+
+from __future__ import annotations
+
+import csv
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback, EvalCallback
+
+from agents.evaluation.scenarios import EVAL_SEED
+
+__all__ = ["MetaCheckpointCallback", "SaveBestCallback", "SeededEvalCallback"]
+
+
+class SeededEvalCallback(EvalCallback):
+    """EvalCallback that reseeds the eval env before every evaluation (the same held-out
+    episodes each time) and logs ``eval_log.csv``: timesteps, wall time, mean reward and
+    the mean absolute tracking error normalised by v_top (``-reward / length``)."""
+
+    def __init__(self, *args: Any, eval_seed: int = EVAL_SEED, csv_path: str | None = None,
+                 t_start: float | None = None, **kwargs: Any):
+        super().__init__(*args, **kwargs)
+        self.eval_seed = eval_seed
+        self.csv_path = csv_path
+        self.t_start = time.perf_counter() if t_start is None else t_start
+
+    def _on_step(self) -> bool:
+        due = self.eval_freq > 0 and self.n_calls % self.eval_freq == 0
+        if due:
+            self.eval_env.seed(self.eval_seed)
+        ok = super()._on_step()
+        if due and self.csv_path and self.evaluations_results:
+            rewards = np.asarray(self.evaluations_results[-1], dtype=float)
+            lengths = np.asarray(self.evaluations_length[-1], dtype=float)
+            new = not Path(self.csv_path).exists()
+            with open(self.csv_path, "a", newline="") as fh:
+                w = csv.writer(fh)
+                if new:
+                    w.writerow(["timesteps", "wall_time_s", "mean_reward", "std_reward",
+                                "mean_abs_error"])
+                w.writerow([self.num_timesteps, f"{time.perf_counter() - self.t_start:.2f}",
+                            f"{rewards.mean():.6f}", f"{rewards.std():.6f}",
+                            f"{float(np.mean(-rewards / lengths)):.6f}"])
+        return ok
+
+class SaveBestCallback(BaseCallback):
+    """Called by EvalCallback on a new best evaluation: save ``best_model`` (+ statistics
+    and metadata)."""
+
+    def __init__(self, save: Any, path: str):
+        super().__init__()
+        self.save, self.path = save, path
+
+    def _on_step(self) -> bool:
+        self.save(Path(self.path) / "best_model")
+        return True
+
+class MetaCheckpointCallback(CheckpointCallback):
+    """SB3's CheckpointCallback (``<prefix>_<steps>_steps.zip`` every ``save_freq`` calls),
+    saving through :func:`save_model`: metadata inside the zip and the VecNormalize
+    statistics as ``<prefix>_<steps>_steps_vecnormalize.pkl``."""
+
+    def __init__(self, save: Any, save_freq: int, save_path: str, name_prefix: str = "ckpt"):
+        super().__init__(save_freq, save_path, name_prefix)
+        self.save = save
+
+    def _on_step(self) -> bool:
+        if self.n_calls % self.save_freq == 0:
+            self.save(Path(self._checkpoint_path(extension="zip")))
+        return True

@@ -1,0 +1,182 @@
+"""rl-baselines3-zoo hyperparameter files for PPO on VibroBot-v0.
+
+Hyperparameter files
+--------------------
+``agents/configs/ppo/*.yaml`` use rl-baselines3-zoo's format: a top-level key per env id (here
+``vibrobot_env/VibroBot-v0``) mapping to::
+
+    n_envs: 16                  # copies of the SB3 adapter (agents.rl.sb3_vec_env), no subprocesses
+    n_timesteps: !!float 1e6
+    policy: MlpPolicy
+    normalize: "dict(norm_obs=True, norm_reward=False)"   # or true / false / a mapping
+    policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), activation_fn=nn.Tanh)"
+    learning_rate: lin_3e-4     # a float or lin_<float> (linear decay to 0), as in the zoo
+    clip_range: 0.2             # idem
+    env_kwargs:                 # optional: {config: {...env overrides}} and/or
+      config_file: domain_randomized   # an env config: a path relative to the YAML file,
+                                       # or the name of one in vibrobot_env/configs/
+    # every other key is a PPO constructor argument: n_steps, batch_size, gamma, gae_lambda,
+    # n_epochs, ent_coef, vf_coef, max_grad_norm, target_kl, use_sde, ...
+
+Unknown keys raise ``ValueError`` naming them.  ``policy_kwargs``/``normalize`` strings are
+Python expressions evaluated with only ``dict``, ``nn`` (torch.nn) and ``th`` (torch) in
+scope, as in the zoo.
+"""
+
+from __future__ import annotations
+
+import inspect
+import os
+from dataclasses import dataclass, field
+from typing import Any
+
+from vibrobot_env.config import load_config, make_config
+from vibrobot_env.files import deep_merge, find_file, read_yaml
+from vibrobot_env.registration import ENV_ID
+
+__all__ = ["UNSUPPORTED_ZOO_KEYS", "ZOO_KEYS", "Hyperparams", "load_hyperparams",
+           "parse_hyperparams"]
+
+#: Keys of a zoo hyperparameter entry that are not PPO constructor arguments.
+ZOO_KEYS = ("n_envs", "n_timesteps", "policy", "normalize", "normalize_kwargs", "env_kwargs",
+            "policy_kwargs")
+#: Zoo keys that exist but are not supported here (raise instead of being ignored).
+UNSUPPORTED_ZOO_KEYS = ("env_wrapper", "frame_stack", "callback", "vec_env_wrapper",
+                        "eval_env_kwargs")
+
+
+def _eval_expr(text: str, what: str) -> Any:
+    import torch
+    from torch import nn
+
+    try:
+        return eval(text, {"__builtins__": {}}, {"dict": dict, "nn": nn, "th": torch,
+                                                 "True": True, "False": False, "None": None})
+    except Exception as err:
+        raise ValueError(f"hyperparameter {what} = {text!r} is not a valid expression: {err}") \
+            from None
+
+
+def _schedule(value: Any, what: str) -> Any:
+    if isinstance(value, str):
+        if value.startswith("lin_"):
+            try:
+                start = float(value[4:])
+            except ValueError:
+                raise ValueError(f"hyperparameter {what} = {value!r}: expected lin_<float>") \
+                    from None
+
+            def linear(progress_remaining: float) -> float:
+                return progress_remaining * start
+
+            linear.__name__ = f"linear_{start:g}"
+            return linear
+        try:
+            return float(value)
+        except ValueError:
+            raise ValueError(f"hyperparameter {what} = {value!r}: expected a number or "
+                             "lin_<float>") from None
+    return value
+
+
+@dataclass
+class Hyperparams:
+    """A parsed zoo entry; ``ppo_kwargs`` go to the PPO constructor."""
+
+    n_envs: int
+    n_timesteps: int
+    policy: str
+    normalize: dict[str, Any] | None
+    env_config: dict[str, Any]
+    ppo_kwargs: dict[str, Any]
+    raw: dict[str, Any] = field(default_factory=dict)
+    source: str = ""
+
+
+def load_hyperparams(path: str | os.PathLike[str], env_id: str = ENV_ID,
+                     env_config: dict[str, Any] | None = None) -> Hyperparams:
+    """Read a zoo-style YAML file and parse the entry for ``env_id``.  ``path`` is a file
+    path or the name of a file shipped in ``agents/configs/ppo/`` (``vibrobot``,
+    ``vibrobot_no_penalty``).
+
+    ``env_config`` (already-merged overrides, e.g. from ``--env-config``) replaces the file's
+    ``env_kwargs``.
+    """
+    path = find_file(path, "agents", "configs/ppo")
+    data = read_yaml(path, "hyperparameter file")
+    if not isinstance(data, dict) or env_id not in data:
+        keys = list(data) if isinstance(data, dict) else []
+        raise ValueError(f"hyperparameter file {str(path)!r} has no entry {env_id!r} "
+                         f"(found {keys})")
+    return parse_hyperparams(data[env_id], base_dir=path.parent, env_config=env_config,
+                             source=str(path))
+
+
+def parse_hyperparams(entry: dict[str, Any], base_dir: str | os.PathLike[str] = ".",
+                      env_config: dict[str, Any] | None = None, source: str = "") -> Hyperparams:
+    """Parse one zoo entry (see the module docstring)."""
+    from stable_baselines3 import PPO
+
+    if not isinstance(entry, dict):
+        raise ValueError(f"hyperparameter entry must be a mapping, got {entry!r}")
+    bad = [k for k in entry if k in UNSUPPORTED_ZOO_KEYS]
+    if bad:
+        raise ValueError(f"hyperparameter key(s) {bad} are not supported by vibrobot train")
+    allowed = set(inspect.signature(PPO.__init__).parameters) - {"self", "env", "policy",
+                                                                  "tensorboard_log", "verbose",
+                                                                  "device", "seed",
+                                                                  "_init_setup_model"}
+    unknown = [k for k in entry if k not in ZOO_KEYS and k not in allowed]
+    if unknown:
+        raise ValueError(f"unknown hyperparameter key(s) {unknown}; PPO accepts "
+                         f"{sorted(allowed)} plus the zoo keys {list(ZOO_KEYS)}")
+    try:
+        n_envs = int(entry.get("n_envs", 1))
+        n_timesteps = int(float(entry.get("n_timesteps", 1e6)))
+    except (TypeError, ValueError):
+        raise ValueError("hyperparameters n_envs and n_timesteps must be numbers") from None
+    if n_envs < 1 or n_timesteps < 1:
+        raise ValueError(f"n_envs and n_timesteps must be >= 1, got {n_envs}, {n_timesteps}")
+    norm = entry.get("normalize", False)
+    if isinstance(norm, str):
+        norm = _eval_expr(norm, "normalize")
+    if norm is True:
+        norm = {}
+    elif norm is False or norm is None:
+        norm = None
+    elif not isinstance(norm, dict):
+        raise ValueError(f"hyperparameter normalize must be a bool or a mapping, got {norm!r}")
+    if norm is not None:
+        norm = {"norm_obs": True, "norm_reward": True, **norm,
+                **(entry.get("normalize_kwargs") or {})}
+    if env_config is None:
+        kw = entry.get("env_kwargs") or {}
+        if not isinstance(kw, dict) or set(kw) - {"config", "config_file"}:
+            raise ValueError("hyperparameter env_kwargs may only hold 'config' and 'config_file'"
+                             f", got {kw!r}")
+        cfg: dict[str, Any] = {}
+        if kw.get("config_file"):
+            cfg = load_config(kw["config_file"], base_dir)
+        if kw.get("config"):
+            cfg = deep_merge(cfg, kw["config"])
+        env_config = make_config(cfg)
+    else:
+        env_config = make_config(env_config)
+    ppo_kwargs = {k: v for k, v in entry.items() if k not in ZOO_KEYS}
+    for key in ("learning_rate", "clip_range", "clip_range_vf"):
+        if key in ppo_kwargs:
+            ppo_kwargs[key] = _schedule(ppo_kwargs[key], key)
+    for key in ("batch_size", "n_steps", "n_epochs"):
+        if key in ppo_kwargs:
+            ppo_kwargs[key] = int(ppo_kwargs[key])
+    pk = entry.get("policy_kwargs")
+    if isinstance(pk, str):
+        pk = _eval_expr(pk, "policy_kwargs")
+    if pk is not None:
+        if not isinstance(pk, dict):
+            raise ValueError(f"hyperparameter policy_kwargs must be a mapping, got {pk!r}")
+        ppo_kwargs["policy_kwargs"] = pk
+    return Hyperparams(n_envs=n_envs, n_timesteps=n_timesteps,
+                       policy=str(entry.get("policy", "MlpPolicy")), normalize=norm,
+                       env_config=env_config, ppo_kwargs=ppo_kwargs, raw=dict(entry),
+                       source=source)

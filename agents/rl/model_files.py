@@ -1,0 +1,216 @@
+"""Saved PPO models: SB3's zip plus vibrobot metadata, and the checks made when loading one.
+
+:func:`save_model` writes ``<stem>.zip`` (SB3's format) and adds a member
+``vibrobot_meta.json`` to the archive: format version, observation layout (names, version,
+shape, bounds), action shape, ``v_top``, the env config, the VecNormalize statistics (also
+saved beside the model as ``<stem>_vecnormalize.pkl`` when VecNormalize is used), the number
+of timesteps, the seed and the library versions.  :func:`load_model` /
+:class:`PPOPolicy` refuse (``ValueError`` saying why) a file that is not a zip / is damaged,
+has no vibrobot metadata, or was trained on another observation layout or velocity
+normalisation.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import pickle
+import platform
+import time
+import zipfile
+import zlib
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from agents.controllers.base import OBS_LAYOUT, OBS_LAYOUT_VERSION, OBS_SIZE
+from vibrobot_env.files import json_safe
+from vibrobot_env.registration import ENV_ID
+
+__all__ = ["META_NAME", "MODEL_FORMAT", "MODEL_FORMAT_VERSION", "V_TOP_RTOL", "build_metadata",
+           "check_compatible", "load_model", "load_vecnormalize", "read_metadata", "save_model",
+           "vecnormalize_path", "zip_path"]
+
+META_NAME = "vibrobot_meta.json"
+MODEL_FORMAT = "vibrobot-ppo"
+MODEL_FORMAT_VERSION = 1
+#: Relative tolerance on v_top between the training env and the env a model is used on.
+V_TOP_RTOL = 1e-3
+
+
+def vecnormalize_path(model_path: str | os.PathLike[str]) -> Path:
+    """``<stem>_vecnormalize.pkl`` beside ``<stem>.zip``."""
+    p = Path(model_path)
+    stem = p.name[:-4] if p.name.endswith(".zip") else p.name
+    return p.with_name(f"{stem}_vecnormalize.pkl")
+
+
+def zip_path(path: str | os.PathLike[str]) -> Path:
+    """``path`` with the ``.zip`` suffix SB3 adds when saving."""
+    p = Path(path)
+    return p if p.name.endswith(".zip") else p.with_name(p.name + ".zip")
+
+
+def build_metadata(model: Any, env_config: dict[str, Any], v_top: float, amplitude_scale: float,
+                   vecnorm: Any = None, seed: int | None = None,
+                   extra: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The ``vibrobot_meta.json`` content for ``model`` (see the module docstring)."""
+    import stable_baselines3
+    import torch
+
+    from vibrobot_env.envs import kernel
+
+    meta: dict[str, Any] = {
+        "format": MODEL_FORMAT,
+        "format_version": MODEL_FORMAT_VERSION,
+        "algorithm": "PPO",
+        "env_id": ENV_ID,
+        "obs_layout": list(OBS_LAYOUT),
+        "obs_layout_version": OBS_LAYOUT_VERSION,
+        "obs_shape": [OBS_SIZE],
+        "obs_low": kernel.OBS_LOW.astype(float).tolist(),
+        "obs_high": kernel.OBS_HIGH.astype(float).tolist(),
+        "action_shape": [2],
+        "v_top": float(v_top),
+        "amplitude_scale": float(amplitude_scale),
+        "env_config": json_safe(env_config),
+        "num_timesteps": int(getattr(model, "num_timesteps", 0)),
+        "seed": seed,
+        "normalize": None,
+        "versions": {"stable_baselines3": stable_baselines3.__version__,
+                     "torch": torch.__version__, "numpy": np.__version__,
+                     "python": platform.python_version()},
+        "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+    }
+    if vecnorm is not None:
+        rms = vecnorm.obs_rms
+        meta["normalize"] = {"norm_obs": bool(vecnorm.norm_obs),
+                             "norm_reward": bool(vecnorm.norm_reward),
+                             "clip_obs": float(vecnorm.clip_obs), "epsilon": float(vecnorm.epsilon),
+                             "obs_mean": np.asarray(rms.mean, dtype=float).tolist(),
+                             "obs_var": np.asarray(rms.var, dtype=float).tolist(),
+                             "obs_count": float(rms.count)}
+    if extra:
+        meta.update(json_safe(extra))
+    return meta
+
+
+def save_model(model: Any, path: str | os.PathLike[str], meta: dict[str, Any],
+               vecnorm: Any = None) -> Path:
+    """Save ``model`` to ``<stem>.zip`` with ``meta`` inside, and ``vecnorm``'s statistics to
+    ``<stem>_vecnormalize.pkl``.  Writes go to temporary files first, then are renamed."""
+    zpath = zip_path(path)
+    zpath.parent.mkdir(parents=True, exist_ok=True)
+    tmp = zpath.with_name(zpath.name + ".tmp.zip")
+    model.save(tmp)
+    with zipfile.ZipFile(tmp, "a", compression=zipfile.ZIP_DEFLATED) as zf:
+        zf.writestr(META_NAME, json.dumps(meta, indent=1))
+    if vecnorm is not None:
+        vpath = vecnormalize_path(zpath)
+        vtmp = vpath.with_name(vpath.name + ".tmp")
+        vecnorm.save(vtmp)
+        os.replace(vtmp, vpath)
+    os.replace(tmp, zpath)
+    return zpath
+
+
+def read_metadata(path: str | os.PathLike[str]) -> dict[str, Any]:
+    """The vibrobot metadata of a saved model; ``ValueError`` if the file is missing, not a
+    zip, damaged, or not a vibrobot PPO model."""
+    zpath = Path(path)
+    if not zpath.exists() and zip_path(zpath).exists():
+        zpath = zip_path(zpath)
+    if not zpath.is_file():
+        raise ValueError(f"model file {str(zpath)!r} does not exist")
+    try:
+        with zipfile.ZipFile(zpath) as zf:
+            bad = zf.testzip()
+            if bad is not None:
+                raise ValueError(f"member {bad!r} fails its CRC check")
+            names = zf.namelist()
+            if META_NAME not in names:
+                raise ValueError(f"model file {str(zpath)!r} has no {META_NAME}: it was not "
+                                 "saved by vibrobot (agents.rl.model_files.save_model)")
+            meta = json.loads(zf.read(META_NAME).decode("utf-8"))
+    except (zipfile.BadZipFile, EOFError, OSError, zlib.error) as err:
+        raise ValueError(f"model file {str(zpath)!r} is corrupt or not a model zip: {err}") \
+            from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise ValueError(f"model file {str(zpath)!r}: unreadable {META_NAME}: {err}") from None
+    except ValueError as err:
+        if "model file" in str(err):
+            raise
+        raise ValueError(f"model file {str(zpath)!r} is corrupt: {err}") from None
+    if not isinstance(meta, dict) or meta.get("format") != MODEL_FORMAT:
+        raise ValueError(f"model file {str(zpath)!r} is not a {MODEL_FORMAT} model")
+    return meta
+
+
+def check_compatible(meta: dict[str, Any], v_top: float | None = None, source: str = "model"
+                     ) -> None:
+    """Raise ``ValueError`` if ``meta`` describes another observation layout (or, given
+    ``v_top``, another velocity normalisation) than this library's env."""
+    from vibrobot_env.envs import kernel
+
+    if meta.get("format_version") != MODEL_FORMAT_VERSION:
+        raise ValueError(f"{source}: model format version {meta.get('format_version')!r}, this "
+                         f"library reads version {MODEL_FORMAT_VERSION}")
+    problems = []
+    if meta.get("obs_layout_version") != OBS_LAYOUT_VERSION:
+        problems.append(f"observation layout version {meta.get('obs_layout_version')!r} != "
+                        f"{OBS_LAYOUT_VERSION}")
+    if list(meta.get("obs_layout", [])) != list(OBS_LAYOUT):
+        problems.append(f"observation components {meta.get('obs_layout')!r} != {list(OBS_LAYOUT)}")
+    if list(meta.get("obs_shape", [])) != [OBS_SIZE]:
+        problems.append(f"observation shape {meta.get('obs_shape')!r} != [{OBS_SIZE}]")
+    for key, ref in (("obs_low", kernel.OBS_LOW), ("obs_high", kernel.OBS_HIGH)):
+        got = meta.get(key)
+        if got is None or len(got) != ref.size or not np.allclose(got, ref):
+            problems.append(f"observation bounds {key} {got!r} != {ref.tolist()}")
+    if list(meta.get("action_shape", [])) != [2]:
+        problems.append(f"action shape {meta.get('action_shape')!r} != [2]")
+    if problems:
+        raise ValueError(f"{source} was trained on another observation layout: "
+                         + "; ".join(problems))
+    if v_top is not None:
+        trained = float(meta.get("v_top", math.nan))
+        if not (abs(trained - v_top) <= V_TOP_RTOL * abs(v_top)):
+            raise ValueError(
+                f"{source} was trained with velocity normalisation v_top = {trained:.6g}, but "
+                f"this env uses v_top = {v_top:.6g}: the observations would be scaled "
+                "differently (was the model trained before vibrobot_env/exact_map.py existed, or "
+                "for another plant?); retrain it")
+
+
+def load_model(path: str | os.PathLike[str], env: Any = None, device: str = "cpu",
+               v_top: float | None = None, **kwargs: Any):
+    """Load a PPO model saved by :func:`save_model` after checking its metadata; returns
+    ``(model, meta)``."""
+    from stable_baselines3 import PPO
+
+    zpath = Path(path)
+    if not zpath.exists() and zip_path(zpath).exists():
+        zpath = zip_path(zpath)
+    meta = read_metadata(zpath)
+    check_compatible(meta, v_top, source=f"model file {str(zpath)!r}")
+    try:
+        model = PPO.load(zpath, env=env, device=device, **kwargs)
+    except (ValueError, KeyError, RuntimeError, zipfile.BadZipFile, pickle.UnpicklingError,
+            EOFError) as err:
+        raise ValueError(f"model file {str(zpath)!r} is corrupt or incompatible: {err}") from None
+    if tuple(model.observation_space.shape) != (OBS_SIZE,):
+        raise ValueError(f"model file {str(zpath)!r} expects observations of shape "
+                         f"{model.observation_space.shape}, not ({OBS_SIZE},)")
+    return model, meta
+
+
+def load_vecnormalize(path: Path, venv: Any) -> Any:
+    """SB3's ``VecNormalize.load``; ``ValueError`` if the statistics file is corrupt."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    try:
+        return VecNormalize.load(str(path), venv)
+    except (pickle.UnpicklingError, EOFError, AttributeError, ValueError, KeyError) as err:
+        raise ValueError(f"normalization statistics {str(path)!r} are corrupt: {err}") from None

@@ -1,0 +1,256 @@
+"""PPO training on the batched SB3 adapter: :func:`train`, read top to bottom.
+
+:func:`train` -- used by ``vibrobot train`` -- builds the SB3 adapter
+(:func:`agents.rl.sb3_vec_env.make_sb3_vec_env`, seeded ``seed + i``), optional VecNormalize,
+an :class:`EvalCallback` on held-out seeds (:data:`agents.evaluation.scenarios.EVAL_SEED`, the same
+episodes at every evaluation; its reward is the tracking error alone, without the training
+env's ``reward.control_change_weight``), a checkpoint callback (model + statistics + metadata),
+TensorBoard logs and a progress bar.  ``resume=`` continues from a checkpoint up to
+``n_timesteps``; a ``KeyboardInterrupt`` saves ``interrupted.zip`` (+ statistics) first.
+Seeding is deterministic: ``set_random_seed(seed)``, ``PPO(seed=seed)``, env copy ``i``
+seeded ``seed + i`` (a resumed run reseeds its envs with ``seed + num_timesteps``, so it is
+reproducible from the checkpoint, though not bit-identical to an uninterrupted run).
+
+The steps of :func:`train`, in order: start the threads, find the resume point, build the
+training and evaluation envs (:class:`TrainingEnvs`), build or load the model, build the
+callbacks, learn (catching Ctrl-C), save the final model, write ``train_info.json`` (with
+the eval-log summary, the model-based reference levels and the learning curve).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import json
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from agents.evaluation.scenarios import EVAL_SEED
+from agents.rl.hyperparams import Hyperparams
+from agents.rl.model_files import (
+    build_metadata,
+    check_compatible,
+    load_model,
+    load_vecnormalize,
+    read_metadata,
+    save_model,
+    vecnormalize_path,
+    zip_path,
+)
+from agents.rl.plots import plot_learning_curve
+from agents.rl.threads import numba_threads, start_numba_threads
+from vibrobot_env.files import deep_merge, json_safe
+
+__all__ = ["TrainResult", "TrainingEnvs", "reference_levels", "train"]
+
+
+@dataclass
+class TrainResult:
+    """What :func:`train` did: final model path, whether it was interrupted, timings."""
+
+    model_path: Path
+    out_dir: Path
+    interrupted: bool
+    num_timesteps: int
+    wall_time: float
+    info: dict[str, Any]
+
+
+@dataclass
+class TrainingEnvs:
+    """The envs of one training run: the SB3 adapter (``venv``), what PPO trains on
+    (``train_env``: the adapter or VecNormalize around it), the evaluation env (tracking error
+    alone: ``eval_config`` has no control-change penalty) and the velocity/amplitude scales."""
+
+    venv: Any
+    train_env: Any
+    eval_env: Any
+    vecnorm: Any
+    eval_config: dict[str, Any]
+    v_top: float
+    amplitude_scale: float
+
+
+def make_training_envs(hp: Hyperparams, seed: int, n_eval_episodes: int,
+                       resume: str | os.PathLike[str] | None) -> TrainingEnvs:
+    """The training envs (copy ``i`` seeded ``seed + i``), VecNormalize (new, or the
+    checkpoint's statistics when resuming) and the held-out evaluation env."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from agents.rl.sb3_vec_env import make_sb3_vec_env
+
+    venv = make_sb3_vec_env(hp.n_envs, hp.env_config, seed=seed)
+    core = venv.venv.core
+    # the evaluation measures the tracking error alone (no control-change penalty)
+    eval_config = deep_merge(hp.env_config, {"reward": {"control_change_weight": 0.0}})
+    eval_env = make_sb3_vec_env(n_eval_episodes, eval_config, seed=EVAL_SEED)
+    vecnorm = None
+    train_env = venv
+    if hp.normalize is not None:
+        if resume is not None:
+            vpath = vecnormalize_path(zip_path(resume))
+            if not vpath.exists():
+                raise ValueError(f"checkpoint {str(resume)!r} was trained with VecNormalize but "
+                                 f"its statistics {str(vpath)!r} are missing")
+            vecnorm = load_vecnormalize(vpath, venv)
+            vecnorm.training = True
+        else:
+            vecnorm = VecNormalize(venv, gamma=hp.ppo_kwargs.get("gamma", 0.99), **hp.normalize)
+        eval_env = VecNormalize(eval_env, training=False, norm_obs=vecnorm.norm_obs,
+                                norm_reward=False, clip_obs=vecnorm.clip_obs)
+        train_env = vecnorm
+    return TrainingEnvs(venv, train_env, eval_env, vecnorm, eval_config,
+                        float(core.scales.velocity), float(core.scales.amplitude))
+
+
+def make_callbacks(envs: TrainingEnvs, save: Any, out: Path, n_envs: int, eval_freq: int,
+                   n_eval_episodes: int, checkpoint_freq: int, t_start: float) -> list[Any]:
+    """The evaluation (with best-model saving) and checkpoint callbacks; frequencies are in
+    timesteps (0 disables), converted to calls of the ``n_envs``-copy env."""
+    from agents.rl.callbacks import MetaCheckpointCallback, SaveBestCallback, SeededEvalCallback
+
+    callbacks: list[Any] = []
+    if eval_freq > 0:
+        callbacks.append(SeededEvalCallback(
+            envs.eval_env, n_eval_episodes=n_eval_episodes, eval_freq=max(1, eval_freq // n_envs),
+            log_path=str(out / "eval"), deterministic=True, verbose=0,
+            callback_on_new_best=SaveBestCallback(save, str(out)),
+            csv_path=str(out / "eval_log.csv"), t_start=t_start, warn=False))
+    if checkpoint_freq > 0:
+        callbacks.append(MetaCheckpointCallback(save, max(1, checkpoint_freq // n_envs),
+                                                str(out / "checkpoints")))
+    return callbacks
+
+
+def learn(model: Any, callbacks: list[Any], timesteps: int, progress_bar: bool,
+          resumed: bool) -> bool:
+    """``model.learn`` for ``timesteps`` more steps; True if it was interrupted (Ctrl-C)."""
+    from stable_baselines3.common.callbacks import CallbackList
+
+    try:
+        if timesteps > 0:
+            model.learn(total_timesteps=timesteps, callback=CallbackList(callbacks),
+                        progress_bar=progress_bar, reset_num_timesteps=not resumed,
+                        tb_log_name="PPO")
+    except KeyboardInterrupt:
+        return True
+    return False
+
+
+def reference_levels(env_config: dict[str, Any], n: int) -> dict[str, float]:
+    """Mean absolute tracking error of the model-based controllers on the eval episodes."""
+    from agents.controllers import AveragedModelController, ExactMapController, FeedbackController
+    from agents.evaluation import Episode, rollout, tracking_metrics
+    from vibrobot_env.envs.core import VibroBotCore
+
+    core = VibroBotCore(1, env_config)
+    episodes = [Episode(None, EVAL_SEED + i) for i in range(n)]
+    out = {}
+    for cls in (AveragedModelController, ExactMapController, FeedbackController):
+        pol = cls.from_env(core)
+        ro = rollout(pol, episodes, env_config)
+        out[pol.name] = float(tracking_metrics(ro)["mean_abs_error"].mean())
+    return out
+
+
+def summarize_eval_log(info: dict[str, Any], out: Path, n_eval_episodes: int,
+                       eval_config: dict[str, Any], references: bool) -> None:
+    """Add the eval log's last and best rows, the reference levels and the learning curve
+    to ``info`` (nothing without an eval log)."""
+    csv_path = out / "eval_log.csv"
+    if not csv_path.exists():
+        return
+    rows = list(csv.DictReader(open(csv_path)))
+    if rows:
+        best = min(rows, key=lambda r: float(r["mean_abs_error"]))
+        info["eval"] = {"last": rows[-1], "best": best, "n_eval_episodes": n_eval_episodes,
+                        "eval_seed": EVAL_SEED}
+    if references:
+        with contextlib.suppress(Exception):
+            info["reference_levels"] = reference_levels(eval_config, n_eval_episodes)
+    png = plot_learning_curve(csv_path, out / "learning_curve.png", info.get("reference_levels"))
+    if png is not None:
+        info["learning_curve"] = png.name
+
+
+def train(hyperparams: Hyperparams, out_dir: str | os.PathLike[str], seed: int = 0,
+          n_timesteps: int | None = None, resume: str | os.PathLike[str] | None = None,
+          eval_freq: int = 20_000, n_eval_episodes: int = 32, checkpoint_freq: int = 100_000,
+          progress_bar: bool = True, tensorboard: bool = True, threads: int = 1,
+          device: str = "cpu", verbose: int = 0, extra_callbacks: list[Any] | None = None,
+          references: bool = True, command: str = "") -> TrainResult:
+    """Train (or resume) PPO on the SB3 adapter; see the module docstring.
+
+    ``eval_freq`` and ``checkpoint_freq`` are in timesteps (0 disables).  Writes into
+    ``out_dir``: ``final_model.zip`` (or ``interrupted.zip``), ``best_model.zip``,
+    ``checkpoints/``, ``eval/evaluations.npz``, ``eval_log.csv``, ``tb/``,
+    ``learning_curve.png`` and ``train_info.json``; each model with its
+    ``*_vecnormalize.pkl`` when VecNormalize is used.
+    """
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.utils import set_random_seed
+
+    # 1. threads (numba's pool first, see agents.rl.threads), output folder, seeds
+    t_start = time.perf_counter()
+    start_numba_threads()
+    torch.set_num_threads(max(1, int(threads)))
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    hp = hyperparams
+    total = int(hp.n_timesteps if n_timesteps is None else n_timesteps)
+    set_random_seed(seed)
+
+    # 2. the resume point: the checkpoint's timesteps (its layout checked first)
+    start_steps = 0
+    if resume is not None:
+        resume_meta = read_metadata(resume)
+        check_compatible(resume_meta, source=f"checkpoint {str(resume)!r}")
+        start_steps = int(resume_meta.get("num_timesteps", 0))
+
+    # 3. envs and model
+    envs = make_training_envs(hp, seed + start_steps, n_eval_episodes, resume)
+    tb = str(out / "tb") if tensorboard else None
+    if resume is not None:
+        model, _ = load_model(resume, env=envs.train_env, device=device, v_top=envs.v_top,
+                              tensorboard_log=tb)
+    else:
+        model = PPO(hp.policy, envs.train_env, seed=seed, device=device, verbose=verbose,
+                    tensorboard_log=tb, **hp.ppo_kwargs)
+    extra = {"hyperparams_file": hp.source, "hyperparams": hp.raw, "command": command}
+
+    def save(path: Path) -> Path:
+        meta = build_metadata(model, hp.env_config, envs.v_top, envs.amplitude_scale,
+                              envs.vecnorm, seed, extra)
+        return save_model(model, path, meta, envs.vecnorm)
+
+    # 4. callbacks, learning, the final model
+    callbacks = make_callbacks(envs, save, out, hp.n_envs, eval_freq, n_eval_episodes,
+                               checkpoint_freq, t_start)
+    callbacks += list(extra_callbacks or [])
+    t_learn = time.perf_counter()
+    interrupted = learn(model, callbacks, max(0, total - start_steps), progress_bar,
+                        resumed=resume is not None)
+    learn_time = time.perf_counter() - t_learn
+    final = save(out / ("interrupted" if interrupted else "final_model"))
+
+    # 5. train_info.json
+    wall = time.perf_counter() - t_start
+    info: dict[str, Any] = {
+        "command": command, "seed": seed, "hyperparams_file": hp.source,
+        "hyperparams": json_safe(hp.raw), "n_timesteps": total,
+        "num_timesteps": int(model.num_timesteps), "resumed_from": str(resume) if resume else None,
+        "resumed_at": start_steps, "interrupted": interrupted, "model": final.name,
+        "learn_wall_time_s": round(learn_time, 2), "total_wall_time_s": round(wall, 2),
+        "torch_threads": torch.get_num_threads(), "cpu_count": os.cpu_count(),
+        "numba_threads": numba_threads(),
+        "v_top": envs.v_top, "env_config": json_safe(hp.env_config),
+    }
+    summarize_eval_log(info, out, n_eval_episodes, envs.eval_config,
+                       references and not interrupted)
+    (out / "train_info.json").write_text(json.dumps(info, indent=1))
+    envs.venv.close()
+    return TrainResult(final, out, interrupted, int(model.num_timesteps), wall, info)

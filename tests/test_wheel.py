@@ -1,0 +1,102 @@
+"""The wheel: built from the repo, installed into a fresh venv, run from an unrelated folder.
+
+The fresh venv (``python -m venv --without-pip``) reuses the dependencies of the running
+interpreter's environment through a ``.pth`` file listing its site-packages (a ``.pth`` inside
+a folder added that way is not executed, so an editable install of the repo does not leak in);
+the test checks that the installed wheel, not the repo, is what gets imported.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+import sysconfig
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+SOURCES = ("pyproject.toml", "README.md", "vibrobot_env", "agents", "vibrobot_cli")
+
+
+@pytest.fixture(scope="module")
+def fresh_venv(tmp_path_factory) -> Path:
+    tmp = tmp_path_factory.mktemp("wheel")
+    src = tmp / "src"       # build from a copy: the build leaves build/ and *.egg-info behind
+    src.mkdir()
+    for name in SOURCES:
+        if (ROOT / name).is_dir():
+            shutil.copytree(ROOT / name, src / name,
+                            ignore=shutil.ignore_patterns("__pycache__", "*.pyc", "*.nbi",
+                                                          "*.nbc"))
+        else:
+            shutil.copy2(ROOT / name, src / name)
+    wheels = tmp / "wheels"
+    run = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps",
+                          "--no-build-isolation", "--no-index", "-q", "-w", str(wheels),
+                          str(src)], capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr[-3000:]
+    (wheel,) = wheels.glob("vibrobot-*.whl")
+
+    venv = tmp / "venv"
+    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True,
+                   timeout=120)
+    py = venv / "bin" / "python"
+    site = Path(subprocess.run([py, "-c", "import sysconfig; print(sysconfig.get_paths()"
+                                "['purelib'])"], capture_output=True, text=True,
+                               check=True).stdout.strip())
+    (site / "shared_deps.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
+    # pip from the shared deps, installing into the fresh venv; --ignore-installed: never
+    # touch an installation of vibrobot that the shared environment may hold
+    run = subprocess.run([py, "-m", "pip", "install", "--no-deps", "--no-index",
+                          "--ignore-installed", "-q", str(wheel)], capture_output=True,
+                         text=True, timeout=300)
+    assert run.returncode == 0, run.stderr[-3000:]
+    return venv
+
+
+def _env() -> dict[str, str]:
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIBROBOT_CACHE_DIR")}
+    env["MPLBACKEND"] = "Agg"
+    return env
+
+
+@pytest.mark.slow  # ~80 s: a fresh install compiles every numba kernel once
+def test_installed_wheel_runs_the_quick_benchmark(fresh_venv, tmp_path):
+    work = tmp_path / "elsewhere"
+    work.mkdir()
+    rc = subprocess.run([fresh_venv / "bin" / "vibrobot", "benchmark", "--quick", "--no-plots",
+                         "--out", "bench"], cwd=work, env=_env(), capture_output=True,
+                        text=True, timeout=600)
+    assert rc.returncode == 0, rc.stdout[-3000:] + rc.stderr[-3000:]
+    data = json.loads((work / "bench" / "results.json").read_text())
+    assert data["suite"]["name"] == "quick"
+    assert data["suite"]["source"] == "agents:configs/benchmark/quick.yaml"
+    assert "ppo" in data["results"]      # the packaged pretrained model was found
+    groups = {g["name"]: g for g in data["suite"]["groups"]}
+    assert groups["steps_dr"]["plant"] == "randomized"   # the packaged env config was read
+
+
+def test_installed_wheel_makes_the_randomized_env(fresh_venv, tmp_path):
+    code = """
+import sys
+import gymnasium as gym
+import agents, vibrobot_cli, vibrobot_env
+from vibrobot_env.config import load_config, packaged_config_names
+for module in (agents, vibrobot_cli, vibrobot_env):
+    assert module.__file__.startswith(sys.prefix), (module.__file__, sys.prefix)
+assert {"default", "domain_randomized", "one_period"} <= set(packaged_config_names())
+cfg = load_config("domain_randomized")
+assert cfg["domain_randomization"]["eps"] == [0.042, 0.063]
+env = gym.make("vibrobot_env/VibroBot-v0", config=cfg)
+obs, info = env.reset(seed=0)
+obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+print("ok", obs.shape)
+"""
+    rc = subprocess.run([fresh_venv / "bin" / "python", "-c", code], cwd=tmp_path, env=_env(),
+                        capture_output=True, text=True, timeout=600)
+    assert rc.returncode == 0, rc.stdout[-3000:] + rc.stderr[-3000:]
+    assert rc.stdout.startswith("ok")

@@ -1,0 +1,100 @@
+"""Small file helpers shared by ``vibrobot_env`` and ``agents``: merging, YAML, JSON, package data.
+
+* :func:`deep_merge` -- nested overrides (``deepmerge``: mappings merge key by key, anything
+  else, lists included, is replaced by the override).
+* :func:`read_yaml` -- YAML from a path or a packaged resource, with errors naming the file.
+* :func:`json_safe` -- a plain-JSON copy of a value (the one sanitising rule of the project).
+* :func:`packaged_file` / :func:`find_file` -- runtime configs shipped inside the packages
+  (``vibrobot_env/configs/``, ``agents/configs/``), read with :mod:`importlib.resources`.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import os
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import yaml
+from deepmerge import Merger
+
+__all__ = ["deep_merge", "find_file", "json_safe", "packaged_file", "packaged_names", "read_yaml"]
+
+_MERGER = Merger([(dict, ["merge"])], ["override"], ["override"])
+
+
+def deep_merge(base: dict[str, Any], override: dict[str, Any]) -> dict[str, Any]:
+    """A new dict: ``override`` merged into ``base``.  Nested mappings are merged key by key;
+    any other value (lists too) replaces the base's.  Neither argument is modified."""
+    return _MERGER.merge(copy.deepcopy(dict(base)), copy.deepcopy(dict(override)))
+
+
+def read_yaml(path: str | os.PathLike[str] | Any, what: str = "file") -> Any:
+    """The content of a YAML file (``path`` may also be an :mod:`importlib.resources`
+    traversable); ``ValueError`` naming the file (as ``what 'path'``) if it cannot be read or
+    is not valid YAML.  An empty file gives None."""
+    source = path if hasattr(path, "read_text") else Path(path)
+    try:
+        text = source.read_text()
+    except OSError as err:
+        raise ValueError(f"cannot read {what} {str(source)!r}: {err}") from None
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError as err:
+        raise ValueError(f"{what} {str(source)!r} is not valid YAML: {err}") from None
+
+
+def json_safe(value: Any) -> Any:
+    """A copy of ``value`` that ``json.dumps(..., allow_nan=False)`` accepts.
+
+    Mapping keys become strings, tuples and numpy arrays lists, numpy scalars Python numbers,
+    and non-finite floats the strings ``"inf"``, ``"-inf"`` and ``"nan"`` (``float()`` reads
+    them back; e.g. the ``boost_on`` gain of agents/feedback_tuning.json).  ``None``, bools,
+    ints, finite floats and strings stay; anything else becomes its ``repr``.
+    """
+    if isinstance(value, dict):
+        return {str(k): json_safe(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [json_safe(v) for v in value]
+    if hasattr(value, "tolist") and not isinstance(value, str | bytes):   # numpy
+        return json_safe(value.tolist())
+    if isinstance(value, float) and not math.isfinite(value):
+        return str(value)
+    if value is None or isinstance(value, bool | int | float | str):
+        return value
+    return repr(value)
+
+
+def packaged_file(package: str, *parts: str) -> Path:
+    """The path of a data file shipped inside ``package`` (``importlib.resources``; wheels are
+    installed unzipped, so it is a real file)."""
+    return Path(str(resources.files(package).joinpath(*parts)))
+
+
+def packaged_names(package: str, folder: str, suffix: str = ".yaml") -> list[str]:
+    """Names (without ``suffix``) of the files in ``package``'s data folder ``folder``."""
+    root = resources.files(package).joinpath(folder)
+    if not root.is_dir():
+        return []
+    return sorted(p.name[: -len(suffix)] for p in root.iterdir() if p.name.endswith(suffix))
+
+
+def find_file(ref: str | os.PathLike[str], package: str, folder: str,
+              base_dir: str | os.PathLike[str] | None = None, suffix: str = ".yaml") -> Path:
+    """Resolve ``ref``: a file path (relative to ``base_dir``, default the working
+    directory) if that file exists; else, if ``ref`` is a bare name (no folder), the file of
+    that name shipped in ``package/folder`` (``"domain_randomized"`` or
+    ``"domain_randomized.yaml"``) if there is one; else the path itself (so that reading it
+    fails with the reader's error naming the file)."""
+    path = Path(base_dir or ".") / ref
+    if path.is_file():
+        return path
+    name = Path(ref)
+    if len(name.parts) == 1:
+        stem = name.name[: -len(suffix)] if name.name.endswith(suffix) else name.name
+        packaged = packaged_file(package, folder, stem + suffix)
+        if packaged.is_file():
+            return packaged
+    return path
