@@ -51,7 +51,11 @@ class SweepSpec:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> SweepSpec:
-        return cls(**data)
+        data = dict(data)
+        if not data.pop("faults", None):   # an empty test hook of sweeps started before 0.1.x
+            return cls(**data)
+        raise ValueError("this sweep was started with fault injection in its spec, which sweep "
+                         "files no longer accept (see tests/sweep_faults.py)")
 
     # ------------------------------------------------------------------ trials
     def hyperparam_combos(self) -> list[dict[str, Any]]:

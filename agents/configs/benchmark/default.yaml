@@ -1,6 +1,6 @@
-# The default tracking suite of `vibrobot benchmark` (identical to agents.benchmark.default_suite()).
+# The default tracking suite of `vibrobot benchmark` (what agents.evaluation.suite.default_suite() loads).
 # Episode j of a group is reset with seed = seed_base + seed_offset + j (held out: PPO training,
-# its eval callback and the feedback tuning use other seeds, see agents/scenarios.py).
+# its eval callback and the feedback tuning use other seeds, see agents/evaluation/scenarios.py).
 name: default
 range_fraction: 0.9        # targets within 0.9 * [v_min, v_max] of the nominal exact map
 settle_band: 0.05          # |v - target| / v_top band of the settling time

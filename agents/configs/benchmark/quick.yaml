@@ -1,7 +1,7 @@
 # `vibrobot benchmark --quick`: 6 episodes per group, all step schedules drawn at random
-# (agents.benchmark.default_suite(quick=True)).  The project's targets refer to the default suite.
+# (agents.evaluation.suite.default_suite(quick=True)).  The project's targets refer to the default suite.
 # Episode j of a group is reset with seed = seed_base + seed_offset + j (held out: PPO training,
-# its eval callback and the feedback tuning use other seeds, see agents/scenarios.py).
+# its eval callback and the feedback tuning use other seeds, see agents/evaluation/scenarios.py).
 name: quick
 range_fraction: 0.9        # targets within 0.9 * [v_min, v_max] of the nominal exact map
 settle_band: 0.05          # |v - target| / v_top band of the settling time

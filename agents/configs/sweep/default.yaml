@@ -1,5 +1,5 @@
-# `vibrobot sweep configs/sweep/default.yaml`: PPO learning rate x training env, 3 seeds each
-# (12 trials), every trial benchmarked on the default suite; see agents/sweep.py for the format.
+# `vibrobot sweep default` (this file): PPO learning rate x training env, 3 seeds each
+# (12 trials), every trial benchmarked on the default suite; see agents/distributed/sweep.py for the format.
 name: default
 hyperparams: ../ppo/vibrobot.yaml     # the zoo file behind agents/pretrained (relative to this file)
 env_id: vibrobot_env/VibroBot-v0

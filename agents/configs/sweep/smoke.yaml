@@ -1,5 +1,5 @@
 # A minute-long check of the sweep machinery: 2 seeds x 2 learning rates, tiny PPO budget,
-# quick benchmark suite.  `vibrobot sweep configs/sweep/smoke.yaml`
+# quick benchmark suite.  `vibrobot sweep smoke` (this file)
 name: smoke
 hyperparams:                          # an inline zoo entry (instead of a file path)
   n_envs: 4
