@@ -52,7 +52,7 @@ class SweepSpec:
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> SweepSpec:
         data = dict(data)
-        if not data.pop("faults", None):   # an empty test hook of sweeps started before 0.1.x
+        if not data.pop("faults", None):   # empty in folders written before the hook moved to tests/
             return cls(**data)
         raise ValueError("this sweep was started with fault injection in its spec, which sweep "
                          "files no longer accept (see tests/sweep_faults.py)")

@@ -17,7 +17,7 @@ from typing import Any
 
 from agents.distributed.sweep_spec import SweepSpec
 
-__all__ = ["DONE_KEY", "TrialFailure", "run_trial", "sb3_checkpoints"]
+__all__ = ["DONE_KEY", "TrialFailure", "run_trial"]
 
 #: Metric reported by a trial when its benchmark has finished.
 DONE_KEY = "benchmark_done"
@@ -30,38 +30,6 @@ class TrialFailure(RuntimeError):
 def _metrics_flat(results: dict[str, Any]) -> dict[str, float]:
     return {f"{group}/{metric}": float(value) for group, block in results.items()
             for metric, value in block.items()}
-
-
-def sb3_checkpoints(folder: Path) -> list[Path]:
-    """``ckpt_<steps>_steps.zip`` files of :func:`agents.rl.train`, oldest first."""
-    def steps(p: Path) -> int:
-        try:
-            return int(p.name.split("_")[1])
-        except (IndexError, ValueError):
-            return -1
-
-    return sorted(folder.glob("ckpt_*_steps.zip"), key=steps)
-
-
-def _report_callback(out_dir: Path, every: int, report: Any) -> Any:
-    """SB3 callback: after each SB3 checkpoint, report it to Tune as a checkpoint."""
-    from stable_baselines3.common.callbacks import BaseCallback
-
-    class TuneCheckpointReport(BaseCallback):
-        def __init__(self) -> None:
-            super().__init__()
-            self.last = 0
-
-        def _on_step(self) -> bool:
-            if every > 0 and self.num_timesteps - self.last >= every:
-                ckpts = sb3_checkpoints(out_dir / "checkpoints")
-                if ckpts:
-                    self.last = self.num_timesteps
-                    report({"phase": "training", "timesteps": int(self.num_timesteps)},
-                           ckpts[-1])
-            return True
-
-    return TuneCheckpointReport()
 
 
 def _tune_reporter(tune: Any) -> Callable[..., None]:
@@ -91,7 +59,9 @@ def _restore(tune: Any, work: Path) -> tuple[Path | None, Path | None, str | Non
     ckpt.to_directory(str(restored))
     if (restored / "final_model.zip").exists():
         return restored / "final_model.zip", None, "final_model.zip"
-    zips = sb3_checkpoints(restored)
+    from agents.rl.model_files import checkpoint_files
+
+    zips = checkpoint_files(restored)
     resume = zips[-1] if zips else None
     return None, resume, None if resume is None else resume.name
 
@@ -99,7 +69,11 @@ def _restore(tune: Any, work: Path) -> tuple[Path | None, Path | None, str | Non
 def _train(sp: SweepSpec, config: dict[str, Any], work: Path, resume: Path | None,
            report: Callable[..., None], trial_id: str) -> tuple[Path, dict[str, Any]]:
     """Train the trial's PPO; returns the final model and ``{num_timesteps, train_time_s}``."""
+    from agents.rl.callbacks import CheckpointReportCallback
     from agents.rl.training import train
+
+    def report_checkpoint(timesteps: int, checkpoint: Path) -> None:
+        report({"phase": "training", "timesteps": timesteps}, checkpoint)
 
     t0 = time.perf_counter()
     hp = sp.hyperparams_for(dict(config.get("hyperparams") or {}), str(config["env_setting"]))
@@ -109,7 +83,8 @@ def _train(sp: SweepSpec, config: dict[str, Any], work: Path, resume: Path | Non
                    eval_freq=sp.train["eval_freq"], n_eval_episodes=sp.train["n_eval_episodes"],
                    checkpoint_freq=every, progress_bar=False, tensorboard=False,
                    threads=int(sp.train["threads"]),
-                   extra_callbacks=[_report_callback(ppo_dir, every, report)],
+                   extra_callbacks=[CheckpointReportCallback(ppo_dir / "checkpoints", every,
+                                                             report_checkpoint)],
                    references=False, command=f"vibrobot sweep ({sp.name}, trial {trial_id})")
     if result.interrupted:
         raise TrialFailure(f"training was interrupted at {result.num_timesteps} timesteps")

@@ -12,8 +12,10 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback, EvalCallback
 
 from agents.evaluation.scenarios import EVAL_SEED
+from agents.rl.model_files import checkpoint_files
 
-__all__ = ["MetaCheckpointCallback", "SaveBestCallback", "SeededEvalCallback"]
+__all__ = ["CheckpointReportCallback", "MetaCheckpointCallback", "SaveBestCallback",
+           "SeededEvalCallback"]
 
 
 class SeededEvalCallback(EvalCallback):
@@ -71,4 +73,23 @@ class MetaCheckpointCallback(CheckpointCallback):
     def _on_step(self) -> bool:
         if self.n_calls % self.save_freq == 0:
             self.save(Path(self._checkpoint_path(extension="zip")))
+        return True
+
+
+class CheckpointReportCallback(BaseCallback):
+    """Calls ``report(timesteps, newest_checkpoint_zip)`` once at least ``every`` timesteps
+    have passed since its last call and ``folder`` holds a checkpoint (the Ray Tune sweep
+    reports each SB3 checkpoint as a Tune checkpoint this way); ``every = 0`` never calls."""
+
+    def __init__(self, folder: str | Path, every: int, report: Any):
+        super().__init__()
+        self.folder, self.every, self.report = Path(folder), int(every), report
+        self.last = 0
+
+    def _on_step(self) -> bool:
+        if self.every > 0 and self.num_timesteps - self.last >= self.every:
+            ckpts = checkpoint_files(self.folder)
+            if ckpts:
+                self.last = self.num_timesteps
+                self.report(int(self.num_timesteps), ckpts[-1])
         return True

@@ -30,8 +30,8 @@ from vibrobot_env.files import json_safe
 from vibrobot_env.registration import ENV_ID
 
 __all__ = ["META_NAME", "MODEL_FORMAT", "MODEL_FORMAT_VERSION", "V_TOP_RTOL", "build_metadata",
-           "check_compatible", "load_model", "load_vecnormalize", "read_metadata", "save_model",
-           "vecnormalize_path", "zip_path"]
+           "check_compatible", "checkpoint_files", "load_model", "load_vecnormalize",
+           "read_metadata", "save_model", "vecnormalize_path", "zip_path"]
 
 META_NAME = "vibrobot_meta.json"
 MODEL_FORMAT = "vibrobot-ppo"
@@ -51,6 +51,18 @@ def zip_path(path: str | os.PathLike[str]) -> Path:
     """``path`` with the ``.zip`` suffix SB3 adds when saving."""
     p = Path(path)
     return p if p.name.endswith(".zip") else p.with_name(p.name + ".zip")
+
+
+def checkpoint_files(folder: str | os.PathLike[str]) -> list[Path]:
+    """The ``ckpt_<steps>_steps.zip`` checkpoints of a training run in ``folder`` (as written
+    by :class:`agents.rl.callbacks.MetaCheckpointCallback`), oldest first."""
+    def steps(p: Path) -> int:
+        try:
+            return int(p.name.split("_")[1])
+        except (IndexError, ValueError):
+            return -1
+
+    return sorted(Path(folder).glob("ckpt_*_steps.zip"), key=steps)
 
 
 def build_metadata(model: Any, env_config: dict[str, Any], v_top: float, amplitude_scale: float,
