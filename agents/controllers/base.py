@@ -1,6 +1,6 @@
 """The ``predict`` plumbing of every VibroBot-v0 policy (Stable-Baselines3's interface).
 
-Every policy here (and :class:`agents.rl.PPOPolicy`) implements::
+Every policy of :mod:`agents.controllers` (and :class:`agents.rl.PPOPolicy`) implements::
 
     action, state = policy.predict(observation, state=None, episode_start=None,
                                    deterministic=True)
@@ -36,7 +36,8 @@ from vibrobot_env.params import VibroParams
 __all__ = ["OBS_LAYOUT", "OBS_LAYOUT_VERSION", "OBS_SIZE", "BasePolicy", "default_v_top",
            "env_core"]
 
-#: Names of the observation components the policies rely on (see the env docstring).
+#: Names of the observation components the policies rely on (see the env docstring).  The env
+#: writes the observation, so this layout and its version are to move to the env (issue 9).
 OBS_LAYOUT = ("v_last/v_top", "target/v_top", "error/v_top", "amplitude/a_scale",
               "2*phi0/pi-1", "detuning_sign", "v_prev/v_top", "stuck_fraction")
 #: Bumped whenever the meaning, order or normalisation of :data:`OBS_LAYOUT` changes; stored with
