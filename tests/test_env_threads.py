@@ -22,7 +22,7 @@ SCRIPT = textwrap.dedent(
     import gymnasium as gym
     import vibrobot_env
     from numba.np.ufunc import parallel as numba_parallel
-    from agents.sb3_vec_env import VibroBotSB3VecEnv
+    from agents.rl.sb3_vec_env import VibroBotSB3VecEnv
 
     before = {"torch": torch.get_num_threads(), "numba_pool": numba_parallel._is_initialized}
     for n in (1, 4, 64):

@@ -9,7 +9,7 @@ import pytest
 pytest.importorskip("stable_baselines3")
 from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor, VecNormalize
 
-from agents.sb3_vec_env import VibroBotSB3VecEnv
+from agents.rl.sb3_vec_env import VibroBotSB3VecEnv
 from vibrobot_env import ENV_ID
 
 

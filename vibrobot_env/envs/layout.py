@@ -149,6 +149,9 @@ OBS_LAYOUT = tuple(c.name for c in OBS_COMPONENTS)
 #: Bumped whenever the meaning, order or normalisation of the observation changes; stored
 #: with trained models so that a model trained on another layout is refused when loaded.
 OBS_LAYOUT_VERSION = 1
+#: Earlier names of the components of a layout version, as older model files recorded them.
+OBS_LAYOUT_ALIASES = {1: ("v_last/v_top", "target/v_top", "error/v_top", "amplitude/a_scale",
+                          "2*phi0/pi-1", "detuning_sign", "v_prev/v_top", "stuck_fraction")}
 OBS_SIZE = len(OBS_COMPONENTS)
 (OBS_MEAN_VELOCITY, OBS_TARGET_VELOCITY, OBS_TRACKING_ERROR, OBS_SPRING_AMPLITUDE,
  OBS_PHASE_SHIFT, OBS_DETUNING_SIGN, OBS_PREVIOUS_MEAN_VELOCITY,

@@ -1,5 +1,5 @@
 # PPO hyperparameters for VibroBot-v0, rl-baselines3-zoo format; the file behind agents/pretrained/
-# (`vibrobot train --hyperparams configs/ppo/vibrobot.yaml --seed 0`, the CLI's default file).
+# (`vibrobot train --hyperparams vibrobot --seed 0`; the CLI's default file).
 # The training reward carries a small penalty on control changes (reward.control_change_weight;
 # the evaluation callback still measures the tracking error alone).  Without it PPO learns to
 # toggle the detuning sign every step (see vibrobot_no_penalty.yaml and agents/README.md).
@@ -18,6 +18,6 @@ vibrobot_env/VibroBot-v0:
   normalize: "dict(norm_obs=True, norm_reward=False)"
   policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), activation_fn=nn.Tanh, log_std_init=-1.0)"
   env_kwargs:
-    config_file: ../env/domain_randomized.yaml
+    config_file: domain_randomized   # an env config shipped in vibrobot_env/configs/ (or a path)
     config:
       reward: {control_change_weight: 0.02}
