@@ -438,3 +438,13 @@ def test_render_human_without_pygame_is_refused_at_make(monkeypatch):
     monkeypatch.setattr(builtins, "__import__", no_pygame)
     with pytest.raises(gym.error.DependencyNotInstalled, match=r"vibrobot\[human\]"):
         gym.make(ENV_ID, render_mode="human")
+
+
+def test_config_by_packaged_name_or_path(tmp_path):
+    by_name = gym.make(ENV_ID, config="domain_randomized").unwrapped.config
+    assert by_name["domain_randomization"]["eps"] == [0.042, 0.063]
+    path = tmp_path / "mine.yaml"
+    path.write_text("env:\n  periods_per_step: 2\n")
+    assert gym.make(ENV_ID, config=str(path)).unwrapped.config["periods_per_step"] == 2
+    with pytest.raises(ValueError, match="config must be a mapping"):
+        gym.make(ENV_ID, config=3)

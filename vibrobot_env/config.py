@@ -136,8 +136,19 @@ def plant_params(config: dict[str, Any]) -> VibroParams:
         raise ValueError(f"config key 'plant': {err}") from None
 
 
-def make_config(overrides: dict[str, Any] | None = None) -> dict[str, Any]:
-    """Merge ``overrides`` into :func:`default_config` and validate the result."""
+def make_config(overrides: dict[str, Any] | str | os.PathLike[str] | None = None
+                ) -> dict[str, Any]:
+    """Merge ``overrides`` into :func:`default_config` and validate the result.
+
+    ``overrides`` is a mapping, or a YAML env config given by its path or packaged name
+    (:func:`load_overrides`), e.g. ``"domain_randomized"``, so that tools that pass env
+    arguments as strings (rl-baselines3-zoo's ``env_kwargs``) can name a config file.
+    """
+    if isinstance(overrides, str | os.PathLike):
+        overrides = load_overrides(overrides)
+    elif overrides is not None and not isinstance(overrides, dict):
+        raise ValueError("config must be a mapping, a YAML file path or a packaged config name, "
+                         f"got {type(overrides).__name__} {overrides!r}")
     cfg = default_config()
     if overrides:
         _check_override(cfg, overrides, "")
