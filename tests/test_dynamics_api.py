@@ -196,7 +196,7 @@ def test_bad_rotor_speed_raises():
 
 
 def test_switch_accumulation_raises_and_loses_nothing(monkeypatch):
-    monkeypatch.setattr(dynamics, "_max_switches", lambda duration: 5)
+    monkeypatch.setattr(dynamics.api, "switch_budget", lambda duration: 5)
     st = rest_state(PROTO, math.pi, 1)
     copy = st.copy()
     with pytest.raises(SwitchAccumulationError, match="switches"):

@@ -26,6 +26,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 SQRT2 = math.sqrt(2.0)
 
 #: Smallest allowed distance between a rotor speed and a natural frequency (1 or sqrt(2)) of
@@ -192,6 +194,21 @@ def check_detuning_sign(detuning_sign: object) -> int:
     if value not in (1.0, -1.0):
         raise ValueError(f"detuning_sign must be +1 or -1, got {detuning_sign!r}")
     return int(value)
+
+
+def check_detuning_signs(detuning_sign: object, name: str = "detuning_sign") -> np.ndarray:
+    """Array form of :func:`check_detuning_sign`: every entry +1 or -1, returned as an int64
+    array of the input's shape; ``ValueError`` naming the first bad value otherwise."""
+    try:
+        values = np.asarray(detuning_sign, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be +1 or -1, got {detuning_sign!r}") from None
+    bad = (values != 1.0) & (values != -1.0)
+    if bad.any():
+        first = np.asarray(detuning_sign)[bad].flat[0]
+        first = first.item() if isinstance(first, np.generic) else first
+        raise ValueError(f"{name} must be +1 or -1, got {first!r}")
+    return values.astype(np.int64)
 
 
 def check_phase_shift(phi0: object, name: str = "phi0") -> float:

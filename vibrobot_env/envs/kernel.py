@@ -26,7 +26,22 @@ import math
 import numba as nb
 import numpy as np
 
-from vibrobot_env.dynamics import PHI1, PHI2, STATUS_OK, X1, X2, _advance_one
+from vibrobot_env.dynamics import (
+    OUT_AMPLITUDE,
+    OUT_MEAN_VELOCITY,
+    OUT_N_SWITCHES,
+    OUT_SIZE,
+    OUT_STATUS,
+    OUT_STUCK1,
+    OUT_STUCK2,
+    PHI1,
+    PHI2,
+    STATUS_OK,
+    X1,
+    X2,
+    advance_in_place,
+    switch_budget,
+)
 from vibrobot_env.params import SQRT2
 
 N_PARAM = 9
@@ -124,15 +139,14 @@ def env_step(state, a0, a1, p, target, next_target, mem, noise_v, noise_a, obs, 
     speeds[1, 1] = nu
     durations[0] = t_slew
     durations[1] = duration - t_slew
-    out = np.zeros(6)
-    max_switches = 10_000 + 1_000 * int(math.ceil(duration))
-    _advance_one(state, speeds, durations, eps, alpha, beta, max_switches, out)
-    aux[0] = out[0]
-    if out[0] != STATUS_OK:
+    out = np.zeros(OUT_SIZE)
+    advance_in_place(state, speeds, durations, eps, alpha, beta, switch_budget(duration), out)
+    aux[0] = out[OUT_STATUS]
+    if out[OUT_STATUS] != STATUS_OK:
         return False
-    v = out[1]
-    amp = out[2]
-    stuck = 0.5 * (out[3] + out[4])
+    v = out[OUT_MEAN_VELOCITY]
+    amp = out[OUT_AMPLITUDE]
+    stuck = 0.5 * (out[OUT_STUCK1] + out[OUT_STUCK2])
     reward = -abs(v - target) / p[6]
     if p[8] > 0.0:
         reward -= p[8] * (abs(phase_target - mem[MEM_PHASE]) / math.pi
@@ -140,7 +154,7 @@ def env_step(state, a0, a1, p, target, next_target, mem, noise_v, noise_a, obs, 
     aux[1] = v
     aux[2] = amp
     aux[3] = stuck
-    aux[4] = out[5]
+    aux[4] = out[OUT_N_SWITCHES]
     aux[5] = duration
     aux[6] = phase_shift_of(state)
     aux[7] = sign

@@ -1,0 +1,260 @@
+"""Python API of the exact core: :func:`simulate`, :func:`advance`, :func:`advance_batch`."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from vibrobot_env.dynamics.events import MAX_ITER
+from vibrobot_env.dynamics.integrator import advance_in_place, advance_many, integrate
+from vibrobot_env.dynamics.layout import (
+    OUT_AMPLITUDE,
+    OUT_MEAN_VELOCITY,
+    OUT_N_SWITCHES,
+    OUT_SIZE,
+    OUT_STATUS,
+    OUT_STUCK1,
+    OUT_STUCK2,
+    PHI1,
+    PHI2,
+    STATE_SIZE,
+    STATUS_OK,
+    STATUS_TOO_MANY_SWITCHES,
+    switch_budget,
+)
+from vibrobot_env.dynamics.states import check_state, check_states, rest_state
+from vibrobot_env.params import VibroParams, check_detuning_sign, check_phase_shift
+
+
+class SwitchAccumulationError(RuntimeError):
+    """Raised when switches accumulate (Zeno-like) beyond the per-call bound."""
+
+
+def _status_error(status: int, n_switches: int, where: str = "") -> Exception:
+    if status == STATUS_TOO_MANY_SWITCHES:
+        return SwitchAccumulationError(
+            f"more than {n_switches - 1} stick/slip switches in one call{where}: switches "
+            "accumulate (Zeno-like); shorten the interval or check the parameters"
+        )
+    return SwitchAccumulationError(
+        f"degenerate contact{where}: the event search made {MAX_ITER} iterations in one segment"
+    )
+
+
+def _check_pieces(params: VibroParams, speeds: object, durations: object):
+    sp = np.array(speeds, dtype=np.float64)
+    du = np.array(durations, dtype=np.float64)
+    if sp.ndim == 1:
+        sp = sp[None, :]
+    du = np.atleast_1d(du)
+    if sp.ndim != 2 or sp.shape[1] != 2:
+        raise ValueError(f"speeds must have shape (K, 2) of (nu1, nu2), got {sp.shape}")
+    if du.shape != (sp.shape[0],):
+        raise ValueError(f"durations must have shape ({sp.shape[0]},), got {du.shape}")
+    if not np.all(np.isfinite(du)) or np.any(du < 0.0):
+        raise ValueError(f"durations must be finite and >= 0, got {du.tolist()}")
+    for nu in np.unique(sp):
+        params.check_rotor_speed(nu, "rotor speed")
+    return np.ascontiguousarray(sp), np.ascontiguousarray(du)
+
+
+@dataclass(frozen=True)
+class StepResult:
+    """Result of :func:`advance` over one control interval.
+
+    Attributes
+    ----------
+    state: state at the end of the interval (layout in the module docstring).
+    mean_velocity: ``(X(T) - X(0)) / T``, the interval's average velocity of the centre X.
+    amplitude: amplitude of the half spring deflection ``y = (x2 - x1)/2`` at the end of the
+        interval, ``sqrt(y^2 + (y'/nu)^2)`` with nu the mean rotor speed of the last piece
+        (the variable ``a`` of eq. 12 for a steady oscillation at the rotor frequency).
+    stuck_fraction: fraction of the interval each body spent stuck, shape (2,).
+    n_switches: number of contact-mode switches in the interval.
+    """
+
+    state: np.ndarray
+    mean_velocity: float
+    amplitude: float
+    stuck_fraction: np.ndarray
+    n_switches: int
+
+
+@dataclass(frozen=True)
+class BatchStepResult:
+    """Result of :func:`advance_batch`: the fields of :class:`StepResult` stacked over N."""
+
+    states: np.ndarray
+    mean_velocity: np.ndarray
+    amplitude: np.ndarray
+    stuck_fraction: np.ndarray
+    n_switches: np.ndarray
+
+
+def advance(
+    params: VibroParams, state: object, speeds: object, durations: object
+) -> StepResult:
+    """Advance one system through K consecutive pieces of constant rotor speeds.
+
+    Parameters
+    ----------
+    params: plant parameters.
+    state: initial state, shape (8,) (see the module docstring); it is not modified.
+    speeds: rotor speeds ``(nu1, nu2)`` of each piece, shape (K, 2) or (2,).
+    durations: duration of each piece [dimensionless time], shape (K,) or scalar, >= 0.
+    """
+    st = check_state(state)
+    sp, du = _check_pieces(params, speeds, durations)
+    out = np.zeros(OUT_SIZE)
+    advance_in_place(st, sp, du, params.eps, params.alpha, params.beta,
+                     switch_budget(float(du.sum())), out)
+    if out[OUT_STATUS] != STATUS_OK:
+        raise _status_error(int(out[OUT_STATUS]), int(out[OUT_N_SWITCHES]))
+    return StepResult(st, float(out[OUT_MEAN_VELOCITY]), float(out[OUT_AMPLITUDE]),
+                      out[OUT_STUCK1:OUT_STUCK2 + 1].copy(), int(out[OUT_N_SWITCHES]))
+
+
+def advance_batch(
+    params: VibroParams | list[VibroParams],
+    states: object,
+    speeds: object,
+    durations: object,
+) -> BatchStepResult:
+    """Advance N independent systems in one compiled call, in parallel over the cores.
+
+    ``states`` is (N, 8); ``speeds`` is (N, K, 2) and ``durations`` (N, K), or (K, 2) and (K,)
+    shared by all.  ``params`` is one :class:`VibroParams` or a sequence of N of them (domain
+    randomisation).  The input states are not modified.
+    """
+    st = np.array(states, dtype=np.float64)
+    if st.ndim != 2 or st.shape[1] != STATE_SIZE:
+        raise ValueError(f"states must have shape (N, {STATE_SIZE}), got {st.shape}")
+    n = st.shape[0]
+    check_states(st, "states")
+    plist = [params] * n if isinstance(params, VibroParams) else list(params)
+    if len(plist) != n:
+        raise ValueError(f"got {len(plist)} parameter sets for {n} states")
+    sp = np.array(speeds, dtype=np.float64)
+    du = np.array(durations, dtype=np.float64)
+    if sp.ndim == 2:
+        sp = np.broadcast_to(sp, (n, *sp.shape))
+        du = np.broadcast_to(du, (n, du.shape[0]))
+    if sp.ndim != 3 or sp.shape[0] != n or sp.shape[2] != 2 or du.shape != sp.shape[:2]:
+        raise ValueError(
+            f"speeds must be (N, K, 2) and durations (N, K) with N = {n}; "
+            f"got {sp.shape} and {du.shape}"
+        )
+    if not np.all(np.isfinite(du)) or np.any(du < 0.0):
+        raise ValueError("durations must be finite and >= 0")
+    uniq = {id(p): p for p in plist}
+    for p in uniq.values():
+        for nu in np.unique(sp):
+            p.check_rotor_speed(nu, "rotor speed")
+    eps = np.array([p.eps for p in plist])
+    alpha = np.array([p.alpha for p in plist])
+    beta = np.array([p.beta for p in plist])
+    maxsw = np.array([switch_budget(float(t)) for t in du.sum(axis=1)], dtype=np.int64)
+    out = np.zeros((n, OUT_SIZE))
+    advance_many(st, np.ascontiguousarray(sp), np.ascontiguousarray(du), eps, alpha, beta,
+                  maxsw, out)
+    failed = np.flatnonzero(out[:, OUT_STATUS] != STATUS_OK)
+    if failed.size:
+        i = int(failed[0])
+        raise _status_error(int(out[i, OUT_STATUS]), int(out[i, OUT_N_SWITCHES]), f" (system {i})")
+    return BatchStepResult(st, out[:, OUT_MEAN_VELOCITY].copy(), out[:, OUT_AMPLITUDE].copy(),
+                           out[:, OUT_STUCK1:OUT_STUCK2 + 1].copy(),
+                           out[:, OUT_N_SWITCHES].astype(np.int64))
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """Sampled solution of eqs. (6)-(8), as returned by :func:`simulate`.
+
+    Arrays have the length of ``t``.  ``X = (x1 + x2)/2`` is the centre of the robot;
+    ``mode1``/``mode2`` are the contact modes (+1/-1 sliding, 0 stuck); ``phi1``/``phi2`` the
+    rotor angles.  ``final_state`` is the state at ``t[-1]`` and ``n_switches`` the number of
+    contact-mode switches in ``[0, t[-1]]``.  Every switch is logged: ``switch_times`` (when),
+    ``switch_bodies`` (0 or 1) and ``switch_modes`` (the body's new mode: +1/-1 sliding, 0 stuck).
+    """
+
+    t: np.ndarray
+    x1: np.ndarray
+    x2: np.ndarray
+    v1: np.ndarray
+    v2: np.ndarray
+    X: np.ndarray
+    mode1: np.ndarray
+    mode2: np.ndarray
+    phi1: np.ndarray
+    phi2: np.ndarray
+    final_state: np.ndarray
+    n_switches: int
+    switch_times: np.ndarray
+    switch_bodies: np.ndarray
+    switch_modes: np.ndarray
+
+    def mean_velocity(self, t_start: float, t_end: float | None = None) -> float:
+        """Average velocity ``(X(t_end) - X(t_start)) / (t_end - t_start)`` (nearest samples)."""
+        i0 = int(np.searchsorted(self.t, t_start))
+        i1 = len(self.t) - 1 if t_end is None else int(np.searchsorted(self.t, t_end))
+        i1 = min(i1, len(self.t) - 1)
+        if i1 <= i0:
+            raise ValueError(f"empty averaging window [{t_start}, {t_end}]")
+        return float((self.X[i1] - self.X[i0]) / (self.t[i1] - self.t[i0]))
+
+
+def simulate(
+    params: VibroParams,
+    phi0: float,
+    detuning_sign: int,
+    t_eval: object,
+    state0: object | None = None,
+) -> Trajectory:
+    """Integrate eqs. (6)-(8) exactly and sample the solution at ``t_eval``.
+
+    Parameters
+    ----------
+    params: plant parameters.
+    phi0: phase shift phi0 between the rotors [rad] (sets ``phi2(0) = phi0`` for the default
+        start; ignored for the angles when ``state0`` is given).
+    detuning_sign: +1 or -1; both rotors turn at ``nu = sqrt(2) + detuning_sign eps delta``.
+    t_eval: increasing sample times >= 0 [dimensionless]; the state is given at t = 0.
+    state0: initial state (8,), default: rest at the origin with ``phi1 = 0``, ``phi2 = phi0``.
+    """
+    sign = check_detuning_sign(detuning_sign)
+    phi0 = check_phase_shift(phi0)
+    t = np.array(t_eval, dtype=np.float64)
+    if t.ndim != 1 or t.size == 0:
+        raise ValueError(f"t_eval must be a non-empty 1-d array, got shape {t.shape}")
+    if not np.all(np.isfinite(t)):
+        raise ValueError("t_eval must be finite")
+    if t[0] < 0.0:
+        raise ValueError(f"t_eval must start at t >= 0, got t_eval[0] = {t[0]!r}")
+    if t.size > 1 and np.any(np.diff(t) <= 0.0):
+        i = int(np.flatnonzero(np.diff(t) <= 0.0)[0])
+        raise ValueError(
+            f"t_eval must be strictly increasing; t_eval[{i}] = {t[i]!r} >= t_eval[{i + 1}] = "
+            f"{t[i + 1]!r}"
+        )
+    nu = params.rotor_speed(sign)
+    st = rest_state(params, phi0, sign) if state0 is None else check_state(state0, "state0")
+    phi_init = st[PHI1:PHI2 + 1].copy()
+    samples = np.zeros((t.size, 6))
+    speeds = np.array([[nu, nu]])
+    durations = np.array([t[-1]])
+    max_sw = switch_budget(float(t[-1]))
+    events = np.zeros((max_sw + 2, 3))
+    status, _, _, _, n_sw = integrate(st, speeds, durations, params.eps, params.alpha,
+                                       params.beta, t, samples, max_sw, events)
+    if status != STATUS_OK:
+        raise _status_error(status, n_sw)
+    events = events[:n_sw]
+    x1, x2 = samples[:, 0], samples[:, 1]
+    return Trajectory(
+        t=t, x1=x1.copy(), x2=x2.copy(), v1=samples[:, 2].copy(), v2=samples[:, 3].copy(),
+        X=0.5 * (x1 + x2), mode1=samples[:, 4].astype(np.int8), mode2=samples[:, 5].astype(np.int8),
+        phi1=phi_init[0] + nu * t, phi2=phi_init[1] + nu * t, final_state=st, n_switches=n_sw,
+        switch_times=events[:, 0].copy(), switch_bodies=events[:, 1].astype(np.int8),
+        switch_modes=events[:, 2].astype(np.int8),
+    )

@@ -1,0 +1,220 @@
+"""Event location: the first switching instant of a closed-form segment, found safely.
+
+Each possible switch is a function ``g(tau) >= 0`` whose first zero is the switch (a sliding
+body's velocity ``mode_i v_i``; a stuck body's friction margins ``eps n_i -/+ f_i``).  The
+closed form gives rigorous bounds ``G >= |g''|`` (:func:`~vibrobot_env.dynamics.segments.segment_bounds`),
+so ``g(tau + s) >= g + g' s - G s^2 / 2`` and :func:`safe_step` (the smallest positive root of
+that parabola) never passes a zero; near a simple root it equals Newton's step to second
+order, and :func:`crossing` finishes with one Newton step once ``g < G_TOL`` and decreasing.
+A body that has just left rest has ``g = g' = 0``: its first step uses the third-order bound of
+:func:`departure_step`.  The Coulomb decisions at an instant (eq. 7) are
+:func:`resolve_start` (start of a piece) and :func:`apply_switches` (at an event); the two
+bodies' decisions are decoupled at an instant, so simultaneous switches (within
+``SIMULTANEOUS``) are resolved body by body.
+
+Compiled helpers of the integrator (public within the package, not part of the user API).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+from vibrobot_env.dynamics.layout import MODE1, PHI1, STATUS_DEGENERATE, STATUS_OK, V1, X1, X2
+from vibrobot_env.dynamics.segments import contact_force, eval_body, trig_values
+
+#: |g| below which a decreasing switching function is taken as crossing (then Newton-corrected).
+G_TOL = 1e-11
+#: Largest final Newton correction accepted for an event [time units].
+NEWTON_MAX = 1e-7
+#: Events closer than this are treated as simultaneous [time units].
+SIMULTANEOUS = 1e-9
+#: Tolerance for consistency checks of a departing body's acceleration.
+CONSISTENT = 1e-12
+#: A body that left rest cannot switch again within this time [time units] (rounding guard).
+DEPART_GAP = 1e-12
+#: Smallest forward step when no event is accepted (only binds at degenerate grazing contact).
+MIN_STEP = 1e-14
+#: Largest number of root-finding iterations in one segment before it is declared degenerate.
+MAX_ITER = 200_000
+
+
+@nb.njit(cache=True)
+def crossing(g, g1, tau, departing):
+    """Newton distance to the zero of a decreasing switching function that is within G_TOL of
+    it (not before the segment start); ``inf`` if g is not at a crossing.
+
+    For a body that left rest at the segment start, a zero within ``DEPART_GAP`` of the start
+    is rounding noise of the closed form (|v| ~ 1e-16) and is not taken: this guarantees that
+    time advances.  A real immediate reversal is then found, a little later, as a clear sign
+    change of the velocity."""
+    if g > G_TOL or g1 >= 0.0:
+        return np.inf
+    dlt = g / (-g1)
+    if dlt > NEWTON_MAX:
+        return np.inf
+    if departing:
+        return np.inf if tau + dlt < DEPART_GAP else dlt
+    return max(dlt, -tau)
+
+
+@nb.njit(cache=True)
+def safe_step(g, g1, bound):
+    """Largest s with ``g + g1 s - bound s^2/2 >= 0`` on [0, s] (bound >= |g''|), for g >= 0."""
+    if g < 0.0:
+        g = 0.0
+    if bound <= 0.0:
+        if g1 < 0.0:
+            return g / (-g1)
+        return np.inf
+    disc = math.sqrt(g1 * g1 + 2.0 * bound * g)
+    if g1 <= 0.0:
+        den = disc - g1
+        if den <= 0.0:
+            return 0.0
+        return 2.0 * g / den
+    return (g1 + disc) / bound
+
+
+@nb.njit(cache=True)
+def departure_step(g1, g2, bound3):
+    """Safe first step for a body leaving v = 0: ``g(s) >= g1 s + g2 s^2/2 - bound3 s^3/6``."""
+    if g1 < 0.0:
+        g1 = 0.0
+    if bound3 <= 0.0:
+        return np.inf
+    h = 0.5 * g2
+    disc = h * h + 2.0 * bound3 * g1 / 3.0
+    return (h + math.sqrt(disc)) / (bound3 / 3.0)
+
+
+@nb.njit(cache=True)
+def resolve_start(state, nu1, nu2, eps, alpha, beta):
+    """Make the modes consistent with the Coulomb law (7) at the start of a piece.
+
+    A stuck body whose ``|f|`` exceeds the (possibly new) friction limit starts to slide; a
+    body marked as departing from rest whose acceleration points the other way is re-decided.
+    Returns the number of mode changes.
+    """
+    changes = 0
+    for b in range(2):
+        mi = MODE1 + b
+        if state[V1 + b] != 0.0:
+            continue
+        nu = nu1 if b == 0 else nu2
+        phi = state[PHI1 + b]
+        f, lim = contact_force(b, state[X1], state[X2], eps, alpha, beta, nu,
+                                math.cos(phi), math.sin(phi))
+        mode = state[mi]
+        if mode == 0.0:
+            if abs(f) > lim + CONSISTENT:
+                state[mi] = 1.0 if f > 0.0 else -1.0
+                changes += 1
+        else:
+            # departing: acceleration mode*(f - mode*lim) must not point backwards
+            if mode * f - lim < -CONSISTENT:
+                if abs(f) <= lim:
+                    state[mi] = 0.0
+                else:
+                    state[mi] = 1.0 if f > 0.0 else -1.0
+                changes += 1
+    return changes
+
+
+@nb.njit(cache=True)
+def next_event(coef, w, bnd, same, m0, m1, dep0, dep1, cphi0, sphi0, cphi1, sphi1, remaining,
+               t_periodic, eps, alpha, beta):
+    """First switch of the segment within ``remaining``: ``(status, tau, t_event, ev0, ev1)``
+    (documented numerical kernel: the event search of the module docstring).
+
+    Safeguarded steps from ``tau = 0`` until a switch is at hand.  ``t_event`` is its time
+    (``-1`` if the segment lasts to ``remaining``, then ``tau == remaining``) and ``ev0``/``ev1``
+    say which bodies switch (both within ``SIMULTANEOUS``).  ``m0, m1`` are the modes,
+    ``dep0, dep1`` whether a body is leaving rest, ``cphi*, sphi*`` cos/sin of the rotor angles
+    at the segment start.  A sliding body watches ``g = mode v`` (velocity zero); a stuck body
+    watches ``eps n -/+ f`` (the friction limit of eq. 7 reached).  With both bodies stuck the
+    margins are periodic, so none reached within ``t_periodic`` (a rotor period) means none.
+    The loop makes no stores (trigonometric values are scalars), so the compiler keeps the
+    segment's coefficients in registers; the per-body watch stays inline (as a separate
+    compiled function it cost ~40 % of the speed).
+    """
+    m = (m0, m1)
+    departing = (dep0, dep1)
+    c_phi = (cphi0, cphi1)
+    s_phi = (sphi0, sphi1)
+    both_stuck = m0 == 0.0 and m1 == 0.0
+    wt = (w[0], w[1], w[2])
+    tau = 0.0
+    it = 0
+    max_iter = MAX_ITER + int(100.0 * remaining)
+    while True:
+        it += 1
+        if it > max_iter:
+            return STATUS_DEGENERATE, tau, -1.0, False, False
+        trig = trig_values(w, tau, same)
+        step = remaining - tau
+        cand0 = np.inf
+        cand1 = np.inf
+        for b in range(2):
+            x, v, a, j = eval_body(coef, b, tau, wt, trig)
+            mb = m[b]
+            if mb != 0.0:
+                if departing[b] and tau == 0.0:
+                    # a body leaving rest: skip the trivial root g(0) = 0
+                    sb = departure_step(mb * a, mb * j, bnd[b, 2])
+                else:
+                    g = mb * v
+                    g1 = mb * a
+                    dlt = crossing(g, g1, tau, departing[b])
+                    if b == 0:
+                        cand0 = min(cand0, dlt)
+                    else:
+                        cand1 = min(cand1, dlt)
+                    sb = safe_step(g, g1, bnd[b, 1])
+            else:
+                o = 1 - b
+                if b == 0:
+                    nu = wt[0]
+                    ct = trig[0]
+                    st = trig[1]
+                else:
+                    nu = wt[1]
+                    ct = trig[2]
+                    st = trig[3]
+                cphi = c_phi[b] * ct - s_phi[b] * st
+                sphi = s_phi[b] * ct + c_phi[b] * st
+                xo, vo, _, _ = eval_body(coef, o, tau, wt, trig)
+                if b == 0:
+                    f, lim = contact_force(0, x, xo, eps, alpha, beta, nu, cphi, sphi)
+                else:
+                    f, lim = contact_force(1, xo, x, eps, alpha, beta, nu, cphi, sphi)
+                nu3 = nu * nu * nu
+                df = -eps * beta * nu3 * sphi + vo
+                dlim = -eps * alpha * nu3 * cphi
+                gb = eps * nu3 * nu * (alpha + beta) + bnd[o, 0]
+                sb = np.inf
+                for sg in (1.0, -1.0):
+                    g = lim - sg * f
+                    g1 = dlim - sg * df
+                    dlt = crossing(g, g1, tau, False)
+                    if b == 0:
+                        cand0 = min(cand0, dlt)
+                    else:
+                        cand1 = min(cand1, dlt)
+                    sb = min(sb, safe_step(g, g1, gb))
+            step = min(step, sb)
+        d_best = min(cand0, cand1)
+        if d_best < np.inf:
+            t_event = tau + d_best
+            if t_event > remaining:
+                # the switch falls (numerically) after the piece ends: end the piece
+                return STATUS_OK, remaining, -1.0, False, False
+            return (STATUS_OK, tau, t_event, cand0 <= d_best + SIMULTANEOUS,
+                    cand1 <= d_best + SIMULTANEOUS)
+        if step >= remaining - tau or (both_stuck and tau >= t_periodic):
+            return STATUS_OK, remaining, -1.0, False, False
+        if step < MIN_STEP:
+            step = MIN_STEP
+        tau += step

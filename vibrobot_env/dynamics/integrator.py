@@ -1,0 +1,201 @@
+"""The compiled integrator: consecutive constant-speed pieces, segment by segment.
+
+:func:`integrate` walks each piece through closed-form segments
+(:mod:`~vibrobot_env.dynamics.segments`): it finds the segment's first switch
+(:func:`~vibrobot_env.dynamics.events.next_event`), writes the samples that fall inside the
+segment, moves the state to the segment end and applies the switch (eq. 7).
+:func:`advance_in_place` is the entry used by the environment and by
+:func:`~vibrobot_env.dynamics.advance`; :func:`advance_many` runs it in parallel.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+from vibrobot_env.dynamics.events import next_event, resolve_start
+from vibrobot_env.dynamics.layout import (
+    MODE1,
+    MODE2,
+    OUT_AMPLITUDE,
+    OUT_MEAN_VELOCITY,
+    OUT_N_SWITCHES,
+    OUT_STATUS,
+    OUT_STUCK1,
+    OUT_STUCK2,
+    PHI1,
+    PHI2,
+    STATUS_OK,
+    STATUS_TOO_MANY_SWITCHES,
+    V1,
+    V2,
+    X1,
+    X2,
+)
+from vibrobot_env.dynamics.segments import (
+    amplitude,
+    build_segment,
+    contact_force,
+    eval_trig,
+    position_velocity,
+    segment_bounds,
+)
+
+
+@nb.njit(cache=True)
+def integrate(state, speeds, durations, eps, alpha, beta, t_samples, samples, max_switches,
+              events):
+    """Advance ``state`` in place through consecutive constant-speed pieces (documented kernel).
+
+    ``samples[i] = (x1, x2, v1, v2, mode1, mode2)`` at ``t_samples[i]`` (time since the call
+    start, increasing, within the total duration).  The first ``events.shape[0]`` switches are
+    logged as ``events[k] = (time, body, new mode)``.  Returns ``(status, dX, stuck1, stuck2,
+    n_switches)``.
+
+    Per segment: build the closed form, find its first switch (:func:`next_event`), write the
+    samples inside it, move the state to its end, apply the switch(es) by the Coulomb law (7)
+    inline.  The sample, segment-end and switch steps stay inline on purpose: as separate
+    compiled functions they cost 14 % (``inline="always"``) to 50 % of the speed (measured).
+    """
+    n_log = events.shape[0]
+    coef = np.zeros((2, 11))
+    w = np.zeros(3)
+    bnd = np.zeros((2, 3))
+    cs = np.zeros(3)
+    sn = np.zeros(3)
+    x_start = 0.5 * (state[X1] + state[X2])
+    stuck = np.zeros(2)
+    n_sw = 0
+    i_sample = 0
+    n_samples = t_samples.shape[0]
+    t_piece = 0.0
+    last_piece = durations.shape[0] - 1
+    for piece in range(durations.shape[0]):
+        nu1 = speeds[piece, 0]
+        nu2 = speeds[piece, 1]
+        duration = durations[piece]
+        same = nu1 == nu2
+        m_before = (state[MODE1], state[MODE2])
+        resolve_start(state, nu1, nu2, eps, alpha, beta)
+        for b in range(2):
+            if state[MODE1 + b] != m_before[b]:
+                if n_sw < n_log:
+                    events[n_sw, 0] = t_piece
+                    events[n_sw, 1] = b
+                    events[n_sw, 2] = state[MODE1 + b]
+                n_sw += 1
+        t_periodic = 2.0 * math.pi / min(nu1, nu2)
+        t_seg = 0.0  # time of the current segment start within the piece
+        while True:
+            build_segment(state, nu1, nu2, eps, alpha, beta, coef, w)
+            segment_bounds(coef, w, bnd)
+            m = (state[MODE1], state[MODE2])
+            status, tau, t_event, ev0, ev1 = next_event(
+                coef, w, bnd, same, m[0], m[1], m[0] != 0.0 and state[V1] == 0.0,
+                m[1] != 0.0 and state[V2] == 0.0, math.cos(state[PHI1]), math.sin(state[PHI1]),
+                math.cos(state[PHI2]), math.sin(state[PHI2]), duration - t_seg, t_periodic,
+                eps, alpha, beta)
+            if status != STATUS_OK:
+                return status, 0.0, 0.0, 0.0, n_sw
+            seg_end = t_event if t_event >= 0.0 else tau
+            # samples inside this segment
+            t_abs0 = t_piece + t_seg
+            final = t_event < 0.0 and piece == last_piece  # takes every remaining sample
+            while i_sample < n_samples and (final or t_samples[i_sample] <= t_abs0 + seg_end):
+                ts = t_samples[i_sample] - t_abs0
+                if ts < 0.0:
+                    ts = 0.0
+                eval_trig(w, ts, same, cs, sn)
+                for b in range(2):
+                    xb, vb = position_velocity(coef, w, b, ts, cs, sn, m[b])
+                    samples[i_sample, b] = xb
+                    samples[i_sample, 2 + b] = vb
+                    samples[i_sample, 4 + b] = m[b]
+                i_sample += 1
+            # state at the segment end
+            eval_trig(w, seg_end, same, cs, sn)
+            for b in range(2):
+                xb, vb = position_velocity(coef, w, b, seg_end, cs, sn, m[b])
+                state[X1 + b] = xb
+                state[V1 + b] = vb
+                if m[b] == 0.0:
+                    stuck[b] += seg_end
+            state[PHI1] += nu1 * seg_end
+            state[PHI2] += nu2 * seg_end
+            t_seg += seg_end
+            if t_event < 0.0:
+                break
+            # the switch(es) at the event instant; bodies are decoupled at an instant
+            for b in range(2):
+                if (b == 0 and not ev0) or (b == 1 and not ev1):
+                    continue
+                nu = nu1 if b == 0 else nu2
+                phi = state[PHI1 + b]
+                f, lim = contact_force(b, state[X1], state[X2], eps, alpha, beta, nu,
+                                       math.cos(phi), math.sin(phi))
+                if m[b] != 0.0:
+                    # velocity zero: stick if the friction limit can hold the body (eq. 7)
+                    state[V1 + b] = 0.0
+                    if abs(f) <= lim:
+                        state[MODE1 + b] = 0.0
+                    else:
+                        state[MODE1 + b] = 1.0 if f > 0.0 else -1.0
+                else:
+                    # a stuck body at its friction limit departs in the direction of f
+                    state[MODE1 + b] = 1.0 if f > 0.0 else -1.0
+                if n_sw < n_log:
+                    events[n_sw, 0] = t_piece + t_seg
+                    events[n_sw, 1] = b
+                    events[n_sw, 2] = state[MODE1 + b]
+                n_sw += 1
+            if n_sw > max_switches:
+                return STATUS_TOO_MANY_SWITCHES, 0.0, 0.0, 0.0, n_sw
+        t_piece += duration
+        # keep angles bounded (the phase shift phi2 - phi1 is preserved modulo 2 pi)
+        state[PHI1] = np.fmod(state[PHI1], 2.0 * math.pi)
+        state[PHI2] = np.fmod(state[PHI2], 2.0 * math.pi)
+    dx = 0.5 * (state[X1] + state[X2]) - x_start
+    return STATUS_OK, dx, stuck[0], stuck[1], n_sw
+
+
+@nb.njit(cache=True)
+def advance_in_place(state, speeds, durations, eps, alpha, beta, max_switches, out):
+    """Advance one state through K constant-speed pieces, in place (the env's compiled entry).
+
+    ``speeds`` (K, 2) are the rotor speeds ``(nu1, nu2)`` of each piece, ``durations`` (K,)
+    their lengths, ``max_switches`` the switch budget (:func:`switch_budget`).  Writes
+    ``out[OUT_STATUS]`` (``STATUS_*``) and ``out[OUT_N_SWITCHES]``; on success also
+    ``out[OUT_MEAN_VELOCITY]`` (``(X(T) - X(0)) / T``), ``out[OUT_AMPLITUDE]`` (the half
+    deflection's amplitude at the end at the mean rotor speed of the last piece) and
+    ``out[OUT_STUCK1]``, ``out[OUT_STUCK2]`` (fractions of T each body spent stuck).  On
+    failure ``state`` is left unchanged.
+    """
+    empty_t = np.zeros(0)
+    empty_s = np.zeros((0, 6))
+    empty_e = np.zeros((0, 3))
+    work = state.copy()
+    status, dx, st1, st2, n_sw = integrate(work, speeds, durations, eps, alpha, beta,
+                                           empty_t, empty_s, max_switches, empty_e)
+    total = 0.0
+    for k in range(durations.shape[0]):
+        total += durations[k]
+    out[OUT_STATUS] = status
+    out[OUT_N_SWITCHES] = n_sw
+    if status != STATUS_OK:
+        return
+    state[:] = work
+    nu_last = 0.5 * (speeds[-1, 0] + speeds[-1, 1])
+    out[OUT_MEAN_VELOCITY] = dx / total if total > 0.0 else 0.0
+    out[OUT_AMPLITUDE] = amplitude(state, nu_last)
+    out[OUT_STUCK1] = st1 / total if total > 0.0 else 0.0
+    out[OUT_STUCK2] = st2 / total if total > 0.0 else 0.0
+
+
+@nb.njit(cache=True, parallel=True)
+def advance_many(states, speeds, durations, eps, alpha, beta, max_switches, out):
+    """:func:`advance_in_place` for N systems (rows of every argument) in parallel."""
+    for i in nb.prange(states.shape[0]):
+        advance_in_place(states[i], speeds[i], durations[i], eps[i], alpha[i], beta[i],
+                         max_switches[i], out[i])

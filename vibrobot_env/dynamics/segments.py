@@ -1,0 +1,227 @@
+"""Closed-form segments of eqs. (6)-(8): between two switches the contact modes are fixed.
+
+Each coordinate of a segment is stored as
+``p0 + p1 tau + p2 tau^2 + sum_k C_k cos(w_k tau) + S_k sin(w_k tau)`` with
+``w = (nu1, nu2, natural frequency)`` and ``tau`` the time since the segment start:
+``coef[b] = [p0, p1, p2, C0, C1, C2, S0, S1, S2, x(0), v(0)]`` for body ``b``.
+
+* both sliding: the centre ``X = (x1+x2)/2`` is a quadratic plus harmonics at ``nu1, nu2``,
+  the half-deflection ``y = (x2-x1)/2`` obeys ``y'' + 2 y = (F2 - F1)/2`` (frequency sqrt 2);
+* one body stuck: the other is an oscillator of frequency 1 about it;
+* both stuck: nothing moves.
+
+All functions here are compiled helpers of the integrator (public so that the modules of the
+package can share them; they are not part of the user API).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+
+from vibrobot_env.dynamics.layout import MODE1, MODE2, PHI1, PHI2, V1, V2, X1, X2
+from vibrobot_env.params import SQRT2
+
+
+@nb.njit(cache=True)
+def forcing(eps, alpha, beta, nu, phi, s):
+    """Force on a sliding body, spring excluded, as ``c + P cos(nu tau) + Q sin(nu tau)``.
+
+    ``eps beta nu^2 cos(phi + nu tau) - s eps (1 - alpha nu^2 sin(phi + nu tau))`` (eqs. 6-8).
+    """
+    amp_a = eps * beta * nu * nu
+    amp_b = s * eps * alpha * nu * nu
+    cp = math.cos(phi)
+    sp = math.sin(phi)
+    return -s * eps, amp_a * cp + amp_b * sp, amp_b * cp - amp_a * sp
+
+
+@nb.njit(cache=True)
+def build_segment(state, nu1, nu2, eps, alpha, beta, coef, w):
+    """Fill ``coef`` (2 bodies x [p0, p1, p2, C0, C1, C2, S0, S1, S2, x(0), v(0)]) and ``w``."""
+    x1 = state[X1]
+    x2 = state[X2]
+    v1 = state[V1]
+    v2 = state[V2]
+    m1 = state[MODE1]
+    m2 = state[MODE2]
+    coef[:, :] = 0.0
+    w[0] = nu1
+    w[1] = nu2
+    if m1 != 0.0 and m2 != 0.0:
+        w[2] = SQRT2
+        c1, p1, q1 = forcing(eps, alpha, beta, nu1, state[PHI1], m1)
+        c2, p2, q2 = forcing(eps, alpha, beta, nu2, state[PHI2], m2)
+        # centre X = (x1 + x2)/2:  X'' = (F1 + F2)/2
+        cx0 = -0.5 * p1 / (nu1 * nu1)
+        sx0 = -0.5 * q1 / (nu1 * nu1)
+        cx1 = -0.5 * p2 / (nu2 * nu2)
+        sx1 = -0.5 * q2 / (nu2 * nu2)
+        xc = 0.5 * (x1 + x2)
+        vc = 0.5 * (v1 + v2)
+        px0 = xc - cx0 - cx1
+        px1 = vc - sx0 * nu1 - sx1 * nu2
+        px2 = 0.25 * (c1 + c2)
+        # half deflection y = (x2 - x1)/2:  y'' + 2 y = (F2 - F1)/2
+        d1 = 2.0 - nu1 * nu1
+        d2 = 2.0 - nu2 * nu2
+        yc = 0.25 * (c2 - c1)
+        cy0 = -0.5 * p1 / d1
+        sy0 = -0.5 * q1 / d1
+        cy1 = 0.5 * p2 / d2
+        sy1 = 0.5 * q2 / d2
+        y0 = 0.5 * (x2 - x1)
+        vy0 = 0.5 * (v2 - v1)
+        cy2 = y0 - yc - cy0 - cy1
+        sy2 = (vy0 - sy0 * nu1 - sy1 * nu2) / SQRT2
+        # x1 = X - y, x2 = X + y
+        for b in range(2):
+            sg = -1.0 if b == 0 else 1.0
+            coef[b, 0] = px0 + sg * yc
+            coef[b, 1] = px1
+            coef[b, 2] = px2
+            coef[b, 3] = cx0 + sg * cy0
+            coef[b, 4] = cx1 + sg * cy1
+            coef[b, 5] = sg * cy2
+            coef[b, 6] = sx0 + sg * sy0
+            coef[b, 7] = sx1 + sg * sy1
+            coef[b, 8] = sg * sy2
+    elif m1 == 0.0 and m2 == 0.0:
+        w[2] = 1.0
+        coef[0, 0] = x1
+        coef[1, 0] = x2
+    else:
+        # one body stuck at x_s, the other (index b) obeys x'' + x = x_s + F_b
+        w[2] = 1.0
+        if m1 == 0.0:
+            b, s_idx, xs, xb, vb, nu, phi, mb = 1, 0, x1, x2, v2, nu2, state[PHI2], m2
+        else:
+            b, s_idx, xs, xb, vb, nu, phi, mb = 0, 1, x2, x1, v1, nu1, state[PHI1], m1
+        cb, pb, qb = forcing(eps, alpha, beta, nu, phi, mb)
+        dn = 1.0 - nu * nu
+        cpart = xs + cb
+        cf = pb / dn
+        sf = qb / dn
+        coef[s_idx, 0] = xs
+        coef[b, 0] = cpart
+        coef[b, 3 + b] = cf
+        coef[b, 6 + b] = sf
+        coef[b, 5] = xb - cpart - cf
+        coef[b, 8] = vb - sf * nu
+    for b in range(2):
+        coef[b, 9] = state[X1 + b]
+        coef[b, 10] = state[V1 + b] if state[MODE1 + b] != 0.0 else 0.0
+
+
+@nb.njit(cache=True)
+def segment_bounds(coef, w, bnd):
+    """Rigorous bounds per body: bnd[b, 0] >= |a|, bnd[b, 1] >= |a'|, bnd[b, 2] >= |a''|."""
+    for b in range(2):
+        acc = 2.0 * abs(coef[b, 2])
+        jerk = 0.0
+        snap = 0.0
+        for k in range(3):
+            amp = math.hypot(coef[b, 3 + k], coef[b, 6 + k])
+            wk2 = w[k] * w[k]
+            acc += wk2 * amp
+            jerk += wk2 * w[k] * amp
+            snap += wk2 * wk2 * amp
+        bnd[b, 0] = acc
+        bnd[b, 1] = jerk
+        bnd[b, 2] = snap
+
+
+@nb.njit(cache=True)
+def eval_trig(w, tau, same, cs, sn):
+    """``cs[k] = cos(w_k tau)``, ``sn[k] = sin(w_k tau)``."""
+    cs[0] = math.cos(w[0] * tau)
+    sn[0] = math.sin(w[0] * tau)
+    if same:
+        cs[1] = cs[0]
+        sn[1] = sn[0]
+    else:
+        cs[1] = math.cos(w[1] * tau)
+        sn[1] = math.sin(w[1] * tau)
+    cs[2] = math.cos(w[2] * tau)
+    sn[2] = math.sin(w[2] * tau)
+
+
+@nb.njit(cache=True)
+def trig_values(w, tau, same):
+    """``(cos, sin)`` of ``w_k tau`` for k = 0, 1, 2 as six scalars (for the event search, which
+    keeps them in registers: no stores in its loop)."""
+    c0 = math.cos(w[0] * tau)
+    s0 = math.sin(w[0] * tau)
+    if same:
+        c1 = c0
+        s1 = s0
+    else:
+        c1 = math.cos(w[1] * tau)
+        s1 = math.sin(w[1] * tau)
+    return c0, s0, c1, s1, math.cos(w[2] * tau), math.sin(w[2] * tau)
+
+
+@nb.njit(cache=True)
+def add_harmonic(c, s, wk, ck, sk, x, v, a, j):
+    """Add the harmonic ``C cos(w_k tau) + S sin(w_k tau)`` (``ck``, ``sk`` its cos/sin values)
+    to position, velocity, acceleration and jerk."""
+    if c == 0.0 and s == 0.0:
+        return x, v, a, j
+    tc = c * ck + s * sk
+    ts = s * ck - c * sk
+    return x + tc, v + wk * ts, a - wk * wk * tc, j - wk * wk * wk * ts
+
+
+@nb.njit(cache=True)
+def eval_body(coef, b, tau, w, trig):
+    """Position, velocity, acceleration and jerk of body b at ``tau`` (for the event search);
+    ``w`` the three frequencies and ``trig`` the values of :func:`trig_values` (tuples)."""
+    x = coef[b, 0] + tau * (coef[b, 1] + tau * coef[b, 2])
+    v = coef[b, 1] + 2.0 * tau * coef[b, 2]
+    a = 2.0 * coef[b, 2]
+    j = 0.0
+    x, v, a, j = add_harmonic(coef[b, 3], coef[b, 6], w[0], trig[0], trig[1], x, v, a, j)
+    x, v, a, j = add_harmonic(coef[b, 4], coef[b, 7], w[1], trig[2], trig[3], x, v, a, j)
+    return add_harmonic(coef[b, 5], coef[b, 8], w[2], trig[4], trig[5], x, v, a, j)
+
+
+@nb.njit(cache=True)
+def position_velocity(coef, w, b, tau, cs, sn, mode):
+    """Position and velocity of body b for output (samples, segment ends).
+
+    Evaluated as increments from the segment's initial values ``coef[b, 9:11]`` with
+    ``cos - 1 = -sin^2 / (1 + cos)`` (no cancellation), so they are exact at ``tau = 0`` and
+    accurate for tiny ``tau``; zero velocity when stuck, and no round-off velocity against the
+    sliding direction (the safeguarded search guarantees no sign change before an event).
+    """
+    x = coef[b, 9] + tau * (coef[b, 1] + tau * coef[b, 2])
+    v = coef[b, 10] + 2.0 * tau * coef[b, 2]
+    for k in range(3):
+        c = coef[b, 3 + k]
+        s = coef[b, 6 + k]
+        if c == 0.0 and s == 0.0:
+            continue
+        cm = -sn[k] * sn[k] / (1.0 + cs[k]) if cs[k] > 0.0 else cs[k] - 1.0
+        x += c * cm + s * sn[k]
+        v += w[k] * (s * cm - c * sn[k])
+    if mode == 0.0 or mode * v < 0.0:
+        v = 0.0
+    return x, v
+
+
+@nb.njit(cache=True)
+def contact_force(b, x1, x2, eps, alpha, beta, nu, cphi, sphi):
+    """``f_b`` (eq. 8) and the friction limit ``eps n_b`` at given positions and rotor angle."""
+    spring = x2 - x1 if b == 0 else x1 - x2
+    f = eps * beta * nu * nu * cphi + spring
+    lim = eps * (1.0 - alpha * nu * nu * sphi)
+    return f, lim
+
+
+@nb.njit(cache=True)
+def amplitude(state, nu):
+    """Instantaneous amplitude of the half deflection ``y = (x2 - x1)/2`` at rotor speed nu."""
+    y = 0.5 * (state[X2] - state[X1])
+    vy = 0.5 * (state[V2] - state[V1])
+    return math.sqrt(y * y + (vy / nu) ** 2)
