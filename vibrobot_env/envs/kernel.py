@@ -14,7 +14,23 @@ import math
 import numba as nb
 import numpy as np
 
-from vibrobot_env.dynamics import PHI1, PHI2, STATUS_OK, X1, X2, _advance_one
+from vibrobot_env.dynamics import (
+    OUT_AMPLITUDE,
+    OUT_MEAN_VELOCITY,
+    OUT_N_SWITCHES,
+    OUT_SIZE,
+    OUT_STATUS,
+    OUT_STUCK1,
+    OUT_STUCK2,
+    PHI1,
+    PHI2,
+    STATUS_OK,
+    X1,
+    X2,
+    advance_in_place,
+    fold_phase_shift,
+    switch_budget,
+)
 from vibrobot_env.envs.layout import (
     ACTION_DIRECTION,
     ACTION_PHASE,
@@ -90,8 +106,7 @@ def command_from_action(a0, a1):
 @nb.njit(cache=True)
 def phase_shift_of(state):
     """Current phase shift ``phi2 - phi1`` folded to [0, pi] (phi0 and 2 pi - phi0 are equivalent)."""
-    c = (state[PHI2] - state[PHI1]) % TWO_PI
-    return c if c <= math.pi else TWO_PI - c
+    return fold_phase_shift(state[PHI2] - state[PHI1])
 
 
 @nb.njit(cache=True)
@@ -188,7 +203,7 @@ def step_copy(record, action, targets, obs):
     n_pieces = 2 if t_slew > 0.0 else 1
     speeds = record[R_SCRATCH:R_SCRATCH + 2 * n_pieces].reshape((n_pieces, 2))
     durations = record[R_SCRATCH + 4:R_SCRATCH + 4 + n_pieces]
-    out = record[R_SCRATCH + 6:R_SCRATCH + 12]
+    out = record[R_SCRATCH + 6:R_SCRATCH + 6 + OUT_SIZE]
     speeds[0, 0] = nu
     speeds[0, 1] = nu + rate
     durations[0] = t_slew
@@ -196,15 +211,14 @@ def step_copy(record, action, targets, obs):
     speeds[n_pieces - 1, 1] = nu
     durations[n_pieces - 1] = duration - t_slew
     out[:] = 0.0
-    max_switches = 10_000 + 1_000 * int(math.ceil(duration))
-    _advance_one(state, speeds, durations, eps, alpha, beta, max_switches, out)
-    status = int(out[0])
+    advance_in_place(state, speeds, durations, eps, alpha, beta, switch_budget(duration), out)
+    status = int(out[OUT_STATUS])
     outputs[O_STATUS] = status
     if status != STATUS_OK:
         return status
-    v = out[1]
-    amp = out[2]
-    stuck = 0.5 * (out[3] + out[4])
+    v = out[OUT_MEAN_VELOCITY]
+    amp = out[OUT_AMPLITUDE]
+    stuck = 0.5 * (out[OUT_STUCK1] + out[OUT_STUCK2])
     reward = -abs(v - target) / v_scale
     weight = params[P_CONTROL_CHANGE_WEIGHT]
     if weight > 0.0:
@@ -222,7 +236,7 @@ def step_copy(record, action, targets, obs):
     outputs[O_MEAN_VELOCITY] = v
     outputs[O_AMPLITUDE] = amp
     outputs[O_STUCK_FRACTION] = stuck
-    outputs[O_N_SWITCHES] = out[5]
+    outputs[O_N_SWITCHES] = out[OUT_N_SWITCHES]
     outputs[O_DURATION] = duration
     outputs[O_PHASE_SHIFT] = phase
     outputs[O_DETUNING_SIGN] = sign

@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
-from vibrobot_env.dynamics import STATE_SIZE
+from vibrobot_env.dynamics import OUT_SIZE, STATE_SIZE
 
 # ----------------------------------------------------------------------------- parameters
 #: Names of the per-copy parameter slots, in slot order.
@@ -94,7 +94,7 @@ RECORD_FIELDS = (
     ("memory", N_MEMORY),
     ("noise", 2),
     ("outputs", N_OUTPUT),
-    ("scratch", 12),
+    ("scratch", 6 + OUT_SIZE),  # rotor speeds (2 x 2), durations (2), the core's out
 )
 R_STATE = 0
 R_PARAMS = R_STATE + STATE_SIZE
@@ -102,7 +102,7 @@ R_MEMORY = R_PARAMS + N_PARAM
 R_NOISE = R_MEMORY + N_MEMORY
 R_OUTPUTS = R_NOISE + 2
 R_SCRATCH = R_OUTPUTS + N_OUTPUT
-RECORD_SIZE = R_SCRATCH + 12
+RECORD_SIZE = R_SCRATCH + 6 + OUT_SIZE
 
 
 def record_field(records: np.ndarray, name: str) -> np.ndarray:
