@@ -1,4 +1,4 @@
-"""Controllers, evaluation, PPO and Ray sweeps for VibroBot-v0 (see agents/README.md).
+"""Controllers, evaluation, PPO and Ray sweeps for VibroBot-v1 (see agents/README.md).
 
 Sub-packages by kind, imported on demand (importing ``agents`` imports nothing else):
 

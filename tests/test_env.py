@@ -1,4 +1,5 @@
-"""VibroBot-v0: registration, spaces, checkers, determinism, physics consistency, bad input."""
+"""VibroBot-v0 (the first build, kept bit for bit): registration, spaces, checkers, determinism,
+physics consistency, bad input.  VibroBot-v1's own contract is in test_env_v1.py."""
 
 from __future__ import annotations
 
@@ -80,17 +81,20 @@ def test_spaces_and_types():
         assert key in info
 
 
-def test_gymnasium_env_checker_passes_without_warnings():
+@pytest.mark.parametrize("env_id", [ENV_ID, vibrobot_env.ENV_ID])
+def test_gymnasium_env_checker_passes_without_warnings(env_id):
+    env = gym.make(env_id).unwrapped  # making v0 warns that it is out of date, as it should
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        check_env(gym.make(ENV_ID).unwrapped)
+        check_env(env)
 
 
-def test_sb3_env_checker_passes_without_warnings():
+@pytest.mark.parametrize("version", [0, 1])
+def test_sb3_env_checker_passes_without_warnings(version):
     sb3_checker = pytest.importorskip("stable_baselines3.common.env_checker")
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        sb3_checker.check_env(VibroBotEnv(), warn=True)
+        sb3_checker.check_env(VibroBotEnv(version=version), warn=True)
 
 
 # ----------------------------------------------------------------------------- determinism
@@ -105,14 +109,14 @@ def test_seeding_is_deterministic():
 
 
 def test_single_vector_and_sb3_adapter_agree_exactly():
-    cfg = {"max_episode_steps": 12, "domain_randomization": {"eps": [0.045, 0.06]},
+    cfg = {"version": 0, "max_episode_steps": 12, "domain_randomization": {"eps": [0.045, 0.06]},
            "observation_noise": {"velocity": 0.01}}
     n, seed, steps = 3, 11, 30
     acts = random_actions(steps * n, seed=5).reshape(steps, n, 2)
     # reference: single envs, reset by hand after truncation (no seed: the rng continues)
     singles = []
     for i in range(n):
-        env = VibroBotEnv(config=cfg)
+        env = VibroBotEnv(version=0, config=cfg)
         obs, _ = env.reset(seed=seed + i)
         seq = [obs]
         for k in range(steps):
@@ -124,7 +128,7 @@ def test_single_vector_and_sb3_adapter_agree_exactly():
         singles.append(seq)
     # native vector env, NEXT_STEP autoreset: the step after truncation is a reset step
     # (the reset step consumes no action from the copy's own sequence)
-    venv = VibroBotVectorEnv(n, config=cfg)
+    venv = VibroBotVectorEnv(n, config=cfg, version=0)
     obs, _ = venv.reset(seed=seed)
     vec = [[obs[i]] for i in range(n)]
     prev_trunc = np.zeros(n, dtype=bool)
@@ -181,7 +185,7 @@ def test_reward_matches_direct_simulation():
     """Constant controls from a state already at phi0 = pi: the env's interval mean velocities
     and rewards equal those of one long `simulate` of the same controls."""
     params = VibroParams.prototype()
-    env = VibroBotEnv(config={"max_episode_steps": 20})
+    env = VibroBotEnv(version=0, config={"max_episode_steps": 20})
     target = 1.0
     obs, _ = env.reset(seed=0, options={"state": [0, 0, 0, 0, 0.0, math.pi],
                                         "target_schedule": target})
@@ -203,7 +207,7 @@ def test_reward_matches_direct_simulation():
 
 
 def test_phase_continuity_and_bounded_slew():
-    env = VibroBotEnv(config={"phase_slew": 0.05, "max_episode_steps": 50})
+    env = VibroBotEnv(version=0, config={"phase_slew": 0.05, "max_episode_steps": 50})
     env.reset(seed=0)
     params = env.params
     nu = params.rotor_speed(+1)
@@ -225,7 +229,7 @@ def test_phase_continuity_and_bounded_slew():
 
 
 def test_sign_flip_reverses_motion():
-    env = VibroBotEnv(config={"max_episode_steps": 40})
+    env = VibroBotEnv(version=0, config={"max_episode_steps": 40})
     env.reset(seed=0, options={"state": [0, 0, 0, 0, 0, math.pi]})
     for _ in range(20):
         _, _, _, _, info = env.step(np.array([1.0, 1.0], dtype=np.float32))
@@ -243,7 +247,7 @@ def test_truncation_after_max_episode_steps():
 
 
 def test_target_kinds_and_user_schedule():
-    env = VibroBotEnv(config={"target": {"kind": "steps", "n_changes": 3, "min_hold": 10},
+    env = VibroBotEnv(version=0, config={"target": {"kind": "steps", "n_changes": 3, "min_hold": 10},
                               "max_episode_steps": 100})
     env.reset(seed=2)
     tg = env.engine.targets[0]
@@ -253,16 +257,16 @@ def test_target_kinds_and_user_schedule():
     assert lo < 0 < hi and tg.min() >= lo and tg.max() <= hi
     env.reset(options={"target_schedule": [(0, 1.0), (30, -1.5)]})
     assert env.engine.targets[0, 29] == 1.0 and env.engine.targets[0, 30] == -1.5
-    env2 = VibroBotEnv(config={"target": {"kind": "schedule"}})
+    env2 = VibroBotEnv(version=0, config={"target": {"kind": "schedule"}})
     with pytest.raises(ValueError, match="target_schedule"):
         env2.reset(seed=0)
-    const = VibroBotEnv(config={"target": {"kind": "constant"}})
+    const = VibroBotEnv(version=0, config={"target": {"kind": "constant"}})
     const.reset(seed=1)
     assert np.ptp(const.engine.targets[0]) == 0.0
 
 
 def test_domain_randomization_changes_plant_per_episode():
-    env = VibroBotEnv(config={"domain_randomization": {"eps": [0.04, 0.06], "beta": [4, 5]}})
+    env = VibroBotEnv(version=0, config={"domain_randomization": {"eps": [0.04, 0.06], "beta": [4, 5]}})
     env.reset(seed=0)
     p1 = env.engine.episode_params[0]
     env.reset()
@@ -284,7 +288,7 @@ def test_action_helpers_round_trip():
 
 @pytest.mark.parametrize("bad", [[np.nan, 0.0], [0.0, np.inf], [0.0, -np.inf]])
 def test_non_finite_action_raises(bad):
-    env = VibroBotEnv()
+    env = VibroBotEnv(version=0)
     env.reset(seed=0)
     state = env.engine.states[0].copy()
     with pytest.raises(ValueError, match="finite"):
@@ -294,15 +298,15 @@ def test_non_finite_action_raises(bad):
 
 @pytest.mark.parametrize("bad", [[0.0], [0.0, 0.0, 0.0], [[0.0, 0.0]]])
 def test_wrong_action_shape_raises(bad):
-    env = VibroBotEnv()
+    env = VibroBotEnv(version=0)
     env.reset(seed=0)
     with pytest.raises(ValueError, match="shape"):
         env.step(np.array(bad))
 
 
 def test_out_of_range_action_is_clipped():
-    o1, r1, _ = rollout(VibroBotEnv(), [np.array([7.0, 3.0])] * 3, seed=0)
-    o2, r2, _ = rollout(VibroBotEnv(), [np.array([1.0, 0.5])] * 3, seed=0)
+    o1, r1, _ = rollout(VibroBotEnv(version=0), [np.array([7.0, 3.0])] * 3, seed=0)
+    o2, r2, _ = rollout(VibroBotEnv(version=0), [np.array([1.0, 0.5])] * 3, seed=0)
     np.testing.assert_array_equal(o1, o2)
     np.testing.assert_array_equal(r1, r2)
 
@@ -325,14 +329,15 @@ def test_out_of_range_action_is_clipped():
 )
 def test_bad_config_names_the_key(override, message):
     with pytest.raises(ValueError, match=message):
-        VibroBotEnv(config=override)
+        VibroBotEnv(version=0, config=override)
 
 
 def test_yaml_configs_load(tmp_path):
-    for name in ("default", "domain_randomized", "one_period"):
-        cfg = load_config(f"vibrobot_env/configs/{name}.yaml")
-        VibroBotEnv(config=cfg)
+    for name in ("default_v0", "domain_randomized", "one_period"):
+        cfg = load_config(f"vibrobot_env/configs/{name}.yaml", version=0)
+        VibroBotEnv(version=0, config=cfg)
     assert load_config("vibrobot_env/configs/default.yaml") == make_config()
+    assert load_config("vibrobot_env/configs/default_v0.yaml") == make_config(version=0)
     bad = tmp_path / "bad.yaml"
     bad.write_text("env:\n  target: {kind: constant, hold: 3}\n")
     with pytest.raises(ValueError, match="target.hold"):
@@ -342,13 +347,13 @@ def test_yaml_configs_load(tmp_path):
 
 
 def test_physical_plant_config():
-    env = VibroBotEnv(config={"plant": {"physical": {"M": 0.1, "m": 0.03, "l": 0.03,
+    env = VibroBotEnv(version=0, config={"plant": {"physical": {"M": 0.1, "m": 0.03, "l": 0.03,
                                                      "omega": 25.0, "k": 0.1}}})
     assert env.params == VibroParams.prototype()
 
 
 def test_bad_reset_options():
-    env = VibroBotEnv()
+    env = VibroBotEnv(version=0)
     with pytest.raises(ValueError, match="unknown reset option"):
         env.reset(options={"targets": 1.0})
     with pytest.raises(ValueError, match="finite"):
@@ -359,7 +364,7 @@ def test_bad_reset_options():
 
 # ----------------------------------------------------------------------------- pickling, render
 def test_pickling_preserves_the_episode():
-    env = VibroBotEnv()
+    env = VibroBotEnv(version=0)
     env.reset(seed=4)
     env.step(np.array([0.5, 1.0]))
     clone = pickle.loads(pickle.dumps(env))

@@ -23,7 +23,7 @@ TINY_HP = {
     "n_epochs": 1, "gamma": 0.9, "learning_rate": "lin_3e-4",
     "normalize": "dict(norm_obs=True, norm_reward=False)",
     "policy_kwargs": "dict(net_arch=[8, 8], activation_fn=nn.Tanh)",
-    "env_kwargs": {"config": {"max_episode_steps": 16, "target": {"min_hold": 4, "n_changes": 2}}},
+    "env_kwargs": {"config": {"max_episode_steps": 16, "target": {"min_hold": 4, "max_hold": 8}}},
 }
 TINY_SUITE = {
     "name": "tiny", "groups": [

@@ -91,7 +91,7 @@ for module in (agents, vibrobot_cli, vibrobot_env):
 assert {"default", "domain_randomized", "one_period"} <= set(packaged_config_names())
 cfg = load_config("domain_randomized")
 assert cfg["domain_randomization"]["eps"] == [0.042, 0.063]
-env = gym.make("vibrobot_env/VibroBot-v0", config=cfg)
+env = gym.make("vibrobot_env/VibroBot-v1", config=cfg)
 obs, info = env.reset(seed=0)
 obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
 print("ok", obs.shape)

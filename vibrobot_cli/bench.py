@@ -45,7 +45,7 @@ def vector_periods_per_second(n_envs: int, seconds: float) -> float:
     import gymnasium as gym
     import numpy as np
 
-    venv = gym.make_vec("vibrobot_env/VibroBot-v0", num_envs=n_envs,
+    venv = gym.make_vec("vibrobot_env/VibroBot-v1", num_envs=n_envs,
                         vectorization_mode="vector_entry_point")
     venv.reset(seed=0)
     actions = np.tile(np.array([0.5, 1.0], dtype=np.float32), (n_envs, 1))
@@ -72,12 +72,12 @@ def run(args: argparse.Namespace) -> int:
     print(f"machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, "
           f"gymnasium {gym.__version__}")
     rows = []
-    default = steps_per_second(gym.make("vibrobot_env/VibroBot-v0"), sec)
-    one = steps_per_second(gym.make("vibrobot_env/VibroBot-v0", config={"periods_per_step": 1}), sec)
+    default = steps_per_second(gym.make("vibrobot_env/VibroBot-v1"), sec)
+    one = steps_per_second(gym.make("vibrobot_env/VibroBot-v1", config={"periods_per_step": 1}), sec)
     cart = steps_per_second(gym.make("CartPole-v1"), sec)
     pend = steps_per_second(gym.make("Pendulum-v1"), sec)
-    rows += [("VibroBot-v0, default (5 periods/step)", default, "steps/s"),
-             ("VibroBot-v0, 1 period/step", one, "steps/s"),
+    rows += [("VibroBot-v1, default (5 periods/step)", default, "steps/s"),
+             ("VibroBot-v1, 1 period/step", one, "steps/s"),
              ("CartPole-v1", cart, "steps/s"),
              ("Pendulum-v1", pend, "steps/s")]
     for n in (64, 1024):
@@ -92,5 +92,5 @@ def run(args: argparse.Namespace) -> int:
     rows.append(("exact core, 1 thread", n_p / (time.perf_counter() - t0), "periods/s"))
     for name, value, unit in rows:
         print(f"{name:40s} {value:12,.0f} {unit}")
-    print(f"ratio VibroBot-v0 (1 period/step) / CartPole-v1: {one / cart:.2f}")
+    print(f"ratio VibroBot-v1 (1 period/step) / CartPole-v1: {one / cart:.2f}")
     return 0

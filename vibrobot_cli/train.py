@@ -1,4 +1,4 @@
-"""``vibrobot train``: PPO on VibroBot-v0 from a zoo-style hyperparameter file.
+"""``vibrobot train``: PPO on VibroBot-v1 from a zoo-style hyperparameter file.
 
 Example (the command behind agents/pretrained/)::
 
@@ -22,7 +22,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--hyperparams", "-c", default="vibrobot",
                    help="rl-zoo style YAML, or the name of a packaged one (vibrobot, "
                    "vibrobot_no_penalty; default: vibrobot = agents/configs/ppo/vibrobot.yaml)")
-    p.add_argument("--env-id", default="vibrobot_env/VibroBot-v0",
+    p.add_argument("--env-id", default="vibrobot_env/VibroBot-v1",
                    help="entry of the hyperparameter file to use")
     p.add_argument("--env-config", default=None,
                    help="env config YAML, or the name of a packaged one (default, "

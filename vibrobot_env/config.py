@@ -13,6 +13,7 @@ or YAML files loaded with :func:`load_config` (a path, or the name of a config s
 from __future__ import annotations
 
 import math
+import numbers
 import os
 from pathlib import Path
 from typing import Any
@@ -21,32 +22,56 @@ from vibrobot_env.files import deep_merge, find_file, packaged_names, read_yaml
 from vibrobot_env.params import VibroParams
 
 TARGET_KINDS = ("constant", "steps", "schedule")
+#: Env versions: 0 is the first build (no envelope), 1 has the physical envelope.
+ENV_VERSIONS = (0, 1)
+#: The prototype's spring, eq. (36) and docs/physical_envelope.md: rest length and the end of
+#: its linear range in extension, in metres (25 rotor arms l = 0.03 m each).
+PROTOTYPE_REST_LENGTH_M = 0.75
+PROTOTYPE_MAX_STRETCH_M = 0.75
+#: Upper bounds that keep a config from asking for absurd allocations (targets are stored per
+#: step, and a step integrates this many periods in one call).
+MAX_EPISODE_STEPS = 100_000
+MAX_PERIODS_PER_STEP = 1_000
 
 
-def default_config() -> dict[str, Any]:
-    """The default configuration (a fresh copy each call).
+def default_config(version: int = 1) -> dict[str, Any]:
+    """The default configuration of env version ``version`` (a fresh copy each call).
 
     Keys
     ----
+    version: the env version the config belongs to (0: VibroBot-v0, 1: VibroBot-v1).
     plant: dimensionless parameters ``eps, alpha, beta, delta`` (default: the prototype, eq. 36),
-        or ``{"physical": {"M", "m", "l", "omega", "k", "g", "delta"}}`` in SI units (eq. 5).
-    periods_per_step: excitation periods ``2 pi / nu`` per control interval (int >= 1).
+        or ``{"physical": {"M", "m", "l", "omega", "k", "g", "delta"}}`` in SI units (eq. 5),
+        with, in v1, optionally the spring's ``rest_length`` and ``max_stretch`` [m].
+    envelope (v1): the spring envelope in units of the rotor arm l: the bodies collide when the
+        deflection ``x2 - x1`` reaches ``-rest_length`` and the spring leaves its linear range
+        when it reaches ``+max_stretch`` (default 25 l = 0.75 m each; null: no limit).
+    periods_per_step: excitation periods ``2 pi / nu`` per control interval (int in
+        [1, MAX_PERIODS_PER_STEP]).
     phase_slew: largest speed offset of rotor 2 while it changes the phase shift
         [dimensionless rad per time unit]; speeding up is further limited by eq. (9).
-    max_episode_steps: control intervals per episode before truncation.
+    max_episode_steps: control intervals per episode of the batch engine, the native vector
+        env and the SB3 adapter (in v1 the single env's episode length is the ``TimeLimit`` of
+        ``gym.make``); int in [1, MAX_EPISODE_STEPS].
     target: ``kind`` (constant | steps | schedule), ``range`` ([v_lo, v_hi] or null = the
         reachable range of the exact steady-state map, shrunk by ``range_margin``),
-        ``n_changes`` and ``min_hold`` (steps) for the piecewise-constant kind, and
-        ``reversal_probability`` (chance that a change flips the direction).
-    reward: ``control_change_weight`` >= 0 on |change of action| per step.
+        ``reversal_probability`` (chance that a change flips the direction) and the holds of
+        the piecewise-constant kind: v0 ``n_changes`` and ``min_hold`` (steps) spread over
+        the episode; v1 ``min_hold`` and ``max_hold``: each hold lasts a uniform whole number
+        of steps in [min_hold, max_hold], for as long as the episode lasts.
+    reward: ``control_change_weight`` >= 0 on |change of action| per step; v1 also
+        ``terminal_penalty`` > 0 (see the env docstring).
     observation_noise: Gaussian std of the measured ``velocity`` and ``amplitude``, in the
         normalised units of the observation.
     domain_randomization: per-episode uniform ranges ``[lo, hi]`` (or null) for eps, alpha,
         beta, delta.
     render: ``width``, ``height`` [px] and ``history`` (steps shown in the strip chart).
     """
+    if version not in ENV_VERSIONS:
+        raise ValueError(f"env version must be one of {ENV_VERSIONS}, got {version!r}")
     proto = VibroParams.prototype()
-    return {
+    cfg: dict[str, Any] = {
+        "version": version,
         "plant": {"eps": proto.eps, "alpha": proto.alpha, "beta": proto.beta, "delta": proto.delta},
         "periods_per_step": 5,
         "phase_slew": 0.1,
@@ -64,16 +89,28 @@ def default_config() -> dict[str, Any]:
         "domain_randomization": {"eps": None, "alpha": None, "beta": None, "delta": None},
         "render": {"width": 600, "height": 400, "history": 200},
     }
+    if version >= 1:
+        arm = 0.03  # the prototype's l [m]
+        cfg["envelope"] = {"rest_length": PROTOTYPE_REST_LENGTH_M / arm,
+                           "max_stretch": PROTOTYPE_MAX_STRETCH_M / arm}
+        del cfg["target"]["n_changes"]
+        cfg["target"]["max_hold"] = 75
+        cfg["reward"]["terminal_penalty"] = 1.0
+    return cfg
 
 
 _PHYSICAL_KEYS = {"M", "m", "l", "omega", "k", "g", "delta"}
+_SPRING_KEYS = {"rest_length", "max_stretch"}
+_DIMENSIONLESS_PLANT_KEYS = {"eps", "alpha", "beta", "delta"}
 
 
 def _is_number(value: Any) -> bool:
-    return isinstance(value, int | float) and not isinstance(value, bool)
+    """A real number of any numeric type (Python or numpy); not a bool, not a string."""
+    return isinstance(value, numbers.Real) and not isinstance(value, bool) and \
+        type(value).__name__ != "bool_"
 
 
-def _check_override(base: dict, override: Any, prefix: str) -> None:
+def _check_override(base: dict, override: Any, prefix: str, version: int) -> None:
     """Raise ``ValueError`` naming the full key if ``override`` has a key that ``base`` lacks,
     or a scalar where ``base`` has a mapping (``plant.physical`` is the one optional key)."""
     if not isinstance(override, dict):
@@ -83,24 +120,32 @@ def _check_override(base: dict, override: Any, prefix: str) -> None:
         if prefix == "plant" and key == "physical":
             if not isinstance(value, dict):
                 raise ValueError(f"config key 'plant.physical' must be a mapping, got {value!r}")
-            unknown = set(value) - _PHYSICAL_KEYS
+            known = _PHYSICAL_KEYS | (_SPRING_KEYS if version >= 1 else set())
+            unknown = set(value) - known
             if unknown:
                 raise ValueError(
                     f"unknown config key(s) {sorted('plant.physical.' + k for k in unknown)}; "
-                    f"known: {sorted(_PHYSICAL_KEYS)}"
+                    f"known: {sorted(known)}"
+                )
+            mixed = sorted(set(override) & _DIMENSIONLESS_PLANT_KEYS)
+            if mixed:
+                raise ValueError(
+                    f"config key 'plant.physical' cannot be combined with explicit "
+                    f"{', '.join('plant.' + k for k in mixed)}: give the plant either in SI "
+                    "units or dimensionless, not both"
                 )
             continue
         if key not in base:
             raise ValueError(f"unknown config key '{full}'; known at this level: {sorted(base)}")
         if isinstance(base[key], dict):
-            _check_override(base[key], value, full)
+            _check_override(base[key], value, full, version)
 
 
 def _require_number(cfg: dict, key: str, full: str, *, lo=None, hi=None, integer=False,
                     lo_open=False) -> None:
     value = cfg[key]
     if integer:
-        if isinstance(value, bool) or not isinstance(value, int):
+        if not (_is_number(value) and isinstance(value, numbers.Integral)):
             raise ValueError(f"config key '{full}' must be an integer, got {value!r}")
     elif not _is_number(value):
         raise ValueError(f"config key '{full}' must be a number, got {value!r}")
@@ -130,49 +175,109 @@ def plant_params(config: dict[str, Any]) -> VibroParams:
     plant = config["plant"]
     try:
         if "physical" in plant:
-            return VibroParams.from_physical(**plant["physical"])
+            physical = {k: v for k, v in plant["physical"].items() if k in _PHYSICAL_KEYS}
+            for key, value in physical.items():
+                if not _is_number(value):
+                    raise ValueError(f"{key} must be a number, got {value!r}")
+            return VibroParams.from_physical(**physical)
+        for key in ("eps", "alpha", "beta", "delta"):
+            if not _is_number(plant[key]):
+                raise ValueError(f"{key} must be a number, got {plant[key]!r}")
         return VibroParams(plant["eps"], plant["alpha"], plant["beta"], plant["delta"])
     except (TypeError, ValueError) as err:
         raise ValueError(f"config key 'plant': {err}") from None
 
 
-def make_config(overrides: dict[str, Any] | str | os.PathLike[str] | None = None
-                ) -> dict[str, Any]:
+def make_config(overrides: dict[str, Any] | str | os.PathLike[str] | None = None,
+                version: int | None = None) -> dict[str, Any]:
     """Merge ``overrides`` into :func:`default_config` and validate the result.
 
     ``overrides`` is a mapping, or a YAML env config given by its path or packaged name
     (:func:`load_overrides`), e.g. ``"domain_randomized"``, so that tools that pass env
     arguments as strings (rl-baselines3-zoo's ``env_kwargs``) can name a config file.
+    The env version is ``version`` if given (an env passes its own), else the overrides'
+    ``version`` key, else 1; the two must agree.  A ``plant.physical`` plant is resolved:
+    ``plant.eps ... delta`` (and, in v1, the envelope from the spring's lengths in metres)
+    show the values the env uses.
     """
     if isinstance(overrides, str | os.PathLike):
-        overrides = load_overrides(overrides)
+        overrides = load_overrides(overrides, version=version)
     elif overrides is not None and not isinstance(overrides, dict):
         raise ValueError("config must be a mapping, a YAML file path or a packaged config name, "
                          f"got {type(overrides).__name__} {overrides!r}")
-    cfg = default_config()
+    overrides = overrides or {}
+    asked = overrides.get("version")
+    if asked is not None and version is not None and asked != version:
+        raise ValueError(f"config key 'version' = {asked!r} does not match the env's version "
+                         f"{version} (VibroBot-v{version})")
+    env_version = version if version is not None else (1 if asked is None else asked)
+    if env_version not in ENV_VERSIONS:
+        raise ValueError(f"config key 'version' = {env_version!r} must be one of {ENV_VERSIONS}")
+    cfg = default_config(env_version)
     if overrides:
-        _check_override(cfg, overrides, "")
+        _check_override(cfg, overrides, "", env_version)
         cfg = deep_merge(cfg, overrides)
+    _resolve_physical(cfg, overrides)
     validate_config(cfg)
     return cfg
+
+
+def _resolve_physical(cfg: dict[str, Any], overrides: dict[str, Any]) -> None:
+    """Write the dimensionless values a ``plant.physical`` plant stands for into the config."""
+    physical = cfg["plant"].get("physical")
+    if physical is None:
+        return
+    prm = plant_params(cfg)
+    cfg["plant"].update(eps=prm.eps, alpha=prm.alpha, beta=prm.beta, delta=prm.delta)
+    spring = {k: physical[k] for k in _SPRING_KEYS if k in physical}
+    if not spring:
+        return
+    explicit = sorted(set(overrides.get("envelope", {})) & set(spring))
+    if explicit:
+        raise ValueError(
+            f"config key 'plant.physical.{explicit[0]}' [m] cannot be combined with "
+            f"'envelope.{explicit[0]}' [units of l]: give the spring in one of them"
+        )
+    arm = physical.get("l")
+    if not _is_number(arm) or arm <= 0:
+        raise ValueError("config key 'plant.physical.l' is needed to convert the spring's "
+                         f"lengths to units of l, got {arm!r}")
+    for key, metres in spring.items():
+        if metres is not None:
+            if not _is_number(metres) or not math.isfinite(metres) or metres <= 0:
+                raise ValueError(f"config key 'plant.physical.{key}' must be a positive number "
+                                 f"of metres or null, got {metres!r}")
+            metres = float(metres) / float(arm)
+        cfg["envelope"][key] = metres
 
 
 def validate_config(cfg: dict[str, Any]) -> None:
     """Raise ``ValueError`` naming the first offending key of a merged config."""
     plant_params(cfg)
-    _require_number(cfg, "periods_per_step", "periods_per_step", lo=1, integer=True)
+    _require_number(cfg, "periods_per_step", "periods_per_step", lo=1, integer=True,
+                    hi=MAX_PERIODS_PER_STEP)
     _require_number(cfg, "phase_slew", "phase_slew", lo=0.0, lo_open=True, hi=1.0)
-    _require_number(cfg, "max_episode_steps", "max_episode_steps", lo=1, integer=True)
+    _require_number(cfg, "max_episode_steps", "max_episode_steps", lo=1, integer=True,
+                    hi=MAX_EPISODE_STEPS)
     tgt = cfg["target"]
     if tgt["kind"] not in TARGET_KINDS:
         raise ValueError(f"config key 'target.kind' = {tgt['kind']!r} must be one of {TARGET_KINDS}")
     _require_range(tgt["range"], "target.range")
     _require_number(tgt, "range_margin", "target.range_margin", lo=0.0, lo_open=True, hi=1.0)
-    _require_number(tgt, "n_changes", "target.n_changes", lo=0, integer=True)
+    if "n_changes" in tgt:
+        _require_number(tgt, "n_changes", "target.n_changes", lo=0, integer=True)
     _require_number(tgt, "min_hold", "target.min_hold", lo=1, integer=True)
+    if "max_hold" in tgt:
+        _require_number(tgt, "max_hold", "target.max_hold", lo=tgt["min_hold"], integer=True)
     _require_number(tgt, "reversal_probability", "target.reversal_probability", lo=0.0, hi=1.0)
     _require_number(cfg["reward"], "control_change_weight", "reward.control_change_weight",
                     lo=0.0)
+    if "terminal_penalty" in cfg["reward"]:
+        _require_number(cfg["reward"], "terminal_penalty", "reward.terminal_penalty", lo=0.0,
+                        lo_open=True)
+    for key, value in cfg.get("envelope", {}).items():
+        if value is not None:
+            _require_number(cfg["envelope"], key, f"envelope.{key}", lo=0.0, lo_open=True)
     for key in ("velocity", "amplitude"):
         _require_number(cfg["observation_noise"], key, f"observation_noise.{key}", lo=0.0)
     for key, value in cfg["domain_randomization"].items():
@@ -194,16 +299,17 @@ def config_file(ref: str | os.PathLike[str], base_dir: str | os.PathLike[str] | 
     return find_file(ref, "vibrobot_env", "configs", base_dir)
 
 
-def load_config(path: str | os.PathLike[str], base_dir: str | os.PathLike[str] | None = None
-                ) -> dict[str, Any]:
+def load_config(path: str | os.PathLike[str], base_dir: str | os.PathLike[str] | None = None,
+                version: int | None = None) -> dict[str, Any]:
     """Load a YAML env config (a mapping of overrides, optionally under a top-level ``env:``):
     a file path (relative to ``base_dir``) or a packaged name (:func:`config_file`)."""
-    return make_config(load_overrides(path, base_dir))
+    return make_config(load_overrides(path, base_dir, version), version)
 
 
-def load_overrides(path: str | os.PathLike[str], base_dir: str | os.PathLike[str] | None = None
-                   ) -> dict[str, Any]:
-    """The overrides of a YAML env config (validated, but not merged into the defaults)."""
+def load_overrides(path: str | os.PathLike[str], base_dir: str | os.PathLike[str] | None = None,
+                   version: int | None = None) -> dict[str, Any]:
+    """The overrides of a YAML env config (validated for env ``version``, not merged into the
+    defaults)."""
     path = config_file(path, base_dir)
     data = read_yaml(path, "config file") or {}
     if not isinstance(data, dict):
@@ -211,7 +317,7 @@ def load_overrides(path: str | os.PathLike[str], base_dir: str | os.PathLike[str
     if "env" in data:
         data = data["env"] or {}
     try:
-        make_config(data)
+        make_config(data, version)
     except ValueError as err:
         raise ValueError(f"config file {str(path)!r}: {err}") from None
     return data

@@ -1,4 +1,4 @@
-"""Controllers for VibroBot-v0, all behind Stable-Baselines3's ``predict`` interface.
+"""Controllers for VibroBot-v1, all behind Stable-Baselines3's ``predict`` interface.
 
 * :mod:`~agents.controllers.base` -- the ``predict`` plumbing (:class:`BasePolicy`) and the
   observation layout the controllers read (:data:`OBS_LAYOUT`, :data:`OBS_LAYOUT_VERSION`);

@@ -1,4 +1,4 @@
-"""The ``predict`` plumbing of every VibroBot-v0 policy (Stable-Baselines3's interface).
+"""The ``predict`` plumbing of every VibroBot-v1 policy (Stable-Baselines3's interface).
 
 Every policy of :mod:`agents.controllers` (and :class:`agents.rl.PPOPolicy`) implements::
 

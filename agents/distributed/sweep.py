@@ -1,7 +1,7 @@
 """Sweeps of PPO training on Ray Tune: seeds x hyperparameters x env settings, then the benchmark.
 
 A *trial* (:mod:`agents.distributed.sweep_trial`) is one PPO training run
-(:func:`agents.rl.train`, stable-baselines3 on the batched SB3 adapter of VibroBot-v0) followed
+(:func:`agents.rl.train`, stable-baselines3 on the batched SB3 adapter of VibroBot-v1) followed
 by the tracking benchmark (:func:`agents.evaluation.benchmark.run_benchmark`) of the trained
 policy.  A *sweep* runs one trial per combination of seed,
 hyperparameter values and env setting on a Ray cluster -- a local Ray instance by default --
@@ -20,7 +20,7 @@ Sweep file (e.g. ``agents/configs/sweep/*.yaml``)
     name: lr_x_env                 # experiment folder name (default: the file's stem)
     hyperparams: vibrobot          # zoo-style file (relative to this file, or the name of one in
                                    # agents/configs/ppo/; default: vibrobot) or an inline entry
-    env_id: vibrobot_env/VibroBot-v0    # entry of that file
+    env_id: vibrobot_env/VibroBot-v1    # entry of that file
     n_timesteps: 200000            # per trial (default: the file's n_timesteps)
     seeds: [0, 1, 2]               # or an integer n: seeds 0 .. n-1
     grid:                          # hyperparameter axes, full product; values replace the entry's

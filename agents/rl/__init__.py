@@ -1,4 +1,4 @@
-"""PPO (Stable-Baselines3) for VibroBot-v0.
+"""PPO (Stable-Baselines3) for VibroBot-v1.
 
 * :mod:`~agents.rl.hyperparams` -- rl-baselines3-zoo hyperparameter files (``agents/configs/ppo/``);
 * :mod:`~agents.rl.model_files` -- the saved-model format (SB3 zip + vibrobot metadata), checks;

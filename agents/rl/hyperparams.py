@@ -1,9 +1,9 @@
-"""rl-baselines3-zoo hyperparameter files for PPO on VibroBot-v0.
+"""rl-baselines3-zoo hyperparameter files for PPO on VibroBot-v1.
 
 Hyperparameter files
 --------------------
 ``agents/configs/ppo/*.yaml`` use rl-baselines3-zoo's format: a top-level key per env id (here
-``vibrobot_env/VibroBot-v0``) mapping to::
+``vibrobot_env/VibroBot-v1``) mapping to::
 
     n_envs: 16                  # copies of the SB3 adapter (agents.rl.sb3_vec_env), no subprocesses
     n_timesteps: !!float 1e6

@@ -4,7 +4,7 @@ All copies advance in one parallel compiled call (the same kernel as the Gymnasi
 SB3's conventions apply: a copy that is truncated is reset in the same step, its last
 observation is ``infos[i]["terminal_observation"]`` and ``infos[i]["TimeLimit.truncated"]``
 is True.  Seeding follows SB3: ``seed(s)`` makes copy ``i`` use ``s + i`` at the next reset,
-so copy ``i`` reproduces ``gym.make("vibrobot_env/VibroBot-v0")`` reset with ``seed=s + i``.
+so copy ``i`` reproduces ``gym.make("vibrobot_env/VibroBot-v1")`` reset with ``seed=s + i``.
 
 Wrap it with ``VecMonitor`` for episode statistics (``make_sb3_vec_env`` does).
 """
@@ -23,7 +23,7 @@ from vibrobot_env.registration import ENV_ID
 
 
 class VibroBotSB3VecEnv(VecEnv):
-    """``num_envs`` VibroBot-v0 copies as one SB3 ``VecEnv`` (see the module docstring)."""
+    """``num_envs`` VibroBot-v1 copies as one SB3 ``VecEnv`` (see the module docstring)."""
 
     def __init__(self, num_envs: int, config: dict[str, Any] | None = None):
         self.engine = VibroBotEngine(num_envs, config)

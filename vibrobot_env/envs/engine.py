@@ -29,6 +29,7 @@ from vibrobot_env.envs.layout import (
     M_STEPS,
     M_TIME,
     O_AMPLITUDE,
+    O_DEFLECTION,
     O_DETUNING_SIGN,
     O_PHASE_COMMAND,
     O_PHASE_SHIFT,
@@ -38,7 +39,7 @@ from vibrobot_env.envs.layout import (
     O_TERMINAL_EVENT,
     O_X,
 )
-from vibrobot_env.envs.targets import sample_schedule, schedule_from_option
+from vibrobot_env.envs.targets import TargetStream, sample_schedule, schedule_from_option
 from vibrobot_env.exact_map import exact_velocity_map
 from vibrobot_env.params import VibroParams
 
@@ -91,8 +92,9 @@ class VibroBotEngine:
     params: VibroParams
     """The nominal plant (a copy's episode may differ: :attr:`episode_params`)."""
 
-    def __init__(self, num_envs: int, config: dict[str, Any] | None = None,
-                 num_threads: int | None = None):
+    def __init__(self, num_envs: int, config: dict[str, Any] | str | None = None,
+                 num_threads: int | None = None, version: int | None = None,
+                 open_horizon: bool = False):
         if not isinstance(num_envs, int) or num_envs < 1:
             raise ValueError(f"num_envs must be a positive int, got {num_envs!r}")
         if num_threads is not None and (not isinstance(num_threads, int) or num_threads < 1):
@@ -100,7 +102,8 @@ class VibroBotEngine:
         self.n = num_envs
         self.num_threads = default_num_threads() if num_threads is None else num_threads
         self._pool: ThreadPoolExecutor | None = None
-        self.config = make_config(config)
+        self.config = make_config(config, version)
+        self.version = int(self.config["version"])
         self.params = plant_params(self.config)
         self.scales = plant_scales(self.params)
         cfg_t = self.config["target"]
@@ -109,7 +112,16 @@ class VibroBotEngine:
         else:
             m = cfg_t["range_margin"]
             self.target_range = (m * self.scales.v_min, m * self.scales.v_max)
-        self.max_steps = int(self.config["max_episode_steps"])
+        # an open horizon (the v1 single env under gym.make's TimeLimit) never truncates here
+        # and draws targets for as long as the episode lasts
+        self.max_steps: int | None = None if open_horizon else int(self.config["max_episode_steps"])
+        if open_horizon and self.version < 1:
+            raise ValueError("an open horizon needs env version >= 1 (v0 truncates itself)")
+        envelope = self.config.get("envelope", {})
+        self.deflection_limits = (
+            -float(envelope["rest_length"]) if envelope.get("rest_length") is not None else -math.inf,
+            float(envelope["max_stretch"]) if envelope.get("max_stretch") is not None else math.inf,
+        )
         self.randomized = {k: v for k, v in self.config["domain_randomization"].items()
                            if v is not None}
         noise = self.config["observation_noise"]
@@ -122,21 +134,24 @@ class VibroBotEngine:
         self.noise = layout.record_field(self.records, "noise")
         self.outputs = layout.record_field(self.records, "outputs")
         self.episode_params: list[VibroParams] = [self.params] * self.n
-        self.targets = np.zeros((self.n, self.max_steps))
+        self.targets = np.zeros((self.n, int(self.config["max_episode_steps"])))
+        self.streams: list[TargetStream | None] = [None] * self.n
         self.obs = np.zeros((self.n, layout.OBS_SIZE), dtype=np.float32)
         self.rngs = [np.random.default_rng() for _ in range(self.n)]
         self._all_active = np.ones(self.n, dtype=np.bool_)
         self._all_active.flags.writeable = False
-        # row views for the single-copy fast path (the arrays above are never reallocated)
-        self._rows = [(self.records[i], self.targets[i], self.obs[i], self.outputs[i],
-                       self.memory[i]) for i in range(self.n)]
+        self._make_rows()
         for i in range(self.n):
             self._set_params(i, self.params)
 
     # ------------------------------------------------------------------ set-up helpers
+    def _make_rows(self) -> None:
+        """Row views for the single-copy fast path (rebuilt when ``targets`` grows)."""
+        self._rows = [(self.records[i], self.targets[i], self.obs[i], self.outputs[i],
+                       self.memory[i]) for i in range(self.n)]
+
     def _check_speeds(self) -> None:
         """Eq. (9) and non-resonance for every rotor speed the env can use (construction time)."""
-        slew = float(self.config["phase_slew"])
         prm0 = self.params
         corners = [prm0]
         if self.randomized:
@@ -148,14 +163,20 @@ class VibroBotEngine:
             except ValueError as err:
                 raise ValueError(f"config key 'domain_randomization': {err}") from None
         for prm in corners:
-            for sign in (1, -1):
-                nu = prm.rotor_speed(sign)
-                up, down = kernel.slew_rates(prm.alpha, nu, slew)
-                for speed in (nu, nu + up, nu - down):
-                    try:
-                        prm.check_rotor_speed(speed, f"rotor speed (sign {sign:+d}, slew)")
-                    except ValueError as err:
-                        raise ValueError(f"config key 'phase_slew' = {slew}: {err}") from None
+            self.check_plant(prm, "config key 'phase_slew' = {slew}")
+
+    def check_plant(self, prm: VibroParams, where: str) -> None:
+        """Eq. (9) and non-resonance for every rotor speed the env would use on plant ``prm``:
+        the nominal speeds of both detuning signs and the slewing speeds of rotor 2."""
+        slew = float(self.config["phase_slew"])
+        for sign in (1, -1):
+            nu = prm.rotor_speed(sign)
+            up, down = kernel.slew_rates(prm.alpha, nu, slew)
+            for speed in (nu, nu + up, nu - down):
+                try:
+                    prm.check_rotor_speed(speed, f"rotor speed (sign {sign:+d}, slew)")
+                except ValueError as err:
+                    raise ValueError(f"{where.format(slew=slew)}: {err}") from None
 
     def _set_params(self, i: int, prm: VibroParams) -> None:
         self.episode_params[i] = prm
@@ -164,7 +185,11 @@ class VibroBotEngine:
                   "periods_per_step": c["periods_per_step"], "phase_slew": c["phase_slew"],
                   "velocity_scale": self.scales.velocity,
                   "amplitude_scale": self.scales.amplitude,
-                  "control_change_weight": c["reward"]["control_change_weight"]}
+                  "control_change_weight": c["reward"]["control_change_weight"],
+                  "deflection_min": self.deflection_limits[0],
+                  "deflection_max": self.deflection_limits[1],
+                  "standing_still_baseline": 1.0 if self.version >= 1 else 0.0,
+                  "terminal_penalty": c["reward"].get("terminal_penalty", 0.0)}
         self.copy_params[i] = [values[name] for name in layout.PARAM_SLOTS]
 
     def _sample_params(self, rng: np.random.Generator) -> VibroParams:
@@ -209,11 +234,18 @@ class VibroBotEngine:
         prm = self._sample_params(rng)
         if options.get("params") is not None:
             prm = self._params_from_option(options["params"])
-        if options.get("target_schedule") is None:
-            targets = sample_schedule(rng, self.config["target"], self.target_range,
-                                      self.max_steps)
+            self.check_plant(prm, "reset option 'params'")
+        steps = self.targets.shape[1]
+        self.streams[i] = None
+        if options.get("target_schedule") is not None:
+            targets = schedule_from_option(options["target_schedule"], steps)
+        elif self.version >= 1:
+            self.streams[i] = TargetStream(np.random.default_rng(rng.integers(2**63)),
+                                           self.config["target"], self.target_range)
+            targets = self.streams[i].take(steps)
         else:
-            targets = schedule_from_option(options["target_schedule"], self.max_steps)
+            targets = sample_schedule(rng, self.config["target"], self.target_range, steps)
+        self._check_targets(targets)
         self._set_params(i, prm)
         nu = prm.rotor_speed(+1)
         if options.get("state") is not None:
@@ -236,9 +268,30 @@ class VibroBotEngine:
         out[O_PHASE_SHIFT] = phase
         out[O_DETUNING_SIGN] = 1.0
         out[O_X] = 0.5 * (st[0] + st[1])
+        out[O_DEFLECTION] = st[1] - st[0]
         out[O_PHASE_COMMAND] = phase
         out[O_TARGET] = targets[0]
         return self.obs[i].copy(), self.info(i)
+
+    def _check_targets(self, targets: np.ndarray) -> None:
+        """Refuse targets the observation cannot show (beyond its target_velocity bound)."""
+        bound = float(layout.OBS_HIGH[layout.OBS_TARGET_VELOCITY]) * self.scales.velocity
+        worst = float(np.max(np.abs(targets)))
+        if worst > bound:
+            raise ValueError(f"target velocity {worst:g} is beyond what the observation can show: "
+                             f"|target| <= {bound:g} (= {layout.OBS_HIGH[layout.OBS_TARGET_VELOCITY]:g}"
+                             f" v_top, v_top = {self.scales.velocity:g})")
+
+    def _extend_targets(self) -> None:
+        """Double the target capacity of an open-horizon engine: streams draw on, user
+        schedules hold their last value."""
+        steps = self.targets.shape[1]
+        more = np.empty((self.n, steps))
+        for i in range(self.n):
+            stream = self.streams[i]
+            more[i] = stream.take(steps) if stream is not None else self.targets[i, -1]
+        self.targets = np.concatenate([self.targets, more], axis=1)
+        self._make_rows()
 
     @property
     def steps(self) -> np.ndarray:
@@ -255,11 +308,12 @@ class VibroBotEngine:
     def episode_end(self, i: int | None = None) -> tuple[Any, Any]:
         """``(terminated, truncated)`` of copy ``i`` (bools) or of all copies (bool arrays),
         by :func:`layout.episode_end`."""
+        horizon = math.inf if self.max_steps is None else self.max_steps
         if i is None:
             return layout.episode_end(self.outputs[:, O_TERMINAL_EVENT], self.memory[:, M_STEPS],
-                                      self.max_steps)
+                                      horizon)
         terminated, truncated = layout.episode_end(self.outputs[i, O_TERMINAL_EVENT],
-                                                   self.memory[i, M_STEPS], self.max_steps)
+                                                   self.memory[i, M_STEPS], horizon)
         return bool(terminated), bool(truncated)
 
     def step_one(self, i: int, action: Any) -> tuple[np.ndarray, float, bool, bool]:
@@ -270,12 +324,15 @@ class VibroBotEngine:
             action = layout.check_action(action)
         if self.noise_std != (0.0, 0.0):
             self._draw_noise(i)
+        if self.max_steps is None and self.memory[i, M_STEPS] + 2 > self.targets.shape[1]:
+            self._extend_targets()
         record, targets, obs, outputs, memory = self._rows[i]
         status = kernel.step_copy(record, action, targets, obs)
         if status != 0:
             raise self._failure(i, status, action)
-        terminated, truncated = layout.episode_end(outputs[O_TERMINAL_EVENT], memory[M_STEPS],
-                                                   self.max_steps)
+        terminated, truncated = layout.episode_end(
+            outputs[O_TERMINAL_EVENT], memory[M_STEPS],
+            math.inf if self.max_steps is None else self.max_steps)
         return obs.copy(), float(outputs[O_REWARD]), bool(terminated), bool(truncated)
 
     def step_all(self, actions: np.ndarray, active: np.ndarray | None = None
@@ -286,6 +343,8 @@ class VibroBotEngine:
         reward 0 and are neither terminated nor truncated.
         """
         actions = layout.check_action(actions, self.n)
+        if self.max_steps is None and self.memory[:, M_STEPS].max() + 2 > self.targets.shape[1]:
+            self._extend_targets()
         everyone = active is None
         if everyone:
             active = self._all_active

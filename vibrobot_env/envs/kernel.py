@@ -40,6 +40,7 @@ from vibrobot_env.envs.layout import (
     M_STEPS,
     M_TIME,
     O_AMPLITUDE,
+    O_DEFLECTION,
     O_DETUNING_SIGN,
     O_DURATION,
     O_MEAN_VELOCITY,
@@ -72,6 +73,7 @@ from vibrobot_env.envs.layout import (
     P_EPS,
     P_PERIODS_PER_STEP,
     P_PHASE_SLEW,
+    P_STANDING_STILL_BASELINE,
     P_VELOCITY_SCALE,
     R_MEMORY,
     R_NOISE,
@@ -220,6 +222,9 @@ def step_copy(record, action, targets, obs):
     amp = out[OUT_AMPLITUDE]
     stuck = 0.5 * (out[OUT_STUCK1] + out[OUT_STUCK2])
     reward = -abs(v - target) / v_scale
+    if params[P_STANDING_STILL_BASELINE] > 0.0:
+        # v1: the improvement over standing still (which scores -|target| / v_top)
+        reward += abs(target) / v_scale
     weight = params[P_CONTROL_CHANGE_WEIGHT]
     if weight > 0.0:
         reward -= weight * (abs(phase_target - memory[M_PHASE_COMMAND]) / math.pi
@@ -241,6 +246,7 @@ def step_copy(record, action, targets, obs):
     outputs[O_PHASE_SHIFT] = phase
     outputs[O_DETUNING_SIGN] = sign
     outputs[O_X] = 0.5 * (state[X1] + state[X2])
+    outputs[O_DEFLECTION] = state[X2] - state[X1]
     outputs[O_REWARD] = reward
     outputs[O_PHASE_COMMAND] = phase_target
     outputs[O_TARGET] = target

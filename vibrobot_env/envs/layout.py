@@ -42,9 +42,14 @@ PARAM_SLOTS = (
     "velocity_scale",  # v_top: velocity normaliser of observation and reward
     "amplitude_scale",  # a_scale: spring-amplitude normaliser of the observation
     "control_change_weight",  # reward weight on control changes
+    "deflection_min",  # collision: the deflection x2 - x1 reaches this (-inf: no envelope)
+    "deflection_max",  # over-stretch: the deflection reaches this (+inf: no envelope)
+    "standing_still_baseline",  # 1: the reward is the improvement over standing still (v1)
+    "terminal_penalty",  # lost on the step that ends the episode at the envelope (v1)
 )
 (P_EPS, P_ALPHA, P_BETA, P_DELTA, P_PERIODS_PER_STEP, P_PHASE_SLEW, P_VELOCITY_SCALE,
- P_AMPLITUDE_SCALE, P_CONTROL_CHANGE_WEIGHT) = range(len(PARAM_SLOTS))
+ P_AMPLITUDE_SCALE, P_CONTROL_CHANGE_WEIGHT, P_DEFLECTION_MIN, P_DEFLECTION_MAX,
+ P_STANDING_STILL_BASELINE, P_TERMINAL_PENALTY) = range(len(PARAM_SLOTS))
 N_PARAM = len(PARAM_SLOTS)
 
 # ----------------------------------------------------------------------------- step outputs
@@ -64,12 +69,16 @@ OUTPUT_SLOTS = (
     "target",  # target velocity the interval was scored against
     "time",  # time since reset at the interval's end
     "terminal_event",  # why the episode ended early (TERMINAL_NONE: it did not)
+    "deflection",  # spring deflection x2 - x1 at the interval's end (at contact if it ended)
 )
 (O_STATUS, O_MEAN_VELOCITY, O_AMPLITUDE, O_STUCK_FRACTION, O_N_SWITCHES, O_DURATION,
  O_PHASE_SHIFT, O_DETUNING_SIGN, O_X, O_REWARD, O_PHASE_COMMAND, O_TARGET, O_TIME,
- O_TERMINAL_EVENT) = range(len(OUTPUT_SLOTS))
-#: ``outputs[O_TERMINAL_EVENT]`` of a step after which the episode goes on.
-TERMINAL_NONE = 0
+ O_TERMINAL_EVENT, O_DEFLECTION) = range(len(OUTPUT_SLOTS))
+#: ``outputs[O_TERMINAL_EVENT]``: the episode goes on, the bodies collided, the spring left
+#: its linear range (the codes of the exact core's envelope events).
+TERMINAL_NONE, TERMINAL_COLLISION, TERMINAL_OVER_STRETCH = 0, 1, 2
+TERMINAL_EVENTS = {TERMINAL_NONE: None, TERMINAL_COLLISION: "collision",
+                   TERMINAL_OVER_STRETCH: "over_stretch"}
 N_OUTPUT = len(OUTPUT_SLOTS)
 
 # ----------------------------------------------------------------------------- memory
@@ -171,6 +180,8 @@ INFO_FIELDS = (
     ("stuck_fraction", O_STUCK_FRACTION, float),
     ("amplitude", O_AMPLITUDE, float),
     ("n_switches", O_N_SWITCHES, int),
+    ("deflection", O_DEFLECTION, float),
+    ("terminal_event", O_TERMINAL_EVENT, int),
 )
 INFO_KEYS = tuple(name for name, _, _ in INFO_FIELDS)
 

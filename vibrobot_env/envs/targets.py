@@ -6,19 +6,20 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["random_step_values", "sample_schedule", "schedule_from_option"]
+__all__ = ["TargetStream", "random_step_values", "sample_schedule", "schedule_from_option"]
 
 def random_step_values(rng: np.random.Generator, n_values: int, lo: float, hi: float,
-                       reversal_probability: float, min_gap: float = 0.0) -> list[float]:
+                       reversal_probability: float, min_gap: float = 0.0,
+                       start: float | None = None) -> list[float]:
     """``n_values`` successive targets of a piecewise-constant schedule in ``[lo, hi]``.
 
-    The first is uniform in ``[lo, hi]``.  At each change the direction flips with
+    The first is ``start``, or uniform in ``[lo, hi]``.  At each change the direction flips with
     ``reversal_probability`` and the new value is uniform on that side of 0 (on all of
     ``[lo, hi]`` if that side is empty); with ``min_gap > 0`` it is redrawn (up to 100 times)
     until it differs from the previous value by at least ``min_gap``.  The generator is used
     in exactly this order, so a seed fixes the schedule.
     """
-    values = [float(rng.uniform(lo, hi))]
+    values = [float(rng.uniform(lo, hi)) if start is None else float(start)]
     while len(values) < n_values:
         prev = values[-1]
         forward = prev >= 0.0
@@ -84,3 +85,49 @@ def schedule_from_option(schedule: Any, steps: int) -> np.ndarray:
         return arr[idx, 1]
     raise ValueError("reset option 'target_schedule' must be a number, a 1-d sequence of "
                      f"per-step targets or (start_step, value) pairs; got shape {arr.shape}")
+
+
+class TargetStream:
+    """The random targets of one v1 episode, drawn hold by hold for as long as it lasts.
+
+    ``constant``: one uniform value in ``target_range``.  ``steps``: each hold lasts a uniform
+    whole number of steps in ``[min_hold, max_hold]``; the values follow
+    :func:`random_step_values` (uniform start, direction flips with ``reversal_probability``).
+    The stream has its own generator, so the schedule of a seed is the same however long the
+    episode runs and however the steps are fetched (:meth:`take`).
+    """
+
+    def __init__(self, rng: np.random.Generator, target_config: dict[str, Any],
+                 target_range: tuple[float, float]):
+        kind = target_config["kind"]
+        if kind == "schedule":
+            raise ValueError("config key 'target.kind' = 'schedule' needs "
+                             "reset(options={'target_schedule': ...})")
+        self.rng = rng
+        self.kind = kind
+        self.lo, self.hi = float(target_range[0]), float(target_range[1])
+        self.min_hold = int(target_config["min_hold"])
+        self.max_hold = int(target_config.get("max_hold", target_config["min_hold"]))
+        self.reversal_probability = float(target_config["reversal_probability"])
+        self._value = float(rng.uniform(self.lo, self.hi))
+        self._left = self._hold()
+
+    def _hold(self) -> int:
+        if self.kind == "constant":
+            return np.iinfo(np.int64).max
+        return int(self.rng.integers(self.min_hold, self.max_hold + 1))
+
+    def take(self, n: int) -> np.ndarray:
+        """The next ``n`` per-step targets."""
+        out = np.empty(n)
+        k = 0
+        while k < n:
+            run = min(self._left, n - k)
+            out[k:k + run] = self._value
+            k += run
+            self._left -= run
+            if self._left == 0:
+                self._value = random_step_values(self.rng, 2, self.lo, self.hi,
+                                                 self.reversal_probability, start=self._value)[1]
+                self._left = self._hold()
+        return out

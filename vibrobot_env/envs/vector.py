@@ -29,12 +29,15 @@ class VibroBotVectorEnv(VectorEnv):
 
     metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
 
-    def __init__(self, num_envs: int = 1, config: dict[str, Any] | None = None,
-                 render_mode: str | None = None):
+    def __init__(self, num_envs: int = 1, config: dict[str, Any] | str | None = None,
+                 render_mode: str | None = None, max_episode_steps: int | None = None,
+                 version: int = 1):
         if render_mode is not None:
             raise ValueError("VibroBotVectorEnv does not render; use the single env "
                              f"(got render_mode={render_mode!r})")
-        self.engine = VibroBotEngine(num_envs, config)
+        if max_episode_steps is not None:  # gym.make_vec passes the spec's episode length
+            config = _with_horizon(config, max_episode_steps, version)
+        self.engine = VibroBotEngine(num_envs, config, version=version)
         self.num_envs = num_envs
         self.config = self.engine.config
         self.render_mode = None
@@ -93,3 +96,18 @@ class VibroBotVectorEnv(VectorEnv):
     def close_extras(self, **kwargs: Any) -> None:
         """Stop the engine's worker threads."""
         self.engine.close()
+
+
+def _with_horizon(config: Any, max_episode_steps: int, version: int) -> dict[str, Any]:
+    """``config`` with the episode length gym.make_vec asks for; a config that sets another
+    one explicitly is refused."""
+    from vibrobot_env.config import load_overrides
+
+    overrides = dict(load_overrides(config, version=version) if isinstance(config, str)
+                     else (config or {}))
+    asked = overrides.get("max_episode_steps")
+    if asked is not None and asked != max_episode_steps:
+        raise ValueError(f"config key 'max_episode_steps' = {asked!r} disagrees with "
+                         f"max_episode_steps = {max_episode_steps!r} of gym.make_vec; give one")
+    overrides["max_episode_steps"] = max_episode_steps
+    return overrides

@@ -127,13 +127,21 @@ class VibroBotEnv(gym.Env):
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 10}
 
-    def __init__(self, config: dict[str, Any] | None = None, render_mode: str | None = None):
+    def __init__(self, config: dict[str, Any] | str | None = None,
+                 render_mode: str | None = None, version: int = 1):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or "
                              f"None, got {render_mode!r}")
         if render_mode == "human":
             HumanWindow.require()  # refused at make time, not at reset, if pygame is missing
-        self.engine = VibroBotEngine(1, config)
+        if version >= 1:
+            _refuse_own_horizon(config, version)
+        # v1: the episode length is gym.make's TimeLimit (spec.max_episode_steps), so the env
+        # itself never truncates; v0 truncates after config max_episode_steps
+        self.engine = VibroBotEngine(1, config, version=version, open_horizon=version >= 1)
+        self.version = self.engine.version
+        self._warned_after_end = False
+        self._episode_over = False
         self.config = self.engine.config
         self.params = self.engine.params
         self.render_mode = render_mode
@@ -151,6 +159,8 @@ class VibroBotEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
         obs, info = self.engine.reset_one(0, seed=seed, options=options)
+        self._episode_over = False
+        self._warned_after_end = False
         if self._renderer is not None:
             self._renderer.clear()
             if self._window is not None:
@@ -158,13 +168,41 @@ class VibroBotEnv(gym.Env):
         return obs, info
 
     def step(self, action: Any):
+        if self._episode_over:
+            return self._step_after_end(action)
         obs, reward, terminated, truncated = self.engine.step_one(0, action)
         info = self.engine.info(0)
+        if terminated or truncated:
+            self._episode_over = True
+            if terminated:
+                info["termination"] = layout.TERMINAL_EVENTS[info["terminal_event"]]
         if self._renderer is not None:
             self._renderer.record(info)
             if self._window is not None:
                 self.render()
         return obs, reward, terminated, truncated, info
+
+    def _step_after_end(self, action: Any):
+        """A step after the episode ended, without reset: warned once (as Gymnasium's classic
+        control envs do).  v1 after termination: the plant is not integrated past the envelope
+        (the model is not the robot there); the last observation comes back, reward 0.  v0
+        after its own truncation: the plant goes on as before."""
+        if not self._warned_after_end:
+            gym.logger.warn(
+                "You are calling 'step()' even though this environment has already returned "
+                "terminated = True or truncated = True. You should always call 'reset()' once "
+                "you receive 'terminated = True' or 'truncated = True' -- any further steps are "
+                "undefined behavior."
+            )
+            self._warned_after_end = True
+        terminated, truncated = self.engine.episode_end(0)
+        if terminated:
+            layout.check_action(action)
+            info = self.engine.info(0)
+            info["termination"] = layout.TERMINAL_EVENTS[info["terminal_event"]]
+            return self.engine.obs[0].copy(), 0.0, True, False, info
+        obs, reward, terminated, truncated = self.engine.step_one(0, action)
+        return obs, reward, terminated, truncated, self.engine.info(0)
 
     def render(self):
         if self.render_mode is None:
@@ -183,3 +221,20 @@ class VibroBotEnv(gym.Env):
             self._window.close()
         self._renderer = None
         self.engine.close()
+
+
+def _refuse_own_horizon(config: Any, version: int) -> None:
+    """VibroBot-v1's single env has no horizon of its own: refuse a config
+    ``max_episode_steps`` that would disagree with gym.make's TimeLimit."""
+    from vibrobot_env.config import load_overrides
+    from vibrobot_env.registration import MAX_EPISODE_STEPS
+
+    overrides = load_overrides(config, version=version) if isinstance(config, str) else config
+    asked = (overrides or {}).get("max_episode_steps", MAX_EPISODE_STEPS)
+    if asked != MAX_EPISODE_STEPS:
+        raise ValueError(
+            f"config key 'max_episode_steps' = {asked!r}: the episode length of "
+            f"VibroBot-v{version}'s single env is the TimeLimit of gym.make (registered "
+            f"{MAX_EPISODE_STEPS}); pass gym.make(..., max_episode_steps={asked!r}) instead "
+            "(the config key sets the horizon of the vector env, the SB3 adapter and the engine)"
+        )

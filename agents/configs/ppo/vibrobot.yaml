@@ -1,9 +1,9 @@
-# PPO hyperparameters for VibroBot-v0, rl-baselines3-zoo format; the file behind agents/pretrained/
+# PPO hyperparameters for VibroBot-v1, rl-baselines3-zoo format; the file behind agents/pretrained/
 # (`vibrobot train --hyperparams vibrobot --seed 0`; the CLI's default file).
 # The training reward carries a small penalty on control changes (reward.control_change_weight;
 # the evaluation callback still measures the tracking error alone).  Without it PPO learns to
 # toggle the detuning sign every step (see vibrobot_no_penalty.yaml and agents/README.md).
-vibrobot_env/VibroBot-v0:
+vibrobot_env/VibroBot-v1:
   n_envs: 16
   n_timesteps: !!float 1.5e6
   policy: MlpPolicy

@@ -2,7 +2,7 @@
 # alone.  PPO then learns to toggle the detuning sign about every other step (the average rotor
 # speed is then ~sqrt(2), i.e. the spring mode is driven at resonance) -- it still tracks, but
 # with ~100 sign flips per 200-step episode (see agents/README.md, "PPO").
-vibrobot_env/VibroBot-v0:
+vibrobot_env/VibroBot-v1:
   n_envs: 16
   n_timesteps: !!float 1.5e6
   policy: MlpPolicy

@@ -2,7 +2,7 @@
 # (12 trials), every trial benchmarked on the default suite; see agents/distributed/sweep.py for the format.
 name: default
 hyperparams: ../ppo/vibrobot.yaml     # the zoo file behind agents/pretrained (relative to this file)
-env_id: vibrobot_env/VibroBot-v0
+env_id: vibrobot_env/VibroBot-v1
 n_timesteps: !!float 5e5              # per trial (the pretrained model had 1.5e6)
 seeds: [0, 1, 2]
 grid:                                 # full product; values replace the file's entries
