@@ -52,6 +52,12 @@ event function that dips below zero and back within one step would be missed.  T
 against this, each segment's dense output is additionally sampled on a fine grid; a violation
 found there is located by ``brentq`` and treated as an event (counted in ``n_grid_events``).
 
+Spring envelope (optional ``deflection_limits=(d_min, d_max)``): two more terminal events,
+``(x2 - x1) - d_min`` and ``d_max - (x2 - x1)`` decreasing through 0 (collision and
+over-stretch), also guarded by the grid check.  At such an event the integration stops; the
+result says which limit was hit and when (``envelope_event``, ``envelope_time``), ``final`` is
+the state at contact and the samples after it are NaN (``n_valid`` samples are valid).
+
 The public entry points are :func:`reference_simulate` (constant rotor speeds) and
 :func:`reference_advance` (piecewise-constant rotor speeds with continuous angles).
 """
@@ -170,7 +176,7 @@ class _Model:
         return fun
 
     # -- events ---------------------------------------------------------------------------
-    def events(self, modes: tuple[int, int], t0: float, y0):
+    def events(self, modes: tuple[int, int], t0: float, y0, limits=None):
         """Terminal event functions of a segment starting at ``(t0, y0)``, and their meaning.
 
         Returns ``(funcs, meta)`` with ``meta[j] = (body, kind, sign)``: kind ``"v"``, the
@@ -213,6 +219,17 @@ class _Model:
 
                     funcs.append(g_f)
                     meta.append((i, "f", s))
+        if limits is not None:  # spring envelope on the deflection x2 - x1
+            d_min, d_max = limits
+
+            def g_low(t, y):
+                return (y[1] - y[0]) - d_min
+
+            def g_high(t, y):
+                return d_max - (y[1] - y[0])
+
+            funcs += [g_low, g_high]
+            meta += [(-1, "d", -1), (-1, "d", 1)]
         for g in funcs:
             g.terminal = True
             g.direction = -1.0
@@ -256,6 +273,7 @@ def reference_simulate(
     grid_step: float = 0.01,
     max_events: int | None = None,
     modes0=None,
+    deflection_limits: tuple[float, float] | None = None,
 ) -> dict:
     """Integrate eqs. (6)-(8) with the full Coulomb law from t = 0 and sample at ``t_eval``.
 
@@ -288,6 +306,9 @@ def reference_simulate(
         Optional initial modes (e.g. from a state array).  For a moving body they must equal
         ``sgn v``; for a body at rest the Coulomb law decides, and if it overrules the given
         mode the change is recorded as a switch at t = 0 (``"depart"`` or ``"stick"``).
+    deflection_limits:
+        Optional ``(d_min, d_max)``: stop when ``x2 - x1`` reaches one of them (a start outside
+        ``(d_min, d_max)`` stops at t = 0).
 
     Returns
     -------
@@ -304,7 +325,9 @@ def reference_simulate(
     time each body spent stuck in ``[0, t_eval[-1]]``; ``n_segments``; ``n_grid_events``
     (events found only by the grid check, normally 0); ``n_degenerate`` (departures whose
     direction had to be decided an instant later because force and friction limit were both
-    at round-off level, e.g. zero normal force at alpha nu^2 = 1; normally 0).
+    at round-off level, e.g. zero normal force at alpha nu^2 = 1; normally 0);
+    ``envelope_event`` (``"collision"``, ``"over_stretch"`` or None), ``envelope_time`` (or
+    None) and ``n_valid`` (samples before the stop; later ones are NaN).
     """
     t_eval = np.asarray(t_eval, dtype=float)
     if t_eval.ndim != 1 or t_eval.size == 0:
@@ -332,6 +355,17 @@ def reference_simulate(
     n_segments = 0
     n_grid_events = 0
     n_degenerate = 0
+    stop_kind = None
+    stop_time = None
+    limits = None
+    if deflection_limits is not None:
+        limits = (float(deflection_limits[0]), float(deflection_limits[1]))
+        if y[1] - y[0] <= limits[0]:
+            stop_kind = "collision"
+        elif y[1] - y[0] >= limits[1]:
+            stop_kind = "over_stretch"
+    if stop_kind is not None:  # outside the envelope from the start
+        T, stop_time = 0.0, 0.0
 
     while True:
         n_segments += 1
@@ -342,7 +376,7 @@ def reference_simulate(
             te, status, hits, seg = T, 0, [], None
         else:
             departing = [modes[i] != 0 and y[2 + i] == 0.0 for i in range(2)]
-            funcs, meta = model.events(mode_t, t, y)
+            funcs, meta = model.events(mode_t, t, y, limits)
             span = T - t
             sol = solve_ivp(
                 model.rhs(mode_t),
@@ -369,6 +403,11 @@ def reference_simulate(
                 n_grid_events += 1
             if status == 1 and not hits:
                 raise ReferenceSolverError(f"terminal status without an event at t = {te}")
+            envelope_hits = [h for h in hits if h[1] == "d"]
+            if envelope_hits:  # the envelope wins over a switch at the same instant
+                stop_kind = "collision" if envelope_hits[0][2] == -1 else "over_stretch"
+                stop_time = te
+                status = 0
 
         # Samples in [t, te) belong to this segment; at the end of the run include T itself.
         last = status == 0
@@ -447,6 +486,9 @@ def reference_simulate(
         event_modes.extend(modes[b - 1] for _, b, _ in events[n_before:])  # <= 1 per body
         t = te
 
+    n_valid = k
+    out[:, k:] = np.nan
+    out_modes[:, k:] = 0
     x1, x2, v1, v2 = out
     return {
         "t": t_eval.copy(),
@@ -466,6 +508,9 @@ def reference_simulate(
         "n_segments": n_segments,
         "n_grid_events": n_grid_events,
         "n_degenerate": n_degenerate,
+        "envelope_event": stop_kind,
+        "envelope_time": stop_time,
+        "n_valid": n_valid,
     }
 
 
@@ -494,6 +539,8 @@ def _grid_check(model: _Model, seg, funcs, meta, t0: float, t1: float, h: float)
         i, kind, s = mt
         if kind == "v":
             g = s * Y[2 + i]
+        elif kind == "d":
+            g = g_fun(grid, Y)
         else:
             g = (en1 - s * f1) if i == 0 else (en2 - s * f2)
         bad = np.nonzero(g < -_GRID_MARGIN)[0]
@@ -520,6 +567,7 @@ def reference_advance(
     speeds,
     durations,
     n_samples: int = 0,
+    deflection_limits: tuple[float, float] | None = None,
     **kwargs,
 ) -> dict:
     """Piecewise-constant rotor speeds: chain :func:`reference_simulate` over pieces.
@@ -535,12 +583,17 @@ def reference_advance(
     n_samples:
         If > 0, also return ``samples``: a dict of concatenated trajectories sampled with
         ``n_samples`` points per piece (end points included), with a global time axis.
+    deflection_limits:
+        Optional ``(d_min, d_max)`` of ``x2 - x1``: stop at the first crossing (see
+        :func:`reference_simulate`); then ``state`` is the state at contact and the mean
+        velocity and stuck fractions refer to ``[0, envelope_time]``.
 
     Returns
     -------
     dict with ``state`` (final state, same layout; angles continuous, not wrapped),
     ``mean_velocity`` ((X_end - X_0) / total duration), ``stuck_fraction`` (2,),
-    ``events`` (global times) and optionally ``samples``.
+    ``events`` (global times), ``envelope_event`` / ``envelope_time`` (global; None if not
+    hit) and optionally ``samples``.
     """
     s = np.asarray(state, dtype=float).copy()
     speeds = np.atleast_2d(np.asarray(speeds, dtype=float))
@@ -552,13 +605,18 @@ def reference_advance(
     stuck = np.zeros(2)
     events = []
     pieces = []
+    hit, hit_time = None, None
     for (w1, w2), d in zip(speeds, durations, strict=True):
         te = np.linspace(0.0, d, n_samples) if n_samples > 0 else np.array([d])
         res = reference_simulate(
             eps, alpha, beta, w1, w2, s[4], s[5], te,
-            x0=(s[0], s[1]), v0=(s[2], s[3]), modes0=(s[6], s[7]), **kwargs,
+            x0=(s[0], s[1]), v0=(s[2], s[3]), modes0=(s[6], s[7]),
+            deflection_limits=deflection_limits, **kwargs,
         )
         x1, x2, v1, v2 = res["final"]
+        if res["envelope_event"] is not None:
+            hit, d = res["envelope_event"], res["envelope_time"]
+            hit_time = t_start + d
         s = np.array([x1, x2, v1, v2, s[4] + w1 * d, s[5] + w2 * d, *res["final_modes"]])
         stuck += res["stuck_time"]
         events.extend((t_start + ev_t, b, kind) for ev_t, b, kind in res["events"])
@@ -567,12 +625,16 @@ def reference_advance(
             piece["t"] = t_start + res["t"]
             pieces.append(piece)
         t_start += d
-    total = float(durations.sum())
+        if hit is not None:
+            break
+    total = float(durations.sum()) if hit is None else hit_time
     result = {
         "state": s,
-        "mean_velocity": (0.5 * (s[0] + s[1]) - X0) / total,
-        "stuck_fraction": stuck / total,
+        "mean_velocity": (0.5 * (s[0] + s[1]) - X0) / total if total > 0.0 else 0.0,
+        "stuck_fraction": stuck / total if total > 0.0 else np.zeros(2),
         "events": events,
+        "envelope_event": hit,
+        "envelope_time": hit_time,
     }
     if n_samples > 0:
         result["samples"] = {

@@ -20,8 +20,9 @@ Package layout
 :mod:`.layout` (state and ``out`` slots, status codes, :func:`switch_budget`,
 :func:`fold_phase_shift`), :mod:`.segments` (closed-form segments), :mod:`.events` (event
 location and the Coulomb decisions), :mod:`.integrator` (the compiled integrator and its entry
-:func:`advance_in_place`), :mod:`.states` (building and checking states), :mod:`.api`
-(:func:`simulate`, :func:`advance`, :func:`advance_batch` and their result types).
+:func:`advance_in_place`), :mod:`.states` (building and checking states), :mod:`.envelope`
+(:class:`SpringEnvelope`), :mod:`.api` (:func:`simulate`, :func:`advance`,
+:func:`advance_batch` and their result types).
 
 State layout
 ------------
@@ -87,8 +88,21 @@ is built.
 Accumulation of switches
 ------------------------
 A call may perform at most :func:`switch_budget` ``(duration) = 10_000 + 1_000 * ceil(duration)``
-switches (steady motion at the prototype makes about one per time unit).  Exceeding the bound raises
-:class:`SwitchAccumulationError` rather than hanging; the state is not modified.
+switches (steady motion at the prototype makes about one per time unit).  Exceeding the bound
+raises :class:`SwitchAccumulationError` rather than hanging; the state is not modified.
+
+Spring envelope (optional)
+--------------------------
+``simulate``, ``advance`` and ``advance_batch`` accept ``envelope=SpringEnvelope(rest_length,
+max_stretch)``: the deflection ``d = x2 - x1`` reaching ``-rest_length`` (the bodies collide)
+or ``+max_stretch`` (the spring leaves its linear range) ends the integration at that instant.
+After a segment's switch is found, ``d`` (whose closed form has no quadratic part) is searched
+on the same segment with the same safeguarded steps (bound on ``|d''|``) and Newton finish, so
+the crossing is located like a switch, and a segment whose range stays clear of both limits
+is skipped.  The switch search itself is unchanged, so every result that does not hit the
+envelope is bit-identical to the result without it; without an envelope nothing changes.
+Results say whether and when it was hit (``Trajectory.event``/``event_time``,
+``StepResult.envelope_event``/``event_time``, ``out[OUT_ENVELOPE_EVENT]``/``out[OUT_EVENT_TIME]``).
 """
 
 from vibrobot_env.dynamics.api import (
@@ -100,11 +114,22 @@ from vibrobot_env.dynamics.api import (
     advance_batch,
     simulate,
 )
+from vibrobot_env.dynamics.envelope import (
+    ENVELOPE_EVENTS,
+    SpringEnvelope,
+    deflection_limits,
+    envelope_event_name,
+)
 from vibrobot_env.dynamics.integrator import advance_in_place, advance_many
 from vibrobot_env.dynamics.layout import (
+    ENVELOPE_COLLISION,
+    ENVELOPE_NONE,
+    ENVELOPE_OVER_STRETCH,
     MODE1,
     MODE2,
     OUT_AMPLITUDE,
+    OUT_ENVELOPE_EVENT,
+    OUT_EVENT_TIME,
     OUT_MEAN_VELOCITY,
     OUT_N_SWITCHES,
     OUT_SIZE,
@@ -133,9 +158,15 @@ from vibrobot_env.dynamics.states import (
 )
 
 __all__ = [
+    "ENVELOPE_COLLISION",
+    "ENVELOPE_EVENTS",
+    "ENVELOPE_NONE",
+    "ENVELOPE_OVER_STRETCH",
     "MODE1",
     "MODE2",
     "OUT_AMPLITUDE",
+    "OUT_ENVELOPE_EVENT",
+    "OUT_EVENT_TIME",
     "OUT_MEAN_VELOCITY",
     "OUT_N_SWITCHES",
     "OUT_SIZE",
@@ -153,6 +184,7 @@ __all__ = [
     "X1",
     "X2",
     "BatchStepResult",
+    "SpringEnvelope",
     "StepResult",
     "SwitchAccumulationError",
     "Trajectory",
@@ -163,6 +195,8 @@ __all__ = [
     "amplitude_of",
     "check_state",
     "check_states",
+    "deflection_limits",
+    "envelope_event_name",
     "fold_phase_shift",
     "make_state",
     "rest_state",

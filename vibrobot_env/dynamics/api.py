@@ -6,10 +6,18 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from vibrobot_env.dynamics.envelope import (
+    SpringEnvelope,
+    deflection_limits,
+    envelope_event_name,
+)
 from vibrobot_env.dynamics.events import MAX_ITER
 from vibrobot_env.dynamics.integrator import advance_in_place, advance_many, integrate
 from vibrobot_env.dynamics.layout import (
+    ENVELOPE_NONE,
     OUT_AMPLITUDE,
+    OUT_ENVELOPE_EVENT,
+    OUT_EVENT_TIME,
     OUT_MEAN_VELOCITY,
     OUT_N_SWITCHES,
     OUT_SIZE,
@@ -68,10 +76,16 @@ class StepResult:
     state: state at the end of the interval (layout in the module docstring).
     mean_velocity: ``(X(T) - X(0)) / T``, the interval's average velocity of the centre X.
     amplitude: amplitude of the half spring deflection ``y = (x2 - x1)/2`` at the end of the
-        interval, ``sqrt(y^2 + (y'/nu)^2)`` with nu the mean rotor speed of the last piece
+        interval, ``sqrt(y^2 + (y'/nu)^2)`` with nu the mean rotor speed of the last piece run
         (the variable ``a`` of eq. 12 for a steady oscillation at the rotor frequency).
     stuck_fraction: fraction of the interval each body spent stuck, shape (2,).
     n_switches: number of contact-mode switches in the interval.
+    envelope_event: ``'collision'`` or ``'over_stretch'`` if the spring envelope was hit (the
+        integration then stopped there), else None.
+    event_time: time of that event since the start of the interval, else None.
+
+    When the envelope is hit, "the interval" is ``[0, event_time]``: ``state`` is the state at
+    contact and the mean velocity, amplitude and stuck fractions refer to that interval.
     """
 
     state: np.ndarray
@@ -79,21 +93,33 @@ class StepResult:
     amplitude: float
     stuck_fraction: np.ndarray
     n_switches: int
+    envelope_event: str | None = None
+    event_time: float | None = None
 
 
 @dataclass(frozen=True)
 class BatchStepResult:
-    """Result of :func:`advance_batch`: the fields of :class:`StepResult` stacked over N."""
+    """Result of :func:`advance_batch`: the fields of :class:`StepResult` stacked over N.
+
+    ``envelope_event`` holds the codes ``ENVELOPE_NONE`` (0), ``ENVELOPE_COLLISION`` (1),
+    ``ENVELOPE_OVER_STRETCH`` (2) and ``event_time`` the event times (NaN where none).
+    """
 
     states: np.ndarray
     mean_velocity: np.ndarray
     amplitude: np.ndarray
     stuck_fraction: np.ndarray
     n_switches: np.ndarray
+    envelope_event: np.ndarray | None = None
+    event_time: np.ndarray | None = None
 
 
 def advance(
-    params: VibroParams, state: object, speeds: object, durations: object
+    params: VibroParams,
+    state: object,
+    speeds: object,
+    durations: object,
+    envelope: SpringEnvelope | None = None,
 ) -> StepResult:
     """Advance one system through K consecutive pieces of constant rotor speeds.
 
@@ -103,16 +129,22 @@ def advance(
     state: initial state, shape (8,) (see the module docstring); it is not modified.
     speeds: rotor speeds ``(nu1, nu2)`` of each piece, shape (K, 2) or (2,).
     durations: duration of each piece [dimensionless time], shape (K,) or scalar, >= 0.
+    envelope: optional spring envelope; the integration stops when it is hit
+        (:attr:`StepResult.envelope_event`).  None: no envelope (as before).
     """
     st = check_state(state)
     sp, du = _check_pieces(params, speeds, durations)
+    d_min, d_max = deflection_limits(envelope)
     out = np.zeros(OUT_SIZE)
     advance_in_place(st, sp, du, params.eps, params.alpha, params.beta,
-                     switch_budget(float(du.sum())), out)
+                     switch_budget(float(du.sum())), d_min, d_max, out)
     if out[OUT_STATUS] != STATUS_OK:
         raise _status_error(int(out[OUT_STATUS]), int(out[OUT_N_SWITCHES]))
+    hit = out[OUT_ENVELOPE_EVENT] != ENVELOPE_NONE
     return StepResult(st, float(out[OUT_MEAN_VELOCITY]), float(out[OUT_AMPLITUDE]),
-                      out[OUT_STUCK1:OUT_STUCK2 + 1].copy(), int(out[OUT_N_SWITCHES]))
+                      out[OUT_STUCK1:OUT_STUCK2 + 1].copy(), int(out[OUT_N_SWITCHES]),
+                      envelope_event_name(out[OUT_ENVELOPE_EVENT]),
+                      float(out[OUT_EVENT_TIME]) if hit else None)
 
 
 def advance_batch(
@@ -120,12 +152,14 @@ def advance_batch(
     states: object,
     speeds: object,
     durations: object,
+    envelope: SpringEnvelope | list[SpringEnvelope | None] | None = None,
 ) -> BatchStepResult:
     """Advance N independent systems in one compiled call, in parallel over the cores.
 
     ``states`` is (N, 8); ``speeds`` is (N, K, 2) and ``durations`` (N, K), or (K, 2) and (K,)
     shared by all.  ``params`` is one :class:`VibroParams` or a sequence of N of them (domain
-    randomisation).  The input states are not modified.
+    randomisation), ``envelope`` one :class:`SpringEnvelope` (or None) or a sequence of N.
+    The input states are not modified.
     """
     st = np.array(states, dtype=np.float64)
     if st.ndim != 2 or st.shape[1] != STATE_SIZE:
@@ -155,16 +189,24 @@ def advance_batch(
     alpha = np.array([p.alpha for p in plist])
     beta = np.array([p.beta for p in plist])
     maxsw = np.array([switch_budget(float(t)) for t in du.sum(axis=1)], dtype=np.int64)
+    elist = [envelope] * n if envelope is None or isinstance(envelope, SpringEnvelope) \
+        else list(envelope)
+    if len(elist) != n:
+        raise ValueError(f"got {len(elist)} envelopes for {n} states")
+    limits = np.array([deflection_limits(e) for e in elist], dtype=np.float64).reshape(n, 2)
     out = np.zeros((n, OUT_SIZE))
     advance_many(st, np.ascontiguousarray(sp), np.ascontiguousarray(du), eps, alpha, beta,
-                  maxsw, out)
+                 maxsw, np.ascontiguousarray(limits[:, 0]), np.ascontiguousarray(limits[:, 1]),
+                 out)
     failed = np.flatnonzero(out[:, OUT_STATUS] != STATUS_OK)
     if failed.size:
         i = int(failed[0])
         raise _status_error(int(out[i, OUT_STATUS]), int(out[i, OUT_N_SWITCHES]), f" (system {i})")
+    codes = out[:, OUT_ENVELOPE_EVENT].astype(np.int64)
     return BatchStepResult(st, out[:, OUT_MEAN_VELOCITY].copy(), out[:, OUT_AMPLITUDE].copy(),
                            out[:, OUT_STUCK1:OUT_STUCK2 + 1].copy(),
-                           out[:, OUT_N_SWITCHES].astype(np.int64))
+                           out[:, OUT_N_SWITCHES].astype(np.int64), codes,
+                           np.where(codes != ENVELOPE_NONE, out[:, OUT_EVENT_TIME], np.nan))
 
 
 @dataclass(frozen=True)
@@ -176,6 +218,12 @@ class Trajectory:
     rotor angles.  ``final_state`` is the state at ``t[-1]`` and ``n_switches`` the number of
     contact-mode switches in ``[0, t[-1]]``.  Every switch is logged: ``switch_times`` (when),
     ``switch_bodies`` (0 or 1) and ``switch_modes`` (the body's new mode: +1/-1 sliding, 0 stuck).
+
+    With a spring envelope (``simulate(..., envelope=...)``) that is hit, ``event`` is
+    ``'collision'`` or ``'over_stretch'`` and ``event_time`` its time: the integration stopped
+    there, the arrays hold only the samples with ``t <= event_time`` (the requested times after
+    the event are absent, so nothing is NaN), and ``final_state`` is the state at contact.
+    Otherwise ``event`` and ``event_time`` are None.
     """
 
     t: np.ndarray
@@ -193,6 +241,8 @@ class Trajectory:
     switch_times: np.ndarray
     switch_bodies: np.ndarray
     switch_modes: np.ndarray
+    event: str | None = None
+    event_time: float | None = None
 
     def mean_velocity(self, t_start: float, t_end: float | None = None) -> float:
         """Average velocity ``(X(t_end) - X(t_start)) / (t_end - t_start)`` (nearest samples)."""
@@ -210,6 +260,7 @@ def simulate(
     detuning_sign: int,
     t_eval: object,
     state0: object | None = None,
+    envelope: SpringEnvelope | None = None,
 ) -> Trajectory:
     """Integrate eqs. (6)-(8) exactly and sample the solution at ``t_eval``.
 
@@ -221,6 +272,7 @@ def simulate(
     detuning_sign: +1 or -1; both rotors turn at ``nu = sqrt(2) + detuning_sign eps delta``.
     t_eval: increasing sample times >= 0 [dimensionless]; the state is given at t = 0.
     state0: initial state (8,), default: rest at the origin with ``phi1 = 0``, ``phi2 = phi0``.
+    envelope: optional spring envelope: stop at its first crossing (see :class:`Trajectory`).
     """
     sign = check_detuning_sign(detuning_sign)
     phi0 = check_phase_shift(phi0)
@@ -237,6 +289,7 @@ def simulate(
             f"t_eval must be strictly increasing; t_eval[{i}] = {t[i]!r} >= t_eval[{i + 1}] = "
             f"{t[i + 1]!r}"
         )
+    d_min, d_max = deflection_limits(envelope)
     nu = params.rotor_speed(sign)
     st = rest_state(params, phi0, sign) if state0 is None else check_state(state0, "state0")
     phi_init = st[PHI1:PHI2 + 1].copy()
@@ -245,16 +298,25 @@ def simulate(
     durations = np.array([t[-1]])
     max_sw = switch_budget(float(t[-1]))
     events = np.zeros((max_sw + 2, 3))
-    status, _, _, _, n_sw = integrate(st, speeds, durations, params.eps, params.alpha,
-                                       params.beta, t, samples, max_sw, events)
+    status, _, _, _, n_sw, hit, t_end, n_written, _ = integrate(
+        st, speeds, durations, params.eps, params.alpha, params.beta, t, samples, max_sw,
+        events, d_min, d_max)
     if status != STATUS_OK:
         raise _status_error(status, n_sw)
     events = events[:n_sw]
+    event_time = None
+    if hit != ENVELOPE_NONE:
+        event_time = float(t_end)
+        if n_written == 0 and t[0] <= event_time:  # outside the envelope from the start
+            samples[0] = (st[0], st[1], st[2], st[3], st[6], st[7])
+            n_written = 1
+        t, samples = t[:n_written], samples[:n_written]
     x1, x2 = samples[:, 0], samples[:, 1]
     return Trajectory(
         t=t, x1=x1.copy(), x2=x2.copy(), v1=samples[:, 2].copy(), v2=samples[:, 3].copy(),
         X=0.5 * (x1 + x2), mode1=samples[:, 4].astype(np.int8), mode2=samples[:, 5].astype(np.int8),
         phi1=phi_init[0] + nu * t, phi2=phi_init[1] + nu * t, final_state=st, n_switches=n_sw,
         switch_times=events[:, 0].copy(), switch_bodies=events[:, 1].astype(np.int8),
-        switch_modes=events[:, 2].astype(np.int8),
+        switch_modes=events[:, 2].astype(np.int8), event=envelope_event_name(hit),
+        event_time=event_time,
     )

@@ -12,6 +12,10 @@ A body that has just left rest has ``g = g' = 0``: its first step uses the third
 bodies' decisions are decoupled at an instant, so simultaneous switches (within
 ``SIMULTANEOUS``) are resolved body by body.
 
+The spring envelope (:mod:`~vibrobot_env.dynamics.envelope`) is searched separately, after the
+segment's switch, by :func:`envelope_crossing` within the segment's extent (so the switch search,
+and with it every result that does not hit the envelope, is bit-identical with or without it).
+
 Compiled helpers of the integrator (public within the package, not part of the user API).
 """
 
@@ -22,7 +26,18 @@ import math
 import numba as nb
 import numpy as np
 
-from vibrobot_env.dynamics.layout import MODE1, PHI1, STATUS_DEGENERATE, STATUS_OK, V1, X1, X2
+from vibrobot_env.dynamics.layout import (
+    ENVELOPE_COLLISION,
+    ENVELOPE_NONE,
+    ENVELOPE_OVER_STRETCH,
+    MODE1,
+    PHI1,
+    STATUS_DEGENERATE,
+    STATUS_OK,
+    V1,
+    X1,
+    X2,
+)
 from vibrobot_env.dynamics.segments import contact_force, eval_body, trig_values
 
 #: |g| below which a decreasing switching function is taken as crossing (then Newton-corrected).
@@ -218,3 +233,54 @@ def next_event(coef, w, bnd, same, m0, m1, dep0, dep1, cphi0, sphi0, cphi1, sphi
         if step < MIN_STEP:
             step = MIN_STEP
         tau += step
+
+
+@nb.njit(cache=True)
+def deflection_range(coef, t_end):
+    """``(D0, R)``: over ``[0, t_end]`` the deflection ``d = x2 - x1`` of the segment lies within
+    ``D0 +- R`` (constant part plus the sum of the harmonic amplitudes; the bodies' quadratic
+    parts are equal when both slide and absent otherwise, so ``R`` is usually harmonic only)."""
+    r = abs(coef[1, 1] - coef[0, 1]) * t_end + abs(coef[1, 2] - coef[0, 2]) * t_end * t_end
+    for k in range(3):
+        r += math.hypot(coef[1, 3 + k] - coef[0, 3 + k], coef[1, 6 + k] - coef[0, 6 + k])
+    return coef[1, 0] - coef[0, 0], r
+
+
+@nb.njit(cache=True)
+def envelope_crossing(coef, w, same, t_end, d_min, d_max, d_bound):
+    """First ``tau`` in ``[0, t_end]`` at which the deflection ``d = x2 - x1`` reaches ``d_min``
+    or ``d_max``: ``(tau, ENVELOPE_COLLISION | ENVELOPE_OVER_STRETCH)``, or ``(-1, ENVELOPE_NONE)``
+    if it stays inside, or ``(-2, ENVELOPE_NONE)`` if the search degenerates.
+
+    The same safeguarded search as for a switch: ``g = d - d_min`` and ``g = d_max - d`` with the
+    rigorous bound ``d_bound >= |d''|`` (:func:`~vibrobot_env.dynamics.segments.deflection_bound`)
+    give safe steps that cannot pass a zero, and :func:`crossing` finishes with a Newton step.
+    A segment whose range :func:`deflection_range` stays clear of both limits is skipped.
+    """
+    d0, reach = deflection_range(coef, t_end)
+    margin = 1e-9 + 1e-14 * (abs(coef[0, 0]) + abs(coef[1, 0]))
+    if d0 - reach - margin > d_min and d0 + reach + margin < d_max:
+        return -1.0, ENVELOPE_NONE
+    wt = (w[0], w[1], w[2])
+    tau = 0.0
+    max_iter = MAX_ITER + int(100.0 * t_end)
+    for _ in range(max_iter):
+        trig = trig_values(w, tau, same)
+        xa, va, _, _ = eval_body(coef, 0, tau, wt, trig)
+        xb, vb, _, _ = eval_body(coef, 1, tau, wt, trig)
+        g_low = xb - xa - d_min
+        g_high = d_max - (xb - xa)
+        rate = vb - va
+        c_low = crossing(g_low, rate, tau, False)
+        c_high = crossing(g_high, -rate, tau, False)
+        if c_low < np.inf or c_high < np.inf:
+            if tau + min(c_low, c_high) > t_end:
+                return -1.0, ENVELOPE_NONE
+            if c_low <= c_high:
+                return tau + c_low, ENVELOPE_COLLISION
+            return tau + c_high, ENVELOPE_OVER_STRETCH
+        step = min(safe_step(g_low, rate, d_bound), safe_step(g_high, -rate, d_bound))
+        if step >= t_end - tau:
+            return -1.0, ENVELOPE_NONE
+        tau += max(step, MIN_STEP)
+    return -2.0, ENVELOPE_NONE

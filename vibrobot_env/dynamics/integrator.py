@@ -15,11 +15,16 @@ import math
 import numba as nb
 import numpy as np
 
-from vibrobot_env.dynamics.events import next_event, resolve_start
+from vibrobot_env.dynamics.events import envelope_crossing, next_event, resolve_start
 from vibrobot_env.dynamics.layout import (
+    ENVELOPE_COLLISION,
+    ENVELOPE_NONE,
+    ENVELOPE_OVER_STRETCH,
     MODE1,
     MODE2,
     OUT_AMPLITUDE,
+    OUT_ENVELOPE_EVENT,
+    OUT_EVENT_TIME,
     OUT_MEAN_VELOCITY,
     OUT_N_SWITCHES,
     OUT_STATUS,
@@ -27,6 +32,7 @@ from vibrobot_env.dynamics.layout import (
     OUT_STUCK2,
     PHI1,
     PHI2,
+    STATUS_DEGENERATE,
     STATUS_OK,
     STATUS_TOO_MANY_SWITCHES,
     V1,
@@ -38,6 +44,7 @@ from vibrobot_env.dynamics.segments import (
     amplitude,
     build_segment,
     contact_force,
+    deflection_bound,
     eval_trig,
     position_velocity,
     segment_bounds,
@@ -46,13 +53,20 @@ from vibrobot_env.dynamics.segments import (
 
 @nb.njit(cache=True)
 def integrate(state, speeds, durations, eps, alpha, beta, t_samples, samples, max_switches,
-              events):
+              events, d_min, d_max):
     """Advance ``state`` in place through consecutive constant-speed pieces (documented kernel).
 
     ``samples[i] = (x1, x2, v1, v2, mode1, mode2)`` at ``t_samples[i]`` (time since the call
     start, increasing, within the total duration).  The first ``events.shape[0]`` switches are
     logged as ``events[k] = (time, body, new mode)``.  Returns ``(status, dX, stuck1, stuck2,
-    n_switches)``.
+    n_switches, envelope_event, t_end, n_samples_written, last_piece)``.
+
+    Spring envelope: unless ``d_min = -inf`` and ``d_max = +inf`` (off), the integration stops
+    at the first instant the deflection ``x2 - x1`` reaches ``d_min`` (``ENVELOPE_COLLISION``) or
+    ``d_max`` (``ENVELOPE_OVER_STRETCH``), located like a switch; ``state`` is then the state at
+    that instant, ``t_end`` its time since the call start, ``last_piece`` the piece it fell in
+    and only the samples up to it are written.  A start outside ``(d_min, d_max)`` is an event
+    at ``t_end = 0``.  Without an event ``t_end`` is the total duration.
 
     Per segment: build the closed form, find its first switch (:func:`next_event`), write the
     samples inside it, move the state to its end, apply the switch(es) by the Coulomb law (7)
@@ -72,6 +86,12 @@ def integrate(state, speeds, durations, eps, alpha, beta, t_samples, samples, ma
     n_samples = t_samples.shape[0]
     t_piece = 0.0
     last_piece = durations.shape[0] - 1
+    envelope = d_min > -np.inf or d_max < np.inf
+    if envelope:
+        if state[X2] - state[X1] <= d_min:
+            return STATUS_OK, 0.0, 0.0, 0.0, 0, ENVELOPE_COLLISION, 0.0, 0, 0
+        if state[X2] - state[X1] >= d_max:
+            return STATUS_OK, 0.0, 0.0, 0.0, 0, ENVELOPE_OVER_STRETCH, 0.0, 0, 0
     for piece in range(durations.shape[0]):
         nu1 = speeds[piece, 0]
         nu2 = speeds[piece, 1]
@@ -98,8 +118,18 @@ def integrate(state, speeds, durations, eps, alpha, beta, t_samples, samples, ma
                 math.cos(state[PHI2]), math.sin(state[PHI2]), duration - t_seg, t_periodic,
                 eps, alpha, beta)
             if status != STATUS_OK:
-                return status, 0.0, 0.0, 0.0, n_sw
+                return status, 0.0, 0.0, 0.0, n_sw, ENVELOPE_NONE, 0.0, i_sample, piece
             seg_end = t_event if t_event >= 0.0 else tau
+            hit = ENVELOPE_NONE
+            if envelope and not (m[0] == 0.0 and m[1] == 0.0):
+                # the deflection's crossing of the envelope within this segment, if any
+                t_hit, hit = envelope_crossing(coef, w, same, seg_end, d_min, d_max,
+                                               deflection_bound(coef, w))
+                if t_hit == -2.0:
+                    return STATUS_DEGENERATE, 0.0, 0.0, 0.0, n_sw, hit, 0.0, i_sample, piece
+                if hit != ENVELOPE_NONE:
+                    seg_end = t_hit
+                    t_event = t_hit
             # samples inside this segment
             t_abs0 = t_piece + t_seg
             final = t_event < 0.0 and piece == last_piece  # takes every remaining sample
@@ -127,6 +157,12 @@ def integrate(state, speeds, durations, eps, alpha, beta, t_samples, samples, ma
             t_seg += seg_end
             if t_event < 0.0:
                 break
+            if hit != ENVELOPE_NONE:
+                state[PHI1] = np.fmod(state[PHI1], 2.0 * math.pi)
+                state[PHI2] = np.fmod(state[PHI2], 2.0 * math.pi)
+                dx = 0.5 * (state[X1] + state[X2]) - x_start
+                return (STATUS_OK, dx, stuck[0], stuck[1], n_sw, hit, t_piece + t_seg, i_sample,
+                        piece)
             # the switch(es) at the event instant; bodies are decoupled at an instant
             for b in range(2):
                 if (b == 0 and not ev0) or (b == 1 and not ev1):
@@ -151,42 +187,53 @@ def integrate(state, speeds, durations, eps, alpha, beta, t_samples, samples, ma
                     events[n_sw, 2] = state[MODE1 + b]
                 n_sw += 1
             if n_sw > max_switches:
-                return STATUS_TOO_MANY_SWITCHES, 0.0, 0.0, 0.0, n_sw
+                return (STATUS_TOO_MANY_SWITCHES, 0.0, 0.0, 0.0, n_sw, ENVELOPE_NONE, 0.0,
+                        i_sample, piece)
         t_piece += duration
         # keep angles bounded (the phase shift phi2 - phi1 is preserved modulo 2 pi)
         state[PHI1] = np.fmod(state[PHI1], 2.0 * math.pi)
         state[PHI2] = np.fmod(state[PHI2], 2.0 * math.pi)
     dx = 0.5 * (state[X1] + state[X2]) - x_start
-    return STATUS_OK, dx, stuck[0], stuck[1], n_sw
+    return STATUS_OK, dx, stuck[0], stuck[1], n_sw, ENVELOPE_NONE, t_piece, i_sample, last_piece
 
 
 @nb.njit(cache=True)
-def advance_in_place(state, speeds, durations, eps, alpha, beta, max_switches, out):
+def advance_in_place(state, speeds, durations, eps, alpha, beta, max_switches, d_min, d_max, out):
     """Advance one state through K constant-speed pieces, in place (the env's compiled entry).
 
     ``speeds`` (K, 2) are the rotor speeds ``(nu1, nu2)`` of each piece, ``durations`` (K,)
-    their lengths, ``max_switches`` the switch budget (:func:`switch_budget`).  Writes
-    ``out[OUT_STATUS]`` (``STATUS_*``) and ``out[OUT_N_SWITCHES]``; on success also
-    ``out[OUT_MEAN_VELOCITY]`` (``(X(T) - X(0)) / T``), ``out[OUT_AMPLITUDE]`` (the half
-    deflection's amplitude at the end at the mean rotor speed of the last piece) and
-    ``out[OUT_STUCK1]``, ``out[OUT_STUCK2]`` (fractions of T each body spent stuck).  On
-    failure ``state`` is left unchanged.
+    their lengths, ``max_switches`` the switch budget (:func:`switch_budget`), ``d_min < d_max``
+    the spring envelope of the deflection ``x2 - x1`` (``-inf, +inf``: off, bit-identical to no
+    envelope).  Writes ``out[OUT_STATUS]`` (``STATUS_*``) and ``out[OUT_N_SWITCHES]``; on
+    success also ``out[OUT_MEAN_VELOCITY]`` (``(X(T) - X(0)) / T``), ``out[OUT_AMPLITUDE]`` (the
+    half deflection's amplitude at the end, at the mean rotor speed of the last piece run),
+    ``out[OUT_STUCK1]``, ``out[OUT_STUCK2]`` (fractions of T each body spent stuck),
+    ``out[OUT_ENVELOPE_EVENT]`` (``ENVELOPE_*``) and ``out[OUT_EVENT_TIME]``.  If the envelope
+    is hit, the state is the state at contact, T is the time of the event
+    (``out[OUT_EVENT_TIME]``) and every output refers to ``[0, T]`` (mean velocity 0 for an
+    event at T = 0).  On failure ``state`` is left unchanged.
     """
     empty_t = np.zeros(0)
     empty_s = np.zeros((0, 6))
     empty_e = np.zeros((0, 3))
     work = state.copy()
-    status, dx, st1, st2, n_sw = integrate(work, speeds, durations, eps, alpha, beta,
-                                           empty_t, empty_s, max_switches, empty_e)
+    status, dx, st1, st2, n_sw, hit, t_end, _, last = integrate(
+        work, speeds, durations, eps, alpha, beta, empty_t, empty_s, max_switches, empty_e,
+        d_min, d_max)
     total = 0.0
-    for k in range(durations.shape[0]):
-        total += durations[k]
+    if hit == ENVELOPE_NONE:
+        for k in range(durations.shape[0]):
+            total += durations[k]
+    else:
+        total = t_end
     out[OUT_STATUS] = status
     out[OUT_N_SWITCHES] = n_sw
+    out[OUT_ENVELOPE_EVENT] = hit
+    out[OUT_EVENT_TIME] = t_end if hit != ENVELOPE_NONE else 0.0
     if status != STATUS_OK:
         return
     state[:] = work
-    nu_last = 0.5 * (speeds[-1, 0] + speeds[-1, 1])
+    nu_last = 0.5 * (speeds[last, 0] + speeds[last, 1])
     out[OUT_MEAN_VELOCITY] = dx / total if total > 0.0 else 0.0
     out[OUT_AMPLITUDE] = amplitude(state, nu_last)
     out[OUT_STUCK1] = st1 / total if total > 0.0 else 0.0
@@ -194,8 +241,8 @@ def advance_in_place(state, speeds, durations, eps, alpha, beta, max_switches, o
 
 
 @nb.njit(cache=True, parallel=True)
-def advance_many(states, speeds, durations, eps, alpha, beta, max_switches, out):
+def advance_many(states, speeds, durations, eps, alpha, beta, max_switches, d_min, d_max, out):
     """:func:`advance_in_place` for N systems (rows of every argument) in parallel."""
     for i in nb.prange(states.shape[0]):
         advance_in_place(states[i], speeds[i], durations[i], eps[i], alpha[i], beta[i],
-                         max_switches[i], out[i])
+                         max_switches[i], d_min[i], d_max[i], out[i])

@@ -27,14 +27,25 @@ STATUS_DEGENERATE = 2
 
 #: Slots of the ``out`` array of :func:`~vibrobot_env.dynamics.advance_in_place`: status
 #: (``STATUS_*``), mean velocity of the centre over the interval, spring amplitude at its end,
-#: fraction of the interval each body spent stuck, number of stick/slip switches.
+#: fraction of the interval each body spent stuck, number of stick/slip switches, the spring
+#: envelope event (``ENVELOPE_*``) and its time since the call's start (0 if none).  When the
+#: envelope is hit, "the interval" is the one up to the event.
 OUT_STATUS = 0
 OUT_MEAN_VELOCITY = 1
 OUT_AMPLITUDE = 2
 OUT_STUCK1 = 3
 OUT_STUCK2 = 4
 OUT_N_SWITCHES = 5
-OUT_SIZE = 6
+OUT_ENVELOPE_EVENT = 6
+OUT_EVENT_TIME = 7
+OUT_SIZE = 8
+
+#: Spring envelope events (``out[OUT_ENVELOPE_EVENT]``): none; collision, the deflection
+#: ``x2 - x1`` reached its lower limit (the bodies meet); over-stretch, it reached its upper
+#: limit (the end of the spring's linear range).
+ENVELOPE_NONE = 0
+ENVELOPE_COLLISION = 1
+ENVELOPE_OVER_STRETCH = 2
 
 TWO_PI = 2.0 * math.pi
 

@@ -133,6 +133,17 @@ def segment_bounds(coef, w, bnd):
 
 
 @nb.njit(cache=True)
+def deflection_bound(coef, w):
+    """Rigorous bound ``>= |d''|`` of the spring deflection ``d = x2 - x1`` over the segment
+    (its closed form is the difference of the bodies'; the X parts cancel)."""
+    bound = 2.0 * abs(coef[1, 2] - coef[0, 2])
+    for k in range(3):
+        bound += w[k] * w[k] * math.hypot(coef[1, 3 + k] - coef[0, 3 + k],
+                                          coef[1, 6 + k] - coef[0, 6 + k])
+    return bound
+
+
+@nb.njit(cache=True)
 def eval_trig(w, tau, same, cs, sn):
     """``cs[k] = cos(w_k tau)``, ``sn[k] = sin(w_k tau)``."""
     cs[0] = math.cos(w[0] * tau)

@@ -140,7 +140,8 @@ def env_step(state, a0, a1, p, target, next_target, mem, noise_v, noise_a, obs, 
     durations[0] = t_slew
     durations[1] = duration - t_slew
     out = np.zeros(OUT_SIZE)
-    advance_in_place(state, speeds, durations, eps, alpha, beta, switch_budget(duration), out)
+    advance_in_place(state, speeds, durations, eps, alpha, beta, switch_budget(duration),
+                     -np.inf, np.inf, out)
     aux[0] = out[OUT_STATUS]
     if out[OUT_STATUS] != STATUS_OK:
         return False
