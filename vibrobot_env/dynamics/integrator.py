@@ -112,11 +112,18 @@ def integrate(state, speeds, durations, eps, alpha, beta, t_samples, samples, ma
             build_segment(state, nu1, nu2, eps, alpha, beta, coef, w)
             segment_bounds(coef, w, bnd)
             m = (state[MODE1], state[MODE2])
+            # rotor angles enter the search only through a stuck body's friction margins
+            cphi0 = sphi0 = cphi1 = sphi1 = 0.0
+            if m[0] == 0.0:
+                cphi0 = math.cos(state[PHI1])
+                sphi0 = math.sin(state[PHI1])
+            if m[1] == 0.0:
+                cphi1 = math.cos(state[PHI2])
+                sphi1 = math.sin(state[PHI2])
             status, tau, t_event, ev0, ev1 = next_event(
                 coef, w, bnd, same, m[0], m[1], m[0] != 0.0 and state[V1] == 0.0,
-                m[1] != 0.0 and state[V2] == 0.0, math.cos(state[PHI1]), math.sin(state[PHI1]),
-                math.cos(state[PHI2]), math.sin(state[PHI2]), duration - t_seg, t_periodic,
-                eps, alpha, beta)
+                m[1] != 0.0 and state[V2] == 0.0, cphi0, sphi0, cphi1, sphi1, duration - t_seg,
+                t_periodic, eps, alpha, beta)
             if status != STATUS_OK:
                 return status, 0.0, 0.0, 0.0, n_sw, ENVELOPE_NONE, 0.0, i_sample, piece
             seg_end = t_event if t_event >= 0.0 else tau

@@ -115,21 +115,43 @@ def build_segment(state, nu1, nu2, eps, alpha, beta, coef, w):
 
 
 @nb.njit(cache=True)
+def harmonic_amplitude(c, s):
+    """``hypot(c, s)``, exactly 0 without the call for an absent harmonic."""
+    return 0.0 if c == 0.0 and s == 0.0 else math.hypot(c, s)
+
+
+@nb.njit(cache=True)
+def body_bounds(coef, w, b, amp0, amp1, amp2):
+    """``(|a|, |a'|, |a''|)`` bounds of body b from its harmonic amplitudes."""
+    acc = 2.0 * abs(coef[b, 2])
+    jerk = 0.0
+    snap = 0.0
+    for k, amp in ((0, amp0), (1, amp1), (2, amp2)):
+        wk2 = w[k] * w[k]
+        acc += wk2 * amp
+        jerk += wk2 * w[k] * amp
+        snap += wk2 * wk2 * amp
+    return acc, jerk, snap
+
+
+@nb.njit(cache=True)
 def segment_bounds(coef, w, bnd):
-    """Rigorous bounds per body: bnd[b, 0] >= |a|, bnd[b, 1] >= |a'|, bnd[b, 2] >= |a''|."""
-    for b in range(2):
-        acc = 2.0 * abs(coef[b, 2])
-        jerk = 0.0
-        snap = 0.0
-        for k in range(3):
-            amp = math.hypot(coef[b, 3 + k], coef[b, 6 + k])
-            wk2 = w[k] * w[k]
-            acc += wk2 * amp
-            jerk += wk2 * w[k] * amp
-            snap += wk2 * wk2 * amp
-        bnd[b, 0] = acc
-        bnd[b, 1] = jerk
-        bnd[b, 2] = snap
+    """Rigorous bounds per body: bnd[b, 0] >= |a|, bnd[b, 1] >= |a'|, bnd[b, 2] >= |a''|.
+
+    The harmonic amplitudes ``hypot(C_k, S_k)`` are computed once per distinct pair (a stuck
+    body has none, and the spring mode's pair of body 2 mirrors body 1's when both slide).
+    """
+    a0 = harmonic_amplitude(coef[0, 3], coef[0, 6])
+    a1 = harmonic_amplitude(coef[0, 4], coef[0, 7])
+    a2 = harmonic_amplitude(coef[0, 5], coef[0, 8])
+    bnd[0, 0], bnd[0, 1], bnd[0, 2] = body_bounds(coef, w, 0, a0, a1, a2)
+    b0 = harmonic_amplitude(coef[1, 3], coef[1, 6])
+    b1 = harmonic_amplitude(coef[1, 4], coef[1, 7])
+    if coef[1, 5] == -coef[0, 5] and coef[1, 8] == -coef[0, 8]:
+        b2 = a2
+    else:
+        b2 = harmonic_amplitude(coef[1, 5], coef[1, 8])
+    bnd[1, 0], bnd[1, 1], bnd[1, 2] = body_bounds(coef, w, 1, b0, b1, b2)
 
 
 @nb.njit(cache=True)
@@ -161,7 +183,9 @@ def eval_trig(w, tau, same, cs, sn):
 @nb.njit(cache=True)
 def trig_values(w, tau, same):
     """``(cos, sin)`` of ``w_k tau`` for k = 0, 1, 2 as six scalars (for the event search, which
-    keeps them in registers: no stores in its loop)."""
+    keeps them in registers: no stores in its loop).  Exact shortcut at ``tau = 0``."""
+    if tau == 0.0:
+        return 1.0, 0.0, 1.0, 0.0, 1.0, 0.0
     c0 = math.cos(w[0] * tau)
     s0 = math.sin(w[0] * tau)
     if same:
