@@ -38,7 +38,7 @@ from vibrobot_env.dynamics.layout import (
     X1,
     X2,
 )
-from vibrobot_env.dynamics.segments import contact_force, eval_body, trig_values
+from vibrobot_env.dynamics.segments import contact_force, deflection_bound, eval_body, trig_values
 
 #: |g| below which a decreasing switching function is taken as crossing (then Newton-corrected).
 G_TOL = 1e-11
@@ -236,31 +236,38 @@ def next_event(coef, w, bnd, same, m0, m1, dep0, dep1, cphi0, sphi0, cphi1, sphi
 
 
 @nb.njit(cache=True)
-def deflection_range(coef, t_end):
-    """``(D0, R)``: over ``[0, t_end]`` the deflection ``d = x2 - x1`` of the segment lies within
-    ``D0 +- R`` (constant part plus the sum of the harmonic amplitudes; the bodies' quadratic
-    parts are equal when both slide and absent otherwise, so ``R`` is usually harmonic only)."""
-    r = abs(coef[1, 1] - coef[0, 1]) * t_end + abs(coef[1, 2] - coef[0, 2]) * t_end * t_end
+def deflection_clear(coef, t_end, d_min, d_max, exact):
+    """True if the deflection ``d = x2 - x1`` of the segment provably stays inside
+    ``(d_min, d_max)`` on ``[0, t_end]``: its constant part plus or minus a bound on the rest
+    (harmonic amplitudes, ``|C| + |S|`` or with ``exact`` the sharper ``hypot(C, S)``; the
+    bodies' quadratic parts are equal when both slide and absent otherwise) clears both limits
+    with a margin for rounding."""
+    reach = abs(coef[1, 1] - coef[0, 1]) * t_end + abs(coef[1, 2] - coef[0, 2]) * t_end * t_end
     for k in range(3):
-        r += math.hypot(coef[1, 3 + k] - coef[0, 3 + k], coef[1, 6 + k] - coef[0, 6 + k])
-    return coef[1, 0] - coef[0, 0], r
+        dc = coef[1, 3 + k] - coef[0, 3 + k]
+        ds = coef[1, 6 + k] - coef[0, 6 + k]
+        reach += math.hypot(dc, ds) if exact else abs(dc) + abs(ds)
+    d0 = coef[1, 0] - coef[0, 0]
+    margin = 1e-9 + 1e-14 * (abs(coef[0, 0]) + abs(coef[1, 0]))
+    return d0 - reach - margin > d_min and d0 + reach + margin < d_max
 
 
 @nb.njit(cache=True)
-def envelope_crossing(coef, w, same, t_end, d_min, d_max, d_bound):
+def envelope_crossing(coef, w, same, t_end, d_min, d_max):
     """First ``tau`` in ``[0, t_end]`` at which the deflection ``d = x2 - x1`` reaches ``d_min``
     or ``d_max``: ``(tau, ENVELOPE_COLLISION | ENVELOPE_OVER_STRETCH)``, or ``(-1, ENVELOPE_NONE)``
     if it stays inside, or ``(-2, ENVELOPE_NONE)`` if the search degenerates.
 
     The same safeguarded search as for a switch: ``g = d - d_min`` and ``g = d_max - d`` with the
-    rigorous bound ``d_bound >= |d''|`` (:func:`~vibrobot_env.dynamics.segments.deflection_bound`)
-    give safe steps that cannot pass a zero, and :func:`crossing` finishes with a Newton step.
-    A segment whose range :func:`deflection_range` stays clear of both limits is skipped.
+    rigorous bound ``>= |d''|`` of :func:`~vibrobot_env.dynamics.segments.deflection_bound` give
+    safe steps that cannot pass a zero, and :func:`crossing` finishes with a Newton step.  A
+    segment that :func:`deflection_clear` proves inside is skipped (the common case).
     """
-    d0, reach = deflection_range(coef, t_end)
-    margin = 1e-9 + 1e-14 * (abs(coef[0, 0]) + abs(coef[1, 0]))
-    if d0 - reach - margin > d_min and d0 + reach + margin < d_max:
+    if deflection_clear(coef, t_end, d_min, d_max, False):
         return -1.0, ENVELOPE_NONE
+    if deflection_clear(coef, t_end, d_min, d_max, True):
+        return -1.0, ENVELOPE_NONE
+    d_bound = deflection_bound(coef, w)
     wt = (w[0], w[1], w[2])
     tau = 0.0
     max_iter = MAX_ITER + int(100.0 * t_end)

@@ -44,7 +44,6 @@ from vibrobot_env.dynamics.segments import (
     amplitude,
     build_segment,
     contact_force,
-    deflection_bound,
     eval_trig,
     position_velocity,
     segment_bounds,
@@ -130,8 +129,7 @@ def integrate(state, speeds, durations, eps, alpha, beta, t_samples, samples, ma
             hit = ENVELOPE_NONE
             if envelope and not (m[0] == 0.0 and m[1] == 0.0):
                 # the deflection's crossing of the envelope within this segment, if any
-                t_hit, hit = envelope_crossing(coef, w, same, seg_end, d_min, d_max,
-                                               deflection_bound(coef, w))
+                t_hit, hit = envelope_crossing(coef, w, same, seg_end, d_min, d_max)
                 if t_hit == -2.0:
                     return STATUS_DEGENERATE, 0.0, 0.0, 0.0, n_sw, hit, 0.0, i_sample, piece
                 if hit != ENVELOPE_NONE:
