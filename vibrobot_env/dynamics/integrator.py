@@ -67,10 +67,11 @@ def integrate(state, speeds, durations, eps, alpha, beta, t_samples, samples, ma
     and only the samples up to it are written.  A start outside ``(d_min, d_max)`` is an event
     at ``t_end = 0``.  Without an event ``t_end`` is the total duration.
 
-    Per segment: build the closed form, find its first switch (:func:`next_event`), write the
-    samples inside it, move the state to its end, apply the switch(es) by the Coulomb law (7)
-    inline.  The sample, segment-end and switch steps stay inline on purpose: as separate
-    compiled functions they cost 14 % (``inline="always"``) to 50 % of the speed (measured).
+    Per segment: build the closed form, find its first switch (:func:`next_event`) and, with
+    an envelope, an earlier crossing of it (:func:`envelope_crossing`), write the samples
+    inside the segment, move the state to its end, apply the switch(es) by the Coulomb law (7).
+    The sample, segment-end and switch steps stay inline on purpose: as separate compiled
+    functions they cost about 14 % of the speed even with ``inline="always"`` (measured).
     """
     n_log = events.shape[0]
     coef = np.zeros((2, 11))
