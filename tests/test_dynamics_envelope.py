@@ -75,6 +75,14 @@ def test_envelope_is_validated(bad):
         SpringEnvelope(5.0, bad)
 
 
+def test_envelope_from_physical_lengths():
+    env = SpringEnvelope.from_physical(0.3, 0.6, l=0.03)  # metres, rotor arm 3 cm
+    assert env.rest_length == pytest.approx(10.0) and env.max_stretch == pytest.approx(20.0)
+    assert (env.d_min, env.d_max) == (-env.rest_length, env.max_stretch)
+    with pytest.raises(ValueError, match="l must be"):
+        SpringEnvelope.from_physical(0.3, 0.6, l=0.0)
+
+
 def test_envelope_argument_must_be_an_envelope():
     with pytest.raises(TypeError, match="SpringEnvelope"):
         simulate(PROTO, math.pi, 1, [0.0, 1.0], envelope=(5.0, 5.0))

@@ -24,6 +24,11 @@ location and the Coulomb decisions), :mod:`.integrator` (the compiled integrator
 (:class:`SpringEnvelope`), :mod:`.api` (:func:`simulate`, :func:`advance`,
 :func:`advance_batch` and their result types).
 
+Note for developers: numba's on-disk cache (``cache=True``) keys a compiled function on its
+own file only, so after editing one module of this package the cached callers in the other
+modules may still hold the old code.  Delete ``vibrobot_env/dynamics/__pycache__/*.nb[ic]``
+after such an edit (an installed package is not affected).
+
 State layout
 ------------
 A state is a float64 array of length :data:`STATE_SIZE` = 8::

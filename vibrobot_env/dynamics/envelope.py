@@ -56,6 +56,18 @@ class SpringEnvelope:
                 raise ValueError(f"{name} must be finite and > 0, got {value!r}")
             object.__setattr__(self, name, value)
 
+    @classmethod
+    def from_physical(cls, rest_length: float, max_stretch: float, l: float) -> SpringEnvelope:
+        """From lengths in metres: ``rest_length`` and ``max_stretch`` divided by the rotor
+        arm ``l`` [m], the length unit of eq. (5) (as in :meth:`VibroParams.from_physical`)."""
+        try:
+            arm = float(l)
+        except (TypeError, ValueError):
+            raise ValueError(f"l must be a real number [m], got {l!r}") from None
+        if not math.isfinite(arm) or arm <= 0.0:
+            raise ValueError(f"l must be finite and > 0 [m], got {l!r}")
+        return cls(float(rest_length) / arm, float(max_stretch) / arm)
+
     @property
     def d_min(self) -> float:
         """Lower limit of ``x2 - x1``: ``-rest_length`` (collision)."""
