@@ -16,6 +16,8 @@ import numpy as np
 
 from vibrobot_env.dynamics import (
     OUT_AMPLITUDE,
+    OUT_ENVELOPE_EVENT,
+    OUT_EVENT_TIME,
     OUT_MEAN_VELOCITY,
     OUT_N_SWITCHES,
     OUT_SIZE,
@@ -69,11 +71,14 @@ from vibrobot_env.envs.layout import (
     P_AMPLITUDE_SCALE,
     P_BETA,
     P_CONTROL_CHANGE_WEIGHT,
+    P_DEFLECTION_MAX,
+    P_DEFLECTION_MIN,
     P_DELTA,
     P_EPS,
     P_PERIODS_PER_STEP,
     P_PHASE_SLEW,
     P_STANDING_STILL_BASELINE,
+    P_TERMINAL_PENALTY,
     P_VELOCITY_SCALE,
     R_MEMORY,
     R_NOISE,
@@ -213,16 +218,26 @@ def step_copy(record, action, targets, obs):
     speeds[n_pieces - 1, 1] = nu
     durations[n_pieces - 1] = duration - t_slew
     out[:] = 0.0
-    advance_in_place(state, speeds, durations, eps, alpha, beta, switch_budget(duration), out)
+    advance_in_place(state, speeds, durations, eps, alpha, beta, switch_budget(duration),
+                     params[P_DEFLECTION_MIN], params[P_DEFLECTION_MAX], out)
     status = int(out[OUT_STATUS])
     outputs[O_STATUS] = status
     if status != STATUS_OK:
         return status
+    # at the envelope (v1) the integration stopped at the contact instant: the interval ends
+    # there, its measurements cover [0, event time] and the state is the state at contact
+    event = int(out[OUT_ENVELOPE_EVENT])
+    if event != TERMINAL_NONE:
+        duration = out[OUT_EVENT_TIME]
     v = out[OUT_MEAN_VELOCITY]
     amp = out[OUT_AMPLITUDE]
     stuck = 0.5 * (out[OUT_STUCK1] + out[OUT_STUCK2])
     reward = -abs(v - target) / v_scale
-    if params[P_STANDING_STILL_BASELINE] > 0.0:
+    if event != TERMINAL_NONE:
+        # the improvement over standing still is forfeited and the penalty lost: ending the
+        # episode scores below standing still for the rest of it (whose return is 0)
+        reward -= params[P_TERMINAL_PENALTY]
+    elif params[P_STANDING_STILL_BASELINE] > 0.0:
         # v1: the improvement over standing still (which scores -|target| / v_top)
         reward += abs(target) / v_scale
     weight = params[P_CONTROL_CHANGE_WEIGHT]
@@ -251,7 +266,7 @@ def step_copy(record, action, targets, obs):
     outputs[O_PHASE_COMMAND] = phase_target
     outputs[O_TARGET] = target
     outputs[O_TIME] = memory[M_TIME]
-    outputs[O_TERMINAL_EVENT] = TERMINAL_NONE
+    outputs[O_TERMINAL_EVENT] = event
     return STATUS_OK
 
 

@@ -28,7 +28,13 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
-from vibrobot_env.dynamics import OUT_SIZE, STATE_SIZE
+from vibrobot_env.dynamics import (
+    ENVELOPE_COLLISION,
+    ENVELOPE_NONE,
+    ENVELOPE_OVER_STRETCH,
+    OUT_SIZE,
+    STATE_SIZE,
+)
 
 # ----------------------------------------------------------------------------- parameters
 #: Names of the per-copy parameter slots, in slot order.
@@ -76,7 +82,8 @@ OUTPUT_SLOTS = (
  O_TERMINAL_EVENT, O_DEFLECTION) = range(len(OUTPUT_SLOTS))
 #: ``outputs[O_TERMINAL_EVENT]``: the episode goes on, the bodies collided, the spring left
 #: its linear range (the codes of the exact core's envelope events).
-TERMINAL_NONE, TERMINAL_COLLISION, TERMINAL_OVER_STRETCH = 0, 1, 2
+TERMINAL_NONE, TERMINAL_COLLISION, TERMINAL_OVER_STRETCH = (ENVELOPE_NONE, ENVELOPE_COLLISION,
+                                                          ENVELOPE_OVER_STRETCH)
 TERMINAL_EVENTS = {TERMINAL_NONE: None, TERMINAL_COLLISION: "collision",
                    TERMINAL_OVER_STRETCH: "over_stretch"}
 N_OUTPUT = len(OUTPUT_SLOTS)
