@@ -66,7 +66,7 @@ def test_schema_validator_rejects_broken_results(tiny_results):
     data["schema_version"] = 99
     with pytest.raises(ValueError, match="schema_version"):
         validate_results(data)
-    assert JSON_SCHEMA["properties"]["schema_version"]["const"] == 1
+    assert JSON_SCHEMA["properties"]["schema_version"]["const"] == 2  # 2: collisions, max_deflection
 
 
 def test_benchmark_is_deterministic(tiny_results):

@@ -26,6 +26,7 @@ from vibrobot_env.averaged import (
 from vibrobot_env.controls import Controls
 from vibrobot_env.dynamics import (
     STATE_SIZE,
+    SpringEnvelope,
     StepResult,
     SwitchAccumulationError,
     Trajectory,
@@ -42,6 +43,7 @@ __all__ = [
     "STATE_SIZE",
     "AveragedTrajectory",
     "Controls",
+    "SpringEnvelope",
     "SteadyState",
     "StepResult",
     "SwitchAccumulationError",

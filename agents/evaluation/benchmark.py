@@ -40,12 +40,19 @@ target, ``v_top`` the env's top steady speed of the nominal plant):
   ``settled_fraction``, the fraction of segments that did settle;
 * ``control_changes``: number of steps whose command differs from the previous step's (phase
   command by more than ``phase_change_tol`` rad, or another detuning sign); ``sign_changes``
-  counts the detuning-sign flips alone.
+  counts the detuning-sign flips alone;
+* ``collisions``: episodes that ended at the spring envelope of VibroBot-v1 (the bodies met,
+  or the spring left its linear range), a count per group and over the suite.  Such an
+  episode is not integrated past the contact; each step it lost is scored as standing still
+  (``v_k = 0``, so ``e_k = |r_k| / v_top``), never better than standing still would have been;
+* ``max_deflection``: the largest spring deflection ``|x2 - x1|`` (units of l) at the end of
+  any interval, the largest over a group and over the suite.
 
-``overall`` is the unweighted mean of a metric over the groups; ``ratio_to_averaged`` divides
+``overall`` is the unweighted mean of a metric over the groups (the sum of ``collisions``,
+the largest ``max_deflection``); ``ratio_to_averaged`` divides
 a policy's ``mean_abs_error`` by :class:`~agents.controllers.AveragedModelController`'s.
 
-JSON output (``schema_version`` 1)
+JSON output (``schema_version`` 2)
 ---------------------------------
 ::
 
@@ -61,6 +68,7 @@ JSON output (``schema_version`` 1)
       "results": {policy: {group or "overall": {"mean_abs_error", "steady_state_error",
                                                  "settling_time", "settled_fraction",
                                                  "control_changes", "sign_changes",
+                                                 "collisions", "max_deflection",
                                                  "n_episodes"}}},
       "ratio_to_averaged": {policy: {group or "overall": float}},
       "targets": {"ppo": {"max_ratio": 0.6, "ratio": float | null, "met": bool | null},
@@ -82,7 +90,7 @@ import numpy as np
 
 from agents.evaluation.metrics import tracking_metrics
 from agents.evaluation.rollout import Episode, Rollout, rollout
-from agents.evaluation.schema import METRICS, SCHEMA_VERSION, validate_results
+from agents.evaluation.schema import METRIC_AGGREGATES, METRICS, SCHEMA_VERSION, validate_results
 from agents.evaluation.suite import Group, Suite, default_suite
 
 __all__ = ["METRICS", "TARGETS", "run_benchmark"]
@@ -111,7 +119,7 @@ def _run_policy(policy: Any, groups: list[tuple[Group, list[Episode]]], suite: S
             progress(name, group.name)
         ro = rollout(policy, episodes, group.config, steps=group.steps)
         m = tracking_metrics(ro, suite.settle_band, suite.steady_window, suite.phase_change_tol)
-        res: dict[str, Any] = {k: float(np.mean(m[k])) for k in METRICS}
+        res: dict[str, Any] = {k: _aggregate(k, m[k]) for k in METRICS}
         res["n_episodes"] = len(episodes)
         results[group.name] = res
         episodes_out[group.name] = {
@@ -121,10 +129,16 @@ def _run_policy(policy: Any, groups: list[tuple[Group, list[Episode]]], suite: S
                        for p in ro.params],
         }
         rollouts[group.name] = ro
-    results["overall"] = {k: float(np.mean([results[g.name][k] for g in suite.groups]))
+    results["overall"] = {k: _aggregate(k, [results[g.name][k] for g in suite.groups])
                           for k in METRICS}
     results["overall"]["n_episodes"] = sum(len(e) for _, e in groups)
     return results, episodes_out, rollouts
+
+
+def _aggregate(metric: str, values: Any) -> float:
+    """Episodes -> group, groups -> overall: mean, or sum / max (schema.METRIC_AGGREGATES)."""
+    how = METRIC_AGGREGATES.get(metric, "mean")
+    return float({"mean": np.mean, "sum": np.sum, "max": np.max}[how](values))
 
 
 def _ratios_and_targets(results: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:

@@ -74,5 +74,7 @@ def tracking_metrics(ro: Rollout, settle_band: float = SETTLE_BAND,
         "settled_fraction": settled_frac,
         "control_changes": changes,
         "sign_changes": dsign.sum(axis=1).astype(np.float64),
+        "collisions": (ro.terminal_event != 0).astype(np.float64),
+        "max_deflection": np.abs(ro.deflection).max(axis=1),
         "segments": n_seg,
     }

@@ -22,7 +22,8 @@ def results_table(data: dict[str, Any]) -> Any:
                   f"errors / v_top; settling band {suite['settle_band']:g})")
     for col, just in (("policy", "left"), ("group", "left"), ("mean |e|", "right"),
                       ("x averaged", "right"), ("steady |e|", "right"), ("settle t", "right"),
-                      ("settled", "right"), ("changes", "right"), ("sign flips", "right")):
+                      ("settled", "right"), ("changes", "right"), ("sign flips", "right"),
+                      ("collisions", "right"), ("max |x2-x1|", "right")):
         table.add_column(col, justify=just)
     groups = [g["name"] for g in suite["groups"]] + ["overall"]
     for pi, (pname, res) in enumerate(data["results"].items()):
@@ -34,7 +35,8 @@ def results_table(data: dict[str, Any]) -> Any:
                           "" if ratio is None else f"{ratio:.2f}",
                           f"{r['steady_state_error']:.4f}", f"{r['settling_time']:.0f}",
                           f"{100 * r['settled_fraction']:.0f}%", f"{r['control_changes']:.1f}",
-                          f"{r['sign_changes']:.1f}", style=style,
+                          f"{r['sign_changes']:.1f}", f"{r['collisions']:.0f}",
+                          f"{r['max_deflection']:.1f}", style=style,
                           end_section=gi == len(groups) - 1 and pi < len(data["results"]) - 1)
     return table
 

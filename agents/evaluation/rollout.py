@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vibrobot_env.envs import VibroBotEngine, check_action
-from vibrobot_env.envs.layout import O_PHASE_COMMAND
+from vibrobot_env.envs.layout import O_PHASE_COMMAND, O_TERMINAL_EVENT, TERMINAL_NONE
 from vibrobot_env.params import VibroParams
 
 __all__ = ["Episode", "Rollout", "rollout"]
@@ -55,8 +55,15 @@ class Rollout:
     target, ``phase_command`` the commanded phase shift [rad] in [0, pi], ``phase`` the actual
     (folded) phase shift at the interval's end, ``sign`` the detuning sign, ``time`` the time at
     the interval's end, ``amplitude`` the spring amplitude, ``stuck`` the stuck fraction,
-    ``reward`` the env's reward.  ``params`` lists each episode's plant; ``v_top`` is the env's
-    velocity normaliser.
+    ``reward`` the env's reward, ``deflection`` the spring deflection ``x2 - x1`` at the
+    interval's end.  ``params`` lists each episode's plant; ``v_top`` is the env's velocity
+    normaliser.
+
+    An episode that ended at the envelope (v1) has ``terminal_event[i]`` (the layout's
+    TERMINAL_* code, 0 for none) and ``terminal_step[i]`` (the step it ended on, -1 for none);
+    after that step it is not integrated further (the model is not the robot there) and is
+    recorded as standing still: velocity 0 against the schedule's targets, so that the steps
+    it lost score exactly as standing still would (:mod:`agents.evaluation.benchmark`).
     """
 
     velocity: NDArray[np.float64]
@@ -72,6 +79,18 @@ class Rollout:
     v_top: float
     wall_time: float = 0.0
     episodes: list[Episode] = field(default_factory=list)
+    deflection: NDArray[np.float64] | None = None
+    terminal_event: NDArray[np.int64] | None = None
+    terminal_step: NDArray[np.int64] | None = None
+
+    def __post_init__(self) -> None:
+        n = self.velocity.shape[0]
+        if self.deflection is None:
+            self.deflection = np.zeros_like(self.velocity)
+        if self.terminal_event is None:
+            self.terminal_event = np.zeros(n, dtype=np.int64)
+        if self.terminal_step is None:
+            self.terminal_step = np.full(n, -1, dtype=np.int64)
 
     @property
     def n_episodes(self) -> int:
@@ -98,7 +117,10 @@ def rollout(policy: Any, episodes: list[Episode], config: dict[str, Any] | None 
         core.reset_one(i, seed=ep.seed, options=ep.options())
     obs = core.obs.copy()
     rec = {k: np.zeros((n, t_steps)) for k in ("velocity", "target", "phase_command", "phase",
-                                                "sign", "time", "amplitude", "stuck", "reward")}
+                                                "sign", "time", "amplitude", "stuck", "reward",
+                                                "deflection")}
+    terminal_event = np.zeros(n, dtype=np.int64)
+    terminal_step = np.full(n, -1, dtype=np.int64)
     state = None
     starts = np.ones(n, dtype=np.bool_)
     for k in range(t_steps):
@@ -106,10 +128,16 @@ def rollout(policy: Any, episodes: list[Episode], config: dict[str, Any] | None 
                                         deterministic=deterministic)
         starts = np.zeros(n, dtype=np.bool_)
         acts = check_action(np.asarray(actions, dtype=np.float64).reshape(n, 2), n)
-        obs, rewards, _, _ = core.step_all(acts)
+        ended = terminal_step >= 0
+        obs, rewards, _, _ = core.step_all(acts, active=~ended if ended.any() else None)
         info = core.infos()
-        rec["velocity"][:, k] = info["mean_velocity"]
-        rec["target"][:, k] = info["target"]
+        hit = ~ended & (core.outputs[:, O_TERMINAL_EVENT] != TERMINAL_NONE)
+        terminal_event[hit] = core.outputs[hit, O_TERMINAL_EVENT].astype(np.int64)
+        terminal_step[hit] = k
+        rec["velocity"][:, k] = np.where(ended, 0.0, info["mean_velocity"])
+        rec["target"][:, k] = np.where(ended, core.targets[:, min(k, core.targets.shape[1] - 1)],
+                                       info["target"])
+        rec["deflection"][:, k] = info["deflection"]
         rec["phase_command"][:, k] = core.outputs[:, O_PHASE_COMMAND]
         rec["phase"][:, k] = info["phase_shift"]
         rec["sign"][:, k] = info["detuning_sign"]
@@ -119,5 +147,6 @@ def rollout(policy: Any, episodes: list[Episode], config: dict[str, Any] | None 
         rec["reward"][:, k] = rewards
     wall = _time.perf_counter() - t0
     rec["sign"] = rec["sign"].astype(np.int64)
-    return Rollout(**rec, params=list(core.episode_params), v_top=float(core.scales.velocity),
+    return Rollout(**rec, terminal_event=terminal_event, terminal_step=terminal_step,
+                   params=list(core.episode_params), v_top=float(core.scales.velocity),
                    wall_time=wall, episodes=list(episodes))

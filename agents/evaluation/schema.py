@@ -8,12 +8,16 @@ from __future__ import annotations
 import json
 from typing import Any
 
-__all__ = ["JSON_SCHEMA", "METRICS", "SCHEMA_VERSION", "validate_results"]
+__all__ = ["JSON_SCHEMA", "METRICS", "METRIC_AGGREGATES", "SCHEMA_VERSION", "validate_results"]
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2  # 2: VibroBot-v1, collisions and max_deflection
 #: Metrics reported per policy and group (see :mod:`agents.evaluation.benchmark`).
 METRICS = ("mean_abs_error", "steady_state_error", "settling_time", "settled_fraction",
-           "control_changes", "sign_changes")
+           "control_changes", "sign_changes", "collisions", "max_deflection")
+#: How a metric goes from episodes to a group and from groups to "overall": the mean, except
+#: ``collisions`` (episodes that ended at the envelope: a count) and ``max_deflection`` (the
+#: largest |x2 - x1| in units of l).
+METRIC_AGGREGATES = {"collisions": "sum", "max_deflection": "max"}
 
 _NUM = {"type": "number"}
 _NUM_OR_NULL = {"type": ["number", "null"]}
