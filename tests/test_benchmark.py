@@ -142,3 +142,33 @@ def test_cli_benchmark(tmp_path):
     rc = main(["benchmark", "--suite", str(suite), "--ppo", str(tmp_path / "missing.zip"),
                "--out", str(out)])
     assert rc == 2
+
+
+class SignToggling:
+    """Open loop: phi0 = pi with the detuning sign flipped every step (v0's resonance exploit)."""
+
+    def __init__(self):
+        self.k = 0
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        n = observation.shape[0]
+        self.k += 1
+        return np.tile(np.array([1.0, 1.0 if self.k % 2 else -1.0], dtype=np.float32), (n, 1)), None
+
+
+def test_sign_toggling_terminates_in_every_episode_of_the_suite():
+    from agents.evaluation.benchmark import velocity_range
+    from agents.evaluation.rollout import rollout
+    from agents.evaluation.suite import default_suite
+
+    suite = default_suite()
+    _, v_range = velocity_range(suite)
+    for group in suite.groups:
+        episodes = group.episodes(v_range, suite.seed_base)
+        ro = rollout(SignToggling(), episodes, group.config, steps=group.steps)
+        assert (ro.terminal_step >= 0).all(), group.name
+        assert ro.terminal_step.max() < 20
+        # the lost steps are scored as standing still: e = |target| / v_top
+        i = int(np.argmax(ro.terminal_step))
+        after = slice(ro.terminal_step[i] + 1, None)
+        np.testing.assert_array_equal(ro.velocity[i, after], 0.0)

@@ -93,13 +93,15 @@ from agents.evaluation.rollout import Episode, Rollout, rollout
 from agents.evaluation.schema import METRIC_AGGREGATES, METRICS, SCHEMA_VERSION, validate_results
 from agents.evaluation.suite import Group, Suite, default_suite
 
-__all__ = ["METRICS", "TARGETS", "run_benchmark"]
+__all__ = ["METRICS", "TARGETS", "run_benchmark", "velocity_range"]
 
 #: The project's targets: policy -> largest allowed mean_abs_error ratio to the averaged model.
 TARGETS = {"ppo": 0.6, "feedback": 0.5}
 
 
-def _v_range(suite: Suite) -> tuple[float, tuple[float, float]]:
+def velocity_range(suite: Suite) -> tuple[float, tuple[float, float]]:
+    """``(v_top, (v_lo, v_hi))`` of the suite: the nominal plant's top speed and the target
+    range ``range_fraction * [v_min, v_max]`` of its exact map."""
     from vibrobot_env.envs import VibroBotEngine
 
     core = VibroBotEngine(1, None)
@@ -181,7 +183,7 @@ def run_benchmark(policies: dict[str, Any], suite: Suite | None = None, command:
     """
     suite = default_suite() if suite is None else suite
     t0 = time.perf_counter()
-    v_top, v_range = _v_range(suite)
+    v_top, v_range = velocity_range(suite)
     groups = [(g, g.episodes(v_range, suite.seed_base)) for g in suite.groups]
     results: dict[str, Any] = {}
     episodes_out: dict[str, Any] = {}

@@ -20,6 +20,7 @@ from __future__ import annotations
 import numpy as np
 
 from agents.evaluation.rollout import Episode
+from vibrobot_env.envs.targets import random_step_values
 
 EVAL_SEED = 1_000_000
 TUNING_SEED = 2_000_000
@@ -59,18 +60,8 @@ def step_episodes(n: int, seed: int, v_range: tuple[float, float], steps: int,
         if j < len(fixed):
             values = [float(x) for x in fixed[j]]
         else:
-            values = [float(rng.uniform(lo, hi))]
-            while len(values) < n_changes + 1:
-                prev = values[-1]
-                forward = prev >= 0.0
-                if rng.uniform() < reversal_probability:
-                    forward = not forward
-                a, b = (max(lo, 0.0), hi) if forward else (lo, min(hi, 0.0))
-                for _ in range(100):
-                    value = float(rng.uniform(a, b))
-                    if abs(value - prev) >= gap:
-                        break
-                values.append(value)
+            values = random_step_values(rng, n_changes + 1, lo, hi, reversal_probability,
+                                        min_gap=gap)
         sched = [(k * hold, v) for k, v in enumerate(values)]
         out.append(Episode(sched, seed + j,
                            label=f"{label} " + " > ".join(f"{v:+.2f}" for v in values)))
