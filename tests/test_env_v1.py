@@ -275,3 +275,25 @@ def test_v0_reproduces_the_first_build_bit_for_bit():
 def test_env_ids():
     assert vibrobot_env.ENV_ID == ENV_ID
     assert "vibrobot_env/VibroBot-v0" in gym.registry
+
+
+def test_invalid_slew_is_refused_before_the_exact_map_is_computed(monkeypatch):
+    from vibrobot_env.envs import engine as engine_module
+
+    def no_map(params):
+        raise AssertionError("the exact map was computed before the config was validated")
+
+    monkeypatch.setattr(engine_module, "plant_scales", no_map)
+    with pytest.raises(ValueError, match="domain_randomization"):
+        VibroBotEnv(config={"plant": {"eps": 0.06},
+                            "domain_randomization": {"alpha": [0.40, 0.50]}})
+
+
+def test_failure_messages_say_what_failed():
+    from vibrobot_env.dynamics import STATUS_DEGENERATE, STATUS_TOO_MANY_SWITCHES
+
+    engine = VibroBotEnv().engine
+    too_many = str(engine._failure(0, STATUS_TOO_MANY_SWITCHES, np.zeros(2)))
+    degenerate = str(engine._failure(0, STATUS_DEGENERATE, np.zeros(2)))
+    assert "switches accumulated" in too_many and "degenerate" not in too_many
+    assert "degenerate contact" in degenerate and "accumulated" not in degenerate

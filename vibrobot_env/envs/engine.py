@@ -20,7 +20,13 @@ from typing import Any
 import numpy as np
 
 from vibrobot_env.config import make_config, plant_params
-from vibrobot_env.dynamics import SwitchAccumulationError, amplitude_of, check_state
+from vibrobot_env.dynamics import (
+    STATUS_DEGENERATE,
+    STATUS_TOO_MANY_SWITCHES,
+    SwitchAccumulationError,
+    amplitude_of,
+    check_state,
+)
 from vibrobot_env.dynamics import make_state as make_plant_state
 from vibrobot_env.envs import kernel, layout
 from vibrobot_env.envs.layout import (
@@ -44,6 +50,12 @@ from vibrobot_env.exact_map import exact_velocity_map
 from vibrobot_env.params import VibroParams
 
 RESET_OPTION_KEYS = ("state", "target_schedule", "params")
+#: What a failed step's status means (dynamics.STATUS_*).
+FAILURES = {
+    STATUS_TOO_MANY_SWITCHES: "stick/slip switches accumulated beyond the step's budget "
+                              "(Zeno-like)",
+    STATUS_DEGENERATE: "degenerate contact (the event search did not converge in a segment)",
+}
 #: Steps of fewer excitation periods than this (copies x periods per step) run on one thread:
 #: below it, handing the work to a second thread costs more than it saves.
 THREADED_MIN_PERIODS = 256
@@ -105,6 +117,9 @@ class VibroBotEngine:
         self.config = make_config(config, version)
         self.version = int(self.config["version"])
         self.params = plant_params(self.config)
+        self.randomized = {k: v for k, v in self.config["domain_randomization"].items()
+                           if v is not None}
+        self._check_speeds()  # before the exact map, which may take seconds to compute
         self.scales = plant_scales(self.params)
         cfg_t = self.config["target"]
         if cfg_t["range"] is not None:
@@ -122,11 +137,8 @@ class VibroBotEngine:
             -float(envelope["rest_length"]) if envelope.get("rest_length") is not None else -math.inf,
             float(envelope["max_stretch"]) if envelope.get("max_stretch") is not None else math.inf,
         )
-        self.randomized = {k: v for k, v in self.config["domain_randomization"].items()
-                           if v is not None}
         noise = self.config["observation_noise"]
         self.noise_std = (float(noise["velocity"]), float(noise["amplitude"]))
-        self._check_speeds()
         self.records = np.zeros((self.n, layout.RECORD_SIZE))
         self.states = layout.record_field(self.records, "state")
         self.copy_params = layout.record_field(self.records, "params")
@@ -389,9 +401,8 @@ class VibroBotEngine:
         if status == kernel.STATUS_BAD_ACTION:
             return ValueError(f"action must be finite, got {np.asarray(action).tolist()}")
         return SwitchAccumulationError(
-            f"plant integration failed in env copy {i} (status {status}) at "
-            f"t = {self.memory[i, M_TIME]:.6g}: switches accumulated; "
-            f"params {self.episode_params[i]}"
+            f"plant integration failed in env copy {i} at t = {self.memory[i, M_TIME]:.6g}: "
+            f"{FAILURES.get(status, f'unknown status {status}')}; params {self.episode_params[i]}"
         )
 
     def info(self, i: int) -> dict[str, Any]:
