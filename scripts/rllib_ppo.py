@@ -1,4 +1,4 @@
-"""RLlib's PPO on VibroBot-v0 (an example; runs in the separate ``.venv-rllib``).
+"""RLlib's PPO on VibroBot-v1 (an example; runs in the separate ``.venv-rllib``).
 
 Ray's ``rllib`` extra pins ``gymnasium==1.2.2``, so RLlib lives in its own environment, built by
 ``make rllib-venv`` (gymnasium 1.2.2, ``ray[rllib]``, torch 2.13.0 and this package)::
@@ -8,7 +8,7 @@ Ray's ``rllib`` extra pins ``gymnasium==1.2.2``, so RLlib lives in its own envir
     .venv-rllib/bin/python scripts/rllib_ppo.py --iterations 1 --tiny      # a quick check
 
 The env is handed to RLlib through ``tune.register_env`` with the package's own Gymnasium
-registration: ``gym.make("vibrobot_env/VibroBot-v0", config=env_config)``, so RLlib's
+registration: ``gym.make("vibrobot_env/VibroBot-v1", config=env_config)``, so RLlib's
 ``env_config`` is VibroBot's config mapping (:mod:`vibrobot_env.config`, e.g.
 ``{"target": {"kind": "constant"}}``).  RLlib's new API stack (RLModule / Learner /
 EnvRunner) is used, on CPU.
@@ -24,20 +24,24 @@ from pathlib import Path
 from typing import Any
 
 #: The name the env is registered under with Ray Tune (any string works).
-RLLIB_ENV_NAME = "VibroBot-v0"
+RLLIB_ENV_NAME = "VibroBot-v1"
 
 
 def env_creator(env_config: Any):
-    """RLlib env creator: the package's registered env, ``env_config`` as its config."""
+    """RLlib env creator: the package's registered env, ``env_config`` as its config; its
+    ``max_episode_steps``, if given, is the episode length of gym.make (VibroBot-v1's single
+    env takes the episode length from its TimeLimit)."""
     import gymnasium as gym
 
-    import vibrobot_env  # noqa: F401 - registers vibrobot_env/VibroBot-v0
+    import vibrobot_env  # noqa: F401 - registers vibrobot_env/VibroBot-v1
 
-    return gym.make("vibrobot_env/VibroBot-v0", config=dict(env_config or {}))
+    config = dict(env_config or {})
+    steps = config.pop("max_episode_steps", None)
+    return gym.make("vibrobot_env/VibroBot-v1", config=config, max_episode_steps=steps)
 
 
 def register() -> str:
-    """Register VibroBot-v0 with Ray Tune (idempotent); returns the name."""
+    """Register VibroBot-v1 with Ray Tune (idempotent); returns the name."""
     from ray.tune import register_env
 
     register_env(RLLIB_ENV_NAME, env_creator)
@@ -46,7 +50,7 @@ def register() -> str:
 
 def build_config(env_config: dict[str, Any] | None = None, *, tiny: bool = False,
                  num_env_runners: int = 0, seed: int = 0) -> Any:
-    """A ``PPOConfig`` for VibroBot-v0.  ``tiny``: a 64-step iteration with a small network,
+    """A ``PPOConfig`` for VibroBot-v1.  ``tiny``: a 64-step iteration with a small network,
     for tests; otherwise settings in the spirit of ``agents/configs/ppo/vibrobot.yaml``."""
     from ray.rllib.algorithms.ppo import PPOConfig
     from ray.rllib.core.rl_module.default_model_config import DefaultModelConfig

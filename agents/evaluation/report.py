@@ -10,7 +10,7 @@ import numpy as np
 
 from agents.evaluation.rollout import Rollout
 
-__all__ = ["plot_results", "results_table"]
+__all__ = ["DISPLAY_NAMES", "markdown_table", "plot_results", "results_table"]
 
 
 def results_table(data: dict[str, Any]) -> Any:
@@ -39,6 +39,35 @@ def results_table(data: dict[str, Any]) -> Any:
                           f"{r['max_deflection']:.1f}", style=style,
                           end_section=gi == len(groups) - 1 and pi < len(data["results"]) - 1)
     return table
+
+
+#: Display names of the registry's policies in the README table.
+DISPLAY_NAMES = {"averaged": "AveragedModelController", "exact_map": "ExactMapController",
+                 "feedback": "FeedbackController",
+                 "feedback_averaged": "FeedbackController, averaged feedforward",
+                 "ppo": "PPO (pretrained)", "random": "RandomPolicy", "constant": "ConstantPolicy"}
+
+
+def markdown_table(data: dict[str, Any]) -> str:
+    """The README's benchmark table: mean |e| per group and overall, the ratios, the steady
+    state error, control changes per episode, collisions and the largest spring deflection."""
+    groups = [g["name"] for g in data["suite"]["groups"]]
+    ratio_keys = [k for k in ("ratio_to_averaged", "ratio_to_oracle") if k in data]
+    head = ["policy", *groups, "overall",
+            *(("× averaged" if k == "ratio_to_averaged" else "× oracle") for k in ratio_keys),
+            "steady-state error", "control changes / episode", "collisions", r"max \|x2 − x1\|"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for name, res in data["results"].items():
+        cells = [DISPLAY_NAMES.get(name, name)]
+        cells += [f"{res[g]['mean_abs_error']:.4f}" for g in [*groups, "overall"]]
+        for key in ratio_keys:
+            r = data[key].get(name, {}).get("overall")
+            cells.append("" if r is None else f"{r:.2f}")
+        o = res["overall"]
+        cells += [f"{o['steady_state_error']:.3f}", f"{o['control_changes']:.1f}",
+                  f"{o['collisions']:.0f}", f"{o['max_deflection']:.1f} l"]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
 
 
 def plot_results(rollouts: dict[str, dict[str, Rollout]], data: dict[str, Any],

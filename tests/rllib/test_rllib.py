@@ -1,4 +1,4 @@
-"""RLlib's PPO on VibroBot-v0 (scripts/rllib_ppo.py), in ``.venv-rllib`` (gymnasium 1.2.2).
+"""RLlib's PPO on VibroBot-v1 (scripts/rllib_ppo.py), in ``.venv-rllib`` (gymnasium 1.2.2).
 
 Not collected by the main suite (``norecursedirs`` in pyproject.toml); run it with
 ``make test-rllib`` (= ``.venv-rllib/bin/python -m pytest tests/rllib``).
@@ -49,7 +49,7 @@ def test_registered_env_creator_passes_the_config():
     name = rl.register()
     creator = _global_registry.get(ENV_CREATOR, name)
     env = creator({"max_episode_steps": 3, "target": {"kind": "constant"}})
-    assert env.spec.id == "vibrobot_env/VibroBot-v0"
+    assert env.spec.id == "vibrobot_env/VibroBot-v1"
     obs, _ = env.reset(seed=0)
     assert env.observation_space.contains(obs)
     for _ in range(3):
