@@ -453,3 +453,16 @@ def test_config_by_packaged_name_or_path(tmp_path):
     assert gym.make(ENV_ID, config=str(path)).unwrapped.config["periods_per_step"] == 2
     with pytest.raises(ValueError, match="config must be a mapping"):
         gym.make(ENV_ID, config=3)
+
+
+def test_render_draws_nothing_outside_its_primitives():
+    """A tick left of the frame must not paint the whole row (a negative slice end wraps)."""
+    from vibrobot_env.envs.render import Renderer
+
+    r = Renderer({"width": 480, "height": 320, "history": 10}, 3.1, 25.0)
+    state = np.zeros(8)
+    state[:2] = 3.3  # the first tick falls left of the frame
+    img = r.draw(state, None)
+    row = img[int(320 * 0.55) - 12 + 5]
+    painted = (row != np.array([250, 250, 247])).any(axis=1).sum()
+    assert painted < 40  # a dozen 2-px ticks, not a band

@@ -28,7 +28,10 @@ AXIS = (170, 170, 170)
 class Renderer:
     """Draws frames of the robot and the velocity strip chart."""
 
-    def __init__(self, cfg: dict[str, Any], v_top: float):
+    def __init__(self, cfg: dict[str, Any], v_top: float, rest_length: float | None = None):
+        #: drawn spring length at zero deflection [units of l]: the spring's rest length (v1),
+        #: or 6 l where the model has none (v0)
+        self.rest_gap = 6.0 if rest_length is None else float(rest_length)
         self.width = int(cfg["width"])
         self.height = int(cfg["height"])
         self.history: deque[tuple[float, float]] = deque(maxlen=int(cfg["history"]))
@@ -45,7 +48,8 @@ class Renderer:
         h, w = img.shape[:2]
         x0, x1 = sorted((int(round(x0)), int(round(x1))))
         y0, y1 = sorted((int(round(y0)), int(round(y1))))
-        img[max(y0, 0):min(y1, h), max(x0, 0):min(x1, w)] = color
+        # clip both ends to the image: a negative end would wrap around as a numpy slice
+        img[min(max(y0, 0), h):min(max(y1, 0), h), min(max(x0, 0), w):min(max(x1, 0), w)] = color
 
     def _line(self, img, pts, color, thickness=2):
         h, w = img.shape[:2]
@@ -80,15 +84,18 @@ class Renderer:
         w = self.width
         x1, x2, phi1, phi2 = state[0], state[1], state[4], state[5]
         centre = 0.5 * (x1 + x2)
-        rest_gap = 6.0  # drawn spring length at zero deflection [units of l]
-        scale = w / 24.0  # pixels per unit of length
+        rest_gap = self.rest_gap
+        span = max(24.0, 2.4 * rest_gap)  # units of length in view: the spring and its swing
+        scale = w / span  # pixels per unit of length
         ground_y = top - 12
         self._rect(img, 0, ground_y, w, ground_y + 3, GROUND)
-        first = math.floor(centre - 12)
-        for k in range(first, first + 26):
+        tick = 1 if span <= 30 else 5  # a tick every unit of length (every 5 in a wide view)
+        first = math.floor((centre - span / 2) / tick) * tick
+        for k in range(first, int(first + span + 2 * tick), tick):
             px = w / 2 + (k - centre) * scale
-            self._rect(img, px - 1, ground_y + 3, px + 1, ground_y + (14 if k % 5 == 0 else 8), GROUND)
-        size = 2.2 * scale
+            big = k % (5 * tick) == 0
+            self._rect(img, px - 1, ground_y + 3, px + 1, ground_y + (14 if big else 8), GROUND)
+        size = max(2.2 * scale, 0.06 * w)
         bodies = []
         for xi, phi, side in ((x1, phi1, -1.0), (x2, phi2, 1.0)):
             px = w / 2 + (xi - centre + side * rest_gap / 2) * scale

@@ -150,7 +150,8 @@ class VibroBotEnv(gym.Env):
         self._renderer: Renderer | None = None
         self._window: HumanWindow | None = None
         if render_mode is not None:
-            self._renderer = Renderer(self.config["render"], self.engine.scales.velocity)
+            self._renderer = Renderer(self.config["render"], self.engine.scales.velocity,
+                                      self.config.get("envelope", {}).get("rest_length"))
         if render_mode == "human":
             self._window = HumanWindow(self.config["render"]["width"],
                                        self.config["render"]["height"],
