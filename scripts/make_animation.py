@@ -12,7 +12,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 
-import vibrobot_env  # noqa: F401  (registers the env)
+import vibrobot_env
 from agents.controllers import FeedbackController
 
 
