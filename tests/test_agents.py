@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import math
-import warnings
 from pathlib import Path
 
 import numpy as np
@@ -25,8 +24,6 @@ from agents.evaluation.rollout import Episode, rollout
 from vibrobot_env import VibroParams, controls_for_velocity
 from vibrobot_env.envs import VibroBotEngine
 from vibrobot_env.envs.vibrobot import action_to_controls
-
-warnings.filterwarnings("ignore", message="packaged exact map", category=RuntimeWarning)
 
 P = VibroParams.prototype()
 ROOT = Path(__file__).resolve().parents[1]

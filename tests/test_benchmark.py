@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import warnings
 from pathlib import Path
 
 import numpy as np
@@ -14,8 +13,6 @@ from agents.evaluation.registry import standard_policies
 from agents.evaluation.report import plot_results, results_table
 from agents.evaluation.schema import JSON_SCHEMA, validate_results
 from agents.evaluation.suite import Group, Suite, default_suite, load_suite
-
-warnings.filterwarnings("ignore", message="packaged exact map", category=RuntimeWarning)
 
 ROOT = Path(__file__).resolve().parents[1]
 DR = {"domain_randomization": {"eps": [0.045, 0.06], "alpha": [0.4, 0.44],

@@ -13,6 +13,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+pytest.importorskip("ray")
+
 from agents.distributed.map_grid import map_jobs
 from vibrobot_env.exact_map import (
     MapSettings,

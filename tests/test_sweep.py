@@ -13,6 +13,8 @@ import time
 from pathlib import Path
 
 import pytest
+
+pytest.importorskip("ray")
 import yaml
 
 from agents.distributed.sweep import SweepSpec, load_sweep, parse_sweep, summarize

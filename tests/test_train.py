@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import warnings
 import zipfile
 from pathlib import Path
 
@@ -18,8 +17,6 @@ from agents.rl.hyperparams import load_hyperparams, parse_hyperparams
 from agents.rl.model_files import META_NAME, load_model, read_metadata, vecnormalize_path
 from agents.rl.policy import PPOPolicy
 from agents.rl.training import train
-
-warnings.filterwarnings("ignore", message="packaged exact map", category=RuntimeWarning)
 
 ROOT = Path(__file__).resolve().parents[1]
 ENV_ID = "vibrobot_env/VibroBot-v1"

@@ -1,0 +1,47 @@
+"""Shared fixtures and the CI rule that nothing is skipped.
+
+Optional dependencies (the ``train``, ``ray``, ``human`` and ``dev`` extras) are imported with
+``pytest.importorskip`` where a test needs them, so the suite runs on a core install.  CI
+installs every extra (``make test``), and there a skipped test is a failure: a skip would hide
+a missing install step.
+"""
+
+from __future__ import annotations
+
+import os
+
+import pytest
+
+from vibrobot_env import ENV_ID, VibroParams
+
+_SKIPPED: list[str] = []
+
+
+@pytest.fixture(scope="session")
+def prototype() -> VibroParams:
+    """The paper's prototype, eq. (36)."""
+    return VibroParams.prototype()
+
+
+@pytest.fixture(scope="session")
+def env_id() -> str:
+    """The current env id (VibroBot-v1)."""
+    return ENV_ID
+
+
+def pytest_runtest_logreport(report: pytest.TestReport) -> None:
+    if report.skipped and os.environ.get("CI"):
+        _SKIPPED.append(f"{report.nodeid}: {report.longrepr}")
+
+
+def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
+    if _SKIPPED and exitstatus == 0:
+        session.exitstatus = 1
+
+
+def pytest_terminal_summary(terminalreporter, exitstatus, config) -> None:
+    if _SKIPPED:
+        terminalreporter.write_line(f"CI: {len(_SKIPPED)} test(s) skipped, which CI does not allow:",
+                                    red=True)
+        for line in _SKIPPED:
+            terminalreporter.write_line(f"  {line}", red=True)
