@@ -26,6 +26,12 @@ class VibroBotEnv(gym.Env):
     rotors (speed) and the sign ``s`` of the detuning (direction).  The plant is the *exact*
     nonsmooth ODE (6)-(8) with stick phases, integrated by :mod:`vibrobot_env.dynamics`.
 
+    The plant has a physical envelope (v1, ``config["envelope"]``, docs/physical_envelope.md):
+    the model has no contact between the bodies, so they collide when the spring deflection
+    ``x2 - x1`` reaches ``-rest_length`` (default 25 l = 0.75 m, the spring's rest length), and
+    the spring leaves its linear range when it reaches ``+max_stretch`` (default 25 l).  The
+    crossing is an event of the exact core, located like a stick/slip switch.
+
     A step is one control interval of ``periods_per_step`` whole excitation periods
     ``2 pi / nu`` (default 5, i.e. ``T ~ 21.4`` time units).  From rest the robot needs about 300
     time units (~70 periods) to come within 2 % of its steady speed, and the averaged model's
@@ -82,11 +88,17 @@ class VibroBotEnv(gym.Env):
 
     ## Rewards
 
-    ``r = -|v - v_target| / v_top - w (|dphi0| / pi + |ds| / 2)``, with ``v`` the interval's
-    mean velocity, ``v_target`` the target of that same interval (the ``target_velocity`` the
-    previous observation showed) and ``w = reward.control_change_weight`` (default 0); ``dphi0``
-    and ``ds`` are the changes of the commanded phase shift and detuning sign.  The reward is
-    a Python ``float``.
+    v1: ``r = (|v_target| - |v - v_target|) / v_top - w (|dphi0| / pi + |ds| / 2)``, the
+    improvement over standing still (which would score ``-|v_target| / v_top``), with ``v``
+    the interval's mean velocity, ``v_target`` the target of that same interval (the
+    ``target_velocity`` the previous observation showed) and ``w =
+    reward.control_change_weight`` (default 0); ``dphi0`` and ``ds`` are the changes of the
+    commanded phase shift and detuning sign.  Standing still for the rest of an episode
+    returns 0.  On a step that ends at the envelope the improvement is forfeited and
+    ``reward.terminal_penalty`` (default 1) is lost: ``r = -|v - v_target| / v_top - penalty -
+    w (...)``, so ending the episode always returns less than standing still would, whatever
+    the horizon.  v0: ``r = -|v - v_target| / v_top - w (...)``.  The reward is a Python
+    ``float``.
 
     ## Starting State
 
@@ -96,33 +108,55 @@ class VibroBotEnv(gym.Env):
 
     ## Episode End
 
-    No termination.  Truncation after ``max_episode_steps`` intervals (default 200, about
-    4300 time units, enough for three settled target changes).  The single env, the vector
-    env and the SB3 adapter all take this decision from ``VibroBotEngine.episode_end``.
+    Termination (v1): the step at which the bodies collide or the spring leaves its linear
+    range ends at the contact instant (the interval's measurements cover the time up to it;
+    ``info["termination"]`` is ``"collision"`` or ``"over_stretch"``, ``info["time"]`` the
+    contact time, ``info["deflection"]`` the deflection there).  A step after the end without
+    ``reset`` warns once; after a termination it returns the last observation with reward 0
+    and does not integrate the plant past the contact.
+
+    Truncation: VibroBot-v1's episode length is the registered ``spec.max_episode_steps`` =
+    200 intervals (about 4300 time units), applied by ``gym.make``'s ``TimeLimit``;
+    ``gym.make(ID, max_episode_steps=N)`` gives N-step episodes (random targets are drawn hold
+    by hold for as long as the episode lasts) and time-aware wrappers see N.  The single env
+    has no horizon of its own and refuses a config ``max_episode_steps`` that would disagree.
+    The vector env and the SB3 adapter truncate after their ``max_episode_steps``.  v0
+    truncates itself after config ``max_episode_steps``.  All front ends decide the episode end
+    by ``VibroBotEngine.episode_end``.
 
     ## Arguments
 
-    ``gym.make("vibrobot_env/VibroBot-v0", config={...}, render_mode=None)``; ``config``
-    overrides :func:`vibrobot_env.config.default_config` (validated; unknown keys raise).
-    ``reset(seed=..., options={"state": ..., "target_schedule": ..., "params": ...})``:
-    ``target_schedule`` is a number, per-step targets, or ``[(start_step, value), ...]``;
-    ``params`` a :class:`~vibrobot_env.VibroParams` or a dict of its fields for this episode.
+    ``gym.make("vibrobot_env/VibroBot-v1", config=..., render_mode=None)``; ``config`` is a
+    mapping of overrides of :func:`vibrobot_env.config.default_config`, a YAML path or a
+    packaged config name (validated; unknown keys raise).  ``reset(seed=..., options={"state":
+    ..., "target_schedule": ..., "params": ...})``: ``target_schedule`` is a number, per-step
+    targets, or ``[(start_step, value), ...]`` (targets beyond what ``target_velocity`` can show
+    are refused); ``params`` a :class:`~vibrobot_env.VibroParams` or a dict of its fields for
+    this episode (refused, like at construction, if a rotor speed would break eq. (9) or
+    resonate).
 
     ``info`` holds ``time, X, mean_velocity, target, phase_shift, detuning_sign,
-    stuck_fraction, amplitude, n_switches`` in the paper's dimensionless units
-    (:data:`~vibrobot_env.envs.layout.INFO_FIELDS`); ``target`` is the target the last
-    interval was scored against.
+    stuck_fraction, amplitude, n_switches, deflection, terminal_event`` in the paper's
+    dimensionless units (:data:`~vibrobot_env.envs.layout.INFO_FIELDS`); ``target`` is the
+    target the last interval was scored against.
 
     ## Vectorized environment
 
-    ``gym.make_vec("vibrobot_env/VibroBot-v0", num_envs=N, vectorization_mode="vector_entry_point")``
+    ``gym.make_vec("vibrobot_env/VibroBot-v1", num_envs=N, vectorization_mode="vector_entry_point")``
     returns :class:`~vibrobot_env.envs.vector.VibroBotVectorEnv`, which steps all copies in
-    one parallel compiled call (NEXT_STEP autoreset).  Copy ``i`` seeded with ``seed`` uses
-    ``seed + i`` and reproduces the single env with that seed exactly.
+    one compiled call (on the engine's own threads for large batches; NEXT_STEP autoreset).
+    Copy ``i`` seeded with ``seed`` uses ``seed + i`` and reproduces the single env with that
+    seed exactly.
 
     ## Version History
 
-    * v0: initial version.
+    * v1: the physical envelope: collisions and over-stretch end the episode, with a terminal
+      penalty; the reward is the improvement over standing still; the episode length is the
+      spec's (``gym.make(..., max_episode_steps=N)``), with target holds of ``min_hold`` to
+      ``max_hold`` steps drawn for as long as the episode lasts; ``reset`` validates plants and
+      targets.  In v0 a policy could flip the detuning sign every step, drive the spring at
+      resonance and reach 21.6 v_top with a 7.7 m deflection: the model was no longer the robot.
+    * v0: initial version (kept; it reproduces the first build's trajectories bit for bit).
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 10}
