@@ -153,6 +153,41 @@ class AveragedTrajectory:
         return self.velocity / (SQRT2 * self.amplitude)
 
 
+def _checked_start(params: VibroParams, phi0: float, detuning_sign: int, t_eval: ArrayLike,
+                   V0: float, a0: float, psi0: float | None,
+                   detunings: tuple[float, float] | None, amplitude_floor: float
+                   ) -> tuple[NDArray[np.float64], list[float], tuple[float, float]]:
+    """The checked inputs of :func:`integrate_averaged`: sample times, the start
+    ``[V, a, psi, chi]`` (``chi(0) = phi0 / 2``, eq. 23) and the signed detunings."""
+    phi0 = check_phase_shift(phi0)
+    sign = check_detuning_sign(detuning_sign)
+    times = np.asarray(t_eval, dtype=float)
+    if times.ndim != 1 or times.size == 0:
+        raise ValueError(f"t_eval must be a non-empty 1-D array, got shape {times.shape}")
+    if not np.all(np.isfinite(times)) or times[0] < 0.0 or np.any(np.diff(times) < 0.0):
+        raise ValueError("t_eval must be finite, >= 0 and non-decreasing")
+    if times[-1] <= 0.0:
+        raise ValueError(f"t_eval must end after t = 0, got last time {times[-1]!r}")
+    for name, value in (("V0", V0), ("a0", a0), ("amplitude_floor", amplitude_floor)):
+        if not math.isfinite(float(value)):
+            raise ValueError(f"{name} must be finite, got {value!r}")
+    if not float(a0) > float(amplitude_floor) > 0.0:
+        raise ValueError(f"need a0 > amplitude_floor > 0, got a0={a0!r}, floor={amplitude_floor!r}")
+    if detunings is None:
+        d1 = d2 = sign * params.delta
+    else:
+        d1, d2 = (float(d) for d in detunings)
+        if not (math.isfinite(d1) and math.isfinite(d2)):
+            raise ValueError(f"detunings must be finite, got {detunings!r}")
+    chi0 = 0.5 * phi0
+    if psi0 is None:
+        psi0 = 0.0 if math.sin(chi0) >= 0.0 else PI
+    elif not math.isfinite(float(psi0)):
+        raise ValueError(f"psi0 must be finite, got {psi0!r}")
+
+    return times, [float(V0), float(a0), float(psi0), chi0], (d1, d2)
+
+
 def integrate_averaged(
     params: VibroParams,
     phi0: float,
@@ -195,32 +230,8 @@ def integrate_averaged(
     ValueError: for a non-finite ``phi0``, a bad sign, bad ``t_eval`` or initial values, or if
         the solver fails.
     """
-    phi0 = check_phase_shift(phi0)
-    sign = check_detuning_sign(detuning_sign)
-    times = np.asarray(t_eval, dtype=float)
-    if times.ndim != 1 or times.size == 0:
-        raise ValueError(f"t_eval must be a non-empty 1-D array, got shape {times.shape}")
-    if not np.all(np.isfinite(times)) or times[0] < 0.0 or np.any(np.diff(times) < 0.0):
-        raise ValueError("t_eval must be finite, >= 0 and non-decreasing")
-    if times[-1] <= 0.0:
-        raise ValueError(f"t_eval must end after t = 0, got last time {times[-1]!r}")
-    for name, value in (("V0", V0), ("a0", a0), ("amplitude_floor", amplitude_floor)):
-        if not math.isfinite(float(value)):
-            raise ValueError(f"{name} must be finite, got {value!r}")
-    if not float(a0) > float(amplitude_floor) > 0.0:
-        raise ValueError(f"need a0 > amplitude_floor > 0, got a0={a0!r}, floor={amplitude_floor!r}")
-    if detunings is None:
-        d1 = d2 = sign * params.delta
-    else:
-        d1, d2 = (float(d) for d in detunings)
-        if not (math.isfinite(d1) and math.isfinite(d2)):
-            raise ValueError(f"detunings must be finite, got {detunings!r}")
-    chi0 = 0.5 * phi0
-    if psi0 is None:
-        psi0 = 0.0 if math.sin(chi0) >= 0.0 else PI
-    elif not math.isfinite(float(psi0)):
-        raise ValueError(f"psi0 must be finite, got {psi0!r}")
-
+    times, start, (d1, d2) = _checked_start(params, phi0, detuning_sign, t_eval, V0, a0, psi0,
+                                            detunings, amplitude_floor)
     floor = float(amplitude_floor)
 
     def collapse(t: float, y: NDArray[np.float64], *_: object) -> float:
@@ -232,7 +243,7 @@ def integrate_averaged(
     sol = _solve_ivp(
         averaged_rhs,
         (0.0, float(times[-1])),
-        [float(V0), float(a0), float(psi0), chi0],
+        start,
         method=method,
         t_eval=times,
         args=(params, d1, d2),

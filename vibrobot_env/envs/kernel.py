@@ -173,6 +173,45 @@ def write_obs(obs, v_meas, target_n, amp_n, phase, sign, v_prev_n, stuck):
 
 
 @nb.njit(cache=True)
+def plan_pieces(record, state, phase_target, nu, alpha, slew, duration):
+    """Write the interval's rotor-speed pieces into the record's scratch; returns
+    ``(speeds, durations)`` views: a slew piece at ``(nu, nu + rate)`` while rotor 2 brings the
+    phase shift to ``phase_target``, then the hold at ``(nu, nu)``; no slew piece when the
+    phase shift is already there."""
+    rate, t_slew = plan_slew(state, phase_target, nu, alpha, slew)
+    if t_slew > duration:
+        t_slew = duration
+    n_pieces = 2 if t_slew > 0.0 else 1
+    speeds = record[R_SCRATCH:R_SCRATCH + 2 * n_pieces].reshape((n_pieces, 2))
+    durations = record[R_SCRATCH + 4:R_SCRATCH + 4 + n_pieces]
+    speeds[0, 0] = nu
+    speeds[0, 1] = nu + rate
+    durations[0] = t_slew
+    speeds[n_pieces - 1, 0] = nu
+    speeds[n_pieces - 1, 1] = nu
+    durations[n_pieces - 1] = duration - t_slew
+    return speeds, durations
+
+
+@nb.njit(cache=True)
+def interval_reward(params, memory, v, target, event, phase_target, sign):
+    """The reward of an interval (the env docstring): ``-|v - target| / v_top``, plus in v1
+    the standing-still baseline ``|target| / v_top`` -- forfeited, and the terminal penalty
+    lost, when the interval ended at the envelope -- minus the control-change term."""
+    v_scale = params[P_VELOCITY_SCALE]
+    reward = -abs(v - target) / v_scale
+    if event != TERMINAL_NONE:
+        reward -= params[P_TERMINAL_PENALTY]
+    elif params[P_STANDING_STILL_BASELINE] > 0.0:
+        reward += abs(target) / v_scale
+    weight = params[P_CONTROL_CHANGE_WEIGHT]
+    if weight > 0.0:
+        reward -= weight * (abs(phase_target - memory[M_PHASE_COMMAND]) / math.pi
+                            + 0.5 * abs(sign - memory[M_DETUNING_SIGN]))
+    return reward
+
+
+@nb.njit(cache=True)
 def step_copy(record, action, targets, obs):
     """Advance one env copy by one control interval; returns the status (STATUS_OK on success).
 
@@ -181,7 +220,9 @@ def step_copy(record, action, targets, obs):
     scored against ``targets[k]`` and the observation shows ``targets[k + 1]`` (the target of
     the coming interval), ``k`` being the steps since reset (both capped at the last entry).
     The noise field holds the measurement noise of the velocity and the amplitude
-    (normalised units).  On failure nothing but the output ``status`` changes.
+    (normalised units).  On failure nothing but the output ``status`` changes.  At the
+    envelope (v1) the integration stops at the contact instant: the interval ends there, its
+    measurements cover the time up to it and the state is the state at contact.
     """
     state = record[R_STATE:R_PARAMS]
     params = record[R_PARAMS:R_MEMORY]
@@ -202,21 +243,9 @@ def step_copy(record, action, targets, obs):
     phase_target, sign = command_from_action(a0, a1)
     nu = SQRT2 + sign * eps * params[P_DELTA]
     duration = params[P_PERIODS_PER_STEP] * TWO_PI / nu
-    rate, t_slew = plan_slew(state, phase_target, nu, alpha, params[P_PHASE_SLEW])
-    if t_slew > duration:
-        t_slew = duration
-    # a slew piece at speeds (nu, nu + rate), then the hold at (nu, nu); no slew piece when
-    # the phase shift is already at its target (t_slew = 0)
-    n_pieces = 2 if t_slew > 0.0 else 1
-    speeds = record[R_SCRATCH:R_SCRATCH + 2 * n_pieces].reshape((n_pieces, 2))
-    durations = record[R_SCRATCH + 4:R_SCRATCH + 4 + n_pieces]
+    speeds, durations = plan_pieces(record, state, phase_target, nu, alpha,
+                                    params[P_PHASE_SLEW], duration)
     out = record[R_SCRATCH + 6:R_SCRATCH + 6 + OUT_SIZE]
-    speeds[0, 0] = nu
-    speeds[0, 1] = nu + rate
-    durations[0] = t_slew
-    speeds[n_pieces - 1, 0] = nu
-    speeds[n_pieces - 1, 1] = nu
-    durations[n_pieces - 1] = duration - t_slew
     out[:] = 0.0
     advance_in_place(state, speeds, durations, eps, alpha, beta, switch_budget(duration),
                      params[P_DEFLECTION_MIN], params[P_DEFLECTION_MAX], out)
@@ -224,26 +253,13 @@ def step_copy(record, action, targets, obs):
     outputs[O_STATUS] = status
     if status != STATUS_OK:
         return status
-    # at the envelope (v1) the integration stopped at the contact instant: the interval ends
-    # there, its measurements cover [0, event time] and the state is the state at contact
     event = int(out[OUT_ENVELOPE_EVENT])
     if event != TERMINAL_NONE:
         duration = out[OUT_EVENT_TIME]
     v = out[OUT_MEAN_VELOCITY]
     amp = out[OUT_AMPLITUDE]
     stuck = 0.5 * (out[OUT_STUCK1] + out[OUT_STUCK2])
-    reward = -abs(v - target) / v_scale
-    if event != TERMINAL_NONE:
-        # the improvement over standing still is forfeited and the penalty lost: ending the
-        # episode scores below standing still for the rest of it (whose return is 0)
-        reward -= params[P_TERMINAL_PENALTY]
-    elif params[P_STANDING_STILL_BASELINE] > 0.0:
-        # v1: the improvement over standing still (which scores -|target| / v_top)
-        reward += abs(target) / v_scale
-    weight = params[P_CONTROL_CHANGE_WEIGHT]
-    if weight > 0.0:
-        reward -= weight * (abs(phase_target - memory[M_PHASE_COMMAND]) / math.pi
-                            + 0.5 * abs(sign - memory[M_DETUNING_SIGN]))
+    reward = interval_reward(params, memory, v, target, event, phase_target, sign)
     phase = phase_shift_of(state)
     write_obs(obs, v / v_scale + noise[0], next_target / v_scale,
               amp / params[P_AMPLITUDE_SCALE] + noise[1], phase, sign,
@@ -289,7 +305,9 @@ __all__ = [
     "LIFT_OFF_HEADROOM",
     "STATUS_BAD_ACTION",
     "command_from_action",
+    "interval_reward",
     "phase_shift_of",
+    "plan_pieces",
     "plan_slew",
     "slew_rates",
     "step_copies",
