@@ -23,6 +23,8 @@ from vibrobot_env.config import make_config, plant_params
 from vibrobot_env.dynamics import (
     STATUS_DEGENERATE,
     STATUS_TOO_MANY_SWITCHES,
+    X1,
+    X2,
     SwitchAccumulationError,
     amplitude_of,
     check_state,
@@ -34,6 +36,8 @@ from vibrobot_env.envs.layout import (
     M_PHASE_COMMAND,
     M_STEPS,
     M_TIME,
+    NOISE_AMPLITUDE,
+    NOISE_VELOCITY,
     O_AMPLITUDE,
     O_DEFLECTION,
     O_DETUNING_SIGN,
@@ -279,8 +283,8 @@ class VibroBotEngine:
         out[O_AMPLITUDE] = amp
         out[O_PHASE_SHIFT] = phase
         out[O_DETUNING_SIGN] = 1.0
-        out[O_X] = 0.5 * (st[0] + st[1])
-        out[O_DEFLECTION] = st[1] - st[0]
+        out[O_X] = 0.5 * (st[X1] + st[X2])
+        out[O_DEFLECTION] = st[X2] - st[X1]
         out[O_PHASE_COMMAND] = phase
         out[O_TARGET] = targets[0]
         return self.obs[i].copy(), self.info(i)
@@ -314,8 +318,8 @@ class VibroBotEngine:
         """Measurement noise of copy ``i``'s coming step, from its generator."""
         std_v, std_a = self.noise_std
         rng = self.rngs[i]
-        self.noise[i, 0] = float(rng.normal(0.0, std_v)) if std_v > 0 else 0.0
-        self.noise[i, 1] = float(rng.normal(0.0, std_a)) if std_a > 0 else 0.0
+        self.noise[i, NOISE_VELOCITY] = float(rng.normal(0.0, std_v)) if std_v > 0 else 0.0
+        self.noise[i, NOISE_AMPLITUDE] = float(rng.normal(0.0, std_a)) if std_a > 0 else 0.0
 
     def episode_end(self, i: int | None = None) -> tuple[Any, Any]:
         """``(terminated, truncated)`` of copy ``i`` (bools) or of all copies (bool arrays),

@@ -41,6 +41,8 @@ from vibrobot_env.envs.layout import (
     M_PHASE_COMMAND,
     M_STEPS,
     M_TIME,
+    NOISE_AMPLITUDE,
+    NOISE_VELOCITY,
     O_AMPLITUDE,
     O_DEFLECTION,
     O_DETUNING_SIGN,
@@ -261,8 +263,8 @@ def step_copy(record, action, targets, obs):
     stuck = 0.5 * (out[OUT_STUCK1] + out[OUT_STUCK2])
     reward = interval_reward(params, memory, v, target, event, phase_target, sign)
     phase = phase_shift_of(state)
-    write_obs(obs, v / v_scale + noise[0], next_target / v_scale,
-              amp / params[P_AMPLITUDE_SCALE] + noise[1], phase, sign,
+    write_obs(obs, v / v_scale + noise[NOISE_VELOCITY], next_target / v_scale,
+              amp / params[P_AMPLITUDE_SCALE] + noise[NOISE_AMPLITUDE], phase, sign,
               memory[M_MEAN_VELOCITY] / v_scale, stuck)
     memory[M_PHASE_COMMAND] = phase_target
     memory[M_DETUNING_SIGN] = sign

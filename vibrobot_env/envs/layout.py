@@ -101,6 +101,10 @@ M_PHASE_COMMAND, M_DETUNING_SIGN, M_MEAN_VELOCITY, M_TIME, M_STEPS = range(len(M
 N_MEMORY = len(MEMORY_SLOTS)
 
 
+# ----------------------------------------------------------------------------- noise
+#: Slots of the per-copy noise field: the measurement noise of the coming step (normalised).
+NOISE_VELOCITY, NOISE_AMPLITUDE = 0, 1
+
 # ----------------------------------------------------------------------------- records
 #: Per-copy record: ``(field, length)`` in order; each field is a slice of the record.
 #: ``scratch`` is working space of the compiled step (rotor-speed pieces and core outputs).
