@@ -100,7 +100,7 @@ def test_grid_and_env_settings_expand(tmp_path):
 def test_summary_statistics(tmp_path):
     spec = load_sweep(write_sweep(tmp_path, seeds=3, grid={"gamma": [0.9, 0.95]}))
     metrics = ("mean_abs_error", "steady_state_error", "settling_time", "settled_fraction",
-               "control_changes", "sign_changes")
+               "control_changes", "sign_changes", "collisions", "max_deflection")
     block = {m: 1.0 for m in metrics}
     baselines = {"results": {"averaged": {g: {**block, "mean_abs_error": 0.2}
                                           for g in ("constant", "steps", "overall")},
