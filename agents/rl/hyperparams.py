@@ -12,15 +12,27 @@ Hyperparameter files
     policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), activation_fn=nn.Tanh)"
     learning_rate: lin_3e-4     # a float or lin_<float> (linear decay to 0), as in the zoo
     clip_range: 0.2             # idem
-    env_kwargs:                 # optional: {config: {...env overrides}} and/or
-      config_file: domain_randomized   # an env config: a path relative to the YAML file,
-                                       # or the name of one in vibrobot_env/configs/
+    env_kwargs:                 # optional: the keyword arguments of gym.make, i.e.
+      config: domain_randomized #   the env's `config`: a mapping of overrides, a YAML path
+                                #   (relative to the working directory) or the name of a
+                                #   config in vibrobot_env/configs/ (vibrobot_env.config.make_config)
     # every other key is a PPO constructor argument: n_steps, batch_size, gamma, gae_lambda,
     # n_epochs, ent_coef, vf_coef, max_grad_norm, target_kl, use_sde, ...
 
-Unknown keys raise ``ValueError`` naming them.  ``policy_kwargs``/``normalize`` strings are
-Python expressions evaluated with only ``dict``, ``nn`` (torch.nn) and ``th`` (torch) in
-scope, as in the zoo.
+The same file trains unchanged in rl-baselines3-zoo, which passes ``env_kwargs`` to
+``gym.make`` as they are::
+
+    python -m rl_zoo3.train --algo ppo --env vibrobot_env/VibroBot-v0 \
+        --gym-packages vibrobot_env -conf agents/configs/ppo/vibrobot.yaml
+
+so ``vibrobot train`` reads only what the zoo reads, the same way: ``env_kwargs`` may hold
+only ``config``; the former ``env_kwargs.config_file`` (which only ``vibrobot train``
+understood) is refused with a message saying how to write it.  Unknown keys, and the zoo keys
+this trainer does not implement (:data:`UNSUPPORTED_ZOO_KEYS`), raise ``ValueError`` naming
+them.  ``policy_kwargs``/``normalize`` strings are Python expressions passed to ``eval`` with
+only ``dict``, ``nn`` (torch.nn) and ``th`` (torch) in scope; the zoo evaluates them with
+``eval`` too.  Neither is a sandbox: a hyperparameter file is code (see "Trust model" in
+agents/README.md).
 """
 
 from __future__ import annotations
@@ -30,16 +42,15 @@ import os
 from dataclasses import dataclass, field
 from typing import Any
 
-from vibrobot_env.config import load_config, make_config
-from vibrobot_env.files import deep_merge, find_file, read_yaml
+from vibrobot_env.config import make_config
+from vibrobot_env.files import find_file, read_yaml
 from vibrobot_env.registration import ENV_ID
 
-__all__ = ["UNSUPPORTED_ZOO_KEYS", "ZOO_KEYS", "Hyperparams", "load_hyperparams",
-           "parse_hyperparams"]
+__all__ = ["UNSUPPORTED_ZOO_KEYS", "ZOO_KEYS", "Hyperparams", "env_config_of",
+           "load_hyperparams", "parse_hyperparams"]
 
 #: Keys of a zoo hyperparameter entry that are not PPO constructor arguments.
-ZOO_KEYS = ("n_envs", "n_timesteps", "policy", "normalize", "normalize_kwargs", "env_kwargs",
-            "policy_kwargs")
+ZOO_KEYS = ("n_envs", "n_timesteps", "policy", "normalize", "env_kwargs", "policy_kwargs")
 #: Zoo keys that exist but are not supported here (raise instead of being ignored).
 UNSUPPORTED_ZOO_KEYS = ("env_wrapper", "frame_stack", "callback", "vec_env_wrapper",
                         "eval_env_kwargs")
@@ -79,6 +90,29 @@ def _schedule(value: Any, what: str) -> Any:
     return value
 
 
+def env_config_of(env_kwargs: Any) -> dict[str, Any]:
+    """The env config that ``gym.make(ENV_ID, **env_kwargs)`` builds (as rl-zoo calls it):
+    ``env_kwargs`` may only hold ``config`` (a mapping, a YAML path relative to the working
+    directory, or a packaged config name; :func:`vibrobot_env.config.make_config`)."""
+    kw = {} if env_kwargs is None else env_kwargs
+    if not isinstance(kw, dict):
+        raise ValueError(f"hyperparameter env_kwargs must be a mapping, got {kw!r}")
+    if "config_file" in kw:
+        ref = kw["config_file"]
+        fix = (f"config: {ref}" if not kw.get("config") else
+               f"config: <the content of {ref}, merged with the config mapping>")
+        raise ValueError(
+            "hyperparameter env_kwargs.config_file is no longer read: rl-zoo passes env_kwargs "
+            "to gym.make unchanged and the env has no config_file argument; the env's config "
+            "takes a mapping, a YAML path or a packaged config name, so write env_kwargs: "
+            f"{{{fix}}}")
+    unknown = sorted(set(kw) - {"config"})
+    if unknown:
+        raise ValueError(f"hyperparameter env_kwargs may only hold 'config' (the env config), "
+                         f"got {unknown}")
+    return make_config(kw.get("config"))
+
+
 @dataclass
 class Hyperparams:
     """A parsed zoo entry; ``ppo_kwargs`` go to the PPO constructor."""
@@ -108,13 +142,14 @@ def load_hyperparams(path: str | os.PathLike[str], env_id: str = ENV_ID,
         keys = list(data) if isinstance(data, dict) else []
         raise ValueError(f"hyperparameter file {str(path)!r} has no entry {env_id!r} "
                          f"(found {keys})")
-    return parse_hyperparams(data[env_id], base_dir=path.parent, env_config=env_config,
-                             source=str(path))
+    return parse_hyperparams(data[env_id], env_config=env_config, source=str(path))
 
 
 def parse_hyperparams(entry: dict[str, Any], base_dir: str | os.PathLike[str] = ".",
                       env_config: dict[str, Any] | None = None, source: str = "") -> Hyperparams:
-    """Parse one zoo entry (see the module docstring)."""
+    """Parse one zoo entry (see the module docstring).  ``base_dir`` is unused: paths in
+    ``env_kwargs.config`` are relative to the working directory, as in ``gym.make`` and
+    rl-zoo (the argument is kept for callers that pass it)."""
     from stable_baselines3 import PPO
 
     if not isinstance(entry, dict):
@@ -122,6 +157,10 @@ def parse_hyperparams(entry: dict[str, Any], base_dir: str | os.PathLike[str] = 
     bad = [k for k in entry if k in UNSUPPORTED_ZOO_KEYS]
     if bad:
         raise ValueError(f"hyperparameter key(s) {bad} are not supported by vibrobot train")
+    if "normalize_kwargs" in entry:
+        raise ValueError("hyperparameter key 'normalize_kwargs' is not an rl-zoo key (the zoo "
+                         "would pass it to PPO); give the VecNormalize arguments in normalize, "
+                         "e.g. normalize: \"dict(norm_obs=True, norm_reward=False)\"")
     allowed = set(inspect.signature(PPO.__init__).parameters) - {"self", "env", "policy",
                                                                   "tensorboard_log", "verbose",
                                                                   "device", "seed",
@@ -147,19 +186,9 @@ def parse_hyperparams(entry: dict[str, Any], base_dir: str | os.PathLike[str] = 
     elif not isinstance(norm, dict):
         raise ValueError(f"hyperparameter normalize must be a bool or a mapping, got {norm!r}")
     if norm is not None:
-        norm = {"norm_obs": True, "norm_reward": True, **norm,
-                **(entry.get("normalize_kwargs") or {})}
+        norm = {"norm_obs": True, "norm_reward": True, **norm}
     if env_config is None:
-        kw = entry.get("env_kwargs") or {}
-        if not isinstance(kw, dict) or set(kw) - {"config", "config_file"}:
-            raise ValueError("hyperparameter env_kwargs may only hold 'config' and 'config_file'"
-                             f", got {kw!r}")
-        cfg: dict[str, Any] = {}
-        if kw.get("config_file"):
-            cfg = load_config(kw["config_file"], base_dir)
-        if kw.get("config"):
-            cfg = deep_merge(cfg, kw["config"])
-        env_config = make_config(cfg)
+        env_config = env_config_of(entry.get("env_kwargs"))
     else:
         env_config = make_config(env_config)
     ppo_kwargs = {k: v for k, v in entry.items() if k not in ZOO_KEYS}

@@ -18,6 +18,14 @@ vibrobot_env/VibroBot-v0:
   normalize: "dict(norm_obs=True, norm_reward=False)"
   policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), activation_fn=nn.Tanh, log_std_init=-1.0)"
   env_kwargs:
-    config_file: domain_randomized   # an env config shipped in vibrobot_env/configs/ (or a path)
+    # passed to gym.make unchanged (by rl-zoo and by vibrobot train): the env's `config`, a
+    # mapping of overrides, a YAML path or a packaged config name.  This is
+    # vibrobot_env/configs/domain_randomized.yaml plus the control-change penalty.
     config:
+      domain_randomization:
+        eps: [0.042, 0.063]
+        alpha: [0.38, 0.45]
+        beta: [3.5, 5.3]
+        delta: [0.8, 1.2]
+      observation_noise: {velocity: 0.01, amplitude: 0.01}
       reward: {control_change_weight: 0.02}

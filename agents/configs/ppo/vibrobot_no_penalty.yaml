@@ -17,4 +17,6 @@ vibrobot_env/VibroBot-v0:
   normalize: "dict(norm_obs=True, norm_reward=False)"
   policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), activation_fn=nn.Tanh, log_std_init=-1.0)"
   env_kwargs:
-    config_file: domain_randomized   # an env config shipped in vibrobot_env/configs/ (or a path)
+    # passed to gym.make unchanged (by rl-zoo and by vibrobot train): the env's `config`, a
+    # mapping of overrides, a YAML path or the name of a config in vibrobot_env/configs/
+    config: domain_randomized

@@ -12,7 +12,7 @@ hyperparams:                          # an inline zoo entry (instead of a file p
   normalize: "dict(norm_obs=True, norm_reward=False)"
   policy_kwargs: "dict(net_arch=[32, 32], activation_fn=nn.Tanh)"
   env_kwargs:
-    config_file: domain_randomized   # an env config shipped in vibrobot_env/configs/ (or a path)
+    config: domain_randomized   # the env's config: a packaged config name, a path or a mapping
 seeds: 2
 grid:
   learning_rate: [lin_3e-4, lin_1e-3]
