@@ -66,8 +66,15 @@ def test_map_grid_as_ray_tasks(ray_local, tmp_path):
     from agents.distributed.map_grid import compute_map_grid, load_map_grid
 
     deltas, eps = [0.8, 1.2], [0.045, 0.0523]
-    index = compute_map_grid(deltas, eps, tmp_path, n_phi=N_PHI, settings=SETTINGS,
-                             progress=False)
+    old_umask = os.umask(0o002)       # a group-shared output folder (issue 13, item 13)
+    try:
+        index = compute_map_grid(deltas, eps, tmp_path, n_phi=N_PHI, settings=SETTINGS,
+                                 progress=False)
+    finally:
+        os.umask(old_umask)
+    written = [*(tmp_path / "exact_map").glob("*.npz"), tmp_path / "index.json"]
+    assert len(written) == 5
+    assert {oct(os.stat(p).st_mode & 0o777) for p in written} == {oct(0o664)}
     assert index["complete"] and len(index["maps"]) == 4 and index["n_phi"] == N_PHI
     assert [(m["delta"], m["eps"]) for m in index["maps"]] == [(d, e) for d in deltas for e in eps]
     index2, maps = load_map_grid(tmp_path)

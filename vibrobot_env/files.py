@@ -6,6 +6,10 @@
 * :func:`json_safe` -- a plain-JSON copy of a value (the one sanitising rule of the project).
 * :func:`packaged_file` / :func:`find_file` -- runtime configs shipped inside the packages
   (``vibrobot_env/configs/``, ``agents/configs/``), read with :mod:`importlib.resources`.
+* :func:`create_temp_file` -- a new temporary file for an atomic write whose mode honours
+  the umask (unlike :func:`tempfile.mkstemp`, which makes every file 0600).
+* :func:`writable_folder` -- create an output folder and check that files can be written
+  there, before a long computation.
 """
 
 from __future__ import annotations
@@ -13,6 +17,7 @@ from __future__ import annotations
 import copy
 import math
 import os
+import secrets
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -20,7 +25,8 @@ from typing import Any
 import yaml
 from deepmerge import Merger
 
-__all__ = ["deep_merge", "find_file", "json_safe", "packaged_file", "packaged_names", "read_yaml"]
+__all__ = ["create_temp_file", "deep_merge", "find_file", "json_safe", "packaged_file",
+           "packaged_names", "read_yaml", "writable_folder"]
 
 _MERGER = Merger([(dict, ["merge"])], ["override"], ["override"])
 
@@ -42,8 +48,12 @@ def read_yaml(path: str | os.PathLike[str] | Any, what: str = "file") -> Any:
         raise ValueError(f"cannot read {what} {str(source)!r}: {err}") from None
     try:
         return yaml.safe_load(text)
-    except yaml.YAMLError as err:
-        raise ValueError(f"{what} {str(source)!r} is not valid YAML: {err}") from None
+    except yaml.YAMLError as err:       # one line: where, and what the parser found
+        mark = getattr(err, "problem_mark", None)
+        where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark is not None else ""
+        problem = getattr(err, "problem", None) or str(err).strip().splitlines()[0]
+        raise ValueError(f"{what} {str(source)!r} is not valid YAML{where}: {problem}") \
+            from None
 
 
 def json_safe(value: Any) -> Any:
@@ -98,3 +108,38 @@ def find_file(ref: str | os.PathLike[str], package: str, folder: str,
         if packaged.is_file():
             return packaged
     return path
+
+
+def create_temp_file(folder: str | os.PathLike[str], prefix: str = "", suffix: str = ".tmp"
+                     ) -> tuple[int, Path]:
+    """Create a new, empty file ``folder/<prefix><random><suffix>`` for writing, exclusively
+    (``O_EXCL``, like :func:`tempfile.mkstemp`), with mode ``0666`` less the process umask, as
+    ``open()`` would create it: a file renamed into a shared folder (a cache, ``vibrobot map
+    --out``) is then as readable as the user's other files, not ``0600``.  Returns
+    ``(fd, path)``; the caller closes ``fd`` and renames or removes the file."""
+    flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0) \
+        | getattr(os, "O_CLOEXEC", 0)
+    for _ in range(100):
+        path = Path(folder) / f"{prefix}{secrets.token_hex(6)}{suffix}"
+        try:
+            return os.open(path, flags, 0o666), path
+        except FileExistsError:
+            continue
+    raise FileExistsError(f"no unused temporary file name in {str(folder)!r}")
+
+
+def writable_folder(path: str | os.PathLike[str], what: str = "output folder") -> Path:
+    """Create the folder ``path`` (with its parents) if needed and check that a file can be
+    created in it; ``ValueError`` naming ``what`` and the reason otherwise.  Meant to run
+    before a long computation, so that its results are not lost at the end."""
+    folder = Path(path)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        fd, probe = create_temp_file(folder, prefix=".write_test.")
+        os.close(fd)
+        probe.unlink()
+    except OSError as err:
+        reason = err.strerror or str(err)
+        raise ValueError(f"{what} {str(folder)!r} is not usable: {reason}"
+                         + (f" ({err.filename})" if err.filename else "")) from None
+    return folder

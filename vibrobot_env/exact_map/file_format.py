@@ -20,7 +20,8 @@ Arrays, rows ordered as :data:`~vibrobot_env.exact_map.identity.SIGNS` = (+1, -1
                                 key, code_version, created, compute_seconds, alt_starts, ...
 
 (the quantities are defined in :mod:`vibrobot_env.exact_map.measurement`).  Files are read
-with ``allow_pickle=False`` and written atomically (temporary file, then rename).  This module
+with ``allow_pickle=False`` and written atomically (temporary file, then rename), with
+the mode ``open()`` gives (``0666`` less the umask).  This module
 reads and writes the arrays; :class:`~vibrobot_env.exact_map.VelocityMap` maps them to its
 fields (:meth:`~vibrobot_env.exact_map.VelocityMap.save`,
 :func:`~vibrobot_env.exact_map.load_velocity_map`).
@@ -31,13 +32,13 @@ from __future__ import annotations
 import contextlib
 import json
 import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from vibrobot_env.exact_map.identity import FORMAT_VERSION, SIGNS
+from vibrobot_env.files import create_temp_file
 
 __all__ = ["FILE_ARRAYS", "invalid_map_file", "read_map_file", "write_map_file"]
 
@@ -65,7 +66,9 @@ def write_map_file(path: str | os.PathLike[str], arrays: dict[str, Any],
     contents = {**arrays, "signs": np.asarray(SIGNS, dtype=np.int64),
                 "meta": np.array(json.dumps(meta, sort_keys=True))}
     contents = {name: contents[name] for name in FILE_ARRAYS}
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+    # not tempfile.mkstemp: its 0600 would make a shared cache or map folder unreadable to
+    # others; this file gets the mode open() gives (0666 less the umask)
+    fd, tmp = create_temp_file(path.parent, prefix=path.name + ".", suffix=".tmp")
     try:
         with os.fdopen(fd, "wb") as fh:
             np.savez_compressed(fh, **contents)
