@@ -238,10 +238,16 @@ def test_corrupt_and_foreign_model_files(trained, tmp_path):
     with pytest.raises(ValueError, match="v_top"):
         PPOPolicy.load(good, v_top=1.1 * v_top)
     PPOPolicy.load(good, v_top=v_top)
-    bad_stats = tmp_path / "stats.zip"
-    bad_stats.write_bytes(good.read_bytes())
-    vecnormalize_path(bad_stats).write_bytes(b"not a pickle")
-    with pytest.raises(ValueError, match="corrupt"):
+    # the statistics come from the metadata: a damaged *_vecnormalize.pkl beside the model is
+    # not read (issue 13, item 15), damaged statistics in the metadata are refused
+    beside = tmp_path / "stats.zip"
+    beside.write_bytes(good.read_bytes())
+    vecnormalize_path(beside).write_bytes(b"not a pickle")
+    PPOPolicy.load(beside)
+    norm = read_metadata(good)["normalize"]
+    bad_stats = tmp_path / "bad_stats.zip"
+    rewrite(bad_stats, {"normalize": {**norm, "obs_var": [1.0, 2.0]}})
+    with pytest.raises(ValueError, match="obs_var"):
         PPOPolicy.load(bad_stats)
 
 

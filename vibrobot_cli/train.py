@@ -6,7 +6,9 @@ Example (the command behind agents/pretrained/)::
 
 (``vibrobot``: agents/configs/ppo/vibrobot.yaml, shipped with the package; any file path works
 too.)  See :mod:`agents.rl.hyperparams` for the file format and :mod:`agents.rl.training` for
-the files written.
+the files written.  A non-empty ``--out`` is refused unless ``--resume`` (continue that run:
+its best model, evaluation history and wall time are kept) or ``--overwrite``.  Ctrl-C or
+SIGTERM saves ``interrupted.zip`` and exits with status 130.
 """
 
 from __future__ import annotations
@@ -32,7 +34,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--timesteps", "-n", type=float, default=None,
                    help="total timesteps (default: n_timesteps of the file)")
     p.add_argument("--resume", default=None, metavar="CHECKPOINT.zip",
-                   help="continue from a checkpoint saved by vibrobot train")
+                   help="continue from a checkpoint saved by vibrobot train (into the run's "
+                   "--out, whose best model and evaluation history are kept); the settings "
+                   "must be the checkpoint's")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace the run in a non-empty --out (removes its models, "
+                   "checkpoints and logs); without it a non-empty --out is refused")
     p.add_argument("--eval-freq", type=float, default=20_000,
                    help="evaluate every this many timesteps (0: never; default 20000)")
     p.add_argument("--eval-episodes", type=int, default=32,
@@ -58,9 +65,19 @@ def run(args: argparse.Namespace) -> int:
         "vibrobot train " + " ".join(f"{k}={v}" for k, v in sorted(vars(args).items())
                                      if k not in ("func", "command"))
     total = None if args.timesteps is None else int(args.timesteps)
+    if total is not None and total < 1:
+        raise ValueError(f"--timesteps must be >= 1, got {args.timesteps:g}")
+    for name in ("eval_freq", "checkpoint_freq"):
+        if getattr(args, name) < 0:
+            raise ValueError(f"--{name.replace('_', '-')} must be >= 0 (0: never), got "
+                             f"{getattr(args, name):g}")
     print(f"training PPO: {hp.n_envs} envs, {total or hp.n_timesteps} timesteps, seed "
           f"{args.seed}, output {args.out}")
+    if args.resume and args.overwrite:
+        raise ValueError("--resume continues the run in --out; --overwrite would delete it: "
+                         "give one of them")
     res = train(hp, args.out, seed=args.seed, n_timesteps=total, resume=args.resume,
+                overwrite=args.overwrite,
                 eval_freq=int(args.eval_freq), n_eval_episodes=args.eval_episodes,
                 checkpoint_freq=int(args.checkpoint_freq), progress_bar=not args.no_progress,
                 tensorboard=not args.no_tensorboard, threads=args.threads,

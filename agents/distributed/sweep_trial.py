@@ -79,7 +79,8 @@ def _train(sp: SweepSpec, config: dict[str, Any], work: Path, resume: Path | Non
     hp = sp.hyperparams_for(dict(config.get("hyperparams") or {}), str(config["env_setting"]))
     ppo_dir = work / "ppo"
     every = int(sp.train["checkpoint_freq"])
-    result = train(hp, ppo_dir, seed=int(config["seed"]), resume=resume,
+    # a retry without a checkpoint starts over in the folder of the failed attempt
+    result = train(hp, ppo_dir, seed=int(config["seed"]), resume=resume, overwrite=resume is None,
                    eval_freq=sp.train["eval_freq"], n_eval_episodes=sp.train["n_eval_episodes"],
                    checkpoint_freq=every, progress_bar=False, tensorboard=False,
                    threads=int(sp.train["threads"]),

@@ -1,9 +1,11 @@
 """PPO (Stable-Baselines3) for VibroBot-v0.
 
 * :mod:`~agents.rl.hyperparams` -- rl-baselines3-zoo hyperparameter files (``agents/configs/ppo/``);
-* :mod:`~agents.rl.model_files` -- the saved-model format (SB3 zip + vibrobot metadata), checks;
+* :mod:`~agents.rl.model_files` -- the saved-model format (SB3 zip + vibrobot metadata), checks,
+  the normalisation read from the metadata (no pickle);
 * :mod:`~agents.rl.policy` -- :class:`PPOPolicy`, a saved model behind ``predict``;
 * :mod:`~agents.rl.training` -- :func:`train`, step by step;
+* :mod:`~agents.rl.run_folder` -- the output folder: refusals, resume checks, carried-over history;
 * :mod:`~agents.rl.callbacks` -- the SB3 callbacks of the training (imports SB3);
 * :mod:`~agents.rl.sb3_vec_env` -- the SB3 ``VecEnv`` over the batched engine (imports SB3);
 * :mod:`~agents.rl.plots` -- the learning curve.

@@ -21,14 +21,25 @@ __all__ = ["CheckpointReportCallback", "MetaCheckpointCallback", "SaveBestCallba
 class SeededEvalCallback(EvalCallback):
     """EvalCallback that reseeds the eval env before every evaluation (the same held-out
     episodes each time) and logs ``eval_log.csv``: timesteps, wall time, mean reward and
-    the mean absolute tracking error normalised by v_top (``-reward / length``)."""
+    the mean absolute tracking error normalised by v_top (``-reward / length``).
+
+    ``history`` (an :class:`agents.rl.run_folder.RunHistory`, when resuming) continues the
+    evaluation history (``evaluations.npz`` keeps the earlier evaluations) and the best score
+    (``callback_on_new_best`` runs only for an evaluation better than the earlier best).
+    ``t_start`` is the ``time.perf_counter()`` origin of the logged wall times.
+    """
 
     def __init__(self, *args: Any, eval_seed: int = EVAL_SEED, csv_path: str | None = None,
-                 t_start: float | None = None, **kwargs: Any):
+                 t_start: float | None = None, history: Any = None, **kwargs: Any):
         super().__init__(*args, **kwargs)
         self.eval_seed = eval_seed
         self.csv_path = csv_path
         self.t_start = time.perf_counter() if t_start is None else t_start
+        if history is not None:
+            self.evaluations_timesteps = list(history.timesteps)
+            self.evaluations_results = [list(r) for r in history.results]
+            self.evaluations_length = [list(n) for n in history.ep_lengths]
+            self.best_mean_reward = float(history.best_mean_reward)
 
     def _on_step(self) -> bool:
         due = self.eval_freq > 0 and self.n_calls % self.eval_freq == 0
@@ -49,6 +60,7 @@ class SeededEvalCallback(EvalCallback):
                             f"{float(np.mean(-rewards / lengths)):.6f}"])
         return ok
 
+
 class SaveBestCallback(BaseCallback):
     """Called by EvalCallback on a new best evaluation: save ``best_model`` (+ statistics
     and metadata)."""
@@ -60,6 +72,7 @@ class SaveBestCallback(BaseCallback):
     def _on_step(self) -> bool:
         self.save(Path(self.path) / "best_model")
         return True
+
 
 class MetaCheckpointCallback(CheckpointCallback):
     """SB3's CheckpointCallback (``<prefix>_<steps>_steps.zip`` every ``save_freq`` calls),

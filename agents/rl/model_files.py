@@ -2,12 +2,19 @@
 
 :func:`save_model` writes ``<stem>.zip`` (SB3's format) and adds a member
 ``vibrobot_meta.json`` to the archive: format version, observation layout (names, version,
-shape, bounds), action shape, ``v_top``, the env config, the VecNormalize statistics (also
-saved beside the model as ``<stem>_vecnormalize.pkl`` when VecNormalize is used), the number
-of timesteps, the seed and the library versions.  :func:`load_model` /
-:class:`PPOPolicy` refuse (``ValueError`` saying why) a file that is not a zip / is damaged,
-has no vibrobot metadata, or was trained on another observation layout or velocity
-normalisation.
+shape, bounds), action shape, ``v_top``, the env config, the VecNormalize statistics, the
+number of timesteps, the seed, the training's wall time and best evaluation so far, and the
+library versions.  :func:`load_model` / :class:`PPOPolicy` refuse (``ValueError`` saying why)
+a file that is not a zip / is damaged, has no vibrobot metadata, or was trained on another
+observation layout or velocity normalisation.
+
+No pickles are read: the normalisation statistics come from the JSON metadata
+(:func:`normalization_from_metadata`, :func:`vecnormalize_from_metadata`).  SB3's
+``<stem>_vecnormalize.pkl`` is still written beside the model for SB3 users
+(``VecNormalize.load``), but nothing in this project reads it; a pickle runs code when it is
+loaded.  The SB3 zip itself holds cloudpickled objects (the policy class, the spaces, the
+schedules), which ``PPO.load`` unpickles, as in SB3: a model zip is only as trustworthy as its
+source (see "Trust model" in agents/README.md).
 """
 
 from __future__ import annotations
@@ -20,6 +27,7 @@ import platform
 import time
 import zipfile
 import zlib
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -30,9 +38,10 @@ from vibrobot_env.envs.layout import OBS_LAYOUT_ALIASES
 from vibrobot_env.files import json_safe
 from vibrobot_env.registration import ENV_ID
 
-__all__ = ["META_NAME", "MODEL_FORMAT", "MODEL_FORMAT_VERSION", "V_TOP_RTOL", "build_metadata",
-           "check_compatible", "checkpoint_files", "load_model", "load_vecnormalize",
-           "read_metadata", "save_model", "vecnormalize_path", "zip_path"]
+__all__ = ["META_NAME", "MODEL_FORMAT", "MODEL_FORMAT_VERSION", "V_TOP_RTOL", "Normalization",
+           "build_metadata", "check_compatible", "checkpoint_files", "load_model",
+           "load_vecnormalize", "normalization_from_metadata", "read_metadata", "save_model",
+           "vecnormalize_from_metadata", "vecnormalize_path", "zip_path"]
 
 META_NAME = "vibrobot_meta.json"
 MODEL_FORMAT = "vibrobot-ppo"
@@ -98,13 +107,18 @@ def build_metadata(model: Any, env_config: dict[str, Any], v_top: float, amplitu
         "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
     }
     if vecnorm is not None:
-        rms = vecnorm.obs_rms
+        rms, ret = vecnorm.obs_rms, vecnorm.ret_rms
         meta["normalize"] = {"norm_obs": bool(vecnorm.norm_obs),
                              "norm_reward": bool(vecnorm.norm_reward),
                              "clip_obs": float(vecnorm.clip_obs), "epsilon": float(vecnorm.epsilon),
                              "obs_mean": np.asarray(rms.mean, dtype=float).tolist(),
                              "obs_var": np.asarray(rms.var, dtype=float).tolist(),
-                             "obs_count": float(rms.count)}
+                             "obs_count": float(rms.count),
+                             "clip_reward": float(vecnorm.clip_reward),
+                             "gamma": float(vecnorm.gamma),
+                             "ret_mean": float(np.asarray(ret.mean).reshape(-1)[0]),
+                             "ret_var": float(np.asarray(ret.var).reshape(-1)[0]),
+                             "ret_count": float(ret.count)}
     if extra:
         meta.update(json_safe(extra))
     return meta
@@ -220,8 +234,86 @@ def load_model(path: str | os.PathLike[str], env: Any = None, device: str = "cpu
     return model, meta
 
 
+@dataclass
+class Normalization:
+    """The observation normalisation of a model: ``clip((obs - mean) / sqrt(var + epsilon),
+    -clip_obs, clip_obs)``, as SB3's VecNormalize applies it."""
+
+    mean: np.ndarray
+    var: np.ndarray
+    clip_obs: float
+    epsilon: float
+
+    def apply(self, obs: np.ndarray) -> np.ndarray:
+        return np.clip((obs - self.mean) / np.sqrt(self.var + self.epsilon),
+                       -self.clip_obs, self.clip_obs)
+
+
+def _stats(norm: dict[str, Any], key: str, shape: tuple[int, ...], source: str,
+           nonneg: bool = False) -> np.ndarray:
+    try:
+        value = np.asarray(norm[key], dtype=np.float64)
+    except (KeyError, TypeError, ValueError):
+        raise ValueError(f"{source}: normalization statistics {key!r} are missing or not "
+                         "numbers") from None
+    if value.shape != shape or not np.all(np.isfinite(value)) or (nonneg and np.any(value < 0)):
+        raise ValueError(f"{source}: normalization statistics {key!r} must be "
+                         f"{'non-negative ' if nonneg else ''}finite numbers of shape {shape}, "
+                         f"got {norm[key]!r}")
+    return value
+
+
+def normalization_from_metadata(meta: dict[str, Any], source: str = "model"
+                                ) -> Normalization | None:
+    """The observation normalisation recorded in ``meta`` (None when the model was trained
+    without observation normalisation); ``ValueError`` if the record is malformed.  Reads the
+    JSON metadata only, never the ``*_vecnormalize.pkl`` beside the model."""
+    norm = meta.get("normalize")
+    if norm is None:
+        return None
+    if not isinstance(norm, dict):
+        raise ValueError(f"{source}: metadata 'normalize' must be a mapping or null, got {norm!r}")
+    if not norm.get("norm_obs", False):
+        return None
+    mean = _stats(norm, "obs_mean", (OBS_SIZE,), source)
+    var = _stats(norm, "obs_var", (OBS_SIZE,), source, nonneg=True)
+    clip = _stats(norm, "clip_obs", (), source, nonneg=True)
+    eps = _stats(norm, "epsilon", (), source, nonneg=True)
+    return Normalization(mean, var, float(clip), float(eps))
+
+
+def vecnormalize_from_metadata(meta: dict[str, Any], venv: Any, source: str = "model") -> Any:
+    """A VecNormalize around ``venv`` with the statistics recorded in ``meta['normalize']``
+    (to resume training; no pickle is read).  Checkpoints written before the reward statistics
+    were recorded resume with fresh reward statistics (a warning says so)."""
+    import warnings
+
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    norm = meta.get("normalize")
+    if not isinstance(norm, dict):
+        raise ValueError(f"{source} was trained without VecNormalize")
+    kw = {k: norm[k] for k in ("clip_obs", "clip_reward", "gamma", "epsilon") if k in norm}
+    vn = VecNormalize(venv, training=True, norm_obs=bool(norm.get("norm_obs", True)),
+                      norm_reward=bool(norm.get("norm_reward", True)),
+                      **{k: float(v) for k, v in kw.items()})
+    vn.obs_rms.mean = _stats(norm, "obs_mean", (OBS_SIZE,), source)
+    vn.obs_rms.var = _stats(norm, "obs_var", (OBS_SIZE,), source, nonneg=True)
+    vn.obs_rms.count = float(_stats(norm, "obs_count", (), source, nonneg=True))
+    if "ret_mean" in norm:
+        vn.ret_rms.mean = _stats(norm, "ret_mean", (), source)
+        vn.ret_rms.var = _stats(norm, "ret_var", (), source, nonneg=True)
+        vn.ret_rms.count = float(_stats(norm, "ret_count", (), source, nonneg=True))
+    elif vn.norm_reward:
+        warnings.warn(f"{source} has no reward-normalisation statistics in its metadata "
+                      "(saved by an older version): they restart from scratch", stacklevel=2)
+    return vn
+
+
 def load_vecnormalize(path: Path, venv: Any) -> Any:
-    """SB3's ``VecNormalize.load``; ``ValueError`` if the statistics file is corrupt."""
+    """SB3's ``VecNormalize.load`` of a ``*_vecnormalize.pkl``; ``ValueError`` if the file is
+    corrupt.  It unpickles the file, which runs code: only for files you trust.  Nothing in
+    this project calls it (use :func:`vecnormalize_from_metadata`); kept for SB3 users."""
     from stable_baselines3.common.vec_env import VecNormalize
 
     try:

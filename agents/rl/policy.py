@@ -8,17 +8,17 @@ from typing import Any
 
 import numpy as np
 
-from agents.controllers.base import OBS_SIZE, BasePolicy
-from agents.rl.model_files import load_model, load_vecnormalize, vecnormalize_path, zip_path
-from vibrobot_env.config import make_config
+from agents.controllers.base import BasePolicy
+from agents.rl.model_files import load_model, normalization_from_metadata, read_metadata, zip_path
 
 __all__ = ["PPOPolicy"]
 
 
 class PPOPolicy(BasePolicy):
     """A saved PPO model behind the common ``predict`` interface, with its VecNormalize
-    observation statistics applied (from ``<stem>_vecnormalize.pkl`` when it exists, else
-    from the copy in the model's metadata).
+    observation statistics applied, read from the model's JSON metadata
+    (:func:`agents.rl.model_files.normalization_from_metadata`); the ``*_vecnormalize.pkl``
+    beside the model is never read (a pickle runs code when it is loaded).
 
     ``PPOPolicy.load(path, v_top=env.engine.scales.velocity)`` also checks the velocity
     normalisation.  Observations may be single (8,) or batched (N, 8).
@@ -40,27 +40,13 @@ class PPOPolicy(BasePolicy):
     @classmethod
     def load(cls, path: str | os.PathLike[str], v_top: float | None = None,
              device: str = "cpu") -> PPOPolicy:
-        model, meta = load_model(path, device=device, v_top=v_top)
         zpath = zip_path(path) if not Path(path).exists() else Path(path)
-        norm = meta.get("normalize")
-        mean = var = None
-        clip, eps = 10.0, 1e-8
-        if norm is not None and norm.get("norm_obs", False):
-            vpath = vecnormalize_path(zpath)
-            if vpath.exists():
-                from agents.rl.sb3_vec_env import VibroBotSB3VecEnv
-
-                vn = load_vecnormalize(vpath, VibroBotSB3VecEnv(1, meta.get("env_config")
-                                                                 if _config_ok(meta) else None))
-                mean, var = vn.obs_rms.mean, vn.obs_rms.var
-                clip, eps = vn.clip_obs, vn.epsilon
-            else:
-                mean, var = np.asarray(norm["obs_mean"]), np.asarray(norm["obs_var"])
-                clip, eps = norm["clip_obs"], norm["epsilon"]
-            if np.shape(mean) != (OBS_SIZE,):
-                raise ValueError(f"normalization statistics of {str(zpath)!r} have shape "
-                                 f"{np.shape(mean)}, not ({OBS_SIZE},)")
-        return cls(model, meta, mean, var, clip, eps, path=str(zpath))
+        norm = normalization_from_metadata(read_metadata(zpath), source=f"model {str(zpath)!r}")
+        model, meta = load_model(zpath, device=device, v_top=v_top)
+        if norm is None:
+            return cls(model, meta, path=str(zpath))
+        return cls(model, meta, norm.mean, norm.var, norm.clip_obs, norm.epsilon,
+                   path=str(zpath))
 
     def normalize(self, obs: np.ndarray) -> np.ndarray:
         if self.obs_mean is None:
@@ -76,10 +62,3 @@ class PPOPolicy(BasePolicy):
     def __repr__(self) -> str:
         return f"PPOPolicy({self.path!r}, timesteps={self.meta.get('num_timesteps')})"
 
-
-def _config_ok(meta: dict[str, Any]) -> bool:
-    try:
-        make_config(meta.get("env_config"))
-    except (ValueError, TypeError):
-        return False
-    return True

@@ -6,15 +6,20 @@ an :class:`EvalCallback` on held-out seeds (:data:`agents.evaluation.scenarios.E
 episodes at every evaluation; its reward is the tracking error alone, without the training
 env's ``reward.control_change_weight``), a checkpoint callback (model + statistics + metadata),
 TensorBoard logs and a progress bar.  ``resume=`` continues from a checkpoint up to
-``n_timesteps``; a ``KeyboardInterrupt`` saves ``interrupted.zip`` (+ statistics) first.
+``n_timesteps``; a ``KeyboardInterrupt`` (Ctrl-C) or SIGTERM saves ``interrupted.zip`` (+
+statistics) first.  A run never loses earlier work (:mod:`agents.rl.run_folder`): a
+non-empty output folder is refused unless resuming or ``overwrite=True``; a resumed run keeps
+the best score, the evaluation history and the wall time, and is refused if its settings
+contradict the checkpoint's.
 Seeding is deterministic: ``set_random_seed(seed)``, ``PPO(seed=seed)``, env copy ``i``
 seeded ``seed + i`` (a resumed run reseeds its envs with ``seed + num_timesteps``, so it is
 reproducible from the checkpoint, though not bit-identical to an uninterrupted run).
 
-The steps of :func:`train`, in order: start the threads, find the resume point, build the
-training and evaluation envs (:class:`TrainingEnvs`), build or load the model, build the
-callbacks, learn (catching Ctrl-C), save the final model, write ``train_info.json`` (with
-the eval-log summary, the model-based reference levels and the learning curve).
+The steps of :func:`train`, in order: check the arguments and the output folder, start the
+threads, find the resume point (and check it), build the training and evaluation envs
+(:class:`TrainingEnvs`), build or load the model, build the callbacks, learn (catching Ctrl-C
+and SIGTERM), save the final model, write ``train_info.json`` (with the eval-log summary, the
+model-based reference levels and the learning curve).
 """
 
 from __future__ import annotations
@@ -22,7 +27,10 @@ from __future__ import annotations
 import contextlib
 import csv
 import json
+import math
 import os
+import signal
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -34,13 +42,12 @@ from agents.rl.model_files import (
     build_metadata,
     check_compatible,
     load_model,
-    load_vecnormalize,
     read_metadata,
     save_model,
-    vecnormalize_path,
-    zip_path,
+    vecnormalize_from_metadata,
 )
 from agents.rl.plots import plot_learning_curve
+from agents.rl.run_folder import RunHistory, check_resume_settings, prepare_output
 from vibrobot_env.envs.engine import default_num_threads
 from vibrobot_env.files import deep_merge, json_safe
 
@@ -75,9 +82,10 @@ class TrainingEnvs:
 
 
 def make_training_envs(hp: Hyperparams, seed: int, n_eval_episodes: int,
-                       resume: str | os.PathLike[str] | None) -> TrainingEnvs:
+                       resume_meta: dict[str, Any] | None) -> TrainingEnvs:
     """The training envs (copy ``i`` seeded ``seed + i``), VecNormalize (new, or the
-    checkpoint's statistics when resuming) and the held-out evaluation env."""
+    checkpoint's statistics from its metadata when resuming: no pickle is read) and the
+    held-out evaluation env."""
     from stable_baselines3.common.vec_env import VecNormalize
 
     from agents.rl.sb3_vec_env import make_sb3_vec_env
@@ -90,13 +98,8 @@ def make_training_envs(hp: Hyperparams, seed: int, n_eval_episodes: int,
     vecnorm = None
     train_env = venv
     if hp.normalize is not None:
-        if resume is not None:
-            vpath = vecnormalize_path(zip_path(resume))
-            if not vpath.exists():
-                raise ValueError(f"checkpoint {str(resume)!r} was trained with VecNormalize but "
-                                 f"its statistics {str(vpath)!r} are missing")
-            vecnorm = load_vecnormalize(vpath, venv)
-            vecnorm.training = True
+        if resume_meta is not None:
+            vecnorm = vecnormalize_from_metadata(resume_meta, venv, source="checkpoint")
         else:
             vecnorm = VecNormalize(venv, gamma=hp.ppo_kwargs.get("gamma", 0.99), **hp.normalize)
         eval_env = VecNormalize(eval_env, training=False, norm_obs=vecnorm.norm_obs,
@@ -107,9 +110,11 @@ def make_training_envs(hp: Hyperparams, seed: int, n_eval_episodes: int,
 
 
 def make_callbacks(envs: TrainingEnvs, save: Any, out: Path, n_envs: int, eval_freq: int,
-                   n_eval_episodes: int, checkpoint_freq: int, t_start: float) -> list[Any]:
-    """The evaluation (with best-model saving) and checkpoint callbacks; frequencies are in
-    timesteps (0 disables), converted to calls of the ``n_envs``-copy env."""
+                   n_eval_episodes: int, checkpoint_freq: int, t_start: float,
+                   history: RunHistory | None = None) -> list[Any]:
+    """The evaluation (with best-model saving; continuing ``history`` when resuming) and
+    checkpoint callbacks; frequencies are in timesteps (0 disables), converted to calls of
+    the ``n_envs``-copy env."""
     from agents.rl.callbacks import MetaCheckpointCallback, SaveBestCallback, SeededEvalCallback
 
     callbacks: list[Any] = []
@@ -118,26 +123,75 @@ def make_callbacks(envs: TrainingEnvs, save: Any, out: Path, n_envs: int, eval_f
             envs.eval_env, n_eval_episodes=n_eval_episodes, eval_freq=max(1, eval_freq // n_envs),
             log_path=str(out / "eval"), deterministic=True, verbose=0,
             callback_on_new_best=SaveBestCallback(save, str(out)),
-            csv_path=str(out / "eval_log.csv"), t_start=t_start, warn=False))
+            csv_path=str(out / "eval_log.csv"), t_start=t_start, history=history, warn=False))
     if checkpoint_freq > 0:
         callbacks.append(MetaCheckpointCallback(save, max(1, checkpoint_freq // n_envs),
                                                 str(out / "checkpoints")))
     return callbacks
 
 
+@contextlib.contextmanager
+def sigterm_as_interrupt():
+    """Within the block, SIGTERM raises ``KeyboardInterrupt`` (so it saves like Ctrl-C); only
+    in the main thread (signal handlers cannot be set elsewhere), restored afterwards."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum: int, frame: Any) -> None:
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    previous = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def learn(model: Any, callbacks: list[Any], timesteps: int, progress_bar: bool,
           resumed: bool) -> bool:
-    """``model.learn`` for ``timesteps`` more steps; True if it was interrupted (Ctrl-C)."""
+    """``model.learn`` for ``timesteps`` more steps; True if it was interrupted (Ctrl-C or
+    SIGTERM)."""
     from stable_baselines3.common.callbacks import CallbackList
 
     try:
-        if timesteps > 0:
+        with sigterm_as_interrupt():
             model.learn(total_timesteps=timesteps, callback=CallbackList(callbacks),
                         progress_bar=progress_bar, reset_num_timesteps=not resumed,
                         tb_log_name="PPO")
     except KeyboardInterrupt:
         return True
     return False
+
+
+def check_train_arguments(total: int, eval_freq: int, n_eval_episodes: int,
+                          checkpoint_freq: int, threads: int) -> None:
+    """``ValueError`` for a budget < 1 timestep, negative frequencies, no evaluation episodes
+    (when evaluating) or fewer than one thread."""
+    if total < 1:
+        raise ValueError(f"the number of timesteps must be >= 1, got {total}")
+    for name, value in (("eval_freq", eval_freq), ("checkpoint_freq", checkpoint_freq)):
+        if value < 0:
+            raise ValueError(f"{name} must be >= 0 timesteps (0: never), got {value}")
+    if eval_freq > 0 and n_eval_episodes < 1:
+        raise ValueError(f"n_eval_episodes must be >= 1, got {n_eval_episodes}")
+    if threads < 1:
+        raise ValueError(f"threads must be >= 1, got {threads}")
+
+
+def resume_point(resume: str | os.PathLike[str], hp: Hyperparams, total: int
+                 ) -> dict[str, Any]:
+    """The checkpoint's metadata after the checks of a resume: its layout, its settings
+    against ``hp`` and its timesteps against the budget ``total``."""
+    source = f"checkpoint {str(resume)!r}"
+    meta = read_metadata(resume)
+    check_compatible(meta, source=source)
+    check_resume_settings(meta, hp, source)
+    done = int(meta.get("num_timesteps", 0))
+    if total <= done:
+        raise ValueError(f"{source} already has {done} timesteps; the budget ({total}) is the "
+                         f"total, not the number of further steps: give more than {done}")
+    return meta
 
 
 def reference_levels(env_config: dict[str, Any], n: int) -> dict[str, float]:
@@ -181,37 +235,39 @@ def train(hyperparams: Hyperparams, out_dir: str | os.PathLike[str], seed: int =
           eval_freq: int = 20_000, n_eval_episodes: int = 32, checkpoint_freq: int = 100_000,
           progress_bar: bool = True, tensorboard: bool = True, threads: int = 1,
           device: str = "cpu", verbose: int = 0, extra_callbacks: list[Any] | None = None,
-          references: bool = True, command: str = "") -> TrainResult:
+          references: bool = True, command: str = "", overwrite: bool = False) -> TrainResult:
     """Train (or resume) PPO on the SB3 adapter; see the module docstring.
 
-    ``eval_freq`` and ``checkpoint_freq`` are in timesteps (0 disables).  Writes into
-    ``out_dir``: ``final_model.zip`` (or ``interrupted.zip``), ``best_model.zip``,
-    ``checkpoints/``, ``eval/evaluations.npz``, ``eval_log.csv``, ``tb/``,
-    ``learning_curve.png`` and ``train_info.json``; each model with its
-    ``*_vecnormalize.pkl`` when VecNormalize is used.
+    ``eval_freq`` and ``checkpoint_freq`` are in timesteps (0 disables); ``n_timesteps`` is
+    the total budget, a resumed run's included.  ``out_dir`` must be empty or absent unless
+    resuming (then the run continues there) or ``overwrite`` (then the earlier run's files
+    are removed first).  Writes into ``out_dir``: ``final_model.zip`` (or
+    ``interrupted.zip``), ``best_model.zip``, ``checkpoints/``, ``eval/evaluations.npz``,
+    ``eval_log.csv``, ``tb/``, ``learning_curve.png`` and ``train_info.json``; each model
+    with SB3's ``*_vecnormalize.pkl`` when VecNormalize is used (for SB3 users: the
+    statistics this project reads are in the model's metadata).
     """
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.utils import set_random_seed
 
-    # 1. threads, output folder, seeds
-    t_start = time.perf_counter()
-    torch.set_num_threads(max(1, int(threads)))
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    # 1. arguments, output folder, threads, seeds
     hp = hyperparams
     total = int(hp.n_timesteps if n_timesteps is None else n_timesteps)
+    check_train_arguments(total, eval_freq, n_eval_episodes, checkpoint_freq, threads)
+    resume_meta = None if resume is None else resume_point(resume, hp, total)
+    out = Path(out_dir)
+    prepare_output(out, resume, overwrite)
+    history = (RunHistory() if resume_meta is None else
+               RunHistory.resume(resume_meta, out, n_eval_episodes))
+    # the wall-time origin: earlier sessions of a resumed run count
+    t_start = time.perf_counter() - history.wall_time_s
+    torch.set_num_threads(int(threads))
     set_random_seed(seed)
+    start_steps = 0 if resume_meta is None else int(resume_meta.get("num_timesteps", 0))
 
-    # 2. the resume point: the checkpoint's timesteps (its layout checked first)
-    start_steps = 0
-    if resume is not None:
-        resume_meta = read_metadata(resume)
-        check_compatible(resume_meta, source=f"checkpoint {str(resume)!r}")
-        start_steps = int(resume_meta.get("num_timesteps", 0))
-
-    # 3. envs and model
-    envs = make_training_envs(hp, seed + start_steps, n_eval_episodes, resume)
+    # 2. envs and model
+    envs = make_training_envs(hp, seed + start_steps, n_eval_episodes, resume_meta)
     tb = str(out / "tb") if tensorboard else None
     if resume is not None:
         model, _ = load_model(resume, env=envs.train_env, device=device, v_top=envs.v_top,
@@ -220,23 +276,27 @@ def train(hyperparams: Hyperparams, out_dir: str | os.PathLike[str], seed: int =
         model = PPO(hp.policy, envs.train_env, seed=seed, device=device, verbose=verbose,
                     tensorboard_log=tb, **hp.ppo_kwargs)
     extra = {"hyperparams_file": hp.source, "hyperparams": hp.raw, "command": command}
+    callbacks: list[Any] = []
 
     def save(path: Path) -> Path:
+        best = callbacks[0].best_mean_reward if eval_freq > 0 else history.best_mean_reward
+        run = {"wall_time_s": round(time.perf_counter() - t_start, 2),
+               "best_mean_reward": best if math.isfinite(best) else None}
         meta = build_metadata(model, hp.env_config, envs.v_top, envs.amplitude_scale,
-                              envs.vecnorm, seed, extra)
+                              envs.vecnorm, seed, {**extra, **run})
         return save_model(model, path, meta, envs.vecnorm)
 
-    # 4. callbacks, learning, the final model
-    callbacks = make_callbacks(envs, save, out, hp.n_envs, eval_freq, n_eval_episodes,
-                               checkpoint_freq, t_start)
+    # 3. callbacks, learning, the final model
+    callbacks += make_callbacks(envs, save, out, hp.n_envs, eval_freq, n_eval_episodes,
+                                checkpoint_freq, t_start, history)
     callbacks += list(extra_callbacks or [])
     t_learn = time.perf_counter()
-    interrupted = learn(model, callbacks, max(0, total - start_steps), progress_bar,
+    interrupted = learn(model, callbacks, total - start_steps, progress_bar,
                         resumed=resume is not None)
     learn_time = time.perf_counter() - t_learn
     final = save(out / ("interrupted" if interrupted else "final_model"))
 
-    # 5. train_info.json
+    # 4. train_info.json
     wall = time.perf_counter() - t_start
     info: dict[str, Any] = {
         "command": command, "seed": seed, "hyperparams_file": hp.source,
@@ -244,6 +304,7 @@ def train(hyperparams: Hyperparams, out_dir: str | os.PathLike[str], seed: int =
         "num_timesteps": int(model.num_timesteps), "resumed_from": str(resume) if resume else None,
         "resumed_at": start_steps, "interrupted": interrupted, "model": final.name,
         "learn_wall_time_s": round(learn_time, 2), "total_wall_time_s": round(wall, 2),
+        "session_wall_time_s": round(wall - history.wall_time_s, 2),
         "torch_threads": torch.get_num_threads(), "cpu_count": os.cpu_count(),
         "engine_threads": default_num_threads(),
         "v_top": envs.v_top, "env_config": json_safe(hp.env_config),

@@ -1,0 +1,192 @@
+"""The output folder of a training run, and what a resumed run carries over from it.
+
+A run never loses earlier work (issue 13, items 5-7):
+
+* :func:`prepare_output` refuses a non-empty ``out`` unless the run resumes (``resume``) or
+  ``overwrite`` is given; ``overwrite`` removes the files an earlier run wrote there
+  (:data:`RUN_FILES`) and nothing else.
+* :func:`check_resume_settings` refuses a resume whose hyperparameters or env config
+  contradict the checkpoint's (e.g. a file without ``normalize`` for a checkpoint trained
+  with VecNormalize), naming each setting.
+* :class:`RunHistory` is what a resumed run continues from: the wall time and the best
+  evaluation recorded in the checkpoint (and in ``out/best_model.zip``), and the evaluation
+  history of ``out`` (``eval/evaluations.npz``, ``eval_log.csv``) up to the checkpoint's
+  timesteps.  Resume into the run's own folder to continue its history; in a new folder the
+  history starts at the checkpoint, the best score and the wall time still carry over.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+import shutil
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from vibrobot_env.files import json_safe, writable_folder
+
+__all__ = ["RUN_FILES", "RunHistory", "check_resume_settings", "prepare_output"]
+
+#: What :func:`agents.rl.training.train` writes into its output folder (``*`` globs).
+RUN_FILES = ("final_model.zip", "final_model_vecnormalize.pkl", "best_model.zip",
+             "best_model_vecnormalize.pkl", "interrupted.zip", "interrupted_vecnormalize.pkl",
+             "checkpoints", "eval", "eval_log.csv", "tb", "learning_curve.png",
+             "train_info.json", "*.tmp.zip", "*.pkl.tmp")
+#: Hyperparameters that may change when resuming (the total budget).
+RESUMABLE_KEYS = ("n_timesteps",)
+
+
+def prepare_output(out: Path, resume: Any, overwrite: bool) -> None:
+    """Create ``out``; refuse a non-empty one unless resuming or ``overwrite`` (which then
+    removes an earlier run's files, :data:`RUN_FILES`)."""
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"output folder {str(out)!r} exists and is not a folder")
+    content = sorted(p.name for p in out.iterdir()) if out.is_dir() else []
+    if content and resume is None:
+        if not overwrite:
+            shown = ", ".join(content[:6]) + (", ..." if len(content) > 6 else "")
+            raise ValueError(f"output folder {str(out)!r} is not empty ({shown}): give "
+                             "--resume CHECKPOINT.zip to continue that run, --overwrite to "
+                             "replace it, or another --out")
+        for pattern in RUN_FILES:
+            for p in out.glob(pattern):
+                if p.is_dir() and not p.is_symlink():
+                    shutil.rmtree(p)
+                else:
+                    p.unlink()
+    writable_folder(out)
+
+
+def _flatten(value: Any, prefix: str) -> dict[str, Any]:
+    if isinstance(value, dict):
+        out: dict[str, Any] = {}
+        for k, v in value.items():
+            out.update(_flatten(v, f"{prefix}.{k}" if prefix else str(k)))
+        return out
+    return {prefix: value}
+
+
+def _differences(recorded: dict[str, Any], given: dict[str, Any], prefix: str) -> list[str]:
+    a, b = _flatten(json_safe(recorded), prefix), _flatten(json_safe(given), prefix)
+    return [f"{k}: checkpoint {a.get(k, '(absent)')!r}, now {b.get(k, '(absent)')!r}"
+            for k in sorted(set(a) | set(b)) if a.get(k, "(absent)") != b.get(k, "(absent)")]
+
+
+def check_resume_settings(meta: dict[str, Any], hp: Any, source: str) -> None:
+    """Raise ``ValueError`` naming every setting of ``hp`` (a
+    :class:`agents.rl.hyperparams.Hyperparams`) that contradicts the checkpoint ``meta``:
+    the normalisation, the env config, and (when the checkpoint records them) the other
+    hyperparameters except :data:`RESUMABLE_KEYS`."""
+    problems = []
+    ckpt_norm = meta.get("normalize")
+    if (ckpt_norm is None) != (hp.normalize is None):
+        if ckpt_norm is None:
+            problems.append("normalize: the checkpoint was trained without VecNormalize, the "
+                            "hyperparameters ask for it")
+        else:
+            problems.append(f"normalize: the checkpoint was trained with VecNormalize "
+                            f"(norm_obs={ckpt_norm.get('norm_obs')}, norm_reward="
+                            f"{ckpt_norm.get('norm_reward')}), the hyperparameters have no "
+                            "normalize (the policy would see raw observations)")
+    elif ckpt_norm is not None:
+        for key in ("norm_obs", "norm_reward", "clip_obs", "clip_reward", "epsilon"):
+            if key in hp.normalize and key in ckpt_norm and \
+                    json_safe(hp.normalize[key]) != ckpt_norm[key]:
+                problems.append(f"normalize.{key}: checkpoint {ckpt_norm[key]!r}, now "
+                                f"{hp.normalize[key]!r}")
+    if meta.get("env_config") is not None:
+        problems += _differences(meta["env_config"], hp.env_config, "env_kwargs.config")
+    recorded = meta.get("hyperparams")
+    if isinstance(recorded, dict) and hp.raw:
+        skip = (*RESUMABLE_KEYS, "env_kwargs", "normalize")
+        problems += _differences({k: v for k, v in recorded.items() if k not in skip},
+                                 {k: v for k, v in hp.raw.items() if k not in skip}, "")
+    if problems:
+        raise ValueError(f"cannot resume from {source}: these settings differ from the "
+                         "checkpoint's (resume with the hyperparameter file and env config it "
+                         "was trained with, or start a new run): " + "; ".join(problems))
+
+
+@dataclass
+class RunHistory:
+    """What a resumed run continues from (see the module docstring); empty for a new run."""
+
+    wall_time_s: float = 0.0
+    best_mean_reward: float = -math.inf
+    timesteps: list[int] = field(default_factory=list)
+    results: list[list[float]] = field(default_factory=list)
+    ep_lengths: list[list[int]] = field(default_factory=list)
+
+    @classmethod
+    def resume(cls, meta: dict[str, Any], out: Path, n_eval_episodes: int) -> RunHistory:
+        """The history of the run resumed from checkpoint ``meta`` into ``out``.  The best
+        score is that of ``out/best_model.zip`` (recorded in its metadata, or the best of the
+        checkpoint's record and ``out``'s evaluations), so that only a better evaluation
+        replaces it; without a ``best_model.zip`` in ``out`` the first evaluation makes one.
+        ``out``'s evaluation history (npz and csv) is truncated to the checkpoint's
+        timesteps."""
+        from agents.rl.model_files import read_metadata
+
+        steps = int(meta.get("num_timesteps", 0))
+        hist = cls(wall_time_s=_number(meta.get("wall_time_s"), 0.0))
+        scores = [_number(meta.get("best_mean_reward"), -math.inf)]
+        npz = out / "eval" / "evaluations.npz"
+        if npz.is_file():
+            try:
+                with np.load(npz, allow_pickle=False) as z:
+                    timesteps = np.asarray(z["timesteps"], dtype=np.int64).reshape(-1)
+                    results = np.asarray(z["results"], dtype=np.float64)
+                    lengths = np.asarray(z["ep_lengths"], dtype=np.int64)
+            except (OSError, KeyError, ValueError) as err:
+                raise ValueError(f"cannot resume into {str(out)!r}: {str(npz)!r} is "
+                                 f"unreadable ({err}); move it away to start a new history") \
+                    from None
+            if results.ndim != 2 or len(results) != len(timesteps):
+                raise ValueError(f"cannot resume into {str(out)!r}: {str(npz)!r} is malformed")
+            if len(results) and results.shape[1] != n_eval_episodes:
+                raise ValueError(f"cannot resume into {str(out)!r}: its evaluations used "
+                                 f"{results.shape[1]} episodes, now {n_eval_episodes} "
+                                 "(--eval-episodes); the best score would not be comparable")
+            scores += [float(r.mean()) for r in results]
+            keep = timesteps <= steps
+            hist.timesteps = timesteps[keep].tolist()
+            hist.results = results[keep].tolist()
+            hist.ep_lengths = lengths[keep].tolist()
+        best = out / "best_model.zip"
+        if best.is_file():
+            try:
+                recorded = read_metadata(best).get("best_mean_reward")
+            except ValueError:
+                recorded = None
+            hist.best_mean_reward = _number(recorded, max(scores))
+        _truncate_csv(out / "eval_log.csv", steps)
+        return hist
+
+
+def _number(value: Any, default: float) -> float:
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        return default
+    return x if math.isfinite(x) else default
+
+
+def _truncate_csv(path: Path, steps: int) -> None:
+    """Keep the rows of ``eval_log.csv`` up to ``steps`` timesteps (rewritten atomically)."""
+    if not path.is_file():
+        return
+    with open(path, newline="") as fh:
+        rows = list(csv.reader(fh))
+    if not rows:
+        return
+    kept = [rows[0]] + [r for r in rows[1:] if r and int(float(r[0])) <= steps]
+    if len(kept) == len(rows):
+        return
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "w", newline="") as fh:
+        csv.writer(fh).writerows(kept)
+    os.replace(tmp, path)
