@@ -1,7 +1,8 @@
 """``vibrobot benchmark``: every policy on a fixed, seeded tracking suite on the exact env.
 
 Prints a rich table, writes ``results.json`` (schema in :mod:`agents.evaluation.schema`) and
-PNG plots of the mean velocity vs the target per policy into ``--out``.
+PNG plots of the mean velocity vs the target per policy into ``--out``, which is created and
+checked for writing before the suite runs.
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ import shlex
 import sys
 from pathlib import Path
 
-from vibrobot_env.files import packaged_file
+from vibrobot_env.files import packaged_file, writable_folder
 
 #: The pretrained model shipped with the package.
 DEFAULT_PPO = packaged_file("agents", "pretrained", "ppo_vibrobot.zip")
@@ -45,19 +46,24 @@ def run(args: argparse.Namespace) -> int:
     from rich.console import Console
 
     from agents.evaluation.benchmark import run_benchmark
-    from agents.evaluation.registry import standard_policies
+    from agents.evaluation.registry import POLICY_NAMES, standard_policies
     from agents.evaluation.report import plot_results, results_table
     from agents.evaluation.suite import default_suite, load_suite
 
     console = Console()
     if console.width < 130:
         console = Console(width=130)
+    include = None if args.policies is None else [s.strip() for s in args.policies.split(",")
+                                                  if s.strip()]
+    if include is not None and not include:
+        raise ValueError(f"--policies {args.policies!r} names no policy; give a "
+                         f"comma-separated subset of: {', '.join(POLICY_NAMES)}")
+    # the output folder is checked before the suite runs, not after
+    out = writable_folder(args.out, "--out folder")
     if args.suite:
         suite = load_suite(args.suite)
     else:
         suite = default_suite(quick=args.quick)
-    include = None if args.policies is None else [s.strip() for s in args.policies.split(",")
-                                                  if s.strip()]
     ppo_path = None
     if not args.no_ppo and (include is None or "ppo" in include):
         ppo_path = Path(args.ppo) if args.ppo else DEFAULT_PPO
@@ -72,6 +78,8 @@ def run(args: argparse.Namespace) -> int:
         torch.set_num_threads(max(1, args.threads))
     if include is not None and ppo_path is None and "ppo" in include:
         include = [n for n in include if n != "ppo"]
+        if not include:
+            raise ValueError("--policies names only ppo, and there is no PPO model to run")
     policies = standard_policies(ppo_path, include)
     command = "vibrobot " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     with console.status("benchmark") as status:
@@ -87,8 +95,6 @@ def run(args: argparse.Namespace) -> int:
             mark = "[green]met[/green]" if t["met"] else "[red]NOT met[/red]"
             console.print(f"target {name}: mean |e| = {t['ratio']:.2f} x averaged "
                           f"(required <= {t['max_ratio']}) {mark}")
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     path = out / "results.json"
     path.write_text(json.dumps(data, indent=1))
     console.print(f"wrote {path} ({data['wall_time_s']:.0f} s)")

@@ -2,6 +2,13 @@
 
 Each subcommand module defines ``add_parser(subparsers)`` (which sets ``func``) so that the
 top-level parser stays small; heavy imports (torch, matplotlib) happen inside ``func``.
+
+Exit statuses, the same for every subcommand (:data:`EXIT_STATUSES`): 0 success; 1 some
+sweep trials or map tasks failed (the others' results are written), or an unexpected error
+(with its traceback); 2 a usage or input error (bad arguments, a malformed or invalid file,
+an unusable output folder), reported in one line before any long computation (and before Ray
+starts); 130 interrupted (Ctrl-C, or SIGTERM during ``vibrobot train``), after saving what can
+be resumed.
 """
 
 from __future__ import annotations
@@ -9,8 +16,29 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
+import textwrap
 
 SUBCOMMANDS = ("demo", "reproduce", "bench", "train", "benchmark", "sweep", "map")
+
+#: The exit statuses of every ``vibrobot`` command.
+EXIT_STATUSES = {
+    0: "success",
+    1: "some sweep trials or map tasks failed (the others' results are written), or an "
+       "unexpected error (with its traceback)",
+    2: "usage or input error (bad arguments, a malformed or invalid file, an unusable output "
+       "folder), reported before any long computation",
+    130: "interrupted (Ctrl-C; SIGTERM during train), after saving what can be resumed",
+}
+
+
+def exit_status_help() -> str:
+    """The exit-status table of ``vibrobot --help``."""
+    lines = ["exit status (every command):"]
+    for code, text in EXIT_STATUSES.items():
+        wrapped = textwrap.wrap(text, 70)
+        lines.append(f"  {code:<4} {wrapped[0]}")
+        lines += [f"       {more}" for more in wrapped[1:]]
+    return "\n".join(lines)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -18,6 +46,8 @@ def build_parser() -> argparse.ArgumentParser:
         prog="vibrobot",
         description="Exact physics, averaged theory, Gymnasium env and controllers for the "
         "two-body vibration-driven robot.",
+        epilog=exit_status_help(),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name in SUBCOMMANDS:

@@ -9,14 +9,19 @@ One Ray task per (Delta, eps) pair runs :func:`vibrobot_env.exact_map.compute_ve
 each map is written in the package's ``.npz`` format (version 1) under
 ``OUT/exact_map/`` with the disk-cache file name, so ``OUT`` works as ``VIBROBOT_CACHE_DIR``,
 plus ``OUT/index.json`` and ``OUT/map_grid.png`` (see :mod:`agents.distributed.map_grid`).  A rerun
-skips the maps already there.  Needs the ``ray`` extra.
+skips the maps already there.  Needs the ``ray`` extra.  Exit status: 0 when every map was
+computed, 1 when some task failed (the others are written; rerun to complete), 2 for a usage
+error (e.g. ``--num-cpus 0``, reported before Ray starts), 130 when interrupted.
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from pathlib import Path
+
+from vibrobot_cli.arguments import positive_int
 
 
 def parse_values(text: str, name: str) -> list[float]:
@@ -59,7 +64,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", "-o", default="out/map", help="output folder (default: out/map)")
     p.add_argument("--address", default=None, help="join a running Ray cluster ('auto' or "
                    "HEAD_IP:6379); default: a local Ray instance")
-    p.add_argument("--num-cpus", type=int, default=2,
+    p.add_argument("--num-cpus", type=positive_int, default=2,
                    help="CPUs of the local Ray instance (default 2; ignored with --address)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--no-plot", action="store_true", help="skip map_grid.png")
@@ -130,9 +135,14 @@ def run(args: argparse.Namespace) -> int:
             "node(s) not converged)"
         print(f"  Delta = {m['delta']:<8.4g} eps = {m['eps']:<8.4g} v in [{m['v_min']:+.4f}, "
               f"{m['v_max']:+.4f}]{flag}")
-    if not args.no_plot:
+    if not args.no_plot and index["maps"]:
         index, maps = load_map_grid(out)
         png = plot_grid(index, maps, out / "map_grid.png")
         if png is not None:
             print(f"wrote {png}")
+    n_jobs = len(deltas) * len(eps)
+    if len(index["maps"]) < n_jobs:
+        print(f"{n_jobs - len(index['maps'])} of {n_jobs} map task(s) failed (see the warnings "
+              "above); rerun the same command to compute the missing ones", file=sys.stderr)
+        return 1
     return 0

@@ -8,8 +8,10 @@ Examples::
 
 Writes into the experiment folder ``<out>/<name>``: Ray Tune's state and one folder per trial,
 ``sweep_results.json``, ``sweep_table.txt`` and ``sweep.png`` (see :mod:`agents.distributed.sweep`).
-Exit status: 0 when every trial succeeded, 1 when some failed (after their retries; the
-results of the others are written), 130 when the sweep was interrupted (resume it).
+Exit status (the scheme of every ``vibrobot`` command): 0 when every trial succeeded, 1 when
+some failed (after their retries; the results of the others are written), 2 for a usage or
+input error (a malformed sweep file, ``--num-cpus 0``: reported before Ray starts), 130 when
+the sweep was interrupted (resume it).
 Needs the ``ray`` extra (``pip install -e ".[train,ray]"``).
 """
 
@@ -19,6 +21,8 @@ import argparse
 import shlex
 import sys
 from pathlib import Path
+
+from vibrobot_cli.arguments import positive_int
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -39,7 +43,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--address", default=None,
                    help="join an existing Ray cluster ('auto', or HEAD_IP:6379); default: start "
                    "a local Ray instance")
-    p.add_argument("--num-cpus", type=int, default=2,
+    p.add_argument("--num-cpus", type=positive_int, default=2,
                    help="CPUs of the local Ray instance (default 2; ignored with --address)")
     p.add_argument("--seeds", default=None, help="override the seeds: N (0..N-1) or 0,1,2")
     p.add_argument("--timesteps", "-n", type=float, default=None,

@@ -30,6 +30,7 @@ import json
 import math
 import os
 import time
+import warnings
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
@@ -49,7 +50,8 @@ from vibrobot_env.exact_map import (
 )
 from vibrobot_env.params import VibroParams
 
-__all__ = ["INDEX_FILE", "MapJob", "compute_map_grid", "load_map_grid", "map_jobs"]
+__all__ = ["INDEX_FILE", "MapJob", "check_num_cpus", "compute_map_grid", "init_ray",
+           "load_map_grid", "map_jobs"]
 
 INDEX_FILE = "index.json"
 SCHEMA_VERSION = 1
@@ -153,10 +155,27 @@ def _write_index(out: Path, base: VibroParams, deltas: list[float], eps: list[fl
 
 
 
+def check_num_cpus(address: str | None, num_cpus: Any, needed: float = 1) -> None:
+    """``ValueError`` unless a local Ray instance (no ``address``) gets at least ``needed``
+    (>= 1) CPUs: with fewer, the tasks that ask for them wait forever.  ``num_cpus`` None
+    lets Ray count the machine's cores.  Called before Ray starts."""
+    if address or num_cpus is None:
+        return
+    if isinstance(num_cpus, bool) or not isinstance(num_cpus, int | np.integer) or num_cpus < 1:
+        raise ValueError(f"the number of CPUs of the local Ray instance (--num-cpus) must be "
+                         f"an integer >= 1, got {num_cpus!r}")
+    if num_cpus < needed:
+        raise ValueError(f"--num-cpus {num_cpus} is less than the {needed:g} CPU(s) each task "
+                         "needs: nothing could run")
+
+
 def init_ray(address: str | None, num_cpus: int | None) -> None:
     """Join the Ray cluster at ``address``, or start a local instance with ``num_cpus``
-    (no dashboard, 256 MiB object store); nothing if Ray is already initialised."""
+    (no dashboard, 256 MiB object store); nothing if Ray is already initialised.
+    ``ValueError`` for ``num_cpus`` < 1 (:func:`check_num_cpus`)."""
     import ray
+
+    check_num_cpus(address, num_cpus)
 
     if ray.is_initialized():
         return
@@ -176,10 +195,12 @@ def compute_map_grid(deltas: Any, eps: Any, out_dir: str | os.PathLike[str],
 
     ``address`` joins a running Ray cluster (``"auto"``, ``"HOST:6379"``); otherwise a local
     Ray instance with ``num_cpus`` CPUs is started (unless Ray is already initialised).
-    ``progress`` shows a tqdm progress bar over the pairs.
+    ``progress`` shows a tqdm progress bar over the pairs.  A task that fails (after Ray's
+    retries) is warned about and left out: the index then has ``complete: false``.
     """
     import ray
 
+    check_num_cpus(address, num_cpus)
     t0 = time.perf_counter()
     base = VibroParams.prototype() if base is None else base
     jobs, g, settings = map_jobs(deltas, eps, out_dir, base, grid, n_phi, settings)
@@ -216,7 +237,16 @@ def compute_map_grid(deltas: Any, eps: Any, out_dir: str | os.PathLike[str],
                 ready, _ = ray.wait(list(pending), num_returns=1)
                 for ref in ready:
                     job = pending.pop(ref)
-                    vmap = ray.get(ref)
+                    try:
+                        vmap = ray.get(ref)
+                    except ray.exceptions.RayError as err:   # after its retries
+                        lines = [ln for ln in str(err).splitlines() if ln.strip()]
+                        warnings.warn(f"map task (Delta={job.delta:g}, eps={job.eps:g}) failed: "
+                                      f"{lines[-1] if lines else type(err).__name__}",
+                                      RuntimeWarning, stacklevel=2)
+                        if bar is not None:
+                            bar.update(1)
+                        continue
                     vmap.save(job.path)
                     entries[job.key] = _entry(job, vmap, out)
                     _write_index(out, base, deltas_l, eps_l, g, settings, entries, jobs,

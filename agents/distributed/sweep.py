@@ -90,6 +90,7 @@ import os
 from pathlib import Path
 from typing import Any
 
+from agents.distributed.map_grid import check_num_cpus
 from agents.distributed.sweep_spec import SweepSpec, config_label, load_sweep, parse_sweep
 from agents.distributed.sweep_summary import (
     SCHEMA_VERSION,
@@ -181,6 +182,7 @@ def run_sweep(spec: SweepSpec, out_dir: str | os.PathLike[str] = "out/sweep",
     already holds an experiment (resume it with :func:`resume_sweep`)."""
     from ray import tune
 
+    check_num_cpus(address, num_cpus, spec.cpus_per_trial)
     exp = Path(out_dir).resolve() / spec.name
     if (exp / SPEC_FILE).exists() or (exp.exists() and tune.Tuner.can_restore(str(exp))):
         raise ValueError(f"{str(exp)!r} already holds a sweep; resume it with "
@@ -216,6 +218,7 @@ def resume_sweep(experiment: str | os.PathLike[str], address: str | None = None,
     if not spec_path.exists():
         raise ValueError(f"{str(exp)!r} is not a sweep experiment folder (no {SPEC_FILE})")
     spec = SweepSpec.from_dict(json.loads(spec_path.read_text()))
+    check_num_cpus(address, num_cpus, spec.cpus_per_trial)
     _init_ray(address, num_cpus)
     baselines = _load_or_compute_baselines(spec, exp)
     trainable = _trainable(spec, baselines)

@@ -8,6 +8,7 @@ import dataclasses
 import itertools
 import json
 import os
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -246,6 +247,14 @@ def _env_configs(settings: Any, base_env: dict[str, Any], base: Path) -> dict[st
     return out
 
 
+def _experiment_name(name: Any) -> str:
+    """The experiment folder name: letters, digits, ``.``, ``_``, ``-`` (not leading ``.``)."""
+    if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z0-9_-][A-Za-z0-9._-]*", name):
+        raise ValueError("sweep key 'name' (the experiment folder name) must be a string of "
+                         f"letters, digits, '.', '_' and '-', got {name!r}")
+    return name
+
+
 def parse_sweep(data: dict[str, Any], base_dir: str | os.PathLike[str] = ".",
                 name: str = "sweep", source: str | None = None) -> SweepSpec:
     """Validate a sweep mapping (the content of a sweep file) and resolve its paths.
@@ -269,7 +278,8 @@ def parse_sweep(data: dict[str, Any], base_dir: str | os.PathLike[str] = ".",
     cpus, max_conc, max_failures = _resources(
         _mapping(data.get("resources"), "resources", _RESOURCE_KEYS),
         _mapping(data.get("failure"), "failure", _FAILURE_KEYS))
-    spec = SweepSpec(name=str(data.get("name", name)), entry=entry, base_dir=str(hp_dir),
+    spec = SweepSpec(name=_experiment_name(data.get("name", name)), entry=entry,
+                     base_dir=str(hp_dir),
                      hyperparams_source=hp_source, env_id=env_id, seeds=_seeds(data.get("seeds", [0])),
                      grid=_grid(data.get("grid")), env_configs={},
                      suite=_suite_dict(bench.get("suite"), base),
