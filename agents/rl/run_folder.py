@@ -70,10 +70,14 @@ def _flatten(value: Any, prefix: str) -> dict[str, Any]:
     return {prefix: value}
 
 
-def _differences(recorded: dict[str, Any], given: dict[str, Any], prefix: str) -> list[str]:
+def _differences(recorded: dict[str, Any], given: dict[str, Any], prefix: str,
+                 recorded_only: bool = False) -> list[str]:
+    """The flattened keys whose values differ; ``recorded_only`` ignores keys the record
+    lacks (an env config key added to the defaults after the checkpoint was written)."""
     a, b = _flatten(json_safe(recorded), prefix), _flatten(json_safe(given), prefix)
+    keys = set(a) if recorded_only else set(a) | set(b)
     return [f"{k}: checkpoint {a.get(k, '(absent)')!r}, now {b.get(k, '(absent)')!r}"
-            for k in sorted(set(a) | set(b)) if a.get(k, "(absent)") != b.get(k, "(absent)")]
+            for k in sorted(keys) if a.get(k, "(absent)") != b.get(k, "(absent)")]
 
 
 def check_resume_settings(meta: dict[str, Any], hp: Any, source: str) -> None:
@@ -99,7 +103,8 @@ def check_resume_settings(meta: dict[str, Any], hp: Any, source: str) -> None:
                 problems.append(f"normalize.{key}: checkpoint {ckpt_norm[key]!r}, now "
                                 f"{hp.normalize[key]!r}")
     if meta.get("env_config") is not None:
-        problems += _differences(meta["env_config"], hp.env_config, "env_kwargs.config")
+        problems += _differences(meta["env_config"], hp.env_config, "env_kwargs.config",
+                                 recorded_only=True)
     recorded = meta.get("hyperparams")
     if isinstance(recorded, dict) and hp.raw:
         skip = (*RESUMABLE_KEYS, "env_kwargs", "normalize")
