@@ -8,7 +8,7 @@ RLLIB_VENV  := .venv-rllib
 RLLIB_PY    := $(RLLIB_VENV)/bin/python
 RLLIB_STAMP := $(RLLIB_VENV)/.installed
 
-.PHONY: demo test test-all test-rllib rllib-venv lint bench reproduce clean
+.PHONY: demo test test-all test-rllib rllib-venv lint format bench reproduce clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -35,6 +35,7 @@ demo: $(STAMP)
 
 test: $(STAMP) $(RLLIB_STAMP)
 	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
 	$(PY) -m pytest -q
 	$(RLLIB_PY) -m pytest -q tests/rllib
 
@@ -46,6 +47,10 @@ test-all: $(STAMP)
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
+
+format: $(STAMP)
+	$(VENV)/bin/ruff format .
 
 bench: $(STAMP)
 	$(PY) scripts/bench_dynamics.py

@@ -59,8 +59,9 @@ def start_times() -> dict[str, tuple[float, float]]:
     with tempfile.TemporaryDirectory() as cache:
         env = dict(os.environ, NUMBA_CACHE_DIR=cache)
         for label in ("cold", "warm"):
-            res = subprocess.run([sys.executable, "-c", START_SNIPPET], env=env, check=True,
-                                 capture_output=True, text=True)
+            res = subprocess.run(
+                [sys.executable, "-c", START_SNIPPET], env=env, check=True, capture_output=True, text=True
+            )
             imp, first = (float(x) for x in res.stdout.split())
             out[label] = (imp, first)
     return out
@@ -75,8 +76,10 @@ def main() -> int:
     nu = params.rotor_speed(+1)
     period = 2 * np.pi / nu
     speeds = [[nu, nu]]
-    print(f"machine: {platform.machine()}, {os.cpu_count()} cores, Python "
-          f"{platform.python_version()}, numpy {np.__version__}")
+    print(
+        f"machine: {platform.machine()}, {os.cpu_count()} cores, Python "
+        f"{platform.python_version()}, numpy {np.__version__}"
+    )
     steady = advance(params, rest_state(params, np.pi, +1), speeds, 500 * period).state
 
     # --- fast core, one thread
@@ -86,8 +89,12 @@ def main() -> int:
 
     # --- scipy reference, from the same steady state
     n_ref = 20 if quick else 60
-    t_ref = best_of(lambda: reference_advance(params.eps, params.alpha, params.beta, steady,
-                                              np.array(speeds), np.array([n_ref * period])), 1)
+    t_ref = best_of(
+        lambda: reference_advance(
+            params.eps, params.alpha, params.beta, steady, np.array(speeds), np.array([n_ref * period])
+        ),
+        1,
+    )
     ref_pps = n_ref / t_ref
     print(f"fast core, 1 thread      : {core_pps:12,.0f} periods/s")
     print(f"scipy reference (DOP853) : {ref_pps:12,.1f} periods/s")
@@ -98,8 +105,7 @@ def main() -> int:
         states = np.tile(steady, (n, 1))
         advance_batch(params, states, speeds, [period])  # compile / warm
         per = max(1, (50_000 if quick else 400_000) // n)
-        t_b = best_of(lambda states=states, per=per: advance_batch(params, states, speeds,
-                                                                   [per * period]), 2)
+        t_b = best_of(lambda states=states, per=per: advance_batch(params, states, speeds, [per * period]), 2)
         print(f"batched N = {n:5d}         : {n * per / t_b:12,.0f} periods/s")
 
     # --- accuracy against the reference over [0, 1000] from rest
@@ -111,13 +117,13 @@ def main() -> int:
     traj = simulate(params, np.pi, +1, t)
     t_core_full = time.perf_counter() - t0
     x_ref = 0.5 * (ref["x1"] + ref["x2"])
-    dev = max(np.abs(traj.X - x_ref).max(), np.abs(traj.v1 - ref["v1"]).max(),
-              np.abs(traj.v2 - ref["v2"]).max())
+    dev = max(
+        np.abs(traj.X - x_ref).max(), np.abs(traj.v1 - ref["v1"]).max(), np.abs(traj.v2 - ref["v2"]).max()
+    )
     rel_x = abs(traj.X[-1] - x_ref[-1]) / abs(x_ref[-1])
     print(f"max |core - reference| on X, v1, v2 over t in [0, 1000]: {dev:.2e}")
     print(f"relative deviation of X(1000): {rel_x:.2e}  (X(1000) = {traj.X[-1]:.6f})")
-    print(f"t in [0, 1000] with 2001 samples: core {t_core_full * 1e3:.1f} ms, reference "
-          f"{t_ref_full:.2f} s")
+    print(f"t in [0, 1000] with 2001 samples: core {t_core_full * 1e3:.1f} ms, reference {t_ref_full:.2f} s")
 
     # --- cold / warm start
     starts = start_times()

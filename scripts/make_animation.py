@@ -17,8 +17,12 @@ from agents.controllers import FeedbackController
 
 
 def frames(steps: int, reverse_at: int, width: int, height: int) -> list[np.ndarray]:
-    env = gym.make(vibrobot_env.ENV_ID, render_mode="rgb_array", max_episode_steps=steps,
-                   config={"render": {"width": width, "height": height, "history": steps}})
+    env = gym.make(
+        vibrobot_env.ENV_ID,
+        render_mode="rgb_array",
+        max_episode_steps=steps,
+        config={"render": {"width": width, "height": height, "history": steps}},
+    )
     v_top = env.unwrapped.engine.scales.velocity
     schedule = [(0, 0.9 * v_top), (reverse_at, -0.7 * v_top)]  # forwards, then reverse
     obs, _ = env.reset(seed=0, options={"target_schedule": schedule})
@@ -45,11 +49,12 @@ def main() -> None:
     args = ap.parse_args()
     from PIL import Image
 
-    images = [Image.fromarray(f).quantize(colors=64, method=Image.Quantize.MEDIANCUT)
-              for f in frames(args.steps, args.reverse_at, *args.size)]
+    images = [
+        Image.fromarray(f).quantize(colors=64, method=Image.Quantize.MEDIANCUT)
+        for f in frames(args.steps, args.reverse_at, *args.size)
+    ]
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    images[0].save(args.out, save_all=True, append_images=images[1:], duration=100, loop=0,
-                   optimize=True)
+    images[0].save(args.out, save_all=True, append_images=images[1:], duration=100, loop=0, optimize=True)
     print(f"wrote {args.out} ({len(images)} frames, {args.out.stat().st_size / 1024:.0f} kB)")
 
 

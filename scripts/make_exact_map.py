@@ -40,8 +40,10 @@ def summary(vmap) -> str:
                 f"a = {vmap.amplitude(phi, s):.5f}, settle_time = {vmap.settle_time[r, i]:.0f}, "
                 f"converge_time = {vmap.converge_time[r, i]:.0f}"
             )
-        lines.append(f"  velocity range [{lo:+.5f}, {hi:+.5f}]; monotone part phi0 in "
-                     f"[{p_lo:.4f}, {p_hi:.4f}] -> V in [{v_lo:+.5f}, {v_hi:+.5f}]")
+        lines.append(
+            f"  velocity range [{lo:+.5f}, {hi:+.5f}]; monotone part phi0 in "
+            f"[{p_lo:.4f}, {p_hi:.4f}] -> V in [{v_lo:+.5f}, {v_hi:+.5f}]"
+        )
         lines.append(
             f"  converged {int(vmap.converged[r].sum())}/{g.size}, unique "
             f"{int(vmap.unique[r].sum())}/{g.size}, max settle_time "
@@ -50,8 +52,7 @@ def summary(vmap) -> str:
             f"{np.max(vmap.residual[r]):.2e}, stick-slip at "
             f"{int((vmap.stuck_fraction[r].max(axis=1) > 0).sum())} node(s)"
         )
-    lines.append(f"reachable velocity range [v_min, v_max] = [{vmap.v_min:+.5f}, "
-                 f"{vmap.v_max:+.5f}]")
+    lines.append(f"reachable velocity range [v_min, v_max] = [{vmap.v_min:+.5f}, {vmap.v_max:+.5f}]")
     return "\n".join(lines)
 
 
@@ -67,8 +68,7 @@ def main() -> None:
     assert np.array_equal(check.velocity_grid, vmap.velocity_grid)
     print(summary(vmap))
     print(f"wrote {args.out} ({args.out.stat().st_size} bytes, {vmap.phi0_grid.size} nodes)")
-    print(f"runtime: {t_compute:.2f} s compute (incl. JIT load), "
-          f"{time.perf_counter() - t0:.2f} s total")
+    print(f"runtime: {t_compute:.2f} s compute (incl. JIT load), {time.perf_counter() - t0:.2f} s total")
 
 
 if __name__ == "__main__":

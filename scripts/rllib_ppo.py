@@ -48,8 +48,9 @@ def register() -> str:
     return RLLIB_ENV_NAME
 
 
-def build_config(env_config: dict[str, Any] | None = None, *, tiny: bool = False,
-                 num_env_runners: int = 0, seed: int = 0) -> Any:
+def build_config(
+    env_config: dict[str, Any] | None = None, *, tiny: bool = False, num_env_runners: int = 0, seed: int = 0
+) -> Any:
     """A ``PPOConfig`` for VibroBot-v1.  ``tiny``: a 64-step iteration with a small network,
     for tests; otherwise settings in the spirit of ``agents/configs/ppo/vibrobot.yaml``."""
     from ray.rllib.algorithms.ppo import PPOConfig
@@ -57,8 +58,11 @@ def build_config(env_config: dict[str, Any] | None = None, *, tiny: bool = False
 
     name = register()
     if tiny:
-        env_config = {"max_episode_steps": 16, "target": {"min_hold": 4, "n_changes": 2},
-                      **(env_config or {})}
+        env_config = {
+            "max_episode_steps": 16,
+            "target": {"min_hold": 4, "n_changes": 2},
+            **(env_config or {}),
+        }
         batch, minibatch, epochs, hidden = 64, 32, 1, [16, 16]
     else:
         batch, minibatch, epochs, hidden = 4096, 256, 10, [64, 64]
@@ -66,13 +70,23 @@ def build_config(env_config: dict[str, Any] | None = None, *, tiny: bool = False
         PPOConfig()
         .environment(name, env_config=env_config or {})
         .framework("torch")
-        .env_runners(num_env_runners=num_env_runners, num_envs_per_env_runner=1,
-                     rollout_fragment_length="auto", num_cpus_per_env_runner=1)
+        .env_runners(
+            num_env_runners=num_env_runners,
+            num_envs_per_env_runner=1,
+            rollout_fragment_length="auto",
+            num_cpus_per_env_runner=1,
+        )
         .learners(num_learners=0)
-        .training(train_batch_size_per_learner=batch, minibatch_size=minibatch,
-                  num_epochs=epochs, gamma=0.95, lambda_=0.95, lr=3e-4, clip_param=0.2)
-        .rl_module(model_config=DefaultModelConfig(fcnet_hiddens=hidden,
-                                                   fcnet_activation="tanh"))
+        .training(
+            train_batch_size_per_learner=batch,
+            minibatch_size=minibatch,
+            num_epochs=epochs,
+            gamma=0.95,
+            lambda_=0.95,
+            lr=3e-4,
+            clip_param=0.2,
+        )
+        .rl_module(model_config=DefaultModelConfig(fcnet_hiddens=hidden, fcnet_activation="tanh"))
         .debugging(seed=seed)
     )
 
@@ -89,29 +103,37 @@ def _scalar(results: dict[str, Any], *path: str) -> float:
         return math.nan
 
 
-def train(iterations: int = 1, env_config: dict[str, Any] | None = None, *, tiny: bool = False,
-          num_env_runners: int = 0, seed: int = 0, out: str | None = None,
-          num_cpus: int = 2) -> list[dict[str, float]]:
+def train(
+    iterations: int = 1,
+    env_config: dict[str, Any] | None = None,
+    *,
+    tiny: bool = False,
+    num_env_runners: int = 0,
+    seed: int = 0,
+    out: str | None = None,
+    num_cpus: int = 2,
+) -> list[dict[str, float]]:
     """Build the algorithm, run ``iterations`` training iterations, optionally save a
     checkpoint to ``out``; returns one summary row per iteration."""
     import ray
 
     if not ray.is_initialized():
         ray.init(num_cpus=num_cpus, include_dashboard=False, object_store_memory=256 * 2**20)
-    algo = build_config(env_config, tiny=tiny, num_env_runners=num_env_runners,
-                        seed=seed).build_algo()
+    algo = build_config(env_config, tiny=tiny, num_env_runners=num_env_runners, seed=seed).build_algo()
     rows = []
     try:
         for i in range(iterations):
             t0 = time.perf_counter()
             res = algo.train()
-            rows.append({
-                "iteration": i + 1,
-                "env_steps": _scalar(res, "env_runners", "num_env_steps_sampled_lifetime"),
-                "episode_return_mean": _scalar(res, "env_runners", "episode_return_mean"),
-                "policy_loss": _scalar(res, "learners", "default_policy", "policy_loss"),
-                "wall_s": round(time.perf_counter() - t0, 2),
-            })
+            rows.append(
+                {
+                    "iteration": i + 1,
+                    "env_steps": _scalar(res, "env_runners", "num_env_steps_sampled_lifetime"),
+                    "episode_return_mean": _scalar(res, "env_runners", "episode_return_mean"),
+                    "policy_loss": _scalar(res, "learners", "default_policy", "policy_loss"),
+                    "wall_s": round(time.perf_counter() - t0, 2),
+                }
+            )
             print(json.dumps(rows[-1]))
         if out:
             path = Path(out).resolve()
@@ -126,17 +148,28 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--iterations", type=int, default=10)
     parser.add_argument("--tiny", action="store_true", help="tiny settings (a quick check)")
-    parser.add_argument("--env-runners", type=int, default=0,
-                        help="remote EnvRunner actors (0: sample in the driver)")
-    parser.add_argument("--env-config", default=None,
-                        help="JSON env config overrides, e.g. '{\"target\": {\"kind\": \"constant\"}}'")
+    parser.add_argument(
+        "--env-runners", type=int, default=0, help="remote EnvRunner actors (0: sample in the driver)"
+    )
+    parser.add_argument(
+        "--env-config",
+        default=None,
+        help='JSON env config overrides, e.g. \'{"target": {"kind": "constant"}}\'',
+    )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--num-cpus", type=int, default=2, help="CPUs of the local Ray instance")
     parser.add_argument("--out", default=None, help="save the final checkpoint here")
     args = parser.parse_args(argv)
     env_config = json.loads(args.env_config) if args.env_config else None
-    train(args.iterations, env_config, tiny=args.tiny, num_env_runners=args.env_runners,
-          seed=args.seed, out=args.out, num_cpus=args.num_cpus)
+    train(
+        args.iterations,
+        env_config,
+        tiny=args.tiny,
+        num_env_runners=args.env_runners,
+        seed=args.seed,
+        out=args.out,
+        num_cpus=args.num_cpus,
+    )
     return 0
 
 

@@ -26,8 +26,10 @@ def plants() -> list[tuple[str, VibroParams]]:
     nominal = VibroParams.prototype()
     ranges = load_config("domain_randomized")["domain_randomization"]
     keys = sorted(k for k, v in ranges.items() if v is not None)
-    corners = [("randomised corner", nominal.replace(**dict(zip(keys, combo, strict=True))))
-               for combo in itertools.product(*[ranges[k] for k in keys])]
+    corners = [
+        ("randomised corner", nominal.replace(**dict(zip(keys, combo, strict=True))))
+        for combo in itertools.product(*[ranges[k] for k in keys])
+    ]
     return [("nominal", nominal), *corners]
 
 
@@ -39,23 +41,37 @@ def extremes(n_phi: int, t_end: float, t_steady: float, dt: float) -> list[dict]
             for phi0 in np.linspace(0.0, math.pi, n_phi):
                 d = (lambda tr: tr.x2 - tr.x1)(simulate(prm, phi0, sign, t))
                 steady = d[t > t_steady]
-                rows.append({"plant": label, "params": prm, "sign": sign, "phi0": phi0,
-                             "transient": float(np.abs(d).max()),
-                             "steady": float(np.abs(steady).max())})
+                rows.append(
+                    {
+                        "plant": label,
+                        "params": prm,
+                        "sign": sign,
+                        "phi0": phi0,
+                        "transient": float(np.abs(d).max()),
+                        "steady": float(np.abs(steady).max()),
+                    }
+                )
     return rows
 
 
 def table(rows: list[dict], envelope: float) -> str:
-    lines = ["| plants | largest \\|x2 - x1\\| from rest (transient) | steady | where | margin to "
-             f"the envelope ({envelope:g} l) |", "|---|---|---|---|---|"]
-    for name, pick in (("nominal", lambda r: r["plant"] == "nominal"),
-                       ("nominal and all 16 randomised corners", lambda r: True)):
+    lines = [
+        "| plants | largest \\|x2 - x1\\| from rest (transient) | steady | where | margin to "
+        f"the envelope ({envelope:g} l) |",
+        "|---|---|---|---|---|",
+    ]
+    for name, pick in (
+        ("nominal", lambda r: r["plant"] == "nominal"),
+        ("nominal and all 16 randomised corners", lambda r: True),
+    ):
         sel = [r for r in rows if pick(r)]
         worst = max(sel, key=lambda r: r["transient"])
         steady = max(r["steady"] for r in sel)
         where = f"phi0 = {worst['phi0']:.3f}, sign {worst['sign']:+d}, {worst['params']}"
-        lines.append(f"| {name} | {worst['transient']:.2f} l | {steady:.2f} l | {where} | "
-                     f"{100 * (envelope / worst['transient'] - 1):.0f} % |")
+        lines.append(
+            f"| {name} | {worst['transient']:.2f} l | {steady:.2f} l | {where} | "
+            f"{100 * (envelope / worst['transient'] - 1):.0f} % |"
+        )
     return "\n".join(lines)
 
 

@@ -41,7 +41,8 @@ def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
 
 def pytest_terminal_summary(terminalreporter, exitstatus, config) -> None:
     if _SKIPPED:
-        terminalreporter.write_line(f"CI: {len(_SKIPPED)} test(s) skipped, which CI does not allow:",
-                                    red=True)
+        terminalreporter.write_line(
+            f"CI: {len(_SKIPPED)} test(s) skipped, which CI does not allow:", red=True
+        )
         for line in _SKIPPED:
             terminalreporter.write_line(f"  {line}", red=True)

@@ -461,9 +461,7 @@ def reference_simulate(
                     new = model.coulomb_at_rest(i, te + _NUDGE, y)
                     n_degenerate += 1
                     if new == modes[i]:
-                        raise ReferenceSolverError(
-                            f"cannot resolve the contact of body {i + 1} at t = {te}"
-                        )
+                        raise ReferenceSolverError(f"cannot resolve the contact of body {i + 1} at t = {te}")
                 events.append((te, i + 1, _velocity_zero_kind(modes[i], new)))
                 modes[i] = new
             else:
@@ -552,8 +550,9 @@ def _grid_check(model: _Model, seg, funcs, meta, t0: float, t1: float, h: float)
         if g_fun(lo, seg(lo)) < 0.0:  # already violated at the bracket start
             root = lo
         else:
-            root = brentq(lambda tt, g_fun=g_fun: g_fun(tt, seg(tt)), lo, hi,
-                          xtol=1e-15, rtol=4 * np.finfo(float).eps)
+            root = brentq(
+                lambda tt, g_fun=g_fun: g_fun(tt, seg(tt)), lo, hi, xtol=1e-15, rtol=4 * np.finfo(float).eps
+            )
         if first_t is None or root < first_t:
             first_t, first_meta = root, mt
     return first_t, first_meta
@@ -609,9 +608,19 @@ def reference_advance(
     for (w1, w2), d in zip(speeds, durations, strict=True):
         te = np.linspace(0.0, d, n_samples) if n_samples > 0 else np.array([d])
         res = reference_simulate(
-            eps, alpha, beta, w1, w2, s[4], s[5], te,
-            x0=(s[0], s[1]), v0=(s[2], s[3]), modes0=(s[6], s[7]),
-            deflection_limits=deflection_limits, **kwargs,
+            eps,
+            alpha,
+            beta,
+            w1,
+            w2,
+            s[4],
+            s[5],
+            te,
+            x0=(s[0], s[1]),
+            v0=(s[2], s[3]),
+            modes0=(s[6], s[7]),
+            deflection_limits=deflection_limits,
+            **kwargs,
         )
         x1, x2, v1, v2 = res["final"]
         if res["envelope_event"] is not None:
@@ -637,7 +646,5 @@ def reference_advance(
         "envelope_time": hit_time,
     }
     if n_samples > 0:
-        result["samples"] = {
-            key: np.concatenate([p[key] for p in pieces]) for key in pieces[0]
-        }
+        result["samples"] = {key: np.concatenate([p[key] for p in pieces]) for key in pieces[0]}
     return result

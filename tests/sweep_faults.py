@@ -51,24 +51,24 @@ def inject_faults(faults: list[dict[str, Any]], phase: str, config: dict[str, An
         raise ValueError(f"unknown fault kind {fault['kind']!r}")
 
 
-def trial_with_faults(config: dict[str, Any], spec: dict[str, Any],
-                      baselines: dict[str, float] | None = None) -> None:
+def trial_with_faults(
+    config: dict[str, Any], spec: dict[str, Any], baselines: dict[str, float] | None = None
+) -> None:
     """The real trial, with :data:`FAULTS` injected at its phases."""
     from agents.distributed.sweep_trial import run_trial
 
     faults = FAULTS
-    run_trial(config, spec, baselines,
-              on_phase=lambda phase, cfg: inject_faults(faults, phase, cfg))
+    run_trial(config, spec, baselines, on_phase=lambda phase, cfg: inject_faults(faults, phase, cfg))
 
 
 def main(argv: list[str]) -> int:
     import agents.distributed.sweep as sweep
     from vibrobot_cli.main import main as vibrobot
 
-    sweep.run_trial = trial_with_faults   # the trainable that run_sweep/resume_sweep build
+    sweep.run_trial = trial_with_faults  # the trainable that run_sweep/resume_sweep build
     return vibrobot(argv)
 
 
 if __name__ == "__main__":
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))   # the repo, as with -m
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the repo, as with -m
     raise SystemExit(main(sys.argv[1:]))

@@ -43,8 +43,13 @@ def vmap():
 
 @pytest.fixture(scope="module")
 def policies(core):
-    return [AveragedModelController.from_env(core), ExactMapController.from_env(core),
-            FeedbackController.from_env(core), RandomPolicy(1), ConstantPolicy()]
+    return [
+        AveragedModelController.from_env(core),
+        ExactMapController.from_env(core),
+        FeedbackController.from_env(core),
+        RandomPolicy(1),
+        ConstantPolicy(),
+    ]
 
 
 def _obs(n, rng):
@@ -104,7 +109,7 @@ def test_feedback_state_resets_on_episode_start(core):
     obs[:, 1] = 0.5
     _, st = fb.predict(obs, episode_start=[True, True])
     obs2 = obs.copy()
-    obs2[:, 0] = 0.45                 # steady 0.05 v_top too slow: the integrator moves
+    obs2[:, 0] = 0.45  # steady 0.05 v_top too slow: the integrator moves
     obs2[:, 6] = 0.45
     _, st = fb.predict(obs2, state=st, episode_start=[False, False])
     assert np.all(st[:, 0] > 0.0)
@@ -145,22 +150,20 @@ def test_averaged_controller_lands_where_the_exact_map_says(core, vmap):
     """Open loop, the averaged controller settles at the exact map's velocity of its
     controls -- not at the target: that is the averaged model's steady-state error."""
     targets = [-1.5, 1.0, 2.0]
-    ro = rollout(AveragedModelController.from_env(core),
-                 [Episode(v, 0) for v in targets], None, steps=40)
+    ro = rollout(AveragedModelController.from_env(core), [Episode(v, 0) for v in targets], None, steps=40)
     for i, v in enumerate(targets):
         c = controls_for_velocity(P, v)
         expected = vmap.velocity(c.phi0, c.detuning_sign)
         steady = ro.velocity[i, -5:].mean()
         assert steady == pytest.approx(expected, abs=0.01)
-        assert abs(expected - v) > 0.15         # the averaged model is off by > 0.15
+        assert abs(expected - v) > 0.15  # the averaged model is off by > 0.15
 
 
 def test_feedback_removes_the_steady_state_error(core):
     targets = [-1.5, 1.0, 2.0]
     episodes = [Episode(v, 0) for v in targets]
     avg = rollout(AveragedModelController.from_env(core), episodes, None, steps=60)
-    fb = rollout(FeedbackController.from_env(core, feedforward="averaged"), episodes, None,
-                 steps=60)
+    fb = rollout(FeedbackController.from_env(core, feedforward="averaged"), episodes, None, steps=60)
     for i, v in enumerate(targets):
         assert abs(avg.velocity[i, -5:].mean() - v) > 0.15
         assert fb.velocity[i, -5:].mean() == pytest.approx(v, abs=0.02)
@@ -203,7 +206,7 @@ def test_default_gains_are_the_tuned_gains():
     from agents.controllers.tuning import TUNING_START
 
     log = json.loads((ROOT / "agents" / "feedback_tuning.json").read_text())
-    best = {k: float(v) for k, v in log["best"].items()}     # "inf" is stored as a string
+    best = {k: float(v) for k, v in log["best"].items()}  # "inf" is stored as a string
     assert FeedbackGains().to_dict() == best
     assert TUNED_GAINS == FeedbackGains()
     assert TUNING_START.to_dict() == {k: float(v) for k, v in log["start"].items()}

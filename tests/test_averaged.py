@@ -46,9 +46,7 @@ def paper_residuals(u: float, psi: float, a: float, gamma: float, detuning: floa
     return np.array(
         [
             asu - 2 * al * gamma * math.sin(psi) * w,
-            2 * w
-            - math.pi * be * gamma * math.cos(psi)
-            - 2 * al * gamma * math.sin(psi) * (asu - u * w),
+            2 * w - math.pi * be * gamma * math.cos(psi) - 2 * al * gamma * math.sin(psi) * (asu - u * w),
             -math.pi * be * gamma * math.sin(psi)
             + 2 * al * gamma * math.cos(psi) * (asu + u * w)
             + SQ2 * math.pi * detuning * a,
@@ -86,8 +84,7 @@ def averaged_eq13(V, a, psi, chi, d1, d2, n=200_000):
     """Midpoint-rule average of (13) over phi, mapped to (V, a, psi, chi) by (18)."""
     phi = (np.arange(n) + 0.5) * (2 * np.pi / n)
     dV, da, dxi1, dxi2 = (
-        np.mean(x)
-        for x in eq13_rhs(phi, V, a, psi - chi, psi + chi, P.eps, P.alpha, P.beta, d1, d2)
+        np.mean(x) for x in eq13_rhs(phi, V, a, psi - chi, psi + chi, P.eps, P.alpha, P.beta, d1, d2)
     )
     return np.array([dV, da, 0.5 * (dxi1 + dxi2), 0.5 * (dxi2 - dxi1)])
 
@@ -120,9 +117,7 @@ def test_approximate_system_matches_paper():
 
 def test_approximate_system_mirror():
     p, m = approximate_steady_state(P, +1), approximate_steady_state(P, -1)
-    assert (m.u, m.psi_offset, m.a, m.velocity) == pytest.approx(
-        (-p.u, -p.psi_offset, p.a, -p.velocity)
-    )
+    assert (m.u, m.psi_offset, m.a, m.velocity) == pytest.approx((-p.u, -p.psi_offset, p.a, -p.velocity))
 
 
 def test_phi0_half_pi_matches_paper():

@@ -15,16 +15,25 @@ from agents.evaluation.schema import JSON_SCHEMA, validate_results
 from agents.evaluation.suite import Group, Suite, default_suite, load_suite
 
 ROOT = Path(__file__).resolve().parents[1]
-DR = {"domain_randomization": {"eps": [0.045, 0.06], "alpha": [0.4, 0.44],
-                               "beta": [4.0, 4.8], "delta": [0.9, 1.1]}}
+DR = {
+    "domain_randomization": {
+        "eps": [0.045, 0.06],
+        "alpha": [0.4, 0.44],
+        "beta": [4.0, 4.8],
+        "delta": [0.9, 1.1],
+    }
+}
 
 
 def tiny_suite() -> Suite:
-    return Suite("tiny", [
-        Group("constant", "constant", 1, 12, 0),
-        Group("steps", "steps", 1, 16, 10, n_changes=1, fixed=True),
-        Group("steps_dr", "steps", 1, 16, 20, n_changes=1, env_overrides=DR),
-    ])
+    return Suite(
+        "tiny",
+        [
+            Group("constant", "constant", 1, 12, 0),
+            Group("steps", "steps", 1, 16, 10, n_changes=1, fixed=True),
+            Group("steps_dr", "steps", 1, 16, 20, n_changes=1, env_overrides=DR),
+        ],
+    )
 
 
 @pytest.fixture(scope="module")
@@ -36,7 +45,7 @@ def tiny_results():
 def test_one_episode_suite_follows_the_schema(tiny_results):
     data, rollouts = tiny_results
     validate_results(data)
-    again = json.loads(json.dumps(data))        # plain JSON (no NaN/inf, no numpy types)
+    again = json.loads(json.dumps(data))  # plain JSON (no NaN/inf, no numpy types)
     validate_results(again)
     assert set(data["results"]) == {"averaged", "feedback", "constant"}
     for res in data["results"].values():
@@ -82,8 +91,7 @@ def test_table_and_plots(tiny_results, tmp_path):
     assert "feedback" in text and "overall" in text
     paths = plot_results(rollouts, data, tmp_path)
     names = {p.name for p in paths}
-    assert {"velocity_averaged.png", "velocity_feedback.png",
-            "steady_velocity_vs_target.png"} <= names
+    assert {"velocity_averaged.png", "velocity_feedback.png", "steady_velocity_vs_target.png"} <= names
     assert all(p.stat().st_size > 1000 for p in paths)
 
 
@@ -126,18 +134,29 @@ def test_cli_benchmark(tmp_path):
         "name: cli\nrange_fraction: 0.8\ngroups:\n"
         "  - {name: constant, kind: constant, n_episodes: 1, steps: 8}\n"
         "  - {name: dr, kind: steps, n_episodes: 1, steps: 10, n_changes: 1,\n"
-        f"     env_config: {ROOT / 'vibrobot_env' / 'configs' / 'domain_randomized.yaml'}}}\n")
+        f"     env_config: {ROOT / 'vibrobot_env' / 'configs' / 'domain_randomized.yaml'}}}\n"
+    )
     out = tmp_path / "out"
-    rc = main(["benchmark", "--suite", str(suite), "--no-ppo", "--policies",
-               "averaged,exact_map,random", "--out", str(out), "--no-plots"])
+    rc = main(
+        [
+            "benchmark",
+            "--suite",
+            str(suite),
+            "--no-ppo",
+            "--policies",
+            "averaged,exact_map,random",
+            "--out",
+            str(out),
+            "--no-plots",
+        ]
+    )
     assert rc == 0
     data = json.loads((out / "results.json").read_text())
     validate_results(data)
     assert data["suite"]["name"] == "cli" and data["suite"]["range_fraction"] == 0.8
     assert list(data["results"]) == ["averaged", "exact_map", "random"]
     assert np.isfinite(data["results"]["random"]["overall"]["mean_abs_error"])
-    rc = main(["benchmark", "--suite", str(suite), "--ppo", str(tmp_path / "missing.zip"),
-               "--out", str(out)])
+    rc = main(["benchmark", "--suite", str(suite), "--ppo", str(tmp_path / "missing.zip"), "--out", str(out)])
     assert rc == 2
 
 

@@ -46,24 +46,28 @@ def test_benchmark_out_is_checked_before_the_suite_runs(tmp_path, no_benchmark, 
         err = capsys.readouterr().err.strip()
         assert "--out folder" in err and len(err.splitlines()) == 1
     created = tmp_path / "new" / "deep"
-    with pytest.raises(AssertionError, match="suite ran"):          # a good --out gets made
+    with pytest.raises(AssertionError, match="suite ran"):  # a good --out gets made
         main(["benchmark", "--quick", "--no-ppo", "--no-plots", "--out", str(created)])
     assert created.is_dir() and list(created.iterdir()) == []
 
 
 @pytest.mark.parametrize("policies", ["", " , ", "ppo"])
 def test_benchmark_empty_policy_list_is_an_error(tmp_path, no_benchmark, capsys, policies):
-    rc = main(["benchmark", "--quick", "--no-ppo", "--policies", policies, "--out",
-               str(tmp_path / "out")])
+    rc = main(["benchmark", "--quick", "--no-ppo", "--policies", policies, "--out", str(tmp_path / "out")])
     assert rc == 2 and not no_benchmark
     assert "--policies" in capsys.readouterr().err
 
 
 # --------------------------------------------------------------------- item 10: Ray commands
-@pytest.mark.parametrize("argv", [
-    ["map", "--num-cpus", "0"], ["map", "--num-cpus", "-3"],
-    ["sweep", "smoke", "--num-cpus", "0"], ["sweep", "--resume", "x", "--num-cpus", "-1"],
-])
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["map", "--num-cpus", "0"],
+        ["map", "--num-cpus", "-3"],
+        ["sweep", "smoke", "--num-cpus", "0"],
+        ["sweep", "--resume", "x", "--num-cpus", "-1"],
+    ],
+)
 def test_num_cpus_below_one_is_a_usage_error_before_ray_starts(argv, capsys):
     with pytest.raises(SystemExit) as exc:
         main(argv)
@@ -85,17 +89,20 @@ def test_library_refuses_zero_cpus_before_ray_starts(tmp_path):
         run_sweep(spec, tmp_path / "sweep", num_cpus=0)
     with pytest.raises(ValueError, match="less than the 2 CPU"):
         check_num_cpus(None, 1, needed=2)
-    check_num_cpus("auto", 0)                       # a cluster has its own CPUs
+    check_num_cpus("auto", 0)  # a cluster has its own CPUs
     assert not (tmp_path / "map").exists() and not (tmp_path / "sweep").exists()
     assert not ray_started()
 
 
-@pytest.mark.parametrize("text, match", [
-    ("name: x\nseeds: [1, 2\ngrid: {a: 1}\n", r"not valid YAML \(line 3, column 5\)"),
-    ("name: [1]\n", "sweep key 'name'"),
-    ("name: ../../elsewhere\n", "sweep key 'name'"),
-    ("- a\n- b\n", "must hold a mapping"),
-])
+@pytest.mark.parametrize(
+    "text, match",
+    [
+        ("name: x\nseeds: [1, 2\ngrid: {a: 1}\n", r"not valid YAML \(line 3, column 5\)"),
+        ("name: [1]\n", "sweep key 'name'"),
+        ("name: ../../elsewhere\n", "sweep key 'name'"),
+        ("- a\n- b\n", "must hold a mapping"),
+    ],
+)
 def test_malformed_sweep_file_is_one_line_and_status_2(tmp_path, capsys, text, match):
     pytest.importorskip("ray")
     path = tmp_path / "bad.yaml"
@@ -114,8 +121,13 @@ def test_map_with_failed_tasks_exits_1(tmp_path, monkeypatch, capsys):
     import agents.distributed.map_grid as map_grid
 
     def half_done(deltas, eps, out, **kw):
-        return {"maps": [{"delta": deltas[0], "eps": eps[0], "v_min": -1.0, "v_max": 1.0,
-                          "converged": 4, "n_nodes": 4}], "n_phi": 2, "complete": False}
+        return {
+            "maps": [
+                {"delta": deltas[0], "eps": eps[0], "v_min": -1.0, "v_max": 1.0, "converged": 4, "n_nodes": 4}
+            ],
+            "n_phi": 2,
+            "complete": False,
+        }
 
     monkeypatch.setattr(map_grid, "compute_map_grid", half_done)
     rc = main(["map", "--delta", "1,1.2", "--out", str(tmp_path), "--no-plot", "--no-progress"])

@@ -43,8 +43,13 @@ def test_from_physical_is_eq_5_with_omega_the_time_scale():
 
 @pytest.mark.parametrize(
     ("kwargs", "name"),
-    [({"eps": -0.1}, "eps"), ({"alpha": 0.0}, "alpha"), ({"beta": math.nan}, "beta"),
-     ({"delta": math.inf}, "delta"), ({"delta": -1.0}, "delta")],
+    [
+        ({"eps": -0.1}, "eps"),
+        ({"alpha": 0.0}, "alpha"),
+        ({"beta": math.nan}, "beta"),
+        ({"delta": math.inf}, "delta"),
+        ({"delta": -1.0}, "delta"),
+    ],
 )
 def test_invalid_params_name_the_parameter(kwargs, name):
     base = {"eps": 0.05, "alpha": 0.4, "beta": 4.0, "delta": 1.0}
@@ -89,8 +94,7 @@ def test_simulate_and_advance_agree():
 def test_batch_equals_single_calls():
     rng = np.random.default_rng(0)
     params = [PROTO, PROTO.replace(eps=0.08), PROTO.replace(beta=3.0, delta=0.5)]
-    states = np.array([rest_state(p, phi, 1) for p, phi in zip(params, rng.uniform(0, 6, 3),
-                                                                strict=True)])
+    states = np.array([rest_state(p, phi, 1) for p, phi in zip(params, rng.uniform(0, 6, 3), strict=True)])
     nu = [p.rotor_speed(1) for p in params]
     speeds = np.array([[[n, n - 0.05], [n, n]] for n in nu])
     durations = np.array([[7.0, 30.0]] * 3)
@@ -150,8 +154,9 @@ def test_non_finite_state_raises():
         make_state(PROTO, x1=np.inf)
 
 
-@pytest.mark.parametrize("t_eval", [[0.0, 2.0, 1.0], [0.0, 1.0, 1.0], [-1.0, 1.0], [], [[0, 1]],
-                                    [0.0, np.nan]])
+@pytest.mark.parametrize(
+    "t_eval", [[0.0, 2.0, 1.0], [0.0, 1.0, 1.0], [-1.0, 1.0], [], [[0, 1]], [0.0, np.nan]]
+)
 def test_bad_t_eval_raises(t_eval):
     with pytest.raises(ValueError, match="t_eval"):
         simulate(PROTO, 1.0, 1, t_eval)
@@ -174,7 +179,7 @@ def test_wrong_state_shape_raises(shape):
 
 def test_inconsistent_mode_raises():
     st = rest_state(PROTO)
-    st[2] = 0.5   # moving forwards ...
+    st[2] = 0.5  # moving forwards ...
     st[6] = -1.0  # ... but marked as sliding backwards
     with pytest.raises(ValueError, match="mode"):
         advance(PROTO, st, [1.4, 1.4], 1.0)

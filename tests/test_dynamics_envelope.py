@@ -40,11 +40,31 @@ X_TOL = 1e-8  # states at contact (the reference budget is ~2e-9 over t in [0, 1
 def _reference(params, phi0, sign, t, env, state0=None):
     nu = params.rotor_speed(sign)
     if state0 is None:
-        return reference_simulate(params.eps, params.alpha, params.beta, nu, nu, 0.0, phi0, t,
-                                  deflection_limits=(env.d_min, env.d_max))
-    return reference_simulate(params.eps, params.alpha, params.beta, nu, nu, state0[4],
-                              state0[5], t, x0=state0[:2], v0=state0[2:4], modes0=state0[6:],
-                              deflection_limits=(env.d_min, env.d_max))
+        return reference_simulate(
+            params.eps,
+            params.alpha,
+            params.beta,
+            nu,
+            nu,
+            0.0,
+            phi0,
+            t,
+            deflection_limits=(env.d_min, env.d_max),
+        )
+    return reference_simulate(
+        params.eps,
+        params.alpha,
+        params.beta,
+        nu,
+        nu,
+        state0[4],
+        state0[5],
+        t,
+        x0=state0[:2],
+        v0=state0[2:4],
+        modes0=state0[6:],
+        deflection_limits=(env.d_min, env.d_max),
+    )
 
 
 def _compare(params, phi0, sign, t_end, env, expected, state0=None):
@@ -59,7 +79,7 @@ def _compare(params, phi0, sign, t_end, env, expected, state0=None):
     # the samples before the event agree, none after it
     assert len(traj.t) == ref["n_valid"]
     np.testing.assert_allclose(traj.X, ref["X"][: ref["n_valid"]], rtol=0, atol=X_TOL * scale)
-    assert np.all(np.isnan(ref["X"][ref["n_valid"]:]))
+    assert np.all(np.isnan(ref["X"][ref["n_valid"] :]))
     # the state at contact is on the limit
     d = traj.final_state[1] - traj.final_state[0]
     assert d == pytest.approx(env.d_min if expected == "collision" else env.d_max, abs=1e-9)
@@ -105,10 +125,13 @@ def test_limit_hit_late_in_the_transient():
     assert traj.event_time > 40.0
 
 
-@pytest.mark.parametrize(("env", "expected", "stuck_body"), [
-    (SpringEnvelope(100.0, 0.5), "over_stretch", 1),  # hit while body 2 is stuck
-    (SpringEnvelope(0.6, 100.0), "collision", 1),
-])
+@pytest.mark.parametrize(
+    ("env", "expected", "stuck_body"),
+    [
+        (SpringEnvelope(100.0, 0.5), "over_stretch", 1),  # hit while body 2 is stuck
+        (SpringEnvelope(0.6, 100.0), "collision", 1),
+    ],
+)
 def test_envelope_near_a_stick_phase(env, expected, stuck_body):
     traj = _compare(STICKY, 2.0, -1, 60.0, env, expected)
     modes = traj.final_state[6:]
@@ -122,24 +145,29 @@ def test_advance_with_pieces_matches_reference():
     nu = PROTO.rotor_speed(1)
     speeds, durations = [[nu, nu - 0.02], [nu, nu]], [3.0, 77.0]
     res = advance(PROTO, st0, speeds, durations, envelope=env)
-    ref = reference_advance(PROTO.eps, PROTO.alpha, PROTO.beta, st0, speeds, durations,
-                            deflection_limits=(env.d_min, env.d_max))
+    ref = reference_advance(
+        PROTO.eps, PROTO.alpha, PROTO.beta, st0, speeds, durations, deflection_limits=(env.d_min, env.d_max)
+    )
     assert res.envelope_event == ref["envelope_event"] == "collision"
     assert abs(res.event_time - ref["envelope_time"]) <= T_TOL
     np.testing.assert_allclose(res.state[:4], ref["state"][:4], rtol=0, atol=X_TOL)
-    np.testing.assert_allclose(np.angle(np.exp(1j * (res.state[4:6] - ref["state"][4:6]))), 0.0,
-                               atol=1e-9)
+    np.testing.assert_allclose(np.angle(np.exp(1j * (res.state[4:6] - ref["state"][4:6]))), 0.0, atol=1e-9)
     # outputs refer to the interval up to the event
     assert res.mean_velocity == pytest.approx(ref["mean_velocity"], abs=1e-9)
     np.testing.assert_allclose(res.stuck_fraction, ref["stuck_fraction"], atol=1e-9)
     x0 = 0.5 * (st0[0] + st0[1])
     assert res.mean_velocity == pytest.approx(
-        (0.5 * (res.state[0] + res.state[1]) - x0) / res.event_time, rel=1e-12)
+        (0.5 * (res.state[0] + res.state[1]) - x0) / res.event_time, rel=1e-12
+    )
 
 
 @settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(rest=st.floats(0.5, 12.0), stretch=st.floats(0.5, 12.0), phi0=st.floats(0.5, math.pi),
-       sign=st.sampled_from([1, -1]))
+@given(
+    rest=st.floats(0.5, 12.0),
+    stretch=st.floats(0.5, 12.0),
+    phi0=st.floats(0.5, math.pi),
+    sign=st.sampled_from([1, -1]),
+)
 def test_random_limits_match_reference(rest, stretch, phi0, sign):
     env = SpringEnvelope(rest, stretch)
     t = np.linspace(0.0, 60.0, 61)
@@ -154,11 +182,14 @@ def test_random_limits_match_reference(rest, stretch, phi0, sign):
 
 
 # ------------------------------------------------------------------------ first crossing
-@pytest.mark.parametrize(("params", "phi0", "sign", "env"), [
-    (PROTO, math.pi, 1, SpringEnvelope(11.0, 11.0)),
-    (PROTO, math.pi / 2, -1, SpringEnvelope(6.0, 7.0)),
-    (STICKY, 2.0, -1, SpringEnvelope(100.0, 0.5)),
-])
+@pytest.mark.parametrize(
+    ("params", "phi0", "sign", "env"),
+    [
+        (PROTO, math.pi, 1, SpringEnvelope(11.0, 11.0)),
+        (PROTO, math.pi / 2, -1, SpringEnvelope(6.0, 7.0)),
+        (STICKY, 2.0, -1, SpringEnvelope(100.0, 0.5)),
+    ],
+)
 def test_event_is_the_first_crossing(params, phi0, sign, env):
     """Brute force: the closed-form trajectory without envelope, sampled every 1e-3, stays
     strictly inside the envelope before the event time and is on the limit at it."""
@@ -179,9 +210,17 @@ def test_no_envelope_is_the_pre_envelope_core():
     added; round-off level here so that the test is portable across libm versions)."""
     t = np.linspace(0.0, 300.0, 3001)
     traj = simulate(PROTO, math.pi, 1, t)
-    pinned = [float.fromhex(h) for h in (
-        "0x1.1ab44f7c2d76ep+9", "0x1.1e5db7c40eaaap+9", "0x1.144f6b06bb6fcp+2",
-        "0x1.6e493c13116f7p+0", "0x1.18c66bf47ce00p-3", "0x1.a3ac1c038a9e0p+1")]
+    pinned = [
+        float.fromhex(h)
+        for h in (
+            "0x1.1ab44f7c2d76ep+9",
+            "0x1.1e5db7c40eaaap+9",
+            "0x1.144f6b06bb6fcp+2",
+            "0x1.6e493c13116f7p+0",
+            "0x1.18c66bf47ce00p-3",
+            "0x1.a3ac1c038a9e0p+1",
+        )
+    ]
     np.testing.assert_allclose(traj.final_state[:6], pinned, rtol=1e-12, atol=1e-12)
     assert traj.n_switches == 279 and traj.event is None and traj.event_time is None
     again = simulate(PROTO, math.pi, 1, t, envelope=None)
@@ -197,16 +236,26 @@ def test_unreached_limits_give_identical_results():
     env = SpringEnvelope(-d.min() + 1e-3, d.max() + 1e-3)
     near = simulate(PROTO, math.pi, 1, t, envelope=env)
     assert near.event is None
-    for name in ("t", "x1", "x2", "v1", "v2", "mode1", "mode2", "final_state", "switch_times",
-                 "switch_bodies", "switch_modes"):
+    for name in (
+        "t",
+        "x1",
+        "x2",
+        "v1",
+        "v2",
+        "mode1",
+        "mode2",
+        "final_state",
+        "switch_times",
+        "switch_bodies",
+        "switch_modes",
+    ):
         assert np.array_equal(getattr(free, name), getattr(near, name)), name
     st0 = rest_state(PROTO, math.pi, 1)
     nu = PROTO.rotor_speed(1)
     a = advance(PROTO, st0, [[nu, nu], [nu, nu]], [3.0, 147.0])
     b = advance(PROTO, st0, [[nu, nu], [nu, nu]], [3.0, 147.0], envelope=env)
     assert np.array_equal(a.state, b.state) and b.envelope_event is None
-    assert (a.mean_velocity, a.amplitude, a.n_switches) == (b.mean_velocity, b.amplitude,
-                                                           b.n_switches)
+    assert (a.mean_velocity, a.amplitude, a.n_switches) == (b.mean_velocity, b.amplitude, b.n_switches)
 
 
 def test_compiled_entry_reports_the_event():
@@ -215,15 +264,26 @@ def test_compiled_entry_reports_the_event():
     speeds, durations = np.array([[nu, nu]]), np.array([40.0])
     out = np.zeros(OUT_SIZE)
     work = st0.copy()
-    advance_in_place(work, speeds, durations, PROTO.eps, PROTO.alpha, PROTO.beta,
-                     switch_budget(40.0), -5.0, 100.0, out)
+    advance_in_place(
+        work, speeds, durations, PROTO.eps, PROTO.alpha, PROTO.beta, switch_budget(40.0), -5.0, 100.0, out
+    )
     res = advance(PROTO, st0, speeds, durations, envelope=SpringEnvelope(5.0, 100.0))
     assert out[OUT_ENVELOPE_EVENT] == ENVELOPE_COLLISION
     assert out[OUT_EVENT_TIME] == res.event_time
     assert np.array_equal(work, res.state)
     out[:] = 0.0
-    advance_in_place(st0.copy(), speeds, durations, PROTO.eps, PROTO.alpha, PROTO.beta,
-                     switch_budget(40.0), -np.inf, np.inf, out)
+    advance_in_place(
+        st0.copy(),
+        speeds,
+        durations,
+        PROTO.eps,
+        PROTO.alpha,
+        PROTO.beta,
+        switch_budget(40.0),
+        -np.inf,
+        np.inf,
+        out,
+    )
     assert out[OUT_ENVELOPE_EVENT] == ENVELOPE_NONE and out[OUT_EVENT_TIME] == 0.0
 
 
@@ -240,12 +300,12 @@ def test_start_outside_the_envelope_stops_at_once():
 
 def test_batch_matches_single_calls():
     nu = PROTO.rotor_speed(1)
-    states = np.stack([rest_state(PROTO, math.pi, 1), rest_state(PROTO, math.pi / 2, 1),
-                       rest_state(PROTO, math.pi, 1)])
+    states = np.stack(
+        [rest_state(PROTO, math.pi, 1), rest_state(PROTO, math.pi / 2, 1), rest_state(PROTO, math.pi, 1)]
+    )
     envs = [SpringEnvelope(5.0, 100.0), None, SpringEnvelope(100.0, 5.0)]
     batch = advance_batch(PROTO, states, [[nu, nu]], [40.0], envelope=envs)
-    assert batch.envelope_event.tolist() == [ENVELOPE_COLLISION, ENVELOPE_NONE,
-                                             ENVELOPE_OVER_STRETCH]
+    assert batch.envelope_event.tolist() == [ENVELOPE_COLLISION, ENVELOPE_NONE, ENVELOPE_OVER_STRETCH]
     for i, env in enumerate(envs):
         one = advance(PROTO, states[i], [nu, nu], 40.0, envelope=env)
         assert np.array_equal(batch.states[i], one.state)

@@ -29,8 +29,16 @@ PROTO = VibroParams.prototype()
 
 
 def test_out_slots_are_distinct_and_fit():
-    slots = [OUT_STATUS, OUT_MEAN_VELOCITY, OUT_AMPLITUDE, OUT_STUCK1, OUT_STUCK2, OUT_N_SWITCHES,
-             OUT_ENVELOPE_EVENT, OUT_EVENT_TIME]
+    slots = [
+        OUT_STATUS,
+        OUT_MEAN_VELOCITY,
+        OUT_AMPLITUDE,
+        OUT_STUCK1,
+        OUT_STUCK2,
+        OUT_N_SWITCHES,
+        OUT_ENVELOPE_EVENT,
+        OUT_EVENT_TIME,
+    ]
     assert sorted(slots) == list(range(OUT_SIZE))
 
 
@@ -42,8 +50,9 @@ def test_advance_in_place_matches_advance():
     ref = advance(PROTO, st, speeds, durations)
     work = st.copy()
     out = np.zeros(OUT_SIZE)
-    advance_in_place(work, speeds, durations, PROTO.eps, PROTO.alpha, PROTO.beta,
-                     switch_budget(32.0), -np.inf, np.inf, out)
+    advance_in_place(
+        work, speeds, durations, PROTO.eps, PROTO.alpha, PROTO.beta, switch_budget(32.0), -np.inf, np.inf, out
+    )
     assert out[OUT_STATUS] == STATUS_OK
     np.testing.assert_array_equal(work, ref.state)
     assert out[OUT_MEAN_VELOCITY] == ref.mean_velocity

@@ -22,9 +22,7 @@ dyn = pytest.importorskip("vibrobot_env.dynamics")
 
 # Examples per property; raise for a thorough run, e.g. VIBROBOT_PROPERTY_EXAMPLES=500.
 N_EXAMPLES = int(os.environ.get("VIBROBOT_PROPERTY_EXAMPLES", "40"))
-SETTINGS = settings(
-    max_examples=N_EXAMPLES, deadline=None, suppress_health_check=[HealthCheck.too_slow]
-)
+SETTINGS = settings(max_examples=N_EXAMPLES, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 
 @st.composite
@@ -238,8 +236,7 @@ def test_long_stick_phase_does_not_raise():
     p = VibroParams(eps=0.015625, alpha=0.061815146222168764, beta=0.5, delta=0.5)
     nu = p.rotor_speed(-1)
     phi = np.linspace(0.0, 2.0 * math.pi, 200_001)
-    margin = p.eps * (1 - p.alpha * nu**2 * np.sin(phi)) - p.eps * p.beta * nu**2 * np.abs(
-        np.cos(phi))
+    margin = p.eps * (1 - p.alpha * nu**2 * np.sin(phi)) - p.eps * p.beta * nu**2 * np.abs(np.cos(phi))
     assert margin.min() > 5e-5
     traj = dyn.simulate(p, 1.0, -1, np.array([0.0, 1000.0, 40_000.0]))
     assert traj.n_switches == 0
@@ -250,8 +247,12 @@ def test_long_stick_phase_does_not_raise():
 
 
 @settings(max_examples=max(1, N_EXAMPLES // 4), deadline=None)
-@given(ps=st.lists(vibro_params(), min_size=1, max_size=4), phi0=phases, sign=signs,
-       duration=st.floats(0.5, 20.0))
+@given(
+    ps=st.lists(vibro_params(), min_size=1, max_size=4),
+    phi0=phases,
+    sign=signs,
+    duration=st.floats(0.5, 20.0),
+)
 def test_advance_batch_matches_single_advance(ps, phi0, sign, duration):
     """advance_batch over N systems (one parameter set each) equals N advance calls."""
     states = np.array([dyn.rest_state(p, phi0, sign) for p in ps])

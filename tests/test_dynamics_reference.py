@@ -124,9 +124,7 @@ def _closed_form_sliding(eps, alpha, beta, nu, phi_0, modes, t, x0, v0):
         C = A * math.cos(p) + eps * m * b * math.sin(p)
         S = -A * math.sin(p) + eps * m * b * math.cos(p)
         terms.append((w, c, C, S))
-        X = X + 0.5 * (
-            c * t * t / 2 + C * (1 - np.cos(w * t)) / w**2 + S * (t / w - np.sin(w * t) / w**2)
-        )
+        X = X + 0.5 * (c * t * t / 2 + C * (1 - np.cos(w * t)) / w**2 + S * (t / w - np.sin(w * t) / w**2))
         V = V + 0.5 * (c * t + C * np.sin(w * t) / w + S * (1 - np.cos(w * t)) / w)
 
     def particular(tt):
@@ -160,8 +158,7 @@ def test_reference_matches_closed_form_while_sliding(nu, phi_0, v0):
     eps, alpha, beta = 0.05, 0.3, 3.0
     x0 = (0.1, -0.2)
     t = np.linspace(0.0, 30.0, 301)
-    ref = reference_simulate(eps, alpha, beta, *nu, *phi_0, t, x0=x0, v0=v0,
-                             rtol=1e-13, atol=1e-14)
+    ref = reference_simulate(eps, alpha, beta, *nu, *phi_0, t, x0=x0, v0=v0, rtol=1e-13, atol=1e-14)
     assert ref["events"] == []
     modes = (int(np.sign(v0[0])), int(np.sign(v0[1])))
     assert np.all(ref["mode1"] == modes[0]) and np.all(ref["mode2"] == modes[1])
@@ -192,8 +189,9 @@ def test_reference_first_departure_time_is_exact():
     root of a known function of t (x = 0): compare the first event time to ~1e-12."""
     eps, alpha, beta, nu = 0.5, 0.2, 0.6, 1.5
     phi_0 = (1.4, 1.75)
-    assert all(abs(eps * beta * nu**2 * math.cos(p)) < eps * (1 - alpha * nu**2 * math.sin(p))
-               for p in phi_0)  # both start stuck
+    assert all(
+        abs(eps * beta * nu**2 * math.cos(p)) < eps * (1 - alpha * nu**2 * math.sin(p)) for p in phi_0
+    )  # both start stuck
 
     def margin(t):  # min over bodies of eps n_i - |f_i| with x1 = x2 = 0
         f1, f2, en1, en2 = body_forces(eps, alpha, beta, (nu, nu), phi_0, t, 0.0, 0.0)
@@ -230,8 +228,7 @@ def test_reference_event_functions_vanish_at_events(name, sign, phi0):
         if kind in ("stick", "reverse", "pass"):
             assert abs(y[2 + i]) <= 1e-12, (t_ev, body, kind, y)
         elif kind == "depart":
-            f1, f2, en1, en2 = body_forces(p.eps, p.alpha, p.beta, (nu, nu), (0.0, phi0),
-                                           t_ev, y[0], y[1])
+            f1, f2, en1, en2 = body_forces(p.eps, p.alpha, p.beta, (nu, nu), (0.0, phi0), t_ev, y[0], y[1])
             f, en = (f1, en1) if i == 0 else (f2, en2)
             assert abs(abs(f) - en) <= 1e-12, (t_ev, body, kind, f, en)
     times = [t_ev for t_ev, _, _ in events]
@@ -344,8 +341,7 @@ def _check_core_vs_reference(dyn, name, sign, phi0, t_end=T_END, tol=TOL):
     fs = traj.final_state
     x1, x2, v1, v2 = ref["final"]
     np.testing.assert_allclose(fs[:4], [x1, x2, v1, v2], rtol=0, atol=tol * scale[-1])
-    np.testing.assert_allclose(_wrap(fs[4:6] - np.array([nu * t[-1], phi0 + nu * t[-1]])), 0,
-                               atol=1e-9)
+    np.testing.assert_allclose(_wrap(fs[4:6] - np.array([nu * t[-1], phi0 + nu * t[-1]])), 0, atol=1e-9)
     assert tuple(fs[6:8]) == ref["final_modes"]
     # Where the reference had to resolve a departure decided by round-off (force and friction
     # limit both ~1e-17, e.g. n_2(0) = 0 for alpha nu^2 = 1 and phi0 = pi/2), the number of
@@ -361,8 +357,11 @@ def _check_core_vs_reference(dyn, name, sign, phi0, t_end=T_END, tol=TOL):
 def _canonical_switches(times, bodies, modes, t_min):
     """Switches as (time, body 0/1, new mode), sorted by time and, within groups of
     simultaneous switches (|dt| <= 1e-9), by body."""
-    rows = sorted((float(t), int(b), int(m)) for t, b, m in zip(times, bodies, modes, strict=True)
-                  if t_min is None or t > t_min)
+    rows = sorted(
+        (float(t), int(b), int(m))
+        for t, b, m in zip(times, bodies, modes, strict=True)
+        if t_min is None or t > t_min
+    )
     out, group = [], []
     for row in rows:
         if group and row[0] - group[0][0] > 1e-9:
@@ -377,9 +376,12 @@ def _check_switch_log(traj, ref, t_min=None):
     """The core's switch log equals the reference's events (without the "start" entries):
     same bodies and new modes in the same order, switch times within 1e-9."""
     keep = [k for k, e in enumerate(ref["events"]) if e[2] != "start"]
-    r = _canonical_switches([ref["events"][k][0] for k in keep],
-                            [ref["events"][k][1] - 1 for k in keep],
-                            ref["event_modes"][keep], t_min)
+    r = _canonical_switches(
+        [ref["events"][k][0] for k in keep],
+        [ref["events"][k][1] - 1 for k in keep],
+        ref["event_modes"][keep],
+        t_min,
+    )
     c = _canonical_switches(traj.switch_times, traj.switch_bodies, traj.switch_modes, t_min)
     assert len(c) == len(r), (len(c), len(r))
     for (tc, bc, mc), (tr, br, mr) in zip(c, r, strict=True):
@@ -424,8 +426,9 @@ def test_core_switching_instants_match_reference(dyn, name, sign, phi0):
         v = getattr(traj, f"v{body}")[k]
         assert abs(v) <= 1e-8, (t, body, kind, v)
         if kind == "depart":
-            f1, f2, en1, en2 = body_forces(p.eps, p.alpha, p.beta, (nu, nu), (0.0, phi0), t,
-                                           traj.x1[k], traj.x2[k])
+            f1, f2, en1, en2 = body_forces(
+                p.eps, p.alpha, p.beta, (nu, nu), (0.0, phi0), t, traj.x1[k], traj.x2[k]
+            )
             f, en = (f1, en1) if body == 1 else (f2, en2)
             assert abs(abs(f) - en) <= 1e-8, (t, body, kind, f, en)
 
@@ -492,8 +495,9 @@ def test_advance_departure_at_piece_boundary(dyn, d1):
     fast, slow = p.rotor_speed(+1), p.rotor_speed(-1)
     state = dyn.rest_state(p, 2.0, -1)
     assert tuple(state[6:8]) == (0.0, 0.0)
-    f1, f2, en1, en2 = body_forces(p.eps, p.alpha, p.beta, (fast, fast),
-                                   (slow * d1, 2.0 + slow * d1), 0.0, 0.0, 0.0)
+    f1, f2, en1, en2 = body_forces(
+        p.eps, p.alpha, p.beta, (fast, fast), (slow * d1, 2.0 + slow * d1), 0.0, 0.0, 0.0
+    )
     assert abs(f1) > en1 or abs(f2) > en2
     speeds = np.array([[slow, slow], [fast, fast]])
     durations = np.array([d1, 30.0])

@@ -41,11 +41,13 @@ def random_actions(n, seed=123):
 
 # ----------------------------------------------------------------------------- registration
 def test_make_without_prior_import():
-    code = ("import gymnasium as gym, sys\n"
-            "env = gym.make('vibrobot_env:vibrobot_env/VibroBot-v0')\n"
-            "env.reset(seed=0); env.step(env.action_space.sample())\n"
-            "assert 'torch' not in sys.modules and 'stable_baselines3' not in sys.modules\n"
-            "print('ok')\n")
+    code = (
+        "import gymnasium as gym, sys\n"
+        "env = gym.make('vibrobot_env:vibrobot_env/VibroBot-v0')\n"
+        "env.reset(seed=0); env.step(env.action_space.sample())\n"
+        "assert 'torch' not in sys.modules and 'stable_baselines3' not in sys.modules\n"
+        "print('ok')\n"
+    )
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert res.returncode == 0, res.stderr
     assert res.stdout.strip() == "ok"
@@ -76,8 +78,16 @@ def test_spaces_and_types():
     obs, r, term, trunc, info = env.step(env.action_space.sample())
     assert type(r) is float and type(term) is bool and type(trunc) is bool
     assert env.observation_space.contains(obs)
-    for key in ("time", "X", "mean_velocity", "target", "phase_shift", "detuning_sign",
-                "stuck_fraction", "amplitude"):
+    for key in (
+        "time",
+        "X",
+        "mean_velocity",
+        "target",
+        "phase_shift",
+        "detuning_sign",
+        "stuck_fraction",
+        "amplitude",
+    ):
         assert key in info
 
 
@@ -109,8 +119,12 @@ def test_seeding_is_deterministic():
 
 
 def test_single_vector_and_sb3_adapter_agree_exactly():
-    cfg = {"version": 0, "max_episode_steps": 12, "domain_randomization": {"eps": [0.045, 0.06]},
-           "observation_noise": {"velocity": 0.01}}
+    cfg = {
+        "version": 0,
+        "max_episode_steps": 12,
+        "domain_randomization": {"eps": [0.045, 0.06]},
+        "observation_noise": {"velocity": 0.01},
+    }
     n, seed, steps = 3, 11, 30
     acts = random_actions(steps * n, seed=5).reshape(steps, n, 2)
     # reference: single envs, reset by hand after truncation (no seed: the rng continues)
@@ -187,8 +201,7 @@ def test_reward_matches_direct_simulation():
     params = VibroParams.prototype()
     env = VibroBotEnv(version=0, config={"max_episode_steps": 20})
     target = 1.0
-    obs, _ = env.reset(seed=0, options={"state": [0, 0, 0, 0, 0.0, math.pi],
-                                        "target_schedule": target})
+    obs, _ = env.reset(seed=0, options={"state": [0, 0, 0, 0, 0.0, math.pi], "target_schedule": target})
     n = 15
     rewards, vels = [], []
     for _ in range(n):
@@ -247,8 +260,10 @@ def test_truncation_after_max_episode_steps():
 
 
 def test_target_kinds_and_user_schedule():
-    env = VibroBotEnv(version=0, config={"target": {"kind": "steps", "n_changes": 3, "min_hold": 10},
-                              "max_episode_steps": 100})
+    env = VibroBotEnv(
+        version=0,
+        config={"target": {"kind": "steps", "n_changes": 3, "min_hold": 10}, "max_episode_steps": 100},
+    )
     env.reset(seed=2)
     tg = env.engine.targets[0]
     changes = np.flatnonzero(np.diff(tg) != 0)
@@ -347,8 +362,9 @@ def test_yaml_configs_load(tmp_path):
 
 
 def test_physical_plant_config():
-    env = VibroBotEnv(version=0, config={"plant": {"physical": {"M": 0.1, "m": 0.03, "l": 0.03,
-                                                     "omega": 25.0, "k": 0.1}}})
+    env = VibroBotEnv(
+        version=0, config={"plant": {"physical": {"M": 0.1, "m": 0.03, "l": 0.03, "omega": 25.0, "k": 0.1}}}
+    )
     assert env.params == VibroParams.prototype()
 
 
@@ -378,8 +394,9 @@ def test_subproc_vec_env_works():
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import SubprocVecEnv
 
-    venv = make_vec_env(VibroBotEnv, n_envs=2, seed=0, vec_env_cls=SubprocVecEnv,
-                        vec_env_kwargs={"start_method": "fork"})
+    venv = make_vec_env(
+        VibroBotEnv, n_envs=2, seed=0, vec_env_cls=SubprocVecEnv, vec_env_kwargs={"start_method": "fork"}
+    )
     try:
         obs = venv.reset()
         obs, r, done, info = venv.step(np.zeros((2, 2), dtype=np.float32))
@@ -389,8 +406,7 @@ def test_subproc_vec_env_works():
 
 
 def test_render_rgb_array():
-    env = gym.make(ENV_ID, render_mode="rgb_array", config={"render": {"width": 320,
-                                                                        "height": 200}})
+    env = gym.make(ENV_ID, render_mode="rgb_array", config={"render": {"width": 320, "height": 200}})
     env.reset(seed=0)
     for _ in range(3):
         env.step(env.action_space.sample())
@@ -402,8 +418,11 @@ def test_render_rgb_array():
 def test_record_video_wrapper(tmp_path):
     from gymnasium.wrappers import RecordVideo
 
-    env = gym.make(ENV_ID, render_mode="rgb_array",
-                   config={"max_episode_steps": 6, "render": {"width": 160, "height": 96}})
+    env = gym.make(
+        ENV_ID,
+        render_mode="rgb_array",
+        config={"max_episode_steps": 6, "render": {"width": 160, "height": 96}},
+    )
     folder = tmp_path / "videos"
     env = RecordVideo(env, str(folder), episode_trigger=lambda ep: True, disable_logger=True)
     env.reset(seed=0)
@@ -417,8 +436,9 @@ def test_record_video_wrapper(tmp_path):
 def test_render_human_shows_frames_in_a_pygame_window(monkeypatch):
     pytest.importorskip("pygame")
     monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")
-    env = gym.make(ENV_ID, render_mode="human", config={"max_episode_steps": 3,
-                                                       "render": {"width": 160, "height": 96}})
+    env = gym.make(
+        ENV_ID, render_mode="human", config={"max_episode_steps": 3, "render": {"width": 160, "height": 96}}
+    )
     env.reset(seed=0)
     window = env.unwrapped._window
     assert window is not None and window._screen is not None  # reset rendered

@@ -48,12 +48,14 @@ def run(request):
     in the first steps."""
     phi0, sign = request.param
     params = VibroParams.prototype()
-    env = gym.make("vibrobot_env/VibroBot-v0",
-                   config={"periods_per_step": PERIODS, "max_episode_steps": STEPS})
+    env = gym.make(
+        "vibrobot_env/VibroBot-v0", config={"periods_per_step": PERIODS, "max_episode_steps": STEPS}
+    )
     targets = np.linspace(-2.0, 2.5, STEPS)[::-1].copy()
     np.random.default_rng(5).shuffle(targets)
-    obs0, info0 = env.reset(seed=0, options={"state": [0.0, 0.0, 0.0, 0.0, 0.0, phi0],
-                                             "target_schedule": targets.tolist()})
+    obs0, info0 = env.reset(
+        seed=0, options={"state": [0.0, 0.0, 0.0, 0.0, 0.0, phi0], "target_schedule": targets.tolist()}
+    )
     action = np.array([2 * phi0 / math.pi - 1, 0.5 * sign], dtype=np.float32)
     steps = [env.step(action) for _ in range(STEPS)]
     nu = params.rotor_speed(sign)
@@ -62,9 +64,20 @@ def run(request):
     state0 = make_state(params, 0.0, 0.0, 0.0, 0.0, 0.0, phi0, rotor_speeds=(nu, nu))
     traj = simulate(params, phi0, sign, t_eval, state0=state0)
     engine = env.unwrapped.engine
-    return {"obs0": obs0, "info0": info0, "steps": steps, "traj": traj, "targets": targets,
-            "period": period, "nu": nu, "params": params, "phi0": phi0, "sign": sign,
-            "v_top": engine.scales.velocity, "a_scale": engine.scales.amplitude}
+    return {
+        "obs0": obs0,
+        "info0": info0,
+        "steps": steps,
+        "traj": traj,
+        "targets": targets,
+        "period": period,
+        "nu": nu,
+        "params": params,
+        "phi0": phi0,
+        "sign": sign,
+        "v_top": engine.scales.velocity,
+        "a_scale": engine.scales.amplitude,
+    }
 
 
 def _interval_velocity(r, k):
@@ -151,7 +164,8 @@ def test_phase_and_sign_components_follow_the_plant_under_random_actions():
         v_top = engine.scales.velocity
         assert obs[layout.OBS_PREVIOUS_MEAN_VELOCITY] == pytest.approx(prev_v / v_top, abs=1e-6)
         assert obs[layout.OBS_TRACKING_ERROR] == pytest.approx(
-            obs[layout.OBS_TARGET_VELOCITY] - obs[layout.OBS_MEAN_VELOCITY], abs=1e-6)
+            obs[layout.OBS_TARGET_VELOCITY] - obs[layout.OBS_MEAN_VELOCITY], abs=1e-6
+        )
         prev_v = info["mean_velocity"]
 
 
@@ -163,8 +177,9 @@ def test_info_builder_matches_the_table():
         assert info[name] == kind(outputs[slot]) and type(info[name]) is kind
     many = layout.infos_from_outputs(np.stack([outputs, outputs + 1]))
     for name, slot, _ in layout.INFO_FIELDS:
-        np.testing.assert_array_equal(many[name], (np.stack([outputs, outputs + 1])[:, slot]).astype(
-            many[name].dtype))
+        np.testing.assert_array_equal(
+            many[name], (np.stack([outputs, outputs + 1])[:, slot]).astype(many[name].dtype)
+        )
 
 
 def test_slot_names_are_unique_and_dense():

@@ -49,8 +49,9 @@ SCRIPT = textwrap.dedent(
 def test_stepping_changes_no_thread_settings():
     pytest.importorskip("torch")
     pytest.importorskip("stable_baselines3")
-    out = subprocess.run([sys.executable, "-c", SCRIPT], capture_output=True, text=True,
-                         timeout=300, check=True)
+    out = subprocess.run(
+        [sys.executable, "-c", SCRIPT], capture_output=True, text=True, timeout=300, check=True
+    )
     import json
 
     result = json.loads(out.stdout.strip().splitlines()[-1])

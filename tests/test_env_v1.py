@@ -35,10 +35,16 @@ def check_identities(obs: np.ndarray, info: dict, v_top: float, a_scale: float) 
     """The documented observation identities, which hold only if nothing clipped."""
     assert obs[layout.OBS_MEAN_VELOCITY] == pytest.approx(info["mean_velocity"] / v_top, abs=1e-5)
     assert obs[layout.OBS_TRACKING_ERROR] == pytest.approx(
-        obs[layout.OBS_TARGET_VELOCITY] - obs[layout.OBS_MEAN_VELOCITY], abs=1e-5)
+        obs[layout.OBS_TARGET_VELOCITY] - obs[layout.OBS_MEAN_VELOCITY], abs=1e-5
+    )
     assert obs[layout.OBS_SPRING_AMPLITUDE] == pytest.approx(info["amplitude"] / a_scale, abs=1e-5)
-    for i in (layout.OBS_MEAN_VELOCITY, layout.OBS_TARGET_VELOCITY, layout.OBS_TRACKING_ERROR,
-              layout.OBS_SPRING_AMPLITUDE, layout.OBS_PREVIOUS_MEAN_VELOCITY):
+    for i in (
+        layout.OBS_MEAN_VELOCITY,
+        layout.OBS_TARGET_VELOCITY,
+        layout.OBS_TRACKING_ERROR,
+        layout.OBS_SPRING_AMPLITUDE,
+        layout.OBS_PREVIOUS_MEAN_VELOCITY,
+    ):
         assert layout.OBS_LOW[i] < obs[i] < layout.OBS_HIGH[i] or obs[i] == 0.0
 
 
@@ -46,13 +52,26 @@ def check_identities(obs: np.ndarray, info: dict, v_top: float, a_scale: float) 
 def test_defaults_are_the_prototype_spring_in_metres():
     cfg = make_config()
     assert cfg["version"] == 1
-    assert cfg["envelope"] == {"rest_length": pytest.approx(0.75 / 0.03),
-                               "max_stretch": pytest.approx(0.75 / 0.03)}
-    physical = make_config({"plant": {"physical": {"M": 0.1, "m": 0.03, "l": 0.03, "omega": 25.0,
-                                                    "k": 0.1, "rest_length": 0.3,
-                                                    "max_stretch": 0.6}}})
-    assert physical["envelope"] == {"rest_length": pytest.approx(10.0),
-                                    "max_stretch": pytest.approx(20.0)}
+    assert cfg["envelope"] == {
+        "rest_length": pytest.approx(0.75 / 0.03),
+        "max_stretch": pytest.approx(0.75 / 0.03),
+    }
+    physical = make_config(
+        {
+            "plant": {
+                "physical": {
+                    "M": 0.1,
+                    "m": 0.03,
+                    "l": 0.03,
+                    "omega": 25.0,
+                    "k": 0.1,
+                    "rest_length": 0.3,
+                    "max_stretch": 0.6,
+                }
+            }
+        }
+    )
+    assert physical["envelope"] == {"rest_length": pytest.approx(10.0), "max_stretch": pytest.approx(20.0)}
     assert physical["plant"]["eps"] == pytest.approx(VibroParams.prototype().eps)
 
 
@@ -87,8 +106,9 @@ def test_contact_instant_and_state_match_simulate_with_the_envelope():
         if terminated:
             break
     assert terminated
-    traj = simulate(params, math.pi, +1, np.linspace(0, info["time"] + 50, 4001),
-                    envelope=SpringEnvelope(8.0, 9.0))
+    traj = simulate(
+        params, math.pi, +1, np.linspace(0, info["time"] + 50, 4001), envelope=SpringEnvelope(8.0, 9.0)
+    )
     assert traj.event == info["termination"]
     assert info["time"] == pytest.approx(traj.event_time, abs=1e-9)
     assert info["X"] == pytest.approx(0.5 * (traj.final_state[0] + traj.final_state[1]), abs=1e-8)
@@ -116,8 +136,12 @@ def test_terminated_copies_are_frozen_and_the_step_after_warns_once():
 
 # ----------------------------------------------------------------------------- termination never pays
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(seed=st.integers(0, 10_000), steps=st.integers(0, 30), target=st.floats(-3.0, 3.0),
-       weight=st.floats(0.0, 0.3))
+@given(
+    seed=st.integers(0, 10_000),
+    steps=st.integers(0, 30),
+    target=st.floats(-3.0, 3.0),
+    weight=st.floats(0.0, 0.3),
+)
 def test_terminating_scores_below_standing_still_for_the_rest(seed, steps, target, weight):
     """From a reachable state (random controls for a while), the step that ends the episode at
     the envelope returns less than standing still for the rest of the episode, whose return
@@ -179,14 +203,18 @@ def test_time_wrappers_see_the_horizon():
 
 
 def test_make_vec_episode_length():
-    venv = gym.make_vec(ENV_ID, num_envs=2, vectorization_mode="vector_entry_point",
-                        max_episode_steps=7)
+    venv = gym.make_vec(ENV_ID, num_envs=2, vectorization_mode="vector_entry_point", max_episode_steps=7)
     venv.reset(seed=0)
     flags = [venv.step(np.zeros((2, 2), dtype=np.float32))[3] for _ in range(7)]
     assert [bool(f.all()) for f in flags] == [False] * 6 + [True]
     with pytest.raises(ValueError, match="max_episode_steps"):
-        gym.make_vec(ENV_ID, num_envs=2, vectorization_mode="vector_entry_point",
-                     max_episode_steps=7, config={"max_episode_steps": 9})
+        gym.make_vec(
+            ENV_ID,
+            num_envs=2,
+            vectorization_mode="vector_entry_point",
+            max_episode_steps=7,
+            config={"max_episode_steps": 9},
+        )
 
 
 def test_single_env_refuses_a_config_horizon_that_the_time_limit_would_contradict():
@@ -222,27 +250,39 @@ def test_reset_refuses_targets_the_observation_cannot_show():
         env.reset(seed=0, options={"target_schedule": [(0, 1.0), (5, -40.0)]})
 
 
-@pytest.mark.parametrize("override, message", [
-    ({"plant": {"physical": {"M": 0.1, "m": 0.03, "l": 0.03, "omega": 25.0, "k": 0.1},
-                "eps": 0.05}}, "cannot be combined"),
-    ({"plant": {"physical": {"M": 0.1, "m": 0.03, "l": 0.03, "omega": 25.0, "k": 0.1,
-                             "rest_length": 0.5}},
-      "envelope": {"rest_length": 10.0}}, "cannot be combined"),
-    ({"plant": {"eps": "0.05"}}, "must be a number"),
-    ({"envelope": {"rest_length": -1.0}}, "envelope.rest_length"),
-    ({"max_episode_steps": 10**9}, "max_episode_steps"),
-    ({"periods_per_step": 10**6}, "periods_per_step"),
-    ({"target": {"min_hold": 10, "max_hold": 5}}, "target.max_hold"),
-    ({"version": 0}, "does not match"),
-])
+@pytest.mark.parametrize(
+    "override, message",
+    [
+        (
+            {"plant": {"physical": {"M": 0.1, "m": 0.03, "l": 0.03, "omega": 25.0, "k": 0.1}, "eps": 0.05}},
+            "cannot be combined",
+        ),
+        (
+            {
+                "plant": {
+                    "physical": {"M": 0.1, "m": 0.03, "l": 0.03, "omega": 25.0, "k": 0.1, "rest_length": 0.5}
+                },
+                "envelope": {"rest_length": 10.0},
+            },
+            "cannot be combined",
+        ),
+        ({"plant": {"eps": "0.05"}}, "must be a number"),
+        ({"envelope": {"rest_length": -1.0}}, "envelope.rest_length"),
+        ({"max_episode_steps": 10**9}, "max_episode_steps"),
+        ({"periods_per_step": 10**6}, "periods_per_step"),
+        ({"target": {"min_hold": 10, "max_hold": 5}}, "target.max_hold"),
+        ({"version": 0}, "does not match"),
+    ],
+)
 def test_bad_v1_config_names_the_key(override, message):
     with pytest.raises(ValueError, match=message):
         VibroBotEnv(config=override)
 
 
 def test_numpy_numbers_are_accepted():
-    cfg = make_config({"periods_per_step": np.int64(2), "phase_slew": np.float32(0.1),
-                       "plant": {"eps": np.float64(0.05)}})
+    cfg = make_config(
+        {"periods_per_step": np.int64(2), "phase_slew": np.float32(0.1), "plant": {"eps": np.float64(0.05)}}
+    )
     assert cfg["periods_per_step"] == 2
 
 
@@ -251,14 +291,16 @@ def test_env_checkers_are_silent_on_v1_made_from_outside():
     import subprocess
     import sys
 
-    code = ("import warnings, gymnasium as gym\n"
-            "from gymnasium.utils.env_checker import check_env\n"
-            "warnings.simplefilter('error')\n"
-            "env = gym.make('vibrobot_env:vibrobot_env/VibroBot-v1')\n"
-            "check_env(env.unwrapped)\n"
-            "from stable_baselines3.common.env_checker import check_env as sb3_check\n"
-            "sb3_check(gym.make('vibrobot_env:vibrobot_env/VibroBot-v1'), warn=True)\n"
-            "print('ok')\n")
+    code = (
+        "import warnings, gymnasium as gym\n"
+        "from gymnasium.utils.env_checker import check_env\n"
+        "warnings.simplefilter('error')\n"
+        "env = gym.make('vibrobot_env:vibrobot_env/VibroBot-v1')\n"
+        "check_env(env.unwrapped)\n"
+        "from stable_baselines3.common.env_checker import check_env as sb3_check\n"
+        "sb3_check(gym.make('vibrobot_env:vibrobot_env/VibroBot-v1'), warn=True)\n"
+        "print('ok')\n"
+    )
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr
     assert res.stdout.strip().endswith("ok")
@@ -285,8 +327,7 @@ def test_invalid_slew_is_refused_before_the_exact_map_is_computed(monkeypatch):
 
     monkeypatch.setattr(engine_module, "plant_scales", no_map)
     with pytest.raises(ValueError, match="domain_randomization"):
-        VibroBotEnv(config={"plant": {"eps": 0.06},
-                            "domain_randomization": {"alpha": [0.40, 0.50]}})
+        VibroBotEnv(config={"plant": {"eps": 0.06}, "domain_randomization": {"alpha": [0.40, 0.50]}})
 
 
 def test_failure_messages_say_what_failed():

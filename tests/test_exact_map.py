@@ -52,8 +52,12 @@ def test_packaged_file_loads_and_is_consistent(vmap):
         packaged = em.load_velocity_map(fh)
     assert packaged.meta["format_version"] == em.FORMAT_VERSION
     assert packaged.params == PROTO
-    assert packaged.meta["params"] == {"eps": PROTO.eps, "alpha": PROTO.alpha,
-                                       "beta": PROTO.beta, "delta": PROTO.delta}
+    assert packaged.meta["params"] == {
+        "eps": PROTO.eps,
+        "alpha": PROTO.alpha,
+        "beta": PROTO.beta,
+        "delta": PROTO.delta,
+    }
     assert "code_version" in packaged.meta and "settings" in packaged.meta
     np.testing.assert_array_equal(packaged.phi0_grid, em.default_grid())
     assert packaged.phi0_grid[0] == 0.0 and packaged.phi0_grid[-1] == math.pi
@@ -116,8 +120,9 @@ def test_other_initial_state_reaches_the_same_steady_motion(vmap, sign):
     i = nearest_node(vmap, math.pi / 2)
     phi0 = float(vmap.phi0_grid[i])
     nu = PROTO.rotor_speed(sign)
-    state0 = make_state(PROTO, x1=3.0, x2=-3.0, v1=-4.0, v2=-2.0, phi1=1.0, phi2=1.0 + phi0,
-                        rotor_speeds=(nu, nu))
+    state0 = make_state(
+        PROTO, x1=3.0, x2=-3.0, v1=-4.0, v2=-2.0, phi1=1.0, phi2=1.0 + phi0, rotor_speeds=(nu, nu)
+    )
     period = PROTO.excitation_period(sign)
     t = np.array([760 * period, 800 * period])
     traj = simulate(PROTO, phi0, sign, t, state0=state0)
@@ -131,17 +136,21 @@ def test_other_initial_state_reaches_the_same_steady_motion(vmap, sign):
 @pytest.mark.parametrize("sign", [1, -1])
 def test_interpolation_exact_at_nodes(vmap, sign):
     r = vmap.row(sign)
-    np.testing.assert_allclose(vmap.velocity(vmap.phi0_grid, sign), vmap.velocity_grid[r],
-                               rtol=1e-14, atol=1e-14)
-    np.testing.assert_allclose(vmap.amplitude(vmap.phi0_grid, sign), vmap.amplitude_grid[r],
-                               rtol=1e-14, atol=1e-14)
+    np.testing.assert_allclose(
+        vmap.velocity(vmap.phi0_grid, sign), vmap.velocity_grid[r], rtol=1e-14, atol=1e-14
+    )
+    np.testing.assert_allclose(
+        vmap.amplitude(vmap.phi0_grid, sign), vmap.amplitude_grid[r], rtol=1e-14, atol=1e-14
+    )
     assert isinstance(vmap.velocity(1.0, sign), float)
 
 
 def test_interpolation_between_nodes_is_accurate(vmap):
     """Midpoints between nodes, against fresh simulations (interpolation error budget)."""
-    for sign, phi in ((1, 0.5 * (vmap.phi0_grid[120] + vmap.phi0_grid[121])),
-                      (-1, 0.5 * (vmap.phi0_grid[30] + vmap.phi0_grid[31]))):
+    for sign, phi in (
+        (1, 0.5 * (vmap.phi0_grid[120] + vmap.phi0_grid[121])),
+        (-1, 0.5 * (vmap.phi0_grid[30] + vmap.phi0_grid[31])),
+    ):
         v_ref, _ = steady_from_rest(PROTO, phi, sign)
         assert vmap.velocity(phi, sign) == pytest.approx(v_ref, abs=5e-4)
 
@@ -173,13 +182,11 @@ def test_phase_symmetry_and_periodicity(vmap, phi, k, sign):
     assert vmap.velocity(phi + 2 * math.pi * k, sign) == pytest.approx(v, abs=1e-9)
     assert vmap.velocity(2 * math.pi - phi, sign) == pytest.approx(v, abs=1e-9)
     assert vmap.velocity(-phi, sign) == pytest.approx(v, abs=1e-9)
-    assert vmap.amplitude(-phi + 2 * math.pi * k, sign) == pytest.approx(
-        vmap.amplitude(phi, sign), abs=1e-9)
+    assert vmap.amplitude(-phi + 2 * math.pi * k, sign) == pytest.approx(vmap.amplitude(phi, sign), abs=1e-9)
 
 
 def test_reduce_phase_shift():
-    out = em.reduce_phase_shift([0.0, math.pi, 1.0, -1.0, 2 * math.pi - 1.0, 2 * math.pi + 1.0,
-                                 7 * math.pi])
+    out = em.reduce_phase_shift([0.0, math.pi, 1.0, -1.0, 2 * math.pi - 1.0, 2 * math.pi + 1.0, 7 * math.pi])
     np.testing.assert_allclose(out, [0.0, math.pi, 1.0, 1.0, 1.0, 1.0, math.pi], atol=1e-12)
     assert np.all((out >= 0) & (out <= math.pi))
 
@@ -218,11 +225,11 @@ def test_inverse_vectorized_matches_scalar(vmap, vs):
     assert c.saturated.dtype == bool
     for k, v in enumerate(vs):
         ck = vmap.controls_for(v)
-        assert (c.phi0[k], c.detuning_sign[k], c.saturated[k]) == (
-            ck.phi0, ck.detuning_sign, ck.saturated)
+        assert (c.phi0[k], c.detuning_sign[k], c.saturated[k]) == (ck.phi0, ck.detuning_sign, ck.saturated)
     inside = ~c.saturated
-    np.testing.assert_allclose(vmap.velocity(c.phi0[inside], c.detuning_sign[inside]),
-                               arr[inside], atol=1e-12)
+    np.testing.assert_allclose(
+        vmap.velocity(c.phi0[inside], c.detuning_sign[inside]), arr[inside], atol=1e-12
+    )
 
 
 def test_inverse_uses_the_primary_monotone_part(vmap):
@@ -256,8 +263,7 @@ def test_saturation(vmap):
     c = vmap.controls_for([vmap.v_max + 1.0, vmap.v_min - 1.0, vmap.v_max, vmap.v_min, 0.0])
     np.testing.assert_array_equal(c.saturated, [True, True, False, False, False])
     v = vmap.velocity(c.phi0, c.detuning_sign)
-    np.testing.assert_allclose(v, [vmap.v_max, vmap.v_min, vmap.v_max, vmap.v_min, 0.0],
-                               atol=1e-12)
+    np.testing.assert_allclose(v, [vmap.v_max, vmap.v_min, vmap.v_max, vmap.v_min, 0.0], atol=1e-12)
     assert vmap.controls_for(1e6).saturated is True
 
 
@@ -289,8 +295,16 @@ def test_save_load_round_trip(vmap, tmp_path):
     path = tmp_path / "m.npz"
     vmap.save(path)
     back = em.load_velocity_map(path)
-    for name in ("phi0_grid", "velocity_grid", "amplitude_grid", "settle_time", "converged",
-                 "unique", "velocity_alt", "stuck_fraction"):
+    for name in (
+        "phi0_grid",
+        "velocity_grid",
+        "amplitude_grid",
+        "settle_time",
+        "converged",
+        "unique",
+        "velocity_alt",
+        "stuck_fraction",
+    ):
         np.testing.assert_array_equal(getattr(back, name), getattr(vmap, name))
     assert back.meta == vmap.meta and back.params == vmap.params
     with np.load(path, allow_pickle=False) as z:
@@ -404,8 +418,9 @@ def test_uniqueness_check_runs_alternative_starts(cache_tmp):
     m = em.exact_velocity_map(OTHER, n_phi=4, settings=em.MapSettings(rtol=1e-4, atol=1e-6))
     assert m.velocity_alt.shape == (2, len(em.ALT_STARTS), 4)
     assert m.converged_alt.shape == m.velocity_alt.shape
-    agree = np.all(np.abs(m.velocity_alt - m.velocity_grid[:, None, :])
-                   <= 10 * m.tolerance[:, None, :], axis=1)
+    agree = np.all(
+        np.abs(m.velocity_alt - m.velocity_grid[:, None, :]) <= 10 * m.tolerance[:, None, :], axis=1
+    )
     np.testing.assert_array_equal(m.unique, agree & m.converged_alt.all(axis=1))
 
 

@@ -37,12 +37,12 @@ def test_create_temp_file_honours_the_umask(tmp_path, umask):
 
 
 def test_saved_map_honours_the_umask(tmp_path, umask):
-    vmap = exact_velocity_map()                       # the packaged prototype map
+    vmap = exact_velocity_map()  # the packaged prototype map
     path = tmp_path / "shared" / "map.npz"
     vmap.save(path)
     assert mode(path) == 0o666 & ~umask
     assert load_velocity_map(path).meta["key"] == vmap.meta["key"]
-    assert [p.name for p in path.parent.iterdir()] == ["map.npz"]     # no temporary left
+    assert [p.name for p in path.parent.iterdir()] == ["map.npz"]  # no temporary left
 
 
 def test_disk_cache_file_honours_the_umask(tmp_path, umask, monkeypatch):

@@ -20,17 +20,21 @@ def test_deep_merge_merges_mappings_and_replaces_the_rest():
     over = {"a": {"y": [3], "w": {"q": 1}}, "b": {"n": 1}}
     out = deep_merge(base, over)
     assert out == {"a": {"x": 1, "y": [3], "w": {"q": 1}}, "b": {"n": 1}, "c": {"z": 0}}
-    assert base == {"a": {"x": 1, "y": [1, 2]}, "b": 2, "c": {"z": 0}}   # untouched
+    assert base == {"a": {"x": 1, "y": [1, 2]}, "b": 2, "c": {"z": 0}}  # untouched
     out["c"]["z"] = 5
-    assert base["c"]["z"] == 0                                            # no shared parts
+    assert base["c"]["z"] == 0  # no shared parts
 
 
 def test_json_safe_rule():
-    value = {1: (np.float64(math.inf), -math.inf, math.nan), "a": np.arange(2), "b": np.bool_(1),
-             "c": None, "d": object}
+    value = {
+        1: (np.float64(math.inf), -math.inf, math.nan),
+        "a": np.arange(2),
+        "b": np.bool_(1),
+        "c": None,
+        "d": object,
+    }
     out = json_safe(value)
-    assert out == {"1": ["inf", "-inf", "nan"], "a": [0, 1], "b": True, "c": None,
-                   "d": repr(object)}
+    assert out == {"1": ["inf", "-inf", "nan"], "a": [0, 1], "b": True, "c": None, "d": repr(object)}
     json.dumps(out, allow_nan=False)
     # the rule of the committed tuning log: its floats written back give the same file
     path = ROOT / "agents" / "feedback_tuning.json"
@@ -51,8 +55,11 @@ def test_read_yaml_names_the_file(tmp_path):
 def test_packaged_configs_by_name_or_path(tmp_path, monkeypatch):
     assert {"default", "domain_randomized", "one_period"} <= set(packaged_config_names())
     dr = load_config("domain_randomized")
-    assert dr == load_config("domain_randomized.yaml") == load_config(
-        ROOT / "vibrobot_env" / "configs" / "domain_randomized.yaml")
+    assert (
+        dr
+        == load_config("domain_randomized.yaml")
+        == load_config(ROOT / "vibrobot_env" / "configs" / "domain_randomized.yaml")
+    )
     assert load_config("default") == make_config()
     assert config_file("one_period") == packaged_file("vibrobot_env", "configs", "one_period.yaml")
     # a file in the working directory (or base_dir) wins over the packaged one of that name

@@ -27,20 +27,31 @@ from vibrobot_env.params import VibroParams
 ROOT = Path(__file__).resolve().parents[1]
 SETTINGS = MapSettings(check_uniqueness=False, max_periods=150)
 N_PHI = 5
-FIELDS = ("phi0_grid", "velocity_grid", "amplitude_grid", "settle_time", "converge_time",
-          "converged", "residual", "tolerance", "unique", "stuck_fraction",
-          "switches_per_period")
+FIELDS = (
+    "phi0_grid",
+    "velocity_grid",
+    "amplitude_grid",
+    "settle_time",
+    "converge_time",
+    "converged",
+    "residual",
+    "tolerance",
+    "unique",
+    "stuck_fraction",
+    "switches_per_period",
+)
 
 
 def test_import_vibrobot_env_imports_no_ray():
-    code = ("import sys, vibrobot_env, vibrobot_env.exact_map, agents.distributed.sweep, "
-            "agents.distributed.map_grid, vibrobot_cli.main\n"
-            "vibrobot_cli.main.build_parser()\n"
-            "bad = sorted(m for m in sys.modules if m == 'ray' or m.startswith('ray.'))\n"
-            "assert not bad, bad\n"
-            "print('ok')")
-    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
-                         timeout=120)
+    code = (
+        "import sys, vibrobot_env, vibrobot_env.exact_map, agents.distributed.sweep, "
+        "agents.distributed.map_grid, vibrobot_cli.main\n"
+        "vibrobot_cli.main.build_parser()\n"
+        "bad = sorted(m for m in sys.modules if m == 'ray' or m.startswith('ray.'))\n"
+        "assert not bad, bad\n"
+        "print('ok')"
+    )
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr[-2000:]
 
 
@@ -68,10 +79,9 @@ def test_map_grid_as_ray_tasks(ray_local, tmp_path):
     from agents.distributed.map_grid import compute_map_grid, load_map_grid
 
     deltas, eps = [0.8, 1.2], [0.045, 0.0523]
-    old_umask = os.umask(0o002)       # a group-shared output folder (issue 13, item 13)
+    old_umask = os.umask(0o002)  # a group-shared output folder (issue 13, item 13)
     try:
-        index = compute_map_grid(deltas, eps, tmp_path, n_phi=N_PHI, settings=SETTINGS,
-                                 progress=False)
+        index = compute_map_grid(deltas, eps, tmp_path, n_phi=N_PHI, settings=SETTINGS, progress=False)
     finally:
         os.umask(old_umask)
     written = [*(tmp_path / "exact_map").glob("*.npz"), tmp_path / "index.json"]
@@ -94,13 +104,11 @@ def test_map_grid_as_ray_tasks(ray_local, tmp_path):
             np.testing.assert_array_equal(getattr(vmap, f), getattr(ref, f), err_msg=f)
         path = tmp_path / m["file"]
         assert path.parent.name == "exact_map" and path.name.startswith("exact_map_v1_")
-        cached = exact_velocity_map(params, n_phi=N_PHI, settings=SETTINGS,
-                                    cache_directory=tmp_path)
+        cached = exact_velocity_map(params, n_phi=N_PHI, settings=SETTINGS, cache_directory=tmp_path)
         assert cached.meta["created"] == load_velocity_map(path).meta["created"]  # not recomputed
     # a rerun finds every map and computes nothing
     mtimes = {m["file"]: (tmp_path / m["file"]).stat().st_mtime_ns for m in index["maps"]}
-    again = compute_map_grid(deltas, eps, tmp_path, n_phi=N_PHI, settings=SETTINGS,
-                             progress=False)
+    again = compute_map_grid(deltas, eps, tmp_path, n_phi=N_PHI, settings=SETTINGS, progress=False)
     assert again["maps"] == index["maps"]
     assert {f: (tmp_path / f).stat().st_mtime_ns for f in mtimes} == mtimes
 
@@ -110,8 +118,22 @@ def test_map_cli(ray_local, tmp_path, capsys):
     from vibrobot_cli.main import main
 
     out = tmp_path / "m"
-    rc = main(["map", "--delta", "0.9:1.1:2", "--eps", "0.0523", "--n-phi", str(N_PHI),
-               "--max-periods", "150", "--no-uniqueness", "--out", str(out)])
+    rc = main(
+        [
+            "map",
+            "--delta",
+            "0.9:1.1:2",
+            "--eps",
+            "0.0523",
+            "--n-phi",
+            str(N_PHI),
+            "--max-periods",
+            "150",
+            "--no-uniqueness",
+            "--out",
+            str(out),
+        ]
+    )
     assert rc == 0
     text = capsys.readouterr()
     assert "2 map(s)" in text.out

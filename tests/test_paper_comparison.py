@@ -58,8 +58,11 @@ def imported_modules(path: Path) -> set[str]:
 
 @pytest.mark.parametrize("path", sorted((PACKAGE / "exact_map").glob("*.py")), ids=lambda p: p.name)
 def test_exact_map_does_not_import_the_averaged_theory_or_the_paper(path):
-    bad = {m for m in imported_modules(path)
-           if m.startswith(("vibrobot_env.averaged", "vibrobot_env.paper", "vibrobot_env.envs"))}
+    bad = {
+        m
+        for m in imported_modules(path)
+        if m.startswith(("vibrobot_env.averaged", "vibrobot_env.paper", "vibrobot_env.envs"))
+    }
     assert not bad, f"{path.name} imports {sorted(bad)}"
 
 

@@ -41,9 +41,11 @@ def test_committed_results_are_a_fresh_run():
 
     committed = json.loads(RESULTS.read_text())
     names = [n for n in committed["results"] if n not in SLOW_POLICIES]
-    fresh, _ = run_benchmark(standard_policies(None if "ppo" not in names else
-                                               ROOT / "agents" / "pretrained" / "ppo_vibrobot.zip",
-                                               names))
+    fresh, _ = run_benchmark(
+        standard_policies(
+            None if "ppo" not in names else ROOT / "agents" / "pretrained" / "ppo_vibrobot.zip", names
+        )
+    )
     for name in names:
         assert fresh["results"][name] == committed["results"][name], name
         assert fresh["episodes"][name] == committed["episodes"][name], name

@@ -26,11 +26,20 @@ PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
 #: Section 4 of the paper, as printed: key -> value.
 PAPER = {
-    "eq36.eps": 0.052, "eq36.alpha": 0.44, "eq36.beta": 4.41,
-    "pi.u": 0.65, "pi.a": 3.1, "pi.V": 2.84,
-    "approx.u": 0.63, "approx.delta": -0.10, "approx.a": 3.10, "approx.V": 2.76,
+    "eq36.eps": 0.052,
+    "eq36.alpha": 0.44,
+    "eq36.beta": 4.41,
+    "pi.u": 0.65,
+    "pi.a": 3.1,
+    "pi.V": 2.84,
+    "approx.u": 0.63,
+    "approx.delta": -0.10,
+    "approx.a": 3.10,
+    "approx.V": 2.76,
     "sim_pi.V": 3.0,
-    "half_pi.u": 0.5, "half_pi.a": 2.2, "half_pi.V": 1.55,
+    "half_pi.u": 0.5,
+    "half_pi.a": 2.2,
+    "half_pi.V": 1.55,
     "sim_half_pi.V": 1.7,
 }
 

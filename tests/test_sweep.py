@@ -21,28 +21,47 @@ from agents.distributed.sweep import SweepSpec, load_sweep, parse_sweep, summari
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY_HP = {
-    "n_envs": 2, "n_timesteps": 128, "policy": "MlpPolicy", "n_steps": 32, "batch_size": 32,
-    "n_epochs": 1, "gamma": 0.9, "learning_rate": "lin_3e-4",
+    "n_envs": 2,
+    "n_timesteps": 128,
+    "policy": "MlpPolicy",
+    "n_steps": 32,
+    "batch_size": 32,
+    "n_epochs": 1,
+    "gamma": 0.9,
+    "learning_rate": "lin_3e-4",
     "normalize": "dict(norm_obs=True, norm_reward=False)",
     "policy_kwargs": "dict(net_arch=[8, 8], activation_fn=nn.Tanh)",
     "env_kwargs": {"config": {"max_episode_steps": 16, "target": {"min_hold": 4, "max_hold": 8}}},
 }
 TINY_SUITE = {
-    "name": "tiny", "groups": [
+    "name": "tiny",
+    "groups": [
         {"name": "constant", "kind": "constant", "n_episodes": 2, "steps": 12, "seed_offset": 0},
-        {"name": "steps", "kind": "steps", "n_episodes": 2, "steps": 16, "n_changes": 1,
-         "fixed": True, "seed_offset": 1000},
+        {
+            "name": "steps",
+            "kind": "steps",
+            "n_episodes": 2,
+            "steps": 16,
+            "n_changes": 1,
+            "fixed": True,
+            "seed_offset": 1000,
+        },
     ],
 }
 
 
 def write_sweep(tmp_path: Path, **changes) -> Path:
     (tmp_path / "tiny_suite.yaml").write_text(yaml.safe_dump(TINY_SUITE))
-    data = {"name": "t", "hyperparams": TINY_HP, "seeds": [0, 1],
-            "train": {"eval_freq": 0, "checkpoint_freq": 64, "n_eval_episodes": 2},
-            "benchmark": {"suite": "tiny_suite.yaml", "baselines": ["averaged", "feedback"]},
-            "resources": {"cpus_per_trial": 1, "max_concurrent": 1},
-            "failure": {"max_failures": 1}, **changes}
+    data = {
+        "name": "t",
+        "hyperparams": TINY_HP,
+        "seeds": [0, 1],
+        "train": {"eval_freq": 0, "checkpoint_freq": 64, "n_eval_episodes": 2},
+        "benchmark": {"suite": "tiny_suite.yaml", "baselines": ["averaged", "feedback"]},
+        "resources": {"cpus_per_trial": 1, "max_concurrent": 1},
+        "failure": {"max_failures": 1},
+        **changes,
+    }
     path = tmp_path / "sweep.yaml"
     path.write_text(yaml.safe_dump(data))
     return path
@@ -86,9 +105,14 @@ def test_sweep_file_errors(tmp_path):
 
 
 def test_grid_and_env_settings_expand(tmp_path):
-    spec = load_sweep(write_sweep(tmp_path, seeds=3, grid={"gamma": [0.9, 0.95], "n_epochs": [1, 2]},
-                                  env_settings={"a": {}, "b": {"observation_noise":
-                                                               {"velocity": 0.02}}}))
+    spec = load_sweep(
+        write_sweep(
+            tmp_path,
+            seeds=3,
+            grid={"gamma": [0.9, 0.95], "n_epochs": [1, 2]},
+            env_settings={"a": {}, "b": {"observation_noise": {"velocity": 0.02}}},
+        )
+    )
     assert spec.seeds == [0, 1, 2] and spec.n_trials == 3 * 4 * 2
     assert spec.env_configs["b"]["observation_noise"]["velocity"] == 0.02
     assert spec.env_configs["a"]["max_episode_steps"] == 16  # the entry's env_kwargs
@@ -99,25 +123,48 @@ def test_grid_and_env_settings_expand(tmp_path):
 
 def test_summary_statistics(tmp_path):
     spec = load_sweep(write_sweep(tmp_path, seeds=3, grid={"gamma": [0.9, 0.95]}))
-    metrics = ("mean_abs_error", "steady_state_error", "settling_time", "settled_fraction",
-               "control_changes", "sign_changes", "collisions", "max_deflection")
+    metrics = (
+        "mean_abs_error",
+        "steady_state_error",
+        "settling_time",
+        "settled_fraction",
+        "control_changes",
+        "sign_changes",
+        "collisions",
+        "max_deflection",
+    )
     block = {m: 1.0 for m in metrics}
-    baselines = {"results": {"averaged": {g: {**block, "mean_abs_error": 0.2}
-                                          for g in ("constant", "steps", "overall")},
-                             "feedback": {g: {**block, "mean_abs_error": 0.1}
-                                          for g in ("constant", "steps", "overall")}}}
+    baselines = {
+        "results": {
+            "averaged": {g: {**block, "mean_abs_error": 0.2} for g in ("constant", "steps", "overall")},
+            "feedback": {g: {**block, "mean_abs_error": 0.1} for g in ("constant", "steps", "overall")},
+        }
+    }
     trials = []
     for gamma, errors in ((0.9, [0.1, 0.2, None]), (0.95, [0.3, None, None])):
         for seed, e in enumerate(errors):
             ok = e is not None
-            trials.append({"trial_id": f"{gamma}_{seed}", "seed": seed,
-                           "hyperparams": {"gamma": gamma}, "env_setting": "default",
-                           "status": "ok" if ok else ("error" if seed == 2 else "unfinished"),
-                           "error": None if ok or seed != 2 else "boom", "failures": 0,
-                           "path": "", "num_timesteps": 128, "train_time_s": 1.0,
-                           "metrics": {f"{g}/{m}": (e if m == "mean_abs_error" else 1.0)
-                                       for g in ("constant", "steps", "overall")
-                                       for m in metrics} if ok else {}})
+            trials.append(
+                {
+                    "trial_id": f"{gamma}_{seed}",
+                    "seed": seed,
+                    "hyperparams": {"gamma": gamma},
+                    "env_setting": "default",
+                    "status": "ok" if ok else ("error" if seed == 2 else "unfinished"),
+                    "error": None if ok or seed != 2 else "boom",
+                    "failures": 0,
+                    "path": "",
+                    "num_timesteps": 128,
+                    "train_time_s": 1.0,
+                    "metrics": {
+                        f"{g}/{m}": (e if m == "mean_abs_error" else 1.0)
+                        for g in ("constant", "steps", "overall")
+                        for m in metrics
+                    }
+                    if ok
+                    else {},
+                }
+            )
     s = summarize(spec, trials, baselines)
     assert s["n_trials"] == 6 and s["n_ok"] == 3 and s["n_error"] == 2
     assert s["n_unfinished"] == 1 and not s["complete"]
@@ -137,11 +184,21 @@ def test_summary_statistics(tmp_path):
 def _cli(args, faults=(), **kw):
     """``vibrobot ARGS`` in a subprocess, with ``faults`` injected into the sweep's trials
     (tests/sweep_faults.py)."""
-    env = {**os.environ, "RAY_USAGE_STATS_ENABLED": "0", "PYTHONUNBUFFERED": "1",
-           "VIBROBOT_TEST_FAULTS": json.dumps(list(faults))}
-    return subprocess.Popen([sys.executable, str(ROOT / "tests" / "sweep_faults.py"), *args],
-                            cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                            text=True, **kw)
+    env = {
+        **os.environ,
+        "RAY_USAGE_STATS_ENABLED": "0",
+        "PYTHONUNBUFFERED": "1",
+        "VIBROBOT_TEST_FAULTS": json.dumps(list(faults)),
+    }
+    return subprocess.Popen(
+        [sys.executable, str(ROOT / "tests" / "sweep_faults.py"), *args],
+        cwd=ROOT,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        **kw,
+    )
 
 
 def _results(trial_dir: Path) -> list[dict]:

@@ -21,12 +21,17 @@ from agents.rl.training import train
 ROOT = Path(__file__).resolve().parents[1]
 ENV_ID = "vibrobot_env/VibroBot-v1"
 TINY = {
-    "n_envs": 2, "n_timesteps": 128, "policy": "MlpPolicy", "n_steps": 32, "batch_size": 32,
-    "n_epochs": 1, "gamma": 0.9, "learning_rate": "lin_3e-4",
+    "n_envs": 2,
+    "n_timesteps": 128,
+    "policy": "MlpPolicy",
+    "n_steps": 32,
+    "batch_size": 32,
+    "n_epochs": 1,
+    "gamma": 0.9,
+    "learning_rate": "lin_3e-4",
     "normalize": "dict(norm_obs=True, norm_reward=False)",
     "policy_kwargs": "dict(net_arch=[16, 16], activation_fn=nn.Tanh)",
-    "env_kwargs": {"config": {"max_episode_steps": 16,
-                              "target": {"min_hold": 4, "max_hold": 8}}},
+    "env_kwargs": {"config": {"max_episode_steps": 16, "target": {"min_hold": 4, "max_hold": 8}}},
 }
 
 
@@ -53,8 +58,16 @@ def tiny_hp(**changes):
 
 
 def run_tiny(out, **kw):
-    kw = {"seed": 3, "eval_freq": 64, "n_eval_episodes": 2, "checkpoint_freq": 64,
-          "progress_bar": False, "tensorboard": False, "references": False, **kw}
+    kw = {
+        "seed": 3,
+        "eval_freq": 64,
+        "n_eval_episodes": 2,
+        "checkpoint_freq": 64,
+        "progress_bar": False,
+        "tensorboard": False,
+        "references": False,
+        **kw,
+    }
     return train(tiny_hp(), out, **kw)
 
 
@@ -102,12 +115,19 @@ def test_smoke_training_saves_reloads_and_predicts_identically(trained):
     res = trained
     out = res.out_dir
     assert not res.interrupted and res.num_timesteps >= 128
-    for name in ("final_model.zip", "final_model_vecnormalize.pkl", "best_model.zip",
-                 "best_model_vecnormalize.pkl", "eval_log.csv", "eval/evaluations.npz",
-                 "train_info.json", "learning_curve.png"):
+    for name in (
+        "final_model.zip",
+        "final_model_vecnormalize.pkl",
+        "best_model.zip",
+        "best_model_vecnormalize.pkl",
+        "eval_log.csv",
+        "eval/evaluations.npz",
+        "train_info.json",
+        "learning_curve.png",
+    ):
         assert (out / name).exists(), name
     assert list((out / "checkpoints").glob("ckpt_*_steps.zip"))
-    assert list((out / "tb").iterdir())                       # TensorBoard event files
+    assert list((out / "tb").iterdir())  # TensorBoard event files
     info = json.loads((out / "train_info.json").read_text())
     assert info["seed"] == 3 and info["num_timesteps"] == res.num_timesteps
     meta = read_metadata(out / "final_model.zip")
@@ -127,8 +147,9 @@ def test_smoke_training_saves_reloads_and_predicts_identically(trained):
 
     from agents.rl.sb3_vec_env import VibroBotSB3VecEnv
 
-    vn = VecNormalize.load(str(vecnormalize_path(out / "final_model.zip")),
-                           VibroBotSB3VecEnv(1, tiny_hp().env_config))
+    vn = VecNormalize.load(
+        str(vecnormalize_path(out / "final_model.zip")), VibroBotSB3VecEnv(1, tiny_hp().env_config)
+    )
     raw, _ = p1.model.predict(vn.normalize_obs(obs), deterministic=True)
     np.testing.assert_allclose(a1, np.clip(raw, -1, 1), atol=1e-6)
     # the metadata copy of the statistics gives the same actions without the .pkl
@@ -150,8 +171,9 @@ def test_training_is_deterministic(trained, tmp_path):
 
 
 def test_resume_from_checkpoint(trained, tmp_path):
-    ckpts = sorted((trained.out_dir / "checkpoints").glob("ckpt_*_steps.zip"),
-                   key=lambda p: int(p.stem.split("_")[1]))
+    ckpts = sorted(
+        (trained.out_dir / "checkpoints").glob("ckpt_*_steps.zip"), key=lambda p: int(p.stem.split("_")[1])
+    )
     first = ckpts[0]
     start = read_metadata(first)["num_timesteps"]
     assert vecnormalize_path(first).exists()
@@ -178,8 +200,21 @@ def test_cli_train_and_interrupt(tmp_path, monkeypatch):
 
     hp = tmp_path / "hp.yaml"
     hp.write_text(yaml.safe_dump({ENV_ID: {**TINY, "n_timesteps": 64}}))
-    rc = main(["train", "-c", str(hp), "--out", str(tmp_path / "run"), "--eval-freq", "0",
-               "--checkpoint-freq", "0", "--no-progress", "--no-tensorboard"])
+    rc = main(
+        [
+            "train",
+            "-c",
+            str(hp),
+            "--out",
+            str(tmp_path / "run"),
+            "--eval-freq",
+            "0",
+            "--checkpoint-freq",
+            "0",
+            "--no-progress",
+            "--no-tensorboard",
+        ]
+    )
     assert rc == 0 and (tmp_path / "run" / "final_model.zip").exists()
 
     import agents.rl.training as training
@@ -190,8 +225,21 @@ def test_cli_train_and_interrupt(tmp_path, monkeypatch):
         return real(*a, **{**kw, "extra_callbacks": [interrupt_after(40)]})
 
     monkeypatch.setattr(training, "train", interrupted)
-    rc = main(["train", "-c", str(hp), "--out", str(tmp_path / "run2"), "--timesteps", "1e5",
-               "--eval-freq", "0", "--no-progress", "--no-tensorboard"])
+    rc = main(
+        [
+            "train",
+            "-c",
+            str(hp),
+            "--out",
+            str(tmp_path / "run2"),
+            "--timesteps",
+            "1e5",
+            "--eval-freq",
+            "0",
+            "--no-progress",
+            "--no-tensorboard",
+        ]
+    )
     assert rc == 130 and (tmp_path / "run2" / "interrupted.zip").exists()
 
 

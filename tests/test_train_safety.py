@@ -26,12 +26,17 @@ from agents.rl.training import train
 ROOT = Path(__file__).resolve().parents[1]
 ENV_ID = "vibrobot_env/VibroBot-v1"
 TINY = {
-    "n_envs": 2, "n_timesteps": 128, "policy": "MlpPolicy", "n_steps": 32, "batch_size": 32,
-    "n_epochs": 1, "gamma": 0.9, "learning_rate": "lin_3e-4",
+    "n_envs": 2,
+    "n_timesteps": 128,
+    "policy": "MlpPolicy",
+    "n_steps": 32,
+    "batch_size": 32,
+    "n_epochs": 1,
+    "gamma": 0.9,
+    "learning_rate": "lin_3e-4",
     "normalize": "dict(norm_obs=True, norm_reward=False)",
     "policy_kwargs": "dict(net_arch=[16, 16], activation_fn=nn.Tanh)",
-    "env_kwargs": {"config": {"max_episode_steps": 16,
-                              "target": {"min_hold": 4, "max_hold": 8}}},
+    "env_kwargs": {"config": {"max_episode_steps": 16, "target": {"min_hold": 4, "max_hold": 8}}},
 }
 QUIET = {"progress_bar": False, "tensorboard": False, "references": False, "n_eval_episodes": 2}
 
@@ -77,7 +82,7 @@ def finished(tmp_path_factory):
 def test_loading_or_resuming_a_model_never_unpickles_the_file_beside_it(finished, tmp_path):
     marker = tmp_path / "pwned"
     trap = pickle.dumps(Trap(marker))
-    pickle.loads(trap).close()                 # the trap works: unpickling runs code
+    pickle.loads(trap).close()  # the trap works: unpickling runs code
     assert marker.exists()
     marker.unlink()
     model = tmp_path / "model.zip"
@@ -100,8 +105,7 @@ def test_nonempty_out_is_refused_unless_resume_or_overwrite(tmp_path):
 
     out = tmp_path / "run"
     first = run(out, eval_freq=64)
-    first.info["eval_timesteps"] = [int(r["timesteps"])
-                                    for r in csv.DictReader(open(out / "eval_log.csv"))]
+    first.info["eval_timesteps"] = [int(r["timesteps"]) for r in csv.DictReader(open(out / "eval_log.csv"))]
     before = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()}
     with pytest.raises(ValueError, match="not empty.*--overwrite"):
         run(out, eval_freq=64, seed=4)
@@ -110,16 +114,27 @@ def test_nonempty_out_is_refused_unless_resume_or_overwrite(tmp_path):
     import yaml
 
     hp.write_text(yaml.safe_dump({ENV_ID: TINY}))
-    args = ["train", "-c", str(hp), "--out", str(out), "--eval-freq", "0",
-            "--checkpoint-freq", "0", "--no-progress", "--no-tensorboard"]
+    args = [
+        "train",
+        "-c",
+        str(hp),
+        "--out",
+        str(out),
+        "--eval-freq",
+        "0",
+        "--checkpoint-freq",
+        "0",
+        "--no-progress",
+        "--no-tensorboard",
+    ]
     assert main(args) == 2
     assert {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()} == before
     (out / "notes.txt").write_text("mine")
     res = run(out, eval_freq=64, seed=4, overwrite=True)
-    rows = list(csv.DictReader(open(out / "eval_log.csv")))      # not appended to the old
+    rows = list(csv.DictReader(open(out / "eval_log.csv")))  # not appended to the old
     assert [int(r["timesteps"]) for r in rows] == first.info["eval_timesteps"]
     assert (out / "final_model.zip").read_bytes() != before["final_model.zip"]
-    assert (out / "notes.txt").read_text() == "mine"          # only the run's files go
+    assert (out / "notes.txt").read_text() == "mine"  # only the run's files go
     assert res.num_timesteps == 128
 
 
@@ -153,26 +168,30 @@ def test_resume_keeps_best_model_evaluation_history_and_wall_time(tmp_path):
 def test_resume_refuses_settings_that_contradict_the_checkpoint(finished, tmp_path):
     ckpt = finished.model_path
     raw = {k: v for k, v in TINY.items() if k != "normalize"}
-    with pytest.raises(ValueError, match="normalize: the checkpoint was trained with "
-                                         "VecNormalize"):
+    with pytest.raises(ValueError, match="normalize: the checkpoint was trained with VecNormalize"):
         run(tmp_path / "a", hp=parse_hyperparams(raw), resume=ckpt, n_timesteps=256)
-    other_env = {**TINY, "env_kwargs": {"config": {"max_episode_steps": 20,
-                                                   "target": {"min_hold": 4, "max_hold": 8}}}}
+    other_env = {
+        **TINY,
+        "env_kwargs": {"config": {"max_episode_steps": 20, "target": {"min_hold": 4, "max_hold": 8}}},
+    }
     with pytest.raises(ValueError, match="env_kwargs.config.max_episode_steps"):
         run(tmp_path / "b", hp=parse_hyperparams(other_env), resume=ckpt, n_timesteps=256)
     with pytest.raises(ValueError, match="learning_rate"):
         run(tmp_path / "c", hp=tiny(learning_rate="lin_1e-3"), resume=ckpt, n_timesteps=256)
     with pytest.raises(ValueError, match="already has 128 timesteps"):
         run(tmp_path / "d", resume=ckpt, n_timesteps=128)
-    assert not any((tmp_path / x).exists() for x in "abcd")   # refused before writing
+    assert not any((tmp_path / x).exists() for x in "abcd")  # refused before writing
 
 
-@pytest.mark.parametrize("kw, match", [
-    ({"n_timesteps": 0}, "timesteps must be >= 1"),
-    ({"n_timesteps": -64}, "timesteps must be >= 1"),
-    ({"eval_freq": -1}, "eval_freq must be >= 0"),
-    ({"checkpoint_freq": -10}, "checkpoint_freq must be >= 0"),
-])
+@pytest.mark.parametrize(
+    "kw, match",
+    [
+        ({"n_timesteps": 0}, "timesteps must be >= 1"),
+        ({"n_timesteps": -64}, "timesteps must be >= 1"),
+        ({"eval_freq": -1}, "eval_freq must be >= 0"),
+        ({"checkpoint_freq": -10}, "checkpoint_freq must be >= 0"),
+    ],
+)
 def test_bad_budget_or_frequency_is_refused(tmp_path, kw, match):
     with pytest.raises(ValueError, match=match):
         run(tmp_path / "run", **kw)
@@ -186,10 +205,13 @@ def test_cli_refuses_zero_timesteps_and_negative_frequencies(tmp_path):
 
     hp = tmp_path / "hp.yaml"
     hp.write_text(yaml.safe_dump({ENV_ID: TINY}))
-    base = ["train", "-c", str(hp), "--out", str(tmp_path / "run"), "--no-progress",
-            "--no-tensorboard"]
-    for extra in (["--timesteps", "0"], ["--timesteps", "-5"], ["--eval-freq", "-1"],
-                  ["--checkpoint-freq", "-100"]):
+    base = ["train", "-c", str(hp), "--out", str(tmp_path / "run"), "--no-progress", "--no-tensorboard"]
+    for extra in (
+        ["--timesteps", "0"],
+        ["--timesteps", "-5"],
+        ["--eval-freq", "-1"],
+        ["--checkpoint-freq", "-100"],
+    ):
         assert main(base + extra) == 2, extra
     assert not (tmp_path / "run").exists()
 
@@ -218,10 +240,18 @@ def test_sigterm_saves_like_ctrl_c(tmp_path):
     import yaml
 
     (tmp_path / "hp.yaml").write_text(yaml.safe_dump({ENV_ID: TINY}))
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join(
-        [str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])])}
-    res = subprocess.run([sys.executable, "-c", textwrap.dedent(SIGTERM_SCRIPT)], cwd=tmp_path,
-                         env=env, capture_output=True, text=True, timeout=240)
+    env = {
+        **os.environ,
+        "PYTHONPATH": os.pathsep.join([str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])]),
+    }
+    res = subprocess.run(
+        [sys.executable, "-c", textwrap.dedent(SIGTERM_SCRIPT)],
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=240,
+    )
     assert res.returncode == 130, res.stderr[-2000:]
     saved = tmp_path / "run" / "interrupted.zip"
     assert saved.exists() and read_metadata(saved)["num_timesteps"] < 1000

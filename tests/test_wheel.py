@@ -25,35 +25,59 @@ SOURCES = ("pyproject.toml", "README.md", "vibrobot_env", "agents", "vibrobot_cl
 @pytest.fixture(scope="module")
 def fresh_venv(tmp_path_factory) -> Path:
     tmp = tmp_path_factory.mktemp("wheel")
-    src = tmp / "src"       # build from a copy: the build leaves build/ and *.egg-info behind
+    src = tmp / "src"  # build from a copy: the build leaves build/ and *.egg-info behind
     src.mkdir()
     for name in SOURCES:
         if (ROOT / name).is_dir():
-            shutil.copytree(ROOT / name, src / name,
-                            ignore=shutil.ignore_patterns("__pycache__", "*.pyc", "*.nbi",
-                                                          "*.nbc"))
+            shutil.copytree(
+                ROOT / name,
+                src / name,
+                ignore=shutil.ignore_patterns("__pycache__", "*.pyc", "*.nbi", "*.nbc"),
+            )
         else:
             shutil.copy2(ROOT / name, src / name)
     wheels = tmp / "wheels"
-    run = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps",
-                          "--no-build-isolation", "--no-index", "-q", "-w", str(wheels),
-                          str(src)], capture_output=True, text=True, timeout=300)
+    run = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "wheel",
+            "--no-deps",
+            "--no-build-isolation",
+            "--no-index",
+            "-q",
+            "-w",
+            str(wheels),
+            str(src),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert run.returncode == 0, run.stderr[-3000:]
     (wheel,) = wheels.glob("vibrobot-*.whl")
 
     venv = tmp / "venv"
-    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True,
-                   timeout=120)
+    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True, timeout=120)
     py = venv / "bin" / "python"
-    site = Path(subprocess.run([py, "-c", "import sysconfig; print(sysconfig.get_paths()"
-                                "['purelib'])"], capture_output=True, text=True,
-                               check=True).stdout.strip())
+    site = Path(
+        subprocess.run(
+            [py, "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout.strip()
+    )
     (site / "shared_deps.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
     # pip from the shared deps, installing into the fresh venv; --ignore-installed: never
     # touch an installation of vibrobot that the shared environment may hold
-    run = subprocess.run([py, "-m", "pip", "install", "--no-deps", "--no-index",
-                          "--ignore-installed", "-q", str(wheel)], capture_output=True,
-                         text=True, timeout=300)
+    run = subprocess.run(
+        [py, "-m", "pip", "install", "--no-deps", "--no-index", "--ignore-installed", "-q", str(wheel)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert run.returncode == 0, run.stderr[-3000:]
     return venv
 
@@ -68,16 +92,21 @@ def _env() -> dict[str, str]:
 def test_installed_wheel_runs_the_quick_benchmark(fresh_venv, tmp_path):
     work = tmp_path / "elsewhere"
     work.mkdir()
-    rc = subprocess.run([fresh_venv / "bin" / "vibrobot", "benchmark", "--quick", "--no-plots",
-                         "--out", "bench"], cwd=work, env=_env(), capture_output=True,
-                        text=True, timeout=600)
+    rc = subprocess.run(
+        [fresh_venv / "bin" / "vibrobot", "benchmark", "--quick", "--no-plots", "--out", "bench"],
+        cwd=work,
+        env=_env(),
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert rc.returncode == 0, rc.stdout[-3000:] + rc.stderr[-3000:]
     data = json.loads((work / "bench" / "results.json").read_text())
     assert data["suite"]["name"] == "quick"
     assert data["suite"]["source"] == "agents:configs/benchmark/quick.yaml"
-    assert "ppo" in data["results"]      # the packaged pretrained model was found
+    assert "ppo" in data["results"]  # the packaged pretrained model was found
     groups = {g["name"]: g for g in data["suite"]["groups"]}
-    assert groups["steps_dr"]["plant"] == "randomized"   # the packaged env config was read
+    assert groups["steps_dr"]["plant"] == "randomized"  # the packaged env config was read
 
 
 def test_installed_wheel_makes_the_randomized_env(fresh_venv, tmp_path):
@@ -96,7 +125,13 @@ obs, info = env.reset(seed=0)
 obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
 print("ok", obs.shape)
 """
-    rc = subprocess.run([fresh_venv / "bin" / "python", "-c", code], cwd=tmp_path, env=_env(),
-                        capture_output=True, text=True, timeout=600)
+    rc = subprocess.run(
+        [fresh_venv / "bin" / "python", "-c", code],
+        cwd=tmp_path,
+        env=_env(),
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert rc.returncode == 0, rc.stdout[-3000:] + rc.stderr[-3000:]
     assert rc.stdout.startswith("ok")

@@ -24,8 +24,18 @@ ENV_ID = "vibrobot_env/VibroBot-v1"
 ZOO_FILES = sorted((ROOT / "agents" / "configs" / "ppo").glob("*.yaml"))
 #: what rl-zoo3 (exp_manager._preprocess_hyperparams) takes out of an entry before the rest
 #: goes to the PPO constructor
-ZOO_READS = {"n_envs", "n_timesteps", "normalize", "policy_kwargs", "env_kwargs", "frame_stack",
-             "env_wrapper", "vec_env_wrapper", "callback", "monitor_kwargs"}
+ZOO_READS = {
+    "n_envs",
+    "n_timesteps",
+    "normalize",
+    "policy_kwargs",
+    "env_kwargs",
+    "frame_stack",
+    "env_wrapper",
+    "vec_env_wrapper",
+    "callback",
+    "monitor_kwargs",
+}
 
 
 def zoo_entry(path: Path) -> dict:
@@ -66,10 +76,22 @@ def test_env_kwargs_config_is_read_like_gym_make():
 
 
 def run_zoo(module: str, args: list[str], cwd: Path) -> subprocess.CompletedProcess:
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join(
-        [str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])])}
-    cmd = [sys.executable, "-m", module, "--algo", "ppo", "--env", ENV_ID,
-           "--gym-packages", "vibrobot_env", *args]
+    env = {
+        **os.environ,
+        "PYTHONPATH": os.pathsep.join([str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])]),
+    }
+    cmd = [
+        sys.executable,
+        "-m",
+        module,
+        "--algo",
+        "ppo",
+        "--env",
+        ENV_ID,
+        "--gym-packages",
+        "vibrobot_env",
+        *args,
+    ]
     res = subprocess.run(cmd, cwd=cwd, env=env, capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, f"{' '.join(cmd)}\n{res.stdout[-3000:]}\n{res.stderr[-3000:]}"
     return res
@@ -81,17 +103,48 @@ def test_zoo_trains_every_committed_file_and_enjoy_loads_it(tmp_path):
     pytest.importorskip("rl_zoo3")
     before = sorted(p.name for p in ROOT.iterdir())
     for i, path in enumerate(ZOO_FILES, start=1):
-        run_zoo("rl_zoo3.train", ["-conf", str(path), "-f", "logs", "--seed", "0", "-n", "128",
-                                  "--eval-freq", "-1", "--device", "cpu", "-params",
-                                  "n_envs:2", "n_steps:64", "batch_size:64", "n_epochs:1"],
-                tmp_path)
+        run_zoo(
+            "rl_zoo3.train",
+            [
+                "-conf",
+                str(path),
+                "-f",
+                "logs",
+                "--seed",
+                "0",
+                "-n",
+                "128",
+                "--eval-freq",
+                "-1",
+                "--device",
+                "cpu",
+                "-params",
+                "n_envs:2",
+                "n_steps:64",
+                "batch_size:64",
+                "n_epochs:1",
+            ],
+            tmp_path,
+        )
         run_dir = tmp_path / "logs" / "ppo" / f"vibrobot_env-VibroBot-v1_{i}"
         assert (run_dir / "vibrobot_env-VibroBot-v1.zip").is_file()
-        saved = yaml.unsafe_load((run_dir / "vibrobot_env-VibroBot-v1" / "config.yml")
-                                 .read_text())
+        saved = yaml.unsafe_load((run_dir / "vibrobot_env-VibroBot-v1" / "config.yml").read_text())
         assert dict(saved)["env_kwargs"] == zoo_entry(path)["env_kwargs"]
-        res = run_zoo("rl_zoo3.enjoy", ["-f", "logs", "--exp-id", str(i), "-n", "40",
-                                        "--no-render", "--deterministic", "--device", "cpu"],
-                      tmp_path)
-        assert "Loading running average" in res.stdout         # its VecNormalize statistics
-    assert sorted(p.name for p in ROOT.iterdir()) == before    # nothing written into the repo
+        res = run_zoo(
+            "rl_zoo3.enjoy",
+            [
+                "-f",
+                "logs",
+                "--exp-id",
+                str(i),
+                "-n",
+                "40",
+                "--no-render",
+                "--deterministic",
+                "--device",
+                "cpu",
+            ],
+            tmp_path,
+        )
+        assert "Loading running average" in res.stdout  # its VecNormalize statistics
+    assert sorted(p.name for p in ROOT.iterdir()) == before  # nothing written into the repo

@@ -20,10 +20,17 @@ import time
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("bench", help="measure env and core speed")
     p.add_argument("--seconds", type=float, default=1.0, help="time per measurement")
-    p.add_argument("--rounds", type=int, default=3,
-                   help="interleaved rounds per comparison (the median ratio is reported)")
-    p.add_argument("--no-load", action="store_true",
-                   help="skip the vector/sync comparison under load (a busy process on one core)")
+    p.add_argument(
+        "--rounds",
+        type=int,
+        default=3,
+        help="interleaved rounds per comparison (the median ratio is reported)",
+    )
+    p.add_argument(
+        "--no-load",
+        action="store_true",
+        help="skip the vector/sync comparison under load (a busy process on one core)",
+    )
     p.set_defaults(func=run)
 
 
@@ -89,15 +96,16 @@ def vector_table(sec: float, rounds: int) -> list[tuple[int, float, float, float
 
     rows = []
     for n in (1, 4, 16, 64, 256):
+
         def native(n=n):
-            return gym.make_vec("vibrobot_env/VibroBot-v1", num_envs=n,
-                                vectorization_mode="vector_entry_point")
+            return gym.make_vec(
+                "vibrobot_env/VibroBot-v1", num_envs=n, vectorization_mode="vector_entry_point"
+            )
 
         def sync(n=n):
             return gym.make_vec("vibrobot_env/VibroBot-v1", num_envs=n, vectorization_mode="sync")
 
-        a, b, ratio = compare(native, sync, lambda v, n=n: vector_steps_per_second(v, n, sec),
-                              rounds)
+        a, b, ratio = compare(native, sync, lambda v, n=n: vector_steps_per_second(v, n, sec), rounds)
         rows.append((n, a, b, ratio))
     return rows
 
@@ -117,21 +125,30 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--seconds must be > 0, got {args.seconds!r}")
     if args.rounds < 1:
         raise ValueError(f"--rounds must be >= 1, got {args.rounds!r}")
-    print(f"machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, "
-          f"gymnasium {gym.__version__}, load average {os.getloadavg()[0]:.1f}")
-    print("single env through gym.make, 1 excitation period per step, against CartPole-v1 "
-          f"(same wrappers and loop, {args.rounds} interleaved rounds, medians):")
+    print(
+        f"machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, "
+        f"gymnasium {gym.__version__}, load average {os.getloadavg()[0]:.1f}"
+    )
+    print(
+        "single env through gym.make, 1 excitation period per step, against CartPole-v1 "
+        f"(same wrappers and loop, {args.rounds} interleaved rounds, medians):"
+    )
     for same, label in ((True, "same action every step"), (False, "random action every step")):
         v, c, ratio = compare(
             lambda: gym.make("vibrobot_env/VibroBot-v1", config={"periods_per_step": 1}),
             lambda: gym.make("CartPole-v1"),
-            lambda env, same=same: steps_per_second(env, sec, same), args.rounds)
-        print(f"  {label:26s} VibroBot-v1 {v:9,.0f} steps/s   CartPole-v1 {c:9,.0f} steps/s"
-              f"   ratio {ratio:.2f}")
+            lambda env, same=same: steps_per_second(env, sec, same),
+            args.rounds,
+        )
+        print(
+            f"  {label:26s} VibroBot-v1 {v:9,.0f} steps/s   CartPole-v1 {c:9,.0f} steps/s   ratio {ratio:.2f}"
+        )
     default = steps_per_second(gym.make("vibrobot_env/VibroBot-v1"), sec)
     pend = steps_per_second(gym.make("Pendulum-v1"), sec)
-    print(f"  VibroBot-v1 default interval (5 periods/step): {default:,.0f} steps/s; "
-          f"Pendulum-v1 {pend:,.0f} steps/s")
+    print(
+        f"  VibroBot-v1 default interval (5 periods/step): {default:,.0f} steps/s; "
+        f"Pendulum-v1 {pend:,.0f} steps/s"
+    )
     passes = [("idle", None)] if args.no_load else [("idle", None), ("one core busy", True)]
     for label, load in passes:
         burner = None

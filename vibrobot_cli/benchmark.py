@@ -22,21 +22,25 @@ DEFAULT_PPO = packaged_file("agents", "pretrained", "ppo_vibrobot.zip")
 def add_parser(sub: argparse._SubParsersAction) -> None:
     from agents.evaluation.registry import POLICY_NAMES
 
-    p = sub.add_parser("benchmark", help="benchmark all policies on the tracking suite",
-                       description=__doc__.splitlines()[0])
-    p.add_argument("--suite", default=None,
-                   help="suite YAML, or the name of a packaged suite (default, quick; default: "
-                   "agents/configs/benchmark/default.yaml)")
-    p.add_argument("--quick", action="store_true",
-                   help="small suite (6 episodes per group) for a fast check")
-    p.add_argument("--ppo", default=None, metavar="MODEL.zip",
-                   help="PPO model (default: the packaged agents/pretrained/ppo_vibrobot.zip "
-                   "if present)")
+    p = sub.add_parser(
+        "benchmark", help="benchmark all policies on the tracking suite", description=__doc__.splitlines()[0]
+    )
+    p.add_argument(
+        "--suite",
+        default=None,
+        help="suite YAML, or the name of a packaged suite (default, quick; default: "
+        "agents/configs/benchmark/default.yaml)",
+    )
+    p.add_argument("--quick", action="store_true", help="small suite (6 episodes per group) for a fast check")
+    p.add_argument(
+        "--ppo",
+        default=None,
+        metavar="MODEL.zip",
+        help="PPO model (default: the packaged agents/pretrained/ppo_vibrobot.zip if present)",
+    )
     p.add_argument("--no-ppo", action="store_true", help="leave PPO out")
-    p.add_argument("--policies", default=None,
-                   help=f"comma-separated subset of: {', '.join(POLICY_NAMES)}")
-    p.add_argument("--out", "-o", default="out/benchmark",
-                   help="output folder (default: out/benchmark)")
+    p.add_argument("--policies", default=None, help=f"comma-separated subset of: {', '.join(POLICY_NAMES)}")
+    p.add_argument("--out", "-o", default="out/benchmark", help="output folder (default: out/benchmark)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     p.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
     p.set_defaults(func=run)
@@ -53,11 +57,12 @@ def run(args: argparse.Namespace) -> int:
     console = Console()
     if console.width < 130:
         console = Console(width=130)
-    include = None if args.policies is None else [s.strip() for s in args.policies.split(",")
-                                                  if s.strip()]
+    include = None if args.policies is None else [s.strip() for s in args.policies.split(",") if s.strip()]
     if include is not None and not include:
-        raise ValueError(f"--policies {args.policies!r} names no policy; give a "
-                         f"comma-separated subset of: {', '.join(POLICY_NAMES)}")
+        raise ValueError(
+            f"--policies {args.policies!r} names no policy; give a "
+            f"comma-separated subset of: {', '.join(POLICY_NAMES)}"
+        )
     # the output folder is checked before the suite runs, not after
     out = writable_folder(args.out, "--out folder")
     if args.suite:
@@ -83,6 +88,7 @@ def run(args: argparse.Namespace) -> int:
     policies = standard_policies(ppo_path, include)
     command = "vibrobot " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     with console.status("benchmark") as status:
+
         def progress(p: str, g: str) -> None:
             status.update(f"benchmark: {p} on {g}")
 
@@ -93,8 +99,9 @@ def run(args: argparse.Namespace) -> int:
     for name, t in data["targets"].items():
         if t["ratio"] is not None:
             mark = "[green]met[/green]" if t["met"] else "[red]NOT met[/red]"
-            console.print(f"target {name}: mean |e| = {t['ratio']:.2f} x averaged "
-                          f"(required <= {t['max_ratio']}) {mark}")
+            console.print(
+                f"target {name}: mean |e| = {t['ratio']:.2f} x averaged (required <= {t['max_ratio']}) {mark}"
+            )
     path = out / "results.json"
     path.write_text(json.dumps(data, indent=1))
     console.print(f"wrote {path} ({data['wall_time_s']:.0f} s)")

@@ -29,19 +29,26 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     params = VibroParams.prototype()
-    print(f"prototype (eq. 36): eps={params.eps:.4f} alpha={params.alpha:.4f} "
-          f"beta={params.beta:.4f} delta={params.delta:g}; detuning sign +1, from rest")
+    print(
+        f"prototype (eq. 36): eps={params.eps:.4f} alpha={params.alpha:.4f} "
+        f"beta={params.beta:.4f} delta={params.delta:g}; detuning sign +1, from rest"
+    )
     runs = {}
     for label, phi0 in (("pi", math.pi), ("pi/2", math.pi / 2)):
         t0 = time.perf_counter()
         run_ = measure_exact(params, phi0, +1, n_periods=args.periods)
         elapsed = time.perf_counter() - t0
         runs[label] = run_
-        window = (f"steady window t in [{run_.steady_start:.0f}, {run_.steady_end:.0f}]"
-                  if run_.steady else "NOT steady within the horizon: mean of the last 20 periods")
-        print(f"phi0 = {label:4s}: exact ODE steady mean velocity V = {run_.velocity:.4f} "
-              f"({window}); averaged model V = {steady_state(params, phi0, +1).velocity:.4f}; "
-              f"{run_.n_switches} contact switches, {elapsed * 1e3:.0f} ms")
+        window = (
+            f"steady window t in [{run_.steady_start:.0f}, {run_.steady_end:.0f}]"
+            if run_.steady
+            else "NOT steady within the horizon: mean of the last 20 periods"
+        )
+        print(
+            f"phi0 = {label:4s}: exact ODE steady mean velocity V = {run_.velocity:.4f} "
+            f"({window}); averaged model V = {steady_state(params, phi0, +1).velocity:.4f}; "
+            f"{run_.n_switches} contact switches, {elapsed * 1e3:.0f} ms"
+        )
     try:
         import matplotlib
 

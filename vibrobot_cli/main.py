@@ -24,9 +24,9 @@ SUBCOMMANDS = ("demo", "reproduce", "bench", "train", "benchmark", "sweep", "map
 EXIT_STATUSES = {
     0: "success",
     1: "some sweep trials or map tasks failed (the others' results are written), or an "
-       "unexpected error (with its traceback)",
+    "unexpected error (with its traceback)",
     2: "usage or input error (bad arguments, a malformed or invalid file, an unusable output "
-       "folder), reported before any long computation",
+    "folder), reported before any long computation",
     130: "interrupted (Ctrl-C; SIGTERM during train), after saving what can be resumed",
 }
 

@@ -26,32 +26,59 @@ from vibrobot_cli.arguments import positive_int
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("sweep", help="PPO sweep over seeds x hyperparameters x env settings "
-                       "(Ray Tune), with the benchmark", description=__doc__.splitlines()[0])
-    p.add_argument("sweep_file", nargs="?", default=None,
-                   help="sweep YAML, or the name of a packaged one (default, smoke = "
-                   "agents/configs/sweep/*.yaml); not with --resume")
-    p.add_argument("--resume", default=None, metavar="EXPERIMENT_DIR",
-                   help="continue the sweep in this experiment folder (Tuner.restore)")
-    p.add_argument("--retry-failed", action="store_true",
-                   help="with --resume: also rerun the trials that had failed")
-    p.add_argument("--out", "-o", default="out/sweep",
-                   help="parent of the experiment folder (default: out/sweep); on a multi-node "
-                   "cluster it must be on a filesystem shared by all nodes")
-    p.add_argument("--name", default=None, help="experiment folder name (default: the file's "
-                   "'name', else its stem)")
-    p.add_argument("--address", default=None,
-                   help="join an existing Ray cluster ('auto', or HEAD_IP:6379); default: start "
-                   "a local Ray instance")
-    p.add_argument("--num-cpus", type=positive_int, default=2,
-                   help="CPUs of the local Ray instance (default 2; ignored with --address)")
+    p = sub.add_parser(
+        "sweep",
+        help="PPO sweep over seeds x hyperparameters x env settings (Ray Tune), with the benchmark",
+        description=__doc__.splitlines()[0],
+    )
+    p.add_argument(
+        "sweep_file",
+        nargs="?",
+        default=None,
+        help="sweep YAML, or the name of a packaged one (default, smoke = "
+        "agents/configs/sweep/*.yaml); not with --resume",
+    )
+    p.add_argument(
+        "--resume",
+        default=None,
+        metavar="EXPERIMENT_DIR",
+        help="continue the sweep in this experiment folder (Tuner.restore)",
+    )
+    p.add_argument(
+        "--retry-failed", action="store_true", help="with --resume: also rerun the trials that had failed"
+    )
+    p.add_argument(
+        "--out",
+        "-o",
+        default="out/sweep",
+        help="parent of the experiment folder (default: out/sweep); on a multi-node "
+        "cluster it must be on a filesystem shared by all nodes",
+    )
+    p.add_argument(
+        "--name", default=None, help="experiment folder name (default: the file's 'name', else its stem)"
+    )
+    p.add_argument(
+        "--address",
+        default=None,
+        help="join an existing Ray cluster ('auto', or HEAD_IP:6379); default: start a local Ray instance",
+    )
+    p.add_argument(
+        "--num-cpus",
+        type=positive_int,
+        default=2,
+        help="CPUs of the local Ray instance (default 2; ignored with --address)",
+    )
     p.add_argument("--seeds", default=None, help="override the seeds: N (0..N-1) or 0,1,2")
-    p.add_argument("--timesteps", "-n", type=float, default=None,
-                   help="override the timesteps per trial")
-    p.add_argument("--max-concurrent", type=int, default=None,
-                   help="override resources.max_concurrent (trials at once)")
-    p.add_argument("--max-failures", type=int, default=None,
-                   help="override failure.max_failures (retries of a crashing trial)")
+    p.add_argument("--timesteps", "-n", type=float, default=None, help="override the timesteps per trial")
+    p.add_argument(
+        "--max-concurrent", type=int, default=None, help="override resources.max_concurrent (trials at once)"
+    )
+    p.add_argument(
+        "--max-failures",
+        type=int,
+        default=None,
+        help="override failure.max_failures (retries of a crashing trial)",
+    )
     p.add_argument("--quiet", action="store_true", help="less Ray Tune output")
     p.set_defaults(func=run)
 
@@ -62,8 +89,7 @@ def _seeds(text: str) -> int | list[int]:
             return [int(s) for s in text.split(",") if s.strip()]
         return int(text)
     except ValueError:
-        raise ValueError(f"--seeds must be N or a comma-separated list of integers, got "
-                         f"{text!r}") from None
+        raise ValueError(f"--seeds must be N or a comma-separated list of integers, got {text!r}") from None
 
 
 def _last_line(text: str | None) -> str:
@@ -80,8 +106,9 @@ def run(args: argparse.Namespace) -> int:
     try:
         import ray.tune  # noqa: F401
     except ImportError as err:
-        raise ValueError(f"vibrobot sweep needs Ray Tune ({err}); install the extra: "
-                         "pip install -e '.[train,ray]'") from None
+        raise ValueError(
+            f"vibrobot sweep needs Ray Tune ({err}); install the extra: pip install -e '.[train,ray]'"
+        ) from None
 
     console = Console()
     if console.width < 140:
@@ -91,14 +118,23 @@ def run(args: argparse.Namespace) -> int:
     if args.resume:
         if args.sweep_file:
             raise ValueError("give either a sweep file or --resume, not both")
-        fixed = [f"--{k.replace('_', '-')}" for k in ("seeds", "timesteps", "name",
-                                                      "max_concurrent", "max_failures")
-                 if getattr(args, k) is not None]
+        fixed = [
+            f"--{k.replace('_', '-')}"
+            for k in ("seeds", "timesteps", "name", "max_concurrent", "max_failures")
+            if getattr(args, k) is not None
+        ]
         if fixed:
-            raise ValueError(f"{', '.join(fixed)} cannot be changed when resuming (the sweep "
-                             "keeps the settings it was started with)")
-        summary = resume_sweep(args.resume, address=args.address, num_cpus=args.num_cpus,
-                               retry_failed=args.retry_failed, command=command)
+            raise ValueError(
+                f"{', '.join(fixed)} cannot be changed when resuming (the sweep "
+                "keeps the settings it was started with)"
+            )
+        summary = resume_sweep(
+            args.resume,
+            address=args.address,
+            num_cpus=args.num_cpus,
+            retry_failed=args.retry_failed,
+            command=command,
+        )
     else:
         if not args.sweep_file:
             raise ValueError("a sweep file is required (or --resume EXPERIMENT_DIR)")
@@ -117,26 +153,37 @@ def run(args: argparse.Namespace) -> int:
             spec = parse_sweep(data, path.parent, name=path.stem, source=str(path.resolve()))
         except ValueError as err:
             raise ValueError(f"sweep file {str(path)!r}: {err}") from None
-        console.print(f"sweep '{spec.name}': {spec.n_trials} trials "
-                      f"({len(spec.seeds)} seeds x {len(spec.hyperparam_combos())} "
-                      f"hyperparameter sets x {len(spec.env_configs)} env settings), "
-                      f"{spec.cpus_per_trial:g} CPU each, max_failures {spec.max_failures}")
-        summary = run_sweep(spec, args.out, address=args.address, num_cpus=args.num_cpus,
-                            verbose=verbose, command=command)
+        console.print(
+            f"sweep '{spec.name}': {spec.n_trials} trials "
+            f"({len(spec.seeds)} seeds x {len(spec.hyperparam_combos())} "
+            f"hyperparameter sets x {len(spec.env_configs)} env settings), "
+            f"{spec.cpus_per_trial:g} CPU each, max_failures {spec.max_failures}"
+        )
+        summary = run_sweep(
+            spec, args.out, address=args.address, num_cpus=args.num_cpus, verbose=verbose, command=command
+        )
     exp = Path(summary["experiment_path"])
     console.print(sweep_table(summary))
     for t in summary["trials"]:
         if t["status"] == "error":
-            console.print(f"[red]trial {t['trial_id']} ({t['label']}, seed {t['seed']}) failed "
-                          f"after {t['failures']} failure(s): {_last_line(t['error'])}[/red]")
+            console.print(
+                f"[red]trial {t['trial_id']} ({t['label']}, seed {t['seed']}) failed "
+                f"after {t['failures']} failure(s): {_last_line(t['error'])}[/red]"
+            )
         elif t["failures"]:
-            console.print(f"[yellow]trial {t['trial_id']} ({t['label']}, seed {t['seed']}) "
-                          f"succeeded after {t['failures']} failure(s)[/yellow]")
-    console.print(f"{summary['n_ok']}/{summary['n_trials']} trials ok, {summary['n_error']} "
-                  f"failed, {summary['n_unfinished']} unfinished; wrote {exp}/sweep_results.json, "
-                  "sweep_table.txt, sweep.png")
+            console.print(
+                f"[yellow]trial {t['trial_id']} ({t['label']}, seed {t['seed']}) "
+                f"succeeded after {t['failures']} failure(s)[/yellow]"
+            )
+    console.print(
+        f"{summary['n_ok']}/{summary['n_trials']} trials ok, {summary['n_error']} "
+        f"failed, {summary['n_unfinished']} unfinished; wrote {exp}/sweep_results.json, "
+        "sweep_table.txt, sweep.png"
+    )
     if summary["n_unfinished"]:
-        console.print(f"[yellow]sweep interrupted; resume with: vibrobot sweep --resume "
-                      f"{shlex.quote(str(exp))}[/yellow]")
+        console.print(
+            f"[yellow]sweep interrupted; resume with: vibrobot sweep --resume "
+            f"{shlex.quote(str(exp))}[/yellow]"
+        )
         return 130
     return 1 if summary["n_error"] else 0

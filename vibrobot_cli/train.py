@@ -19,33 +19,61 @@ import sys
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("train", help="train PPO (stable-baselines3) on the exact env",
-                       description=__doc__.splitlines()[0])
-    p.add_argument("--hyperparams", "-c", default="vibrobot",
-                   help="rl-zoo style YAML, or the name of a packaged one (vibrobot, "
-                   "vibrobot_no_penalty; default: vibrobot = agents/configs/ppo/vibrobot.yaml)")
-    p.add_argument("--env-id", default="vibrobot_env/VibroBot-v1",
-                   help="entry of the hyperparameter file to use")
-    p.add_argument("--env-config", default=None,
-                   help="env config YAML, or the name of a packaged one (default, "
-                   "domain_randomized, one_period); replaces the file's env_kwargs")
+    p = sub.add_parser(
+        "train", help="train PPO (stable-baselines3) on the exact env", description=__doc__.splitlines()[0]
+    )
+    p.add_argument(
+        "--hyperparams",
+        "-c",
+        default="vibrobot",
+        help="rl-zoo style YAML, or the name of a packaged one (vibrobot, "
+        "vibrobot_no_penalty; default: vibrobot = agents/configs/ppo/vibrobot.yaml)",
+    )
+    p.add_argument(
+        "--env-id", default="vibrobot_env/VibroBot-v1", help="entry of the hyperparameter file to use"
+    )
+    p.add_argument(
+        "--env-config",
+        default=None,
+        help="env config YAML, or the name of a packaged one (default, "
+        "domain_randomized, one_period); replaces the file's env_kwargs",
+    )
     p.add_argument("--out", "-o", default="runs/ppo", help="output folder (default: runs/ppo)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
-    p.add_argument("--timesteps", "-n", type=float, default=None,
-                   help="total timesteps (default: n_timesteps of the file)")
-    p.add_argument("--resume", default=None, metavar="CHECKPOINT.zip",
-                   help="continue from a checkpoint saved by vibrobot train (into the run's "
-                   "--out, whose best model and evaluation history are kept); the settings "
-                   "must be the checkpoint's")
-    p.add_argument("--overwrite", action="store_true",
-                   help="replace the run in a non-empty --out (removes its models, "
-                   "checkpoints and logs); without it a non-empty --out is refused")
-    p.add_argument("--eval-freq", type=float, default=20_000,
-                   help="evaluate every this many timesteps (0: never; default 20000)")
-    p.add_argument("--eval-episodes", type=int, default=32,
-                   help="held-out evaluation episodes (default 32)")
-    p.add_argument("--checkpoint-freq", type=float, default=100_000,
-                   help="checkpoint every this many timesteps (0: never; default 100000)")
+    p.add_argument(
+        "--timesteps",
+        "-n",
+        type=float,
+        default=None,
+        help="total timesteps (default: n_timesteps of the file)",
+    )
+    p.add_argument(
+        "--resume",
+        default=None,
+        metavar="CHECKPOINT.zip",
+        help="continue from a checkpoint saved by vibrobot train (into the run's "
+        "--out, whose best model and evaluation history are kept); the settings "
+        "must be the checkpoint's",
+    )
+    p.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace the run in a non-empty --out (removes its models, "
+        "checkpoints and logs); without it a non-empty --out is refused",
+    )
+    p.add_argument(
+        "--eval-freq",
+        type=float,
+        default=20_000,
+        help="evaluate every this many timesteps (0: never; default 20000)",
+    )
+    p.add_argument("--eval-episodes", type=int, default=32, help="held-out evaluation episodes (default 32)")
+    p.add_argument(
+        "--checkpoint-freq",
+        type=float,
+        default=100_000,
+        help="checkpoint every this many timesteps (0: never; default 100000)",
+    )
     p.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--no-tensorboard", action="store_true", help="no TensorBoard logs")
@@ -60,34 +88,52 @@ def run(args: argparse.Namespace) -> int:
 
     env_config = load_config(args.env_config) if args.env_config else None
     hp = load_hyperparams(args.hyperparams, env_id=args.env_id, env_config=env_config)
-    command = "vibrobot " + " ".join(shlex.quote(a) for a in sys.argv[1:]) \
-        if sys.argv and sys.argv[0].endswith("vibrobot") else \
-        "vibrobot train " + " ".join(f"{k}={v}" for k, v in sorted(vars(args).items())
-                                     if k not in ("func", "command"))
+    command = (
+        "vibrobot " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+        if sys.argv and sys.argv[0].endswith("vibrobot")
+        else "vibrobot train "
+        + " ".join(f"{k}={v}" for k, v in sorted(vars(args).items()) if k not in ("func", "command"))
+    )
     total = None if args.timesteps is None else int(args.timesteps)
     if total is not None and total < 1:
         raise ValueError(f"--timesteps must be >= 1, got {args.timesteps:g}")
     for name in ("eval_freq", "checkpoint_freq"):
         if getattr(args, name) < 0:
-            raise ValueError(f"--{name.replace('_', '-')} must be >= 0 (0: never), got "
-                             f"{getattr(args, name):g}")
-    print(f"training PPO: {hp.n_envs} envs, {total or hp.n_timesteps} timesteps, seed "
-          f"{args.seed}, output {args.out}")
+            raise ValueError(
+                f"--{name.replace('_', '-')} must be >= 0 (0: never), got {getattr(args, name):g}"
+            )
+    print(
+        f"training PPO: {hp.n_envs} envs, {total or hp.n_timesteps} timesteps, seed "
+        f"{args.seed}, output {args.out}"
+    )
     if args.resume and args.overwrite:
-        raise ValueError("--resume continues the run in --out; --overwrite would delete it: "
-                         "give one of them")
-    res = train(hp, args.out, seed=args.seed, n_timesteps=total, resume=args.resume,
-                overwrite=args.overwrite,
-                eval_freq=int(args.eval_freq), n_eval_episodes=args.eval_episodes,
-                checkpoint_freq=int(args.checkpoint_freq), progress_bar=not args.no_progress,
-                tensorboard=not args.no_tensorboard, threads=args.threads,
-                verbose=args.verbose, command=command)
+        raise ValueError("--resume continues the run in --out; --overwrite would delete it: give one of them")
+    res = train(
+        hp,
+        args.out,
+        seed=args.seed,
+        n_timesteps=total,
+        resume=args.resume,
+        overwrite=args.overwrite,
+        eval_freq=int(args.eval_freq),
+        n_eval_episodes=args.eval_episodes,
+        checkpoint_freq=int(args.checkpoint_freq),
+        progress_bar=not args.no_progress,
+        tensorboard=not args.no_tensorboard,
+        threads=args.threads,
+        verbose=args.verbose,
+        command=command,
+    )
     ev = res.info.get("eval", {})
-    print(f"{'interrupted' if res.interrupted else 'done'} after {res.num_timesteps} timesteps, "
-          f"{res.wall_time:.0f} s; model: {res.model_path}")
+    print(
+        f"{'interrupted' if res.interrupted else 'done'} after {res.num_timesteps} timesteps, "
+        f"{res.wall_time:.0f} s; model: {res.model_path}"
+    )
     if ev:
-        print(f"held-out eval: last mean |e|/v_top = {float(ev['last']['mean_abs_error']):.4f}, "
-              f"best = {float(ev['best']['mean_abs_error']):.4f} at {ev['best']['timesteps']} steps")
+        print(
+            f"held-out eval: last mean |e|/v_top = {float(ev['last']['mean_abs_error']):.4f}, "
+            f"best = {float(ev['best']['mean_abs_error']):.4f} at {ev['best']['timesteps']} steps"
+        )
     if res.info.get("reference_levels"):
         refs = ", ".join(f"{k} {v:.4f}" for k, v in res.info["reference_levels"].items())
         print(f"same eval episodes: {refs}")

@@ -227,9 +227,7 @@ def _usable_branch(params: VibroParams, caller: str):
     return br
 
 
-def steady_velocity(
-    params: VibroParams, phi0: ArrayLike, detuning_sign: int
-) -> NDArray[np.float64] | float:
+def steady_velocity(params: VibroParams, phi0: ArrayLike, detuning_sign: int) -> NDArray[np.float64] | float:
     """Steady average velocity V of the stable branch (same as ``steady_state(...).velocity``),
     vectorized over ``phi0`` [rad]; 0 where no steady motion exists (robot at rest).
 

@@ -153,10 +153,17 @@ class AveragedTrajectory:
         return self.velocity / (SQRT2 * self.amplitude)
 
 
-def _checked_start(params: VibroParams, phi0: float, detuning_sign: int, t_eval: ArrayLike,
-                   V0: float, a0: float, psi0: float | None,
-                   detunings: tuple[float, float] | None, amplitude_floor: float
-                   ) -> tuple[NDArray[np.float64], list[float], tuple[float, float]]:
+def _checked_start(
+    params: VibroParams,
+    phi0: float,
+    detuning_sign: int,
+    t_eval: ArrayLike,
+    V0: float,
+    a0: float,
+    psi0: float | None,
+    detunings: tuple[float, float] | None,
+    amplitude_floor: float,
+) -> tuple[NDArray[np.float64], list[float], tuple[float, float]]:
     """The checked inputs of :func:`integrate_averaged`: sample times, the start
     ``[V, a, psi, chi]`` (``chi(0) = phi0 / 2``, eq. 23) and the signed detunings."""
     phi0 = check_phase_shift(phi0)
@@ -230,8 +237,9 @@ def integrate_averaged(
     ValueError: for a non-finite ``phi0``, a bad sign, bad ``t_eval`` or initial values, or if
         the solver fails.
     """
-    times, start, (d1, d2) = _checked_start(params, phi0, detuning_sign, t_eval, V0, a0, psi0,
-                                            detunings, amplitude_floor)
+    times, start, (d1, d2) = _checked_start(
+        params, phi0, detuning_sign, t_eval, V0, a0, psi0, detunings, amplitude_floor
+    )
     floor = float(amplitude_floor)
 
     def collapse(t: float, y: NDArray[np.float64], *_: object) -> float:

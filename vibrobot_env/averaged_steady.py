@@ -110,9 +110,7 @@ def steady_state_residuals(
         [
             p - 2.0 * alpha * gamma * s * w,
             2.0 * w - PI * beta * gamma * c - 2.0 * alpha * gamma * s * (p - u * w),
-            -PI * beta * gamma * s
-            + 2.0 * alpha * gamma * c * (p + u * w)
-            + SQRT2 * PI * detuning * a,
+            -PI * beta * gamma * s + 2.0 * alpha * gamma * c * (p + u * w) + SQRT2 * PI * detuning * a,
         ]
     )
 
@@ -216,9 +214,7 @@ def _scan_roots(params: VibroParams, gamma: float) -> list[float]:
     # beyond the last grid point gamma^2 -> infinity, so one more sign change may sit there
     if vals[-1] < 0.0:
         hi = math.nextafter(1.0, 0.0)
-        roots.append(
-            _brentq(lambda x: float(gamma_squared_from_u(x, params)) - target, grid[-1], hi)
-        )
+        roots.append(_brentq(lambda x: float(gamma_squared_from_u(x, params)) - target, grid[-1], hi))
     return roots
 
 

@@ -91,8 +91,10 @@ def default_config(version: int = 1) -> dict[str, Any]:
     }
     if version >= 1:
         arm = 0.03  # the prototype's l [m]
-        cfg["envelope"] = {"rest_length": PROTOTYPE_REST_LENGTH_M / arm,
-                           "max_stretch": PROTOTYPE_MAX_STRETCH_M / arm}
+        cfg["envelope"] = {
+            "rest_length": PROTOTYPE_REST_LENGTH_M / arm,
+            "max_stretch": PROTOTYPE_MAX_STRETCH_M / arm,
+        }
         del cfg["target"]["n_changes"]
         cfg["target"]["max_hold"] = 75
         cfg["reward"]["terminal_penalty"] = 1.0
@@ -106,8 +108,7 @@ _DIMENSIONLESS_PLANT_KEYS = {"eps", "alpha", "beta", "delta"}
 
 def _is_number(value: Any) -> bool:
     """A real number of any numeric type (Python or numpy); not a bool, not a string."""
-    return isinstance(value, numbers.Real) and not isinstance(value, bool) and \
-        type(value).__name__ != "bool_"
+    return isinstance(value, numbers.Real) and not isinstance(value, bool) and type(value).__name__ != "bool_"
 
 
 def _check_override(base: dict, override: Any, prefix: str, version: int) -> None:
@@ -141,8 +142,9 @@ def _check_override(base: dict, override: Any, prefix: str, version: int) -> Non
             _check_override(base[key], value, full, version)
 
 
-def _require_number(cfg: dict, key: str, full: str, *, lo=None, hi=None, integer=False,
-                    lo_open=False) -> None:
+def _require_number(
+    cfg: dict, key: str, full: str, *, lo=None, hi=None, integer=False, lo_open=False
+) -> None:
     value = cfg[key]
     if integer:
         if not (_is_number(value) and isinstance(value, numbers.Integral)):
@@ -160,10 +162,12 @@ def _require_number(cfg: dict, key: str, full: str, *, lo=None, hi=None, integer
 def _require_range(value: Any, full: str, *, positive: bool = False) -> None:
     if value is None:
         return
-    if (not isinstance(value, list | tuple) or len(value) != 2
-            or not all(_is_number(v) and math.isfinite(v) for v in value)):
-        raise ValueError(f"config key '{full}' must be null or [lo, hi] of finite numbers, "
-                         f"got {value!r}")
+    if (
+        not isinstance(value, list | tuple)
+        or len(value) != 2
+        or not all(_is_number(v) and math.isfinite(v) for v in value)
+    ):
+        raise ValueError(f"config key '{full}' must be null or [lo, hi] of finite numbers, got {value!r}")
     if value[0] > value[1]:
         raise ValueError(f"config key '{full}' = {list(value)!r} must have lo <= hi")
     if positive and value[0] <= 0.0:
@@ -188,8 +192,9 @@ def plant_params(config: dict[str, Any]) -> VibroParams:
         raise ValueError(f"config key 'plant': {err}") from None
 
 
-def make_config(overrides: dict[str, Any] | str | os.PathLike[str] | None = None,
-                version: int | None = None) -> dict[str, Any]:
+def make_config(
+    overrides: dict[str, Any] | str | os.PathLike[str] | None = None, version: int | None = None
+) -> dict[str, Any]:
     """Merge ``overrides`` into :func:`default_config` and validate the result.
 
     ``overrides`` is a mapping, or a YAML env config given by its path or packaged name
@@ -203,13 +208,17 @@ def make_config(overrides: dict[str, Any] | str | os.PathLike[str] | None = None
     if isinstance(overrides, str | os.PathLike):
         overrides = load_overrides(overrides, version=version)
     elif overrides is not None and not isinstance(overrides, dict):
-        raise ValueError("config must be a mapping, a YAML file path or a packaged config name, "
-                         f"got {type(overrides).__name__} {overrides!r}")
+        raise ValueError(
+            "config must be a mapping, a YAML file path or a packaged config name, "
+            f"got {type(overrides).__name__} {overrides!r}"
+        )
     overrides = overrides or {}
     asked = overrides.get("version")
     if asked is not None and version is not None and asked != version:
-        raise ValueError(f"config key 'version' = {asked!r} does not match the env's version "
-                         f"{version} (VibroBot-v{version})")
+        raise ValueError(
+            f"config key 'version' = {asked!r} does not match the env's version "
+            f"{version} (VibroBot-v{version})"
+        )
     env_version = version if version is not None else (1 if asked is None else asked)
     if env_version not in ENV_VERSIONS:
         raise ValueError(f"config key 'version' = {env_version!r} must be one of {ENV_VERSIONS}")
@@ -240,13 +249,17 @@ def _resolve_physical(cfg: dict[str, Any], overrides: dict[str, Any]) -> None:
         )
     arm = physical.get("l")
     if not _is_number(arm) or arm <= 0:
-        raise ValueError("config key 'plant.physical.l' is needed to convert the spring's "
-                         f"lengths to units of l, got {arm!r}")
+        raise ValueError(
+            "config key 'plant.physical.l' is needed to convert the spring's "
+            f"lengths to units of l, got {arm!r}"
+        )
     for key, metres in spring.items():
         if metres is not None:
             if not _is_number(metres) or not math.isfinite(metres) or metres <= 0:
-                raise ValueError(f"config key 'plant.physical.{key}' must be a positive number "
-                                 f"of metres or null, got {metres!r}")
+                raise ValueError(
+                    f"config key 'plant.physical.{key}' must be a positive number "
+                    f"of metres or null, got {metres!r}"
+                )
             metres = float(metres) / float(arm)
         cfg["envelope"][key] = metres
 
@@ -254,11 +267,9 @@ def _resolve_physical(cfg: dict[str, Any], overrides: dict[str, Any]) -> None:
 def validate_config(cfg: dict[str, Any]) -> None:
     """Raise ``ValueError`` naming the first offending key of a merged config."""
     plant_params(cfg)
-    _require_number(cfg, "periods_per_step", "periods_per_step", lo=1, integer=True,
-                    hi=MAX_PERIODS_PER_STEP)
+    _require_number(cfg, "periods_per_step", "periods_per_step", lo=1, integer=True, hi=MAX_PERIODS_PER_STEP)
     _require_number(cfg, "phase_slew", "phase_slew", lo=0.0, lo_open=True, hi=1.0)
-    _require_number(cfg, "max_episode_steps", "max_episode_steps", lo=1, integer=True,
-                    hi=MAX_EPISODE_STEPS)
+    _require_number(cfg, "max_episode_steps", "max_episode_steps", lo=1, integer=True, hi=MAX_EPISODE_STEPS)
     tgt = cfg["target"]
     if tgt["kind"] not in TARGET_KINDS:
         raise ValueError(f"config key 'target.kind' = {tgt['kind']!r} must be one of {TARGET_KINDS}")
@@ -270,11 +281,9 @@ def validate_config(cfg: dict[str, Any]) -> None:
     if "max_hold" in tgt:
         _require_number(tgt, "max_hold", "target.max_hold", lo=tgt["min_hold"], integer=True)
     _require_number(tgt, "reversal_probability", "target.reversal_probability", lo=0.0, hi=1.0)
-    _require_number(cfg["reward"], "control_change_weight", "reward.control_change_weight",
-                    lo=0.0)
+    _require_number(cfg["reward"], "control_change_weight", "reward.control_change_weight", lo=0.0)
     if "terminal_penalty" in cfg["reward"]:
-        _require_number(cfg["reward"], "terminal_penalty", "reward.terminal_penalty", lo=0.0,
-                        lo_open=True)
+        _require_number(cfg["reward"], "terminal_penalty", "reward.terminal_penalty", lo=0.0, lo_open=True)
     for key, value in cfg.get("envelope", {}).items():
         if value is not None:
             _require_number(cfg["envelope"], key, f"envelope.{key}", lo=0.0, lo_open=True)
@@ -283,8 +292,7 @@ def validate_config(cfg: dict[str, Any]) -> None:
     for key, value in cfg["domain_randomization"].items():
         _require_range(value, f"domain_randomization.{key}", positive=True)
     for key in ("width", "height", "history"):
-        _require_number(cfg["render"], key, f"render.{key}", lo=16 if key != "history" else 2,
-                        integer=True)
+        _require_number(cfg["render"], key, f"render.{key}", lo=16 if key != "history" else 2, integer=True)
 
 
 def packaged_config_names() -> list[str]:
@@ -292,22 +300,23 @@ def packaged_config_names() -> list[str]:
     return packaged_names("vibrobot_env", "configs")
 
 
-def config_file(ref: str | os.PathLike[str], base_dir: str | os.PathLike[str] | None = None
-                ) -> Path:
+def config_file(ref: str | os.PathLike[str], base_dir: str | os.PathLike[str] | None = None) -> Path:
     """The env config file ``ref`` names: a path (relative to ``base_dir``, default the
     working directory) or the name of a packaged config (``"domain_randomized"``)."""
     return find_file(ref, "vibrobot_env", "configs", base_dir)
 
 
-def load_config(path: str | os.PathLike[str], base_dir: str | os.PathLike[str] | None = None,
-                version: int | None = None) -> dict[str, Any]:
+def load_config(
+    path: str | os.PathLike[str], base_dir: str | os.PathLike[str] | None = None, version: int | None = None
+) -> dict[str, Any]:
     """Load a YAML env config (a mapping of overrides, optionally under a top-level ``env:``):
     a file path (relative to ``base_dir``) or a packaged name (:func:`config_file`)."""
     return make_config(load_overrides(path, base_dir, version), version)
 
 
-def load_overrides(path: str | os.PathLike[str], base_dir: str | os.PathLike[str] | None = None,
-                   version: int | None = None) -> dict[str, Any]:
+def load_overrides(
+    path: str | os.PathLike[str], base_dir: str | os.PathLike[str] | None = None, version: int | None = None
+) -> dict[str, Any]:
     """The overrides of a YAML env config (validated for env ``version``, not merged into the
     defaults)."""
     path = config_file(path, base_dir)

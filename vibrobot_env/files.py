@@ -25,8 +25,16 @@ from typing import Any
 import yaml
 from deepmerge import Merger
 
-__all__ = ["create_temp_file", "deep_merge", "find_file", "json_safe", "packaged_file",
-           "packaged_names", "read_yaml", "writable_folder"]
+__all__ = [
+    "create_temp_file",
+    "deep_merge",
+    "find_file",
+    "json_safe",
+    "packaged_file",
+    "packaged_names",
+    "read_yaml",
+    "writable_folder",
+]
 
 _MERGER = Merger([(dict, ["merge"])], ["override"], ["override"])
 
@@ -48,12 +56,11 @@ def read_yaml(path: str | os.PathLike[str] | Any, what: str = "file") -> Any:
         raise ValueError(f"cannot read {what} {str(source)!r}: {err}") from None
     try:
         return yaml.safe_load(text)
-    except yaml.YAMLError as err:       # one line: where, and what the parser found
+    except yaml.YAMLError as err:  # one line: where, and what the parser found
         mark = getattr(err, "problem_mark", None)
         where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark is not None else ""
         problem = getattr(err, "problem", None) or str(err).strip().splitlines()[0]
-        raise ValueError(f"{what} {str(source)!r} is not valid YAML{where}: {problem}") \
-            from None
+        raise ValueError(f"{what} {str(source)!r} is not valid YAML{where}: {problem}") from None
 
 
 def json_safe(value: Any) -> Any:
@@ -68,7 +75,7 @@ def json_safe(value: Any) -> Any:
         return {str(k): json_safe(v) for k, v in value.items()}
     if isinstance(value, list | tuple):
         return [json_safe(v) for v in value]
-    if hasattr(value, "tolist") and not isinstance(value, str | bytes):   # numpy
+    if hasattr(value, "tolist") and not isinstance(value, str | bytes):  # numpy
         return json_safe(value.tolist())
     if isinstance(value, float) and not math.isfinite(value):
         return str(value)
@@ -91,8 +98,13 @@ def packaged_names(package: str, folder: str, suffix: str = ".yaml") -> list[str
     return sorted(p.name[: -len(suffix)] for p in root.iterdir() if p.name.endswith(suffix))
 
 
-def find_file(ref: str | os.PathLike[str], package: str, folder: str,
-              base_dir: str | os.PathLike[str] | None = None, suffix: str = ".yaml") -> Path:
+def find_file(
+    ref: str | os.PathLike[str],
+    package: str,
+    folder: str,
+    base_dir: str | os.PathLike[str] | None = None,
+    suffix: str = ".yaml",
+) -> Path:
     """Resolve ``ref``: a file path (relative to ``base_dir``, default the working
     directory) if that file exists; else, if ``ref`` is a bare name (no folder), the file of
     that name shipped in ``package/folder`` (``"domain_randomized"`` or
@@ -110,15 +122,15 @@ def find_file(ref: str | os.PathLike[str], package: str, folder: str,
     return path
 
 
-def create_temp_file(folder: str | os.PathLike[str], prefix: str = "", suffix: str = ".tmp"
-                     ) -> tuple[int, Path]:
+def create_temp_file(
+    folder: str | os.PathLike[str], prefix: str = "", suffix: str = ".tmp"
+) -> tuple[int, Path]:
     """Create a new, empty file ``folder/<prefix><random><suffix>`` for writing, exclusively
     (``O_EXCL``, like :func:`tempfile.mkstemp`), with mode ``0666`` less the process umask, as
     ``open()`` would create it: a file renamed into a shared folder (a cache, ``vibrobot map
     --out``) is then as readable as the user's other files, not ``0600``.  Returns
     ``(fd, path)``; the caller closes ``fd`` and renames or removes the file."""
-    flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0) \
-        | getattr(os, "O_CLOEXEC", 0)
+    flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0) | getattr(os, "O_CLOEXEC", 0)
     for _ in range(100):
         path = Path(folder) / f"{prefix}{secrets.token_hex(6)}{suffix}"
         try:
@@ -140,6 +152,7 @@ def writable_folder(path: str | os.PathLike[str], what: str = "output folder") -
         probe.unlink()
     except OSError as err:
         reason = err.strerror or str(err)
-        raise ValueError(f"{what} {str(folder)!r} is not usable: {reason}"
-                         + (f" ({err.filename})" if err.filename else "")) from None
+        raise ValueError(
+            f"{what} {str(folder)!r} is not usable: {reason}" + (f" ({err.filename})" if err.filename else "")
+        ) from None
     return folder

@@ -178,9 +178,7 @@ class VibroParams:
         fields = {"eps": self.eps, "alpha": self.alpha, "beta": self.beta, "delta": self.delta}
         unknown = set(changes) - set(fields)
         if unknown:
-            raise ValueError(
-                f"unknown VibroParams field(s) {sorted(unknown)}; known: {sorted(fields)}"
-            )
+            raise ValueError(f"unknown VibroParams field(s) {sorted(unknown)}; known: {sorted(fields)}")
         fields.update(changes)
         return VibroParams(**fields)
 

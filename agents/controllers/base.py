@@ -35,8 +35,7 @@ from vibrobot_env.envs.layout import OBS_LAYOUT, OBS_LAYOUT_VERSION, OBS_SIZE
 from vibrobot_env.params import VibroParams
 
 # The observation layout is the env's (vibrobot_env.envs.layout); re-exported for policies.
-__all__ = ["OBS_LAYOUT", "OBS_LAYOUT_VERSION", "OBS_SIZE", "BasePolicy", "default_v_top",
-           "env_core"]
+__all__ = ["OBS_LAYOUT", "OBS_LAYOUT_VERSION", "OBS_SIZE", "BasePolicy", "default_v_top", "env_core"]
 
 
 def env_core(env: Any):
@@ -72,8 +71,9 @@ def _as_batch(observation: ArrayLike) -> tuple[NDArray[np.float64], bool]:
     if single:
         obs = obs[None, :]
     if obs.ndim != 2 or obs.shape[1] != OBS_SIZE:
-        raise ValueError(f"observation must have shape ({OBS_SIZE},) or (N, {OBS_SIZE}), got "
-                         f"{np.shape(observation)}")
+        raise ValueError(
+            f"observation must have shape ({OBS_SIZE},) or (N, {OBS_SIZE}), got {np.shape(observation)}"
+        )
     if not np.isfinite(obs).all():
         raise ValueError("observation must be finite")
     return obs, single
@@ -103,8 +103,9 @@ class BasePolicy:
     #: Number of state variables per env copy (0: stateless, ``state`` is always None).
     state_size = 0
 
-    def predict(self, observation: ArrayLike, state: Any = None, episode_start: Any = None,
-                deterministic: bool = True) -> tuple[np.ndarray, Any]:
+    def predict(
+        self, observation: ArrayLike, state: Any = None, episode_start: Any = None, deterministic: bool = True
+    ) -> tuple[np.ndarray, Any]:
         """SB3-style predict; see the module docstring."""
         obs, single = _as_batch(observation)
         n = obs.shape[0]
@@ -129,8 +130,9 @@ class BasePolicy:
         """State of ``n`` fresh episodes, shape (n, state_size)."""
         return np.zeros((n, self.state_size))
 
-    def _act(self, obs: NDArray[np.float64], state: NDArray[np.float64] | None,
-             deterministic: bool) -> tuple[np.ndarray, Any]:
+    def _act(
+        self, obs: NDArray[np.float64], state: NDArray[np.float64] | None, deterministic: bool
+    ) -> tuple[np.ndarray, Any]:
         raise NotImplementedError
 
     def __repr__(self) -> str:

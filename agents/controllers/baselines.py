@@ -37,8 +37,7 @@ class ConstantPolicy(BasePolicy):
 
     name = "constant"
 
-    def __init__(self, action: ArrayLike | None = None, *, phi0: float | None = None,
-                 detuning_sign: int = 1):
+    def __init__(self, action: ArrayLike | None = None, *, phi0: float | None = None, detuning_sign: int = 1):
         if action is not None and phi0 is not None:
             raise ValueError("give either action or phi0/detuning_sign, not both")
         if action is None:

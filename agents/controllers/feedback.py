@@ -92,8 +92,7 @@ class FeedbackGains:
         for f in fields(self):
             arr = np.asarray(getattr(self, f.name), dtype=np.float64)
             if arr.ndim > 1 or (arr.ndim == 1 and arr.size not in (1, n)):
-                raise ValueError(f"gain {f.name} must be a scalar or have {n} entries, "
-                                 f"got shape {arr.shape}")
+                raise ValueError(f"gain {f.name} must be a scalar or have {n} entries, got shape {arr.shape}")
             out[f.name] = np.broadcast_to(arr.reshape(-1) if arr.ndim else arr, (n,))
         return out
 
@@ -160,9 +159,14 @@ class FeedbackController(InverseModelPolicy):
     name = "feedback"
     state_size = 5
 
-    def __init__(self, params: VibroParams | None = None, v_top: float | None = None,
-                 gains: FeedbackGains | None = None, feedforward: str = "exact",
-                 velocity_map: Any = None):
+    def __init__(
+        self,
+        params: VibroParams | None = None,
+        v_top: float | None = None,
+        gains: FeedbackGains | None = None,
+        feedforward: str = "exact",
+        velocity_map: Any = None,
+    ):
         super().__init__(params, v_top)
         self.gains = TUNED_GAINS if gains is None else gains
         if feedforward not in ("exact", "averaged"):
@@ -185,6 +189,7 @@ class FeedbackController(InverseModelPolicy):
 
             def controls(v):
                 return controls_for_velocity(self.params, v)
+
         token = (feedforward, id(self.velocity_map), self.params, self.v_lo, self.v_hi)
         self._inverse = _cached_inverse(controls, token, self.v_lo, self.v_hi)
 
@@ -195,7 +200,7 @@ class FeedbackController(InverseModelPolicy):
         n = obs.shape[0]
         g = self.gains.as_arrays(n)
         vt = self.v_top
-        r = obs[:, OBS_TARGET_VELOCITY]              # all in units of v_top
+        r = obs[:, OBS_TARGET_VELOCITY]  # all in units of v_top
         v = obs[:, OBS_MEAN_VELOCITY]
         dv = v - obs[:, OBS_PREVIOUS_MEAN_VELOCITY]
         st = state.copy()
@@ -219,8 +224,7 @@ class FeedbackController(InverseModelPolicy):
         lo, hi = self.v_lo / vt, self.v_hi / vt
         push_up = (v_ff >= hi) & (e > 0.0)
         push_down = (v_ff <= lo) & (e < 0.0)
-        integrate = (settled & (np.abs(e) <= g["int_band"]) & ~push_up & ~push_down
-                     & (brake_dir == 0.0))
+        integrate = settled & (np.abs(e) <= g["int_band"]) & ~push_up & ~push_down & (brake_dir == 0.0)
         integral = np.where(integrate, integral + g["ki"] * e, integral)
         integral = np.clip(integral, -g["i_max"], g["i_max"])
         v_cmd = r + integral + np.where(measured, g["kp"] * e - g["kd"] * dv, 0.0)
@@ -231,7 +235,7 @@ class FeedbackController(InverseModelPolicy):
 
         # active brake against the direction of motion (remembered while it lasts)
         direction = np.sign(v)
-        over = direction * (v - r)                # > 0: faster than wanted along the motion
+        over = direction * (v - r)  # > 0: faster than wanted along the motion
         start = measured & (brake_dir == 0.0) & (direction != 0.0) & (over > g["brake_on"])
         brake_dir = np.where(start, direction, brake_dir)
         predicted = v + g["lead"] * dv
@@ -240,8 +244,7 @@ class FeedbackController(InverseModelPolicy):
         braking = brake_dir != 0.0
         reversal = brake_dir * r < 0.0
         phi0 = np.where(braking, np.where(reversal, g["rev_phase"], g["brake_phase"]), phi0)
-        sign = np.where(braking, np.where(reversal, g["rev_sign"], g["brake_sign"]) * brake_dir,
-                        sign)
+        sign = np.where(braking, np.where(reversal, g["rev_sign"], g["brake_sign"]) * brake_dir, sign)
 
         # boost: full forcing towards a target far ahead in its own direction
         r_dir = np.sign(r)
@@ -261,8 +264,10 @@ class FeedbackController(InverseModelPolicy):
         return controls_to_action(np.clip(phi0, 0.0, math.pi), sign), st
 
     def __repr__(self) -> str:
-        return (f"FeedbackController({self.params!r}, v_top={self.v_top:.6g}, "
-                f"feedforward={self.feedforward!r}, gains={self.gains.to_dict()!r})")
+        return (
+            f"FeedbackController({self.params!r}, v_top={self.v_top:.6g}, "
+            f"feedforward={self.feedforward!r}, gains={self.gains.to_dict()!r})"
+        )
 
 
 #: Default gains of :class:`FeedbackController`: ``FeedbackGains()``, the tuned values.

@@ -19,8 +19,7 @@ from vibrobot_env.envs.layout import OBS_TARGET_VELOCITY
 from vibrobot_env.envs.vibrobot import controls_to_action
 from vibrobot_env.params import VibroParams
 
-__all__ = ["AveragedModelController", "ExactMapController", "InverseModelPolicy",
-           "TabulatedInverse"]
+__all__ = ["AveragedModelController", "ExactMapController", "InverseModelPolicy", "TabulatedInverse"]
 
 
 class InverseModelPolicy(BasePolicy):
@@ -82,8 +81,9 @@ class ExactMapController(InverseModelPolicy):
 
     name = "exact_map"
 
-    def __init__(self, params: VibroParams | None = None, v_top: float | None = None,
-                 velocity_map: Any = None):
+    def __init__(
+        self, params: VibroParams | None = None, v_top: float | None = None, velocity_map: Any = None
+    ):
         super().__init__(params, v_top)
         if velocity_map is None:
             from vibrobot_env.exact_map import exact_velocity_map
@@ -107,8 +107,7 @@ class TabulatedInverse:
     the exact inverse (bisection on the PCHIP map) would dominate its cost.
     """
 
-    def __init__(self, controls: Any, v_lo: float, v_hi: float, n: int = 8193,
-                 jump: float = 0.05):
+    def __init__(self, controls: Any, v_lo: float, v_hi: float, n: int = 8193, jump: float = 0.05):
         self.v = np.linspace(float(v_lo), float(v_hi), int(n))
         c = controls(self.v)
         self.phi = np.asarray(c.phi0, dtype=np.float64)

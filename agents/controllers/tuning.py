@@ -39,16 +39,29 @@ from vibrobot_env.config import load_config
 from vibrobot_env.files import json_safe
 from vibrobot_env.params import VibroParams
 
-__all__ = ["DEFAULT_SEARCH", "TUNING_START", "coordinate_search", "evaluate_candidates",
-           "training_scenarios"]
+__all__ = ["DEFAULT_SEARCH", "TUNING_START", "coordinate_search", "evaluate_candidates", "training_scenarios"]
 
 #: The initial point of :func:`coordinate_search`: the hand-set gains before tuning (the
 #: ``start`` of agents/feedback_tuning.json).
-TUNING_START = FeedbackGains(ki=0.5, kp=0.0, kd=0.0, settle_band=0.02, int_band=0.3, i_max=0.4,
-                             keep=1.0, brake_on=0.3, brake_off=0.1, lead=1.0,
-                             brake_phase=math.pi, brake_sign=-1.0, rev_phase=math.pi,
-                             rev_sign=-1.0, boost_on=math.inf, boost_off=0.1,
-                             boost_phase=math.pi)
+TUNING_START = FeedbackGains(
+    ki=0.5,
+    kp=0.0,
+    kd=0.0,
+    settle_band=0.02,
+    int_band=0.3,
+    i_max=0.4,
+    keep=1.0,
+    brake_on=0.3,
+    brake_off=0.1,
+    lead=1.0,
+    brake_phase=math.pi,
+    brake_sign=-1.0,
+    rev_phase=math.pi,
+    rev_sign=-1.0,
+    boost_on=math.inf,
+    boost_off=0.1,
+    boost_phase=math.pi,
+)
 
 #: Values tried per gain by :func:`coordinate_search` (units of v_top where applicable).
 DEFAULT_SEARCH: dict[str, list[float]] = {
@@ -72,9 +85,12 @@ DEFAULT_SEARCH: dict[str, list[float]] = {
 }
 
 
-def training_scenarios(n_constant: int = 12, n_steps: int = 24, seed: int = TUNING_SEED,
-                       v_range: tuple[float, float] | None = None,
-                       ) -> list[tuple[str, dict[str, Any] | None, list[Episode], int]]:
+def training_scenarios(
+    n_constant: int = 12,
+    n_steps: int = 24,
+    seed: int = TUNING_SEED,
+    v_range: tuple[float, float] | None = None,
+) -> list[tuple[str, dict[str, Any] | None, list[Episode], int]]:
     """``(group, env config, episodes, steps)`` for the four tuning groups."""
     if v_range is None:
         from vibrobot_env.envs import plant_scales
@@ -92,9 +108,12 @@ def training_scenarios(n_constant: int = 12, n_steps: int = 24, seed: int = TUNI
     ]
 
 
-def evaluate_candidates(candidates: list[FeedbackGains], scenarios=None,
-                        params: VibroParams | None = None, feedforward: str = "exact",
-                        ) -> np.ndarray:
+def evaluate_candidates(
+    candidates: list[FeedbackGains],
+    scenarios=None,
+    params: VibroParams | None = None,
+    feedforward: str = "exact",
+) -> np.ndarray:
     """Mean absolute tracking error of every candidate on every scenario group, shape
     (n_candidates, n_groups), all candidates simulated in one batch per group."""
     params = VibroParams.prototype() if params is None else params
@@ -106,17 +125,21 @@ def evaluate_candidates(candidates: list[FeedbackGains], scenarios=None,
     for g, (_, cfg, episodes, steps) in enumerate(scenarios):
         n_e = len(episodes)
         stacked = {k: np.repeat([float(getattr(c, k)) for c in candidates], n_e) for k in names}
-        ctl = FeedbackController(params, v_top, gains=FeedbackGains(**stacked),
-                                 feedforward=feedforward)
+        ctl = FeedbackController(params, v_top, gains=FeedbackGains(**stacked), feedforward=feedforward)
         ro = rollout(ctl, episodes * n_c, cfg, steps=steps)
         mae = tracking_metrics(ro)["mean_abs_error"].reshape(n_c, n_e)
         out[:, g] = mae.mean(axis=1)
     return out
 
 
-def coordinate_search(start: FeedbackGains | None = None, search: dict[str, list[float]] | None = None,
-                      passes: int = 2, scenarios=None, feedforward: str = "exact",
-                      verbose: bool = True) -> tuple[FeedbackGains, list[dict[str, Any]]]:
+def coordinate_search(
+    start: FeedbackGains | None = None,
+    search: dict[str, list[float]] | None = None,
+    passes: int = 2,
+    scenarios=None,
+    feedforward: str = "exact",
+    verbose: bool = True,
+) -> tuple[FeedbackGains, list[dict[str, Any]]]:
     """Sweep each gain of ``search`` in turn (others fixed), keep the best, ``passes`` times,
     starting from ``start`` (default :data:`TUNING_START`).
 
@@ -137,13 +160,23 @@ def coordinate_search(start: FeedbackGains | None = None, search: dict[str, list
         j = int(np.argmin(total))
         if total[j] < best_score - 1e-6:
             best, best_score = cands[j], float(total[j])
-        log.append({"pass": p, "gain": name, "values": list(values),
-                    "scores": total.tolist(), "groups": scores.tolist(),
-                    "chosen": float(getattr(best, name)), "best": best_score})
+        log.append(
+            {
+                "pass": p,
+                "gain": name,
+                "values": list(values),
+                "scores": total.tolist(),
+                "groups": scores.tolist(),
+                "chosen": float(getattr(best, name)),
+                "best": best_score,
+            }
+        )
         if verbose:
-            print(f"pass {p} {name:12s} " + " ".join(f"{v:g}:{s:.4f}" for v, s in
-                                                     zip(values, total, strict=True))
-                  + f" -> {getattr(best, name):g} ({best_score:.4f}, {time.perf_counter() - t0:.0f}s)")
+            print(
+                f"pass {p} {name:12s} "
+                + " ".join(f"{v:g}:{s:.4f}" for v, s in zip(values, total, strict=True))
+                + f" -> {getattr(best, name):g} ({best_score:.4f}, {time.perf_counter() - t0:.0f}s)"
+            )
     return best, log
 
 
@@ -160,10 +193,15 @@ def main(argv: list[str] | None = None) -> int:
         import sys
 
         args_used = sys.argv[1:] if argv is None else argv
-        record = {"command": " ".join(["python -m agents.controllers.tuning", *args_used]),
-                  "objective": "mean over the 4 training groups of the mean |v - r| / v_top",
-                  "seed": TUNING_SEED, "wall_time_s": round(time.perf_counter() - t0, 1),
-                  "start": TUNING_START.to_dict(), "best": best.to_dict(), "log": log}
+        record = {
+            "command": " ".join(["python -m agents.controllers.tuning", *args_used]),
+            "objective": "mean over the 4 training groups of the mean |v - r| / v_top",
+            "seed": TUNING_SEED,
+            "wall_time_s": round(time.perf_counter() - t0, 1),
+            "start": TUNING_START.to_dict(),
+            "best": best.to_dict(),
+            "log": log,
+        }
         with open(args.out, "w") as fh:
             json.dump(json_safe(record), fh, indent=1)
     return 0

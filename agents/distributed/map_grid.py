@@ -50,8 +50,15 @@ from vibrobot_env.exact_map import (
 )
 from vibrobot_env.params import VibroParams
 
-__all__ = ["INDEX_FILE", "MapJob", "check_num_cpus", "compute_map_grid", "init_ray",
-           "load_map_grid", "map_jobs"]
+__all__ = [
+    "INDEX_FILE",
+    "MapJob",
+    "check_num_cpus",
+    "compute_map_grid",
+    "init_ray",
+    "load_map_grid",
+    "map_jobs",
+]
 
 INDEX_FILE = "index.json"
 SCHEMA_VERSION = 1
@@ -60,11 +67,11 @@ SCHEMA_VERSION = 1
 class MapJob:
     """One (Delta, eps) pair: its parameters, cache key and output file."""
 
-    def __init__(self, delta: float, eps: float, base: VibroParams, grid: np.ndarray,
-                 settings: MapSettings, out: Path):
+    def __init__(
+        self, delta: float, eps: float, base: VibroParams, grid: np.ndarray, settings: MapSettings, out: Path
+    ):
         self.delta, self.eps = float(delta), float(eps)
-        self.params = VibroParams(eps=self.eps, alpha=base.alpha, beta=base.beta,
-                                  delta=self.delta)
+        self.params = VibroParams(eps=self.eps, alpha=base.alpha, beta=base.beta, delta=self.delta)
         self.key = map_key(self.params, grid, settings)
         self.path = cache_file_path(self.key, out)
 
@@ -88,9 +95,15 @@ def _values(values: Any, name: str) -> list[float]:
     return out
 
 
-def map_jobs(deltas: Any, eps: Any, out_dir: str | os.PathLike[str],
-             base: VibroParams | None = None, grid: Any = None, n_phi: int | None = None,
-             settings: MapSettings | None = None) -> tuple[list[MapJob], np.ndarray, MapSettings]:
+def map_jobs(
+    deltas: Any,
+    eps: Any,
+    out_dir: str | os.PathLike[str],
+    base: VibroParams | None = None,
+    grid: Any = None,
+    n_phi: int | None = None,
+    settings: MapSettings | None = None,
+) -> tuple[list[MapJob], np.ndarray, MapSettings]:
     """The jobs of a grid, Delta-major.  Raises ``ValueError`` listing every (Delta, eps)
     pair whose plant is invalid (e.g. the bodies would lift off, eq. 9)."""
     base = VibroParams.prototype() if base is None else base
@@ -122,29 +135,50 @@ def _task(params: dict[str, float], grid: list[float], settings: dict[str, Any])
     numba.set_num_threads(1)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        return compute_velocity_map(VibroParams(**params), grid=np.asarray(grid),
-                                    settings=MapSettings(**settings))
+        return compute_velocity_map(
+            VibroParams(**params), grid=np.asarray(grid), settings=MapSettings(**settings)
+        )
 
 
 def _entry(job: MapJob, vmap: VelocityMap, out: Path) -> dict[str, Any]:
-    return {"delta": job.delta, "eps": job.eps, "file": str(job.path.relative_to(out)),
-            "key": job.key, "v_min": vmap.v_min, "v_max": vmap.v_max,
-            "converged": int(vmap.converged.sum()), "unique": int(vmap.unique.sum()),
-            "n_nodes": int(vmap.converged.size),
-            "compute_seconds": float(vmap.meta.get("compute_seconds", math.nan))}
+    return {
+        "delta": job.delta,
+        "eps": job.eps,
+        "file": str(job.path.relative_to(out)),
+        "key": job.key,
+        "v_min": vmap.v_min,
+        "v_max": vmap.v_max,
+        "converged": int(vmap.converged.sum()),
+        "unique": int(vmap.unique.sum()),
+        "n_nodes": int(vmap.converged.size),
+        "compute_seconds": float(vmap.meta.get("compute_seconds", math.nan)),
+    }
 
 
-def _write_index(out: Path, base: VibroParams, deltas: list[float], eps: list[float],
-                 grid: np.ndarray, settings: MapSettings, entries: dict[str, Any],
-                 jobs: list[MapJob], wall: float) -> Path:
+def _write_index(
+    out: Path,
+    base: VibroParams,
+    deltas: list[float],
+    eps: list[float],
+    grid: np.ndarray,
+    settings: MapSettings,
+    entries: dict[str, Any],
+    jobs: list[MapJob],
+    wall: float,
+) -> Path:
     index = {
-        "schema": "vibrobot-map-grid", "schema_version": SCHEMA_VERSION,
+        "schema": "vibrobot-map-grid",
+        "schema_version": SCHEMA_VERSION,
         "format_version": FORMAT_VERSION,
         "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
         "base": {"alpha": base.alpha, "beta": base.beta},
-        "deltas": deltas, "eps": eps, "n_phi": int(grid.size),
-        "grid_sha256": grid_sha256(grid), "settings": asdict(settings),
-        "complete": all(j.key in entries for j in jobs), "wall_time_s": round(wall, 2),
+        "deltas": deltas,
+        "eps": eps,
+        "n_phi": int(grid.size),
+        "grid_sha256": grid_sha256(grid),
+        "settings": asdict(settings),
+        "complete": all(j.key in entries for j in jobs),
+        "wall_time_s": round(wall, 2),
         "maps": [entries[j.key] for j in jobs if j.key in entries],
     }
     path = out / INDEX_FILE
@@ -154,7 +188,6 @@ def _write_index(out: Path, base: VibroParams, deltas: list[float], eps: list[fl
     return path
 
 
-
 def check_num_cpus(address: str | None, num_cpus: Any, needed: float = 1) -> None:
     """``ValueError`` unless a local Ray instance (no ``address``) gets at least ``needed``
     (>= 1) CPUs: with fewer, the tasks that ask for them wait forever.  ``num_cpus`` None
@@ -162,11 +195,14 @@ def check_num_cpus(address: str | None, num_cpus: Any, needed: float = 1) -> Non
     if address or num_cpus is None:
         return
     if isinstance(num_cpus, bool) or not isinstance(num_cpus, int | np.integer) or num_cpus < 1:
-        raise ValueError(f"the number of CPUs of the local Ray instance (--num-cpus) must be "
-                         f"an integer >= 1, got {num_cpus!r}")
+        raise ValueError(
+            f"the number of CPUs of the local Ray instance (--num-cpus) must be "
+            f"an integer >= 1, got {num_cpus!r}"
+        )
     if num_cpus < needed:
-        raise ValueError(f"--num-cpus {num_cpus} is less than the {needed:g} CPU(s) each task "
-                         "needs: nothing could run")
+        raise ValueError(
+            f"--num-cpus {num_cpus} is less than the {needed:g} CPU(s) each task needs: nothing could run"
+        )
 
 
 def init_ray(address: str | None, num_cpus: int | None) -> None:
@@ -185,11 +221,19 @@ def init_ray(address: str | None, num_cpus: int | None) -> None:
     else:
         ray.init(num_cpus=num_cpus, include_dashboard=False, object_store_memory=256 * 2**20)
 
-def compute_map_grid(deltas: Any, eps: Any, out_dir: str | os.PathLike[str],
-                     base: VibroParams | None = None, grid: Any = None,
-                     n_phi: int | None = None, settings: MapSettings | None = None,
-                     address: str | None = None, num_cpus: int | None = 2,
-                     progress: bool = True) -> dict[str, Any]:
+
+def compute_map_grid(
+    deltas: Any,
+    eps: Any,
+    out_dir: str | os.PathLike[str],
+    base: VibroParams | None = None,
+    grid: Any = None,
+    n_phi: int | None = None,
+    settings: MapSettings | None = None,
+    address: str | None = None,
+    num_cpus: int | None = 2,
+    progress: bool = True,
+) -> dict[str, Any]:
     """Compute the maps of every (Delta, eps) pair as Ray tasks into ``out_dir``; returns
     the index (see the module docstring).
 
@@ -220,8 +264,7 @@ def compute_map_grid(deltas: Any, eps: Any, out_dir: str | os.PathLike[str],
     if progress:
         from tqdm.auto import tqdm
 
-        bar = tqdm(total=len(jobs), initial=len(jobs) - len(todo), unit="map",
-                   desc="exact map (Delta, eps)")
+        bar = tqdm(total=len(jobs), initial=len(jobs) - len(todo), unit="map", desc="exact map (Delta, eps)")
     try:
         if todo:
             init_ray(address, num_cpus)
@@ -230,8 +273,12 @@ def compute_map_grid(deltas: Any, eps: Any, out_dir: str | os.PathLike[str],
             settings_d = asdict(settings)
             pending = {}
             for job in todo:
-                params = {"eps": job.params.eps, "alpha": job.params.alpha,
-                          "beta": job.params.beta, "delta": job.params.delta}
+                params = {
+                    "eps": job.params.eps,
+                    "alpha": job.params.alpha,
+                    "beta": job.params.beta,
+                    "delta": job.params.delta,
+                }
                 pending[remote.remote(params, grid_ref, settings_d)] = job
             while pending:
                 ready, _ = ray.wait(list(pending), num_returns=1)
@@ -239,26 +286,29 @@ def compute_map_grid(deltas: Any, eps: Any, out_dir: str | os.PathLike[str],
                     job = pending.pop(ref)
                     try:
                         vmap = ray.get(ref)
-                    except ray.exceptions.RayError as err:   # after its retries
+                    except ray.exceptions.RayError as err:  # after its retries
                         lines = [ln for ln in str(err).splitlines() if ln.strip()]
-                        warnings.warn(f"map task (Delta={job.delta:g}, eps={job.eps:g}) failed: "
-                                      f"{lines[-1] if lines else type(err).__name__}",
-                                      RuntimeWarning, stacklevel=2)
+                        warnings.warn(
+                            f"map task (Delta={job.delta:g}, eps={job.eps:g}) failed: "
+                            f"{lines[-1] if lines else type(err).__name__}",
+                            RuntimeWarning,
+                            stacklevel=2,
+                        )
                         if bar is not None:
                             bar.update(1)
                         continue
                     vmap.save(job.path)
                     entries[job.key] = _entry(job, vmap, out)
-                    _write_index(out, base, deltas_l, eps_l, g, settings, entries, jobs,
-                                 time.perf_counter() - t0)
+                    _write_index(
+                        out, base, deltas_l, eps_l, g, settings, entries, jobs, time.perf_counter() - t0
+                    )
                     if bar is not None:
                         bar.set_postfix_str(f"Delta={job.delta:g} eps={job.eps:g}")
                         bar.update(1)
     finally:
         if bar is not None:
             bar.close()
-        _write_index(out, base, deltas_l, eps_l, g, settings, entries, jobs,
-                     time.perf_counter() - t0)
+        _write_index(out, base, deltas_l, eps_l, g, settings, entries, jobs, time.perf_counter() - t0)
     return json.loads((out / INDEX_FILE).read_text())
 
 

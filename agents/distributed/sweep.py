@@ -159,8 +159,7 @@ def _load_or_compute_baselines(spec: SweepSpec, exp: Path) -> dict[str, Any]:
 def _trainable(spec: SweepSpec, baselines: dict[str, Any]) -> Any:
     from ray import tune
 
-    overall = {name: res["overall"]["mean_abs_error"]
-               for name, res in baselines["results"].items()}
+    overall = {name: res["overall"]["mean_abs_error"] for name, res in baselines["results"].items()}
     fn = tune.with_parameters(run_trial, spec=spec.to_dict(), baselines=overall)
     return tune.with_resources(fn, {"cpu": spec.cpus_per_trial})
 
@@ -169,14 +168,22 @@ def _run_config(spec: SweepSpec, exp: Path, verbose: int) -> Any:
     from ray import tune
 
     return tune.RunConfig(
-        name=exp.name, storage_path=str(exp.parent),
+        name=exp.name,
+        storage_path=str(exp.parent),
         failure_config=tune.FailureConfig(max_failures=spec.max_failures),
-        checkpoint_config=tune.CheckpointConfig(num_to_keep=2), verbose=verbose)
+        checkpoint_config=tune.CheckpointConfig(num_to_keep=2),
+        verbose=verbose,
+    )
 
 
-def run_sweep(spec: SweepSpec, out_dir: str | os.PathLike[str] = "out/sweep",
-              address: str | None = None, num_cpus: int | None = 2, verbose: int = 1,
-              command: str = "") -> dict[str, Any]:
+def run_sweep(
+    spec: SweepSpec,
+    out_dir: str | os.PathLike[str] = "out/sweep",
+    address: str | None = None,
+    num_cpus: int | None = 2,
+    verbose: int = 1,
+    command: str = "",
+) -> dict[str, Any]:
     """Run a sweep into the experiment folder ``<out_dir>/<spec.name>``; returns the summary
     (also written there, see the module docstring).  Raises ``ValueError`` if that folder
     already holds an experiment (resume it with :func:`resume_sweep`)."""
@@ -185,8 +192,10 @@ def run_sweep(spec: SweepSpec, out_dir: str | os.PathLike[str] = "out/sweep",
     check_num_cpus(address, num_cpus, spec.cpus_per_trial)
     exp = Path(out_dir).resolve() / spec.name
     if (exp / SPEC_FILE).exists() or (exp.exists() and tune.Tuner.can_restore(str(exp))):
-        raise ValueError(f"{str(exp)!r} already holds a sweep; resume it with "
-                         f"'vibrobot sweep --resume {exp}' or choose another --out/--name")
+        raise ValueError(
+            f"{str(exp)!r} already holds a sweep; resume it with "
+            f"'vibrobot sweep --resume {exp}' or choose another --out/--name"
+        )
     exp.mkdir(parents=True, exist_ok=True)
     (exp / SPEC_FILE).write_text(json.dumps(spec.to_dict(), indent=1))
     _init_ray(address, num_cpus)
@@ -194,17 +203,22 @@ def run_sweep(spec: SweepSpec, out_dir: str | os.PathLike[str] = "out/sweep",
     tuner = tune.Tuner(
         _trainable(spec, baselines),
         param_space=spec.param_space(),
-        tune_config=tune.TuneConfig(max_concurrent_trials=spec.max_concurrent,
-                                    trial_dirname_creator=_trial_dirname),
+        tune_config=tune.TuneConfig(
+            max_concurrent_trials=spec.max_concurrent, trial_dirname_creator=_trial_dirname
+        ),
         run_config=_run_config(spec, exp, verbose),
     )
     grid = tuner.fit()
     return _finish(spec, exp, grid, baselines, command)
 
 
-def resume_sweep(experiment: str | os.PathLike[str], address: str | None = None,
-                 num_cpus: int | None = 2, retry_failed: bool = False, command: str = "",
-                 ) -> dict[str, Any]:
+def resume_sweep(
+    experiment: str | os.PathLike[str],
+    address: str | None = None,
+    num_cpus: int | None = 2,
+    retry_failed: bool = False,
+    command: str = "",
+) -> dict[str, Any]:
     """Continue an interrupted sweep from its experiment folder (``Tuner.restore``).
 
     Finished trials are kept; unfinished ones restart from their latest checkpoint;
@@ -223,16 +237,28 @@ def resume_sweep(experiment: str | os.PathLike[str], address: str | None = None,
     baselines = _load_or_compute_baselines(spec, exp)
     trainable = _trainable(spec, baselines)
     if not tune.Tuner.can_restore(str(exp)):
-        raise ValueError(f"{str(exp)!r} has no Ray Tune experiment state to restore (the sweep "
-                         "was stopped before Tune started); delete the folder and start again")
-    tuner = tune.Tuner.restore(str(exp), trainable=trainable, resume_unfinished=True,
-                               resume_errored=retry_failed, restart_errored=False)
+        raise ValueError(
+            f"{str(exp)!r} has no Ray Tune experiment state to restore (the sweep "
+            "was stopped before Tune started); delete the folder and start again"
+        )
+    tuner = tune.Tuner.restore(
+        str(exp),
+        trainable=trainable,
+        resume_unfinished=True,
+        resume_errored=retry_failed,
+        restart_errored=False,
+    )
     grid = tuner.fit()
     return _finish(spec, exp, grid, baselines, command)
 
 
-def _finish(spec: SweepSpec, exp: Path, grid: Any, baselines: dict[str, Any], command: str,
-            ) -> dict[str, Any]:
+def _finish(
+    spec: SweepSpec,
+    exp: Path,
+    grid: Any,
+    baselines: dict[str, Any],
+    command: str,
+) -> dict[str, Any]:
     failures = {}
     analysis = getattr(grid, "_experiment_analysis", None)
     for trial in getattr(analysis, "trials", []) or []:
@@ -243,19 +269,22 @@ def _finish(spec: SweepSpec, exp: Path, grid: Any, baselines: dict[str, Any], co
         metrics = dict(res.metrics or {})
         trial_id = metrics.get("trial_id") or Path(res.path).name.split("_")[0]
         done = bool(metrics.get(DONE_KEY))
-        status = "ok" if done and res.error is None else ("error" if res.error is not None
-                                                         else "unfinished")
-        trials.append({
-            "trial_id": trial_id, "seed": cfg.get("seed"),
-            "hyperparams": dict(cfg.get("hyperparams") or {}),
-            "env_setting": cfg.get("env_setting"),
-            "status": status,
-            "error": None if res.error is None else f"{type(res.error).__name__}: {res.error}",
-            "failures": failures.get(trial_id, 0), "path": str(res.path),
-            "num_timesteps": metrics.get("num_timesteps"),
-            "train_time_s": metrics.get("train_time_s"),
-            "metrics": {k: v for k, v in metrics.items() if "/" in k} if done else {},
-        })
+        status = "ok" if done and res.error is None else ("error" if res.error is not None else "unfinished")
+        trials.append(
+            {
+                "trial_id": trial_id,
+                "seed": cfg.get("seed"),
+                "hyperparams": dict(cfg.get("hyperparams") or {}),
+                "env_setting": cfg.get("env_setting"),
+                "status": status,
+                "error": None if res.error is None else f"{type(res.error).__name__}: {res.error}",
+                "failures": failures.get(trial_id, 0),
+                "path": str(res.path),
+                "num_timesteps": metrics.get("num_timesteps"),
+                "train_time_s": metrics.get("train_time_s"),
+                "metrics": {k: v for k, v in metrics.items() if "/" in k} if done else {},
+            }
+        )
     summary = summarize(spec, trials, baselines, exp, command)
     write_outputs(summary, exp)
     return summary

@@ -18,8 +18,19 @@ from vibrobot_env.files import deep_merge, find_file, read_yaml
 
 __all__ = ["SweepSpec", "config_label", "load_sweep", "parse_sweep", "read_sweep_file"]
 
-_TOP_KEYS = {"name", "hyperparams", "env_id", "n_timesteps", "seeds", "grid", "env_settings",
-             "train", "benchmark", "resources", "failure"}
+_TOP_KEYS = {
+    "name",
+    "hyperparams",
+    "env_id",
+    "n_timesteps",
+    "seeds",
+    "grid",
+    "env_settings",
+    "train",
+    "benchmark",
+    "resources",
+    "failure",
+}
 _TRAIN_KEYS = {"eval_freq": 0, "n_eval_episodes": 8, "checkpoint_freq": 0, "threads": 1}
 _BENCH_KEYS = {"suite", "baselines"}
 _RESOURCE_KEYS = {"cpus_per_trial", "max_concurrent"}
@@ -53,16 +64,20 @@ class SweepSpec:
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> SweepSpec:
         data = dict(data)
-        if not data.pop("faults", None):   # empty in folders written before the hook moved to tests/
+        if not data.pop("faults", None):  # empty in folders written before the hook moved to tests/
             return cls(**data)
-        raise ValueError("this sweep was started with fault injection in its spec, which sweep "
-                         "files no longer accept (see tests/sweep_faults.py)")
+        raise ValueError(
+            "this sweep was started with fault injection in its spec, which sweep "
+            "files no longer accept (see tests/sweep_faults.py)"
+        )
 
     # ------------------------------------------------------------------ trials
     def hyperparam_combos(self) -> list[dict[str, Any]]:
         keys = list(self.grid)
-        return [dict(zip(keys, values, strict=True))
-                for values in itertools.product(*(self.grid[k] for k in keys))]
+        return [
+            dict(zip(keys, values, strict=True))
+            for values in itertools.product(*(self.grid[k] for k in keys))
+        ]
 
     @property
     def n_trials(self) -> int:
@@ -79,9 +94,12 @@ class SweepSpec:
         """The :class:`agents.rl.Hyperparams` of one trial."""
         from agents.rl.hyperparams import parse_hyperparams
 
-        return parse_hyperparams(self.trial_entry(hyperparams), base_dir=self.base_dir,
-                                 env_config=self.env_configs[env_setting],
-                                 source=self.hyperparams_source)
+        return parse_hyperparams(
+            self.trial_entry(hyperparams),
+            base_dir=self.base_dir,
+            env_config=self.env_configs[env_setting],
+            source=self.hyperparams_source,
+        )
 
     def make_suite(self) -> Any:
         from agents.evaluation.suite import Group, Suite
@@ -109,8 +127,9 @@ def _mapping(value: Any, what: str, allowed: set[str] | None = None) -> dict[str
     if allowed is not None:
         unknown = set(value) - allowed
         if unknown:
-            raise ValueError(f"unknown sweep key(s) {sorted(what + '.' + k for k in unknown)}; "
-                             f"known: {sorted(allowed)}")
+            raise ValueError(
+                f"unknown sweep key(s) {sorted(what + '.' + k for k in unknown)}; known: {sorted(allowed)}"
+            )
     return dict(value)
 
 
@@ -122,13 +141,15 @@ def _suite_dict(value: Any, base_dir: Path) -> dict[str, Any]:
     elif isinstance(value, str):
         suite = load_suite(value, base_dir)
     else:
-        raise ValueError(f"sweep key 'benchmark.suite' must be 'default', 'quick' or a suite "
-                         f"YAML path, got {value!r}")
+        raise ValueError(
+            f"sweep key 'benchmark.suite' must be 'default', 'quick' or a suite YAML path, got {value!r}"
+        )
     return dataclasses.asdict(suite)
 
 
-def _hyperparams_entry(hp: Any, base: Path, env_id: str, source: str | None
-                       ) -> tuple[dict[str, Any], Path, str]:
+def _hyperparams_entry(
+    hp: Any, base: Path, env_id: str, source: str | None
+) -> tuple[dict[str, Any], Path, str]:
     """(zoo entry, its base folder, its source) of the sweep key ``hyperparams``: a zoo file
     (relative to the sweep file, or the name of one in agents/configs/ppo/) or an entry."""
     if isinstance(hp, str):
@@ -148,10 +169,14 @@ def _hyperparams_entry(hp: Any, base: Path, env_id: str, source: str | None
 def _seeds(seeds: Any) -> list[int]:
     if isinstance(seeds, int) and not isinstance(seeds, bool):
         seeds = list(range(seeds))
-    if (not isinstance(seeds, list) or not seeds
-            or not all(isinstance(s, int) and not isinstance(s, bool) for s in seeds)):
-        raise ValueError(f"sweep key 'seeds' must be a positive integer or a non-empty list of "
-                         f"integers, got {seeds!r}")
+    if (
+        not isinstance(seeds, list)
+        or not seeds
+        or not all(isinstance(s, int) and not isinstance(s, bool) for s in seeds)
+    ):
+        raise ValueError(
+            f"sweep key 'seeds' must be a positive integer or a non-empty list of integers, got {seeds!r}"
+        )
     if len(set(seeds)) != len(seeds):
         raise ValueError(f"sweep key 'seeds' has duplicates: {seeds!r}")
     return list(seeds)
@@ -161,8 +186,10 @@ def _grid(value: Any) -> dict[str, list[Any]]:
     grid = _mapping(value, "grid")
     for key, values in grid.items():
         if key in ("env_kwargs", "n_timesteps"):
-            raise ValueError(f"sweep key 'grid.{key}': use "
-                             f"{'env_settings' if key == 'env_kwargs' else 'n_timesteps'} instead")
+            raise ValueError(
+                f"sweep key 'grid.{key}': use "
+                f"{'env_settings' if key == 'env_kwargs' else 'n_timesteps'} instead"
+            )
         if not isinstance(values, list) or not values:
             raise ValueError(f"sweep key 'grid.{key}' must be a non-empty list, got {values!r}")
     return grid
@@ -195,12 +222,12 @@ def _train(value: Any) -> dict[str, int]:
 def _baselines(value: Any) -> list[str]:
     baselines = ["averaged", "feedback"] if value is None else value
     if not isinstance(baselines, list) or not all(isinstance(b, str) for b in baselines):
-        raise ValueError(f"sweep key 'benchmark.baselines' must be a list of names, got "
-                         f"{baselines!r}")
+        raise ValueError(f"sweep key 'benchmark.baselines' must be a list of names, got {baselines!r}")
     bad = [b for b in baselines if b not in BASELINE_NAMES]
     if bad:
-        raise ValueError(f"sweep key 'benchmark.baselines': unknown policy name(s) {bad}; "
-                         f"known: {sorted(BASELINE_NAMES)}")
+        raise ValueError(
+            f"sweep key 'benchmark.baselines': unknown policy name(s) {bad}; known: {sorted(BASELINE_NAMES)}"
+        )
     return list(baselines)
 
 
@@ -210,14 +237,16 @@ def _resources(res: dict[str, Any], fail: dict[str, Any]) -> tuple[float, int | 
     if not cpus > 0:
         raise ValueError(f"sweep key 'resources.cpus_per_trial' must be > 0, got {cpus!r}")
     max_conc = res.get("max_concurrent")
-    if max_conc is not None and (isinstance(max_conc, bool) or not isinstance(max_conc, int)
-                                 or max_conc < 1):
-        raise ValueError(f"sweep key 'resources.max_concurrent' must be null or an integer >= 1, "
-                         f"got {max_conc!r}")
+    if max_conc is not None and (isinstance(max_conc, bool) or not isinstance(max_conc, int) or max_conc < 1):
+        raise ValueError(
+            f"sweep key 'resources.max_concurrent' must be null or an integer >= 1, got {max_conc!r}"
+        )
     max_failures = fail.get("max_failures", 2)
     if isinstance(max_failures, bool) or not isinstance(max_failures, int) or max_failures < -1:
-        raise ValueError(f"sweep key 'failure.max_failures' must be an integer >= -1 (-1: retry "
-                         f"forever), got {max_failures!r}")
+        raise ValueError(
+            f"sweep key 'failure.max_failures' must be an integer >= -1 (-1: retry "
+            f"forever), got {max_failures!r}"
+        )
     return cpus, max_conc, max_failures
 
 
@@ -240,9 +269,11 @@ def _env_configs(settings: Any, base_env: dict[str, Any], base: Path) -> dict[st
         except ValueError as err:
             raise ValueError(f"sweep key 'env_settings.{sname}': {err}") from None
         if plant_params(cfg) != nominal:
-            raise ValueError(f"sweep key 'env_settings.{sname}' changes the nominal plant: the "
-                             "benchmark and the PPO velocity normalisation are defined on the "
-                             "prototype; vary the plant with domain_randomization instead")
+            raise ValueError(
+                f"sweep key 'env_settings.{sname}' changes the nominal plant: the "
+                "benchmark and the PPO velocity normalisation are defined on the "
+                "prototype; vary the plant with domain_randomization instead"
+            )
         out[str(sname)] = cfg
     return out
 
@@ -250,13 +281,19 @@ def _env_configs(settings: Any, base_env: dict[str, Any], base: Path) -> dict[st
 def _experiment_name(name: Any) -> str:
     """The experiment folder name: letters, digits, ``.``, ``_``, ``-`` (not leading ``.``)."""
     if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z0-9_-][A-Za-z0-9._-]*", name):
-        raise ValueError("sweep key 'name' (the experiment folder name) must be a string of "
-                         f"letters, digits, '.', '_' and '-', got {name!r}")
+        raise ValueError(
+            "sweep key 'name' (the experiment folder name) must be a string of "
+            f"letters, digits, '.', '_' and '-', got {name!r}"
+        )
     return name
 
 
-def parse_sweep(data: dict[str, Any], base_dir: str | os.PathLike[str] = ".",
-                name: str = "sweep", source: str | None = None) -> SweepSpec:
+def parse_sweep(
+    data: dict[str, Any],
+    base_dir: str | os.PathLike[str] = ".",
+    name: str = "sweep",
+    source: str | None = None,
+) -> SweepSpec:
     """Validate a sweep mapping (the content of a sweep file) and resolve its paths.
 
     Raises ``ValueError`` naming the offending key.  Parses every trial's hyperparameters
@@ -272,21 +309,30 @@ def parse_sweep(data: dict[str, Any], base_dir: str | os.PathLike[str] = ".",
         raise ValueError(f"unknown sweep key(s) {sorted(unknown)}; known: {sorted(_TOP_KEYS)}")
     base = Path(base_dir).resolve()
     env_id = str(data.get("env_id", ENV_ID))
-    entry, hp_dir, hp_source = _hyperparams_entry(data.get("hyperparams", "vibrobot"),
-                                                  base, env_id, source)
+    entry, hp_dir, hp_source = _hyperparams_entry(data.get("hyperparams", "vibrobot"), base, env_id, source)
     bench = _mapping(data.get("benchmark"), "benchmark", _BENCH_KEYS)
     cpus, max_conc, max_failures = _resources(
         _mapping(data.get("resources"), "resources", _RESOURCE_KEYS),
-        _mapping(data.get("failure"), "failure", _FAILURE_KEYS))
-    spec = SweepSpec(name=_experiment_name(data.get("name", name)), entry=entry,
-                     base_dir=str(hp_dir),
-                     hyperparams_source=hp_source, env_id=env_id, seeds=_seeds(data.get("seeds", [0])),
-                     grid=_grid(data.get("grid")), env_configs={},
-                     suite=_suite_dict(bench.get("suite"), base),
-                     baselines=_baselines(bench.get("baselines")),
-                     n_timesteps=_n_timesteps(data.get("n_timesteps")),
-                     train=_train(data.get("train")), cpus_per_trial=cpus,
-                     max_concurrent=max_conc, max_failures=max_failures, source=source)
+        _mapping(data.get("failure"), "failure", _FAILURE_KEYS),
+    )
+    spec = SweepSpec(
+        name=_experiment_name(data.get("name", name)),
+        entry=entry,
+        base_dir=str(hp_dir),
+        hyperparams_source=hp_source,
+        env_id=env_id,
+        seeds=_seeds(data.get("seeds", [0])),
+        grid=_grid(data.get("grid")),
+        env_configs={},
+        suite=_suite_dict(bench.get("suite"), base),
+        baselines=_baselines(bench.get("baselines")),
+        n_timesteps=_n_timesteps(data.get("n_timesteps")),
+        train=_train(data.get("train")),
+        cpus_per_trial=cpus,
+        max_concurrent=max_conc,
+        max_failures=max_failures,
+        source=source,
+    )
     if not spec.name or "/" in spec.name or spec.name.startswith("."):
         raise ValueError(f"sweep key 'name' must be a plain folder name, got {spec.name!r}")
     base_hp = parse_hyperparams(dict(entry), base_dir=hp_dir, source=hp_source)

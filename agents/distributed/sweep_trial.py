@@ -28,13 +28,17 @@ class TrialFailure(RuntimeError):
 
 
 def _metrics_flat(results: dict[str, Any]) -> dict[str, float]:
-    return {f"{group}/{metric}": float(value) for group, block in results.items()
-            for metric, value in block.items()}
+    return {
+        f"{group}/{metric}": float(value)
+        for group, block in results.items()
+        for metric, value in block.items()
+    }
 
 
 def _tune_reporter(tune: Any) -> Callable[..., None]:
     """``report(metrics, model_zip=None)``: report to Tune, with the model (and its
     VecNormalize statistics) as the checkpoint when given."""
+
     def report(metrics: dict[str, Any], model_zip: Path | None = None) -> None:
         if model_zip is None:
             tune.report(metrics)
@@ -66,8 +70,14 @@ def _restore(tune: Any, work: Path) -> tuple[Path | None, Path | None, str | Non
     return None, resume, None if resume is None else resume.name
 
 
-def _train(sp: SweepSpec, config: dict[str, Any], work: Path, resume: Path | None,
-           report: Callable[..., None], trial_id: str) -> tuple[Path, dict[str, Any]]:
+def _train(
+    sp: SweepSpec,
+    config: dict[str, Any],
+    work: Path,
+    resume: Path | None,
+    report: Callable[..., None],
+    trial_id: str,
+) -> tuple[Path, dict[str, Any]]:
     """Train the trial's PPO; returns the final model and ``{num_timesteps, train_time_s}``."""
     from agents.rl.callbacks import CheckpointReportCallback
     from agents.rl.training import train
@@ -80,17 +90,25 @@ def _train(sp: SweepSpec, config: dict[str, Any], work: Path, resume: Path | Non
     ppo_dir = work / "ppo"
     every = int(sp.train["checkpoint_freq"])
     # a retry without a checkpoint starts over in the folder of the failed attempt
-    result = train(hp, ppo_dir, seed=int(config["seed"]), resume=resume, overwrite=resume is None,
-                   eval_freq=sp.train["eval_freq"], n_eval_episodes=sp.train["n_eval_episodes"],
-                   checkpoint_freq=every, progress_bar=False, tensorboard=False,
-                   threads=int(sp.train["threads"]),
-                   extra_callbacks=[CheckpointReportCallback(ppo_dir / "checkpoints", every,
-                                                             report_checkpoint)],
-                   references=False, command=f"vibrobot sweep ({sp.name}, trial {trial_id})")
+    result = train(
+        hp,
+        ppo_dir,
+        seed=int(config["seed"]),
+        resume=resume,
+        overwrite=resume is None,
+        eval_freq=sp.train["eval_freq"],
+        n_eval_episodes=sp.train["n_eval_episodes"],
+        checkpoint_freq=every,
+        progress_bar=False,
+        tensorboard=False,
+        threads=int(sp.train["threads"]),
+        extra_callbacks=[CheckpointReportCallback(ppo_dir / "checkpoints", every, report_checkpoint)],
+        references=False,
+        command=f"vibrobot sweep ({sp.name}, trial {trial_id})",
+    )
     if result.interrupted:
         raise TrialFailure(f"training was interrupted at {result.num_timesteps} timesteps")
-    info = {"num_timesteps": result.num_timesteps,
-            "train_time_s": round(time.perf_counter() - t0, 2)}
+    info = {"num_timesteps": result.num_timesteps, "train_time_s": round(time.perf_counter() - t0, 2)}
     final = Path(result.model_path)
     report({"phase": "trained", **info}, final)
     return final, info
@@ -105,16 +123,21 @@ def _benchmark(sp: SweepSpec, final: Path, work: Path) -> tuple[dict[str, Any], 
     core = VibroBotEngine(1, None)
     policy = PPOPolicy.load(final, v_top=core.scales.velocity)
     t1 = time.perf_counter()
-    data, _ = run_benchmark({"ppo": policy}, sp.make_suite(),
-                            command=f"vibrobot sweep ({sp.name})")
+    data, _ = run_benchmark({"ppo": policy}, sp.make_suite(), command=f"vibrobot sweep ({sp.name})")
     (work / "benchmark.json").write_text(json.dumps(data, indent=1))
-    return (data["results"]["ppo"], round(time.perf_counter() - t1, 2),
-            int(policy.meta.get("num_timesteps", 0)))
+    return (
+        data["results"]["ppo"],
+        round(time.perf_counter() - t1, 2),
+        int(policy.meta.get("num_timesteps", 0)),
+    )
 
 
-def run_trial(config: dict[str, Any], spec: dict[str, Any],
-              baselines: dict[str, float] | None = None,
-              on_phase: Callable[[str, dict[str, Any]], None] | None = None) -> None:
+def run_trial(
+    config: dict[str, Any],
+    spec: dict[str, Any],
+    baselines: dict[str, float] | None = None,
+    on_phase: Callable[[str, dict[str, Any]], None] | None = None,
+) -> None:
     """The Tune function trainable: train PPO for ``config``, then benchmark it.
 
     ``config`` holds ``seed``, ``env_setting`` and ``hyperparams`` (one grid point);
@@ -144,8 +167,16 @@ def run_trial(config: dict[str, Any], spec: dict[str, Any],
         on_phase("trained", config)
     results, bench_time, timesteps = _benchmark(sp, final, work)
     metrics = _metrics_flat(results)
-    metrics.update({"phase": "benchmarked", DONE_KEY: True, "restored_from": restored_from,
-                    "num_timesteps": timesteps, "benchmark_time_s": bench_time, **info})
+    metrics.update(
+        {
+            "phase": "benchmarked",
+            DONE_KEY: True,
+            "restored_from": restored_from,
+            "num_timesteps": timesteps,
+            "benchmark_time_s": bench_time,
+            **info,
+        }
+    )
     for name, value in (baselines or {}).items():
         if value:
             metrics[f"ratio_to_{name}"] = metrics["overall/mean_abs_error"] / value

@@ -17,9 +17,14 @@ from typing import Any
 
 #: Names re-exported (lazily: importing the package stays cheap) -> their module.
 _EXPORTS = {
-    "PHASE_CHANGE_TOL": "metrics", "SETTLE_BAND": "metrics", "STEADY_WINDOW": "metrics",
-    "segments": "metrics", "tracking_metrics": "metrics",
-    "Episode": "rollout", "Rollout": "rollout", "rollout": "rollout",
+    "PHASE_CHANGE_TOL": "metrics",
+    "SETTLE_BAND": "metrics",
+    "STEADY_WINDOW": "metrics",
+    "segments": "metrics",
+    "tracking_metrics": "metrics",
+    "Episode": "rollout",
+    "Rollout": "rollout",
+    "rollout": "rollout",
 }
 
 __all__ = sorted(_EXPORTS)

@@ -109,9 +109,9 @@ def velocity_range(suite: Suite) -> tuple[float, tuple[float, float]]:
     return float(sc.velocity), (suite.range_fraction * sc.v_min, suite.range_fraction * sc.v_max)
 
 
-def _run_policy(policy: Any, groups: list[tuple[Group, list[Episode]]], suite: Suite,
-                progress: Any, name: str) -> tuple[dict[str, Any], dict[str, Any],
-                                                   dict[str, Rollout]]:
+def _run_policy(
+    policy: Any, groups: list[tuple[Group, list[Episode]]], suite: Suite, progress: Any, name: str
+) -> tuple[dict[str, Any], dict[str, Any], dict[str, Rollout]]:
     """One policy on every group: (metrics per group + overall, episode records, rollouts)."""
     results: dict[str, Any] = {}
     episodes_out: dict[str, Any] = {}
@@ -127,12 +127,10 @@ def _run_policy(policy: Any, groups: list[tuple[Group, list[Episode]]], suite: S
         episodes_out[group.name] = {
             "label": [e.label for e in episodes],
             "mean_abs_error": [float(x) for x in m["mean_abs_error"]],
-            "params": [{"eps": p.eps, "alpha": p.alpha, "beta": p.beta, "delta": p.delta}
-                       for p in ro.params],
+            "params": [{"eps": p.eps, "alpha": p.alpha, "beta": p.beta, "delta": p.delta} for p in ro.params],
         }
         rollouts[group.name] = ro
-    results["overall"] = {k: _aggregate(k, [results[g.name][k] for g in suite.groups])
-                          for k in METRICS}
+    results["overall"] = {k: _aggregate(k, [results[g.name][k] for g in suite.groups]) for k in METRICS}
     results["overall"]["n_episodes"] = sum(len(e) for _, e in groups)
     return results, episodes_out, rollouts
 
@@ -149,33 +147,51 @@ def _ratios_and_targets(results: dict[str, Any]) -> tuple[dict[str, Any], dict[s
     ref = results.get("averaged")
     if ref is not None:
         for pname, res in results.items():
-            ratios[pname] = {k: (res[k]["mean_abs_error"] / ref[k]["mean_abs_error"]
-                                 if ref[k]["mean_abs_error"] > 0 else None) for k in res}
+            ratios[pname] = {
+                k: (
+                    res[k]["mean_abs_error"] / ref[k]["mean_abs_error"]
+                    if ref[k]["mean_abs_error"] > 0
+                    else None
+                )
+                for k in res
+            }
     targets = {}
     for pname, limit in TARGETS.items():
         r = ratios.get(pname, {}).get("overall")
-        targets[pname] = {"max_ratio": limit, "ratio": r,
-                          "met": None if r is None else bool(r <= limit)}
+        targets[pname] = {"max_ratio": limit, "ratio": r, "met": None if r is None else bool(r <= limit)}
     return ratios, targets
 
 
 def _suite_record(suite: Suite, v_top: float, v_range: tuple[float, float]) -> dict[str, Any]:
     return {
-        "name": suite.name, "source": suite.source, "v_top": v_top,
+        "name": suite.name,
+        "source": suite.source,
+        "v_top": v_top,
         "v_range": [float(v_range[0]), float(v_range[1])],
-        "range_fraction": suite.range_fraction, "settle_band": suite.settle_band,
-        "steady_window": suite.steady_window, "phase_change_tol": suite.phase_change_tol,
+        "range_fraction": suite.range_fraction,
+        "settle_band": suite.settle_band,
+        "steady_window": suite.steady_window,
+        "phase_change_tol": suite.phase_change_tol,
         "seed_base": suite.seed_base,
-        "groups": [{"name": g.name, "kind": g.kind, "description": g.description,
-                    "plant": "randomized" if g.randomized else "nominal",
-                    "n_episodes": g.n_episodes, "steps": g.steps,
-                    "seed_offset": g.seed_offset, "env_overrides": g.env_overrides}
-                   for g in suite.groups],
+        "groups": [
+            {
+                "name": g.name,
+                "kind": g.kind,
+                "description": g.description,
+                "plant": "randomized" if g.randomized else "nominal",
+                "n_episodes": g.n_episodes,
+                "steps": g.steps,
+                "seed_offset": g.seed_offset,
+                "env_overrides": g.env_overrides,
+            }
+            for g in suite.groups
+        ],
     }
 
 
-def run_benchmark(policies: dict[str, Any], suite: Suite | None = None, command: str = "",
-                  progress: Any = None) -> tuple[dict[str, Any], dict[str, dict[str, Rollout]]]:
+def run_benchmark(
+    policies: dict[str, Any], suite: Suite | None = None, command: str = "", progress: Any = None
+) -> tuple[dict[str, Any], dict[str, dict[str, Rollout]]]:
     """Run every policy on every group; returns ``(results JSON dict, rollouts)``.
 
     ``policies`` maps names to objects with the SB3 ``predict`` interface.  ``progress``, if
@@ -192,9 +208,9 @@ def run_benchmark(policies: dict[str, Any], suite: Suite | None = None, command:
     for pname, policy in policies.items():
         t_p = time.perf_counter()
         results[pname], episodes_out[pname], rollouts[pname] = _run_policy(
-            policy, groups, suite, progress, pname)
-        pol_info[pname] = {"description": repr(policy),
-                           "wall_time_s": round(time.perf_counter() - t_p, 3)}
+            policy, groups, suite, progress, pname
+        )
+        pol_info[pname] = {"description": repr(policy), "wall_time_s": round(time.perf_counter() - t_p, 3)}
     ratios, targets = _ratios_and_targets(results)
     out = {
         "schema": "vibrobot-benchmark",

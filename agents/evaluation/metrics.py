@@ -29,9 +29,12 @@ def segments(target: NDArray[np.float64]) -> list[tuple[int, int]]:
     return list(itertools.pairwise(bounds))
 
 
-def tracking_metrics(ro: Rollout, settle_band: float = SETTLE_BAND,
-                     steady_window: int = STEADY_WINDOW,
-                     phase_tol: float = PHASE_CHANGE_TOL) -> dict[str, NDArray[np.float64]]:
+def tracking_metrics(
+    ro: Rollout,
+    settle_band: float = SETTLE_BAND,
+    steady_window: int = STEADY_WINDOW,
+    phase_tol: float = PHASE_CHANGE_TOL,
+) -> dict[str, NDArray[np.float64]]:
     """Per-episode metrics (arrays of length N); see :mod:`agents.evaluation.benchmark` for definitions."""
     err = np.abs(ro.velocity - ro.target) / ro.v_top
     n, t_steps = err.shape

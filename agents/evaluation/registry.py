@@ -14,8 +14,7 @@ from typing import Any
 __all__ = ["BASELINE_NAMES", "POLICY_NAMES", "standard_policies"]
 
 #: Every policy name, in the benchmark's order.
-POLICY_NAMES = ("averaged", "exact_map", "feedback", "feedback_averaged", "ppo", "random",
-                "constant")
+POLICY_NAMES = ("averaged", "exact_map", "feedback", "feedback_averaged", "ppo", "random", "constant")
 #: The policies that need no trained model (all but ``ppo``).
 BASELINE_NAMES = tuple(n for n in POLICY_NAMES if n != "ppo")
 
@@ -48,8 +47,9 @@ def _makers(ppo_path: str | os.PathLike[str] | None, seed: int) -> dict[str, Cal
     return makers
 
 
-def standard_policies(ppo_path: str | os.PathLike[str] | None = None,
-                      include: list[str] | None = None, seed: int = 0) -> dict[str, Any]:
+def standard_policies(
+    ppo_path: str | os.PathLike[str] | None = None, include: list[str] | None = None, seed: int = 0
+) -> dict[str, Any]:
     """The benchmark's policies for the nominal prototype env: averaged, exact_map, feedback,
     feedback_averaged (feedback on the averaged-model feedforward), ppo (if ``ppo_path`` is
     given), random, constant.  ``include`` selects a subset by name (``ValueError`` for a

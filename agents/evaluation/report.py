@@ -18,12 +18,23 @@ def results_table(data: dict[str, Any]) -> Any:
     from rich.table import Table
 
     suite = data["suite"]
-    table = Table(title=f"vibrobot benchmark '{suite['name']}' (v_top = {suite['v_top']:.3f}; "
-                  f"errors / v_top; settling band {suite['settle_band']:g})")
-    for col, just in (("policy", "left"), ("group", "left"), ("mean |e|", "right"),
-                      ("x averaged", "right"), ("steady |e|", "right"), ("settle t", "right"),
-                      ("settled", "right"), ("changes", "right"), ("sign flips", "right"),
-                      ("collisions", "right"), ("max |x2-x1|", "right")):
+    table = Table(
+        title=f"vibrobot benchmark '{suite['name']}' (v_top = {suite['v_top']:.3f}; "
+        f"errors / v_top; settling band {suite['settle_band']:g})"
+    )
+    for col, just in (
+        ("policy", "left"),
+        ("group", "left"),
+        ("mean |e|", "right"),
+        ("x averaged", "right"),
+        ("steady |e|", "right"),
+        ("settle t", "right"),
+        ("settled", "right"),
+        ("changes", "right"),
+        ("sign flips", "right"),
+        ("collisions", "right"),
+        ("max |x2-x1|", "right"),
+    ):
         table.add_column(col, justify=just)
     groups = [g["name"] for g in suite["groups"]] + ["overall"]
     for pi, (pname, res) in enumerate(data["results"].items()):
@@ -31,21 +42,34 @@ def results_table(data: dict[str, Any]) -> Any:
             r = res[gname]
             ratio = data["ratio_to_averaged"].get(pname, {}).get(gname)
             style = "bold" if gname == "overall" else None
-            table.add_row(pname if gi == 0 else "", gname, f"{r['mean_abs_error']:.4f}",
-                          "" if ratio is None else f"{ratio:.2f}",
-                          f"{r['steady_state_error']:.4f}", f"{r['settling_time']:.0f}",
-                          f"{100 * r['settled_fraction']:.0f}%", f"{r['control_changes']:.1f}",
-                          f"{r['sign_changes']:.1f}", f"{r['collisions']:.0f}",
-                          f"{r['max_deflection']:.1f}", style=style,
-                          end_section=gi == len(groups) - 1 and pi < len(data["results"]) - 1)
+            table.add_row(
+                pname if gi == 0 else "",
+                gname,
+                f"{r['mean_abs_error']:.4f}",
+                "" if ratio is None else f"{ratio:.2f}",
+                f"{r['steady_state_error']:.4f}",
+                f"{r['settling_time']:.0f}",
+                f"{100 * r['settled_fraction']:.0f}%",
+                f"{r['control_changes']:.1f}",
+                f"{r['sign_changes']:.1f}",
+                f"{r['collisions']:.0f}",
+                f"{r['max_deflection']:.1f}",
+                style=style,
+                end_section=gi == len(groups) - 1 and pi < len(data["results"]) - 1,
+            )
     return table
 
 
 #: Display names of the registry's policies in the README table.
-DISPLAY_NAMES = {"averaged": "AveragedModelController", "exact_map": "ExactMapController",
-                 "feedback": "FeedbackController",
-                 "feedback_averaged": "FeedbackController, averaged feedforward",
-                 "ppo": "PPO (pretrained)", "random": "RandomPolicy", "constant": "ConstantPolicy"}
+DISPLAY_NAMES = {
+    "averaged": "AveragedModelController",
+    "exact_map": "ExactMapController",
+    "feedback": "FeedbackController",
+    "feedback_averaged": "FeedbackController, averaged feedforward",
+    "ppo": "PPO (pretrained)",
+    "random": "RandomPolicy",
+    "constant": "ConstantPolicy",
+}
 
 
 def markdown_table(data: dict[str, Any]) -> str:
@@ -53,9 +77,16 @@ def markdown_table(data: dict[str, Any]) -> str:
     state error, control changes per episode, collisions and the largest spring deflection."""
     groups = [g["name"] for g in data["suite"]["groups"]]
     ratio_keys = [k for k in ("ratio_to_averaged", "ratio_to_oracle") if k in data]
-    head = ["policy", *groups, "overall",
-            *(("× averaged" if k == "ratio_to_averaged" else "× oracle") for k in ratio_keys),
-            "steady-state error", "control changes / episode", "collisions", r"max \|x2 − x1\|"]
+    head = [
+        "policy",
+        *groups,
+        "overall",
+        *(("× averaged" if k == "ratio_to_averaged" else "× oracle") for k in ratio_keys),
+        "steady-state error",
+        "control changes / episode",
+        "collisions",
+        r"max \|x2 − x1\|",
+    ]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for name, res in data["results"].items():
         cells = [DISPLAY_NAMES.get(name, name)]
@@ -64,14 +95,19 @@ def markdown_table(data: dict[str, Any]) -> str:
             r = data[key].get(name, {}).get("overall")
             cells.append("" if r is None else f"{r:.2f}")
         o = res["overall"]
-        cells += [f"{o['steady_state_error']:.3f}", f"{o['control_changes']:.1f}",
-                  f"{o['collisions']:.0f}", f"{o['max_deflection']:.1f} l"]
+        cells += [
+            f"{o['steady_state_error']:.3f}",
+            f"{o['control_changes']:.1f}",
+            f"{o['collisions']:.0f}",
+            f"{o['max_deflection']:.1f} l",
+        ]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
-def plot_results(rollouts: dict[str, dict[str, Rollout]], data: dict[str, Any],
-                 out_dir: str | Path) -> list[Path]:
+def plot_results(
+    rollouts: dict[str, dict[str, Rollout]], data: dict[str, Any], out_dir: str | Path
+) -> list[Path]:
     """PNG plots: per policy ``velocity_<policy>.png`` (steady velocity vs target for the
     constant groups, velocity and target vs time for the first episodes of the step groups),
     and ``steady_velocity_vs_target.png`` comparing all policies.  Returns the paths written
@@ -108,13 +144,13 @@ def plot_results(rollouts: dict[str, dict[str, Rollout]], data: dict[str, Any],
                 k = min(2, ro.n_episodes)
                 t = np.arange(ro.velocity.shape[1])
                 for i in range(k):
-                    line, = ax.plot(t, ro.velocity[i], lw=1.2, label=f"velocity, episode {i}")
-                    ax.plot(t, ro.target[i], ls="--", lw=1.0, color=line.get_color(),
-                            label=f"target, episode {i}")
+                    (line,) = ax.plot(t, ro.velocity[i], lw=1.2, label=f"velocity, episode {i}")
+                    ax.plot(
+                        t, ro.target[i], ls="--", lw=1.0, color=line.get_color(), label=f"target, episode {i}"
+                    )
                 ax.set_xlabel("control step")
                 ax.set_ylabel("mean velocity per interval")
-            ax.set_title(f"{g['name']} ({g['plant']}): mean |e| = {r['mean_abs_error']:.3f}",
-                         fontsize=10)
+            ax.set_title(f"{g['name']} ({g['plant']}): mean |e| = {r['mean_abs_error']:.3f}", fontsize=10)
             ax.grid(alpha=0.3)
             ax.legend(fontsize=7)
         for ax in list(axes.flat)[n:]:

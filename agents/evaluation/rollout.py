@@ -97,8 +97,13 @@ class Rollout:
         return self.velocity.shape[0]
 
 
-def rollout(policy: Any, episodes: list[Episode], config: dict[str, Any] | None = None,
-            steps: int | None = None, deterministic: bool = True) -> Rollout:
+def rollout(
+    policy: Any,
+    episodes: list[Episode],
+    config: dict[str, Any] | None = None,
+    steps: int | None = None,
+    deterministic: bool = True,
+) -> Rollout:
     """Run ``policy`` on ``episodes`` of the env ``config`` (its ``max_episode_steps`` unless
     ``steps`` is given), all at once.  ``policy`` has the SB3 ``predict`` interface; its state is
     threaded through and reset at the start (``episode_start`` True on the first step only).
@@ -116,16 +121,27 @@ def rollout(policy: Any, episodes: list[Episode], config: dict[str, Any] | None 
     for i, ep in enumerate(episodes):
         core.reset_one(i, seed=ep.seed, options=ep.options())
     obs = core.obs.copy()
-    rec = {k: np.zeros((n, t_steps)) for k in ("velocity", "target", "phase_command", "phase",
-                                                "sign", "time", "amplitude", "stuck", "reward",
-                                                "deflection")}
+    rec = {
+        k: np.zeros((n, t_steps))
+        for k in (
+            "velocity",
+            "target",
+            "phase_command",
+            "phase",
+            "sign",
+            "time",
+            "amplitude",
+            "stuck",
+            "reward",
+            "deflection",
+        )
+    }
     terminal_event = np.zeros(n, dtype=np.int64)
     terminal_step = np.full(n, -1, dtype=np.int64)
     state = None
     starts = np.ones(n, dtype=np.bool_)
     for k in range(t_steps):
-        actions, state = policy.predict(obs, state=state, episode_start=starts,
-                                        deterministic=deterministic)
+        actions, state = policy.predict(obs, state=state, episode_start=starts, deterministic=deterministic)
         starts = np.zeros(n, dtype=np.bool_)
         acts = check_action(np.asarray(actions, dtype=np.float64).reshape(n, 2), n)
         ended = terminal_step >= 0
@@ -135,8 +151,9 @@ def rollout(policy: Any, episodes: list[Episode], config: dict[str, Any] | None 
         terminal_event[hit] = core.outputs[hit, O_TERMINAL_EVENT].astype(np.int64)
         terminal_step[hit] = k
         rec["velocity"][:, k] = np.where(ended, 0.0, info["mean_velocity"])
-        rec["target"][:, k] = np.where(ended, core.targets[:, min(k, core.targets.shape[1] - 1)],
-                                       info["target"])
+        rec["target"][:, k] = np.where(
+            ended, core.targets[:, min(k, core.targets.shape[1] - 1)], info["target"]
+        )
         rec["deflection"][:, k] = info["deflection"]
         rec["phase_command"][:, k] = core.outputs[:, O_PHASE_COMMAND]
         rec["phase"][:, k] = info["phase_shift"]
@@ -147,6 +164,12 @@ def rollout(policy: Any, episodes: list[Episode], config: dict[str, Any] | None 
         rec["reward"][:, k] = rewards
     wall = _time.perf_counter() - t0
     rec["sign"] = rec["sign"].astype(np.int64)
-    return Rollout(**rec, terminal_event=terminal_event, terminal_step=terminal_step,
-                   params=list(core.episode_params), v_top=float(core.scales.velocity),
-                   wall_time=wall, episodes=list(episodes))
+    return Rollout(
+        **rec,
+        terminal_event=terminal_event,
+        terminal_step=terminal_step,
+        params=list(core.episode_params),
+        v_top=float(core.scales.velocity),
+        wall_time=wall,
+        episodes=list(episodes),
+    )

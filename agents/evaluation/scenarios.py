@@ -31,14 +31,20 @@ __all__ = ["BENCHMARK_SEED", "EVAL_SEED", "TUNING_SEED", "constant_episodes", "s
 
 def constant_episodes(targets, seed: int, label: str = "constant") -> list[Episode]:
     """One episode per constant target; episode ``j`` is reset with ``seed + j``."""
-    return [Episode(float(v), seed + j, label=f"{label} {float(v):+.2f}")
-            for j, v in enumerate(targets)]
+    return [Episode(float(v), seed + j, label=f"{label} {float(v):+.2f}") for j, v in enumerate(targets)]
 
 
-def step_episodes(n: int, seed: int, v_range: tuple[float, float], steps: int,
-                  n_changes: int = 3, reversal_probability: float = 0.5,
-                  min_hold: int | None = None, fixed: list[list[float]] | None = None,
-                  label: str = "steps") -> list[Episode]:
+def step_episodes(
+    n: int,
+    seed: int,
+    v_range: tuple[float, float],
+    steps: int,
+    n_changes: int = 3,
+    reversal_probability: float = 0.5,
+    min_hold: int | None = None,
+    fixed: list[list[float]] | None = None,
+    label: str = "steps",
+) -> list[Episode]:
     """``n`` piecewise-constant schedules of ``n_changes + 1`` equal holds.
 
     The first ``len(fixed)`` schedules are the given value lists (e.g. full speed forwards ->
@@ -60,9 +66,7 @@ def step_episodes(n: int, seed: int, v_range: tuple[float, float], steps: int,
         if j < len(fixed):
             values = [float(x) for x in fixed[j]]
         else:
-            values = random_step_values(rng, n_changes + 1, lo, hi, reversal_probability,
-                                        min_gap=gap)
+            values = random_step_values(rng, n_changes + 1, lo, hi, reversal_probability, min_gap=gap)
         sched = [(k * hold, v) for k, v in enumerate(values)]
-        out.append(Episode(sched, seed + j,
-                           label=f"{label} " + " > ".join(f"{v:+.2f}" for v in values)))
+        out.append(Episode(sched, seed + j, label=f"{label} " + " > ".join(f"{v:+.2f}" for v in values)))
     return out

@@ -12,8 +12,16 @@ __all__ = ["JSON_SCHEMA", "METRICS", "METRIC_AGGREGATES", "SCHEMA_VERSION", "val
 
 SCHEMA_VERSION = 2  # 2: VibroBot-v1, collisions and max_deflection
 #: Metrics reported per policy and group (see :mod:`agents.evaluation.benchmark`).
-METRICS = ("mean_abs_error", "steady_state_error", "settling_time", "settled_fraction",
-           "control_changes", "sign_changes", "collisions", "max_deflection")
+METRICS = (
+    "mean_abs_error",
+    "steady_state_error",
+    "settling_time",
+    "settled_fraction",
+    "control_changes",
+    "sign_changes",
+    "collisions",
+    "max_deflection",
+)
 #: How a metric goes from episodes to a group and from groups to "overall": the mean, except
 #: ``collisions`` (episodes that ended at the envelope: a count) and ``max_deflection`` (the
 #: largest |x2 - x1| in units of l).
@@ -21,17 +29,30 @@ METRIC_AGGREGATES = {"collisions": "sum", "max_deflection": "max"}
 
 _NUM = {"type": "number"}
 _NUM_OR_NULL = {"type": ["number", "null"]}
-_METRIC_BLOCK = {"type": "object",
-                 "required": [*METRICS, "n_episodes"],
-                 "properties": {**{m: _NUM for m in METRICS}, "n_episodes": {"type": "integer"}}}
+_METRIC_BLOCK = {
+    "type": "object",
+    "required": [*METRICS, "n_episodes"],
+    "properties": {**{m: _NUM for m in METRICS}, "n_episodes": {"type": "integer"}},
+}
 
 #: JSON Schema (draft 2020-12) of the benchmark output.
 JSON_SCHEMA: dict[str, Any] = {
     "$schema": "https://json-schema.org/draft/2020-12/schema",
     "title": "vibrobot benchmark results",
     "type": "object",
-    "required": ["schema", "schema_version", "created", "command", "wall_time_s", "suite",
-                 "policies", "results", "ratio_to_averaged", "targets", "episodes"],
+    "required": [
+        "schema",
+        "schema_version",
+        "created",
+        "command",
+        "wall_time_s",
+        "suite",
+        "policies",
+        "results",
+        "ratio_to_averaged",
+        "targets",
+        "episodes",
+    ],
     "properties": {
         "schema": {"const": "vibrobot-benchmark"},
         "schema_version": {"const": SCHEMA_VERSION},
@@ -40,34 +61,71 @@ JSON_SCHEMA: dict[str, Any] = {
         "wall_time_s": _NUM,
         "suite": {
             "type": "object",
-            "required": ["name", "v_top", "v_range", "range_fraction", "settle_band",
-                         "steady_window", "phase_change_tol", "seed_base", "groups"],
+            "required": [
+                "name",
+                "v_top",
+                "v_range",
+                "range_fraction",
+                "settle_band",
+                "steady_window",
+                "phase_change_tol",
+                "seed_base",
+                "groups",
+            ],
             "properties": {
                 "name": {"type": "string"},
                 "v_top": _NUM,
                 "v_range": {"type": "array", "items": _NUM, "minItems": 2, "maxItems": 2},
-                "groups": {"type": "array", "items": {
-                    "type": "object",
-                    "required": ["name", "kind", "plant", "n_episodes", "steps", "seed_offset"],
-                    "properties": {"kind": {"enum": ["constant", "steps"]},
-                                   "plant": {"enum": ["nominal", "randomized"]},
-                                   "n_episodes": {"type": "integer"},
-                                   "steps": {"type": "integer"}}}},
+                "groups": {
+                    "type": "array",
+                    "items": {
+                        "type": "object",
+                        "required": ["name", "kind", "plant", "n_episodes", "steps", "seed_offset"],
+                        "properties": {
+                            "kind": {"enum": ["constant", "steps"]},
+                            "plant": {"enum": ["nominal", "randomized"]},
+                            "n_episodes": {"type": "integer"},
+                            "steps": {"type": "integer"},
+                        },
+                    },
+                },
             },
         },
-        "policies": {"type": "object", "additionalProperties": {
-            "type": "object", "required": ["description", "wall_time_s"]}},
-        "results": {"type": "object", "additionalProperties": {
-            "type": "object", "required": ["overall"], "additionalProperties": _METRIC_BLOCK}},
-        "ratio_to_averaged": {"type": "object", "additionalProperties": {
-            "type": "object", "additionalProperties": _NUM_OR_NULL}},
-        "targets": {"type": "object", "additionalProperties": {
-            "type": "object", "required": ["max_ratio", "ratio", "met"],
-            "properties": {"max_ratio": _NUM, "ratio": _NUM_OR_NULL,
-                           "met": {"type": ["boolean", "null"]}}}},
-        "episodes": {"type": "object", "additionalProperties": {
-            "type": "object", "additionalProperties": {
-                "type": "object", "required": ["label", "mean_abs_error", "params"]}}},
+        "policies": {
+            "type": "object",
+            "additionalProperties": {"type": "object", "required": ["description", "wall_time_s"]},
+        },
+        "results": {
+            "type": "object",
+            "additionalProperties": {
+                "type": "object",
+                "required": ["overall"],
+                "additionalProperties": _METRIC_BLOCK,
+            },
+        },
+        "ratio_to_averaged": {
+            "type": "object",
+            "additionalProperties": {"type": "object", "additionalProperties": _NUM_OR_NULL},
+        },
+        "targets": {
+            "type": "object",
+            "additionalProperties": {
+                "type": "object",
+                "required": ["max_ratio", "ratio", "met"],
+                "properties": {
+                    "max_ratio": _NUM,
+                    "ratio": _NUM_OR_NULL,
+                    "met": {"type": ["boolean", "null"]},
+                },
+            },
+        },
+        "episodes": {
+            "type": "object",
+            "additionalProperties": {
+                "type": "object",
+                "additionalProperties": {"type": "object", "required": ["label", "mean_abs_error", "params"]},
+            },
+        },
     },
 }
 

@@ -41,8 +41,7 @@ class Group:
 
     def __post_init__(self) -> None:
         if self.kind not in ("constant", "steps"):
-            raise ValueError(f"group {self.name!r}: kind must be 'constant' or 'steps', got "
-                             f"{self.kind!r}")
+            raise ValueError(f"group {self.name!r}: kind must be 'constant' or 'steps', got {self.kind!r}")
         if int(self.n_episodes) < 1 or int(self.steps) < 1:
             raise ValueError(f"group {self.name!r}: n_episodes and steps must be >= 1")
         self.n_episodes, self.steps = int(self.n_episodes), int(self.steps)
@@ -55,19 +54,27 @@ class Group:
     def randomized(self) -> bool:
         return any(v is not None for v in self.config["domain_randomization"].values())
 
-    def episodes(self, v_range: tuple[float, float], seed_base: int = BENCHMARK_SEED
-                 ) -> list[Episode]:
+    def episodes(self, v_range: tuple[float, float], seed_base: int = BENCHMARK_SEED) -> list[Episode]:
         seed = seed_base + self.seed_offset
         lo, hi = v_range
         if self.kind == "constant":
             if self.n_episodes == 1:
                 return constant_episodes([0.5 * hi], seed)
             return constant_episodes(np.linspace(lo, hi, self.n_episodes), seed)
-        fixed = [[hi, lo, 0.5 * hi, 0.5 * lo], [lo, hi, lo / 3, hi / 3],
-                 [hi / 3, hi, hi / 3, 0.0], [lo / 3, lo, 0.0, hi / 3]] if self.fixed else None
+        fixed = (
+            [
+                [hi, lo, 0.5 * hi, 0.5 * lo],
+                [lo, hi, lo / 3, hi / 3],
+                [hi / 3, hi, hi / 3, 0.0],
+                [lo / 3, lo, 0.0, hi / 3],
+            ]
+            if self.fixed
+            else None
+        )
         fixed = [f[: self.n_changes + 1] for f in fixed] if fixed else None
-        return step_episodes(self.n_episodes, seed, v_range, self.steps, self.n_changes,
-                             self.reversal_probability, fixed=fixed)
+        return step_episodes(
+            self.n_episodes, seed, v_range, self.steps, self.n_changes, self.reversal_probability, fixed=fixed
+        )
 
 
 @dataclass
@@ -89,8 +96,7 @@ def default_suite(quick: bool = False) -> Suite:
     return load_suite("quick" if quick else "default")
 
 
-def load_suite(path: str | os.PathLike[str], base_dir: str | os.PathLike[str] | None = None
-               ) -> Suite:
+def load_suite(path: str | os.PathLike[str], base_dir: str | os.PathLike[str] | None = None) -> Suite:
     """Read a suite YAML: a file path (relative to ``base_dir``) or the name of a suite
     shipped in ``agents/configs/benchmark/`` (``default``, ``quick``)."""
     path = find_file(path, "agents", "configs/benchmark", base_dir)
@@ -98,8 +104,11 @@ def load_suite(path: str | os.PathLike[str], base_dir: str | os.PathLike[str] | 
     if not isinstance(data, dict) or not isinstance(data.get("groups"), list) or not data["groups"]:
         raise ValueError(f"benchmark suite {str(path)!r} needs a non-empty list 'groups'")
     groups = [_parse_group(g, path) for g in data["groups"]]
-    top = {k: data[k] for k in ("range_fraction", "settle_band", "steady_window",
-                                "phase_change_tol", "seed_base") if k in data}
+    top = {
+        k: data[k]
+        for k in ("range_fraction", "settle_band", "steady_window", "phase_change_tol", "seed_base")
+        if k in data
+    }
     return Suite(str(data.get("name", path.stem)), groups, **top, source=_source(path))
 
 
@@ -112,8 +121,19 @@ def _source(path: Path) -> str:
     return str(path)
 
 
-_GROUP_KEYS = {"name", "kind", "n_episodes", "steps", "seed_offset", "n_changes",
-               "reversal_probability", "fixed", "env", "env_config", "description"}
+_GROUP_KEYS = {
+    "name",
+    "kind",
+    "n_episodes",
+    "steps",
+    "seed_offset",
+    "n_changes",
+    "reversal_probability",
+    "fixed",
+    "env",
+    "env_config",
+    "description",
+}
 
 
 def _parse_group(g: Any, path: Path) -> Group:
@@ -122,8 +142,10 @@ def _parse_group(g: Any, path: Path) -> Group:
         raise ValueError(f"benchmark suite {str(path)!r}: every group needs a name, got {g!r}")
     unknown = set(g) - _GROUP_KEYS
     if unknown:
-        raise ValueError(f"benchmark suite {str(path)!r}, group {g['name']!r}: unknown "
-                         f"key(s) {sorted(unknown)}; known: {sorted(_GROUP_KEYS)}")
+        raise ValueError(
+            f"benchmark suite {str(path)!r}, group {g['name']!r}: unknown "
+            f"key(s) {sorted(unknown)}; known: {sorted(_GROUP_KEYS)}"
+        )
     env: dict[str, Any] = {}
     if g.get("env_config"):
         env = load_overrides(g["env_config"], path.parent)

@@ -28,6 +28,19 @@ from agents.rl.model_files import (
 from agents.rl.policy import PPOPolicy
 from agents.rl.training import TrainResult, train
 
-__all__ = ["META_NAME", "MODEL_FORMAT_VERSION", "Hyperparams", "PPOPolicy", "TrainResult",
-           "build_metadata", "check_compatible", "load_hyperparams", "load_model",
-           "parse_hyperparams", "read_metadata", "save_model", "train", "vecnormalize_path"]
+__all__ = [
+    "META_NAME",
+    "MODEL_FORMAT_VERSION",
+    "Hyperparams",
+    "PPOPolicy",
+    "TrainResult",
+    "build_metadata",
+    "check_compatible",
+    "load_hyperparams",
+    "load_model",
+    "parse_hyperparams",
+    "read_metadata",
+    "save_model",
+    "train",
+    "vecnormalize_path",
+]

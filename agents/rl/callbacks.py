@@ -14,8 +14,7 @@ from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback,
 from agents.evaluation.scenarios import EVAL_SEED
 from agents.rl.model_files import checkpoint_files
 
-__all__ = ["CheckpointReportCallback", "MetaCheckpointCallback", "SaveBestCallback",
-           "SeededEvalCallback"]
+__all__ = ["CheckpointReportCallback", "MetaCheckpointCallback", "SaveBestCallback", "SeededEvalCallback"]
 
 
 class SeededEvalCallback(EvalCallback):
@@ -29,8 +28,15 @@ class SeededEvalCallback(EvalCallback):
     ``t_start`` is the ``time.perf_counter()`` origin of the logged wall times.
     """
 
-    def __init__(self, *args: Any, eval_seed: int = EVAL_SEED, csv_path: str | None = None,
-                 t_start: float | None = None, history: Any = None, **kwargs: Any):
+    def __init__(
+        self,
+        *args: Any,
+        eval_seed: int = EVAL_SEED,
+        csv_path: str | None = None,
+        t_start: float | None = None,
+        history: Any = None,
+        **kwargs: Any,
+    ):
         super().__init__(*args, **kwargs)
         self.eval_seed = eval_seed
         self.csv_path = csv_path
@@ -53,11 +59,16 @@ class SeededEvalCallback(EvalCallback):
             with open(self.csv_path, "a", newline="") as fh:
                 w = csv.writer(fh)
                 if new:
-                    w.writerow(["timesteps", "wall_time_s", "mean_reward", "std_reward",
-                                "mean_abs_error"])
-                w.writerow([self.num_timesteps, f"{time.perf_counter() - self.t_start:.2f}",
-                            f"{rewards.mean():.6f}", f"{rewards.std():.6f}",
-                            f"{float(np.mean(-rewards / lengths)):.6f}"])
+                    w.writerow(["timesteps", "wall_time_s", "mean_reward", "std_reward", "mean_abs_error"])
+                w.writerow(
+                    [
+                        self.num_timesteps,
+                        f"{time.perf_counter() - self.t_start:.2f}",
+                        f"{rewards.mean():.6f}",
+                        f"{rewards.std():.6f}",
+                        f"{float(np.mean(-rewards / lengths)):.6f}",
+                    ]
+                )
         return ok
 
 

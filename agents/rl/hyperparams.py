@@ -46,14 +46,19 @@ from vibrobot_env.config import make_config
 from vibrobot_env.files import find_file, read_yaml
 from vibrobot_env.registration import ENV_ID
 
-__all__ = ["UNSUPPORTED_ZOO_KEYS", "ZOO_KEYS", "Hyperparams", "env_config_of",
-           "load_hyperparams", "parse_hyperparams"]
+__all__ = [
+    "UNSUPPORTED_ZOO_KEYS",
+    "ZOO_KEYS",
+    "Hyperparams",
+    "env_config_of",
+    "load_hyperparams",
+    "parse_hyperparams",
+]
 
 #: Keys of a zoo hyperparameter entry that are not PPO constructor arguments.
 ZOO_KEYS = ("n_envs", "n_timesteps", "policy", "normalize", "env_kwargs", "policy_kwargs")
 #: Zoo keys that exist but are not supported here (raise instead of being ignored).
-UNSUPPORTED_ZOO_KEYS = ("env_wrapper", "frame_stack", "callback", "vec_env_wrapper",
-                        "eval_env_kwargs")
+UNSUPPORTED_ZOO_KEYS = ("env_wrapper", "frame_stack", "callback", "vec_env_wrapper", "eval_env_kwargs")
 
 
 def _eval_expr(text: str, what: str) -> Any:
@@ -61,11 +66,13 @@ def _eval_expr(text: str, what: str) -> Any:
     from torch import nn
 
     try:
-        return eval(text, {"__builtins__": {}}, {"dict": dict, "nn": nn, "th": torch,
-                                                 "True": True, "False": False, "None": None})
+        return eval(
+            text,
+            {"__builtins__": {}},
+            {"dict": dict, "nn": nn, "th": torch, "True": True, "False": False, "None": None},
+        )
     except Exception as err:
-        raise ValueError(f"hyperparameter {what} = {text!r} is not a valid expression: {err}") \
-            from None
+        raise ValueError(f"hyperparameter {what} = {text!r} is not a valid expression: {err}") from None
 
 
 def _schedule(value: Any, what: str) -> Any:
@@ -74,8 +81,7 @@ def _schedule(value: Any, what: str) -> Any:
             try:
                 start = float(value[4:])
             except ValueError:
-                raise ValueError(f"hyperparameter {what} = {value!r}: expected lin_<float>") \
-                    from None
+                raise ValueError(f"hyperparameter {what} = {value!r}: expected lin_<float>") from None
 
             def linear(progress_remaining: float) -> float:
                 return progress_remaining * start
@@ -85,8 +91,7 @@ def _schedule(value: Any, what: str) -> Any:
         try:
             return float(value)
         except ValueError:
-            raise ValueError(f"hyperparameter {what} = {value!r}: expected a number or "
-                             "lin_<float>") from None
+            raise ValueError(f"hyperparameter {what} = {value!r}: expected a number or lin_<float>") from None
     return value
 
 
@@ -99,17 +104,20 @@ def env_config_of(env_kwargs: Any) -> dict[str, Any]:
         raise ValueError(f"hyperparameter env_kwargs must be a mapping, got {kw!r}")
     if "config_file" in kw:
         ref = kw["config_file"]
-        fix = (f"config: {ref}" if not kw.get("config") else
-               f"config: <the content of {ref}, merged with the config mapping>")
+        fix = (
+            f"config: {ref}"
+            if not kw.get("config")
+            else f"config: <the content of {ref}, merged with the config mapping>"
+        )
         raise ValueError(
             "hyperparameter env_kwargs.config_file is no longer read: rl-zoo passes env_kwargs "
             "to gym.make unchanged and the env has no config_file argument; the env's config "
             "takes a mapping, a YAML path or a packaged config name, so write env_kwargs: "
-            f"{{{fix}}}")
+            f"{{{fix}}}"
+        )
     unknown = sorted(set(kw) - {"config"})
     if unknown:
-        raise ValueError(f"hyperparameter env_kwargs may only hold 'config' (the env config), "
-                         f"got {unknown}")
+        raise ValueError(f"hyperparameter env_kwargs may only hold 'config' (the env config), got {unknown}")
     return make_config(kw.get("config"))
 
 
@@ -127,8 +135,9 @@ class Hyperparams:
     source: str = ""
 
 
-def load_hyperparams(path: str | os.PathLike[str], env_id: str = ENV_ID,
-                     env_config: dict[str, Any] | None = None) -> Hyperparams:
+def load_hyperparams(
+    path: str | os.PathLike[str], env_id: str = ENV_ID, env_config: dict[str, Any] | None = None
+) -> Hyperparams:
     """Read a zoo-style YAML file and parse the entry for ``env_id``.  ``path`` is a file
     path or the name of a file shipped in ``agents/configs/ppo/`` (``vibrobot``,
     ``vibrobot_no_penalty``).
@@ -140,13 +149,16 @@ def load_hyperparams(path: str | os.PathLike[str], env_id: str = ENV_ID,
     data = read_yaml(path, "hyperparameter file")
     if not isinstance(data, dict) or env_id not in data:
         keys = list(data) if isinstance(data, dict) else []
-        raise ValueError(f"hyperparameter file {str(path)!r} has no entry {env_id!r} "
-                         f"(found {keys})")
+        raise ValueError(f"hyperparameter file {str(path)!r} has no entry {env_id!r} (found {keys})")
     return parse_hyperparams(data[env_id], env_config=env_config, source=str(path))
 
 
-def parse_hyperparams(entry: dict[str, Any], base_dir: str | os.PathLike[str] = ".",
-                      env_config: dict[str, Any] | None = None, source: str = "") -> Hyperparams:
+def parse_hyperparams(
+    entry: dict[str, Any],
+    base_dir: str | os.PathLike[str] = ".",
+    env_config: dict[str, Any] | None = None,
+    source: str = "",
+) -> Hyperparams:
     """Parse one zoo entry (see the module docstring).  ``base_dir`` is unused: paths in
     ``env_kwargs.config`` are relative to the working directory, as in ``gym.make`` and
     rl-zoo (the argument is kept for callers that pass it)."""
@@ -158,17 +170,27 @@ def parse_hyperparams(entry: dict[str, Any], base_dir: str | os.PathLike[str] = 
     if bad:
         raise ValueError(f"hyperparameter key(s) {bad} are not supported by vibrobot train")
     if "normalize_kwargs" in entry:
-        raise ValueError("hyperparameter key 'normalize_kwargs' is not an rl-zoo key (the zoo "
-                         "would pass it to PPO); give the VecNormalize arguments in normalize, "
-                         "e.g. normalize: \"dict(norm_obs=True, norm_reward=False)\"")
-    allowed = set(inspect.signature(PPO.__init__).parameters) - {"self", "env", "policy",
-                                                                  "tensorboard_log", "verbose",
-                                                                  "device", "seed",
-                                                                  "_init_setup_model"}
+        raise ValueError(
+            "hyperparameter key 'normalize_kwargs' is not an rl-zoo key (the zoo "
+            "would pass it to PPO); give the VecNormalize arguments in normalize, "
+            'e.g. normalize: "dict(norm_obs=True, norm_reward=False)"'
+        )
+    allowed = set(inspect.signature(PPO.__init__).parameters) - {
+        "self",
+        "env",
+        "policy",
+        "tensorboard_log",
+        "verbose",
+        "device",
+        "seed",
+        "_init_setup_model",
+    }
     unknown = [k for k in entry if k not in ZOO_KEYS and k not in allowed]
     if unknown:
-        raise ValueError(f"unknown hyperparameter key(s) {unknown}; PPO accepts "
-                         f"{sorted(allowed)} plus the zoo keys {list(ZOO_KEYS)}")
+        raise ValueError(
+            f"unknown hyperparameter key(s) {unknown}; PPO accepts "
+            f"{sorted(allowed)} plus the zoo keys {list(ZOO_KEYS)}"
+        )
     try:
         n_envs = int(entry.get("n_envs", 1))
         n_timesteps = int(float(entry.get("n_timesteps", 1e6)))
@@ -205,7 +227,13 @@ def parse_hyperparams(entry: dict[str, Any], base_dir: str | os.PathLike[str] = 
         if not isinstance(pk, dict):
             raise ValueError(f"hyperparameter policy_kwargs must be a mapping, got {pk!r}")
         ppo_kwargs["policy_kwargs"] = pk
-    return Hyperparams(n_envs=n_envs, n_timesteps=n_timesteps,
-                       policy=str(entry.get("policy", "MlpPolicy")), normalize=norm,
-                       env_config=env_config, ppo_kwargs=ppo_kwargs, raw=dict(entry),
-                       source=source)
+    return Hyperparams(
+        n_envs=n_envs,
+        n_timesteps=n_timesteps,
+        policy=str(entry.get("policy", "MlpPolicy")),
+        normalize=norm,
+        env_config=env_config,
+        ppo_kwargs=ppo_kwargs,
+        raw=dict(entry),
+        source=source,
+    )

@@ -38,10 +38,24 @@ from vibrobot_env.envs.layout import OBS_LAYOUT_ALIASES
 from vibrobot_env.files import json_safe
 from vibrobot_env.registration import ENV_ID
 
-__all__ = ["META_NAME", "MODEL_FORMAT", "MODEL_FORMAT_VERSION", "V_TOP_RTOL", "Normalization",
-           "build_metadata", "check_compatible", "checkpoint_files", "load_model",
-           "load_vecnormalize", "normalization_from_metadata", "read_metadata", "save_model",
-           "vecnormalize_from_metadata", "vecnormalize_path", "zip_path"]
+__all__ = [
+    "META_NAME",
+    "MODEL_FORMAT",
+    "MODEL_FORMAT_VERSION",
+    "V_TOP_RTOL",
+    "Normalization",
+    "build_metadata",
+    "check_compatible",
+    "checkpoint_files",
+    "load_model",
+    "load_vecnormalize",
+    "normalization_from_metadata",
+    "read_metadata",
+    "save_model",
+    "vecnormalize_from_metadata",
+    "vecnormalize_path",
+    "zip_path",
+]
 
 META_NAME = "vibrobot_meta.json"
 MODEL_FORMAT = "vibrobot-ppo"
@@ -66,6 +80,7 @@ def zip_path(path: str | os.PathLike[str]) -> Path:
 def checkpoint_files(folder: str | os.PathLike[str]) -> list[Path]:
     """The ``ckpt_<steps>_steps.zip`` checkpoints of a training run in ``folder`` (as written
     by :class:`agents.rl.callbacks.MetaCheckpointCallback`), oldest first."""
+
     def steps(p: Path) -> int:
         try:
             return int(p.name.split("_")[1])
@@ -75,9 +90,15 @@ def checkpoint_files(folder: str | os.PathLike[str]) -> list[Path]:
     return sorted(Path(folder).glob("ckpt_*_steps.zip"), key=steps)
 
 
-def build_metadata(model: Any, env_config: dict[str, Any], v_top: float, amplitude_scale: float,
-                   vecnorm: Any = None, seed: int | None = None,
-                   extra: dict[str, Any] | None = None) -> dict[str, Any]:
+def build_metadata(
+    model: Any,
+    env_config: dict[str, Any],
+    v_top: float,
+    amplitude_scale: float,
+    vecnorm: Any = None,
+    seed: int | None = None,
+    extra: dict[str, Any] | None = None,
+) -> dict[str, Any]:
     """The ``vibrobot_meta.json`` content for ``model`` (see the module docstring)."""
     import stable_baselines3
     import torch
@@ -101,31 +122,36 @@ def build_metadata(model: Any, env_config: dict[str, Any], v_top: float, amplitu
         "num_timesteps": int(getattr(model, "num_timesteps", 0)),
         "seed": seed,
         "normalize": None,
-        "versions": {"stable_baselines3": stable_baselines3.__version__,
-                     "torch": torch.__version__, "numpy": np.__version__,
-                     "python": platform.python_version()},
+        "versions": {
+            "stable_baselines3": stable_baselines3.__version__,
+            "torch": torch.__version__,
+            "numpy": np.__version__,
+            "python": platform.python_version(),
+        },
         "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
     }
     if vecnorm is not None:
         rms, ret = vecnorm.obs_rms, vecnorm.ret_rms
-        meta["normalize"] = {"norm_obs": bool(vecnorm.norm_obs),
-                             "norm_reward": bool(vecnorm.norm_reward),
-                             "clip_obs": float(vecnorm.clip_obs), "epsilon": float(vecnorm.epsilon),
-                             "obs_mean": np.asarray(rms.mean, dtype=float).tolist(),
-                             "obs_var": np.asarray(rms.var, dtype=float).tolist(),
-                             "obs_count": float(rms.count),
-                             "clip_reward": float(vecnorm.clip_reward),
-                             "gamma": float(vecnorm.gamma),
-                             "ret_mean": float(np.asarray(ret.mean).reshape(-1)[0]),
-                             "ret_var": float(np.asarray(ret.var).reshape(-1)[0]),
-                             "ret_count": float(ret.count)}
+        meta["normalize"] = {
+            "norm_obs": bool(vecnorm.norm_obs),
+            "norm_reward": bool(vecnorm.norm_reward),
+            "clip_obs": float(vecnorm.clip_obs),
+            "epsilon": float(vecnorm.epsilon),
+            "obs_mean": np.asarray(rms.mean, dtype=float).tolist(),
+            "obs_var": np.asarray(rms.var, dtype=float).tolist(),
+            "obs_count": float(rms.count),
+            "clip_reward": float(vecnorm.clip_reward),
+            "gamma": float(vecnorm.gamma),
+            "ret_mean": float(np.asarray(ret.mean).reshape(-1)[0]),
+            "ret_var": float(np.asarray(ret.var).reshape(-1)[0]),
+            "ret_count": float(ret.count),
+        }
     if extra:
         meta.update(json_safe(extra))
     return meta
 
 
-def save_model(model: Any, path: str | os.PathLike[str], meta: dict[str, Any],
-               vecnorm: Any = None) -> Path:
+def save_model(model: Any, path: str | os.PathLike[str], meta: dict[str, Any], vecnorm: Any = None) -> Path:
     """Save ``model`` to ``<stem>.zip`` with ``meta`` inside, and ``vecnorm``'s statistics to
     ``<stem>_vecnormalize.pkl``.  Writes go to temporary files first, then are renamed."""
     zpath = zip_path(path)
@@ -158,12 +184,13 @@ def read_metadata(path: str | os.PathLike[str]) -> dict[str, Any]:
                 raise ValueError(f"member {bad!r} fails its CRC check")
             names = zf.namelist()
             if META_NAME not in names:
-                raise ValueError(f"model file {str(zpath)!r} has no {META_NAME}: it was not "
-                                 "saved by vibrobot (agents.rl.model_files.save_model)")
+                raise ValueError(
+                    f"model file {str(zpath)!r} has no {META_NAME}: it was not "
+                    "saved by vibrobot (agents.rl.model_files.save_model)"
+                )
             meta = json.loads(zf.read(META_NAME).decode("utf-8"))
     except (zipfile.BadZipFile, EOFError, OSError, zlib.error) as err:
-        raise ValueError(f"model file {str(zpath)!r} is corrupt or not a model zip: {err}") \
-            from None
+        raise ValueError(f"model file {str(zpath)!r} is corrupt or not a model zip: {err}") from None
     except (json.JSONDecodeError, UnicodeDecodeError) as err:
         raise ValueError(f"model file {str(zpath)!r}: unreadable {META_NAME}: {err}") from None
     except ValueError as err:
@@ -175,19 +202,21 @@ def read_metadata(path: str | os.PathLike[str]) -> dict[str, Any]:
     return meta
 
 
-def check_compatible(meta: dict[str, Any], v_top: float | None = None, source: str = "model"
-                     ) -> None:
+def check_compatible(meta: dict[str, Any], v_top: float | None = None, source: str = "model") -> None:
     """Raise ``ValueError`` if ``meta`` describes another observation layout (or, given
     ``v_top``, another velocity normalisation) than this library's env."""
     from vibrobot_env.envs import layout
 
     if meta.get("format_version") != MODEL_FORMAT_VERSION:
-        raise ValueError(f"{source}: model format version {meta.get('format_version')!r}, this "
-                         f"library reads version {MODEL_FORMAT_VERSION}")
+        raise ValueError(
+            f"{source}: model format version {meta.get('format_version')!r}, this "
+            f"library reads version {MODEL_FORMAT_VERSION}"
+        )
     problems = []
     if meta.get("obs_layout_version") != OBS_LAYOUT_VERSION:
-        problems.append(f"observation layout version {meta.get('obs_layout_version')!r} != "
-                        f"{OBS_LAYOUT_VERSION}")
+        problems.append(
+            f"observation layout version {meta.get('obs_layout_version')!r} != {OBS_LAYOUT_VERSION}"
+        )
     recorded = tuple(meta.get("obs_layout", []))
     if recorded != OBS_LAYOUT and recorded != OBS_LAYOUT_ALIASES.get(OBS_LAYOUT_VERSION):
         problems.append(f"observation components {meta.get('obs_layout')!r} != {list(OBS_LAYOUT)}")
@@ -200,8 +229,7 @@ def check_compatible(meta: dict[str, Any], v_top: float | None = None, source: s
     if list(meta.get("action_shape", [])) != [2]:
         problems.append(f"action shape {meta.get('action_shape')!r} != [2]")
     if problems:
-        raise ValueError(f"{source} was trained on another observation layout: "
-                         + "; ".join(problems))
+        raise ValueError(f"{source} was trained on another observation layout: " + "; ".join(problems))
     if v_top is not None:
         trained = float(meta.get("v_top", math.nan))
         if not (abs(trained - v_top) <= V_TOP_RTOL * abs(v_top)):
@@ -209,11 +237,17 @@ def check_compatible(meta: dict[str, Any], v_top: float | None = None, source: s
                 f"{source} was trained with velocity normalisation v_top = {trained:.6g}, but "
                 f"this env uses v_top = {v_top:.6g}: the observations would be scaled "
                 "differently (was the model trained before vibrobot_env/exact_map.py existed, or "
-                "for another plant?); retrain it")
+                "for another plant?); retrain it"
+            )
 
 
-def load_model(path: str | os.PathLike[str], env: Any = None, device: str = "cpu",
-               v_top: float | None = None, **kwargs: Any):
+def load_model(
+    path: str | os.PathLike[str],
+    env: Any = None,
+    device: str = "cpu",
+    v_top: float | None = None,
+    **kwargs: Any,
+):
     """Load a PPO model saved by :func:`save_model` after checking its metadata; returns
     ``(model, meta)``."""
     from stable_baselines3 import PPO
@@ -225,12 +259,13 @@ def load_model(path: str | os.PathLike[str], env: Any = None, device: str = "cpu
     check_compatible(meta, v_top, source=f"model file {str(zpath)!r}")
     try:
         model = PPO.load(zpath, env=env, device=device, **kwargs)
-    except (ValueError, KeyError, RuntimeError, zipfile.BadZipFile, pickle.UnpicklingError,
-            EOFError) as err:
+    except (ValueError, KeyError, RuntimeError, zipfile.BadZipFile, pickle.UnpicklingError, EOFError) as err:
         raise ValueError(f"model file {str(zpath)!r} is corrupt or incompatible: {err}") from None
     if tuple(model.observation_space.shape) != (OBS_SIZE,):
-        raise ValueError(f"model file {str(zpath)!r} expects observations of shape "
-                         f"{model.observation_space.shape}, not ({OBS_SIZE},)")
+        raise ValueError(
+            f"model file {str(zpath)!r} expects observations of shape "
+            f"{model.observation_space.shape}, not ({OBS_SIZE},)"
+        )
     return model, meta
 
 
@@ -245,26 +280,26 @@ class Normalization:
     epsilon: float
 
     def apply(self, obs: np.ndarray) -> np.ndarray:
-        return np.clip((obs - self.mean) / np.sqrt(self.var + self.epsilon),
-                       -self.clip_obs, self.clip_obs)
+        return np.clip((obs - self.mean) / np.sqrt(self.var + self.epsilon), -self.clip_obs, self.clip_obs)
 
 
-def _stats(norm: dict[str, Any], key: str, shape: tuple[int, ...], source: str,
-           nonneg: bool = False) -> np.ndarray:
+def _stats(
+    norm: dict[str, Any], key: str, shape: tuple[int, ...], source: str, nonneg: bool = False
+) -> np.ndarray:
     try:
         value = np.asarray(norm[key], dtype=np.float64)
     except (KeyError, TypeError, ValueError):
-        raise ValueError(f"{source}: normalization statistics {key!r} are missing or not "
-                         "numbers") from None
+        raise ValueError(f"{source}: normalization statistics {key!r} are missing or not numbers") from None
     if value.shape != shape or not np.all(np.isfinite(value)) or (nonneg and np.any(value < 0)):
-        raise ValueError(f"{source}: normalization statistics {key!r} must be "
-                         f"{'non-negative ' if nonneg else ''}finite numbers of shape {shape}, "
-                         f"got {norm[key]!r}")
+        raise ValueError(
+            f"{source}: normalization statistics {key!r} must be "
+            f"{'non-negative ' if nonneg else ''}finite numbers of shape {shape}, "
+            f"got {norm[key]!r}"
+        )
     return value
 
 
-def normalization_from_metadata(meta: dict[str, Any], source: str = "model"
-                                ) -> Normalization | None:
+def normalization_from_metadata(meta: dict[str, Any], source: str = "model") -> Normalization | None:
     """The observation normalisation recorded in ``meta`` (None when the model was trained
     without observation normalisation); ``ValueError`` if the record is malformed.  Reads the
     JSON metadata only, never the ``*_vecnormalize.pkl`` beside the model."""
@@ -294,9 +329,13 @@ def vecnormalize_from_metadata(meta: dict[str, Any], venv: Any, source: str = "m
     if not isinstance(norm, dict):
         raise ValueError(f"{source} was trained without VecNormalize")
     kw = {k: norm[k] for k in ("clip_obs", "clip_reward", "gamma", "epsilon") if k in norm}
-    vn = VecNormalize(venv, training=True, norm_obs=bool(norm.get("norm_obs", True)),
-                      norm_reward=bool(norm.get("norm_reward", True)),
-                      **{k: float(v) for k, v in kw.items()})
+    vn = VecNormalize(
+        venv,
+        training=True,
+        norm_obs=bool(norm.get("norm_obs", True)),
+        norm_reward=bool(norm.get("norm_reward", True)),
+        **{k: float(v) for k, v in kw.items()},
+    )
     vn.obs_rms.mean = _stats(norm, "obs_mean", (OBS_SIZE,), source)
     vn.obs_rms.var = _stats(norm, "obs_var", (OBS_SIZE,), source, nonneg=True)
     vn.obs_rms.count = float(_stats(norm, "obs_count", (), source, nonneg=True))
@@ -305,8 +344,11 @@ def vecnormalize_from_metadata(meta: dict[str, Any], venv: Any, source: str = "m
         vn.ret_rms.var = _stats(norm, "ret_var", (), source, nonneg=True)
         vn.ret_rms.count = float(_stats(norm, "ret_count", (), source, nonneg=True))
     elif vn.norm_reward:
-        warnings.warn(f"{source} has no reward-normalisation statistics in its metadata "
-                      "(saved by an older version): they restart from scratch", stacklevel=2)
+        warnings.warn(
+            f"{source} has no reward-normalisation statistics in its metadata "
+            "(saved by an older version): they restart from scratch",
+            stacklevel=2,
+        )
     return vn
 
 

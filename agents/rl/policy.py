@@ -26,9 +26,16 @@ class PPOPolicy(BasePolicy):
 
     name = "ppo"
 
-    def __init__(self, model: Any, meta: dict[str, Any], obs_mean: np.ndarray | None = None,
-                 obs_var: np.ndarray | None = None, clip_obs: float = 10.0,
-                 epsilon: float = 1e-8, path: str = ""):
+    def __init__(
+        self,
+        model: Any,
+        meta: dict[str, Any],
+        obs_mean: np.ndarray | None = None,
+        obs_var: np.ndarray | None = None,
+        clip_obs: float = 10.0,
+        epsilon: float = 1e-8,
+        path: str = "",
+    ):
         self.model = model
         self.meta = meta
         self.obs_mean = None if obs_mean is None else np.asarray(obs_mean, dtype=np.float64)
@@ -38,21 +45,20 @@ class PPOPolicy(BasePolicy):
         self.path = path
 
     @classmethod
-    def load(cls, path: str | os.PathLike[str], v_top: float | None = None,
-             device: str = "cpu") -> PPOPolicy:
+    def load(cls, path: str | os.PathLike[str], v_top: float | None = None, device: str = "cpu") -> PPOPolicy:
         zpath = zip_path(path) if not Path(path).exists() else Path(path)
         norm = normalization_from_metadata(read_metadata(zpath), source=f"model {str(zpath)!r}")
         model, meta = load_model(zpath, device=device, v_top=v_top)
         if norm is None:
             return cls(model, meta, path=str(zpath))
-        return cls(model, meta, norm.mean, norm.var, norm.clip_obs, norm.epsilon,
-                   path=str(zpath))
+        return cls(model, meta, norm.mean, norm.var, norm.clip_obs, norm.epsilon, path=str(zpath))
 
     def normalize(self, obs: np.ndarray) -> np.ndarray:
         if self.obs_mean is None:
             return obs
-        return np.clip((obs - self.obs_mean) / np.sqrt(self.obs_var + self.epsilon),
-                       -self.clip_obs, self.clip_obs)
+        return np.clip(
+            (obs - self.obs_mean) / np.sqrt(self.obs_var + self.epsilon), -self.clip_obs, self.clip_obs
+        )
 
     def _act(self, obs, state, deterministic):
         x = self.normalize(obs).astype(np.float32)
@@ -61,4 +67,3 @@ class PPOPolicy(BasePolicy):
 
     def __repr__(self) -> str:
         return f"PPOPolicy({self.path!r}, timesteps={self.meta.get('num_timesteps')})"
-

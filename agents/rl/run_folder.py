@@ -32,10 +32,22 @@ from vibrobot_env.files import json_safe, writable_folder
 __all__ = ["RUN_FILES", "RunHistory", "check_resume_settings", "prepare_output"]
 
 #: What :func:`agents.rl.training.train` writes into its output folder (``*`` globs).
-RUN_FILES = ("final_model.zip", "final_model_vecnormalize.pkl", "best_model.zip",
-             "best_model_vecnormalize.pkl", "interrupted.zip", "interrupted_vecnormalize.pkl",
-             "checkpoints", "eval", "eval_log.csv", "tb", "learning_curve.png",
-             "train_info.json", "*.tmp.zip", "*.pkl.tmp")
+RUN_FILES = (
+    "final_model.zip",
+    "final_model_vecnormalize.pkl",
+    "best_model.zip",
+    "best_model_vecnormalize.pkl",
+    "interrupted.zip",
+    "interrupted_vecnormalize.pkl",
+    "checkpoints",
+    "eval",
+    "eval_log.csv",
+    "tb",
+    "learning_curve.png",
+    "train_info.json",
+    "*.tmp.zip",
+    "*.pkl.tmp",
+)
 #: Hyperparameters that may change when resuming (the total budget).
 RESUMABLE_KEYS = ("n_timesteps",)
 
@@ -49,9 +61,11 @@ def prepare_output(out: Path, resume: Any, overwrite: bool) -> None:
     if content and resume is None:
         if not overwrite:
             shown = ", ".join(content[:6]) + (", ..." if len(content) > 6 else "")
-            raise ValueError(f"output folder {str(out)!r} is not empty ({shown}): give "
-                             "--resume CHECKPOINT.zip to continue that run, --overwrite to "
-                             "replace it, or another --out")
+            raise ValueError(
+                f"output folder {str(out)!r} is not empty ({shown}): give "
+                "--resume CHECKPOINT.zip to continue that run, --overwrite to "
+                "replace it, or another --out"
+            )
         for pattern in RUN_FILES:
             for p in out.glob(pattern):
                 if p.is_dir() and not p.is_symlink():
@@ -70,14 +84,18 @@ def _flatten(value: Any, prefix: str) -> dict[str, Any]:
     return {prefix: value}
 
 
-def _differences(recorded: dict[str, Any], given: dict[str, Any], prefix: str,
-                 recorded_only: bool = False) -> list[str]:
+def _differences(
+    recorded: dict[str, Any], given: dict[str, Any], prefix: str, recorded_only: bool = False
+) -> list[str]:
     """The flattened keys whose values differ; ``recorded_only`` ignores keys the record
     lacks (an env config key added to the defaults after the checkpoint was written)."""
     a, b = _flatten(json_safe(recorded), prefix), _flatten(json_safe(given), prefix)
     keys = set(a) if recorded_only else set(a) | set(b)
-    return [f"{k}: checkpoint {a.get(k, '(absent)')!r}, now {b.get(k, '(absent)')!r}"
-            for k in sorted(keys) if a.get(k, "(absent)") != b.get(k, "(absent)")]
+    return [
+        f"{k}: checkpoint {a.get(k, '(absent)')!r}, now {b.get(k, '(absent)')!r}"
+        for k in sorted(keys)
+        if a.get(k, "(absent)") != b.get(k, "(absent)")
+    ]
 
 
 def check_resume_settings(meta: dict[str, Any], hp: Any, source: str) -> None:
@@ -89,31 +107,36 @@ def check_resume_settings(meta: dict[str, Any], hp: Any, source: str) -> None:
     ckpt_norm = meta.get("normalize")
     if (ckpt_norm is None) != (hp.normalize is None):
         if ckpt_norm is None:
-            problems.append("normalize: the checkpoint was trained without VecNormalize, the "
-                            "hyperparameters ask for it")
+            problems.append(
+                "normalize: the checkpoint was trained without VecNormalize, the hyperparameters ask for it"
+            )
         else:
-            problems.append(f"normalize: the checkpoint was trained with VecNormalize "
-                            f"(norm_obs={ckpt_norm.get('norm_obs')}, norm_reward="
-                            f"{ckpt_norm.get('norm_reward')}), the hyperparameters have no "
-                            "normalize (the policy would see raw observations)")
+            problems.append(
+                f"normalize: the checkpoint was trained with VecNormalize "
+                f"(norm_obs={ckpt_norm.get('norm_obs')}, norm_reward="
+                f"{ckpt_norm.get('norm_reward')}), the hyperparameters have no "
+                "normalize (the policy would see raw observations)"
+            )
     elif ckpt_norm is not None:
         for key in ("norm_obs", "norm_reward", "clip_obs", "clip_reward", "epsilon"):
-            if key in hp.normalize and key in ckpt_norm and \
-                    json_safe(hp.normalize[key]) != ckpt_norm[key]:
-                problems.append(f"normalize.{key}: checkpoint {ckpt_norm[key]!r}, now "
-                                f"{hp.normalize[key]!r}")
+            if key in hp.normalize and key in ckpt_norm and json_safe(hp.normalize[key]) != ckpt_norm[key]:
+                problems.append(f"normalize.{key}: checkpoint {ckpt_norm[key]!r}, now {hp.normalize[key]!r}")
     if meta.get("env_config") is not None:
-        problems += _differences(meta["env_config"], hp.env_config, "env_kwargs.config",
-                                 recorded_only=True)
+        problems += _differences(meta["env_config"], hp.env_config, "env_kwargs.config", recorded_only=True)
     recorded = meta.get("hyperparams")
     if isinstance(recorded, dict) and hp.raw:
         skip = (*RESUMABLE_KEYS, "env_kwargs", "normalize")
-        problems += _differences({k: v for k, v in recorded.items() if k not in skip},
-                                 {k: v for k, v in hp.raw.items() if k not in skip}, "")
+        problems += _differences(
+            {k: v for k, v in recorded.items() if k not in skip},
+            {k: v for k, v in hp.raw.items() if k not in skip},
+            "",
+        )
     if problems:
-        raise ValueError(f"cannot resume from {source}: these settings differ from the "
-                         "checkpoint's (resume with the hyperparameter file and env config it "
-                         "was trained with, or start a new run): " + "; ".join(problems))
+        raise ValueError(
+            f"cannot resume from {source}: these settings differ from the "
+            "checkpoint's (resume with the hyperparameter file and env config it "
+            "was trained with, or start a new run): " + "; ".join(problems)
+        )
 
 
 @dataclass
@@ -147,15 +170,18 @@ class RunHistory:
                     results = np.asarray(z["results"], dtype=np.float64)
                     lengths = np.asarray(z["ep_lengths"], dtype=np.int64)
             except (OSError, KeyError, ValueError) as err:
-                raise ValueError(f"cannot resume into {str(out)!r}: {str(npz)!r} is "
-                                 f"unreadable ({err}); move it away to start a new history") \
-                    from None
+                raise ValueError(
+                    f"cannot resume into {str(out)!r}: {str(npz)!r} is "
+                    f"unreadable ({err}); move it away to start a new history"
+                ) from None
             if results.ndim != 2 or len(results) != len(timesteps):
                 raise ValueError(f"cannot resume into {str(out)!r}: {str(npz)!r} is malformed")
             if len(results) and results.shape[1] != n_eval_episodes:
-                raise ValueError(f"cannot resume into {str(out)!r}: its evaluations used "
-                                 f"{results.shape[1]} episodes, now {n_eval_episodes} "
-                                 "(--eval-episodes); the best score would not be comparable")
+                raise ValueError(
+                    f"cannot resume into {str(out)!r}: its evaluations used "
+                    f"{results.shape[1]} episodes, now {n_eval_episodes} "
+                    "(--eval-episodes); the best score would not be comparable"
+                )
             scores += [float(r.mean()) for r in results]
             keep = timesteps <= steps
             hist.timesteps = timesteps[keep].tolist()

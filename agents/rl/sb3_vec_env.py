@@ -78,8 +78,10 @@ class VibroBotSB3VecEnv(VecEnv):
             setattr(self.copies[i], attr_name, value)
 
     def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs):
-        return [self.copies[i].get_wrapper_attr(method_name)(*method_args, **method_kwargs)
-                for i in self._indices(indices)]
+        return [
+            self.copies[i].get_wrapper_attr(method_name)(*method_args, **method_kwargs)
+            for i in self._indices(indices)
+        ]
 
     def env_is_wrapped(self, wrapper_class: type[gym.Wrapper], indices=None) -> list[bool]:
         return [False for _ in self._indices(indices)]
@@ -100,8 +102,9 @@ class EngineCopy:
     metadata = VibroBotEnv.metadata
     render_mode = None
 
-    def __init__(self, engine: VibroBotEngine, index: int, observation_space: gym.Space,
-                 action_space: gym.Space):
+    def __init__(
+        self, engine: VibroBotEngine, index: int, observation_space: gym.Space, action_space: gym.Space
+    ):
         self.engine = engine
         self.index = index
         self.spec = gym.spec(ENV_ID)
@@ -138,8 +141,9 @@ class EngineCopy:
         setattr(self, name, value)
 
 
-def make_sb3_vec_env(num_envs: int, config: dict[str, Any] | None = None,
-                     seed: int | None = None) -> VecMonitor:
+def make_sb3_vec_env(
+    num_envs: int, config: dict[str, Any] | None = None, seed: int | None = None
+) -> VecMonitor:
     """The SB3 adapter wrapped in ``VecMonitor``, seeded (copy i gets ``seed + i``)."""
     venv = VibroBotSB3VecEnv(num_envs, config)
     if seed is not None:

@@ -81,8 +81,9 @@ class TrainingEnvs:
     amplitude_scale: float
 
 
-def make_training_envs(hp: Hyperparams, seed: int, n_eval_episodes: int,
-                       resume_meta: dict[str, Any] | None) -> TrainingEnvs:
+def make_training_envs(
+    hp: Hyperparams, seed: int, n_eval_episodes: int, resume_meta: dict[str, Any] | None
+) -> TrainingEnvs:
     """The training envs (copy ``i`` seeded ``seed + i``), VecNormalize (new, or the
     checkpoint's statistics from its metadata when resuming: no pickle is read) and the
     held-out evaluation env."""
@@ -102,16 +103,32 @@ def make_training_envs(hp: Hyperparams, seed: int, n_eval_episodes: int,
             vecnorm = vecnormalize_from_metadata(resume_meta, venv, source="checkpoint")
         else:
             vecnorm = VecNormalize(venv, gamma=hp.ppo_kwargs.get("gamma", 0.99), **hp.normalize)
-        eval_env = VecNormalize(eval_env, training=False, norm_obs=vecnorm.norm_obs,
-                                norm_reward=False, clip_obs=vecnorm.clip_obs)
+        eval_env = VecNormalize(
+            eval_env, training=False, norm_obs=vecnorm.norm_obs, norm_reward=False, clip_obs=vecnorm.clip_obs
+        )
         train_env = vecnorm
-    return TrainingEnvs(venv, train_env, eval_env, vecnorm, eval_config,
-                        float(core.scales.velocity), float(core.scales.amplitude))
+    return TrainingEnvs(
+        venv,
+        train_env,
+        eval_env,
+        vecnorm,
+        eval_config,
+        float(core.scales.velocity),
+        float(core.scales.amplitude),
+    )
 
 
-def make_callbacks(envs: TrainingEnvs, save: Any, out: Path, n_envs: int, eval_freq: int,
-                   n_eval_episodes: int, checkpoint_freq: int, t_start: float,
-                   history: RunHistory | None = None) -> list[Any]:
+def make_callbacks(
+    envs: TrainingEnvs,
+    save: Any,
+    out: Path,
+    n_envs: int,
+    eval_freq: int,
+    n_eval_episodes: int,
+    checkpoint_freq: int,
+    t_start: float,
+    history: RunHistory | None = None,
+) -> list[Any]:
     """The evaluation (with best-model saving; continuing ``history`` when resuming) and
     checkpoint callbacks; frequencies are in timesteps (0 disables), converted to calls of
     the ``n_envs``-copy env."""
@@ -119,14 +136,25 @@ def make_callbacks(envs: TrainingEnvs, save: Any, out: Path, n_envs: int, eval_f
 
     callbacks: list[Any] = []
     if eval_freq > 0:
-        callbacks.append(SeededEvalCallback(
-            envs.eval_env, n_eval_episodes=n_eval_episodes, eval_freq=max(1, eval_freq // n_envs),
-            log_path=str(out / "eval"), deterministic=True, verbose=0,
-            callback_on_new_best=SaveBestCallback(save, str(out)),
-            csv_path=str(out / "eval_log.csv"), t_start=t_start, history=history, warn=False))
+        callbacks.append(
+            SeededEvalCallback(
+                envs.eval_env,
+                n_eval_episodes=n_eval_episodes,
+                eval_freq=max(1, eval_freq // n_envs),
+                log_path=str(out / "eval"),
+                deterministic=True,
+                verbose=0,
+                callback_on_new_best=SaveBestCallback(save, str(out)),
+                csv_path=str(out / "eval_log.csv"),
+                t_start=t_start,
+                history=history,
+                warn=False,
+            )
+        )
     if checkpoint_freq > 0:
-        callbacks.append(MetaCheckpointCallback(save, max(1, checkpoint_freq // n_envs),
-                                                str(out / "checkpoints")))
+        callbacks.append(
+            MetaCheckpointCallback(save, max(1, checkpoint_freq // n_envs), str(out / "checkpoints"))
+        )
     return callbacks
 
 
@@ -148,24 +176,28 @@ def sigterm_as_interrupt():
         signal.signal(signal.SIGTERM, previous)
 
 
-def learn(model: Any, callbacks: list[Any], timesteps: int, progress_bar: bool,
-          resumed: bool) -> bool:
+def learn(model: Any, callbacks: list[Any], timesteps: int, progress_bar: bool, resumed: bool) -> bool:
     """``model.learn`` for ``timesteps`` more steps; True if it was interrupted (Ctrl-C or
     SIGTERM)."""
     from stable_baselines3.common.callbacks import CallbackList
 
     try:
         with sigterm_as_interrupt():
-            model.learn(total_timesteps=timesteps, callback=CallbackList(callbacks),
-                        progress_bar=progress_bar, reset_num_timesteps=not resumed,
-                        tb_log_name="PPO")
+            model.learn(
+                total_timesteps=timesteps,
+                callback=CallbackList(callbacks),
+                progress_bar=progress_bar,
+                reset_num_timesteps=not resumed,
+                tb_log_name="PPO",
+            )
     except KeyboardInterrupt:
         return True
     return False
 
 
-def check_train_arguments(total: int, eval_freq: int, n_eval_episodes: int,
-                          checkpoint_freq: int, threads: int) -> None:
+def check_train_arguments(
+    total: int, eval_freq: int, n_eval_episodes: int, checkpoint_freq: int, threads: int
+) -> None:
     """``ValueError`` for a budget < 1 timestep, negative frequencies, no evaluation episodes
     (when evaluating) or fewer than one thread."""
     if total < 1:
@@ -179,8 +211,7 @@ def check_train_arguments(total: int, eval_freq: int, n_eval_episodes: int,
         raise ValueError(f"threads must be >= 1, got {threads}")
 
 
-def resume_point(resume: str | os.PathLike[str], hp: Hyperparams, total: int
-                 ) -> dict[str, Any]:
+def resume_point(resume: str | os.PathLike[str], hp: Hyperparams, total: int) -> dict[str, Any]:
     """The checkpoint's metadata after the checks of a resume: its layout, its settings
     against ``hp`` and its timesteps against the budget ``total``."""
     source = f"checkpoint {str(resume)!r}"
@@ -189,8 +220,10 @@ def resume_point(resume: str | os.PathLike[str], hp: Hyperparams, total: int
     check_resume_settings(meta, hp, source)
     done = int(meta.get("num_timesteps", 0))
     if total <= done:
-        raise ValueError(f"{source} already has {done} timesteps; the budget ({total}) is the "
-                         f"total, not the number of further steps: give more than {done}")
+        raise ValueError(
+            f"{source} already has {done} timesteps; the budget ({total}) is the "
+            f"total, not the number of further steps: give more than {done}"
+        )
     return meta
 
 
@@ -210,8 +243,9 @@ def reference_levels(env_config: dict[str, Any], n: int) -> dict[str, float]:
     return out
 
 
-def summarize_eval_log(info: dict[str, Any], out: Path, n_eval_episodes: int,
-                       eval_config: dict[str, Any], references: bool) -> None:
+def summarize_eval_log(
+    info: dict[str, Any], out: Path, n_eval_episodes: int, eval_config: dict[str, Any], references: bool
+) -> None:
     """Add the eval log's last and best rows, the reference levels and the learning curve
     to ``info`` (nothing without an eval log)."""
     csv_path = out / "eval_log.csv"
@@ -220,8 +254,12 @@ def summarize_eval_log(info: dict[str, Any], out: Path, n_eval_episodes: int,
     rows = list(csv.DictReader(open(csv_path)))
     if rows:
         best = min(rows, key=lambda r: float(r["mean_abs_error"]))
-        info["eval"] = {"last": rows[-1], "best": best, "n_eval_episodes": n_eval_episodes,
-                        "eval_seed": EVAL_SEED}
+        info["eval"] = {
+            "last": rows[-1],
+            "best": best,
+            "n_eval_episodes": n_eval_episodes,
+            "eval_seed": EVAL_SEED,
+        }
     if references:
         with contextlib.suppress(Exception):
             info["reference_levels"] = reference_levels(eval_config, n_eval_episodes)
@@ -230,12 +268,25 @@ def summarize_eval_log(info: dict[str, Any], out: Path, n_eval_episodes: int,
         info["learning_curve"] = png.name
 
 
-def train(hyperparams: Hyperparams, out_dir: str | os.PathLike[str], seed: int = 0,
-          n_timesteps: int | None = None, resume: str | os.PathLike[str] | None = None,
-          eval_freq: int = 20_000, n_eval_episodes: int = 32, checkpoint_freq: int = 100_000,
-          progress_bar: bool = True, tensorboard: bool = True, threads: int = 1,
-          device: str = "cpu", verbose: int = 0, extra_callbacks: list[Any] | None = None,
-          references: bool = True, command: str = "", overwrite: bool = False) -> TrainResult:
+def train(
+    hyperparams: Hyperparams,
+    out_dir: str | os.PathLike[str],
+    seed: int = 0,
+    n_timesteps: int | None = None,
+    resume: str | os.PathLike[str] | None = None,
+    eval_freq: int = 20_000,
+    n_eval_episodes: int = 32,
+    checkpoint_freq: int = 100_000,
+    progress_bar: bool = True,
+    tensorboard: bool = True,
+    threads: int = 1,
+    device: str = "cpu",
+    verbose: int = 0,
+    extra_callbacks: list[Any] | None = None,
+    references: bool = True,
+    command: str = "",
+    overwrite: bool = False,
+) -> TrainResult:
     """Train (or resume) PPO on the SB3 adapter; see the module docstring.
 
     ``eval_freq`` and ``checkpoint_freq`` are in timesteps (0 disables); ``n_timesteps`` is
@@ -258,8 +309,7 @@ def train(hyperparams: Hyperparams, out_dir: str | os.PathLike[str], seed: int =
     resume_meta = None if resume is None else resume_point(resume, hp, total)
     out = Path(out_dir)
     prepare_output(out, resume, overwrite)
-    history = (RunHistory() if resume_meta is None else
-               RunHistory.resume(resume_meta, out, n_eval_episodes))
+    history = RunHistory() if resume_meta is None else RunHistory.resume(resume_meta, out, n_eval_episodes)
     # the wall-time origin: earlier sessions of a resumed run count
     t_start = time.perf_counter() - history.wall_time_s
     torch.set_num_threads(int(threads))
@@ -270,47 +320,64 @@ def train(hyperparams: Hyperparams, out_dir: str | os.PathLike[str], seed: int =
     envs = make_training_envs(hp, seed + start_steps, n_eval_episodes, resume_meta)
     tb = str(out / "tb") if tensorboard else None
     if resume is not None:
-        model, _ = load_model(resume, env=envs.train_env, device=device, v_top=envs.v_top,
-                              tensorboard_log=tb)
+        model, _ = load_model(resume, env=envs.train_env, device=device, v_top=envs.v_top, tensorboard_log=tb)
     else:
-        model = PPO(hp.policy, envs.train_env, seed=seed, device=device, verbose=verbose,
-                    tensorboard_log=tb, **hp.ppo_kwargs)
+        model = PPO(
+            hp.policy,
+            envs.train_env,
+            seed=seed,
+            device=device,
+            verbose=verbose,
+            tensorboard_log=tb,
+            **hp.ppo_kwargs,
+        )
     extra = {"hyperparams_file": hp.source, "hyperparams": hp.raw, "command": command}
     callbacks: list[Any] = []
 
     def save(path: Path) -> Path:
         best = callbacks[0].best_mean_reward if eval_freq > 0 else history.best_mean_reward
-        run = {"wall_time_s": round(time.perf_counter() - t_start, 2),
-               "best_mean_reward": best if math.isfinite(best) else None}
-        meta = build_metadata(model, hp.env_config, envs.v_top, envs.amplitude_scale,
-                              envs.vecnorm, seed, {**extra, **run})
+        run = {
+            "wall_time_s": round(time.perf_counter() - t_start, 2),
+            "best_mean_reward": best if math.isfinite(best) else None,
+        }
+        meta = build_metadata(
+            model, hp.env_config, envs.v_top, envs.amplitude_scale, envs.vecnorm, seed, {**extra, **run}
+        )
         return save_model(model, path, meta, envs.vecnorm)
 
     # 3. callbacks, learning, the final model
-    callbacks += make_callbacks(envs, save, out, hp.n_envs, eval_freq, n_eval_episodes,
-                                checkpoint_freq, t_start, history)
+    callbacks += make_callbacks(
+        envs, save, out, hp.n_envs, eval_freq, n_eval_episodes, checkpoint_freq, t_start, history
+    )
     callbacks += list(extra_callbacks or [])
     t_learn = time.perf_counter()
-    interrupted = learn(model, callbacks, total - start_steps, progress_bar,
-                        resumed=resume is not None)
+    interrupted = learn(model, callbacks, total - start_steps, progress_bar, resumed=resume is not None)
     learn_time = time.perf_counter() - t_learn
     final = save(out / ("interrupted" if interrupted else "final_model"))
 
     # 4. train_info.json
     wall = time.perf_counter() - t_start
     info: dict[str, Any] = {
-        "command": command, "seed": seed, "hyperparams_file": hp.source,
-        "hyperparams": json_safe(hp.raw), "n_timesteps": total,
-        "num_timesteps": int(model.num_timesteps), "resumed_from": str(resume) if resume else None,
-        "resumed_at": start_steps, "interrupted": interrupted, "model": final.name,
-        "learn_wall_time_s": round(learn_time, 2), "total_wall_time_s": round(wall, 2),
+        "command": command,
+        "seed": seed,
+        "hyperparams_file": hp.source,
+        "hyperparams": json_safe(hp.raw),
+        "n_timesteps": total,
+        "num_timesteps": int(model.num_timesteps),
+        "resumed_from": str(resume) if resume else None,
+        "resumed_at": start_steps,
+        "interrupted": interrupted,
+        "model": final.name,
+        "learn_wall_time_s": round(learn_time, 2),
+        "total_wall_time_s": round(wall, 2),
         "session_wall_time_s": round(wall - history.wall_time_s, 2),
-        "torch_threads": torch.get_num_threads(), "cpu_count": os.cpu_count(),
+        "torch_threads": torch.get_num_threads(),
+        "cpu_count": os.cpu_count(),
         "engine_threads": default_num_threads(),
-        "v_top": envs.v_top, "env_config": json_safe(hp.env_config),
+        "v_top": envs.v_top,
+        "env_config": json_safe(hp.env_config),
     }
-    summarize_eval_log(info, out, n_eval_episodes, envs.eval_config,
-                       references and not interrupted)
+    summarize_eval_log(info, out, n_eval_episodes, envs.eval_config, references and not interrupted)
     (out / "train_info.json").write_text(json.dumps(info, indent=1))
     envs.venv.close()
     return TrainResult(final, out, interrupted, int(model.num_timesteps), wall, info)

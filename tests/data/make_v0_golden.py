@@ -16,8 +16,12 @@ import numpy as np
 
 import vibrobot_env  # noqa: F401  (registers the envs)
 
-CONFIGS = ({}, {"periods_per_step": 1}, {"phase_slew": 0.05, "observation_noise": {"velocity": 0.01}},
-           {"domain_randomization": {"eps": [0.045, 0.06], "beta": [4.0, 4.8]}})
+CONFIGS = (
+    {},
+    {"periods_per_step": 1},
+    {"phase_slew": 0.05, "observation_noise": {"velocity": 0.01}},
+    {"domain_randomization": {"eps": [0.045, 0.06], "beta": [4.0, 4.8]}},
+)
 STEPS = 150
 
 
@@ -33,9 +37,14 @@ def trajectories() -> dict[str, np.ndarray]:
             if k % 7:
                 action[0] = 0.3  # hold the phase command often
             obs, reward, _, truncated, info = env.step(action)
-            rows.append(np.concatenate([obs.astype(np.float64),
-                                        [reward, info["X"], info["time"], info["amplitude"],
-                                         info["mean_velocity"]]]))
+            rows.append(
+                np.concatenate(
+                    [
+                        obs.astype(np.float64),
+                        [reward, info["X"], info["time"], info["amplitude"], info["mean_velocity"]],
+                    ]
+                )
+            )
             if truncated:
                 obs, _ = env.reset()
         out[f"config{c}"] = np.array(rows)

@@ -136,15 +136,21 @@ def advance(
     sp, du = _check_pieces(params, speeds, durations)
     d_min, d_max = deflection_limits(envelope)
     out = np.zeros(OUT_SIZE)
-    advance_in_place(st, sp, du, params.eps, params.alpha, params.beta,
-                     switch_budget(float(du.sum())), d_min, d_max, out)
+    advance_in_place(
+        st, sp, du, params.eps, params.alpha, params.beta, switch_budget(float(du.sum())), d_min, d_max, out
+    )
     if out[OUT_STATUS] != STATUS_OK:
         raise _status_error(int(out[OUT_STATUS]), int(out[OUT_N_SWITCHES]))
     hit = out[OUT_ENVELOPE_EVENT] != ENVELOPE_NONE
-    return StepResult(st, float(out[OUT_MEAN_VELOCITY]), float(out[OUT_AMPLITUDE]),
-                      out[OUT_STUCK1:OUT_STUCK2 + 1].copy(), int(out[OUT_N_SWITCHES]),
-                      envelope_event_name(out[OUT_ENVELOPE_EVENT]),
-                      float(out[OUT_EVENT_TIME]) if hit else None)
+    return StepResult(
+        st,
+        float(out[OUT_MEAN_VELOCITY]),
+        float(out[OUT_AMPLITUDE]),
+        out[OUT_STUCK1 : OUT_STUCK2 + 1].copy(),
+        int(out[OUT_N_SWITCHES]),
+        envelope_event_name(out[OUT_ENVELOPE_EVENT]),
+        float(out[OUT_EVENT_TIME]) if hit else None,
+    )
 
 
 def advance_batch(
@@ -176,8 +182,7 @@ def advance_batch(
         du = np.broadcast_to(du, (n, du.shape[0]))
     if sp.ndim != 3 or sp.shape[0] != n or sp.shape[2] != 2 or du.shape != sp.shape[:2]:
         raise ValueError(
-            f"speeds must be (N, K, 2) and durations (N, K) with N = {n}; "
-            f"got {sp.shape} and {du.shape}"
+            f"speeds must be (N, K, 2) and durations (N, K) with N = {n}; got {sp.shape} and {du.shape}"
         )
     if not np.all(np.isfinite(du)) or np.any(du < 0.0):
         raise ValueError("durations must be finite and >= 0")
@@ -189,24 +194,37 @@ def advance_batch(
     alpha = np.array([p.alpha for p in plist])
     beta = np.array([p.beta for p in plist])
     maxsw = np.array([switch_budget(float(t)) for t in du.sum(axis=1)], dtype=np.int64)
-    elist = [envelope] * n if envelope is None or isinstance(envelope, SpringEnvelope) \
-        else list(envelope)
+    elist = [envelope] * n if envelope is None or isinstance(envelope, SpringEnvelope) else list(envelope)
     if len(elist) != n:
         raise ValueError(f"got {len(elist)} envelopes for {n} states")
     limits = np.array([deflection_limits(e) for e in elist], dtype=np.float64).reshape(n, 2)
     out = np.zeros((n, OUT_SIZE))
-    advance_many(st, np.ascontiguousarray(sp), np.ascontiguousarray(du), eps, alpha, beta,
-                 maxsw, np.ascontiguousarray(limits[:, 0]), np.ascontiguousarray(limits[:, 1]),
-                 out)
+    advance_many(
+        st,
+        np.ascontiguousarray(sp),
+        np.ascontiguousarray(du),
+        eps,
+        alpha,
+        beta,
+        maxsw,
+        np.ascontiguousarray(limits[:, 0]),
+        np.ascontiguousarray(limits[:, 1]),
+        out,
+    )
     failed = np.flatnonzero(out[:, OUT_STATUS] != STATUS_OK)
     if failed.size:
         i = int(failed[0])
         raise _status_error(int(out[i, OUT_STATUS]), int(out[i, OUT_N_SWITCHES]), f" (system {i})")
     codes = out[:, OUT_ENVELOPE_EVENT].astype(np.int64)
-    return BatchStepResult(st, out[:, OUT_MEAN_VELOCITY].copy(), out[:, OUT_AMPLITUDE].copy(),
-                           out[:, OUT_STUCK1:OUT_STUCK2 + 1].copy(),
-                           out[:, OUT_N_SWITCHES].astype(np.int64), codes,
-                           np.where(codes != ENVELOPE_NONE, out[:, OUT_EVENT_TIME], np.nan))
+    return BatchStepResult(
+        st,
+        out[:, OUT_MEAN_VELOCITY].copy(),
+        out[:, OUT_AMPLITUDE].copy(),
+        out[:, OUT_STUCK1 : OUT_STUCK2 + 1].copy(),
+        out[:, OUT_N_SWITCHES].astype(np.int64),
+        codes,
+        np.where(codes != ENVELOPE_NONE, out[:, OUT_EVENT_TIME], np.nan),
+    )
 
 
 @dataclass(frozen=True)
@@ -286,21 +304,20 @@ def simulate(
     if t.size > 1 and np.any(np.diff(t) <= 0.0):
         i = int(np.flatnonzero(np.diff(t) <= 0.0)[0])
         raise ValueError(
-            f"t_eval must be strictly increasing; t_eval[{i}] = {t[i]!r} >= t_eval[{i + 1}] = "
-            f"{t[i + 1]!r}"
+            f"t_eval must be strictly increasing; t_eval[{i}] = {t[i]!r} >= t_eval[{i + 1}] = {t[i + 1]!r}"
         )
     d_min, d_max = deflection_limits(envelope)
     nu = params.rotor_speed(sign)
     st = rest_state(params, phi0, sign) if state0 is None else check_state(state0, "state0")
-    phi_init = st[PHI1:PHI2 + 1].copy()
+    phi_init = st[PHI1 : PHI2 + 1].copy()
     samples = np.zeros((t.size, 6))
     speeds = np.array([[nu, nu]])
     durations = np.array([t[-1]])
     max_sw = switch_budget(float(t[-1]))
     events = np.zeros((max_sw + 2, 3))
     status, _, _, _, n_sw, hit, t_end, n_written, _ = integrate(
-        st, speeds, durations, params.eps, params.alpha, params.beta, t, samples, max_sw,
-        events, d_min, d_max)
+        st, speeds, durations, params.eps, params.alpha, params.beta, t, samples, max_sw, events, d_min, d_max
+    )
     if status != STATUS_OK:
         raise _status_error(status, n_sw)
     events = events[:n_sw]
@@ -313,10 +330,21 @@ def simulate(
         t, samples = t[:n_written], samples[:n_written]
     x1, x2 = samples[:, 0], samples[:, 1]
     return Trajectory(
-        t=t, x1=x1.copy(), x2=x2.copy(), v1=samples[:, 2].copy(), v2=samples[:, 3].copy(),
-        X=0.5 * (x1 + x2), mode1=samples[:, 4].astype(np.int8), mode2=samples[:, 5].astype(np.int8),
-        phi1=phi_init[0] + nu * t, phi2=phi_init[1] + nu * t, final_state=st, n_switches=n_sw,
-        switch_times=events[:, 0].copy(), switch_bodies=events[:, 1].astype(np.int8),
-        switch_modes=events[:, 2].astype(np.int8), event=envelope_event_name(hit),
+        t=t,
+        x1=x1.copy(),
+        x2=x2.copy(),
+        v1=samples[:, 2].copy(),
+        v2=samples[:, 3].copy(),
+        X=0.5 * (x1 + x2),
+        mode1=samples[:, 4].astype(np.int8),
+        mode2=samples[:, 5].astype(np.int8),
+        phi1=phi_init[0] + nu * t,
+        phi2=phi_init[1] + nu * t,
+        final_state=st,
+        n_switches=n_sw,
+        switch_times=events[:, 0].copy(),
+        switch_bodies=events[:, 1].astype(np.int8),
+        switch_modes=events[:, 2].astype(np.int8),
+        event=envelope_event_name(hit),
         event_time=event_time,
     )

@@ -24,8 +24,11 @@ from vibrobot_env.dynamics.layout import (
 __all__ = ["ENVELOPE_EVENTS", "SpringEnvelope", "deflection_limits", "envelope_event_name"]
 
 #: Names of the envelope events by code (``out[OUT_ENVELOPE_EVENT]``).
-ENVELOPE_EVENTS = {ENVELOPE_NONE: None, ENVELOPE_COLLISION: "collision",
-                   ENVELOPE_OVER_STRETCH: "over_stretch"}
+ENVELOPE_EVENTS = {
+    ENVELOPE_NONE: None,
+    ENVELOPE_COLLISION: "collision",
+    ENVELOPE_OVER_STRETCH: "over_stretch",
+}
 
 
 @dataclass(frozen=True)

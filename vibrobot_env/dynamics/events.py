@@ -120,8 +120,7 @@ def resolve_start(state, nu1, nu2, eps, alpha, beta):
             continue
         nu = nu1 if b == 0 else nu2
         phi = state[PHI1 + b]
-        f, lim = contact_force(b, state[X1], state[X2], eps, alpha, beta, nu,
-                                math.cos(phi), math.sin(phi))
+        f, lim = contact_force(b, state[X1], state[X2], eps, alpha, beta, nu, math.cos(phi), math.sin(phi))
         mode = state[mi]
         if mode == 0.0:
             if abs(f) > lim + CONSISTENT:
@@ -139,8 +138,25 @@ def resolve_start(state, nu1, nu2, eps, alpha, beta):
 
 
 @nb.njit(cache=True)
-def next_event(coef, w, bnd, same, m0, m1, dep0, dep1, cphi0, sphi0, cphi1, sphi1, remaining,
-               t_periodic, eps, alpha, beta):
+def next_event(
+    coef,
+    w,
+    bnd,
+    same,
+    m0,
+    m1,
+    dep0,
+    dep1,
+    cphi0,
+    sphi0,
+    cphi1,
+    sphi1,
+    remaining,
+    t_periodic,
+    eps,
+    alpha,
+    beta,
+):
     """First switch of the segment within ``remaining``: ``(status, tau, t_event, ev0, ev1)``
     (documented numerical kernel: the event search of the module docstring).
 
@@ -226,8 +242,7 @@ def next_event(coef, w, bnd, same, m0, m1, dep0, dep1, cphi0, sphi0, cphi1, sphi
             if t_event > remaining:
                 # the switch falls (numerically) after the piece ends: end the piece
                 return STATUS_OK, remaining, -1.0, False, False
-            return (STATUS_OK, tau, t_event, cand0 <= d_best + SIMULTANEOUS,
-                    cand1 <= d_best + SIMULTANEOUS)
+            return (STATUS_OK, tau, t_event, cand0 <= d_best + SIMULTANEOUS, cand1 <= d_best + SIMULTANEOUS)
         if step >= remaining - tau or (both_stuck and tau >= t_periodic):
             return STATUS_OK, remaining, -1.0, False, False
         if step < MIN_STEP:

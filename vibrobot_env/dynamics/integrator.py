@@ -51,8 +51,9 @@ from vibrobot_env.dynamics.segments import (
 
 
 @nb.njit(cache=True)
-def integrate(state, speeds, durations, eps, alpha, beta, t_samples, samples, max_switches,
-              events, d_min, d_max):
+def integrate(
+    state, speeds, durations, eps, alpha, beta, t_samples, samples, max_switches, events, d_min, d_max
+):
     """Advance ``state`` in place through consecutive constant-speed pieces (documented kernel).
 
     ``samples[i] = (x1, x2, v1, v2, mode1, mode2)`` at ``t_samples[i]`` (time since the call
@@ -121,9 +122,24 @@ def integrate(state, speeds, durations, eps, alpha, beta, t_samples, samples, ma
                 cphi1 = math.cos(state[PHI2])
                 sphi1 = math.sin(state[PHI2])
             status, tau, t_event, ev0, ev1 = next_event(
-                coef, w, bnd, same, m[0], m[1], m[0] != 0.0 and state[V1] == 0.0,
-                m[1] != 0.0 and state[V2] == 0.0, cphi0, sphi0, cphi1, sphi1, duration - t_seg,
-                t_periodic, eps, alpha, beta)
+                coef,
+                w,
+                bnd,
+                same,
+                m[0],
+                m[1],
+                m[0] != 0.0 and state[V1] == 0.0,
+                m[1] != 0.0 and state[V2] == 0.0,
+                cphi0,
+                sphi0,
+                cphi1,
+                sphi1,
+                duration - t_seg,
+                t_periodic,
+                eps,
+                alpha,
+                beta,
+            )
             if status != STATUS_OK:
                 return status, 0.0, 0.0, 0.0, n_sw, ENVELOPE_NONE, 0.0, i_sample, piece
             seg_end = t_event if t_event >= 0.0 else tau
@@ -167,16 +183,16 @@ def integrate(state, speeds, durations, eps, alpha, beta, t_samples, samples, ma
                 state[PHI1] = np.fmod(state[PHI1], 2.0 * math.pi)
                 state[PHI2] = np.fmod(state[PHI2], 2.0 * math.pi)
                 dx = 0.5 * (state[X1] + state[X2]) - x_start
-                return (STATUS_OK, dx, stuck[0], stuck[1], n_sw, hit, t_piece + t_seg, i_sample,
-                        piece)
+                return (STATUS_OK, dx, stuck[0], stuck[1], n_sw, hit, t_piece + t_seg, i_sample, piece)
             # the switch(es) at the event instant; bodies are decoupled at an instant
             for b in range(2):
                 if (b == 0 and not ev0) or (b == 1 and not ev1):
                     continue
                 nu = nu1 if b == 0 else nu2
                 phi = state[PHI1 + b]
-                f, lim = contact_force(b, state[X1], state[X2], eps, alpha, beta, nu,
-                                       math.cos(phi), math.sin(phi))
+                f, lim = contact_force(
+                    b, state[X1], state[X2], eps, alpha, beta, nu, math.cos(phi), math.sin(phi)
+                )
                 if m[b] != 0.0:
                     # velocity zero: stick if the friction limit can hold the body (eq. 7)
                     state[V1 + b] = 0.0
@@ -193,8 +209,7 @@ def integrate(state, speeds, durations, eps, alpha, beta, t_samples, samples, ma
                     events[n_sw, 2] = state[MODE1 + b]
                 n_sw += 1
             if n_sw > max_switches:
-                return (STATUS_TOO_MANY_SWITCHES, 0.0, 0.0, 0.0, n_sw, ENVELOPE_NONE, 0.0,
-                        i_sample, piece)
+                return (STATUS_TOO_MANY_SWITCHES, 0.0, 0.0, 0.0, n_sw, ENVELOPE_NONE, 0.0, i_sample, piece)
         t_piece += duration
         # keep angles bounded (the phase shift phi2 - phi1 is preserved modulo 2 pi)
         state[PHI1] = np.fmod(state[PHI1], 2.0 * math.pi)
@@ -224,8 +239,8 @@ def advance_in_place(state, speeds, durations, eps, alpha, beta, max_switches, d
     empty_e = np.zeros((0, 3))
     work = state.copy()
     status, dx, st1, st2, n_sw, hit, t_end, _, last = integrate(
-        work, speeds, durations, eps, alpha, beta, empty_t, empty_s, max_switches, empty_e,
-        d_min, d_max)
+        work, speeds, durations, eps, alpha, beta, empty_t, empty_s, max_switches, empty_e, d_min, d_max
+    )
     total = 0.0
     if hit == ENVELOPE_NONE:
         for k in range(durations.shape[0]):
@@ -250,5 +265,15 @@ def advance_in_place(state, speeds, durations, eps, alpha, beta, max_switches, d
 def advance_many(states, speeds, durations, eps, alpha, beta, max_switches, d_min, d_max, out):
     """:func:`advance_in_place` for N systems (rows of every argument) in parallel."""
     for i in nb.prange(states.shape[0]):
-        advance_in_place(states[i], speeds[i], durations[i], eps[i], alpha[i], beta[i],
-                         max_switches[i], d_min[i], d_max[i], out[i])
+        advance_in_place(
+            states[i],
+            speeds[i],
+            durations[i],
+            eps[i],
+            alpha[i],
+            beta[i],
+            max_switches[i],
+            d_min[i],
+            d_max[i],
+            out[i],
+        )

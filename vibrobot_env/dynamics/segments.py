@@ -160,8 +160,7 @@ def deflection_bound(coef, w):
     (its closed form is the difference of the bodies'; the X parts cancel)."""
     bound = 2.0 * abs(coef[1, 2] - coef[0, 2])
     for k in range(3):
-        bound += w[k] * w[k] * math.hypot(coef[1, 3 + k] - coef[0, 3 + k],
-                                          coef[1, 6 + k] - coef[0, 6 + k])
+        bound += w[k] * w[k] * math.hypot(coef[1, 3 + k] - coef[0, 3 + k], coef[1, 6 + k] - coef[0, 6 + k])
     return bound
 
 

@@ -33,8 +33,9 @@ def make_state(
         raise ValueError(f"state must be finite, got {state[:6].tolist()}")
     for b in range(2):
         state[MODE1 + b] = np.sign(state[V1 + b])
-    resolve_start(state, float(rotor_speeds[0]), float(rotor_speeds[1]),
-                   params.eps, params.alpha, params.beta)
+    resolve_start(
+        state, float(rotor_speeds[0]), float(rotor_speeds[1]), params.eps, params.alpha, params.beta
+    )
     return state
 
 
@@ -63,7 +64,7 @@ def check_states(states: np.ndarray, name: str) -> None:
     if not np.isin(modes, (-1.0, 0.0, 1.0)).all():
         i = int(np.flatnonzero(~np.isin(modes, (-1.0, 0.0, 1.0)).all(axis=1))[0])
         raise ValueError(f"{name} modes must be -1, 0 or +1; row {i} has {modes[i].tolist()}")
-    vel = states[:, V1:V2 + 1]
+    vel = states[:, V1 : V2 + 1]
     inconsistent = (vel != 0.0) & (np.sign(vel) != modes)
     if inconsistent.any():
         i = int(np.flatnonzero(inconsistent.any(axis=1))[0])

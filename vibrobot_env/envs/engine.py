@@ -56,8 +56,7 @@ from vibrobot_env.params import VibroParams
 RESET_OPTION_KEYS = ("state", "target_schedule", "params")
 #: What a failed step's status means (dynamics.STATUS_*).
 FAILURES = {
-    STATUS_TOO_MANY_SWITCHES: "stick/slip switches accumulated beyond the step's budget "
-                              "(Zeno-like)",
+    STATUS_TOO_MANY_SWITCHES: "stick/slip switches accumulated beyond the step's budget (Zeno-like)",
     STATUS_DEGENERATE: "degenerate contact (the event search did not converge in a segment)",
 }
 #: Steps of fewer excitation periods than this (copies x periods per step) run on one thread:
@@ -108,9 +107,14 @@ class VibroBotEngine:
     params: VibroParams
     """The nominal plant (a copy's episode may differ: :attr:`episode_params`)."""
 
-    def __init__(self, num_envs: int, config: dict[str, Any] | str | None = None,
-                 num_threads: int | None = None, version: int | None = None,
-                 open_horizon: bool = False):
+    def __init__(
+        self,
+        num_envs: int,
+        config: dict[str, Any] | str | None = None,
+        num_threads: int | None = None,
+        version: int | None = None,
+        open_horizon: bool = False,
+    ):
         if not isinstance(num_envs, int) or num_envs < 1:
             raise ValueError(f"num_envs must be a positive int, got {num_envs!r}")
         if num_threads is not None and (not isinstance(num_threads, int) or num_threads < 1):
@@ -121,8 +125,7 @@ class VibroBotEngine:
         self.config = make_config(config, version)
         self.version = int(self.config["version"])
         self.params = plant_params(self.config)
-        self.randomized = {k: v for k, v in self.config["domain_randomization"].items()
-                           if v is not None}
+        self.randomized = {k: v for k, v in self.config["domain_randomization"].items() if v is not None}
         self._check_speeds()  # before the exact map, which may take seconds to compute
         self.scales = plant_scales(self.params)
         cfg_t = self.config["target"]
@@ -163,8 +166,10 @@ class VibroBotEngine:
     # ------------------------------------------------------------------ set-up helpers
     def _make_rows(self) -> None:
         """Row views for the single-copy fast path (rebuilt when ``targets`` grows)."""
-        self._rows = [(self.records[i], self.targets[i], self.obs[i], self.outputs[i],
-                       self.memory[i]) for i in range(self.n)]
+        self._rows = [
+            (self.records[i], self.targets[i], self.obs[i], self.outputs[i], self.memory[i])
+            for i in range(self.n)
+        ]
 
     def _check_speeds(self) -> None:
         """Eq. (9) and non-resonance for every rotor speed the env can use (construction time)."""
@@ -174,8 +179,11 @@ class VibroBotEngine:
             lo = {k: v[0] for k, v in self.randomized.items()}
             hi = {k: v[1] for k, v in self.randomized.items()}
             try:
-                corners = [prm0.replace(**lo), prm0.replace(**hi),
-                           prm0.replace(**{**lo, "alpha": hi.get("alpha", prm0.alpha)})]
+                corners = [
+                    prm0.replace(**lo),
+                    prm0.replace(**hi),
+                    prm0.replace(**{**lo, "alpha": hi.get("alpha", prm0.alpha)}),
+                ]
             except ValueError as err:
                 raise ValueError(f"config key 'domain_randomization': {err}") from None
         for prm in corners:
@@ -197,15 +205,21 @@ class VibroBotEngine:
     def _set_params(self, i: int, prm: VibroParams) -> None:
         self.episode_params[i] = prm
         c = self.config
-        values = {"eps": prm.eps, "alpha": prm.alpha, "beta": prm.beta, "delta": prm.delta,
-                  "periods_per_step": c["periods_per_step"], "phase_slew": c["phase_slew"],
-                  "velocity_scale": self.scales.velocity,
-                  "amplitude_scale": self.scales.amplitude,
-                  "control_change_weight": c["reward"]["control_change_weight"],
-                  "deflection_min": self.deflection_limits[0],
-                  "deflection_max": self.deflection_limits[1],
-                  "standing_still_baseline": 1.0 if self.version >= 1 else 0.0,
-                  "terminal_penalty": c["reward"].get("terminal_penalty", 0.0)}
+        values = {
+            "eps": prm.eps,
+            "alpha": prm.alpha,
+            "beta": prm.beta,
+            "delta": prm.delta,
+            "periods_per_step": c["periods_per_step"],
+            "phase_slew": c["phase_slew"],
+            "velocity_scale": self.scales.velocity,
+            "amplitude_scale": self.scales.amplitude,
+            "control_change_weight": c["reward"]["control_change_weight"],
+            "deflection_min": self.deflection_limits[0],
+            "deflection_max": self.deflection_limits[1],
+            "standing_still_baseline": 1.0 if self.version >= 1 else 0.0,
+            "terminal_penalty": c["reward"].get("terminal_penalty", 0.0),
+        }
         self.copy_params[i] = [values[name] for name in layout.PARAM_SLOTS]
 
     def _sample_params(self, rng: np.random.Generator) -> VibroParams:
@@ -236,16 +250,16 @@ class VibroBotEngine:
             raise ValueError(f"{err} (or give 6 values x1, x2, v1, v2, phi1, phi2)") from None
 
     # ------------------------------------------------------------------ reset / step
-    def reset_one(self, i: int, seed: int | None = None,
-                  options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+    def reset_one(
+        self, i: int, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
         """Start a new episode in copy ``i``; returns its observation and info."""
         if seed is not None:
             self.rngs[i] = np.random.default_rng(seed)
         options = dict(options or {})
         unknown = set(options) - set(RESET_OPTION_KEYS)
         if unknown:
-            raise ValueError(f"unknown reset option(s) {sorted(unknown)}; known: "
-                             f"{list(RESET_OPTION_KEYS)}")
+            raise ValueError(f"unknown reset option(s) {sorted(unknown)}; known: {list(RESET_OPTION_KEYS)}")
         rng = self.rngs[i]
         prm = self._sample_params(rng)
         if options.get("params") is not None:
@@ -256,8 +270,9 @@ class VibroBotEngine:
         if options.get("target_schedule") is not None:
             targets = schedule_from_option(options["target_schedule"], steps)
         elif self.version >= 1:
-            self.streams[i] = TargetStream(np.random.default_rng(rng.integers(2**63)),
-                                           self.config["target"], self.target_range)
+            self.streams[i] = TargetStream(
+                np.random.default_rng(rng.integers(2**63)), self.config["target"], self.target_range
+            )
             targets = self.streams[i].take(steps)
         else:
             targets = sample_schedule(rng, self.config["target"], self.target_range, steps)
@@ -276,8 +291,16 @@ class VibroBotEngine:
         mem[M_PHASE_COMMAND] = phase
         mem[M_DETUNING_SIGN] = 1.0
         amp = amplitude_of(st, nu)
-        kernel.write_obs(self.obs[i], 0.0, targets[0] / self.scales.velocity,
-                         amp / self.scales.amplitude, phase, 1.0, 0.0, 0.0)
+        kernel.write_obs(
+            self.obs[i],
+            0.0,
+            targets[0] / self.scales.velocity,
+            amp / self.scales.amplitude,
+            phase,
+            1.0,
+            0.0,
+            0.0,
+        )
         out = self.outputs[i]
         out[:] = 0.0
         out[O_AMPLITUDE] = amp
@@ -294,9 +317,11 @@ class VibroBotEngine:
         bound = float(layout.OBS_HIGH[layout.OBS_TARGET_VELOCITY]) * self.scales.velocity
         worst = float(np.max(np.abs(targets)))
         if worst > bound:
-            raise ValueError(f"target velocity {worst:g} is beyond what the observation can show: "
-                             f"|target| <= {bound:g} (= {layout.OBS_HIGH[layout.OBS_TARGET_VELOCITY]:g}"
-                             f" v_top, v_top = {self.scales.velocity:g})")
+            raise ValueError(
+                f"target velocity {worst:g} is beyond what the observation can show: "
+                f"|target| <= {bound:g} (= {layout.OBS_HIGH[layout.OBS_TARGET_VELOCITY]:g}"
+                f" v_top, v_top = {self.scales.velocity:g})"
+            )
 
     def _extend_targets(self) -> None:
         """Double the target capacity of an open-horizon engine: streams draw on, user
@@ -326,17 +351,20 @@ class VibroBotEngine:
         by :func:`layout.episode_end`."""
         horizon = math.inf if self.max_steps is None else self.max_steps
         if i is None:
-            return layout.episode_end(self.outputs[:, O_TERMINAL_EVENT], self.memory[:, M_STEPS],
-                                      horizon)
-        terminated, truncated = layout.episode_end(self.outputs[i, O_TERMINAL_EVENT],
-                                                   self.memory[i, M_STEPS], horizon)
+            return layout.episode_end(self.outputs[:, O_TERMINAL_EVENT], self.memory[:, M_STEPS], horizon)
+        terminated, truncated = layout.episode_end(
+            self.outputs[i, O_TERMINAL_EVENT], self.memory[i, M_STEPS], horizon
+        )
         return bool(terminated), bool(truncated)
 
     def step_one(self, i: int, action: Any) -> tuple[np.ndarray, float, bool, bool]:
         """Step copy ``i`` (fast path for the single env); returns obs, reward, terminated,
         truncated.  ``action`` is validated as :func:`layout.check_action` says."""
-        if (type(action) is not np.ndarray or action.shape != (2,)
-                or action.dtype not in (np.float32, np.float64)):
+        if (
+            type(action) is not np.ndarray
+            or action.shape != (2,)
+            or action.dtype not in (np.float32, np.float64)
+        ):
             action = layout.check_action(action)
         if self.noise_std != (0.0, 0.0):
             self._draw_noise(i)
@@ -347,12 +375,13 @@ class VibroBotEngine:
         if status != 0:
             raise self._failure(i, status, action)
         terminated, truncated = layout.episode_end(
-            outputs[O_TERMINAL_EVENT], memory[M_STEPS],
-            math.inf if self.max_steps is None else self.max_steps)
+            outputs[O_TERMINAL_EVENT], memory[M_STEPS], math.inf if self.max_steps is None else self.max_steps
+        )
         return obs.copy(), float(outputs[O_REWARD]), bool(terminated), bool(truncated)
 
-    def step_all(self, actions: np.ndarray, active: np.ndarray | None = None
-                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    def step_all(
+        self, actions: np.ndarray, active: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Step all copies (or those with ``active[i]``) in one parallel compiled call.
 
         Returns obs, rewards, terminated, truncated; inactive copies keep their observation,
@@ -389,9 +418,10 @@ class VibroBotEngine:
         if self._pool is None:
             self._pool = ThreadPoolExecutor(threads, thread_name_prefix="vibrobot-engine")
         bounds = np.linspace(0, self.n, threads + 1).astype(int)
-        jobs = [self._pool.submit(kernel.step_copies, self.records, actions, self.targets,
-                                  self.obs, active, a, b)
-                for a, b in itertools.pairwise(bounds.tolist())]
+        jobs = [
+            self._pool.submit(kernel.step_copies, self.records, actions, self.targets, self.obs, active, a, b)
+            for a, b in itertools.pairwise(bounds.tolist())
+        ]
         for job in jobs:
             job.result()
 

@@ -184,8 +184,8 @@ def plan_pieces(record, state, phase_target, nu, alpha, slew, duration):
     if t_slew > duration:
         t_slew = duration
     n_pieces = 2 if t_slew > 0.0 else 1
-    speeds = record[R_SCRATCH:R_SCRATCH + 2 * n_pieces].reshape((n_pieces, 2))
-    durations = record[R_SCRATCH + 4:R_SCRATCH + 4 + n_pieces]
+    speeds = record[R_SCRATCH : R_SCRATCH + 2 * n_pieces].reshape((n_pieces, 2))
+    durations = record[R_SCRATCH + 4 : R_SCRATCH + 4 + n_pieces]
     speeds[0, 0] = nu
     speeds[0, 1] = nu + rate
     durations[0] = t_slew
@@ -208,8 +208,9 @@ def interval_reward(params, memory, v, target, event, phase_target, sign):
         reward += abs(target) / v_scale
     weight = params[P_CONTROL_CHANGE_WEIGHT]
     if weight > 0.0:
-        reward -= weight * (abs(phase_target - memory[M_PHASE_COMMAND]) / math.pi
-                            + 0.5 * abs(sign - memory[M_DETUNING_SIGN]))
+        reward -= weight * (
+            abs(phase_target - memory[M_PHASE_COMMAND]) / math.pi + 0.5 * abs(sign - memory[M_DETUNING_SIGN])
+        )
     return reward
 
 
@@ -245,12 +246,21 @@ def step_copy(record, action, targets, obs):
     phase_target, sign = command_from_action(a0, a1)
     nu = SQRT2 + sign * eps * params[P_DELTA]
     duration = params[P_PERIODS_PER_STEP] * TWO_PI / nu
-    speeds, durations = plan_pieces(record, state, phase_target, nu, alpha,
-                                    params[P_PHASE_SLEW], duration)
-    out = record[R_SCRATCH + 6:R_SCRATCH + 6 + OUT_SIZE]
+    speeds, durations = plan_pieces(record, state, phase_target, nu, alpha, params[P_PHASE_SLEW], duration)
+    out = record[R_SCRATCH + 6 : R_SCRATCH + 6 + OUT_SIZE]
     out[:] = 0.0
-    advance_in_place(state, speeds, durations, eps, alpha, beta, switch_budget(duration),
-                     params[P_DEFLECTION_MIN], params[P_DEFLECTION_MAX], out)
+    advance_in_place(
+        state,
+        speeds,
+        durations,
+        eps,
+        alpha,
+        beta,
+        switch_budget(duration),
+        params[P_DEFLECTION_MIN],
+        params[P_DEFLECTION_MAX],
+        out,
+    )
     status = int(out[OUT_STATUS])
     outputs[O_STATUS] = status
     if status != STATUS_OK:
@@ -263,9 +273,16 @@ def step_copy(record, action, targets, obs):
     stuck = 0.5 * (out[OUT_STUCK1] + out[OUT_STUCK2])
     reward = interval_reward(params, memory, v, target, event, phase_target, sign)
     phase = phase_shift_of(state)
-    write_obs(obs, v / v_scale + noise[NOISE_VELOCITY], next_target / v_scale,
-              amp / params[P_AMPLITUDE_SCALE] + noise[NOISE_AMPLITUDE], phase, sign,
-              memory[M_MEAN_VELOCITY] / v_scale, stuck)
+    write_obs(
+        obs,
+        v / v_scale + noise[NOISE_VELOCITY],
+        next_target / v_scale,
+        amp / params[P_AMPLITUDE_SCALE] + noise[NOISE_AMPLITUDE],
+        phase,
+        sign,
+        memory[M_MEAN_VELOCITY] / v_scale,
+        stuck,
+    )
     memory[M_PHASE_COMMAND] = phase_target
     memory[M_DETUNING_SIGN] = sign
     memory[M_MEAN_VELOCITY] = v

@@ -53,9 +53,21 @@ PARAM_SLOTS = (
     "standing_still_baseline",  # 1: the reward is the improvement over standing still (v1)
     "terminal_penalty",  # lost on the step that ends the episode at the envelope (v1)
 )
-(P_EPS, P_ALPHA, P_BETA, P_DELTA, P_PERIODS_PER_STEP, P_PHASE_SLEW, P_VELOCITY_SCALE,
- P_AMPLITUDE_SCALE, P_CONTROL_CHANGE_WEIGHT, P_DEFLECTION_MIN, P_DEFLECTION_MAX,
- P_STANDING_STILL_BASELINE, P_TERMINAL_PENALTY) = range(len(PARAM_SLOTS))
+(
+    P_EPS,
+    P_ALPHA,
+    P_BETA,
+    P_DELTA,
+    P_PERIODS_PER_STEP,
+    P_PHASE_SLEW,
+    P_VELOCITY_SCALE,
+    P_AMPLITUDE_SCALE,
+    P_CONTROL_CHANGE_WEIGHT,
+    P_DEFLECTION_MIN,
+    P_DEFLECTION_MAX,
+    P_STANDING_STILL_BASELINE,
+    P_TERMINAL_PENALTY,
+) = range(len(PARAM_SLOTS))
 N_PARAM = len(PARAM_SLOTS)
 
 # ----------------------------------------------------------------------------- step outputs
@@ -77,15 +89,35 @@ OUTPUT_SLOTS = (
     "terminal_event",  # why the episode ended early (TERMINAL_NONE: it did not)
     "deflection",  # spring deflection x2 - x1 at the interval's end (at contact if it ended)
 )
-(O_STATUS, O_MEAN_VELOCITY, O_AMPLITUDE, O_STUCK_FRACTION, O_N_SWITCHES, O_DURATION,
- O_PHASE_SHIFT, O_DETUNING_SIGN, O_X, O_REWARD, O_PHASE_COMMAND, O_TARGET, O_TIME,
- O_TERMINAL_EVENT, O_DEFLECTION) = range(len(OUTPUT_SLOTS))
+(
+    O_STATUS,
+    O_MEAN_VELOCITY,
+    O_AMPLITUDE,
+    O_STUCK_FRACTION,
+    O_N_SWITCHES,
+    O_DURATION,
+    O_PHASE_SHIFT,
+    O_DETUNING_SIGN,
+    O_X,
+    O_REWARD,
+    O_PHASE_COMMAND,
+    O_TARGET,
+    O_TIME,
+    O_TERMINAL_EVENT,
+    O_DEFLECTION,
+) = range(len(OUTPUT_SLOTS))
 #: ``outputs[O_TERMINAL_EVENT]``: the episode goes on, the bodies collided, the spring left
 #: its linear range (the codes of the exact core's envelope events).
-TERMINAL_NONE, TERMINAL_COLLISION, TERMINAL_OVER_STRETCH = (ENVELOPE_NONE, ENVELOPE_COLLISION,
-                                                          ENVELOPE_OVER_STRETCH)
-TERMINAL_EVENTS = {TERMINAL_NONE: None, TERMINAL_COLLISION: "collision",
-                   TERMINAL_OVER_STRETCH: "over_stretch"}
+TERMINAL_NONE, TERMINAL_COLLISION, TERMINAL_OVER_STRETCH = (
+    ENVELOPE_NONE,
+    ENVELOPE_COLLISION,
+    ENVELOPE_OVER_STRETCH,
+)
+TERMINAL_EVENTS = {
+    TERMINAL_NONE: None,
+    TERMINAL_COLLISION: "collision",
+    TERMINAL_OVER_STRETCH: "over_stretch",
+}
 N_OUTPUT = len(OUTPUT_SLOTS)
 
 # ----------------------------------------------------------------------------- memory
@@ -130,7 +162,7 @@ def record_field(records: np.ndarray, name: str) -> np.ndarray:
     start = 0
     for field, length in RECORD_FIELDS:
         if field == name:
-            return records[..., start:start + length]
+            return records[..., start : start + length]
         start += length
     raise KeyError(f"no record field {name!r}; fields: {[f for f, _ in RECORD_FIELDS]}")
 
@@ -149,20 +181,20 @@ class ObsComponent:
 
 #: The observation, component by component (see the env docstring for the physics).
 OBS_COMPONENTS = (
-    ObsComponent("mean_velocity", "mean velocity of X over the last interval", "/ v_top",
-                 -10.0, 10.0),
-    ObsComponent("target_velocity", "target velocity for the coming interval", "/ v_top",
-                 -10.0, 10.0),
+    ObsComponent("mean_velocity", "mean velocity of X over the last interval", "/ v_top", -10.0, 10.0),
+    ObsComponent("target_velocity", "target velocity for the coming interval", "/ v_top", -10.0, 10.0),
     ObsComponent("tracking_error", "target_velocity - mean_velocity", "/ v_top", -20.0, 20.0),
-    ObsComponent("spring_amplitude", "spring-deflection amplitude at the interval's end",
-                 "/ a_scale", 0.0, 10.0),
-    ObsComponent("phase_shift", "current phase shift phi0, folded to [0, pi]",
-                 "2 phi0 / pi - 1", -1.0, 1.0),
+    ObsComponent(
+        "spring_amplitude", "spring-deflection amplitude at the interval's end", "/ a_scale", 0.0, 10.0
+    ),
+    ObsComponent("phase_shift", "current phase shift phi0, folded to [0, pi]", "2 phi0 / pi - 1", -1.0, 1.0),
     ObsComponent("detuning_sign", "current detuning sign", "+-1", -1.0, 1.0),
-    ObsComponent("previous_mean_velocity", "mean velocity of the interval before the last",
-                 "/ v_top", -10.0, 10.0),
-    ObsComponent("stuck_fraction", "fraction of the last interval spent stuck",
-                 "mean of both bodies", 0.0, 1.0),
+    ObsComponent(
+        "previous_mean_velocity", "mean velocity of the interval before the last", "/ v_top", -10.0, 10.0
+    ),
+    ObsComponent(
+        "stuck_fraction", "fraction of the last interval spent stuck", "mean of both bodies", 0.0, 1.0
+    ),
 )
 #: Component names in observation order.
 OBS_LAYOUT = tuple(c.name for c in OBS_COMPONENTS)
@@ -170,12 +202,29 @@ OBS_LAYOUT = tuple(c.name for c in OBS_COMPONENTS)
 #: with trained models so that a model trained on another layout is refused when loaded.
 OBS_LAYOUT_VERSION = 1
 #: Earlier names of the components of a layout version, as older model files recorded them.
-OBS_LAYOUT_ALIASES = {1: ("v_last/v_top", "target/v_top", "error/v_top", "amplitude/a_scale",
-                          "2*phi0/pi-1", "detuning_sign", "v_prev/v_top", "stuck_fraction")}
+OBS_LAYOUT_ALIASES = {
+    1: (
+        "v_last/v_top",
+        "target/v_top",
+        "error/v_top",
+        "amplitude/a_scale",
+        "2*phi0/pi-1",
+        "detuning_sign",
+        "v_prev/v_top",
+        "stuck_fraction",
+    )
+}
 OBS_SIZE = len(OBS_COMPONENTS)
-(OBS_MEAN_VELOCITY, OBS_TARGET_VELOCITY, OBS_TRACKING_ERROR, OBS_SPRING_AMPLITUDE,
- OBS_PHASE_SHIFT, OBS_DETUNING_SIGN, OBS_PREVIOUS_MEAN_VELOCITY,
- OBS_STUCK_FRACTION) = range(OBS_SIZE)
+(
+    OBS_MEAN_VELOCITY,
+    OBS_TARGET_VELOCITY,
+    OBS_TRACKING_ERROR,
+    OBS_SPRING_AMPLITUDE,
+    OBS_PHASE_SHIFT,
+    OBS_DETUNING_SIGN,
+    OBS_PREVIOUS_MEAN_VELOCITY,
+    OBS_STUCK_FRACTION,
+) = range(OBS_SIZE)
 OBS_LOW = np.array([c.low for c in OBS_COMPONENTS], dtype=np.float32)
 OBS_HIGH = np.array([c.high for c in OBS_COMPONENTS], dtype=np.float32)
 
@@ -203,8 +252,9 @@ def _info_builder():
     The single env builds an ``info`` every step; a generated literal costs half of a loop
     over the table (about 0.6 us against 1.4 us), and the table stays the only statement.
     """
-    items = ", ".join(f"{name!r}: {'int' if kind is int else ''}(row[{slot}])"
-                      for name, slot, kind in INFO_FIELDS)
+    items = ", ".join(
+        f"{name!r}: {'int' if kind is int else ''}(row[{slot}])" for name, slot, kind in INFO_FIELDS
+    )
     source = f"def info_from_outputs(outputs):\n    row = outputs.tolist()\n    return {{{items}}}\n"
     namespace: dict[str, Any] = {}
     exec(source, namespace)  # built from the constant table above, no outside input
@@ -222,8 +272,10 @@ _INFO_SLOTS = np.array([slot for _, slot, _ in INFO_FIELDS])
 def infos_from_outputs(outputs: np.ndarray) -> dict[str, np.ndarray]:
     """The ``info`` dict of N copies from their output rows (arrays of length N)."""
     columns = outputs[:, _INFO_SLOTS].T.copy()
-    return {name: columns[j].astype(np.int64) if kind is int else columns[j]
-            for j, (name, _, kind) in enumerate(INFO_FIELDS)}
+    return {
+        name: columns[j].astype(np.int64) if kind is int else columns[j]
+        for j, (name, _, kind) in enumerate(INFO_FIELDS)
+    }
 
 
 # ----------------------------------------------------------------------------- spaces
@@ -273,8 +325,9 @@ def controls_to_action(phase_shift: Any, detuning_sign: Any) -> np.ndarray:
     phase = np.asarray(phase_shift, dtype=np.float64)
     sign = np.asarray(detuning_sign, dtype=np.float64)
     if not (np.isfinite(phase).all() and np.isfinite(sign).all()):
-        raise ValueError(f"phase_shift and detuning_sign must be finite, got {phase_shift!r}, "
-                         f"{detuning_sign!r}")
+        raise ValueError(
+            f"phase_shift and detuning_sign must be finite, got {phase_shift!r}, {detuning_sign!r}"
+        )
     if np.any(phase < 0.0) or np.any(phase > math.pi):
         raise ValueError(f"phase_shift must lie in [0, pi], got {phase_shift!r}")
     if not np.isin(sign, (-1.0, 1.0)).all():

@@ -49,7 +49,7 @@ class Renderer:
         x0, x1 = sorted((int(round(x0)), int(round(x1))))
         y0, y1 = sorted((int(round(y0)), int(round(y1))))
         # clip both ends to the image: a negative end would wrap around as a numpy slice
-        img[min(max(y0, 0), h):min(max(y1, 0), h), min(max(x0, 0), w):min(max(x1, 0), w)] = color
+        img[min(max(y0, 0), h) : min(max(y1, 0), h), min(max(x0, 0), w) : min(max(x1, 0), w)] = color
 
     def _line(self, img, pts, color, thickness=2):
         h, w = img.shape[:2]
@@ -109,8 +109,12 @@ class Renderer:
         left, right = bodies[0] + size / 2, bodies[1] - size / 2
         n_coils = 10
         xs = np.linspace(left, right, 2 * n_coils + 1)
-        ys = ground_y - size / 2 + np.where(np.arange(xs.size) % 2 == 0, 0.0, 0.18 * size) * \
-            np.where(np.arange(xs.size) % 4 == 1, 1.0, -1.0)
+        ys = (
+            ground_y
+            - size / 2
+            + np.where(np.arange(xs.size) % 2 == 0, 0.0, 0.18 * size)
+            * np.where(np.arange(xs.size) % 4 == 1, 1.0, -1.0)
+        )
         ys[0] = ys[-1] = ground_y - size / 2
         self._line(img, np.column_stack([xs, ys]), SPRING, 2)
 

@@ -8,9 +8,16 @@ import numpy as np
 
 __all__ = ["TargetStream", "random_step_values", "sample_schedule", "schedule_from_option"]
 
-def random_step_values(rng: np.random.Generator, n_values: int, lo: float, hi: float,
-                       reversal_probability: float, min_gap: float = 0.0,
-                       start: float | None = None) -> list[float]:
+
+def random_step_values(
+    rng: np.random.Generator,
+    n_values: int,
+    lo: float,
+    hi: float,
+    reversal_probability: float,
+    min_gap: float = 0.0,
+    start: float | None = None,
+) -> list[float]:
     """``n_values`` successive targets of a piecewise-constant schedule in ``[lo, hi]``.
 
     The first is ``start``, or uniform in ``[lo, hi]``.  At each change the direction flips with
@@ -36,8 +43,9 @@ def random_step_values(rng: np.random.Generator, n_values: int, lo: float, hi: f
     return values
 
 
-def sample_schedule(rng: np.random.Generator, target_config: dict[str, Any],
-                    target_range: tuple[float, float], steps: int) -> np.ndarray:
+def sample_schedule(
+    rng: np.random.Generator, target_config: dict[str, Any], target_range: tuple[float, float], steps: int
+) -> np.ndarray:
     """Per-step targets of one episode drawn as ``config["target"]`` says.
 
     ``constant``: one uniform value.  ``steps``: ``n_changes + 1`` holds of at least
@@ -49,8 +57,9 @@ def sample_schedule(rng: np.random.Generator, target_config: dict[str, Any],
     if kind == "constant":
         return np.full(steps, rng.uniform(lo, hi))
     if kind == "schedule":
-        raise ValueError("config key 'target.kind' = 'schedule' needs "
-                         "reset(options={'target_schedule': ...})")
+        raise ValueError(
+            "config key 'target.kind' = 'schedule' needs reset(options={'target_schedule': ...})"
+        )
     min_hold = target_config["min_hold"]
     n_seg = max(1, min(target_config["n_changes"] + 1, steps // min_hold))
     spare = steps - n_seg * min_hold
@@ -66,8 +75,7 @@ def schedule_from_option(schedule: Any, steps: int) -> np.ndarray:
     try:
         arr = np.asarray(schedule, dtype=np.float64)
     except (TypeError, ValueError):
-        raise ValueError(f"reset option 'target_schedule' must be numeric, got {schedule!r}"
-                         ) from None
+        raise ValueError(f"reset option 'target_schedule' must be numeric, got {schedule!r}") from None
     if not np.isfinite(arr).all():
         raise ValueError(f"reset option 'target_schedule' must be finite, got {arr.tolist()}")
     if arr.ndim == 0:
@@ -79,12 +87,16 @@ def schedule_from_option(schedule: Any, steps: int) -> np.ndarray:
     if arr.ndim == 2 and arr.shape[1] == 2 and arr.shape[0] >= 1:
         starts = arr[:, 0]
         if starts[0] != 0 or np.any(np.diff(starts) <= 0) or np.any(starts != np.round(starts)):
-            raise ValueError("reset option 'target_schedule' pairs (start_step, value) need "
-                             f"integer, increasing start steps from 0; got {starts.tolist()}")
+            raise ValueError(
+                "reset option 'target_schedule' pairs (start_step, value) need "
+                f"integer, increasing start steps from 0; got {starts.tolist()}"
+            )
         idx = np.searchsorted(starts, np.arange(steps), side="right") - 1
         return arr[idx, 1]
-    raise ValueError("reset option 'target_schedule' must be a number, a 1-d sequence of "
-                     f"per-step targets or (start_step, value) pairs; got shape {arr.shape}")
+    raise ValueError(
+        "reset option 'target_schedule' must be a number, a 1-d sequence of "
+        f"per-step targets or (start_step, value) pairs; got shape {arr.shape}"
+    )
 
 
 class TargetStream:
@@ -97,12 +109,14 @@ class TargetStream:
     episode runs and however the steps are fetched (:meth:`take`).
     """
 
-    def __init__(self, rng: np.random.Generator, target_config: dict[str, Any],
-                 target_range: tuple[float, float]):
+    def __init__(
+        self, rng: np.random.Generator, target_config: dict[str, Any], target_range: tuple[float, float]
+    ):
         kind = target_config["kind"]
         if kind == "schedule":
-            raise ValueError("config key 'target.kind' = 'schedule' needs "
-                             "reset(options={'target_schedule': ...})")
+            raise ValueError(
+                "config key 'target.kind' = 'schedule' needs reset(options={'target_schedule': ...})"
+            )
         self.rng = rng
         self.kind = kind
         self.lo, self.hi = float(target_range[0]), float(target_range[1])
@@ -123,11 +137,12 @@ class TargetStream:
         k = 0
         while k < n:
             run = min(self._left, n - k)
-            out[k:k + run] = self._value
+            out[k : k + run] = self._value
             k += run
             self._left -= run
             if self._left == 0:
-                self._value = random_step_values(self.rng, 2, self.lo, self.hi,
-                                                 self.reversal_probability, start=self._value)[1]
+                self._value = random_step_values(
+                    self.rng, 2, self.lo, self.hi, self.reversal_probability, start=self._value
+                )[1]
                 self._left = self._hold()
         return out

@@ -29,12 +29,18 @@ class VibroBotVectorEnv(VectorEnv):
 
     metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
 
-    def __init__(self, num_envs: int = 1, config: dict[str, Any] | str | None = None,
-                 render_mode: str | None = None, max_episode_steps: int | None = None,
-                 version: int = 1):
+    def __init__(
+        self,
+        num_envs: int = 1,
+        config: dict[str, Any] | str | None = None,
+        render_mode: str | None = None,
+        max_episode_steps: int | None = None,
+        version: int = 1,
+    ):
         if render_mode is not None:
-            raise ValueError("VibroBotVectorEnv does not render; use the single env "
-                             f"(got render_mode={render_mode!r})")
+            raise ValueError(
+                f"VibroBotVectorEnv does not render; use the single env (got render_mode={render_mode!r})"
+            )
         if max_episode_steps is not None:  # gym.make_vec passes the spec's episode length
             config = _with_horizon(config, max_episode_steps, version)
         self.engine = VibroBotEngine(num_envs, config, version=version)
@@ -48,12 +54,10 @@ class VibroBotVectorEnv(VectorEnv):
         self._needs_reset = np.zeros(num_envs, dtype=np.bool_)
         self._started = False
 
-    def reset(self, *, seed: int | list[int | None] | None = None,
-              options: dict[str, Any] | None = None):
+    def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None):
         options = dict(options or {})
         mask = options.pop("reset_mask", None)
-        mask = np.ones(self.num_envs, dtype=np.bool_) if mask is None else \
-            np.asarray(mask, dtype=np.bool_)
+        mask = np.ones(self.num_envs, dtype=np.bool_) if mask is None else np.asarray(mask, dtype=np.bool_)
         if mask.shape != (self.num_envs,):
             raise ValueError(f"reset_mask must have shape ({self.num_envs},), got {mask.shape}")
         if seed is None:
@@ -103,11 +107,12 @@ def _with_horizon(config: Any, max_episode_steps: int, version: int) -> dict[str
     one explicitly is refused."""
     from vibrobot_env.config import load_overrides
 
-    overrides = dict(load_overrides(config, version=version) if isinstance(config, str)
-                     else (config or {}))
+    overrides = dict(load_overrides(config, version=version) if isinstance(config, str) else (config or {}))
     asked = overrides.get("max_episode_steps")
     if asked is not None and asked != max_episode_steps:
-        raise ValueError(f"config key 'max_episode_steps' = {asked!r} disagrees with "
-                         f"max_episode_steps = {max_episode_steps!r} of gym.make_vec; give one")
+        raise ValueError(
+            f"config key 'max_episode_steps' = {asked!r} disagrees with "
+            f"max_episode_steps = {max_episode_steps!r} of gym.make_vec; give one"
+        )
     overrides["max_episode_steps"] = max_episode_steps
     return overrides

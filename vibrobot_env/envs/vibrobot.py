@@ -161,11 +161,13 @@ class VibroBotEnv(gym.Env):
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 10}
 
-    def __init__(self, config: dict[str, Any] | str | None = None,
-                 render_mode: str | None = None, version: int = 1):
+    def __init__(
+        self, config: dict[str, Any] | str | None = None, render_mode: str | None = None, version: int = 1
+    ):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or "
-                             f"None, got {render_mode!r}")
+            raise ValueError(
+                f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}"
+            )
         if render_mode == "human":
             HumanWindow.require()  # refused at make time, not at reset, if pygame is missing
         if version >= 1:
@@ -184,12 +186,15 @@ class VibroBotEnv(gym.Env):
         self._renderer: Renderer | None = None
         self._window: HumanWindow | None = None
         if render_mode is not None:
-            self._renderer = Renderer(self.config["render"], self.engine.scales.velocity,
-                                      self.config.get("envelope", {}).get("rest_length"))
+            self._renderer = Renderer(
+                self.config["render"],
+                self.engine.scales.velocity,
+                self.config.get("envelope", {}).get("rest_length"),
+            )
         if render_mode == "human":
-            self._window = HumanWindow(self.config["render"]["width"],
-                                       self.config["render"]["height"],
-                                       self.metadata["render_fps"])
+            self._window = HumanWindow(
+                self.config["render"]["width"], self.config["render"]["height"], self.metadata["render_fps"]
+            )
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
@@ -244,8 +249,9 @@ class VibroBotEnv(gym.Env):
             gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array'")
             return None
         assert self._renderer is not None
-        frame = self._renderer.draw(self.engine.states[0],
-                                    self.engine.info(0) if self.engine.steps[0] else None)
+        frame = self._renderer.draw(
+            self.engine.states[0], self.engine.info(0) if self.engine.steps[0] else None
+        )
         if self._window is not None:
             self._window.show(frame)
             return None

@@ -63,13 +63,17 @@ def _load_packaged(key: str) -> VelocityMap | None:
         with ref.open("rb") as fh:
             vmap = load_velocity_map(fh)
     except (OSError, ValueError) as exc:
-        warnings.warn(f"packaged exact map {DATA_FILE} unusable ({exc}); recomputing",
-                      RuntimeWarning, stacklevel=3)
+        warnings.warn(
+            f"packaged exact map {DATA_FILE} unusable ({exc}); recomputing", RuntimeWarning, stacklevel=3
+        )
         return None
     if vmap.meta.get("key") != key:
-        warnings.warn(f"packaged exact map {DATA_FILE} does not match the current settings; "
-                      "recomputing (regenerate it with scripts/make_exact_map.py)",
-                      RuntimeWarning, stacklevel=3)
+        warnings.warn(
+            f"packaged exact map {DATA_FILE} does not match the current settings; "
+            "recomputing (regenerate it with scripts/make_exact_map.py)",
+            RuntimeWarning,
+            stacklevel=3,
+        )
         return None
     return vmap
 
@@ -83,8 +87,9 @@ def _load_cached(path: Path, key: str) -> VelocityMap | None:
         if vmap.meta.get("key") != key:
             raise ValueError("cache key mismatch")
     except ValueError as exc:
-        warnings.warn(f"exact map cache file {path} unusable ({exc}); recomputing",
-                      RuntimeWarning, stacklevel=3)
+        warnings.warn(
+            f"exact map cache file {path} unusable ({exc}); recomputing", RuntimeWarning, stacklevel=3
+        )
         return None
     return vmap
 
@@ -125,7 +130,6 @@ def exact_velocity_map(
         try:
             vmap.save(path)
         except OSError as exc:
-            warnings.warn(f"could not write exact map cache {path}: {exc}", RuntimeWarning,
-                          stacklevel=2)
+            warnings.warn(f"could not write exact map cache {path}: {exc}", RuntimeWarning, stacklevel=2)
     _MEMORY[key] = vmap
     return vmap

@@ -44,9 +44,21 @@ __all__ = ["FILE_ARRAYS", "invalid_map_file", "read_map_file", "write_map_file"]
 
 #: The arrays every version-1 file holds.
 FILE_ARRAYS = (
-    "phi0", "signs", "velocity", "amplitude", "settle_time", "converge_time", "converged",
-    "residual", "tolerance", "unique", "velocity_alt", "converged_alt", "stuck_fraction",
-    "switches_per_period", "meta",
+    "phi0",
+    "signs",
+    "velocity",
+    "amplitude",
+    "settle_time",
+    "converge_time",
+    "converged",
+    "residual",
+    "tolerance",
+    "unique",
+    "velocity_alt",
+    "converged_alt",
+    "stuck_fraction",
+    "switches_per_period",
+    "meta",
 )
 
 
@@ -57,14 +69,16 @@ def invalid_map_file(source: Any, exc: BaseException) -> ValueError:
     return ValueError(f"not a valid exact map file ({source!r}): {reason}")
 
 
-def write_map_file(path: str | os.PathLike[str], arrays: dict[str, Any],
-                   meta: dict[str, Any]) -> None:
+def write_map_file(path: str | os.PathLike[str], arrays: dict[str, Any], meta: dict[str, Any]) -> None:
     """Write ``arrays`` (the :data:`FILE_ARRAYS` except ``signs`` and ``meta``) and ``meta``
     (JSON, keys sorted) to ``path`` atomically, creating its folder."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    contents = {**arrays, "signs": np.asarray(SIGNS, dtype=np.int64),
-                "meta": np.array(json.dumps(meta, sort_keys=True))}
+    contents = {
+        **arrays,
+        "signs": np.asarray(SIGNS, dtype=np.int64),
+        "meta": np.array(json.dumps(meta, sort_keys=True)),
+    }
     contents = {name: contents[name] for name in FILE_ARRAYS}
     # not tempfile.mkstemp: its 0600 would make a shared cache or map folder unreadable to
     # others; this file gets the mode open() gives (0666 less the umask)
@@ -96,9 +110,7 @@ def read_map_file(source: str | os.PathLike[str] | Any) -> tuple[dict[str, Any],
         if not isinstance(meta, dict):
             raise ValueError("meta is not a JSON object")
         if meta.get("format_version") != FORMAT_VERSION:
-            raise ValueError(
-                f"format version {meta.get('format_version')!r}, expected {FORMAT_VERSION}"
-            )
+            raise ValueError(f"format version {meta.get('format_version')!r}, expected {FORMAT_VERSION}")
         if [int(s) for s in arrays["signs"]] != list(SIGNS):
             raise ValueError(f"signs {arrays['signs'].tolist()}, expected {list(SIGNS)}")
     except Exception as exc:  # also zip/IO/JSON errors of a damaged file

@@ -120,9 +120,7 @@ def resolve_grid(grid: ArrayLike | None = None, n_phi: int | None = None) -> NDA
     if np.any(np.diff(g) <= 0.0):
         raise ValueError("grid must be strictly increasing")
     if abs(g[0]) > 1e-12 or abs(g[-1] - math.pi) > 1e-12:
-        raise ValueError(
-            f"grid must span [0, pi] (first node 0, last node pi), got [{g[0]!r}, {g[-1]!r}]"
-        )
+        raise ValueError(f"grid must span [0, pi] (first node 0, last node pi), got [{g[0]!r}, {g[-1]!r}]")
     g[0], g[-1] = 0.0, math.pi
     return g
 

@@ -97,13 +97,10 @@ def compute_velocity_map(
     t_start = time.perf_counter()
     alt = settings.check_uniqueness
     n_starts = 1 + (len(ALT_STARTS) if alt else 0)
-    states = np.concatenate(
-        [_initial_states(params, g, s, alt).reshape(-1, STATE_SIZE) for s in SIGNS]
-    )
+    states = np.concatenate([_initial_states(params, g, s, alt).reshape(-1, STATE_SIZE) for s in SIGNS])
     per_sign = n_starts * g.size
     nus = np.repeat([params.rotor_speed(s) for s in SIGNS], per_sign)
-    chunk_t = np.repeat([settings.chunk_periods * params.excitation_period(s) for s in SIGNS],
-                        per_sign)
+    chunk_t = np.repeat([settings.chunk_periods * params.excitation_period(s) for s in SIGNS], per_sign)
     runs = _advance_to_steady_state(params, states, nus, chunk_t, settings, progress)
     settle, conv_time = _settle_and_converge_times(runs, chunk_t, settings)
 
@@ -135,8 +132,9 @@ def compute_velocity_map(
     return vmap
 
 
-def _initial_states(params: VibroParams, grid: NDArray[np.float64], sign: int,
-                    alt: bool) -> NDArray[np.float64]:
+def _initial_states(
+    params: VibroParams, grid: NDArray[np.float64], sign: int, alt: bool
+) -> NDArray[np.float64]:
     """States (A, n, 8): the rest start, then the ALT_STARTS if ``alt``."""
     nu = params.rotor_speed(sign)
     rows = [[rest_state(params, f, sign) for f in grid]]
@@ -145,11 +143,12 @@ def _initial_states(params: VibroParams, grid: NDArray[np.float64], sign: int,
             kw = dict(kw)
             phase = kw.pop("phase", 0.0)
             v = kw.pop("v", 0.0)
-            rows.append([
-                make_state(params, phi1=phase, phi2=phase + f, v1=v, v2=v,
-                           rotor_speeds=(nu, nu), **kw)
-                for f in grid
-            ])
+            rows.append(
+                [
+                    make_state(params, phi1=phase, phi2=phase + f, v1=v, v2=v, rotor_speeds=(nu, nu), **kw)
+                    for f in grid
+                ]
+            )
     return np.array(rows, dtype=np.float64).reshape(len(rows), grid.size, STATE_SIZE)
 
 
@@ -188,23 +187,31 @@ class _Runs:
         return self.converged_chunk >= 0
 
 
-def _advance_to_steady_state(params: VibroParams, states: NDArray[np.float64],
-                             nus: NDArray[np.float64], chunk_t: NDArray[np.float64],
-                             settings: MapSettings, progress: bool) -> _Runs:
+def _advance_to_steady_state(
+    params: VibroParams,
+    states: NDArray[np.float64],
+    nus: NDArray[np.float64],
+    chunk_t: NDArray[np.float64],
+    settings: MapSettings,
+    progress: bool,
+) -> _Runs:
     """Advance every run (rotor speed ``nus``, chunks of duration ``chunk_t``) chunk by chunk,
     one ``advance_batch`` call each, until all have converged or the horizon is reached;
     freeze each run's results at its convergence."""
     n_sys = states.shape[0]
     speeds = np.repeat(nus[:, None, None], 2, axis=2)  # (N, 1, 2)
     durations = chunk_t[:, None]
-    max_chunks = max(settings.n_agree + 1,
-                     math.ceil(settings.max_periods / settings.chunk_periods))
+    max_chunks = max(settings.n_agree + 1, math.ceil(settings.max_periods / settings.chunk_periods))
     hist = np.empty((max_chunks, n_sys))
     runs = _Runs(
-        history=hist, converged_chunk=np.full(n_sys, -1, dtype=np.int64),
-        velocity=np.full(n_sys, np.nan), amplitude=np.full(n_sys, np.nan),
-        stuck_fraction=np.full((n_sys, 2), np.nan), switches=np.full(n_sys, np.nan),
-        residual=np.full(n_sys, np.inf), tolerance=np.full(n_sys, np.inf),
+        history=hist,
+        converged_chunk=np.full(n_sys, -1, dtype=np.int64),
+        velocity=np.full(n_sys, np.nan),
+        amplitude=np.full(n_sys, np.nan),
+        stuck_fraction=np.full((n_sys, 2), np.nan),
+        switches=np.full(n_sys, np.nan),
+        residual=np.full(n_sys, np.inf),
+        tolerance=np.full(n_sys, np.inf),
     )
     k = -1
     for k in range(max_chunks):
@@ -214,7 +221,7 @@ def _advance_to_steady_state(params: VibroParams, states: NDArray[np.float64],
         if k < settings.n_agree:
             continue
         tol_k = settings.rtol * np.abs(hist[k]) + settings.atol
-        passed, res_k = _convergence(hist[k - settings.n_agree:k + 1], tol_k)
+        passed, res_k = _convergence(hist[k - settings.n_agree : k + 1], tol_k)
         new = (runs.converged_chunk < 0) & (passed | (k == max_chunks - 1))
         runs.converged_chunk[new & passed] = k
         runs.velocity[new] = hist[k, new]
@@ -227,29 +234,26 @@ def _advance_to_steady_state(params: VibroParams, states: NDArray[np.float64],
             print(f"  chunk {k}: {int(runs.converged.sum())}/{n_sys} converged")
         if np.all(runs.converged):
             break
-    runs.history = hist[:k + 1]
+    runs.history = hist[: k + 1]
     return runs
 
 
-def _settle_and_converge_times(runs: _Runs, chunk_t: NDArray[np.float64],
-                               settings: MapSettings) -> tuple[NDArray[np.float64],
-                                                               NDArray[np.float64]]:
+def _settle_and_converge_times(
+    runs: _Runs, chunk_t: NDArray[np.float64], settings: MapSettings
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """``settle_time`` (end of the last chunk, up to the freezing one, outside the settling
     band) and ``converge_time`` (NaN where the run never converged) of every run."""
     hist, n_chunks, converged = runs.history, runs.n_chunks, runs.converged
-    used = np.arange(n_chunks)[:, None] <= np.where(converged, runs.converged_chunk,
-                                                    n_chunks - 1)
+    used = np.arange(n_chunks)[:, None] <= np.where(converged, runs.converged_chunk, n_chunks - 1)
     band = settings.settle_rtol * np.abs(runs.velocity) + settings.settle_atol
     outside = used & (np.abs(hist - runs.velocity) > band)
-    last_out = np.where(outside.any(axis=0),
-                        n_chunks - 1 - np.argmax(outside[::-1], axis=0), -1)
+    last_out = np.where(outside.any(axis=0), n_chunks - 1 - np.argmax(outside[::-1], axis=0), -1)
     settle = (last_out + 1) * chunk_t
     conv_time = np.where(converged, (runs.converged_chunk + 1) * chunk_t, np.nan)
     return settle, conv_time
 
 
-def _unique(vel: NDArray[np.float64], conv: NDArray[np.bool_],
-            tol: NDArray[np.float64]) -> NDArray[np.bool_]:
+def _unique(vel: NDArray[np.float64], conv: NDArray[np.bool_], tol: NDArray[np.float64]) -> NDArray[np.bool_]:
     """(sign, node): every alternative start converged to the rest start's velocity within
     ``10 tol``; the arrays are (sign, start, node) with start 0 the rest start."""
     dev = np.abs(vel[:, 1:] - vel[:, :1])
@@ -265,8 +269,14 @@ def _code_version() -> str:
         return "unknown"
 
 
-def _meta(params: VibroParams, grid: NDArray[np.float64], settings: MapSettings,
-          elapsed: float, n_chunks: int, alt: bool) -> dict[str, Any]:
+def _meta(
+    params: VibroParams,
+    grid: NDArray[np.float64],
+    settings: MapSettings,
+    elapsed: float,
+    n_chunks: int,
+    alt: bool,
+) -> dict[str, Any]:
     """The ``meta`` record of a freshly measured map (stored in its file)."""
     return {
         "format_version": FORMAT_VERSION,

@@ -45,9 +45,19 @@ TWO_PI = 2.0 * math.pi
 _FILE_NAMES = {"phi0_grid": "phi0", "velocity_grid": "velocity", "amplitude_grid": "amplitude"}
 #: The array fields of VelocityMap, in the order of the file format.
 _ARRAY_FIELDS = (
-    "phi0_grid", "velocity_grid", "amplitude_grid", "settle_time", "converge_time",
-    "converged", "residual", "tolerance", "unique", "velocity_alt", "converged_alt",
-    "stuck_fraction", "switches_per_period",
+    "phi0_grid",
+    "velocity_grid",
+    "amplitude_grid",
+    "settle_time",
+    "converge_time",
+    "converged",
+    "residual",
+    "tolerance",
+    "unique",
+    "velocity_alt",
+    "converged_alt",
+    "stuck_fraction",
+    "switches_per_period",
 )
 
 
@@ -118,9 +128,15 @@ class VelocityMap:
         if abs(g[0]) > 1e-12 or abs(g[-1] - math.pi) > 1e-12:
             raise ValueError(f"phi0_grid must span [0, pi], got [{g[0]!r}, {g[-1]!r}]")
         shapes = {
-            "velocity_grid": (2, n), "amplitude_grid": (2, n), "settle_time": (2, n),
-            "converge_time": (2, n), "converged": (2, n), "residual": (2, n),
-            "tolerance": (2, n), "unique": (2, n), "stuck_fraction": (2, n, 2),
+            "velocity_grid": (2, n),
+            "amplitude_grid": (2, n),
+            "settle_time": (2, n),
+            "converge_time": (2, n),
+            "converged": (2, n),
+            "residual": (2, n),
+            "tolerance": (2, n),
+            "unique": (2, n),
+            "stuck_fraction": (2, n, 2),
             "switches_per_period": (2, n),
         }
         for name in ("phi0_grid", *shapes, "velocity_alt", "converged_alt"):
@@ -221,15 +237,15 @@ class VelocityMap:
         for row, a, b, primary in self._pieces:
             if row == r and primary:
                 v = self.velocity_grid[r, [a, b]]
-                return (float(self.phi0_grid[a]), float(self.phi0_grid[b])), (
-                    float(v.min()), float(v.max()))
+                return (float(self.phi0_grid[a]), float(self.phi0_grid[b])), (float(v.min()), float(v.max()))
         raise ValueError(f"the detuning sign {detuning_sign} branch has no monotone part")
 
-    def _invert_piece(self, piece: tuple[int, int, int, bool],
-                      target: NDArray[np.float64]) -> NDArray[np.float64]:
+    def _invert_piece(
+        self, piece: tuple[int, int, int, bool], target: NDArray[np.float64]
+    ) -> NDArray[np.float64]:
         r, a, b, _ = piece
-        phi = self.phi0_grid[a:b + 1]
-        v = self.velocity_grid[r, a:b + 1]
+        phi = self.phi0_grid[a : b + 1]
+        v = self.velocity_grid[r, a : b + 1]
         if v[-1] < v[0]:
             phi, v = phi[::-1], v[::-1]
         j = np.clip(np.searchsorted(v, target, side="right") - 1, 0, v.size - 2)
@@ -291,8 +307,7 @@ class VelocityMap:
         g, vg = self.phi0_grid, self.velocity_grid
 
         def order(pref: int) -> list[tuple[int, int, int, bool]]:
-            return sorted(self._pieces,
-                          key=lambda p: (not p[3], p[0] != pref, -g[p[1]]))
+            return sorted(self._pieces, key=lambda p: (not p[3], p[0] != pref, -g[p[1]]))
 
         for pref, select in ((forward, flat >= 0.0), (backward, flat < 0.0)):
             for piece in order(pref):
@@ -311,10 +326,12 @@ class VelocityMap:
                 phi[i] = g[j]
         sign = np.asarray(SIGNS, dtype=np.int64)[row]
         if t.ndim == 0:
-            return Controls(phi0=float(phi[0]), detuning_sign=int(sign[0]),
-                            saturated=bool(saturated[0]))
-        return Controls(phi0=phi.reshape(t.shape), detuning_sign=sign.reshape(t.shape),
-                        saturated=saturated.reshape(t.shape))
+            return Controls(phi0=float(phi[0]), detuning_sign=int(sign[0]), saturated=bool(saturated[0]))
+        return Controls(
+            phi0=phi.reshape(t.shape),
+            detuning_sign=sign.reshape(t.shape),
+            saturated=saturated.reshape(t.shape),
+        )
 
     # ------------------------------------------------------------------ diagnostics, I/O
     def warn_if_suspect(self) -> None:
@@ -326,7 +343,8 @@ class VelocityMap:
                     f"exact map, detuning sign {s:+d}: {bad.size} phi0 node(s) did not reach a "
                     f"steady state within {self.meta.get('settings', {}).get('max_periods')} "
                     f"periods (first at phi0 = {self.phi0_grid[bad[0]]:.6g})",
-                    RuntimeWarning, stacklevel=3,
+                    RuntimeWarning,
+                    stacklevel=3,
                 )
             multi = np.flatnonzero(~self.unique[r] & self.converged[r])
             if multi.size:
@@ -334,7 +352,8 @@ class VelocityMap:
                     f"exact map, detuning sign {s:+d}: other initial states reach a different "
                     f"steady velocity at {multi.size} phi0 node(s) (first at phi0 = "
                     f"{self.phi0_grid[multi[0]]:.6g}); the map follows the start from rest",
-                    RuntimeWarning, stacklevel=3,
+                    RuntimeWarning,
+                    stacklevel=3,
                 )
 
     def save(self, path: str | os.PathLike[str]) -> None:
@@ -352,10 +371,10 @@ def load_velocity_map(source: str | os.PathLike[str] | Any) -> VelocityMap:
     """
     arrays, meta = read_map_file(source)
     try:
-        params = VibroParams(**{k: float(meta["params"][k])
-                                for k in ("eps", "alpha", "beta", "delta")})
+        params = VibroParams(**{k: float(meta["params"][k]) for k in ("eps", "alpha", "beta", "delta")})
         return VelocityMap(
-            params=params, meta=meta,
+            params=params,
+            meta=meta,
             **{name: arrays[_FILE_NAMES.get(name, name)] for name in _ARRAY_FIELDS},
         )
     except Exception as exc:  # inconsistent contents (shapes, parameters, ...)

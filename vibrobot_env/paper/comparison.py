@@ -55,12 +55,19 @@ def compare_with_averaged(
         for f in np.atleast_1d(np.asarray(phi0s, dtype=np.float64)):
             ve, ae = vmap.velocity(f, s), vmap.amplitude(f, s)
             va, aa = averaged_steady_or_nan(vmap.params, f, s)
-            rows.append({
-                "phi0": float(f), "sign": s, "v_exact": ve, "v_averaged": va,
-                "v_error": va - ve, "v_rel_error": (va - ve) / ve if ve else math.nan,
-                "a_exact": ae, "a_averaged": aa,
-                "a_rel_error": (aa - ae) / ae if ae else math.nan,
-            })
+            rows.append(
+                {
+                    "phi0": float(f),
+                    "sign": s,
+                    "v_exact": ve,
+                    "v_averaged": va,
+                    "v_error": va - ve,
+                    "v_rel_error": (va - ve) / ve if ve else math.nan,
+                    "a_exact": ae,
+                    "a_averaged": aa,
+                    "a_rel_error": (aa - ae) / ae if ae else math.nan,
+                }
+            )
     return rows
 
 

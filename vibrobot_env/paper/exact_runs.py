@@ -102,10 +102,29 @@ class ExactRun:
 
     def summary(self) -> dict[str, Any]:
         """The scalar results, JSON-ready."""
-        keys = ("phi0", "detuning_sign", "period", "window", "rtol", "steady", "steady_start",
-                "steady_end", "steady_periods", "velocity", "max_rel_deviation", "amplitude",
-                "amplitude_fundamental", "psi", "delta", "u", "chord_velocity", "n_switches",
-                "settle_time", "velocity_ripple", "switches_per_period")
+        keys = (
+            "phi0",
+            "detuning_sign",
+            "period",
+            "window",
+            "rtol",
+            "steady",
+            "steady_start",
+            "steady_end",
+            "steady_periods",
+            "velocity",
+            "max_rel_deviation",
+            "amplitude",
+            "amplitude_fundamental",
+            "psi",
+            "delta",
+            "u",
+            "chord_velocity",
+            "n_switches",
+            "settle_time",
+            "velocity_ripple",
+            "switches_per_period",
+        )
         out = {k: getattr(self, k) for k in keys}
         out["stuck_fraction"] = list(self.stuck_fraction)
         out["horizon"] = float(self.t[-1])
@@ -174,14 +193,31 @@ def measure_exact(
     # contact statistics of the steady motion: continue exactly for `window` more periods
     more = advance(params, traj.final_state, (nu, nu), window * period)
     return ExactRun(
-        phi0=float(phi0), detuning_sign=int(detuning_sign), period=period, t=t, X=X, y=y,
-        period_end=period_end, period_mean=means, window=int(window), rtol=float(rtol),
-        steady=steady, steady_start=t0 if steady else math.nan, steady_end=t1,
-        steady_periods=(n_periods - k0) if steady else 0, velocity=velocity,
-        max_rel_deviation=max_dev, amplitude=amplitude, amplitude_fundamental=float(abs(c)),
-        psi=psi, delta=delta, u=velocity / (SQRT2 * amplitude),
-        chord_velocity=float(X[-1] / t[-1]), n_switches=int(traj.n_switches),
-        settle_time=settle, velocity_ripple=ripple,
+        phi0=float(phi0),
+        detuning_sign=int(detuning_sign),
+        period=period,
+        t=t,
+        X=X,
+        y=y,
+        period_end=period_end,
+        period_mean=means,
+        window=int(window),
+        rtol=float(rtol),
+        steady=steady,
+        steady_start=t0 if steady else math.nan,
+        steady_end=t1,
+        steady_periods=(n_periods - k0) if steady else 0,
+        velocity=velocity,
+        max_rel_deviation=max_dev,
+        amplitude=amplitude,
+        amplitude_fundamental=float(abs(c)),
+        psi=psi,
+        delta=delta,
+        u=velocity / (SQRT2 * amplitude),
+        chord_velocity=float(X[-1] / t[-1]),
+        n_switches=int(traj.n_switches),
+        settle_time=settle,
+        velocity_ripple=ripple,
         stuck_fraction=(float(more.stuck_fraction[0]), float(more.stuck_fraction[1])),
         switches_per_period=more.n_switches / window,
     )

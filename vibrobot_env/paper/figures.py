@@ -55,16 +55,30 @@ def _fig3(rep: Reproduction, path: Path) -> None:
     phi0 = 2.0 * np.arcsin(np.sqrt(g2))
     fig, ax = plt.subplots(figsize=(6.4, 4.4))
     ax.plot(u, phi0, color="C0", lw=2, label="eq. (28), γ = sin(φ0/2) (this code)")
-    ax.plot([av["u"], ah["u"]], [PI, 0.5 * PI], "o", color="C0", ms=7,
-            label=f"this code: u = {av['u']:.3f} (π), {ah['u']:.3f} (π/2)")
-    ax.plot([0.65, 0.5], [PI, 0.5 * PI], "x", color="C3", ms=9, mew=2,
-            label="paper: u ≈ 0.65 (π), 0.5 (π/2)")
+    ax.plot(
+        [av["u"], ah["u"]],
+        [PI, 0.5 * PI],
+        "o",
+        color="C0",
+        ms=7,
+        label=f"this code: u = {av['u']:.3f} (π), {ah['u']:.3f} (π/2)",
+    )
+    ax.plot([0.65, 0.5], [PI, 0.5 * PI], "x", color="C3", ms=9, mew=2, label="paper: u ≈ 0.65 (π), 0.5 (π/2)")
     ax.axvline(rep.approximate["u"], color="0.5", ls=":", lw=1)
-    ax.annotate(f"root of (31)\nu = {rep.approximate['u']:.3f}\n(max u for φ0 ≤ π)",
-                (rep.approximate["u"], 0.9), xytext=(0.40, 0.55), fontsize=8,
-                arrowprops={"arrowstyle": "->", "color": "0.5"})
-    ax.annotate(f"threshold φ0 = {phi0[0]:.2f}\n(no motion below)", (0.0, phi0[0]),
-                xytext=(0.05, 1.2), fontsize=8, arrowprops={"arrowstyle": "->", "color": "0.5"})
+    ax.annotate(
+        f"root of (31)\nu = {rep.approximate['u']:.3f}\n(max u for φ0 ≤ π)",
+        (rep.approximate["u"], 0.9),
+        xytext=(0.40, 0.55),
+        fontsize=8,
+        arrowprops={"arrowstyle": "->", "color": "0.5"},
+    )
+    ax.annotate(
+        f"threshold φ0 = {phi0[0]:.2f}\n(no motion below)",
+        (0.0, phi0[0]),
+        xytext=(0.05, 1.2),
+        fontsize=8,
+        arrowprops={"arrowstyle": "->", "color": "0.5"},
+    )
     _pi_ticks(ax)
     ax.set_xlim(0.0, 0.7)
     ax.set_ylim(0.0, PI * 1.05)
@@ -89,12 +103,32 @@ def _fig4(rep: Reproduction, path: Path) -> None:
     ax.axvspan(av["u"], 0.75, color="0.9", label="u > u(φ0 = π): no steady state")
     ax.plot(u, a, color="C0", lw=2, label="eq. (29), derived form (used)")
     ax.plot(u, a_pr, color="C1", lw=1.5, ls="--", label="eq. (29) as printed (erratum)")
-    ax.plot([av["u"], ah["u"]], [av["a"], ah["a"]], "o", color="C0", ms=7,
-            label=f"this code: a = {av['a']:.2f} (π), {ah['a']:.2f} (π/2)")
-    ax.plot([0.65, 0.5], [3.1, 2.2], "x", color="C3", ms=9, mew=2,
-            label="paper: a ≈ 3.1 (u ≈ 0.65), 2.2 (u = 0.5)")
-    ax.plot([rep.approximate["u"]], [rep.approximate["a"]], "s", mfc="none", color="C2", ms=8,
-            label=f"approximate system (35): a = {rep.approximate['a']:.2f}")
+    ax.plot(
+        [av["u"], ah["u"]],
+        [av["a"], ah["a"]],
+        "o",
+        color="C0",
+        ms=7,
+        label=f"this code: a = {av['a']:.2f} (π), {ah['a']:.2f} (π/2)",
+    )
+    ax.plot(
+        [0.65, 0.5],
+        [3.1, 2.2],
+        "x",
+        color="C3",
+        ms=9,
+        mew=2,
+        label="paper: a ≈ 3.1 (u ≈ 0.65), 2.2 (u = 0.5)",
+    )
+    ax.plot(
+        [rep.approximate["u"]],
+        [rep.approximate["a"]],
+        "s",
+        mfc="none",
+        color="C2",
+        ms=8,
+        label=f"approximate system (35): a = {rep.approximate['a']:.2f}",
+    )
     ax.set_xlim(0.0, 0.75)
     ax.set_ylim(0.0, 5.0)
     ax.set_xlabel("u = V / (√2 a)")
@@ -113,8 +147,9 @@ def _fig_sim(rep: Reproduction, key: str, label: str, paper_v: float, fig_no: in
     tr = rep.transients[key]
     v_avg = rep.averaged[key]["velocity"]
     X_avg = np.concatenate([[0.0], np.cumsum(0.5 * (tr.velocity[1:] + tr.velocity[:-1]) * np.diff(tr.t))])
-    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(7.2, 6.6), sharex=True,
-                                   gridspec_kw={"height_ratios": [1, 1.2]})
+    fig, (ax1, ax2) = plt.subplots(
+        2, 1, figsize=(7.2, 6.6), sharex=True, gridspec_kw={"height_ratios": [1, 1.2]}
+    )
     for ax in (ax1, ax2):
         if run.steady:
             ax.axvspan(run.steady_start, run.steady_end, color="C2", alpha=0.10)
@@ -127,30 +162,48 @@ def _fig_sim(rep: Reproduction, key: str, label: str, paper_v: float, fig_no: in
     ax1.grid(alpha=0.3)
     ax1.set_title(f"Fig. {fig_no}: motion from rest, φ0 = {label}, Δ = +1 (prototype)")
     tm = run.period_end - 0.5 * run.period
-    ax2.plot(tm, run.period_mean, ".", color="C0", ms=2.5,
-             label="exact ODE: mean velocity over each period 2π/ν")
+    ax2.plot(
+        tm, run.period_mean, ".", color="C0", ms=2.5, label="exact ODE: mean velocity over each period 2π/ν"
+    )
     ax2.plot(tr.t, tr.velocity, color="C1", lw=1.3, ls="--", label="averaged model: V(t) from rest")
     ax2.axhline(v_avg, color="C1", lw=1, label=f"averaged model: steady V = {v_avg:.3f}")
     ax2.axhline(paper_v, color="C3", lw=1, ls=":", label=f"paper, simulation: V ≈ {paper_v:g}")
     if run.steady:
-        ax2.hlines(run.velocity, run.steady_start, run.steady_end, color="C2", lw=2.5,
-                   label=f"exact ODE: steady V = {run.velocity:.3f}")
+        ax2.hlines(
+            run.velocity,
+            run.steady_start,
+            run.steady_end,
+            color="C2",
+            lw=2.5,
+            label=f"exact ODE: steady V = {run.velocity:.3f}",
+        )
     ax2.set_xlabel("t (dimensionless, units of √((M+m)/c))")
     ax2.set_ylabel("velocity (l per time unit)")
     top = max(run.period_mean.max(), v_avg, paper_v)
     ax2.set_ylim(min(0.0, run.period_mean.min()) - 0.05, 1.15 * top)
     ax2.grid(alpha=0.3)
     ax2.legend(loc="lower right", fontsize=8)
-    ax2.annotate(f"within 1 %\nfrom t = {run.settle_time:.0f}", (run.settle_time, 0.62 * run.velocity),
-                 xytext=(-6, 0), textcoords="offset points", ha="right", fontsize=8, color="0.3")
+    ax2.annotate(
+        f"within 1 %\nfrom t = {run.settle_time:.0f}",
+        (run.settle_time, 0.62 * run.velocity),
+        xytext=(-6, 0),
+        textcoords="offset points",
+        ha="right",
+        fontsize=8,
+        color="0.3",
+    )
     if run.steady:
-        ax2.annotate(f"steady from t = {run.steady_start:.0f}:\n{run.window} consecutive period\n"
-                     f"means agree within {run.rtol:g}\n(relative), up to the end",
-                     (run.steady_start, 0.62 * run.velocity), xytext=(6, 0), textcoords="offset points",
-                     fontsize=8, color="C2")
+        ax2.annotate(
+            f"steady from t = {run.steady_start:.0f}:\n{run.window} consecutive period\n"
+            f"means agree within {run.rtol:g}\n(relative), up to the end",
+            (run.steady_start, 0.62 * run.velocity),
+            xytext=(6, 0),
+            textcoords="offset points",
+            fontsize=8,
+            color="C2",
+        )
     else:
-        ax2.text(0.5, 0.5, "NOT STEADY within the run", transform=ax2.transAxes, color="C3",
-                 ha="center")
+        ax2.text(0.5, 0.5, "NOT STEADY within the run", transform=ax2.transAxes, color="C3", ha="center")
     ax2.set_xlim(0.0, run.t[-1])
     fig.tight_layout()
     fig.savefig(path, dpi=120)
@@ -203,11 +256,9 @@ def plot_exact_vs_averaged(
         ax.plot(phi, avg, "--", color=colors[s], lw=1.4, label=f"averaged (28)-(29), {s:+d}")
     ax.axhline(0.0, color="0.6", lw=0.6)
     ax.set_xlim(0.0, math.pi)
-    ax.set_xticks([0, math.pi / 4, math.pi / 2, 3 * math.pi / 4, math.pi],
-                  ["0", "π/4", "π/2", "3π/4", "π"])
+    ax.set_xticks([0, math.pi / 4, math.pi / 2, 3 * math.pi / 4, math.pi], ["0", "π/4", "π/2", "3π/4", "π"])
     ax.set_xlabel("phase shift φ0 [rad]")
-    ax.set_ylabel("steady velocity V [l / time unit]" if k == 0
-                  else "spring amplitude a [l]")
+    ax.set_ylabel("steady velocity V [l / time unit]" if k == 0 else "spring amplitude a [l]")
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
     return ax

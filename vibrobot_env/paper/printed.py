@@ -36,7 +36,7 @@ PAPER: dict[str, tuple[str, float, str, str]] = {
     "approx.a": ("φ0 = π, approximate system: a", 3.10, "≈ 3.10", "eq. (35)"),
     "approx.V": ("φ0 = π, approximate system: V = √2 a u", 2.76, "≈ 2.76", "from u, a"),
     "sim_pi.V": ("φ0 = π, simulation of (6): steady V", 3.0, "close to 3", "Fig. 5"),
-    "half_pi.u": ("φ0 = π/2, eq. (28): u", 0.5, "0.5", "eq. (28), \"Eq. (3.15)\""),
+    "half_pi.u": ("φ0 = π/2, eq. (28): u", 0.5, "0.5", 'eq. (28), "Eq. (3.15)"'),
     "half_pi.a": ("φ0 = π/2, eq. (29): a", 2.2, "≈ 2.2", "eq. (29)"),
     "half_pi.V": ("φ0 = π/2: V = √2 a u", 1.55, "≈ 1.55", "from u, a"),
     "sim_half_pi.V": ("φ0 = π/2, simulation of (6): steady V", 1.7, "about 1.7", "Fig. 6"),
@@ -52,8 +52,8 @@ ROUNDED = VibroParams(eps=0.052, alpha=0.44, beta=4.41, delta=1.0)
 def amplitude_printed_29(u: NDArray[np.float64], params: VibroParams, detuning: float) -> NDArray[np.float64]:
     """Eq. (29) *as printed* (garbled, see :mod:`vibrobot_env.averaged` erratum 6), for plots::
 
-        a = 1/Delta * 1/(pi sqrt2 (1-u^2)) * {pi beta/(2 alpha) arcsin u
-            - 2 alpha/(pi beta) [(2+u^2)(1-u^2) arcsin u + 2u(1-u^2) sqrt(1-u^2) arcsin^3 u]}
+    a = 1/Delta * 1/(pi sqrt2 (1-u^2)) * {pi beta/(2 alpha) arcsin u
+        - 2 alpha/(pi beta) [(2+u^2)(1-u^2) arcsin u + 2u(1-u^2) sqrt(1-u^2) arcsin^3 u]}
     """
     u = np.asarray(u, dtype=float)
     alpha, beta = params.alpha, params.beta
@@ -62,4 +62,3 @@ def amplitude_printed_29(u: NDArray[np.float64], params: VibroParams, detuning: 
     bracket = (2.0 + u * u) * w2 * p + 2.0 * u * w2 * np.sqrt(w2) * p**3
     numer = PI * beta * p / (2.0 * alpha) - 2.0 * alpha / (PI * beta) * bracket
     return numer / (detuning * PI * SQRT2 * w2)
-

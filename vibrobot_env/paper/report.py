@@ -33,11 +33,18 @@ def _fmt(key: str, value: float | None) -> str:
 def table_markdown(rep: Reproduction) -> str:
     """The Markdown table with the notes below it (the content of ``table.md``)."""
     lines = [
-        *_results_table(rep), "", "## Notes", "",
-        *_notes_averaged(rep), "",
-        *_notes_exact(rep), "",
-        *_notes_why_exact_differs(rep), "",
-        *_notes_paper_simulations(rep), "",
+        *_results_table(rep),
+        "",
+        "## Notes",
+        "",
+        *_notes_averaged(rep),
+        "",
+        *_notes_exact(rep),
+        "",
+        *_notes_why_exact_differs(rep),
+        "",
+        *_notes_paper_simulations(rep),
+        "",
         *_NOTE_EQ36,
     ]
     return "\n".join(lines) + "\n"
@@ -73,7 +80,7 @@ def _notes_averaged(rep: Reproduction) -> list[str]:
         f"is garbled: at the paper's u = 0.63 / 0.5 it gives a = {pr['printed_at_u_0.63']:.2f} / "
         f"{pr['printed_at_u_0.5']:.2f}, the derived form {pr['derived_at_u_0.63']:.2f} / "
         f"{pr['derived_at_u_0.5']:.2f}, the paper 3.1 / 2.2 (Fig. 4 shows both forms). The "
-        "approximate-system rows are (31), (33), (35) (`approximate_steady_state`). \"Eq. (3.15)\" "
+        'approximate-system rows are (31), (33), (35) (`approximate_steady_state`). "Eq. (3.15)" '
         "in the paper is (28) (per-section numbering).",
         "",
         "**u ≈ 0.65 at φ0 = π is a plot-reading error of the paper.** With γ = 1, (25) requires "
@@ -94,11 +101,12 @@ def _largest_stuck_fraction(rep: Reproduction) -> float:
 def _steady_window(run: ExactRun) -> str:
     """Where a run was steady, or that it was not."""
     if not run.steady:
-        return (f"**not steady** within t ≤ {run.steady_end:.0f} (mean of the last {run.window} "
-                "periods shown)")
-    return (f"steady from t = {run.steady_start:.1f} (period {round(run.steady_start / run.period)}) "
-            f"to {run.steady_end:.1f}, {run.steady_periods} periods; period means within "
-            f"{run.max_rel_deviation:.1e} (relative) of V")
+        return f"**not steady** within t ≤ {run.steady_end:.0f} (mean of the last {run.window} periods shown)"
+    return (
+        f"steady from t = {run.steady_start:.1f} (period {round(run.steady_start / run.period)}) "
+        f"to {run.steady_end:.1f}, {run.steady_periods} periods; period means within "
+        f"{run.max_rel_deviation:.1e} (relative) of V"
+    )
 
 
 def _notes_exact(rep: Reproduction) -> list[str]:
@@ -134,7 +142,7 @@ def _notes_why_exact_differs(rep: Reproduction) -> list[str]:
     stuck = _largest_stuck_fraction(rep)
     return [
         "**Why the exact ODE differs from the averaged model** (`vibrobot_env.averaged`, "
-        "\"Limits of the theory\"):",
+        '"Limits of the theory"):',
         "- First-order averaging sets ν² = 2, but the rotors turn at ν = √2 + εΔ, "
         f"ν² = 2 + 2√2εΔ + ε²Δ² = {nu * nu:.4f}: {100 * (nu * nu / 2 - 1):+.1f} % rotor forcing "
         f"εβν² and normal-force modulation αν² for Δ = +1 "
@@ -149,8 +157,9 @@ def _notes_why_exact_differs(rep: Reproduction) -> list[str]:
         f"(εβ)² ≈ {p.mass_ratio**2:.2f} are not small, and the non-resonant rotor-frequency "
         "response (the ripple above) is ignored.",
         "- Sticking, which the averaged model ignores, does not occur in the steady exact motion "
-        "here (see above), so it is not the cause." if stuck == 0.0 else
-        f"- Sticking, which the averaged model ignores: the steady exact motion is stuck a "
+        "here (see above), so it is not the cause."
+        if stuck == 0.0
+        else f"- Sticking, which the averaged model ignores: the steady exact motion is stuck a "
         f"fraction {stuck:.2g} of the time.",
     ]
 
@@ -161,7 +170,7 @@ def _notes_paper_simulations(rep: Reproduction) -> list[str]:
     rd = rep.exact_rounded
     rd_change = max(abs(rd["pi"] / ep.velocity - 1.0), abs(rd["half_pi"] / eh.velocity - 1.0))
     return [
-        "**The paper's simulated values (\"close to 3\", \"about 1.7\").** The steady exact slopes "
+        '**The paper\'s simulated values ("close to 3", "about 1.7").** The steady exact slopes '
         f"are {ep.velocity:.3f} ({100 * (ep.velocity / 3.0 - 1):+.0f} %) and {eh.velocity:.3f} "
         f"({100 * (eh.velocity / 1.7 - 1):+.0f} %); the latter is outside what rounds to 1.7. The "
         "paper does not say over which time it read the slope of X(t) in Figs. 5-6. The chord "
@@ -208,12 +217,12 @@ def _phi_label(phi: float) -> str:
 def comparison_markdown(rows: list[dict[str, float]]) -> str:
     """Format :func:`compare_with_averaged` rows as a Markdown table (relative errors are
     ``(averaged - exact) / exact``)."""
+
     def num(x: float, fmt: str, unit: str = "") -> str:
         return "—" if not math.isfinite(x) else format(x, fmt) + unit
 
     lines = [
-        "| φ0 | Δ sign | V exact | V averaged | rel. error V | a exact | a averaged "
-        "| rel. error a |",
+        "| φ0 | Δ sign | V exact | V averaged | rel. error V | a exact | a averaged | rel. error a |",
         "|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:

@@ -67,9 +67,17 @@ class Reproduction:
             "description": "Section 4 of the paper: paper value vs this code's averaged model and "
             "exact ODE (detuning +1). See table.md for the notes and vibrobot_env/paper/exact_runs.py "
             "for the definitions.",
-            "params": {"eps": p.eps, "alpha": p.alpha, "beta": p.beta, "delta": p.delta,
-                       "detuning_sign": 1, "nu": nu, "nu_squared": nu * nu,
-                       "eps_beta": p.mass_ratio, "excitation_period": 2 * PI / nu},
+            "params": {
+                "eps": p.eps,
+                "alpha": p.alpha,
+                "beta": p.beta,
+                "delta": p.delta,
+                "detuning_sign": 1,
+                "nu": nu,
+                "nu_squared": nu * nu,
+                "eps_beta": p.mass_ratio,
+                "excitation_period": 2 * PI / nu,
+            },
             "rows": self.rows,
             "averaged": self.averaged,
             "approximate": self.approximate,
@@ -83,9 +91,11 @@ class Reproduction:
     def printed_29(self) -> dict[str, float]:
         """a from (29) printed vs derived at the paper's u = 0.63 and 0.5 (erratum 6)."""
         p = self.params
-        return {f"{form}_at_u_{u:g}": float(f(u, p, p.delta))
-                for u in (0.63, 0.5)
-                for form, f in (("printed", amplitude_printed_29), ("derived", amplitude_from_u))}
+        return {
+            f"{form}_at_u_{u:g}": float(f(u, p, p.delta))
+            for u in (0.63, 0.5)
+            for form, f in (("printed", amplitude_printed_29), ("derived", amplitude_from_u))
+        }
 
 
 def reproduce(
@@ -105,8 +115,14 @@ def reproduce(
     rounded: dict[str, float] = {}
     for key, phi0 in CASES:
         s = steady_state(p, phi0, sign)
-        averaged[key] = {"phi0": phi0, "u": s.u, "a": s.a, "velocity": s.velocity, "psi": s.psi,
-                         "delta": math.remainder(s.psi - 0.5 * PI, 2 * PI)}
+        averaged[key] = {
+            "phi0": phi0,
+            "u": s.u,
+            "a": s.a,
+            "velocity": s.velocity,
+            "psi": s.psi,
+            "delta": math.remainder(s.psi - 0.5 * PI, 2 * PI),
+        }
         run = measure_exact(p, phi0, sign, n_periods, samples_per_period, window, rtol)
         exact[key] = run
         t_avg = np.linspace(0.0, float(run.t[-1]), 2001)
@@ -115,8 +131,7 @@ def reproduce(
         # the same measurement with the parameters rounded as printed in section 4
         rounded[key] = measure_exact(ROUNDED, phi0, sign, n_periods, 16, window, rtol).velocity
     ap = approximate_steady_state(p, sign)
-    approximate = {"u": ap.u, "delta": ap.psi_offset, "a": ap.a, "velocity": ap.velocity,
-                   "psi": ap.psi}
+    approximate = {"u": ap.u, "delta": ap.psi_offset, "a": ap.a, "velocity": ap.velocity, "psi": ap.psi}
     ep, eh = exact["pi"], exact["half_pi"]
     av, ah = averaged["pi"], averaged["half_pi"]
     values: dict[str, tuple[float | None, float | None]] = {
@@ -137,8 +152,15 @@ def reproduce(
         "sim_half_pi.V": (None, eh.velocity),
     }
     rows = [
-        {"key": key, "quantity": label, "paper": paper, "paper_printed": printed,
-         "paper_source": source, "averaged": values[key][0], "exact": values[key][1]}
+        {
+            "key": key,
+            "quantity": label,
+            "paper": paper,
+            "paper_printed": printed,
+            "paper_source": source,
+            "averaged": values[key][0],
+            "exact": values[key][1],
+        }
         for key, (label, paper, printed, source) in PAPER.items()
     ]
     return Reproduction(p, rows, averaged, approximate, nu_corr, exact, rounded, transients)
