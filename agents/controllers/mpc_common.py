@@ -1,0 +1,338 @@
+"""Shared pieces of the two model-predictive controllers (:mod:`.mpc_oracle`, :mod:`.averaged_mpc`).
+
+Plans
+-----
+A *plan* is a control sequence over the horizon of ``H`` control intervals, stored in the
+env's action units: ``a0`` (``(H,)`` floats in [-1, 1], the phase command
+``phi0 = (a0 + 1) pi / 2``) and ``sign`` (``(H,)`` of +-1, the detuning sign).  ``a0`` values
+are rounded to float32, the precision in which ``predict`` hands actions to the env, so that
+a plan evaluated on a cloned plant is bit-identical to what the real plant then does.
+
+Both controllers search the same family of plans (:class:`MPCSettings`):
+
+* **structured** plans, used when the target changes (and at the start of an episode): a
+  *prefix* of ``k`` intervals of one boost/brake action (full forcing ``phi0 = pi`` with either
+  detuning sign, or ``phi0 = 0``, which excites no spring oscillation and lets friction brake
+  the robot), then the *hold* action (a steady-state controller's phase for the target,
+  offset by a grid of phase offsets, with its detuning sign);
+* **local** variants of the warm start (the previous plan shifted by one interval, its last
+  action repeated): the hold phase moved by small offsets from the switch on, the switch one
+  interval earlier or later, a nudge of the first action, and "hold at once".
+
+Cost
+----
+The benchmark's metric over the horizon: ``mean_k |v_k - r| / v_top`` over the predicted
+interval mean velocities ``v_k`` of the ``H`` coming intervals, plus ``terminal_weight``
+times the last interval's error (a cheap stand-in for what happens after the horizon: a plan
+that ends off target is penalised as if it stayed there a few more intervals), divided by
+``1 + terminal_weight / H`` so that the cost stays on the metric's scale.  ``r`` is the target
+the observation shows for the coming interval, held constant over the horizon: the
+controllers get no preview of future target changes (neither does any policy of the env).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["MPCSettings", "horizon_weights", "local_plans", "phase_to_a0", "plan_cost",
+           "shift_plans", "structured_plans"]
+
+HALF_PI = 0.5 * math.pi
+
+
+def phase_to_a0(phase: Any) -> NDArray[np.float64]:
+    """Phase command [rad] -> action component 0, clipped to [-1, 1] and rounded to float32."""
+    a0 = np.clip(np.asarray(phase, dtype=np.float64) / HALF_PI - 1.0, -1.0, 1.0)
+    return a0.astype(np.float32).astype(np.float64)
+
+
+def round_a0(a0: Any) -> NDArray[np.float64]:
+    """``a0`` clipped to [-1, 1] and rounded to float32 (see the module docstring)."""
+    return np.clip(np.asarray(a0, dtype=np.float64), -1.0, 1.0).astype(np.float32).astype(
+        np.float64)
+
+
+@dataclass(frozen=True)
+class MPCSettings:
+    """Horizon, cost and candidate family of the MPC controllers (see the module docstring).
+
+    Attributes
+    ----------
+    horizon: control intervals predicted (an interval is ``periods_per_step`` = 5 excitation
+        periods; settling from rest takes about 14 intervals).
+    terminal_weight: extra weight of the last interval's error.
+    prefix_lengths: lengths ``k`` of the boost/brake prefix of the structured plans.
+    prefix_actions: ``(phi0, detuning_sign)`` of the prefixes (literal signs).
+    hold_offsets: phase offsets [rad] of the hold action around the steady controller's phase.
+    local_offsets: phase offsets [rad] of the hold in the local variants of the warm start.
+    first_offsets: phase offsets [rad] of the first action in the local variants.
+    refine_samples: cross-entropy samples per pass and copy after a target change.
+    refine_passes: cross-entropy passes after a target change.
+    refine_sigma: initial spread [rad] of the per-interval phase commands.
+    refine_elite: elite plans the sampler is refitted to.
+    free_intervals: intervals of a sampled plan before its constant hold.
+    sign_flip: probability of sampling the other detuning sign than the incumbent's (and the
+        floor of the refitted sign probabilities).
+    transient_cost: a copy whose warm start costs more than this (units of v_top) is still in
+        a transient and gets ``transient_samples`` cross-entropy samples (one pass) on top of
+        the local variants.
+    transient_samples: see ``transient_cost``.
+    """
+
+    horizon: int = 16
+    terminal_weight: float = 2.0
+    prefix_lengths: tuple[int, ...] = (1, 2, 3, 4, 6, 8)
+    prefix_actions: tuple[tuple[float, int], ...] = ((math.pi, 1), (math.pi, -1), (0.0, 1))
+    hold_offsets: tuple[float, ...] = (0.0, -0.05, 0.05, -0.15, 0.15, -0.35, 0.35)
+    local_offsets: tuple[float, ...] = (-0.005, 0.005, -0.02, 0.02, -0.06, 0.06, -0.15, 0.15)
+    first_offsets: tuple[float, ...] = (-0.1, 0.1, -0.3, 0.3)
+    refine_samples: int = 128
+    refine_passes: int = 3
+    refine_sigma: float = 0.5
+    refine_elite: int = 12
+    free_intervals: int = 6
+    sign_flip: float = 0.0
+    transient_cost: float = 0.03
+    transient_samples: int = 32
+
+    def __post_init__(self) -> None:
+        if int(self.horizon) < 1:
+            raise ValueError(f"horizon must be >= 1, got {self.horizon!r}")
+        if not (math.isfinite(self.terminal_weight) and self.terminal_weight >= 0.0):
+            raise ValueError(f"terminal_weight must be finite and >= 0, got "
+                             f"{self.terminal_weight!r}")
+        if any(int(k) < 1 for k in self.prefix_lengths):
+            raise ValueError(f"prefix_lengths must be >= 1, got {self.prefix_lengths!r}")
+        if min(self.refine_samples, self.refine_passes, self.refine_sigma,
+               self.transient_samples) < 0 or not 0.0 <= self.sign_flip <= 0.5:
+            raise ValueError("refine_samples, refine_passes, refine_sigma, transient_samples "
+                             "must be >= 0 and sign_flip in [0, 0.5]")
+        if self.refine_elite < 1:
+            raise ValueError(f"refine_elite must be >= 1, got {self.refine_elite!r}")
+
+
+def horizon_weights(horizon: int, terminal_weight: float) -> NDArray[np.float64]:
+    """Weights of the per-interval errors in the cost (they sum to 1)."""
+    w = np.ones(int(horizon))
+    w[-1] += terminal_weight
+    return w / w.sum()
+
+
+def plan_cost(errors: NDArray[np.float64], weights: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Cost of plans from their per-interval errors ``(K, H)`` (``|v_k - r| / v_top``)."""
+    return errors @ weights
+
+
+def shift_plans(a0: NDArray[np.float64], sign: NDArray[np.float64]
+                ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Plans ``(N, H)`` shifted by one interval, the last action repeated (the warm start)."""
+    a0s = np.concatenate([a0[:, 1:], a0[:, -1:]], axis=1)
+    ss = np.concatenate([sign[:, 1:], sign[:, -1:]], axis=1)
+    return a0s, ss
+
+
+def switch_index(a0: NDArray[np.float64], sign: NDArray[np.float64]) -> int:
+    """First interval from which a plan ``(H,)`` holds its last action to the end."""
+    h = a0.size
+    m = h - 1
+    while m > 0 and a0[m - 1] == a0[-1] and sign[m - 1] == sign[-1]:
+        m -= 1
+    return m
+
+
+def structured_plans(hold_phase: float, hold_sign: float, settings: MPCSettings
+                     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Structured plans ``(K, H)`` for one copy: prefix of a boost/brake action, then the hold
+    (``hold_phase`` + each of ``settings.hold_offsets``, sign ``hold_sign``)."""
+    h = settings.horizon
+    holds = phase_to_a0(hold_phase + np.asarray(settings.hold_offsets, dtype=np.float64))
+    a0_rows, sign_rows = [], []
+    for ha in holds:
+        a0_rows.append(np.full(h, ha))
+        sign_rows.append(np.full(h, float(hold_sign)))
+        for phase, psign in settings.prefix_actions:
+            pa = float(phase_to_a0(phase))
+            for k in settings.prefix_lengths:
+                k = min(int(k), h)
+                row = np.full(h, ha)
+                row[:k] = pa
+                srow = np.full(h, float(hold_sign))
+                srow[:k] = float(psign)
+                a0_rows.append(row)
+                sign_rows.append(srow)
+    a0 = np.array(a0_rows)
+    sign = np.array(sign_rows)
+    # drop duplicates (a prefix as long as the horizon repeats for every hold)
+    _, keep = np.unique(np.concatenate([a0, sign], axis=1), axis=0, return_index=True)
+    keep.sort()
+    return a0[keep], sign[keep]
+
+
+def local_plans(a0: NDArray[np.float64], sign: NDArray[np.float64], settings: MPCSettings
+                ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Local variants ``(K, H)`` of one warm-start plan ``(H,)``; row 0 is the plan itself."""
+    h = a0.size
+    m = switch_index(a0, sign)
+    rows_a, rows_s = [a0.copy()], [sign.copy()]
+    da = np.asarray(settings.local_offsets, dtype=np.float64) / HALF_PI
+    for d in da:
+        ra = a0.copy()
+        ra[m:] = round_a0(a0[m:] + d)
+        rows_a.append(ra)
+        rows_s.append(sign.copy())
+    if m > 0:
+        # switch one interval earlier / later, and hold at once
+        ra, rs = a0.copy(), sign.copy()
+        ra[m - 1], rs[m - 1] = a0[m], sign[m]
+        rows_a.append(ra)
+        rows_s.append(rs)
+        if m < h - 1:
+            ra, rs = a0.copy(), sign.copy()
+            ra[m], rs[m] = a0[m - 1], sign[m - 1]
+            rows_a.append(ra)
+            rows_s.append(rs)
+        rows_a.append(np.full(h, a0[-1]))
+        rows_s.append(np.full(h, sign[-1]))
+    for d in np.asarray(settings.first_offsets, dtype=np.float64) / HALF_PI:
+        ra = a0.copy()
+        ra[0] = round_a0(a0[0] + d)
+        rows_a.append(ra)
+        rows_s.append(sign.copy())
+    return np.array(rows_a), np.array(rows_s)
+
+
+def prefix_variants(a0: NDArray[np.float64], sign: NDArray[np.float64], settings: MPCSettings
+                    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Variants of a plan ``(H,)`` whose first one or two intervals are replaced by each prefix
+    action: a second segment before the plan's own prefix (e.g. brake, then boost the other
+    way, then hold)."""
+    rows_a, rows_s = [], []
+    for phase, psign in settings.prefix_actions:
+        pa = float(phase_to_a0(phase))
+        for j in (1, 2):
+            ra, rs = a0.copy(), sign.copy()
+            ra[:j], rs[:j] = pa, float(psign)
+            rows_a.append(ra)
+            rows_s.append(rs)
+    return np.array(rows_a), np.array(rows_s)
+
+
+@dataclass
+class CrossEntropySampler:
+    """Cross-entropy search over plans of one copy.
+
+    A sampled plan has ``free`` free intervals and then holds one action to the end of the
+    horizon (the structure of the local variants, which need a constant tail).  Each of the
+    ``free + 1`` knots has a Gaussian phase command (mean, std in action units) and a
+    Bernoulli detuning sign, refitted to the elite samples of every pass.  The sampler starts
+    at the incumbent plan with std ``sigma`` [rad] and probability ``1 - flip`` for the
+    incumbent's signs.
+    """
+
+    mean: NDArray[np.float64]
+    std: NDArray[np.float64]
+    p_plus: NDArray[np.float64]
+    horizon: int
+
+    @classmethod
+    def around(cls, a0: NDArray[np.float64], sign: NDArray[np.float64], free: int, sigma: float,
+               flip: float) -> CrossEntropySampler:
+        h = a0.size
+        free = min(int(free), h - 1)
+        knots_a = np.concatenate([a0[:free], a0[-1:]])
+        knots_s = np.concatenate([sign[:free], sign[-1:]])
+        return cls(knots_a, np.full(free + 1, sigma / HALF_PI),
+                   np.where(knots_s > 0.0, 1.0 - flip, flip), h)
+
+    def expand(self, knots: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Knot values ``(S, free + 1)`` -> plans ``(S, H)`` (the last knot held)."""
+        idx = np.minimum(np.arange(self.horizon), knots.shape[1] - 1)
+        return knots[:, idx]
+
+    def sample(self, count: int, rng: np.random.Generator
+               ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        k = self.mean.size
+        a0 = round_a0(self.mean + self.std * rng.normal(size=(count, k)))
+        sign = np.where(rng.uniform(size=(count, k)) < self.p_plus, 1.0, -1.0)
+        return self.expand(a0), self.expand(sign)
+
+    def refit(self, a0: NDArray[np.float64], sign: NDArray[np.float64], min_std: float,
+              flip: float) -> None:
+        """Refit to elite plans ``(E, H)`` (read at the knots)."""
+        k = self.mean.size
+        cols = np.concatenate([np.arange(k - 1), [self.horizon - 1]])
+        self.mean = a0[:, cols].mean(axis=0)
+        self.std = np.maximum(a0[:, cols].std(axis=0), min_std / HALF_PI)
+        self.p_plus = np.clip((sign[:, cols] > 0.0).mean(axis=0), flip, 1.0 - flip)
+
+
+# ----------------------------------------------------------------------------- rollouts
+def engine_rollout(policy_for_engine: Any, episodes: list[Any], config: dict[str, Any] | None = None,
+                   steps: int | None = None, deterministic: bool = True
+                   ) -> tuple[Any, dict[str, NDArray[np.float64]]]:
+    """:func:`agents.evaluation.rollout` for policies that need the rollout's engine.
+
+    ``policy_for_engine(engine)`` builds the policy once the engine exists (for
+    :class:`~agents.controllers.mpc_oracle.MPCOracle`: ``MPCOracle.from_engine``; an
+    observation-only policy ignores it: ``lambda engine: policy``).  The loop is the same as
+    in :func:`agents.evaluation.rollout` (same resets, same recorded quantities), so the
+    returned :class:`~agents.evaluation.Rollout` feeds
+    :func:`agents.evaluation.tracking_metrics` unchanged.  The second return value holds
+    per-episode envelope diagnostics: ``max_deflection`` (largest ``|x2 - x1|`` at interval
+    ends), ``max_envelope`` (largest ``sqrt(d^2 + (d'/sqrt 2)^2)`` there, ``d = x2 - x1``) and
+    ``terminal_events`` (steps that reported a terminal event).
+    """
+    import time as _time
+
+    from agents.evaluation import Rollout
+    from vibrobot_env.dynamics import V1, V2, X1, X2
+    from vibrobot_env.envs import VibroBotEngine, check_action
+    from vibrobot_env.envs.layout import O_PHASE_COMMAND, O_TERMINAL_EVENT, TERMINAL_NONE
+
+    if not episodes:
+        raise ValueError("engine_rollout needs at least one episode")
+    cfg = dict(config or {})
+    if steps is not None:
+        cfg["max_episode_steps"] = int(steps)
+    core = VibroBotEngine(len(episodes), cfg)
+    n, t_steps = core.n, core.max_steps
+    t0 = _time.perf_counter()
+    for i, ep in enumerate(episodes):
+        core.reset_one(i, seed=ep.seed, options=ep.options())
+    policy = policy_for_engine(core)
+    obs = core.obs.copy()
+    keys = ("velocity", "target", "phase_command", "phase", "sign", "time", "amplitude",
+            "stuck", "reward")
+    rec = {k: np.zeros((n, t_steps)) for k in keys}
+    diag = {k: np.zeros(n) for k in ("max_deflection", "max_envelope", "terminal_events")}
+    state = None
+    starts = np.ones(n, dtype=np.bool_)
+    for k in range(t_steps):
+        actions, state = policy.predict(obs, state=state, episode_start=starts,
+                                        deterministic=deterministic)
+        starts = np.zeros(n, dtype=np.bool_)
+        acts = check_action(np.asarray(actions, dtype=np.float64).reshape(n, 2), n)
+        obs, rewards, _, _ = core.step_all(acts)
+        info = core.infos()
+        for key, name in (("velocity", "mean_velocity"), ("target", "target"),
+                          ("phase", "phase_shift"), ("sign", "detuning_sign"), ("time", "time"),
+                          ("amplitude", "amplitude"), ("stuck", "stuck_fraction")):
+            rec[key][:, k] = info[name]
+        rec["phase_command"][:, k] = core.outputs[:, O_PHASE_COMMAND]
+        rec["reward"][:, k] = rewards
+        d = core.states[:, X2] - core.states[:, X1]
+        dv = core.states[:, V2] - core.states[:, V1]
+        diag["max_deflection"] = np.maximum(diag["max_deflection"], np.abs(d))
+        diag["max_envelope"] = np.maximum(diag["max_envelope"],
+                                          np.sqrt(d * d + 0.5 * dv * dv))
+        diag["terminal_events"] += core.outputs[:, O_TERMINAL_EVENT] != TERMINAL_NONE
+    wall = _time.perf_counter() - t0
+    rec["sign"] = rec["sign"].astype(np.int64)
+    ro = Rollout(**rec, params=list(core.episode_params), v_top=float(core.scales.velocity),
+                 wall_time=wall, episodes=list(episodes))
+    return ro, diag

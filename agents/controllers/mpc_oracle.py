@@ -1,0 +1,328 @@
+"""An oracle: receding-horizon MPC on the exact plant, with privileged access to everything.
+
+**This is not a deployable controller.**  :class:`MPCOracle` predicts by cloning the true
+plant state of each env copy (both bodies' positions and velocities, both rotor angles,
+the contact modes) together with the episode's true parameters (eps, alpha, beta, delta
+drawn by the domain randomization) and stepping the clones with the env's own compiled
+step.  Its predictions are therefore bit-identical to what the plant will do.  No real
+robot measures that state or knows those parameters; the observation shows none of it.  The
+oracle is a *bound*: it says how small the benchmark error can be made by any controller
+that sees the target only as the env shows it, and so how far a policy is from the best
+achievable.  (It is not an exact bound: the optimisation over plans is approximate and the
+horizon is finite, so a policy could in principle beat it somewhere; if one does, the
+optimiser needs improving.)
+
+What it sees and does not see
+-----------------------------
+* It sees the plant's full state and parameters (privileged).
+* It does **not** see future target changes: over the whole horizon it assumes that the
+  target stays at the value the observation shows for the coming interval.  That keeps it a
+  bound for policies that see what the env shows; a preview of the schedule would make it a
+  bound for a different problem.
+
+Optimiser (per decision, for all env copies at once)
+----------------------------------------------------
+Plans, candidate family and cost: :mod:`agents.controllers.mpc_common`.
+
+1. When the target changed (and at an episode's start): the structured plans (boost/brake
+   prefix of 1-8 intervals with full forcing of either detuning sign or phi0 = 0, then the
+   hold action, whose phase is the exact steady-state map's inverse of the target for the
+   env's *nominal* plant, offset by a grid), plus the warm start; then ``refine_passes``
+   passes of random perturbations around the best (cross-entropy style).
+2. Otherwise: the warm start (the previous plan shifted by one interval) and its local
+   variants (hold phase moved by 0.005-0.15 rad, switch one interval earlier or later,
+   first action nudged).  With an exact model and an unchanged target the shifted plan is
+   nearly optimal already, so a small local search keeps it optimal and refines the hold
+   phase to the plant's true steady state (which the nominal map misses on a randomized
+   plant) within a few decisions.
+
+Every candidate of every copy is stepped in one parallel compiled call per horizon interval
+(:func:`vibrobot_env.envs.kernel.step_copies` on cloned records).
+
+Feasibility: a candidate whose predicted future has a terminal event
+(``outputs[O_TERMINAL_EVENT] != TERMINAL_NONE``, the physical envelope of VibroBot-v1: the
+bodies collide or the spring is over-stretched) or a failed integration is *infeasible* and
+never chosen, whatever its cost.  With ``deflection_limits = (lo, hi)`` a candidate is also
+infeasible when at the end of any predicted interval the spring deflection's oscillation
+envelope ``A = sqrt(d^2 + (d' / sqrt 2)^2)`` (``d = x2 - x1``, the relative mode's natural
+frequency sqrt 2) leaves ``[lo, hi]`` (``A > hi`` or ``-A < lo``): a cheap guard that keeps the
+plant away from the envelope with a margin, checked on interval ends only.  If every
+candidate of a copy is infeasible (no plan in the family avoids the envelope) the one that
+stays feasible longest is taken, and :attr:`MPCOracle.stats` counts it.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from agents.controllers.mpc_common import (
+    CrossEntropySampler,
+    MPCSettings,
+    horizon_weights,
+    local_plans,
+    phase_to_a0,
+    plan_cost,
+    prefix_variants,
+    shift_plans,
+    structured_plans,
+)
+from agents.policies import BasePolicy, TabulatedInverse, env_core
+from vibrobot_env.dynamics import V1, V2, X1, X2
+from vibrobot_env.envs import kernel
+from vibrobot_env.envs.layout import (
+    N_OUTPUT,
+    O_MEAN_VELOCITY,
+    O_STATUS,
+    O_TERMINAL_EVENT,
+    OBS_SIZE,
+    OBS_TARGET_VELOCITY,
+    R_OUTPUTS,
+    R_STATE,
+    TERMINAL_NONE,
+)
+
+__all__ = ["MPCOracle"]
+
+#: Natural frequency of the relative (spring) mode, used by the deflection guard.
+SPRING_FREQUENCY = math.sqrt(2.0)
+#: Score added per infeasible interval when no candidate of a copy is feasible.
+INFEASIBLE_PENALTY = 1e6
+
+
+class MPCOracle(BasePolicy):
+    """Receding-horizon MPC on the exact plant of ``engine``'s copies (an oracle, see the module
+    docstring).
+
+    Row ``i`` of the observation batch given to :meth:`predict` belongs to engine copy ``i``:
+    the oracle reads that copy's record (true state, parameters, memory) at every call, so it
+    must be called on the engine's current observations (``obs`` of ``engine.step_all``).
+
+    Parameters
+    ----------
+    engine: the :class:`~vibrobot_env.envs.VibroBotEngine` whose copies it controls.
+    settings: horizon, cost and candidate family (:class:`~.mpc_common.MPCSettings`).
+    deflection_limits: ``(lo, hi)`` bounds on the spring deflection ``x2 - x1`` for the guard,
+        or None (only the env's terminal event makes a candidate infeasible).
+    candidates: optional fixed candidate set, an array ``(K, H, 2)`` of action sequences in the
+        env's action units; every copy then evaluates exactly these ``K`` plans each decision
+        (exhaustive search, no warm start, no refinement).  For tests and small studies.
+    seed: seed of the refinement's random perturbations (the oracle is deterministic given it).
+
+    Attributes
+    ----------
+    stats: ``decisions`` (copies x calls), ``candidate_steps`` (plant intervals simulated),
+        ``predict_time`` [s], ``fallbacks`` (decisions without a feasible candidate).
+    """
+
+    name = "oracle"
+
+    def __init__(self, engine: Any, settings: MPCSettings | None = None, *,
+                 deflection_limits: tuple[float, float] | None = None,
+                 candidates: Any = None, seed: int = 0):
+        self.engine = engine
+        self.settings = MPCSettings() if settings is None else settings
+        self.horizon = int(self.settings.horizon)
+        if candidates is not None:
+            cand = np.asarray(candidates, dtype=np.float64)
+            if cand.ndim != 3 or cand.shape[2] != 2 or cand.shape[0] < 1:
+                raise ValueError(f"candidates must have shape (K, H, 2), got {cand.shape}")
+            self.horizon = cand.shape[1]
+            cand = cand.copy()
+            cand[..., 0] = np.clip(cand[..., 0], -1.0, 1.0).astype(np.float32)
+            cand[..., 1] = np.where(cand[..., 1] >= 0.0, 1.0, -1.0)
+            self.candidates = cand
+        else:
+            self.candidates = None
+        if deflection_limits is not None:
+            lo, hi = (float(x) for x in deflection_limits)
+            if not (lo < 0.0 < hi):
+                raise ValueError(f"deflection_limits must be (lo < 0, hi > 0), got "
+                                 f"{deflection_limits!r}")
+            deflection_limits = (lo, hi)
+        self.deflection_limits = deflection_limits
+        self.seed = seed
+        self.rng = np.random.default_rng(seed)
+        self.v_top = float(engine.scales.velocity)
+        self.state_size = 2 * self.horizon + 2
+        self.weights = horizon_weights(self.horizon, self.settings.terminal_weight)
+        from vibrobot_env.exact_map import exact_velocity_map
+
+        vmap = exact_velocity_map(engine.params)
+        self._hold = TabulatedInverse(vmap.controls_for, vmap.v_min, vmap.v_max)
+        self.stats = {"decisions": 0, "candidate_steps": 0, "predict_time": 0.0, "fallbacks": 0}
+
+    @classmethod
+    def from_engine(cls, engine: Any, **kwargs: Any) -> MPCOracle:
+        """Bind to ``engine`` (a :class:`~vibrobot_env.envs.VibroBotEngine`)."""
+        return cls(engine, **kwargs)
+
+    @classmethod
+    def from_env(cls, env: Any, **kwargs: Any) -> MPCOracle:
+        """Bind to the engine behind ``env`` (single env, vector env, SB3 adapter)."""
+        return cls(env_core(env), **kwargs)
+
+    # ------------------------------------------------------------------ prediction
+    def evaluate(self, owners: NDArray[np.int64], a0: NDArray[np.float64],
+                 sign: NDArray[np.float64], target: NDArray[np.float64]
+                 ) -> tuple[NDArray[np.float64], NDArray[np.bool_], NDArray[np.int64]]:
+        """Simulate plans on clones of the engine's copies.
+
+        ``owners`` (K,) are engine copy indices, ``a0`` / ``sign`` (K, H) the plans and
+        ``target`` (K,) the target held over the horizon.  Returns the per-interval errors
+        ``|v_k - r| / v_top`` (K, H) (0 after a candidate became infeasible), whether each
+        candidate stayed feasible over the whole horizon, and how many intervals it stayed
+        feasible.  All candidates advance in one parallel compiled call per interval.
+        """
+        k_count, h = a0.shape
+        records = self.engine.records[owners]          # clones (a copy)
+        targets = np.zeros((k_count, 1))
+        obs = np.zeros((k_count, OBS_SIZE), dtype=np.float32)
+        outputs = records[:, R_OUTPUTS:R_OUTPUTS + N_OUTPUT]
+        state = records[:, R_STATE:]
+        active = np.ones(k_count, dtype=np.bool_)
+        errors = np.zeros((k_count, h))
+        steps_ok = np.zeros(k_count, dtype=np.int64)
+        actions = np.empty((k_count, 2))
+        for j in range(h):
+            actions[:, 0] = a0[:, j]
+            actions[:, 1] = sign[:, j]
+            kernel.step_copies(records, actions, targets, obs, active)
+            ok = (active & (outputs[:, O_STATUS] == 0)
+                  & (outputs[:, O_TERMINAL_EVENT] == TERMINAL_NONE))
+            if self.deflection_limits is not None:
+                ok &= self.within_limits(state)
+            errors[:, j] = np.where(ok, np.abs(outputs[:, O_MEAN_VELOCITY] - target), 0.0)
+            steps_ok += ok
+            self.stats["candidate_steps"] += int(active.sum())
+            active = ok
+        return errors / self.v_top, active, steps_ok
+
+    def within_limits(self, states: NDArray[np.float64]) -> NDArray[np.bool_]:
+        """Deflection guard on plant states (rows): the envelope of ``x2 - x1`` within limits."""
+        lo, hi = self.deflection_limits
+        d = states[:, X2] - states[:, X1]
+        dv = states[:, V2] - states[:, V1]
+        envelope = np.sqrt(d * d + (dv / SPRING_FREQUENCY) ** 2)
+        return (envelope <= hi) & (-envelope >= lo)
+
+    def _scores(self, owners, a0, sign, target):
+        errors, feasible, steps_ok = self.evaluate(owners, a0, sign, target)
+        cost = plan_cost(errors, self.weights)
+        return np.where(feasible, cost, INFEASIBLE_PENALTY * (self.horizon - steps_ok) + cost)
+
+    @staticmethod
+    def _best(owners, scores, n):
+        """Index (into the candidate rows) of the lowest score of each owner (first on ties)."""
+        order = np.lexsort((np.arange(scores.size), scores, owners))
+        first = np.ones(order.size, dtype=np.bool_)
+        first[1:] = owners[order[1:]] != owners[order[:-1]]
+        best = np.full(n, -1, dtype=np.int64)
+        best[owners[order[first]]] = order[first]
+        return best
+
+    # ------------------------------------------------------------------ candidates
+    def _candidates(self, changed, fresh, warm_a0, warm_s, target):
+        owners, rows_a, rows_s = [], [], []
+        if self.candidates is not None:
+            k_count = self.candidates.shape[0]
+            for i in range(target.size):
+                owners.append(np.full(k_count, i))
+                rows_a.append(self.candidates[:, :, 0])
+                rows_s.append(self.candidates[:, :, 1])
+        else:
+            hold_phase, hold_sign = self._hold(target)
+            for i in range(target.size):
+                if changed[i]:
+                    a, s = structured_plans(float(hold_phase[i]), float(hold_sign[i]),
+                                            self.settings)
+                    if not fresh[i]:
+                        a = np.vstack([warm_a0[i], a])
+                        s = np.vstack([warm_s[i], s])
+                else:
+                    a, s = local_plans(warm_a0[i], warm_s[i], self.settings)
+                owners.append(np.full(a.shape[0], i))
+                rows_a.append(a)
+                rows_s.append(s)
+        return np.concatenate(owners), np.vstack(rows_a), np.vstack(rows_s)
+
+    def _refine(self, copies, passes, samples, best_a0, best_s, best_score, target):
+        """Cross-entropy passes around the incumbents of ``copies`` (updated in place)."""
+        st = self.settings
+        samplers = {int(i): CrossEntropySampler.around(best_a0[i], best_s[i], st.free_intervals,
+                                                       st.refine_sigma, st.sign_flip)
+                    for i in copies}
+        for p in range(int(passes)):
+            owners, rows_a, rows_s, spans = [], [], [], {}
+            start = 0
+            for i in samplers:
+                a, s = samplers[i].sample(int(samples), self.rng)
+                if p == 0:
+                    va, vs = prefix_variants(best_a0[i], best_s[i], st)
+                    a, s = np.vstack([va, a]), np.vstack([vs, s])
+                owners.append(np.full(a.shape[0], i))
+                rows_a.append(a)
+                rows_s.append(s)
+                spans[i] = (start, start + a.shape[0])
+                start += a.shape[0]
+            owners = np.concatenate(owners)
+            a0, sg = np.vstack(rows_a), np.vstack(rows_s)
+            scores = self._scores(owners, a0, sg, target[owners])
+            for i, (lo, hi) in spans.items():
+                order = lo + np.argsort(scores[lo:hi], kind="stable")
+                j = order[0]
+                if scores[j] < best_score[i]:
+                    best_a0[i], best_s[i], best_score[i] = a0[j], sg[j], scores[j]
+                elite = order[: st.refine_elite]
+                samplers[i].refit(a0[elite], sg[elite], 0.01, st.sign_flip)
+
+    # ------------------------------------------------------------------ the policy
+    def _act(self, obs, state, deterministic):
+        t0 = time.perf_counter()
+        n = obs.shape[0]
+        if n != self.engine.n:
+            raise ValueError(f"the oracle controls {self.engine.n} engine copies; got {n} "
+                             "observations (row i must belong to engine copy i)")
+        h = self.horizon
+        target = obs[:, OBS_TARGET_VELOCITY] * self.v_top
+        plan_a0, plan_s = state[:, :h], state[:, h:2 * h]
+        fresh = state[:, 2 * h + 1] == 0.0
+        changed = fresh | (target != state[:, 2 * h])
+        warm_a0, warm_s = shift_plans(plan_a0, plan_s)
+        owners, a0, sg = self._candidates(changed, fresh, warm_a0, warm_s, target)
+        scores = self._scores(owners, a0, sg, target[owners])
+        best = self._best(owners, scores, n)
+        best_a0, best_s, best_score = a0[best].copy(), sg[best].copy(), scores[best].copy()
+        st = self.settings
+        if self.candidates is None:
+            copies = np.flatnonzero(changed)
+            if copies.size and st.refine_samples > 0:
+                self._refine(copies, st.refine_passes, st.refine_samples, best_a0, best_s,
+                             best_score, target)
+            copies = np.flatnonzero(~changed & (best_score > st.transient_cost))
+            if copies.size and st.transient_samples > 0:
+                self._refine(copies, 1, st.transient_samples, best_a0, best_s, best_score,
+                             target)
+        self.stats["fallbacks"] += int((best_score >= INFEASIBLE_PENALTY).sum())
+        new_state = state.copy()
+        new_state[:, :h] = best_a0
+        new_state[:, h:2 * h] = best_s
+        new_state[:, 2 * h] = target
+        new_state[:, 2 * h + 1] = 1.0
+        actions = np.stack([best_a0[:, 0], best_s[:, 0]], axis=1)
+        self.stats["decisions"] += n
+        self.stats["predict_time"] += time.perf_counter() - t0
+        return actions, new_state
+
+    def hold_action(self, target: Any) -> NDArray[np.float64]:
+        """Action of the hold centre for ``target`` (nominal exact map): for diagnostics."""
+        phase, sign = self._hold(np.atleast_1d(np.asarray(target, dtype=np.float64)))
+        return np.stack([phase_to_a0(phase), np.asarray(sign, dtype=np.float64)], axis=1)
+
+    def __repr__(self) -> str:
+        return (f"MPCOracle(n={self.engine.n}, settings={self.settings!r}, "
+                f"deflection_limits={self.deflection_limits!r}, seed={self.seed!r})")
