@@ -39,8 +39,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["MPCSettings", "horizon_weights", "local_plans", "phase_to_a0", "plan_cost",
-           "shift_plans", "structured_plans"]
+__all__ = ["CrossEntropySampler", "MPCSettings", "best_per_owner", "cross_entropy_passes",
+           "engine_rollout", "horizon_weights", "local_plans", "phase_to_a0", "plan_cost",
+           "prefix_variants", "round_a0", "search_plans", "shift_plans", "sign_dwell_ok",
+           "structured_plans", "switch_index"]
 
 HALF_PI = 0.5 * math.pi
 
@@ -82,6 +84,12 @@ class MPCSettings:
         a transient and gets ``transient_samples`` cross-entropy samples (one pass) on top of
         the local variants.
     transient_samples: see ``transient_cost``.
+    min_sign_hold: a plan may change the detuning sign only after the previous sign has been
+        held for at least this many intervals (counting the intervals already applied).
+        Flipping the sign every interval or two puts the mean rotor speed on the spring's
+        resonance sqrt(2) and lets the amplitude grow without bound (the exploit that the
+        v1 envelope ends); an MPC whose model misses that growth (the averaged one) would
+        otherwise walk into it one decision at a time.  0 or 1: no constraint.
     """
 
     horizon: int = 16
@@ -99,6 +107,7 @@ class MPCSettings:
     sign_flip: float = 0.0
     transient_cost: float = 0.03
     transient_samples: int = 32
+    min_sign_hold: int = 3
 
     def __post_init__(self) -> None:
         if int(self.horizon) < 1:
@@ -336,3 +345,130 @@ def engine_rollout(policy_for_engine: Any, episodes: list[Any], config: dict[str
     ro = Rollout(**rec, params=list(core.episode_params), v_top=float(core.scales.velocity),
                  wall_time=wall, episodes=list(episodes))
     return ro, diag
+
+
+# ----------------------------------------------------------------------------- the search
+def best_per_owner(owners: NDArray[np.int64], scores: NDArray[np.float64], n: int
+                   ) -> NDArray[np.int64]:
+    """Row index of the lowest score of each owner ``0..n-1`` (the first row on ties)."""
+    order = np.lexsort((np.arange(scores.size), scores, owners))
+    first = np.ones(order.size, dtype=np.bool_)
+    first[1:] = owners[order[1:]] != owners[order[:-1]]
+    best = np.full(n, -1, dtype=np.int64)
+    best[owners[order[first]]] = order[first]
+    return best
+
+
+def _stack(blocks: list[tuple[int, NDArray[np.float64], NDArray[np.float64]]]):
+    owners = np.concatenate([np.full(a.shape[0], i) for i, a, _ in blocks])
+    return owners, np.vstack([a for _, a, _ in blocks]), np.vstack([s for _, _, s in blocks])
+
+
+def cross_entropy_passes(score: Any, copies: NDArray[np.int64], passes: int, samples: int,
+                         best_a0: NDArray[np.float64], best_s: NDArray[np.float64],
+                         best_score: NDArray[np.float64], settings: MPCSettings,
+                         rng: np.random.Generator) -> None:
+    """Cross-entropy passes around the incumbents of ``copies`` (arrays updated in place).
+
+    ``score(owners, a0, sign)`` returns the cost of plans ``(K, H)`` of the given copies.  The
+    first pass also tries :func:`prefix_variants` of each incumbent.
+    """
+    st = settings
+    samplers = {int(i): CrossEntropySampler.around(best_a0[i], best_s[i], st.free_intervals,
+                                                   st.refine_sigma, st.sign_flip)
+                for i in copies}
+    for p in range(int(passes)):
+        blocks = []
+        for i, sampler in samplers.items():
+            a, s = sampler.sample(int(samples), rng)
+            if p == 0:
+                va, vs = prefix_variants(best_a0[i], best_s[i], st)
+                a, s = np.vstack([va, a]), np.vstack([vs, s])
+            blocks.append((i, a, s))
+        owners, a0, sg = _stack(blocks)
+        scores = score(owners, a0, sg)
+        start = 0
+        for i, a, _ in blocks:
+            lo, hi = start, start + a.shape[0]
+            start = hi
+            order = lo + np.argsort(scores[lo:hi], kind="stable")
+            j = order[0]
+            if scores[j] < best_score[i]:
+                best_a0[i], best_s[i], best_score[i] = a0[j], sg[j], scores[j]
+            elite = order[: st.refine_elite]
+            samplers[i].refit(a0[elite], sg[elite], 0.01, st.sign_flip)
+
+
+def sign_dwell_ok(sign: NDArray[np.float64], last_sign: NDArray[np.float64],
+                  held: NDArray[np.float64], min_hold: int) -> NDArray[np.bool_]:
+    """Whether plans ``sign`` ``(K, H)`` respect the sign dwell: every change of sign comes
+    after at least ``min_hold`` intervals of the previous sign.  ``last_sign`` (K,) is the
+    sign applied last and ``held`` (K,) for how many intervals it has been applied."""
+    ok = np.ones(sign.shape[0], dtype=np.bool_)
+    run = np.asarray(held, dtype=np.float64).copy()
+    prev = np.asarray(last_sign, dtype=np.float64)
+    for j in range(sign.shape[1]):
+        change = sign[:, j] != prev
+        ok &= ~change | (run >= min_hold)
+        run = np.where(change, 1.0, run + 1.0)
+        prev = sign[:, j]
+    return ok
+
+
+#: Score added to a plan that breaks the sign dwell (a hard constraint: it loses to every plan
+#: that keeps it, whatever else they cost).
+DWELL_PENALTY = 1e9
+
+
+def search_plans(score: Any, changed: NDArray[np.bool_], fresh: NDArray[np.bool_],
+                 warm_a0: NDArray[np.float64], warm_s: NDArray[np.float64],
+                 hold_phase: NDArray[np.float64], hold_sign: NDArray[np.float64],
+                 settings: MPCSettings, rng: np.random.Generator,
+                 last_sign: NDArray[np.float64] | None = None,
+                 held: NDArray[np.float64] | None = None,
+                 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """One decision of the plan search for ``n`` copies; returns the best plans and scores.
+
+    Copies whose target ``changed`` get the structured plans around ``hold_phase`` /
+    ``hold_sign`` (plus the warm start unless ``fresh``), then ``refine_passes``
+    cross-entropy passes; the others get the local variants of their warm start, and one
+    pass of ``transient_samples`` samples if the best of those still costs more than
+    ``transient_cost``.  ``score(owners, a0, sign)`` is the controller's cost of plans.
+    With ``last_sign`` and ``held`` (see :func:`sign_dwell_ok`; ``held`` = inf for a fresh
+    episode) a plan that breaks ``settings.min_sign_hold`` scores :data:`DWELL_PENALTY` more.
+    """
+    n = changed.size
+    st = settings
+    if last_sign is not None and st.min_sign_hold > 1:
+        model_score = score
+
+        def score(owners, a0, sg):
+            ok = sign_dwell_ok(sg, last_sign[owners], held[owners], st.min_sign_hold)
+            return model_score(owners, a0, sg) + np.where(ok, 0.0, DWELL_PENALTY)
+    blocks = []
+    for i in range(n):
+        if changed[i]:
+            a, s = structured_plans(float(hold_phase[i]), float(hold_sign[i]), st)
+            if not fresh[i]:
+                a, s = np.vstack([warm_a0[i], a]), np.vstack([warm_s[i], s])
+        else:
+            a, s = local_plans(warm_a0[i], warm_s[i], st)
+        # coasting (phi0 = 0 pumps no spring oscillation): a plan that keeps the spring's
+        # amplitude decaying, so that an envelope guard always has a feasible candidate
+        coast_sign = hold_sign[i] if fresh[i] else warm_s[i, 0]
+        a = np.vstack([a, np.full((1, a.shape[1]), -1.0)])
+        s = np.vstack([s, np.full((1, a.shape[1]), float(coast_sign))])
+        blocks.append((i, a, s))
+    owners, a0, sg = _stack(blocks)
+    scores = score(owners, a0, sg)
+    best = best_per_owner(owners, scores, n)
+    best_a0, best_s, best_score = a0[best].copy(), sg[best].copy(), scores[best].copy()
+    copies = np.flatnonzero(changed)
+    if copies.size and st.refine_samples > 0 and st.refine_passes > 0:
+        cross_entropy_passes(score, copies, st.refine_passes, st.refine_samples, best_a0,
+                             best_s, best_score, st, rng)
+    copies = np.flatnonzero(~changed & (best_score > st.transient_cost))
+    if copies.size and st.transient_samples > 0:
+        cross_entropy_passes(score, copies, 1, st.transient_samples, best_a0, best_s,
+                             best_score, st, rng)
+    return best_a0, best_s, best_score

@@ -61,15 +61,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from agents.controllers.mpc_common import (
-    CrossEntropySampler,
     MPCSettings,
+    best_per_owner,
     horizon_weights,
-    local_plans,
     phase_to_a0,
     plan_cost,
-    prefix_variants,
+    search_plans,
     shift_plans,
-    structured_plans,
 )
 from agents.policies import BasePolicy, TabulatedInverse, env_core
 from vibrobot_env.dynamics import V1, V2, X1, X2
@@ -148,7 +146,7 @@ class MPCOracle(BasePolicy):
         self.seed = seed
         self.rng = np.random.default_rng(seed)
         self.v_top = float(engine.scales.velocity)
-        self.state_size = 2 * self.horizon + 2
+        self.state_size = 2 * self.horizon + 3
         self.weights = horizon_weights(self.horizon, self.settings.terminal_weight)
         from vibrobot_env.exact_map import exact_velocity_map
 
@@ -210,75 +208,13 @@ class MPCOracle(BasePolicy):
         envelope = np.sqrt(d * d + (dv / SPRING_FREQUENCY) ** 2)
         return (envelope <= hi) & (-envelope >= lo)
 
-    def _scores(self, owners, a0, sign, target):
+    def score(self, owners: NDArray[np.int64], a0: NDArray[np.float64],
+              sign: NDArray[np.float64], target: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Cost of plans (see :mod:`.mpc_common`); an infeasible plan scores
+        ``INFEASIBLE_PENALTY`` per infeasible interval on top (never below a feasible one)."""
         errors, feasible, steps_ok = self.evaluate(owners, a0, sign, target)
         cost = plan_cost(errors, self.weights)
         return np.where(feasible, cost, INFEASIBLE_PENALTY * (self.horizon - steps_ok) + cost)
-
-    @staticmethod
-    def _best(owners, scores, n):
-        """Index (into the candidate rows) of the lowest score of each owner (first on ties)."""
-        order = np.lexsort((np.arange(scores.size), scores, owners))
-        first = np.ones(order.size, dtype=np.bool_)
-        first[1:] = owners[order[1:]] != owners[order[:-1]]
-        best = np.full(n, -1, dtype=np.int64)
-        best[owners[order[first]]] = order[first]
-        return best
-
-    # ------------------------------------------------------------------ candidates
-    def _candidates(self, changed, fresh, warm_a0, warm_s, target):
-        owners, rows_a, rows_s = [], [], []
-        if self.candidates is not None:
-            k_count = self.candidates.shape[0]
-            for i in range(target.size):
-                owners.append(np.full(k_count, i))
-                rows_a.append(self.candidates[:, :, 0])
-                rows_s.append(self.candidates[:, :, 1])
-        else:
-            hold_phase, hold_sign = self._hold(target)
-            for i in range(target.size):
-                if changed[i]:
-                    a, s = structured_plans(float(hold_phase[i]), float(hold_sign[i]),
-                                            self.settings)
-                    if not fresh[i]:
-                        a = np.vstack([warm_a0[i], a])
-                        s = np.vstack([warm_s[i], s])
-                else:
-                    a, s = local_plans(warm_a0[i], warm_s[i], self.settings)
-                owners.append(np.full(a.shape[0], i))
-                rows_a.append(a)
-                rows_s.append(s)
-        return np.concatenate(owners), np.vstack(rows_a), np.vstack(rows_s)
-
-    def _refine(self, copies, passes, samples, best_a0, best_s, best_score, target):
-        """Cross-entropy passes around the incumbents of ``copies`` (updated in place)."""
-        st = self.settings
-        samplers = {int(i): CrossEntropySampler.around(best_a0[i], best_s[i], st.free_intervals,
-                                                       st.refine_sigma, st.sign_flip)
-                    for i in copies}
-        for p in range(int(passes)):
-            owners, rows_a, rows_s, spans = [], [], [], {}
-            start = 0
-            for i in samplers:
-                a, s = samplers[i].sample(int(samples), self.rng)
-                if p == 0:
-                    va, vs = prefix_variants(best_a0[i], best_s[i], st)
-                    a, s = np.vstack([va, a]), np.vstack([vs, s])
-                owners.append(np.full(a.shape[0], i))
-                rows_a.append(a)
-                rows_s.append(s)
-                spans[i] = (start, start + a.shape[0])
-                start += a.shape[0]
-            owners = np.concatenate(owners)
-            a0, sg = np.vstack(rows_a), np.vstack(rows_s)
-            scores = self._scores(owners, a0, sg, target[owners])
-            for i, (lo, hi) in spans.items():
-                order = lo + np.argsort(scores[lo:hi], kind="stable")
-                j = order[0]
-                if scores[j] < best_score[i]:
-                    best_a0[i], best_s[i], best_score[i] = a0[j], sg[j], scores[j]
-                elite = order[: st.refine_elite]
-                samplers[i].refit(a0[elite], sg[elite], 0.01, st.sign_flip)
 
     # ------------------------------------------------------------------ the policy
     def _act(self, obs, state, deterministic):
@@ -293,26 +229,31 @@ class MPCOracle(BasePolicy):
         fresh = state[:, 2 * h + 1] == 0.0
         changed = fresh | (target != state[:, 2 * h])
         warm_a0, warm_s = shift_plans(plan_a0, plan_s)
-        owners, a0, sg = self._candidates(changed, fresh, warm_a0, warm_s, target)
-        scores = self._scores(owners, a0, sg, target[owners])
-        best = self._best(owners, scores, n)
-        best_a0, best_s, best_score = a0[best].copy(), sg[best].copy(), scores[best].copy()
-        st = self.settings
-        if self.candidates is None:
-            copies = np.flatnonzero(changed)
-            if copies.size and st.refine_samples > 0:
-                self._refine(copies, st.refine_passes, st.refine_samples, best_a0, best_s,
-                             best_score, target)
-            copies = np.flatnonzero(~changed & (best_score > st.transient_cost))
-            if copies.size and st.transient_samples > 0:
-                self._refine(copies, 1, st.transient_samples, best_a0, best_s, best_score,
-                             target)
+        held = np.where(fresh, np.inf, state[:, 2 * h + 2])
+
+        def score(owners, a0, sg):
+            return self.score(owners, a0, sg, target[owners])
+
+        if self.candidates is not None:
+            k_count = self.candidates.shape[0]
+            owners = np.repeat(np.arange(n), k_count)
+            a0 = np.tile(self.candidates[:, :, 0], (n, 1))
+            sg = np.tile(self.candidates[:, :, 1], (n, 1))
+            scores = score(owners, a0, sg)
+            best = best_per_owner(owners, scores, n)
+            best_a0, best_s, best_score = a0[best], sg[best], scores[best]
+        else:
+            hold_phase, hold_sign = self._hold(target)
+            best_a0, best_s, best_score = search_plans(
+                score, changed, fresh, warm_a0, warm_s, hold_phase, hold_sign, self.settings,
+                self.rng, last_sign=plan_s[:, 0], held=held)
         self.stats["fallbacks"] += int((best_score >= INFEASIBLE_PENALTY).sum())
         new_state = state.copy()
         new_state[:, :h] = best_a0
         new_state[:, h:2 * h] = best_s
         new_state[:, 2 * h] = target
         new_state[:, 2 * h + 1] = 1.0
+        new_state[:, 2 * h + 2] = np.where(best_s[:, 0] == plan_s[:, 0], held + 1.0, 1.0)
         actions = np.stack([best_a0[:, 0], best_s[:, 0]], axis=1)
         self.stats["decisions"] += n
         self.stats["predict_time"] += time.perf_counter() - t0

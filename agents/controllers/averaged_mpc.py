@@ -1,0 +1,430 @@
+"""A deployable MPC: the paper's averaged ODE (19)-(22) as the prediction model, fed only by
+what the robot measures.
+
+:class:`AveragedMPCController` uses the same horizon, cost and plan search as the oracle
+(:mod:`agents.controllers.mpc_common`, :mod:`agents.controllers.mpc_oracle`), but predicts
+with the averaged theory of :mod:`vibrobot_env.averaged` (the derived forms of (19)-(22), see
+the errata there) for the env's *nominal* parameters, and its slow state is estimated from the
+observation alone.  It is the analytic theory used for control beyond its steady inverse
+(which is what :class:`~agents.policies.AveragedModelController` uses).
+
+Prediction model
+----------------
+Slow state ``(V, a, psi)`` in the Cartesian amplitude coordinates ``p = a cos psi``,
+``q = a sin psi`` (bounded at ``a = 0``, where psi is undefined; see
+:func:`vibrobot_env.averaged.integrate_averaged`), plus ``chi = c / 2`` from the unfolded rotor
+phase difference ``c = phi2 - phi1``.  Per control interval the rotors slew the phase shift to
+the command exactly as the env's actuator does (:func:`plan_slew`, the twin of
+:func:`vibrobot_env.envs.kernel.plan_slew`): rotor 2 runs ``rate`` faster for ``t_slew``, so
+``chi' = rate / 2`` and the mean detuning in psi' gains ``rate / 2`` (eq. 22 with
+``Delta_2 - Delta_1 = rate / eps``), then both rotors turn at ``nu = sqrt(2) + sign eps delta``.
+Each piece is integrated with ``substeps`` classical Runge-Kutta steps, together with
+``X' = V``, so the model predicts the interval's mean velocity, the quantity the benchmark
+scores.  The interval lasts ``periods_per_step 2 pi / nu``.
+
+``forcing_correction=True`` evaluates the averaged equations with ``alpha nu^2 / 2`` and
+``beta nu^2 / 2`` in place of alpha and beta (the rotor speed's true ``nu^2`` instead of
+averaging's 2; :mod:`vibrobot_env.averaged`, "Limits of the theory", shows that it closes most
+of the theory's +-Delta asymmetry error).  Off by default: the model is then the paper's.
+
+Observer
+--------
+After every interval the model is advanced from the last estimate with the action actually
+applied, and corrected by the measurements in the observation:
+
+* the unfolded phase ``c`` is re-synchronised to the measured folded phase shift (of ``f`` and
+  ``2 pi - f``, the one nearer to the prediction);
+* a velocity offset ``d`` (an output disturbance: what the averaged model gets wrong in
+  steady state, about 10 % of v_top at the prototype) integrates the innovation
+  ``v_meas - d - Vbar_pred`` with gain ``offset_gain`` while the velocity has settled, and
+  ``V`` moves by ``velocity_gain`` times the innovation.  The controller then tracks
+  ``r - d`` on the model, which makes it offset-free (no steady-state error wherever the
+  model's steady map is monotone), as an integrator does for the feedback controller.  On a
+  target change ``d`` is rescaled by ``|r_new / r_old|`` (at most 2; the model's error grows
+  with the speed in both directions);
+* psi, the spring mode's phase relative to the rotors, is not measured; before the updates
+  above it is corrected by one Gauss-Newton step that explains the velocity and amplitude
+  innovations of the last interval by a change of the interval's starting psi (sensitivity
+  by a finite difference of the model; ``psi_gain``).  Without it psi drifts from the truth
+  and the model's predictions of how the forcing pumps or damps the amplitude turn wrong;
+* the amplitude likewise, with its own offset ``d_a`` (``amplitude_offset_gain``) and gain
+  ``amplitude_gain``.
+
+The plan search is the oracle's (:func:`~agents.controllers.mpc_common.search_plans`), with
+the hold centre the model's steady inverse (:func:`vibrobot_env.averaged.controls_for_velocity`)
+of ``r - d``, and the cost the benchmark metric of the predicted ``Vbar + d``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from agents.controllers.mpc_common import (
+    MPCSettings,
+    horizon_weights,
+    plan_cost,
+    search_plans,
+    shift_plans,
+)
+from agents.policies import BasePolicy, TabulatedInverse, default_v_top, env_core
+from vibrobot_env.averaged import controls_for_velocity, max_velocity
+from vibrobot_env.envs.kernel import LIFT_OFF_HEADROOM
+from vibrobot_env.envs.layout import (
+    OBS_MEAN_VELOCITY,
+    OBS_PHASE_SHIFT,
+    OBS_PREVIOUS_MEAN_VELOCITY,
+    OBS_SPRING_AMPLITUDE,
+    OBS_TARGET_VELOCITY,
+)
+from vibrobot_env.params import VibroParams
+
+__all__ = ["AveragedMPCController", "averaged_rhs_cartesian", "plan_slew"]
+
+SQRT2 = math.sqrt(2.0)
+TWO_PI = 2.0 * math.pi
+#: Amplitude below which the direction psi is taken as 0 (a Cartesian-coordinate guard).
+TINY_AMPLITUDE = 1e-9
+#: Largest factor by which the velocity offset is rescaled on a target change.
+MAX_RESCALE = 2.0
+#: Finite-difference step [rad], damping and largest step [rad] of the psi correction.
+PSI_STEP, PSI_DAMPING, PSI_MAX_STEP = 0.05, 1e-3, 0.5
+#: Cost per unit of predicted amplitude above ``max_amplitude`` (makes such plans lose to any
+#: plan that stays below it).
+AMPLITUDE_PENALTY = 100.0
+
+# columns of the per-copy controller state (then the plan: H phases, H signs)
+(S_V, S_P, S_Q, S_C, S_OFFSET, S_AMP_OFFSET, S_TARGET, S_STARTED, S_LAST_A0,
+ S_LAST_SIGN, S_SIGN_HELD) = range(11)
+N_FILTER = 11
+
+
+def averaged_rhs_cartesian(V, p, q, chi, mean_detuning, eps, alpha, beta):
+    """Averaged equations (19)-(21) (derived forms, :func:`vibrobot_env.averaged.averaged_rhs`)
+    in ``(V, p = a cos psi, q = a sin psi)``; ``mean_detuning`` is ``eps (Delta_1 + Delta_2)/2``.
+
+    Returns ``(V', p', q')``; arrays broadcast.  Bounded at ``a = 0`` (psi = 0 there).
+    """
+    a = np.hypot(p, q)
+    small = a <= TINY_AMPLITUDE
+    a_safe = np.where(small, 1.0, a)
+    cpsi = np.where(small, 1.0, p / a_safe)
+    spsi = np.where(small, 0.0, q / a_safe)
+    u = np.where(small, np.sign(V) * 2.0, V / (SQRT2 * a_safe))
+    uc = np.clip(u, -1.0, 1.0)
+    arc = np.arcsin(uc)
+    w = np.sqrt(np.maximum(1.0 - uc * uc, 0.0))
+    s_chi = np.sin(chi)
+    dV = -(2.0 * eps / math.pi) * (arc - 2.0 * alpha * s_chi * spsi * w)
+    da = -(eps / (SQRT2 * math.pi)) * (2.0 * w - math.pi * beta * s_chi * cpsi
+                                       - 2.0 * alpha * s_chi * spsi * (arc - uc * w))
+    a_dpsi = ((eps / (SQRT2 * math.pi)) * (-math.pi * beta * s_chi * spsi
+                                           + 2.0 * alpha * s_chi * cpsi * (arc + uc * w))
+              + mean_detuning * a)
+    return dV, da * cpsi - a_dpsi * spsi, da * spsi + a_dpsi * cpsi
+
+
+def plan_slew(c, phase_target, rate_up, rate_down):
+    """Vectorised twin of :func:`vibrobot_env.envs.kernel.plan_slew`: the rotor-2 speed offset
+    and the time that bring the unfolded phase difference ``c`` (in [0, 2 pi)) to
+    ``phase_target`` or ``2 pi - phase_target``, whichever is fastest."""
+    c = np.mod(c, TWO_PI)
+    best_t = np.full(np.shape(c), np.inf)
+    best_rate = np.zeros(np.shape(c))
+    done = np.zeros(np.shape(c), dtype=np.bool_)
+    for tgt in (phase_target, TWO_PI - phase_target):
+        d_up = np.mod(tgt - c, TWO_PI)
+        d_down = np.mod(c - tgt, TWO_PI)
+        done |= (d_up < 1e-13) | (d_down < 1e-13)
+        with np.errstate(divide="ignore"):
+            t_up = np.where(rate_up > 0.0, d_up / np.where(rate_up > 0.0, rate_up, 1.0), np.inf)
+        take = t_up < best_t
+        best_t = np.where(take, t_up, best_t)
+        best_rate = np.where(take, rate_up, best_rate)
+        t_down = d_down / rate_down
+        take = t_down < best_t
+        best_t = np.where(take, t_down, best_t)
+        best_rate = np.where(take, -rate_down, best_rate)
+    return np.where(done, 0.0, best_rate), np.where(done, 0.0, best_t)
+
+
+class AveragedMPCController(BasePolicy):
+    """Observation-only MPC on the averaged model (see the module docstring).
+
+    Parameters
+    ----------
+    params: the *nominal* plant (the model's parameters; a randomized episode differs).
+    v_top, amplitude_scale: the env's velocity and amplitude normalisers.
+    periods_per_step, phase_slew: the env's interval length and the actuator's slew limit.
+    settings: horizon, cost and plan search (:class:`~.mpc_common.MPCSettings`).
+    substeps: Runge-Kutta steps per piece (slew and hold) of an interval.
+    forcing_correction: use ``alpha nu^2/2``, ``beta nu^2/2`` (see the module docstring).
+    offset_gain, velocity_gain, amplitude_offset_gain, amplitude_gain: observer gains.
+    offset_limit: the velocity offset is clipped to ``+-offset_limit v_top`` (the averaged
+        model's steady error is below 0.12 v_top at the prototype; a larger offset means the
+        plant is in a regime the model does not describe, e.g. stick-slip near zero speed).
+    offset_settle_band: the velocity offset integrates only while the measured velocity has
+        settled, ``|v - v_prev| <=`` this (units of v_top): it stands for the model's steady
+        error, and a transient's mismatch goes into ``V`` instead.
+    amplitude_offset_limit: the amplitude offset is clipped to this (the model's steady
+        amplitude error is about 0.2 at the prototype).
+    psi_gain: gain of the psi correction (0: psi from the model alone; 1: a full Gauss-Newton
+        step).
+    max_amplitude: plans whose predicted spring amplitude ``a`` (half the deflection) exceeds
+        this lose to every plan that does not (the controller's own envelope, on what it
+        measures; the exact plant's steady ``a`` is at most 3.25, the transient from rest
+        overshoots to about 5.75).  A *measured* amplitude above it makes the controller
+        coast (phi0 = 0, which pumps no oscillation) until it is back below: the model has
+        lost the plant there.
+    change_weight: cost per unit of mean |change of a0| between consecutive intervals of a
+        plan (move suppression; 0: none).
+    seed: seed of the cross-entropy sampling (deterministic given it).
+    """
+
+    name = "averaged_mpc"
+
+    def __init__(self, params: VibroParams | None = None, v_top: float | None = None, *,
+                 amplitude_scale: float | None = None, periods_per_step: int = 5,
+                 phase_slew: float = 0.1, settings: MPCSettings | None = None,
+                 substeps: int = 4, forcing_correction: bool = False,
+                 offset_gain: float = 0.5, velocity_gain: float = 1.0,
+                 amplitude_offset_gain: float = 0.5, amplitude_gain: float = 1.0,
+                 offset_limit: float = 0.15, offset_settle_band: float = 0.02,
+                 amplitude_offset_limit: float = 0.5, psi_gain: float = 1.0,
+                 max_amplitude: float = 6.0, change_weight: float = 0.0, seed: int = 0):
+        self.params = VibroParams.prototype() if params is None else params
+        prm = self.params
+        self.v_top = default_v_top(prm) if v_top is None else float(v_top)
+        self.amplitude_scale = (prm.beta / (SQRT2 * prm.delta) if amplitude_scale is None
+                                else float(amplitude_scale))
+        self.periods_per_step = int(periods_per_step)
+        self.phase_slew = float(phase_slew)
+        self.settings = MPCSettings() if settings is None else settings
+        self.horizon = int(self.settings.horizon)
+        self.substeps = int(substeps)
+        if self.substeps < 1:
+            raise ValueError(f"substeps must be >= 1, got {substeps!r}")
+        self.forcing_correction = bool(forcing_correction)
+        self.gains = (float(offset_gain), float(velocity_gain), float(amplitude_offset_gain),
+                      float(amplitude_gain))
+        self.offset_limit = float(offset_limit)
+        self.offset_settle_band = float(offset_settle_band)
+        self.max_amplitude = float(max_amplitude)
+        self.amplitude_offset_limit = float(amplitude_offset_limit)
+        self.psi_gain = float(psi_gain)
+        self.change_weight = float(change_weight)
+        self.seed = seed
+        self.rng = np.random.default_rng(seed)
+        self.state_size = N_FILTER + 2 * self.horizon
+        self.weights = horizon_weights(self.horizon, self.settings.terminal_weight)
+        self._inverse = self._steady_inverse()
+
+    @classmethod
+    def from_env(cls, env: Any, **kwargs: Any) -> AveragedMPCController:
+        """Build for ``env``: its nominal parameters, normalisers, interval and slew limit."""
+        core = env_core(env)
+        return cls(core.params, v_top=core.scales.velocity,
+                   amplitude_scale=core.scales.amplitude,
+                   periods_per_step=core.config["periods_per_step"],
+                   phase_slew=core.config["phase_slew"], **kwargs)
+
+    # ------------------------------------------------------------------ the model
+    def model_params(self, sign: Any) -> tuple[Any, Any, Any]:
+        """``(eps, alpha, beta)`` of the averaged equations for detuning ``sign`` (arrays)."""
+        prm = self.params
+        sign = np.asarray(sign, dtype=np.float64)
+        if not self.forcing_correction:
+            return prm.eps, prm.alpha, prm.beta
+        nu2 = (SQRT2 + sign * prm.eps * prm.delta) ** 2
+        return prm.eps, prm.alpha * nu2 / 2.0, prm.beta * nu2 / 2.0
+
+    def _steady_inverse(self) -> TabulatedInverse:
+        """The paper model's steady inverse (also the hold centre with ``forcing_correction``:
+        the corrected alpha can violate eq. (9) as a plant, so it has no
+        :class:`VibroParams`; the search's hold offsets absorb the difference)."""
+        prm = self.params
+        vmax = float(max_velocity(prm))
+
+        def controls(v):
+            return controls_for_velocity(prm, v)
+
+        return TabulatedInverse(controls, -vmax, vmax)
+
+    def slew_rates(self, sign: NDArray[np.float64]) -> tuple[NDArray[np.float64], float]:
+        """(rate_up, rate_down) of the actuator at detuning ``sign`` (kernel.slew_rates)."""
+        prm = self.params
+        nu = SQRT2 + sign * prm.eps * prm.delta
+        up = np.clip(np.minimum(self.phase_slew,
+                                LIFT_OFF_HEADROOM * (1.0 / math.sqrt(prm.alpha) - nu)), 0.0, None)
+        return up, self.phase_slew
+
+    def _integrate_piece(self, y, duration, chi0, chi_rate, mean_detuning, eps, alpha, beta):
+        """RK4 over one piece of constant rotor speeds; ``y = [V, p, q, X]`` (arrays)."""
+        dt = duration / self.substeps
+
+        def f(state, t):
+            V, p, q, _ = state
+            dV, dp, dq = averaged_rhs_cartesian(V, p, q, chi0 + chi_rate * t, mean_detuning,
+                                                eps, alpha, beta)
+            return (dV, dp, dq, V)
+
+        t = np.zeros_like(duration)
+        for _ in range(self.substeps):
+            k1 = f(y, t)
+            k2 = f([y[i] + 0.5 * dt * k1[i] for i in range(4)], t + 0.5 * dt)
+            k3 = f([y[i] + 0.5 * dt * k2[i] for i in range(4)], t + 0.5 * dt)
+            k4 = f([y[i] + dt * k3[i] for i in range(4)], t + dt)
+            y = [y[i] + dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]) for i in range(4)]
+            t = t + dt
+        return y
+
+    def predict_interval(self, V, p, q, c, a0, sign):
+        """Advance the model one control interval under action ``(a0, sign)`` (arrays).
+
+        Returns ``(V, p, q, c, mean_velocity)`` at the interval's end.
+        """
+        prm = self.params
+        sign = np.asarray(sign, dtype=np.float64)
+        phase_target = 0.5 * (np.clip(a0, -1.0, 1.0) + 1.0) * math.pi
+        nu = SQRT2 + sign * prm.eps * prm.delta
+        duration = self.periods_per_step * TWO_PI / nu
+        up, down = self.slew_rates(sign)
+        rate, t_slew = plan_slew(c, phase_target, up, down)
+        t_slew = np.minimum(t_slew, duration)
+        eps, alpha, beta = self.model_params(sign)
+        detuning = sign * prm.eps * prm.delta
+        y = [np.asarray(V, dtype=np.float64), np.asarray(p, dtype=np.float64),
+             np.asarray(q, dtype=np.float64), np.zeros(np.shape(V))]
+        y = self._integrate_piece(y, t_slew, 0.5 * c, 0.5 * rate, detuning + 0.5 * rate,
+                                  eps, alpha, beta)
+        c_end = np.mod(c + rate * t_slew, TWO_PI)
+        y = self._integrate_piece(y, duration - t_slew, 0.5 * c_end, 0.0, detuning,
+                                  eps, alpha, beta)
+        return y[0], y[1], y[2], c_end, y[3] / duration
+
+    def predict_means(self, V, p, q, c, a0, sign
+                      ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Model interval-mean velocities and end amplitudes ``(K, H)`` of plans ``a0``,
+        ``sign`` ``(K, H)`` from slow states ``V, p, q, c`` ``(K,)`` (no offset added)."""
+        means = np.zeros(np.shape(a0))
+        amplitudes = np.zeros(np.shape(a0))
+        for j in range(np.shape(a0)[1]):
+            V, p, q, c, means[:, j] = self.predict_interval(V, p, q, c, a0[:, j], sign[:, j])
+            amplitudes[:, j] = np.hypot(p, q)
+        return means, amplitudes
+
+    # ------------------------------------------------------------------ the observer
+    def _predict_with_psi_correction(self, st, v_meas, a_meas):
+        """Advance the estimate over the last interval and correct psi (not measured) by one
+        Gauss-Newton step on the velocity and amplitude innovations, with the sensitivity of
+        the prediction to the start psi taken by a finite difference of the model."""
+        args = (st[:, S_C], st[:, S_LAST_A0], st[:, S_LAST_SIGN])
+        V, p, q, c, vbar = self.predict_interval(st[:, S_V], st[:, S_P], st[:, S_Q], *args)
+        a_pred = np.hypot(p, q)
+        if self.psi_gain <= 0.0:
+            return V, p, q, c, vbar, a_pred
+        h = PSI_STEP
+        p0, q0 = st[:, S_P], st[:, S_Q]
+        p1 = p0 * math.cos(h) - q0 * math.sin(h)
+        q1 = p0 * math.sin(h) + q0 * math.cos(h)
+        V1, p1e, q1e, _, vbar1 = self.predict_interval(st[:, S_V], p1, q1, *args)
+        jac_v = (vbar1 - vbar) / (h * self.v_top)
+        jac_a = (np.hypot(p1e, q1e) - a_pred) / (h * self.amplitude_scale)
+        res_v = (v_meas - st[:, S_OFFSET] - vbar) / self.v_top
+        res_a = (a_meas - st[:, S_AMP_OFFSET] - a_pred) / self.amplitude_scale
+        step = self.psi_gain * (jac_v * res_v + jac_a * res_a) / (
+            jac_v * jac_v + jac_a * jac_a + PSI_DAMPING)
+        step = np.clip(step, -PSI_MAX_STEP, PSI_MAX_STEP)
+        frac = step / h
+        V = V + frac * (V1 - V)
+        p = p + frac * (p1e - p)
+        q = q + frac * (q1e - q)
+        vbar = vbar + frac * (vbar1 - vbar)
+        return V, p, q, c, vbar, np.hypot(p, q)
+
+    def _observe(self, obs, st, fresh):
+        """Update the filter columns of ``st`` from the observation (in place)."""
+        g_off, g_v, g_aoff, g_a = self.gains
+        v_meas = obs[:, OBS_MEAN_VELOCITY] * self.v_top
+        a_meas = obs[:, OBS_SPRING_AMPLITUDE] * self.amplitude_scale
+        folded = 0.5 * (obs[:, OBS_PHASE_SHIFT] + 1.0) * math.pi
+        V, p, q, c, vbar, a_pred = self._predict_with_psi_correction(st, v_meas, a_meas)
+        # the phase: f or 2 pi - f, whichever is nearer the prediction
+        alt = TWO_PI - folded
+        dist = np.abs(np.mod(folded - c + math.pi, TWO_PI) - math.pi)
+        dist_alt = np.abs(np.mod(alt - c + math.pi, TWO_PI) - math.pi)
+        c = np.where(dist <= dist_alt, folded, alt)
+        limit = self.offset_limit * self.v_top
+        v_prev = obs[:, OBS_PREVIOUS_MEAN_VELOCITY] * self.v_top
+        settled = np.abs(v_meas - v_prev) <= self.offset_settle_band * self.v_top
+        offset = np.where(settled, st[:, S_OFFSET] + g_off * (v_meas - st[:, S_OFFSET] - vbar),
+                          st[:, S_OFFSET])
+        offset = np.clip(offset, -limit, limit)
+        V = V + g_v * (v_meas - offset - vbar)
+        a_off = np.clip(st[:, S_AMP_OFFSET] + g_aoff * (a_meas - st[:, S_AMP_OFFSET] - a_pred),
+                        -self.amplitude_offset_limit, self.amplitude_offset_limit)
+        a_new = np.maximum(a_pred + g_a * (a_meas - a_off - a_pred), 0.0)
+        big = a_pred > TINY_AMPLITUDE
+        scale = np.where(big, a_new / np.where(big, a_pred, 1.0), 0.0)
+        p, q = np.where(big, p * scale, a_new), np.where(big, q * scale, 0.0)
+        # a fresh episode: the plant starts from the state the observation shows (at rest)
+        st[:, S_V] = np.where(fresh, v_meas, V)
+        st[:, S_P] = np.where(fresh, a_meas, p)
+        st[:, S_Q] = np.where(fresh, 0.0, q)
+        st[:, S_C] = np.where(fresh, folded, c)
+        st[:, S_OFFSET] = np.where(fresh, 0.0, offset)
+        st[:, S_AMP_OFFSET] = np.where(fresh, 0.0, a_off)
+
+    # ------------------------------------------------------------------ the policy
+    def _act(self, obs, state, deterministic):
+        h = self.horizon
+        st = state.copy()
+        fresh = st[:, S_STARTED] == 0.0
+        self._observe(obs, st, fresh)
+        target = obs[:, OBS_TARGET_VELOCITY] * self.v_top
+        last = st[:, S_TARGET]
+        changed = fresh | (target != last)
+        ratio = np.clip(np.abs(target / np.where(last == 0.0, 1.0, last)), 0.0, MAX_RESCALE)
+        st[:, S_OFFSET] = np.where(changed & ~fresh, st[:, S_OFFSET] * ratio, st[:, S_OFFSET])
+        offset = st[:, S_OFFSET]
+        plan_a0 = st[:, N_FILTER:N_FILTER + h]
+        plan_s = st[:, N_FILTER + h:N_FILTER + 2 * h]
+        warm_a0, warm_s = shift_plans(plan_a0, plan_s)
+
+        def score(owners, a0, sg):
+            means, amps = self.predict_means(st[owners, S_V], st[owners, S_P],
+                                             st[owners, S_Q], st[owners, S_C], a0, sg)
+            errors = np.abs(means + offset[owners, None] - target[owners, None]) / self.v_top
+            over = np.maximum(amps - self.max_amplitude, 0.0).sum(axis=1)
+            cost = plan_cost(errors, self.weights) + AMPLITUDE_PENALTY * over
+            if self.change_weight > 0.0:
+                prev = np.concatenate([st[owners, S_LAST_A0][:, None], a0[:, :-1]], axis=1)
+                cost = cost + self.change_weight * np.abs(a0 - prev).mean(axis=1)
+            return cost
+
+        hold_phase, hold_sign = self._inverse(target - offset)
+        held = np.where(fresh, np.inf, st[:, S_SIGN_HELD])
+        best_a0, best_s, _ = search_plans(score, changed, fresh, warm_a0, warm_s, hold_phase,
+                                          hold_sign, self.settings, self.rng,
+                                          last_sign=st[:, S_LAST_SIGN], held=held)
+        # supervisor: a measured amplitude above the limit means the model has lost the
+        # plant; coast (phi0 = 0 pumps no spring oscillation) until it is back below
+        runaway = ~fresh & (obs[:, OBS_SPRING_AMPLITUDE] * self.amplitude_scale
+                            > self.max_amplitude)
+        best_a0[runaway] = -1.0
+        best_s[runaway] = st[runaway, S_LAST_SIGN][:, None]
+        st[:, S_SIGN_HELD] = np.where(best_s[:, 0] == st[:, S_LAST_SIGN], held + 1.0, 1.0)
+        st[:, N_FILTER:N_FILTER + h] = best_a0
+        st[:, N_FILTER + h:N_FILTER + 2 * h] = best_s
+        st[:, S_TARGET] = target
+        st[:, S_STARTED] = 1.0
+        st[:, S_LAST_A0] = best_a0[:, 0]
+        st[:, S_LAST_SIGN] = best_s[:, 0]
+        return np.stack([best_a0[:, 0], best_s[:, 0]], axis=1), st
+
+    def __repr__(self) -> str:
+        return (f"AveragedMPCController({self.params!r}, v_top={self.v_top:.6g}, "
+                f"settings={self.settings!r}, forcing_correction={self.forcing_correction})")
