@@ -23,6 +23,7 @@ decision (one copy, one control step) is printed from its own counters.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import time
@@ -35,7 +36,7 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from agents.benchmark import default_suite  # noqa: E402
-from agents.controllers.averaged_mpc import AveragedMPCController  # noqa: E402
+from agents.controllers.averaged_mpc import DEFAULT_SETTINGS, AveragedMPCController  # noqa: E402
 from agents.controllers.mpc_common import MPCSettings, engine_rollout  # noqa: E402
 from agents.controllers.mpc_oracle import MPCOracle  # noqa: E402
 from agents.evaluation import tracking_metrics  # noqa: E402
@@ -45,22 +46,31 @@ from vibrobot_env.envs import VibroBotEngine  # noqa: E402
 POLICIES = ("averaged", "feedback", "averaged_mpc", "oracle")
 
 
-def policy_factory(name: str, nominal: VibroBotEngine, settings: MPCSettings, seed: int):
-    """``engine -> policy`` for :func:`engine_rollout` (only the oracle uses the engine)."""
+def policy_factory(name: str, nominal: VibroBotEngine, horizon: int | None, seed: int):
+    """``engine -> policy`` for :func:`engine_rollout` (only the oracle uses the engine).
+
+    Each MPC uses its own default settings (the averaged MPC's have a sign dwell), with the
+    horizon replaced when ``horizon`` is given.
+    """
+    def settings(default):
+        return default if horizon is None else dataclasses.replace(default, horizon=horizon)
+
     if name == "oracle":
-        return lambda engine: MPCOracle.from_engine(engine, settings=settings, seed=seed)
+        return lambda engine: MPCOracle.from_engine(engine, settings=settings(MPCSettings()),
+                                                    seed=seed)
     if name == "averaged":
         policy = AveragedModelController.from_env(nominal)
     elif name == "feedback":
         policy = FeedbackController.from_env(nominal)
     elif name == "averaged_mpc":
-        policy = AveragedMPCController.from_env(nominal, settings=settings, seed=seed)
+        policy = AveragedMPCController.from_env(nominal, settings=settings(DEFAULT_SETTINGS),
+                                                seed=seed)
     else:
         raise ValueError(f"unknown policy {name!r}; known: {POLICIES}")
     return lambda engine: policy
 
 
-def evaluate(names, suite, settings, seed=0, max_episodes=None, progress=True):
+def evaluate(names, suite, horizon=None, seed=0, max_episodes=None, progress=True):
     """Run the policies on the suite; returns ``(results, rollouts, timing)``."""
     nominal = VibroBotEngine(1, None)
     sc = nominal.scales
@@ -71,7 +81,7 @@ def evaluate(names, suite, settings, seed=0, max_episodes=None, progress=True):
         timing[name] = {"wall_s": 0.0, "decisions": 0, "candidate_steps": 0}
         for group in suite.groups:
             episodes = group.episodes(v_range, suite.seed_base)[:max_episodes]
-            factory = policy_factory(name, nominal, settings, seed)
+            factory = policy_factory(name, nominal, horizon, seed)
             made = {}
 
             def build(engine, factory=factory, made=made):
@@ -175,10 +185,9 @@ def main(argv=None) -> int:
     ap.add_argument("--plot", default=None, help="write velocity traces to this PNG")
     args = ap.parse_args(argv)
     names = [n.strip() for n in args.policies.split(",") if n.strip()]
-    settings = MPCSettings() if args.horizon is None else MPCSettings(horizon=args.horizon)
     suite = default_suite(quick=args.quick)
     t0 = time.perf_counter()
-    results, rollouts, timing = evaluate(names, suite, settings, args.seed, args.max_episodes)
+    results, rollouts, timing = evaluate(names, suite, args.horizon, args.seed, args.max_episodes)
     groups = [g.name for g in suite.groups]
     print(table(results, timing, groups))
     for name, t in timing.items():
@@ -186,9 +195,11 @@ def main(argv=None) -> int:
             print(f"{name}: {t['decisions']} decisions, {t['candidate_steps']} simulated "
                   f"candidate intervals ({t['candidate_steps'] / t['decisions']:.0f} per "
                   f"decision), {1e3 * t['wall_s'] / t['decisions']:.2f} ms wall per decision")
-    print(f"total wall time {time.perf_counter() - t0:.0f} s; settings {settings}")
+    print(f"total wall time {time.perf_counter() - t0:.0f} s; horizon "
+          f"{args.horizon or MPCSettings().horizon}")
     if args.json:
-        out = {"settings": repr(settings), "results": results, "timing": timing,
+        out = {"horizon": args.horizon or MPCSettings().horizon, "results": results,
+               "timing": timing,
                **{f"ratio_to_{r}": ratios(results, r) for r in ("averaged", "feedback",
                                                                 "oracle")}}
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)

@@ -186,7 +186,7 @@ def _reference_means(prm, V, a, psi, c, plan, periods=5, slew=0.1):
 
             sol = solve_ivp(_averaged_rhs_polar, (t0, t1), y, rtol=1e-10, atol=1e-12,
                             args=(prm.eps, prm.alpha, prm.beta, chi_of,
-                                  lambda t, r=r: det + 0.5 * r))
+                                  lambda t, r=r, det=det: det + 0.5 * r))
             y = list(sol.y[:, -1])
             c = (c + r * (t1 - t0)) % (2 * math.pi)
         out.append(y[3] / dur)
@@ -236,14 +236,13 @@ def test_averaged_mpc_is_deterministic_and_tracks():
     episodes = [Episode(1.5, 11), Episode(-1.0, 12)]
 
     def run():
-        ctrl = AveragedMPCController.from_env(eng, settings=SMALL, seed=3)
+        ctrl = AveragedMPCController.from_env(eng, seed=3)
         return engine_rollout(lambda e: ctrl, episodes, {"max_episode_steps": 40})[0]
 
     a, b = run(), run()
     np.testing.assert_array_equal(a.velocity, b.velocity)
     err = np.abs(a.velocity[:, -5:] - a.target[:, -5:]).mean(axis=1) / a.v_top
-    print(err)
-    assert np.all(err < 0.05)
+    assert np.all(err < 0.05), err
 
 
 def test_oracle_refuses_a_mismatched_batch():

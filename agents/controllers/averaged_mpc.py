@@ -82,7 +82,7 @@ from vibrobot_env.envs.layout import (
 )
 from vibrobot_env.params import VibroParams
 
-__all__ = ["AveragedMPCController", "averaged_rhs_cartesian", "plan_slew"]
+__all__ = ["DEFAULT_SETTINGS", "AveragedMPCController", "averaged_rhs_cartesian", "plan_slew"]
 
 SQRT2 = math.sqrt(2.0)
 TWO_PI = 2.0 * math.pi
@@ -90,6 +90,10 @@ TWO_PI = 2.0 * math.pi
 TINY_AMPLITUDE = 1e-9
 #: Largest factor by which the velocity offset is rescaled on a target change.
 MAX_RESCALE = 2.0
+#: Default search settings: the oracle's, with a sign dwell of 3 intervals (without it the
+#: model walks into sign toggling that pumps the plant's spring to amplitudes of 30-90; the
+#: averaged model does not predict that growth).
+DEFAULT_SETTINGS = MPCSettings(min_sign_hold=3)
 #: Finite-difference step [rad], damping and largest step [rad] of the psi correction.
 PSI_STEP, PSI_DAMPING, PSI_MAX_STEP = 0.05, 1e-3, 0.5
 #: Cost per unit of predicted amplitude above ``max_amplitude`` (makes such plans lose to any
@@ -98,8 +102,8 @@ AMPLITUDE_PENALTY = 100.0
 
 # columns of the per-copy controller state (then the plan: H phases, H signs)
 (S_V, S_P, S_Q, S_C, S_OFFSET, S_AMP_OFFSET, S_TARGET, S_STARTED, S_LAST_A0,
- S_LAST_SIGN, S_SIGN_HELD) = range(11)
-N_FILTER = 11
+ S_LAST_SIGN, S_SIGN_HELD, S_COST) = range(12)
+N_FILTER = 12
 
 
 def averaged_rhs_cartesian(V, p, q, chi, mean_detuning, eps, alpha, beta):
@@ -176,9 +180,13 @@ class AveragedMPCController(BasePolicy):
     max_amplitude: plans whose predicted spring amplitude ``a`` (half the deflection) exceeds
         this lose to every plan that does not (the controller's own envelope, on what it
         measures; the exact plant's steady ``a`` is at most 3.25, the transient from rest
-        overshoots to about 5.75).  A *measured* amplitude above it makes the controller
-        coast (phi0 = 0, which pumps no oscillation) until it is back below: the model has
-        lost the plant there.
+        overshoots to about 5.75).  At 6 the model, which overestimates the growth from rest,
+        braked in the middle of ordinary starts and re-pumped the spring to a = 12; 8 keeps
+        starts clean and still forbids the runaway.
+    coast_amplitude: a *measured* amplitude above this makes the controller coast (phi0 = 0,
+        which pumps no oscillation) until it is back below: the model has lost the plant.
+        Off by default: at 9 it fired in ordinary transients and doubled the error of the
+        constant-target groups.
     change_weight: cost per unit of mean |change of a0| between consecutive intervals of a
         plan (move suppression; 0: none).
     seed: seed of the cross-entropy sampling (deterministic given it).
@@ -190,11 +198,12 @@ class AveragedMPCController(BasePolicy):
                  amplitude_scale: float | None = None, periods_per_step: int = 5,
                  phase_slew: float = 0.1, settings: MPCSettings | None = None,
                  substeps: int = 4, forcing_correction: bool = False,
-                 offset_gain: float = 0.5, velocity_gain: float = 1.0,
-                 amplitude_offset_gain: float = 0.5, amplitude_gain: float = 1.0,
-                 offset_limit: float = 0.15, offset_settle_band: float = 0.02,
-                 amplitude_offset_limit: float = 0.5, psi_gain: float = 1.0,
-                 max_amplitude: float = 6.0, change_weight: float = 0.0, seed: int = 0):
+                 offset_gain: float = 0.5, velocity_gain: float = 0.3,
+                 amplitude_offset_gain: float = 0.5, amplitude_gain: float = 0.5,
+                 offset_limit: float = 0.15, offset_settle_band: float = 0.04,
+                 amplitude_offset_limit: float = 0.5, psi_gain: float = 0.25,
+                 max_amplitude: float = 8.0, coast_amplitude: float = math.inf,
+                 change_weight: float = 0.0, seed: int = 0):
         self.params = VibroParams.prototype() if params is None else params
         prm = self.params
         self.v_top = default_v_top(prm) if v_top is None else float(v_top)
@@ -202,7 +211,7 @@ class AveragedMPCController(BasePolicy):
                                 else float(amplitude_scale))
         self.periods_per_step = int(periods_per_step)
         self.phase_slew = float(phase_slew)
-        self.settings = MPCSettings() if settings is None else settings
+        self.settings = DEFAULT_SETTINGS if settings is None else settings
         self.horizon = int(self.settings.horizon)
         self.substeps = int(substeps)
         if self.substeps < 1:
@@ -216,6 +225,7 @@ class AveragedMPCController(BasePolicy):
         self.amplitude_offset_limit = float(amplitude_offset_limit)
         self.psi_gain = float(psi_gain)
         self.change_weight = float(change_weight)
+        self.coast_amplitude = float(coast_amplitude)
         self.seed = seed
         self.rng = np.random.default_rng(seed)
         self.state_size = N_FILTER + 2 * self.horizon
@@ -407,13 +417,15 @@ class AveragedMPCController(BasePolicy):
 
         hold_phase, hold_sign = self._inverse(target - offset)
         held = np.where(fresh, np.inf, st[:, S_SIGN_HELD])
-        best_a0, best_s, _ = search_plans(score, changed, fresh, warm_a0, warm_s, hold_phase,
-                                          hold_sign, self.settings, self.rng,
-                                          last_sign=st[:, S_LAST_SIGN], held=held)
+        best_a0, best_s, best_score = search_plans(
+            score, changed, fresh, warm_a0, warm_s, hold_phase, hold_sign, self.settings,
+            self.rng, last_sign=st[:, S_LAST_SIGN], held=held,
+            previous_cost=np.where(fresh, np.inf, st[:, S_COST]))
+        st[:, S_COST] = best_score
         # supervisor: a measured amplitude above the limit means the model has lost the
         # plant; coast (phi0 = 0 pumps no spring oscillation) until it is back below
         runaway = ~fresh & (obs[:, OBS_SPRING_AMPLITUDE] * self.amplitude_scale
-                            > self.max_amplitude)
+                            > self.coast_amplitude)
         best_a0[runaway] = -1.0
         best_s[runaway] = st[runaway, S_LAST_SIGN][:, None]
         st[:, S_SIGN_HELD] = np.where(best_s[:, 0] == st[:, S_LAST_SIGN], held + 1.0, 1.0)

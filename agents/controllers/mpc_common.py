@@ -84,12 +84,18 @@ class MPCSettings:
         a transient and gets ``transient_samples`` cross-entropy samples (one pass) on top of
         the local variants.
     transient_samples: see ``transient_cost``.
+    steady_cost: a copy whose previous plan cost less than this (units of v_top) and whose
+        target is unchanged is settled: it gets only the warm start, its hold moved by
+        ``steady_offsets`` and coasting (a quarter of the local variants).
+    steady_offsets: see ``steady_cost``.
     min_sign_hold: a plan may change the detuning sign only after the previous sign has been
         held for at least this many intervals (counting the intervals already applied).
         Flipping the sign every interval or two puts the mean rotor speed on the spring's
         resonance sqrt(2) and lets the amplitude grow without bound (the exploit that the
         v1 envelope ends); an MPC whose model misses that growth (the averaged one) would
-        otherwise walk into it one decision at a time.  0 or 1: no constraint.
+        otherwise walk into it one decision at a time.  0 or 1: no constraint (the default,
+        the oracle's: with an exact model it costs 6 % on the hardest step schedules;
+        :class:`~agents.controllers.averaged_mpc.AveragedMPCController` uses 3).
     """
 
     horizon: int = 16
@@ -107,7 +113,9 @@ class MPCSettings:
     sign_flip: float = 0.0
     transient_cost: float = 0.03
     transient_samples: int = 32
-    min_sign_hold: int = 3
+    min_sign_hold: int = 0
+    steady_cost: float = 0.003
+    steady_offsets: tuple[float, ...] = (-0.005, 0.005, -0.02, 0.02)
 
     def __post_init__(self) -> None:
         if int(self.horizon) < 1:
@@ -182,18 +190,21 @@ def structured_plans(hold_phase: float, hold_sign: float, settings: MPCSettings
     return a0[keep], sign[keep]
 
 
-def local_plans(a0: NDArray[np.float64], sign: NDArray[np.float64], settings: MPCSettings
-                ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Local variants ``(K, H)`` of one warm-start plan ``(H,)``; row 0 is the plan itself."""
+def local_plans(a0: NDArray[np.float64], sign: NDArray[np.float64], settings: MPCSettings,
+                settled: bool = False) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Local variants ``(K, H)`` of one warm-start plan ``(H,)``; row 0 is the plan itself.
+    ``settled``: only the hold offsets ``settings.steady_offsets``."""
     h = a0.size
     m = switch_index(a0, sign)
     rows_a, rows_s = [a0.copy()], [sign.copy()]
-    da = np.asarray(settings.local_offsets, dtype=np.float64) / HALF_PI
-    for d in da:
+    offsets = settings.steady_offsets if settled else settings.local_offsets
+    for d in np.asarray(offsets, dtype=np.float64) / HALF_PI:
         ra = a0.copy()
         ra[m:] = round_a0(a0[m:] + d)
         rows_a.append(ra)
         rows_s.append(sign.copy())
+    if settled:
+        return np.array(rows_a), np.array(rows_s)
     if m > 0:
         # switch one interval earlier / later, and hold at once
         ra, rs = a0.copy(), sign.copy()
@@ -426,6 +437,7 @@ def search_plans(score: Any, changed: NDArray[np.bool_], fresh: NDArray[np.bool_
                  settings: MPCSettings, rng: np.random.Generator,
                  last_sign: NDArray[np.float64] | None = None,
                  held: NDArray[np.float64] | None = None,
+                 previous_cost: NDArray[np.float64] | None = None,
                  ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """One decision of the plan search for ``n`` copies; returns the best plans and scores.
 
@@ -436,6 +448,8 @@ def search_plans(score: Any, changed: NDArray[np.bool_], fresh: NDArray[np.bool_
     ``transient_cost``.  ``score(owners, a0, sign)`` is the controller's cost of plans.
     With ``last_sign`` and ``held`` (see :func:`sign_dwell_ok`; ``held`` = inf for a fresh
     episode) a plan that breaks ``settings.min_sign_hold`` scores :data:`DWELL_PENALTY` more.
+    ``previous_cost`` (the best score of each copy's previous decision) marks settled copies
+    (``settings.steady_cost``), which get the small local set.
     """
     n = changed.size
     st = settings
@@ -452,7 +466,8 @@ def search_plans(score: Any, changed: NDArray[np.bool_], fresh: NDArray[np.bool_
             if not fresh[i]:
                 a, s = np.vstack([warm_a0[i], a]), np.vstack([warm_s[i], s])
         else:
-            a, s = local_plans(warm_a0[i], warm_s[i], st)
+            settled = previous_cost is not None and previous_cost[i] < st.steady_cost
+            a, s = local_plans(warm_a0[i], warm_s[i], st, settled)
         # coasting (phi0 = 0 pumps no spring oscillation): a plan that keeps the spring's
         # amplitude decaying, so that an envelope guard always has a feasible candidate
         coast_sign = hold_sign[i] if fresh[i] else warm_s[i, 0]

@@ -146,7 +146,7 @@ class MPCOracle(BasePolicy):
         self.seed = seed
         self.rng = np.random.default_rng(seed)
         self.v_top = float(engine.scales.velocity)
-        self.state_size = 2 * self.horizon + 3
+        self.state_size = 2 * self.horizon + 4
         self.weights = horizon_weights(self.horizon, self.settings.terminal_weight)
         from vibrobot_env.exact_map import exact_velocity_map
 
@@ -246,7 +246,8 @@ class MPCOracle(BasePolicy):
             hold_phase, hold_sign = self._hold(target)
             best_a0, best_s, best_score = search_plans(
                 score, changed, fresh, warm_a0, warm_s, hold_phase, hold_sign, self.settings,
-                self.rng, last_sign=plan_s[:, 0], held=held)
+                self.rng, last_sign=plan_s[:, 0], held=held,
+                previous_cost=np.where(fresh, np.inf, state[:, 2 * h + 3]))
         self.stats["fallbacks"] += int((best_score >= INFEASIBLE_PENALTY).sum())
         new_state = state.copy()
         new_state[:, :h] = best_a0
@@ -254,6 +255,7 @@ class MPCOracle(BasePolicy):
         new_state[:, 2 * h] = target
         new_state[:, 2 * h + 1] = 1.0
         new_state[:, 2 * h + 2] = np.where(best_s[:, 0] == plan_s[:, 0], held + 1.0, 1.0)
+        new_state[:, 2 * h + 3] = best_score
         actions = np.stack([best_a0[:, 0], best_s[:, 0]], axis=1)
         self.stats["decisions"] += n
         self.stats["predict_time"] += time.perf_counter() - t0
