@@ -35,12 +35,12 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from agents.benchmark import default_suite  # noqa: E402
+from agents.controllers import AveragedModelController, FeedbackController  # noqa: E402
 from agents.controllers.averaged_mpc import DEFAULT_SETTINGS, AveragedMPCController  # noqa: E402
 from agents.controllers.mpc_common import MPCSettings, engine_rollout  # noqa: E402
 from agents.controllers.mpc_oracle import MPCOracle  # noqa: E402
 from agents.evaluation import tracking_metrics  # noqa: E402
-from agents.policies import AveragedModelController, FeedbackController  # noqa: E402
+from agents.evaluation.suite import default_suite  # noqa: E402
 from vibrobot_env.envs import VibroBotEngine  # noqa: E402
 
 POLICIES = ("averaged", "feedback", "averaged_mpc", "oracle")
@@ -52,19 +52,18 @@ def policy_factory(name: str, nominal: VibroBotEngine, horizon: int | None, seed
     Each MPC uses its own default settings (the averaged MPC's have a sign dwell), with the
     horizon replaced when ``horizon`` is given.
     """
+
     def settings(default):
         return default if horizon is None else dataclasses.replace(default, horizon=horizon)
 
     if name == "oracle":
-        return lambda engine: MPCOracle.from_engine(engine, settings=settings(MPCSettings()),
-                                                    seed=seed)
+        return lambda engine: MPCOracle.from_engine(engine, settings=settings(MPCSettings()), seed=seed)
     if name == "averaged":
         policy = AveragedModelController.from_env(nominal)
     elif name == "feedback":
         policy = FeedbackController.from_env(nominal)
     elif name == "averaged_mpc":
-        policy = AveragedMPCController.from_env(nominal, settings=settings(DEFAULT_SETTINGS),
-                                                seed=seed)
+        policy = AveragedMPCController.from_env(nominal, settings=settings(DEFAULT_SETTINGS), seed=seed)
     else:
         raise ValueError(f"unknown policy {name!r}; known: {POLICIES}")
     return lambda engine: policy
@@ -91,13 +90,14 @@ def evaluate(names, suite, horizon=None, seed=0, max_episodes=None, progress=Tru
             t0 = time.perf_counter()
             ro, diag = engine_rollout(build, episodes, group.config, steps=group.steps)
             wall = time.perf_counter() - t0
-            m = tracking_metrics(ro, suite.settle_band, suite.steady_window,
-                                 suite.phase_change_tol)
+            m = tracking_metrics(ro, suite.settle_band, suite.steady_window, suite.phase_change_tol)
             results[name][group.name] = {
                 **{k: float(np.mean(v)) for k, v in m.items()},
                 "max_deflection": float(diag["max_deflection"].max()),
                 "terminal_events": int(diag["terminal_events"].sum()),
-                "n_episodes": len(episodes), "wall_s": wall}
+                "n_episodes": len(episodes),
+                "wall_s": wall,
+            }
             rollouts[name][group.name] = ro
             timing[name]["wall_s"] += wall
             timing[name]["decisions"] += len(episodes) * group.steps
@@ -105,15 +105,18 @@ def evaluate(names, suite, horizon=None, seed=0, max_episodes=None, progress=Tru
             if stats:
                 timing[name]["candidate_steps"] += stats["candidate_steps"]
             if progress:
-                print(f"  {name:13s} {group.name:12s} {len(episodes):3d} episodes  "
-                      f"mae {results[name][group.name]['mean_abs_error']:.4f}  {wall:6.1f} s",
-                      file=sys.stderr, flush=True)
+                print(
+                    f"  {name:13s} {group.name:12s} {len(episodes):3d} episodes  "
+                    f"mae {results[name][group.name]['mean_abs_error']:.4f}  {wall:6.1f} s",
+                    file=sys.stderr,
+                    flush=True,
+                )
         groups = [g.name for g in suite.groups]
-        results[name]["overall"] = {k: float(np.mean([results[name][g][k] for g in groups]))
-                                    for k in ("mean_abs_error", "steady_state_error",
-                                              "sign_changes", "control_changes")}
-        results[name]["overall"]["max_deflection"] = max(results[name][g]["max_deflection"]
-                                                         for g in groups)
+        results[name]["overall"] = {
+            k: float(np.mean([results[name][g][k] for g in groups]))
+            for k in ("mean_abs_error", "steady_state_error", "sign_changes", "control_changes")
+        }
+        results[name]["overall"]["max_deflection"] = max(results[name][g]["max_deflection"] for g in groups)
     return results, rollouts, timing
 
 
@@ -121,30 +124,49 @@ def ratios(results, ref):
     """``mean_abs_error`` of every policy and group divided by policy ``ref``'s."""
     if ref not in results:
         return {}
-    return {name: {g: res[g]["mean_abs_error"] / results[ref][g]["mean_abs_error"]
-                   for g in res} for name, res in results.items()}
+    return {
+        name: {g: res[g]["mean_abs_error"] / results[ref][g]["mean_abs_error"] for g in res}
+        for name, res in results.items()
+    }
 
 
 def table(results, timing, groups) -> str:
     """The markdown table of the report."""
     refs = [r for r in ("averaged", "feedback", "oracle") if r in results]
-    head = ["policy", *groups, "overall", *[f"x {r}" for r in refs], "steady", "sign flips",
-            "changes", "max abs(x2-x1)", "wall s"]
+    head = [
+        "policy",
+        *groups,
+        "overall",
+        *[f"x {r}" for r in refs],
+        "steady",
+        "sign flips",
+        "changes",
+        "max abs(x2-x1)",
+        "wall s",
+    ]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     rat = {r: ratios(results, r) for r in refs}
     for name, res in results.items():
-        row = [name, *[f"{res[g]['mean_abs_error']:.4f}" for g in groups],
-               f"{res['overall']['mean_abs_error']:.4f}",
-               *[f"{rat[r][name]['overall']:.2f}" for r in refs],
-               f"{res['overall']['steady_state_error']:.4f}",
-               f"{res['overall']['sign_changes']:.1f}", f"{res['overall']['control_changes']:.1f}",
-               f"{res['overall']['max_deflection']:.1f}", f"{timing[name]['wall_s']:.0f}"]
+        row = [
+            name,
+            *[f"{res[g]['mean_abs_error']:.4f}" for g in groups],
+            f"{res['overall']['mean_abs_error']:.4f}",
+            *[f"{rat[r][name]['overall']:.2f}" for r in refs],
+            f"{res['overall']['steady_state_error']:.4f}",
+            f"{res['overall']['sign_changes']:.1f}",
+            f"{res['overall']['control_changes']:.1f}",
+            f"{res['overall']['max_deflection']:.1f}",
+            f"{timing[name]['wall_s']:.0f}",
+        ]
         lines.append("| " + " | ".join(row) + " |")
     if "oracle" in results:
         lines.append("")
-        lines.append("per-group x oracle: " + "; ".join(
-            f"{name}: " + " / ".join(f"{rat['oracle'][name][g]:.2f}" for g in groups)
-            for name in results))
+        lines.append(
+            "per-group x oracle: "
+            + "; ".join(
+                f"{name}: " + " / ".join(f"{rat['oracle'][name][g]:.2f}" for g in groups) for name in results
+            )
+        )
     return "\n".join(lines)
 
 
@@ -158,8 +180,14 @@ def plot_traces(rollouts, group, episode, path):
     fig, ax = plt.subplots(figsize=(9, 4))
     first = next(iter(rollouts.values()))[group]
     vt = first.v_top
-    ax.step(np.arange(first.target.shape[1]), first.target[episode] / vt, "k--", where="post",
-            label="target", lw=1)
+    ax.step(
+        np.arange(first.target.shape[1]),
+        first.target[episode] / vt,
+        "k--",
+        where="post",
+        label="target",
+        lw=1,
+    )
     for name, ros in rollouts.items():
         ro = ros[group]
         ax.plot(ro.velocity[episode] / vt, label=name, lw=2.0 if name == "oracle" else 1.0)
@@ -175,10 +203,15 @@ def plot_traces(rollouts, group, episode, path):
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="the quick suite")
-    ap.add_argument("--policies", default=",".join(POLICIES),
-                    help=f"comma-separated subset of {','.join(POLICIES)}")
-    ap.add_argument("--max-episodes", type=int, default=None,
-                    help="only the first N episodes of every group (a timing sample)")
+    ap.add_argument(
+        "--policies", default=",".join(POLICIES), help=f"comma-separated subset of {','.join(POLICIES)}"
+    )
+    ap.add_argument(
+        "--max-episodes",
+        type=int,
+        default=None,
+        help="only the first N episodes of every group (a timing sample)",
+    )
     ap.add_argument("--horizon", type=int, default=None, help="MPC horizon (intervals)")
     ap.add_argument("--seed", type=int, default=0, help="seed of the MPC sampling")
     ap.add_argument("--json", default=None, help="write the results to this JSON file")
@@ -192,16 +225,21 @@ def main(argv=None) -> int:
     print(table(results, timing, groups))
     for name, t in timing.items():
         if t["candidate_steps"]:
-            print(f"{name}: {t['decisions']} decisions, {t['candidate_steps']} simulated "
-                  f"candidate intervals ({t['candidate_steps'] / t['decisions']:.0f} per "
-                  f"decision), {1e3 * t['wall_s'] / t['decisions']:.2f} ms wall per decision")
-    print(f"total wall time {time.perf_counter() - t0:.0f} s; horizon "
-          f"{args.horizon or MPCSettings().horizon}")
+            print(
+                f"{name}: {t['decisions']} decisions, {t['candidate_steps']} simulated "
+                f"candidate intervals ({t['candidate_steps'] / t['decisions']:.0f} per "
+                f"decision), {1e3 * t['wall_s'] / t['decisions']:.2f} ms wall per decision"
+            )
+    print(
+        f"total wall time {time.perf_counter() - t0:.0f} s; horizon {args.horizon or MPCSettings().horizon}"
+    )
     if args.json:
-        out = {"horizon": args.horizon or MPCSettings().horizon, "results": results,
-               "timing": timing,
-               **{f"ratio_to_{r}": ratios(results, r) for r in ("averaged", "feedback",
-                                                                "oracle")}}
+        out = {
+            "horizon": args.horizon or MPCSettings().horizon,
+            "results": results,
+            "timing": timing,
+            **{f"ratio_to_{r}": ratios(results, r) for r in ("averaged", "feedback", "oracle")},
+        }
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps(out, indent=1))
     if args.plot:

@@ -26,13 +26,24 @@ from vibrobot_env.envs import VibroBotEngine, kernel
 from vibrobot_env.envs.layout import O_TERMINAL_EVENT
 from vibrobot_env.params import VibroParams
 
-SMALL = MPCSettings(horizon=6, prefix_lengths=(1, 3), hold_offsets=(0.0, -0.1, 0.1),
-                    refine_samples=8, refine_passes=1, transient_samples=4)
+SMALL = MPCSettings(
+    horizon=6,
+    prefix_lengths=(1, 3),
+    hold_offsets=(0.0, -0.1, 0.1),
+    refine_samples=8,
+    refine_passes=1,
+    transient_samples=4,
+)
 ACTIONS = np.array([[1.0, 1.0], [-0.25, 1.0], [0.5, -1.0]])
 
 
-def _engine(n: int, targets, steps: int = 40) -> VibroBotEngine:
-    eng = VibroBotEngine(n, {"max_episode_steps": steps})
+#: An envelope far beyond any motion here: the cost tests compare errors, and the envelope's
+#: feasibility rule has its own test below.
+WIDE = {"envelope": {"rest_length": 1000.0, "max_stretch": 1000.0}}
+
+
+def _engine(n: int, targets, steps: int = 40, config: dict | None = None) -> VibroBotEngine:
+    eng = VibroBotEngine(n, {"max_episode_steps": steps, **(WIDE if config is None else config)})
     for i, r in enumerate(targets):
         eng.reset_one(i, seed=100 + i, options={"target_schedule": float(r)})
     return eng
@@ -54,26 +65,24 @@ def test_oracle_matches_brute_force_enumeration():
     targets = [0.8, -0.9]
     eng = _engine(2, targets)
     hist = _history(eng, 4)
-    seqs = np.array(list(itertools.product(ACTIONS, repeat=2)))      # (9, 2, 2)
-    oracle = MPCOracle.from_engine(eng, candidates=seqs,
-                                   settings=MPCSettings(terminal_weight=1.5))
+    seqs = np.array(list(itertools.product(ACTIONS, repeat=2)))  # (9, 2, 2)
+    oracle = MPCOracle.from_engine(eng, candidates=seqs, settings=MPCSettings(terminal_weight=1.5))
     weights = horizon_weights(2, 1.5)
     v_top = eng.scales.velocity
     action, _ = oracle.predict(eng.obs.copy(), state=None, episode_start=np.ones(2, bool))
     for i, r in enumerate(targets):
         costs = []
         for seq in seqs:
-            solo = VibroBotEngine(1, {"max_episode_steps": 40})
+            solo = VibroBotEngine(1, {"max_episode_steps": 40, **WIDE})
             solo.reset_one(0, seed=100 + i, options={"target_schedule": r})
             for act in hist:
-                solo.step_all(act[i:i + 1])
+                solo.step_all(act[i : i + 1])
             errs = []
             for a in seq:
                 solo.step_all(a[None, :].astype(np.float32).astype(np.float64))
                 errs.append(abs(solo.outputs[0, 1] - r) / v_top)
             costs.append(float(np.dot(errs, weights)))
-        scores = oracle.score(np.full(len(seqs), i), seqs[:, :, 0], seqs[:, :, 1],
-                              np.full(len(seqs), r))
+        scores = oracle.score(np.full(len(seqs), i), seqs[:, :, 0], seqs[:, :, 1], np.full(len(seqs), r))
         np.testing.assert_allclose(scores, costs, rtol=0, atol=1e-12)
         np.testing.assert_array_equal(action[i], seqs[int(np.argmin(costs)), 0].astype(np.float32))
 
@@ -87,14 +96,15 @@ def test_oracle_never_chooses_a_terminal_future(monkeypatch):
     seqs = np.array(list(itertools.product(ACTIONS, repeat=2)))
     free = MPCOracle.from_engine(eng, candidates=seqs)
     a_free, _ = free.predict(eng.obs.copy(), episode_start=True)
-    scores = free.score(np.zeros(len(seqs), int), seqs[:, :, 0], seqs[:, :, 1],
-                        np.full(len(seqs), -0.9 * eng.scales.velocity))
+    scores = free.score(
+        np.zeros(len(seqs), int), seqs[:, :, 0], seqs[:, :, 1], np.full(len(seqs), -0.9 * eng.scales.velocity)
+    )
     uses = np.all(seqs == a_free[0].astype(np.float64), axis=2).any(axis=1)
     expected = seqs[np.flatnonzero(~uses)[np.argmin(scores[~uses])], 0]
     real = kernel.step_copies
 
-    def with_events(records, actions, targets, obs, active):
-        real(records, actions, targets, obs, active)
+    def with_events(records, actions, targets, obs, active, *span):
+        real(records, actions, targets, obs, active, *span)
         hit = active & np.all(actions == a_free[0].astype(np.float64), axis=1)
         records[hit, mpc_oracle.R_OUTPUTS + O_TERMINAL_EVENT] = 1.0
 
@@ -122,24 +132,29 @@ def test_deflection_guard_is_never_crossed():
     assert np.all(diag["max_envelope"] <= limits[1] + 1e-12)
     assert np.all(diag["max_deflection"] <= limits[1])
     unguarded, diag_free = engine_rollout(
-        lambda e: MPCOracle.from_engine(e, settings=SMALL), episodes, {"max_episode_steps": 24})
-    assert diag_free["max_deflection"].max() > limits[1]     # the limit did bind
+        lambda e: MPCOracle.from_engine(e, settings=SMALL), episodes, {"max_episode_steps": 24}
+    )
+    assert diag_free["max_deflection"].max() > limits[1]  # the limit did bind
 
 
 def test_guard_rejects_states_outside_the_limits():
     eng = _engine(1, [1.0])
     oracle = MPCOracle.from_engine(eng, deflection_limits=(-2.0, 1.0))
     states = np.zeros((4, STATE_SIZE))
-    states[1, X2] = 1.5                                   # stretched beyond hi
-    states[2, X1] = 2.5                                   # compressed beyond lo
-    states[3, V2], states[3, V1] = 1.0, -1.0              # at rest length but moving fast
+    states[1, X2] = 1.5  # stretched beyond hi
+    states[2, X1] = 2.5  # compressed beyond lo
+    states[3, V2], states[3, V1] = 1.0, -1.0  # at rest length but moving fast
     assert oracle.within_limits(states).tolist() == [True, False, False, False]
 
 
 def test_oracle_is_deterministic_and_beats_feedforward_on_a_step():
     episodes = [Episode([(0, 1.5), (10, -1.0)], 3)]
-    runs = [engine_rollout(lambda e: MPCOracle.from_engine(e, settings=SMALL, seed=5),
-                           episodes, {"max_episode_steps": 20})[0] for _ in range(2)]
+    runs = [
+        engine_rollout(
+            lambda e: MPCOracle.from_engine(e, settings=SMALL, seed=5), episodes, {"max_episode_steps": 20}
+        )[0]
+        for _ in range(2)
+    ]
     np.testing.assert_array_equal(runs[0].velocity, runs[1].velocity)
     np.testing.assert_array_equal(runs[0].phase_command, runs[1].phase_command)
 
@@ -154,8 +169,9 @@ def _averaged_rhs_polar(t, y, eps, alpha, beta, chi_of, mean_detuning):
     p, w = math.asin(uc), math.sqrt(max(1.0 - uc * uc, 0.0))
     sc = math.sin(chi_of(t))
     dV = -(2 * eps / math.pi) * (p - 2 * alpha * sc * math.sin(psi) * w)
-    da = -(eps / (math.sqrt(2) * math.pi)) * (2 * w - math.pi * beta * sc * math.cos(psi)
-                                             - 2 * alpha * sc * math.sin(psi) * (p - uc * w))
+    da = -(eps / (math.sqrt(2) * math.pi)) * (
+        2 * w - math.pi * beta * sc * math.cos(psi) - 2 * alpha * sc * math.sin(psi) * (p - uc * w)
+    )
     dpsi = (eps / (math.sqrt(2) * math.pi * a)) * (
         -math.pi * beta * sc * math.sin(psi) + 2 * alpha * sc * math.cos(psi) * (p + uc * w)
     ) + mean_detuning(t)
@@ -184,9 +200,14 @@ def _reference_means(prm, V, a, psi, c, plan, periods=5, slew=0.1):
             def chi_of(t, c0=c0, r=r, t0=t0):
                 return 0.5 * (c0 + r * (t - t0))
 
-            sol = solve_ivp(_averaged_rhs_polar, (t0, t1), y, rtol=1e-10, atol=1e-12,
-                            args=(prm.eps, prm.alpha, prm.beta, chi_of,
-                                  lambda t, r=r, det=det: det + 0.5 * r))
+            sol = solve_ivp(
+                _averaged_rhs_polar,
+                (t0, t1),
+                y,
+                rtol=1e-10,
+                atol=1e-12,
+                args=(prm.eps, prm.alpha, prm.beta, chi_of, lambda t, r=r, det=det: det + 0.5 * r),
+            )
             y = list(sol.y[:, -1])
             c = (c + r * (t1 - t0)) % (2 * math.pi)
         out.append(y[3] / dur)
@@ -202,8 +223,9 @@ def test_averaged_mpc_predictions_match_solve_ivp(substeps, tol):
     ref, _ = _reference_means(prm, V, a, psi, c, plan)
     a0 = np.array([[p[0] for p in plan]])
     sg = np.array([[p[1] for p in plan]])
-    means, amps = ctrl.predict_means(np.array([V]), np.array([a * math.cos(psi)]),
-                                     np.array([a * math.sin(psi)]), np.array([c]), a0, sg)
+    means, amps = ctrl.predict_means(
+        np.array([V]), np.array([a * math.cos(psi)]), np.array([a * math.sin(psi)]), np.array([c]), a0, sg
+    )
     np.testing.assert_allclose(means[0], ref, rtol=0, atol=tol * ctrl.v_top)
 
 
@@ -260,14 +282,23 @@ def test_guard_limits_are_checked():
 
 
 def test_engine_rollout_is_the_evaluation_rollout():
-    from agents.evaluation import rollout
-    from agents.policies import FeedbackController
+    from agents.controllers import FeedbackController
+    from agents.evaluation.rollout import rollout
 
     episodes = [Episode([(0, 1.0), (8, -0.5)], 21), Episode(2.0, 22)]
     policy = FeedbackController()
     ref = rollout(policy, episodes, None, steps=16)
     ro, diag = engine_rollout(lambda e: policy, episodes, None, steps=16)
-    for key in ("velocity", "target", "phase_command", "phase", "sign", "time", "amplitude",
-                "stuck", "reward"):
+    for key in (
+        "velocity",
+        "target",
+        "phase_command",
+        "phase",
+        "sign",
+        "time",
+        "amplitude",
+        "stuck",
+        "reward",
+    ):
         np.testing.assert_array_equal(getattr(ro, key), getattr(ref, key))
     assert diag["terminal_events"].sum() == 0

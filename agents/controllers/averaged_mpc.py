@@ -63,6 +63,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from agents.controllers.base import BasePolicy, default_v_top, env_core
+from agents.controllers.model_based import TabulatedInverse
 from agents.controllers.mpc_common import (
     MPCSettings,
     horizon_weights,
@@ -70,7 +72,6 @@ from agents.controllers.mpc_common import (
     search_plans,
     shift_plans,
 )
-from agents.policies import BasePolicy, TabulatedInverse, default_v_top, env_core
 from vibrobot_env.averaged import controls_for_velocity, max_velocity
 from vibrobot_env.envs.kernel import LIFT_OFF_HEADROOM
 from vibrobot_env.envs.layout import (
@@ -101,8 +102,20 @@ PSI_STEP, PSI_DAMPING, PSI_MAX_STEP = 0.05, 1e-3, 0.5
 AMPLITUDE_PENALTY = 100.0
 
 # columns of the per-copy controller state (then the plan: H phases, H signs)
-(S_V, S_P, S_Q, S_C, S_OFFSET, S_AMP_OFFSET, S_TARGET, S_STARTED, S_LAST_A0,
- S_LAST_SIGN, S_SIGN_HELD, S_COST) = range(12)
+(
+    S_V,
+    S_P,
+    S_Q,
+    S_C,
+    S_OFFSET,
+    S_AMP_OFFSET,
+    S_TARGET,
+    S_STARTED,
+    S_LAST_A0,
+    S_LAST_SIGN,
+    S_SIGN_HELD,
+    S_COST,
+) = range(12)
 N_FILTER = 12
 
 
@@ -123,11 +136,12 @@ def averaged_rhs_cartesian(V, p, q, chi, mean_detuning, eps, alpha, beta):
     w = np.sqrt(np.maximum(1.0 - uc * uc, 0.0))
     s_chi = np.sin(chi)
     dV = -(2.0 * eps / math.pi) * (arc - 2.0 * alpha * s_chi * spsi * w)
-    da = -(eps / (SQRT2 * math.pi)) * (2.0 * w - math.pi * beta * s_chi * cpsi
-                                       - 2.0 * alpha * s_chi * spsi * (arc - uc * w))
-    a_dpsi = ((eps / (SQRT2 * math.pi)) * (-math.pi * beta * s_chi * spsi
-                                           + 2.0 * alpha * s_chi * cpsi * (arc + uc * w))
-              + mean_detuning * a)
+    da = -(eps / (SQRT2 * math.pi)) * (
+        2.0 * w - math.pi * beta * s_chi * cpsi - 2.0 * alpha * s_chi * spsi * (arc - uc * w)
+    )
+    a_dpsi = (eps / (SQRT2 * math.pi)) * (
+        -math.pi * beta * s_chi * spsi + 2.0 * alpha * s_chi * cpsi * (arc + uc * w)
+    ) + mean_detuning * a
     return dV, da * cpsi - a_dpsi * spsi, da * spsi + a_dpsi * cpsi
 
 
@@ -194,21 +208,36 @@ class AveragedMPCController(BasePolicy):
 
     name = "averaged_mpc"
 
-    def __init__(self, params: VibroParams | None = None, v_top: float | None = None, *,
-                 amplitude_scale: float | None = None, periods_per_step: int = 5,
-                 phase_slew: float = 0.1, settings: MPCSettings | None = None,
-                 substeps: int = 4, forcing_correction: bool = False,
-                 offset_gain: float = 0.5, velocity_gain: float = 0.3,
-                 amplitude_offset_gain: float = 0.5, amplitude_gain: float = 0.5,
-                 offset_limit: float = 0.15, offset_settle_band: float = 0.04,
-                 amplitude_offset_limit: float = 0.5, psi_gain: float = 0.25,
-                 max_amplitude: float = 8.0, coast_amplitude: float = math.inf,
-                 change_weight: float = 0.0, seed: int = 0):
+    def __init__(
+        self,
+        params: VibroParams | None = None,
+        v_top: float | None = None,
+        *,
+        amplitude_scale: float | None = None,
+        periods_per_step: int = 5,
+        phase_slew: float = 0.1,
+        settings: MPCSettings | None = None,
+        substeps: int = 4,
+        forcing_correction: bool = False,
+        offset_gain: float = 0.5,
+        velocity_gain: float = 0.3,
+        amplitude_offset_gain: float = 0.5,
+        amplitude_gain: float = 0.5,
+        offset_limit: float = 0.15,
+        offset_settle_band: float = 0.04,
+        amplitude_offset_limit: float = 0.5,
+        psi_gain: float = 0.25,
+        max_amplitude: float = 8.0,
+        coast_amplitude: float = math.inf,
+        change_weight: float = 0.0,
+        seed: int = 0,
+    ):
         self.params = VibroParams.prototype() if params is None else params
         prm = self.params
         self.v_top = default_v_top(prm) if v_top is None else float(v_top)
-        self.amplitude_scale = (prm.beta / (SQRT2 * prm.delta) if amplitude_scale is None
-                                else float(amplitude_scale))
+        self.amplitude_scale = (
+            prm.beta / (SQRT2 * prm.delta) if amplitude_scale is None else float(amplitude_scale)
+        )
         self.periods_per_step = int(periods_per_step)
         self.phase_slew = float(phase_slew)
         self.settings = DEFAULT_SETTINGS if settings is None else settings
@@ -217,8 +246,12 @@ class AveragedMPCController(BasePolicy):
         if self.substeps < 1:
             raise ValueError(f"substeps must be >= 1, got {substeps!r}")
         self.forcing_correction = bool(forcing_correction)
-        self.gains = (float(offset_gain), float(velocity_gain), float(amplitude_offset_gain),
-                      float(amplitude_gain))
+        self.gains = (
+            float(offset_gain),
+            float(velocity_gain),
+            float(amplitude_offset_gain),
+            float(amplitude_gain),
+        )
         self.offset_limit = float(offset_limit)
         self.offset_settle_band = float(offset_settle_band)
         self.max_amplitude = float(max_amplitude)
@@ -236,10 +269,14 @@ class AveragedMPCController(BasePolicy):
     def from_env(cls, env: Any, **kwargs: Any) -> AveragedMPCController:
         """Build for ``env``: its nominal parameters, normalisers, interval and slew limit."""
         core = env_core(env)
-        return cls(core.params, v_top=core.scales.velocity,
-                   amplitude_scale=core.scales.amplitude,
-                   periods_per_step=core.config["periods_per_step"],
-                   phase_slew=core.config["phase_slew"], **kwargs)
+        return cls(
+            core.params,
+            v_top=core.scales.velocity,
+            amplitude_scale=core.scales.amplitude,
+            periods_per_step=core.config["periods_per_step"],
+            phase_slew=core.config["phase_slew"],
+            **kwargs,
+        )
 
     # ------------------------------------------------------------------ the model
     def model_params(self, sign: Any) -> tuple[Any, Any, Any]:
@@ -267,8 +304,9 @@ class AveragedMPCController(BasePolicy):
         """(rate_up, rate_down) of the actuator at detuning ``sign`` (kernel.slew_rates)."""
         prm = self.params
         nu = SQRT2 + sign * prm.eps * prm.delta
-        up = np.clip(np.minimum(self.phase_slew,
-                                LIFT_OFF_HEADROOM * (1.0 / math.sqrt(prm.alpha) - nu)), 0.0, None)
+        up = np.clip(
+            np.minimum(self.phase_slew, LIFT_OFF_HEADROOM * (1.0 / math.sqrt(prm.alpha) - nu)), 0.0, None
+        )
         return up, self.phase_slew
 
     def _integrate_piece(self, y, duration, chi0, chi_rate, mean_detuning, eps, alpha, beta):
@@ -277,8 +315,7 @@ class AveragedMPCController(BasePolicy):
 
         def f(state, t):
             V, p, q, _ = state
-            dV, dp, dq = averaged_rhs_cartesian(V, p, q, chi0 + chi_rate * t, mean_detuning,
-                                                eps, alpha, beta)
+            dV, dp, dq = averaged_rhs_cartesian(V, p, q, chi0 + chi_rate * t, mean_detuning, eps, alpha, beta)
             return (dV, dp, dq, V)
 
         t = np.zeros_like(duration)
@@ -306,17 +343,18 @@ class AveragedMPCController(BasePolicy):
         t_slew = np.minimum(t_slew, duration)
         eps, alpha, beta = self.model_params(sign)
         detuning = sign * prm.eps * prm.delta
-        y = [np.asarray(V, dtype=np.float64), np.asarray(p, dtype=np.float64),
-             np.asarray(q, dtype=np.float64), np.zeros(np.shape(V))]
-        y = self._integrate_piece(y, t_slew, 0.5 * c, 0.5 * rate, detuning + 0.5 * rate,
-                                  eps, alpha, beta)
+        y = [
+            np.asarray(V, dtype=np.float64),
+            np.asarray(p, dtype=np.float64),
+            np.asarray(q, dtype=np.float64),
+            np.zeros(np.shape(V)),
+        ]
+        y = self._integrate_piece(y, t_slew, 0.5 * c, 0.5 * rate, detuning + 0.5 * rate, eps, alpha, beta)
         c_end = np.mod(c + rate * t_slew, TWO_PI)
-        y = self._integrate_piece(y, duration - t_slew, 0.5 * c_end, 0.0, detuning,
-                                  eps, alpha, beta)
+        y = self._integrate_piece(y, duration - t_slew, 0.5 * c_end, 0.0, detuning, eps, alpha, beta)
         return y[0], y[1], y[2], c_end, y[3] / duration
 
-    def predict_means(self, V, p, q, c, a0, sign
-                      ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    def predict_means(self, V, p, q, c, a0, sign) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Model interval-mean velocities and end amplitudes ``(K, H)`` of plans ``a0``,
         ``sign`` ``(K, H)`` from slow states ``V, p, q, c`` ``(K,)`` (no offset added)."""
         means = np.zeros(np.shape(a0))
@@ -345,8 +383,7 @@ class AveragedMPCController(BasePolicy):
         jac_a = (np.hypot(p1e, q1e) - a_pred) / (h * self.amplitude_scale)
         res_v = (v_meas - st[:, S_OFFSET] - vbar) / self.v_top
         res_a = (a_meas - st[:, S_AMP_OFFSET] - a_pred) / self.amplitude_scale
-        step = self.psi_gain * (jac_v * res_v + jac_a * res_a) / (
-            jac_v * jac_v + jac_a * jac_a + PSI_DAMPING)
+        step = self.psi_gain * (jac_v * res_v + jac_a * res_a) / (jac_v * jac_v + jac_a * jac_a + PSI_DAMPING)
         step = np.clip(step, -PSI_MAX_STEP, PSI_MAX_STEP)
         frac = step / h
         V = V + frac * (V1 - V)
@@ -370,12 +407,16 @@ class AveragedMPCController(BasePolicy):
         limit = self.offset_limit * self.v_top
         v_prev = obs[:, OBS_PREVIOUS_MEAN_VELOCITY] * self.v_top
         settled = np.abs(v_meas - v_prev) <= self.offset_settle_band * self.v_top
-        offset = np.where(settled, st[:, S_OFFSET] + g_off * (v_meas - st[:, S_OFFSET] - vbar),
-                          st[:, S_OFFSET])
+        offset = np.where(
+            settled, st[:, S_OFFSET] + g_off * (v_meas - st[:, S_OFFSET] - vbar), st[:, S_OFFSET]
+        )
         offset = np.clip(offset, -limit, limit)
         V = V + g_v * (v_meas - offset - vbar)
-        a_off = np.clip(st[:, S_AMP_OFFSET] + g_aoff * (a_meas - st[:, S_AMP_OFFSET] - a_pred),
-                        -self.amplitude_offset_limit, self.amplitude_offset_limit)
+        a_off = np.clip(
+            st[:, S_AMP_OFFSET] + g_aoff * (a_meas - st[:, S_AMP_OFFSET] - a_pred),
+            -self.amplitude_offset_limit,
+            self.amplitude_offset_limit,
+        )
         a_new = np.maximum(a_pred + g_a * (a_meas - a_off - a_pred), 0.0)
         big = a_pred > TINY_AMPLITUDE
         scale = np.where(big, a_new / np.where(big, a_pred, 1.0), 0.0)
@@ -400,13 +441,14 @@ class AveragedMPCController(BasePolicy):
         ratio = np.clip(np.abs(target / np.where(last == 0.0, 1.0, last)), 0.0, MAX_RESCALE)
         st[:, S_OFFSET] = np.where(changed & ~fresh, st[:, S_OFFSET] * ratio, st[:, S_OFFSET])
         offset = st[:, S_OFFSET]
-        plan_a0 = st[:, N_FILTER:N_FILTER + h]
-        plan_s = st[:, N_FILTER + h:N_FILTER + 2 * h]
+        plan_a0 = st[:, N_FILTER : N_FILTER + h]
+        plan_s = st[:, N_FILTER + h : N_FILTER + 2 * h]
         warm_a0, warm_s = shift_plans(plan_a0, plan_s)
 
         def score(owners, a0, sg):
-            means, amps = self.predict_means(st[owners, S_V], st[owners, S_P],
-                                             st[owners, S_Q], st[owners, S_C], a0, sg)
+            means, amps = self.predict_means(
+                st[owners, S_V], st[owners, S_P], st[owners, S_Q], st[owners, S_C], a0, sg
+            )
             errors = np.abs(means + offset[owners, None] - target[owners, None]) / self.v_top
             over = np.maximum(amps - self.max_amplitude, 0.0).sum(axis=1)
             cost = plan_cost(errors, self.weights) + AMPLITUDE_PENALTY * over
@@ -418,19 +460,28 @@ class AveragedMPCController(BasePolicy):
         hold_phase, hold_sign = self._inverse(target - offset)
         held = np.where(fresh, np.inf, st[:, S_SIGN_HELD])
         best_a0, best_s, best_score = search_plans(
-            score, changed, fresh, warm_a0, warm_s, hold_phase, hold_sign, self.settings,
-            self.rng, last_sign=st[:, S_LAST_SIGN], held=held,
-            previous_cost=np.where(fresh, np.inf, st[:, S_COST]))
+            score,
+            changed,
+            fresh,
+            warm_a0,
+            warm_s,
+            hold_phase,
+            hold_sign,
+            self.settings,
+            self.rng,
+            last_sign=st[:, S_LAST_SIGN],
+            held=held,
+            previous_cost=np.where(fresh, np.inf, st[:, S_COST]),
+        )
         st[:, S_COST] = best_score
         # supervisor: a measured amplitude above the limit means the model has lost the
         # plant; coast (phi0 = 0 pumps no spring oscillation) until it is back below
-        runaway = ~fresh & (obs[:, OBS_SPRING_AMPLITUDE] * self.amplitude_scale
-                            > self.coast_amplitude)
+        runaway = ~fresh & (obs[:, OBS_SPRING_AMPLITUDE] * self.amplitude_scale > self.coast_amplitude)
         best_a0[runaway] = -1.0
         best_s[runaway] = st[runaway, S_LAST_SIGN][:, None]
         st[:, S_SIGN_HELD] = np.where(best_s[:, 0] == st[:, S_LAST_SIGN], held + 1.0, 1.0)
-        st[:, N_FILTER:N_FILTER + h] = best_a0
-        st[:, N_FILTER + h:N_FILTER + 2 * h] = best_s
+        st[:, N_FILTER : N_FILTER + h] = best_a0
+        st[:, N_FILTER + h : N_FILTER + 2 * h] = best_s
         st[:, S_TARGET] = target
         st[:, S_STARTED] = 1.0
         st[:, S_LAST_A0] = best_a0[:, 0]
@@ -438,5 +489,7 @@ class AveragedMPCController(BasePolicy):
         return np.stack([best_a0[:, 0], best_s[:, 0]], axis=1), st
 
     def __repr__(self) -> str:
-        return (f"AveragedMPCController({self.params!r}, v_top={self.v_top:.6g}, "
-                f"settings={self.settings!r}, forcing_correction={self.forcing_correction})")
+        return (
+            f"AveragedMPCController({self.params!r}, v_top={self.v_top:.6g}, "
+            f"settings={self.settings!r}, forcing_correction={self.forcing_correction})"
+        )

@@ -39,10 +39,24 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["CrossEntropySampler", "MPCSettings", "best_per_owner", "cross_entropy_passes",
-           "engine_rollout", "horizon_weights", "local_plans", "phase_to_a0", "plan_cost",
-           "prefix_variants", "round_a0", "search_plans", "shift_plans", "sign_dwell_ok",
-           "structured_plans", "switch_index"]
+__all__ = [
+    "CrossEntropySampler",
+    "MPCSettings",
+    "best_per_owner",
+    "cross_entropy_passes",
+    "engine_rollout",
+    "horizon_weights",
+    "local_plans",
+    "phase_to_a0",
+    "plan_cost",
+    "prefix_variants",
+    "round_a0",
+    "search_plans",
+    "shift_plans",
+    "sign_dwell_ok",
+    "structured_plans",
+    "switch_index",
+]
 
 HALF_PI = 0.5 * math.pi
 
@@ -55,8 +69,7 @@ def phase_to_a0(phase: Any) -> NDArray[np.float64]:
 
 def round_a0(a0: Any) -> NDArray[np.float64]:
     """``a0`` clipped to [-1, 1] and rounded to float32 (see the module docstring)."""
-    return np.clip(np.asarray(a0, dtype=np.float64), -1.0, 1.0).astype(np.float32).astype(
-        np.float64)
+    return np.clip(np.asarray(a0, dtype=np.float64), -1.0, 1.0).astype(np.float32).astype(np.float64)
 
 
 @dataclass(frozen=True)
@@ -121,14 +134,17 @@ class MPCSettings:
         if int(self.horizon) < 1:
             raise ValueError(f"horizon must be >= 1, got {self.horizon!r}")
         if not (math.isfinite(self.terminal_weight) and self.terminal_weight >= 0.0):
-            raise ValueError(f"terminal_weight must be finite and >= 0, got "
-                             f"{self.terminal_weight!r}")
+            raise ValueError(f"terminal_weight must be finite and >= 0, got {self.terminal_weight!r}")
         if any(int(k) < 1 for k in self.prefix_lengths):
             raise ValueError(f"prefix_lengths must be >= 1, got {self.prefix_lengths!r}")
-        if min(self.refine_samples, self.refine_passes, self.refine_sigma,
-               self.transient_samples) < 0 or not 0.0 <= self.sign_flip <= 0.5:
-            raise ValueError("refine_samples, refine_passes, refine_sigma, transient_samples "
-                             "must be >= 0 and sign_flip in [0, 0.5]")
+        if (
+            min(self.refine_samples, self.refine_passes, self.refine_sigma, self.transient_samples) < 0
+            or not 0.0 <= self.sign_flip <= 0.5
+        ):
+            raise ValueError(
+                "refine_samples, refine_passes, refine_sigma, transient_samples "
+                "must be >= 0 and sign_flip in [0, 0.5]"
+            )
         if self.refine_elite < 1:
             raise ValueError(f"refine_elite must be >= 1, got {self.refine_elite!r}")
 
@@ -145,8 +161,9 @@ def plan_cost(errors: NDArray[np.float64], weights: NDArray[np.float64]) -> NDAr
     return errors @ weights
 
 
-def shift_plans(a0: NDArray[np.float64], sign: NDArray[np.float64]
-                ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+def shift_plans(
+    a0: NDArray[np.float64], sign: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Plans ``(N, H)`` shifted by one interval, the last action repeated (the warm start)."""
     a0s = np.concatenate([a0[:, 1:], a0[:, -1:]], axis=1)
     ss = np.concatenate([sign[:, 1:], sign[:, -1:]], axis=1)
@@ -162,8 +179,9 @@ def switch_index(a0: NDArray[np.float64], sign: NDArray[np.float64]) -> int:
     return m
 
 
-def structured_plans(hold_phase: float, hold_sign: float, settings: MPCSettings
-                     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+def structured_plans(
+    hold_phase: float, hold_sign: float, settings: MPCSettings
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Structured plans ``(K, H)`` for one copy: prefix of a boost/brake action, then the hold
     (``hold_phase`` + each of ``settings.hold_offsets``, sign ``hold_sign``)."""
     h = settings.horizon
@@ -190,8 +208,9 @@ def structured_plans(hold_phase: float, hold_sign: float, settings: MPCSettings
     return a0[keep], sign[keep]
 
 
-def local_plans(a0: NDArray[np.float64], sign: NDArray[np.float64], settings: MPCSettings,
-                settled: bool = False) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+def local_plans(
+    a0: NDArray[np.float64], sign: NDArray[np.float64], settings: MPCSettings, settled: bool = False
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Local variants ``(K, H)`` of one warm-start plan ``(H,)``; row 0 is the plan itself.
     ``settled``: only the hold offsets ``settings.steady_offsets``."""
     h = a0.size
@@ -226,8 +245,9 @@ def local_plans(a0: NDArray[np.float64], sign: NDArray[np.float64], settings: MP
     return np.array(rows_a), np.array(rows_s)
 
 
-def prefix_variants(a0: NDArray[np.float64], sign: NDArray[np.float64], settings: MPCSettings
-                    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+def prefix_variants(
+    a0: NDArray[np.float64], sign: NDArray[np.float64], settings: MPCSettings
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Variants of a plan ``(H,)`` whose first one or two intervals are replaced by each prefix
     action: a second segment before the plan's own prefix (e.g. brake, then boost the other
     way, then hold)."""
@@ -260,29 +280,27 @@ class CrossEntropySampler:
     horizon: int
 
     @classmethod
-    def around(cls, a0: NDArray[np.float64], sign: NDArray[np.float64], free: int, sigma: float,
-               flip: float) -> CrossEntropySampler:
+    def around(
+        cls, a0: NDArray[np.float64], sign: NDArray[np.float64], free: int, sigma: float, flip: float
+    ) -> CrossEntropySampler:
         h = a0.size
         free = min(int(free), h - 1)
         knots_a = np.concatenate([a0[:free], a0[-1:]])
         knots_s = np.concatenate([sign[:free], sign[-1:]])
-        return cls(knots_a, np.full(free + 1, sigma / HALF_PI),
-                   np.where(knots_s > 0.0, 1.0 - flip, flip), h)
+        return cls(knots_a, np.full(free + 1, sigma / HALF_PI), np.where(knots_s > 0.0, 1.0 - flip, flip), h)
 
     def expand(self, knots: NDArray[np.float64]) -> NDArray[np.float64]:
         """Knot values ``(S, free + 1)`` -> plans ``(S, H)`` (the last knot held)."""
         idx = np.minimum(np.arange(self.horizon), knots.shape[1] - 1)
         return knots[:, idx]
 
-    def sample(self, count: int, rng: np.random.Generator
-               ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    def sample(self, count: int, rng: np.random.Generator) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         k = self.mean.size
         a0 = round_a0(self.mean + self.std * rng.normal(size=(count, k)))
         sign = np.where(rng.uniform(size=(count, k)) < self.p_plus, 1.0, -1.0)
         return self.expand(a0), self.expand(sign)
 
-    def refit(self, a0: NDArray[np.float64], sign: NDArray[np.float64], min_std: float,
-              flip: float) -> None:
+    def refit(self, a0: NDArray[np.float64], sign: NDArray[np.float64], min_std: float, flip: float) -> None:
         """Refit to elite plans ``(E, H)`` (read at the knots)."""
         k = self.mean.size
         cols = np.concatenate([np.arange(k - 1), [self.horizon - 1]])
@@ -292,9 +310,13 @@ class CrossEntropySampler:
 
 
 # ----------------------------------------------------------------------------- rollouts
-def engine_rollout(policy_for_engine: Any, episodes: list[Any], config: dict[str, Any] | None = None,
-                   steps: int | None = None, deterministic: bool = True
-                   ) -> tuple[Any, dict[str, NDArray[np.float64]]]:
+def engine_rollout(
+    policy_for_engine: Any,
+    episodes: list[Any],
+    config: dict[str, Any] | None = None,
+    steps: int | None = None,
+    deterministic: bool = True,
+) -> tuple[Any, dict[str, NDArray[np.float64]]]:
     """:func:`agents.evaluation.rollout` for policies that need the rollout's engine.
 
     ``policy_for_engine(engine)`` builds the policy once the engine exists (for
@@ -326,41 +348,48 @@ def engine_rollout(policy_for_engine: Any, episodes: list[Any], config: dict[str
         core.reset_one(i, seed=ep.seed, options=ep.options())
     policy = policy_for_engine(core)
     obs = core.obs.copy()
-    keys = ("velocity", "target", "phase_command", "phase", "sign", "time", "amplitude",
-            "stuck", "reward")
+    keys = ("velocity", "target", "phase_command", "phase", "sign", "time", "amplitude", "stuck", "reward")
     rec = {k: np.zeros((n, t_steps)) for k in keys}
     diag = {k: np.zeros(n) for k in ("max_deflection", "max_envelope", "terminal_events")}
     state = None
     starts = np.ones(n, dtype=np.bool_)
     for k in range(t_steps):
-        actions, state = policy.predict(obs, state=state, episode_start=starts,
-                                        deterministic=deterministic)
+        actions, state = policy.predict(obs, state=state, episode_start=starts, deterministic=deterministic)
         starts = np.zeros(n, dtype=np.bool_)
         acts = check_action(np.asarray(actions, dtype=np.float64).reshape(n, 2), n)
         obs, rewards, _, _ = core.step_all(acts)
         info = core.infos()
-        for key, name in (("velocity", "mean_velocity"), ("target", "target"),
-                          ("phase", "phase_shift"), ("sign", "detuning_sign"), ("time", "time"),
-                          ("amplitude", "amplitude"), ("stuck", "stuck_fraction")):
+        for key, name in (
+            ("velocity", "mean_velocity"),
+            ("target", "target"),
+            ("phase", "phase_shift"),
+            ("sign", "detuning_sign"),
+            ("time", "time"),
+            ("amplitude", "amplitude"),
+            ("stuck", "stuck_fraction"),
+        ):
             rec[key][:, k] = info[name]
         rec["phase_command"][:, k] = core.outputs[:, O_PHASE_COMMAND]
         rec["reward"][:, k] = rewards
         d = core.states[:, X2] - core.states[:, X1]
         dv = core.states[:, V2] - core.states[:, V1]
         diag["max_deflection"] = np.maximum(diag["max_deflection"], np.abs(d))
-        diag["max_envelope"] = np.maximum(diag["max_envelope"],
-                                          np.sqrt(d * d + 0.5 * dv * dv))
+        diag["max_envelope"] = np.maximum(diag["max_envelope"], np.sqrt(d * d + 0.5 * dv * dv))
         diag["terminal_events"] += core.outputs[:, O_TERMINAL_EVENT] != TERMINAL_NONE
     wall = _time.perf_counter() - t0
     rec["sign"] = rec["sign"].astype(np.int64)
-    ro = Rollout(**rec, params=list(core.episode_params), v_top=float(core.scales.velocity),
-                 wall_time=wall, episodes=list(episodes))
+    ro = Rollout(
+        **rec,
+        params=list(core.episode_params),
+        v_top=float(core.scales.velocity),
+        wall_time=wall,
+        episodes=list(episodes),
+    )
     return ro, diag
 
 
 # ----------------------------------------------------------------------------- the search
-def best_per_owner(owners: NDArray[np.int64], scores: NDArray[np.float64], n: int
-                   ) -> NDArray[np.int64]:
+def best_per_owner(owners: NDArray[np.int64], scores: NDArray[np.float64], n: int) -> NDArray[np.int64]:
     """Row index of the lowest score of each owner ``0..n-1`` (the first row on ties)."""
     order = np.lexsort((np.arange(scores.size), scores, owners))
     first = np.ones(order.size, dtype=np.bool_)
@@ -375,19 +404,29 @@ def _stack(blocks: list[tuple[int, NDArray[np.float64], NDArray[np.float64]]]):
     return owners, np.vstack([a for _, a, _ in blocks]), np.vstack([s for _, _, s in blocks])
 
 
-def cross_entropy_passes(score: Any, copies: NDArray[np.int64], passes: int, samples: int,
-                         best_a0: NDArray[np.float64], best_s: NDArray[np.float64],
-                         best_score: NDArray[np.float64], settings: MPCSettings,
-                         rng: np.random.Generator) -> None:
+def cross_entropy_passes(
+    score: Any,
+    copies: NDArray[np.int64],
+    passes: int,
+    samples: int,
+    best_a0: NDArray[np.float64],
+    best_s: NDArray[np.float64],
+    best_score: NDArray[np.float64],
+    settings: MPCSettings,
+    rng: np.random.Generator,
+) -> None:
     """Cross-entropy passes around the incumbents of ``copies`` (arrays updated in place).
 
     ``score(owners, a0, sign)`` returns the cost of plans ``(K, H)`` of the given copies.  The
     first pass also tries :func:`prefix_variants` of each incumbent.
     """
     st = settings
-    samplers = {int(i): CrossEntropySampler.around(best_a0[i], best_s[i], st.free_intervals,
-                                                   st.refine_sigma, st.sign_flip)
-                for i in copies}
+    samplers = {
+        int(i): CrossEntropySampler.around(
+            best_a0[i], best_s[i], st.free_intervals, st.refine_sigma, st.sign_flip
+        )
+        for i in copies
+    }
     for p in range(int(passes)):
         blocks = []
         for i, sampler in samplers.items():
@@ -410,8 +449,9 @@ def cross_entropy_passes(score: Any, copies: NDArray[np.int64], passes: int, sam
             samplers[i].refit(a0[elite], sg[elite], 0.01, st.sign_flip)
 
 
-def sign_dwell_ok(sign: NDArray[np.float64], last_sign: NDArray[np.float64],
-                  held: NDArray[np.float64], min_hold: int) -> NDArray[np.bool_]:
+def sign_dwell_ok(
+    sign: NDArray[np.float64], last_sign: NDArray[np.float64], held: NDArray[np.float64], min_hold: int
+) -> NDArray[np.bool_]:
     """Whether plans ``sign`` ``(K, H)`` respect the sign dwell: every change of sign comes
     after at least ``min_hold`` intervals of the previous sign.  ``last_sign`` (K,) is the
     sign applied last and ``held`` (K,) for how many intervals it has been applied."""
@@ -431,14 +471,20 @@ def sign_dwell_ok(sign: NDArray[np.float64], last_sign: NDArray[np.float64],
 DWELL_PENALTY = 1e9
 
 
-def search_plans(score: Any, changed: NDArray[np.bool_], fresh: NDArray[np.bool_],
-                 warm_a0: NDArray[np.float64], warm_s: NDArray[np.float64],
-                 hold_phase: NDArray[np.float64], hold_sign: NDArray[np.float64],
-                 settings: MPCSettings, rng: np.random.Generator,
-                 last_sign: NDArray[np.float64] | None = None,
-                 held: NDArray[np.float64] | None = None,
-                 previous_cost: NDArray[np.float64] | None = None,
-                 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+def search_plans(
+    score: Any,
+    changed: NDArray[np.bool_],
+    fresh: NDArray[np.bool_],
+    warm_a0: NDArray[np.float64],
+    warm_s: NDArray[np.float64],
+    hold_phase: NDArray[np.float64],
+    hold_sign: NDArray[np.float64],
+    settings: MPCSettings,
+    rng: np.random.Generator,
+    last_sign: NDArray[np.float64] | None = None,
+    held: NDArray[np.float64] | None = None,
+    previous_cost: NDArray[np.float64] | None = None,
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """One decision of the plan search for ``n`` copies; returns the best plans and scores.
 
     Copies whose target ``changed`` get the structured plans around ``hold_phase`` /
@@ -459,6 +505,7 @@ def search_plans(score: Any, changed: NDArray[np.bool_], fresh: NDArray[np.bool_
         def score(owners, a0, sg):
             ok = sign_dwell_ok(sg, last_sign[owners], held[owners], st.min_sign_hold)
             return model_score(owners, a0, sg) + np.where(ok, 0.0, DWELL_PENALTY)
+
     blocks = []
     for i in range(n):
         if changed[i]:
@@ -480,10 +527,10 @@ def search_plans(score: Any, changed: NDArray[np.bool_], fresh: NDArray[np.bool_
     best_a0, best_s, best_score = a0[best].copy(), sg[best].copy(), scores[best].copy()
     copies = np.flatnonzero(changed)
     if copies.size and st.refine_samples > 0 and st.refine_passes > 0:
-        cross_entropy_passes(score, copies, st.refine_passes, st.refine_samples, best_a0,
-                             best_s, best_score, st, rng)
+        cross_entropy_passes(
+            score, copies, st.refine_passes, st.refine_samples, best_a0, best_s, best_score, st, rng
+        )
     copies = np.flatnonzero(~changed & (best_score > st.transient_cost))
     if copies.size and st.transient_samples > 0:
-        cross_entropy_passes(score, copies, 1, st.transient_samples, best_a0, best_s,
-                             best_score, st, rng)
+        cross_entropy_passes(score, copies, 1, st.transient_samples, best_a0, best_s, best_score, st, rng)
     return best_a0, best_s, best_score

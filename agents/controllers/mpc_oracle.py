@@ -60,6 +60,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from agents.controllers.base import BasePolicy, env_core
+from agents.controllers.model_based import TabulatedInverse
 from agents.controllers.mpc_common import (
     MPCSettings,
     best_per_owner,
@@ -69,9 +71,7 @@ from agents.controllers.mpc_common import (
     search_plans,
     shift_plans,
 )
-from agents.policies import BasePolicy, TabulatedInverse, env_core
 from vibrobot_env.dynamics import V1, V2, X1, X2
-from vibrobot_env.envs import kernel
 from vibrobot_env.envs.layout import (
     N_OUTPUT,
     O_MEAN_VELOCITY,
@@ -119,9 +119,15 @@ class MPCOracle(BasePolicy):
 
     name = "oracle"
 
-    def __init__(self, engine: Any, settings: MPCSettings | None = None, *,
-                 deflection_limits: tuple[float, float] | None = None,
-                 candidates: Any = None, seed: int = 0):
+    def __init__(
+        self,
+        engine: Any,
+        settings: MPCSettings | None = None,
+        *,
+        deflection_limits: tuple[float, float] | None = None,
+        candidates: Any = None,
+        seed: int = 0,
+    ):
         self.engine = engine
         self.settings = MPCSettings() if settings is None else settings
         self.horizon = int(self.settings.horizon)
@@ -139,8 +145,7 @@ class MPCOracle(BasePolicy):
         if deflection_limits is not None:
             lo, hi = (float(x) for x in deflection_limits)
             if not (lo < 0.0 < hi):
-                raise ValueError(f"deflection_limits must be (lo < 0, hi > 0), got "
-                                 f"{deflection_limits!r}")
+                raise ValueError(f"deflection_limits must be (lo < 0, hi > 0), got {deflection_limits!r}")
             deflection_limits = (lo, hi)
         self.deflection_limits = deflection_limits
         self.seed = seed
@@ -165,9 +170,13 @@ class MPCOracle(BasePolicy):
         return cls(env_core(env), **kwargs)
 
     # ------------------------------------------------------------------ prediction
-    def evaluate(self, owners: NDArray[np.int64], a0: NDArray[np.float64],
-                 sign: NDArray[np.float64], target: NDArray[np.float64]
-                 ) -> tuple[NDArray[np.float64], NDArray[np.bool_], NDArray[np.int64]]:
+    def evaluate(
+        self,
+        owners: NDArray[np.int64],
+        a0: NDArray[np.float64],
+        sign: NDArray[np.float64],
+        target: NDArray[np.float64],
+    ) -> tuple[NDArray[np.float64], NDArray[np.bool_], NDArray[np.int64]]:
         """Simulate plans on clones of the engine's copies.
 
         ``owners`` (K,) are engine copy indices, ``a0`` / ``sign`` (K, H) the plans and
@@ -177,10 +186,10 @@ class MPCOracle(BasePolicy):
         feasible.  All candidates advance in one parallel compiled call per interval.
         """
         k_count, h = a0.shape
-        records = self.engine.records[owners]          # clones (a copy)
+        records = self.engine.records[owners]  # clones (a copy)
         targets = np.zeros((k_count, 1))
         obs = np.zeros((k_count, OBS_SIZE), dtype=np.float32)
-        outputs = records[:, R_OUTPUTS:R_OUTPUTS + N_OUTPUT]
+        outputs = records[:, R_OUTPUTS : R_OUTPUTS + N_OUTPUT]
         state = records[:, R_STATE:]
         active = np.ones(k_count, dtype=np.bool_)
         errors = np.zeros((k_count, h))
@@ -189,9 +198,8 @@ class MPCOracle(BasePolicy):
         for j in range(h):
             actions[:, 0] = a0[:, j]
             actions[:, 1] = sign[:, j]
-            kernel.step_copies(records, actions, targets, obs, active)
-            ok = (active & (outputs[:, O_STATUS] == 0)
-                  & (outputs[:, O_TERMINAL_EVENT] == TERMINAL_NONE))
+            self.engine.step_records(records, actions, targets, obs, active)
+            ok = active & (outputs[:, O_STATUS] == 0) & (outputs[:, O_TERMINAL_EVENT] == TERMINAL_NONE)
             if self.deflection_limits is not None:
                 ok &= self.within_limits(state)
             errors[:, j] = np.where(ok, np.abs(outputs[:, O_MEAN_VELOCITY] - target), 0.0)
@@ -208,8 +216,13 @@ class MPCOracle(BasePolicy):
         envelope = np.sqrt(d * d + (dv / SPRING_FREQUENCY) ** 2)
         return (envelope <= hi) & (-envelope >= lo)
 
-    def score(self, owners: NDArray[np.int64], a0: NDArray[np.float64],
-              sign: NDArray[np.float64], target: NDArray[np.float64]) -> NDArray[np.float64]:
+    def score(
+        self,
+        owners: NDArray[np.int64],
+        a0: NDArray[np.float64],
+        sign: NDArray[np.float64],
+        target: NDArray[np.float64],
+    ) -> NDArray[np.float64]:
         """Cost of plans (see :mod:`.mpc_common`); an infeasible plan scores
         ``INFEASIBLE_PENALTY`` per infeasible interval on top (never below a feasible one)."""
         errors, feasible, steps_ok = self.evaluate(owners, a0, sign, target)
@@ -221,11 +234,13 @@ class MPCOracle(BasePolicy):
         t0 = time.perf_counter()
         n = obs.shape[0]
         if n != self.engine.n:
-            raise ValueError(f"the oracle controls {self.engine.n} engine copies; got {n} "
-                             "observations (row i must belong to engine copy i)")
+            raise ValueError(
+                f"the oracle controls {self.engine.n} engine copies; got {n} "
+                "observations (row i must belong to engine copy i)"
+            )
         h = self.horizon
         target = obs[:, OBS_TARGET_VELOCITY] * self.v_top
-        plan_a0, plan_s = state[:, :h], state[:, h:2 * h]
+        plan_a0, plan_s = state[:, :h], state[:, h : 2 * h]
         fresh = state[:, 2 * h + 1] == 0.0
         changed = fresh | (target != state[:, 2 * h])
         warm_a0, warm_s = shift_plans(plan_a0, plan_s)
@@ -245,13 +260,23 @@ class MPCOracle(BasePolicy):
         else:
             hold_phase, hold_sign = self._hold(target)
             best_a0, best_s, best_score = search_plans(
-                score, changed, fresh, warm_a0, warm_s, hold_phase, hold_sign, self.settings,
-                self.rng, last_sign=plan_s[:, 0], held=held,
-                previous_cost=np.where(fresh, np.inf, state[:, 2 * h + 3]))
+                score,
+                changed,
+                fresh,
+                warm_a0,
+                warm_s,
+                hold_phase,
+                hold_sign,
+                self.settings,
+                self.rng,
+                last_sign=plan_s[:, 0],
+                held=held,
+                previous_cost=np.where(fresh, np.inf, state[:, 2 * h + 3]),
+            )
         self.stats["fallbacks"] += int((best_score >= INFEASIBLE_PENALTY).sum())
         new_state = state.copy()
         new_state[:, :h] = best_a0
-        new_state[:, h:2 * h] = best_s
+        new_state[:, h : 2 * h] = best_s
         new_state[:, 2 * h] = target
         new_state[:, 2 * h + 1] = 1.0
         new_state[:, 2 * h + 2] = np.where(best_s[:, 0] == plan_s[:, 0], held + 1.0, 1.0)
@@ -267,5 +292,7 @@ class MPCOracle(BasePolicy):
         return np.stack([phase_to_a0(phase), np.asarray(sign, dtype=np.float64)], axis=1)
 
     def __repr__(self) -> str:
-        return (f"MPCOracle(n={self.engine.n}, settings={self.settings!r}, "
-                f"deflection_limits={self.deflection_limits!r}, seed={self.seed!r})")
+        return (
+            f"MPCOracle(n={self.engine.n}, settings={self.settings!r}, "
+            f"deflection_limits={self.deflection_limits!r}, seed={self.seed!r})"
+        )

@@ -408,18 +408,32 @@ class VibroBotEngine:
         return self.obs.copy(), rewards, terminated & active, truncated & active
 
     def _run_kernel(self, actions: np.ndarray, active: np.ndarray) -> None:
-        """One compiled call over all copies, split over this engine's own threads when the
-        batch is large enough (the kernel releases the GIL; nothing global is configured)."""
-        periods = self.n * int(self.config["periods_per_step"])
-        threads = min(self.num_threads, self.n)
+        """One compiled step of this engine's own copies (see :meth:`step_records`)."""
+        self.step_records(self.records, actions, self.targets, self.obs, active)
+
+    def step_records(
+        self,
+        records: np.ndarray,
+        actions: np.ndarray,
+        targets: np.ndarray,
+        obs: np.ndarray,
+        active: np.ndarray,
+    ) -> None:
+        """Step any batch of copy records (this engine's, or clones of them, e.g. the
+        candidate futures of a predictive controller) in one compiled call, split over this
+        engine's own threads when the batch is large enough.  The kernel releases the GIL;
+        nothing global is configured.  Arguments as :func:`kernel.step_copies`."""
+        n = records.shape[0]
+        periods = n * int(self.config["periods_per_step"])
+        threads = min(self.num_threads, n)
         if threads == 1 or periods < THREADED_MIN_PERIODS:
-            kernel.step_copies(self.records, actions, self.targets, self.obs, active, 0, self.n)
+            kernel.step_copies(records, actions, targets, obs, active, 0, n)
             return
         if self._pool is None:
-            self._pool = ThreadPoolExecutor(threads, thread_name_prefix="vibrobot-engine")
-        bounds = np.linspace(0, self.n, threads + 1).astype(int)
+            self._pool = ThreadPoolExecutor(self.num_threads, thread_name_prefix="vibrobot-engine")
+        bounds = np.linspace(0, n, threads + 1).astype(int)
         jobs = [
-            self._pool.submit(kernel.step_copies, self.records, actions, self.targets, self.obs, active, a, b)
+            self._pool.submit(kernel.step_copies, records, actions, targets, obs, active, a, b)
             for a, b in itertools.pairwise(bounds.tolist())
         ]
         for job in jobs:
