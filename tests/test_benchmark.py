@@ -188,3 +188,25 @@ def test_sign_toggling_terminates_in_every_episode_of_the_suite():
         i = int(np.argmax(ro.terminal_step))
         after = slice(ro.terminal_step[i] + 1, None)
         np.testing.assert_array_equal(ro.velocity[i, after], 0.0)
+
+
+def test_benchmark_with_the_mpc_rows_reports_ratios_to_the_oracle():
+    """The benchmark JSON has the oracle's and the averaged MPC's rows and ``ratio_to_oracle``
+    (the oracle is built for each rollout's own engine), and the README table gains
+    ``× oracle`` (issue 11)."""
+    from agents.evaluation.report import markdown_table
+
+    pols = standard_policies(None, ["averaged", "feedback", "averaged_mpc", "oracle"])
+    data, _ = run_benchmark(pols, tiny_suite(), command="pytest")
+    validate_results(data)
+    assert set(data["results"]) == {"averaged", "feedback", "averaged_mpc", "oracle"}
+    ratios = data["ratio_to_oracle"]
+    assert ratios["oracle"]["overall"] == pytest.approx(1.0)
+    for name in ("averaged", "feedback", "averaged_mpc"):
+        expected = data["results"][name]["overall"]["mean_abs_error"] / (
+            data["results"]["oracle"]["overall"]["mean_abs_error"]
+        )
+        assert ratios[name]["overall"] == pytest.approx(expected)
+    assert all(data["results"][n]["overall"]["collisions"] == 0 for n in data["results"])
+    table = markdown_table(data)
+    assert "× oracle" in table.splitlines()[0]

@@ -11,6 +11,7 @@ import argparse
 import json
 import shlex
 import sys
+import time
 from pathlib import Path
 
 from vibrobot_env.files import packaged_file, writable_folder
@@ -39,6 +40,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         help="PPO model (default: the packaged agents/pretrained/ppo_vibrobot.zip if present)",
     )
     p.add_argument("--no-ppo", action="store_true", help="leave PPO out")
+    p.add_argument(
+        "--no-mpc",
+        action="store_true",
+        help="leave the model-predictive rows out (averaged_mpc, oracle: minutes on the full suite)",
+    )
     p.add_argument("--policies", default=None, help=f"comma-separated subset of: {', '.join(POLICY_NAMES)}")
     p.add_argument("--out", "-o", default="out/benchmark", help="output folder (default: out/benchmark)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
@@ -50,7 +56,7 @@ def run(args: argparse.Namespace) -> int:
     from rich.console import Console
 
     from agents.evaluation.benchmark import run_benchmark
-    from agents.evaluation.registry import POLICY_NAMES, standard_policies
+    from agents.evaluation.registry import POLICY_NAMES, PREDICTIVE_NAMES, standard_policies
     from agents.evaluation.report import plot_results, results_table
     from agents.evaluation.suite import default_suite, load_suite
 
@@ -85,12 +91,17 @@ def run(args: argparse.Namespace) -> int:
         include = [n for n in include if n != "ppo"]
         if not include:
             raise ValueError("--policies names only ppo, and there is no PPO model to run")
+    if args.no_mpc:
+        include = [n for n in (include or POLICY_NAMES) if n not in PREDICTIVE_NAMES]
+        if not include:
+            raise ValueError("--no-mpc leaves no policy to run")
     policies = standard_policies(ppo_path, include)
     command = "vibrobot " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     with console.status("benchmark") as status:
+        started = time.perf_counter()
 
         def progress(p: str, g: str) -> None:
-            status.update(f"benchmark: {p} on {g}")
+            status.update(f"benchmark: {p} on {g} ({time.perf_counter() - started:.0f} s so far)")
 
         data, rollouts = run_benchmark(policies, suite, command=command, progress=progress)
     console.print(results_table(data))

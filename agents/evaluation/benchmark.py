@@ -50,7 +50,8 @@ target, ``v_top`` the env's top steady speed of the nominal plant):
 
 ``overall`` is the unweighted mean of a metric over the groups (the sum of ``collisions``,
 the largest ``max_deflection``); ``ratio_to_averaged`` divides
-a policy's ``mean_abs_error`` by :class:`~agents.controllers.AveragedModelController`'s.
+a policy's ``mean_abs_error`` by :class:`~agents.controllers.AveragedModelController`'s,
+``ratio_to_oracle`` (when the oracle ran) by :class:`~agents.controllers.mpc_oracle.MPCOracle`'s.
 
 JSON output (``schema_version`` 2)
 ---------------------------------
@@ -93,7 +94,7 @@ from agents.evaluation.rollout import Episode, Rollout, rollout
 from agents.evaluation.schema import METRIC_AGGREGATES, METRICS, SCHEMA_VERSION, validate_results
 from agents.evaluation.suite import Group, Suite, default_suite
 
-__all__ = ["METRICS", "TARGETS", "run_benchmark", "velocity_range"]
+__all__ = ["METRICS", "TARGETS", "ratios_to", "run_benchmark", "velocity_range"]
 
 #: The project's targets: policy -> largest allowed mean_abs_error ratio to the averaged model.
 TARGETS = {"ppo": 0.6, "feedback": 0.5}
@@ -141,20 +142,24 @@ def _aggregate(metric: str, values: Any) -> float:
     return float({"mean": np.mean, "sum": np.sum, "max": np.max}[how](values))
 
 
+def ratios_to(results: dict[str, Any], reference: str) -> dict[str, Any]:
+    """Every policy's ``mean_abs_error`` per group as a multiple of policy ``reference``'s
+    (empty if ``reference`` did not run)."""
+    ref = results.get(reference)
+    if ref is None:
+        return {}
+    return {
+        pname: {
+            k: (res[k]["mean_abs_error"] / ref[k]["mean_abs_error"] if ref[k]["mean_abs_error"] > 0 else None)
+            for k in res
+        }
+        for pname, res in results.items()
+    }
+
+
 def _ratios_and_targets(results: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
     """``ratio_to_averaged`` and ``targets`` of the results JSON."""
-    ratios: dict[str, Any] = {}
-    ref = results.get("averaged")
-    if ref is not None:
-        for pname, res in results.items():
-            ratios[pname] = {
-                k: (
-                    res[k]["mean_abs_error"] / ref[k]["mean_abs_error"]
-                    if ref[k]["mean_abs_error"] > 0
-                    else None
-                )
-                for k in res
-            }
+    ratios = ratios_to(results, "averaged")
     targets = {}
     for pname, limit in TARGETS.items():
         r = ratios.get(pname, {}).get("overall")
@@ -222,6 +227,7 @@ def run_benchmark(
         "policies": pol_info,
         "results": results,
         "ratio_to_averaged": ratios,
+        **({"ratio_to_oracle": ratios_to(results, "oracle")} if "oracle" in results else {}),
         "targets": targets,
         "episodes": episodes_out,
     }

@@ -11,12 +11,40 @@ import os
 from collections.abc import Callable
 from typing import Any
 
-__all__ = ["BASELINE_NAMES", "POLICY_NAMES", "standard_policies"]
+__all__ = ["BASELINE_NAMES", "POLICY_NAMES", "PREDICTIVE_NAMES", "EngineBound", "standard_policies"]
 
 #: Every policy name, in the benchmark's order.
-POLICY_NAMES = ("averaged", "exact_map", "feedback", "feedback_averaged", "ppo", "random", "constant")
+POLICY_NAMES = (
+    "averaged",
+    "exact_map",
+    "feedback",
+    "feedback_averaged",
+    "ppo",
+    "random",
+    "constant",
+    "averaged_mpc",
+    "oracle",
+)
+#: The model-predictive rows: minutes, not seconds, on the suite (``vibrobot benchmark --no-mpc``).
+PREDICTIVE_NAMES = ("averaged_mpc", "oracle")
 #: The policies that need no trained model (all but ``ppo``).
 BASELINE_NAMES = tuple(n for n in POLICY_NAMES if n != "ppo")
+
+
+class EngineBound:
+    """A policy made for the engine of the rollout that runs it: ``rollout`` calls
+    ``for_engine(engine)`` once the episodes are reset (the MPC oracle reads the true state
+    and parameters of that engine's copies)."""
+
+    def __init__(self, make: Callable[[Any], Any], description: str):
+        self.make = make
+        self.description = description
+
+    def for_engine(self, engine: Any) -> Any:
+        return self.make(engine)
+
+    def __repr__(self) -> str:
+        return self.description
 
 
 def _makers(ppo_path: str | os.PathLike[str] | None, seed: int) -> dict[str, Callable[[], Any] | None]:
@@ -27,6 +55,8 @@ def _makers(ppo_path: str | os.PathLike[str] | None, seed: int) -> dict[str, Cal
         FeedbackController,
         RandomPolicy,
     )
+    from agents.controllers.averaged_mpc import AveragedMPCController
+    from agents.controllers.mpc_oracle import MPCOracle
     from vibrobot_env.envs import VibroBotEngine
 
     core = VibroBotEngine(1, None)
@@ -38,6 +68,8 @@ def _makers(ppo_path: str | os.PathLike[str] | None, seed: int) -> dict[str, Cal
         "ppo": None,
         "random": lambda: RandomPolicy(seed),
         "constant": lambda: ConstantPolicy(),
+        "averaged_mpc": lambda: AveragedMPCController(core.params, v_top=core.scales.velocity),
+        "oracle": lambda: EngineBound(MPCOracle.from_engine, "MPCOracle (exact plant, privileged state)"),
     }
     if ppo_path is not None:
         from agents.rl.policy import PPOPolicy

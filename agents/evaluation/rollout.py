@@ -107,6 +107,8 @@ def rollout(
     """Run ``policy`` on ``episodes`` of the env ``config`` (its ``max_episode_steps`` unless
     ``steps`` is given), all at once.  ``policy`` has the SB3 ``predict`` interface; its state is
     threaded through and reset at the start (``episode_start`` True on the first step only).
+    A policy with ``for_engine(engine)`` (:class:`agents.evaluation.registry.EngineBound`) is
+    built for the rollout's engine first.
     """
     import time as _time
 
@@ -120,6 +122,8 @@ def rollout(
     t0 = _time.perf_counter()
     for i, ep in enumerate(episodes):
         core.reset_one(i, seed=ep.seed, options=ep.options())
+    if hasattr(policy, "for_engine"):  # e.g. the MPC oracle, which reads this engine's copies
+        policy = policy.for_engine(core)
     obs = core.obs.copy()
     rec = {
         k: np.zeros((n, t_steps))

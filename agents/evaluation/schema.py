@@ -107,6 +107,10 @@ JSON_SCHEMA: dict[str, Any] = {
             "type": "object",
             "additionalProperties": {"type": "object", "additionalProperties": _NUM_OR_NULL},
         },
+        "ratio_to_oracle": {
+            "type": "object",
+            "additionalProperties": {"type": "object", "additionalProperties": _NUM_OR_NULL},
+        },
         "targets": {
             "type": "object",
             "additionalProperties": {
