@@ -203,8 +203,9 @@ def test_benchmark_with_the_mpc_rows_reports_ratios_to_the_oracle():
     ratios = data["ratio_to_oracle"]
     assert ratios["oracle"]["overall"] == pytest.approx(1.0)
     for name in ("averaged", "feedback", "averaged_mpc"):
-        expected = data["results"][name]["overall"]["mean_abs_error"] / (
-            data["results"]["oracle"]["overall"]["mean_abs_error"]
+        expected = (
+            data["results"][name]["overall"]["mean_abs_error"]
+            / (data["results"]["oracle"]["overall"]["mean_abs_error"])
         )
         assert ratios[name]["overall"] == pytest.approx(expected)
     assert all(data["results"][n]["overall"]["collisions"] == 0 for n in data["results"])
