@@ -271,3 +271,26 @@ def test_engine_rollout_is_the_evaluation_rollout():
                 "stuck", "reward"):
         np.testing.assert_array_equal(getattr(ro, key), getattr(ref, key))
     assert diag["terminal_events"].sum() == 0
+
+
+@pytest.mark.slow
+def test_evaluate_mpc_script_writes_rows_and_ratios(tmp_path):
+    """scripts/evaluate_mpc.py on one episode per quick group: every row and ratio is there."""
+    import importlib.util
+    import json
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "scripts" / "evaluate_mpc.py"
+    spec = importlib.util.spec_from_file_location("evaluate_mpc", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    out = tmp_path / "mpc.json"
+    assert module.main(["--quick", "--max-episodes", "1", "--horizon", "6", "--json",
+                        str(out)]) == 0
+    data = json.loads(out.read_text())
+    names = {"averaged", "feedback", "averaged_mpc", "oracle"}
+    assert set(data["results"]) == names
+    for ref in ("averaged", "feedback", "oracle"):
+        assert set(data[f"ratio_to_{ref}"]) == names
+        assert data[f"ratio_to_{ref}"][ref]["overall"] == pytest.approx(1.0)
+    assert all(r["overall"]["max_deflection"] > 0 for r in data["results"].values())
