@@ -316,8 +316,7 @@ def test_evaluate_mpc_script_writes_rows_and_ratios(tmp_path):
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     out = tmp_path / "mpc.json"
-    assert module.main(["--quick", "--max-episodes", "1", "--horizon", "6", "--json",
-                        str(out)]) == 0
+    assert module.main(["--quick", "--max-episodes", "1", "--horizon", "6", "--json", str(out)]) == 0
     data = json.loads(out.read_text())
     names = {"averaged", "feedback", "averaged_mpc", "oracle"}
     assert set(data["results"]) == names
