@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import math
+import os
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -206,3 +209,66 @@ def test_switch_accumulation_raises_and_loses_nothing(monkeypatch):
         advance_batch(PROTO, st[None, :], [[1.4, 1.4]], [100.0])
     with pytest.raises(SwitchAccumulationError):
         simulate(PROTO, math.pi, 1, [0.0, 100.0])
+
+
+# ----------------------------------------------------------------------------- switch log memory
+TRAJECTORY_FIELDS = ("t", "x1", "x2", "v1", "v2", "X", "mode1", "mode2", "phi1", "phi2",
+                     "final_state", "n_switches", "switch_times", "switch_bodies", "switch_modes",
+                     "event", "event_time")
+
+
+@pytest.mark.parametrize("case", ["rest", "in phase", "backwards", "state0", "envelope"])
+def test_switch_log_grows_from_any_first_buffer_bit_identically(monkeypatch, case):
+    """Issue 13, item 9: the log starts small and doubles; the result is the same bit for bit
+    as with the old buffer preallocated at the switch bound, whatever the first size."""
+    t = np.linspace(0.0, 300.0, 601)
+    kwargs = {
+        "rest": dict(phi0=math.pi, detuning_sign=1),
+        "in phase": dict(phi0=0.0, detuning_sign=1),
+        "backwards": dict(phi0=2.0, detuning_sign=-1),
+        "state0": dict(phi0=0.0, detuning_sign=-1,
+                       state0=make_state(PROTO, 0.1, -0.2, 0.3, 0.0, 1.0, 2.5)),
+        "envelope": dict(phi0=1.0, detuning_sign=1,
+                         envelope=dynamics.SpringEnvelope(2.0, 0.05)),
+    }[case]
+    monkeypatch.setattr(dynamics.api, "SWITCH_LOG_FIRST_ROWS",
+                        dynamics.switch_budget(float(t[-1])) + 2)  # the old preallocation
+    reference = simulate(PROTO, t_eval=t, **kwargs)
+    assert reference.n_switches > 20 or case == "envelope"
+    for first in (0, 1, 3, 16):
+        monkeypatch.setattr(dynamics.api, "SWITCH_LOG_FIRST_ROWS", first)
+        traj = simulate(PROTO, t_eval=t, **kwargs)
+        for name in TRAJECTORY_FIELDS:
+            assert np.array_equal(getattr(traj, name), getattr(reference, name)), (first, name)
+        assert traj.switch_times.size == traj.n_switches
+
+
+MEMORY_PROBE = """
+import math, re, resource
+from vibrobot_env import VibroParams, simulate
+P = VibroParams.prototype()
+simulate(P, math.pi, 1, [0.0, 10.0])  # load the compiled code before the limit
+with open("/proc/self/status") as f:
+    size = int(re.search(r"VmSize:\\s+(\\d+) kB", f.read()).group(1)) * 1024
+resource.setrlimit(resource.RLIMIT_AS, (size + ALLOWANCE, resource.RLIM_INFINITY))
+traj = simulate(P, math.pi, 1, [0.0, 1e5])
+print(traj.n_switches, traj.switch_times.size)
+"""
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="needs /proc and RLIMIT_AS")
+def test_long_horizon_takes_memory_for_its_switches_not_for_the_bound():
+    """Issue 13, item 9: simulate over [0, 1e5] (~1e5 switches, 2.4 MB of log) runs within
+    256 MB more address space; it used to reserve its bound of 1e8 switches (2.4 GB)."""
+    import subprocess
+
+    import vibrobot_env
+
+    root = str(Path(vibrobot_env.__file__).resolve().parents[1])
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([root, os.environ.get("PYTHONPATH", "")])}
+    code = MEMORY_PROBE.replace("ALLOWANCE", str(256 * 2**20))
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
+                         timeout=300)
+    assert run.returncode == 0, run.stderr[-2000:]
+    n_switches, logged = (int(v) for v in run.stdout.split())
+    assert n_switches == logged == simulate(PROTO, math.pi, 1, [0.0, 1e5]).n_switches

@@ -94,7 +94,9 @@ Accumulation of switches
 ------------------------
 A call may perform at most :func:`switch_budget` ``(duration) = 10_000 + 1_000 * ceil(duration)``
 switches (steady motion at the prototype makes about one per time unit).  Exceeding the bound
-raises :class:`SwitchAccumulationError` rather than hanging; the state is not modified.
+raises :class:`SwitchAccumulationError` rather than hanging; the state is not modified.  The
+bound is only a bound: :func:`simulate` logs every switch in a buffer that the integrator
+doubles when it is full, so its memory follows the switches made, not the bound.
 
 Spring envelope (optional)
 --------------------------

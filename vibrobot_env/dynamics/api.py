@@ -34,6 +34,10 @@ from vibrobot_env.dynamics.layout import (
 from vibrobot_env.dynamics.states import check_state, check_states, rest_state
 from vibrobot_env.params import VibroParams, check_detuning_sign, check_phase_shift
 
+#: Rows of the first buffer of :func:`simulate`'s switch log; the compiled integrator doubles
+#: it whenever it is full (:func:`~vibrobot_env.dynamics.integrator.log_switch`).
+SWITCH_LOG_FIRST_ROWS = 1024
+
 
 class SwitchAccumulationError(RuntimeError):
     """Raised when switches accumulate (Zeno-like) beyond the per-call bound."""
@@ -273,6 +277,11 @@ def simulate(
     t_eval: increasing sample times >= 0 [dimensionless]; the state is given at t = 0.
     state0: initial state (8,), default: rest at the origin with ``phi1 = 0``, ``phi2 = phi0``.
     envelope: optional spring envelope: stop at its first crossing (see :class:`Trajectory`).
+
+    Memory: the samples take 48 bytes per entry of ``t_eval``; the switch log grows with the
+    switches actually made (24 bytes each, at most doubled while it grows), not with the
+    switch bound, so a long horizon with few samples stays small (about 1 switch per time
+    unit at the prototype: ~70 MB for ``t_eval = [0, 3e6]``).
     """
     sign = check_detuning_sign(detuning_sign)
     phi0 = check_phase_shift(phi0)
@@ -297,10 +306,10 @@ def simulate(
     speeds = np.array([[nu, nu]])
     durations = np.array([t[-1]])
     max_sw = switch_budget(float(t[-1]))
-    events = np.zeros((max_sw + 2, 3))
-    status, _, _, _, n_sw, hit, t_end, n_written, _ = integrate(
+    events = np.zeros((SWITCH_LOG_FIRST_ROWS, 3))
+    status, _, _, _, n_sw, hit, t_end, n_written, _, events = integrate(
         st, speeds, durations, params.eps, params.alpha, params.beta, t, samples, max_sw,
-        events, d_min, d_max)
+        events, True, d_min, d_max)
     if status != STATUS_OK:
         raise _status_error(status, n_sw)
     events = events[:n_sw]

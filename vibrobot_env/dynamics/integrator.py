@@ -51,14 +51,33 @@ from vibrobot_env.dynamics.segments import (
 
 
 @nb.njit(cache=True)
+def log_switch(events, n_logged, time, body, mode):
+    """Write ``events[n_logged] = (time, body, mode)`` and return the log: ``events`` itself,
+    or, when it is full, a copy twice as long (at least 16 rows) holding its rows and the new one.
+    Doubling makes the cost of growing the log proportional to its final length."""
+    if n_logged >= events.shape[0]:
+        grown = np.empty((max(2 * events.shape[0], 16), 3))
+        grown[:n_logged] = events[:n_logged]
+        events = grown
+    events[n_logged, 0] = time
+    events[n_logged, 1] = body
+    events[n_logged, 2] = mode
+    return events
+
+
+@nb.njit(cache=True)
 def integrate(state, speeds, durations, eps, alpha, beta, t_samples, samples, max_switches,
-              events, d_min, d_max):
+              events, log_switches, d_min, d_max):
     """Advance ``state`` in place through consecutive constant-speed pieces (documented kernel).
 
     ``samples[i] = (x1, x2, v1, v2, mode1, mode2)`` at ``t_samples[i]`` (time since the call
-    start, increasing, within the total duration).  The first ``events.shape[0]`` switches are
-    logged as ``events[k] = (time, body, new mode)``.  Returns ``(status, dX, stuck1, stuck2,
-    n_switches, envelope_event, t_end, n_samples_written, last_piece)``.
+    start, increasing, within the total duration).  With ``log_switches`` every switch is
+    logged as ``events[k] = (time, body, new mode)``; ``events`` (float64, (n, 3), n >= 0) is the
+    log's first buffer, replaced by one twice as long whenever it is full
+    (:func:`log_switch`), so the log takes memory in proportion to the switches made, not to
+    ``max_switches``.  Returns ``(status, dX, stuck1, stuck2, n_switches, envelope_event, t_end,
+    n_samples_written, last_piece, events)``: the log's rows ``[:n_switches]`` are the switches
+    (all of them with ``log_switches``; otherwise ``events`` is returned as given).
 
     Spring envelope: unless ``d_min = -inf`` and ``d_max = +inf`` (off), the integration stops
     at the first instant the deflection ``x2 - x1`` reaches ``d_min`` (``ENVELOPE_COLLISION``) or
@@ -73,7 +92,6 @@ def integrate(state, speeds, durations, eps, alpha, beta, t_samples, samples, ma
     The sample, segment-end and switch steps stay inline on purpose: as separate compiled
     functions they cost about 14 % of the speed even with ``inline="always"`` (measured).
     """
-    n_log = events.shape[0]
     coef = np.zeros((2, 11))
     w = np.zeros(3)
     bnd = np.zeros((2, 3))
@@ -89,9 +107,9 @@ def integrate(state, speeds, durations, eps, alpha, beta, t_samples, samples, ma
     envelope = d_min > -np.inf or d_max < np.inf
     if envelope:
         if state[X2] - state[X1] <= d_min:
-            return STATUS_OK, 0.0, 0.0, 0.0, 0, ENVELOPE_COLLISION, 0.0, 0, 0
+            return STATUS_OK, 0.0, 0.0, 0.0, 0, ENVELOPE_COLLISION, 0.0, 0, 0, events
         if state[X2] - state[X1] >= d_max:
-            return STATUS_OK, 0.0, 0.0, 0.0, 0, ENVELOPE_OVER_STRETCH, 0.0, 0, 0
+            return STATUS_OK, 0.0, 0.0, 0.0, 0, ENVELOPE_OVER_STRETCH, 0.0, 0, 0, events
     for piece in range(durations.shape[0]):
         nu1 = speeds[piece, 0]
         nu2 = speeds[piece, 1]
@@ -101,10 +119,8 @@ def integrate(state, speeds, durations, eps, alpha, beta, t_samples, samples, ma
         resolve_start(state, nu1, nu2, eps, alpha, beta)
         for b in range(2):
             if state[MODE1 + b] != m_before[b]:
-                if n_sw < n_log:
-                    events[n_sw, 0] = t_piece
-                    events[n_sw, 1] = b
-                    events[n_sw, 2] = state[MODE1 + b]
+                if log_switches:
+                    events = log_switch(events, n_sw, t_piece, b, state[MODE1 + b])
                 n_sw += 1
         t_periodic = 2.0 * math.pi / min(nu1, nu2)
         t_seg = 0.0  # time of the current segment start within the piece
@@ -125,14 +141,16 @@ def integrate(state, speeds, durations, eps, alpha, beta, t_samples, samples, ma
                 m[1] != 0.0 and state[V2] == 0.0, cphi0, sphi0, cphi1, sphi1, duration - t_seg,
                 t_periodic, eps, alpha, beta)
             if status != STATUS_OK:
-                return status, 0.0, 0.0, 0.0, n_sw, ENVELOPE_NONE, 0.0, i_sample, piece
+                return (status, 0.0, 0.0, 0.0, n_sw, ENVELOPE_NONE, 0.0, i_sample, piece,
+                        events)
             seg_end = t_event if t_event >= 0.0 else tau
             hit = ENVELOPE_NONE
             if envelope and not (m[0] == 0.0 and m[1] == 0.0):
                 # the deflection's crossing of the envelope within this segment, if any
                 t_hit, hit = envelope_crossing(coef, w, same, seg_end, d_min, d_max)
                 if t_hit == -2.0:
-                    return STATUS_DEGENERATE, 0.0, 0.0, 0.0, n_sw, hit, 0.0, i_sample, piece
+                    return (STATUS_DEGENERATE, 0.0, 0.0, 0.0, n_sw, hit, 0.0, i_sample, piece,
+                            events)
                 if hit != ENVELOPE_NONE:
                     seg_end = t_hit
                     t_event = t_hit
@@ -168,7 +186,7 @@ def integrate(state, speeds, durations, eps, alpha, beta, t_samples, samples, ma
                 state[PHI2] = np.fmod(state[PHI2], 2.0 * math.pi)
                 dx = 0.5 * (state[X1] + state[X2]) - x_start
                 return (STATUS_OK, dx, stuck[0], stuck[1], n_sw, hit, t_piece + t_seg, i_sample,
-                        piece)
+                        piece, events)
             # the switch(es) at the event instant; bodies are decoupled at an instant
             for b in range(2):
                 if (b == 0 and not ev0) or (b == 1 and not ev1):
@@ -187,20 +205,19 @@ def integrate(state, speeds, durations, eps, alpha, beta, t_samples, samples, ma
                 else:
                     # a stuck body at its friction limit departs in the direction of f
                     state[MODE1 + b] = 1.0 if f > 0.0 else -1.0
-                if n_sw < n_log:
-                    events[n_sw, 0] = t_piece + t_seg
-                    events[n_sw, 1] = b
-                    events[n_sw, 2] = state[MODE1 + b]
+                if log_switches:
+                    events = log_switch(events, n_sw, t_piece + t_seg, b, state[MODE1 + b])
                 n_sw += 1
             if n_sw > max_switches:
                 return (STATUS_TOO_MANY_SWITCHES, 0.0, 0.0, 0.0, n_sw, ENVELOPE_NONE, 0.0,
-                        i_sample, piece)
+                        i_sample, piece, events)
         t_piece += duration
         # keep angles bounded (the phase shift phi2 - phi1 is preserved modulo 2 pi)
         state[PHI1] = np.fmod(state[PHI1], 2.0 * math.pi)
         state[PHI2] = np.fmod(state[PHI2], 2.0 * math.pi)
     dx = 0.5 * (state[X1] + state[X2]) - x_start
-    return STATUS_OK, dx, stuck[0], stuck[1], n_sw, ENVELOPE_NONE, t_piece, i_sample, last_piece
+    return (STATUS_OK, dx, stuck[0], stuck[1], n_sw, ENVELOPE_NONE, t_piece, i_sample, last_piece,
+            events)
 
 
 @nb.njit(cache=True)
@@ -223,9 +240,9 @@ def advance_in_place(state, speeds, durations, eps, alpha, beta, max_switches, d
     empty_s = np.zeros((0, 6))
     empty_e = np.zeros((0, 3))
     work = state.copy()
-    status, dx, st1, st2, n_sw, hit, t_end, _, last = integrate(
+    status, dx, st1, st2, n_sw, hit, t_end, _, last, _ = integrate(
         work, speeds, durations, eps, alpha, beta, empty_t, empty_s, max_switches, empty_e,
-        d_min, d_max)
+        False, d_min, d_max)
     total = 0.0
     if hit == ENVELOPE_NONE:
         for k in range(durations.shape[0]):
