@@ -21,8 +21,20 @@ Package layout
 :func:`fold_phase_shift`), :mod:`.segments` (closed-form segments), :mod:`.events` (event
 location and the Coulomb decisions), :mod:`.integrator` (the compiled integrator and its entry
 :func:`advance_in_place`), :mod:`.states` (building and checking states), :mod:`.envelope`
-(:class:`SpringEnvelope`), :mod:`.api` (:func:`simulate`, :func:`advance`,
-:func:`advance_batch` and their result types).
+(:class:`SpringEnvelope`), :mod:`.inputs` (the argument checks of the public entries,
+:data:`PHASE_LIMIT`, :data:`MAX_DURATION`, :class:`InputTypeError`), :mod:`.api`
+(:func:`simulate`, :func:`advance`, :func:`advance_batch` and their result types).
+
+Input
+-----
+Every public entry (``simulate``, ``advance``, ``advance_batch``, ``make_state``,
+``rest_state``, ``check_state``) refuses bad arguments with an error naming the argument and
+the value: a ``params`` that is not a :class:`~vibrobot_env.params.VibroParams`, bools,
+strings or other non-numbers where numbers go (:class:`InputTypeError`, a ``TypeError`` and a
+``ValueError``), NaN or infinite values, wrong shapes, negative durations, calls longer than
+``MAX_DURATION`` = 1e12 time units, and rotor angles beyond ``PHASE_LIMIT`` = 1e6 rad, which
+cannot be reduced modulo 2 pi accurately (they are refused, not reduced: every accepted
+angle is used exactly as given, see :mod:`.inputs`).
 
 Note for developers: numba's on-disk cache (``cache=True``) keys a compiled function on its
 own file only, so after editing one module of this package the cached callers in the other
@@ -127,6 +139,7 @@ from vibrobot_env.dynamics.envelope import (
     deflection_limits,
     envelope_event_name,
 )
+from vibrobot_env.dynamics.inputs import MAX_DURATION, PHASE_LIMIT, InputTypeError
 from vibrobot_env.dynamics.integrator import advance_in_place, advance_many
 from vibrobot_env.dynamics.layout import (
     ENVELOPE_COLLISION,
@@ -169,6 +182,7 @@ __all__ = [
     "ENVELOPE_EVENTS",
     "ENVELOPE_NONE",
     "ENVELOPE_OVER_STRETCH",
+    "MAX_DURATION",
     "MODE1",
     "MODE2",
     "OUT_AMPLITUDE",
@@ -180,6 +194,7 @@ __all__ = [
     "OUT_STATUS",
     "OUT_STUCK1",
     "OUT_STUCK2",
+    "PHASE_LIMIT",
     "PHI1",
     "PHI2",
     "STATE_SIZE",
@@ -191,6 +206,7 @@ __all__ = [
     "X1",
     "X2",
     "BatchStepResult",
+    "InputTypeError",
     "SpringEnvelope",
     "StepResult",
     "SwitchAccumulationError",

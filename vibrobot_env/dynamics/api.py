@@ -12,6 +12,15 @@ from vibrobot_env.dynamics.envelope import (
     envelope_event_name,
 )
 from vibrobot_env.dynamics.events import MAX_ITER
+from vibrobot_env.dynamics.inputs import (
+    MAX_DURATION,
+    InputTypeError,
+    check_angle,
+    check_params,
+    check_sign,
+    describe,
+    real_array,
+)
 from vibrobot_env.dynamics.integrator import advance_in_place, advance_many, integrate
 from vibrobot_env.dynamics.layout import (
     ENVELOPE_NONE,
@@ -32,7 +41,7 @@ from vibrobot_env.dynamics.layout import (
     switch_budget,
 )
 from vibrobot_env.dynamics.states import check_state, check_states, rest_state
-from vibrobot_env.params import VibroParams, check_detuning_sign, check_phase_shift
+from vibrobot_env.params import VibroParams
 
 #: Rows of the first buffer of :func:`simulate`'s switch log; the compiled integrator doubles
 #: it whenever it is full (:func:`~vibrobot_env.dynamics.integrator.log_switch`).
@@ -43,31 +52,53 @@ class SwitchAccumulationError(RuntimeError):
     """Raised when switches accumulate (Zeno-like) beyond the per-call bound."""
 
 
-def _status_error(status: int, n_switches: int, where: str = "") -> Exception:
+def _status_error(status: int, budget: int, duration: float, where: str = "") -> Exception:
     if status == STATUS_TOO_MANY_SWITCHES:
         return SwitchAccumulationError(
-            f"more than {n_switches - 1} stick/slip switches in one call{where}: switches "
-            "accumulate (Zeno-like); shorten the interval or check the parameters"
+            f"more than {budget} stick/slip switches in one call{where} (the bound "
+            f"switch_budget({duration:g}) = {budget}): switches accumulate (Zeno-like); "
+            "shorten the interval or check the parameters"
         )
     return SwitchAccumulationError(
         f"degenerate contact{where}: the event search made {MAX_ITER} iterations in one segment"
     )
 
 
+def _check_durations(du: np.ndarray, name: str = "durations") -> None:
+    """Finite, >= 0 and at most MAX_DURATION in total per system (the last axis)."""
+    if not np.all(np.isfinite(du)) or np.any(du < 0.0):
+        bad = du[~(np.isfinite(du) & (du >= 0.0))]
+        raise ValueError(f"{name} must be finite and >= 0, got {bad[0]!r} in {describe(du)}")
+    with np.errstate(over="ignore"):
+        totals = du.sum(axis=-1) if du.ndim else du
+    if np.any(totals > MAX_DURATION):
+        worst = float(np.max(totals))
+        raise ValueError(
+            f"{name} add up to {worst:g} time units, more than MAX_DURATION = {MAX_DURATION:g} "
+            "for one call"
+        )
+
+
+def _check_speeds(params: VibroParams, speeds: np.ndarray, what: str = "rotor speed") -> None:
+    for nu in np.unique(speeds):
+        params.check_rotor_speed(nu, what)
+
+
 def _check_pieces(params: VibroParams, speeds: object, durations: object):
-    sp = np.array(speeds, dtype=np.float64)
-    du = np.array(durations, dtype=np.float64)
+    sp = real_array(speeds, "speeds")
+    du = real_array(durations, "durations")
     if sp.ndim == 1:
         sp = sp[None, :]
     du = np.atleast_1d(du)
-    if sp.ndim != 2 or sp.shape[1] != 2:
-        raise ValueError(f"speeds must have shape (K, 2) of (nu1, nu2), got {sp.shape}")
+    if sp.ndim != 2 or sp.shape[1] != 2 or sp.shape[0] == 0:
+        raise ValueError(
+            f"speeds must have shape (K, 2) of (nu1, nu2) with K >= 1 pieces, or (2,), got "
+            f"{sp.shape}"
+        )
     if du.shape != (sp.shape[0],):
         raise ValueError(f"durations must have shape ({sp.shape[0]},), got {du.shape}")
-    if not np.all(np.isfinite(du)) or np.any(du < 0.0):
-        raise ValueError(f"durations must be finite and >= 0, got {du.tolist()}")
-    for nu in np.unique(sp):
-        params.check_rotor_speed(nu, "rotor speed")
+    _check_durations(du)
+    _check_speeds(params, sp)
     return np.ascontiguousarray(sp), np.ascontiguousarray(du)
 
 
@@ -131,24 +162,83 @@ def advance(
     ----------
     params: plant parameters.
     state: initial state, shape (8,) (see the module docstring); it is not modified.
-    speeds: rotor speeds ``(nu1, nu2)`` of each piece, shape (K, 2) or (2,).
-    durations: duration of each piece [dimensionless time], shape (K,) or scalar, >= 0.
+    speeds: rotor speeds ``(nu1, nu2)`` of each piece, shape (K, 2) with K >= 1, or (2,).
+    durations: duration of each piece [dimensionless time], shape (K,) or scalar, >= 0, at
+        most ``MAX_DURATION`` (1e12) in total.
     envelope: optional spring envelope; the integration stops when it is hit
         (:attr:`StepResult.envelope_event`).  None: no envelope (as before).
     """
+    check_params(params)
     st = check_state(state)
     sp, du = _check_pieces(params, speeds, durations)
     d_min, d_max = deflection_limits(envelope)
     out = np.zeros(OUT_SIZE)
-    advance_in_place(st, sp, du, params.eps, params.alpha, params.beta,
-                     switch_budget(float(du.sum())), d_min, d_max, out)
+    total = float(du.sum())
+    budget = switch_budget(total)
+    advance_in_place(st, sp, du, params.eps, params.alpha, params.beta, budget, d_min, d_max,
+                     out)
     if out[OUT_STATUS] != STATUS_OK:
-        raise _status_error(int(out[OUT_STATUS]), int(out[OUT_N_SWITCHES]))
+        raise _status_error(int(out[OUT_STATUS]), budget, total)
     hit = out[OUT_ENVELOPE_EVENT] != ENVELOPE_NONE
     return StepResult(st, float(out[OUT_MEAN_VELOCITY]), float(out[OUT_AMPLITUDE]),
                       out[OUT_STUCK1:OUT_STUCK2 + 1].copy(), int(out[OUT_N_SWITCHES]),
                       envelope_event_name(out[OUT_ENVELOPE_EVENT]),
                       float(out[OUT_EVENT_TIME]) if hit else None)
+
+
+def _per_system(value: object, n: int, name: str, single: tuple[type, ...], kind: str,
+                plural: str) -> list:
+    """``value`` for each of n systems: one value of the ``single`` types (``kind``) repeated,
+    or an iterable of n values (``plural``; checked by the caller)."""
+    if isinstance(value, single):
+        return [value] * n
+    try:
+        if isinstance(value, (str, bytes, dict)):
+            raise TypeError
+        values = list(value)  # type: ignore[call-overload]
+    except TypeError:
+        raise InputTypeError(f"{name} must be {kind} or a sequence of {n} of them, got "
+                             f"{describe(value)}") from None
+    if len(values) != n:
+        raise ValueError(f"{name}: got {len(values)} {plural} for {n} states")
+    return values
+
+
+def _batch_pieces(n: int, speeds: object, durations: object) -> tuple[np.ndarray, np.ndarray]:
+    """Speeds (N, K, 2) and durations (N, K), C-contiguous, from the shapes advance_batch takes."""
+    sp = real_array(speeds, "speeds")
+    du = real_array(durations, "durations")
+    if sp.ndim == 1:
+        sp = sp[None, :]
+    if sp.ndim == 2:
+        sp = np.broadcast_to(sp, (n, *sp.shape))
+    if du.ndim == 0:
+        du = du[None]
+    if du.ndim == 1:
+        du = np.broadcast_to(du, (n, du.shape[0]))
+    if sp.ndim != 3 or sp.shape[0] != n or sp.shape[2] != 2 or du.shape != sp.shape[:2] \
+            or sp.shape[1] == 0:
+        raise ValueError(
+            f"speeds must be (N, K, 2), (K, 2) or (2,) and durations (N, K), (K,) or a scalar "
+            f"(K = 1), with N = {n} and K >= 1; got {np.shape(speeds)} and {np.shape(durations)}"
+        )
+    _check_durations(du)
+    return np.ascontiguousarray(sp), np.ascontiguousarray(du)
+
+
+def _check_batch_speeds(plist: list[VibroParams], sp: np.ndarray) -> None:
+    """Check each system's rotor speeds against its own parameters (once per parameter set)."""
+    systems: dict[int, list[int]] = {}
+    for i, p in enumerate(plist):
+        systems.setdefault(id(p), []).append(i)
+    for rows in systems.values():
+        p = plist[rows[0]]
+        try:
+            _check_speeds(p, sp[rows])
+        except ValueError:
+            for i in rows:  # name the first system whose own speeds are illegal
+                _check_speeds(p, sp[i], f"rotor speed of system {i}")
+            raise
 
 
 def advance_batch(
@@ -160,44 +250,35 @@ def advance_batch(
 ) -> BatchStepResult:
     """Advance N independent systems in one compiled call, in parallel over the cores.
 
-    ``states`` is (N, 8); ``speeds`` is (N, K, 2) and ``durations`` (N, K), or (K, 2) and (K,)
-    shared by all.  ``params`` is one :class:`VibroParams` or a sequence of N of them (domain
-    randomisation), ``envelope`` one :class:`SpringEnvelope` (or None) or a sequence of N.
-    The input states are not modified.
+    ``states`` is (N, 8); ``speeds`` is (N, K, 2), or (K, 2) or (2,) (one piece) shared by
+    all; ``durations`` is (N, K), or (K,) shared by all, or a scalar (K = 1).  ``params`` is
+    one :class:`VibroParams` or a sequence of N of them (domain randomisation); each system's
+    speeds are checked against its own parameters.  ``envelope`` is one
+    :class:`SpringEnvelope` (or None) or a sequence of N.  The input states are not modified.
     """
-    st = np.array(states, dtype=np.float64)
+    st = real_array(states, "states")
     if st.ndim != 2 or st.shape[1] != STATE_SIZE:
         raise ValueError(f"states must have shape (N, {STATE_SIZE}), got {st.shape}")
     n = st.shape[0]
     check_states(st, "states")
-    plist = [params] * n if isinstance(params, VibroParams) else list(params)
-    if len(plist) != n:
-        raise ValueError(f"got {len(plist)} parameter sets for {n} states")
-    sp = np.array(speeds, dtype=np.float64)
-    du = np.array(durations, dtype=np.float64)
-    if sp.ndim == 2:
-        sp = np.broadcast_to(sp, (n, *sp.shape))
-        du = np.broadcast_to(du, (n, du.shape[0]))
-    if sp.ndim != 3 or sp.shape[0] != n or sp.shape[2] != 2 or du.shape != sp.shape[:2]:
-        raise ValueError(
-            f"speeds must be (N, K, 2) and durations (N, K) with N = {n}; "
-            f"got {sp.shape} and {du.shape}"
-        )
-    if not np.all(np.isfinite(du)) or np.any(du < 0.0):
-        raise ValueError("durations must be finite and >= 0")
-    uniq = {id(p): p for p in plist}
-    for p in uniq.values():
-        for nu in np.unique(sp):
-            p.check_rotor_speed(nu, "rotor speed")
+    plist = _per_system(params, n, "params", (VibroParams,), "a VibroParams", "parameter sets")
+    for i, p in enumerate(plist):
+        check_params(p, "params" if isinstance(params, VibroParams) else f"params[{i}]")
+    sp, du = _batch_pieces(n, speeds, durations)
+    _check_batch_speeds(plist, sp)
     eps = np.array([p.eps for p in plist])
     alpha = np.array([p.alpha for p in plist])
     beta = np.array([p.beta for p in plist])
-    maxsw = np.array([switch_budget(float(t)) for t in du.sum(axis=1)], dtype=np.int64)
-    elist = [envelope] * n if envelope is None or isinstance(envelope, SpringEnvelope) \
-        else list(envelope)
-    if len(elist) != n:
-        raise ValueError(f"got {len(elist)} envelopes for {n} states")
-    limits = np.array([deflection_limits(e) for e in elist], dtype=np.float64).reshape(n, 2)
+    totals = du.sum(axis=1)
+    maxsw = np.array([switch_budget(float(t)) for t in totals], dtype=np.int64)
+    elist = _per_system(envelope, n, "envelope", (SpringEnvelope, type(None)),
+                        "a SpringEnvelope or None", "envelopes")
+    limits = np.empty((n, 2))
+    for i, e in enumerate(elist):
+        try:
+            limits[i] = deflection_limits(e)
+        except TypeError as err:
+            raise InputTypeError(f"{err} (envelope of system {i})") from None
     out = np.zeros((n, OUT_SIZE))
     advance_many(st, np.ascontiguousarray(sp), np.ascontiguousarray(du), eps, alpha, beta,
                  maxsw, np.ascontiguousarray(limits[:, 0]), np.ascontiguousarray(limits[:, 1]),
@@ -205,7 +286,8 @@ def advance_batch(
     failed = np.flatnonzero(out[:, OUT_STATUS] != STATUS_OK)
     if failed.size:
         i = int(failed[0])
-        raise _status_error(int(out[i, OUT_STATUS]), int(out[i, OUT_N_SWITCHES]), f" (system {i})")
+        raise _status_error(int(out[i, OUT_STATUS]), int(maxsw[i]), float(totals[i]),
+                            f" (system {i})")
     codes = out[:, OUT_ENVELOPE_EVENT].astype(np.int64)
     return BatchStepResult(st, out[:, OUT_MEAN_VELOCITY].copy(), out[:, OUT_AMPLITUDE].copy(),
                            out[:, OUT_STUCK1:OUT_STUCK2 + 1].copy(),
@@ -272,9 +354,11 @@ def simulate(
     ----------
     params: plant parameters.
     phi0: phase shift phi0 between the rotors [rad] (sets ``phi2(0) = phi0`` for the default
-        start; ignored for the angles when ``state0`` is given).
+        start; ignored for the angles when ``state0`` is given); ``|phi0| <= PHASE_LIMIT``
+        (1e6 rad, see :mod:`~vibrobot_env.dynamics.inputs`).
     detuning_sign: +1 or -1; both rotors turn at ``nu = sqrt(2) + detuning_sign eps delta``.
-    t_eval: increasing sample times >= 0 [dimensionless]; the state is given at t = 0.
+    t_eval: increasing sample times >= 0 [dimensionless], at most ``MAX_DURATION`` (1e12);
+        the state is given at t = 0.
     state0: initial state (8,), default: rest at the origin with ``phi1 = 0``, ``phi2 = phi0``.
     envelope: optional spring envelope: stop at its first crossing (see :class:`Trajectory`).
 
@@ -283,21 +367,25 @@ def simulate(
     switch bound, so a long horizon with few samples stays small (about 1 switch per time
     unit at the prototype: ~70 MB for ``t_eval = [0, 3e6]``).
     """
-    sign = check_detuning_sign(detuning_sign)
-    phi0 = check_phase_shift(phi0)
-    t = np.array(t_eval, dtype=np.float64)
+    check_params(params)
+    sign = check_sign(detuning_sign)
+    phi0 = check_angle(phi0, "phi0")
+    t = real_array(t_eval, "t_eval")
     if t.ndim != 1 or t.size == 0:
         raise ValueError(f"t_eval must be a non-empty 1-d array, got shape {t.shape}")
     if not np.all(np.isfinite(t)):
-        raise ValueError("t_eval must be finite")
+        raise ValueError(f"t_eval must be finite, got {describe(t_eval)}")
     if t[0] < 0.0:
-        raise ValueError(f"t_eval must start at t >= 0, got t_eval[0] = {t[0]!r}")
+        raise ValueError(f"t_eval must start at t >= 0, got t_eval[0] = {float(t[0])!r}")
     if t.size > 1 and np.any(np.diff(t) <= 0.0):
         i = int(np.flatnonzero(np.diff(t) <= 0.0)[0])
         raise ValueError(
-            f"t_eval must be strictly increasing; t_eval[{i}] = {t[i]!r} >= t_eval[{i + 1}] = "
-            f"{t[i + 1]!r}"
+            f"t_eval must be strictly increasing; t_eval[{i}] = {float(t[i])!r} >= "
+            f"t_eval[{i + 1}] = {float(t[i + 1])!r}"
         )
+    if t[-1] > MAX_DURATION:
+        raise ValueError(f"t_eval must end at t <= MAX_DURATION = {MAX_DURATION:g}, got "
+                         f"t_eval[-1] = {float(t[-1])!r}")
     d_min, d_max = deflection_limits(envelope)
     nu = params.rotor_speed(sign)
     st = rest_state(params, phi0, sign) if state0 is None else check_state(state0, "state0")
@@ -311,7 +399,7 @@ def simulate(
         st, speeds, durations, params.eps, params.alpha, params.beta, t, samples, max_sw,
         events, True, d_min, d_max)
     if status != STATUS_OK:
-        raise _status_error(status, n_sw)
+        raise _status_error(status, max_sw, float(t[-1]))
     events = events[:n_sw]
     event_time = None
     if hit != ENVELOPE_NONE:
