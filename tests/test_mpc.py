@@ -324,3 +324,17 @@ def test_evaluate_mpc_script_writes_rows_and_ratios(tmp_path):
         assert set(data[f"ratio_to_{ref}"]) == names
         assert data[f"ratio_to_{ref}"][ref]["overall"] == pytest.approx(1.0)
     assert all(r["overall"]["max_deflection"] > 0 for r in data["results"].values())
+
+
+def test_a_reused_averaged_mpc_gives_the_same_rollout_again():
+    """An episode's result does not depend on what the policy ran before (the benchmark reuses
+    one instance for every group): a new rollout re-seeds the sampling generator."""
+    from agents.evaluation.rollout import rollout
+
+    policy = AveragedMPCController(VibroParams.prototype())
+    episodes = [Episode([(0, 2.0), (8, -1.5)], seed=7), Episode(1.0, seed=8)]
+    first = rollout(policy, episodes, {"max_episode_steps": 16})
+    rollout(policy, [Episode(-2.0, seed=9)], {"max_episode_steps": 10})
+    again = rollout(policy, episodes, {"max_episode_steps": 16})
+    np.testing.assert_array_equal(first.velocity, again.velocity)
+    np.testing.assert_array_equal(first.phase_command, again.phase_command)

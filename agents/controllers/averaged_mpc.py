@@ -430,6 +430,10 @@ class AveragedMPCController(BasePolicy):
         st[:, S_AMP_OFFSET] = np.where(fresh, 0.0, a_off)
 
     # ------------------------------------------------------------------ the policy
+    def restart(self) -> None:
+        """A new rollout: the sampling generator starts again from ``seed``."""
+        self.rng = np.random.default_rng(self.seed)
+
     def _act(self, obs, state, deterministic):
         h = self.horizon
         st = state.copy()

@@ -114,6 +114,8 @@ class BasePolicy:
             new_state = None
         else:
             starts = _episode_starts(episode_start, n)
+            if state is None or starts.all():
+                self.restart()
             if state is None:
                 st = self.initial_state(n)
             else:
@@ -125,6 +127,11 @@ class BasePolicy:
                 new_state = new_state[0]
         actions = np.asarray(actions, dtype=np.float32)
         return (actions[0] if single else actions), new_state
+
+    def restart(self) -> None:
+        """Called when every episode of the batch starts afresh (a new rollout): a policy with
+        a random generator re-seeds it here, so that an episode's result does not depend on
+        what ran before it."""
 
     def initial_state(self, n: int) -> NDArray[np.float64]:
         """State of ``n`` fresh episodes, shape (n, state_size)."""

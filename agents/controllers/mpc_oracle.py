@@ -230,6 +230,10 @@ class MPCOracle(BasePolicy):
         return np.where(feasible, cost, INFEASIBLE_PENALTY * (self.horizon - steps_ok) + cost)
 
     # ------------------------------------------------------------------ the policy
+    def restart(self) -> None:
+        """A new rollout: the sampling generator starts again from ``seed``."""
+        self.rng = np.random.default_rng(self.seed)
+
     def _act(self, obs, state, deterministic):
         t0 = time.perf_counter()
         n = obs.shape[0]
