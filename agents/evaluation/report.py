@@ -67,6 +67,8 @@ DISPLAY_NAMES = {
     "feedback": "FeedbackController",
     "feedback_averaged": "FeedbackController, averaged feedforward",
     "ppo": "PPO (pretrained)",
+    "averaged_mpc": "AveragedMPCController",
+    "oracle": "MPCOracle (a bound, privileged)",
     "random": "RandomPolicy",
     "constant": "ConstantPolicy",
 }
