@@ -317,78 +317,26 @@ def engine_rollout(
     steps: int | None = None,
     deterministic: bool = True,
 ) -> tuple[Any, dict[str, NDArray[np.float64]]]:
-    """:func:`agents.evaluation.rollout` for policies that need the rollout's engine.
-
-    ``policy_for_engine(engine)`` builds the policy once the engine exists (for
-    :class:`~agents.controllers.mpc_oracle.MPCOracle`: ``MPCOracle.from_engine``; an
-    observation-only policy ignores it: ``lambda engine: policy``).  The loop is the same as
-    in :func:`agents.evaluation.rollout` (same resets, same recorded quantities), so the
-    returned :class:`~agents.evaluation.Rollout` feeds
-    :func:`agents.evaluation.tracking_metrics` unchanged.  The second return value holds
+    """:func:`agents.evaluation.rollout.rollout` of the policy ``policy_for_engine(engine)``
+    builds for the rollout's engine (:class:`~agents.evaluation.registry.EngineBound`), with
     per-episode envelope diagnostics: ``max_deflection`` (largest ``|x2 - x1|`` at interval
     ends), ``max_envelope`` (largest ``sqrt(d^2 + (d'/sqrt 2)^2)`` there, ``d = x2 - x1``) and
-    ``terminal_events`` (steps that reported a terminal event).
-    """
-    import time as _time
+    ``terminal_events`` (1 if the episode ended at the envelope)."""
+    from agents.evaluation.registry import EngineBound
+    from agents.evaluation.rollout import rollout
 
-    from agents.evaluation import Rollout
-    from vibrobot_env.dynamics import V1, V2, X1, X2
-    from vibrobot_env.envs import VibroBotEngine, check_action
-    from vibrobot_env.envs.layout import O_PHASE_COMMAND, O_TERMINAL_EVENT, TERMINAL_NONE
-
-    if not episodes:
-        raise ValueError("engine_rollout needs at least one episode")
-    cfg = dict(config or {})
-    if steps is not None:
-        cfg["max_episode_steps"] = int(steps)
-    core = VibroBotEngine(len(episodes), cfg)
-    n, t_steps = core.n, core.max_steps
-    t0 = _time.perf_counter()
-    for i, ep in enumerate(episodes):
-        core.reset_one(i, seed=ep.seed, options=ep.options())
-    policy = policy_for_engine(core)
-    obs = core.obs.copy()
-    keys = ("velocity", "target", "phase_command", "phase", "sign", "time", "amplitude", "stuck", "reward")
-    rec = {k: np.zeros((n, t_steps)) for k in keys}
-    diag = {k: np.zeros(n) for k in ("max_deflection", "max_envelope", "terminal_events")}
-    state = None
-    starts = np.ones(n, dtype=np.bool_)
-    for k in range(t_steps):
-        actions, state = policy.predict(obs, state=state, episode_start=starts, deterministic=deterministic)
-        starts = np.zeros(n, dtype=np.bool_)
-        acts = check_action(np.asarray(actions, dtype=np.float64).reshape(n, 2), n)
-        obs, rewards, _, _ = core.step_all(acts)
-        info = core.infos()
-        for key, name in (
-            ("velocity", "mean_velocity"),
-            ("target", "target"),
-            ("phase", "phase_shift"),
-            ("sign", "detuning_sign"),
-            ("time", "time"),
-            ("amplitude", "amplitude"),
-            ("stuck", "stuck_fraction"),
-        ):
-            rec[key][:, k] = info[name]
-        rec["phase_command"][:, k] = core.outputs[:, O_PHASE_COMMAND]
-        rec["reward"][:, k] = rewards
-        d = core.states[:, X2] - core.states[:, X1]
-        dv = core.states[:, V2] - core.states[:, V1]
-        diag["max_deflection"] = np.maximum(diag["max_deflection"], np.abs(d))
-        diag["max_envelope"] = np.maximum(diag["max_envelope"], np.sqrt(d * d + 0.5 * dv * dv))
-        diag["terminal_events"] += core.outputs[:, O_TERMINAL_EVENT] != TERMINAL_NONE
-    wall = _time.perf_counter() - t0
-    rec["sign"] = rec["sign"].astype(np.int64)
-    ro = Rollout(
-        **rec,
-        params=list(core.episode_params),
-        v_top=float(core.scales.velocity),
-        wall_time=wall,
-        episodes=list(episodes),
+    ro = rollout(
+        EngineBound(policy_for_engine, repr(policy_for_engine)), episodes, config, steps, deterministic
     )
+    d, dv = ro.deflection, ro.deflection_rate
+    diag = {
+        "max_deflection": np.abs(d).max(axis=1),
+        "max_envelope": np.sqrt(d * d + 0.5 * dv * dv).max(axis=1),
+        "terminal_events": (ro.terminal_event != 0).astype(np.float64),
+    }
     return ro, diag
 
 
-# ----------------------------------------------------------------------------- the search
 def best_per_owner(owners: NDArray[np.int64], scores: NDArray[np.float64], n: int) -> NDArray[np.int64]:
     """Row index of the lowest score of each owner ``0..n-1`` (the first row on ties)."""
     order = np.lexsort((np.arange(scores.size), scores, owners))

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from vibrobot_env.dynamics import V1, V2
 from vibrobot_env.envs import VibroBotEngine, check_action
 from vibrobot_env.envs.layout import O_PHASE_COMMAND, O_TERMINAL_EVENT, TERMINAL_NONE
 from vibrobot_env.params import VibroParams
@@ -56,8 +57,8 @@ class Rollout:
     (folded) phase shift at the interval's end, ``sign`` the detuning sign, ``time`` the time at
     the interval's end, ``amplitude`` the spring amplitude, ``stuck`` the stuck fraction,
     ``reward`` the env's reward, ``deflection`` the spring deflection ``x2 - x1`` at the
-    interval's end.  ``params`` lists each episode's plant; ``v_top`` is the env's velocity
-    normaliser.
+    interval's end and ``deflection_rate`` its time derivative ``v2 - v1`` there.  ``params``
+    lists each episode's plant; ``v_top`` is the env's velocity normaliser.
 
     An episode that ended at the envelope (v1) has ``terminal_event[i]`` (the layout's
     TERMINAL_* code, 0 for none) and ``terminal_step[i]`` (the step it ended on, -1 for none);
@@ -80,6 +81,7 @@ class Rollout:
     wall_time: float = 0.0
     episodes: list[Episode] = field(default_factory=list)
     deflection: NDArray[np.float64] | None = None
+    deflection_rate: NDArray[np.float64] | None = None
     terminal_event: NDArray[np.int64] | None = None
     terminal_step: NDArray[np.int64] | None = None
 
@@ -87,6 +89,8 @@ class Rollout:
         n = self.velocity.shape[0]
         if self.deflection is None:
             self.deflection = np.zeros_like(self.velocity)
+        if self.deflection_rate is None:
+            self.deflection_rate = np.zeros_like(self.velocity)
         if self.terminal_event is None:
             self.terminal_event = np.zeros(n, dtype=np.int64)
         if self.terminal_step is None:
@@ -138,6 +142,7 @@ def rollout(
             "stuck",
             "reward",
             "deflection",
+            "deflection_rate",
         )
     }
     terminal_event = np.zeros(n, dtype=np.int64)
@@ -159,6 +164,7 @@ def rollout(
             ended, core.targets[:, min(k, core.targets.shape[1] - 1)], info["target"]
         )
         rec["deflection"][:, k] = info["deflection"]
+        rec["deflection_rate"][:, k] = core.states[:, V2] - core.states[:, V1]
         rec["phase_command"][:, k] = core.outputs[:, O_PHASE_COMMAND]
         rec["phase"][:, k] = info["phase_shift"]
         rec["sign"][:, k] = info["detuning_sign"]
