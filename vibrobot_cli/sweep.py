@@ -97,11 +97,69 @@ def _last_line(text: str | None) -> str:
     return lines[-1] if lines else ""
 
 
+def _resume(args: argparse.Namespace, command: str) -> dict:
+    """``vibrobot sweep --resume``: the settings a sweep was started with cannot change."""
+    from agents.distributed.sweep import resume_sweep
+
+    if args.sweep_file:
+        raise ValueError("give either a sweep file or --resume, not both")
+    fixed = [
+        f"--{k.replace('_', '-')}"
+        for k in ("seeds", "timesteps", "name", "max_concurrent", "max_failures")
+        if getattr(args, k) is not None
+    ]
+    if fixed:
+        raise ValueError(
+            f"{', '.join(fixed)} cannot be changed when resuming (the sweep "
+            "keeps the settings it was started with)"
+        )
+    return resume_sweep(
+        args.resume,
+        address=args.address,
+        num_cpus=args.num_cpus,
+        retry_failed=args.retry_failed,
+        command=command,
+    )
+
+
+def _start(args: argparse.Namespace, command: str, console) -> dict:
+    """``vibrobot sweep FILE``: the file's sweep with the command line's overrides."""
+    from agents.distributed.sweep import parse_sweep, run_sweep
+    from agents.distributed.sweep_spec import read_sweep_file
+
+    if not args.sweep_file:
+        raise ValueError("a sweep file is required (or --resume EXPERIMENT_DIR)")
+    data, path = read_sweep_file(args.sweep_file)
+    if args.seeds is not None:
+        data["seeds"] = _seeds(args.seeds)
+    if args.timesteps is not None:
+        data["n_timesteps"] = int(args.timesteps)
+    if args.name is not None:
+        data["name"] = args.name
+    if args.max_concurrent is not None:
+        data.setdefault("resources", {})["max_concurrent"] = args.max_concurrent
+    if args.max_failures is not None:
+        data.setdefault("failure", {})["max_failures"] = args.max_failures
+    try:
+        spec = parse_sweep(data, path.parent, name=path.stem, source=str(path.resolve()))
+    except ValueError as err:
+        raise ValueError(f"sweep file {str(path)!r}: {err}") from None
+    console.print(
+        f"sweep '{spec.name}': {spec.n_trials} trials "
+        f"({len(spec.seeds)} seeds x {len(spec.hyperparam_combos())} "
+        f"hyperparameter sets x {len(spec.env_configs)} env settings), "
+        f"{spec.cpus_per_trial:g} CPU each, max_failures {spec.max_failures}"
+    )
+    verbose = 0 if args.quiet else 1
+    return run_sweep(
+        spec, args.out, address=args.address, num_cpus=args.num_cpus, verbose=verbose, command=command
+    )
+
+
 def run(args: argparse.Namespace) -> int:
     from rich.console import Console
 
-    from agents.distributed.sweep import parse_sweep, resume_sweep, run_sweep, sweep_table
-    from agents.distributed.sweep_spec import read_sweep_file
+    from agents.distributed.sweep import sweep_table
 
     try:
         import ray.tune  # noqa: F401
@@ -114,54 +172,7 @@ def run(args: argparse.Namespace) -> int:
     if console.width < 140:
         console = Console(width=140)
     command = "vibrobot " + " ".join(shlex.quote(a) for a in sys.argv[1:])
-    verbose = 0 if args.quiet else 1
-    if args.resume:
-        if args.sweep_file:
-            raise ValueError("give either a sweep file or --resume, not both")
-        fixed = [
-            f"--{k.replace('_', '-')}"
-            for k in ("seeds", "timesteps", "name", "max_concurrent", "max_failures")
-            if getattr(args, k) is not None
-        ]
-        if fixed:
-            raise ValueError(
-                f"{', '.join(fixed)} cannot be changed when resuming (the sweep "
-                "keeps the settings it was started with)"
-            )
-        summary = resume_sweep(
-            args.resume,
-            address=args.address,
-            num_cpus=args.num_cpus,
-            retry_failed=args.retry_failed,
-            command=command,
-        )
-    else:
-        if not args.sweep_file:
-            raise ValueError("a sweep file is required (or --resume EXPERIMENT_DIR)")
-        data, path = read_sweep_file(args.sweep_file)
-        if args.seeds is not None:
-            data["seeds"] = _seeds(args.seeds)
-        if args.timesteps is not None:
-            data["n_timesteps"] = int(args.timesteps)
-        if args.name is not None:
-            data["name"] = args.name
-        if args.max_concurrent is not None:
-            data.setdefault("resources", {})["max_concurrent"] = args.max_concurrent
-        if args.max_failures is not None:
-            data.setdefault("failure", {})["max_failures"] = args.max_failures
-        try:
-            spec = parse_sweep(data, path.parent, name=path.stem, source=str(path.resolve()))
-        except ValueError as err:
-            raise ValueError(f"sweep file {str(path)!r}: {err}") from None
-        console.print(
-            f"sweep '{spec.name}': {spec.n_trials} trials "
-            f"({len(spec.seeds)} seeds x {len(spec.hyperparam_combos())} "
-            f"hyperparameter sets x {len(spec.env_configs)} env settings), "
-            f"{spec.cpus_per_trial:g} CPU each, max_failures {spec.max_failures}"
-        )
-        summary = run_sweep(
-            spec, args.out, address=args.address, num_cpus=args.num_cpus, verbose=verbose, command=command
-        )
+    summary = _resume(args, command) if args.resume else _start(args, command, console)
     exp = Path(summary["experiment_path"])
     console.print(sweep_table(summary))
     for t in summary["trials"]:
