@@ -98,7 +98,7 @@ def test_sweep_file_errors(tmp_path):
     bad("nominal plant", env_settings={"heavy": {"plant": {"eps": 0.06}}})
     bad("env_settings.x", env_settings={"x": {"target": {"kind": "nope"}}})
     bad("unknown hyperparameter", grid={"colour": [1, 2]})
-    bad("baselines", benchmark={"suite": "quick", "baselines": ["oracle"]})
+    bad("baselines", benchmark={"suite": "quick", "baselines": ["no_such_policy"]})  # "oracle" is one now
     bad("max_failures", failure={"max_failures": "often"})
     with pytest.raises(ValueError, match="cannot read"):
         load_sweep(tmp_path / "missing.yaml")
