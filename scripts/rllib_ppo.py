@@ -60,7 +60,7 @@ def build_config(
     if tiny:
         env_config = {
             "max_episode_steps": 16,
-            "target": {"min_hold": 4, "n_changes": 2},
+            "target": {"min_hold": 4, "max_hold": 8},
             **(env_config or {}),
         }
         batch, minibatch, epochs, hidden = 64, 32, 1, [16, 16]
