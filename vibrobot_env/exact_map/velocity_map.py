@@ -33,7 +33,12 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from vibrobot_env.controls import Controls
-from vibrobot_env.exact_map.file_format import invalid_map_file, read_map_file, write_map_file
+from vibrobot_env.exact_map.file_format import (
+    FILE_ARRAYS,
+    invalid_map_file,
+    read_map_file,
+    write_map_file,
+)
 from vibrobot_env.exact_map.identity import SIGNS
 from vibrobot_env.params import VibroParams, check_detuning_sign
 
@@ -43,21 +48,12 @@ TWO_PI = 2.0 * math.pi
 
 #: VelocityMap field -> array name in the file, where they differ.
 _FILE_NAMES = {"phi0_grid": "phi0", "velocity_grid": "velocity", "amplitude_grid": "amplitude"}
-#: The array fields of VelocityMap, in the order of the file format.
-_ARRAY_FIELDS = (
-    "phi0_grid",
-    "velocity_grid",
-    "amplitude_grid",
-    "settle_time",
-    "converge_time",
-    "converged",
-    "residual",
-    "tolerance",
-    "unique",
-    "velocity_alt",
-    "converged_alt",
-    "stuck_fraction",
-    "switches_per_period",
+#: The array fields of VelocityMap, in the order of the file format (its per-point arrays,
+#: renamed where the field name differs; ``signs`` and ``meta`` are not per-point arrays).
+_ARRAY_FIELDS = tuple(
+    {file: name for name, file in _FILE_NAMES.items()}.get(array, array)
+    for array in FILE_ARRAYS
+    if array not in ("signs", "meta")
 )
 
 
