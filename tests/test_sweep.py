@@ -18,21 +18,10 @@ pytest.importorskip("ray")
 import yaml
 
 from agents.distributed.sweep import SweepSpec, load_sweep, parse_sweep, summarize
+from tests.tiny_training import tiny_ppo
 
 ROOT = Path(__file__).resolve().parents[1]
-TINY_HP = {
-    "n_envs": 2,
-    "n_timesteps": 128,
-    "policy": "MlpPolicy",
-    "n_steps": 32,
-    "batch_size": 32,
-    "n_epochs": 1,
-    "gamma": 0.9,
-    "learning_rate": "lin_3e-4",
-    "normalize": "dict(norm_obs=True, norm_reward=False)",
-    "policy_kwargs": "dict(net_arch=[8, 8], activation_fn=nn.Tanh)",
-    "env_kwargs": {"config": {"max_episode_steps": 16, "target": {"min_hold": 4, "max_hold": 8}}},
-}
+TINY_HP = tiny_ppo(policy_kwargs="dict(net_arch=[8, 8], activation_fn=nn.Tanh)")
 TINY_SUITE = {
     "name": "tiny",
     "groups": [

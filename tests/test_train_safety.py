@@ -22,22 +22,11 @@ from agents.rl.hyperparams import parse_hyperparams
 from agents.rl.model_files import META_NAME, read_metadata, vecnormalize_path
 from agents.rl.policy import PPOPolicy
 from agents.rl.training import train
+from tests.tiny_training import tiny_ppo
 
 ROOT = Path(__file__).resolve().parents[1]
 ENV_ID = "vibrobot_env/VibroBot-v1"
-TINY = {
-    "n_envs": 2,
-    "n_timesteps": 128,
-    "policy": "MlpPolicy",
-    "n_steps": 32,
-    "batch_size": 32,
-    "n_epochs": 1,
-    "gamma": 0.9,
-    "learning_rate": "lin_3e-4",
-    "normalize": "dict(norm_obs=True, norm_reward=False)",
-    "policy_kwargs": "dict(net_arch=[16, 16], activation_fn=nn.Tanh)",
-    "env_kwargs": {"config": {"max_episode_steps": 16, "target": {"min_hold": 4, "max_hold": 8}}},
-}
+TINY = tiny_ppo()
 QUIET = {"progress_bar": False, "tensorboard": False, "references": False, "n_eval_episodes": 2}
 
 

@@ -1,0 +1,26 @@
+"""The tiny PPO settings the training, resume-safety and sweep tests share (zoo format)."""
+
+from __future__ import annotations
+
+import copy
+
+#: Two envs, 128 timesteps, a 16-16 network, 16-step episodes: seconds, not minutes.
+_TINY_PPO = {
+    "n_envs": 2,
+    "n_timesteps": 128,
+    "policy": "MlpPolicy",
+    "n_steps": 32,
+    "batch_size": 32,
+    "n_epochs": 1,
+    "gamma": 0.9,
+    "learning_rate": "lin_3e-4",
+    "normalize": "dict(norm_obs=True, norm_reward=False)",
+    "policy_kwargs": "dict(net_arch=[16, 16], activation_fn=nn.Tanh)",
+    "env_kwargs": {"config": {"max_episode_steps": 16, "target": {"min_hold": 4, "max_hold": 8}}},
+}
+
+
+def tiny_ppo(**changes) -> dict:
+    """A fresh (deep) copy of the tiny settings with ``changes``: each test module owns its
+    copy, so nothing one module's code does to it reaches another's."""
+    return {**copy.deepcopy(_TINY_PPO), **changes}
