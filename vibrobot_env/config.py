@@ -205,14 +205,7 @@ def make_config(
     ``plant.eps ... delta`` (and, in v1, the envelope from the spring's lengths in metres)
     show the values the env uses.
     """
-    if isinstance(overrides, str | os.PathLike):
-        overrides = load_overrides(overrides, version=version)
-    elif overrides is not None and not isinstance(overrides, dict):
-        raise ValueError(
-            "config must be a mapping, a YAML file path or a packaged config name, "
-            f"got {type(overrides).__name__} {overrides!r}"
-        )
-    overrides = overrides or {}
+    overrides = as_overrides(overrides, version)
     asked = overrides.get("version")
     if asked is not None and version is not None and asked != version:
         raise ValueError(
@@ -229,6 +222,21 @@ def make_config(
     _resolve_physical(cfg, overrides)
     validate_config(cfg)
     return cfg
+
+
+def as_overrides(
+    config: dict[str, Any] | str | os.PathLike[str] | None, version: int | None = None
+) -> dict[str, Any]:
+    """The overrides a ``config`` argument stands for: the mapping itself, or the overrides of
+    the YAML file or packaged config it names (:func:`load_overrides`); None is no overrides."""
+    if isinstance(config, str | os.PathLike):
+        return load_overrides(config, version=version)
+    if config is not None and not isinstance(config, dict):
+        raise ValueError(
+            "config must be a mapping, a YAML file path or a packaged config name, "
+            f"got {type(config).__name__} {config!r}"
+        )
+    return config or {}
 
 
 def _resolve_physical(cfg: dict[str, Any], overrides: dict[str, Any]) -> None:

@@ -105,9 +105,9 @@ class VibroBotVectorEnv(VectorEnv):
 def _with_horizon(config: Any, max_episode_steps: int, version: int) -> dict[str, Any]:
     """``config`` with the episode length gym.make_vec asks for; a config that sets another
     one explicitly is refused."""
-    from vibrobot_env.config import load_overrides
+    from vibrobot_env.config import as_overrides
 
-    overrides = dict(load_overrides(config, version=version) if isinstance(config, str) else (config or {}))
+    overrides = dict(as_overrides(config, version))
     asked = overrides.get("max_episode_steps")
     if asked is not None and asked != max_episode_steps:
         raise ValueError(

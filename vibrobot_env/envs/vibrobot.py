@@ -267,11 +267,10 @@ class VibroBotEnv(gym.Env):
 def _refuse_own_horizon(config: Any, version: int) -> None:
     """VibroBot-v1's single env has no horizon of its own: refuse a config
     ``max_episode_steps`` that would disagree with gym.make's TimeLimit."""
-    from vibrobot_env.config import load_overrides
+    from vibrobot_env.config import as_overrides
     from vibrobot_env.registration import MAX_EPISODE_STEPS
 
-    overrides = load_overrides(config, version=version) if isinstance(config, str) else config
-    asked = (overrides or {}).get("max_episode_steps", MAX_EPISODE_STEPS)
+    asked = as_overrides(config, version).get("max_episode_steps", MAX_EPISODE_STEPS)
     if asked != MAX_EPISODE_STEPS:
         raise ValueError(
             f"config key 'max_episode_steps' = {asked!r}: the episode length of "
