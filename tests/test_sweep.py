@@ -106,7 +106,7 @@ def test_grid_and_env_settings_expand(tmp_path):
     assert spec.env_configs["b"]["observation_noise"]["velocity"] == 0.02
     assert spec.env_configs["a"]["max_episode_steps"] == 16  # the entry's env_kwargs
     hp = spec.hyperparams_for({"gamma": 0.95, "n_epochs": 2}, "b")
-    assert hp.ppo_kwargs["gamma"] == 0.95 and hp.ppo_kwargs["n_epochs"] == 2
+    assert hp.algo_kwargs["gamma"] == 0.95 and hp.algo_kwargs["n_epochs"] == 2
     assert hp.env_config["observation_noise"]["velocity"] == 0.02
 
 

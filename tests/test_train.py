@@ -72,15 +72,15 @@ def test_shipped_hyperparameter_files_parse():
     assert files
     for f in files:
         hp = load_hyperparams(f)
-        assert hp.n_envs >= 1 and hp.n_timesteps >= 1 and "policy_kwargs" in hp.ppo_kwargs
+        assert hp.n_envs >= 1 and hp.n_timesteps >= 1 and "policy_kwargs" in hp.algo_kwargs
 
 
 def test_zoo_format_details():
     hp = tiny_hp()
     assert hp.normalize["norm_obs"] is True and hp.normalize["norm_reward"] is False
-    assert callable(hp.ppo_kwargs["learning_rate"])
-    assert hp.ppo_kwargs["learning_rate"](0.5) == pytest.approx(1.5e-4)
-    assert hp.ppo_kwargs["policy_kwargs"]["net_arch"] == [16, 16]
+    assert callable(hp.algo_kwargs["learning_rate"])
+    assert hp.algo_kwargs["learning_rate"](0.5) == pytest.approx(1.5e-4)
+    assert hp.algo_kwargs["policy_kwargs"]["net_arch"] == [16, 16]
     assert hp.env_config["max_episode_steps"] == 16
     with pytest.raises(ValueError, match="colour"):
         parse_hyperparams({**TINY, "colour": 1})

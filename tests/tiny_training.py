@@ -24,3 +24,26 @@ def tiny_ppo(**changes) -> dict:
     """A fresh (deep) copy of the tiny settings with ``changes``: each test module owns its
     copy, so nothing one module's code does to it reaches another's."""
     return {**copy.deepcopy(_TINY_PPO), **changes}
+
+
+#: Tiny SAC: two envs, 192 timesteps, learning from step 64, one gradient step per call.
+_TINY_SAC = {
+    "n_envs": 2,
+    "n_timesteps": 192,
+    "policy": "MlpPolicy",
+    "learning_rate": 1e-3,
+    "buffer_size": 1000,
+    "learning_starts": 64,
+    "batch_size": 32,
+    "gamma": 0.9,
+    "train_freq": 1,
+    "gradient_steps": 1,
+    "normalize": "dict(norm_obs=True, norm_reward=False)",
+    "policy_kwargs": "dict(net_arch=[16, 16])",
+    "env_kwargs": {"config": {"max_episode_steps": 16, "target": {"min_hold": 4, "max_hold": 8}}},
+}
+
+
+def tiny_sac(**changes) -> dict:
+    """A fresh (deep) copy of the tiny SAC settings with ``changes``."""
+    return {**copy.deepcopy(_TINY_SAC), **changes}

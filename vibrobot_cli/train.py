@@ -1,14 +1,16 @@
-"""``vibrobot train``: PPO on VibroBot-v1 from a zoo-style hyperparameter file.
+"""``vibrobot train``: PPO, SAC, ... on VibroBot-v1 from a zoo-style hyperparameter file.
 
-Example (the command behind agents/pretrained/)::
+Examples::
 
     vibrobot train --hyperparams vibrobot --seed 0 --out runs/ppo
+    vibrobot train --algo sac --hyperparams vibrobot --seed 0 --out runs/sac
 
-(``vibrobot``: agents/configs/ppo/vibrobot.yaml, shipped with the package; any file path works
-too.)  See :mod:`agents.rl.hyperparams` for the file format and :mod:`agents.rl.training` for
-the files written.  A non-empty ``--out`` is refused unless ``--resume`` (continue that run:
-its best model, evaluation history and wall time are kept) or ``--overwrite``.  Ctrl-C or
-SIGTERM saves ``interrupted.zip`` and exits with status 130.
+(``vibrobot``: agents/configs/<algo>/vibrobot.yaml, shipped with the package; any file path
+works too, with ``--algo`` naming its algorithm as in rl-zoo, default: the file's folder name
+if it is an algorithm's, else ppo.)  See :mod:`agents.rl.hyperparams` for the file format and
+:mod:`agents.rl.training` for the files written.  A non-empty ``--out`` is refused unless
+``--resume`` (continue that run: its best model, evaluation history and wall time are kept) or
+``--overwrite``.  Ctrl-C or SIGTERM saves ``interrupted.zip`` and exits with status 130.
 """
 
 from __future__ import annotations
@@ -20,14 +22,22 @@ import sys
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
-        "train", help="train PPO (stable-baselines3) on the exact env", description=__doc__.splitlines()[0]
+        "train",
+        help="train PPO, SAC, ... (stable-baselines3) on the exact env",
+        description=__doc__.splitlines()[0],
+    )
+    p.add_argument(
+        "--algo",
+        default=None,
+        help="ppo, sac, td3 or tqc (agents/rl/algorithms.py; default: the hyperparameter file's "
+        "folder name if it is one of these, else ppo)",
     )
     p.add_argument(
         "--hyperparams",
         "-c",
         default="vibrobot",
-        help="rl-zoo style YAML, or the name of a packaged one (vibrobot, "
-        "vibrobot_no_penalty; default: vibrobot = agents/configs/ppo/vibrobot.yaml)",
+        help="rl-zoo style YAML, or the name of a packaged one in agents/configs/<algo>/ (ppo: "
+        "vibrobot, vibrobot_memory, vibrobot_no_penalty; sac: vibrobot; default: vibrobot)",
     )
     p.add_argument(
         "--env-id", default="vibrobot_env/VibroBot-v1", help="entry of the hyperparameter file to use"
@@ -87,7 +97,7 @@ def run(args: argparse.Namespace) -> int:
     from vibrobot_env.config import load_config
 
     env_config = load_config(args.env_config) if args.env_config else None
-    hp = load_hyperparams(args.hyperparams, env_id=args.env_id, env_config=env_config)
+    hp = load_hyperparams(args.hyperparams, env_id=args.env_id, env_config=env_config, algo=args.algo)
     command = (
         "vibrobot " + " ".join(shlex.quote(a) for a in sys.argv[1:])
         if sys.argv and sys.argv[0].endswith("vibrobot")
@@ -103,7 +113,7 @@ def run(args: argparse.Namespace) -> int:
                 f"--{name.replace('_', '-')} must be >= 0 (0: never), got {getattr(args, name):g}"
             )
     print(
-        f"training PPO: {hp.n_envs} envs, {total or hp.n_timesteps} timesteps, seed "
+        f"training {hp.algo.upper()}: {hp.n_envs} envs, {total or hp.n_timesteps} timesteps, seed "
         f"{args.seed}, output {args.out}"
     )
     if args.resume and args.overwrite:

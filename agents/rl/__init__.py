@@ -25,7 +25,7 @@ from agents.rl.model_files import (
     save_model,
     vecnormalize_path,
 )
-from agents.rl.policy import PPOPolicy
+from agents.rl.policy import PPOPolicy, SB3Policy
 from agents.rl.training import TrainResult, train
 
 __all__ = [
@@ -33,6 +33,7 @@ __all__ = [
     "MODEL_FORMAT_VERSION",
     "Hyperparams",
     "PPOPolicy",
+    "SB3Policy",
     "TrainResult",
     "build_metadata",
     "check_compatible",

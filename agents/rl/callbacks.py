@@ -14,13 +14,26 @@ from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback,
 from agents.evaluation.scenarios import EVAL_SEED
 from agents.rl.model_files import checkpoint_files
 
-__all__ = ["CheckpointReportCallback", "MetaCheckpointCallback", "SaveBestCallback", "SeededEvalCallback"]
+#: The columns of ``eval_log.csv``.
+EVAL_LOG_COLUMNS = ("timesteps", "wall_time_s", "mean_reward", "std_reward", "mean_abs_error", "terminated")
+
+__all__ = [
+    "EVAL_LOG_COLUMNS",
+    "CheckpointReportCallback",
+    "MetaCheckpointCallback",
+    "SaveBestCallback",
+    "SeededEvalCallback",
+]
 
 
 class SeededEvalCallback(EvalCallback):
     """EvalCallback that reseeds the eval env before every evaluation (the same held-out
-    episodes each time) and logs ``eval_log.csv``: timesteps, wall time, mean reward and
-    the mean absolute tracking error normalised by v_top (``-reward / length``).
+    episodes each time) and logs ``eval_log.csv``: timesteps, wall time, mean reward, the
+    benchmark's metric -- the mean over episodes of each episode's mean ``|v - r| / v_top``,
+    measured from the steps' ``info`` (``mean_velocity``, ``target``), so it is right whatever
+    the reward (VibroBot-v1's reward is the improvement over standing still, not ``-|v - r|``)
+    -- and the number of episodes that ended at the envelope (``terminated``).  A terminated
+    episode's error is over the steps it ran.  ``v_top`` is the velocity scale.
 
     ``history`` (an :class:`agents.rl.run_folder.RunHistory`, when resuming) continues the
     evaluation history (``evaluations.npz`` keeps the earlier evaluations) and the best score
@@ -35,9 +48,15 @@ class SeededEvalCallback(EvalCallback):
         csv_path: str | None = None,
         t_start: float | None = None,
         history: Any = None,
+        v_top: float = 1.0,
         **kwargs: Any,
     ):
         super().__init__(*args, **kwargs)
+        self.v_top = float(v_top)
+        self._error_sums: dict[int, float] = {}
+        self._step_counts: dict[int, int] = {}
+        self._episode_errors: list[float] = []
+        self._terminated = 0
         self.eval_seed = eval_seed
         self.csv_path = csv_path
         self.t_start = time.perf_counter() if t_start is None else t_start
@@ -47,26 +66,39 @@ class SeededEvalCallback(EvalCallback):
             self.evaluations_length = [list(n) for n in history.ep_lengths]
             self.best_mean_reward = float(history.best_mean_reward)
 
+    def _log_success_callback(self, locals_: dict[str, Any], globals_: dict[str, Any]) -> None:
+        """Called by ``evaluate_policy`` for every counted step of copy ``locals_["i"]``."""
+        super()._log_success_callback(locals_, globals_)
+        i, info = int(locals_["i"]), locals_["info"]
+        self._error_sums[i] = self._error_sums.get(i, 0.0) + abs(info["mean_velocity"] - info["target"])
+        self._step_counts[i] = self._step_counts.get(i, 0) + 1
+        if locals_["done"]:
+            self._episode_errors.append(self._error_sums[i] / self._step_counts[i] / self.v_top)
+            self._terminated += int(info.get("terminal_event", 0) != 0)
+            self._error_sums[i], self._step_counts[i] = 0.0, 0
+
     def _on_step(self) -> bool:
         due = self.eval_freq > 0 and self.n_calls % self.eval_freq == 0
         if due:
             self.eval_env.seed(self.eval_seed)
+            self._error_sums, self._step_counts, self._episode_errors = {}, {}, []
+            self._terminated = 0
         ok = super()._on_step()
         if due and self.csv_path and self.evaluations_results:
             rewards = np.asarray(self.evaluations_results[-1], dtype=float)
-            lengths = np.asarray(self.evaluations_length[-1], dtype=float)
             new = not Path(self.csv_path).exists()
             with open(self.csv_path, "a", newline="") as fh:
                 w = csv.writer(fh)
                 if new:
-                    w.writerow(["timesteps", "wall_time_s", "mean_reward", "std_reward", "mean_abs_error"])
+                    w.writerow(EVAL_LOG_COLUMNS)
                 w.writerow(
                     [
                         self.num_timesteps,
                         f"{time.perf_counter() - self.t_start:.2f}",
                         f"{rewards.mean():.6f}",
                         f"{rewards.std():.6f}",
-                        f"{float(np.mean(-rewards / lengths)):.6f}",
+                        f"{float(np.mean(self._episode_errors)):.6f}",
+                        self._terminated,
                     ]
                 )
         return ok

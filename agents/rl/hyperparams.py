@@ -1,9 +1,10 @@
-"""rl-baselines3-zoo hyperparameter files for PPO on VibroBot-v1.
+"""rl-baselines3-zoo hyperparameter files for the SB3 algorithms on VibroBot-v1.
 
 Hyperparameter files
 --------------------
-``agents/configs/ppo/*.yaml`` use rl-baselines3-zoo's format: a top-level key per env id (here
-``vibrobot_env/VibroBot-v1``) mapping to::
+``agents/configs/<algo>/*.yaml`` (``ppo``, ``sac``, ...; :mod:`agents.rl.algorithms`) use
+rl-baselines3-zoo's format: a top-level key per env id (here ``vibrobot_env/VibroBot-v1``)
+mapping to::
 
     n_envs: 16                  # copies of the SB3 adapter (agents.rl.sb3_vec_env), no subprocesses
     n_timesteps: !!float 1e6
@@ -16,14 +17,22 @@ Hyperparameter files
       config: domain_randomized #   the env's `config`: a mapping of overrides, a YAML path
                                 #   (relative to the working directory) or the name of a
                                 #   config in vibrobot_env/configs/ (vibrobot_env.config.make_config)
-    # every other key is a PPO constructor argument: n_steps, batch_size, gamma, gae_lambda,
-    # n_epochs, ent_coef, vf_coef, max_grad_norm, target_kl, use_sde, ...
+    # every other key is a constructor argument of the algorithm: for PPO n_steps,
+    # batch_size, gamma, gae_lambda, n_epochs, ent_coef, ...; for SAC buffer_size,
+    # learning_starts, batch_size, train_freq, gradient_steps, tau, ent_coef, ...
+
+As in the zoo, the file does not name its algorithm: the zoo takes ``--algo``, and so do
+``vibrobot train --algo`` and the ``algo`` of a sweep's ``algorithms`` entry.  Without it the
+algorithm is the name of the file's folder when that is an algorithm's name
+(``agents/configs/sac/vibrobot.yaml`` is SAC), else PPO.
 
 The same file trains unchanged in rl-baselines3-zoo, which passes ``env_kwargs`` to
 ``gym.make`` as they are::
 
     python -m rl_zoo3.train --algo ppo --env vibrobot_env/VibroBot-v0 \
         --gym-packages vibrobot_env -conf agents/configs/ppo/vibrobot.yaml
+    python -m rl_zoo3.train --algo sac --env vibrobot_env/VibroBot-v1 \
+        --gym-packages vibrobot_env -conf agents/configs/sac/vibrobot.yaml
 
 so ``vibrobot train`` reads only what the zoo reads, the same way: ``env_kwargs`` may hold
 only ``config``; the former ``env_kwargs.config_file`` (which only ``vibrobot train``
@@ -40,8 +49,10 @@ from __future__ import annotations
 import inspect
 import os
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
+from agents.rl.algorithms import ALGORITHMS, algorithm, algorithm_class
 from vibrobot_env.config import make_config
 from vibrobot_env.files import find_file, read_yaml
 from vibrobot_env.registration import ENV_ID
@@ -50,12 +61,13 @@ __all__ = [
     "UNSUPPORTED_ZOO_KEYS",
     "ZOO_KEYS",
     "Hyperparams",
+    "algorithm_of_file",
     "env_config_of",
     "load_hyperparams",
     "parse_hyperparams",
 ]
 
-#: Keys of a zoo hyperparameter entry that are not PPO constructor arguments.
+#: Keys of a zoo hyperparameter entry that are not constructor arguments of the algorithm.
 ZOO_KEYS = ("n_envs", "n_timesteps", "policy", "normalize", "env_kwargs", "policy_kwargs")
 #: Zoo keys that exist but are not supported here (raise instead of being ignored).
 UNSUPPORTED_ZOO_KEYS = ("env_wrapper", "frame_stack", "callback", "vec_env_wrapper", "eval_env_kwargs")
@@ -123,34 +135,49 @@ def env_config_of(env_kwargs: Any) -> dict[str, Any]:
 
 @dataclass
 class Hyperparams:
-    """A parsed zoo entry; ``ppo_kwargs`` go to the PPO constructor."""
+    """A parsed zoo entry; ``algo_kwargs`` go to the constructor of ``algo``
+    (:mod:`agents.rl.algorithms`)."""
 
     n_envs: int
     n_timesteps: int
     policy: str
     normalize: dict[str, Any] | None
     env_config: dict[str, Any]
-    ppo_kwargs: dict[str, Any]
+    algo_kwargs: dict[str, Any]
     raw: dict[str, Any] = field(default_factory=dict)
     source: str = ""
+    algo: str = "ppo"
+
+
+def algorithm_of_file(path: str | os.PathLike[str]) -> str:
+    """The algorithm a hyperparameter file is for when none is named: its folder's name if
+    that is an algorithm's (``configs/sac/x.yaml`` -> ``sac``), else ``ppo``."""
+    folder = Path(path).parent.name.lower()
+    return folder if folder in ALGORITHMS else "ppo"
 
 
 def load_hyperparams(
-    path: str | os.PathLike[str], env_id: str = ENV_ID, env_config: dict[str, Any] | None = None
+    path: str | os.PathLike[str],
+    env_id: str = ENV_ID,
+    env_config: dict[str, Any] | None = None,
+    algo: str | None = None,
 ) -> Hyperparams:
     """Read a zoo-style YAML file and parse the entry for ``env_id``.  ``path`` is a file
-    path or the name of a file shipped in ``agents/configs/ppo/`` (``vibrobot``,
-    ``vibrobot_no_penalty``).
+    path or the name of a file shipped in ``agents/configs/<algo>/`` (for PPO ``vibrobot``,
+    ``vibrobot_memory``, ``vibrobot_no_penalty``; for SAC ``vibrobot``).
 
+    ``algo`` names the algorithm (default: :func:`algorithm_of_file`, PPO for a name).
     ``env_config`` (already-merged overrides, e.g. from ``--env-config``) replaces the file's
     ``env_kwargs``.
     """
-    path = find_file(path, "agents", "configs/ppo")
+    folder = "configs/" + algorithm("ppo" if algo is None else algo).name
+    path = find_file(path, "agents", folder)
     data = read_yaml(path, "hyperparameter file")
     if not isinstance(data, dict) or env_id not in data:
         keys = list(data) if isinstance(data, dict) else []
         raise ValueError(f"hyperparameter file {str(path)!r} has no entry {env_id!r} (found {keys})")
-    return parse_hyperparams(data[env_id], env_config=env_config, source=str(path))
+    chosen = algorithm_of_file(path) if algo is None else algo
+    return parse_hyperparams(data[env_id], env_config=env_config, source=str(path), algo=chosen)
 
 
 def parse_hyperparams(
@@ -158,12 +185,13 @@ def parse_hyperparams(
     base_dir: str | os.PathLike[str] = ".",
     env_config: dict[str, Any] | None = None,
     source: str = "",
+    algo: str = "ppo",
 ) -> Hyperparams:
-    """Parse one zoo entry (see the module docstring).  ``base_dir`` is unused: paths in
-    ``env_kwargs.config`` are relative to the working directory, as in ``gym.make`` and
-    rl-zoo (the argument is kept for callers that pass it)."""
-    from stable_baselines3 import PPO
-
+    """Parse one zoo entry for the algorithm ``algo`` (see the module docstring).
+    ``base_dir`` is unused: paths in ``env_kwargs.config`` are relative to the working
+    directory, as in ``gym.make`` and rl-zoo (the argument is kept for callers that pass it)."""
+    spec = algorithm(algo)
+    cls = algorithm_class(spec.name)
     if not isinstance(entry, dict):
         raise ValueError(f"hyperparameter entry must be a mapping, got {entry!r}")
     bad = [k for k in entry if k in UNSUPPORTED_ZOO_KEYS]
@@ -172,10 +200,10 @@ def parse_hyperparams(
     if "normalize_kwargs" in entry:
         raise ValueError(
             "hyperparameter key 'normalize_kwargs' is not an rl-zoo key (the zoo "
-            "would pass it to PPO); give the VecNormalize arguments in normalize, "
+            f"would pass it to {cls.__name__}); give the VecNormalize arguments in normalize, "
             'e.g. normalize: "dict(norm_obs=True, norm_reward=False)"'
         )
-    allowed = set(inspect.signature(PPO.__init__).parameters) - {
+    allowed = set(inspect.signature(cls.__init__).parameters) - {
         "self",
         "env",
         "policy",
@@ -188,7 +216,7 @@ def parse_hyperparams(
     unknown = [k for k in entry if k not in ZOO_KEYS and k not in allowed]
     if unknown:
         raise ValueError(
-            f"unknown hyperparameter key(s) {unknown}; PPO accepts "
+            f"unknown hyperparameter key(s) {unknown}; {cls.__name__} accepts "
             f"{sorted(allowed)} plus the zoo keys {list(ZOO_KEYS)}"
         )
     try:
@@ -213,27 +241,33 @@ def parse_hyperparams(
         env_config = env_config_of(entry.get("env_kwargs"))
     else:
         env_config = make_config(env_config)
-    ppo_kwargs = {k: v for k, v in entry.items() if k not in ZOO_KEYS}
-    for key in ("learning_rate", "clip_range", "clip_range_vf"):
-        if key in ppo_kwargs:
-            ppo_kwargs[key] = _schedule(ppo_kwargs[key], key)
-    for key in ("batch_size", "n_steps", "n_epochs"):
-        if key in ppo_kwargs:
-            ppo_kwargs[key] = int(ppo_kwargs[key])
+    algo_kwargs = {k: v for k, v in entry.items() if k not in ZOO_KEYS}
+    for key in spec.schedules:
+        if key in algo_kwargs:
+            algo_kwargs[key] = _schedule(algo_kwargs[key], key)
+    for key in spec.integers:
+        if key in algo_kwargs:
+            try:
+                algo_kwargs[key] = int(float(algo_kwargs[key]))
+            except (TypeError, ValueError):
+                raise ValueError(f"hyperparameter {key} must be a number, got {algo_kwargs[key]!r}") from None
+    if isinstance(algo_kwargs.get("train_freq"), list):  # zoo: [n, "step"] (YAML has no tuples)
+        algo_kwargs["train_freq"] = tuple(algo_kwargs["train_freq"])
     pk = entry.get("policy_kwargs")
     if isinstance(pk, str):
         pk = _eval_expr(pk, "policy_kwargs")
     if pk is not None:
         if not isinstance(pk, dict):
             raise ValueError(f"hyperparameter policy_kwargs must be a mapping, got {pk!r}")
-        ppo_kwargs["policy_kwargs"] = pk
+        algo_kwargs["policy_kwargs"] = pk
     return Hyperparams(
         n_envs=n_envs,
         n_timesteps=n_timesteps,
         policy=str(entry.get("policy", "MlpPolicy")),
         normalize=norm,
         env_config=env_config,
-        ppo_kwargs=ppo_kwargs,
+        algo_kwargs=algo_kwargs,
         raw=dict(entry),
         source=source,
+        algo=spec.name,
     )

@@ -1,4 +1,5 @@
-"""Saved PPO models: SB3's zip plus vibrobot metadata, and the checks made when loading one.
+"""Saved models (PPO, SAC, ...): SB3's zip plus vibrobot metadata, and the checks made when
+loading one.
 
 :func:`save_model` writes ``<stem>.zip`` (SB3's format) and adds a member
 ``vibrobot_meta.json`` to the archive: format version, observation layout (names, version,
@@ -13,7 +14,7 @@ No pickles are read: the normalisation statistics come from the JSON metadata
 ``<stem>_vecnormalize.pkl`` is still written beside the model for SB3 users
 (``VecNormalize.load``), but nothing in this project reads it; a pickle runs code when it is
 loaded.  The SB3 zip itself holds cloudpickled objects (the policy class, the spaces, the
-schedules), which ``PPO.load`` unpickles, as in SB3: a model zip is only as trustworthy as its
+schedules), which ``PPO.load`` / ``SAC.load`` unpickle, as in SB3: a model zip is only as trustworthy as its
 source (see "Trust model" in agents/README.md).
 """
 
@@ -51,6 +52,7 @@ __all__ = [
     "load_vecnormalize",
     "normalization_from_metadata",
     "read_metadata",
+    "replay_buffer_path",
     "save_model",
     "vecnormalize_from_metadata",
     "vecnormalize_path",
@@ -58,7 +60,10 @@ __all__ = [
 ]
 
 META_NAME = "vibrobot_meta.json"
-MODEL_FORMAT = "vibrobot-ppo"
+MODEL_FORMAT = "vibrobot-sb3"
+#: Formats this library reads: the current one, and the PPO-only format of earlier models
+#: (identical but for its name).
+READ_FORMATS = (MODEL_FORMAT, "vibrobot-ppo")
 MODEL_FORMAT_VERSION = 1
 #: Relative tolerance on v_top between the training env and the env a model is used on.
 V_TOP_RTOL = 1e-3
@@ -69,6 +74,13 @@ def vecnormalize_path(model_path: str | os.PathLike[str]) -> Path:
     p = Path(model_path)
     stem = p.name[:-4] if p.name.endswith(".zip") else p.name
     return p.with_name(f"{stem}_vecnormalize.pkl")
+
+
+def replay_buffer_path(model_path: str | os.PathLike[str]) -> Path:
+    """``<stem>_replay_buffer.pkl`` beside ``<stem>.zip`` (an off-policy checkpoint's buffer)."""
+    p = Path(model_path)
+    stem = p.name[:-4] if p.name.endswith(".zip") else p.name
+    return p.with_name(f"{stem}_replay_buffer.pkl")
 
 
 def zip_path(path: str | os.PathLike[str]) -> Path:
@@ -108,7 +120,7 @@ def build_metadata(
     meta: dict[str, Any] = {
         "format": MODEL_FORMAT,
         "format_version": MODEL_FORMAT_VERSION,
-        "algorithm": "PPO",
+        "algorithm": type(model).__name__,
         "env_id": ENV_ID,
         "obs_layout": list(OBS_LAYOUT),
         "obs_layout_version": OBS_LAYOUT_VERSION,
@@ -171,7 +183,7 @@ def save_model(model: Any, path: str | os.PathLike[str], meta: dict[str, Any], v
 
 def read_metadata(path: str | os.PathLike[str]) -> dict[str, Any]:
     """The vibrobot metadata of a saved model; ``ValueError`` if the file is missing, not a
-    zip, damaged, or not a vibrobot PPO model."""
+    zip, damaged, or not a vibrobot model."""
     zpath = Path(path)
     if not zpath.exists() and zip_path(zpath).exists():
         zpath = zip_path(zpath)
@@ -197,7 +209,7 @@ def read_metadata(path: str | os.PathLike[str]) -> dict[str, Any]:
         if "model file" in str(err):
             raise
         raise ValueError(f"model file {str(zpath)!r} is corrupt: {err}") from None
-    if not isinstance(meta, dict) or meta.get("format") != MODEL_FORMAT:
+    if not isinstance(meta, dict) or meta.get("format") not in READ_FORMATS:
         raise ValueError(f"model file {str(zpath)!r} is not a {MODEL_FORMAT} model")
     return meta
 
@@ -248,9 +260,9 @@ def load_model(
     v_top: float | None = None,
     **kwargs: Any,
 ):
-    """Load a PPO model saved by :func:`save_model` after checking its metadata; returns
-    ``(model, meta)``."""
-    from stable_baselines3 import PPO
+    """Load a model saved by :func:`save_model` (its class from the metadata's
+    ``algorithm``) after checking its metadata; returns ``(model, meta)``."""
+    from agents.rl.algorithms import algorithm_class
 
     zpath = Path(path)
     if not zpath.exists() and zip_path(zpath).exists():
@@ -258,7 +270,7 @@ def load_model(
     meta = read_metadata(zpath)
     check_compatible(meta, v_top, source=f"model file {str(zpath)!r}")
     try:
-        model = PPO.load(zpath, env=env, device=device, **kwargs)
+        model = algorithm_class(meta.get("algorithm", "PPO")).load(zpath, env=env, device=device, **kwargs)
     except (ValueError, KeyError, RuntimeError, zipfile.BadZipFile, pickle.UnpicklingError, EOFError) as err:
         raise ValueError(f"model file {str(zpath)!r} is corrupt or incompatible: {err}") from None
     if tuple(model.observation_space.shape) != (OBS_SIZE,):

@@ -1,4 +1,4 @@
-"""A saved PPO model behind the common ``predict`` interface: :class:`PPOPolicy`."""
+"""A saved SB3 model (PPO, SAC, ...) behind the common ``predict`` interface: :class:`SB3Policy`."""
 
 from __future__ import annotations
 
@@ -11,20 +11,22 @@ import numpy as np
 from agents.controllers.base import BasePolicy
 from agents.rl.model_files import load_model, normalization_from_metadata, read_metadata, zip_path
 
-__all__ = ["PPOPolicy"]
+__all__ = ["PPOPolicy", "SB3Policy"]
 
 
-class PPOPolicy(BasePolicy):
-    """A saved PPO model behind the common ``predict`` interface, with its VecNormalize
-    observation statistics applied, read from the model's JSON metadata
-    (:func:`agents.rl.model_files.normalization_from_metadata`); the ``*_vecnormalize.pkl``
-    beside the model is never read (a pickle runs code when it is loaded).
+class SB3Policy(BasePolicy):
+    """A saved model of any algorithm of :mod:`agents.rl.algorithms` behind the common
+    ``predict`` interface, with its VecNormalize observation statistics applied, read from
+    the model's JSON metadata (:func:`agents.rl.model_files.normalization_from_metadata`);
+    the ``*_vecnormalize.pkl`` beside the model is never read (a pickle runs code when it is
+    loaded).
 
-    ``PPOPolicy.load(path, v_top=env.engine.scales.velocity)`` also checks the velocity
-    normalisation.  Observations may be single (8,) or batched (N, 8).
+    ``SB3Policy.load(path, v_top=env.engine.scales.velocity)`` also checks the velocity
+    normalisation.  Observations may be single or batched, of the layout the model was
+    trained on.  :attr:`name` is the algorithm's name in lower case (``ppo``, ``sac``).
     """
 
-    name = "ppo"
+    name = "sb3"
 
     def __init__(
         self,
@@ -38,6 +40,7 @@ class PPOPolicy(BasePolicy):
     ):
         self.model = model
         self.meta = meta
+        self.name = str(meta.get("algorithm", "ppo")).lower()
         self.obs_mean = None if obs_mean is None else np.asarray(obs_mean, dtype=np.float64)
         self.obs_var = None if obs_var is None else np.asarray(obs_var, dtype=np.float64)
         self.clip_obs = float(clip_obs)
@@ -45,7 +48,7 @@ class PPOPolicy(BasePolicy):
         self.path = path
 
     @classmethod
-    def load(cls, path: str | os.PathLike[str], v_top: float | None = None, device: str = "cpu") -> PPOPolicy:
+    def load(cls, path: str | os.PathLike[str], v_top: float | None = None, device: str = "cpu") -> SB3Policy:
         zpath = zip_path(path) if not Path(path).exists() else Path(path)
         norm = normalization_from_metadata(read_metadata(zpath), source=f"model {str(zpath)!r}")
         model, meta = load_model(zpath, device=device, v_top=v_top)
@@ -66,4 +69,9 @@ class PPOPolicy(BasePolicy):
         return np.clip(actions, -1.0, 1.0), None
 
     def __repr__(self) -> str:
-        return f"PPOPolicy({self.path!r}, timesteps={self.meta.get('num_timesteps')})"
+        steps = self.meta.get("num_timesteps")
+        return f"{type(self).__name__}({self.path!r}, algorithm={self.name}, timesteps={steps})"
+
+
+#: The name the first build gave :class:`SB3Policy` (it loaded PPO models only).
+PPOPolicy = SB3Policy

@@ -104,6 +104,9 @@ def check_resume_settings(meta: dict[str, Any], hp: Any, source: str) -> None:
     the normalisation, the env config, and (when the checkpoint records them) the other
     hyperparameters except :data:`RESUMABLE_KEYS`."""
     problems = []
+    trained = str(meta.get("algorithm", "PPO")).lower()
+    if trained != getattr(hp, "algo", "ppo"):
+        problems.append(f"algorithm: the checkpoint is {trained}, the hyperparameters are {hp.algo}'s")
     ckpt_norm = meta.get("normalize")
     if (ckpt_norm is None) != (hp.normalize is None):
         if ckpt_norm is None:

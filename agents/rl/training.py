@@ -1,4 +1,5 @@
-"""PPO training on the batched SB3 adapter: :func:`train`, read top to bottom.
+"""Training (PPO, SAC, ...: :mod:`agents.rl.algorithms`) on the batched SB3 adapter:
+:func:`train`, read top to bottom.
 
 :func:`train` -- used by ``vibrobot train`` -- builds the SB3 adapter
 (:func:`agents.rl.sb3_vec_env.make_sb3_vec_env`, seeded ``seed + i``), optional VecNormalize,
@@ -11,7 +12,10 @@ statistics) first.  A run never loses earlier work (:mod:`agents.rl.run_folder`)
 non-empty output folder is refused unless resuming or ``overwrite=True``; a resumed run keeps
 the best score, the evaluation history and the wall time, and is refused if its settings
 contradict the checkpoint's.
-Seeding is deterministic: ``set_random_seed(seed)``, ``PPO(seed=seed)``, env copy ``i``
+An off-policy algorithm (SAC, TD3, TQC) also saves its replay buffer beside each checkpoint
+(``<stem>_replay_buffer.pkl``, SB3's pickle, read back only to resume from that checkpoint of
+this run), so a resumed run learns from the same buffer.
+Seeding is deterministic: ``set_random_seed(seed)``, ``<Algo>(seed=seed)``, env copy ``i``
 seeded ``seed + i`` (a resumed run reseeds its envs with ``seed + num_timesteps``, so it is
 reproducible from the checkpoint, though not bit-identical to an uninterrupted run).
 
@@ -43,6 +47,7 @@ from agents.rl.model_files import (
     check_compatible,
     load_model,
     read_metadata,
+    replay_buffer_path,
     save_model,
     vecnormalize_from_metadata,
 )
@@ -68,7 +73,7 @@ class TrainResult:
 
 @dataclass
 class TrainingEnvs:
-    """The envs of one training run: the SB3 adapter (``venv``), what PPO trains on
+    """The envs of one training run: the SB3 adapter (``venv``), what the algorithm trains on
     (``train_env``: the adapter or VecNormalize around it), the evaluation env (tracking error
     alone: ``eval_config`` has no control-change penalty) and the velocity/amplitude scales."""
 
@@ -102,7 +107,7 @@ def make_training_envs(
         if resume_meta is not None:
             vecnorm = vecnormalize_from_metadata(resume_meta, venv, source="checkpoint")
         else:
-            vecnorm = VecNormalize(venv, gamma=hp.ppo_kwargs.get("gamma", 0.99), **hp.normalize)
+            vecnorm = VecNormalize(venv, gamma=hp.algo_kwargs.get("gamma", 0.99), **hp.normalize)
         eval_env = VecNormalize(
             eval_env, training=False, norm_obs=vecnorm.norm_obs, norm_reward=False, clip_obs=vecnorm.clip_obs
         )
@@ -128,10 +133,11 @@ def make_callbacks(
     checkpoint_freq: int,
     t_start: float,
     history: RunHistory | None = None,
+    save_checkpoint: Any = None,
 ) -> list[Any]:
     """The evaluation (with best-model saving; continuing ``history`` when resuming) and
-    checkpoint callbacks; frequencies are in timesteps (0 disables), converted to calls of
-    the ``n_envs``-copy env."""
+    checkpoint callbacks (``save_checkpoint``, default ``save``); frequencies are in
+    timesteps (0 disables), converted to calls of the ``n_envs``-copy env."""
     from agents.rl.callbacks import MetaCheckpointCallback, SaveBestCallback, SeededEvalCallback
 
     callbacks: list[Any] = []
@@ -149,11 +155,14 @@ def make_callbacks(
                 t_start=t_start,
                 history=history,
                 warn=False,
+                v_top=envs.v_top,
             )
         )
     if checkpoint_freq > 0:
         callbacks.append(
-            MetaCheckpointCallback(save, max(1, checkpoint_freq // n_envs), str(out / "checkpoints"))
+            MetaCheckpointCallback(
+                save_checkpoint or save, max(1, checkpoint_freq // n_envs), str(out / "checkpoints")
+            )
         )
     return callbacks
 
@@ -176,7 +185,9 @@ def sigterm_as_interrupt():
         signal.signal(signal.SIGTERM, previous)
 
 
-def learn(model: Any, callbacks: list[Any], timesteps: int, progress_bar: bool, resumed: bool) -> bool:
+def learn(
+    model: Any, callbacks: list[Any], timesteps: int, progress_bar: bool, resumed: bool, log_name: str = "PPO"
+) -> bool:
     """``model.learn`` for ``timesteps`` more steps; True if it was interrupted (Ctrl-C or
     SIGTERM)."""
     from stable_baselines3.common.callbacks import CallbackList
@@ -188,11 +199,27 @@ def learn(model: Any, callbacks: list[Any], timesteps: int, progress_bar: bool, 
                 callback=CallbackList(callbacks),
                 progress_bar=progress_bar,
                 reset_num_timesteps=not resumed,
-                tb_log_name="PPO",
+                tb_log_name=log_name,
             )
     except KeyboardInterrupt:
         return True
     return False
+
+
+def load_replay_buffer(model: Any, checkpoint: str | os.PathLike[str]) -> None:
+    """Load the replay buffer saved beside ``checkpoint`` into the off-policy ``model``; a
+    warning says so when there is none (the run then refills an empty buffer)."""
+    import warnings
+
+    path = replay_buffer_path(checkpoint)
+    if path.exists():
+        model.load_replay_buffer(path)
+        return
+    warnings.warn(
+        f"resuming from {str(checkpoint)!r} without a replay buffer ({str(path)!r} is missing): "
+        "the off-policy learner starts again from an empty buffer",
+        stacklevel=3,
+    )
 
 
 def check_train_arguments(
@@ -230,7 +257,8 @@ def resume_point(resume: str | os.PathLike[str], hp: Hyperparams, total: int) ->
 def reference_levels(env_config: dict[str, Any], n: int) -> dict[str, float]:
     """Mean absolute tracking error of the model-based controllers on the eval episodes."""
     from agents.controllers import AveragedModelController, ExactMapController, FeedbackController
-    from agents.evaluation import Episode, rollout, tracking_metrics
+    from agents.evaluation.metrics import tracking_metrics
+    from agents.evaluation.rollout import Episode, rollout
     from vibrobot_env.envs import VibroBotEngine
 
     core = VibroBotEngine(1, env_config)
@@ -287,7 +315,7 @@ def train(
     command: str = "",
     overwrite: bool = False,
 ) -> TrainResult:
-    """Train (or resume) PPO on the SB3 adapter; see the module docstring.
+    """Train (or resume) ``hyperparams.algo`` on the SB3 adapter; see the module docstring.
 
     ``eval_freq`` and ``checkpoint_freq`` are in timesteps (0 disables); ``n_timesteps`` is
     the total budget, a resumed run's included.  ``out_dir`` must be empty or absent unless
@@ -299,8 +327,9 @@ def train(
     statistics this project reads are in the model's metadata).
     """
     import torch
-    from stable_baselines3 import PPO
     from stable_baselines3.common.utils import set_random_seed
+
+    from agents.rl.algorithms import algorithm, algorithm_class
 
     # 1. arguments, output folder, threads, seeds
     hp = hyperparams
@@ -319,17 +348,20 @@ def train(
     # 2. envs and model
     envs = make_training_envs(hp, seed + start_steps, n_eval_episodes, resume_meta)
     tb = str(out / "tb") if tensorboard else None
+    off_policy = algorithm(hp.algo).off_policy
     if resume is not None:
         model, _ = load_model(resume, env=envs.train_env, device=device, v_top=envs.v_top, tensorboard_log=tb)
+        if off_policy:
+            load_replay_buffer(model, resume)
     else:
-        model = PPO(
+        model = algorithm_class(hp.algo)(
             hp.policy,
             envs.train_env,
             seed=seed,
             device=device,
             verbose=verbose,
             tensorboard_log=tb,
-            **hp.ppo_kwargs,
+            **hp.algo_kwargs,
         )
     extra = {"hyperparams_file": hp.source, "hyperparams": hp.raw, "command": command}
     callbacks: list[Any] = []
@@ -345,13 +377,31 @@ def train(
         )
         return save_model(model, path, meta, envs.vecnorm)
 
+    def save_checkpoint(path: Path) -> Path:
+        saved = save(path)
+        if off_policy:
+            model.save_replay_buffer(replay_buffer_path(saved))
+        return saved
+
     # 3. callbacks, learning, the final model
     callbacks += make_callbacks(
-        envs, save, out, hp.n_envs, eval_freq, n_eval_episodes, checkpoint_freq, t_start, history
+        envs,
+        save,
+        out,
+        hp.n_envs,
+        eval_freq,
+        n_eval_episodes,
+        checkpoint_freq,
+        t_start,
+        history,
+        save_checkpoint,
     )
     callbacks += list(extra_callbacks or [])
     t_learn = time.perf_counter()
-    interrupted = learn(model, callbacks, total - start_steps, progress_bar, resumed=resume is not None)
+    resumed = resume is not None
+    interrupted = learn(
+        model, callbacks, total - start_steps, progress_bar, resumed, log_name=hp.algo.upper()
+    )
     learn_time = time.perf_counter() - t_learn
     final = save(out / ("interrupted" if interrupted else "final_model"))
 
@@ -360,6 +410,7 @@ def train(
     info: dict[str, Any] = {
         "command": command,
         "seed": seed,
+        "algorithm": hp.algo,
         "hyperparams_file": hp.source,
         "hyperparams": json_safe(hp.raw),
         "n_timesteps": total,
