@@ -13,7 +13,7 @@ RLLIB_STAMP := $(RLLIB_VENV)/.installed
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet "torch==2.13.0"
-	$(PY) -m pip install --quiet -e ".[train,plot,dev,ray,human]"
+	$(PY) -m pip install --quiet -e ".[train,plot,dev,ray,human,stats]"
 	touch $(STAMP)
 
 # torch first, from the local CPU wheel (else pip pulls a CUDA build); the package itself keeps

@@ -7,7 +7,8 @@
 * :mod:`~agents.evaluation.registry` -- the named policies (benchmark line-up, sweep baselines);
 * :mod:`~agents.evaluation.benchmark` -- :func:`run_benchmark` and the metric definitions;
 * :mod:`~agents.evaluation.schema` -- the results' JSON Schema, checked with ``jsonschema``;
-* :mod:`~agents.evaluation.report` -- the results table and the plots.
+* :mod:`~agents.evaluation.report` -- the results table and the plots;
+* :mod:`~agents.evaluation.statistics` -- rliable's IQM, bootstrap CIs, profiles and curves.
 
 The names of the former module ``agents.evaluation`` are re-exported here.
 """
