@@ -91,7 +91,7 @@ from pathlib import Path
 from typing import Any
 
 from agents.distributed.map_grid import check_num_cpus
-from agents.distributed.sweep_spec import SweepSpec, config_label, load_sweep, parse_sweep
+from agents.distributed.sweep_spec import SweepSpec, config_label, load_sweep, parse_sweep, trial_point
 from agents.distributed.sweep_summary import (
     SCHEMA_VERSION,
     plot_sweep,
@@ -123,8 +123,9 @@ BASELINES_FILE = "baselines.json"
 
 
 def _trial_dirname(trial: Any) -> str:
-    cfg = trial.config
-    return f"{trial.trial_id}_seed{cfg.get('seed')}_{cfg.get('env_setting')}"
+    point = trial_point(trial.config)
+    algorithm = f"{point['algorithm']}_" if point["algorithm"] else ""
+    return f"{trial.trial_id}_{algorithm}seed{point['seed']}_{point['env_setting']}"
 
 
 def _init_ray(address: str | None, num_cpus: int | None) -> None:
@@ -265,7 +266,7 @@ def _finish(
         failures[trial.trial_id] = int(getattr(trial, "num_failures", 0) or 0)
     trials = []
     for res in grid:
-        cfg = res.config or {}
+        point = trial_point(res.config or {})
         metrics = dict(res.metrics or {})
         trial_id = metrics.get("trial_id") or Path(res.path).name.split("_")[0]
         done = bool(metrics.get(DONE_KEY))
@@ -273,9 +274,10 @@ def _finish(
         trials.append(
             {
                 "trial_id": trial_id,
-                "seed": cfg.get("seed"),
-                "hyperparams": dict(cfg.get("hyperparams") or {}),
-                "env_setting": cfg.get("env_setting"),
+                "algorithm": point["algorithm"],
+                "seed": point["seed"],
+                "hyperparams": point["hyperparams"],
+                "env_setting": point["env_setting"],
                 "status": status,
                 "error": None if res.error is None else f"{type(res.error).__name__}: {res.error}",
                 "failures": failures.get(trial_id, 0),

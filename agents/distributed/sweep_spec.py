@@ -16,10 +16,12 @@ from typing import Any
 from agents.evaluation.registry import BASELINE_NAMES
 from vibrobot_env.files import deep_merge, find_file, read_yaml
 
-__all__ = ["SweepSpec", "config_label", "load_sweep", "parse_sweep", "read_sweep_file"]
+__all__ = ["SweepSpec", "config_label", "load_sweep", "parse_sweep", "read_sweep_file", "trial_point"]
 
 _TOP_KEYS = {
     "name",
+    "algorithms",
+    "results_dir",
     "hyperparams",
     "env_id",
     "n_timesteps",
@@ -35,6 +37,20 @@ _TRAIN_KEYS = {"eval_freq": 0, "n_eval_episodes": 8, "checkpoint_freq": 0, "thre
 _BENCH_KEYS = {"suite", "baselines"}
 _RESOURCE_KEYS = {"cpus_per_trial", "max_concurrent"}
 _FAILURE_KEYS = {"max_failures"}
+_ALGORITHM_KEYS = {"hyperparams", "algo", "seeds", "n_timesteps"}
+
+
+def trial_point(config: dict[str, Any]) -> dict[str, Any]:
+    """``{algorithm, seed, env_setting, hyperparams}`` of a trial's Tune config: a sweep with
+    ``algorithms`` draws ``run = {algorithm, seed}`` from one list (each algorithm has its own
+    seeds), a sweep without has a ``seed`` axis and no algorithm name (None)."""
+    run = config.get("run") or {}
+    return {
+        "algorithm": run.get("algorithm"),
+        "seed": run.get("seed", config.get("seed")),
+        "env_setting": config.get("env_setting"),
+        "hyperparams": dict(config.get("hyperparams") or {}),
+    }
 
 
 @dataclass
@@ -57,6 +73,8 @@ class SweepSpec:
     max_concurrent: int | None = None
     max_failures: int = 2
     source: str | None = None
+    algorithms: dict[str, dict[str, Any]] = field(default_factory=dict)
+    results_dir: str | None = None
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -72,6 +90,17 @@ class SweepSpec:
         )
 
     # ------------------------------------------------------------------ trials
+    def runs(self) -> list[dict[str, Any]]:
+        """``{algorithm, seed}`` of every run: each algorithm's seeds (``algorithm`` None
+        for a sweep without ``algorithms``)."""
+        if not self.algorithms:
+            return [{"algorithm": None, "seed": s} for s in self.seeds]
+        return [{"algorithm": a, "seed": s} for a, block in self.algorithms.items() for s in block["seeds"]]
+
+    def algo_of(self, algorithm: str | None) -> str:
+        """The SB3 algorithm (``ppo``, ``sac``, ...) of a run."""
+        return "ppo" if algorithm is None else str(self.algorithms[algorithm]["algo"])
+
     def hyperparam_combos(self) -> list[dict[str, Any]]:
         keys = list(self.grid)
         return [
@@ -81,24 +110,41 @@ class SweepSpec:
 
     @property
     def n_trials(self) -> int:
-        return len(self.seeds) * len(self.hyperparam_combos()) * len(self.env_configs)
+        return len(self.runs()) * len(self.hyperparam_combos()) * len(self.env_configs)
 
-    def trial_entry(self, hyperparams: dict[str, Any]) -> dict[str, Any]:
-        entry = {**copy.deepcopy(self.entry), **copy.deepcopy(hyperparams)}
+    def trial_entry(self, hyperparams: dict[str, Any], algorithm: str | None = None) -> dict[str, Any]:
+        block = self.algorithms[algorithm] if algorithm is not None else None
+        base = self.entry if block is None else block["entry"]
+        entry = {**copy.deepcopy(base), **copy.deepcopy(hyperparams)}
         entry.pop("env_kwargs", None)
-        if self.n_timesteps is not None:
-            entry["n_timesteps"] = int(self.n_timesteps)
+        n_timesteps = (
+            self.n_timesteps if block is None or block.get("n_timesteps") is None else block["n_timesteps"]
+        )
+        if n_timesteps is not None:
+            entry["n_timesteps"] = int(n_timesteps)
         return entry
 
-    def hyperparams_for(self, hyperparams: dict[str, Any], env_setting: str) -> Any:
-        """The :class:`agents.rl.Hyperparams` of one trial."""
+    def hyperparams_for(
+        self, hyperparams: dict[str, Any], env_setting: str, algorithm: str | None = None
+    ) -> Any:
+        """The :class:`agents.rl.Hyperparams` of one trial (of ``algorithm``, a name of
+        ``algorithms``, when the sweep has them: its own file, env and budget)."""
         from agents.rl.hyperparams import parse_hyperparams
 
+        if algorithm is None:
+            return parse_hyperparams(
+                self.trial_entry(hyperparams),
+                base_dir=self.base_dir,
+                env_config=self.env_configs[env_setting],
+                source=self.hyperparams_source,
+            )
+        block = self.algorithms[algorithm]
         return parse_hyperparams(
-            self.trial_entry(hyperparams),
-            base_dir=self.base_dir,
-            env_config=self.env_configs[env_setting],
-            source=self.hyperparams_source,
+            self.trial_entry(hyperparams, algorithm),
+            base_dir=block["base_dir"],
+            env_config=block["env_config"],
+            source=block["hyperparams_source"],
+            algo=block["algo"],
         )
 
     def make_suite(self) -> Any:
@@ -111,6 +157,12 @@ class SweepSpec:
         """Tune's param space: grid searches over seeds, env settings and every axis."""
         from ray import tune
 
+        if self.algorithms:
+            return {
+                "run": tune.grid_search(self.runs()),
+                "env_setting": tune.grid_search(list(self.env_configs)),
+                "hyperparams": {k: tune.grid_search(list(v)) for k, v in self.grid.items()},
+            }
         return {
             "seed": tune.grid_search(list(self.seeds)),
             "env_setting": tune.grid_search(list(self.env_configs)),
@@ -148,13 +200,13 @@ def _suite_dict(value: Any, base_dir: Path) -> dict[str, Any]:
 
 
 def _hyperparams_entry(
-    hp: Any, base: Path, env_id: str, source: str | None
+    hp: Any, base: Path, env_id: str, source: str | None, folder: str = "configs/ppo"
 ) -> tuple[dict[str, Any], Path, str]:
     """(zoo entry, its base folder, its source) of the sweep key ``hyperparams``: a zoo file
-    (relative to the sweep file, or the name of one in agents/configs/ppo/) or an entry."""
+    (relative to the sweep file, or the name of one in agents/``folder``/) or an entry."""
     if isinstance(hp, str):
         try:
-            hp_path = find_file(hp, "agents", "configs/ppo", base).resolve()
+            hp_path = find_file(hp, "agents", folder, base).resolve()
             content = read_yaml(hp_path)
         except ValueError as err:
             raise ValueError(f"sweep key 'hyperparams': {err}") from None
@@ -164,6 +216,16 @@ def _hyperparams_entry(
     if isinstance(hp, dict):
         return dict(hp), base, f"{source or '<sweep>'}:hyperparams"
     raise ValueError(f"sweep key 'hyperparams' must be a file path or a mapping, got {hp!r}")
+
+
+def _results_dir(value: Any) -> str | None:
+    """The sweep key ``results_dir``: a folder (relative to the working directory) that keeps
+    each finished trial's results; a trial whose results are there is not run again."""
+    if value is None:
+        return None
+    if not isinstance(value, str) or not value.strip():
+        raise ValueError(f"sweep key 'results_dir' must be a folder path, got {value!r}")
+    return str(Path(value).resolve())
 
 
 def _seeds(seeds: Any) -> list[int]:
@@ -278,6 +340,45 @@ def _env_configs(settings: Any, base_env: dict[str, Any], base: Path) -> dict[st
     return out
 
 
+def _algorithms(value: Any, base: Path, env_id: str, seeds: list[int], source: str | None) -> dict[str, Any]:
+    """The sweep key ``algorithms``: name -> ``{hyperparams, algo, seeds, n_timesteps}``
+    (``hyperparams`` as the top-level key; ``algo`` default: the file's folder name or ppo;
+    ``seeds`` default: the sweep's), each parsed once."""
+    from agents.rl.algorithms import algorithm
+    from agents.rl.hyperparams import algorithm_of_file, parse_hyperparams
+
+    out: dict[str, Any] = {}
+    for name, block in _mapping(value, "algorithms").items():
+        what = f"algorithms.{name}"
+        if not re.fullmatch(r"[A-Za-z0-9_-]+", str(name)):
+            raise ValueError(f"sweep key {what!r}: a name of letters, digits, '_' and '-' only")
+        block = _mapping(block, what, _ALGORITHM_KEYS)
+        if "hyperparams" not in block:
+            raise ValueError(f"sweep key '{what}.hyperparams' is missing (a zoo file or an entry)")
+        given = block.get("algo")
+        try:
+            folder = "configs/" + algorithm("ppo" if given is None else given).name
+            entry, hp_dir, hp_source = _hyperparams_entry(block["hyperparams"], base, env_id, source, folder)
+            algo = algorithm(given if given is not None else algorithm_of_file(hp_source)).name
+            hp = parse_hyperparams(dict(entry), base_dir=hp_dir, source=hp_source, algo=algo)
+            run_seeds = _seeds(block.get("seeds", seeds))
+            n_timesteps = _n_timesteps(block.get("n_timesteps"))
+        except ValueError as err:
+            raise ValueError(f"sweep key {what!r}: {err}") from None
+        out[str(name)] = {
+            "algo": algo,
+            "entry": entry,
+            "base_dir": str(hp_dir),
+            "hyperparams_source": hp_source,
+            "env_config": hp.env_config,
+            "seeds": run_seeds,
+            "n_timesteps": n_timesteps,
+        }
+    if not out:
+        raise ValueError("sweep key 'algorithms' must name at least one algorithm")
+    return out
+
+
 def _experiment_name(name: Any) -> str:
     """The experiment folder name: letters, digits, ``.``, ``_``, ``-`` (not leading ``.``)."""
     if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z0-9_-][A-Za-z0-9._-]*", name):
@@ -309,6 +410,13 @@ def parse_sweep(
         raise ValueError(f"unknown sweep key(s) {sorted(unknown)}; known: {sorted(_TOP_KEYS)}")
     base = Path(base_dir).resolve()
     env_id = str(data.get("env_id", ENV_ID))
+    if "algorithms" in data:
+        clash = [k for k in ("hyperparams", "grid", "env_settings") if data.get(k)]
+        if clash:
+            raise ValueError(
+                f"sweep keys {clash} cannot be combined with 'algorithms' (each algorithm "
+                "trains on its own hyperparameter file and its env)"
+            )
     entry, hp_dir, hp_source = _hyperparams_entry(data.get("hyperparams", "vibrobot"), base, env_id, source)
     bench = _mapping(data.get("benchmark"), "benchmark", _BENCH_KEYS)
     cpus, max_conc, max_failures = _resources(
@@ -332,7 +440,10 @@ def parse_sweep(
         max_concurrent=max_conc,
         max_failures=max_failures,
         source=source,
+        results_dir=_results_dir(data.get("results_dir")),
     )
+    if "algorithms" in data:
+        spec.algorithms = _algorithms(data["algorithms"], base, env_id, spec.seeds, source)
     if not spec.name or "/" in spec.name or spec.name.startswith("."):
         raise ValueError(f"sweep key 'name' must be a plain folder name, got {spec.name!r}")
     base_hp = parse_hyperparams(dict(entry), base_dir=hp_dir, source=hp_source)
@@ -375,9 +486,12 @@ def _short(value: Any) -> str:
     return text if len(text) <= 24 else text[:21] + "..."
 
 
-def config_label(hyperparams: dict[str, Any], env_setting: str, n_settings: int = 2) -> str:
-    """``"key=value,... env=name"`` (the env part only when the sweep has several)."""
-    parts = [f"{k}={_short(v)}" for k, v in hyperparams.items()]
+def config_label(
+    hyperparams: dict[str, Any], env_setting: str, n_settings: int = 2, algorithm: str | None = None
+) -> str:
+    """``"algorithm key=value,... env=name"`` (the env part only when the sweep has several)."""
+    parts = [] if algorithm is None else [algorithm]
+    parts += [f"{k}={_short(v)}" for k, v in hyperparams.items()]
     if n_settings > 1 or not parts:
         parts.append(f"env={env_setting}")
     return " ".join(parts)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import io
+import itertools
 import json
 import os
 import time
@@ -60,41 +61,46 @@ def summarize(
     base_res = baselines.get("results", {})
     n_set = len(spec.env_configs)
     configs = []
-    for combo in spec.hyperparam_combos():
-        for sname in spec.env_configs:
-            label = config_label(combo, sname, n_set)
-            mine = sorted(
-                (t for t in trials if t["hyperparams"] == combo and t["env_setting"] == sname),
-                key=lambda t: t["seed"],
-            )
-            for t in mine:
-                t["label"] = label
-            ok = [t for t in mine if t["status"] == "ok"]
-            block = {
-                g: {
-                    m: _stats([t["metrics"][f"{g}/{m}"] for t in ok if f"{g}/{m}" in t["metrics"]])
-                    for m in METRICS
-                }
-                for g in groups
+    algorithms = list(spec.algorithms) or [None]
+    for algorithm, combo, sname in itertools.product(algorithms, spec.hyperparam_combos(), spec.env_configs):
+        label = config_label(combo, sname, n_set, algorithm)
+        mine = sorted(
+            (
+                t
+                for t in trials
+                if t["hyperparams"] == combo and t["env_setting"] == sname and t.get("algorithm") == algorithm
+            ),
+            key=lambda t: t["seed"],
+        )
+        for t in mine:
+            t["label"] = label
+        ok = [t for t in mine if t["status"] == "ok"]
+        block = {
+            g: {
+                m: _stats([t["metrics"][f"{g}/{m}"] for t in ok if f"{g}/{m}" in t["metrics"]])
+                for m in METRICS
             }
-            ratio_to = {}
-            for name, res in base_res.items():
-                ref = res["overall"]["mean_abs_error"]
-                if ref > 0:
-                    ratio_to[name] = _stats([t["metrics"]["overall/mean_abs_error"] / ref for t in ok])
-            configs.append(
-                {
-                    "label": label,
-                    "hyperparams": combo,
-                    "env_setting": sname,
-                    "seeds": [t["seed"] for t in ok],
-                    "n_ok": len(ok),
-                    "failed_seeds": [t["seed"] for t in mine if t["status"] == "error"],
-                    "unfinished_seeds": [t["seed"] for t in mine if t["status"] == "unfinished"],
-                    "metrics": block,
-                    "ratio_to": ratio_to,
-                }
-            )
+            for g in groups
+        }
+        ratio_to = {}
+        for name, res in base_res.items():
+            ref = res["overall"]["mean_abs_error"]
+            if ref > 0:
+                ratio_to[name] = _stats([t["metrics"]["overall/mean_abs_error"] / ref for t in ok])
+        configs.append(
+            {
+                "label": label,
+                "algorithm": algorithm,
+                "hyperparams": combo,
+                "env_setting": sname,
+                "seeds": [t["seed"] for t in ok],
+                "n_ok": len(ok),
+                "failed_seeds": [t["seed"] for t in mine if t["status"] == "error"],
+                "unfinished_seeds": [t["seed"] for t in mine if t["status"] == "unfinished"],
+                "metrics": block,
+                "ratio_to": ratio_to,
+            }
+        )
     counts = {s: sum(t["status"] == s for t in trials) for s in ("ok", "error", "unfinished")}
     return {
         "schema": "vibrobot-sweep",

@@ -1,8 +1,17 @@
-"""One sweep trial, run by Ray Tune: train PPO for one grid point, then benchmark it.
+"""One sweep trial, run by Ray Tune: train one algorithm (PPO, SAC, ...) for one grid point,
+then benchmark it.
 
-:func:`run_trial` reports Tune checkpoints (the SB3 checkpoint files, then the final model),
-so a retried or resumed trial continues from its latest checkpoint; a trial whose training
-had finished only reruns the benchmark.
+:func:`run_trial` reports Tune checkpoints (the SB3 checkpoint files, with an off-policy
+learner's replay buffer, then the final model), so a retried or resumed trial continues from
+its latest checkpoint; a trial whose training had finished only reruns the benchmark.
+
+The model benchmarked is the run's ``best_model.zip`` -- the best of its held-out evaluations
+on the validation episodes (seeds ``EVAL_SEED + i``, disjoint from the benchmark suite's) --
+or its final model when the run had no evaluation.  With the sweep key ``results_dir`` a
+finished trial copies its results there (``<algorithm>_seed<seed>/``: ``result.json``,
+``benchmark.json`` with the per-episode errors, ``eval_log.csv``, ``train_info.json`` and the
+model, ``model.zip``); a trial that finds its results there reports them without running
+again, so a study whose results folder is committed resumes on any machine.
 """
 
 from __future__ import annotations
@@ -15,9 +24,12 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from agents.distributed.sweep_spec import SweepSpec
+from agents.distributed.sweep_spec import SweepSpec, trial_point
 
-__all__ = ["DONE_KEY", "TrialFailure", "run_trial"]
+__all__ = ["DONE_KEY", "RESULT_FILE", "TrialFailure", "run_trial", "trial_key"]
+
+#: The summary of a finished trial in its results folder.
+RESULT_FILE = "result.json"
 
 #: Metric reported by a trial when its benchmark has finished.
 DONE_KEY = "benchmark_done"
@@ -44,7 +56,11 @@ def _tune_reporter(tune: Any) -> Callable[..., None]:
             tune.report(metrics)
             return
         with tempfile.TemporaryDirectory() as tmp:
-            for f in (model_zip, model_zip.with_name(model_zip.stem + "_vecnormalize.pkl")):
+            for f in (
+                model_zip,
+                model_zip.with_name(model_zip.stem + "_vecnormalize.pkl"),
+                model_zip.with_name(model_zip.stem + "_replay_buffer.pkl"),
+            ):
                 if f.exists():
                     shutil.copy2(f, Path(tmp) / f.name)
             tune.report(metrics, checkpoint=tune.Checkpoint.from_directory(tmp))
@@ -61,13 +77,30 @@ def _restore(tune: Any, work: Path) -> tuple[Path | None, Path | None, str | Non
     restored = work / "restored"
     shutil.rmtree(restored, ignore_errors=True)
     ckpt.to_directory(str(restored))
-    if (restored / "final_model.zip").exists():
-        return restored / "final_model.zip", None, "final_model.zip"
+    for name in ("best_model.zip", "final_model.zip"):
+        if (restored / name).exists():
+            return restored / name, None, name
     from agents.rl.model_files import checkpoint_files
 
     zips = checkpoint_files(restored)
     resume = zips[-1] if zips else None
     return None, resume, None if resume is None else resume.name
+
+
+def trial_key(sp: SweepSpec, point: dict[str, Any]) -> str:
+    """The folder name of a trial's results: ``<algorithm>_seed<seed>``, with the env setting
+    and the grid values when the sweep has several."""
+    from agents.distributed.sweep_spec import config_label
+
+    name = f"{point['algorithm'] or sp.algo_of(None)}_seed{point['seed']}"
+    extra = (
+        config_label(point["hyperparams"], point["env_setting"], len(sp.env_configs))
+        if (point["hyperparams"] or len(sp.env_configs) > 1)
+        else ""
+    )
+    return name + (
+        "" if not extra else "_" + "".join(c if c.isalnum() or c in "._-=" else "_" for c in extra)
+    )
 
 
 def _train(
@@ -78,7 +111,8 @@ def _train(
     report: Callable[..., None],
     trial_id: str,
 ) -> tuple[Path, dict[str, Any]]:
-    """Train the trial's PPO; returns the final model and ``{num_timesteps, train_time_s}``."""
+    """Train the trial's model; returns the model to benchmark (the best on the validation
+    episodes, else the final one) and ``{num_timesteps, train_time_s, algorithm}``."""
     from agents.rl.callbacks import CheckpointReportCallback
     from agents.rl.training import train
 
@@ -86,14 +120,15 @@ def _train(
         report({"phase": "training", "timesteps": timesteps}, checkpoint)
 
     t0 = time.perf_counter()
-    hp = sp.hyperparams_for(dict(config.get("hyperparams") or {}), str(config["env_setting"]))
-    ppo_dir = work / "ppo"
+    point = trial_point(config)
+    hp = sp.hyperparams_for(point["hyperparams"], str(point["env_setting"]), point["algorithm"])
+    ppo_dir = work / "training"
     every = int(sp.train["checkpoint_freq"])
     # a retry without a checkpoint starts over in the folder of the failed attempt
     result = train(
         hp,
         ppo_dir,
-        seed=int(config["seed"]),
+        seed=int(point["seed"]),
         resume=resume,
         overwrite=resume is None,
         eval_freq=sp.train["eval_freq"],
@@ -108,28 +143,52 @@ def _train(
     )
     if result.interrupted:
         raise TrialFailure(f"training was interrupted at {result.num_timesteps} timesteps")
-    info = {"num_timesteps": result.num_timesteps, "train_time_s": round(time.perf_counter() - t0, 2)}
+    info = {
+        "num_timesteps": result.num_timesteps,
+        "train_time_s": round(time.perf_counter() - t0, 2),
+        "algorithm": hp.algo,
+    }
     final = Path(result.model_path)
-    report({"phase": "trained", **info}, final)
-    return final, info
+    best = ppo_dir / "best_model.zip"
+    chosen = best if best.exists() else final
+    report({"phase": "trained", **info}, chosen)
+    return chosen, info
 
 
 def _benchmark(sp: SweepSpec, final: Path, work: Path) -> tuple[dict[str, Any], float, int]:
     """Benchmark the trained model on the sweep's suite; writes ``benchmark.json``."""
     from agents.evaluation.benchmark import run_benchmark
-    from agents.rl.policy import PPOPolicy
+    from agents.rl.policy import SB3Policy
     from vibrobot_env.envs import VibroBotEngine
 
     core = VibroBotEngine(1, None)
-    policy = PPOPolicy.load(final, v_top=core.scales.velocity)
+    policy = SB3Policy.load(final, v_top=core.scales.velocity)
     t1 = time.perf_counter()
-    data, _ = run_benchmark({"ppo": policy}, sp.make_suite(), command=f"vibrobot sweep ({sp.name})")
+    data, _ = run_benchmark({policy.name: policy}, sp.make_suite(), command=f"vibrobot sweep ({sp.name})")
     (work / "benchmark.json").write_text(json.dumps(data, indent=1))
     return (
-        data["results"]["ppo"],
+        data["results"][policy.name],
         round(time.perf_counter() - t1, 2),
         int(policy.meta.get("num_timesteps", 0)),
     )
+
+
+def _store_results(
+    store: Path, work: Path, model: Path, metrics: dict[str, Any], point: dict[str, Any]
+) -> None:
+    """Copy a finished trial's results into ``store`` (written beside it, then renamed)."""
+    tmp = store.with_name(store.name + ".tmp")
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir(parents=True)
+    shutil.copy2(model, tmp / "model.zip")
+    shutil.copy2(work / "benchmark.json", tmp / "benchmark.json")
+    for name in ("eval_log.csv", "train_info.json"):
+        if (work / "training" / name).exists():
+            shutil.copy2(work / "training" / name, tmp / name)
+    record = {**point, "model": "model.zip", "model_selected_from": model.name, "metrics": metrics}
+    (tmp / RESULT_FILE).write_text(json.dumps(record, indent=1))
+    shutil.rmtree(store, ignore_errors=True)
+    tmp.rename(store)
 
 
 def run_trial(
@@ -138,19 +197,25 @@ def run_trial(
     baselines: dict[str, float] | None = None,
     on_phase: Callable[[str, dict[str, Any]], None] | None = None,
 ) -> None:
-    """The Tune function trainable: train PPO for ``config``, then benchmark it.
+    """The Tune function trainable: train the trial's algorithm, then benchmark it.
 
-    ``config`` holds ``seed``, ``env_setting`` and ``hyperparams`` (one grid point);
-    ``spec`` is :meth:`SweepSpec.to_dict` and ``baselines`` maps baseline names to their
-    overall mean_abs_error (both bound with ``tune.with_parameters``).  ``on_phase(phase,
-    config)``, if given, is called when the trial reaches ``"start"`` (before training) and
-    ``"trained"`` (before the benchmark): a hook for instrumentation and for the tests' fault
-    injection (tests/sweep_faults.py).
+    ``config`` is one trial's point (:func:`agents.distributed.sweep_spec.trial_point`:
+    algorithm and seed, env setting, grid values); ``spec`` is :meth:`SweepSpec.to_dict` and
+    ``baselines`` maps baseline names to their overall mean_abs_error (both bound with
+    ``tune.with_parameters``).  ``on_phase(phase, config)``, if given, is called when the
+    trial reaches ``"start"`` (before training) and ``"trained"`` (before the benchmark): a
+    hook for instrumentation and for the tests' fault injection (tests/sweep_faults.py).
     """
     import numba
     from ray import tune
 
     sp = SweepSpec.from_dict(spec)
+    point = trial_point(config)
+    store = None if sp.results_dir is None else Path(sp.results_dir) / trial_key(sp, point)
+    if store is not None and (store / RESULT_FILE).exists():
+        saved = json.loads((store / RESULT_FILE).read_text())
+        tune.report({**saved["metrics"], "restored_from": "results_dir"})
+        return
     threads = int(sp.train["threads"])
     numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
     ctx = tune.get_context()
@@ -180,4 +245,6 @@ def run_trial(
     for name, value in (baselines or {}).items():
         if value:
             metrics[f"ratio_to_{name}"] = metrics["overall/mean_abs_error"] / value
+    if store is not None:
+        _store_results(store, work, final, metrics, point)
     tune.report(metrics)
