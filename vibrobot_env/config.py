@@ -32,6 +32,10 @@ PROTOTYPE_MAX_STRETCH_M = 0.75
 #: step, and a step integrates this many periods in one call).
 MAX_EPISODE_STEPS = 100_000
 MAX_PERIODS_PER_STEP = 1_000
+#: Defaults of the error-integral observation (config key ``observation.error_integral``):
+#: off; when enabled, ``I_k = clip(I_{k-1} + gain * e_k, -limit, limit)`` per control step,
+#: ``e_k`` the observed ``tracking_error`` (see the env docstring).
+ERROR_INTEGRAL_DEFAULTS = {"enabled": False, "gain": 0.1, "limit": 1.0}
 
 
 def default_config(version: int = 1) -> dict[str, Any]:
@@ -63,6 +67,11 @@ def default_config(version: int = 1) -> dict[str, Any]:
         ``terminal_penalty`` > 0 (see the env docstring).
     observation_noise: Gaussian std of the measured ``velocity`` and ``amplitude``, in the
         normalised units of the observation.
+    observation: ``error_integral``: ``enabled`` (bool, default false) appends the component
+        ``error_integral`` to the observation (layout version 2,
+        :func:`vibrobot_env.envs.layout.observation_layout`), ``I_k = clip(I_{k-1} + gain e_k,
+        -limit, limit)`` with ``e_k`` the observed ``tracking_error`` and ``I = 0`` at reset;
+        ``gain`` > 0 (default 0.1) and ``limit`` > 0 (default 1.0).  It changes nothing else.
     domain_randomization: per-episode uniform ranges ``[lo, hi]`` (or null) for eps, alpha,
         beta, delta.
     render: ``width``, ``height`` [px] and ``history`` (steps shown in the strip chart).
@@ -86,6 +95,7 @@ def default_config(version: int = 1) -> dict[str, Any]:
         },
         "reward": {"control_change_weight": 0.0},
         "observation_noise": {"velocity": 0.0, "amplitude": 0.0},
+        "observation": {"error_integral": dict(ERROR_INTEGRAL_DEFAULTS)},
         "domain_randomization": {"eps": None, "alpha": None, "beta": None, "delta": None},
         "render": {"width": 600, "height": 400, "history": 200},
     }
@@ -297,10 +307,47 @@ def validate_config(cfg: dict[str, Any]) -> None:
             _require_number(cfg["envelope"], key, f"envelope.{key}", lo=0.0, lo_open=True)
     for key in ("velocity", "amplitude"):
         _require_number(cfg["observation_noise"], key, f"observation_noise.{key}", lo=0.0)
+    _check_error_integral(cfg["observation"]["error_integral"])
     for key, value in cfg["domain_randomization"].items():
         _require_range(value, f"domain_randomization.{key}", positive=True)
     for key in ("width", "height", "history"):
         _require_number(cfg["render"], key, f"render.{key}", lo=16 if key != "history" else 2, integer=True)
+
+
+def _check_error_integral(option: dict[str, Any]) -> None:
+    """Validate a (complete) ``observation.error_integral`` mapping."""
+    prefix = "observation.error_integral"
+    enabled = option["enabled"]
+    if not isinstance(enabled, bool):
+        raise ValueError(f"config key '{prefix}.enabled' must be true or false, got {enabled!r}")
+    _require_number(option, "gain", f"{prefix}.gain", lo=0.0, lo_open=True)
+    _require_number(option, "limit", f"{prefix}.limit", lo=0.0, lo_open=True)
+
+
+def error_integral_option(
+    config: dict[str, Any] | str | os.PathLike[str] | bool | None = None,
+) -> dict[str, float] | None:
+    """The error-integral observation a config asks for: ``{"gain": g, "limit": L}`` (floats),
+    or None when it is off.
+
+    ``config`` is an env config (merged, or a mapping of overrides, a YAML path or a packaged
+    name, as :func:`make_config` takes) or a bool (on with the defaults / off).  Only
+    ``observation.error_integral`` is read, completed with :data:`ERROR_INTEGRAL_DEFAULTS`
+    and validated (``ValueError`` naming the key and the value).
+    """
+    if isinstance(config, bool):
+        option: Any = {"enabled": config}
+    else:
+        observation = as_overrides(config).get("observation", {})
+        if not isinstance(observation, dict):
+            raise ValueError(f"config key 'observation' must be a mapping, got {observation!r}")
+        option = observation.get("error_integral", {})
+    _check_override(ERROR_INTEGRAL_DEFAULTS, option, "observation.error_integral", 1)
+    option = {**ERROR_INTEGRAL_DEFAULTS, **option}
+    _check_error_integral(option)
+    if not option["enabled"]:
+        return None
+    return {"gain": float(option["gain"]), "limit": float(option["limit"])}
 
 
 def packaged_config_names() -> list[str]:

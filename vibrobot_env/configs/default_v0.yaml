@@ -14,4 +14,8 @@ env:
     reversal_probability: 0.5
   reward: {control_change_weight: 0.0}
   observation_noise: {velocity: 0.0, amplitude: 0.0}
+  observation:
+    # enabled: a 9th observation component error_integral (layout version 2),
+    # I_k = clip(I_{k-1} + gain * tracking_error_k, -limit, limit), I = 0 at reset
+    error_integral: {enabled: false, gain: 0.1, limit: 1.0}
   domain_randomization: {eps: null, alpha: null, beta: null, delta: null}

@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from vibrobot_env.config import make_config, plant_params
+from vibrobot_env.config import error_integral_option, make_config, plant_params
 from vibrobot_env.dynamics import (
     STATUS_DEGENERATE,
     STATUS_TOO_MANY_SWITCHES,
@@ -102,6 +102,11 @@ class VibroBotEngine:
     ``records`` holds the float64 fields of each copy, viewed as ``states`` (plant states),
     ``copy_params``, ``memory``, ``noise`` (the measurement noise of the coming step) and
     ``outputs``; ``obs`` (float32) and ``targets`` (per-step schedules) are separate arrays.
+
+    ``obs`` is laid out as :attr:`obs_layout` says (``layout.observation_layout(config)``):
+    :attr:`obs_components` (names) of layout version :attr:`obs_layout_version`; with the config
+    option ``observation.error_integral`` (:attr:`error_integral`: its gain and limit, or None)
+    a 9th component ``error_integral``, computed in the compiled step.
     """
 
     params: VibroParams
@@ -146,6 +151,8 @@ class VibroBotEngine:
         )
         noise = self.config["observation_noise"]
         self.noise_std = (float(noise["velocity"]), float(noise["amplitude"]))
+        self.error_integral = error_integral_option(self.config)
+        self.obs_layout = layout.observation_layout(self.config)
         self.records = np.zeros((self.n, layout.RECORD_SIZE))
         self.states = layout.record_field(self.records, "state")
         self.copy_params = layout.record_field(self.records, "params")
@@ -155,7 +162,7 @@ class VibroBotEngine:
         self.episode_params: list[VibroParams] = [self.params] * self.n
         self.targets = np.zeros((self.n, int(self.config["max_episode_steps"])))
         self.streams: list[TargetStream | None] = [None] * self.n
-        self.obs = np.zeros((self.n, layout.OBS_SIZE), dtype=np.float32)
+        self.obs = np.zeros((self.n, self.obs_layout.size), dtype=np.float32)
         self.rngs = [np.random.default_rng() for _ in range(self.n)]
         self._all_active = np.ones(self.n, dtype=np.bool_)
         self._all_active.flags.writeable = False
@@ -219,6 +226,9 @@ class VibroBotEngine:
             "deflection_max": self.deflection_limits[1],
             "standing_still_baseline": 1.0 if self.version >= 1 else 0.0,
             "terminal_penalty": c["reward"].get("terminal_penalty", 0.0),
+            # the kernel's error-integral update is off while the limit slot is 0
+            "error_integral_gain": self.error_integral["gain"] if self.error_integral else 0.0,
+            "error_integral_limit": self.error_integral["limit"] if self.error_integral else 0.0,
         }
         self.copy_params[i] = [values[name] for name in layout.PARAM_SLOTS]
 
@@ -301,6 +311,8 @@ class VibroBotEngine:
             0.0,
             0.0,
         )
+        if self.error_integral is not None:
+            self.obs[i, layout.OBS_ERROR_INTEGRAL] = 0.0  # memory's integral was zeroed above
         out = self.outputs[i]
         out[:] = 0.0
         out[O_AMPLITUDE] = amp
@@ -333,6 +345,16 @@ class VibroBotEngine:
             more[i] = stream.take(steps) if stream is not None else self.targets[i, -1]
         self.targets = np.concatenate([self.targets, more], axis=1)
         self._make_rows()
+
+    @property
+    def obs_components(self) -> tuple[str, ...]:
+        """Names of the observation components, in order (:func:`layout.observation_layout`)."""
+        return self.obs_layout.components
+
+    @property
+    def obs_layout_version(self) -> int:
+        """The observation layout version (1: the 8 components; 2: plus ``error_integral``)."""
+        return self.obs_layout.version
 
     @property
     def steps(self) -> np.ndarray:
@@ -423,6 +445,11 @@ class VibroBotEngine:
         candidate futures of a predictive controller) in one compiled call, split over this
         engine's own threads when the batch is large enough.  The kernel releases the GIL;
         nothing global is configured.  Arguments as :func:`kernel.step_copies`."""
+        if obs.ndim != 2 or obs.shape[1] != self.obs_layout.size:
+            raise ValueError(
+                f"obs must have shape (N, {self.obs_layout.size}) (components {self.obs_components}), "
+                f"got {obs.shape}"
+            )
         n = records.shape[0]
         periods = n * int(self.config["periods_per_step"])
         threads = min(self.num_threads, n)

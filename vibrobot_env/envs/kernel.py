@@ -37,6 +37,7 @@ from vibrobot_env.envs.layout import (
     ACTION_DIRECTION,
     ACTION_PHASE,
     M_DETUNING_SIGN,
+    M_ERROR_INTEGRAL,
     M_MEAN_VELOCITY,
     M_PHASE_COMMAND,
     M_STEPS,
@@ -59,6 +60,7 @@ from vibrobot_env.envs.layout import (
     O_TIME,
     O_X,
     OBS_DETUNING_SIGN,
+    OBS_ERROR_INTEGRAL,
     OBS_HIGH,
     OBS_LOW,
     OBS_MEAN_VELOCITY,
@@ -77,6 +79,8 @@ from vibrobot_env.envs.layout import (
     P_DEFLECTION_MIN,
     P_DELTA,
     P_EPS,
+    P_ERROR_INTEGRAL_GAIN,
+    P_ERROR_INTEGRAL_LIMIT,
     P_PERIODS_PER_STEP,
     P_PHASE_SLEW,
     P_STANDING_STILL_BASELINE,
@@ -172,6 +176,24 @@ def write_obs(obs, v_meas, target_n, amp_n, phase, sign, v_prev_n, stuck):
             obs[i] = lo
         elif obs[i] > hi:
             obs[i] = hi
+
+
+@nb.njit(cache=True)
+def update_error_integral(params, memory, obs):
+    """The error-integral observation (config ``observation.error_integral``; off when its
+    limit slot is 0): ``I = clip(I + gain * obs[tracking_error], -limit, limit)``, from the
+    observed (noisy, normalised, float32) tracking error just written; kept in the memory
+    slot and shown as component ``error_integral`` of an observation that has it."""
+    limit = params[P_ERROR_INTEGRAL_LIMIT]
+    if limit > 0.0:
+        integral = memory[M_ERROR_INTEGRAL] + params[P_ERROR_INTEGRAL_GAIN] * obs[OBS_TRACKING_ERROR]
+        if integral > limit:
+            integral = limit
+        elif integral < -limit:
+            integral = -limit
+        memory[M_ERROR_INTEGRAL] = integral
+        if obs.shape[0] > OBS_ERROR_INTEGRAL:
+            obs[OBS_ERROR_INTEGRAL] = integral
 
 
 @nb.njit(cache=True)
@@ -283,6 +305,7 @@ def step_copy(record, action, targets, obs):
         memory[M_MEAN_VELOCITY] / v_scale,
         stuck,
     )
+    update_error_integral(params, memory, obs)
     memory[M_PHASE_COMMAND] = phase_target
     memory[M_DETUNING_SIGN] = sign
     memory[M_MEAN_VELOCITY] = v
@@ -331,5 +354,6 @@ __all__ = [
     "slew_rates",
     "step_copies",
     "step_copy",
+    "update_error_integral",
     "write_obs",
 ]

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from gymnasium import spaces
@@ -52,6 +52,8 @@ PARAM_SLOTS = (
     "deflection_max",  # over-stretch: the deflection reaches this (+inf: no envelope)
     "standing_still_baseline",  # 1: the reward is the improvement over standing still (v1)
     "terminal_penalty",  # lost on the step that ends the episode at the envelope (v1)
+    "error_integral_gain",  # gain of the error-integral observation (0: the option is off)
+    "error_integral_limit",  # its anti-windup clip: |error_integral| <= limit
 )
 (
     P_EPS,
@@ -67,6 +69,8 @@ PARAM_SLOTS = (
     P_DEFLECTION_MAX,
     P_STANDING_STILL_BASELINE,
     P_TERMINAL_PENALTY,
+    P_ERROR_INTEGRAL_GAIN,
+    P_ERROR_INTEGRAL_LIMIT,
 ) = range(len(PARAM_SLOTS))
 N_PARAM = len(PARAM_SLOTS)
 
@@ -128,8 +132,11 @@ MEMORY_SLOTS = (
     "mean_velocity",  # last interval's mean velocity (observation "previous_mean_velocity")
     "time",  # time since reset
     "steps",  # control steps since reset
+    "error_integral",  # the error-integral observation (0 when the option is off)
 )
-M_PHASE_COMMAND, M_DETUNING_SIGN, M_MEAN_VELOCITY, M_TIME, M_STEPS = range(len(MEMORY_SLOTS))
+M_PHASE_COMMAND, M_DETUNING_SIGN, M_MEAN_VELOCITY, M_TIME, M_STEPS, M_ERROR_INTEGRAL = range(
+    len(MEMORY_SLOTS)
+)
 N_MEMORY = len(MEMORY_SLOTS)
 
 
@@ -196,10 +203,13 @@ OBS_COMPONENTS = (
         "stuck_fraction", "fraction of the last interval spent stuck", "mean of both bodies", 0.0, 1.0
     ),
 )
-#: Component names in observation order.
+#: Component names in observation order (the default layout, version 1).
 OBS_LAYOUT = tuple(c.name for c in OBS_COMPONENTS)
 #: Bumped whenever the meaning, order or normalisation of the observation changes; stored
 #: with trained models so that a model trained on another layout is refused when loaded.
+#: This is the version of the default layout (:data:`OBS_COMPONENTS`); an env with the
+#: config option ``observation.error_integral`` uses :data:`ERROR_INTEGRAL_LAYOUT_VERSION`
+#: (:func:`observation_layout` says which layout a config gives).
 OBS_LAYOUT_VERSION = 1
 #: Earlier names of the components of a layout version, as older model files recorded them.
 OBS_LAYOUT_ALIASES = {
@@ -227,6 +237,72 @@ OBS_SIZE = len(OBS_COMPONENTS)
 ) = range(OBS_SIZE)
 OBS_LOW = np.array([c.low for c in OBS_COMPONENTS], dtype=np.float32)
 OBS_HIGH = np.array([c.high for c in OBS_COMPONENTS], dtype=np.float32)
+
+#: Layout version 2: version 1's components, then ``error_integral`` (index
+#: :data:`OBS_ERROR_INTEGRAL` = 8, so the first 8 keep their meaning).  Its bounds are
+#: ``[-limit, limit]`` of the config; ``gain`` and ``limit`` are config values, not part of
+#: the version (a trained model must record them with its env config).
+ERROR_INTEGRAL_LAYOUT_VERSION = 2
+OBS_ERROR_INTEGRAL = OBS_SIZE
+
+
+def error_integral_component(limit: float) -> ObsComponent:
+    """The ``error_integral`` component with the anti-windup clip ``limit``."""
+    return ObsComponent(
+        "error_integral",
+        "I_k = clip(I_{k-1} + gain * tracking_error_k, -limit, limit), I = 0 at reset",
+        "gain * sum of tracking_error",
+        -float(limit),
+        float(limit),
+    )
+
+
+#: Component names of each layout version.
+OBS_LAYOUTS = {
+    OBS_LAYOUT_VERSION: OBS_LAYOUT,
+    ERROR_INTEGRAL_LAYOUT_VERSION: (*OBS_LAYOUT, "error_integral"),
+}
+
+
+class ObsLayout(NamedTuple):
+    """The observation layout of an env: component names, layout version and bounds."""
+
+    components: tuple[str, ...]
+    version: int
+    low: np.ndarray
+    high: np.ndarray
+
+    @property
+    def size(self) -> int:
+        return len(self.components)
+
+    def space(self) -> spaces.Box:
+        """``Box(low, high, (size,), float32)``."""
+        return spaces.Box(self.low.copy(), self.high.copy(), dtype=np.float32)
+
+
+def observation_layout(config: Any = None) -> ObsLayout:
+    """``(components, version, low, high)`` of the observation an env config gives.
+
+    ``config``: an env config (merged, a mapping of overrides, a YAML path or a packaged
+    name) or a bool (the error-integral option on with its defaults / off).  Without the
+    option ``observation.error_integral.enabled`` this is layout version 1
+    (:data:`OBS_COMPONENTS`, 8 components); with it, version 2 (9 components, the last
+    ``error_integral`` in ``[-limit, limit]``).
+    """
+    from vibrobot_env.config import error_integral_option
+
+    option = error_integral_option(config)
+    if option is None:
+        return ObsLayout(OBS_LAYOUT, OBS_LAYOUT_VERSION, OBS_LOW.copy(), OBS_HIGH.copy())
+    comp = error_integral_component(option["limit"])
+    return ObsLayout(
+        OBS_LAYOUTS[ERROR_INTEGRAL_LAYOUT_VERSION],
+        ERROR_INTEGRAL_LAYOUT_VERSION,
+        np.append(OBS_LOW, np.float32(comp.low)),
+        np.append(OBS_HIGH, np.float32(comp.high)),
+    )
+
 
 # ----------------------------------------------------------------------------- info
 #: ``info`` keys, each read from the named output slot and converted with the given type.
@@ -284,9 +360,12 @@ def action_space() -> spaces.Box:
     return spaces.Box(-1.0, 1.0, (2,), np.float32)
 
 
-def observation_space() -> spaces.Box:
-    """``Box(OBS_LOW, OBS_HIGH, (OBS_SIZE,), float32)``."""
-    return spaces.Box(OBS_LOW, OBS_HIGH, dtype=np.float32)
+def observation_space(config: Any = None) -> spaces.Box:
+    """The observation space of an env config (:func:`observation_layout`); without one
+    ``Box(OBS_LOW, OBS_HIGH, (OBS_SIZE,), float32)``."""
+    if config is None:
+        return spaces.Box(OBS_LOW, OBS_HIGH, dtype=np.float32)
+    return observation_layout(config).space()
 
 
 # ----------------------------------------------------------------------------- actions

@@ -48,11 +48,21 @@ class VibroBotVectorEnv(VectorEnv):
         self.config = self.engine.config
         self.render_mode = None
         self.single_action_space = layout.action_space()
-        self.single_observation_space = layout.observation_space()
+        self.single_observation_space = self.engine.obs_layout.space()
         self.action_space = batch_space(self.single_action_space, num_envs)
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self._needs_reset = np.zeros(num_envs, dtype=np.bool_)
         self._started = False
+
+    @property
+    def obs_components(self) -> tuple[str, ...]:
+        """Names of the observation components, in order."""
+        return self.engine.obs_components
+
+    @property
+    def obs_layout_version(self) -> int:
+        """The observation layout version (1: 8 components; 2: plus ``error_integral``)."""
+        return self.engine.obs_layout_version
 
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None):
         options = dict(options or {})

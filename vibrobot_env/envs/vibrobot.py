@@ -62,9 +62,10 @@ class VibroBotEnv(gym.Env):
 
     ## Observation Space
 
-    ``Box(low, high, (8,), float32)``; ``v_top`` is the plant's top steady speed (from the
-    exact steady-state map), ``a_scale = beta / (sqrt(2) Delta)``.  Everything is measurable on
-    the robot (odometry, a spring-deflection sensor, the rotor encoders).
+    ``Box(low, high, (8,), float32)`` (``(9,)`` with the error integral, below); ``v_top`` is
+    the plant's top steady speed (from the exact steady-state map), ``a_scale = beta /
+    (sqrt(2) Delta)``.  Everything is measurable on the robot (odometry, a spring-deflection
+    sensor, the rotor encoders).
 
     | Num | Name                     | Meaning                                  | Scale      | Bounds    |
     |-----|--------------------------|------------------------------------------|------------|-----------|
@@ -85,6 +86,27 @@ class VibroBotEnv(gym.Env):
     dynamics in ``(V, a)`` are second order); ``stuck_fraction`` flags stick-dominated motion.
     Optional Gaussian noise (``observation_noise``) is added to the measured ``mean_velocity``
     (and so to ``tracking_error``) and ``spring_amplitude``.
+
+    **Error integral** (config ``observation: {error_integral: {enabled: true, gain: 0.1,
+    limit: 1.0}}``; off by default): the observation gets a 9th component, so that a policy
+    can act like an integrating controller and remove steady-state error:
+
+    | Num | Name             | Meaning                                               | Bounds           |
+    |-----|------------------|-------------------------------------------------------|------------------|
+    | 8   | `error_integral` | ``I_k = clip(I_{k-1} + gain e_k, -limit, limit)``      | [-limit, limit]  |
+
+    ``e_k`` is component 2, ``tracking_error``, of the same observation (as observed: noisy,
+    normalised, float32), and ``I = 0`` at reset (the reset observation's error is not
+    integrated), so it is a function of the observation history a robot can compute.  The
+    clip is the anti-windup: the component stays in ``[-limit, limit]``, its space bounds.
+    The defaults make it O(0.1 - 1): a steady error of 0.03 v_top adds 0.3 in 100 steps, and
+    under the feedback controller the plain sum of ``e_k`` over a 200-step episode of the
+    default targets (reversals included) stays below 10 (median of its running value 2), so
+    ``gain = 0.1`` rarely reaches ``limit = 1``.  The option changes nothing else: components
+    0-7, rewards, ``info`` and the plant are those of the same seed without it.  The layout
+    is version 2 (version 1: the 8 components above); ``env.unwrapped.obs_components`` and
+    ``obs_layout_version`` say which an env uses, and
+    :func:`~vibrobot_env.envs.layout.observation_layout` which a config gives.
 
     ## Rewards
 
@@ -182,7 +204,7 @@ class VibroBotEnv(gym.Env):
         self.params = self.engine.params
         self.render_mode = render_mode
         self.action_space = layout.action_space()
-        self.observation_space = layout.observation_space()
+        self.observation_space = self.engine.obs_layout.space()
         self._renderer: Renderer | None = None
         self._window: HumanWindow | None = None
         if render_mode is not None:
@@ -195,6 +217,16 @@ class VibroBotEnv(gym.Env):
             self._window = HumanWindow(
                 self.config["render"]["width"], self.config["render"]["height"], self.metadata["render_fps"]
             )
+
+    @property
+    def obs_components(self) -> tuple[str, ...]:
+        """Names of the observation components, in order."""
+        return self.engine.obs_components
+
+    @property
+    def obs_layout_version(self) -> int:
+        """The observation layout version (1: 8 components; 2: plus ``error_integral``)."""
+        return self.engine.obs_layout_version
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
