@@ -6,7 +6,11 @@ Every policy of :mod:`agents.controllers` (and :class:`agents.rl.PPOPolicy`) imp
                                    deterministic=True)
 
 * ``observation``: one observation of shape (8,) or a batch of shape (N, 8), laid out as in
-  :class:`vibrobot_env.envs.vibrobot.VibroBotEnv` (:data:`vibrobot_env.envs.layout.OBS_LAYOUT`).
+  :class:`vibrobot_env.envs.vibrobot.VibroBotEnv` (:data:`vibrobot_env.envs.layout.OBS_LAYOUT`),
+  or of shape (9,) / (N, 9) in the error-integral layout (version 2: the same 8 components,
+  then ``error_integral``; config option ``observation.error_integral``).  The hand-written
+  controllers read the first 8 components by index and ignore a 9th; a policy accepts the
+  widths in :attr:`BasePolicy.obs_sizes`.
 * ``action``: float32, shape (2,) for a single observation, (N, 2) for a batch, in the env's
   action convention (``phi0 = (a0 + 1) pi / 2``, ``a1 >= 0`` -> detuning sign +1).
 * ``state``: ``None`` for stateless policies.  A stateful policy (:class:`FeedbackController`)
@@ -31,11 +35,22 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from vibrobot_env.envs.layout import OBS_LAYOUT, OBS_LAYOUT_VERSION, OBS_SIZE
+from vibrobot_env.envs.layout import OBS_LAYOUT, OBS_LAYOUT_VERSION, OBS_LAYOUTS, OBS_SIZE
 from vibrobot_env.params import VibroParams
 
+#: Observation widths of the env's layouts (8: version 1; 9: with ``error_integral``).
+OBS_SIZES = tuple(sorted({len(names) for names in OBS_LAYOUTS.values()}))
+
 # The observation layout is the env's (vibrobot_env.envs.layout); re-exported for policies.
-__all__ = ["OBS_LAYOUT", "OBS_LAYOUT_VERSION", "OBS_SIZE", "BasePolicy", "default_v_top", "env_core"]
+__all__ = [
+    "OBS_LAYOUT",
+    "OBS_LAYOUT_VERSION",
+    "OBS_SIZE",
+    "OBS_SIZES",
+    "BasePolicy",
+    "default_v_top",
+    "env_core",
+]
 
 
 def env_core(env: Any):
@@ -65,15 +80,16 @@ def default_v_top(params: VibroParams) -> float:
     return float(plant_scales(params).velocity)
 
 
-def _as_batch(observation: ArrayLike) -> tuple[NDArray[np.float64], bool]:
+def _as_batch(
+    observation: ArrayLike, sizes: tuple[int, ...] = (OBS_SIZE,)
+) -> tuple[NDArray[np.float64], bool]:
     obs = np.asarray(observation, dtype=np.float64)
     single = obs.ndim == 1
     if single:
         obs = obs[None, :]
-    if obs.ndim != 2 or obs.shape[1] != OBS_SIZE:
-        raise ValueError(
-            f"observation must have shape ({OBS_SIZE},) or (N, {OBS_SIZE}), got {np.shape(observation)}"
-        )
+    if obs.ndim != 2 or obs.shape[1] not in sizes:
+        shapes = " or ".join(f"({s},) or (N, {s})" for s in sizes)
+        raise ValueError(f"observation must have shape {shapes}, got {np.shape(observation)}")
     if not np.isfinite(obs).all():
         raise ValueError("observation must be finite")
     return obs, single
@@ -93,21 +109,34 @@ def _episode_starts(episode_start: Any, n: int) -> NDArray[np.bool_]:
 class BasePolicy:
     """Common ``predict`` plumbing: single/batched observations and recurrent-style state.
 
-    Subclasses implement :meth:`_act` on a batch (N, 8) of float64 observations and return
-    actions (N, 2); stateful ones set :attr:`state_size` > 0 and implement
-    :meth:`initial_state` too.
+    Subclasses implement :meth:`_act` on a batch (N, 8) (or (N, 9), see :attr:`obs_sizes`)
+    of float64 observations and return actions (N, 2); stateful ones set :attr:`state_size`
+    > 0 and implement :meth:`initial_state` too.
     """
 
     #: Short name used in benchmark tables.
     name = "policy"
     #: Number of state variables per env copy (0: stateless, ``state`` is always None).
     state_size = 0
+    #: Observation widths this policy accepts (default: every layout of the env; the
+    #: hand-written controllers read the first 8 components only).
+    obs_sizes: tuple[int, ...] = OBS_SIZES
+
+    @property
+    def env_overrides(self) -> dict[str, Any]:
+        """Env config overrides this policy needs from the env it acts in (default none),
+        e.g. ``{"observation": {"error_integral": {"enabled": True, "gain": 0.1, "limit": 1.0}}}``
+        for a policy trained on the error-integral observation.  The benchmark rollout
+        (:func:`agents.evaluation.rollout.rollout`) deep-merges them into the suite's config;
+        they may only touch the observation's layout (key ``observation``), never the plant or
+        the reward."""
+        return {}
 
     def predict(
         self, observation: ArrayLike, state: Any = None, episode_start: Any = None, deterministic: bool = True
     ) -> tuple[np.ndarray, Any]:
         """SB3-style predict; see the module docstring."""
-        obs, single = _as_batch(observation)
+        obs, single = _as_batch(observation, self.obs_sizes)
         n = obs.shape[0]
         if self.state_size == 0:
             actions = self._act(obs, None, deterministic)[0]

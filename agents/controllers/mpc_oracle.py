@@ -77,7 +77,6 @@ from vibrobot_env.envs.layout import (
     O_MEAN_VELOCITY,
     O_STATUS,
     O_TERMINAL_EVENT,
-    OBS_SIZE,
     OBS_TARGET_VELOCITY,
     R_OUTPUTS,
     R_STATE,
@@ -188,7 +187,7 @@ class MPCOracle(BasePolicy):
         k_count, h = a0.shape
         records = self.engine.records[owners]  # clones (a copy)
         targets = np.zeros((k_count, 1))
-        obs = np.zeros((k_count, OBS_SIZE), dtype=np.float32)
+        obs = np.zeros((k_count, self.engine.obs.shape[1]), dtype=np.float32)  # the engine's layout
         outputs = records[:, R_OUTPUTS : R_OUTPUTS + N_OUTPUT]
         state = records[:, R_STATE:]
         active = np.ones(k_count, dtype=np.bool_)

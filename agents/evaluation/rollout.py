@@ -17,9 +17,29 @@ from numpy.typing import NDArray
 from vibrobot_env.dynamics import V1, V2
 from vibrobot_env.envs import VibroBotEngine, check_action
 from vibrobot_env.envs.layout import O_PHASE_COMMAND, O_TERMINAL_EVENT, TERMINAL_NONE
+from vibrobot_env.files import deep_merge
 from vibrobot_env.params import VibroParams
 
-__all__ = ["Episode", "Rollout", "rollout"]
+__all__ = ["POLICY_ENV_KEYS", "Episode", "Rollout", "rollout", "with_policy_overrides"]
+
+#: Top-level env config keys a policy's ``env_overrides`` may set (what it observes).
+POLICY_ENV_KEYS = ("observation",)
+
+
+def with_policy_overrides(config: dict[str, Any], policy: Any) -> dict[str, Any]:
+    """``config`` deep-merged with ``policy.env_overrides`` (none if it has no such attribute);
+    ``ValueError`` if the policy asks for a key outside :data:`POLICY_ENV_KEYS` (that would
+    change the plant or the reward, and so the benchmark)."""
+    overrides = getattr(policy, "env_overrides", None) or {}
+    if not isinstance(overrides, dict):
+        raise ValueError(f"{policy!r}: env_overrides must be a mapping, got {overrides!r}")
+    foreign = sorted(set(overrides) - set(POLICY_ENV_KEYS))
+    if foreign:
+        raise ValueError(
+            f"{policy!r}: env_overrides may only set {list(POLICY_ENV_KEYS)} (what the policy "
+            f"observes), not {foreign}: the plant, targets and reward are the suite's"
+        )
+    return deep_merge(config, overrides) if overrides else config
 
 
 @dataclass(frozen=True)
@@ -112,7 +132,11 @@ def rollout(
     ``steps`` is given), all at once.  ``policy`` has the SB3 ``predict`` interface; its state is
     threaded through and reset at the start (``episode_start`` True on the first step only).
     A policy with ``for_engine(engine)`` (:class:`agents.evaluation.registry.EngineBound`) is
-    built for the rollout's engine first.
+    built for the rollout's engine first.  The engine's config is ``config`` deep-merged with
+    the policy's ``env_overrides`` (:attr:`agents.controllers.base.BasePolicy.env_overrides`,
+    e.g. the error-integral observation a policy was trained on); they may only set keys of
+    :data:`POLICY_ENV_KEYS`, which change what the policy observes but neither the plant nor
+    the reward, so the scenarios and the scoring stay the same for every policy.
     """
     import time as _time
 
@@ -121,6 +145,7 @@ def rollout(
     cfg = dict(config or {})
     if steps is not None:
         cfg["max_episode_steps"] = int(steps)
+    cfg = with_policy_overrides(cfg, policy)
     core = VibroBotEngine(len(episodes), cfg)
     n, t_steps = core.n, core.max_steps
     t0 = _time.perf_counter()

@@ -18,7 +18,7 @@ import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnv, VecMonitor
 
-from vibrobot_env.envs import VibroBotEngine, VibroBotEnv, action_space, observation_space
+from vibrobot_env.envs import VibroBotEngine, VibroBotEnv, action_space
 from vibrobot_env.registration import ENV_ID
 
 
@@ -29,10 +29,20 @@ class VibroBotSB3VecEnv(VecEnv):
         self.engine = VibroBotEngine(num_envs, config)
         self.config = self.engine.config
         self.render_mode = None
-        obs_space, act_space = observation_space(), action_space()
+        obs_space, act_space = self.engine.obs_layout.space(), action_space()
         self.copies = [EngineCopy(self.engine, i, obs_space, act_space) for i in range(num_envs)]
         super().__init__(num_envs, obs_space, act_space)
         self._actions: np.ndarray | None = None
+
+    @property
+    def obs_components(self) -> tuple[str, ...]:
+        """Names of the observation components, in order (the engine's layout)."""
+        return self.engine.obs_components
+
+    @property
+    def obs_layout_version(self) -> int:
+        """The observation layout version (1: 8 components; 2: plus ``error_integral``)."""
+        return self.engine.obs_layout_version
 
     # ------------------------------------------------------------------ VecEnv API
     def reset(self) -> np.ndarray:
