@@ -134,3 +134,40 @@ def test_eval_log_matches_an_independent_rollout(tmp_path, algo, envelope):
         logged = float(rows[-1]["mean_abs_error"])
         assert logged > 0.0
         assert logged == pytest.approx(float(metrics["mean_abs_error"].mean()), rel=1e-4, abs=1e-6)
+
+
+MEMORY = {"observation": {"error_integral": {"enabled": True, "gain": 0.1, "limit": 1.0}}}
+
+
+def test_a_model_trained_with_the_error_integral_records_and_requests_it(tmp_path):
+    entry = tiny_ppo()
+    entry["env_kwargs"]["config"].update(MEMORY)
+    res = run(parse_hyperparams(entry), tmp_path / "mem", n_timesteps=64, eval_freq=0, checkpoint_freq=0)
+    meta = read_metadata(res.model_path)
+    assert meta["obs_layout_version"] == 2 and meta["obs_shape"] == [9]
+    assert meta["obs_layout"][-1] == "error_integral"
+    policy = SB3Policy.load(res.model_path)
+    assert policy.obs_sizes == (9,)
+    assert policy.env_overrides == MEMORY
+    env = gym.make(ENV_ID, config=MEMORY)
+    obs, _ = env.reset(seed=2)
+    action, _ = policy.predict(obs)
+    assert action.shape == (2,)
+    plain, _ = gym.make(ENV_ID).reset(seed=2)
+    with pytest.raises(ValueError, match="9"):
+        policy.predict(plain)  # an 8-component observation for a 9-input model
+    # the benchmark rollout builds the option into the suite's env for this policy
+    ro = rollout(policy, [Episode(0.5, 11)], make_config({}), steps=5)
+    assert ro.velocity.shape == (1, 5)
+    # a plain model keeps layout 1 and asks for nothing
+    plain_res = run(
+        parse_hyperparams(tiny_ppo()), tmp_path / "plain", n_timesteps=64, eval_freq=0, checkpoint_freq=0
+    )
+    plain_policy = SB3Policy.load(plain_res.model_path)
+    assert plain_policy.obs_sizes == (8,) and plain_policy.env_overrides == {}
+    # metadata whose layout disagrees with its own env config is refused
+    from agents.rl.model_files import check_compatible
+
+    bad = dict(meta, obs_shape=[8])
+    with pytest.raises(ValueError, match="observation shape"):
+        check_compatible(bad)

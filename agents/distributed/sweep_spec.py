@@ -158,8 +158,18 @@ class SweepSpec:
         from ray import tune
 
         if self.algorithms:
+            # seed by seed across the algorithms, so that a study stopped early has every
+            # algorithm's first seeds
+            order = {name: k for k, name in enumerate(self.algorithms)}
+            runs = sorted(
+                self.runs(),
+                key=lambda r: (
+                    self.algorithms[r["algorithm"]]["seeds"].index(r["seed"]),
+                    order[r["algorithm"]],
+                ),
+            )
             return {
-                "run": tune.grid_search(self.runs()),
+                "run": tune.grid_search(runs),
                 "env_setting": tune.grid_search(list(self.env_configs)),
                 "hyperparams": {k: tune.grid_search(list(v)) for k, v in self.grid.items()},
             }

@@ -34,8 +34,7 @@ from typing import Any
 
 import numpy as np
 
-from agents.controllers.base import OBS_LAYOUT, OBS_LAYOUT_VERSION, OBS_SIZE
-from vibrobot_env.envs.layout import OBS_LAYOUT_ALIASES
+from vibrobot_env.envs.layout import OBS_LAYOUT_ALIASES, observation_layout
 from vibrobot_env.files import json_safe
 from vibrobot_env.registration import ENV_ID
 
@@ -54,6 +53,7 @@ __all__ = [
     "read_metadata",
     "replay_buffer_path",
     "save_model",
+    "trained_layout",
     "vecnormalize_from_metadata",
     "vecnormalize_path",
     "zip_path",
@@ -115,18 +115,17 @@ def build_metadata(
     import stable_baselines3
     import torch
 
-    from vibrobot_env.envs import layout
-
+    obs = observation_layout(env_config)
     meta: dict[str, Any] = {
         "format": MODEL_FORMAT,
         "format_version": MODEL_FORMAT_VERSION,
         "algorithm": type(model).__name__,
         "env_id": ENV_ID,
-        "obs_layout": list(OBS_LAYOUT),
-        "obs_layout_version": OBS_LAYOUT_VERSION,
-        "obs_shape": [OBS_SIZE],
-        "obs_low": layout.OBS_LOW.astype(float).tolist(),
-        "obs_high": layout.OBS_HIGH.astype(float).tolist(),
+        "obs_layout": list(obs.components),
+        "obs_layout_version": obs.version,
+        "obs_shape": [obs.size],
+        "obs_low": obs.low.astype(float).tolist(),
+        "obs_high": obs.high.astype(float).tolist(),
         "action_shape": [2],
         "v_top": float(v_top),
         "amplitude_scale": float(amplitude_scale),
@@ -214,27 +213,34 @@ def read_metadata(path: str | os.PathLike[str]) -> dict[str, Any]:
     return meta
 
 
-def check_compatible(meta: dict[str, Any], v_top: float | None = None, source: str = "model") -> None:
-    """Raise ``ValueError`` if ``meta`` describes another observation layout (or, given
-    ``v_top``, another velocity normalisation) than this library's env."""
-    from vibrobot_env.envs import layout
+def trained_layout(meta: dict[str, Any], source: str = "model") -> Any:
+    """The observation layout (:func:`vibrobot_env.envs.layout.observation_layout`) of the env
+    config a model was trained on (layout version 1 for a model that records no config)."""
+    try:
+        return observation_layout(meta.get("env_config") or None)
+    except ValueError as err:
+        raise ValueError(f"{source}: its recorded env config is not valid here: {err}") from None
 
+
+def check_compatible(meta: dict[str, Any], v_top: float | None = None, source: str = "model") -> None:
+    """Raise ``ValueError`` if ``meta`` records another observation layout than the one this
+    library's env gives for the model's training config (:func:`trained_layout`), or, given
+    ``v_top``, another velocity normalisation."""
     if meta.get("format_version") != MODEL_FORMAT_VERSION:
         raise ValueError(
             f"{source}: model format version {meta.get('format_version')!r}, this "
             f"library reads version {MODEL_FORMAT_VERSION}"
         )
     problems = []
-    if meta.get("obs_layout_version") != OBS_LAYOUT_VERSION:
-        problems.append(
-            f"observation layout version {meta.get('obs_layout_version')!r} != {OBS_LAYOUT_VERSION}"
-        )
+    obs = trained_layout(meta, source)
+    if meta.get("obs_layout_version") != obs.version:
+        problems.append(f"observation layout version {meta.get('obs_layout_version')!r} != {obs.version}")
     recorded = tuple(meta.get("obs_layout", []))
-    if recorded != OBS_LAYOUT and recorded != OBS_LAYOUT_ALIASES.get(OBS_LAYOUT_VERSION):
-        problems.append(f"observation components {meta.get('obs_layout')!r} != {list(OBS_LAYOUT)}")
-    if list(meta.get("obs_shape", [])) != [OBS_SIZE]:
-        problems.append(f"observation shape {meta.get('obs_shape')!r} != [{OBS_SIZE}]")
-    for key, ref in (("obs_low", layout.OBS_LOW), ("obs_high", layout.OBS_HIGH)):
+    if recorded != obs.components and recorded != OBS_LAYOUT_ALIASES.get(obs.version):
+        problems.append(f"observation components {meta.get('obs_layout')!r} != {list(obs.components)}")
+    if list(meta.get("obs_shape", [])) != [obs.size]:
+        problems.append(f"observation shape {meta.get('obs_shape')!r} != [{obs.size}]")
+    for key, ref in (("obs_low", obs.low), ("obs_high", obs.high)):
         got = meta.get(key)
         if got is None or len(got) != ref.size or not np.allclose(got, ref):
             problems.append(f"observation bounds {key} {got!r} != {ref.tolist()}")
@@ -273,10 +279,11 @@ def load_model(
         model = algorithm_class(meta.get("algorithm", "PPO")).load(zpath, env=env, device=device, **kwargs)
     except (ValueError, KeyError, RuntimeError, zipfile.BadZipFile, pickle.UnpicklingError, EOFError) as err:
         raise ValueError(f"model file {str(zpath)!r} is corrupt or incompatible: {err}") from None
-    if tuple(model.observation_space.shape) != (OBS_SIZE,):
+    size = trained_layout(meta).size
+    if tuple(model.observation_space.shape) != (size,):
         raise ValueError(
             f"model file {str(zpath)!r} expects observations of shape "
-            f"{model.observation_space.shape}, not ({OBS_SIZE},)"
+            f"{model.observation_space.shape}, not ({size},)"
         )
     return model, meta
 
@@ -322,8 +329,9 @@ def normalization_from_metadata(meta: dict[str, Any], source: str = "model") -> 
         raise ValueError(f"{source}: metadata 'normalize' must be a mapping or null, got {norm!r}")
     if not norm.get("norm_obs", False):
         return None
-    mean = _stats(norm, "obs_mean", (OBS_SIZE,), source)
-    var = _stats(norm, "obs_var", (OBS_SIZE,), source, nonneg=True)
+    size = trained_layout(meta, source).size
+    mean = _stats(norm, "obs_mean", (size,), source)
+    var = _stats(norm, "obs_var", (size,), source, nonneg=True)
     clip = _stats(norm, "clip_obs", (), source, nonneg=True)
     eps = _stats(norm, "epsilon", (), source, nonneg=True)
     return Normalization(mean, var, float(clip), float(eps))
@@ -348,8 +356,9 @@ def vecnormalize_from_metadata(meta: dict[str, Any], venv: Any, source: str = "m
         norm_reward=bool(norm.get("norm_reward", True)),
         **{k: float(v) for k, v in kw.items()},
     )
-    vn.obs_rms.mean = _stats(norm, "obs_mean", (OBS_SIZE,), source)
-    vn.obs_rms.var = _stats(norm, "obs_var", (OBS_SIZE,), source, nonneg=True)
+    size = trained_layout(meta, source).size
+    vn.obs_rms.mean = _stats(norm, "obs_mean", (size,), source)
+    vn.obs_rms.var = _stats(norm, "obs_var", (size,), source, nonneg=True)
     vn.obs_rms.count = float(_stats(norm, "obs_count", (), source, nonneg=True))
     if "ret_mean" in norm:
         vn.ret_rms.mean = _stats(norm, "ret_mean", (), source)

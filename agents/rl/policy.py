@@ -9,7 +9,13 @@ from typing import Any
 import numpy as np
 
 from agents.controllers.base import BasePolicy
-from agents.rl.model_files import load_model, normalization_from_metadata, read_metadata, zip_path
+from agents.rl.model_files import (
+    load_model,
+    normalization_from_metadata,
+    read_metadata,
+    trained_layout,
+    zip_path,
+)
 
 __all__ = ["PPOPolicy", "SB3Policy"]
 
@@ -23,7 +29,9 @@ class SB3Policy(BasePolicy):
 
     ``SB3Policy.load(path, v_top=env.engine.scales.velocity)`` also checks the velocity
     normalisation.  Observations may be single or batched, of the layout the model was
-    trained on.  :attr:`name` is the algorithm's name in lower case (``ppo``, ``sac``).
+    trained on (:attr:`obs_sizes`); a model trained with the error-integral observation asks
+    for it in :attr:`env_overrides` (the benchmark's rollout builds its env with them).
+    :attr:`name` is the algorithm's name in lower case (``ppo``, ``sac``).
     """
 
     name = "sb3"
@@ -46,6 +54,15 @@ class SB3Policy(BasePolicy):
         self.clip_obs = float(clip_obs)
         self.epsilon = float(epsilon)
         self.path = path
+        layout = trained_layout(meta)
+        self.obs_sizes = (layout.size,)
+        observation = (meta.get("env_config") or {}).get("observation")
+        self._env_overrides = {"observation": observation} if layout.version != 1 and observation else {}
+
+    @property
+    def env_overrides(self) -> dict[str, Any]:
+        """The observation option the model was trained with (empty for layout version 1)."""
+        return self._env_overrides
 
     @classmethod
     def load(cls, path: str | os.PathLike[str], v_top: float | None = None, device: str = "cpu") -> SB3Policy:

@@ -1,0 +1,34 @@
+# PPO with memory for VibroBot-v1 (rl-baselines3-zoo format; `vibrobot train --hyperparams
+# vibrobot_memory`): vibrobot.yaml plus the env's error-integral observation (a 9th component,
+# observation layout version 2: I_k = clip(I_{k-1} + gain * tracking_error_k, -limit, limit)),
+# so that the policy can remove the steady-state error a memoryless policy keeps, as the
+# feedback controller's integrator does.  The model records the option in its metadata; the
+# benchmark builds its envs with it (SB3Policy.env_overrides).
+vibrobot_env/VibroBot-v1:
+  n_envs: 16
+  n_timesteps: !!float 1.5e6
+  policy: MlpPolicy
+  n_steps: 256
+  batch_size: 256
+  n_epochs: 10
+  gamma: 0.95
+  gae_lambda: 0.95
+  learning_rate: lin_3e-4
+  clip_range: 0.2
+  ent_coef: 0.0
+  normalize: "dict(norm_obs=True, norm_reward=False)"
+  policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), activation_fn=nn.Tanh, log_std_init=-1.0)"
+  env_kwargs:
+    # passed to gym.make unchanged (by rl-zoo and by vibrobot train): the env's `config`, a
+    # mapping of overrides, a YAML path or a packaged config name.  This is
+    # vibrobot_env/configs/domain_randomized.yaml plus the control-change penalty.
+    config:
+      domain_randomization:
+        eps: [0.042, 0.063]
+        alpha: [0.38, 0.45]
+        beta: [3.5, 5.3]
+        delta: [0.8, 1.2]
+      observation_noise: {velocity: 0.01, amplitude: 0.01}
+      reward: {control_change_weight: 0.02}
+      observation:
+        error_integral: {enabled: true, gain: 0.1, limit: 1.0}

@@ -1,0 +1,21 @@
+# The RL study (docs/rl_study.md): PPO, PPO with the error-integral observation and SAC,
+# every seed trained and benchmarked on the default suite through Ray Tune.
+#   vibrobot sweep study            # from the repository root; resumable:
+#   vibrobot sweep --resume out/sweep/study
+# Each finished trial is kept in results_dir (committed): a rerun, on any machine, skips the
+# trials found there.  `vibrobot study` computes the statistics from that folder.
+# Budgets (2 CPU cores, one trial per core): PPO 5e5 steps (~6 min), SAC 1e5 (~6 min).
+name: study
+results_dir: docs/rl_study/runs
+algorithms:
+  ppo: {hyperparams: ../ppo/vibrobot.yaml, seeds: 5, n_timesteps: !!float 5e5}
+  ppo_memory: {hyperparams: ../ppo/vibrobot_memory.yaml, seeds: 5, n_timesteps: !!float 5e5}
+  sac: {hyperparams: ../sac/vibrobot.yaml, algo: sac, seeds: 3, n_timesteps: !!float 1e5}
+train:
+  eval_freq: 20000        # validation episodes (seeds 1_000_000 + i, not the suite's) every 20k steps
+  n_eval_episodes: 16
+  checkpoint_freq: 50000  # resume point of an interrupted trial
+  threads: 1
+benchmark: {suite: default, baselines: [averaged, feedback]}
+resources: {cpus_per_trial: 1}
+failure: {max_failures: 2}
