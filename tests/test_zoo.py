@@ -21,7 +21,17 @@ from agents.rl.hyperparams import UNSUPPORTED_ZOO_KEYS, load_hyperparams, parse_
 
 ROOT = Path(__file__).resolve().parents[1]
 ENV_ID = "vibrobot_env/VibroBot-v1"
-ZOO_FILES = sorted((ROOT / "agents" / "configs" / "ppo").glob("*.yaml"))
+#: (algorithm, file) of every committed zoo file: agents/configs/<algo>/*.yaml
+ZOO_FILES = [
+    (algo, path)
+    for algo in ("ppo", "sac", "td3", "tqc")
+    for path in sorted((ROOT / "agents" / "configs" / algo).glob("*.yaml"))
+]
+#: the command-line budget shrink per algorithm (`-params`), as a user would write it
+TINY_PARAMS = {
+    "ppo": ["n_envs:2", "n_steps:64", "batch_size:64", "n_epochs:1"],
+    "sac": ["n_envs:2", "learning_starts:32", "batch_size:32", "buffer_size:1000"],
+}
 #: what rl-zoo3 (exp_manager._preprocess_hyperparams) takes out of an entry before the rest
 #: goes to the PPO constructor
 ZOO_READS = {
@@ -42,8 +52,8 @@ def zoo_entry(path: Path) -> dict:
     return yaml.safe_load(path.read_text())[ENV_ID]
 
 
-@pytest.mark.parametrize("path", ZOO_FILES, ids=[p.stem for p in ZOO_FILES])
-def test_zoo_file_env_kwargs_make_the_env_as_vibrobot_train_does(path):
+@pytest.mark.parametrize("algo,path", ZOO_FILES, ids=[f"{a}-{p.stem}" for a, p in ZOO_FILES])
+def test_zoo_file_env_kwargs_make_the_env_as_vibrobot_train_does(algo, path):
     """rl-zoo calls gym.make(ENV_ID, **env_kwargs): it must build the env config that
     vibrobot train trains on."""
     entry = zoo_entry(path)
@@ -52,13 +62,13 @@ def test_zoo_file_env_kwargs_make_the_env_as_vibrobot_train_does(path):
         assert env.unwrapped.config == load_hyperparams(path).env_config
     finally:
         env.close()
-    # only keys the zoo understands (the others would reach the PPO constructor)
+    # only keys the zoo understands (the others would reach the algorithm's constructor)
     import inspect
 
-    from stable_baselines3 import PPO
+    from agents.rl.algorithms import algorithm_class
 
-    ppo_args = set(inspect.signature(PPO.__init__).parameters)
-    assert set(entry) <= ZOO_READS | ppo_args | {"policy"}
+    algo_args = set(inspect.signature(algorithm_class(algo).__init__).parameters)
+    assert set(entry) <= ZOO_READS | algo_args | {"policy"}
     assert not set(entry) & set(UNSUPPORTED_ZOO_KEYS)
 
 
@@ -75,7 +85,7 @@ def test_env_kwargs_config_is_read_like_gym_make():
         parse_hyperparams({**tiny, "normalize": True, "normalize_kwargs": {"norm_reward": False}})
 
 
-def run_zoo(module: str, args: list[str], cwd: Path) -> subprocess.CompletedProcess:
+def run_zoo(module: str, args: list[str], cwd: Path, algo: str = "ppo") -> subprocess.CompletedProcess:
     env = {
         **os.environ,
         "PYTHONPATH": os.pathsep.join([str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])]),
@@ -85,7 +95,7 @@ def run_zoo(module: str, args: list[str], cwd: Path) -> subprocess.CompletedProc
         "-m",
         module,
         "--algo",
-        "ppo",
+        algo,
         "--env",
         ENV_ID,
         "--gym-packages",
@@ -102,7 +112,9 @@ def test_zoo_trains_every_committed_file_and_enjoy_loads_it(tmp_path):
     shrunk on the command line, as a user would), then `python -m rl_zoo3.enjoy`."""
     pytest.importorskip("rl_zoo3")
     before = sorted(p.name for p in ROOT.iterdir())
-    for i, path in enumerate(ZOO_FILES, start=1):
+    count: dict[str, int] = {}
+    for algo, path in ZOO_FILES:
+        i = count[algo] = count.get(algo, 0) + 1
         run_zoo(
             "rl_zoo3.train",
             [
@@ -119,14 +131,12 @@ def test_zoo_trains_every_committed_file_and_enjoy_loads_it(tmp_path):
                 "--device",
                 "cpu",
                 "-params",
-                "n_envs:2",
-                "n_steps:64",
-                "batch_size:64",
-                "n_epochs:1",
+                *TINY_PARAMS[algo],
             ],
             tmp_path,
+            algo,
         )
-        run_dir = tmp_path / "logs" / "ppo" / f"vibrobot_env-VibroBot-v1_{i}"
+        run_dir = tmp_path / "logs" / algo / f"vibrobot_env-VibroBot-v1_{i}"
         assert (run_dir / "vibrobot_env-VibroBot-v1.zip").is_file()
         saved = yaml.unsafe_load((run_dir / "vibrobot_env-VibroBot-v1" / "config.yml").read_text())
         assert dict(saved)["env_kwargs"] == zoo_entry(path)["env_kwargs"]
@@ -145,6 +155,7 @@ def test_zoo_trains_every_committed_file_and_enjoy_loads_it(tmp_path):
                 "cpu",
             ],
             tmp_path,
+            algo,
         )
         assert "Loading running average" in res.stdout  # its VecNormalize statistics
     assert sorted(p.name for p in ROOT.iterdir()) == before  # nothing written into the repo

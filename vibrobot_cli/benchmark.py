@@ -49,10 +49,43 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", "-o", default="out/benchmark", help="output folder (default: out/benchmark)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     p.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
+    p.add_argument(
+        "--study",
+        default=None,
+        metavar="STUDY.json",
+        help="show the RL study's results (every run and the IQM aggregates, e.g. "
+        "docs/rl_study/study.json from vibrobot study) and exit",
+    )
     p.set_defaults(func=run)
 
 
+def show_study(path: str) -> int:
+    """Print a study.json's table and every run's numbers."""
+    import json
+    from pathlib import Path
+
+    from agents.evaluation.study import study_table
+
+    try:
+        report = json.loads(Path(path).read_text())
+    except (OSError, json.JSONDecodeError) as err:
+        raise ValueError(f"cannot read --study {path!r}: {err}") from None
+    if report.get("schema") != "vibrobot-rl-study":
+        raise ValueError(f"--study {path!r} is not a study.json written by vibrobot study")
+    print(study_table(report))
+    for name, block in report["algorithms"].items():
+        for r in block["runs"]:
+            print(
+                f"{name:<12} seed {r['seed']:<3} overall {r['overall_error']:.4f}  steady "
+                f"{r['steady_state_error']:.4f}  collisions {r['collisions']}  validation "
+                f"{r['validation_error_of_model']:.4f}  {r['train_time_s'] / 60:.1f} min"
+            )
+    return 0
+
+
 def run(args: argparse.Namespace) -> int:
+    if args.study:
+        return show_study(args.study)
     from rich.console import Console
 
     from agents.evaluation.benchmark import run_benchmark

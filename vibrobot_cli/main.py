@@ -18,7 +18,7 @@ import importlib
 import sys
 import textwrap
 
-SUBCOMMANDS = ("demo", "reproduce", "bench", "train", "benchmark", "sweep", "map")
+SUBCOMMANDS = ("demo", "reproduce", "bench", "train", "benchmark", "sweep", "study", "map")
 
 #: The exit statuses of every ``vibrobot`` command.
 EXIT_STATUSES = {

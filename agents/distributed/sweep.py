@@ -128,6 +128,31 @@ def _trial_dirname(trial: Any) -> str:
     return f"{trial.trial_id}_{algorithm}seed{point['seed']}_{point['env_setting']}"
 
 
+def check_results_dir(spec: SweepSpec) -> None:
+    """``ValueError`` before anything runs if the sweep's ``results_dir`` keeps results of a
+    trial under other settings (a changed budget, file, env or suite): they are neither reused
+    nor overwritten."""
+    if spec.results_dir is None:
+        return
+    import itertools
+
+    from agents.distributed.sweep_trial import stored_settings_differences, trial_key
+
+    problems = []
+    for run, combo, setting in itertools.product(spec.runs(), spec.hyperparam_combos(), spec.env_configs):
+        point = {**run, "env_setting": setting, "hyperparams": combo}
+        store = Path(spec.results_dir) / trial_key(spec, point)
+        differ = stored_settings_differences(spec, point, store)
+        if differ:
+            problems.append(f"{store.name} ({', '.join(differ)})")
+    if problems:
+        raise ValueError(
+            f"results_dir {spec.results_dir!r} holds results made with other settings: "
+            f"{'; '.join(problems)}; they would be neither reused nor overwritten: move them "
+            "away or choose another results_dir"
+        )
+
+
 def _init_ray(address: str | None, num_cpus: int | None) -> None:
     from agents.distributed.map_grid import init_ray
 
@@ -191,6 +216,7 @@ def run_sweep(
     from ray import tune
 
     check_num_cpus(address, num_cpus, spec.cpus_per_trial)
+    check_results_dir(spec)
     exp = Path(out_dir).resolve() / spec.name
     if (exp / SPEC_FILE).exists() or (exp.exists() and tune.Tuner.can_restore(str(exp))):
         raise ValueError(

@@ -26,7 +26,15 @@ from typing import Any
 
 from agents.distributed.sweep_spec import SweepSpec, trial_point
 
-__all__ = ["DONE_KEY", "RESULT_FILE", "TrialFailure", "run_trial", "trial_key"]
+__all__ = [
+    "DONE_KEY",
+    "RESULT_FILE",
+    "TrialFailure",
+    "run_trial",
+    "stored_settings_differences",
+    "trial_key",
+    "trial_settings",
+]
 
 #: The summary of a finished trial in its results folder.
 RESULT_FILE = "result.json"
@@ -173,8 +181,46 @@ def _benchmark(sp: SweepSpec, final: Path, work: Path) -> tuple[dict[str, Any], 
     )
 
 
+def trial_settings(sp: SweepSpec, point: dict[str, Any]) -> dict[str, Any]:
+    """What a trial's results depend on: its algorithm, zoo entry (with the budget), training
+    env, training settings and benchmark suite (JSON-able)."""
+    from vibrobot_env.files import json_safe
+
+    algorithm = point["algorithm"]
+    env_config = (
+        sp.algorithms[algorithm]["env_config"]
+        if algorithm is not None
+        else sp.env_configs[point["env_setting"]]
+    )
+    return json_safe(
+        {
+            "algo": sp.algo_of(algorithm),
+            "entry": sp.trial_entry(point["hyperparams"], algorithm),
+            "env_config": env_config,
+            "train": sp.train,
+            "suite": sp.suite,
+        }
+    )
+
+
+def stored_settings_differences(sp: SweepSpec, point: dict[str, Any], store: Path) -> list[str]:
+    """The settings (top-level keys of :func:`trial_settings`) in which the results kept in
+    ``store`` differ from what this sweep would run; empty when they match or are absent."""
+    path = store / RESULT_FILE
+    if not path.exists():
+        return []
+    saved = json.loads(path.read_text()).get("settings", {})
+    now = trial_settings(sp, point)
+    return [k for k in now if saved.get(k) != now[k]]
+
+
 def _store_results(
-    store: Path, work: Path, model: Path, metrics: dict[str, Any], point: dict[str, Any]
+    store: Path,
+    work: Path,
+    model: Path,
+    metrics: dict[str, Any],
+    point: dict[str, Any],
+    settings: dict[str, Any],
 ) -> None:
     """Copy a finished trial's results into ``store`` (written beside it, then renamed)."""
     tmp = store.with_name(store.name + ".tmp")
@@ -185,7 +231,13 @@ def _store_results(
     for name in ("eval_log.csv", "train_info.json"):
         if (work / "training" / name).exists():
             shutil.copy2(work / "training" / name, tmp / name)
-    record = {**point, "model": "model.zip", "model_selected_from": model.name, "metrics": metrics}
+    record = {
+        **point,
+        "model": "model.zip",
+        "model_selected_from": model.name,
+        "metrics": metrics,
+        "settings": settings,
+    }
     (tmp / RESULT_FILE).write_text(json.dumps(record, indent=1))
     shutil.rmtree(store, ignore_errors=True)
     tmp.rename(store)
@@ -213,6 +265,12 @@ def run_trial(
     point = trial_point(config)
     store = None if sp.results_dir is None else Path(sp.results_dir) / trial_key(sp, point)
     if store is not None and (store / RESULT_FILE).exists():
+        differ = stored_settings_differences(sp, point, store)
+        if differ:
+            raise TrialFailure(
+                f"{str(store)!r} holds results of other settings ({', '.join(differ)}): "
+                "not reused and not overwritten; move it away or point results_dir elsewhere"
+            )
         saved = json.loads((store / RESULT_FILE).read_text())
         tune.report({**saved["metrics"], "restored_from": "results_dir"})
         return
@@ -246,5 +304,5 @@ def run_trial(
         if value:
             metrics[f"ratio_to_{name}"] = metrics["overall/mean_abs_error"] / value
     if store is not None:
-        _store_results(store, work, final, metrics, point)
+        _store_results(store, work, final, metrics, point, trial_settings(sp, point))
     tune.report(metrics)

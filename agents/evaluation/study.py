@@ -1,0 +1,384 @@
+"""The RL study's report: statistics over training runs, read from a sweep's results folder.
+
+``vibrobot sweep study`` trains every (algorithm, seed) of ``agents/configs/sweep/study.yaml``
+and keeps each finished run in its ``results_dir`` (``<algorithm>_seed<seed>/``, see
+:mod:`agents.distributed.sweep_trial`).  This module turns that folder into the study's
+numbers (``vibrobot study``), with no training and no Ray:
+
+* **Benchmark errors** (held-out suite): each run's per-episode mean ``|v - r| / v_top`` over
+  every episode of the suite; per algorithm the matrix (runs x episodes) gives rliable's
+  interquartile mean, mean and median with 95 % stratified-bootstrap intervals and the
+  performance profile (:mod:`agents.evaluation.statistics`).  The ratios ``x averaged``,
+  ``x feedback``, ``x oracle`` divide the IQM by those controllers' overall error on the same
+  suite (the committed benchmark, ``docs/benchmark/results.json``; its suite must be the
+  runs').
+* **Validation** (the episodes of the training's evaluation callback, seeds ``EVAL_SEED +
+  i``, disjoint from the suite's): the learning curves (error vs environment steps and vs
+  wall time, IQM over runs with pointwise bands), the wall time and steps at which a run first
+  reaches 0.6 x the averaged controller's error on the same episodes, and the **selection**:
+  each run's model is its best validation checkpoint (``best_model.zip``, chosen by the
+  evaluation's mean reward, which on fixed episodes ranks like the error but also counts the
+  envelope's penalty), and each algorithm's committed model is the run whose model has the
+  lowest validation error.  The suite is never used to choose.
+* Per algorithm also: the steady-state error (median over runs and the selected run's),
+  collisions at evaluation (all runs), training time (per run and in total), and every run's
+  own numbers: no run is dropped; expected runs that are missing are listed.
+
+The bootstrap is seeded: the report is a deterministic function of the results folder.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = [
+    "STUDY_SCHEMA",
+    "StudyRun",
+    "load_runs",
+    "plot_study",
+    "select_models",
+    "study_report",
+    "study_table",
+    "validation_reference",
+]
+
+STUDY_SCHEMA = "vibrobot-rl-study"
+STUDY_SCHEMA_VERSION = 1
+#: Performance-profile thresholds on the per-episode error.
+PROFILE_THRESHOLDS = np.round(np.linspace(0.0, 0.3, 61), 6)
+#: The level of the "time to reach" column, as a multiple of the averaged controller's error.
+REACH_FRACTION = 0.6
+
+
+@dataclass
+class StudyRun:
+    """One finished run of the study, as its results folder holds it."""
+
+    algorithm: str
+    seed: int
+    folder: Path
+    suite_errors: np.ndarray  # per-episode errors, the suite's groups in order
+    metrics: dict[str, float]  # the benchmark's "<group>/<metric>" of the run's model
+    eval_steps: np.ndarray
+    eval_wall: np.ndarray
+    eval_error: np.ndarray
+    eval_reward: np.ndarray
+    eval_terminated: np.ndarray
+    train_time_s: float
+    num_timesteps: int
+    env_config: dict[str, Any]
+    suite: dict[str, Any]
+
+    @property
+    def model_validation_error(self) -> float:
+        """The validation error of the run's model (the evaluation with the best mean reward,
+        the first one on ties, as SB3's EvalCallback keeps it)."""
+        return float(self.eval_error[int(np.argmax(self.eval_reward))])
+
+
+def load_runs(results_dir: str | Path) -> list[StudyRun]:
+    """Every finished run in ``results_dir`` (folders with a ``result.json``), sorted by
+    algorithm and seed; ``ValueError`` naming a folder whose files are incomplete."""
+    from agents.distributed.sweep_trial import RESULT_FILE
+    from agents.rl.model_files import read_metadata
+
+    root = Path(results_dir)
+    if not root.is_dir():
+        raise ValueError(f"results folder {str(root)!r} does not exist")
+    runs = []
+    for folder in sorted(p for p in root.iterdir() if (p / RESULT_FILE).exists()):
+        try:
+            result = json.loads((folder / RESULT_FILE).read_text())
+            bench = json.loads((folder / "benchmark.json").read_text())
+            rows = list(csv.DictReader(open(folder / "eval_log.csv")))
+            meta = read_metadata(folder / "model.zip")
+        except (OSError, ValueError, KeyError) as err:
+            raise ValueError(f"study run {str(folder)!r} is incomplete: {err}") from None
+        if not rows:
+            raise ValueError(f"study run {str(folder)!r} has no validation evaluations (eval_log.csv)")
+        (name,) = bench["episodes"]
+        groups = [g["name"] for g in bench["suite"]["groups"]]
+        errors = np.concatenate([bench["episodes"][name][g]["mean_abs_error"] for g in groups])
+
+        def column(key: str, rows: list[dict[str, str]] = rows) -> np.ndarray:
+            return np.array([float(r[key]) for r in rows])
+
+        runs.append(
+            StudyRun(
+                algorithm=str(result["algorithm"]),
+                seed=int(result["seed"]),
+                folder=folder,
+                suite_errors=errors,
+                metrics={k: float(v) for k, v in result["metrics"].items() if "/" in k},
+                eval_steps=column("timesteps"),
+                eval_wall=column("wall_time_s"),
+                eval_error=column("mean_abs_error"),
+                eval_reward=column("mean_reward"),
+                eval_terminated=column("terminated"),
+                train_time_s=float(result["metrics"].get("train_time_s", np.nan)),
+                num_timesteps=int(result["metrics"].get("num_timesteps", meta.get("num_timesteps", 0))),
+                env_config=dict(meta.get("env_config") or {}),
+                suite=bench["suite"],
+            )
+        )
+    return sorted(runs, key=lambda r: (r.algorithm, r.seed))
+
+
+def validation_reference(env_config: dict[str, Any], n_episodes: int) -> float:
+    """The averaged-model controller's mean error on the validation episodes of a training
+    with ``env_config`` (its evaluation env: the control-change penalty off)."""
+    from agents.rl.training import reference_levels
+    from vibrobot_env.config import make_config
+    from vibrobot_env.files import deep_merge
+
+    config = make_config(deep_merge(env_config, {"reward": {"control_change_weight": 0.0}}))
+    return float(reference_levels(config, n_episodes)["averaged"])
+
+
+def _reach(run: StudyRun, level: float) -> dict[str, float | None]:
+    from agents.evaluation.statistics import first_crossing
+
+    return {
+        "wall_time_s": first_crossing(run.eval_wall, run.eval_error, level),
+        "timesteps": first_crossing(run.eval_steps, run.eval_error, level),
+    }
+
+
+def _curves(runs: list[StudyRun], reps: int, seed: int) -> dict[str, Any]:
+    """Validation error vs steps (the evaluation steps every run has) and vs wall time (a
+    common grid where every run has been evaluated; each run's last evaluation carried
+    forward), IQM over runs with bands."""
+    from agents.evaluation.statistics import resample_curve, sample_efficiency
+
+    steps = sorted(set.intersection(*(set(r.eval_steps.tolist()) for r in runs)))
+    by_steps = np.array([[r.eval_error[list(r.eval_steps).index(s)] for s in steps] for r in runs])
+    lo = max(float(r.eval_wall[0]) for r in runs)
+    hi = min(float(r.eval_wall[-1]) for r in runs)
+    wall = np.linspace(lo, hi, 40) if hi > lo else np.array([lo])
+    by_wall = np.array([resample_curve(r.eval_wall, r.eval_error, wall) for r in runs])
+    name = runs[0].algorithm
+    out: dict[str, Any] = {}
+    if steps:
+        out["steps"] = sample_efficiency(
+            {name: by_steps}, np.array(steps, dtype=float), reps=reps, seed=seed
+        )[name]
+    out["wall"] = sample_efficiency({name: by_wall}, wall, reps=reps, seed=seed)[name]
+    return out
+
+
+def study_report(
+    results_dir: str | Path,
+    references: dict[str, Any] | None = None,
+    expected: dict[str, list[int]] | None = None,
+    n_validation: int = 16,
+    reps: int = 2000,
+    seed: int = 0,
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The study's numbers from ``results_dir``; returns ``(report, curves)``: the JSON-able
+    report (``schema`` :data:`STUDY_SCHEMA`) and the curve results for :func:`plot_study`.
+
+    ``references``: a benchmark results JSON (``run_benchmark``'s) holding ``averaged``,
+    ``feedback`` (and ``oracle``) on the runs' suite, for the ratios.  ``expected``: the
+    seeds each algorithm should have (from the sweep file), to list missing runs.
+    ``n_validation``: the evaluation callback's number of episodes.
+    """
+    from agents.evaluation.statistics import aggregate_errors, performance_profile, to_jsonable
+
+    runs = load_runs(results_dir)
+    if not runs:
+        raise ValueError(f"results folder {str(results_dir)!r} holds no finished run")
+    suite = runs[0].suite
+    for r in runs:
+        if r.suite != suite:
+            raise ValueError(f"study run {str(r.folder)!r} was benchmarked on another suite than the others")
+    ref_overall: dict[str, float] = {}
+    if references is not None:
+        if references.get("suite") != suite:
+            raise ValueError("the reference benchmark was run on another suite than the study's runs")
+        for name in ("averaged", "feedback", "oracle"):
+            if name in references.get("results", {}):
+                ref_overall[name] = float(references["results"][name]["overall"]["mean_abs_error"])
+    algorithms = list(dict.fromkeys(r.algorithm for r in runs))
+    matrices = {a: np.stack([r.suite_errors for r in runs if r.algorithm == a]) for a in algorithms}
+    aggregates = aggregate_errors(matrices, reps=reps, seed=seed)
+    profiles = performance_profile(matrices, PROFILE_THRESHOLDS, reps=reps, seed=seed)
+    level_cache: dict[str, float] = {}
+    curves: dict[str, Any] = {}
+    report_algos: dict[str, Any] = {}
+    for a in algorithms:
+        mine = [r for r in runs if r.algorithm == a]
+        key = json.dumps(mine[0].env_config, sort_keys=True)
+        if key not in level_cache:
+            level_cache[key] = validation_reference(mine[0].env_config, n_validation)
+        val_ref = level_cache[key]
+        curves[a] = _curves(mine, reps, seed)
+        chosen = min(mine, key=lambda r: (r.model_validation_error, r.seed))
+        iqm = aggregates[a]["iqm"]
+        reach = [_reach(r, REACH_FRACTION * val_ref) for r in mine]
+        walls = [x["wall_time_s"] for x in reach if x["wall_time_s"] is not None]
+        report_algos[a] = {
+            "n_runs": len(mine),
+            "seeds": [r.seed for r in mine],
+            "missing_seeds": sorted(set((expected or {}).get(a, [])) - {r.seed for r in mine}),
+            "aggregates": {m: est.as_dict() for m, est in aggregates[a].items()},
+            "ratio_iqm_to": {n: iqm.point / v for n, v in ref_overall.items() if v > 0},
+            "steady_state_error": {
+                "median_over_runs": float(np.median([r.metrics["overall/steady_state_error"] for r in mine])),
+                "selected_run": chosen.metrics["overall/steady_state_error"],
+            },
+            "collisions": int(sum(r.metrics["overall/collisions"] for r in mine)),
+            "validation_reference_averaged": val_ref,
+            "reach_0.6x_averaged": {
+                "n_reached": len(walls),
+                "median_wall_time_s": float(np.median(walls)) if walls else None,
+                "fastest_wall_time_s": float(min(walls)) if walls else None,
+            },
+            "train_time_s": {
+                "per_run_median": float(np.median([r.train_time_s for r in mine])),
+                "total": float(sum(r.train_time_s for r in mine)),
+            },
+            "selected": {
+                "seed": chosen.seed,
+                "folder": chosen.folder.name,
+                "validation_error": chosen.model_validation_error,
+                "suite_overall_error": chosen.metrics["overall/mean_abs_error"],
+                "rule": "lowest validation error of the runs' best validation checkpoints "
+                "(validation episodes: seeds EVAL_SEED + i, disjoint from the suite)",
+            },
+            "profile": profiles[a].as_dict(),
+            "curves": {k: v.as_dict() for k, v in curves[a].items()},
+            "runs": [
+                {
+                    "seed": r.seed,
+                    "folder": r.folder.name,
+                    "overall_error": r.metrics["overall/mean_abs_error"],
+                    "steady_state_error": r.metrics["overall/steady_state_error"],
+                    "collisions": int(r.metrics["overall/collisions"]),
+                    "sign_changes": r.metrics["overall/sign_changes"],
+                    "validation_error_of_model": r.model_validation_error,
+                    "num_timesteps": r.num_timesteps,
+                    "train_time_s": r.train_time_s,
+                    "reach_0.6x_averaged": reach[k],
+                }
+                for k, r in enumerate(mine)
+            ],
+        }
+    report = {
+        "schema": STUDY_SCHEMA,
+        "schema_version": STUDY_SCHEMA_VERSION,
+        "results_dir": Path(results_dir).name,
+        "metric": "per-episode mean |v - r| / v_top on the benchmark suite",
+        "bootstrap": {"reps": reps, "confidence": 0.95, "seed": seed},
+        "references": ref_overall,
+        "suite": suite.get("name"),
+        "algorithms": report_algos,
+    }
+    return to_jsonable(report), curves
+
+
+def select_models(report: dict[str, Any], results_dir: str | Path, out_dir: str | Path) -> list[Path]:
+    """Copy each algorithm's selected model to ``out_dir/<algorithm>.zip`` with its
+    provenance beside it (``<algorithm>.json``: the selection rule, the run, its numbers)."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+    for name, block in report["algorithms"].items():
+        sel = block["selected"]
+        target = out / f"{name}.zip"
+        shutil.copy2(Path(results_dir) / sel["folder"] / "model.zip", target)
+        provenance = {
+            "model": target.name,
+            "algorithm": name,
+            "selected": sel,
+            "study": report["results_dir"],
+            "command": "vibrobot sweep study; vibrobot study --select",
+        }
+        (out / f"{name}.json").write_text(json.dumps(provenance, indent=1) + "\n")
+        written.append(target)
+    return written
+
+
+def _fmt(x: Any, spec: str) -> str:
+    return "—" if x is None else format(x, spec)
+
+
+def study_table(report: dict[str, Any]) -> str:
+    """The README table (markdown) of a :func:`study_report`."""
+    head = (
+        "| algorithm | runs | IQM [95 % CI] | × averaged | × feedback | × oracle | steady (median; selected) "
+        "| collisions | time to 0.6× averaged | training time |\n"
+        "|---|---|---|---|---|---|---|---|---|---|\n"
+    )
+    lines = []
+    for name, b in report["algorithms"].items():
+        iqm = b["aggregates"]["iqm"]
+        ratio = b["ratio_iqm_to"]
+        reach = b["reach_0.6x_averaged"]
+        reached = (
+            f"{reach['median_wall_time_s']:.0f} s median ({reach['n_reached']}/{b['n_runs']} runs)"
+            if reach["n_reached"]
+            else f"never (0/{b['n_runs']} runs)"
+        )
+        steady = b["steady_state_error"]
+        lines.append(
+            f"| {name} | {b['n_runs']} | {iqm['point']:.4f} [{iqm['low']:.4f}, {iqm['high']:.4f}] "
+            f"| {_fmt(ratio.get('averaged'), '.2f')} | {_fmt(ratio.get('feedback'), '.2f')} "
+            f"| {_fmt(ratio.get('oracle'), '.2f')} "
+            f"| {steady['median_over_runs']:.4f}; {steady['selected_run']:.4f} | {b['collisions']} "
+            f"| {reached} | {b['train_time_s']['per_run_median'] / 60:.1f} min per run, "
+            f"{b['train_time_s']['total'] / 60:.0f} min total |"
+        )
+    return head + "\n".join(lines) + "\n"
+
+
+def plot_study(report: dict[str, Any], curves: dict[str, Any], out_dir: str | Path) -> list[Path]:
+    """The study's figures in ``out_dir``: IQM intervals, performance profiles, and the
+    validation curves against environment steps and wall time."""
+    from agents.evaluation.statistics import (
+        IntervalEstimate,
+        ProfileResult,
+        plot_interval_estimates,
+        plot_performance_profiles,
+        plot_sample_efficiency,
+    )
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    algos = report["algorithms"]
+    aggregates = {a: {m: IntervalEstimate(**v) for m, v in b["aggregates"].items()} for a, b in algos.items()}
+    profiles = {
+        a: ProfileResult(
+            *(np.asarray(b["profile"][k], dtype=float) for k in ("thresholds", "fraction", "low", "high"))
+        )
+        for a, b in algos.items()
+    }
+    val_ref = next(iter(algos.values()))["validation_reference_averaged"]
+    reference = {"averaged controller": val_ref, "0.6 × averaged": REACH_FRACTION * val_ref}
+    written = [
+        plot_interval_estimates(aggregates, out / "iqm.png"),
+        plot_performance_profiles(profiles, out / "profiles.png"),
+        plot_sample_efficiency(
+            {a: c["wall"] for a, c in curves.items()},
+            out / "curves_wall_time.png",
+            xlabel="wall time [s] (validation episodes)",
+            reference=reference,
+        ),
+    ]
+    with_steps = {a: c["steps"] for a, c in curves.items() if "steps" in c}
+    if with_steps:
+        written.append(
+            plot_sample_efficiency(
+                with_steps,
+                out / "curves_steps.png",
+                xlabel="environment steps (validation episodes)",
+                reference=reference,
+            )
+        )
+    return written

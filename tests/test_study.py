@@ -1,0 +1,116 @@
+"""The RL study end to end, tiny: `vibrobot sweep study_smoke` (2 algorithms x 2 seeds, tiny
+budgets, Ray Tune) into a results folder, a rerun that finds every trial there, and the
+study's statistics (agents.evaluation.study) checked against independent computations from
+the runs' own files (benchmark.json, eval_log.csv)."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import scipy.stats
+
+pytest.importorskip("ray")
+pytest.importorskip("rliable")
+
+import vibrobot_env  # noqa: F401
+from agents.distributed.sweep import run_sweep
+from agents.distributed.sweep_spec import load_sweep
+from agents.evaluation.study import load_runs, plot_study, select_models, study_report, study_table
+from agents.rl.policy import SB3Policy
+
+pytestmark = pytest.mark.ray
+
+
+@pytest.fixture(scope="module")
+def study(tmp_path_factory):
+    root = tmp_path_factory.mktemp("study")
+    spec = load_sweep("study_smoke")
+    spec.results_dir = str(root / "runs")
+    summary = run_sweep(spec, root / "sweep", num_cpus=2, verbose=0)
+    return root, spec, summary
+
+
+def _episode_errors(folder):
+    bench = json.loads((folder / "benchmark.json").read_text())
+    (name,) = bench["episodes"]
+    return [e for g in bench["suite"]["groups"] for e in bench["episodes"][name][g["name"]]["mean_abs_error"]]
+
+
+def _model_validation_error(folder):
+    rows = list(csv.DictReader(open(folder / "eval_log.csv")))
+    best = max(rows, key=lambda r: float(r["mean_reward"]))  # first maximum, as SB3 keeps it
+    return float(best["mean_abs_error"])
+
+
+def test_every_trial_lands_in_the_results_folder(study):
+    root, spec, summary = study
+    assert summary["n_ok"] == 4 and summary["complete"]
+    folders = sorted(p.name for p in (root / "runs").iterdir())
+    assert folders == ["ppo_seed0", "ppo_seed1", "sac_seed0", "sac_seed1"]
+    for f in (root / "runs").iterdir():
+        result = json.loads((f / "result.json").read_text())
+        assert result["model_selected_from"] == "best_model.zip"
+        assert result["metrics"]["algorithm"] == result["algorithm"].split("_")[0]
+        assert {"model.zip", "benchmark.json", "eval_log.csv", "train_info.json"} <= {
+            p.name for p in f.iterdir()
+        }
+    labels = sorted(c["label"] for c in summary["configs"])
+    assert labels == ["ppo", "sac"]
+
+
+def test_a_rerun_takes_the_finished_trials_from_the_results_folder(study, tmp_path):
+    root, spec, _ = study
+    before = {p.name: (p / "result.json").read_text() for p in (root / "runs").iterdir()}
+    spec.name = "study_smoke_again"
+    again = run_sweep(spec, tmp_path / "sweep", num_cpus=2, verbose=0)
+    assert again["n_ok"] == 4
+    assert all(t["train_time_s"] is not None for t in again["trials"])
+    assert {p.name: (p / "result.json").read_text() for p in (root / "runs").iterdir()} == before
+    for t in again["trials"]:
+        result = json.loads((tmp_path / "sweep" / spec.name / "sweep_results.json").read_text())
+        assert result["n_ok"] == 4
+        assert not (tmp_path / "sweep" / spec.name / t["path"].split("/")[-1] / "training").exists()
+
+
+def test_statistics_of_the_tiny_study(study, tmp_path):
+    root, spec, _ = study
+    runs_dir = root / "runs"
+    expected = {"ppo": [0, 1], "sac": [0, 1, 7]}
+    report, curves = study_report(runs_dir, None, expected, n_validation=4, reps=300)
+    assert list(report["algorithms"]) == ["ppo", "sac"]
+    for name in ("ppo", "sac"):
+        block = report["algorithms"][name]
+        folders = [runs_dir / f"{name}_seed{s}" for s in (0, 1)]
+        pooled = np.concatenate([_episode_errors(f) for f in folders])
+        iqm = block["aggregates"]["iqm"]
+        assert iqm["point"] == pytest.approx(scipy.stats.trim_mean(pooled, 0.25))
+        assert iqm["low"] <= iqm["point"] <= iqm["high"]
+        assert block["aggregates"]["mean"]["point"] == pytest.approx(pooled.mean())
+        assert block["n_runs"] == 2 and block["seeds"] == [0, 1]
+        val = {s: _model_validation_error(runs_dir / f"{name}_seed{s}") for s in (0, 1)}
+        assert block["selected"]["seed"] == min(val, key=lambda s: (val[s], s))
+        assert block["selected"]["validation_error"] == pytest.approx(min(val.values()))
+        assert len(block["runs"]) == 2  # every run reported
+        frac = np.asarray(block["profile"]["fraction"])
+        assert np.all(np.diff(frac) >= 0) and frac[-1] == pytest.approx(np.mean(pooled <= 0.3))
+    assert report["algorithms"]["sac"]["missing_seeds"] == [7]
+    assert report["algorithms"]["ppo"]["missing_seeds"] == []
+    table = study_table(report)
+    assert table.count("\n| ppo |") + table.count("\n| sac |") == 2
+    # deterministic: the same folder gives the same report
+    assert study_report(runs_dir, None, expected, n_validation=4, reps=300)[0] == report
+    figures = plot_study(report, curves, tmp_path / "fig")
+    assert all(p.stat().st_size > 0 for p in figures)
+    # the selected models load and act through gym.make
+    for path in select_models(report, runs_dir, tmp_path / "models"):
+        policy = SB3Policy.load(path)
+        env = gym.make("vibrobot_env/VibroBot-v1", config=policy.env_overrides or None)
+        obs, _ = env.reset(seed=3)
+        action, _ = policy.predict(obs)
+        assert env.action_space.contains(action.astype(np.float32))
+        assert json.loads(path.with_suffix(".json").read_text())["selected"]["seed"] in (0, 1)
+    assert len(load_runs(runs_dir)) == 4
