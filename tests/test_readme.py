@@ -65,3 +65,35 @@ def test_tuned_gains_table_matches_the_class_defaults():
     assert set(rows) == {"ki", "kp", "kd", "keep"}
     for name, value in rows.items():
         assert getattr(gains, name) == pytest.approx(float(value)), name
+
+
+STUDY = ROOT / "docs" / "rl_study" / "study.json"
+
+
+def test_rl_study_table_is_the_committed_study():
+    from agents.evaluation.study import study_table
+
+    report = json.loads(STUDY.read_text())
+    assert _block(README, "rl-study") == study_table(report).strip()
+
+
+def test_committed_study_is_recomputed_from_its_runs():
+    """docs/rl_study/study.json is `vibrobot study` of the committed runs (the bootstrap is
+    seeded, so the report is a deterministic function of the runs' files)."""
+    pytest.importorskip("rliable")
+    pytest.importorskip("torch")
+    from agents.distributed.sweep_spec import load_sweep
+    from agents.evaluation.study import study_report
+
+    committed = json.loads(STUDY.read_text())
+    spec = load_sweep("study")
+    expected = {name: list(block["seeds"]) for name, block in spec.algorithms.items()}
+    fresh, _ = study_report(
+        ROOT / "docs" / "rl_study" / "runs",
+        json.loads(RESULTS.read_text()),
+        expected,
+        n_validation=int(spec.train["n_eval_episodes"]),
+        reps=committed["bootstrap"]["reps"],
+        seed=committed["bootstrap"]["seed"],
+    )
+    assert fresh == committed
