@@ -12,7 +12,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from agents.controllers import mpc_oracle
-from agents.controllers.averaged_mpc import AveragedMPCController, plan_slew
+from agents.controllers.averaged_mpc import S_BRAKING, AveragedMPCController, plan_slew
 from agents.controllers.mpc_common import (
     MPCSettings,
     engine_rollout,
@@ -338,3 +338,55 @@ def test_a_reused_averaged_mpc_gives_the_same_rollout_again():
     again = rollout(policy, episodes, {"max_episode_steps": 16})
     np.testing.assert_array_equal(first.velocity, again.velocity)
     np.testing.assert_array_equal(first.phase_command, again.phase_command)
+
+
+def _obs(amplitude: float, target: float = 0.5, velocity: float = 0.0) -> np.ndarray:
+    """One observation (normalised units; the controller below has amplitude_scale 1)."""
+    from vibrobot_env.envs.layout import (
+        OBS_DETUNING_SIGN,
+        OBS_MEAN_VELOCITY,
+        OBS_PHASE_SHIFT,
+        OBS_PREVIOUS_MEAN_VELOCITY,
+        OBS_SIZE,
+        OBS_SPRING_AMPLITUDE,
+        OBS_TARGET_VELOCITY,
+        OBS_TRACKING_ERROR,
+    )
+
+    obs = np.zeros(OBS_SIZE, dtype=np.float32)
+    obs[OBS_MEAN_VELOCITY] = velocity
+    obs[OBS_PREVIOUS_MEAN_VELOCITY] = velocity
+    obs[OBS_TARGET_VELOCITY] = target
+    obs[OBS_TRACKING_ERROR] = target - velocity
+    obs[OBS_SPRING_AMPLITUDE] = amplitude
+    obs[OBS_PHASE_SHIFT] = 1.0  # phi0 = pi, full forcing
+    obs[OBS_DETUNING_SIGN] = 1.0
+    return obs
+
+
+def test_averaged_mpc_supervisor_brakes_with_hysteresis():
+    """With a 25 l envelope (half deflection 12.5) the supervisor brakes (phi0 = 0, a0 = -1)
+    from a measured amplitude of 0.64 * 12.5 = 8 and releases at 0.2 * 12.5 = 2.5."""
+    ctrl = AveragedMPCController(
+        VibroParams.prototype(), v_top=1.0, amplitude_scale=1.0, settings=SMALL, deflection_limit=25.0
+    )
+    _, state = ctrl.predict(_obs(0.0), None, episode_start=True)
+    expected = [(3.0, False), (8.5, True), (6.0, True), (3.0, True), (2.4, False)]
+    for amplitude, brakes in expected:
+        action, state = ctrl.predict(_obs(amplitude), state, episode_start=False)
+        assert bool(state[S_BRAKING]) == brakes, amplitude
+        if brakes:
+            assert action[0] == -1.0, (amplitude, action)
+    # without an envelope (VibroBot-v0) it never brakes
+    free = AveragedMPCController(
+        VibroParams.prototype(), v_top=1.0, amplitude_scale=1.0, settings=SMALL, deflection_limit=None
+    )
+    assert free.brake_amplitude == math.inf
+
+
+def test_averaged_mpc_reads_the_envelope():
+    eng = VibroBotEngine(1, {"envelope": {"rest_length": 20.0, "max_stretch": 30.0}})
+    ctrl = AveragedMPCController.from_env(eng)
+    assert ctrl.deflection_limit == 20.0
+    assert ctrl.brake_amplitude == pytest.approx(0.64 * 10.0)
+    assert ctrl.release_amplitude == pytest.approx(0.2 * 10.0)

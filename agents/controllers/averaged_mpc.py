@@ -115,8 +115,9 @@ AMPLITUDE_PENALTY = 100.0
     S_LAST_SIGN,
     S_SIGN_HELD,
     S_COST,
-) = range(12)
-N_FILTER = 12
+    S_BRAKING,
+) = range(13)
+N_FILTER = 13
 
 
 def averaged_rhs_cartesian(V, p, q, chi, mean_detuning, eps, alpha, beta):
@@ -197,10 +198,26 @@ class AveragedMPCController(BasePolicy):
         overshoots to about 5.75).  At 6 the model, which overestimates the growth from rest,
         braked in the middle of ordinary starts and re-pumped the spring to a = 12; 8 keeps
         starts clean and still forbids the runaway.
-    coast_amplitude: a *measured* amplitude above this makes the controller coast (phi0 = 0,
-        which pumps no oscillation) until it is back below: the model has lost the plant.
-        Off by default: at 9 it fired in ordinary transients and doubled the error of the
-        constant-target groups.
+    deflection_limit: the spring envelope ``|x2 - x1|`` [l] the supervisor keeps away from
+        (``from_env`` reads the smaller of the env's ``envelope`` lengths; None, e.g. on
+        VibroBot-v0: no supervisor).  Its half, ``a_env``, is the limit of the amplitude ``a``
+        of the half deflection, which the observation's ``spring_amplitude`` measures.
+    brake_fraction, release_fraction: the envelope supervisor (:meth:`_supervise`).  A
+        *measured* amplitude at or above ``brake_fraction a_env`` (8 at the prototype's
+        25 l, the plan's own cap ``max_amplitude``: the plant has left what the model
+        predicted) makes the controller brake (phi0 = 0, which pumps no spring oscillation,
+        so friction damps it) until the measured amplitude is at or below
+        ``release_fraction a_env`` (2.5: a steady amplitude; with a larger residual
+        oscillation, whose phase psi the observer does not know, the MPC's next boost
+        re-pumped the spring within 1-2 intervals, and a brake started from a = 9 overshot
+        to the envelope).
+    amplitude_change_weight, steady_fraction: move suppression that grows with the measured
+        amplitude above a steady one: each plan costs ``amplitude_change_weight *
+        max(a_meas - steady_fraction a_env, 0)`` per unit of mean ``|change of a0|``.  At a
+        large amplitude the MPC otherwise commands large back-and-forth phase slews; a slew
+        moves the rotors' mean speed by ``rate / 2`` onto the spring's resonance, and the
+        model, which does not know psi, predicts damping where the plant is pumped.
+    coast_amplitude: an upper bound on the brake threshold (legacy; inf by default).
     change_weight: cost per unit of mean |change of a0| between consecutive intervals of a
         plan (move suppression; 0: none).
     seed: seed of the cross-entropy sampling (deterministic given it).
@@ -228,6 +245,11 @@ class AveragedMPCController(BasePolicy):
         amplitude_offset_limit: float = 0.5,
         psi_gain: float = 0.25,
         max_amplitude: float = 8.0,
+        deflection_limit: float | None = 25.0,
+        amplitude_change_weight: float = 0.03,
+        steady_fraction: float = 0.25,
+        brake_fraction: float = 0.64,
+        release_fraction: float = 0.2,
         coast_amplitude: float = math.inf,
         change_weight: float = 0.0,
         seed: int = 0,
@@ -259,6 +281,16 @@ class AveragedMPCController(BasePolicy):
         self.psi_gain = float(psi_gain)
         self.change_weight = float(change_weight)
         self.coast_amplitude = float(coast_amplitude)
+        half = math.inf if deflection_limit is None else 0.5 * float(deflection_limit)
+        if not 0.0 < release_fraction <= brake_fraction:
+            raise ValueError(
+                f"need 0 < release_fraction <= brake_fraction, got {release_fraction!r}, {brake_fraction!r}"
+            )
+        self.deflection_limit = None if deflection_limit is None else float(deflection_limit)
+        self.amplitude_change_weight = float(amplitude_change_weight)
+        self.steady_amplitude = steady_fraction * half if math.isfinite(half) else 3.25
+        self.brake_amplitude = min(brake_fraction * half, self.coast_amplitude)
+        self.release_amplitude = min(release_fraction * half, self.brake_amplitude)
         self.seed = seed
         self.rng = np.random.default_rng(seed)
         self.state_size = N_FILTER + 2 * self.horizon
@@ -269,6 +301,10 @@ class AveragedMPCController(BasePolicy):
     def from_env(cls, env: Any, **kwargs: Any) -> AveragedMPCController:
         """Build for ``env``: its nominal parameters, normalisers, interval and slew limit."""
         core = env_core(env)
+        envelope = core.config.get("envelope") or {}
+        limits = [float(v) for v in envelope.values() if v is not None]
+        if "deflection_limit" not in kwargs:
+            kwargs["deflection_limit"] = min(limits) if limits else None
         return cls(
             core.params,
             v_top=core.scales.velocity,
@@ -429,6 +465,20 @@ class AveragedMPCController(BasePolicy):
         st[:, S_OFFSET] = np.where(fresh, 0.0, offset)
         st[:, S_AMP_OFFSET] = np.where(fresh, 0.0, a_off)
 
+    # ------------------------------------------------------------------ the supervisor
+    def _supervise(self, obs, st, fresh):
+        """The envelope supervisor (updates ``st[:, S_BRAKING]``; returns which copies brake).
+
+        A *measured* amplitude at or above ``brake_amplitude`` starts braking (phi0 = 0, which
+        pumps no spring oscillation, so friction damps it), and the copy brakes until the
+        measured amplitude is back at or below ``release_amplitude`` (hysteresis: the MPC
+        does not re-pump the spring at once)."""
+        a_meas = obs[:, OBS_SPRING_AMPLITUDE] * self.amplitude_scale
+        braking = st[:, S_BRAKING] > 0.0
+        braking = ~fresh & np.where(braking, a_meas > self.release_amplitude, a_meas >= self.brake_amplitude)
+        st[:, S_BRAKING] = braking.astype(np.float64)
+        return braking
+
     # ------------------------------------------------------------------ the policy
     def restart(self) -> None:
         """A new rollout: the sampling generator starts again from ``seed``."""
@@ -442,6 +492,10 @@ class AveragedMPCController(BasePolicy):
         target = obs[:, OBS_TARGET_VELOCITY] * self.v_top
         last = st[:, S_TARGET]
         changed = fresh | (target != last)
+        # a copy the supervisor has just released re-plans from the structured family (its
+        # warm start is the coasting plan)
+        a_now = obs[:, OBS_SPRING_AMPLITUDE] * self.amplitude_scale
+        changed |= (st[:, S_BRAKING] > 0.0) & (a_now <= self.release_amplitude)
         ratio = np.clip(np.abs(target / np.where(last == 0.0, 1.0, last)), 0.0, MAX_RESCALE)
         st[:, S_OFFSET] = np.where(changed & ~fresh, st[:, S_OFFSET] * ratio, st[:, S_OFFSET])
         offset = st[:, S_OFFSET]
@@ -449,19 +503,31 @@ class AveragedMPCController(BasePolicy):
         plan_s = st[:, N_FILTER + h : N_FILTER + 2 * h]
         warm_a0, warm_s = shift_plans(plan_a0, plan_s)
 
+        # move suppression that grows with the measured amplitude above a steady one: large
+        # back-and-forth phase slews at a large amplitude pump the spring (the slew moves the
+        # mean rotor speed onto the spring's resonance) in a way the model, not knowing psi,
+        # misjudges
+        a_obs = obs[:, OBS_SPRING_AMPLITUDE] * self.amplitude_scale
+        excess = np.maximum(a_obs - self.steady_amplitude, 0.0)
+
         def score(owners, a0, sg):
             means, amps = self.predict_means(
                 st[owners, S_V], st[owners, S_P], st[owners, S_Q], st[owners, S_C], a0, sg
             )
-            errors = np.abs(means + offset[owners, None] - target[owners, None]) / self.v_top
             over = np.maximum(amps - self.max_amplitude, 0.0).sum(axis=1)
+            errors = np.abs(means + offset[owners, None] - target[owners, None]) / self.v_top
             cost = plan_cost(errors, self.weights) + AMPLITUDE_PENALTY * over
-            if self.change_weight > 0.0:
+            weight = self.change_weight + self.amplitude_change_weight * excess[owners]
+            if np.any(weight > 0.0):
                 prev = np.concatenate([st[owners, S_LAST_A0][:, None], a0[:, :-1]], axis=1)
-                cost = cost + self.change_weight * np.abs(a0 - prev).mean(axis=1)
+                cost = cost + weight * np.abs(a0 - prev).mean(axis=1)
             return cost
 
         hold_phase, hold_sign = self._inverse(target - offset)
+        # the local search keeps the plan's detuning sign: when the learnt offset has moved
+        # the steady inverse of r - d to the other sign (e.g. a target near zero that the
+        # plant misses at phi0 = 0), search the structured plans around it again
+        changed |= ~fresh & (hold_sign != plan_s[:, -1])
         held = np.where(fresh, np.inf, st[:, S_SIGN_HELD])
         best_a0, best_s, best_score = search_plans(
             score,
@@ -478,9 +544,7 @@ class AveragedMPCController(BasePolicy):
             previous_cost=np.where(fresh, np.inf, st[:, S_COST]),
         )
         st[:, S_COST] = best_score
-        # supervisor: a measured amplitude above the limit means the model has lost the
-        # plant; coast (phi0 = 0 pumps no spring oscillation) until it is back below
-        runaway = ~fresh & (obs[:, OBS_SPRING_AMPLITUDE] * self.amplitude_scale > self.coast_amplitude)
+        runaway = self._supervise(obs, st, fresh)
         best_a0[runaway] = -1.0
         best_s[runaway] = st[runaway, S_LAST_SIGN][:, None]
         st[:, S_SIGN_HELD] = np.where(best_s[:, 0] == st[:, S_LAST_SIGN], held + 1.0, 1.0)
