@@ -50,6 +50,15 @@ applied, and corrected by the measurements in the observation:
 * the amplitude likewise, with its own offset ``d_a`` (``amplitude_offset_gain``) and gain
   ``amplitude_gain``.
 
+Envelope
+--------
+The model does not hold the spring amplitude at large amplitudes (psi is not measured, and a
+phase slew puts the forcing on the spring's resonance), so three rules act on the *measured*
+amplitude (the parameters ``brake_fraction``, ``release_fraction``,
+``amplitude_change_weight``): a supervisor that brakes (phi0 = 0) from 0.64 of the half
+envelope until 0.2 of it, and a move suppression that grows with the amplitude above a steady
+one.  ``docs/mpc.md`` has the measurements behind the levels.
+
 The plan search is the oracle's (:func:`~agents.controllers.mpc_common.search_plans`), with
 the hold centre the model's steady inverse (:func:`vibrobot_env.averaged.controls_for_velocity`)
 of ``r - d``, and the cost the benchmark metric of the predicted ``Vbar + d``.
