@@ -37,15 +37,12 @@ def test_benchmark_table_is_the_committed_results():
 def test_committed_results_are_a_fresh_run():
     pytest.importorskip("torch")
     from agents.evaluation.benchmark import run_benchmark
-    from agents.evaluation.registry import standard_policies
+    from agents.evaluation.registry import TRAINED_NAMES, standard_policies
 
     committed = json.loads(RESULTS.read_text())
     names = [n for n in committed["results"] if n not in SLOW_POLICIES]
-    fresh, _ = run_benchmark(
-        standard_policies(
-            None if "ppo" not in names else ROOT / "agents" / "pretrained" / "ppo_vibrobot.zip", names
-        )
-    )
+    models = {n: ROOT / "agents" / "pretrained" / f"{n}.zip" for n in names if n in TRAINED_NAMES}
+    fresh, _ = run_benchmark(standard_policies(None, names, models=models))
     for name in names:
         assert fresh["results"][name] == committed["results"][name], name
         assert fresh["episodes"][name] == committed["episodes"][name], name

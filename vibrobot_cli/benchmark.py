@@ -13,11 +13,9 @@ import shlex
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
-from vibrobot_env.files import packaged_file, writable_folder
-
-#: The pretrained model shipped with the package.
-DEFAULT_PPO = packaged_file("agents", "pretrained", "ppo_vibrobot.zip")
+from vibrobot_env.files import writable_folder
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -37,9 +35,18 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "--ppo",
         default=None,
         metavar="MODEL.zip",
-        help="PPO model (default: the packaged agents/pretrained/ppo_vibrobot.zip if present)",
+        help="the PPO row's model (default: agents/pretrained/ppo.zip, the RL study's selection)",
     )
-    p.add_argument("--no-ppo", action="store_true", help="leave PPO out")
+    p.add_argument(
+        "--model",
+        action="append",
+        default=[],
+        metavar="NAME=MODEL.zip",
+        help="the model of a trained row (ppo, ppo_memory, sac; default: agents/pretrained/NAME.zip)",
+    )
+    p.add_argument(
+        "--no-rl", "--no-ppo", dest="no_rl", action="store_true", help="leave the trained rows out"
+    )
     p.add_argument(
         "--no-mpc",
         action="store_true",
@@ -57,6 +64,35 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "docs/rl_study/study.json from vibrobot study) and exit",
     )
     p.set_defaults(func=run)
+
+
+def trained_models(args: argparse.Namespace, include: list[str] | None, console: Any) -> dict[str, Path]:
+    """The model file of each trained row to run: ``--model NAME=PATH`` / ``--ppo``, else the
+    packaged ones (a missing packaged model is left out with a note; a missing given one is
+    an error)."""
+    from agents.evaluation.registry import TRAINED_NAMES, packaged_models
+
+    if args.no_rl:
+        return {}
+    given: dict[str, Path] = {}
+    for item in args.model:
+        name, sep, path = item.partition("=")
+        if not sep or name not in TRAINED_NAMES:
+            raise ValueError(
+                f"--model {item!r}: expected NAME=MODEL.zip with NAME one of {list(TRAINED_NAMES)}"
+            )
+        given[name] = Path(path)
+    if args.ppo:
+        given["ppo"] = Path(args.ppo)
+    for name, path in given.items():
+        if not path.exists():
+            raise ValueError(f"--model {name}: {str(path)!r} does not exist")
+    models = {**packaged_models(), **given}
+    wanted = [n for n in TRAINED_NAMES if include is None or n in include]
+    for name in wanted:
+        if name not in models:
+            console.print(f"[yellow]no model for {name} (agents/pretrained/{name}.zip); left out[/yellow]")
+    return {n: Path(models[n]) for n in wanted if n in models}
 
 
 def show_study(path: str) -> int:
@@ -89,7 +125,7 @@ def run(args: argparse.Namespace) -> int:
     from rich.console import Console
 
     from agents.evaluation.benchmark import run_benchmark
-    from agents.evaluation.registry import POLICY_NAMES, PREDICTIVE_NAMES, standard_policies
+    from agents.evaluation.registry import POLICY_NAMES, PREDICTIVE_NAMES, TRAINED_NAMES, standard_policies
     from agents.evaluation.report import plot_results, results_table
     from agents.evaluation.suite import default_suite, load_suite
 
@@ -108,27 +144,22 @@ def run(args: argparse.Namespace) -> int:
         suite = load_suite(args.suite)
     else:
         suite = default_suite(quick=args.quick)
-    ppo_path = None
-    if not args.no_ppo and (include is None or "ppo" in include):
-        ppo_path = Path(args.ppo) if args.ppo else DEFAULT_PPO
-        if not ppo_path.exists():
-            if args.ppo:
-                raise ValueError(f"PPO model {str(ppo_path)!r} does not exist")
-            console.print(f"[yellow]no PPO model at {ppo_path}; PPO left out[/yellow]")
-            ppo_path = None
-    if ppo_path is not None:
+    models = trained_models(args, include, console)
+    if models:
         import torch
 
         torch.set_num_threads(max(1, args.threads))
-    if include is not None and ppo_path is None and "ppo" in include:
-        include = [n for n in include if n != "ppo"]
+    if include is not None:
+        include = [n for n in include if n not in TRAINED_NAMES or n in models]
         if not include:
-            raise ValueError("--policies names only ppo, and there is no PPO model to run")
+            raise ValueError(f"--policies {args.policies!r}: there is no model for the trained rows it names")
     if args.no_mpc:
         include = [n for n in (include or POLICY_NAMES) if n not in PREDICTIVE_NAMES]
         if not include:
             raise ValueError("--no-mpc leaves no policy to run")
-    policies = standard_policies(ppo_path, include)
+    if include is None:
+        include = [n for n in POLICY_NAMES if n not in TRAINED_NAMES or n in models]
+    policies = standard_policies(None, include, models=models)
     command = "vibrobot " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     with console.status("benchmark") as status:
         started = time.perf_counter()

@@ -11,7 +11,15 @@ import os
 from collections.abc import Callable
 from typing import Any
 
-__all__ = ["BASELINE_NAMES", "POLICY_NAMES", "PREDICTIVE_NAMES", "EngineBound", "standard_policies"]
+__all__ = [
+    "BASELINE_NAMES",
+    "POLICY_NAMES",
+    "PREDICTIVE_NAMES",
+    "TRAINED_NAMES",
+    "EngineBound",
+    "packaged_models",
+    "standard_policies",
+]
 
 #: Every policy name, in the benchmark's order.
 POLICY_NAMES = (
@@ -20,6 +28,8 @@ POLICY_NAMES = (
     "feedback",
     "feedback_averaged",
     "ppo",
+    "ppo_memory",
+    "sac",
     "random",
     "constant",
     "averaged_mpc",
@@ -27,8 +37,10 @@ POLICY_NAMES = (
 )
 #: The model-predictive rows: minutes, not seconds, on the suite (``vibrobot benchmark --no-mpc``).
 PREDICTIVE_NAMES = ("averaged_mpc", "oracle")
-#: The policies that need no trained model (all but ``ppo``).
-BASELINE_NAMES = tuple(n for n in POLICY_NAMES if n != "ppo")
+#: The trained policies (a model file each; the RL study's selected models by default).
+TRAINED_NAMES = ("ppo", "ppo_memory", "sac")
+#: The policies that need no trained model.
+BASELINE_NAMES = tuple(n for n in POLICY_NAMES if n not in TRAINED_NAMES)
 
 
 class EngineBound:
@@ -47,7 +59,16 @@ class EngineBound:
         return self.description
 
 
-def _makers(ppo_path: str | os.PathLike[str] | None, seed: int) -> dict[str, Callable[[], Any] | None]:
+def packaged_models() -> dict[str, Any]:
+    """The trained models shipped in ``agents/pretrained/`` (``<name>.zip`` for each of
+    :data:`TRAINED_NAMES`, the RL study's selections), those present."""
+    from vibrobot_env.files import packaged_file
+
+    found = {name: packaged_file("agents", "pretrained", f"{name}.zip") for name in TRAINED_NAMES}
+    return {name: path for name, path in found.items() if path.exists()}
+
+
+def _makers(models: dict[str, Any], seed: int) -> dict[str, Callable[[], Any] | None]:
     from agents.controllers import (
         AveragedModelController,
         ConstantPolicy,
@@ -66,29 +87,41 @@ def _makers(ppo_path: str | os.PathLike[str] | None, seed: int) -> dict[str, Cal
         "feedback": lambda: FeedbackController.from_env(core),
         "feedback_averaged": lambda: FeedbackController.from_env(core, feedforward="averaged"),
         "ppo": None,
+        "ppo_memory": None,
+        "sac": None,
         "random": lambda: RandomPolicy(seed),
         "constant": lambda: ConstantPolicy(),
         "averaged_mpc": lambda: AveragedMPCController(core.params, v_top=core.scales.velocity),
         "oracle": lambda: EngineBound(MPCOracle.from_engine, "MPCOracle (exact plant, privileged state)"),
     }
-    if ppo_path is not None:
-        from agents.rl.policy import PPOPolicy
+    for name, path in models.items():
+        from agents.rl.policy import SB3Policy
 
-        makers["ppo"] = lambda: PPOPolicy.load(ppo_path, v_top=core.scales.velocity)
+        makers[name] = lambda path=path: SB3Policy.load(path, v_top=core.scales.velocity)
     assert tuple(makers) == POLICY_NAMES
     return makers
 
 
 def standard_policies(
-    ppo_path: str | os.PathLike[str] | None = None, include: list[str] | None = None, seed: int = 0
+    ppo_path: str | os.PathLike[str] | None = None,
+    include: list[str] | None = None,
+    seed: int = 0,
+    models: dict[str, str | os.PathLike[str]] | None = None,
 ) -> dict[str, Any]:
     """The benchmark's policies for the nominal prototype env: averaged, exact_map, feedback,
-    feedback_averaged (feedback on the averaged-model feedforward), ppo (if ``ppo_path`` is
-    given), random, constant.  ``include`` selects a subset by name (``ValueError`` for a
-    name not in :data:`POLICY_NAMES`)."""
+    feedback_averaged (feedback on the averaged-model feedforward), the trained ones of
+    ``models`` (name in :data:`TRAINED_NAMES` -> model file; ``ppo_path`` is ``models["ppo"]``),
+    random, constant and the two MPC rows.  ``include`` selects a subset by name
+    (``ValueError`` for a name not in :data:`POLICY_NAMES`)."""
     names = list(POLICY_NAMES) if include is None else list(include)
     unknown = [n for n in names if n not in POLICY_NAMES]
     if unknown:
         raise ValueError(f"unknown policy name(s) {unknown}; known: {list(POLICY_NAMES)}")
-    makers = _makers(ppo_path, seed)
+    models = dict(models or {})
+    bad = [n for n in models if n not in TRAINED_NAMES]
+    if bad:
+        raise ValueError(f"models for unknown trained policy name(s) {bad}; known: {list(TRAINED_NAMES)}")
+    if ppo_path is not None:
+        models["ppo"] = ppo_path
+    makers = _makers(models, seed)
     return {n: makers[n]() for n in names if makers[n] is not None}
