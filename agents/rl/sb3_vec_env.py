@@ -18,11 +18,11 @@ import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnv, VecMonitor
 
-from vibrobot_env.envs import VibroBotEngine, VibroBotEnv, action_space
+from vibrobot_env.envs import EngineObservation, VibroBotEngine, VibroBotEnv, action_space
 from vibrobot_env.registration import ENV_ID
 
 
-class VibroBotSB3VecEnv(VecEnv):
+class VibroBotSB3VecEnv(EngineObservation, VecEnv):
     """``num_envs`` VibroBot-v1 copies as one SB3 ``VecEnv`` (see the module docstring)."""
 
     def __init__(self, num_envs: int, config: dict[str, Any] | None = None):
@@ -33,16 +33,6 @@ class VibroBotSB3VecEnv(VecEnv):
         self.copies = [EngineCopy(self.engine, i, obs_space, act_space) for i in range(num_envs)]
         super().__init__(num_envs, obs_space, act_space)
         self._actions: np.ndarray | None = None
-
-    @property
-    def obs_components(self) -> tuple[str, ...]:
-        """Names of the observation components, in order (the engine's layout)."""
-        return self.engine.obs_components
-
-    @property
-    def obs_layout_version(self) -> int:
-        """The observation layout version (1: 8 components; 2: plus ``error_integral``)."""
-        return self.engine.obs_layout_version
 
     # ------------------------------------------------------------------ VecEnv API
     def reset(self) -> np.ndarray:

@@ -8,7 +8,7 @@
   table and the episode end.
 """
 
-from vibrobot_env.envs.engine import PlantScales, VibroBotEngine, plant_scales
+from vibrobot_env.envs.engine import EngineObservation, PlantScales, VibroBotEngine, plant_scales
 from vibrobot_env.envs.layout import (
     ERROR_INTEGRAL_LAYOUT_VERSION,
     INFO_KEYS,
@@ -38,6 +38,7 @@ __all__ = [
     "OBS_LAYOUT_VERSION",
     "OBS_LOW",
     "OBS_SIZE",
+    "EngineObservation",
     "ObsLayout",
     "PlantScales",
     "VibroBotEngine",

@@ -95,6 +95,23 @@ def plant_scales(params: VibroParams) -> PlantScales:
     return PlantScales(float(vmap.v_min), float(vmap.v_max), amp)
 
 
+class EngineObservation:
+    """The observation layout's names and version of a front end built on ``self.engine``
+    (the single env, the vector env and the SB3 adapter read them from their engine)."""
+
+    engine: VibroBotEngine
+
+    @property
+    def obs_components(self) -> tuple[str, ...]:
+        """Names of the observation components, in order (the engine's layout)."""
+        return self.engine.obs_components
+
+    @property
+    def obs_layout_version(self) -> int:
+        """The observation layout version (1: 8 components; 2: plus ``error_integral``)."""
+        return self.engine.obs_layout_version
+
+
 class VibroBotEngine:
     """N plants stepped by one compiled call; see :mod:`vibrobot_env.envs.vibrobot`.
 

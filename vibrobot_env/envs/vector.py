@@ -9,11 +9,11 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from vibrobot_env.envs import layout
-from vibrobot_env.envs.engine import VibroBotEngine
+from vibrobot_env.envs.engine import EngineObservation, VibroBotEngine
 from vibrobot_env.envs.layout import INFO_KEYS
 
 
-class VibroBotVectorEnv(VectorEnv):
+class VibroBotVectorEnv(EngineObservation, VectorEnv):
     """``num_envs`` copies of :class:`~vibrobot_env.envs.vibrobot.VibroBotEnv`.
 
     Autoreset follows gymnasium's NEXT_STEP mode: the step after a copy's episode end resets
@@ -53,16 +53,6 @@ class VibroBotVectorEnv(VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self._needs_reset = np.zeros(num_envs, dtype=np.bool_)
         self._started = False
-
-    @property
-    def obs_components(self) -> tuple[str, ...]:
-        """Names of the observation components, in order."""
-        return self.engine.obs_components
-
-    @property
-    def obs_layout_version(self) -> int:
-        """The observation layout version (1: 8 components; 2: plus ``error_integral``)."""
-        return self.engine.obs_layout_version
 
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None):
         options = dict(options or {})

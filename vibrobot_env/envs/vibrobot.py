@@ -7,14 +7,14 @@ from typing import Any
 import gymnasium as gym
 
 from vibrobot_env.envs import layout
-from vibrobot_env.envs.engine import VibroBotEngine
+from vibrobot_env.envs.engine import EngineObservation, VibroBotEngine
 from vibrobot_env.envs.layout import action_to_controls, controls_to_action
 from vibrobot_env.envs.render import HumanWindow, Renderer
 
 __all__ = ["VibroBotEnv", "action_to_controls", "controls_to_action"]
 
 
-class VibroBotEnv(gym.Env):
+class VibroBotEnv(EngineObservation, gym.Env):
     r"""Track a target average velocity with the two-body vibration-driven robot.
 
     ## Description
@@ -217,16 +217,6 @@ class VibroBotEnv(gym.Env):
             self._window = HumanWindow(
                 self.config["render"]["width"], self.config["render"]["height"], self.metadata["render_fps"]
             )
-
-    @property
-    def obs_components(self) -> tuple[str, ...]:
-        """Names of the observation components, in order."""
-        return self.engine.obs_components
-
-    @property
-    def obs_layout_version(self) -> int:
-        """The observation layout version (1: 8 components; 2: plus ``error_integral``)."""
-        return self.engine.obs_layout_version
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
