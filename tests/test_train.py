@@ -285,17 +285,28 @@ def test_corrupt_and_foreign_model_files(trained, tmp_path):
         PPOPolicy.load(bad_stats)
 
 
-def test_pretrained_policy_matches_this_env():
-    path = ROOT / "agents" / "pretrained" / "ppo_vibrobot.zip"
-    if not path.exists():
-        pytest.skip("no pretrained policy yet")
+@pytest.mark.parametrize("name", ["ppo", "ppo_memory", "sac"])
+def test_pretrained_models_match_this_env_and_their_provenance(name):
+    """Each committed model is the RL study's selection: its provenance names the run, the
+    zip is that run's model byte for byte, and it acts through gym.make in the observation
+    layout it asks for."""
+    import gymnasium as gym
+
+    from agents.rl.policy import SB3Policy
     from vibrobot_env.envs import VibroBotEngine
 
-    core = VibroBotEngine(1, None)
+    path = ROOT / "agents" / "pretrained" / f"{name}.zip"
     assert path.stat().st_size < 1_000_000
-    pol = PPOPolicy.load(path, v_top=core.scales.velocity)
-    obs, _ = core.reset_one(0, seed=0, options={"target_schedule": 1.0})
-    a, _ = pol.predict(obs)
-    assert a.shape == (2,) and np.all(np.isfinite(a))
-    card = json.loads((path.parent / "ppo_vibrobot.json").read_text())
-    assert {"command", "seed", "wall_time_s"} <= set(card)
+    core = VibroBotEngine(1, None)
+    pol = SB3Policy.load(path, v_top=core.scales.velocity)
+    card = json.loads(path.with_suffix(".json").read_text())
+    assert card["algorithm"] == name and "validation" in card["selected"]["rule"]
+    run = ROOT / "docs" / "rl_study" / "runs" / card["selected"]["folder"]
+    assert (run / "model.zip").read_bytes() == path.read_bytes()
+    env = gym.make("vibrobot_env/VibroBot-v1", config=pol.env_overrides or None)
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == (9 if name == "ppo_memory" else 8,)
+    for _ in range(3):
+        a, _ = pol.predict(obs)
+        assert a.shape == (2,) and np.all(np.isfinite(a))
+        obs, *_ = env.step(a)

@@ -104,7 +104,7 @@ def test_installed_wheel_runs_the_quick_benchmark(fresh_venv, tmp_path):
     data = json.loads((work / "bench" / "results.json").read_text())
     assert data["suite"]["name"] == "quick"
     assert data["suite"]["source"] == "agents:configs/benchmark/quick.yaml"
-    assert "ppo" in data["results"]  # the packaged pretrained model was found
+    assert {"ppo", "ppo_memory", "sac"} <= set(data["results"])  # the packaged models were found
     groups = {g["name"]: g for g in data["suite"]["groups"]}
     assert groups["steps_dr"]["plant"] == "randomized"  # the packaged env config was read
 
@@ -135,3 +135,41 @@ print("ok", obs.shape)
     )
     assert rc.returncode == 0, rc.stdout[-3000:] + rc.stderr[-3000:]
     assert rc.stdout.startswith("ok")
+
+
+def test_installed_wheel_runs_the_committed_models_with_the_train_extra_only(fresh_venv, tmp_path):
+    """The packaged models of the RL study load and act through gym.make in a process where
+    the packages of the other extras (ray, rliable, matplotlib, pygame) cannot be imported:
+    the `train` extra is all they need."""
+    code = """
+import sys
+for blocked in ("ray", "rliable", "matplotlib", "pygame", "arch"):
+    sys.modules[blocked] = None  # import raises ImportError
+import gymnasium as gym
+import vibrobot_env
+from agents.evaluation.registry import TRAINED_NAMES, packaged_models
+from agents.rl.policy import SB3Policy
+models = packaged_models()
+assert set(models) == set(TRAINED_NAMES), models
+for name, path in models.items():
+    assert str(path).startswith(sys.prefix), path
+    policy = SB3Policy.load(path)
+    env = gym.make("vibrobot_env/VibroBot-v1", config=policy.env_overrides or None)
+    obs, _ = env.reset(seed=1)
+    for _ in range(3):
+        action, _ = policy.predict(obs)
+        obs, reward, terminated, truncated, info = env.step(action)
+    print(name, obs.shape)
+print("ok")
+"""
+    rc = subprocess.run(
+        [fresh_venv / "bin" / "python", "-c", code],
+        cwd=tmp_path,
+        env=_env(),
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert rc.returncode == 0, rc.stdout[-3000:] + rc.stderr[-3000:]
+    assert rc.stdout.strip().endswith("ok")
+    assert "ppo_memory (9,)" in rc.stdout
