@@ -3,8 +3,10 @@
 # actions.  Tuned for wall time on 2 CPU cores: 8 batched env copies, one vector step per
 # train call and 2 gradient steps per call, i.e. 0.25 gradient steps per transition (SAC's
 # default is 1; on a CPU the gradient steps, not the env, set the wall time), small networks.
-# Same training env as agents/configs/ppo/vibrobot.yaml: domain randomisation, observation
-# noise and the small control-change penalty.
+# The training env of agents/configs/ppo/vibrobot.yaml (domain randomisation, observation
+# noise) with a control-change penalty 5x PPO's (0.1): at PPO's 0.02, SAC learned to toggle
+# the detuning sign, which pumps the spring to the envelope (84 collisions of its 3 runs on
+# the benchmark suite; docs/rl_study.md).
 vibrobot_env/VibroBot-v1:
   n_envs: 8
   n_timesteps: !!float 2e5
@@ -28,4 +30,4 @@ vibrobot_env/VibroBot-v1:
         beta: [3.5, 5.3]
         delta: [0.8, 1.2]
       observation_noise: {velocity: 0.01, amplitude: 0.01}
-      reward: {control_change_weight: 0.02}
+      reward: {control_change_weight: 0.1}
