@@ -40,10 +40,11 @@ def _episode_errors(folder):
     return [e for g in bench["suite"]["groups"] for e in bench["episodes"][name][g["name"]]["mean_abs_error"]]
 
 
-def _model_validation_error(folder):
+def _model_validation(folder):
+    """(error, terminated episodes) of the run's kept model on the validation episodes."""
     rows = list(csv.DictReader(open(folder / "eval_log.csv")))
     best = max(rows, key=lambda r: float(r["mean_reward"]))  # first maximum, as SB3 keeps it
-    return float(best["mean_abs_error"])
+    return float(best["mean_abs_error"]), int(best["terminated"])
 
 
 def test_every_trial_lands_in_the_results_folder(study):
@@ -91,9 +92,11 @@ def test_statistics_of_the_tiny_study(study, tmp_path):
         assert iqm["low"] <= iqm["point"] <= iqm["high"]
         assert block["aggregates"]["mean"]["point"] == pytest.approx(pooled.mean())
         assert block["n_runs"] == 2 and block["seeds"] == [0, 1]
-        val = {s: _model_validation_error(runs_dir / f"{name}_seed{s}") for s in (0, 1)}
-        assert block["selected"]["seed"] == min(val, key=lambda s: (val[s], s))
-        assert block["selected"]["validation_error"] == pytest.approx(min(val.values()))
+        val = {s: _model_validation(runs_dir / f"{name}_seed{s}") for s in (0, 1)}
+        clear = [s for s in val if val[s][1] == 0] or list(val)
+        best = min(clear, key=lambda s: (val[s][0], s))
+        assert block["selected"]["seed"] == best
+        assert block["selected"]["validation_error"] == pytest.approx(val[best][0])
         assert len(block["runs"]) == 2  # every run reported
         frac = np.asarray(block["profile"]["fraction"])
         assert np.all(np.diff(frac) >= 0) and frac[-1] == pytest.approx(np.mean(pooled <= 0.3))

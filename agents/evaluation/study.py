@@ -19,7 +19,9 @@ numbers (``vibrobot study``), with no training and no Ray:
   each run's model is its best validation checkpoint (``best_model.zip``, chosen by the
   evaluation's mean reward, which on fixed episodes ranks like the error but also counts the
   envelope's penalty), and each algorithm's committed model is the run whose model has the
-  lowest validation error.  The suite is never used to choose.
+  lowest validation error among those whose validation episodes all kept clear of the
+  envelope (a model that drives the plant into it is not the robot's; when no run's model
+  is clear, the lowest error, flagged).  The suite is never used to choose.
 * Per algorithm also: the steady-state error (median over runs and the selected run's),
   collisions at evaluation (all runs), training time (per run and in total), and every run's
   own numbers: no run is dropped; expected runs that are missing are listed.
@@ -53,6 +55,12 @@ STUDY_SCHEMA = "vibrobot-rl-study"
 STUDY_SCHEMA_VERSION = 1
 #: Performance-profile thresholds on the per-episode error.
 PROFILE_THRESHOLDS = np.round(np.linspace(0.0, 0.3, 61), 6)
+#: How an algorithm's committed model is chosen, without the suite.
+SELECTION_RULE = (
+    "lowest validation error of the runs' best validation checkpoints whose validation "
+    "episodes all kept clear of the envelope (validation episodes: seeds EVAL_SEED + i, "
+    "disjoint from the suite)"
+)
 #: The level of the "time to reach" column, as a multiple of the averaged controller's error.
 REACH_FRACTION = 0.6
 
@@ -81,6 +89,11 @@ class StudyRun:
         """The validation error of the run's model (the evaluation with the best mean reward,
         the first one on ties, as SB3's EvalCallback keeps it)."""
         return float(self.eval_error[int(np.argmax(self.eval_reward))])
+
+    @property
+    def model_validation_terminated(self) -> int:
+        """How many validation episodes of the run's model ended at the envelope."""
+        return int(self.eval_terminated[int(np.argmax(self.eval_reward))])
 
 
 def load_runs(results_dir: str | Path) -> list[StudyRun]:
@@ -219,7 +232,8 @@ def study_report(
             level_cache[key] = validation_reference(mine[0].env_config, n_validation)
         val_ref = level_cache[key]
         curves[a] = _curves(mine, reps, seed)
-        chosen = min(mine, key=lambda r: (r.model_validation_error, r.seed))
+        clear = [r for r in mine if r.model_validation_terminated == 0]
+        chosen = min(clear or mine, key=lambda r: (r.model_validation_error, r.seed))
         iqm = aggregates[a]["iqm"]
         reach = [_reach(r, REACH_FRACTION * val_ref) for r in mine]
         walls = [x["wall_time_s"] for x in reach if x["wall_time_s"] is not None]
@@ -248,9 +262,9 @@ def study_report(
                 "seed": chosen.seed,
                 "folder": chosen.folder.name,
                 "validation_error": chosen.model_validation_error,
+                "validation_terminated": chosen.model_validation_terminated,
                 "suite_overall_error": chosen.metrics["overall/mean_abs_error"],
-                "rule": "lowest validation error of the runs' best validation checkpoints "
-                "(validation episodes: seeds EVAL_SEED + i, disjoint from the suite)",
+                "rule": SELECTION_RULE if clear else SELECTION_RULE + " (no run's model was clear of it)",
             },
             "profile": profiles[a].as_dict(),
             "curves": {k: v.as_dict() for k, v in curves[a].items()},
@@ -263,6 +277,7 @@ def study_report(
                     "collisions": int(r.metrics["overall/collisions"]),
                     "sign_changes": r.metrics["overall/sign_changes"],
                     "validation_error_of_model": r.model_validation_error,
+                    "validation_terminated_of_model": r.model_validation_terminated,
                     "num_timesteps": r.num_timesteps,
                     "train_time_s": r.train_time_s,
                     "reach_0.6x_averaged": reach[k],
