@@ -109,6 +109,20 @@ def test_installed_wheel_runs_the_quick_benchmark(fresh_venv, tmp_path):
     assert groups["steps_dr"]["plant"] == "randomized"  # the packaged env config was read
 
 
+def run_python(venv: Path, code: str, cwd: Path) -> subprocess.CompletedProcess:
+    """Run ``code`` with the fresh venv's Python in ``cwd``; assert it exits 0."""
+    rc = subprocess.run(
+        [venv / "bin" / "python", "-c", code],
+        cwd=cwd,
+        env=_env(),
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert rc.returncode == 0, rc.stdout[-3000:] + rc.stderr[-3000:]
+    return rc
+
+
 def test_installed_wheel_makes_the_randomized_env(fresh_venv, tmp_path):
     code = """
 import sys
@@ -125,15 +139,7 @@ obs, info = env.reset(seed=0)
 obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
 print("ok", obs.shape)
 """
-    rc = subprocess.run(
-        [fresh_venv / "bin" / "python", "-c", code],
-        cwd=tmp_path,
-        env=_env(),
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
-    assert rc.returncode == 0, rc.stdout[-3000:] + rc.stderr[-3000:]
+    rc = run_python(fresh_venv, code, tmp_path)
     assert rc.stdout.startswith("ok")
 
 
@@ -162,14 +168,6 @@ for name, path in models.items():
     print(name, obs.shape)
 print("ok")
 """
-    rc = subprocess.run(
-        [fresh_venv / "bin" / "python", "-c", code],
-        cwd=tmp_path,
-        env=_env(),
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
-    assert rc.returncode == 0, rc.stdout[-3000:] + rc.stderr[-3000:]
+    rc = run_python(fresh_venv, code, tmp_path)
     assert rc.stdout.strip().endswith("ok")
     assert "ppo_memory (9,)" in rc.stdout

@@ -85,42 +85,35 @@ class IntervalEstimate:
         return {"point": self.point, "low": self.low, "high": self.high}
 
 
-@dataclass(frozen=True, eq=False)
-class ProfileResult:
-    """A performance profile: the fraction of (run, episode) pairs with error <= tau.
+class ArrayResult:
+    """Base of the array-valued results: the arrays are made read-only, ``==`` is identity
+    (compare the fields with numpy) and :meth:`as_dict` gives plain lists."""
 
-    The arrays are read-only; ``==`` is identity (compare the fields with numpy).
-    """
+    def __post_init__(self) -> None:
+        _freeze_arrays(self)
+
+    def as_dict(self) -> dict[str, list[float | None]]:
+        return {f.name: _floats(getattr(self, f.name)) for f in dataclasses.fields(self)}
+
+
+@dataclass(frozen=True, eq=False)
+class ProfileResult(ArrayResult):
+    """A performance profile: the fraction of (run, episode) pairs with error <= tau."""
 
     thresholds: np.ndarray
     fraction: np.ndarray
     low: np.ndarray
     high: np.ndarray
 
-    def __post_init__(self) -> None:
-        _freeze_arrays(self)
-
-    def as_dict(self) -> dict[str, list[float | None]]:
-        return {f.name: _floats(getattr(self, f.name)) for f in dataclasses.fields(self)}
-
 
 @dataclass(frozen=True, eq=False)
-class CurveResult:
-    """A sample-efficiency curve: the IQM of the error at each ``x``, with pointwise CIs.
-
-    The arrays are read-only; ``==`` is identity (compare the fields with numpy).
-    """
+class CurveResult(ArrayResult):
+    """A sample-efficiency curve: the IQM of the error at each ``x``, with pointwise CIs."""
 
     x: np.ndarray
     iqm: np.ndarray
     low: np.ndarray
     high: np.ndarray
-
-    def __post_init__(self) -> None:
-        _freeze_arrays(self)
-
-    def as_dict(self) -> dict[str, list[float | None]]:
-        return {f.name: _floats(getattr(self, f.name)) for f in dataclasses.fields(self)}
 
 
 # --------------------------------------------------------------------------- helpers
