@@ -117,3 +117,41 @@ def test_statistics_of_the_tiny_study(study, tmp_path):
         assert env.action_space.contains(action.astype(np.float32))
         assert json.loads(path.with_suffix(".json").read_text())["selected"]["seed"] in (0, 1)
     assert len(load_runs(runs_dir)) == 4
+
+
+def test_command_line_seeds_and_budget_reach_every_algorithm(monkeypatch, tmp_path):
+    """`vibrobot sweep study_smoke --seeds 3 --timesteps 256` overrides each algorithm's own
+    seeds and budget (they would otherwise win over the top-level keys silently)."""
+    import argparse
+
+    from vibrobot_cli import sweep as cli
+
+    seen = {}
+
+    def fake_run_sweep(spec, *args, **kwargs):
+        seen["spec"] = spec
+        return {}
+
+    monkeypatch.setattr("agents.distributed.sweep.run_sweep", fake_run_sweep)
+    args = argparse.Namespace(
+        sweep_file="study_smoke",
+        seeds="3",
+        timesteps=256.0,
+        name="x",
+        max_concurrent=None,
+        max_failures=None,
+        quiet=True,
+        out=str(tmp_path),
+        address=None,
+        num_cpus=2,
+    )
+
+    class Console:
+        def print(self, *a, **k):
+            pass
+
+    cli._start(args, "test", Console())
+    spec = seen["spec"]
+    for name, block in spec.algorithms.items():
+        assert block["seeds"] == [0, 1, 2], name
+        assert spec.trial_entry({}, name)["n_timesteps"] == 256

@@ -1,4 +1,4 @@
-"""``vibrobot sweep``: PPO over seeds x hyperparameters x env settings on Ray Tune, benchmarked.
+"""``vibrobot sweep``: PPO, SAC, ... over seeds x hyperparameters x env settings on Ray Tune, benchmarked.
 
 Examples::
 
@@ -28,7 +28,7 @@ from vibrobot_cli.arguments import positive_int
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "sweep",
-        help="PPO sweep over seeds x hyperparameters x env settings (Ray Tune), with the benchmark",
+        help="RL sweep over algorithms x seeds x hyperparameters x env settings (Ray Tune), benchmarked",
         description=__doc__.splitlines()[0],
     )
     p.add_argument(
@@ -134,6 +134,14 @@ def _start(args: argparse.Namespace, command: str, console) -> dict:
         data["seeds"] = _seeds(args.seeds)
     if args.timesteps is not None:
         data["n_timesteps"] = int(args.timesteps)
+    if isinstance(data.get("algorithms"), dict):
+        # the overrides replace every algorithm's own seeds and budget too
+        for block in data["algorithms"].values():
+            if isinstance(block, dict):
+                if args.seeds is not None:
+                    block["seeds"] = data["seeds"]
+                if args.timesteps is not None:
+                    block["n_timesteps"] = data["n_timesteps"]
     if args.name is not None:
         data["name"] = args.name
     if args.max_concurrent is not None:
@@ -144,10 +152,15 @@ def _start(args: argparse.Namespace, command: str, console) -> dict:
         spec = parse_sweep(data, path.parent, name=path.stem, source=str(path.resolve()))
     except ValueError as err:
         raise ValueError(f"sweep file {str(path)!r}: {err}") from None
+    if spec.algorithms:
+        shape = ", ".join(f"{name} x {len(b['seeds'])} seeds" for name, b in spec.algorithms.items())
+    else:
+        shape = (
+            f"{len(spec.seeds)} seeds x {len(spec.hyperparam_combos())} "
+            f"hyperparameter sets x {len(spec.env_configs)} env settings"
+        )
     console.print(
-        f"sweep '{spec.name}': {spec.n_trials} trials "
-        f"({len(spec.seeds)} seeds x {len(spec.hyperparam_combos())} "
-        f"hyperparameter sets x {len(spec.env_configs)} env settings), "
+        f"sweep '{spec.name}': {spec.n_trials} trials ({shape}), "
         f"{spec.cpus_per_trial:g} CPU each, max_failures {spec.max_failures}"
     )
     verbose = 0 if args.quiet else 1

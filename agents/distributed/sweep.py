@@ -1,6 +1,7 @@
-"""Sweeps of PPO training on Ray Tune: seeds x hyperparameters x env settings, then the benchmark.
+"""Sweeps of RL training on Ray Tune: algorithms x seeds x hyperparameters x env settings, then
+the benchmark.
 
-A *trial* (:mod:`agents.distributed.sweep_trial`) is one PPO training run
+A *trial* (:mod:`agents.distributed.sweep_trial`) is one training run of PPO, SAC, ...
 (:func:`agents.rl.train`, stable-baselines3 on the batched SB3 adapter of VibroBot-v1) followed
 by the tracking benchmark (:func:`agents.evaluation.benchmark.run_benchmark`) of the trained
 policy.  A *sweep* runs one trial per combination of seed,
@@ -21,6 +22,12 @@ Sweep file (e.g. ``agents/configs/sweep/*.yaml``)
     hyperparams: vibrobot          # zoo-style file (relative to this file, or the name of one in
                                    # agents/configs/ppo/; default: vibrobot) or an inline entry
     env_id: vibrobot_env/VibroBot-v1    # entry of that file
+    # or, instead of hyperparams / grid / env_settings, several algorithms, each with its own
+    # file, seeds and budget (agents/configs/sweep/study.yaml):
+    # algorithms:
+    #   ppo: {hyperparams: ../ppo/vibrobot.yaml, seeds: 5, n_timesteps: 1e6}
+    #   sac: {hyperparams: ../sac/vibrobot.yaml, algo: sac, seeds: 3}
+    # results_dir: docs/rl_study/runs  # keeps each finished trial; a rerun skips it
     n_timesteps: 200000            # per trial (default: the file's n_timesteps)
     seeds: [0, 1, 2]               # or an integer n: seeds 0 .. n-1
     grid:                          # hyperparameter axes, full product; values replace the entry's

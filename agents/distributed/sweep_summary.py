@@ -204,7 +204,7 @@ def plot_sweep(summary: dict[str, Any], path: str | os.PathLike[str]) -> Path | 
                 color="tab:blue",
                 ms=4,
                 alpha=0.6,
-                label="PPO, one seed" if i == 0 else None,
+                label="one seed" if i == 0 else None,
             )
             ax.errorbar(
                 [i + 0.3],
@@ -213,7 +213,7 @@ def plot_sweep(summary: dict[str, Any], path: str | os.PathLike[str]) -> Path | 
                 fmt="s",
                 color="tab:blue",
                 capsize=4,
-                label="PPO, mean ± std over seeds" if i == 0 else None,
+                label="mean ± std over seeds" if i == 0 else None,
             )
     for (name, res), style in zip(summary["baselines"].items(), ("--", ":", "-.", "-"), strict=False):
         level = res["overall"]["mean_abs_error"]
