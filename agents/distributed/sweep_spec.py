@@ -124,6 +124,13 @@ class SweepSpec:
             entry["n_timesteps"] = int(n_timesteps)
         return entry
 
+    def env_config_for(self, env_setting: str, algorithm: str | None = None) -> dict[str, Any]:
+        """The training env config of a trial: its algorithm's (a sweep with ``algorithms``)
+        or its env setting's."""
+        if algorithm is None:
+            return self.env_configs[env_setting]
+        return self.algorithms[algorithm]["env_config"]
+
     def hyperparams_for(
         self, hyperparams: dict[str, Any], env_setting: str, algorithm: str | None = None
     ) -> Any:
@@ -131,20 +138,13 @@ class SweepSpec:
         ``algorithms``, when the sweep has them: its own file, env and budget)."""
         from agents.rl.hyperparams import parse_hyperparams
 
-        if algorithm is None:
-            return parse_hyperparams(
-                self.trial_entry(hyperparams),
-                base_dir=self.base_dir,
-                env_config=self.env_configs[env_setting],
-                source=self.hyperparams_source,
-            )
-        block = self.algorithms[algorithm]
+        block = None if algorithm is None else self.algorithms[algorithm]
         return parse_hyperparams(
             self.trial_entry(hyperparams, algorithm),
-            base_dir=block["base_dir"],
-            env_config=block["env_config"],
-            source=block["hyperparams_source"],
-            algo=block["algo"],
+            base_dir=self.base_dir if block is None else block["base_dir"],
+            env_config=self.env_config_for(env_setting, algorithm),
+            source=self.hyperparams_source if block is None else block["hyperparams_source"],
+            algo=self.algo_of(algorithm),
         )
 
     def make_suite(self) -> Any:
@@ -354,8 +354,7 @@ def _algorithms(value: Any, base: Path, env_id: str, seeds: list[int], source: s
     """The sweep key ``algorithms``: name -> ``{hyperparams, algo, seeds, n_timesteps}``
     (``hyperparams`` as the top-level key; ``algo`` default: the file's folder name or ppo;
     ``seeds`` default: the sweep's), each parsed once."""
-    from agents.rl.algorithms import algorithm
-    from agents.rl.hyperparams import algorithm_of_file, parse_hyperparams
+    from agents.rl.hyperparams import packaged_folder, parse_hyperparams, resolve_algorithm
 
     out: dict[str, Any] = {}
     for name, block in _mapping(value, "algorithms").items():
@@ -367,9 +366,10 @@ def _algorithms(value: Any, base: Path, env_id: str, seeds: list[int], source: s
             raise ValueError(f"sweep key '{what}.hyperparams' is missing (a zoo file or an entry)")
         given = block.get("algo")
         try:
-            folder = "configs/" + algorithm("ppo" if given is None else given).name
-            entry, hp_dir, hp_source = _hyperparams_entry(block["hyperparams"], base, env_id, source, folder)
-            algo = algorithm(given if given is not None else algorithm_of_file(hp_source)).name
+            entry, hp_dir, hp_source = _hyperparams_entry(
+                block["hyperparams"], base, env_id, source, packaged_folder(given)
+            )
+            algo = resolve_algorithm(given, hp_source)
             hp = parse_hyperparams(dict(entry), base_dir=hp_dir, source=hp_source, algo=algo)
             run_seeds = _seeds(block.get("seeds", seeds))
             n_timesteps = _n_timesteps(block.get("n_timesteps"))

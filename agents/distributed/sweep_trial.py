@@ -187,16 +187,11 @@ def trial_settings(sp: SweepSpec, point: dict[str, Any]) -> dict[str, Any]:
     from vibrobot_env.files import json_safe
 
     algorithm = point["algorithm"]
-    env_config = (
-        sp.algorithms[algorithm]["env_config"]
-        if algorithm is not None
-        else sp.env_configs[point["env_setting"]]
-    )
     return json_safe(
         {
             "algo": sp.algo_of(algorithm),
             "entry": sp.trial_entry(point["hyperparams"], algorithm),
-            "env_config": env_config,
+            "env_config": sp.env_config_for(point["env_setting"], algorithm),
             "train": sp.train,
             "suite": sp.suite,
         }

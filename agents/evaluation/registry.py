@@ -94,10 +94,11 @@ def _makers(models: dict[str, Any], seed: int) -> dict[str, Callable[[], Any] | 
         "averaged_mpc": lambda: AveragedMPCController(core.params, v_top=core.scales.velocity),
         "oracle": lambda: EngineBound(MPCOracle.from_engine, "MPCOracle (exact plant, privileged state)"),
     }
-    for name, path in models.items():
+    if models:
         from agents.rl.policy import SB3Policy
 
-        makers[name] = lambda path=path: SB3Policy.load(path, v_top=core.scales.velocity)
+        for name, path in models.items():
+            makers[name] = lambda path=path: SB3Policy.load(path, v_top=core.scales.velocity)
     assert tuple(makers) == POLICY_NAMES
     return makers
 

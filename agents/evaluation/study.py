@@ -110,7 +110,8 @@ def load_runs(results_dir: str | Path) -> list[StudyRun]:
         try:
             result = json.loads((folder / RESULT_FILE).read_text())
             bench = json.loads((folder / "benchmark.json").read_text())
-            rows = list(csv.DictReader(open(folder / "eval_log.csv")))
+            with open(folder / "eval_log.csv", newline="") as fh:
+                rows = list(csv.DictReader(fh))
             meta = read_metadata(folder / "model.zip")
         except (OSError, ValueError, KeyError) as err:
             raise ValueError(f"study run {str(folder)!r} is incomplete: {err}") from None
@@ -171,7 +172,8 @@ def _curves(runs: list[StudyRun], reps: int, seed: int) -> dict[str, Any]:
     from agents.evaluation.statistics import resample_curve, sample_efficiency
 
     steps = sorted(set.intersection(*(set(r.eval_steps.tolist()) for r in runs)))
-    by_steps = np.array([[r.eval_error[list(r.eval_steps).index(s)] for s in steps] for r in runs])
+    at_step = [dict(zip(r.eval_steps.tolist(), r.eval_error, strict=True)) for r in runs]
+    by_steps = np.array([[errors[s] for s in steps] for errors in at_step])
     lo = max(float(r.eval_wall[0]) for r in runs)
     hi = min(float(r.eval_wall[-1]) for r in runs)
     wall = np.linspace(lo, hi, 40) if hi > lo else np.array([lo])

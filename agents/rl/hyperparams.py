@@ -64,7 +64,9 @@ __all__ = [
     "algorithm_of_file",
     "env_config_of",
     "load_hyperparams",
+    "packaged_folder",
     "parse_hyperparams",
+    "resolve_algorithm",
 ]
 
 #: Keys of a zoo hyperparameter entry that are not constructor arguments of the algorithm.
@@ -156,6 +158,18 @@ def algorithm_of_file(path: str | os.PathLike[str]) -> str:
     return folder if folder in ALGORITHMS else "ppo"
 
 
+def packaged_folder(algo: str | None) -> str:
+    """The folder under ``agents/`` where a packaged file name is looked up: ``configs/<algo>``
+    (PPO's when no algorithm is named)."""
+    return "configs/" + algorithm("ppo" if algo is None else algo).name
+
+
+def resolve_algorithm(algo: str | None, path: str | os.PathLike[str]) -> str:
+    """The algorithm of the file at ``path``: ``algo`` (checked) if named, else
+    :func:`algorithm_of_file`."""
+    return algorithm(algorithm_of_file(path) if algo is None else algo).name
+
+
 def load_hyperparams(
     path: str | os.PathLike[str],
     env_id: str = ENV_ID,
@@ -170,13 +184,12 @@ def load_hyperparams(
     ``env_config`` (already-merged overrides, e.g. from ``--env-config``) replaces the file's
     ``env_kwargs``.
     """
-    folder = "configs/" + algorithm("ppo" if algo is None else algo).name
-    path = find_file(path, "agents", folder)
+    path = find_file(path, "agents", packaged_folder(algo))
     data = read_yaml(path, "hyperparameter file")
     if not isinstance(data, dict) or env_id not in data:
         keys = list(data) if isinstance(data, dict) else []
         raise ValueError(f"hyperparameter file {str(path)!r} has no entry {env_id!r} (found {keys})")
-    chosen = algorithm_of_file(path) if algo is None else algo
+    chosen = resolve_algorithm(algo, path)
     return parse_hyperparams(data[env_id], env_config=env_config, source=str(path), algo=chosen)
 
 

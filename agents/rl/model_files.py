@@ -222,10 +222,10 @@ def trained_layout(meta: dict[str, Any], source: str = "model") -> Any:
         raise ValueError(f"{source}: its recorded env config is not valid here: {err}") from None
 
 
-def check_compatible(meta: dict[str, Any], v_top: float | None = None, source: str = "model") -> None:
+def check_compatible(meta: dict[str, Any], v_top: float | None = None, source: str = "model") -> Any:
     """Raise ``ValueError`` if ``meta`` records another observation layout than the one this
     library's env gives for the model's training config (:func:`trained_layout`), or, given
-    ``v_top``, another velocity normalisation."""
+    ``v_top``, another velocity normalisation; returns that layout."""
     if meta.get("format_version") != MODEL_FORMAT_VERSION:
         raise ValueError(
             f"{source}: model format version {meta.get('format_version')!r}, this "
@@ -257,6 +257,7 @@ def check_compatible(meta: dict[str, Any], v_top: float | None = None, source: s
                 "differently (was the model trained before vibrobot_env/exact_map.py existed, or "
                 "for another plant?); retrain it"
             )
+    return obs
 
 
 def load_model(
@@ -274,12 +275,11 @@ def load_model(
     if not zpath.exists() and zip_path(zpath).exists():
         zpath = zip_path(zpath)
     meta = read_metadata(zpath)
-    check_compatible(meta, v_top, source=f"model file {str(zpath)!r}")
+    size = check_compatible(meta, v_top, source=f"model file {str(zpath)!r}").size
     try:
         model = algorithm_class(meta.get("algorithm", "PPO")).load(zpath, env=env, device=device, **kwargs)
     except (ValueError, KeyError, RuntimeError, zipfile.BadZipFile, pickle.UnpicklingError, EOFError) as err:
         raise ValueError(f"model file {str(zpath)!r} is corrupt or incompatible: {err}") from None
-    size = trained_layout(meta).size
     if tuple(model.observation_space.shape) != (size,):
         raise ValueError(
             f"model file {str(zpath)!r} expects observations of shape "
