@@ -103,6 +103,26 @@ class FeedbackGains:
 
         return {f.name: plain(getattr(self, f.name)) for f in fields(self)}
 
+    @classmethod
+    def from_dict(cls, values: dict[str, Any]) -> FeedbackGains:
+        """Inverse of :meth:`to_dict`, also after a JSON round trip (which writes ``inf`` as
+        the string ``"inf"``); ``ValueError`` names an unknown gain or a value that is not a
+        number."""
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(values) - known)
+        if unknown:
+            raise ValueError(f"unknown feedback gain(s) {unknown}; known: {sorted(known)}")
+        out = {}
+        for name, value in values.items():
+            try:
+                arr = np.asarray(value, dtype=np.float64)
+            except (TypeError, ValueError):
+                raise ValueError(f"feedback gain {name} must be a number, got {value!r}") from None
+            if np.isnan(arr).any():
+                raise ValueError(f"feedback gain {name} must be a number, got {value!r}")
+            out[name] = float(arr) if arr.ndim == 0 else arr.tolist()
+        return cls(**out)
+
 
 _INVERSES: dict[tuple[Any, ...], TabulatedInverse] = {}
 

@@ -30,6 +30,7 @@ POLICY_NAMES = (
     "ppo",
     "ppo_memory",
     "sac",
+    "ppo_residual",
     "random",
     "constant",
     "averaged_mpc",
@@ -38,7 +39,7 @@ POLICY_NAMES = (
 #: The model-predictive rows: minutes, not seconds, on the suite (``vibrobot benchmark --no-mpc``).
 PREDICTIVE_NAMES = ("averaged_mpc", "oracle")
 #: The trained policies (a model file each; the RL study's selected models by default).
-TRAINED_NAMES = ("ppo", "ppo_memory", "sac")
+TRAINED_NAMES = ("ppo", "ppo_memory", "sac", "ppo_residual")
 #: The policies that need no trained model.
 BASELINE_NAMES = tuple(n for n in POLICY_NAMES if n not in TRAINED_NAMES)
 
@@ -89,6 +90,7 @@ def _makers(models: dict[str, Any], seed: int) -> dict[str, Callable[[], Any] | 
         "ppo": None,
         "ppo_memory": None,
         "sac": None,
+        "ppo_residual": None,
         "random": lambda: RandomPolicy(seed),
         "constant": lambda: ConstantPolicy(),
         "averaged_mpc": lambda: AveragedMPCController(core.params, v_top=core.scales.velocity),

@@ -69,6 +69,7 @@ DISPLAY_NAMES = {
     "ppo": "PPO (study's selected run)",
     "ppo_memory": "PPO + error integral (study's selected run)",
     "sac": "SAC (study's selected run)",
+    "ppo_residual": "PPO residual on FeedbackController (study's selected run)",
     "averaged_mpc": "AveragedMPCController",
     "oracle": "MPCOracle (a bound, privileged)",
     "random": "RandomPolicy",

@@ -13,6 +13,8 @@ mapping to::
     policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), activation_fn=nn.Tanh)"
     learning_rate: lin_3e-4     # a float or lin_<float> (linear decay to 0), as in the zoo
     clip_range: 0.2             # idem
+    vec_env_wrapper:            # optional, as in the zoo: SB3 VecEnvWrapper classes (with
+      - agents.rl.residual.ResidualVecEnv: {scale: 0.5}   # keyword arguments), inside VecNormalize
     env_kwargs:                 # optional: the keyword arguments of gym.make, i.e.
       config: domain_randomized #   the env's `config`: a mapping of overrides, a YAML path
                                 #   (relative to the working directory) or the name of a
@@ -38,8 +40,11 @@ so ``vibrobot train`` reads only what the zoo reads, the same way: ``env_kwargs`
 only ``config``; the former ``env_kwargs.config_file`` (which only ``vibrobot train``
 understood) is refused with a message saying how to write it.  Unknown keys, and the zoo keys
 this trainer does not implement (:data:`UNSUPPORTED_ZOO_KEYS`), raise ``ValueError`` naming
-them.  ``policy_kwargs``/``normalize`` strings are Python expressions passed to ``eval`` with
-only ``dict``, ``nn`` (torch.nn) and ``th`` (torch) in scope; the zoo evaluates them with
+them.  ``vec_env_wrapper`` names classes to import, as the zoo does (each must be an SB3
+``VecEnvWrapper``); they wrap the training and the evaluation envs, innermost first, and
+VecNormalize goes around them.  ``policy_kwargs``/``normalize`` strings are Python
+expressions passed to ``eval`` with only ``dict``, ``nn`` (torch.nn) and ``th`` (torch) in
+scope; the zoo evaluates them with
 ``eval`` too.  Neither is a sandbox: a hyperparameter file is code (see "Trust model" in
 agents/README.md).
 """
@@ -66,13 +71,14 @@ __all__ = [
     "load_hyperparams",
     "packaged_folder",
     "parse_hyperparams",
+    "parse_vec_env_wrappers",
     "resolve_algorithm",
 ]
 
 #: Keys of a zoo hyperparameter entry that are not constructor arguments of the algorithm.
-ZOO_KEYS = ("n_envs", "n_timesteps", "policy", "normalize", "env_kwargs", "policy_kwargs")
+ZOO_KEYS = ("n_envs", "n_timesteps", "policy", "normalize", "env_kwargs", "policy_kwargs", "vec_env_wrapper")
 #: Zoo keys that exist but are not supported here (raise instead of being ignored).
-UNSUPPORTED_ZOO_KEYS = ("env_wrapper", "frame_stack", "callback", "vec_env_wrapper", "eval_env_kwargs")
+UNSUPPORTED_ZOO_KEYS = ("env_wrapper", "frame_stack", "callback", "eval_env_kwargs")
 
 
 def _eval_expr(text: str, what: str) -> Any:
@@ -149,6 +155,41 @@ class Hyperparams:
     raw: dict[str, Any] = field(default_factory=dict)
     source: str = ""
     algo: str = "ppo"
+    #: ``vec_env_wrapper`` of the zoo: (class, keyword arguments), innermost first, applied
+    #: to the training and evaluation envs inside VecNormalize.
+    vec_env_wrappers: list[tuple[type, dict[str, Any]]] = field(default_factory=list)
+
+
+def parse_vec_env_wrappers(value: Any) -> list[tuple[type, dict[str, Any]]]:
+    """rl-zoo's ``vec_env_wrapper``: a dotted class name, ``{name: kwargs}`` or a list of
+    those, each an SB3 ``VecEnvWrapper`` subclass (imported, as the zoo does: a hyperparameter
+    file is code).  ``ValueError`` names the entry that is not."""
+    import importlib
+
+    from stable_baselines3.common.vec_env import VecEnvWrapper
+
+    items = value if isinstance(value, list) else [value]
+    out = []
+    for item in items:
+        if isinstance(item, dict) and len(item) == 1:
+            name, kwargs = next(iter(item.items()))
+            kwargs = {} if kwargs is None else kwargs
+        else:
+            name, kwargs = item, {}
+        if not isinstance(name, str) or "." not in name or not isinstance(kwargs, dict):
+            raise ValueError(
+                f"hyperparameter vec_env_wrapper entry {item!r}: expected 'module.Class' or "
+                "{'module.Class': {keyword: value}}"
+            )
+        module, _, attr = name.rpartition(".")
+        try:
+            cls = getattr(importlib.import_module(module), attr)
+        except (ImportError, AttributeError) as err:
+            raise ValueError(f"hyperparameter vec_env_wrapper {name!r} cannot be imported: {err}") from None
+        if not (isinstance(cls, type) and issubclass(cls, VecEnvWrapper)):
+            raise ValueError(f"hyperparameter vec_env_wrapper {name!r} is not an SB3 VecEnvWrapper class")
+        out.append((cls, dict(kwargs)))
+    return out
 
 
 def algorithm_of_file(path: str | os.PathLike[str]) -> str:
@@ -283,4 +324,7 @@ def parse_hyperparams(
         raw=dict(entry),
         source=source,
         algo=spec.name,
+        vec_env_wrappers=parse_vec_env_wrappers(entry["vec_env_wrapper"])
+        if "vec_env_wrapper" in entry
+        else [],
     )

@@ -31,7 +31,9 @@ class SB3Policy(BasePolicy):
     normalisation.  Observations may be single or batched, of the layout the model was
     trained on (:attr:`obs_sizes`); a model trained with the error-integral observation asks
     for it in :attr:`env_overrides` (the benchmark's rollout builds its env with them).
-    :attr:`name` is the algorithm's name in lower case (``ppo``, ``sac``).
+    :attr:`name` is the algorithm's name in lower case (``ppo``, ``sac``).  A model trained
+    as a residual on the feedback controller (metadata ``residual``,
+    :mod:`agents.rl.residual`) loads as a :class:`agents.rl.residual.ResidualPolicy` around it.
     """
 
     name = "sb3"
@@ -65,13 +67,21 @@ class SB3Policy(BasePolicy):
         return self._env_overrides
 
     @classmethod
-    def load(cls, path: str | os.PathLike[str], v_top: float | None = None, device: str = "cpu") -> SB3Policy:
+    def load(
+        cls, path: str | os.PathLike[str], v_top: float | None = None, device: str = "cpu"
+    ) -> BasePolicy:
         zpath = zip_path(path) if not Path(path).exists() else Path(path)
         norm = normalization_from_metadata(read_metadata(zpath), source=f"model {str(zpath)!r}")
         model, meta = load_model(zpath, device=device, v_top=v_top)
         if norm is None:
-            return cls(model, meta, path=str(zpath))
-        return cls(model, meta, norm.mean, norm.var, norm.clip_obs, norm.epsilon, path=str(zpath))
+            policy = cls(model, meta, path=str(zpath))
+        else:
+            policy = cls(model, meta, norm.mean, norm.var, norm.clip_obs, norm.epsilon, path=str(zpath))
+        if meta.get("residual") is None:
+            return policy
+        from agents.rl.residual import ResidualPolicy
+
+        return ResidualPolicy.from_metadata(policy, meta)
 
     def normalize(self, obs: np.ndarray) -> np.ndarray:
         if self.obs_mean is None:

@@ -101,13 +101,17 @@ def make_training_envs(
     # the evaluation measures the tracking error alone (no control-change penalty)
     eval_config = deep_merge(hp.env_config, {"reward": {"control_change_weight": 0.0}})
     eval_env = make_sb3_vec_env(n_eval_episodes, eval_config, seed=EVAL_SEED)
-    vecnorm = None
+    # rl-zoo's vec_env_wrapper (e.g. the residual on the feedback controller), inside VecNormalize
     train_env = venv
+    for wrapper, kwargs in hp.vec_env_wrappers:
+        train_env = wrapper(train_env, **kwargs)
+        eval_env = wrapper(eval_env, **kwargs)
+    vecnorm = None
     if hp.normalize is not None:
         if resume_meta is not None:
-            vecnorm = vecnormalize_from_metadata(resume_meta, venv, source="checkpoint")
+            vecnorm = vecnormalize_from_metadata(resume_meta, train_env, source="checkpoint")
         else:
-            vecnorm = VecNormalize(venv, gamma=hp.algo_kwargs.get("gamma", 0.99), **hp.normalize)
+            vecnorm = VecNormalize(train_env, gamma=hp.algo_kwargs.get("gamma", 0.99), **hp.normalize)
         eval_env = VecNormalize(
             eval_env, training=False, norm_obs=vecnorm.norm_obs, norm_reward=False, clip_obs=vecnorm.clip_obs
         )
@@ -330,6 +334,7 @@ def train(
     from stable_baselines3.common.utils import set_random_seed
 
     from agents.rl.algorithms import algorithm, algorithm_class
+    from agents.rl.residual import find_residual
 
     # 1. arguments, output folder, threads, seeds
     hp = hyperparams
@@ -364,6 +369,9 @@ def train(
             **hp.algo_kwargs,
         )
     extra = {"hyperparams_file": hp.source, "hyperparams": hp.raw, "command": command}
+    residual = find_residual(envs.train_env)
+    if residual is not None:
+        extra["residual"] = residual  # SB3Policy.load rebuilds the base controller from it
     callbacks: list[Any] = []
 
     def save(path: Path) -> Path:

@@ -1,0 +1,194 @@
+"""Residual RL: the agent learns a correction to the feedback controller's command.
+
+Residual policy learning (Silver et al. 2018, arXiv:1812.06298; Johannink et al. 2019,
+arXiv:1812.03201): the action applied to the plant is a base controller's plus a learned
+residual.  Here the base is :class:`agents.controllers.FeedbackController` with its tuned
+gains, and the residual acts on the phase command only::
+
+    a_env = (clip(a_base[0] + scale * r[0], -1, 1),  a_base[1])
+
+``r`` is the agent's action in ``[-1, 1]^2`` (its second component is ignored: the detuning
+sign, the direction, stays the feedback controller's, whose brake and reversal logic is what
+keeps the plant clear of the envelope).  The clip is explicit here (the env would clip
+component 0 the same way).  A residual of zero is the feedback controller exactly, so
+training starts from the hand-tuned controller and the question is whether RL improves on
+it.  The agent observes the env's observation unchanged; the base's internal state (its
+integrator, brake and boost flags) is a function of the observation history.
+
+Two faces, one rule (:func:`combine_actions`):
+
+* :class:`ResidualVecEnv`, an SB3 ``VecEnvWrapper`` for training, named in a hyperparameter
+  file by rl-baselines3-zoo's ``vec_env_wrapper`` key (the zoo applies it the same way,
+  inside VecNormalize);
+* :class:`ResidualPolicy`, the ``predict`` interface of a trained residual model (what
+  :meth:`agents.rl.SB3Policy.load` returns for a model whose metadata has ``residual``).
+
+Importing this module imports Stable-Baselines3.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from stable_baselines3.common.vec_env import VecEnvWrapper
+
+from agents.controllers.base import BasePolicy
+from agents.controllers.feedback import FeedbackController, FeedbackGains
+from vibrobot_env.envs.layout import ACTION_DIRECTION, ACTION_PHASE
+
+__all__ = [
+    "RESIDUAL_BASES",
+    "ResidualPolicy",
+    "ResidualVecEnv",
+    "combine_actions",
+    "find_residual",
+    "residual_base",
+]
+
+#: The base controllers a residual can correct.
+RESIDUAL_BASES = ("feedback",)
+
+
+def check_scale(scale: Any) -> float:
+    """The residual's scale as a float in (0, 2]; ``ValueError`` naming the value otherwise."""
+    try:
+        value = float(scale)
+    except (TypeError, ValueError):
+        raise ValueError(f"residual scale must be a number in (0, 2], got {scale!r}") from None
+    if not 0.0 < value <= 2.0:
+        raise ValueError(f"residual scale must be in (0, 2] (a phase command spans 2), got {scale!r}")
+    return value
+
+
+def combine_actions(base: np.ndarray, residual: np.ndarray, scale: float) -> np.ndarray:
+    """The env action (N, 2) from the base's actions and the agent's residuals (N, 2):
+    ``(clip(base_phase + scale * residual_phase, -1, 1), base_direction)``."""
+    base = np.asarray(base, dtype=np.float64)
+    residual = np.asarray(residual, dtype=np.float64).reshape(base.shape)
+    if not np.isfinite(residual).all():
+        raise ValueError(f"residual actions must be finite, got {residual.tolist()}")
+    out = base.copy()
+    out[..., ACTION_PHASE] = np.clip(
+        base[..., ACTION_PHASE] + scale * np.clip(residual[..., ACTION_PHASE], -1.0, 1.0), -1.0, 1.0
+    )
+    out[..., ACTION_DIRECTION] = base[..., ACTION_DIRECTION]
+    return out.astype(np.float32)
+
+
+def residual_base(
+    engine: Any, base: str = "feedback", gains: dict[str, Any] | None = None
+) -> FeedbackController:
+    """The base controller for an env engine (its nominal plant and velocity normaliser);
+    ``gains`` (a :meth:`FeedbackGains.to_dict`) default to the tuned ones."""
+    if base not in RESIDUAL_BASES:
+        raise ValueError(f"residual base must be one of {list(RESIDUAL_BASES)}, got {base!r}")
+    tuned = None if gains is None else FeedbackGains.from_dict(gains)
+    return FeedbackController.from_env(engine, gains=tuned)
+
+
+class ResidualVecEnv(VecEnvWrapper):
+    """An SB3 VecEnv whose actions are residuals on the feedback controller (module docstring).
+
+    Wraps any VecEnv of VibroBot copies (the project's SB3 adapter, or rl-zoo's DummyVecEnv of
+    ``gym.make`` envs): the base is built from copy 0's engine.  Observations, rewards and
+    infos pass through unchanged; the base sees the raw observations, so the wrapper goes
+    inside VecNormalize (as rl-zoo's ``vec_env_wrapper`` does).
+    """
+
+    def __init__(self, venv: Any, scale: float = 0.5, base: str = "feedback"):
+        super().__init__(venv)
+        self.scale = check_scale(scale)
+        self.base_name = base
+        engine = venv.get_attr("engine", indices=[0])[0]
+        self.base = residual_base(engine, base)
+        self.base_action: np.ndarray | None = None
+        self.base_state: Any = None
+
+    def spec(self) -> dict[str, Any]:
+        """What a model trained through this wrapper records (metadata ``residual``)."""
+        return {"base": self.base_name, "scale": self.scale, "gains": self.base.gains.to_dict()}
+
+    def reset(self) -> np.ndarray:
+        obs = self.venv.reset()
+        starts = np.ones(self.num_envs, dtype=bool)
+        self.base_action, self.base_state = self.base.predict(obs, None, episode_start=starts)
+        return obs
+
+    def step_async(self, actions: np.ndarray) -> None:
+        if self.base_action is None:
+            raise RuntimeError("reset() must be called before step_async()")
+        self.venv.step_async(combine_actions(self.base_action, actions, self.scale))
+
+    def step_wait(self):
+        obs, rewards, dones, infos = self.venv.step_wait()
+        # rows whose episode ended restart the base on their new episode's first observation
+        self.base_action, self.base_state = self.base.predict(obs, self.base_state, episode_start=dones)
+        return obs, rewards, dones, infos
+
+
+def find_residual(venv: Any) -> dict[str, Any] | None:
+    """The :meth:`ResidualVecEnv.spec` of the residual wrapper in a VecEnv chain, or None."""
+    seen = 0
+    while venv is not None and seen < 20:
+        if isinstance(venv, ResidualVecEnv):
+            return venv.spec()
+        venv = getattr(venv, "venv", None)
+        seen += 1
+    return None
+
+
+class ResidualPolicy(BasePolicy):
+    """A trained residual model behind the common ``predict`` interface.
+
+    ``learned`` is the agent (an :class:`agents.rl.SB3Policy`, or any policy with the same
+    ``predict``), ``base`` the feedback controller it corrects.  The state is the base's
+    (:attr:`state_size` 5, SB3 recurrent style); the observation layout and
+    :attr:`env_overrides` are the agent's.  :attr:`name` is ``<algorithm>_residual``.
+    """
+
+    def __init__(self, learned: Any, base: FeedbackController, scale: float):
+        self.learned = learned
+        self.base = base
+        self.scale = check_scale(scale)
+        self.state_size = base.state_size
+        self.obs_sizes = tuple(learned.obs_sizes)
+        self.name = f"{getattr(learned, 'name', 'policy')}_residual"
+
+    @classmethod
+    def from_metadata(cls, learned: Any, meta: dict[str, Any]) -> ResidualPolicy:
+        """Rebuild from a model's metadata ``residual`` (base, scale, gains) and its training
+        env config (the base's nominal plant and velocity normaliser)."""
+        from vibrobot_env.envs import VibroBotEngine
+
+        spec = meta.get("residual")
+        if not isinstance(spec, dict) or "scale" not in spec:
+            raise ValueError(
+                f"metadata 'residual' must be a mapping with base, scale and gains, got {spec!r}"
+            )
+        engine = VibroBotEngine(1, meta.get("env_config") or None)
+        try:
+            base = residual_base(engine, spec.get("base", "feedback"), spec.get("gains"))
+        finally:
+            engine.close()
+        return cls(learned, base, spec["scale"])
+
+    @property
+    def env_overrides(self) -> dict[str, Any]:
+        return self.learned.env_overrides
+
+    def restart(self) -> None:
+        self.base.restart()
+        self.learned.restart()
+
+    def initial_state(self, n: int) -> np.ndarray:
+        return self.base.initial_state(n)
+
+    def _act(self, obs, state, deterministic):
+        # the outer predict has already restarted the rows that begin an episode
+        base_action, new_state = self.base.predict(obs, state, deterministic=deterministic)
+        residual, _ = self.learned.predict(obs, deterministic=deterministic)
+        return combine_actions(base_action, residual, self.scale), new_state
+
+    def __repr__(self) -> str:
+        return f"ResidualPolicy({self.learned!r}, base=feedback, scale={self.scale})"
