@@ -6,7 +6,8 @@ phase, times, marker_dir, wait_s}``:
 
 * ``kind: crash`` raises :class:`~agents.distributed.sweep_trial.TrialFailure`;
 * ``kind: hang`` sleeps ``wait_s`` seconds (default 300), e.g. while a test interrupts the
-  driver, then raises.
+  driver, then raises;
+* ``wipe: true`` first removes the trial's local ``training`` folder (a retry on another node).
 
 Each fault fires at most ``times`` times (counted with marker files in ``marker_dir``, an
 absolute path on a filesystem the trials share) in the trials of seed ``seed``, when the trial
@@ -43,6 +44,13 @@ def inject_faults(faults: list[dict[str, Any]], phase: str, config: dict[str, An
         if fired >= int(fault.get("times", 1)):
             continue
         (marker_dir / f"{tag}_{fired}").write_text(str(time.time()))
+        if fault.get("wipe"):
+            # as when the retry lands on another node: the trial's local training folder is gone
+            import shutil
+
+            from ray import tune
+
+            shutil.rmtree(Path(tune.get_context().get_trial_dir()) / "training", ignore_errors=True)
         if fault["kind"] == "crash":
             raise TrialFailure(f"injected crash #{fired + 1} (seed {config['seed']}, {phase})")
         if fault["kind"] == "hang":

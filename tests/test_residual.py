@@ -198,6 +198,8 @@ def test_trained_residual_model_reloads_as_the_policy_the_validation_measured(tm
     assert meta["residual"]["scale"] == 0.75 and meta["residual"]["gains"]["ki"] == TUNED_GAINS.ki
     policy = SB3Policy.load(tmp_path / "best_model.zip", v_top=meta["v_top"])
     assert isinstance(policy, ResidualPolicy) and policy.scale == 0.75
+    # what the sweep's trial and the study read of a loaded model
+    assert policy.meta["num_timesteps"] == meta["num_timesteps"] and policy.path.endswith("best_model.zip")
     assert policy.base.gains == TUNED_GAINS and policy.name == "ppo_residual"
     assert policy.obs_sizes == (9,) and policy.env_overrides["observation"]["error_integral"]["enabled"]
     rows = list(csv.DictReader(open(tmp_path / "eval_log.csv")))

@@ -204,15 +204,24 @@ def test_sweep_crash_retry_interrupt_and_resume(tmp_path):
     """3 trials, one at a time.  Seed 0 runs through.  Seed 1 hangs at its first start, while
     the test interrupts the driver (SIGINT, as Ctrl-C): the sweep stops with exit 130.
     ``--resume`` keeps seed 0 and reruns seed 1, which now trains, crashes once after
-    training (retried by FailureConfig from its checkpoint: no second training) and finishes.
+    training (retried by FailureConfig from its checkpoint: no second training, and its local
+    training folder wiped, as on another node: the logs come back from the checkpoint) and
+    finishes.
     Seed 2 crashes at every start: reported as failed after max_failures=1 retry, exit 1."""
     markers = tmp_path / "markers"
     faults = [
         {"kind": "hang", "seed": 1, "phase": "start", "times": 1, "marker_dir": str(markers)},
-        {"kind": "crash", "seed": 1, "phase": "trained", "times": 1, "marker_dir": str(markers)},
+        {
+            "kind": "crash",
+            "seed": 1,
+            "phase": "trained",
+            "times": 1,
+            "marker_dir": str(markers),
+            "wipe": True,
+        },
         {"kind": "crash", "seed": 2, "phase": "start", "times": 99, "marker_dir": str(markers)},
     ]
-    sweep = write_sweep(tmp_path, seeds=[0, 1, 2])
+    sweep = write_sweep(tmp_path, seeds=[0, 1, 2], results_dir=str(tmp_path / "kept"))
     out = tmp_path / "out"
     exp = out / "t"
 
@@ -265,6 +274,9 @@ def test_sweep_crash_retry_interrupt_and_resume(tmp_path):
     assert results1[-1]["phase"] == "benchmarked"
     assert results1[-1]["restored_from"] == "final_model.zip"  # the retry skipped training
     assert by_seed[1]["num_timesteps"] == 128
+    # its training logs came back with the model, though the retry's training folder was gone
+    kept = json.loads((tmp_path / "kept" / "ppo_seed1" / "train_info.json").read_text())
+    assert kept["num_timesteps"] == 128 and kept["seed"] == 1
     # seed 2: crashed at every attempt (1 + max_failures), reported, the sweep went on
     assert by_seed[2]["status"] == "error" and "injected crash" in by_seed[2]["error"]
     assert len(list(markers.glob("fault2_crash_seed2_start_*"))) == 2

@@ -39,6 +39,8 @@ __all__ = [
 #: The summary of a finished trial in its results folder.
 RESULT_FILE = "result.json"
 
+#: The training logs kept with a trial's results (and in its "trained" Tune checkpoint).
+TRAINING_LOGS = ("eval_log.csv", "train_info.json")
 #: Metric reported by a trial when its benchmark has finished.
 DONE_KEY = "benchmark_done"
 
@@ -56,10 +58,11 @@ def _metrics_flat(results: dict[str, Any]) -> dict[str, float]:
 
 
 def _tune_reporter(tune: Any) -> Callable[..., None]:
-    """``report(metrics, model_zip=None)``: report to Tune, with the model (and its
-    VecNormalize statistics) as the checkpoint when given."""
+    """``report(metrics, model_zip=None, logs=())``: report to Tune, with the model (and its
+    VecNormalize statistics and replay buffer) and the files ``logs`` as the checkpoint when
+    a model is given."""
 
-    def report(metrics: dict[str, Any], model_zip: Path | None = None) -> None:
+    def report(metrics: dict[str, Any], model_zip: Path | None = None, logs: tuple[Path, ...] = ()) -> None:
         if model_zip is None:
             tune.report(metrics)
             return
@@ -68,6 +71,7 @@ def _tune_reporter(tune: Any) -> Callable[..., None]:
                 model_zip,
                 model_zip.with_name(model_zip.stem + "_vecnormalize.pkl"),
                 model_zip.with_name(model_zip.stem + "_replay_buffer.pkl"),
+                *logs,
             ):
                 if f.exists():
                     shutil.copy2(f, Path(tmp) / f.name)
@@ -87,6 +91,12 @@ def _restore(tune: Any, work: Path) -> tuple[Path | None, Path | None, str | Non
     ckpt.to_directory(str(restored))
     for name in ("best_model.zip", "final_model.zip"):
         if (restored / name).exists():
+            # a trained model's checkpoint carries its training logs: put them back where
+            # the results are stored from (the retry may run in a fresh working folder)
+            (work / "training").mkdir(parents=True, exist_ok=True)
+            for log in TRAINING_LOGS:
+                if (restored / log).exists():
+                    shutil.copy2(restored / log, work / "training" / log)
             return restored / name, None, name
     from agents.rl.model_files import checkpoint_files
 
@@ -159,7 +169,7 @@ def _train(
     final = Path(result.model_path)
     best = ppo_dir / "best_model.zip"
     chosen = best if best.exists() else final
-    report({"phase": "trained", **info}, chosen)
+    report({"phase": "trained", **info}, chosen, tuple(ppo_dir / log for log in TRAINING_LOGS))
     return chosen, info
 
 
@@ -223,7 +233,7 @@ def _store_results(
     tmp.mkdir(parents=True)
     shutil.copy2(model, tmp / "model.zip")
     shutil.copy2(work / "benchmark.json", tmp / "benchmark.json")
-    for name in ("eval_log.csv", "train_info.json"):
+    for name in TRAINING_LOGS:
         if (work / "training" / name).exists():
             shutil.copy2(work / "training" / name, tmp / name)
     record = {
@@ -281,6 +291,14 @@ def run_trial(
     info: dict[str, Any] = {}
     if final is None:
         final, info = _train(sp, config, work, resume, report, ctx.get_trial_id())
+    elif (work / "training" / "train_info.json").exists():
+        # restored after its training: what the training recorded
+        trained = json.loads((work / "training" / "train_info.json").read_text())
+        info = {
+            "num_timesteps": int(trained["num_timesteps"]),
+            "train_time_s": float(trained["total_wall_time_s"]),
+            "algorithm": trained.get("algorithm"),
+        }
     if on_phase is not None:
         on_phase("trained", config)
     results, bench_time, timesteps = _benchmark(sp, final, work)

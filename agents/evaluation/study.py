@@ -96,6 +96,18 @@ class StudyRun:
         return int(self.eval_terminated[int(np.argmax(self.eval_reward))])
 
 
+def training_time(result: dict[str, Any], folder: Path) -> float:
+    """A run's training time [s]: the trial's ``train_time_s`` metric, or, for a trial that
+    was restored after its training (its retry only benchmarked), the wall time its
+    ``train_info.json`` records."""
+    if "train_time_s" in result["metrics"]:
+        return float(result["metrics"]["train_time_s"])
+    try:
+        return float(json.loads((folder / "train_info.json").read_text())["total_wall_time_s"])
+    except (OSError, ValueError, KeyError):
+        return float("nan")
+
+
 def load_runs(results_dir: str | Path) -> list[StudyRun]:
     """Every finished run in ``results_dir`` (folders with a ``result.json``), sorted by
     algorithm and seed; ``ValueError`` naming a folder whose files are incomplete."""
@@ -136,7 +148,7 @@ def load_runs(results_dir: str | Path) -> list[StudyRun]:
                 eval_error=column("mean_abs_error"),
                 eval_reward=column("mean_reward"),
                 eval_terminated=column("terminated"),
-                train_time_s=float(result["metrics"].get("train_time_s", np.nan)),
+                train_time_s=training_time(result, folder),
                 num_timesteps=int(result["metrics"].get("num_timesteps", meta.get("num_timesteps", 0))),
                 env_config=dict(meta.get("env_config") or {}),
                 suite=bench["suite"],

@@ -177,6 +177,16 @@ class ResidualPolicy(BasePolicy):
     def env_overrides(self) -> dict[str, Any]:
         return self.learned.env_overrides
 
+    @property
+    def meta(self) -> dict[str, Any]:
+        """The agent's model metadata (with ``residual``)."""
+        return self.learned.meta
+
+    @property
+    def path(self) -> str:
+        """The agent's model file."""
+        return self.learned.path
+
     def restart(self) -> None:
         self.base.restart()
         self.learned.restart()
