@@ -1,12 +1,13 @@
-# The RL study (docs/rl_study.md): PPO, PPO with the error-integral observation, SAC and PPO
-# as a residual on the feedback controller,
+# The RL study (docs/rl_study.md): PPO, PPO with the error-integral observation (each also
+# with a 256-256 network), SAC and PPO as a residual on the feedback controller,
 # every seed trained and benchmarked on the default suite through Ray Tune.
 #   vibrobot sweep study            # from the repository root; resumable:
 #   vibrobot sweep --resume out/sweep/study
 # Each finished trial is kept in results_dir (committed): a rerun, on any machine, skips the
 # trials found there.  `vibrobot study` computes the statistics from that folder.
 # Budgets (2 CPU cores, one trial per core): PPO 1e6 steps (~7 min), SAC 1.5e5 (~8 min);
-# PPO residual 3e5 (~2 min); 18 runs, about 55 min of wall time.
+# PPO residual 3e5 (~2 min), the 256-256 PPO variants 1e6 (~6 min); 28 runs, about 90 min of
+# wall time.
 name: study
 results_dir: docs/rl_study/runs
 algorithms:
@@ -15,6 +16,9 @@ algorithms:
   sac: {hyperparams: ../sac/vibrobot.yaml, algo: sac, seeds: 3, n_timesteps: !!float 1.5e5}
   # added in a later session (the trials above are kept in results_dir and skipped)
   ppo_residual: {hyperparams: ../ppo/vibrobot_residual.yaml, seeds: 5, n_timesteps: !!float 3e5}
+  # the larger network of the settings screen (ppo_screen.yaml)
+  ppo_large: {hyperparams: ../ppo/vibrobot_large.yaml, seeds: 5, n_timesteps: !!float 1e6}
+  ppo_memory_large: {hyperparams: ../ppo/vibrobot_memory_large.yaml, seeds: 5, n_timesteps: !!float 1e6}
 train:
   eval_freq: 20000        # validation episodes (seeds 1_000_000 + i, not the suite's) every 20k steps
   n_eval_episodes: 16
