@@ -226,3 +226,18 @@ def test_former_module_paths_still_export_their_names():
     assert agents.benchmark.run_benchmark.__module__ == "agents.evaluation.benchmark"
     assert agents.scenarios.BENCHMARK_SEED == 9_000_000
     assert callable(agents.tuning.main)
+
+
+def test_evaluation_package_names_the_rollout_function_whatever_was_imported_first():
+    """``from agents.evaluation import rollout`` is the function even after the submodule
+    ``agents.evaluation.rollout`` was imported (a lazy re-export returned the module)."""
+    import subprocess
+    import sys
+
+    code = (
+        "import agents.evaluation.rollout\n"
+        "from agents.evaluation import rollout, tracking_metrics\n"
+        "assert callable(rollout) and rollout.__name__ == 'rollout', rollout\n"
+        "assert tracking_metrics.__module__ == 'agents.evaluation.metrics'\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True)

@@ -107,55 +107,56 @@ def run_zoo(module: str, args: list[str], cwd: Path, algo: str = "ppo") -> subpr
     return res
 
 
-def test_zoo_trains_every_committed_file_and_enjoy_loads_it(tmp_path):
+#: The files rl-zoo trains in the default run: the residual PPO file (it also exercises the
+#: zoo's vec_env_wrapper and the error-integral observation) and SAC; the other PPO files
+#: differ from it only in env_kwargs, which the test above checks for every file.
+ZOO_DEFAULT_RUN = {("ppo", "vibrobot_residual"), ("sac", "vibrobot")}
+
+
+@pytest.mark.parametrize(
+    "algo,path",
+    [
+        pytest.param(a, p, marks=() if (a, p.stem) in ZOO_DEFAULT_RUN else pytest.mark.slow)
+        for a, p in ZOO_FILES
+    ],
+    ids=[f"{a}-{p.stem}" for a, p in ZOO_FILES],
+)
+def test_zoo_trains_the_committed_file_and_enjoy_loads_it(algo, path, tmp_path):
     """`python -m rl_zoo3.train ... -conf <file>` with the file unchanged (only the budget
-    shrunk on the command line, as a user would), then `python -m rl_zoo3.enjoy`."""
+    shrunk on the command line, as a user would), then `python -m rl_zoo3.enjoy` (every file
+    with ``-m slow``)."""
     pytest.importorskip("rl_zoo3")
     before = sorted(p.name for p in ROOT.iterdir())
-    count: dict[str, int] = {}
-    for algo, path in ZOO_FILES:
-        i = count[algo] = count.get(algo, 0) + 1
-        run_zoo(
-            "rl_zoo3.train",
-            [
-                "-conf",
-                str(path),
-                "-f",
-                "logs",
-                "--seed",
-                "0",
-                "-n",
-                "128",
-                "--eval-freq",
-                "-1",
-                "--device",
-                "cpu",
-                "-params",
-                *TINY_PARAMS[algo],
-            ],
-            tmp_path,
-            algo,
-        )
-        run_dir = tmp_path / "logs" / algo / f"vibrobot_env-VibroBot-v1_{i}"
-        assert (run_dir / "vibrobot_env-VibroBot-v1.zip").is_file()
-        saved = yaml.unsafe_load((run_dir / "vibrobot_env-VibroBot-v1" / "config.yml").read_text())
-        assert dict(saved)["env_kwargs"] == zoo_entry(path)["env_kwargs"]
-        res = run_zoo(
-            "rl_zoo3.enjoy",
-            [
-                "-f",
-                "logs",
-                "--exp-id",
-                str(i),
-                "-n",
-                "40",
-                "--no-render",
-                "--deterministic",
-                "--device",
-                "cpu",
-            ],
-            tmp_path,
-            algo,
-        )
-        assert "Loading running average" in res.stdout  # its VecNormalize statistics
+    run_zoo(
+        "rl_zoo3.train",
+        [
+            "-conf",
+            str(path),
+            "-f",
+            "logs",
+            "--seed",
+            "0",
+            "-n",
+            "128",
+            "--eval-freq",
+            "-1",
+            "--device",
+            "cpu",
+            "-params",
+            *TINY_PARAMS[algo],
+        ],
+        tmp_path,
+        algo,
+    )
+    run_dir = tmp_path / "logs" / algo / "vibrobot_env-VibroBot-v1_1"
+    assert (run_dir / "vibrobot_env-VibroBot-v1.zip").is_file()
+    saved = yaml.unsafe_load((run_dir / "vibrobot_env-VibroBot-v1" / "config.yml").read_text())
+    assert dict(saved)["env_kwargs"] == zoo_entry(path)["env_kwargs"]
+    res = run_zoo(
+        "rl_zoo3.enjoy",
+        ["-f", "logs", "--exp-id", "1", "-n", "40", "--no-render", "--deterministic", "--device", "cpu"],
+        tmp_path,
+        algo,
+    )
+    assert "Loading running average" in res.stdout  # its VecNormalize statistics
     assert sorted(p.name for p in ROOT.iterdir()) == before  # nothing written into the repo

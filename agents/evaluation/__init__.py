@@ -13,25 +13,25 @@
 The names of the former module ``agents.evaluation`` are re-exported here.
 """
 
-import importlib
-from typing import Any
+# Eager, not lazy: a lazy module __getattr__ is bypassed once ``agents.evaluation.rollout``
+# (the submodule) is imported, since the import system then sets the package attribute
+# ``rollout`` to the module; importing the names here binds ``rollout`` to the function.
+from agents.evaluation.metrics import (
+    PHASE_CHANGE_TOL,
+    SETTLE_BAND,
+    STEADY_WINDOW,
+    segments,
+    tracking_metrics,
+)
+from agents.evaluation.rollout import Episode, Rollout, rollout
 
-#: Names re-exported (lazily: importing the package stays cheap) -> their module.
-_EXPORTS = {
-    "PHASE_CHANGE_TOL": "metrics",
-    "SETTLE_BAND": "metrics",
-    "STEADY_WINDOW": "metrics",
-    "segments": "metrics",
-    "tracking_metrics": "metrics",
-    "Episode": "rollout",
-    "Rollout": "rollout",
-    "rollout": "rollout",
-}
-
-__all__ = sorted(_EXPORTS)
-
-
-def __getattr__(name: str) -> Any:
-    if name in _EXPORTS:
-        return getattr(importlib.import_module(f"agents.evaluation.{_EXPORTS[name]}"), name)
-    raise AttributeError(f"module 'agents.evaluation' has no attribute {name!r}")
+__all__ = [
+    "PHASE_CHANGE_TOL",
+    "SETTLE_BAND",
+    "STEADY_WINDOW",
+    "Episode",
+    "Rollout",
+    "rollout",
+    "segments",
+    "tracking_metrics",
+]

@@ -28,8 +28,8 @@ reproducible for a seed and the caller's ``np.random`` stream is left where it w
 global generator is process state, so do not run these functions concurrently in threads
 that also use ``np.random``.
 
-rliable and matplotlib are imported inside the functions: ``import agents.evaluation`` stays
-light, and this module needs neither torch nor SB3 nor Ray.
+rliable and matplotlib are imported inside the functions, so importing this module does not
+import them, and it needs neither torch nor SB3 nor Ray.
 """
 
 from __future__ import annotations
