@@ -1,7 +1,9 @@
 # vibrobot.yaml with a larger network (256-256 ReLU, as rl-zoo's continuous-control PPO files
 # use) and gamma 0.99: a single-seed screen on the 16 validation episodes
 # (agents/configs/sweep/ppo_screen.yaml, 500 k steps; docs/rl_study.md) gave 0.104 against
-# 0.120 for the 64-64 tanh network.  `vibrobot train --hyperparams vibrobot_large`.
+# 0.120 for the 64-64 tanh network.  The study's 5 seeds x 1 M steps did not confirm it: on
+# the suite this file is worse than vibrobot.yaml (docs/rl_study.md), so the screen's gain was
+# one seed's luck.  Kept as the study's record.  `vibrobot train --hyperparams vibrobot_large`.
 # Everything else, the env config included, is vibrobot.yaml's.
 vibrobot_env/VibroBot-v1:
   n_envs: 16
