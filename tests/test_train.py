@@ -285,7 +285,9 @@ def test_corrupt_and_foreign_model_files(trained, tmp_path):
         PPOPolicy.load(bad_stats)
 
 
-@pytest.mark.parametrize("name", ["ppo", "ppo_memory", "sac", "ppo_residual"])
+@pytest.mark.parametrize(
+    "name", ["ppo", "ppo_memory", "sac", "ppo_residual", "ppo_large", "ppo_memory_large"]
+)
 def test_pretrained_models_match_this_env_and_their_provenance(name):
     """Each committed model is the RL study's selection: its provenance names the run, the
     zip is that run's model byte for byte, and it acts through gym.make in the observation
@@ -305,7 +307,7 @@ def test_pretrained_models_match_this_env_and_their_provenance(name):
     assert (run / "model.zip").read_bytes() == path.read_bytes()
     env = gym.make("vibrobot_env/VibroBot-v1", config=pol.env_overrides or None)
     obs, _ = env.reset(seed=0)
-    assert obs.shape == (9 if name in ("ppo_memory", "ppo_residual") else 8,)
+    assert obs.shape == (9 if "memory" in name or "residual" in name else 8,)
     for _ in range(3):
         a, _ = pol.predict(obs)
         assert a.shape == (2,) and np.all(np.isfinite(a))

@@ -42,8 +42,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         action="append",
         default=[],
         metavar="NAME=MODEL.zip",
-        help="the model of a trained row (ppo, ppo_memory, sac, ppo_residual; "
-        "default: agents/pretrained/NAME.zip)",
+        help="the model of a trained row (ppo, ppo_memory, sac, ppo_residual, ppo_large, "
+        "ppo_memory_large; default: agents/pretrained/NAME.zip)",
     )
     p.add_argument(
         "--no-rl", "--no-ppo", dest="no_rl", action="store_true", help="leave the trained rows out"

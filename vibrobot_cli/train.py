@@ -37,8 +37,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "-c",
         default="vibrobot",
         help="rl-zoo style YAML, or the name of a packaged one in agents/configs/<algo>/ (ppo: "
-        "vibrobot, vibrobot_memory, vibrobot_residual, vibrobot_no_penalty; sac: vibrobot; "
-        "default: vibrobot)",
+        "vibrobot, vibrobot_memory, vibrobot_residual, vibrobot_large, vibrobot_memory_large, "
+        "vibrobot_no_penalty; sac: vibrobot; default: vibrobot)",
     )
     p.add_argument(
         "--env-id", default="vibrobot_env/VibroBot-v1", help="entry of the hyperparameter file to use"

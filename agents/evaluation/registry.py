@@ -31,6 +31,8 @@ POLICY_NAMES = (
     "ppo_memory",
     "sac",
     "ppo_residual",
+    "ppo_large",
+    "ppo_memory_large",
     "random",
     "constant",
     "averaged_mpc",
@@ -39,7 +41,7 @@ POLICY_NAMES = (
 #: The model-predictive rows: minutes, not seconds, on the suite (``vibrobot benchmark --no-mpc``).
 PREDICTIVE_NAMES = ("averaged_mpc", "oracle")
 #: The trained policies (a model file each; the RL study's selected models by default).
-TRAINED_NAMES = ("ppo", "ppo_memory", "sac", "ppo_residual")
+TRAINED_NAMES = ("ppo", "ppo_memory", "sac", "ppo_residual", "ppo_large", "ppo_memory_large")
 #: The policies that need no trained model.
 BASELINE_NAMES = tuple(n for n in POLICY_NAMES if n not in TRAINED_NAMES)
 
@@ -91,6 +93,8 @@ def _makers(models: dict[str, Any], seed: int) -> dict[str, Callable[[], Any] | 
         "ppo_memory": None,
         "sac": None,
         "ppo_residual": None,
+        "ppo_large": None,
+        "ppo_memory_large": None,
         "random": lambda: RandomPolicy(seed),
         "constant": lambda: ConstantPolicy(),
         "averaged_mpc": lambda: AveragedMPCController(core.params, v_top=core.scales.velocity),

@@ -70,6 +70,8 @@ DISPLAY_NAMES = {
     "ppo_memory": "PPO + error integral (study's selected run)",
     "sac": "SAC (study's selected run)",
     "ppo_residual": "PPO residual on FeedbackController (study's selected run)",
+    "ppo_large": "PPO, 256-256 network (study's selected run)",
+    "ppo_memory_large": "PPO + error integral, 256-256 network (study's selected run)",
     "averaged_mpc": "AveragedMPCController",
     "oracle": "MPCOracle (a bound, privileged)",
     "random": "RandomPolicy",
