@@ -298,7 +298,8 @@ def test_pretrained_models_match_this_env_and_their_provenance(name):
     from vibrobot_env.envs import VibroBotEngine
 
     path = ROOT / "agents" / "pretrained" / f"{name}.zip"
-    assert path.stat().st_size < 1_000_000
+    # small files: a 64-64 policy is ~0.2 MB; a 256-256 one with its Adam state ~1.7 MB
+    assert path.stat().st_size < 2_000_000
     core = VibroBotEngine(1, None)
     pol = SB3Policy.load(path, v_top=core.scales.velocity)
     card = json.loads(path.with_suffix(".json").read_text())
