@@ -1,9 +1,12 @@
-"""PPO (Stable-Baselines3) for VibroBot-v1.
+"""RL (Stable-Baselines3: PPO, SAC, ...) for VibroBot-v1.
 
 * :mod:`~agents.rl.hyperparams` -- rl-baselines3-zoo hyperparameter files (``agents/configs/ppo/``);
 * :mod:`~agents.rl.model_files` -- the saved-model format (SB3 zip + vibrobot metadata), checks,
   the normalisation read from the metadata (no pickle);
-* :mod:`~agents.rl.policy` -- :class:`PPOPolicy`, a saved model behind ``predict``;
+* :mod:`~agents.rl.policy` -- :class:`SB3Policy` (alias :class:`PPOPolicy`), a saved model
+  behind ``predict``;
+* :mod:`~agents.rl.residual` -- residual RL on the feedback controller: the training wrapper
+  and the policy (imports SB3);
 * :mod:`~agents.rl.training` -- :func:`train`, step by step;
 * :mod:`~agents.rl.run_folder` -- the output folder: refusals, resume checks, carried-over history;
 * :mod:`~agents.rl.callbacks` -- the SB3 callbacks of the training (imports SB3);

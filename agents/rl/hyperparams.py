@@ -164,6 +164,8 @@ def parse_vec_env_wrappers(value: Any) -> list[tuple[type, dict[str, Any]]]:
     """rl-zoo's ``vec_env_wrapper``: a dotted class name, ``{name: kwargs}`` or a list of
     those, each an SB3 ``VecEnvWrapper`` subclass (imported, as the zoo does: a hyperparameter
     file is code).  ``ValueError`` names the entry that is not."""
+    if value is None or value == []:
+        return []
     import importlib
 
     from stable_baselines3.common.vec_env import VecEnvWrapper
