@@ -92,15 +92,7 @@ def _env() -> dict[str, str]:
 def test_installed_wheel_runs_the_quick_benchmark(fresh_venv, tmp_path):
     work = tmp_path / "elsewhere"
     work.mkdir()
-    rc = subprocess.run(
-        [fresh_venv / "bin" / "vibrobot", "benchmark", "--quick", "--no-plots", "--out", "bench"],
-        cwd=work,
-        env=_env(),
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
-    assert rc.returncode == 0, rc.stdout[-3000:] + rc.stderr[-3000:]
+    run_installed(fresh_venv, ["vibrobot", "benchmark", "--quick", "--no-plots", "--out", "bench"], work)
     data = json.loads((work / "bench" / "results.json").read_text())
     assert data["suite"]["name"] == "quick"
     assert data["suite"]["source"] == "agents:configs/benchmark/quick.yaml"
@@ -109,10 +101,11 @@ def test_installed_wheel_runs_the_quick_benchmark(fresh_venv, tmp_path):
     assert groups["steps_dr"]["plant"] == "randomized"  # the packaged env config was read
 
 
-def run_python(venv: Path, code: str, cwd: Path) -> subprocess.CompletedProcess:
-    """Run ``code`` with the fresh venv's Python in ``cwd``; assert it exits 0."""
+def run_installed(venv: Path, command: list[str], cwd: Path) -> subprocess.CompletedProcess:
+    """Run the fresh venv's ``command[0]`` (``vibrobot``, ``python``) with the rest as its
+    arguments in ``cwd``; assert it exits 0."""
     rc = subprocess.run(
-        [venv / "bin" / "python", "-c", code],
+        [venv / "bin" / command[0], *command[1:]],
         cwd=cwd,
         env=_env(),
         capture_output=True,
@@ -121,6 +114,11 @@ def run_python(venv: Path, code: str, cwd: Path) -> subprocess.CompletedProcess:
     )
     assert rc.returncode == 0, rc.stdout[-3000:] + rc.stderr[-3000:]
     return rc
+
+
+def run_python(venv: Path, code: str, cwd: Path) -> subprocess.CompletedProcess:
+    """Run ``code`` with the fresh venv's Python in ``cwd``; assert it exits 0."""
+    return run_installed(venv, ["python", "-c", code], cwd)
 
 
 def test_installed_wheel_makes_the_randomized_env(fresh_venv, tmp_path):

@@ -327,7 +327,5 @@ def parse_hyperparams(
         raw=dict(entry),
         source=source,
         algo=spec.name,
-        vec_env_wrappers=parse_vec_env_wrappers(entry["vec_env_wrapper"])
-        if "vec_env_wrapper" in entry
-        else [],
+        vec_env_wrappers=parse_vec_env_wrappers(entry.get("vec_env_wrapper")),
     )

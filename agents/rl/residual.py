@@ -31,7 +31,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from stable_baselines3.common.vec_env import VecEnvWrapper
+from stable_baselines3.common.vec_env import VecEnvWrapper, unwrap_vec_wrapper
 
 from agents.controllers.base import BasePolicy
 from agents.controllers.feedback import FeedbackController, FeedbackGains
@@ -129,13 +129,8 @@ class ResidualVecEnv(VecEnvWrapper):
 
 def find_residual(venv: Any) -> dict[str, Any] | None:
     """The :meth:`ResidualVecEnv.spec` of the residual wrapper in a VecEnv chain, or None."""
-    seen = 0
-    while venv is not None and seen < 20:
-        if isinstance(venv, ResidualVecEnv):
-            return venv.spec()
-        venv = getattr(venv, "venv", None)
-        seen += 1
-    return None
+    wrapper = unwrap_vec_wrapper(venv, ResidualVecEnv)
+    return None if wrapper is None else wrapper.spec()
 
 
 class ResidualPolicy(BasePolicy):
