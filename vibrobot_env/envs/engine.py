@@ -23,37 +23,32 @@ from vibrobot_env.config import error_integral_option, make_config, plant_params
 from vibrobot_env.dynamics import (
     STATUS_DEGENERATE,
     STATUS_TOO_MANY_SWITCHES,
-    X1,
-    X2,
     SwitchAccumulationError,
-    amplitude_of,
     check_state,
 )
 from vibrobot_env.dynamics import make_state as make_plant_state
 from vibrobot_env.envs import kernel, layout
 from vibrobot_env.envs.layout import (
-    M_DETUNING_SIGN,
-    M_PHASE_COMMAND,
     M_STEPS,
     M_TIME,
     NOISE_AMPLITUDE,
     NOISE_VELOCITY,
-    O_AMPLITUDE,
-    O_DEFLECTION,
-    O_DETUNING_SIGN,
-    O_PHASE_COMMAND,
-    O_PHASE_SHIFT,
     O_REWARD,
     O_STATUS,
-    O_TARGET,
     O_TERMINAL_EVENT,
-    O_X,
+    P_ALPHA,
+    P_BETA,
+    P_DELTA,
+    P_EPS,
 )
 from vibrobot_env.envs.targets import TargetStream, sample_schedule, schedule_from_option
 from vibrobot_env.exact_map import exact_velocity_map
 from vibrobot_env.params import VibroParams
 
 RESET_OPTION_KEYS = ("state", "target_schedule", "params")
+#: Targets an open-horizon episode draws at a time (at reset, and when its next step needs
+#: more): an episode that ends early does not pay for targets it never reached.
+TARGET_CHUNK = 64
 #: What a failed step's status means (dynamics.STATUS_*).
 FAILURES = {
     STATUS_TOO_MANY_SWITCHES: "stick/slip switches accumulated beyond the step's budget (Zeno-like)",
@@ -159,6 +154,7 @@ class VibroBotEngine:
         # an open horizon (the v1 single env under gym.make's TimeLimit) never truncates here
         # and draws targets for as long as the episode lasts
         self.max_steps: int | None = None if open_horizon else int(self.config["max_episode_steps"])
+        self._horizon = math.inf if self.max_steps is None else self.max_steps
         if open_horizon and self.version < 1:
             raise ValueError("an open horizon needs env version >= 1 (v0 truncates itself)")
         envelope = self.config.get("envelope", {})
@@ -168,6 +164,7 @@ class VibroBotEngine:
         )
         noise = self.config["observation_noise"]
         self.noise_std = (float(noise["velocity"]), float(noise["amplitude"]))
+        self._noisy = self.noise_std != (0.0, 0.0)
         self.error_integral = error_integral_option(self.config)
         self.obs_layout = layout.observation_layout(self.config)
         self.records = np.zeros((self.n, layout.RECORD_SIZE))
@@ -183,9 +180,13 @@ class VibroBotEngine:
         self.rngs = [np.random.default_rng() for _ in range(self.n)]
         self._all_active = np.ones(self.n, dtype=np.bool_)
         self._all_active.flags.writeable = False
+        self._filled = [self.targets.shape[1]] * self.n  # valid entries of each targets row
         self._make_rows()
+        self._nominal_param_row = self._param_row(self.params)
         for i in range(self.n):
             self._set_params(i, self.params)
+        if self.version >= 1 and cfg_t["kind"] != "schedule":
+            self._check_targets(np.array(self.target_range))  # v1 draws targets in this range
 
     # ------------------------------------------------------------------ set-up helpers
     def _make_rows(self) -> None:
@@ -226,8 +227,8 @@ class VibroBotEngine:
                 except ValueError as err:
                     raise ValueError(f"{where.format(slew=slew)}: {err}") from None
 
-    def _set_params(self, i: int, prm: VibroParams) -> None:
-        self.episode_params[i] = prm
+    def _param_row(self, prm: VibroParams) -> np.ndarray:
+        """The parameter field of a copy running plant ``prm`` (layout.PARAM_SLOTS)."""
         c = self.config
         values = {
             "eps": prm.eps,
@@ -247,7 +248,19 @@ class VibroBotEngine:
             "error_integral_gain": self.error_integral["gain"] if self.error_integral else 0.0,
             "error_integral_limit": self.error_integral["limit"] if self.error_integral else 0.0,
         }
-        self.copy_params[i] = [values[name] for name in layout.PARAM_SLOTS]
+        return np.array([values[name] for name in layout.PARAM_SLOTS], dtype=np.float64)
+
+    def _set_params(self, i: int, prm: VibroParams) -> None:
+        self.episode_params[i] = prm
+        if prm is self.params:
+            self.copy_params[i] = self._nominal_param_row
+            return
+        row = self.copy_params[i]
+        row[:] = self._nominal_param_row
+        row[P_EPS] = prm.eps
+        row[P_ALPHA] = prm.alpha
+        row[P_BETA] = prm.beta
+        row[P_DELTA] = prm.delta
 
     def _sample_params(self, rng: np.random.Generator) -> VibroParams:
         if not self.randomized:
@@ -283,10 +296,15 @@ class VibroBotEngine:
         """Start a new episode in copy ``i``; returns its observation and info."""
         if seed is not None:
             self.rngs[i] = np.random.default_rng(seed)
-        options = dict(options or {})
-        unknown = set(options) - set(RESET_OPTION_KEYS)
-        if unknown:
-            raise ValueError(f"unknown reset option(s) {sorted(unknown)}; known: {list(RESET_OPTION_KEYS)}")
+        if options:
+            options = dict(options)
+            unknown = set(options) - set(RESET_OPTION_KEYS)
+            if unknown:
+                raise ValueError(
+                    f"unknown reset option(s) {sorted(unknown)}; known: {list(RESET_OPTION_KEYS)}"
+                )
+        else:
+            options = {}
         rng = self.rngs[i]
         prm = self._sample_params(rng)
         if options.get("params") is not None:
@@ -296,49 +314,27 @@ class VibroBotEngine:
         self.streams[i] = None
         if options.get("target_schedule") is not None:
             targets = schedule_from_option(options["target_schedule"], steps)
+            self._check_targets(targets)
         elif self.version >= 1:
-            self.streams[i] = TargetStream(
+            stream = TargetStream(
                 np.random.default_rng(rng.integers(2**63)), self.config["target"], self.target_range
             )
-            targets = self.streams[i].take(steps)
+            self.streams[i] = stream
+            # an open horizon draws its targets as the episode goes (the same values however
+            # they are fetched: TargetStream); they lie in the target range checked at start
+            targets = stream.take(min(steps, TARGET_CHUNK) if self.max_steps is None else steps)
         else:
             targets = sample_schedule(rng, self.config["target"], self.target_range, steps)
-        self._check_targets(targets)
+            self._check_targets(targets)
         self._set_params(i, prm)
-        nu = prm.rotor_speed(+1)
-        if options.get("state") is not None:
-            st = self._state_from_option(options["state"], prm, nu)
-        else:
-            st = make_plant_state(prm, rotor_speeds=(nu, nu))
-        self.states[i] = st
-        self.targets[i] = targets
-        phase = float(kernel.phase_shift_of(st))
-        mem = self.memory[i]
-        mem[:] = 0.0
-        mem[M_PHASE_COMMAND] = phase
-        mem[M_DETUNING_SIGN] = 1.0
-        amp = amplitude_of(st, nu)
-        kernel.write_obs(
-            self.obs[i],
-            0.0,
-            targets[0] / self.scales.velocity,
-            amp / self.scales.amplitude,
-            phase,
-            1.0,
-            0.0,
-            0.0,
-        )
-        if self.error_integral is not None:
-            self.obs[i, layout.OBS_ERROR_INTEGRAL] = 0.0  # memory's integral was zeroed above
-        out = self.outputs[i]
-        out[:] = 0.0
-        out[O_AMPLITUDE] = amp
-        out[O_PHASE_SHIFT] = phase
-        out[O_DETUNING_SIGN] = 1.0
-        out[O_X] = 0.5 * (st[X1] + st[X2])
-        out[O_DEFLECTION] = st[X2] - st[X1]
-        out[O_PHASE_COMMAND] = phase
-        out[O_TARGET] = targets[0]
+        at_rest = options.get("state") is None
+        if not at_rest:
+            self.states[i] = self._state_from_option(options["state"], prm, prm.rotor_speed(+1))
+        row = self.targets[i]
+        row[: targets.shape[0]] = targets
+        row[targets.shape[0] :] = np.nan  # not drawn yet: a step draws them before they are used
+        self._filled[i] = targets.shape[0]
+        kernel.reset_copy(self.records[i], self.obs[i], targets[0], at_rest)
         return self.obs[i].copy(), self.info(i)
 
     def _check_targets(self, targets: np.ndarray) -> None:
@@ -352,16 +348,25 @@ class VibroBotEngine:
                 f" v_top, v_top = {self.scales.velocity:g})"
             )
 
-    def _extend_targets(self) -> None:
-        """Double the target capacity of an open-horizon engine: streams draw on, user
-        schedules hold their last value."""
-        steps = self.targets.shape[1]
-        more = np.empty((self.n, steps))
-        for i in range(self.n):
-            stream = self.streams[i]
-            more[i] = stream.take(steps) if stream is not None else self.targets[i, -1]
-        self.targets = np.concatenate([self.targets, more], axis=1)
-        self._make_rows()
+    def _extend_targets(self, i: int) -> None:
+        """Targets for copy ``i``'s next step in an open-horizon engine (entries up to the
+        step's index + 1): its stream draws the next :data:`TARGET_CHUNK` after those it drew;
+        a user schedule holds its last value.  When a row is full, all rows double."""
+        capacity = self.targets.shape[1]
+        if self._filled[i] >= capacity:
+            more = np.repeat(self.targets[:, -1:], capacity, axis=1)
+            self.targets = np.concatenate([self.targets, more], axis=1)
+            self._make_rows()
+            for j in range(self.n):
+                if self.streams[j] is None:
+                    self._filled[j] = 2 * capacity  # a held value is known for ever
+            capacity *= 2
+        stream = self.streams[i]
+        if stream is not None:
+            filled = self._filled[i]
+            n = min(TARGET_CHUNK, capacity - filled)
+            self.targets[i, filled : filled + n] = stream.take(n)
+            self._filled[i] = filled + n
 
     @property
     def obs_components(self) -> tuple[str, ...]:
@@ -388,35 +393,35 @@ class VibroBotEngine:
     def episode_end(self, i: int | None = None) -> tuple[Any, Any]:
         """``(terminated, truncated)`` of copy ``i`` (bools) or of all copies (bool arrays),
         by :func:`layout.episode_end`."""
-        horizon = math.inf if self.max_steps is None else self.max_steps
         if i is None:
-            return layout.episode_end(self.outputs[:, O_TERMINAL_EVENT], self.memory[:, M_STEPS], horizon)
+            return layout.episode_end(
+                self.outputs[:, O_TERMINAL_EVENT], self.memory[:, M_STEPS], self._horizon
+            )
         terminated, truncated = layout.episode_end(
-            self.outputs[i, O_TERMINAL_EVENT], self.memory[i, M_STEPS], horizon
+            self.outputs[i, O_TERMINAL_EVENT], self.memory[i, M_STEPS], self._horizon
         )
         return bool(terminated), bool(truncated)
 
-    def step_one(self, i: int, action: Any) -> tuple[np.ndarray, float, bool, bool]:
-        """Step copy ``i`` (fast path for the single env); returns obs, reward, terminated,
-        truncated.  ``action`` is validated as :func:`layout.check_action` says."""
+    def step_one(self, i: int, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """Step copy ``i`` (the single env's fast path); returns obs, reward, terminated,
+        truncated and info.  ``action`` is validated as :func:`layout.check_action` says."""
         if (
             type(action) is not np.ndarray
             or action.shape != (2,)
             or action.dtype not in (np.float32, np.float64)
         ):
             action = layout.check_action(action)
-        if self.noise_std != (0.0, 0.0):
+        if self._noisy:
             self._draw_noise(i)
-        if self.max_steps is None and self.memory[i, M_STEPS] + 2 > self.targets.shape[1]:
-            self._extend_targets()
         record, targets, obs, outputs, memory = self._rows[i]
+        if memory[M_STEPS] + 2.0 > self._filled[i]:
+            self._extend_targets(i)
+            record, targets, obs, outputs, memory = self._rows[i]
         status = kernel.step_copy(record, action, targets, obs)
         if status != 0:
             raise self._failure(i, status, action)
-        terminated, truncated = layout.episode_end(
-            outputs[O_TERMINAL_EVENT], memory[M_STEPS], math.inf if self.max_steps is None else self.max_steps
-        )
-        return obs.copy(), float(outputs[O_REWARD]), bool(terminated), bool(truncated)
+        reward, terminated, truncated, info = layout.step_result(outputs, self._horizon)
+        return obs.copy(), reward, terminated, truncated, info
 
     def step_all(
         self, actions: np.ndarray, active: np.ndarray | None = None
@@ -427,12 +432,13 @@ class VibroBotEngine:
         reward 0 and are neither terminated nor truncated.
         """
         actions = layout.check_action(actions, self.n)
-        if self.max_steps is None and self.memory[:, M_STEPS].max() + 2 > self.targets.shape[1]:
-            self._extend_targets()
+        if self.max_steps is None:
+            for i in np.flatnonzero(self.memory[:, M_STEPS] + 2.0 > self._filled):
+                self._extend_targets(int(i))
         everyone = active is None
         if everyone:
             active = self._all_active
-        if self.noise_std != (0.0, 0.0):
+        if self._noisy:
             for i in np.flatnonzero(active):
                 self._draw_noise(int(i))
         self._run_kernel(actions, active)

@@ -33,6 +33,8 @@ from vibrobot_env.dynamics import (
     fold_phase_shift,
     switch_budget,
 )
+from vibrobot_env.dynamics.events import resolve_start
+from vibrobot_env.dynamics.segments import amplitude
 from vibrobot_env.envs.layout import (
     ACTION_DIRECTION,
     ACTION_PHASE,
@@ -54,6 +56,7 @@ from vibrobot_env.envs.layout import (
     O_PHASE_SHIFT,
     O_REWARD,
     O_STATUS,
+    O_STEPS,
     O_STUCK_FRACTION,
     O_TARGET,
     O_TERMINAL_EVENT,
@@ -325,7 +328,54 @@ def step_copy(record, action, targets, obs):
     outputs[O_TARGET] = target
     outputs[O_TIME] = memory[M_TIME]
     outputs[O_TERMINAL_EVENT] = event
+    outputs[O_STEPS] = memory[M_STEPS]
     return STATUS_OK
+
+
+@nb.njit(cache=True)
+def reset_copy(record, obs, first_target, at_rest):
+    """Start an episode in one env copy whose parameter field is set: memory, observation and
+    outputs as after zero steps, at the detuning sign +1 and the rotor speed ``nu`` of eq. (11).
+
+    With ``at_rest`` the state becomes rest at the origin with both rotor angles 0, its contact
+    modes decided by the Coulomb law (7) (as :func:`vibrobot_env.dynamics.make_state` builds
+    it); otherwise the state field is taken as it is.  The observation shows
+    ``first_target``, the target of the first interval.
+    """
+    state = record[R_STATE:R_PARAMS]
+    params = record[R_PARAMS:R_MEMORY]
+    memory = record[R_MEMORY:R_NOISE]
+    outputs = record[R_OUTPUTS:R_SCRATCH]
+    eps, alpha, beta = params[P_EPS], params[P_ALPHA], params[P_BETA]
+    nu = SQRT2 + eps * params[P_DELTA]
+    if at_rest:
+        state[:] = 0.0
+        resolve_start(state, nu, nu, eps, alpha, beta)
+    phase = phase_shift_of(state)
+    memory[:] = 0.0
+    memory[M_PHASE_COMMAND] = phase
+    memory[M_DETUNING_SIGN] = 1.0
+    amp = amplitude(state, nu)
+    write_obs(
+        obs,
+        0.0,
+        first_target / params[P_VELOCITY_SCALE],
+        amp / params[P_AMPLITUDE_SCALE],
+        phase,
+        1.0,
+        0.0,
+        0.0,
+    )
+    if obs.shape[0] > OBS_ERROR_INTEGRAL:
+        obs[OBS_ERROR_INTEGRAL] = 0.0  # the memory's integral is zero
+    outputs[:] = 0.0
+    outputs[O_AMPLITUDE] = amp
+    outputs[O_PHASE_SHIFT] = phase
+    outputs[O_DETUNING_SIGN] = 1.0
+    outputs[O_X] = 0.5 * (state[X1] + state[X2])
+    outputs[O_DEFLECTION] = state[X2] - state[X1]
+    outputs[O_PHASE_COMMAND] = phase
+    outputs[O_TARGET] = first_target
 
 
 @nb.njit(cache=True, nogil=True)
@@ -351,6 +401,7 @@ __all__ = [
     "phase_shift_of",
     "plan_pieces",
     "plan_slew",
+    "reset_copy",
     "slew_rates",
     "step_copies",
     "step_copy",

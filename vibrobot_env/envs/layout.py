@@ -92,6 +92,7 @@ OUTPUT_SLOTS = (
     "time",  # time since reset at the interval's end
     "terminal_event",  # why the episode ended early (TERMINAL_NONE: it did not)
     "deflection",  # spring deflection x2 - x1 at the interval's end (at contact if it ended)
+    "steps",  # control steps since reset, this one included
 )
 (
     O_STATUS,
@@ -109,6 +110,7 @@ OUTPUT_SLOTS = (
     O_TIME,
     O_TERMINAL_EVENT,
     O_DEFLECTION,
+    O_STEPS,
 ) = range(len(OUTPUT_SLOTS))
 #: ``outputs[O_TERMINAL_EVENT]``: the episode goes on, the bodies collided, the spring left
 #: its linear range (the codes of the exact core's envelope events).
@@ -322,24 +324,21 @@ INFO_FIELDS = (
 INFO_KEYS = tuple(name for name, _, _ in INFO_FIELDS)
 
 
-def _info_builder():
-    """``info_from_outputs``, generated from :data:`INFO_FIELDS` as one dict display.
-
-    The single env builds an ``info`` every step; a generated literal costs half of a loop
-    over the table (about 0.6 us against 1.4 us), and the table stays the only statement.
-    """
+def _info_source() -> str:
+    """The dict display of ``info`` over ``row`` (a list of one copy's outputs), generated
+    from :data:`INFO_FIELDS`."""
     items = ", ".join(
         f"{name!r}: {'int' if kind is int else ''}(row[{slot}])" for name, slot, kind in INFO_FIELDS
     )
-    source = f"def info_from_outputs(outputs):\n    row = outputs.tolist()\n    return {{{items}}}\n"
-    namespace: dict[str, Any] = {}
-    exec(source, namespace)  # built from the constant table above, no outside input
-    builder = namespace["info_from_outputs"]
-    builder.__doc__ = "The ``info`` dict of one copy from its output row (Python scalars)."
-    return builder
+    return f"{{{items}}}"
 
 
-info_from_outputs = _info_builder()
+def _generated(source: str, name: str, doc: str):
+    namespace: dict[str, Any] = {"episode_end": episode_end}
+    exec(source, namespace)  # built from the constant tables of this module, no outside input
+    function = namespace[name]
+    function.__doc__ = doc
+    return function
 
 
 _INFO_SLOTS = np.array([slot for _, slot, _ in INFO_FIELDS])
@@ -425,3 +424,24 @@ def episode_end(terminal_event: Any, steps: Any, max_steps: int) -> tuple[Any, A
     native vector env and the SB3 adapter all decide the episode end here.
     """
     return terminal_event != TERMINAL_NONE, steps >= max_steps
+
+
+# ----------------------------------------------------------------------------- fast paths
+# The single env builds an ``info`` every step; a generated dict display costs half of a loop
+# over the table (about 0.6 us against 1.4 us), and the table stays the only statement.
+info_from_outputs = _generated(
+    f"def info_from_outputs(outputs):\n    row = outputs.tolist()\n    return {_info_source()}\n",
+    "info_from_outputs",
+    "The ``info`` dict of one copy from its output row (Python scalars).",
+)
+
+step_result = _generated(
+    "def step_result(outputs, max_steps):\n"
+    "    row = outputs.tolist()\n"
+    f"    terminated, truncated = episode_end(row[{O_TERMINAL_EVENT}], row[{O_STEPS}], max_steps)\n"
+    f"    return row[{O_REWARD}], terminated, truncated, {_info_source()}\n",
+    "step_result",
+    """``(reward, terminated, truncated, info)`` of one copy from its output row after a step,
+    with Python scalars; the episode end is :func:`episode_end`'s (one conversion of the row
+    for all four: the single env's fast path).""",
+)

@@ -232,8 +232,7 @@ class VibroBotEnv(EngineObservation, gym.Env):
     def step(self, action: Any):
         if self._episode_over:
             return self._step_after_end(action)
-        obs, reward, terminated, truncated = self.engine.step_one(0, action)
-        info = self.engine.info(0)
+        obs, reward, terminated, truncated, info = self.engine.step_one(0, action)
         if terminated or truncated:
             self._episode_over = True
             if terminated:
@@ -263,8 +262,7 @@ class VibroBotEnv(EngineObservation, gym.Env):
             info = self.engine.info(0)
             info["termination"] = layout.TERMINAL_EVENTS[info["terminal_event"]]
             return self.engine.obs[0].copy(), 0.0, True, False, info
-        obs, reward, terminated, truncated = self.engine.step_one(0, action)
-        return obs, reward, terminated, truncated, self.engine.info(0)
+        return self.engine.step_one(0, action)
 
     def render(self):
         if self.render_mode is None:
