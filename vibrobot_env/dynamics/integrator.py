@@ -42,11 +42,12 @@ from vibrobot_env.dynamics.layout import (
 )
 from vibrobot_env.dynamics.segments import (
     amplitude,
+    body_coefficients,
     build_segment,
     contact_force,
-    eval_trig,
     position_velocity,
     segment_bounds,
+    trig_values,
 )
 
 
@@ -80,6 +81,7 @@ def integrate(
     log_switches,
     d_min,
     d_max,
+    refined=True,
 ):
     """Advance ``state`` in place through consecutive constant-speed pieces (documented kernel).
 
@@ -104,12 +106,12 @@ def integrate(
     inside the segment, move the state to its end, apply the switch(es) by the Coulomb law (7).
     The sample, segment-end and switch steps stay inline on purpose: as separate compiled
     functions they cost about 14 % of the speed even with ``inline="always"`` (measured).
+    ``refined`` selects the event search (:func:`next_event`): False is the first build's,
+    bit for bit (VibroBot-v0 keeps it).
     """
     coef = np.zeros((2, 11))
     w = np.zeros(3)
-    bnd = np.zeros((2, 3))
-    cs = np.zeros(3)
-    sn = np.zeros(3)
+    bnd = np.zeros((2, 4))
     x_start = 0.5 * (state[X1] + state[X2])
     stuck = np.zeros(2)
     n_sw = 0
@@ -167,6 +169,7 @@ def integrate(
                 eps,
                 alpha,
                 beta,
+                refined,
             )
             if status != STATUS_OK:
                 return (status, 0.0, 0.0, 0.0, n_sw, ENVELOPE_NONE, 0.0, i_sample, piece, events)
@@ -181,23 +184,25 @@ def integrate(
                     seg_end = t_hit
                     t_event = t_hit
             # samples inside this segment
+            cbs = (body_coefficients(coef, 0), body_coefficients(coef, 1))
+            wt = (w[0], w[1], w[2])
             t_abs0 = t_piece + t_seg
             final = t_event < 0.0 and piece == last_piece  # takes every remaining sample
             while i_sample < n_samples and (final or t_samples[i_sample] <= t_abs0 + seg_end):
                 ts = t_samples[i_sample] - t_abs0
                 if ts < 0.0:
                     ts = 0.0
-                eval_trig(w, ts, same, cs, sn)
+                trig = trig_values(wt, ts, same)
                 for b in range(2):
-                    xb, vb = position_velocity(coef, w, b, ts, cs, sn, m[b])
+                    xb, vb = position_velocity(cbs[b], wt, ts, trig, m[b])
                     samples[i_sample, b] = xb
                     samples[i_sample, 2 + b] = vb
                     samples[i_sample, 4 + b] = m[b]
                 i_sample += 1
             # state at the segment end
-            eval_trig(w, seg_end, same, cs, sn)
+            trig = trig_values(wt, seg_end, same)
             for b in range(2):
-                xb, vb = position_velocity(coef, w, b, seg_end, cs, sn, m[b])
+                xb, vb = position_velocity(cbs[b], wt, seg_end, trig, m[b])
                 state[X1 + b] = xb
                 state[V1 + b] = vb
                 if m[b] == 0.0:
@@ -267,7 +272,9 @@ def integrate(
 
 
 @nb.njit(cache=True)
-def advance_in_place(state, speeds, durations, eps, alpha, beta, max_switches, d_min, d_max, out):
+def advance_in_place(
+    state, speeds, durations, eps, alpha, beta, max_switches, d_min, d_max, out, refined=True
+):
     """Advance one state through K constant-speed pieces, in place (the env's compiled entry).
 
     ``speeds`` (K, 2) are the rotor speeds ``(nu1, nu2)`` of each piece, ``durations`` (K,)
@@ -280,7 +287,8 @@ def advance_in_place(state, speeds, durations, eps, alpha, beta, max_switches, d
     ``out[OUT_ENVELOPE_EVENT]`` (``ENVELOPE_*``) and ``out[OUT_EVENT_TIME]``.  If the envelope
     is hit, the state is the state at contact, T is the time of the event
     (``out[OUT_EVENT_TIME]``) and every output refers to ``[0, T]`` (mean velocity 0 for an
-    event at T = 0).  On failure ``state`` is left unchanged.
+    event at T = 0).  On failure ``state`` is left unchanged.  ``refined``: the event search
+    (:func:`integrate`).
     """
     empty_t = np.zeros(0)
     empty_s = np.zeros((0, 6))
@@ -300,6 +308,7 @@ def advance_in_place(state, speeds, durations, eps, alpha, beta, max_switches, d
         False,
         d_min,
         d_max,
+        refined,
     )
     total = 0.0
     if hit == ENVELOPE_NONE:

@@ -46,7 +46,9 @@ def build_segment(state, nu1, nu2, eps, alpha, beta, coef, w):
     v2 = state[V2]
     m1 = state[MODE1]
     m2 = state[MODE2]
-    coef[:, :] = 0.0
+    for b in range(2):
+        for k in range(11):
+            coef[b, k] = 0.0  # element by element: a slice view would be reference counted
     w[0] = nu1
     w[1] = nu2
     if m1 != 0.0 and m2 != 0.0:
@@ -122,21 +124,26 @@ def harmonic_amplitude(c, s):
 
 @nb.njit(cache=True)
 def body_bounds(coef, w, b, amp0, amp1, amp2):
-    """``(|a|, |a'|, |a''|)`` bounds of body b from its harmonic amplitudes."""
+    """Bounds of ``|a|`` and of its first three derivatives for body b, from its harmonic
+    amplitudes (``a`` the acceleration)."""
     acc = 2.0 * abs(coef[b, 2])
     jerk = 0.0
     snap = 0.0
+    crackle = 0.0
     for k, amp in ((0, amp0), (1, amp1), (2, amp2)):
         wk2 = w[k] * w[k]
         acc += wk2 * amp
         jerk += wk2 * w[k] * amp
         snap += wk2 * wk2 * amp
-    return acc, jerk, snap
+        crackle += wk2 * wk2 * w[k] * amp
+    return acc, jerk, snap, crackle
 
 
 @nb.njit(cache=True)
 def segment_bounds(coef, w, bnd):
-    """Rigorous bounds per body: bnd[b, 0] >= |a|, bnd[b, 1] >= |a'|, bnd[b, 2] >= |a''|.
+    """Rigorous bounds per body: ``bnd[b, n]`` bounds the n-th derivative of the acceleration
+    (n = 0 ... 3); a sliding body's watch ``mode v`` has the derivatives of ``v``, so
+    ``bnd[b, n]`` bounds its derivative n + 1.
 
     The harmonic amplitudes ``hypot(C_k, S_k)`` are computed once per distinct pair (a stuck
     body has none, and the spring mode's pair of body 2 mirrors body 1's when both slide).
@@ -144,14 +151,14 @@ def segment_bounds(coef, w, bnd):
     a0 = harmonic_amplitude(coef[0, 3], coef[0, 6])
     a1 = harmonic_amplitude(coef[0, 4], coef[0, 7])
     a2 = harmonic_amplitude(coef[0, 5], coef[0, 8])
-    bnd[0, 0], bnd[0, 1], bnd[0, 2] = body_bounds(coef, w, 0, a0, a1, a2)
+    bnd[0, 0], bnd[0, 1], bnd[0, 2], bnd[0, 3] = body_bounds(coef, w, 0, a0, a1, a2)
     b0 = harmonic_amplitude(coef[1, 3], coef[1, 6])
     b1 = harmonic_amplitude(coef[1, 4], coef[1, 7])
     if coef[1, 5] == -coef[0, 5] and coef[1, 8] == -coef[0, 8]:
         b2 = a2
     else:
         b2 = harmonic_amplitude(coef[1, 5], coef[1, 8])
-    bnd[1, 0], bnd[1, 1], bnd[1, 2] = body_bounds(coef, w, 1, b0, b1, b2)
+    bnd[1, 0], bnd[1, 1], bnd[1, 2], bnd[1, 3] = body_bounds(coef, w, 1, b0, b1, b2)
 
 
 @nb.njit(cache=True)
@@ -162,21 +169,6 @@ def deflection_bound(coef, w):
     for k in range(3):
         bound += w[k] * w[k] * math.hypot(coef[1, 3 + k] - coef[0, 3 + k], coef[1, 6 + k] - coef[0, 6 + k])
     return bound
-
-
-@nb.njit(cache=True)
-def eval_trig(w, tau, same, cs, sn):
-    """``cs[k] = cos(w_k tau)``, ``sn[k] = sin(w_k tau)``."""
-    cs[0] = math.cos(w[0] * tau)
-    sn[0] = math.sin(w[0] * tau)
-    if same:
-        cs[1] = cs[0]
-        sn[1] = sn[0]
-    else:
-        cs[1] = math.cos(w[1] * tau)
-        sn[1] = math.sin(w[1] * tau)
-    cs[2] = math.cos(w[2] * tau)
-    sn[2] = math.sin(w[2] * tau)
 
 
 @nb.njit(cache=True)
@@ -208,37 +200,77 @@ def add_harmonic(c, s, wk, ck, sk, x, v, a, j):
 
 
 @nb.njit(cache=True)
-def eval_body(coef, b, tau, w, trig):
-    """Position, velocity, acceleration and jerk of body b at ``tau`` (for the event search);
-    ``w`` the three frequencies and ``trig`` the values of :func:`trig_values` (tuples)."""
-    x = coef[b, 0] + tau * (coef[b, 1] + tau * coef[b, 2])
-    v = coef[b, 1] + 2.0 * tau * coef[b, 2]
-    a = 2.0 * coef[b, 2]
-    j = 0.0
-    x, v, a, j = add_harmonic(coef[b, 3], coef[b, 6], w[0], trig[0], trig[1], x, v, a, j)
-    x, v, a, j = add_harmonic(coef[b, 4], coef[b, 7], w[1], trig[2], trig[3], x, v, a, j)
-    return add_harmonic(coef[b, 5], coef[b, 8], w[2], trig[4], trig[5], x, v, a, j)
+def body_coefficients(coef, b):
+    """Body b's closed form ``(p0, p1, p2, C0, C1, C2, S0, S1, S2, x(0), v(0))`` as a tuple (for
+    the loops of the event search and the integrator: values, not an array, so that no
+    reference counting enters them)."""
+    return (
+        coef[b, 0],
+        coef[b, 1],
+        coef[b, 2],
+        coef[b, 3],
+        coef[b, 4],
+        coef[b, 5],
+        coef[b, 6],
+        coef[b, 7],
+        coef[b, 8],
+        coef[b, 9],
+        coef[b, 10],
+    )
 
 
 @nb.njit(cache=True)
-def position_velocity(coef, w, b, tau, cs, sn, mode):
-    """Position and velocity of body b for output (samples, segment ends).
+def eval_body(cb, tau, w, trig):
+    """Position, velocity, acceleration and jerk of a body at ``tau`` (for the event search);
+    ``cb`` its :func:`body_coefficients`, ``w`` the three frequencies and ``trig`` the values of
+    :func:`trig_values` (tuples)."""
+    x = cb[0] + tau * (cb[1] + tau * cb[2])
+    v = cb[1] + 2.0 * tau * cb[2]
+    a = 2.0 * cb[2]
+    j = 0.0
+    x, v, a, j = add_harmonic(cb[3], cb[6], w[0], trig[0], trig[1], x, v, a, j)
+    x, v, a, j = add_harmonic(cb[4], cb[7], w[1], trig[2], trig[3], x, v, a, j)
+    return add_harmonic(cb[5], cb[8], w[2], trig[4], trig[5], x, v, a, j)
 
-    Evaluated as increments from the segment's initial values ``coef[b, 9:11]`` with
+
+@nb.njit(cache=True)
+def snap_of(cb, w, trig):
+    """Fourth derivative of a body's position at the point of ``trig`` (the derivative of the
+    jerk of :func:`eval_body`; arguments as there), for the refined event search."""
+    snap = 0.0
+    for k in range(3):
+        c = cb[3 + k]
+        s = cb[6 + k]
+        if c == 0.0 and s == 0.0:
+            continue
+        wk2 = w[k] * w[k]
+        snap += wk2 * wk2 * (c * trig[2 * k] + s * trig[2 * k + 1])
+    return snap
+
+
+@nb.njit(cache=True)
+def position_velocity(cb, w, tau, trig, mode):
+    """Position and velocity of a body for output (samples, segment ends): ``cb`` its
+    :func:`body_coefficients`, ``w`` the three frequencies and ``trig`` the values of
+    :func:`trig_values` at ``tau`` (tuples).
+
+    Evaluated as increments from the segment's initial values ``x(0), v(0)`` with
     ``cos - 1 = -sin^2 / (1 + cos)`` (no cancellation), so they are exact at ``tau = 0`` and
     accurate for tiny ``tau``; zero velocity when stuck, and no round-off velocity against the
     sliding direction (the safeguarded search guarantees no sign change before an event).
     """
-    x = coef[b, 9] + tau * (coef[b, 1] + tau * coef[b, 2])
-    v = coef[b, 10] + 2.0 * tau * coef[b, 2]
+    x = cb[9] + tau * (cb[1] + tau * cb[2])
+    v = cb[10] + 2.0 * tau * cb[2]
     for k in range(3):
-        c = coef[b, 3 + k]
-        s = coef[b, 6 + k]
+        c = cb[3 + k]
+        s = cb[6 + k]
         if c == 0.0 and s == 0.0:
             continue
-        cm = -sn[k] * sn[k] / (1.0 + cs[k]) if cs[k] > 0.0 else cs[k] - 1.0
-        x += c * cm + s * sn[k]
-        v += w[k] * (s * cm - c * sn[k])
+        ck = trig[2 * k]
+        sk = trig[2 * k + 1]
+        cm = -sk * sk / (1.0 + ck) if ck > 0.0 else ck - 1.0
+        x += c * cm + s * sk
+        v += w[k] * (s * cm - c * sk)
     if mode == 0.0 or mode * v < 0.0:
         v = 0.0
     return x, v

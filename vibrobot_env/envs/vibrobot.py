@@ -256,7 +256,7 @@ class VibroBotEnv(EngineObservation, gym.Env):
                 "undefined behavior."
             )
             self._warned_after_end = True
-        terminated, truncated = self.engine.episode_end(0)
+        terminated, _ = self.engine.episode_end(0)
         if terminated:
             layout.check_action(action)
             info = self.engine.info(0)
