@@ -39,7 +39,6 @@ from vibrobot_env.dynamics.layout import (
     X2,
 )
 from vibrobot_env.dynamics.segments import (
-    body_coefficients,
     contact_force,
     deflection_bound,
     eval_body,
@@ -193,9 +192,9 @@ def resolve_start(state, nu1, nu2, eps, alpha, beta):
 
 @nb.njit(cache=True)
 def next_event(
-    coef,
-    w,
-    bnd,
+    cbs,
+    wt,
+    bounds,
     same,
     m0,
     m1,
@@ -217,29 +216,29 @@ def next_event(
 
     Safeguarded steps from ``tau = 0`` until a switch is at hand.  ``t_event`` is its time
     (``-1`` if the segment lasts to ``remaining``, then ``tau == remaining``) and ``ev0``/``ev1``
-    say which bodies switch (both within ``SIMULTANEOUS``).  ``m0, m1`` are the modes,
-    ``dep0, dep1`` whether a body is leaving rest, ``cphi*, sphi*`` cos/sin of the rotor angles
-    at the segment start.  A sliding body watches ``g = mode v`` (velocity zero); a stuck body
-    watches ``eps n -/+ f`` (the friction limit of eq. 7 reached).  With both bodies stuck the
-    margins are periodic, so none reached within ``t_periodic`` (a rotor period) means none.
-    With ``refined`` (VibroBot-v1 and the dynamics API) a sliding body's watch also takes
-    :func:`refined_step`: its longer safe step, and its zero once the Taylor model pins it
-    (if the other body is certified zero-free that far); without it the search is the first
-    build's, bit for bit (VibroBot-v0).  The loop makes no stores (trigonometric values are scalars), so the compiler keeps the
-    segment's coefficients in registers; the per-body watch stays inline (as a separate
-    compiled function it cost ~40 % of the speed).
+    say which bodies switch (both within ``SIMULTANEOUS``).  ``cbs``, ``wt`` are the segment's
+    closed form and ``bounds`` its derivative bounds
+    (:func:`~vibrobot_env.dynamics.segments.build_segment`, ``segment_bounds``), ``m0, m1`` the
+    modes, ``dep0, dep1`` whether a body is leaving rest, ``cphi*, sphi*`` cos/sin of the rotor
+    angles at the segment start.  A sliding body watches ``g = mode v`` (velocity zero); a
+    stuck body watches ``eps n -/+ f`` (the friction limit of eq. 7 reached).  With both bodies
+    stuck the margins are periodic, so none reached within ``t_periodic`` (a rotor period)
+    means none.  With ``refined`` (VibroBot-v1 and the dynamics API) the binding sliding body
+    also takes :func:`refined_step`: its longer safe step, and its zero once the Taylor model
+    pins it, if the other body is provably zero-free beyond it; without ``refined`` the
+    search is the first build's, bit for bit (VibroBot-v0).  Everything in the loop is a
+    scalar or a tuple (no array, so no reference counting and no stores), and the per-body
+    watch stays inline (as a separate compiled function it cost ~40 % of the speed).
     """
     m = (m0, m1)
     departing = (dep0, dep1)
     c_phi = (cphi0, cphi1)
     s_phi = (sphi0, sphi1)
     both_stuck = m0 == 0.0 and m1 == 0.0
-    wt = (w[0], w[1], w[2])
-    cbs = (body_coefficients(coef, 0), body_coefficients(coef, 1))
-    acc_bound = (bnd[0, 0], bnd[1, 0])
-    jerk_bound = (bnd[0, 1], bnd[1, 1])
-    snap_bound = (bnd[0, 2], bnd[1, 2])
-    crackle_bound = (bnd[0, 3], bnd[1, 3])
+    acc_bound = (bounds[0][0], bounds[1][0])
+    jerk_bound = (bounds[0][1], bounds[1][1])
+    snap_bound = (bounds[0][2], bounds[1][2])
+    crackle_bound = (bounds[0][3], bounds[1][3])
     tau = 0.0
     it = 0
     max_iter = MAX_ITER + int(100.0 * remaining)
@@ -349,24 +348,25 @@ def next_event(
 
 
 @nb.njit(cache=True)
-def deflection_clear(coef, t_end, d_min, d_max, exact):
+def deflection_clear(cbs, t_end, d_min, d_max, exact):
     """True if the deflection ``d = x2 - x1`` of the segment provably stays inside
     ``(d_min, d_max)`` on ``[0, t_end]``: its constant part plus or minus a bound on the rest
     (harmonic amplitudes, ``|C| + |S|`` or with ``exact`` the sharper ``hypot(C, S)``; the
     bodies' quadratic parts are equal when both slide and absent otherwise) clears both limits
     with a margin for rounding."""
-    reach = abs(coef[1, 1] - coef[0, 1]) * t_end + abs(coef[1, 2] - coef[0, 2]) * t_end * t_end
+    c0, c1 = cbs
+    reach = abs(c1[1] - c0[1]) * t_end + abs(c1[2] - c0[2]) * t_end * t_end
     for k in range(3):
-        dc = coef[1, 3 + k] - coef[0, 3 + k]
-        ds = coef[1, 6 + k] - coef[0, 6 + k]
+        dc = c1[3 + k] - c0[3 + k]
+        ds = c1[6 + k] - c0[6 + k]
         reach += math.hypot(dc, ds) if exact else abs(dc) + abs(ds)
-    d0 = coef[1, 0] - coef[0, 0]
-    margin = 1e-9 + 1e-14 * (abs(coef[0, 0]) + abs(coef[1, 0]))
+    d0 = c1[0] - c0[0]
+    margin = 1e-9 + 1e-14 * (abs(c0[0]) + abs(c1[0]))
     return d0 - reach - margin > d_min and d0 + reach + margin < d_max
 
 
 @nb.njit(cache=True)
-def envelope_crossing(coef, w, same, t_end, d_min, d_max):
+def envelope_crossing(cbs, wt, same, t_end, d_min, d_max):
     """First ``tau`` in ``[0, t_end]`` at which the deflection ``d = x2 - x1`` reaches ``d_min``
     or ``d_max``: ``(tau, ENVELOPE_COLLISION | ENVELOPE_OVER_STRETCH)``, or ``(-1, ENVELOPE_NONE)``
     if it stays inside, or ``(-2, ENVELOPE_NONE)`` if the search degenerates.
@@ -376,14 +376,12 @@ def envelope_crossing(coef, w, same, t_end, d_min, d_max):
     safe steps that cannot pass a zero, and :func:`crossing` finishes with a Newton step.  A
     segment that :func:`deflection_clear` proves inside is skipped (the common case).
     """
-    if deflection_clear(coef, t_end, d_min, d_max, False):
+    if deflection_clear(cbs, t_end, d_min, d_max, False):
         return -1.0, ENVELOPE_NONE
-    if deflection_clear(coef, t_end, d_min, d_max, True):
+    if deflection_clear(cbs, t_end, d_min, d_max, True):
         return -1.0, ENVELOPE_NONE
-    d_bound = deflection_bound(coef, w)
-    wt = (w[0], w[1], w[2])
-    ca = body_coefficients(coef, 0)
-    cb = body_coefficients(coef, 1)
+    d_bound = deflection_bound(cbs, wt)
+    ca, cb = cbs
     tau = 0.0
     max_iter = MAX_ITER + int(100.0 * t_end)
     for _ in range(max_iter):

@@ -42,7 +42,6 @@ from vibrobot_env.dynamics.layout import (
 )
 from vibrobot_env.dynamics.segments import (
     amplitude,
-    body_coefficients,
     build_segment,
     contact_force,
     position_velocity,
@@ -109,9 +108,6 @@ def integrate(
     ``refined`` selects the event search (:func:`next_event`): False is the first build's,
     bit for bit (VibroBot-v0 keeps it).
     """
-    coef = np.zeros((2, 11))
-    w = np.zeros(3)
-    bnd = np.zeros((2, 4))
     x_start = 0.5 * (state[X1] + state[X2])
     stuck = np.zeros(2)
     n_sw = 0
@@ -140,8 +136,8 @@ def integrate(
         t_periodic = 2.0 * math.pi / min(nu1, nu2)
         t_seg = 0.0  # time of the current segment start within the piece
         while True:
-            build_segment(state, nu1, nu2, eps, alpha, beta, coef, w)
-            segment_bounds(coef, w, bnd)
+            cbs, wt = build_segment(state, nu1, nu2, eps, alpha, beta)
+            bounds = segment_bounds(cbs, wt)
             m = (state[MODE1], state[MODE2])
             # rotor angles enter the search only through a stuck body's friction margins
             cphi0 = sphi0 = cphi1 = sphi1 = 0.0
@@ -152,9 +148,9 @@ def integrate(
                 cphi1 = math.cos(state[PHI2])
                 sphi1 = math.sin(state[PHI2])
             status, tau, t_event, ev0, ev1 = next_event(
-                coef,
-                w,
-                bnd,
+                cbs,
+                wt,
+                bounds,
                 same,
                 m[0],
                 m[1],
@@ -177,15 +173,13 @@ def integrate(
             hit = ENVELOPE_NONE
             if envelope and not (m[0] == 0.0 and m[1] == 0.0):
                 # the deflection's crossing of the envelope within this segment, if any
-                t_hit, hit = envelope_crossing(coef, w, same, seg_end, d_min, d_max)
+                t_hit, hit = envelope_crossing(cbs, wt, same, seg_end, d_min, d_max)
                 if t_hit == -2.0:
                     return (STATUS_DEGENERATE, 0.0, 0.0, 0.0, n_sw, hit, 0.0, i_sample, piece, events)
                 if hit != ENVELOPE_NONE:
                     seg_end = t_hit
                     t_event = t_hit
             # samples inside this segment
-            cbs = (body_coefficients(coef, 0), body_coefficients(coef, 1))
-            wt = (w[0], w[1], w[2])
             t_abs0 = t_piece + t_seg
             final = t_event < 0.0 and piece == last_piece  # takes every remaining sample
             while i_sample < n_samples and (final or t_samples[i_sample] <= t_abs0 + seg_end):

@@ -2,8 +2,8 @@
 
 Each coordinate of a segment is stored as
 ``p0 + p1 tau + p2 tau^2 + sum_k C_k cos(w_k tau) + S_k sin(w_k tau)`` with
-``w = (nu1, nu2, natural frequency)`` and ``tau`` the time since the segment start:
-``coef[b] = [p0, p1, p2, C0, C1, C2, S0, S1, S2, x(0), v(0)]`` for body ``b``.
+``w = (nu1, nu2, natural frequency)`` and ``tau`` the time since the segment start; body
+``b`` has the coefficients ``cbs[b] = (p0, p1, p2, C0, C1, C2, S0, S1, S2, x(0), v(0))``.
 
 * both sliding: the centre ``X = (x1+x2)/2`` is a quadratic plus harmonics at ``nu1, nu2``,
   the half-deflection ``y = (x2-x1)/2`` obeys ``y'' + 2 y = (F2 - F1)/2`` (frequency sqrt 2);
@@ -38,21 +38,20 @@ def forcing(eps, alpha, beta, nu, phi, s):
 
 
 @nb.njit(cache=True)
-def build_segment(state, nu1, nu2, eps, alpha, beta, coef, w):
-    """Fill ``coef`` (2 bodies x [p0, p1, p2, C0, C1, C2, S0, S1, S2, x(0), v(0)]) and ``w``."""
+def build_segment(state, nu1, nu2, eps, alpha, beta):
+    """The closed form of the segment starting at ``state``: ``(cbs, w)``, ``cbs`` the two
+    bodies' coefficients ``(p0, p1, p2, C0, C1, C2, S0, S1, S2, x(0), v(0))`` and ``w`` the
+    three frequencies (tuples: values, not arrays, so that no reference counting enters the
+    integrator's loop)."""
     x1 = state[X1]
     x2 = state[X2]
     v1 = state[V1]
     v2 = state[V2]
     m1 = state[MODE1]
     m2 = state[MODE2]
-    for b in range(2):
-        for k in range(11):
-            coef[b, k] = 0.0  # element by element: a slice view would be reference counted
-    w[0] = nu1
-    w[1] = nu2
+    v1_0 = v1 if m1 != 0.0 else 0.0
+    v2_0 = v2 if m2 != 0.0 else 0.0
     if m1 != 0.0 and m2 != 0.0:
-        w[2] = SQRT2
         c1, p1, q1 = forcing(eps, alpha, beta, nu1, state[PHI1], m1)
         c2, p2, q2 = forcing(eps, alpha, beta, nu2, state[PHI2], m2)
         # centre X = (x1 + x2)/2:  X'' = (F1 + F2)/2
@@ -78,42 +77,32 @@ def build_segment(state, nu1, nu2, eps, alpha, beta, coef, w):
         cy2 = y0 - yc - cy0 - cy1
         sy2 = (vy0 - sy0 * nu1 - sy1 * nu2) / SQRT2
         # x1 = X - y, x2 = X + y
-        for b in range(2):
-            sg = -1.0 if b == 0 else 1.0
-            coef[b, 0] = px0 + sg * yc
-            coef[b, 1] = px1
-            coef[b, 2] = px2
-            coef[b, 3] = cx0 + sg * cy0
-            coef[b, 4] = cx1 + sg * cy1
-            coef[b, 5] = sg * cy2
-            coef[b, 6] = sx0 + sg * sy0
-            coef[b, 7] = sx1 + sg * sy1
-            coef[b, 8] = sg * sy2
-    elif m1 == 0.0 and m2 == 0.0:
-        w[2] = 1.0
-        coef[0, 0] = x1
-        coef[1, 0] = x2
+        body1 = (px0 - yc, px1, px2, cx0 - cy0, cx1 - cy1, -cy2, sx0 - sy0, sx1 - sy1, -sy2, x1, v1_0)
+        body2 = (px0 + yc, px1, px2, cx0 + cy0, cx1 + cy1, cy2, sx0 + sy0, sx1 + sy1, sy2, x2, v2_0)
+        return (body1, body2), (nu1, nu2, SQRT2)
+    if m1 == 0.0 and m2 == 0.0:
+        body1 = (x1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, x1, 0.0)
+        body2 = (x2, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, x2, 0.0)
+        return (body1, body2), (nu1, nu2, 1.0)
+    # one body stuck at x_s, the other obeys x'' + x = x_s + F_b
+    if m1 == 0.0:
+        xs, xb, vb, nu, phi, mb = x1, x2, v2, nu2, state[PHI2], m2
     else:
-        # one body stuck at x_s, the other (index b) obeys x'' + x = x_s + F_b
-        w[2] = 1.0
-        if m1 == 0.0:
-            b, s_idx, xs, xb, vb, nu, phi, mb = 1, 0, x1, x2, v2, nu2, state[PHI2], m2
-        else:
-            b, s_idx, xs, xb, vb, nu, phi, mb = 0, 1, x2, x1, v1, nu1, state[PHI1], m1
-        cb, pb, qb = forcing(eps, alpha, beta, nu, phi, mb)
-        dn = 1.0 - nu * nu
-        cpart = xs + cb
-        cf = pb / dn
-        sf = qb / dn
-        coef[s_idx, 0] = xs
-        coef[b, 0] = cpart
-        coef[b, 3 + b] = cf
-        coef[b, 6 + b] = sf
-        coef[b, 5] = xb - cpart - cf
-        coef[b, 8] = vb - sf * nu
-    for b in range(2):
-        coef[b, 9] = state[X1 + b]
-        coef[b, 10] = state[V1 + b] if state[MODE1 + b] != 0.0 else 0.0
+        xs, xb, vb, nu, phi, mb = x2, x1, v1, nu1, state[PHI1], m1
+    cb, pb, qb = forcing(eps, alpha, beta, nu, phi, mb)
+    dn = 1.0 - nu * nu
+    cpart = xs + cb
+    cf = pb / dn
+    sf = qb / dn
+    c_nat = xb - cpart - cf
+    s_nat = vb - sf * nu
+    if m1 == 0.0:
+        body1 = (xs, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, x1, 0.0)
+        body2 = (cpart, 0.0, 0.0, 0.0, cf, c_nat, 0.0, sf, s_nat, x2, v2_0)
+    else:
+        body1 = (cpart, 0.0, 0.0, cf, 0.0, c_nat, sf, 0.0, s_nat, x1, v1_0)
+        body2 = (xs, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, x2, 0.0)
+    return (body1, body2), (nu1, nu2, 1.0)
 
 
 @nb.njit(cache=True)
@@ -123,10 +112,10 @@ def harmonic_amplitude(c, s):
 
 
 @nb.njit(cache=True)
-def body_bounds(coef, w, b, amp0, amp1, amp2):
-    """Bounds of ``|a|`` and of its first three derivatives for body b, from its harmonic
-    amplitudes (``a`` the acceleration)."""
-    acc = 2.0 * abs(coef[b, 2])
+def body_bounds(cb, w, amp0, amp1, amp2):
+    """Bounds of ``|a|`` and of its first three derivatives for a body with coefficients
+    ``cb``, from its harmonic amplitudes (``a`` the acceleration)."""
+    acc = 2.0 * abs(cb[2])
     jerk = 0.0
     snap = 0.0
     crackle = 0.0
@@ -140,34 +129,35 @@ def body_bounds(coef, w, b, amp0, amp1, amp2):
 
 
 @nb.njit(cache=True)
-def segment_bounds(coef, w, bnd):
-    """Rigorous bounds per body: ``bnd[b, n]`` bounds the n-th derivative of the acceleration
-    (n = 0 ... 3); a sliding body's watch ``mode v`` has the derivatives of ``v``, so
-    ``bnd[b, n]`` bounds its derivative n + 1.
+def segment_bounds(cbs, w):
+    """Rigorous bounds per body: ``bounds[b][n]`` bounds the n-th derivative of the
+    acceleration (n = 0 ... 3); a sliding body's watch ``mode v`` has the derivatives of ``v``,
+    so ``bounds[b][n]`` bounds its derivative n + 1.
 
     The harmonic amplitudes ``hypot(C_k, S_k)`` are computed once per distinct pair (a stuck
     body has none, and the spring mode's pair of body 2 mirrors body 1's when both slide).
     """
-    a0 = harmonic_amplitude(coef[0, 3], coef[0, 6])
-    a1 = harmonic_amplitude(coef[0, 4], coef[0, 7])
-    a2 = harmonic_amplitude(coef[0, 5], coef[0, 8])
-    bnd[0, 0], bnd[0, 1], bnd[0, 2], bnd[0, 3] = body_bounds(coef, w, 0, a0, a1, a2)
-    b0 = harmonic_amplitude(coef[1, 3], coef[1, 6])
-    b1 = harmonic_amplitude(coef[1, 4], coef[1, 7])
-    if coef[1, 5] == -coef[0, 5] and coef[1, 8] == -coef[0, 8]:
+    c0, c1 = cbs
+    a0 = harmonic_amplitude(c0[3], c0[6])
+    a1 = harmonic_amplitude(c0[4], c0[7])
+    a2 = harmonic_amplitude(c0[5], c0[8])
+    b0 = harmonic_amplitude(c1[3], c1[6])
+    b1 = harmonic_amplitude(c1[4], c1[7])
+    if c1[5] == -c0[5] and c1[8] == -c0[8]:
         b2 = a2
     else:
-        b2 = harmonic_amplitude(coef[1, 5], coef[1, 8])
-    bnd[1, 0], bnd[1, 1], bnd[1, 2], bnd[1, 3] = body_bounds(coef, w, 1, b0, b1, b2)
+        b2 = harmonic_amplitude(c1[5], c1[8])
+    return body_bounds(c0, w, a0, a1, a2), body_bounds(c1, w, b0, b1, b2)
 
 
 @nb.njit(cache=True)
-def deflection_bound(coef, w):
+def deflection_bound(cbs, w):
     """Rigorous bound ``>= |d''|`` of the spring deflection ``d = x2 - x1`` over the segment
     (its closed form is the difference of the bodies'; the X parts cancel)."""
-    bound = 2.0 * abs(coef[1, 2] - coef[0, 2])
+    c0, c1 = cbs
+    bound = 2.0 * abs(c1[2] - c0[2])
     for k in range(3):
-        bound += w[k] * w[k] * math.hypot(coef[1, 3 + k] - coef[0, 3 + k], coef[1, 6 + k] - coef[0, 6 + k])
+        bound += w[k] * w[k] * math.hypot(c1[3 + k] - c0[3 + k], c1[6 + k] - c0[6 + k])
     return bound
 
 
@@ -200,30 +190,10 @@ def add_harmonic(c, s, wk, ck, sk, x, v, a, j):
 
 
 @nb.njit(cache=True)
-def body_coefficients(coef, b):
-    """Body b's closed form ``(p0, p1, p2, C0, C1, C2, S0, S1, S2, x(0), v(0))`` as a tuple (for
-    the loops of the event search and the integrator: values, not an array, so that no
-    reference counting enters them)."""
-    return (
-        coef[b, 0],
-        coef[b, 1],
-        coef[b, 2],
-        coef[b, 3],
-        coef[b, 4],
-        coef[b, 5],
-        coef[b, 6],
-        coef[b, 7],
-        coef[b, 8],
-        coef[b, 9],
-        coef[b, 10],
-    )
-
-
-@nb.njit(cache=True)
 def eval_body(cb, tau, w, trig):
     """Position, velocity, acceleration and jerk of a body at ``tau`` (for the event search);
-    ``cb`` its :func:`body_coefficients`, ``w`` the three frequencies and ``trig`` the values of
-    :func:`trig_values` (tuples)."""
+    ``cb`` its coefficients (:func:`build_segment`), ``w`` the three frequencies and ``trig`` the
+    values of :func:`trig_values` (tuples)."""
     x = cb[0] + tau * (cb[1] + tau * cb[2])
     v = cb[1] + 2.0 * tau * cb[2]
     a = 2.0 * cb[2]
@@ -251,8 +221,8 @@ def snap_of(cb, w, trig):
 @nb.njit(cache=True)
 def position_velocity(cb, w, tau, trig, mode):
     """Position and velocity of a body for output (samples, segment ends): ``cb`` its
-    :func:`body_coefficients`, ``w`` the three frequencies and ``trig`` the values of
-    :func:`trig_values` at ``tau`` (tuples).
+    coefficients (:func:`build_segment`), ``w`` the three frequencies and ``trig`` the values
+    of :func:`trig_values` at ``tau`` (tuples).
 
     Evaluated as increments from the segment's initial values ``x(0), v(0)`` with
     ``cos - 1 = -sin^2 / (1 + cos)`` (no cancellation), so they are exact at ``tau = 0`` and

@@ -1,0 +1,102 @@
+"""The single env's fast paths give what the plain ones gave: targets drawn as the episode
+goes, the compiled reset, and the step result built from one conversion of the output row.
+
+Plausible bugs these catch: a chunked draw that restarts or skips the target stream, a target
+row read beyond what was drawn, a reset state that differs from ``make_state``'s Coulomb
+decision, a reset observation with a wrong normaliser, a step result whose reward, episode
+end or info comes from the wrong slot.
+"""
+
+from __future__ import annotations
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from vibrobot_env import ENV_ID
+from vibrobot_env.dynamics import amplitude_of, make_state
+from vibrobot_env.envs import layout
+from vibrobot_env.envs.engine import TARGET_CHUNK
+from vibrobot_env.envs.targets import TargetStream
+
+HOLD = np.array([-0.2, -1.0], dtype=np.float32)  # stays inside the envelope for 500+ steps
+
+
+def test_open_horizon_targets_are_the_streams_whole_draw():
+    steps = 3 * TARGET_CHUNK + 17
+    env = gym.make(ENV_ID, max_episode_steps=steps + 5)
+    _, info = env.reset(seed=4)
+    seen = [info["target"]]
+    shown = []
+    for _ in range(steps):
+        obs, _, terminated, truncated, info = env.step(HOLD)
+        assert not (terminated or truncated)
+        seen.append(info["target"])
+        shown.append(float(obs[layout.OBS_TARGET_VELOCITY]))
+    engine = env.unwrapped.engine
+    # the same stream, drawn in one call (its generator is seeded as reset seeds it)
+    rng = np.random.default_rng(4)
+    whole = TargetStream(
+        np.random.default_rng(rng.integers(2**63)), engine.config["target"], engine.target_range
+    )
+    expected = whole.take(steps + 1)
+    np.testing.assert_array_equal(seen[1:], expected[:steps])  # scored against
+    v_top = engine.scales.velocity
+    np.testing.assert_allclose(shown, (expected[1 : steps + 1] / v_top).astype(np.float32), rtol=0, atol=0)
+    assert np.isfinite(engine.targets[0, : steps + 1]).all()
+
+
+def test_targets_not_drawn_yet_are_nan_and_never_read():
+    env = gym.make(ENV_ID)
+    env.reset(seed=1)
+    row = env.unwrapped.engine.targets[0]
+    assert np.isfinite(row[:TARGET_CHUNK]).all() and np.isnan(row[TARGET_CHUNK:]).all()
+    for _ in range(TARGET_CHUNK + 3):
+        _, reward, terminated, _, info = env.step(HOLD)
+        assert math.isfinite(reward) and math.isfinite(info["target"]) and not terminated
+    assert np.isfinite(row[: 2 * TARGET_CHUNK]).all()
+
+
+@pytest.mark.parametrize("config", [{}, {"domain_randomization": {"eps": [0.045, 0.06], "beta": [4.0, 4.8]}}])
+def test_reset_is_make_states_rest_and_its_observation(config):
+    env = gym.make(ENV_ID, config=config)
+    for seed in range(4):
+        obs, info = env.reset(seed=seed)
+        engine = env.unwrapped.engine
+        prm = engine.episode_params[0]
+        nu = prm.rotor_speed(+1)
+        np.testing.assert_array_equal(engine.states[0], make_state(prm, rotor_speeds=(nu, nu)))
+        amp = amplitude_of(engine.states[0], nu)
+        assert info["amplitude"] == amp and info["X"] == 0.0 and info["time"] == 0.0
+        assert obs[layout.OBS_SPRING_AMPLITUDE] == np.float32(amp / engine.scales.amplitude)
+        assert obs[layout.OBS_TARGET_VELOCITY] == np.float32(info["target"] / engine.scales.velocity)
+        assert obs[layout.OBS_MEAN_VELOCITY] == 0.0 and obs[layout.OBS_DETUNING_SIGN] == 1.0
+        np.testing.assert_array_equal(engine.copy_params[0, layout.P_EPS], prm.eps)
+
+
+def test_reset_with_a_state_keeps_it():
+    env = gym.make(ENV_ID)
+    state = [0.1, -0.2, 0.0, 0.3, 0.0, 1.0]
+    obs, info = env.reset(seed=0, options={"state": state})
+    st_ = env.unwrapped.engine.states[0]
+    np.testing.assert_array_equal(st_[:6], state)
+    assert info["X"] == pytest.approx(-0.05) and info["deflection"] == pytest.approx(-0.3)
+
+
+def test_step_result_is_episode_end_and_the_info_table():
+    rng = np.random.default_rng(0)
+    for horizon in (math.inf, 7):
+        for _ in range(20):
+            row = rng.normal(size=layout.N_OUTPUT)
+            row[layout.O_TERMINAL_EVENT] = rng.integers(0, 3)
+            row[layout.O_STEPS] = rng.integers(0, 10)
+            reward, terminated, truncated, info = layout.step_result(row, horizon)
+            want_term, want_trunc = layout.episode_end(
+                row[layout.O_TERMINAL_EVENT], row[layout.O_STEPS], horizon
+            )
+            assert reward == row[layout.O_REWARD] and type(reward) is float
+            assert (terminated, truncated) == (bool(want_term), bool(want_trunc))
+            assert type(terminated) is bool and type(truncated) is bool
+            assert info == layout.info_from_outputs(row)
