@@ -109,7 +109,8 @@ def integrate(
     bit for bit (VibroBot-v0 keeps it).
     """
     x_start = 0.5 * (state[X1] + state[X2])
-    stuck = np.zeros(2)
+    stuck1 = 0.0  # time each body spent stuck
+    stuck2 = 0.0
     n_sw = 0
     i_sample = 0
     n_samples = t_samples.shape[0]
@@ -199,8 +200,10 @@ def integrate(
                 xb, vb = position_velocity(cbs[b], wt, seg_end, trig, m[b])
                 state[X1 + b] = xb
                 state[V1 + b] = vb
-                if m[b] == 0.0:
-                    stuck[b] += seg_end
+            if m[0] == 0.0:
+                stuck1 += seg_end
+            if m[1] == 0.0:
+                stuck2 += seg_end
             state[PHI1] += nu1 * seg_end
             state[PHI2] += nu2 * seg_end
             t_seg += seg_end
@@ -213,8 +216,8 @@ def integrate(
                 return (
                     STATUS_OK,
                     dx,
-                    stuck[0],
-                    stuck[1],
+                    stuck1,
+                    stuck2,
                     n_sw,
                     hit,
                     t_piece + t_seg,
@@ -262,7 +265,7 @@ def integrate(
         state[PHI1] = np.fmod(state[PHI1], 2.0 * math.pi)
         state[PHI2] = np.fmod(state[PHI2], 2.0 * math.pi)
     dx = 0.5 * (state[X1] + state[X2]) - x_start
-    return (STATUS_OK, dx, stuck[0], stuck[1], n_sw, ENVELOPE_NONE, t_piece, i_sample, last_piece, events)
+    return (STATUS_OK, dx, stuck1, stuck2, n_sw, ENVELOPE_NONE, t_piece, i_sample, last_piece, events)
 
 
 @nb.njit(cache=True)

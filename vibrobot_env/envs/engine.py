@@ -49,6 +49,8 @@ RESET_OPTION_KEYS = ("state", "target_schedule", "params")
 #: Targets an open-horizon episode draws at a time (at reset, and when its next step needs
 #: more): an episode that ends early does not pay for targets it never reached.
 TARGET_CHUNK = 64
+#: Action dtypes the single env's step passes to the compiled step as they are.
+FAST_DTYPES = (np.dtype(np.float32), np.dtype(np.float64))
 #: What a failed step's status means (dynamics.STATUS_*).
 FAILURES = {
     STATUS_TOO_MANY_SWITCHES: "stick/slip switches accumulated beyond the step's budget (Zeno-like)",
@@ -407,11 +409,7 @@ class VibroBotEngine:
     def step_one(self, i: int, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """Step copy ``i`` (the single env's fast path); returns obs, reward, terminated,
         truncated and info.  ``action`` is validated as :func:`layout.check_action` says."""
-        if (
-            type(action) is not np.ndarray
-            or action.shape != (2,)
-            or action.dtype not in (np.float32, np.float64)
-        ):
+        if type(action) is not np.ndarray or action.shape != (2,) or action.dtype not in FAST_DTYPES:
             action = layout.check_action(action)
         if self._noisy:
             self._draw_noise(i)
