@@ -32,6 +32,7 @@ from vibrobot_env.dynamics.layout import (
     OUT_STUCK2,
     PHI1,
     PHI2,
+    STATE_SIZE,
     STATUS_DEGENERATE,
     STATUS_OK,
     STATUS_TOO_MANY_SWITCHES,
@@ -287,21 +288,20 @@ def advance_in_place(
     event at T = 0).  On failure ``state`` is left unchanged.  ``refined``: the event search
     (:func:`integrate`).
     """
-    empty_t = np.zeros(0)
-    empty_s = np.zeros((0, 6))
-    empty_e = np.zeros((0, 3))
-    work = state.copy()
+    # the start as values, to restore on failure (no copy, and no empty buffers allocated:
+    # zero-length views stand for the unused samples and switch log)
+    start = (state[0], state[1], state[2], state[3], state[4], state[5], state[6], state[7])
     status, dx, st1, st2, n_sw, hit, t_end, _, last, _ = integrate(
-        work,
+        state,
         speeds,
         durations,
         eps,
         alpha,
         beta,
-        empty_t,
-        empty_s,
+        durations[:0],
+        speeds[:0],
         max_switches,
-        empty_e,
+        speeds[:0],
         False,
         d_min,
         d_max,
@@ -318,8 +318,9 @@ def advance_in_place(
     out[OUT_ENVELOPE_EVENT] = hit
     out[OUT_EVENT_TIME] = t_end if hit != ENVELOPE_NONE else 0.0
     if status != STATUS_OK:
+        for k in range(STATE_SIZE):
+            state[k] = start[k]
         return
-    state[:] = work
     nu_last = 0.5 * (speeds[last, 0] + speeds[last, 1])
     out[OUT_MEAN_VELOCITY] = dx / total if total > 0.0 else 0.0
     out[OUT_AMPLITUDE] = amplitude(state, nu_last)
