@@ -42,7 +42,6 @@ from vibrobot_env.dynamics.segments import (
     contact_force,
     deflection_bound,
     eval_body,
-    snap_of,
     trig_values,
 )
 
@@ -58,9 +57,6 @@ CONSISTENT = 1e-12
 DEPART_GAP = 1e-12
 #: Smallest forward step when no event is accepted (only binds at degenerate grazing contact).
 MIN_STEP = 1e-14
-#: The refined search takes the root of its Taylor model once the model's error bound puts
-#: the zero within this distance of it [time units] (one unit in the last place at t = 1).
-ROOT_TOL = 2.0**-52
 #: Largest number of root-finding iterations in one segment before it is declared degenerate.
 MAX_ITER = 200_000
 
@@ -115,50 +111,6 @@ def departure_step(g1, g2, bound3):
 
 
 @nb.njit(cache=True)
-def refined_step(g, g1, g2, g3, bound4):
-    """The refined search's step for a watch ``g > 0`` that decreases (``g1 < 0``), from its
-    derivatives ``g1, g2, g3`` and ``bound4 >= |g''''|`` on the segment: ``(safe, root)``.
-
-    ``T`` is the cubic Taylor polynomial of ``g``; ``s`` approximates its root near
-    ``g / -g1`` (three fixed-point steps ``s = (g + T(s) - g - g1 s) / -g1``, no division
-    but one), and ``|g - T| <= R = bound4 s^4 / 24`` there.  Where an upper bound of ``g'``
-    (``T'`` plus the remainder) stays negative on ``[0, s + m]``, ``m = 2 R / |T'(s)|``, ``g``
-    is strictly decreasing there, so its first zero is the only one.  If ``|T(s)| / |T'(s)| +
-    m <= ROOT_TOL``, that zero is ``root = s`` (at the precision of ``g`` itself); otherwise
-    ``safe = s - m`` is a step that provably passes no zero (``g`` is decreasing and its lower
-    bound ``T - bound4 s^4/24`` is positive there).  ``(0, inf)`` when neither holds: the
-    caller keeps its second-order safe step.
-    """
-    if not (g > 0.0 and g1 < 0.0):
-        return 0.0, np.inf
-    inv = 1.0 / (-g1)
-    h2 = 0.5 * g2
-    h3 = g3 / 6.0
-    s0 = g * inv
-    s = s0
-    for _ in range(3):
-        s = s0 + s * s * (h2 + s * h3) * inv
-    if not s > 0.0:
-        return 0.0, np.inf
-    t1 = g1 + s * (g2 + 3.0 * s * h3)
-    if t1 >= 0.0:
-        return 0.0, np.inf
-    s2 = s * s
-    margin = (bound4 * s2 * s2 / 12.0) / (-t1)
-    u = s + margin
-    slope = g1 + u * (max(g2, 0.0) + u * (0.5 * max(g3, 0.0) + u * bound4 / 6.0))
-    if slope >= 0.0:
-        return 0.0, np.inf
-    if margin <= ROOT_TOL:
-        t = g + s * (g1 + s * (h2 + s * h3))
-        if abs(t) <= ROOT_TOL * (-t1):
-            return 0.0, s
-    sc = s - margin
-    lower = g + sc * (g1 + sc * (h2 + sc * (h3 - sc * bound4 / 24.0)))
-    return (sc if lower > 0.0 else 0.0), np.inf
-
-
-@nb.njit(cache=True)
 def resolve_start(state, nu1, nu2, eps, alpha, beta):
     """Make the modes consistent with the Coulomb law (7) at the start of a piece.
 
@@ -209,7 +161,6 @@ def next_event(
     eps,
     alpha,
     beta,
-    refined,
 ):
     """First switch of the segment within ``remaining``: ``(status, tau, t_event, ev0, ev1)``
     (documented numerical kernel: the event search of the module docstring).
@@ -223,12 +174,10 @@ def next_event(
     angles at the segment start.  A sliding body watches ``g = mode v`` (velocity zero); a
     stuck body watches ``eps n -/+ f`` (the friction limit of eq. 7 reached).  With both bodies
     stuck the margins are periodic, so none reached within ``t_periodic`` (a rotor period)
-    means none.  With ``refined`` (VibroBot-v1 and the dynamics API) the binding sliding body
-    also takes :func:`refined_step`: its longer safe step, and its zero once the Taylor model
-    pins it, if the other body is provably zero-free beyond it; without ``refined`` the
-    search is the first build's, bit for bit (VibroBot-v0).  Everything in the loop is a
-    scalar or a tuple (no array, so no reference counting and no stores), and the per-body
-    watch stays inline (as a separate compiled function it cost ~40 % of the speed).
+    means none.  Everything in the loop is a scalar or a tuple (no array, so no reference
+    counting and no stores: with arrays, the reference counts cost about 15 % of the env's
+    step), and the per-body watch stays inline (as a separate compiled function it cost
+    ~40 % of the speed).
     """
     m = (m0, m1)
     departing = (dep0, dep1)
@@ -238,7 +187,6 @@ def next_event(
     acc_bound = (bounds[0][0], bounds[1][0])
     jerk_bound = (bounds[0][1], bounds[1][1])
     snap_bound = (bounds[0][2], bounds[1][2])
-    crackle_bound = (bounds[0][3], bounds[1][3])
     tau = 0.0
     it = 0
     max_iter = MAX_ITER + int(100.0 * remaining)
@@ -250,11 +198,6 @@ def next_event(
         step = remaining - tau
         cand0 = np.inf
         cand1 = np.inf
-        safe0 = np.inf
-        safe1 = np.inf
-        ref0 = False
-        ref1 = False
-        g_0 = g1_0 = g2_0 = g_1 = g1_1 = g2_1 = 0.0
         for b in range(2):
             x, v, a, j = eval_body(cbs[b], tau, wt, trig)
             mb = m[b]
@@ -271,13 +214,6 @@ def next_event(
                     else:
                         cand1 = min(cand1, dlt)
                     sb = safe_step(g, g1, jerk_bound[b])
-                    if refined and dlt == np.inf and g1 < 0.0:
-                        if b == 0:
-                            ref0 = True
-                            g_0, g1_0, g2_0 = g, g1, mb * j
-                        else:
-                            ref1 = True
-                            g_1, g1_1, g2_1 = g, g1, mb * j
             else:
                 o = 1 - b
                 if b == 0:
@@ -310,29 +246,6 @@ def next_event(
                         cand1 = min(cand1, dlt)
                     sb = min(sb, safe_step(g, g1, gb))
             step = min(step, sb)
-            if b == 0:
-                safe0 = sb
-            else:
-                safe1 = sb
-        if (ref0 or ref1) and cand0 == np.inf and cand1 == np.inf:
-            # refine the binding body's step; its zero, once pinned, counts if the other
-            # body is provably zero-free that far (and beyond: no simultaneous switch)
-            b = 0 if ref0 and (safe0 <= safe1 or not ref1) else 1
-            if b == 0:
-                safe, root = refined_step(g_0, g1_0, g2_0, m[0] * snap_of(cbs[0], wt, trig), crackle_bound[0])
-                other = safe1
-            else:
-                safe, root = refined_step(g_1, g1_1, g2_1, m[1] * snap_of(cbs[1], wt, trig), crackle_bound[1])
-                other = safe0
-            if departing[b] and tau + root < DEPART_GAP:
-                root = np.inf
-            if root + SIMULTANEOUS < other:
-                if b == 0:
-                    cand0 = root
-                else:
-                    cand1 = root
-            elif safe > step:
-                step = min(safe, other, remaining - tau)
         d_best = min(cand0, cand1)
         if d_best < np.inf:
             t_event = tau + d_best

@@ -81,7 +81,6 @@ def integrate(
     log_switches,
     d_min,
     d_max,
-    refined=True,
 ):
     """Advance ``state`` in place through consecutive constant-speed pieces (documented kernel).
 
@@ -106,8 +105,6 @@ def integrate(
     inside the segment, move the state to its end, apply the switch(es) by the Coulomb law (7).
     The sample, segment-end and switch steps stay inline on purpose: as separate compiled
     functions they cost about 14 % of the speed even with ``inline="always"`` (measured).
-    ``refined`` selects the event search (:func:`next_event`): False is the first build's,
-    bit for bit (VibroBot-v0 keeps it).
     """
     x_start = 0.5 * (state[X1] + state[X2])
     stuck1 = 0.0  # time each body spent stuck
@@ -167,7 +164,6 @@ def integrate(
                 eps,
                 alpha,
                 beta,
-                refined,
             )
             if status != STATUS_OK:
                 return (status, 0.0, 0.0, 0.0, n_sw, ENVELOPE_NONE, 0.0, i_sample, piece, events)
@@ -270,9 +266,7 @@ def integrate(
 
 
 @nb.njit(cache=True)
-def advance_in_place(
-    state, speeds, durations, eps, alpha, beta, max_switches, d_min, d_max, out, refined=True
-):
+def advance_in_place(state, speeds, durations, eps, alpha, beta, max_switches, d_min, d_max, out):
     """Advance one state through K constant-speed pieces, in place (the env's compiled entry).
 
     ``speeds`` (K, 2) are the rotor speeds ``(nu1, nu2)`` of each piece, ``durations`` (K,)
@@ -285,8 +279,7 @@ def advance_in_place(
     ``out[OUT_ENVELOPE_EVENT]`` (``ENVELOPE_*``) and ``out[OUT_EVENT_TIME]``.  If the envelope
     is hit, the state is the state at contact, T is the time of the event
     (``out[OUT_EVENT_TIME]``) and every output refers to ``[0, T]`` (mean velocity 0 for an
-    event at T = 0).  On failure ``state`` is left unchanged.  ``refined``: the event search
-    (:func:`integrate`).
+    event at T = 0).  On failure ``state`` is left unchanged.
     """
     # the start as values, to restore on failure (no copy, and no empty buffers allocated:
     # zero-length views stand for the unused samples and switch log)
@@ -305,7 +298,6 @@ def advance_in_place(
         False,
         d_min,
         d_max,
-        refined,
     )
     total = 0.0
     if hit == ENVELOPE_NONE:

@@ -113,26 +113,22 @@ def harmonic_amplitude(c, s):
 
 @nb.njit(cache=True)
 def body_bounds(cb, w, amp0, amp1, amp2):
-    """Bounds of ``|a|`` and of its first three derivatives for a body with coefficients
-    ``cb``, from its harmonic amplitudes (``a`` the acceleration)."""
+    """``(|a|, |a'|, |a''|)`` bounds of a body with coefficients ``cb``, from its harmonic
+    amplitudes (``a`` the acceleration)."""
     acc = 2.0 * abs(cb[2])
     jerk = 0.0
     snap = 0.0
-    crackle = 0.0
     for k, amp in ((0, amp0), (1, amp1), (2, amp2)):
         wk2 = w[k] * w[k]
         acc += wk2 * amp
         jerk += wk2 * w[k] * amp
         snap += wk2 * wk2 * amp
-        crackle += wk2 * wk2 * w[k] * amp
-    return acc, jerk, snap, crackle
+    return acc, jerk, snap
 
 
 @nb.njit(cache=True)
 def segment_bounds(cbs, w):
-    """Rigorous bounds per body: ``bounds[b][n]`` bounds the n-th derivative of the
-    acceleration (n = 0 ... 3); a sliding body's watch ``mode v`` has the derivatives of ``v``,
-    so ``bounds[b][n]`` bounds its derivative n + 1.
+    """Rigorous bounds per body: ``bounds[b] = (|a|, |a'|, |a''|)`` bounds over the segment.
 
     The harmonic amplitudes ``hypot(C_k, S_k)`` are computed once per distinct pair (a stuck
     body has none, and the spring mode's pair of body 2 mirrors body 1's when both slide).
@@ -201,21 +197,6 @@ def eval_body(cb, tau, w, trig):
     x, v, a, j = add_harmonic(cb[3], cb[6], w[0], trig[0], trig[1], x, v, a, j)
     x, v, a, j = add_harmonic(cb[4], cb[7], w[1], trig[2], trig[3], x, v, a, j)
     return add_harmonic(cb[5], cb[8], w[2], trig[4], trig[5], x, v, a, j)
-
-
-@nb.njit(cache=True)
-def snap_of(cb, w, trig):
-    """Fourth derivative of a body's position at the point of ``trig`` (the derivative of the
-    jerk of :func:`eval_body`; arguments as there), for the refined event search."""
-    snap = 0.0
-    for k in range(3):
-        c = cb[3 + k]
-        s = cb[6 + k]
-        if c == 0.0 and s == 0.0:
-            continue
-        wk2 = w[k] * w[k]
-        snap += wk2 * wk2 * (c * trig[2 * k] + s * trig[2 * k + 1])
-    return snap
 
 
 @nb.njit(cache=True)

@@ -249,8 +249,6 @@ class VibroBotEngine:
             # the kernel's error-integral update is off while the limit slot is 0
             "error_integral_gain": self.error_integral["gain"] if self.error_integral else 0.0,
             "error_integral_limit": self.error_integral["limit"] if self.error_integral else 0.0,
-            # v0 keeps the first build's event search, so its trajectories stay bit for bit
-            "refined_event_search": 1.0 if self.version >= 1 else 0.0,
         }
         return np.array([values[name] for name in layout.PARAM_SLOTS], dtype=np.float64)
 

@@ -86,7 +86,6 @@ from vibrobot_env.envs.layout import (
     P_ERROR_INTEGRAL_LIMIT,
     P_PERIODS_PER_STEP,
     P_PHASE_SLEW,
-    P_REFINED_EVENT_SEARCH,
     P_STANDING_STILL_BASELINE,
     P_TERMINAL_PENALTY,
     P_VELOCITY_SCALE,
@@ -286,7 +285,6 @@ def step_copy(record, action, targets, obs):
         params[P_DEFLECTION_MIN],
         params[P_DEFLECTION_MAX],
         out,
-        params[P_REFINED_EVENT_SEARCH] != 0.0,
     )
     status = int(out[OUT_STATUS])
     outputs[O_STATUS] = status

@@ -54,7 +54,6 @@ PARAM_SLOTS = (
     "terminal_penalty",  # lost on the step that ends the episode at the envelope (v1)
     "error_integral_gain",  # gain of the error-integral observation (0: the option is off)
     "error_integral_limit",  # its anti-windup clip: |error_integral| <= limit
-    "refined_event_search",  # 1: the exact core's refined event search (v1); 0: the first build's (v0)
 )
 (
     P_EPS,
@@ -72,7 +71,6 @@ PARAM_SLOTS = (
     P_TERMINAL_PENALTY,
     P_ERROR_INTEGRAL_GAIN,
     P_ERROR_INTEGRAL_LIMIT,
-    P_REFINED_EVENT_SEARCH,
 ) = range(len(PARAM_SLOTS))
 N_PARAM = len(PARAM_SLOTS)
 
