@@ -182,19 +182,23 @@ def write_obs(obs, v_meas, target_n, amp_n, phase, sign, v_prev_n, stuck):
 
 
 @nb.njit(cache=True)
-def update_error_integral(params, memory, obs):
+def update_error_integral(record, obs):
     """The error-integral observation (config ``observation.error_integral``; off when its
     limit slot is 0): ``I = clip(I + gain * obs[tracking_error], -limit, limit)``, from the
     observed (noisy, normalised, float32) tracking error just written; kept in the memory
-    slot and shown as component ``error_integral`` of an observation that has it."""
-    limit = params[P_ERROR_INTEGRAL_LIMIT]
+    slot and shown as component ``error_integral`` of an observation that has it.  ``record``:
+    the copy's record (its parameter and memory fields)."""
+    limit = record[R_PARAMS + P_ERROR_INTEGRAL_LIMIT]
     if limit > 0.0:
-        integral = memory[M_ERROR_INTEGRAL] + params[P_ERROR_INTEGRAL_GAIN] * obs[OBS_TRACKING_ERROR]
+        integral = (
+            record[R_MEMORY + M_ERROR_INTEGRAL]
+            + record[R_PARAMS + P_ERROR_INTEGRAL_GAIN] * obs[OBS_TRACKING_ERROR]
+        )
         if integral > limit:
             integral = limit
         elif integral < -limit:
             integral = -limit
-        memory[M_ERROR_INTEGRAL] = integral
+        record[R_MEMORY + M_ERROR_INTEGRAL] = integral
         if obs.shape[0] > OBS_ERROR_INTEGRAL:
             obs[OBS_ERROR_INTEGRAL] = integral
 
@@ -221,20 +225,22 @@ def plan_pieces(record, state, phase_target, nu, alpha, slew, duration):
 
 
 @nb.njit(cache=True)
-def interval_reward(params, memory, v, target, event, phase_target, sign):
+def interval_reward(record, v, target, event, phase_target, sign):
     """The reward of an interval (the env docstring): ``-|v - target| / v_top``, plus in v1
     the standing-still baseline ``|target| / v_top`` -- forfeited, and the terminal penalty
-    lost, when the interval ended at the envelope -- minus the control-change term."""
-    v_scale = params[P_VELOCITY_SCALE]
+    lost, when the interval ended at the envelope -- minus the control-change term.  ``record``:
+    the copy's record (its parameter and memory fields)."""
+    v_scale = record[R_PARAMS + P_VELOCITY_SCALE]
     reward = -abs(v - target) / v_scale
     if event != TERMINAL_NONE:
-        reward -= params[P_TERMINAL_PENALTY]
-    elif params[P_STANDING_STILL_BASELINE] > 0.0:
+        reward -= record[R_PARAMS + P_TERMINAL_PENALTY]
+    elif record[R_PARAMS + P_STANDING_STILL_BASELINE] > 0.0:
         reward += abs(target) / v_scale
-    weight = params[P_CONTROL_CHANGE_WEIGHT]
+    weight = record[R_PARAMS + P_CONTROL_CHANGE_WEIGHT]
     if weight > 0.0:
         reward -= weight * (
-            abs(phase_target - memory[M_PHASE_COMMAND]) / math.pi + 0.5 * abs(sign - memory[M_DETUNING_SIGN])
+            abs(phase_target - record[R_MEMORY + M_PHASE_COMMAND]) / math.pi
+            + 0.5 * abs(sign - record[R_MEMORY + M_DETUNING_SIGN])
         )
     return reward
 
@@ -252,26 +258,24 @@ def step_copy(record, action, targets, obs):
     envelope (v1) the integration stops at the contact instant: the interval ends there, its
     measurements cover the time up to it and the state is the state at contact.
     """
-    state = record[R_STATE:R_PARAMS]
-    params = record[R_PARAMS:R_MEMORY]
-    memory = record[R_MEMORY:R_NOISE]
-    noise = record[R_NOISE:R_OUTPUTS]
-    outputs = record[R_OUTPUTS:R_SCRATCH]
+    state = record[R_STATE:R_PARAMS]  # the only field passed on as an array (to the core)
     a0 = action[ACTION_PHASE]
     a1 = action[ACTION_DIRECTION]
     if not (math.isfinite(a0) and math.isfinite(a1)):
-        outputs[O_STATUS] = STATUS_BAD_ACTION
+        record[R_OUTPUTS + O_STATUS] = STATUS_BAD_ACTION
         return STATUS_BAD_ACTION
     last = targets.shape[0] - 1
-    k = min(int(memory[M_STEPS]), last)
+    k = min(int(record[R_MEMORY + M_STEPS]), last)
     target = targets[k]
     next_target = targets[min(k + 1, last)]
-    eps, alpha, beta = params[P_EPS], params[P_ALPHA], params[P_BETA]
-    v_scale = params[P_VELOCITY_SCALE]
+    eps, alpha, beta = record[R_PARAMS + P_EPS], record[R_PARAMS + P_ALPHA], record[R_PARAMS + P_BETA]
+    v_scale = record[R_PARAMS + P_VELOCITY_SCALE]
     phase_target, sign = command_from_action(a0, a1)
-    nu = SQRT2 + sign * eps * params[P_DELTA]
-    duration = params[P_PERIODS_PER_STEP] * TWO_PI / nu
-    speeds, durations = plan_pieces(record, state, phase_target, nu, alpha, params[P_PHASE_SLEW], duration)
+    nu = SQRT2 + sign * eps * record[R_PARAMS + P_DELTA]
+    duration = record[R_PARAMS + P_PERIODS_PER_STEP] * TWO_PI / nu
+    speeds, durations = plan_pieces(
+        record, state, phase_target, nu, alpha, record[R_PARAMS + P_PHASE_SLEW], duration
+    )
     out = record[R_SCRATCH + 6 : R_SCRATCH + 6 + OUT_SIZE]
     out[:] = 0.0
     advance_in_place(
@@ -282,12 +286,12 @@ def step_copy(record, action, targets, obs):
         alpha,
         beta,
         switch_budget(duration),
-        params[P_DEFLECTION_MIN],
-        params[P_DEFLECTION_MAX],
+        record[R_PARAMS + P_DEFLECTION_MIN],
+        record[R_PARAMS + P_DEFLECTION_MAX],
         out,
     )
     status = int(out[OUT_STATUS])
-    outputs[O_STATUS] = status
+    record[R_OUTPUTS + O_STATUS] = status
     if status != STATUS_OK:
         return status
     event = int(out[OUT_ENVELOPE_EVENT])
@@ -296,39 +300,39 @@ def step_copy(record, action, targets, obs):
     v = out[OUT_MEAN_VELOCITY]
     amp = out[OUT_AMPLITUDE]
     stuck = 0.5 * (out[OUT_STUCK1] + out[OUT_STUCK2])
-    reward = interval_reward(params, memory, v, target, event, phase_target, sign)
+    reward = interval_reward(record, v, target, event, phase_target, sign)
     phase = phase_shift_of(state)
     write_obs(
         obs,
-        v / v_scale + noise[NOISE_VELOCITY],
+        v / v_scale + record[R_NOISE + NOISE_VELOCITY],
         next_target / v_scale,
-        amp / params[P_AMPLITUDE_SCALE] + noise[NOISE_AMPLITUDE],
+        amp / record[R_PARAMS + P_AMPLITUDE_SCALE] + record[R_NOISE + NOISE_AMPLITUDE],
         phase,
         sign,
-        memory[M_MEAN_VELOCITY] / v_scale,
+        record[R_MEMORY + M_MEAN_VELOCITY] / v_scale,
         stuck,
     )
-    update_error_integral(params, memory, obs)
-    memory[M_PHASE_COMMAND] = phase_target
-    memory[M_DETUNING_SIGN] = sign
-    memory[M_MEAN_VELOCITY] = v
-    memory[M_TIME] += duration
-    memory[M_STEPS] += 1.0
-    outputs[O_MEAN_VELOCITY] = v
-    outputs[O_AMPLITUDE] = amp
-    outputs[O_STUCK_FRACTION] = stuck
-    outputs[O_N_SWITCHES] = out[OUT_N_SWITCHES]
-    outputs[O_DURATION] = duration
-    outputs[O_PHASE_SHIFT] = phase
-    outputs[O_DETUNING_SIGN] = sign
-    outputs[O_X] = 0.5 * (state[X1] + state[X2])
-    outputs[O_DEFLECTION] = state[X2] - state[X1]
-    outputs[O_REWARD] = reward
-    outputs[O_PHASE_COMMAND] = phase_target
-    outputs[O_TARGET] = target
-    outputs[O_TIME] = memory[M_TIME]
-    outputs[O_TERMINAL_EVENT] = event
-    outputs[O_STEPS] = memory[M_STEPS]
+    update_error_integral(record, obs)
+    record[R_MEMORY + M_PHASE_COMMAND] = phase_target
+    record[R_MEMORY + M_DETUNING_SIGN] = sign
+    record[R_MEMORY + M_MEAN_VELOCITY] = v
+    record[R_MEMORY + M_TIME] += duration
+    record[R_MEMORY + M_STEPS] += 1.0
+    record[R_OUTPUTS + O_MEAN_VELOCITY] = v
+    record[R_OUTPUTS + O_AMPLITUDE] = amp
+    record[R_OUTPUTS + O_STUCK_FRACTION] = stuck
+    record[R_OUTPUTS + O_N_SWITCHES] = out[OUT_N_SWITCHES]
+    record[R_OUTPUTS + O_DURATION] = duration
+    record[R_OUTPUTS + O_PHASE_SHIFT] = phase
+    record[R_OUTPUTS + O_DETUNING_SIGN] = sign
+    record[R_OUTPUTS + O_X] = 0.5 * (state[X1] + state[X2])
+    record[R_OUTPUTS + O_DEFLECTION] = state[X2] - state[X1]
+    record[R_OUTPUTS + O_REWARD] = reward
+    record[R_OUTPUTS + O_PHASE_COMMAND] = phase_target
+    record[R_OUTPUTS + O_TARGET] = target
+    record[R_OUTPUTS + O_TIME] = record[R_MEMORY + M_TIME]
+    record[R_OUTPUTS + O_TERMINAL_EVENT] = event
+    record[R_OUTPUTS + O_STEPS] = record[R_MEMORY + M_STEPS]
     return STATUS_OK
 
 
