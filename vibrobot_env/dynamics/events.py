@@ -261,6 +261,56 @@ def next_event(
 
 
 @nb.njit(cache=True)
+def next_event_sliding(cbs, wt, bounds, same, m0, m1, dep0, dep1, remaining):
+    """:func:`next_event` for a segment in which both bodies slide (the common case), with
+    the same arithmetic step for step (so the same results bit for bit) and no stuck-body
+    branch in the loop."""
+    c0, c1 = cbs
+    jerk0 = bounds[0][1]
+    jerk1 = bounds[1][1]
+    tau = 0.0
+    it = 0
+    max_iter = MAX_ITER + int(100.0 * remaining)
+    while True:
+        it += 1
+        if it > max_iter:
+            return STATUS_DEGENERATE, tau, -1.0, False, False
+        trig = trig_values(wt, tau, same)
+        step = remaining - tau
+        cand0 = np.inf
+        cand1 = np.inf
+        _, v, a, j = eval_body(c0, tau, wt, trig)
+        if dep0 and tau == 0.0:
+            sb = departure_step(m0 * a, m0 * j, bounds[0][2])
+        else:
+            g = m0 * v
+            g1 = m0 * a
+            cand0 = min(cand0, crossing(g, g1, tau, dep0))
+            sb = safe_step(g, g1, jerk0)
+        step = min(step, sb)
+        _, v, a, j = eval_body(c1, tau, wt, trig)
+        if dep1 and tau == 0.0:
+            sb = departure_step(m1 * a, m1 * j, bounds[1][2])
+        else:
+            g = m1 * v
+            g1 = m1 * a
+            cand1 = min(cand1, crossing(g, g1, tau, dep1))
+            sb = safe_step(g, g1, jerk1)
+        step = min(step, sb)
+        d_best = min(cand0, cand1)
+        if d_best < np.inf:
+            t_event = tau + d_best
+            if t_event > remaining:
+                return STATUS_OK, remaining, -1.0, False, False
+            return (STATUS_OK, tau, t_event, cand0 <= d_best + SIMULTANEOUS, cand1 <= d_best + SIMULTANEOUS)
+        if step >= remaining - tau:
+            return STATUS_OK, remaining, -1.0, False, False
+        if step < MIN_STEP:
+            step = MIN_STEP
+        tau += step
+
+
+@nb.njit(cache=True)
 def deflection_clear(cbs, t_end, d_min, d_max, exact):
     """True if the deflection ``d = x2 - x1`` of the segment provably stays inside
     ``(d_min, d_max)`` on ``[0, t_end]``: its constant part plus or minus a bound on the rest

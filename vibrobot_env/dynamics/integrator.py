@@ -15,7 +15,7 @@ import math
 import numba as nb
 import numpy as np
 
-from vibrobot_env.dynamics.events import envelope_crossing, next_event, resolve_start
+from vibrobot_env.dynamics.events import envelope_crossing, next_event, next_event_sliding, resolve_start
 from vibrobot_env.dynamics.layout import (
     ENVELOPE_COLLISION,
     ENVELOPE_NONE,
@@ -146,25 +146,38 @@ def integrate(
             if m[1] == 0.0:
                 cphi1 = math.cos(state[PHI2])
                 sphi1 = math.sin(state[PHI2])
-            status, tau, t_event, ev0, ev1 = next_event(
-                cbs,
-                wt,
-                bounds,
-                same,
-                m[0],
-                m[1],
-                m[0] != 0.0 and state[V1] == 0.0,
-                m[1] != 0.0 and state[V2] == 0.0,
-                cphi0,
-                sphi0,
-                cphi1,
-                sphi1,
-                duration - t_seg,
-                t_periodic,
-                eps,
-                alpha,
-                beta,
-            )
+            if m[0] != 0.0 and m[1] != 0.0:
+                status, tau, t_event, ev0, ev1 = next_event_sliding(
+                    cbs,
+                    wt,
+                    bounds,
+                    same,
+                    m[0],
+                    m[1],
+                    state[V1] == 0.0,
+                    state[V2] == 0.0,
+                    duration - t_seg,
+                )
+            else:
+                status, tau, t_event, ev0, ev1 = next_event(
+                    cbs,
+                    wt,
+                    bounds,
+                    same,
+                    m[0],
+                    m[1],
+                    m[0] != 0.0 and state[V1] == 0.0,
+                    m[1] != 0.0 and state[V2] == 0.0,
+                    cphi0,
+                    sphi0,
+                    cphi1,
+                    sphi1,
+                    duration - t_seg,
+                    t_periodic,
+                    eps,
+                    alpha,
+                    beta,
+                )
             if status != STATUS_OK:
                 return (status, 0.0, 0.0, 0.0, n_sw, ENVELOPE_NONE, 0.0, i_sample, piece, events)
             seg_end = t_event if t_event >= 0.0 else tau
