@@ -295,7 +295,7 @@ def advance_in_place(state, speeds, durations, eps, alpha, beta, max_switches, d
     event at T = 0).  On failure ``state`` is left unchanged.
     """
     # the start as values, to restore on failure (no copy, and no empty buffers allocated:
-    # zero-length views stand for the unused samples and switch log)
+    # zero-length views of the writable ``out`` stand for the unused samples and switch log)
     start = (state[0], state[1], state[2], state[3], state[4], state[5], state[6], state[7])
     status, dx, st1, st2, n_sw, hit, t_end, _, last, _ = integrate(
         state,
@@ -304,10 +304,10 @@ def advance_in_place(state, speeds, durations, eps, alpha, beta, max_switches, d
         eps,
         alpha,
         beta,
-        durations[:0],
-        speeds[:0],
+        out[:0],
+        out[:0].reshape((0, 6)),
         max_switches,
-        speeds[:0],
+        out[:0].reshape((0, 3)),
         False,
         d_min,
         d_max,
