@@ -100,3 +100,12 @@ def test_step_result_is_episode_end_and_the_info_table():
             assert (terminated, truncated) == (bool(want_term), bool(want_trunc))
             assert type(terminated) is bool and type(truncated) is bool
             assert info == layout.info_from_outputs(row)
+
+
+def test_bench_helpers_measure_what_they_say():
+    """`vibrobot bench`'s episode length and reset cost (no timing asserted): a random policy
+    keeps CartPole-v1 up for about 22 steps (a known figure), and a reset costs something."""
+    from vibrobot_cli.bench import mean_episode_length, reset_cost
+
+    assert 15 < mean_episode_length(gym.make("CartPole-v1"), 4000) < 30
+    assert reset_cost(gym.make(ENV_ID), resets=50) > 0.0

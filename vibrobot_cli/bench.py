@@ -3,8 +3,10 @@
 Prints, in one run: the single env's steps/s through ``gym.make`` at one excitation period
 per step against CartPole-v1's (same loop, same wrappers, interleaved rounds, the median
 ratio), with one repeated action and with a random action every step; the default interval
-and Pendulum-v1; the native vector env against ``SyncVectorEnv`` for N = 1 ... 256, idle and
-with one core kept busy by another process; and the exact core's periods/s on one thread.
+and Pendulum-v1; the cost of a reset (both envs) and the mean episode length under random
+actions (how often the loop resets); the native vector env against ``SyncVectorEnv`` for
+N = 1 ... 256, idle and with one core kept busy by another process; and the exact core's
+periods/s on one thread.
 The comparison with the scipy reference lives in
 ``scripts/bench_dynamics.py`` (it needs the test suite's reference solver).
 """
@@ -58,6 +60,32 @@ def steps_per_second(env, seconds: float, same_action: bool = True) -> float:
         elapsed = time.perf_counter() - t0
         if elapsed >= seconds:
             return n / elapsed
+
+
+def reset_cost(env, resets: int = 2000) -> float:
+    """Microseconds per ``env.reset()`` (no seed: the episode generator goes on), best of 3."""
+    env.reset(seed=0)
+    best = float("inf")
+    for _ in range(3):
+        t0 = time.perf_counter()
+        for _ in range(resets):
+            env.reset()
+        best = min(best, (time.perf_counter() - t0) / resets)
+    return best * 1e6
+
+
+def mean_episode_length(env, steps: int = 20_000) -> float:
+    """Mean episode length with a fresh seeded random action every step (the random loop of
+    :func:`steps_per_second`), over ``steps`` steps."""
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    episodes = 0
+    for _ in range(steps):
+        _, _, term, trunc, _ = env.step(env.action_space.sample())
+        if term or trunc:
+            episodes += 1
+            env.reset()
+    return steps / max(episodes, 1)
 
 
 def vector_steps_per_second(venv, n_envs: int, seconds: float) -> float:
@@ -148,6 +176,13 @@ def run(args: argparse.Namespace) -> int:
     print(
         f"  VibroBot-v1 default interval (5 periods/step): {default:,.0f} steps/s; "
         f"Pendulum-v1 {pend:,.0f} steps/s"
+    )
+    vibro_reset = reset_cost(gym.make("vibrobot_env/VibroBot-v1", config={"periods_per_step": 1}))
+    cart_reset = reset_cost(gym.make("CartPole-v1"))
+    length = mean_episode_length(gym.make("vibrobot_env/VibroBot-v1", config={"periods_per_step": 1}))
+    print(
+        f"  reset: VibroBot-v1 {vibro_reset:.1f} us, CartPole-v1 {cart_reset:.1f} us; with random "
+        f"actions a VibroBot-v1 episode lasts {length:.0f} steps on average"
     )
     passes = [("idle", None)] if args.no_load else [("idle", None), ("one core busy", True)]
     for label, load in passes:
