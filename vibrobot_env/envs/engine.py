@@ -116,6 +116,9 @@ class VibroBotEngine:
     ``records`` holds the float64 fields of each copy, viewed as ``states`` (plant states),
     ``copy_params``, ``memory``, ``noise`` (the measurement noise of the coming step) and
     ``outputs``; ``obs`` (float32) and ``targets`` (per-step schedules) are separate arrays.
+    An open-horizon engine (the v1 single env) draws its random targets as each episode goes,
+    :data:`TARGET_CHUNK` at a time: entries of ``targets`` not drawn yet are NaN, and a step
+    draws what it needs before the compiled step reads it.
 
     ``obs`` is laid out as :attr:`obs_layout` says (``layout.observation_layout(config)``):
     :attr:`obs_components` (names) of layout version :attr:`obs_layout_version`; with the config
