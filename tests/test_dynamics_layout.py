@@ -61,6 +61,39 @@ def test_advance_in_place_matches_advance():
     assert out[OUT_N_SWITCHES] == ref.n_switches
 
 
+def test_advance_in_place_leaves_the_state_if_it_raises_and_takes_strided_arrays():
+    """The compiled entry works on a copy: an exception mid-way (a zero rotor speed in a later
+    piece divides by zero) leaves the caller's state as it was; and strided state and output
+    arrays (a column of a batch) are accepted, with the same result as contiguous ones."""
+    st = rest_state(PROTO, math.pi, 1)
+    nu = PROTO.rotor_speed(1)
+    before = st.copy()
+    with pytest.raises(ZeroDivisionError):
+        advance_in_place(
+            st,
+            np.array([[nu, nu], [0.0, 0.0]]),
+            np.array([3.0, 1.0]),
+            PROTO.eps,
+            PROTO.alpha,
+            PROTO.beta,
+            switch_budget(4.0),
+            -np.inf,
+            np.inf,
+            np.zeros(OUT_SIZE),
+        )
+    np.testing.assert_array_equal(st, before)
+    speeds = np.array([[nu, nu]])
+    durations = np.array([5.0])
+    dense, out_dense = st.copy(), np.zeros(OUT_SIZE)
+    args = (PROTO.eps, PROTO.alpha, PROTO.beta, switch_budget(5.0), -np.inf, np.inf)
+    advance_in_place(dense, speeds, durations, *args, out_dense)
+    states = np.tile(st, (2, 1)).T.copy()  # columns: strided states
+    outs = np.zeros((OUT_SIZE, 2))
+    advance_in_place(states[:, 0], speeds, durations, *args, outs[:, 0])
+    np.testing.assert_array_equal(states[:, 0], dense)
+    np.testing.assert_array_equal(outs[:, 0], out_dense)
+
+
 def test_switch_budget():
     assert switch_budget(0.0) == 10_000
     assert switch_budget(2.5) == 13_000

@@ -109,3 +109,35 @@ def test_bench_helpers_measure_what_they_say():
 
     assert 15 < mean_episode_length(gym.make("CartPole-v1"), 4000) < 30
     assert reset_cost(gym.make(ENV_ID), resets=50) > 0.0
+
+
+def test_v0_episodes_after_a_full_one_are_reproducible():
+    """A closed horizon never grows its targets: a v0 episode run to truncation (and a step
+    past it) leaves the next seeded episode the same as a fresh env's (the lazy targets once
+    doubled v0's schedule length at the last step, changing every later episode)."""
+    action = np.array([0.3, 1.0], dtype=np.float32)
+
+    def episode(env, seed):
+        env.reset(seed=seed)
+        rewards = []
+        for _ in range(200):
+            _, r, _, truncated, _ = env.step(action)
+            rewards.append(r)
+            if truncated:
+                break
+        return rewards
+
+    env = gym.make("vibrobot_env/VibroBot-v0")
+    first = episode(env, 3)
+    env.unwrapped.step(action)  # on past the truncation, as v0 allows (warned)
+    again = episode(env, 3)
+    fresh = episode(gym.make("vibrobot_env/VibroBot-v0"), 3)
+    assert first == fresh and again == fresh
+    assert env.unwrapped.engine.targets.shape[1] == env.unwrapped.engine.max_steps
+
+
+def test_a_target_range_the_observation_cannot_show_is_refused_at_reset_not_construction():
+    env = gym.make(ENV_ID, config={"target": {"range": [-50.0, 50.0]}})  # builds
+    env.reset(seed=0, options={"target_schedule": 0.01})  # a schedule of its own is fine
+    with pytest.raises(ValueError, match="beyond what the observation can show"):
+        env.reset(seed=0)

@@ -32,7 +32,6 @@ from vibrobot_env.dynamics.layout import (
     OUT_STUCK2,
     PHI1,
     PHI2,
-    STATE_SIZE,
     STATUS_DEGENERATE,
     STATUS_OK,
     STATUS_TOO_MANY_SWITCHES,
@@ -294,20 +293,20 @@ def advance_in_place(state, speeds, durations, eps, alpha, beta, max_switches, d
     (``out[OUT_EVENT_TIME]``) and every output refers to ``[0, T]`` (mean velocity 0 for an
     event at T = 0).  On failure ``state`` is left unchanged.
     """
-    # the start as values, to restore on failure (no copy, and no empty buffers allocated:
-    # zero-length views of the writable ``out`` stand for the unused samples and switch log)
-    start = (state[0], state[1], state[2], state[3], state[4], state[5], state[6], state[7])
+    # a working copy, so that a failure (a status, or an exception) leaves ``state`` as it was;
+    # zero-length views of it stand for the unused samples and switch log (no more buffers)
+    work = state.copy()
     status, dx, st1, st2, n_sw, hit, t_end, _, last, _ = integrate(
-        state,
+        work,
         speeds,
         durations,
         eps,
         alpha,
         beta,
-        out[:0],
-        out[:0].reshape((0, 6)),
+        work[:0],
+        work[:0].reshape((0, 6)),
         max_switches,
-        out[:0].reshape((0, 3)),
+        work[:0].reshape((0, 3)),
         False,
         d_min,
         d_max,
@@ -323,9 +322,8 @@ def advance_in_place(state, speeds, durations, eps, alpha, beta, max_switches, d
     out[OUT_ENVELOPE_EVENT] = hit
     out[OUT_EVENT_TIME] = t_end if hit != ENVELOPE_NONE else 0.0
     if status != STATUS_OK:
-        for k in range(STATE_SIZE):
-            state[k] = start[k]
         return
+    state[:] = work
     nu_last = 0.5 * (speeds[last, 0] + speeds[last, 1])
     out[OUT_MEAN_VELOCITY] = dx / total if total > 0.0 else 0.0
     out[OUT_AMPLITUDE] = amplitude(state, nu_last)

@@ -190,8 +190,9 @@ class VibroBotEngine:
         self._nominal_param_row = self._param_row(self.params)
         for i in range(self.n):
             self._set_params(i, self.params)
-        if self.version >= 1 and cfg_t["kind"] != "schedule":
-            self._check_targets(np.array(self.target_range))  # v1 draws targets in this range
+        bound = float(layout.OBS_HIGH[layout.OBS_TARGET_VELOCITY]) * self.scales.velocity
+        # v1 draws its random targets in target_range (checked at a reset that draws them)
+        self._range_shown = max(abs(self.target_range[0]), abs(self.target_range[1])) <= bound
 
     # ------------------------------------------------------------------ set-up helpers
     def _make_rows(self) -> None:
@@ -321,12 +322,14 @@ class VibroBotEngine:
             targets = schedule_from_option(options["target_schedule"], steps)
             self._check_targets(targets)
         elif self.version >= 1:
+            if not self._range_shown:
+                self._check_targets(np.array(self.target_range))  # raises: draws could not be shown
             stream = TargetStream(
                 np.random.default_rng(rng.integers(2**63)), self.config["target"], self.target_range
             )
             self.streams[i] = stream
             # an open horizon draws its targets as the episode goes (the same values however
-            # they are fetched: TargetStream); they lie in the target range checked at start
+            # they are fetched: TargetStream); they lie in the target range checked above
             targets = stream.take(min(steps, TARGET_CHUNK) if self.max_steps is None else steps)
         else:
             targets = sample_schedule(rng, self.config["target"], self.target_range, steps)
@@ -415,7 +418,8 @@ class VibroBotEngine:
         if self._noisy:
             self._draw_noise(i)
         record, targets, obs, outputs, memory = self._rows[i]
-        if memory[M_STEPS] + 2.0 > self._filled[i]:
+        if self.max_steps is None and memory[M_STEPS] + 2.0 > self._filled[i]:
+            # (a closed horizon holds its last target: v0 steps on after its truncation)
             self._extend_targets(i)
             record, targets, obs, outputs, memory = self._rows[i]
         status = kernel.step_copy(record, action, targets, obs)
@@ -435,7 +439,8 @@ class VibroBotEngine:
         actions = layout.check_action(actions, self.n)
         if self.max_steps is None:
             for i in np.flatnonzero(self.memory[:, M_STEPS] + 2.0 > self._filled):
-                self._extend_targets(int(i))
+                if self.memory[i, M_STEPS] + 2.0 > self._filled[i]:  # (an earlier growth may cover it)
+                    self._extend_targets(int(i))
         everyone = active is None
         if everyone:
             active = self._all_active
