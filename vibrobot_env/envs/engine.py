@@ -28,6 +28,7 @@ from vibrobot_env.dynamics import (
 )
 from vibrobot_env.dynamics import make_state as make_plant_state
 from vibrobot_env.envs import kernel, layout
+from vibrobot_env.envs.kernel import step_copy
 from vibrobot_env.envs.layout import (
     M_STEPS,
     M_TIME,
@@ -40,6 +41,7 @@ from vibrobot_env.envs.layout import (
     P_BETA,
     P_DELTA,
     P_EPS,
+    step_result,
 )
 from vibrobot_env.envs.targets import TargetStream, sample_schedule, schedule_from_option
 from vibrobot_env.exact_map import exact_velocity_map
@@ -422,10 +424,10 @@ class VibroBotEngine:
             # (a closed horizon holds its last target: v0 steps on after its truncation)
             self._extend_targets(i)
             record, targets, obs, outputs, memory = self._rows[i]
-        status = kernel.step_copy(record, action, targets, obs)
+        status = step_copy(record, action, targets, obs)
         if status != 0:
             raise self._failure(i, status, action)
-        reward, terminated, truncated, info = layout.step_result(outputs, self._horizon)
+        reward, terminated, truncated, info = step_result(outputs, self._horizon)
         return obs.copy(), reward, terminated, truncated, info
 
     def step_all(
