@@ -129,7 +129,8 @@ def test_v0_episodes_after_a_full_one_are_reproducible():
 
     env = gym.make("vibrobot_env/VibroBot-v0")
     first = episode(env, 3)
-    env.unwrapped.step(action)  # on past the truncation, as v0 allows (warned)
+    with pytest.warns(UserWarning, match="already returned terminated = True or truncated = True"):
+        env.unwrapped.step(action)  # on past the truncation, as v0 allows (warned)
     again = episode(env, 3)
     fresh = episode(gym.make("vibrobot_env/VibroBot-v0"), 3)
     assert first == fresh and again == fresh
