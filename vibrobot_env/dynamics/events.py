@@ -143,6 +143,42 @@ def resolve_start(state, nu1, nu2, eps, alpha, beta):
 
 
 @nb.njit(cache=True)
+def sliding_watch(mb, v, a, j, departing, tau, jerk_bound, snap_bound):
+    """A sliding body's watch ``g = mode v`` at ``tau``: ``(candidate, step)``, the distance to
+    its zero if it is at one (:func:`crossing`; ``inf`` otherwise) and the safe step.  A body
+    that left rest at the segment start has ``g(0) = 0``: its first step skips that trivial
+    root (:func:`departure_step`)."""
+    if departing and tau == 0.0:
+        return np.inf, departure_step(mb * a, mb * j, snap_bound)
+    g = mb * v
+    g1 = mb * a
+    return crossing(g, g1, tau, departing), safe_step(g, g1, jerk_bound)
+
+
+@nb.njit(cache=True)
+def search_end(tau, step, cand0, cand1, remaining, at_rest_for_a_period):
+    """The end of one event-search iteration: ``(done, result, tau)``.  ``result`` is
+    :func:`next_event`'s return when ``done`` (a switch at hand, or the segment lasting to
+    ``remaining``); otherwise ``tau`` has moved on by ``step`` (at least ``MIN_STEP``)."""
+    d_best = min(cand0, cand1)
+    if d_best < np.inf:
+        t_event = tau + d_best
+        if t_event > remaining:
+            # the switch falls (numerically) after the piece ends: end the piece
+            return True, (STATUS_OK, remaining, -1.0, False, False), tau
+        return (
+            True,
+            (STATUS_OK, tau, t_event, cand0 <= d_best + SIMULTANEOUS, cand1 <= d_best + SIMULTANEOUS),
+            tau,
+        )
+    if step >= remaining - tau or at_rest_for_a_period:
+        return True, (STATUS_OK, remaining, -1.0, False, False), tau
+    if step < MIN_STEP:
+        step = MIN_STEP
+    return False, (STATUS_OK, tau, -1.0, False, False), tau + step
+
+
+@nb.njit(cache=True)
 def next_event(
     cbs,
     wt,
@@ -176,8 +212,8 @@ def next_event(
     stuck the margins are periodic, so none reached within ``t_periodic`` (a rotor period)
     means none.  Everything in the loop is a scalar or a tuple (no array, so no reference
     counting and no stores: with arrays, the reference counts cost about 15 % of the env's
-    step), and the per-body watch stays inline (as a separate compiled function it cost
-    ~40 % of the speed).
+    step); a sliding body's watch (:func:`sliding_watch`) and the iteration's end
+    (:func:`search_end`) are shared with :func:`next_event_sliding`.
     """
     m = (m0, m1)
     departing = (dep0, dep1)
@@ -202,18 +238,11 @@ def next_event(
             x, v, a, j = eval_body(cbs[b], tau, wt, trig)
             mb = m[b]
             if mb != 0.0:
-                if departing[b] and tau == 0.0:
-                    # a body leaving rest: skip the trivial root g(0) = 0
-                    sb = departure_step(mb * a, mb * j, snap_bound[b])
+                dlt, sb = sliding_watch(mb, v, a, j, departing[b], tau, jerk_bound[b], snap_bound[b])
+                if b == 0:
+                    cand0 = min(cand0, dlt)
                 else:
-                    g = mb * v
-                    g1 = mb * a
-                    dlt = crossing(g, g1, tau, departing[b])
-                    if b == 0:
-                        cand0 = min(cand0, dlt)
-                    else:
-                        cand1 = min(cand1, dlt)
-                    sb = safe_step(g, g1, jerk_bound[b])
+                    cand1 = min(cand1, dlt)
             else:
                 o = 1 - b
                 if b == 0:
@@ -246,18 +275,9 @@ def next_event(
                         cand1 = min(cand1, dlt)
                     sb = min(sb, safe_step(g, g1, gb))
             step = min(step, sb)
-        d_best = min(cand0, cand1)
-        if d_best < np.inf:
-            t_event = tau + d_best
-            if t_event > remaining:
-                # the switch falls (numerically) after the piece ends: end the piece
-                return STATUS_OK, remaining, -1.0, False, False
-            return (STATUS_OK, tau, t_event, cand0 <= d_best + SIMULTANEOUS, cand1 <= d_best + SIMULTANEOUS)
-        if step >= remaining - tau or (both_stuck and tau >= t_periodic):
-            return STATUS_OK, remaining, -1.0, False, False
-        if step < MIN_STEP:
-            step = MIN_STEP
-        tau += step
+        done, result, tau = search_end(tau, step, cand0, cand1, remaining, both_stuck and tau >= t_periodic)
+        if done:
+            return result
 
 
 @nb.njit(cache=True)
@@ -266,8 +286,8 @@ def next_event_sliding(cbs, wt, bounds, same, m0, m1, dep0, dep1, remaining):
     the same arithmetic step for step (so the same results bit for bit) and no stuck-body
     branch in the loop."""
     c0, c1 = cbs
-    jerk0 = bounds[0][1]
-    jerk1 = bounds[1][1]
+    jerk0, snap0 = bounds[0][1], bounds[0][2]
+    jerk1, snap1 = bounds[1][1], bounds[1][2]
     tau = 0.0
     it = 0
     max_iter = MAX_ITER + int(100.0 * remaining)
@@ -280,34 +300,16 @@ def next_event_sliding(cbs, wt, bounds, same, m0, m1, dep0, dep1, remaining):
         cand0 = np.inf
         cand1 = np.inf
         _, v, a, j = eval_body(c0, tau, wt, trig)
-        if dep0 and tau == 0.0:
-            sb = departure_step(m0 * a, m0 * j, bounds[0][2])
-        else:
-            g = m0 * v
-            g1 = m0 * a
-            cand0 = min(cand0, crossing(g, g1, tau, dep0))
-            sb = safe_step(g, g1, jerk0)
+        dlt, sb = sliding_watch(m0, v, a, j, dep0, tau, jerk0, snap0)
+        cand0 = min(cand0, dlt)
         step = min(step, sb)
         _, v, a, j = eval_body(c1, tau, wt, trig)
-        if dep1 and tau == 0.0:
-            sb = departure_step(m1 * a, m1 * j, bounds[1][2])
-        else:
-            g = m1 * v
-            g1 = m1 * a
-            cand1 = min(cand1, crossing(g, g1, tau, dep1))
-            sb = safe_step(g, g1, jerk1)
+        dlt, sb = sliding_watch(m1, v, a, j, dep1, tau, jerk1, snap1)
+        cand1 = min(cand1, dlt)
         step = min(step, sb)
-        d_best = min(cand0, cand1)
-        if d_best < np.inf:
-            t_event = tau + d_best
-            if t_event > remaining:
-                return STATUS_OK, remaining, -1.0, False, False
-            return (STATUS_OK, tau, t_event, cand0 <= d_best + SIMULTANEOUS, cand1 <= d_best + SIMULTANEOUS)
-        if step >= remaining - tau:
-            return STATUS_OK, remaining, -1.0, False, False
-        if step < MIN_STEP:
-            step = MIN_STEP
-        tau += step
+        done, result, tau = search_end(tau, step, cand0, cand1, remaining, False)
+        if done:
+            return result
 
 
 @nb.njit(cache=True)

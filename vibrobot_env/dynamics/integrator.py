@@ -137,27 +137,22 @@ def integrate(
             cbs, wt = build_segment(state, nu1, nu2, eps, alpha, beta)
             bounds = segment_bounds(cbs, wt)
             m = (state[MODE1], state[MODE2])
-            # rotor angles enter the search only through a stuck body's friction margins
-            cphi0 = sphi0 = cphi1 = sphi1 = 0.0
-            if m[0] == 0.0:
-                cphi0 = math.cos(state[PHI1])
-                sphi0 = math.sin(state[PHI1])
-            if m[1] == 0.0:
-                cphi1 = math.cos(state[PHI2])
-                sphi1 = math.sin(state[PHI2])
+            # a sliding body at v = 0 is leaving rest (the search skips its trivial root)
+            dep0 = m[0] != 0.0 and state[V1] == 0.0
+            dep1 = m[1] != 0.0 and state[V2] == 0.0
             if m[0] != 0.0 and m[1] != 0.0:
                 status, tau, t_event, ev0, ev1 = next_event_sliding(
-                    cbs,
-                    wt,
-                    bounds,
-                    same,
-                    m[0],
-                    m[1],
-                    state[V1] == 0.0,
-                    state[V2] == 0.0,
-                    duration - t_seg,
+                    cbs, wt, bounds, same, m[0], m[1], dep0, dep1, duration - t_seg
                 )
             else:
+                # rotor angles enter the search only through a stuck body's friction margins
+                cphi0 = sphi0 = cphi1 = sphi1 = 0.0
+                if m[0] == 0.0:
+                    cphi0 = math.cos(state[PHI1])
+                    sphi0 = math.sin(state[PHI1])
+                if m[1] == 0.0:
+                    cphi1 = math.cos(state[PHI2])
+                    sphi1 = math.sin(state[PHI2])
                 status, tau, t_event, ev0, ev1 = next_event(
                     cbs,
                     wt,
@@ -165,8 +160,8 @@ def integrate(
                     same,
                     m[0],
                     m[1],
-                    m[0] != 0.0 and state[V1] == 0.0,
-                    m[1] != 0.0 and state[V2] == 0.0,
+                    dep0,
+                    dep1,
                     cphi0,
                     sphi0,
                     cphi1,
