@@ -192,9 +192,10 @@ class VibroBotEngine:
         self._nominal_param_row = self._param_row(self.params)
         for i in range(self.n):
             self._set_params(i, self.params)
-        bound = float(layout.OBS_HIGH[layout.OBS_TARGET_VELOCITY]) * self.scales.velocity
+        # the largest |target| the observation can show
+        self._target_bound = float(layout.OBS_HIGH[layout.OBS_TARGET_VELOCITY]) * self.scales.velocity
         # v1 draws its random targets in target_range (checked at a reset that draws them)
-        self._range_shown = max(abs(self.target_range[0]), abs(self.target_range[1])) <= bound
+        self._range_shown = max(abs(self.target_range[0]), abs(self.target_range[1])) <= self._target_bound
 
     # ------------------------------------------------------------------ set-up helpers
     def _make_rows(self) -> None:
@@ -349,7 +350,7 @@ class VibroBotEngine:
 
     def _check_targets(self, targets: np.ndarray) -> None:
         """Refuse targets the observation cannot show (beyond its target_velocity bound)."""
-        bound = float(layout.OBS_HIGH[layout.OBS_TARGET_VELOCITY]) * self.scales.velocity
+        bound = self._target_bound
         worst = float(np.max(np.abs(targets)))
         if worst > bound:
             raise ValueError(
