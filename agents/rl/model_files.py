@@ -2,7 +2,8 @@
 loading one.
 
 :func:`save_model` writes ``<stem>.zip`` (SB3's format) and adds a member
-``vibrobot_meta.json`` to the archive: format version, observation layout (names, version,
+``vibrobot_meta.json`` to the archive (and ``vibrobot_actor.npz``, the deterministic actor of
+:mod:`agents.rl.exported_actor`): format version, observation layout (names, version,
 shape, bounds), action shape, ``v_top``, the env config, the VecNormalize statistics, the
 number of timesteps, the seed, the training's wall time and best evaluation so far, and the
 library versions.  :func:`load_model` / :class:`PPOPolicy` refuse (``ValueError`` saying why)
@@ -34,6 +35,7 @@ from typing import Any
 
 import numpy as np
 
+from agents.rl.exported_actor import ExportedActor
 from vibrobot_env.envs.layout import OBS_LAYOUT_ALIASES, observation_layout
 from vibrobot_env.files import json_safe
 from vibrobot_env.registration import ENV_ID
@@ -171,6 +173,12 @@ def save_model(model: Any, path: str | os.PathLike[str], meta: dict[str, Any], v
     model.save(tmp)
     with zipfile.ZipFile(tmp, "a", compression=zipfile.ZIP_DEFLATED) as zf:
         zf.writestr(META_NAME, json.dumps(meta, indent=1))
+    try:  # the deterministic actor, reproducible on any machine (agents.rl.exported_actor)
+        actor = ExportedActor.from_sb3(model)
+    except ValueError:
+        actor = None  # an architecture the format cannot express: SB3Policy runs torch
+    if actor is not None:
+        actor.add_to_zip(tmp)
     if vecnorm is not None:
         vpath = vecnormalize_path(zpath)
         vtmp = vpath.with_name(vpath.name + ".tmp")

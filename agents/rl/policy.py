@@ -9,7 +9,9 @@ from typing import Any
 import numpy as np
 
 from agents.controllers.base import BasePolicy
+from agents.rl.exported_actor import ExportedActor
 from agents.rl.model_files import (
+    check_compatible,
     load_model,
     normalization_from_metadata,
     read_metadata,
@@ -34,6 +36,14 @@ class SB3Policy(BasePolicy):
     :attr:`name` is the algorithm's name in lower case (``ppo``, ``sac``).  A model trained
     as a residual on the feedback controller (metadata ``residual``,
     :mod:`agents.rl.residual`) loads as a :class:`agents.rl.residual.ResidualPolicy` around it.
+
+    **Reproducible across machines.**  ``predict(..., deterministic=True)`` runs the model's
+    :class:`~agents.rl.exported_actor.ExportedActor` (float64, a fixed order of operations),
+    not torch: the same actions on any CPU, thread count or torch version.  The actor is read
+    from the zip (member ``vibrobot_actor.npz``, written by ``save_model``; no torch needed) or,
+    for an older zip, exported from the SB3 model at load time.  The normalisation is applied
+    in float64 too.  ``deterministic=False`` samples through the SB3 model (:attr:`model`,
+    loaded with torch on first use), as SB3 does.
     """
 
     name = "sb3"
@@ -42,13 +52,16 @@ class SB3Policy(BasePolicy):
         self,
         model: Any,
         meta: dict[str, Any],
+        actor: ExportedActor | None = None,
         obs_mean: np.ndarray | None = None,
         obs_var: np.ndarray | None = None,
         clip_obs: float = 10.0,
         epsilon: float = 1e-8,
         path: str = "",
+        device: str = "cpu",
     ):
-        self.model = model
+        self._model = model
+        self.actor = ExportedActor.from_sb3(model) if actor is None else actor
         self.meta = meta
         self.name = str(meta.get("algorithm", "ppo")).lower()
         self.obs_mean = None if obs_mean is None else np.asarray(obs_mean, dtype=np.float64)
@@ -56,6 +69,7 @@ class SB3Policy(BasePolicy):
         self.clip_obs = float(clip_obs)
         self.epsilon = float(epsilon)
         self.path = path
+        self.device = device
         layout = trained_layout(meta)
         self.obs_sizes = (layout.size,)
         observation = (meta.get("env_config") or {}).get("observation")
@@ -71,12 +85,21 @@ class SB3Policy(BasePolicy):
         cls, path: str | os.PathLike[str], v_top: float | None = None, device: str = "cpu"
     ) -> BasePolicy:
         zpath = zip_path(path) if not Path(path).exists() else Path(path)
-        norm = normalization_from_metadata(read_metadata(zpath), source=f"model {str(zpath)!r}")
-        model, meta = load_model(zpath, device=device, v_top=v_top)
-        if norm is None:
-            policy = cls(model, meta, path=str(zpath))
+        meta = read_metadata(zpath)
+        norm = normalization_from_metadata(meta, source=f"model {str(zpath)!r}")
+        actor = ExportedActor.from_model_zip(zpath)
+        if actor is None:  # a zip saved before the exported actor: export it from torch
+            model, meta = load_model(zpath, device=device, v_top=v_top)
         else:
-            policy = cls(model, meta, norm.mean, norm.var, norm.clip_obs, norm.epsilon, path=str(zpath))
+            size = check_compatible(meta, v_top, source=f"model file {str(zpath)!r}").size
+            if actor.input_size != size or actor.output_size != 2:
+                raise ValueError(
+                    f"model file {str(zpath)!r}: its exported actor maps {actor.input_size} to "
+                    f"{actor.output_size} values, the env {size} to 2"
+                )
+            model = None
+        stats = () if norm is None else (norm.mean, norm.var, norm.clip_obs, norm.epsilon)
+        policy = cls(model, meta, actor, *stats, path=str(zpath), device=device)
         if meta.get("residual") is None:
             return policy
         from agents.rl.residual import ResidualPolicy
@@ -90,9 +113,18 @@ class SB3Policy(BasePolicy):
             (obs - self.obs_mean) / np.sqrt(self.obs_var + self.epsilon), -self.clip_obs, self.clip_obs
         )
 
+    @property
+    def model(self) -> Any:
+        """The SB3 model (loaded with torch on first use when the zip has an exported actor)."""
+        if self._model is None:
+            self._model, _ = load_model(self.path, device=self.device)
+        return self._model
+
     def _act(self, obs, state, deterministic):
+        if deterministic:
+            return self.actor.act(self.normalize(obs)), None
         x = self.normalize(obs).astype(np.float32)
-        actions, _ = self.model.predict(x, deterministic=deterministic)
+        actions, _ = self.model.predict(x, deterministic=False)
         return np.clip(actions, -1.0, 1.0), None
 
     def __repr__(self) -> str:

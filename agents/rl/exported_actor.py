@@ -1,0 +1,267 @@
+"""A trained actor network run from its exported weights: the same action on every machine.
+
+Why: the plant is chaotic at the scale that matters, so a last-bit change of one action moves
+a benchmark episode's error by up to a few per cent and can flip a collision.  torch's float32
+kernels (its matrix products, their blocking and vector width) differ at the last bit between
+CPUs, thread counts and torch versions, so a learned row of the benchmark run through torch is
+not reproducible across machines.  An :class:`ExportedActor` is the deterministic part of a
+trained SB3 policy (the action it takes with ``deterministic=True``) as plain float64 arrays,
+evaluated by one compiled loop with a fixed order of operations:
+
+* every dense layer ``z_i = b_i + sum_j W_ij h_j``, the sum taken for ``j = 0, 1, ...`` in
+  order, in float64 (no fused multiply-add: numba compiles without fast-math, so LLVM may
+  neither contract nor reorder);
+* hidden activations ``tanh`` (``math.tanh``) or ReLU;
+* the output as the algorithm maps it: PPO's Gaussian mean clipped to the action box
+  (``output = "clip"``), SAC's and TQC's squashed mean ``tanh(mu)`` (``output = "tanh"``),
+  TD3's final ``Tanh`` layer (``output = "tanh"``).
+
+The float32 weights are exactly representable in float64, so the network is the trained one;
+its float64 evaluation differs from torch's float32 one by about 1e-7 relative, and is the
+same, bit for bit, on any x86-64 or aarch64 CPU, with any number of threads and with any
+torch version (torch is not needed at all: the arrays are read with numpy).
+
+The format (``vibrobot-actor`` version 1) is a ``.npz`` read with ``allow_pickle=False``: the
+arrays ``weight_<k>`` (shape (out, in)) and ``bias_<k>`` (shape (out,)) of the layers
+``k = 0 .. L-1`` in order, float64, and the 0-d strings ``format``, ``activation`` and
+``output``.  :func:`agents.rl.model_files.save_model` stores it in the model zip as the
+member :data:`ACTOR_MEMBER` (SB3 ignores members that are not ``.pth``), so every model this
+project saves carries it.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numba
+import numpy as np
+
+__all__ = ["ACTIVATIONS", "ACTOR_FORMAT", "ACTOR_MEMBER", "OUTPUTS", "ExportedActor", "mlp_forward"]
+
+#: The zip member holding a model's exported actor.
+ACTOR_MEMBER = "vibrobot_actor.npz"
+ACTOR_FORMAT = "vibrobot-actor-1"
+#: Hidden-layer activations, by name (their code in :func:`mlp_forward`).
+ACTIVATIONS = {"tanh": 0, "relu": 1}
+#: Output maps, by name: clip the last layer to [-1, 1], or squash it with tanh.
+OUTPUTS = {"clip": 0, "tanh": 1}
+
+
+@numba.njit(cache=True)
+def mlp_forward(
+    x: np.ndarray, flat: np.ndarray, shapes: np.ndarray, activation: int, output: int
+) -> np.ndarray:
+    """The actor on a batch ``x`` (N, d), float64, with a fixed order of operations.
+
+    ``flat`` holds the layers one after another, each as its weight (out, in) row-major and
+    then its bias (out); ``shapes[k] = (out, in)``.  Hidden layers take ``activation`` (0:
+    tanh, 1: ReLU); the last layer's output is clipped to [-1, 1] (``output`` 0) or squashed
+    with tanh (``output`` 1).  A documented numerical kernel: sequential sums, no fast-math.
+    """
+    n = x.shape[0]
+    n_layers = shapes.shape[0]
+    width = x.shape[1]
+    for k in range(n_layers):
+        width = max(width, shapes[k, 0])
+    out = np.empty((n, shapes[n_layers - 1, 0]))
+    h = np.empty(width)
+    z = np.empty(width)
+    for r in range(n):
+        size = x.shape[1]
+        for j in range(size):
+            h[j] = x[r, j]
+        offset = 0
+        for k in range(n_layers):
+            rows, cols = shapes[k, 0], shapes[k, 1]
+            bias = offset + rows * cols
+            for i in range(rows):
+                acc = 0.0
+                base = offset + i * cols
+                for j in range(cols):
+                    acc += flat[base + j] * h[j]
+                z[i] = acc + flat[bias + i]
+            offset = bias + rows
+            last = k == n_layers - 1
+            for i in range(rows):
+                v = z[i]
+                if not last:
+                    if activation == 0:
+                        v = math.tanh(v)
+                    elif v < 0.0:
+                        v = 0.0
+                elif output == 1:
+                    v = math.tanh(v)
+                elif v > 1.0:
+                    v = 1.0
+                elif v < -1.0:
+                    v = -1.0
+                h[i] = v
+            size = rows
+        for i in range(size):
+            out[r, i] = h[i]
+    return out
+
+
+@dataclass(frozen=True)
+class ExportedActor:
+    """The deterministic actor of a trained policy (see the module docstring).
+
+    ``weights[k]`` (out, in) and ``biases[k]`` (out,) are float64; ``activation`` is a key of
+    :data:`ACTIVATIONS`, ``output`` of :data:`OUTPUTS`.  ``act(obs)`` takes the observation as
+    the network sees it (already normalised) and returns the actions, float64 (N, out).
+    """
+
+    weights: tuple[np.ndarray, ...]
+    biases: tuple[np.ndarray, ...]
+    activation: str
+    output: str
+
+    def __post_init__(self) -> None:
+        if self.activation not in ACTIVATIONS:
+            raise ValueError(f"actor activation {self.activation!r} is not one of {sorted(ACTIVATIONS)}")
+        if self.output not in OUTPUTS:
+            raise ValueError(f"actor output {self.output!r} is not one of {sorted(OUTPUTS)}")
+        if not self.weights or len(self.weights) != len(self.biases):
+            raise ValueError(
+                f"actor needs one bias per weight, got {len(self.weights)} and {len(self.biases)}"
+            )
+        width = self.weights[0].shape[1] if self.weights[0].ndim == 2 else -1
+        for k, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
+            if w.ndim != 2 or b.shape != (w.shape[0],) or w.shape[1] != width:
+                raise ValueError(
+                    f"actor layer {k}: weight {w.shape} and bias {b.shape} do not chain (input width {width})"
+                )
+            if not (np.isfinite(w).all() and np.isfinite(b).all()):
+                raise ValueError(f"actor layer {k} has non-finite weights")
+            width = w.shape[0]
+        flat = np.concatenate(
+            [np.concatenate([w.ravel(), b]) for w, b in zip(self.weights, self.biases, strict=True)]
+        )
+        object.__setattr__(self, "_flat", np.ascontiguousarray(flat, dtype=np.float64))
+        shapes = np.array([w.shape for w in self.weights], dtype=np.int64)
+        object.__setattr__(self, "_shapes", shapes)
+
+    @property
+    def input_size(self) -> int:
+        return int(self.weights[0].shape[1])
+
+    @property
+    def output_size(self) -> int:
+        return int(self.weights[-1].shape[0])
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        """Actions (N, out), float64, for the normalised observations ``obs`` (N, in)."""
+        x = np.ascontiguousarray(obs, dtype=np.float64)
+        if x.ndim != 2 or x.shape[1] != self.input_size:
+            raise ValueError(f"actor takes observations of shape (N, {self.input_size}), got {x.shape}")
+        return mlp_forward(x, self._flat, self._shapes, ACTIVATIONS[self.activation], OUTPUTS[self.output])
+
+    # ------------------------------------------------------------------ from SB3
+    @classmethod
+    def from_sb3(cls, model: Any) -> ExportedActor:
+        """The deterministic actor of an SB3 model (PPO's ``ActorCriticPolicy``; the actor of
+        SAC, TQC or TD3), its layers copied to float64.  ``ValueError`` for an architecture
+        this format cannot express (another features extractor, a layer other than Linear
+        and one activation, state-dependent exploration)."""
+        import torch.nn as nn
+
+        policy = model.policy
+        if hasattr(policy, "mlp_extractor") and hasattr(policy, "action_net"):  # PPO, A2C
+            if getattr(policy, "use_sde", False) or getattr(policy, "squash_output", False):
+                raise ValueError("the exported actor does not support gSDE or squashed PPO outputs")
+            _check_flatten(policy.pi_features_extractor if hasattr(policy, "pi_features_extractor") else None)
+            modules, output = [*policy.mlp_extractor.policy_net, policy.action_net], "clip"
+        elif hasattr(policy, "actor") and hasattr(policy.actor, "latent_pi"):  # SAC, TQC
+            actor = policy.actor
+            if getattr(actor, "use_sde", False):
+                raise ValueError("the exported actor does not support gSDE")
+            _check_flatten(actor.features_extractor)
+            modules, output = [*actor.latent_pi, actor.mu], "tanh"
+        elif hasattr(policy, "actor") and isinstance(getattr(policy.actor, "mu", None), nn.Sequential):  # TD3
+            _check_flatten(policy.actor.features_extractor)
+            modules = list(policy.actor.mu)
+            if not modules or not isinstance(modules[-1], nn.Tanh):
+                raise ValueError("a TD3 actor must end in Tanh")
+            modules, output = modules[:-1], "tanh"
+        else:
+            raise ValueError(f"cannot export the actor of {type(policy).__name__}")
+        weights, biases, kinds = [], [], set()
+        for m in modules:
+            if isinstance(m, nn.Linear):
+                weights.append(m.weight.detach().cpu().double().numpy().copy())
+                bias = m.bias.detach().cpu().double().numpy().copy() if m.bias is not None else None
+                biases.append(np.zeros(m.out_features) if bias is None else bias)
+            elif isinstance(m, nn.Tanh):
+                kinds.add("tanh")
+            elif isinstance(m, nn.ReLU):
+                kinds.add("relu")
+            else:
+                raise ValueError(f"the exported actor does not support the layer {m!r}")
+        if len(kinds) > 1:
+            raise ValueError(f"the exported actor supports one activation, got {sorted(kinds)}")
+        return cls(tuple(weights), tuple(biases), kinds.pop() if kinds else "tanh", output)
+
+    # ------------------------------------------------------------------ the file format
+    def to_bytes(self) -> bytes:
+        """The ``.npz`` of the module docstring."""
+        arrays: dict[str, np.ndarray] = {
+            "format": np.array(ACTOR_FORMAT),
+            "activation": np.array(self.activation),
+            "output": np.array(self.output),
+        }
+        for k, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
+            arrays[f"weight_{k}"] = np.asarray(w, dtype=np.float64)
+            arrays[f"bias_{k}"] = np.asarray(b, dtype=np.float64)
+        buf = io.BytesIO()
+        np.savez(buf, **arrays)
+        return buf.getvalue()
+
+    @classmethod
+    def from_bytes(cls, data: bytes, source: str = "actor") -> ExportedActor:
+        """Read :meth:`to_bytes`' format (``allow_pickle=False``); ``ValueError`` naming
+        ``source`` if it is damaged or not this format."""
+        try:
+            with np.load(io.BytesIO(data), allow_pickle=False) as z:
+                arrays = {k: z[k] for k in z.files}
+        except (ValueError, OSError, EOFError, zipfile.BadZipFile) as err:
+            raise ValueError(f"{source}: the exported actor is damaged: {err}") from None
+        if str(arrays.get("format", "")) != ACTOR_FORMAT:
+            raise ValueError(f"{source}: not a {ACTOR_FORMAT} exported actor")
+        n = sum(1 for k in arrays if k.startswith("weight_"))
+        try:
+            weights = tuple(np.asarray(arrays[f"weight_{k}"], dtype=np.float64) for k in range(n))
+            biases = tuple(np.asarray(arrays[f"bias_{k}"], dtype=np.float64) for k in range(n))
+            return cls(weights, biases, str(arrays["activation"]), str(arrays["output"]))
+        except (KeyError, ValueError) as err:
+            raise ValueError(f"{source}: the exported actor is malformed: {err}") from None
+
+    @classmethod
+    def from_model_zip(cls, path: str | Path) -> ExportedActor | None:
+        """The actor stored in a model zip (member :data:`ACTOR_MEMBER`), None if it has none."""
+        with zipfile.ZipFile(path) as zf:
+            if ACTOR_MEMBER not in zf.namelist():
+                return None
+            data = zf.read(ACTOR_MEMBER)
+        return cls.from_bytes(data, source=f"model file {str(path)!r}")
+
+    def add_to_zip(self, path: str | Path) -> None:
+        """Append this actor to the model zip ``path`` as :data:`ACTOR_MEMBER` (the zip must
+        not have one yet)."""
+        with zipfile.ZipFile(path, "a", compression=zipfile.ZIP_DEFLATED) as zf:
+            if ACTOR_MEMBER in zf.namelist():
+                raise ValueError(f"model file {str(path)!r} already has an exported actor")
+            zf.writestr(ACTOR_MEMBER, self.to_bytes())
+
+
+def _check_flatten(extractor: Any) -> None:
+    if extractor is None:
+        return
+    from stable_baselines3.common.torch_layers import FlattenExtractor
+
+    if not isinstance(extractor, FlattenExtractor):
+        raise ValueError(f"the exported actor needs a FlattenExtractor, got {type(extractor).__name__}")
