@@ -12,7 +12,7 @@ from agents.evaluation.benchmark import METRICS, run_benchmark
 from agents.evaluation.registry import standard_policies
 from agents.evaluation.report import plot_results, results_table
 from agents.evaluation.schema import JSON_SCHEMA, validate_results
-from agents.evaluation.suite import Group, Suite, default_suite, load_suite
+from agents.evaluation.suite import Group, Suite, default_suite, full_suite, load_suite
 
 ROOT = Path(__file__).resolve().parents[1]
 DR = {
@@ -72,7 +72,7 @@ def test_schema_validator_rejects_broken_results(tiny_results):
     data["schema_version"] = 99
     with pytest.raises(ValueError, match="schema_version"):
         validate_results(data)
-    assert JSON_SCHEMA["properties"]["schema_version"]["const"] == 2  # 2: collisions, max_deflection
+    assert JSON_SCHEMA["properties"]["schema_version"]["const"] == 3  # 3: replicates, intervals
 
 
 def test_benchmark_is_deterministic(tiny_results):
@@ -101,6 +101,15 @@ def test_suite_files_match_the_builtin_suites():
         builtin = default_suite(quick=quick)
         assert [g.__dict__ for g in from_file.groups] == [g.__dict__ for g in builtin.groups]
         assert from_file.seed_base == builtin.seed_base == 9_000_000
+    # the full suite is the RL study's four groups, unchanged, and three more (issue 19)
+    full, default = full_suite(), default_suite()
+    assert [g.__dict__ for g in full.groups[:4]] == [g.__dict__ for g in default.groups]
+    assert [(g.name, g.kind) for g in full.groups[4:]] == [
+        ("ramps", "ramp"),
+        ("sines", "sine"),
+        ("steps_ood", "steps"),
+    ]
+    assert full.groups[6].randomized and full.groups[6].env_overrides != default.groups[3].env_overrides
 
 
 def test_suite_episodes_are_seeded_and_span_both_directions():
@@ -121,7 +130,7 @@ def test_bad_suite_file(tmp_path):
     p.write_text("groups:\n  - {name: a, kind: constant, colour: red}\n")
     with pytest.raises(ValueError, match="colour"):
         load_suite(p)
-    p.write_text("groups:\n  - {name: a, kind: ramps}\n")
+    p.write_text("groups:\n  - {name: a, kind: ramps}\n")  # (the kind is 'ramp')
     with pytest.raises(ValueError, match="kind"):
         load_suite(p)
 
@@ -156,8 +165,16 @@ def test_cli_benchmark(tmp_path):
     assert data["suite"]["name"] == "cli" and data["suite"]["range_fraction"] == 0.8
     assert list(data["results"]) == ["averaged", "exact_map", "random"]
     assert np.isfinite(data["results"]["random"]["overall"]["mean_abs_error"])
+    assert data["replicates"]["k"] == 2  # the default
+    assert len(data["statistics"]["random"]["replicates"]["overall"]["mean_abs_error"]) == 2
     rc = main(["benchmark", "--suite", str(suite), "--ppo", str(tmp_path / "missing.zip"), "--out", str(out)])
     assert rc == 2
+    for bad in ("0", "-1", "1.5", "inf"):
+        try:
+            rc = main(["benchmark", "--replicates", bad, "--out", str(out)])
+        except SystemExit as exc:  # argparse's usage error
+            rc = exc.code
+        assert rc == 2, bad
 
 
 class SignToggling:

@@ -2,8 +2,9 @@
 
 Suite
 -----
-A suite (:mod:`agents.evaluation.suite`: ``agents/configs/benchmark/*.yaml``, or
-:func:`~agents.evaluation.suite.default_suite`) is a list of *groups*; each
+A suite (:mod:`agents.evaluation.suite`: ``agents/configs/benchmark/*.yaml``;
+:func:`~agents.evaluation.suite.full_suite` is ``vibrobot benchmark``'s, its first four groups
+:func:`~agents.evaluation.suite.default_suite`, the RL study's) is a list of *groups*; each
 group runs ``n_episodes`` episodes of ``steps`` control intervals, all at once in one batched
 :class:`~vibrobot_env.envs.VibroBotEngine`:
 
@@ -14,11 +15,15 @@ group runs ``n_episodes`` episodes of ``steps`` control intervals, all at once i
   including reversals (:func:`agents.evaluation.scenarios.step_episodes`); ``fixed: true`` puts four
   hand-picked schedules first (full speed forwards <-> backwards, accelerations and
   decelerations without reversal);
+* ``kind: ramp`` -- hold, a linear ramp over 20, 50 or 100 steps (three rates), hold
+  (:func:`agents.evaluation.scenarios.ramp_episodes`);
+* ``kind: sine`` -- sinusoidal targets with periods of 40, 80 or 160 steps (three rates)
+  (:func:`agents.evaluation.scenarios.sine_episodes`);
 * ``env_config`` (a YAML path, relative to the suite file) / ``env`` (inline overrides) set
-  the plant: the nominal prototype by default, or e.g. ``domain_randomized`` (shipped in
-  ``vibrobot_env/configs/``),
-  where every episode's eps, alpha, beta, delta are drawn from the episode's seed (and
-  observation noise is added).
+  the plant: the nominal prototype by default, ``domain_randomized`` (shipped in
+  ``vibrobot_env/configs/``), where every episode's eps, alpha, beta, delta are drawn from the
+  episode's seed (and observation noise is added), or ``out_of_distribution``, whose plants
+  lie outside that randomisation box in all four parameters.
 
 Episode ``j`` of a group is reset with ``seed = BENCHMARK_SEED + seed_offset + j``
 (:data:`agents.evaluation.scenarios.BENCHMARK_SEED` = 9_000_000; PPO training, its evaluation callback
@@ -33,10 +38,11 @@ target, ``v_top`` the env's top steady speed of the nominal plant):
 * ``mean_abs_error``: mean of ``e_k`` over all steps (the headline number; it includes the
   transients after every target change, and the start from rest);
 * ``steady_state_error``: mean of ``e_k`` over the last ``steady_window`` steps (at most a
-  third) of every constant-target segment, averaged over segments;
+  third) of every constant-target segment of at least ``steady_window`` steps, averaged
+  over segments (undefined, null, for a group without such segments: sinusoids);
 * ``settling_time``: time (dimensionless) from a target change to the start of the final run
-  of steps with ``e_k <= settle_band``, averaged over segments; a segment that ends outside
-  the band counts with its full duration (so it is a lower bound) -- see
+  of steps with ``e_k <= settle_band``, averaged over those segments; a segment that ends
+  outside the band counts with its full duration (so it is a lower bound) -- see
   ``settled_fraction``, the fraction of segments that did settle;
 * ``control_changes``: number of steps whose command differs from the previous step's (phase
   command by more than ``phase_change_tol`` rad, or another detuning sign); ``sign_changes``
@@ -48,29 +54,64 @@ target, ``v_top`` the env's top steady speed of the nominal plant):
 * ``max_deflection``: the largest spring deflection ``|x2 - x1|`` (units of l) at the end of
   any interval, the largest over a group and over the suite.
 
-``overall`` is the unweighted mean of a metric over the groups (the sum of ``collisions``,
-the largest ``max_deflection``); ``ratio_to_averaged`` divides
-a policy's ``mean_abs_error`` by :class:`~agents.controllers.AveragedModelController`'s,
+``overall`` is the unweighted mean of a metric over the groups that define it (the sum of
+``collisions``, the largest ``max_deflection``); ``ratio_to_averaged`` divides a policy's
+``mean_abs_error`` by :class:`~agents.controllers.AveragedModelController`'s,
 ``ratio_to_oracle`` (when the oracle ran) by :class:`~agents.controllers.mpc_oracle.MPCOracle`'s.
 
-JSON output (``schema_version`` 2)
+Spread and intervals (``statistics``, ``comparisons``)
+------------------------------------------------------
+The plant is chaotic under switching control: a last-bit change of one action (another CPU's
+rounding) moves an episode's error by up to a few per cent.  So the benchmark measures what
+it can resolve:
+
+* **Perturbation replicates.**  With ``replicates = K``, every episode runs K times.
+  Replicate 0 is the suite as it is (the metrics above are replicate 0's).  Replicate
+  ``k >= 1`` keeps the targets and the plant, starts with the spring deflected by
+  ``+-PERTURBATION`` = 1e-6 l (30 nm at the prototype) and draws its observation noise from
+  the seed ``REPLICATE_SEED + 100_000 k + seed_offset + j`` (:func:`replicate_episodes`).
+  ``statistics[p]["replicates"][g]`` holds each replicate's mean |e| and the standard
+  error the perturbation leaves on replicate 0's value (pooled over episodes).
+* **Intervals.**  ``statistics[p]["mean_abs_error_ci"][g]``: the 95 % stratified-bootstrap
+  CI of the group's (and the overall) mean |e| over its episodes, with the study's rliable
+  resampling (:func:`agents.evaluation.statistics.stratified_mean_interval`; strata = groups).
+* **Paired comparisons.**  ``comparisons[p][ref][g]``: the mean over episodes of the
+  per-episode difference ``e(p) - e(ref)`` for ``ref`` in :data:`REFERENCES` (the feedback
+  and the averaged controller), its bootstrap CI and a verdict: ``lower`` / ``higher`` when
+  the CI excludes 0, else ``tie``.
+* **Collisions** as a rate per 1000 episodes over all replicates, with the exact binomial
+  (Clopper-Pearson) 95 % CI (``statistics[p]["collision_rate"]``).
+* **Reproducibility.**  :func:`compare_results` checks a fresh run against a committed one:
+  bit for bit for rows whose arithmetic is the same on every CPU, within
+  :func:`resolvable_tolerance` (``TOLERANCE_SIGMAS`` replicate standard errors) for the others.
+
+JSON output (``schema_version`` 3)
 ---------------------------------
 ::
 
     {
-      "schema": "vibrobot-benchmark", "schema_version": 1,
+      "schema": "vibrobot-benchmark", "schema_version": 3,
       "created": ISO time, "command": str, "wall_time_s": float,
       "suite": {"name": str, "source": path or null, "v_top": float, "v_range": [lo, hi],
                 "range_fraction": float, "settle_band": float, "steady_window": int,
                 "phase_change_tol": float, "seed_base": int,
                 "groups": [{"name", "kind", "description", "plant": "nominal" | "randomized",
                             "n_episodes", "steps", "seed_offset", "env_overrides"}]},
+      "replicates": {"k", "perturbation", "perturbation_unit", "seed_base", "confidence",
+                     "bootstrap_reps", "bootstrap_seed"},
       "policies": {name: {"description": str, "wall_time_s": float}},
       "results": {policy: {group or "overall": {"mean_abs_error", "steady_state_error",
                                                  "settling_time", "settled_fraction",
                                                  "control_changes", "sign_changes",
                                                  "collisions", "max_deflection",
                                                  "n_episodes"}}},
+      "statistics": {policy: {"mean_abs_error_ci": {group or "overall": [lo, hi]},
+                              "replicates": {group or "overall": {"mean_abs_error": [K],
+                                             "standard_error", "collisions": [K]}},
+                              "collision_rate": {"collisions", "episodes", "per_1000",
+                                                 "ci": [lo, hi]}}},
+      "comparisons": {policy: {reference: {group or "overall": {"difference", "ci": [lo, hi],
+                                                                "verdict"}}}},
       "ratio_to_averaged": {policy: {group or "overall": float}},
       "targets": {"ppo": {"max_ratio": 0.6, "ratio": float | null, "met": bool | null},
                   "feedback": {"max_ratio": 0.5, "ratio": float | null, "met": bool | null}},
@@ -91,13 +132,37 @@ import numpy as np
 
 from agents.evaluation.metrics import tracking_metrics
 from agents.evaluation.rollout import Episode, Rollout, rollout
+from agents.evaluation.scenarios import REPLICATE_SEED
 from agents.evaluation.schema import METRIC_AGGREGATES, METRICS, SCHEMA_VERSION, validate_results
-from agents.evaluation.suite import Group, Suite, default_suite
+from agents.evaluation.suite import Group, Suite, full_suite
 
-__all__ = ["METRICS", "TARGETS", "ratios_to", "run_benchmark", "velocity_range"]
+__all__ = [
+    "METRICS",
+    "PERTURBATION",
+    "REFERENCES",
+    "TARGETS",
+    "TOLERANCE_SIGMAS",
+    "compare_results",
+    "ratios_to",
+    "replicate_episodes",
+    "resolvable_tolerance",
+    "run_benchmark",
+    "velocity_range",
+]
 
 #: The project's targets: policy -> largest allowed mean_abs_error ratio to the averaged model.
 TARGETS = {"ppo": 0.6, "feedback": 0.5}
+#: The rows every policy is compared with, episode by episode (``comparisons``).
+REFERENCES = ("feedback", "averaged")
+#: The initial spring deflection of a perturbation replicate, in units of l (1e-6 l = 30 nm at
+#: the prototype's l = 3 cm): large enough to move a float32 action by its last bit, as a
+#: different CPU does, small against every physical scale of the plant.
+PERTURBATION = 1e-6
+#: A fresh run of a row that is not bit-reproducible across CPUs must lie within this many
+#: replicate standard errors of the committed run (:func:`resolvable_tolerance`).
+TOLERANCE_SIGMAS = 6.0
+BOOTSTRAP_REPS = 2000
+BOOTSTRAP_SEED = 0
 
 
 def velocity_range(suite: Suite) -> tuple[float, tuple[float, float]]:
@@ -110,36 +175,71 @@ def velocity_range(suite: Suite) -> tuple[float, tuple[float, float]]:
     return float(sc.velocity), (suite.range_fraction * sc.v_min, suite.range_fraction * sc.v_max)
 
 
+def replicate_episodes(episodes: list[Episode], params: list[Any], group: Group, k: int) -> list[Episode]:
+    """Replicate ``k`` (>= 1) of a group's episodes: the same targets and plant (``params``,
+    the plants replicate 0 drew), the observation noise from the seed ``REPLICATE_SEED +
+    100_000 k + seed_offset + j``, and the initial deflection ``x2 - x1 = +-PERTURBATION``
+    (times a factor uniform in [0.5, 1], drawn from that seed; the centre stays at 0)."""
+    out = []
+    for j, (ep, prm) in enumerate(zip(episodes, params, strict=True)):
+        seed = REPLICATE_SEED + 100_000 * k + group.seed_offset + j
+        rng = np.random.default_rng([seed, 1])
+        deflection = PERTURBATION * float(rng.uniform(0.5, 1.0)) * float(rng.choice([-1.0, 1.0]))
+        state = (-0.5 * deflection, 0.5 * deflection, 0.0, 0.0, 0.0, 0.0)
+        out.append(Episode(ep.schedule, seed, params=prm, label=ep.label, state=state))
+    return out
+
+
 def _run_policy(
-    policy: Any, groups: list[tuple[Group, list[Episode]]], suite: Suite, progress: Any, name: str
-) -> tuple[dict[str, Any], dict[str, Any], dict[str, Rollout]]:
-    """One policy on every group: (metrics per group + overall, episode records, rollouts)."""
+    policy: Any,
+    groups: list[tuple[Group, list[Episode]]],
+    suite: Suite,
+    progress: Any,
+    name: str,
+    replicates: int,
+) -> tuple[dict[str, Any], dict[str, Any], dict[str, Rollout], dict[str, list[dict[str, Any]]]]:
+    """One policy on every group: (metrics per group + overall, episode records, rollouts of
+    replicate 0, per-episode metrics of every replicate per group)."""
     results: dict[str, Any] = {}
     episodes_out: dict[str, Any] = {}
     rollouts: dict[str, Rollout] = {}
+    per_replicate: dict[str, list[dict[str, Any]]] = {}
     for group, episodes in groups:
-        if progress is not None:
-            progress(name, group.name)
-        ro = rollout(policy, episodes, group.config, steps=group.steps)
-        m = tracking_metrics(ro, suite.settle_band, suite.steady_window, suite.phase_change_tol)
+        reps = []
+        for k in range(replicates):
+            if progress is not None:
+                progress(name, group.name if k == 0 else f"{group.name}, replicate {k}")
+            eps = episodes if k == 0 else replicate_episodes(episodes, rollouts[group.name].params, group, k)
+            ro = rollout(policy, eps, group.config, steps=group.steps)
+            reps.append(tracking_metrics(ro, suite.settle_band, suite.steady_window, suite.phase_change_tol))
+            if k == 0:
+                rollouts[group.name] = ro
+        m = reps[0]
         res: dict[str, Any] = {k: _aggregate(k, m[k]) for k in METRICS}
         res["n_episodes"] = len(episodes)
         results[group.name] = res
+        ro = rollouts[group.name]
         episodes_out[group.name] = {
             "label": [e.label for e in episodes],
             "mean_abs_error": [float(x) for x in m["mean_abs_error"]],
             "params": [{"eps": p.eps, "alpha": p.alpha, "beta": p.beta, "delta": p.delta} for p in ro.params],
         }
-        rollouts[group.name] = ro
+        per_replicate[group.name] = reps
     results["overall"] = {k: _aggregate(k, [results[g.name][k] for g in suite.groups]) for k in METRICS}
     results["overall"]["n_episodes"] = sum(len(e) for _, e in groups)
-    return results, episodes_out, rollouts
+    return results, episodes_out, rollouts, per_replicate
 
 
-def _aggregate(metric: str, values: Any) -> float:
-    """Episodes -> group, groups -> overall: mean, or sum / max (schema.METRIC_AGGREGATES)."""
+def _aggregate(metric: str, values: Any) -> float | None:
+    """Episodes -> group, groups -> overall: mean, or sum / max (schema.METRIC_AGGREGATES).
+    A metric a group does not define (the steady-state metrics of a group without a steady
+    segment: NaN per episode, None per group) is left out; None if nothing defines it."""
     how = METRIC_AGGREGATES.get(metric, "mean")
-    return float({"mean": np.mean, "sum": np.sum, "max": np.max}[how](values))
+    vals = np.array([np.nan if v is None else v for v in values], dtype=float)
+    vals = vals[~np.isnan(vals)]
+    if vals.size == 0:
+        return None
+    return float({"mean": np.mean, "sum": np.sum, "max": np.max}[how](vals))
 
 
 def ratios_to(results: dict[str, Any], reference: str) -> dict[str, Any]:
@@ -194,15 +294,108 @@ def _suite_record(suite: Suite, v_top: float, v_range: tuple[float, float]) -> d
     }
 
 
+def _spread(per_replicate: dict[str, list[dict[str, Any]]], suite: Suite) -> dict[str, Any]:
+    """The replicate spread of one policy: per group and overall, the mean |e| of every
+    replicate and the standard error that the perturbation leaves on replicate 0's value,
+    ``sqrt(mean_j s_j^2 / n)`` with ``s_j^2`` the variance of episode ``j``'s error over the
+    replicates (pooled over the episodes, so that it is estimated even from 2 replicates;
+    overall: ``sqrt(sum_g se_g^2) / G``); 0 with a single replicate."""
+    out: dict[str, Any] = {}
+    ses = []
+    for g in suite.groups:
+        errors = np.stack([m["mean_abs_error"] for m in per_replicate[g.name]])  # (K, n)
+        k, n = errors.shape
+        se = float(np.sqrt(np.mean(np.var(errors, axis=0, ddof=1)) / n)) if k > 1 else 0.0
+        out[g.name] = {
+            "mean_abs_error": [float(x) for x in errors.mean(axis=1)],
+            "standard_error": se,
+            "collisions": [int(m["collisions"].sum()) for m in per_replicate[g.name]],
+        }
+        ses.append(se)
+    groups = [out[g.name] for g in suite.groups]
+    out["overall"] = {
+        "mean_abs_error": [float(x) for x in np.mean([b["mean_abs_error"] for b in groups], axis=0)],
+        "standard_error": float(np.sqrt(np.sum(np.square(ses))) / len(ses)),
+        "collisions": [int(x) for x in np.sum([b["collisions"] for b in groups], axis=0)],
+    }
+    return out
+
+
+def _collision_rate(spread: dict[str, Any], n_episodes: int, confidence: float) -> dict[str, Any]:
+    """Collisions per 1000 episodes over every replicate, with the exact (Clopper-Pearson)
+    binomial interval of :func:`scipy.stats.binomtest`."""
+    from scipy.stats import binomtest
+
+    hits = int(sum(spread["overall"]["collisions"]))
+    total = n_episodes * len(spread["overall"]["collisions"])
+    ci = binomtest(hits, total).proportion_ci(confidence, method="exact")
+    return {
+        "collisions": hits,
+        "episodes": total,
+        "per_1000": 1000.0 * hits / total,
+        "ci": [1000.0 * float(ci.low), 1000.0 * float(ci.high)],
+    }
+
+
+def _intervals(episodes_out: dict[str, Any], suite: Suite, confidence: float) -> dict[str, Any]:
+    """95 % stratified-bootstrap CIs of one policy's mean |e| per group and overall."""
+    from agents.evaluation.statistics import stratified_mean_interval
+
+    names = [g.name for g in suite.groups]
+    per_group, overall = stratified_mean_interval(
+        [episodes_out[n]["mean_abs_error"] for n in names],
+        reps=BOOTSTRAP_REPS,
+        confidence=confidence,
+        seed=BOOTSTRAP_SEED,
+    )
+    out = {n: [e.low, e.high] for n, e in zip(names, per_group, strict=True)}
+    out["overall"] = [overall.low, overall.high]
+    return out
+
+
+def _paired(
+    episodes_out: dict[str, Any], policy: str, reference: str, suite: Suite, confidence: float
+) -> dict[str, Any]:
+    """The paired comparison of ``policy`` with ``reference``: per group and overall, the mean
+    over episodes of the per-episode difference of mean |e| (policy - reference), its 95 %
+    stratified-bootstrap CI, and the verdict ``lower`` / ``higher`` (the CI excludes 0) or
+    ``tie``."""
+    from agents.evaluation.statistics import stratified_mean_interval
+
+    names = [g.name for g in suite.groups]
+    diffs = [
+        np.asarray(episodes_out[policy][n]["mean_abs_error"])
+        - np.asarray(episodes_out[reference][n]["mean_abs_error"])
+        for n in names
+    ]
+    per_group, overall = stratified_mean_interval(
+        diffs, reps=BOOTSTRAP_REPS, confidence=confidence, seed=BOOTSTRAP_SEED
+    )
+    out = {}
+    for n, e in [*zip(names, per_group, strict=True), ("overall", overall)]:
+        verdict = "lower" if e.high < 0 else "higher" if e.low > 0 else "tie"
+        out[n] = {"difference": e.point, "ci": [e.low, e.high], "verdict": verdict}
+    return out
+
+
 def run_benchmark(
-    policies: dict[str, Any], suite: Suite | None = None, command: str = "", progress: Any = None
+    policies: dict[str, Any],
+    suite: Suite | None = None,
+    command: str = "",
+    progress: Any = None,
+    replicates: int = 1,
+    confidence: float = 0.95,
 ) -> tuple[dict[str, Any], dict[str, dict[str, Rollout]]]:
     """Run every policy on every group; returns ``(results JSON dict, rollouts)``.
 
     ``policies`` maps names to objects with the SB3 ``predict`` interface.  ``progress``, if
-    given, is called as ``progress(policy_name, group_name)`` before each run.
+    given, is called as ``progress(policy_name, group_name)`` before each run.  Every episode
+    runs ``replicates`` times (:func:`replicate_episodes`); the metrics are replicate 0's
+    (the suite as it is), the replicates give the spread.  The rollouts are replicate 0's.
     """
-    suite = default_suite() if suite is None else suite
+    if isinstance(replicates, bool) or not isinstance(replicates, int | np.integer) or replicates < 1:
+        raise ValueError(f"replicates must be a positive integer, got {replicates!r}")
+    suite = full_suite() if suite is None else suite
     t0 = time.perf_counter()
     v_top, v_range = velocity_range(suite)
     groups = [(g, g.episodes(v_range, suite.seed_base)) for g in suite.groups]
@@ -210,12 +403,29 @@ def run_benchmark(
     episodes_out: dict[str, Any] = {}
     pol_info: dict[str, Any] = {}
     rollouts: dict[str, dict[str, Rollout]] = {}
+    spread: dict[str, Any] = {}
     for pname, policy in policies.items():
         t_p = time.perf_counter()
-        results[pname], episodes_out[pname], rollouts[pname] = _run_policy(
-            policy, groups, suite, progress, pname
+        results[pname], episodes_out[pname], rollouts[pname], per_rep = _run_policy(
+            policy, groups, suite, progress, pname, int(replicates)
         )
+        spread[pname] = _spread(per_rep, suite)
         pol_info[pname] = {"description": repr(policy), "wall_time_s": round(time.perf_counter() - t_p, 3)}
+    n_total = sum(len(e) for _, e in groups)
+    statistics = {
+        pname: {
+            "mean_abs_error_ci": _intervals(episodes_out[pname], suite, confidence),
+            "replicates": spread[pname],
+            "collision_rate": _collision_rate(spread[pname], n_total, confidence),
+        }
+        for pname in results
+    }
+    comparisons = {
+        pname: {
+            ref: _paired(episodes_out, pname, ref, suite, confidence) for ref in REFERENCES if ref in results
+        }
+        for pname in results
+    }
     ratios, targets = _ratios_and_targets(results)
     out = {
         "schema": "vibrobot-benchmark",
@@ -224,8 +434,19 @@ def run_benchmark(
         "command": command,
         "wall_time_s": round(time.perf_counter() - t0, 3),
         "suite": _suite_record(suite, v_top, v_range),
+        "replicates": {
+            "k": int(replicates),
+            "perturbation": PERTURBATION,
+            "perturbation_unit": "l",
+            "seed_base": REPLICATE_SEED,
+            "confidence": confidence,
+            "bootstrap_reps": BOOTSTRAP_REPS,
+            "bootstrap_seed": BOOTSTRAP_SEED,
+        },
         "policies": pol_info,
         "results": results,
+        "statistics": statistics,
+        "comparisons": comparisons,
         "ratio_to_averaged": ratios,
         **({"ratio_to_oracle": ratios_to(results, "oracle")} if "oracle" in results else {}),
         "targets": targets,
@@ -233,3 +454,48 @@ def run_benchmark(
     }
     validate_results(out)
     return out, rollouts
+
+
+def resolvable_tolerance(data: dict[str, Any], policy: str, group: str = "overall") -> float:
+    """How far a fresh run of ``policy``'s ``group`` mean |e| may lie from ``data``'s on
+    another machine: :data:`TOLERANCE_SIGMAS` replicate standard errors.  A row whose
+    arithmetic is not bit-reproducible across CPUs differs from the committed run like one
+    perturbation replicate from another (``sqrt(2)`` standard errors apart, typically)."""
+    se = data["statistics"][policy]["replicates"][group]["standard_error"]
+    return TOLERANCE_SIGMAS * float(se)
+
+
+def compare_results(
+    fresh: dict[str, Any], committed: dict[str, Any], tolerant: tuple[str, ...] = ()
+) -> list[str]:
+    """The differences between two benchmark results of the same suite, as messages (empty:
+    they agree).  Rows of ``tolerant`` (their arithmetic may differ at the last bit between
+    machines) must agree within :func:`resolvable_tolerance` of the committed replicate
+    spread in mean |e| per group and overall, and their collisions within the committed
+    replicates' range +- 1; every other row bit for bit, episode by episode."""
+    problems = []
+    for name, res in committed["results"].items():
+        if name not in fresh["results"]:
+            continue
+        got = fresh["results"][name]
+        if name not in tolerant:
+            if got != res:
+                problems.append(f"{name}: results differ from the committed ones")
+            if fresh["episodes"][name] != committed["episodes"][name]:
+                problems.append(f"{name}: per-episode errors differ from the committed ones")
+            continue
+        for group, block in res.items():
+            diff = abs(got[group]["mean_abs_error"] - block["mean_abs_error"])
+            tol = resolvable_tolerance(committed, name, group)
+            if not diff <= tol:
+                problems.append(
+                    f"{name}, {group}: mean |e| {got[group]['mean_abs_error']:.5f} vs committed "
+                    f"{block['mean_abs_error']:.5f}: {diff:.2e} > tolerance {tol:.2e}"
+                )
+            counts = committed["statistics"][name]["replicates"][group]["collisions"]
+            if not min(counts) - 1 <= got[group]["collisions"] <= max(counts) + 1:
+                problems.append(
+                    f"{name}, {group}: {got[group]['collisions']:.0f} collisions, committed "
+                    f"replicates {counts}"
+                )
+    return problems

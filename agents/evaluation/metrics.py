@@ -45,7 +45,13 @@ def tracking_metrics(
     n_seg = np.zeros(n)
     t_start = np.concatenate([np.zeros((n, 1)), ro.time[:, :-1]], axis=1)
     for i in range(n):
-        segs = segments(ro.target[i])
+        # a "segment" that changes again within steady_window steps (a ramp or a sinusoid
+        # changes its target every step) has no steady state: it is left out; an episode
+        # with no steady segment at all has NaN steady-state metrics
+        segs = [(a, b) for a, b in segments(ro.target[i]) if b - a >= steady_window]
+        if not segs:
+            sse[i] = settle[i] = settled_frac[i] = np.nan
+            continue
         s_err, s_time, s_ok = [], [], []
         for a, b in segs:
             e = err[i, a:b]

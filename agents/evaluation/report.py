@@ -10,7 +10,12 @@ import numpy as np
 
 from agents.evaluation.rollout import Rollout
 
-__all__ = ["DISPLAY_NAMES", "markdown_table", "plot_results", "results_table"]
+__all__ = ["DISPLAY_NAMES", "markdown_statistics_table", "markdown_table", "plot_results", "results_table"]
+
+
+def _num(value: float | None, fmt: str) -> str:
+    """``value`` formatted, or an en dash for a metric the group does not define."""
+    return "–" if value is None else format(value, fmt)
 
 
 def results_table(data: dict[str, Any]) -> Any:
@@ -47,9 +52,9 @@ def results_table(data: dict[str, Any]) -> Any:
                 gname,
                 f"{r['mean_abs_error']:.4f}",
                 "" if ratio is None else f"{ratio:.2f}",
-                f"{r['steady_state_error']:.4f}",
-                f"{r['settling_time']:.0f}",
-                f"{100 * r['settled_fraction']:.0f}%",
+                _num(r["steady_state_error"], ".4f"),
+                _num(r["settling_time"], ".0f"),
+                "–" if r["settled_fraction"] is None else f"{100 * r['settled_fraction']:.0f}%",
                 f"{r['control_changes']:.1f}",
                 f"{r['sign_changes']:.1f}",
                 f"{r['collisions']:.0f}",
@@ -87,7 +92,7 @@ def markdown_table(data: dict[str, Any]) -> str:
     head = [
         "policy",
         *groups,
-        "overall",
+        "overall [95 % CI]",
         *(("× averaged" if k == "ratio_to_averaged" else "× oracle") for k in ratio_keys),
         "steady-state error",
         "control changes / episode",
@@ -97,17 +102,51 @@ def markdown_table(data: dict[str, Any]) -> str:
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for name, res in data["results"].items():
         cells = [DISPLAY_NAMES.get(name, name)]
-        cells += [f"{res[g]['mean_abs_error']:.4f}" for g in [*groups, "overall"]]
+        cells += [f"{res[g]['mean_abs_error']:.4f}" for g in groups]
+        lo, hi = data["statistics"][name]["mean_abs_error_ci"]["overall"]
+        cells.append(f"{res['overall']['mean_abs_error']:.4f} [{lo:.4f}, {hi:.4f}]")
         for key in ratio_keys:
             r = data[key].get(name, {}).get("overall")
             cells.append("" if r is None else f"{r:.2f}")
         o = res["overall"]
         cells += [
-            f"{o['steady_state_error']:.3f}",
+            _num(o["steady_state_error"], ".3f"),
             f"{o['control_changes']:.1f}",
             f"{o['collisions']:.0f}",
             f"{o['max_deflection']:.1f} l",
         ]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def markdown_statistics_table(data: dict[str, Any]) -> str:
+    """The README's table of what the benchmark resolves, per policy: the paired difference
+    of overall mean |e| from the feedback controller and from the averaged controller with
+    its 95 % CI and verdict (``lower``, ``higher``, ``tie``), the overall mean |e| of each
+    perturbation replicate and its standard error, and collisions per 1000 episodes (all
+    replicates) with the exact binomial 95 % CI."""
+    refs = [r for r in ("feedback", "averaged") if r in data["results"]]
+    k = data["replicates"]["k"]
+    head = [
+        "policy",
+        *(f"− {DISPLAY_NAMES.get(r, r)} [95 % CI]" for r in refs),
+        f"overall of {k} replicates (standard error)",
+        "collisions / 1000 episodes [95 % CI]",
+    ]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for name in data["results"]:
+        cells = [DISPLAY_NAMES.get(name, name)]
+        for ref in refs:
+            c = data["comparisons"][name][ref]["overall"]
+            if name == ref:
+                cells.append("")
+                continue
+            cells.append(f"{c['difference']:+.4f} [{c['ci'][0]:+.4f}, {c['ci'][1]:+.4f}] {c['verdict']}")
+        rep = data["statistics"][name]["replicates"]["overall"]
+        values = ", ".join(f"{v:.4f}" for v in rep["mean_abs_error"])
+        cells.append(f"{values} ({rep['standard_error']:.5f})")
+        rate = data["statistics"][name]["collision_rate"]
+        cells.append(f"{rate['per_1000']:.1f} [{rate['ci'][0]:.1f}, {rate['ci'][1]:.1f}]")
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 

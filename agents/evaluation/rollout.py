@@ -54,17 +54,22 @@ class Episode:
         observation noise).
     params: plant parameters for this episode (overrides the randomization), or None.
     label: free text, e.g. ``"constant +1.50"``.
+    state: the initial state ``(x1, x2, v1, v2, phi1, phi2)`` (the env's ``state`` reset
+        option), or None for rest at the origin.
     """
 
     schedule: Any
     seed: int
     params: VibroParams | dict[str, float] | None = None
     label: str = ""
+    state: tuple[float, ...] | None = None
 
     def options(self) -> dict[str, Any]:
         opts: dict[str, Any] = {"target_schedule": self.schedule}
         if self.params is not None:
             opts["params"] = self.params
+        if self.state is not None:
+            opts["state"] = self.state
         return opts
 
 

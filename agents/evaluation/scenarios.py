@@ -1,4 +1,5 @@
-"""Tracking scenarios (constant targets, step changes with reversals) and the seed ranges.
+"""Tracking scenarios (constant targets, step changes with reversals, ramps, sinusoids) and
+the seed ranges.
 
 Seed ranges are disjoint so that nothing is tuned or trained on the benchmark:
 
@@ -9,6 +10,8 @@ PPO training               ``seed + i``        ``vibrobot train --seed`` (defaul
 PPO evaluation callback    1_000_000 + i       :data:`EVAL_SEED`
 feedback tuning            2_000_000 + i       :data:`TUNING_SEED`, :mod:`agents.controllers.tuning`
 benchmark suite            9_000_000 + i       :data:`BENCHMARK_SEED`, :mod:`agents.evaluation.suite`
+benchmark replicates       9_500_000 + ...     :data:`REPLICATE_SEED`: replicate ``k`` of episode
+                                               ``j`` of a group: ``+ 100_000 k + offset + j``
 =========================  ==================  =================================================
 
 (An env copy seeded with ``s`` draws all its episodes from one generator seeded with ``s``,
@@ -16,6 +19,8 @@ so training with seeds 0..n_envs-1 never sees a benchmark episode.)
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -25,8 +30,28 @@ from vibrobot_env.envs.targets import random_step_values
 EVAL_SEED = 1_000_000
 TUNING_SEED = 2_000_000
 BENCHMARK_SEED = 9_000_000
+#: The ramps' durations (three rates: the same change of speed in 20, 50 or 100 steps), and
+#: the hold before them, in control steps.
+RAMP_STEPS = (20, 50, 100)
+RAMP_HOLD = 30
+#: The sinusoids' periods in control steps (three rates).
+SINE_PERIODS = (40, 80, 160)
+#: Seeds of the benchmark's perturbation replicates (their observation noise and perturbation).
+REPLICATE_SEED = 9_500_000
 
-__all__ = ["BENCHMARK_SEED", "EVAL_SEED", "TUNING_SEED", "constant_episodes", "step_episodes"]
+__all__ = [
+    "BENCHMARK_SEED",
+    "EVAL_SEED",
+    "RAMP_HOLD",
+    "RAMP_STEPS",
+    "REPLICATE_SEED",
+    "SINE_PERIODS",
+    "TUNING_SEED",
+    "constant_episodes",
+    "ramp_episodes",
+    "sine_episodes",
+    "step_episodes",
+]
 
 
 def constant_episodes(targets, seed: int, label: str = "constant") -> list[Episode]:
@@ -69,4 +94,71 @@ def step_episodes(
             values = random_step_values(rng, n_changes + 1, lo, hi, reversal_probability, min_gap=gap)
         sched = [(k * hold, v) for k, v in enumerate(values)]
         out.append(Episode(sched, seed + j, label=f"{label} " + " > ".join(f"{v:+.2f}" for v in values)))
+    return out
+
+
+def ramp_episodes(
+    n: int,
+    seed: int,
+    v_range: tuple[float, float],
+    steps: int,
+    ramp_steps: tuple[int, ...] = RAMP_STEPS,
+    hold: int = RAMP_HOLD,
+    label: str = "ramp",
+) -> list[Episode]:
+    """``n`` ramps: hold ``v_a`` for ``hold`` steps, move linearly to ``v_b`` over ``D`` steps,
+    hold ``v_b`` to the end.  Episode ``j`` ramps over ``D = ramp_steps[j % len(ramp_steps)]``
+    steps (several rates); ``v_a`` and ``v_b`` are drawn from ``default_rng(seed)``, uniform in
+    ``v_range`` and at least ``0.3 (v_hi - v_lo)`` apart (so some ramps reverse).  The target
+    of step ``k`` of the ramp is ``v_a + (v_b - v_a) (k + 1) / D``.  Episode ``j`` is reset with
+    ``seed + j``."""
+    lo, hi = float(v_range[0]), float(v_range[1])
+    rates = tuple(int(d) for d in ramp_steps)
+    if not rates or min(rates) < 1 or hold < 1 or hold + max(rates) >= steps:
+        raise ValueError(
+            f"ramps need hold >= 1 and hold + ramp_steps < steps: hold {hold}, ramp_steps "
+            f"{list(rates)}, steps {steps}"
+        )
+    rng = np.random.default_rng(seed)
+    out = []
+    for j in range(n):
+        d = rates[j % len(rates)]
+        v_a = float(rng.uniform(lo, hi))
+        v_b = v_a
+        while abs(v_b - v_a) < 0.3 * (hi - lo):
+            v_b = float(rng.uniform(lo, hi))
+        ramp = v_a + (v_b - v_a) * np.arange(1, d + 1) / d
+        targets = np.concatenate([np.full(hold, v_a), ramp, np.full(steps - hold - d, v_b)])
+        out.append(Episode(targets.tolist(), seed + j, label=f"{label} {v_a:+.2f} > {v_b:+.2f} in {d}"))
+    return out
+
+
+def sine_episodes(
+    n: int,
+    seed: int,
+    v_range: tuple[float, float],
+    steps: int,
+    periods: tuple[int, ...] = SINE_PERIODS,
+    label: str = "sine",
+) -> list[Episode]:
+    """``n`` sinusoids ``r_k = c + A sin(2 pi k / P + theta)``.  Episode ``j`` has the period
+    ``P = periods[j % len(periods)]`` steps (several rates); the amplitude ``A`` is uniform in
+    ``[0.15, 0.5] (v_hi - v_lo)``, the centre ``c`` uniform where ``c +- A`` stays in
+    ``v_range``, the phase ``theta`` uniform in [0, 2 pi), all drawn from
+    ``default_rng(seed)``.  Episode ``j`` is reset with ``seed + j``."""
+    lo, hi = float(v_range[0]), float(v_range[1])
+    cycle = tuple(int(p) for p in periods)
+    if not cycle or min(cycle) < 2:
+        raise ValueError(f"sine periods must be at least 2 steps, got {list(cycle)}")
+    rng = np.random.default_rng(seed)
+    out = []
+    for j in range(n):
+        period = cycle[j % len(cycle)]
+        amp = float(rng.uniform(0.15, 0.5)) * (hi - lo)
+        centre = float(rng.uniform(lo + amp, hi - amp))
+        theta = float(rng.uniform(0.0, 2.0 * np.pi))
+        # math.sin (the C library's, as the plant's), not numpy's vectorised sin, whose last
+        # bit depends on the CPU's instruction set
+        targets = [centre + amp * math.sin(2.0 * math.pi * k / period + theta) for k in range(steps)]
+        out.append(Episode(targets, seed + j, label=f"{label} {centre:+.2f} +- {amp:.2f}, period {period}"))
     return out

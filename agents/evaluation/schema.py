@@ -8,9 +8,16 @@ from __future__ import annotations
 import json
 from typing import Any
 
-__all__ = ["JSON_SCHEMA", "METRICS", "METRIC_AGGREGATES", "SCHEMA_VERSION", "validate_results"]
+__all__ = [
+    "JSON_SCHEMA",
+    "METRICS",
+    "METRIC_AGGREGATES",
+    "NULLABLE_METRICS",
+    "SCHEMA_VERSION",
+    "validate_results",
+]
 
-SCHEMA_VERSION = 2  # 2: VibroBot-v1, collisions and max_deflection
+SCHEMA_VERSION = 3  # 2: VibroBot-v1, collisions and max_deflection; 3: replicates, CIs, comparisons
 #: Metrics reported per policy and group (see :mod:`agents.evaluation.benchmark`).
 METRICS = (
     "mean_abs_error",
@@ -29,10 +36,51 @@ METRIC_AGGREGATES = {"collisions": "sum", "max_deflection": "max"}
 
 _NUM = {"type": "number"}
 _NUM_OR_NULL = {"type": ["number", "null"]}
+#: Metrics a group may leave undefined (null): the steady-state ones, for a group whose targets
+#: never hold still (sinusoids).
+NULLABLE_METRICS = ("steady_state_error", "settling_time", "settled_fraction")
 _METRIC_BLOCK = {
     "type": "object",
     "required": [*METRICS, "n_episodes"],
-    "properties": {**{m: _NUM for m in METRICS}, "n_episodes": {"type": "integer"}},
+    "properties": {
+        **{m: (_NUM_OR_NULL if m in NULLABLE_METRICS else _NUM) for m in METRICS},
+        "n_episodes": {"type": "integer"},
+    },
+}
+_PAIR = {"type": "array", "items": _NUM, "minItems": 2, "maxItems": 2}
+_STATISTICS = {
+    "type": "object",
+    "required": ["mean_abs_error_ci", "replicates", "collision_rate"],
+    "properties": {
+        "mean_abs_error_ci": {"type": "object", "required": ["overall"], "additionalProperties": _PAIR},
+        "replicates": {
+            "type": "object",
+            "required": ["overall"],
+            "additionalProperties": {
+                "type": "object",
+                "required": ["mean_abs_error", "standard_error", "collisions"],
+                "properties": {
+                    "mean_abs_error": {"type": "array", "items": _NUM, "minItems": 1},
+                    "standard_error": {"type": "number", "minimum": 0},
+                    "collisions": {"type": "array", "items": {"type": "integer"}, "minItems": 1},
+                },
+            },
+        },
+        "collision_rate": {
+            "type": "object",
+            "required": ["collisions", "episodes", "per_1000", "ci"],
+            "properties": {"per_1000": _NUM, "ci": _PAIR, "episodes": {"type": "integer"}},
+        },
+    },
+}
+_COMPARISON = {
+    "type": "object",
+    "required": ["overall"],
+    "additionalProperties": {
+        "type": "object",
+        "required": ["difference", "ci", "verdict"],
+        "properties": {"difference": _NUM, "ci": _PAIR, "verdict": {"enum": ["lower", "higher", "tie"]}},
+    },
 }
 
 #: JSON Schema (draft 2020-12) of the benchmark output.
@@ -48,7 +96,10 @@ JSON_SCHEMA: dict[str, Any] = {
         "wall_time_s",
         "suite",
         "policies",
+        "replicates",
         "results",
+        "statistics",
+        "comparisons",
         "ratio_to_averaged",
         "targets",
         "episodes",
@@ -82,7 +133,7 @@ JSON_SCHEMA: dict[str, Any] = {
                         "type": "object",
                         "required": ["name", "kind", "plant", "n_episodes", "steps", "seed_offset"],
                         "properties": {
-                            "kind": {"enum": ["constant", "steps"]},
+                            "kind": {"enum": ["constant", "steps", "ramp", "sine"]},
                             "plant": {"enum": ["nominal", "randomized"]},
                             "n_episodes": {"type": "integer"},
                             "steps": {"type": "integer"},
@@ -102,6 +153,16 @@ JSON_SCHEMA: dict[str, Any] = {
                 "required": ["overall"],
                 "additionalProperties": _METRIC_BLOCK,
             },
+        },
+        "replicates": {
+            "type": "object",
+            "required": ["k", "perturbation", "perturbation_unit", "seed_base", "confidence"],
+            "properties": {"k": {"type": "integer", "minimum": 1}, "perturbation": _NUM},
+        },
+        "statistics": {"type": "object", "additionalProperties": _STATISTICS},
+        "comparisons": {
+            "type": "object",
+            "additionalProperties": {"type": "object", "additionalProperties": _COMPARISON},
         },
         "ratio_to_averaged": {
             "type": "object",

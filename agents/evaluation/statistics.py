@@ -58,6 +58,7 @@ __all__ = [
     "plot_sample_efficiency",
     "resample_curve",
     "sample_efficiency",
+    "stratified_mean_interval",
     "to_jsonable",
 ]
 
@@ -392,6 +393,49 @@ def resample_curve(
     out = np.asarray(out, dtype=float)
     out[before] = np.nan
     return out
+
+
+def stratified_mean_interval(
+    groups: Sequence[Any],
+    *,
+    reps: int = 2000,
+    confidence: float = 0.95,
+    seed: int = 0,
+) -> tuple[list[IntervalEstimate], IntervalEstimate]:
+    """Percentile stratified-bootstrap CIs of each group's mean and of their unweighted mean.
+
+    ``groups``: one 1-D array of per-episode values per group (stratum); groups may differ in
+    size.  Every bootstrap replicate redraws, independently in each group, as many episodes
+    as it has, with replacement; the overall replicate is the mean of the groups' replicates,
+    so it is the stratified bootstrap of :mod:`agents.evaluation.benchmark`'s ``overall`` (the
+    unweighted mean over groups).  Returns ``([per group], overall)``; the points are the
+    plain means.
+
+    The draws are rliable's: its ``StratifiedBootstrap`` on the group's ``(n, 1)`` matrix
+    draws each replicate's indices with ``np.random.choice(n, (n, 1))`` from the global
+    ``np.random``, here seeded with ``seed + g`` for group ``g`` (and restored afterwards).
+    The same indices are drawn here for all replicates in one call, which gives the same
+    stream (a test checks the replicates against rliable's, bit for bit) without arch's
+    per-replicate Python loop (about 0.4 ms a replicate).
+    """
+    _check_options(reps, confidence, seed)
+    values = [_check_vector(g, f"groups[{i}]") for i, g in enumerate(groups)]
+    if not values:
+        raise ValueError("stratified_mean_interval needs at least one group")
+    lo_q, hi_q = 100 * (1 - confidence) / 2, 100 * (1 + confidence) / 2
+    draws = []
+    per_group = []
+    for g, v in enumerate(values):
+        with _global_numpy_seed(seed + g):
+            idx = np.random.choice(v.size, (int(reps), v.size), replace=True)  # noqa: NPY002
+        means = v[idx].mean(axis=1)
+        draws.append(means)
+        lo, hi = np.percentile(means, [lo_q, hi_q])
+        per_group.append(IntervalEstimate(float(np.mean(v)), float(lo), float(hi)))
+    overall_draws = np.mean(np.stack(draws), axis=0)
+    lo, hi = np.percentile(overall_draws, [lo_q, hi_q])
+    point = float(np.mean([np.mean(v) for v in values]))
+    return per_group, IntervalEstimate(point, float(lo), float(hi))
 
 
 def first_crossing(

@@ -45,6 +45,7 @@ __all__ = [
     "StudyRun",
     "load_runs",
     "plot_study",
+    "reference_groups",
     "select_models",
     "study_report",
     "study_table",
@@ -200,6 +201,32 @@ def _curves(runs: list[StudyRun], reps: int, seed: int) -> dict[str, Any]:
     return out
 
 
+def reference_groups(references: dict[str, Any], suite: dict[str, Any]) -> list[str]:
+    """The groups of the study's ``suite`` (a benchmark's ``suite`` record), checked to be in
+    the reference benchmark ``references`` with the same definitions and metric settings (the
+    reference may run more groups, e.g. ``vibrobot benchmark``'s full suite around the study's
+    default one); ``ValueError`` otherwise."""
+    ref = references.get("suite")
+    if not isinstance(ref, dict) or not isinstance(ref.get("groups"), list):
+        raise ValueError("the reference benchmark has no suite record")
+    settings = (
+        "v_top",
+        "v_range",
+        "range_fraction",
+        "settle_band",
+        "steady_window",
+        "phase_change_tol",
+        "seed_base",
+    )
+    by_name = {g.get("name"): g for g in ref["groups"] if isinstance(g, dict)}
+    names = [g["name"] for g in suite["groups"]]
+    if any(ref.get(k) != suite.get(k) for k in settings) or any(
+        by_name.get(g["name"]) != g for g in suite["groups"]
+    ):
+        raise ValueError("the reference benchmark was run on another suite than the study's runs")
+    return names
+
+
 def study_report(
     results_dir: str | Path,
     references: dict[str, Any] | None = None,
@@ -227,11 +254,13 @@ def study_report(
             raise ValueError(f"study run {str(r.folder)!r} was benchmarked on another suite than the others")
     ref_overall: dict[str, float] = {}
     if references is not None:
-        if references.get("suite") != suite:
-            raise ValueError("the reference benchmark was run on another suite than the study's runs")
+        groups = reference_groups(references, suite)
         for name in ("averaged", "feedback", "oracle"):
             if name in references.get("results", {}):
-                ref_overall[name] = float(references["results"][name]["overall"]["mean_abs_error"])
+                res = references["results"][name]
+                # the reference's overall on the study's groups (the same mean over groups as
+                # the benchmark's overall when the two suites are the same)
+                ref_overall[name] = float(np.mean([res[g]["mean_abs_error"] for g in groups]))
     algorithms = list(dict.fromkeys(r.algorithm for r in runs))
     matrices = {a: np.stack([r.suite_errors for r in runs if r.algorithm == a]) for a in algorithms}
     aggregates = aggregate_errors(matrices, reps=reps, seed=seed)

@@ -1,9 +1,10 @@
 """Benchmark suites: groups of seeded scenarios (see :mod:`agents.evaluation.benchmark`).
 
-A suite file (``agents/configs/benchmark/default.yaml`` is the default suite, ``quick.yaml``
-the ``--quick`` one) holds the metric settings and a list of groups; a group's
-``env_config`` is an env config path (relative to the suite file) or the name of one shipped
-in ``vibrobot_env/configs/`` (``domain_randomized``), ``env`` inline overrides on top.
+A suite file (``agents/configs/benchmark/full.yaml`` is ``vibrobot benchmark``'s suite,
+``default.yaml`` its first four groups, the RL study's, ``quick.yaml`` the ``--quick`` one)
+holds the metric settings and a list of groups; a group's ``env_config`` is an env config
+path (relative to the suite file) or the name of one shipped in ``vibrobot_env/configs/``
+(``domain_randomized``, ``out_of_distribution``), ``env`` inline overrides on top.
 """
 
 from __future__ import annotations
@@ -17,11 +18,20 @@ import numpy as np
 
 from agents.evaluation.metrics import PHASE_CHANGE_TOL, SETTLE_BAND, STEADY_WINDOW
 from agents.evaluation.rollout import Episode
-from agents.evaluation.scenarios import BENCHMARK_SEED, constant_episodes, step_episodes
+from agents.evaluation.scenarios import (
+    BENCHMARK_SEED,
+    constant_episodes,
+    ramp_episodes,
+    sine_episodes,
+    step_episodes,
+)
 from vibrobot_env.config import load_overrides, make_config
 from vibrobot_env.files import deep_merge, find_file, packaged_file, read_yaml
 
-__all__ = ["Group", "Suite", "default_suite", "load_suite"]
+__all__ = ["GROUP_KINDS", "Group", "Suite", "default_suite", "full_suite", "load_suite"]
+
+#: The scenario families of a group (see :mod:`agents.evaluation.benchmark`).
+GROUP_KINDS = ("constant", "steps", "ramp", "sine")
 
 
 @dataclass
@@ -40,8 +50,10 @@ class Group:
     description: str = ""
 
     def __post_init__(self) -> None:
-        if self.kind not in ("constant", "steps"):
-            raise ValueError(f"group {self.name!r}: kind must be 'constant' or 'steps', got {self.kind!r}")
+        if self.kind not in GROUP_KINDS:
+            raise ValueError(
+                f"group {self.name!r}: kind must be one of {list(GROUP_KINDS)}, got {self.kind!r}"
+            )
         if int(self.n_episodes) < 1 or int(self.steps) < 1:
             raise ValueError(f"group {self.name!r}: n_episodes and steps must be >= 1")
         self.n_episodes, self.steps = int(self.n_episodes), int(self.steps)
@@ -71,6 +83,10 @@ class Group:
             if self.fixed
             else None
         )
+        if self.kind == "ramp":
+            return ramp_episodes(self.n_episodes, seed, v_range, self.steps)
+        if self.kind == "sine":
+            return sine_episodes(self.n_episodes, seed, v_range, self.steps)
         fixed = [f[: self.n_changes + 1] for f in fixed] if fixed else None
         return step_episodes(
             self.n_episodes, seed, v_range, self.steps, self.n_changes, self.reversal_probability, fixed=fixed
@@ -92,8 +108,16 @@ class Suite:
 
 
 def default_suite(quick: bool = False) -> Suite:
-    """The built-in suite: ``agents/configs/benchmark/default.yaml`` (or ``quick.yaml``)."""
+    """The RL study's suite: ``agents/configs/benchmark/default.yaml`` (or ``quick.yaml``), the
+    four groups of constants and steps on the nominal and the randomised plant."""
     return load_suite("quick" if quick else "default")
+
+
+def full_suite(quick: bool = False) -> Suite:
+    """The suite of ``vibrobot benchmark``: ``agents/configs/benchmark/full.yaml`` (or
+    ``quick.yaml``), :func:`default_suite`'s groups plus ramps, sinusoids and step changes on a
+    plant outside the randomisation box."""
+    return load_suite("quick" if quick else "full")
 
 
 def load_suite(path: str | os.PathLike[str], base_dir: str | os.PathLike[str] | None = None) -> Suite:

@@ -39,3 +39,24 @@ groups:
     seed_offset: 3000
     env_config: domain_randomized   # shipped in vibrobot_env/configs/ (or a path relative to this file)
     description: step changes, domain-randomized plant (held-out seeds)
+  - name: ramps
+    kind: ramp
+    n_episodes: 6
+    steps: 200
+    seed_offset: 4000
+    description: ramps at three rates (hold 30 steps, ramp over 20, 50 or 100 steps, hold), nominal plant
+  - name: sines
+    kind: sine
+    n_episodes: 6
+    steps: 200
+    seed_offset: 5000
+    description: sinusoidal targets at three rates (periods of 40, 80 and 160 steps), nominal plant
+  - name: steps_ood
+    kind: steps
+    n_episodes: 6
+    steps: 200
+    n_changes: 3
+    fixed: false
+    seed_offset: 6000
+    env_config: out_of_distribution   # a plant outside the randomization box (vibrobot_env/configs/)
+    description: step changes, plant outside the randomization box (held-out seeds)
