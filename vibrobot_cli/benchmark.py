@@ -17,6 +17,26 @@ from typing import Any
 
 from vibrobot_env.files import writable_folder
 
+#: Replicates per episode of the committed benchmark (``docs/benchmark/results.json``) and of
+#: ``--quick``.
+DEFAULT_REPLICATES = 2
+QUICK_REPLICATES = 2
+
+
+def positive_int(option: str) -> Any:
+    """An argparse type: a positive integer, refused naming ``option`` otherwise."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{option} must be a positive integer, got {text!r}") from None
+        if value < 1:
+            raise argparse.ArgumentTypeError(f"{option} must be a positive integer, got {text!r}")
+        return value
+
+    return parse
+
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     from agents.evaluation.registry import POLICY_NAMES
@@ -27,10 +47,18 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--suite",
         default=None,
-        help="suite YAML, or the name of a packaged suite (default, quick; default: "
-        "agents/configs/benchmark/default.yaml)",
+        help="suite YAML, or the name of a packaged suite (full, default, quick; default: full, "
+        "agents/configs/benchmark/full.yaml)",
     )
     p.add_argument("--quick", action="store_true", help="small suite (6 episodes per group) for a fast check")
+    p.add_argument(
+        "--replicates",
+        type=positive_int("--replicates"),
+        default=None,
+        metavar="K",
+        help=f"run every episode K times, replicates 1..K-1 perturbed (default {DEFAULT_REPLICATES}, "
+        f"with --quick {QUICK_REPLICATES})",
+    )
     p.add_argument(
         "--ppo",
         default=None,
@@ -56,7 +84,6 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--policies", default=None, help=f"comma-separated subset of: {', '.join(POLICY_NAMES)}")
     p.add_argument("--out", "-o", default="out/benchmark", help="output folder (default: out/benchmark)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
-    p.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
     p.add_argument(
         "--study",
         default=None,
@@ -128,7 +155,7 @@ def run(args: argparse.Namespace) -> int:
     from agents.evaluation.benchmark import run_benchmark
     from agents.evaluation.registry import POLICY_NAMES, PREDICTIVE_NAMES, TRAINED_NAMES, standard_policies
     from agents.evaluation.report import plot_results, results_table
-    from agents.evaluation.suite import default_suite, load_suite
+    from agents.evaluation.suite import full_suite, load_suite
 
     console = Console()
     if console.width < 130:
@@ -144,12 +171,10 @@ def run(args: argparse.Namespace) -> int:
     if args.suite:
         suite = load_suite(args.suite)
     else:
-        suite = default_suite(quick=args.quick)
+        suite = full_suite(quick=args.quick)
+    replicates = args.replicates or (QUICK_REPLICATES if args.quick else DEFAULT_REPLICATES)
+    # the trained rows run their exported actors (agents.rl.exported_actor): no torch
     models = trained_models(args, include, console)
-    if models:
-        import torch
-
-        torch.set_num_threads(max(1, args.threads))
     if include is not None:
         include = [n for n in include if n not in TRAINED_NAMES or n in models]
         if not include:
@@ -162,13 +187,20 @@ def run(args: argparse.Namespace) -> int:
         include = [n for n in POLICY_NAMES if n not in TRAINED_NAMES or n in models]
     policies = standard_policies(None, include, models=models)
     command = "vibrobot " + " ".join(shlex.quote(a) for a in sys.argv[1:])
-    with console.status("benchmark") as status:
-        started = time.perf_counter()
+    started = time.perf_counter()
+    if console.is_terminal:
+        with console.status("benchmark") as status:
+
+            def progress(p: str, g: str) -> None:
+                status.update(f"benchmark: {p} on {g} ({time.perf_counter() - started:.0f} s so far)")
+
+            data, rollouts = run_benchmark(policies, suite, command, progress, replicates)
+    else:  # a log file, CI, a notebook: one plain line per run, flushed
 
         def progress(p: str, g: str) -> None:
-            status.update(f"benchmark: {p} on {g} ({time.perf_counter() - started:.0f} s so far)")
+            print(f"benchmark: {p} on {g} ({time.perf_counter() - started:.0f} s so far)", flush=True)
 
-        data, rollouts = run_benchmark(policies, suite, command=command, progress=progress)
+        data, rollouts = run_benchmark(policies, suite, command, progress, replicates)
     console.print(results_table(data))
     if data["suite"]["name"] != "default":
         console.print("[dim]the targets below refer to the default suite[/dim]")

@@ -80,6 +80,7 @@ from agents.controllers.mpc_common import (
     plan_cost,
     search_plans,
     shift_plans,
+    target_changed,
 )
 from vibrobot_env.averaged import controls_for_velocity, max_velocity
 from vibrobot_env.envs.kernel import LIFT_OFF_HEADROOM
@@ -500,7 +501,7 @@ class AveragedMPCController(BasePolicy):
         self._observe(obs, st, fresh)
         target = obs[:, OBS_TARGET_VELOCITY] * self.v_top
         last = st[:, S_TARGET]
-        changed = fresh | (target != last)
+        changed = fresh | target_changed(target, last, self.v_top)
         # a copy the supervisor has just released re-plans from the structured family (its
         # warm start is the coasting plan)
         a_now = obs[:, OBS_SPRING_AMPLITUDE] * self.amplitude_scale
@@ -559,7 +560,7 @@ class AveragedMPCController(BasePolicy):
         st[:, S_SIGN_HELD] = np.where(best_s[:, 0] == st[:, S_LAST_SIGN], held + 1.0, 1.0)
         st[:, N_FILTER : N_FILTER + h] = best_a0
         st[:, N_FILTER + h : N_FILTER + 2 * h] = best_s
-        st[:, S_TARGET] = target
+        st[:, S_TARGET] = np.where(changed, target, last)  # the target of the last re-plan
         st[:, S_STARTED] = 1.0
         st[:, S_LAST_A0] = best_a0[:, 0]
         st[:, S_LAST_SIGN] = best_s[:, 0]

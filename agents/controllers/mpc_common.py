@@ -40,6 +40,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 __all__ = [
+    "REPLAN_TARGET_CHANGE",
     "CrossEntropySampler",
     "MPCSettings",
     "best_per_owner",
@@ -56,6 +57,7 @@ __all__ = [
     "sign_dwell_ok",
     "structured_plans",
     "switch_index",
+    "target_changed",
 ]
 
 HALF_PI = 0.5 * math.pi
@@ -417,6 +419,22 @@ def sign_dwell_ok(
 #: Score added to a plan that breaks the sign dwell (a hard constraint: it loses to every plan
 #: that keeps it, whatever else they cost).
 DWELL_PENALTY = 1e9
+
+
+#: Re-plan threshold: a copy re-plans from the structured plans (boost, brake, hold) when its
+#: target has moved by more than this, in units of v_top, from the target of its last
+#: re-plan; a smaller move (a ramp or a sinusoid moves the target a little every step) is
+#: tracked by the warm start's local search.  The suite's step changes are all larger
+#: (>= 0.25 v_top), so on piecewise-constant targets this is the old rule "any change".
+REPLAN_TARGET_CHANGE = 0.1
+
+
+def target_changed(
+    target: NDArray[np.float64], planned: NDArray[np.float64], v_top: float
+) -> NDArray[np.bool_]:
+    """Copies whose ``target`` has moved more than :data:`REPLAN_TARGET_CHANGE` ``v_top`` from
+    ``planned``, the target of their last re-plan."""
+    return np.abs(target - planned) > REPLAN_TARGET_CHANGE * v_top
 
 
 def search_plans(

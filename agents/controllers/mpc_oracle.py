@@ -24,7 +24,8 @@ Optimiser (per decision, for all env copies at once)
 ----------------------------------------------------
 Plans, candidate family and cost: :mod:`agents.controllers.mpc_common`.
 
-1. When the target changed (and at an episode's start): the structured plans (boost/brake
+1. When the target changed by more than ``REPLAN_TARGET_CHANGE`` v_top since the last
+   re-plan (and at an episode's start): the structured plans (boost/brake
    prefix of 1-8 intervals with full forcing of either detuning sign or phi0 = 0, then the
    hold action, whose phase is the exact steady-state map's inverse of the target for the
    env's *nominal* plant, offset by a grid), plus the warm start; then ``refine_passes``
@@ -70,6 +71,7 @@ from agents.controllers.mpc_common import (
     plan_cost,
     search_plans,
     shift_plans,
+    target_changed,
 )
 from vibrobot_env.dynamics import V1, V2, X1, X2
 from vibrobot_env.envs.layout import (
@@ -245,7 +247,8 @@ class MPCOracle(BasePolicy):
         target = obs[:, OBS_TARGET_VELOCITY] * self.v_top
         plan_a0, plan_s = state[:, :h], state[:, h : 2 * h]
         fresh = state[:, 2 * h + 1] == 0.0
-        changed = fresh | (target != state[:, 2 * h])
+        planned = state[:, 2 * h]
+        changed = fresh | target_changed(target, planned, self.v_top)
         warm_a0, warm_s = shift_plans(plan_a0, plan_s)
         held = np.where(fresh, np.inf, state[:, 2 * h + 2])
 
@@ -280,7 +283,7 @@ class MPCOracle(BasePolicy):
         new_state = state.copy()
         new_state[:, :h] = best_a0
         new_state[:, h : 2 * h] = best_s
-        new_state[:, 2 * h] = target
+        new_state[:, 2 * h] = np.where(changed, target, planned)  # the target of the last re-plan
         new_state[:, 2 * h + 1] = 1.0
         new_state[:, 2 * h + 2] = np.where(best_s[:, 0] == plan_s[:, 0], held + 1.0, 1.0)
         new_state[:, 2 * h + 3] = best_score
