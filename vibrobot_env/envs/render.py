@@ -138,7 +138,10 @@ class HumanWindow:
     """Shows ``rgb_array`` frames in a pygame window (``render_mode="human"``).
 
     pygame is optional (``pip install 'vibrobot[human]'``); without it the env refuses
-    ``render_mode="human"`` when it is made, saying what to install.
+    ``render_mode="human"`` when it is made, saying what to install.  Only pygame's display
+    is initialised, and only when the first frame is shown (not its audio and other modules:
+    on a headless machine those print driver errors); :meth:`close` quits the display only.
+    A copy of the window (pickle, deepcopy) opens its own display when it shows a frame.
     """
 
     @staticmethod
@@ -166,7 +169,6 @@ class HumanWindow:
         """Display one frame (H, W, 3) and keep the window responsive, at most ``fps`` frames/s."""
         pg = self._pygame
         if self._screen is None:
-            pg.init()
             pg.display.init()
             pg.display.set_caption("VibroBot")
             self._screen = pg.display.set_mode(self.size)
@@ -180,5 +182,15 @@ class HumanWindow:
     def close(self) -> None:
         if self._screen is not None:
             self._pygame.display.quit()
-            self._pygame.quit()
             self._screen = None
+            self._clock = None
+
+    def __getstate__(self) -> dict[str, Any]:
+        """Size and rate only: the pygame module and its surfaces cannot be copied."""
+        return {"size": self.size, "fps": self.fps}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._pygame = self.require()
+        self._screen = None
+        self._clock = None
