@@ -116,7 +116,7 @@ _SPRING_KEYS = {"rest_length", "max_stretch"}
 _DIMENSIONLESS_PLANT_KEYS = {"eps", "alpha", "beta", "delta"}
 
 
-def _is_number(value: Any) -> bool:
+def is_real_number(value: Any) -> bool:
     """A real number of any numeric type (Python or numpy); not a bool, not a string."""
     return isinstance(value, numbers.Real) and not isinstance(value, bool) and type(value).__name__ != "bool_"
 
@@ -157,9 +157,9 @@ def _require_number(
 ) -> None:
     value = cfg[key]
     if integer:
-        if not (_is_number(value) and isinstance(value, numbers.Integral)):
+        if not (is_real_number(value) and isinstance(value, numbers.Integral)):
             raise ValueError(f"config key '{full}' must be an integer, got {value!r}")
-    elif not _is_number(value):
+    elif not is_real_number(value):
         raise ValueError(f"config key '{full}' must be a number, got {value!r}")
     if not math.isfinite(value):
         raise ValueError(f"config key '{full}' must be finite, got {value!r}")
@@ -175,7 +175,7 @@ def _require_range(value: Any, full: str, *, positive: bool = False) -> None:
     if (
         not isinstance(value, list | tuple)
         or len(value) != 2
-        or not all(_is_number(v) and math.isfinite(v) for v in value)
+        or not all(is_real_number(v) and math.isfinite(v) for v in value)
     ):
         raise ValueError(f"config key '{full}' must be null or [lo, hi] of finite numbers, got {value!r}")
     if value[0] > value[1]:
@@ -191,11 +191,11 @@ def plant_params(config: dict[str, Any]) -> VibroParams:
         if "physical" in plant:
             physical = {k: v for k, v in plant["physical"].items() if k in _PHYSICAL_KEYS}
             for key, value in physical.items():
-                if not _is_number(value):
+                if not is_real_number(value):
                     raise ValueError(f"{key} must be a number, got {value!r}")
             return VibroParams.from_physical(**physical)
         for key in ("eps", "alpha", "beta", "delta"):
-            if not _is_number(plant[key]):
+            if not is_real_number(plant[key]):
                 raise ValueError(f"{key} must be a number, got {plant[key]!r}")
         return VibroParams(plant["eps"], plant["alpha"], plant["beta"], plant["delta"])
     except (TypeError, ValueError) as err:
@@ -266,14 +266,14 @@ def _resolve_physical(cfg: dict[str, Any], overrides: dict[str, Any]) -> None:
             f"'envelope.{explicit[0]}' [units of l]: give the spring in one of them"
         )
     arm = physical.get("l")
-    if not _is_number(arm) or arm <= 0:
+    if not is_real_number(arm) or arm <= 0:
         raise ValueError(
             "config key 'plant.physical.l' is needed to convert the spring's "
             f"lengths to units of l, got {arm!r}"
         )
     for key, metres in spring.items():
         if metres is not None:
-            if not _is_number(metres) or not math.isfinite(metres) or metres <= 0:
+            if not is_real_number(metres) or not math.isfinite(metres) or metres <= 0:
                 raise ValueError(
                     f"config key 'plant.physical.{key}' must be a positive number "
                     f"of metres or null, got {metres!r}"

@@ -19,10 +19,12 @@ from typing import Any
 
 import numpy as np
 
-from vibrobot_env.config import error_integral_option, make_config, plant_params
+from vibrobot_env.config import error_integral_option, is_real_number, make_config, plant_params
 from vibrobot_env.dynamics import (
     STATUS_DEGENERATE,
     STATUS_TOO_MANY_SWITCHES,
+    X1,
+    X2,
     SwitchAccumulationError,
     check_state,
 )
@@ -111,6 +113,27 @@ class EngineObservation:
         return self.engine.obs_layout_version
 
 
+@dataclass
+class EpisodeStart:
+    """A validated reset of one copy, not applied yet (:meth:`VibroBotEngine.plan_reset`).
+
+    ``rng`` is the copy's generator after the reset's draws; ``rng_state`` its state before
+    them when it is the copy's running generator (None for a freshly seeded one), so that a
+    reset refused later (another copy's, in a batch) can put the draws back."""
+
+    rng: np.random.Generator
+    rng_state: dict[str, Any] | None
+    params: VibroParams
+    targets: np.ndarray
+    stream: TargetStream | None
+    state: np.ndarray | None
+
+    def undo_draws(self) -> None:
+        """Put the running generator back where it was before this reset's draws."""
+        if self.rng_state is not None:
+            self.rng.bit_generator.state = self.rng_state
+
+
 class VibroBotEngine:
     """N plants stepped by one compiled call; see :mod:`vibrobot_env.envs.vibrobot`.
 
@@ -126,6 +149,11 @@ class VibroBotEngine:
     :attr:`obs_components` (names) of layout version :attr:`obs_layout_version`; with the config
     option ``observation.error_integral`` (:attr:`error_integral`: its gain and limit, or None)
     a 9th component ``error_integral``, computed in the compiled step.
+
+    A refused :meth:`reset_one`, :meth:`reset_many`, :meth:`step_one` or :meth:`step_all`
+    changes nothing (random generators included).  Copies (``pickle``, ``copy.deepcopy``) are
+    exact: the copy continues every episode bit for bit, independently of the original (the
+    field views into ``records`` are rebuilt; worker threads are not copied).
     """
 
     params: VibroParams
@@ -175,11 +203,7 @@ class VibroBotEngine:
         self.error_integral = error_integral_option(self.config)
         self.obs_layout = layout.observation_layout(self.config)
         self.records = np.zeros((self.n, layout.RECORD_SIZE))
-        self.states = layout.record_field(self.records, "state")
-        self.copy_params = layout.record_field(self.records, "params")
-        self.memory = layout.record_field(self.records, "memory")
-        self.noise = layout.record_field(self.records, "noise")
-        self.outputs = layout.record_field(self.records, "outputs")
+        self._make_views()
         self.episode_params: list[VibroParams] = [self.params] * self.n
         self.targets = np.zeros((self.n, int(self.config["max_episode_steps"])))
         self.streams: list[TargetStream | None] = [None] * self.n
@@ -198,6 +222,32 @@ class VibroBotEngine:
         self._range_shown = max(abs(self.target_range[0]), abs(self.target_range[1])) <= self._target_bound
 
     # ------------------------------------------------------------------ set-up helpers
+    #: Attributes that are views into ``records``/``targets``/``obs`` (rebuilt, not copied).
+    _VIEWS = ("states", "copy_params", "memory", "noise", "outputs", "_rows")
+
+    def _make_views(self) -> None:
+        """The field views into ``records`` (:func:`layout.record_field`) and the row views."""
+        self.states = layout.record_field(self.records, "state")
+        self.copy_params = layout.record_field(self.records, "params")
+        self.memory = layout.record_field(self.records, "memory")
+        self.noise = layout.record_field(self.records, "noise")
+        self.outputs = layout.record_field(self.records, "outputs")
+        if hasattr(self, "targets"):
+            self._make_rows()
+
+    def __getstate__(self) -> dict[str, Any]:
+        """The engine without its views (pickle and deepcopy would turn them into separate
+        arrays, which the compiled step would not write) and without worker threads."""
+        state = {k: v for k, v in self.__dict__.items() if k not in self._VIEWS}
+        state["_pool"] = None
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._all_active = np.ones(self.n, dtype=np.bool_)
+        self._all_active.flags.writeable = False
+        self._make_views()
+
     def _make_rows(self) -> None:
         """Row views for the single-copy fast path (rebuilt when ``targets`` grows)."""
         self._rows = [
@@ -279,6 +329,9 @@ class VibroBotEngine:
 
     def _params_from_option(self, prm: Any) -> VibroParams:
         if isinstance(prm, dict):
+            for key, value in prm.items():
+                if not is_real_number(value):  # as configs: no numeric strings, no bools
+                    raise ValueError(f"reset option 'params': {key} must be a number, got {value!r}")
             try:
                 prm = self.params.replace(**prm)
             except (TypeError, ValueError) as err:
@@ -288,23 +341,59 @@ class VibroBotEngine:
         return prm
 
     def _state_from_option(self, state: Any, prm: VibroParams, nu: float) -> np.ndarray:
-        st = np.asarray(state, dtype=np.float64)
+        try:
+            st = np.asarray(state, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ValueError(f"reset option 'state' must be numeric, got {state!r}") from None
         if st.shape == (6,):
             if not np.isfinite(st).all():
                 raise ValueError(f"reset option 'state' must be finite, got {st.tolist()}")
-            return make_plant_state(prm, *st, rotor_speeds=(nu, nu))
-        try:
-            return check_state(st, "reset option 'state'")
-        except ValueError as err:
-            raise ValueError(f"{err} (or give 6 values x1, x2, v1, v2, phi1, phi2)") from None
+            st = make_plant_state(prm, *st, rotor_speeds=(nu, nu))
+        else:
+            try:
+                st = check_state(st, "reset option 'state'")
+            except ValueError as err:
+                raise ValueError(f"{err} (or give 6 values x1, x2, v1, v2, phi1, phi2)") from None
+        deflection = float(st[X2] - st[X1])
+        lo, hi = self.deflection_limits
+        if deflection <= lo:
+            raise ValueError(
+                f"reset option 'state': the deflection x2 - x1 = {deflection:g} is at or beyond the "
+                f"collision bound -rest_length = {lo:g} of the envelope"
+            )
+        if deflection >= hi:
+            raise ValueError(
+                f"reset option 'state': the deflection x2 - x1 = {deflection:g} is at or beyond the "
+                f"over-stretch bound max_stretch = {hi:g} of the envelope"
+            )
+        return st
 
     # ------------------------------------------------------------------ reset / step
     def reset_one(
         self, i: int, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
-        """Start a new episode in copy ``i``; returns its observation and info."""
-        if seed is not None:
-            self.rngs[i] = np.random.default_rng(seed)
+        """Start a new episode in copy ``i``; returns its observation and info.  A refused
+        reset (``ValueError``, ``TypeError``) leaves the copy's running episode as it was."""
+        self.start_episode(i, self.plan_reset(i, seed, options))
+        return self.obs[i].copy(), self.info(i)
+
+    def reset_many(self, indices: Any, seeds: Any, options: dict[str, Any] | None = None) -> None:
+        """Start new episodes in copies ``indices`` (seeds ``seeds``, one per index, None for
+        none); all of them or, if one is refused, none of them."""
+        starts: list[EpisodeStart] = []
+        try:
+            for i, seed in zip(indices, seeds, strict=True):
+                starts.append(self.plan_reset(int(i), seed, options))
+        except BaseException:
+            for start in reversed(starts):
+                start.undo_draws()
+            raise
+        for i, start in zip(indices, starts, strict=True):
+            self.start_episode(int(i), start)
+
+    def plan_reset(self, i: int, seed: Any = None, options: dict[str, Any] | None = None) -> EpisodeStart:
+        """Validate a reset of copy ``i`` and make its draws; nothing of the copy changes but
+        its running generator (when no ``seed`` is given), which a refusal puts back."""
         if options:
             options = dict(options)
             unknown = set(options) - set(RESET_OPTION_KEYS)
@@ -314,13 +403,28 @@ class VibroBotEngine:
                 )
         else:
             options = {}
-        rng = self.rngs[i]
+        if seed is None:
+            rng = self.rngs[i]
+            rng_state = rng.bit_generator.state
+        else:
+            rng = np.random.default_rng(seed)
+            rng_state = None
+        try:
+            return self._draw_episode(rng, rng_state, options)
+        except BaseException:
+            if rng_state is not None:
+                rng.bit_generator.state = rng_state
+            raise
+
+    def _draw_episode(
+        self, rng: np.random.Generator, rng_state: dict[str, Any] | None, options: dict[str, Any]
+    ) -> EpisodeStart:
         prm = self._sample_params(rng)
         if options.get("params") is not None:
             prm = self._params_from_option(options["params"])
             self.check_plant(prm, "reset option 'params'")
         steps = self.targets.shape[1]
-        self.streams[i] = None
+        stream = None
         if options.get("target_schedule") is not None:
             targets = schedule_from_option(options["target_schedule"], steps)
             self._check_targets(targets)
@@ -330,23 +434,31 @@ class VibroBotEngine:
             stream = TargetStream(
                 np.random.default_rng(rng.integers(2**63)), self.config["target"], self.target_range
             )
-            self.streams[i] = stream
             # an open horizon draws its targets as the episode goes (the same values however
             # they are fetched: TargetStream); they lie in the target range checked above
             targets = stream.take(min(steps, TARGET_CHUNK) if self.max_steps is None else steps)
         else:
             targets = sample_schedule(rng, self.config["target"], self.target_range, steps)
             self._check_targets(targets)
-        self._set_params(i, prm)
-        at_rest = options.get("state") is None
+        state = None
+        if options.get("state") is not None:
+            state = self._state_from_option(options["state"], prm, prm.rotor_speed(+1))
+        return EpisodeStart(rng, rng_state, prm, targets, stream, state)
+
+    def start_episode(self, i: int, start: EpisodeStart) -> None:
+        """Apply a reset of copy ``i`` planned by :meth:`plan_reset` (nothing here can fail)."""
+        self.rngs[i] = start.rng
+        self.streams[i] = start.stream
+        self._set_params(i, start.params)
+        at_rest = start.state is None
         if not at_rest:
-            self.states[i] = self._state_from_option(options["state"], prm, prm.rotor_speed(+1))
+            self.states[i] = start.state
+        targets = start.targets
         row = self.targets[i]
         row[: targets.shape[0]] = targets
         row[targets.shape[0] :] = np.nan  # not drawn yet: a step draws them before they are used
         self._filled[i] = targets.shape[0]
         kernel.reset_copy(self.records[i], self.obs[i], targets[0], at_rest)
-        return self.obs[i].copy(), self.info(i)
 
     def _check_targets(self, targets: np.ndarray) -> None:
         """Refuse targets the observation cannot show (beyond its target_velocity bound)."""
@@ -418,11 +530,16 @@ class VibroBotEngine:
         truncated and info.  ``action`` is validated as :func:`layout.check_action` says."""
         if type(action) is not np.ndarray or action.shape != (2,) or action.dtype not in FAST_DTYPES:
             action = layout.check_action(action)
+        record, targets, obs, outputs, memory = self._rows[i]
+        # (a closed horizon holds its last target: v0 steps on after its truncation)
+        extend = self.max_steps is None and memory[M_STEPS] + 2.0 > self._filled[i]
+        if (self._noisy or extend) and not (math.isfinite(action[0]) and math.isfinite(action[1])):
+            # refused before the noise draw and the target draw (the compiled step refuses a
+            # non-finite action too, but only after them)
+            layout.check_action(action)
         if self._noisy:
             self._draw_noise(i)
-        record, targets, obs, outputs, memory = self._rows[i]
-        if self.max_steps is None and memory[M_STEPS] + 2.0 > self._filled[i]:
-            # (a closed horizon holds its last target: v0 steps on after its truncation)
+        if extend:
             self._extend_targets(i)
             record, targets, obs, outputs, memory = self._rows[i]
         status = step_copy(record, action, targets, obs)

@@ -372,13 +372,27 @@ def observation_space(config: Any = None) -> spaces.Box:
 ACTION_PHASE, ACTION_DIRECTION = 0, 1
 
 
+#: Kinds of action dtypes taken as they are (bool, int, uint, float); complex, text and the
+#: like are refused (a complex action would lose its imaginary part with only a warning).
+REAL_DTYPE_KINDS = "biuf"
+
+
 def check_action(action: Any, n: int | None = None) -> np.ndarray:
-    """Validate an action (shape (2,), or (n, 2) for n copies) as float64; NaN/inf raise.
+    """Validate an action (shape (2,), or (n, 2) for n copies) as float64; NaN/inf raise, so
+    do complex values and text.
 
     Out-of-range values are allowed: component 0 is clipped to [-1, 1], component 1 only
     matters by its sign.
     """
-    arr = np.asarray(action, dtype=np.float64)
+    arr = np.asarray(action)
+    if arr.dtype.kind not in REAL_DTYPE_KINDS:
+        if arr.dtype.kind != "O":
+            raise ValueError(f"action must be real numbers, got {action!r} (dtype {arr.dtype})")
+        try:  # a sequence of numbers of mixed types
+            arr = arr.astype(np.float64)
+        except (TypeError, ValueError):
+            raise ValueError(f"action must be real numbers (not complex), got {action!r}") from None
+    arr = arr.astype(np.float64, copy=False)
     shape = (2,) if n is None else (n, 2)
     if arr.shape != shape:
         raise ValueError(f"action must have shape {shape}, got {arr.shape}")

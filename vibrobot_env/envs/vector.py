@@ -24,7 +24,8 @@ class VibroBotVectorEnv(EngineObservation, VectorEnv):
 
     ``reset(seed=s)`` seeds copy ``i`` with ``s + i``; ``reset(options={"reset_mask": mask,
     ...})`` resets only the masked copies.  Other options are those of the single env and
-    apply to every reset copy.
+    apply to every reset copy.  A refused ``reset`` or ``step`` changes no copy; copies of the
+    env (``pickle``, ``copy.deepcopy``) are exact.
     """
 
     metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
@@ -68,8 +69,9 @@ class VibroBotVectorEnv(EngineObservation, VectorEnv):
             seeds = list(seed)
             if len(seeds) != self.num_envs:
                 raise ValueError(f"got {len(seeds)} seeds for {self.num_envs} envs")
-        for i in np.flatnonzero(mask):
-            self.engine.reset_one(int(i), seeds[i], options)
+        indices = np.flatnonzero(mask)
+        # all masked copies start over, or (a refused seed or option) none of them
+        self.engine.reset_many(indices, [seeds[i] for i in indices], options)
         self._needs_reset[mask] = False
         self._started = True
         return self.engine.obs.copy(), self._with_masks(self.engine.infos(), mask)

@@ -57,7 +57,7 @@ class VibroBotEnv(EngineObservation, gym.Env):
     | 0   | phase command  | ``phi0 = (a0 + 1) pi / 2`` in [0, pi]; clipped to [-1, 1]     |
     | 1   | direction      | ``a1 >= 0``: detuning ``+Delta``; ``a1 < 0``: ``-Delta``         |
 
-    NaN or inf raise ``ValueError``; a wrong shape raises ``ValueError``.  Helpers:
+    NaN or inf, complex values or text raise ``ValueError``; so does a wrong shape.  Helpers:
     :func:`action_to_controls` and :func:`controls_to_action`.
 
     ## Observation Space
@@ -127,6 +127,11 @@ class VibroBotEnv(EngineObservation, gym.Env):
     Rest at the origin (``x1 = x2 = v1 = v2 = 0``), ``phi1 = phi2 = 0`` (phase shift 0),
     detuning sign +1; contact modes by the Coulomb law.  ``reset(options={"state": ...})``
     accepts 6 values ``(x1, x2, v1, v2, phi1, phi2)`` or a full 8-value state.
+
+    A refused ``reset`` or ``step`` (``ValueError``) leaves the running episode exactly as it
+    was, random generators included.  Copies of the env (``pickle.loads(pickle.dumps(env))``,
+    ``copy.deepcopy(env)``, also through ``gym.make``'s wrappers) are exact: a copy continues
+    the episode bit for bit, independently of the original.
 
     ## Episode End
 
@@ -219,8 +224,14 @@ class VibroBotEnv(EngineObservation, gym.Env):
             )
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        super().reset(seed=seed)
-        obs, info = self.engine.reset_one(0, seed=seed, options=options)
+        # a refused reset leaves everything as it was, gymnasium's np_random included
+        np_random, np_random_seed = self._np_random, self._np_random_seed
+        try:
+            super().reset(seed=seed)
+            obs, info = self.engine.reset_one(0, seed=seed, options=options)
+        except BaseException:
+            self._np_random, self._np_random_seed = np_random, np_random_seed
+            raise
         self._episode_over = False
         self._warned_after_end = False
         if self._renderer is not None:
