@@ -433,3 +433,15 @@ def test_human_render_initialises_only_the_display(monkeypatch):
     assert not pygame.font.get_init()
     env.close()
     assert not pygame.display.get_init()
+
+
+def test_refused_step_after_the_end_still_leaves_the_warning_to_come():
+    env = VibroBotEnv()
+    env.reset(seed=SEED)
+    last = run_single(env, flipping_action, 0)[-1]
+    assert last[2], "the flipping policy ends the episode at the envelope"
+    with pytest.raises(ValueError, match="finite"):
+        env.step([NAN, 1.0])
+    with pytest.warns(UserWarning, match="already returned terminated"):
+        result = env.step(np.array([0.1, 1.0], dtype=np.float32))
+    assert comparable(result)[:4] == (last[0], 0.0, True, False)

@@ -259,6 +259,7 @@ class VibroBotEnv(EngineObservation, gym.Env):
         control envs do).  v1 after termination: the plant is not integrated past the envelope
         (the model is not the robot there); the last observation comes back, reward 0.  v0
         after its own truncation: the plant goes on as before."""
+        action = layout.check_action(action)  # a refused action changes nothing, not even the warning
         if not self._warned_after_end:
             gym.logger.warn(
                 "You are calling 'step()' even though this environment has already returned "
@@ -269,7 +270,6 @@ class VibroBotEnv(EngineObservation, gym.Env):
             self._warned_after_end = True
         terminated, _ = self.engine.episode_end(0)
         if terminated:
-            layout.check_action(action)
             info = self.engine.info(0)
             info["termination"] = layout.TERMINAL_EVENTS[info["terminal_event"]]
             return self.engine.obs[0].copy(), 0.0, True, False, info
