@@ -431,7 +431,12 @@ def test_human_render_initialises_only_the_display(monkeypatch):
     assert pygame.display.get_init()
     assert pygame.mixer.get_init() is None
     assert not pygame.font.get_init()
+    clone = pickled(env)  # the window is copied as its size and rate
     env.close()
+    assert not pygame.display.get_init()
+    clone.step(np.array([0.1, 1.0], dtype=np.float32))  # opens the copy's own display
+    assert pygame.display.get_init() and pygame.mixer.get_init() is None
+    clone.close()
     assert not pygame.display.get_init()
 
 
