@@ -46,8 +46,9 @@ def test_benchmark_out_is_checked_before_the_suite_runs(tmp_path, no_benchmark, 
         err = capsys.readouterr().err.strip()
         assert "--out folder" in err and len(err.splitlines()) == 1
     created = tmp_path / "new" / "deep"
-    with pytest.raises(AssertionError, match="suite ran"):  # a good --out gets made
-        main(["benchmark", "--quick", "--no-ppo", "--no-plots", "--out", str(created)])
+    # a good --out gets made, then the fake suite's AssertionError: a traceback and status 1
+    assert main(["benchmark", "--quick", "--no-ppo", "--no-plots", "--out", str(created)]) == 1
+    assert "AssertionError: the suite ran" in capsys.readouterr().err
     assert created.is_dir() and list(created.iterdir()) == []
 
 

@@ -146,13 +146,13 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     import vibrobot_env  # noqa: F401  (registers the env)
-    from vibrobot_env import VibroParams, advance, rest_state
+    from vibrobot_env import UserInputError, VibroParams, advance, rest_state
 
     sec = float(args.seconds)
     if not sec > 0:
-        raise ValueError(f"--seconds must be > 0, got {args.seconds!r}")
+        raise UserInputError(f"--seconds must be > 0, got {args.seconds!r}")
     if args.rounds < 1:
-        raise ValueError(f"--rounds must be >= 1, got {args.rounds!r}")
+        raise UserInputError(f"--rounds must be >= 1, got {args.rounds!r}")
     print(
         f"machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, "
         f"gymnasium {gym.__version__}, load average {os.getloadavg()[0]:.1f}"

@@ -21,11 +21,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from vibrobot_env import VibroParams, steady_state
+    from vibrobot_env import UserInputError, VibroParams, steady_state
     from vibrobot_env.paper import measure_exact
 
     if args.periods < 40:
-        raise ValueError(f"--periods must be >= 40, got {args.periods}")
+        raise UserInputError(f"--periods must be >= 40, got {args.periods}")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     params = VibroParams.prototype()

@@ -5,10 +5,11 @@ top-level parser stays small; heavy imports (torch, matplotlib) happen inside ``
 
 Exit statuses, the same for every subcommand (:data:`EXIT_STATUSES`): 0 success; 1 some
 sweep trials or map tasks failed (the others' results are written), or an unexpected error
-(with its traceback); 2 a usage or input error (bad arguments, a malformed or invalid file,
-an unusable output folder), reported in one line before any long computation (and before Ray
-starts); 130 interrupted (Ctrl-C, or SIGTERM during ``vibrobot train``), after saving what can
-be resumed.
+(with its traceback: any exception other than the input errors below is a bug); 2 a usage or
+input error (bad arguments, a malformed or invalid file, an unusable output folder: argparse's
+errors and :class:`vibrobot_env.errors.UserInputError`), reported in one line before any long
+computation (and before Ray starts); 130 interrupted (Ctrl-C, or SIGTERM during ``vibrobot
+train``), after saving what can be resumed.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import argparse
 import importlib
 import sys
 import textwrap
+import traceback
 
 SUBCOMMANDS = ("demo", "reproduce", "bench", "train", "benchmark", "sweep", "study", "map")
 
@@ -62,16 +64,30 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run one ``vibrobot`` command; returns its exit status (:data:`EXIT_STATUSES`).
+
+    A :class:`~vibrobot_env.errors.UserInputError` (the user's input is unusable) is shown as
+    one line, status 2; any other exception is a bug and is shown with its traceback, status 1
+    (a plain ``ValueError`` too: it does not say that the user's input was at fault)."""
+    from vibrobot_env.errors import UserInputError
+
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except ValueError as err:
+    except UserInputError as err:
         print(f"vibrobot {args.command}: error: {err}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"vibrobot {args.command}: interrupted", file=sys.stderr)
         return 130
+    except Exception:
+        traceback.print_exc()
+        print(
+            f"vibrobot {args.command}: internal error (the traceback above); please report it",
+            file=sys.stderr,
+        )
+        return 1
 
 
 if __name__ == "__main__":

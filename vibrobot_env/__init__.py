@@ -36,6 +36,7 @@ from vibrobot_env.dynamics import (
     rest_state,
     simulate,
 )
+from vibrobot_env.errors import UserInputError
 from vibrobot_env.exact_map import VelocityMap, exact_velocity_map
 from vibrobot_env.params import VibroParams
 
@@ -48,6 +49,7 @@ __all__ = [
     "StepResult",
     "SwitchAccumulationError",
     "Trajectory",
+    "UserInputError",
     "VelocityMap",
     "VibroParams",
     "advance",

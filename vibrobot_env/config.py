@@ -18,6 +18,7 @@ import os
 from pathlib import Path
 from typing import Any
 
+from vibrobot_env.errors import UserInputError
 from vibrobot_env.files import deep_merge, find_file, packaged_names, read_yaml
 from vibrobot_env.params import VibroParams
 
@@ -77,7 +78,7 @@ def default_config(version: int = 1) -> dict[str, Any]:
     render: ``width``, ``height`` [px] and ``history`` (steps shown in the strip chart).
     """
     if version not in ENV_VERSIONS:
-        raise ValueError(f"env version must be one of {ENV_VERSIONS}, got {version!r}")
+        raise UserInputError(f"env version must be one of {ENV_VERSIONS}, got {version!r}")
     proto = VibroParams.prototype()
     cfg: dict[str, Any] = {
         "version": version,
@@ -125,29 +126,29 @@ def _check_override(base: dict, override: Any, prefix: str, version: int) -> Non
     """Raise ``ValueError`` naming the full key if ``override`` has a key that ``base`` lacks,
     or a scalar where ``base`` has a mapping (``plant.physical`` is the one optional key)."""
     if not isinstance(override, dict):
-        raise ValueError(f"config key '{prefix or '<root>'}' must be a mapping, got {override!r}")
+        raise UserInputError(f"config key '{prefix or '<root>'}' must be a mapping, got {override!r}")
     for key, value in override.items():
         full = f"{prefix}.{key}" if prefix else str(key)
         if prefix == "plant" and key == "physical":
             if not isinstance(value, dict):
-                raise ValueError(f"config key 'plant.physical' must be a mapping, got {value!r}")
+                raise UserInputError(f"config key 'plant.physical' must be a mapping, got {value!r}")
             known = _PHYSICAL_KEYS | (_SPRING_KEYS if version >= 1 else set())
             unknown = set(value) - known
             if unknown:
-                raise ValueError(
+                raise UserInputError(
                     f"unknown config key(s) {sorted('plant.physical.' + k for k in unknown)}; "
                     f"known: {sorted(known)}"
                 )
             mixed = sorted(set(override) & _DIMENSIONLESS_PLANT_KEYS)
             if mixed:
-                raise ValueError(
+                raise UserInputError(
                     f"config key 'plant.physical' cannot be combined with explicit "
                     f"{', '.join('plant.' + k for k in mixed)}: give the plant either in SI "
                     "units or dimensionless, not both"
                 )
             continue
         if key not in base:
-            raise ValueError(f"unknown config key '{full}'; known at this level: {sorted(base)}")
+            raise UserInputError(f"unknown config key '{full}'; known at this level: {sorted(base)}")
         if isinstance(base[key], dict):
             _check_override(base[key], value, full, version)
 
@@ -158,15 +159,15 @@ def _require_number(
     value = cfg[key]
     if integer:
         if not (_is_number(value) and isinstance(value, numbers.Integral)):
-            raise ValueError(f"config key '{full}' must be an integer, got {value!r}")
+            raise UserInputError(f"config key '{full}' must be an integer, got {value!r}")
     elif not _is_number(value):
-        raise ValueError(f"config key '{full}' must be a number, got {value!r}")
+        raise UserInputError(f"config key '{full}' must be a number, got {value!r}")
     if not math.isfinite(value):
-        raise ValueError(f"config key '{full}' must be finite, got {value!r}")
+        raise UserInputError(f"config key '{full}' must be finite, got {value!r}")
     if lo is not None and (value <= lo if lo_open else value < lo):
-        raise ValueError(f"config key '{full}' = {value!r} must be {'>' if lo_open else '>='} {lo}")
+        raise UserInputError(f"config key '{full}' = {value!r} must be {'>' if lo_open else '>='} {lo}")
     if hi is not None and value > hi:
-        raise ValueError(f"config key '{full}' = {value!r} must be <= {hi}")
+        raise UserInputError(f"config key '{full}' = {value!r} must be <= {hi}")
 
 
 def _require_range(value: Any, full: str, *, positive: bool = False) -> None:
@@ -177,11 +178,11 @@ def _require_range(value: Any, full: str, *, positive: bool = False) -> None:
         or len(value) != 2
         or not all(_is_number(v) and math.isfinite(v) for v in value)
     ):
-        raise ValueError(f"config key '{full}' must be null or [lo, hi] of finite numbers, got {value!r}")
+        raise UserInputError(f"config key '{full}' must be null or [lo, hi] of finite numbers, got {value!r}")
     if value[0] > value[1]:
-        raise ValueError(f"config key '{full}' = {list(value)!r} must have lo <= hi")
+        raise UserInputError(f"config key '{full}' = {list(value)!r} must have lo <= hi")
     if positive and value[0] <= 0.0:
-        raise ValueError(f"config key '{full}' = {list(value)!r} must be positive")
+        raise UserInputError(f"config key '{full}' = {list(value)!r} must be positive")
 
 
 def plant_params(config: dict[str, Any]) -> VibroParams:
@@ -192,14 +193,14 @@ def plant_params(config: dict[str, Any]) -> VibroParams:
             physical = {k: v for k, v in plant["physical"].items() if k in _PHYSICAL_KEYS}
             for key, value in physical.items():
                 if not _is_number(value):
-                    raise ValueError(f"{key} must be a number, got {value!r}")
+                    raise UserInputError(f"{key} must be a number, got {value!r}")
             return VibroParams.from_physical(**physical)
         for key in ("eps", "alpha", "beta", "delta"):
             if not _is_number(plant[key]):
-                raise ValueError(f"{key} must be a number, got {plant[key]!r}")
+                raise UserInputError(f"{key} must be a number, got {plant[key]!r}")
         return VibroParams(plant["eps"], plant["alpha"], plant["beta"], plant["delta"])
     except (TypeError, ValueError) as err:
-        raise ValueError(f"config key 'plant': {err}") from None
+        raise UserInputError(f"config key 'plant': {err}") from None
 
 
 def make_config(
@@ -218,13 +219,13 @@ def make_config(
     overrides = as_overrides(overrides, version)
     asked = overrides.get("version")
     if asked is not None and version is not None and asked != version:
-        raise ValueError(
+        raise UserInputError(
             f"config key 'version' = {asked!r} does not match the env's version "
             f"{version} (VibroBot-v{version})"
         )
     env_version = version if version is not None else (1 if asked is None else asked)
     if env_version not in ENV_VERSIONS:
-        raise ValueError(f"config key 'version' = {env_version!r} must be one of {ENV_VERSIONS}")
+        raise UserInputError(f"config key 'version' = {env_version!r} must be one of {ENV_VERSIONS}")
     cfg = default_config(env_version)
     if overrides:
         _check_override(cfg, overrides, "", env_version)
@@ -242,7 +243,7 @@ def as_overrides(
     if isinstance(config, str | os.PathLike):
         return load_overrides(config, version=version)
     if config is not None and not isinstance(config, dict):
-        raise ValueError(
+        raise UserInputError(
             "config must be a mapping, a YAML file path or a packaged config name, "
             f"got {type(config).__name__} {config!r}"
         )
@@ -261,20 +262,20 @@ def _resolve_physical(cfg: dict[str, Any], overrides: dict[str, Any]) -> None:
         return
     explicit = sorted(set(overrides.get("envelope", {})) & set(spring))
     if explicit:
-        raise ValueError(
+        raise UserInputError(
             f"config key 'plant.physical.{explicit[0]}' [m] cannot be combined with "
             f"'envelope.{explicit[0]}' [units of l]: give the spring in one of them"
         )
     arm = physical.get("l")
     if not _is_number(arm) or arm <= 0:
-        raise ValueError(
+        raise UserInputError(
             "config key 'plant.physical.l' is needed to convert the spring's "
             f"lengths to units of l, got {arm!r}"
         )
     for key, metres in spring.items():
         if metres is not None:
             if not _is_number(metres) or not math.isfinite(metres) or metres <= 0:
-                raise ValueError(
+                raise UserInputError(
                     f"config key 'plant.physical.{key}' must be a positive number "
                     f"of metres or null, got {metres!r}"
                 )
@@ -290,7 +291,7 @@ def validate_config(cfg: dict[str, Any]) -> None:
     _require_number(cfg, "max_episode_steps", "max_episode_steps", lo=1, integer=True, hi=MAX_EPISODE_STEPS)
     tgt = cfg["target"]
     if tgt["kind"] not in TARGET_KINDS:
-        raise ValueError(f"config key 'target.kind' = {tgt['kind']!r} must be one of {TARGET_KINDS}")
+        raise UserInputError(f"config key 'target.kind' = {tgt['kind']!r} must be one of {TARGET_KINDS}")
     _require_range(tgt["range"], "target.range")
     _require_number(tgt, "range_margin", "target.range_margin", lo=0.0, lo_open=True, hi=1.0)
     if "n_changes" in tgt:
@@ -319,7 +320,7 @@ def _check_error_integral(option: dict[str, Any]) -> None:
     prefix = "observation.error_integral"
     enabled = option["enabled"]
     if not isinstance(enabled, bool):
-        raise ValueError(f"config key '{prefix}.enabled' must be true or false, got {enabled!r}")
+        raise UserInputError(f"config key '{prefix}.enabled' must be true or false, got {enabled!r}")
     _require_number(option, "gain", f"{prefix}.gain", lo=0.0, lo_open=True)
     _require_number(option, "limit", f"{prefix}.limit", lo=0.0, lo_open=True)
 
@@ -340,7 +341,7 @@ def error_integral_option(
     else:
         observation = as_overrides(config).get("observation", {})
         if not isinstance(observation, dict):
-            raise ValueError(f"config key 'observation' must be a mapping, got {observation!r}")
+            raise UserInputError(f"config key 'observation' must be a mapping, got {observation!r}")
         option = observation.get("error_integral", {})
     _check_override(ERROR_INTEGRAL_DEFAULTS, option, "observation.error_integral", 1)
     option = {**ERROR_INTEGRAL_DEFAULTS, **option}
@@ -377,11 +378,11 @@ def load_overrides(
     path = config_file(path, base_dir)
     data = read_yaml(path, "config file") or {}
     if not isinstance(data, dict):
-        raise ValueError(f"config file {str(path)!r} must hold a mapping, got {type(data).__name__}")
+        raise UserInputError(f"config file {str(path)!r} must hold a mapping, got {type(data).__name__}")
     if "env" in data:
         data = data["env"] or {}
     try:
         make_config(data, version)
     except ValueError as err:
-        raise ValueError(f"config file {str(path)!r}: {err}") from None
+        raise UserInputError(f"config file {str(path)!r}: {err}") from None
     return data

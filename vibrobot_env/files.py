@@ -25,6 +25,8 @@ from typing import Any
 import yaml
 from deepmerge import Merger
 
+from vibrobot_env.errors import UserInputError
+
 __all__ = [
     "create_temp_file",
     "deep_merge",
@@ -53,14 +55,14 @@ def read_yaml(path: str | os.PathLike[str] | Any, what: str = "file") -> Any:
     try:
         text = source.read_text()
     except OSError as err:
-        raise ValueError(f"cannot read {what} {str(source)!r}: {err}") from None
+        raise UserInputError(f"cannot read {what} {str(source)!r}: {err}") from None
     try:
         return yaml.safe_load(text)
     except yaml.YAMLError as err:  # one line: where, and what the parser found
         mark = getattr(err, "problem_mark", None)
         where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark is not None else ""
         problem = getattr(err, "problem", None) or str(err).strip().splitlines()[0]
-        raise ValueError(f"{what} {str(source)!r} is not valid YAML{where}: {problem}") from None
+        raise UserInputError(f"{what} {str(source)!r} is not valid YAML{where}: {problem}") from None
 
 
 def json_safe(value: Any) -> Any:
@@ -152,7 +154,7 @@ def writable_folder(path: str | os.PathLike[str], what: str = "output folder") -
         probe.unlink()
     except OSError as err:
         reason = err.strerror or str(err)
-        raise ValueError(
+        raise UserInputError(
             f"{what} {str(folder)!r} is not usable: {reason}" + (f" ({err.filename})" if err.filename else "")
         ) from None
     return folder
