@@ -137,7 +137,8 @@ def test_map_cli(ray_local, tmp_path, capsys):
     assert rc == 0
     text = capsys.readouterr()
     assert "2 map(s)" in text.out
-    assert "exact map (Delta, eps)" in text.err  # the progress bar
+    # the progress (not on a terminal): a line per map
+    assert "exact map: 2/2 Delta=" in text.err and "Delta=0.9 " in text.err and "Delta=1.1 " in text.err
     index = json.loads((out / "index.json").read_text())
     assert [m["delta"] for m in index["maps"]] == [0.9, 1.1]
     assert (out / "map_grid.png").stat().st_size > 1000

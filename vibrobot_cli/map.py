@@ -26,6 +26,8 @@ from vibrobot_cli.arguments import positive_int
 
 def parse_values(text: str, name: str) -> list[float]:
     """``"a,b,c"`` or ``"lo:hi:n"`` (n values, ends included) -> floats."""
+    from vibrobot_env.errors import UserInputError
+
     try:
         if ":" in text:
             parts = text.split(":")
@@ -39,7 +41,7 @@ def parse_values(text: str, name: str) -> list[float]:
             return [lo + (hi - lo) * i / (n - 1) for i in range(n)]
         return [float(v) for v in text.split(",") if v.strip()]
     except ValueError:
-        raise ValueError(f"--{name} must be a comma-separated list or lo:hi:n, got {text!r}") from None
+        raise UserInputError(f"--{name} must be a comma-separated list or lo:hi:n, got {text!r}") from None
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -86,7 +88,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         default=2,
         help="CPUs of the local Ray instance (default 2; ignored with --address)",
     )
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--no-progress", action="store_true", help="no progress (a bar on a terminal, else a line per map)"
+    )
     p.add_argument("--no-plot", action="store_true", help="skip map_grid.png")
     p.set_defaults(func=run)
 
@@ -127,13 +131,14 @@ def plot_grid(index: dict, maps: list, path: Path) -> Path | None:
 
 def run(args: argparse.Namespace) -> int:
     from agents.distributed.map_grid import compute_map_grid, load_map_grid
+    from vibrobot_env.errors import UserInputError
     from vibrobot_env.exact_map import MapSettings
     from vibrobot_env.params import VibroParams
 
     try:
         import ray  # noqa: F401
     except ImportError as err:
-        raise ValueError(
+        raise UserInputError(
             f"vibrobot map needs Ray ({err}); install the extra: pip install -e '.[ray]'"
         ) from None
 

@@ -69,7 +69,13 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         help="CPUs of the local Ray instance (default 2; ignored with --address)",
     )
     p.add_argument("--seeds", default=None, help="override the seeds: N (0..N-1) or 0,1,2")
-    p.add_argument("--timesteps", "-n", type=float, default=None, help="override the timesteps per trial")
+    p.add_argument(
+        "--timesteps",
+        "-n",
+        type=positive_int,
+        default=None,
+        help="override the timesteps per trial (an integer >= 1, e.g. 100000 or 1e5)",
+    )
     p.add_argument(
         "--max-concurrent", type=int, default=None, help="override resources.max_concurrent (trials at once)"
     )
@@ -84,12 +90,16 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def _seeds(text: str) -> int | list[int]:
+    from vibrobot_env.errors import UserInputError
+
     try:
         if "," in text:
             return [int(s) for s in text.split(",") if s.strip()]
         return int(text)
     except ValueError:
-        raise ValueError(f"--seeds must be N or a comma-separated list of integers, got {text!r}") from None
+        raise UserInputError(
+            f"--seeds must be N or a comma-separated list of integers, got {text!r}"
+        ) from None
 
 
 def _last_line(text: str | None) -> str:
@@ -100,16 +110,17 @@ def _last_line(text: str | None) -> str:
 def _resume(args: argparse.Namespace, command: str) -> dict:
     """``vibrobot sweep --resume``: the settings a sweep was started with cannot change."""
     from agents.distributed.sweep import resume_sweep
+    from vibrobot_env.errors import UserInputError
 
     if args.sweep_file:
-        raise ValueError("give either a sweep file or --resume, not both")
+        raise UserInputError("give either a sweep file or --resume, not both")
     fixed = [
         f"--{k.replace('_', '-')}"
         for k in ("seeds", "timesteps", "name", "max_concurrent", "max_failures")
         if getattr(args, k) is not None
     ]
     if fixed:
-        raise ValueError(
+        raise UserInputError(
             f"{', '.join(fixed)} cannot be changed when resuming (the sweep "
             "keeps the settings it was started with)"
         )
@@ -126,14 +137,15 @@ def _start(args: argparse.Namespace, command: str, console) -> dict:
     """``vibrobot sweep FILE``: the file's sweep with the command line's overrides."""
     from agents.distributed.sweep import parse_sweep, run_sweep
     from agents.distributed.sweep_spec import read_sweep_file
+    from vibrobot_env.errors import UserInputError
 
     if not args.sweep_file:
-        raise ValueError("a sweep file is required (or --resume EXPERIMENT_DIR)")
+        raise UserInputError("a sweep file is required (or --resume EXPERIMENT_DIR)")
     data, path = read_sweep_file(args.sweep_file)
     if args.seeds is not None:
         data["seeds"] = _seeds(args.seeds)
     if args.timesteps is not None:
-        data["n_timesteps"] = int(args.timesteps)
+        data["n_timesteps"] = args.timesteps
     if isinstance(data.get("algorithms"), dict):
         # the overrides replace every algorithm's own seeds and budget too
         for block in data["algorithms"].values():
@@ -151,7 +163,7 @@ def _start(args: argparse.Namespace, command: str, console) -> dict:
     try:
         spec = parse_sweep(data, path.parent, name=path.stem, source=str(path.resolve()))
     except ValueError as err:
-        raise ValueError(f"sweep file {str(path)!r}: {err}") from None
+        raise UserInputError(f"sweep file {str(path)!r}: {err}") from None
     if spec.algorithms:
         shape = ", ".join(f"{name} x {len(b['seeds'])} seeds" for name, b in spec.algorithms.items())
     else:
@@ -173,11 +185,12 @@ def run(args: argparse.Namespace) -> int:
     from rich.console import Console
 
     from agents.distributed.sweep import sweep_table
+    from vibrobot_env.errors import UserInputError
 
     try:
         import ray.tune  # noqa: F401
     except ImportError as err:
-        raise ValueError(
+        raise UserInputError(
             f"vibrobot sweep needs Ray Tune ({err}); install the extra: pip install -e '.[train,ray]'"
         ) from None
 

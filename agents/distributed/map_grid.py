@@ -29,6 +29,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import sys
 import time
 import warnings
 from dataclasses import asdict
@@ -37,6 +38,7 @@ from typing import Any
 
 import numpy as np
 
+from vibrobot_env.errors import UserInputError
 from vibrobot_env.exact_map import (
     FORMAT_VERSION,
     MapSettings,
@@ -53,6 +55,7 @@ from vibrobot_env.params import VibroParams
 __all__ = [
     "INDEX_FILE",
     "MapJob",
+    "MapProgress",
     "check_num_cpus",
     "compute_map_grid",
     "init_ray",
@@ -89,9 +92,9 @@ class MapJob:
 def _values(values: Any, name: str) -> list[float]:
     out = [float(v) for v in np.atleast_1d(np.asarray(values, dtype=np.float64))]
     if not out or not all(math.isfinite(v) and v > 0.0 for v in out):
-        raise ValueError(f"{name} must be a non-empty list of positive numbers, got {values!r}")
+        raise UserInputError(f"{name} must be a non-empty list of positive numbers, got {values!r}")
     if len(set(out)) != len(out):
-        raise ValueError(f"{name} has duplicates: {out}")
+        raise UserInputError(f"{name} has duplicates: {out}")
     return out
 
 
@@ -119,7 +122,7 @@ def map_jobs(
             except ValueError as err:
                 bad.append(f"(Delta={d:g}, eps={e:g}): {err}")
     if bad:
-        raise ValueError("invalid plant for " + "; ".join(bad))
+        raise UserInputError("invalid plant for " + "; ".join(bad))
     return jobs, g, settings
 
 
@@ -195,12 +198,12 @@ def check_num_cpus(address: str | None, num_cpus: Any, needed: float = 1) -> Non
     if address or num_cpus is None:
         return
     if isinstance(num_cpus, bool) or not isinstance(num_cpus, int | np.integer) or num_cpus < 1:
-        raise ValueError(
+        raise UserInputError(
             f"the number of CPUs of the local Ray instance (--num-cpus) must be "
             f"an integer >= 1, got {num_cpus!r}"
         )
     if num_cpus < needed:
-        raise ValueError(
+        raise UserInputError(
             f"--num-cpus {num_cpus} is less than the {needed:g} CPU(s) each task needs: nothing could run"
         )
 
@@ -222,6 +225,44 @@ def init_ray(address: str | None, num_cpus: int | None) -> None:
         ray.init(num_cpus=num_cpus, include_dashboard=False, object_store_memory=256 * 2**20)
 
 
+class MapProgress:
+    """The progress of a map grid on ``stream`` (default stderr): a tqdm bar on a terminal;
+    otherwise (a log file, a pipe, a batch job) one line per finished map, which a log
+    keeps readable (a bar's carriage returns would leave one long line)."""
+
+    def __init__(self, total: int, done: int = 0, stream: Any = None) -> None:
+        self.stream = sys.stderr if stream is None else stream
+        self.total, self.done = total, done
+        self.t0 = time.perf_counter()
+        self.bar = None
+        isatty = getattr(self.stream, "isatty", None)
+        if isatty is not None and isatty():
+            from tqdm.auto import tqdm
+
+            self.bar = tqdm(
+                total=total, initial=done, unit="map", desc="exact map (Delta, eps)", file=self.stream
+            )
+        else:
+            self._line(f"{total} (Delta, eps) pair(s), {done} already in the output folder")
+
+    def _line(self, text: str) -> None:
+        print(f"exact map: {text}", file=self.stream, flush=True)
+
+    def update(self, label: str, failed: bool = False) -> None:
+        """One more map finished (``failed``: its task failed after its retries)."""
+        self.done += 1
+        if self.bar is not None:
+            self.bar.set_postfix_str(label + (" failed" if failed else ""))
+            self.bar.update(1)
+        else:
+            status = "failed" if failed else "done"
+            self._line(f"{self.done}/{self.total} {label} {status} ({time.perf_counter() - self.t0:.0f} s)")
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
 def compute_map_grid(
     deltas: Any,
     eps: Any,
@@ -239,7 +280,8 @@ def compute_map_grid(
 
     ``address`` joins a running Ray cluster (``"auto"``, ``"HOST:6379"``); otherwise a local
     Ray instance with ``num_cpus`` CPUs is started (unless Ray is already initialised).
-    ``progress`` shows a tqdm progress bar over the pairs.  A task that fails (after Ray's
+    ``progress`` shows the progress over the pairs (:class:`MapProgress`: a bar on a
+    terminal, lines in a log).  A task that fails (after Ray's
     retries) is warned about and left out: the index then has ``complete: false``.
     """
     import ray
@@ -260,11 +302,7 @@ def compute_map_grid(
         else:
             todo.append(job)
 
-    bar = None
-    if progress:
-        from tqdm.auto import tqdm
-
-        bar = tqdm(total=len(jobs), initial=len(jobs) - len(todo), unit="map", desc="exact map (Delta, eps)")
+    bar = MapProgress(len(jobs), len(jobs) - len(todo)) if progress else None
     try:
         if todo:
             init_ray(address, num_cpus)
@@ -295,7 +333,7 @@ def compute_map_grid(
                             stacklevel=2,
                         )
                         if bar is not None:
-                            bar.update(1)
+                            bar.update(f"Delta={job.delta:g} eps={job.eps:g}", failed=True)
                         continue
                     vmap.save(job.path)
                     entries[job.key] = _entry(job, vmap, out)
@@ -303,8 +341,7 @@ def compute_map_grid(
                         out, base, deltas_l, eps_l, g, settings, entries, jobs, time.perf_counter() - t0
                     )
                     if bar is not None:
-                        bar.set_postfix_str(f"Delta={job.delta:g} eps={job.eps:g}")
-                        bar.update(1)
+                        bar.update(f"Delta={job.delta:g} eps={job.eps:g}")
     finally:
         if bar is not None:
             bar.close()
@@ -318,5 +355,5 @@ def load_map_grid(out_dir: str | os.PathLike[str]) -> tuple[dict[str, Any], list
     try:
         index = json.loads((out / INDEX_FILE).read_text())
     except (OSError, json.JSONDecodeError) as err:
-        raise ValueError(f"{str(out)!r} holds no readable {INDEX_FILE}: {err}") from None
+        raise UserInputError(f"{str(out)!r} holds no readable {INDEX_FILE}: {err}") from None
     return index, [load_velocity_map(out / m["file"]) for m in index["maps"]]

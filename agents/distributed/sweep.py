@@ -94,6 +94,8 @@ from __future__ import annotations
 
 import json
 import os
+import sys
+import time
 from pathlib import Path
 from typing import Any
 
@@ -107,11 +109,13 @@ from agents.distributed.sweep_summary import (
     write_outputs,
 )
 from agents.distributed.sweep_trial import DONE_KEY, TrialFailure, run_trial
+from vibrobot_env.errors import UserInputError
 
 __all__ = [
     "SCHEMA_VERSION",
     "SweepSpec",
     "TrialFailure",
+    "TrialProgress",
     "compute_baselines",
     "config_label",
     "load_sweep",
@@ -153,7 +157,7 @@ def check_results_dir(spec: SweepSpec) -> None:
         if differ:
             problems.append(f"{store.name} ({', '.join(differ)})")
     if problems:
-        raise ValueError(
+        raise UserInputError(
             f"results_dir {spec.results_dir!r} holds results made with other settings: "
             f"{'; '.join(problems)}; they would be neither reused nor overwritten: move them "
             "away or choose another results_dir"
@@ -184,6 +188,11 @@ def _load_or_compute_baselines(spec: SweepSpec, exp: Path) -> dict[str, Any]:
         data = json.loads(path.read_text())
         if set(data.get("results", {})) >= set(spec.baselines):
             return data
+    print(
+        f"sweep: benchmarking the baselines {spec.baselines} on the suite {spec.suite.get('name')!r}",
+        file=sys.stderr,
+        flush=True,
+    )
     data = compute_baselines(spec)
     path.write_text(json.dumps(data, indent=1))
     return data
@@ -197,8 +206,39 @@ def _trainable(spec: SweepSpec, baselines: dict[str, Any]) -> Any:
     return tune.with_resources(fn, {"cpu": spec.cpus_per_trial})
 
 
+class TrialProgress:
+    """One line on stderr per trial that ends (the trial, its run, done or failed, the
+    count and the time of day): a sweep's progress that a log file keeps, whatever Ray
+    Tune's verbosity and whether or not the output is a terminal.  Its hooks are those of a
+    ``ray.tune.Callback`` (:func:`_run_config` makes it one; this module does not import Ray)."""
+
+    def __init__(self, total: int) -> None:
+        self.total = total
+        self.ended = 0
+
+    def _line(self, trial: Any, status: str) -> None:
+        self.ended += 1
+        point = trial_point(trial.config)
+        label = config_label(point["hyperparams"], point["env_setting"], 1, point["algorithm"])
+        print(
+            f"sweep: {self.ended}/{self.total} trials ended in this session ({time.strftime('%H:%M:%S')}): "
+            f"trial {trial.trial_id} ({label}, seed {point['seed']}) {status}",
+            file=sys.stderr,
+            flush=True,
+        )
+
+    def on_trial_complete(self, iteration: int, trials: list, trial: Any, **info: Any) -> None:
+        self._line(trial, "done")
+
+    def on_trial_error(self, iteration: int, trials: list, trial: Any, **info: Any) -> None:
+        self._line(trial, "failed after its retries")
+
+
 def _run_config(spec: SweepSpec, exp: Path, verbose: int) -> Any:
     from ray import tune
+
+    class TrialProgressCallback(TrialProgress, tune.Callback):
+        """:class:`TrialProgress` as a Ray Tune callback."""
 
     return tune.RunConfig(
         name=exp.name,
@@ -206,6 +246,7 @@ def _run_config(spec: SweepSpec, exp: Path, verbose: int) -> Any:
         failure_config=tune.FailureConfig(max_failures=spec.max_failures),
         checkpoint_config=tune.CheckpointConfig(num_to_keep=2),
         verbose=verbose,
+        callbacks=[TrialProgressCallback(spec.n_trials)],
     )
 
 
@@ -226,7 +267,7 @@ def run_sweep(
     check_results_dir(spec)
     exp = Path(out_dir).resolve() / spec.name
     if (exp / SPEC_FILE).exists() or (exp.exists() and tune.Tuner.can_restore(str(exp))):
-        raise ValueError(
+        raise UserInputError(
             f"{str(exp)!r} already holds a sweep; resume it with "
             f"'vibrobot sweep --resume {exp}' or choose another --out/--name"
         )
@@ -264,14 +305,14 @@ def resume_sweep(
     exp = Path(experiment).resolve()
     spec_path = exp / SPEC_FILE
     if not spec_path.exists():
-        raise ValueError(f"{str(exp)!r} is not a sweep experiment folder (no {SPEC_FILE})")
+        raise UserInputError(f"{str(exp)!r} is not a sweep experiment folder (no {SPEC_FILE})")
     spec = SweepSpec.from_dict(json.loads(spec_path.read_text()))
     check_num_cpus(address, num_cpus, spec.cpus_per_trial)
     _init_ray(address, num_cpus)
     baselines = _load_or_compute_baselines(spec, exp)
     trainable = _trainable(spec, baselines)
     if not tune.Tuner.can_restore(str(exp)):
-        raise ValueError(
+        raise UserInputError(
             f"{str(exp)!r} has no Ray Tune experiment state to restore (the sweep "
             "was stopped before Tune started); delete the folder and start again"
         )

@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from agents.evaluation.registry import BASELINE_NAMES
+from vibrobot_env.errors import UserInputError
 from vibrobot_env.files import deep_merge, find_file, read_yaml
 
 __all__ = ["SweepSpec", "config_label", "load_sweep", "parse_sweep", "read_sweep_file", "trial_point"]
@@ -84,7 +85,7 @@ class SweepSpec:
         data = dict(data)
         if not data.pop("faults", None):  # empty in folders written before the hook moved to tests/
             return cls(**data)
-        raise ValueError(
+        raise UserInputError(
             "this sweep was started with fault injection in its spec, which sweep "
             "files no longer accept (see tests/sweep_faults.py)"
         )
@@ -185,11 +186,11 @@ def _mapping(value: Any, what: str, allowed: set[str] | None = None) -> dict[str
     if value is None:
         return {}
     if not isinstance(value, dict):
-        raise ValueError(f"sweep key {what!r} must be a mapping, got {value!r}")
+        raise UserInputError(f"sweep key {what!r} must be a mapping, got {value!r}")
     if allowed is not None:
         unknown = set(value) - allowed
         if unknown:
-            raise ValueError(
+            raise UserInputError(
                 f"unknown sweep key(s) {sorted(what + '.' + k for k in unknown)}; known: {sorted(allowed)}"
             )
     return dict(value)
@@ -203,7 +204,7 @@ def _suite_dict(value: Any, base_dir: Path) -> dict[str, Any]:
     elif isinstance(value, str):
         suite = load_suite(value, base_dir)
     else:
-        raise ValueError(
+        raise UserInputError(
             f"sweep key 'benchmark.suite' must be 'default', 'quick' or a suite YAML path, got {value!r}"
         )
     return dataclasses.asdict(suite)
@@ -219,13 +220,13 @@ def _hyperparams_entry(
             hp_path = find_file(hp, "agents", folder, base).resolve()
             content = read_yaml(hp_path)
         except ValueError as err:
-            raise ValueError(f"sweep key 'hyperparams': {err}") from None
+            raise UserInputError(f"sweep key 'hyperparams': {err}") from None
         if not isinstance(content, dict) or env_id not in content:
-            raise ValueError(f"sweep key 'hyperparams': {str(hp_path)!r} has no entry {env_id!r}")
+            raise UserInputError(f"sweep key 'hyperparams': {str(hp_path)!r} has no entry {env_id!r}")
         return dict(content[env_id]), hp_path.parent, str(hp_path)
     if isinstance(hp, dict):
         return dict(hp), base, f"{source or '<sweep>'}:hyperparams"
-    raise ValueError(f"sweep key 'hyperparams' must be a file path or a mapping, got {hp!r}")
+    raise UserInputError(f"sweep key 'hyperparams' must be a file path or a mapping, got {hp!r}")
 
 
 def _results_dir(value: Any) -> str | None:
@@ -234,7 +235,7 @@ def _results_dir(value: Any) -> str | None:
     if value is None:
         return None
     if not isinstance(value, str) or not value.strip():
-        raise ValueError(f"sweep key 'results_dir' must be a folder path, got {value!r}")
+        raise UserInputError(f"sweep key 'results_dir' must be a folder path, got {value!r}")
     return str(Path(value).resolve())
 
 
@@ -246,11 +247,11 @@ def _seeds(seeds: Any) -> list[int]:
         or not seeds
         or not all(isinstance(s, int) and not isinstance(s, bool) for s in seeds)
     ):
-        raise ValueError(
+        raise UserInputError(
             f"sweep key 'seeds' must be a positive integer or a non-empty list of integers, got {seeds!r}"
         )
     if len(set(seeds)) != len(seeds):
-        raise ValueError(f"sweep key 'seeds' has duplicates: {seeds!r}")
+        raise UserInputError(f"sweep key 'seeds' has duplicates: {seeds!r}")
     return list(seeds)
 
 
@@ -258,12 +259,12 @@ def _grid(value: Any) -> dict[str, list[Any]]:
     grid = _mapping(value, "grid")
     for key, values in grid.items():
         if key in ("env_kwargs", "n_timesteps"):
-            raise ValueError(
+            raise UserInputError(
                 f"sweep key 'grid.{key}': use "
                 f"{'env_settings' if key == 'env_kwargs' else 'n_timesteps'} instead"
             )
         if not isinstance(values, list) or not values:
-            raise ValueError(f"sweep key 'grid.{key}' must be a non-empty list, got {values!r}")
+            raise UserInputError(f"sweep key 'grid.{key}' must be a non-empty list, got {values!r}")
     return grid
 
 
@@ -273,9 +274,9 @@ def _n_timesteps(value: Any) -> int | None:
     try:
         n = int(float(value))
     except (TypeError, ValueError):
-        raise ValueError(f"sweep key 'n_timesteps' must be a number, got {value!r}") from None
+        raise UserInputError(f"sweep key 'n_timesteps' must be a number, got {value!r}") from None
     if n < 1:
-        raise ValueError(f"sweep key 'n_timesteps' must be >= 1, got {n}")
+        raise UserInputError(f"sweep key 'n_timesteps' must be >= 1, got {n}")
     return n
 
 
@@ -285,19 +286,19 @@ def _train(value: Any) -> dict[str, int]:
         try:
             train[key] = int(float(v))
         except (TypeError, ValueError):
-            raise ValueError(f"sweep key 'train.{key}' must be a number, got {v!r}") from None
+            raise UserInputError(f"sweep key 'train.{key}' must be a number, got {v!r}") from None
         if train[key] < (1 if key in ("threads", "n_eval_episodes") else 0):
-            raise ValueError(f"sweep key 'train.{key}' = {train[key]} is out of range")
+            raise UserInputError(f"sweep key 'train.{key}' = {train[key]} is out of range")
     return train
 
 
 def _baselines(value: Any) -> list[str]:
     baselines = ["averaged", "feedback"] if value is None else value
     if not isinstance(baselines, list) or not all(isinstance(b, str) for b in baselines):
-        raise ValueError(f"sweep key 'benchmark.baselines' must be a list of names, got {baselines!r}")
+        raise UserInputError(f"sweep key 'benchmark.baselines' must be a list of names, got {baselines!r}")
     bad = [b for b in baselines if b not in BASELINE_NAMES]
     if bad:
-        raise ValueError(
+        raise UserInputError(
             f"sweep key 'benchmark.baselines': unknown policy name(s) {bad}; known: {sorted(BASELINE_NAMES)}"
         )
     return list(baselines)
@@ -307,15 +308,15 @@ def _resources(res: dict[str, Any], fail: dict[str, Any]) -> tuple[float, int | 
     """(cpus_per_trial, max_concurrent, max_failures)."""
     cpus = float(res.get("cpus_per_trial", 1))
     if not cpus > 0:
-        raise ValueError(f"sweep key 'resources.cpus_per_trial' must be > 0, got {cpus!r}")
+        raise UserInputError(f"sweep key 'resources.cpus_per_trial' must be > 0, got {cpus!r}")
     max_conc = res.get("max_concurrent")
     if max_conc is not None and (isinstance(max_conc, bool) or not isinstance(max_conc, int) or max_conc < 1):
-        raise ValueError(
+        raise UserInputError(
             f"sweep key 'resources.max_concurrent' must be null or an integer >= 1, got {max_conc!r}"
         )
     max_failures = fail.get("max_failures", 2)
     if isinstance(max_failures, bool) or not isinstance(max_failures, int) or max_failures < -1:
-        raise ValueError(
+        raise UserInputError(
             f"sweep key 'failure.max_failures' must be an integer >= -1 (-1: retry "
             f"forever), got {max_failures!r}"
         )
@@ -339,9 +340,9 @@ def _env_configs(settings: Any, base_env: dict[str, Any], base: Path) -> dict[st
                 cfg = load_config(over.pop("config_file"), base)
             cfg = make_config(deep_merge(cfg, over))
         except ValueError as err:
-            raise ValueError(f"sweep key 'env_settings.{sname}': {err}") from None
+            raise UserInputError(f"sweep key 'env_settings.{sname}': {err}") from None
         if plant_params(cfg) != nominal:
-            raise ValueError(
+            raise UserInputError(
                 f"sweep key 'env_settings.{sname}' changes the nominal plant: the "
                 "benchmark and the PPO velocity normalisation are defined on the "
                 "prototype; vary the plant with domain_randomization instead"
@@ -360,10 +361,10 @@ def _algorithms(value: Any, base: Path, env_id: str, seeds: list[int], source: s
     for name, block in _mapping(value, "algorithms").items():
         what = f"algorithms.{name}"
         if not re.fullmatch(r"[A-Za-z0-9_-]+", str(name)):
-            raise ValueError(f"sweep key {what!r}: a name of letters, digits, '_' and '-' only")
+            raise UserInputError(f"sweep key {what!r}: a name of letters, digits, '_' and '-' only")
         block = _mapping(block, what, _ALGORITHM_KEYS)
         if "hyperparams" not in block:
-            raise ValueError(f"sweep key '{what}.hyperparams' is missing (a zoo file or an entry)")
+            raise UserInputError(f"sweep key '{what}.hyperparams' is missing (a zoo file or an entry)")
         given = block.get("algo")
         try:
             entry, hp_dir, hp_source = _hyperparams_entry(
@@ -374,7 +375,7 @@ def _algorithms(value: Any, base: Path, env_id: str, seeds: list[int], source: s
             run_seeds = _seeds(block.get("seeds", seeds))
             n_timesteps = _n_timesteps(block.get("n_timesteps"))
         except ValueError as err:
-            raise ValueError(f"sweep key {what!r}: {err}") from None
+            raise UserInputError(f"sweep key {what!r}: {err}") from None
         out[str(name)] = {
             "algo": algo,
             "entry": entry,
@@ -385,14 +386,14 @@ def _algorithms(value: Any, base: Path, env_id: str, seeds: list[int], source: s
             "n_timesteps": n_timesteps,
         }
     if not out:
-        raise ValueError("sweep key 'algorithms' must name at least one algorithm")
+        raise UserInputError("sweep key 'algorithms' must name at least one algorithm")
     return out
 
 
 def _experiment_name(name: Any) -> str:
     """The experiment folder name: letters, digits, ``.``, ``_``, ``-`` (not leading ``.``)."""
     if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z0-9_-][A-Za-z0-9._-]*", name):
-        raise ValueError(
+        raise UserInputError(
             "sweep key 'name' (the experiment folder name) must be a string of "
             f"letters, digits, '.', '_' and '-', got {name!r}"
         )
@@ -414,16 +415,16 @@ def parse_sweep(
     from vibrobot_env.registration import ENV_ID
 
     if not isinstance(data, dict):
-        raise ValueError(f"a sweep file must hold a mapping, got {type(data).__name__}")
+        raise UserInputError(f"a sweep file must hold a mapping, got {type(data).__name__}")
     unknown = set(data) - _TOP_KEYS
     if unknown:
-        raise ValueError(f"unknown sweep key(s) {sorted(unknown)}; known: {sorted(_TOP_KEYS)}")
+        raise UserInputError(f"unknown sweep key(s) {sorted(unknown)}; known: {sorted(_TOP_KEYS)}")
     base = Path(base_dir).resolve()
     env_id = str(data.get("env_id", ENV_ID))
     if "algorithms" in data:
         clash = [k for k in ("hyperparams", "grid", "env_settings") if data.get(k)]
         if clash:
-            raise ValueError(
+            raise UserInputError(
                 f"sweep keys {clash} cannot be combined with 'algorithms' (each algorithm "
                 "trains on its own hyperparameter file and its env)"
             )
@@ -455,7 +456,7 @@ def parse_sweep(
     if "algorithms" in data:
         spec.algorithms = _algorithms(data["algorithms"], base, env_id, spec.seeds, source)
     if not spec.name or "/" in spec.name or spec.name.startswith("."):
-        raise ValueError(f"sweep key 'name' must be a plain folder name, got {spec.name!r}")
+        raise UserInputError(f"sweep key 'name' must be a plain folder name, got {spec.name!r}")
     base_hp = parse_hyperparams(dict(entry), base_dir=hp_dir, source=hp_source)
     spec.env_configs = _env_configs(data.get("env_settings"), base_hp.env_config, base)
     for combo in spec.hyperparam_combos():  # every trial's hyperparameters parse
@@ -463,7 +464,7 @@ def parse_sweep(
             try:
                 spec.hyperparams_for(combo, sname)
             except ValueError as err:
-                raise ValueError(f"sweep {spec.name!r}, hyperparameters {combo}: {err}") from None
+                raise UserInputError(f"sweep {spec.name!r}, hyperparameters {combo}: {err}") from None
     json.dumps(spec.to_dict())  # plain data only
     return spec
 
@@ -474,7 +475,7 @@ def read_sweep_file(path: str | os.PathLike[str]) -> tuple[dict[str, Any], Path]
     path = find_file(path, "agents", "configs/sweep")
     data = read_yaml(path, "sweep file")
     if not isinstance(data, dict):
-        raise ValueError(f"sweep file {str(path)!r} must hold a mapping")
+        raise UserInputError(f"sweep file {str(path)!r} must hold a mapping")
     return data, path
 
 
@@ -487,7 +488,7 @@ def load_sweep(path: str | os.PathLike[str]) -> SweepSpec:
     except ValueError as err:
         if str(path) in str(err):
             raise
-        raise ValueError(f"sweep file {str(path)!r}: {err}") from None
+        raise UserInputError(f"sweep file {str(path)!r}: {err}") from None
 
 
 # ============================================================================ labels
