@@ -9,14 +9,21 @@ Reads every finished run in the sweep's ``results_dir`` (no training, no Ray), c
 rliable's IQM with 95 % stratified-bootstrap intervals, performance profiles and learning
 curves (:mod:`agents.evaluation.study`), and writes ``study.json``, ``table.md`` and the
 figures to ``--out``.  The ratios use the committed benchmark (``--references``), which must
-have been run on the same suite.
+have been run on the same suite.  The default results folder and references are the
+checkout's (``docs/...``): relative to the working directory, or, when they are not there,
+to the source checkout the package runs from; otherwise the command says what to pass.
+Progress lines go to stderr.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
+
+#: The default of ``--references`` (relative to the checkout).
+DEFAULT_REFERENCES = "docs/benchmark/results.json"
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -30,7 +37,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", "-o", default="docs/rl_study", help="output folder (default: docs/rl_study)")
     p.add_argument(
         "--references",
-        default="docs/benchmark/results.json",
+        default=None,
         help="benchmark results JSON with the averaged, feedback and oracle rows (default: "
         "docs/benchmark/results.json; 'none' for no ratios)",
     )
@@ -45,23 +52,89 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
+def checkout_root() -> Path | None:
+    """The source checkout the package runs from (an editable install, with the committed
+    ``docs/``), or None (e.g. installed from a wheel)."""
+    import agents
+
+    root = Path(agents.__file__).resolve().parent.parent
+    return root if (root / "pyproject.toml").is_file() and (root / "docs").is_dir() else None
+
+
+def checkout_default(relative: str, option: str, what: str) -> Path:
+    """A default path of the checkout: ``relative`` to the working directory if it is there,
+    else in the package's checkout (said on stderr); ``UserInputError`` saying what to pass
+    otherwise."""
+    from vibrobot_env.errors import UserInputError
+
+    path = Path(relative)
+    if path.exists():
+        return path
+    root = checkout_root()
+    if root is not None and (root / relative).exists():
+        print(f"vibrobot study: {option}: using the checkout's {root / relative}", file=sys.stderr)
+        return root / relative
+    raise UserInputError(
+        f"the default {option} {relative!r} is not in the working directory {str(Path.cwd())!r} "
+        f"(nor in a source checkout of the package): give {option} {what}"
+    )
+
+
+def results_folder(args: argparse.Namespace, spec) -> Path:
+    """``--results``, else the sweep file's ``results_dir`` (relative to the working
+    directory; for a sweep file shipped in the package, also to its checkout)."""
+    import agents
+    from vibrobot_env.errors import UserInputError
+
+    if args.results:
+        return Path(args.results)
+    if not spec.results_dir:
+        raise UserInputError(f"sweep {spec.name!r} has no results_dir; give --results")
+    results = Path(spec.results_dir)
+    packaged = spec.source and Path(spec.source).is_relative_to(Path(agents.__file__).resolve().parent)
+    if results.exists() or not packaged:
+        return results
+    try:
+        relative = results.relative_to(Path.cwd().resolve()).as_posix()
+    except ValueError:
+        return results
+    return checkout_default(relative, "--results", "RESULTS_DIR (the folder of the sweep's finished runs)")
+
+
 def run(args: argparse.Namespace) -> int:
     from agents.distributed.sweep_spec import load_sweep
     from agents.evaluation.study import plot_study, select_models, study_report, study_table
+    from vibrobot_env.errors import UserInputError
 
     spec = load_sweep(args.sweep_file)
-    results = Path(args.results or spec.results_dir or "")
-    if not str(results):
-        raise ValueError(f"sweep {spec.name!r} has no results_dir; give --results")
+    results = results_folder(args, spec)
     refs = None
+    refs_name = None
     if args.references != "none":
+        given = args.references is not None
+        path = (
+            Path(args.references)
+            if given
+            else checkout_default(
+                DEFAULT_REFERENCES,
+                "--references",
+                "RESULTS.json (vibrobot benchmark --out DIR writes DIR/results.json) or --references none",
+            )
+        )
+        refs_name = f"--references {str(path)!r}"
         try:
-            refs = json.loads(Path(args.references).read_text())
-        except (OSError, json.JSONDecodeError) as err:
-            raise ValueError(f"cannot read --references {args.references!r}: {err}") from None
+            refs = json.loads(path.read_text())
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+            raise UserInputError(f"cannot read {refs_name}: {err}") from None
     expected = {name: list(block["seeds"]) for name, block in spec.algorithms.items()}
     report, curves = study_report(
-        results, refs, expected, n_validation=int(spec.train["n_eval_episodes"]), reps=args.reps
+        results,
+        refs,
+        expected,
+        n_validation=int(spec.train["n_eval_episodes"]),
+        reps=args.reps,
+        progress=lambda line: print(f"vibrobot study: {line}", file=sys.stderr, flush=True),
+        references_name=refs_name or "the reference benchmark",
     )
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

@@ -32,19 +32,25 @@ The bootstrap is seeded: the report is a deterministic function of the results f
 from __future__ import annotations
 
 import csv
+import hashlib
 import json
 import shutil
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from vibrobot_env.errors import UserInputError
+
 __all__ = [
     "STUDY_SCHEMA",
     "StudyRun",
+    "check_distinct_runs",
     "load_runs",
     "plot_study",
+    "reference_errors",
     "select_models",
     "study_report",
     "study_table",
@@ -108,52 +114,206 @@ def training_time(result: dict[str, Any], folder: Path) -> float:
         return float("nan")
 
 
+#: The columns of a run's ``eval_log.csv`` that the study reads.
+EVAL_LOG_COLUMNS = ("timesteps", "wall_time_s", "mean_reward", "mean_abs_error", "terminated")
+#: The metrics of a run's ``result.json`` that the study reads.
+REQUIRED_METRICS = (
+    "overall/mean_abs_error",
+    "overall/steady_state_error",
+    "overall/collisions",
+    "overall/sign_changes",
+)
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool)
+
+
+def _run_error(folder: Path, file: str, problem: str) -> UserInputError:
+    """The error of a run folder's file: names the run (its folder) and the file."""
+    return UserInputError(f"study run {str(folder)!r}: {file}: {problem}")
+
+
+def _read_json(folder: Path, file: str) -> dict[str, Any]:
+    try:
+        data = json.loads((folder / file).read_text())
+    except OSError as err:
+        raise _run_error(folder, file, f"cannot be read ({err.strerror or err})") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise _run_error(folder, file, f"is not valid JSON ({err})") from None
+    if not isinstance(data, dict):
+        raise _run_error(folder, file, f"must hold a JSON object, got {type(data).__name__}")
+    return data
+
+
+def _read_result(folder: Path) -> dict[str, Any]:
+    """A run's ``result.json``, checked for what the study reads."""
+    from agents.distributed.sweep_trial import RESULT_FILE
+
+    result = _read_json(folder, RESULT_FILE)
+    algorithm = result.get("algorithm")
+    if not isinstance(algorithm, str) or not algorithm:
+        raise _run_error(folder, RESULT_FILE, f"key 'algorithm' must be a name, got {algorithm!r}")
+    seed = result.get("seed")
+    if isinstance(seed, bool) or not isinstance(seed, int):
+        raise _run_error(folder, RESULT_FILE, f"key 'seed' must be an integer, got {seed!r}")
+    metrics = result.get("metrics")
+    if not isinstance(metrics, dict):
+        raise _run_error(
+            folder,
+            RESULT_FILE,
+            f"key 'metrics' must be a mapping, got {type(metrics).__name__} {metrics!r:.60}",
+        )
+    missing = [k for k in REQUIRED_METRICS if k not in metrics]
+    if missing:
+        raise _run_error(folder, RESULT_FILE, f"metrics {missing} are missing")
+    for key, value in metrics.items():
+        if ("/" in key or key in ("train_time_s", "num_timesteps")) and not _is_number(value):
+            raise _run_error(folder, RESULT_FILE, f"metric {key!r} must be a number, got {value!r}")
+    return result
+
+
+def _read_suite_errors(folder: Path) -> tuple[np.ndarray, dict[str, Any], str]:
+    """A run's per-episode suite errors (the suite's groups in order), the suite, and the
+    name of the benchmarked policy, from its ``benchmark.json``."""
+    file = "benchmark.json"
+    bench = _read_json(folder, file)
+    suite = bench.get("suite")
+    if not isinstance(suite, dict) or not isinstance(suite.get("groups"), list):
+        raise _run_error(folder, file, f"key 'suite' must be a suite with 'groups', got {suite!r:.60}")
+    groups = [g.get("name") if isinstance(g, dict) else None for g in suite["groups"]]
+    if not groups or not all(isinstance(g, str) for g in groups):
+        raise _run_error(folder, file, f"'suite.groups' must be named groups, got {suite['groups']!r:.60}")
+    episodes = bench.get("episodes")
+    if not isinstance(episodes, dict) or len(episodes) != 1:
+        names = list(episodes) if isinstance(episodes, dict) else episodes
+        raise _run_error(
+            folder, file, f"key 'episodes' must hold the episodes of one policy, got {names!r:.60}"
+        )
+    ((name, by_group),) = episodes.items()
+    errors = []
+    for group in groups:
+        block = by_group.get(group) if isinstance(by_group, dict) else None
+        values = block.get("mean_abs_error") if isinstance(block, dict) else None
+        if not isinstance(values, list) or not values or not all(_is_number(v) for v in values):
+            raise _run_error(
+                folder,
+                file,
+                f"'episodes.{name}.{group}.mean_abs_error' must be a list of numbers, got {values!r:.60}",
+            )
+        errors.append(np.asarray(values, dtype=float))
+    return np.concatenate(errors), suite, name
+
+
+def _read_eval_log(folder: Path) -> dict[str, np.ndarray]:
+    """The columns of a run's ``eval_log.csv`` (the validation evaluations), as floats."""
+    file = "eval_log.csv"
+    try:
+        with open(folder / file, newline="") as fh:
+            reader = csv.DictReader(fh)
+            rows = list(reader)
+            header = reader.fieldnames or []
+    except (OSError, UnicodeDecodeError, csv.Error) as err:
+        raise _run_error(folder, file, f"cannot be read ({err})") from None
+    missing = [c for c in EVAL_LOG_COLUMNS if c not in header]
+    if missing:
+        raise _run_error(folder, file, f"columns {missing} are missing (header: {header})")
+    if not rows:
+        raise _run_error(folder, file, "has no validation evaluations")
+    columns: dict[str, list[float]] = {c: [] for c in EVAL_LOG_COLUMNS}
+    for line, row in enumerate(rows, start=2):  # line 1 is the header
+        for column in EVAL_LOG_COLUMNS:
+            cell = row.get(column)
+            try:
+                columns[column].append(float(cell))
+            except (TypeError, ValueError):
+                raise _run_error(
+                    folder, file, f"line {line}, column {column!r}: not a number: {cell!r}"
+                ) from None
+    return {c: np.array(v) for c, v in columns.items()}
+
+
+def _digest(path: Path) -> str:
+    with open(path, "rb") as fh:
+        return hashlib.file_digest(fh, "sha256").hexdigest()
+
+
+def check_distinct_runs(runs: list[StudyRun], results: list[dict[str, Any]]) -> None:
+    """``UserInputError`` naming both folders if two runs are one: copies of the same files
+    (an identical ``model.zip``, ``benchmark.json`` or ``eval_log.csv``, whatever their
+    ``result.json`` says), or the same algorithm and seed twice (a study has one run per
+    algorithm and seed).  A run counted twice moves every statistic of the study."""
+    root = runs[0].folder.parent if runs else Path(".")
+    seen: dict[Any, int] = {}
+    for k, run in enumerate(runs):
+        for file in ("model.zip", "benchmark.json", "eval_log.csv"):
+            key = (file, _digest(run.folder / file))
+            if key in seen:
+                raise UserInputError(
+                    f"study runs {runs[seen[key]].folder.name!r} and {run.folder.name!r} in "
+                    f"{str(root)!r} are copies of one run (identical {file}): a run counted twice "
+                    "changes the statistics; remove one of them"
+                )
+            seen[key] = k
+        key = ("run", run.algorithm, run.seed)
+        if key in seen:
+            first = seen[key]
+            differ = [
+                name
+                for name in ("env_setting", "hyperparams", "settings")
+                if json.dumps(results[first].get(name), sort_keys=True)
+                != json.dumps(results[k].get(name), sort_keys=True)
+            ]
+            how = f"made with other {', '.join(differ)}" if differ else "with the same settings"
+            raise UserInputError(
+                f"study runs {runs[first].folder.name!r} and {run.folder.name!r} in {str(root)!r} are "
+                f"both algorithm {run.algorithm!r} seed {run.seed} ({how}): a study has one run per "
+                "algorithm and seed; remove one of them"
+            )
+        seen[key] = k
+
+
 def load_runs(results_dir: str | Path) -> list[StudyRun]:
     """Every finished run in ``results_dir`` (folders with a ``result.json``), sorted by
-    algorithm and seed; ``ValueError`` naming a folder whose files are incomplete."""
+    algorithm and seed.  ``UserInputError`` naming the run and the file if a file is missing
+    or malformed, and naming both folders if two folders hold one run
+    (:func:`check_distinct_runs`)."""
     from agents.distributed.sweep_trial import RESULT_FILE
     from agents.rl.model_files import read_metadata
 
     root = Path(results_dir)
     if not root.is_dir():
-        raise ValueError(f"results folder {str(root)!r} does not exist")
-    runs = []
+        raise UserInputError(f"results folder {str(root)!r} does not exist")
+    runs, results = [], []
     for folder in sorted(p for p in root.iterdir() if (p / RESULT_FILE).exists()):
+        result = _read_result(folder)
+        errors, suite, _ = _read_suite_errors(folder)
+        log = _read_eval_log(folder)
         try:
-            result = json.loads((folder / RESULT_FILE).read_text())
-            bench = json.loads((folder / "benchmark.json").read_text())
-            with open(folder / "eval_log.csv", newline="") as fh:
-                rows = list(csv.DictReader(fh))
             meta = read_metadata(folder / "model.zip")
-        except (OSError, ValueError, KeyError) as err:
-            raise ValueError(f"study run {str(folder)!r} is incomplete: {err}") from None
-        if not rows:
-            raise ValueError(f"study run {str(folder)!r} has no validation evaluations (eval_log.csv)")
-        (name,) = bench["episodes"]
-        groups = [g["name"] for g in bench["suite"]["groups"]]
-        errors = np.concatenate([bench["episodes"][name][g]["mean_abs_error"] for g in groups])
-
-        def column(key: str, rows: list[dict[str, str]] = rows) -> np.ndarray:
-            return np.array([float(r[key]) for r in rows])
-
+        except (OSError, ValueError) as err:
+            raise _run_error(folder, "model.zip", str(err)) from None
+        metrics = result["metrics"]
         runs.append(
             StudyRun(
-                algorithm=str(result["algorithm"]),
-                seed=int(result["seed"]),
+                algorithm=result["algorithm"],
+                seed=result["seed"],
                 folder=folder,
                 suite_errors=errors,
-                metrics={k: float(v) for k, v in result["metrics"].items() if "/" in k},
-                eval_steps=column("timesteps"),
-                eval_wall=column("wall_time_s"),
-                eval_error=column("mean_abs_error"),
-                eval_reward=column("mean_reward"),
-                eval_terminated=column("terminated"),
+                metrics={k: float(v) for k, v in metrics.items() if "/" in k},
+                eval_steps=log["timesteps"],
+                eval_wall=log["wall_time_s"],
+                eval_error=log["mean_abs_error"],
+                eval_reward=log["mean_reward"],
+                eval_terminated=log["terminated"],
                 train_time_s=training_time(result, folder),
-                num_timesteps=int(result["metrics"].get("num_timesteps", meta.get("num_timesteps", 0))),
+                num_timesteps=int(metrics.get("num_timesteps", meta.get("num_timesteps", 0))),
                 env_config=dict(meta.get("env_config") or {}),
-                suite=bench["suite"],
+                suite=suite,
             )
         )
+        results.append(result)
+    check_distinct_runs(runs, results)
     return sorted(runs, key=lambda r: (r.algorithm, r.seed))
 
 
@@ -200,6 +360,32 @@ def _curves(runs: list[StudyRun], reps: int, seed: int) -> dict[str, Any]:
     return out
 
 
+def reference_errors(
+    references: Any, suite: dict[str, Any], name: str = "the reference benchmark"
+) -> dict[str, float]:
+    """The overall error of each of ``averaged``, ``feedback`` and ``oracle`` that a benchmark
+    results JSON (``references``) holds; ``UserInputError`` naming it (``name``) if it is not
+    such a file or was run on another suite than ``suite``."""
+    if not isinstance(references, dict) or not isinstance(references.get("results"), dict):
+        raise UserInputError(f"{name} is not a benchmark results JSON (no 'results' mapping)")
+    if "suite" not in references:
+        raise UserInputError(f"{name} has no 'suite': not a benchmark results JSON of vibrobot benchmark")
+    if references["suite"] != suite:
+        raise UserInputError(f"{name} was run on another suite than the study's runs")
+    out = {}
+    for policy in ("averaged", "feedback", "oracle"):
+        if policy in references["results"]:
+            block = references["results"][policy]
+            overall = block.get("overall") if isinstance(block, dict) else None
+            value = overall.get("mean_abs_error") if isinstance(overall, dict) else None
+            if not _is_number(value):
+                raise UserInputError(
+                    f"{name}: 'results.{policy}.overall.mean_abs_error' must be a number, got {value!r}"
+                )
+            out[policy] = float(value)
+    return out
+
+
 def study_report(
     results_dir: str | Path,
     references: dict[str, Any] | None = None,
@@ -207,6 +393,8 @@ def study_report(
     n_validation: int = 16,
     reps: int = 2000,
     seed: int = 0,
+    progress: Callable[[str], None] | None = None,
+    references_name: str = "the reference benchmark",
 ) -> tuple[dict[str, Any], dict[str, Any]]:
     """The study's numbers from ``results_dir``; returns ``(report, curves)``: the JSON-able
     report (``schema`` :data:`STUDY_SCHEMA`) and the curve results for :func:`plot_study`.
@@ -214,32 +402,34 @@ def study_report(
     ``references``: a benchmark results JSON (``run_benchmark``'s) holding ``averaged``,
     ``feedback`` (and ``oracle``) on the runs' suite, for the ratios.  ``expected``: the
     seeds each algorithm should have (from the sweep file), to list missing runs.
-    ``n_validation``: the evaluation callback's number of episodes.
+    ``n_validation``: the evaluation callback's number of episodes.  ``progress`` is called
+    with a line of text at each stage (the command line prints them).  ``references_name``
+    names the references in errors (e.g. ``"--references 'results.json'"``).
     """
     from agents.evaluation.statistics import aggregate_errors, performance_profile, to_jsonable
 
     runs = load_runs(results_dir)
     if not runs:
-        raise ValueError(f"results folder {str(results_dir)!r} holds no finished run")
+        raise UserInputError(f"results folder {str(results_dir)!r} holds no finished run")
     suite = runs[0].suite
     for r in runs:
         if r.suite != suite:
-            raise ValueError(f"study run {str(r.folder)!r} was benchmarked on another suite than the others")
-    ref_overall: dict[str, float] = {}
-    if references is not None:
-        if references.get("suite") != suite:
-            raise ValueError("the reference benchmark was run on another suite than the study's runs")
-        for name in ("averaged", "feedback", "oracle"):
-            if name in references.get("results", {}):
-                ref_overall[name] = float(references["results"][name]["overall"]["mean_abs_error"])
+            raise UserInputError(
+                f"study run {str(r.folder)!r} was benchmarked on another suite than the others"
+            )
     algorithms = list(dict.fromkeys(r.algorithm for r in runs))
+    ref_overall = reference_errors(references, suite, references_name) if references is not None else {}
+    say = progress or (lambda line: None)
+    say(f"read {len(runs)} runs of {len(algorithms)} algorithm(s) from {str(results_dir)!r}")
+    say(f"bootstrap intervals and performance profiles ({reps} replicates)")
     matrices = {a: np.stack([r.suite_errors for r in runs if r.algorithm == a]) for a in algorithms}
     aggregates = aggregate_errors(matrices, reps=reps, seed=seed)
     profiles = performance_profile(matrices, PROFILE_THRESHOLDS, reps=reps, seed=seed)
     level_cache: dict[str, float] = {}
     curves: dict[str, Any] = {}
     report_algos: dict[str, Any] = {}
-    for a in algorithms:
+    for i, a in enumerate(algorithms, start=1):
+        say(f"{a} ({i}/{len(algorithms)}): validation reference, learning curves, selection")
         mine = [r for r in runs if r.algorithm == a]
         key = json.dumps(mine[0].env_config, sort_keys=True)
         if key not in level_cache:
