@@ -133,6 +133,23 @@ def test_positive_int_reads_integer_counts():
             positive_int(text)
 
 
+@pytest.mark.parametrize(
+    "argv, option",
+    [
+        (["map", "--n-phi", "1"], "--n-phi"),
+        (["map", "--alpha", "nan"], "--alpha"),
+        (["map", "--max-periods", "0"], "--max-periods"),
+        (["reproduce", "--periods", "3"], "--periods"),
+    ],
+)
+def test_option_values_the_library_refuses_are_one_line_and_status_2(tmp_path, argv, option, capsys):
+    if argv[0] == "map":
+        pytest.importorskip("ray")
+    assert main([*argv, "--out", str(tmp_path / "out")]) == 2
+    assert option in one_line_error(capsys, argv[0])
+    assert not (tmp_path / "out").exists()
+
+
 # ============================================================== item 5 and 9: the study's folder
 def copy_runs(tmp_path: Path, *names: str) -> Path:
     """Copies of committed run folders in ``tmp_path/runs``."""

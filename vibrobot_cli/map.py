@@ -132,7 +132,7 @@ def plot_grid(index: dict, maps: list, path: Path) -> Path | None:
 def run(args: argparse.Namespace) -> int:
     from agents.distributed.map_grid import compute_map_grid, load_map_grid
     from vibrobot_env.errors import UserInputError
-    from vibrobot_env.exact_map import MapSettings
+    from vibrobot_env.exact_map import MapSettings, resolve_grid
     from vibrobot_env.params import VibroParams
 
     try:
@@ -145,12 +145,15 @@ def run(args: argparse.Namespace) -> int:
     proto = VibroParams.prototype()
     deltas = parse_values(args.delta, "delta")
     eps = parse_values(args.eps, "eps") if args.eps else [proto.eps]
-    base = VibroParams(
-        eps=proto.eps,
-        alpha=proto.alpha if args.alpha is None else args.alpha,
-        beta=proto.beta if args.beta is None else args.beta,
-        delta=proto.delta,
-    )
+    try:
+        base = VibroParams(
+            eps=proto.eps,
+            alpha=proto.alpha if args.alpha is None else args.alpha,
+            beta=proto.beta if args.beta is None else args.beta,
+            delta=proto.delta,
+        )
+    except ValueError as err:
+        raise UserInputError(f"--alpha/--beta: {err}") from None
     kw = {}
     if args.max_periods is not None:
         kw["max_periods"] = args.max_periods
@@ -158,7 +161,15 @@ def run(args: argparse.Namespace) -> int:
         kw["chunk_periods"] = args.chunk_periods
     if args.no_uniqueness:
         kw["check_uniqueness"] = False
-    settings = MapSettings(**kw)
+    try:
+        settings = MapSettings(**kw)
+    except ValueError as err:
+        raise UserInputError(f"--max-periods/--chunk-periods: {err}") from None
+    if args.n_phi is not None:
+        try:
+            resolve_grid(None, args.n_phi)
+        except ValueError as err:
+            raise UserInputError(f"--n-phi: {err}") from None
     t0 = time.perf_counter()
     index = compute_map_grid(
         deltas,

@@ -37,8 +37,14 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from vibrobot_env.errors import UserInputError
     from vibrobot_env.paper import reproduce, table_markdown, write_outputs
+    from vibrobot_env.paper.exact_runs import DEFAULT_WINDOW
 
+    if args.periods < DEFAULT_WINDOW:
+        raise UserInputError(
+            f"--periods must be >= {DEFAULT_WINDOW} (the steady-state window), got {args.periods}"
+        )
     t0 = time.perf_counter()
     out = Path(args.out)
     rep = reproduce(n_periods=args.periods)

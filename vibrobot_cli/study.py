@@ -22,6 +22,8 @@ import json
 import sys
 from pathlib import Path
 
+from vibrobot_cli.arguments import positive_int
+
 #: The default of ``--references`` (relative to the checkout).
 DEFAULT_REFERENCES = "docs/benchmark/results.json"
 
@@ -47,7 +49,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--models-out", default="agents/pretrained", help="where --select writes (default: agents/pretrained)"
     )
-    p.add_argument("--reps", type=int, default=2000, help="bootstrap replicates (default 2000)")
+    p.add_argument("--reps", type=positive_int, default=2000, help="bootstrap replicates (default 2000)")
     p.add_argument("--no-plots", action="store_true", help="no figures")
     p.set_defaults(func=run)
 

@@ -25,6 +25,10 @@ numbers (``vibrobot study``), with no training and no Ray:
 * Per algorithm also: the steady-state error (median over runs and the selected run's),
   collisions at evaluation (all runs), training time (per run and in total), and every run's
   own numbers: no run is dropped; expected runs that are missing are listed.
+* No run counts twice: two folders that hold one run (copies of the same files, or the same
+  algorithm and seed twice) are refused, naming both (:func:`check_distinct_runs`), and a
+  missing or malformed file is an error naming the run and the file
+  (:class:`~vibrobot_env.errors.UserInputError`).
 
 The bootstrap is seeded: the report is a deterministic function of the results folder.
 """
