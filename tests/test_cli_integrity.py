@@ -133,6 +133,17 @@ def test_positive_int_reads_integer_counts():
             positive_int(text)
 
 
+def test_non_negative_int_allows_zero_only_extra():
+    import argparse
+
+    from vibrobot_cli.arguments import non_negative_int
+
+    assert non_negative_int("0") == 0 and non_negative_int("5e4") == 50_000
+    for text in ("inf", "-inf", "nan", "-1", "2.5", "x"):
+        with pytest.raises(argparse.ArgumentTypeError, match="integer >= 0"):
+            non_negative_int(text)
+
+
 @pytest.mark.parametrize(
     "argv, option",
     [
@@ -148,6 +159,13 @@ def test_option_values_the_library_refuses_are_one_line_and_status_2(tmp_path, a
     assert main([*argv, "--out", str(tmp_path / "out")]) == 2
     assert option in one_line_error(capsys, argv[0])
     assert not (tmp_path / "out").exists()
+
+
+def test_resuming_a_folder_with_a_damaged_spec_names_it(tmp_path, capsys):
+    pytest.importorskip("ray")
+    (tmp_path / "sweep_spec.json").write_text('{"name": "x", ')
+    assert main(["sweep", "--resume", str(tmp_path)]) == 2
+    assert "sweep_spec.json" in one_line_error(capsys, "sweep")
 
 
 # ============================================================== item 5 and 9: the study's folder

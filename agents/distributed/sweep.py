@@ -306,7 +306,10 @@ def resume_sweep(
     spec_path = exp / SPEC_FILE
     if not spec_path.exists():
         raise UserInputError(f"{str(exp)!r} is not a sweep experiment folder (no {SPEC_FILE})")
-    spec = SweepSpec.from_dict(json.loads(spec_path.read_text()))
+    try:
+        spec = SweepSpec.from_dict(json.loads(spec_path.read_text()))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, TypeError) as err:
+        raise UserInputError(f"{str(spec_path)!r} is not a readable sweep spec: {err}") from None
     check_num_cpus(address, num_cpus, spec.cpus_per_trial)
     _init_ray(address, num_cpus)
     baselines = _load_or_compute_baselines(spec, exp)
