@@ -26,6 +26,8 @@ from vibrobot_cli.arguments import positive_int
 
 def parse_values(text: str, name: str) -> list[float]:
     """``"a,b,c"`` or ``"lo:hi:n"`` (n values, ends included) -> floats."""
+    from vibrobot_env.errors import UserInputError
+
     try:
         if ":" in text:
             parts = text.split(":")
@@ -39,7 +41,7 @@ def parse_values(text: str, name: str) -> list[float]:
             return [lo + (hi - lo) * i / (n - 1) for i in range(n)]
         return [float(v) for v in text.split(",") if v.strip()]
     except ValueError:
-        raise ValueError(f"--{name} must be a comma-separated list or lo:hi:n, got {text!r}") from None
+        raise UserInputError(f"--{name} must be a comma-separated list or lo:hi:n, got {text!r}") from None
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -86,7 +88,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         default=2,
         help="CPUs of the local Ray instance (default 2; ignored with --address)",
     )
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--no-progress", action="store_true", help="no progress (a bar on a terminal, else a line per map)"
+    )
     p.add_argument("--no-plot", action="store_true", help="skip map_grid.png")
     p.set_defaults(func=run)
 
@@ -127,25 +131,29 @@ def plot_grid(index: dict, maps: list, path: Path) -> Path | None:
 
 def run(args: argparse.Namespace) -> int:
     from agents.distributed.map_grid import compute_map_grid, load_map_grid
-    from vibrobot_env.exact_map import MapSettings
+    from vibrobot_env.errors import UserInputError
+    from vibrobot_env.exact_map import MapSettings, resolve_grid
     from vibrobot_env.params import VibroParams
 
     try:
         import ray  # noqa: F401
     except ImportError as err:
-        raise ValueError(
+        raise UserInputError(
             f"vibrobot map needs Ray ({err}); install the extra: pip install -e '.[ray]'"
         ) from None
 
     proto = VibroParams.prototype()
     deltas = parse_values(args.delta, "delta")
     eps = parse_values(args.eps, "eps") if args.eps else [proto.eps]
-    base = VibroParams(
-        eps=proto.eps,
-        alpha=proto.alpha if args.alpha is None else args.alpha,
-        beta=proto.beta if args.beta is None else args.beta,
-        delta=proto.delta,
-    )
+    try:
+        base = VibroParams(
+            eps=proto.eps,
+            alpha=proto.alpha if args.alpha is None else args.alpha,
+            beta=proto.beta if args.beta is None else args.beta,
+            delta=proto.delta,
+        )
+    except ValueError as err:
+        raise UserInputError(f"--alpha/--beta: {err}") from None
     kw = {}
     if args.max_periods is not None:
         kw["max_periods"] = args.max_periods
@@ -153,7 +161,15 @@ def run(args: argparse.Namespace) -> int:
         kw["chunk_periods"] = args.chunk_periods
     if args.no_uniqueness:
         kw["check_uniqueness"] = False
-    settings = MapSettings(**kw)
+    try:
+        settings = MapSettings(**kw)
+    except ValueError as err:
+        raise UserInputError(f"--max-periods/--chunk-periods: {err}") from None
+    if args.n_phi is not None:
+        try:
+            resolve_grid(None, args.n_phi)
+        except ValueError as err:
+            raise UserInputError(f"--n-phi: {err}") from None
     t0 = time.perf_counter()
     index = compute_map_grid(
         deltas,
