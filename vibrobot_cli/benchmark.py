@@ -15,6 +15,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from vibrobot_env.errors import UserInputError
 from vibrobot_env.files import writable_folder
 
 #: Replicates per episode of the committed benchmark (``docs/benchmark/results.json``) and of
@@ -106,7 +107,7 @@ def trained_models(args: argparse.Namespace, include: list[str] | None, console:
     for item in args.model:
         name, sep, path = item.partition("=")
         if not sep or name not in TRAINED_NAMES:
-            raise ValueError(
+            raise UserInputError(
                 f"--model {item!r}: expected NAME=MODEL.zip with NAME one of {list(TRAINED_NAMES)}"
             )
         given[name] = Path(path)
@@ -114,7 +115,7 @@ def trained_models(args: argparse.Namespace, include: list[str] | None, console:
         given["ppo"] = Path(args.ppo)
     for name, path in given.items():
         if not path.exists():
-            raise ValueError(f"--model {name}: {str(path)!r} does not exist")
+            raise UserInputError(f"--model {name}: {str(path)!r} does not exist")
     models = {**packaged_models(), **given}
     wanted = [n for n in TRAINED_NAMES if include is None or n in include]
     for name in wanted:
@@ -133,9 +134,9 @@ def show_study(path: str) -> int:
     try:
         report = json.loads(Path(path).read_text())
     except (OSError, json.JSONDecodeError) as err:
-        raise ValueError(f"cannot read --study {path!r}: {err}") from None
+        raise UserInputError(f"cannot read --study {path!r}: {err}") from None
     if report.get("schema") != "vibrobot-rl-study":
-        raise ValueError(f"--study {path!r} is not a study.json written by vibrobot study")
+        raise UserInputError(f"--study {path!r} is not a study.json written by vibrobot study")
     print(study_table(report))
     for name, block in report["algorithms"].items():
         for r in block["runs"]:
@@ -162,7 +163,7 @@ def run(args: argparse.Namespace) -> int:
         console = Console(width=130)
     include = None if args.policies is None else [s.strip() for s in args.policies.split(",") if s.strip()]
     if include is not None and not include:
-        raise ValueError(
+        raise UserInputError(
             f"--policies {args.policies!r} names no policy; give a "
             f"comma-separated subset of: {', '.join(POLICY_NAMES)}"
         )
@@ -178,11 +179,13 @@ def run(args: argparse.Namespace) -> int:
     if include is not None:
         include = [n for n in include if n not in TRAINED_NAMES or n in models]
         if not include:
-            raise ValueError(f"--policies {args.policies!r}: there is no model for the trained rows it names")
+            raise UserInputError(
+                f"--policies {args.policies!r}: there is no model for the trained rows it names"
+            )
     if args.no_mpc:
         include = [n for n in (include or POLICY_NAMES) if n not in PREDICTIVE_NAMES]
         if not include:
-            raise ValueError("--no-mpc leaves no policy to run")
+            raise UserInputError("--no-mpc leaves no policy to run")
     if include is None:
         include = [n for n in POLICY_NAMES if n not in TRAINED_NAMES or n in models]
     policies = standard_policies(None, include, models=models)

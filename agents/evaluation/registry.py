@@ -11,6 +11,8 @@ import os
 from collections.abc import Callable
 from typing import Any
 
+from vibrobot_env.errors import UserInputError
+
 __all__ = [
     "BASELINE_NAMES",
     "POLICY_NAMES",
@@ -123,11 +125,11 @@ def standard_policies(
     names = list(POLICY_NAMES) if include is None else list(include)
     unknown = [n for n in names if n not in POLICY_NAMES]
     if unknown:
-        raise ValueError(f"unknown policy name(s) {unknown}; known: {list(POLICY_NAMES)}")
+        raise UserInputError(f"unknown policy name(s) {unknown}; known: {list(POLICY_NAMES)}")
     models = dict(models or {})
     bad = [n for n in models if n not in TRAINED_NAMES]
     if bad:
-        raise ValueError(f"models for unknown trained policy name(s) {bad}; known: {list(TRAINED_NAMES)}")
+        raise UserInputError(f"models for unknown trained policy name(s) {bad}; known: {list(TRAINED_NAMES)}")
     if ppo_path is not None:
         models["ppo"] = ppo_path
     makers = _makers(models, seed)

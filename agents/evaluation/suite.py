@@ -26,6 +26,7 @@ from agents.evaluation.scenarios import (
     step_episodes,
 )
 from vibrobot_env.config import load_overrides, make_config
+from vibrobot_env.errors import UserInputError
 from vibrobot_env.files import deep_merge, find_file, packaged_file, read_yaml
 
 __all__ = ["GROUP_KINDS", "Group", "Suite", "default_suite", "full_suite", "load_suite"]
@@ -51,11 +52,11 @@ class Group:
 
     def __post_init__(self) -> None:
         if self.kind not in GROUP_KINDS:
-            raise ValueError(
+            raise UserInputError(
                 f"group {self.name!r}: kind must be one of {list(GROUP_KINDS)}, got {self.kind!r}"
             )
         if int(self.n_episodes) < 1 or int(self.steps) < 1:
-            raise ValueError(f"group {self.name!r}: n_episodes and steps must be >= 1")
+            raise UserInputError(f"group {self.name!r}: n_episodes and steps must be >= 1")
         self.n_episodes, self.steps = int(self.n_episodes), int(self.steps)
 
     @property
@@ -126,7 +127,7 @@ def load_suite(path: str | os.PathLike[str], base_dir: str | os.PathLike[str] | 
     path = find_file(path, "agents", "configs/benchmark", base_dir)
     data = read_yaml(path, "benchmark suite")
     if not isinstance(data, dict) or not isinstance(data.get("groups"), list) or not data["groups"]:
-        raise ValueError(f"benchmark suite {str(path)!r} needs a non-empty list 'groups'")
+        raise UserInputError(f"benchmark suite {str(path)!r} needs a non-empty list 'groups'")
     groups = [_parse_group(g, path) for g in data["groups"]]
     top = {
         k: data[k]
@@ -163,10 +164,10 @@ _GROUP_KEYS = {
 def _parse_group(g: Any, path: Path) -> Group:
     """One entry of a suite file's ``groups``."""
     if not isinstance(g, dict) or "name" not in g:
-        raise ValueError(f"benchmark suite {str(path)!r}: every group needs a name, got {g!r}")
+        raise UserInputError(f"benchmark suite {str(path)!r}: every group needs a name, got {g!r}")
     unknown = set(g) - _GROUP_KEYS
     if unknown:
-        raise ValueError(
+        raise UserInputError(
             f"benchmark suite {str(path)!r}, group {g['name']!r}: unknown "
             f"key(s) {sorted(unknown)}; known: {sorted(_GROUP_KEYS)}"
         )
@@ -180,5 +181,5 @@ def _parse_group(g: Any, path: Path) -> Group:
         group = Group(**kw, env_overrides=env)
         group.config  # noqa: B018 - validate the env overrides now
     except (TypeError, ValueError) as err:
-        raise ValueError(f"benchmark suite {str(path)!r}, group {g['name']!r}: {err}") from None
+        raise UserInputError(f"benchmark suite {str(path)!r}, group {g['name']!r}: {err}") from None
     return group
