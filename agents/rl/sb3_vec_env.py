@@ -3,8 +3,19 @@
 All copies advance in one parallel compiled call (the same kernel as the Gymnasium env).
 SB3's conventions apply: a copy that is truncated is reset in the same step, its last
 observation is ``infos[i]["terminal_observation"]`` and ``infos[i]["TimeLimit.truncated"]``
-is True.  Seeding follows SB3: ``seed(s)`` makes copy ``i`` use ``s + i`` at the next reset,
-so copy ``i`` reproduces ``gym.make("vibrobot_env/VibroBot-v1")`` reset with ``seed=s + i``.
+is True; a terminated copy's info names its ``"termination"`` (``"collision"`` or
+``"over_stretch"``), as the single env's does.  Actions must have shape ``(num_envs, 2)``
+(``ValueError`` otherwise, never a silent reshape).  Seeding follows SB3: ``seed(s)`` makes
+copy ``i`` use ``s + i`` at the next reset, so copy ``i`` reproduces
+``gym.make("vibrobot_env/VibroBot-v1")`` reset with ``seed=s + i``.
+
+The per-env interface (``get_attr``, ``set_attr``, ``env_method``) acts on one
+:class:`EngineCopy` per copy, as DummyVecEnv's acts on its envs: ``np_random``, ``reset``,
+``step`` (that copy alone, no autoreset) and ``render`` (None: the adapter does not render)
+work as on a ``gym.make`` env.  What the copies cannot do alone is refused, not ignored:
+``set_attr`` of the episode length (``_max_episode_steps``, ``max_episode_steps``: all copies
+share one compiled engine, whose horizon is the config's ``max_episode_steps``) or of any
+attribute the copy or the engine defines (except ``np_random``).
 
 Wrap it with ``VecMonitor`` for episode statistics (``make_sb3_vec_env`` does).
 """
@@ -19,6 +30,7 @@ import numpy as np
 from stable_baselines3.common.vec_env import VecEnv, VecMonitor
 
 from vibrobot_env.envs import EngineObservation, VibroBotEngine, VibroBotEnv, action_space
+from vibrobot_env.envs.layout import TERMINAL_EVENTS, check_action
 from vibrobot_env.registration import ENV_ID
 
 
@@ -43,7 +55,7 @@ class VibroBotSB3VecEnv(EngineObservation, VecEnv):
         return self.engine.obs.copy()
 
     def step_async(self, actions: np.ndarray) -> None:
-        self._actions = np.asarray(actions).reshape(self.num_envs, 2)
+        self._actions = check_action(actions, self.num_envs)
 
     def step_wait(self):
         if self._actions is None:
@@ -55,6 +67,8 @@ class VibroBotSB3VecEnv(EngineObservation, VecEnv):
         for i in np.flatnonzero(dones):
             infos[i]["terminal_observation"] = obs[i].copy()
             infos[i]["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
+            if terminated[i]:
+                infos[i]["termination"] = TERMINAL_EVENTS[infos[i]["terminal_event"]]
             obs[i], self.reset_infos[i] = self.engine.reset_one(int(i))
         self.engine.obs[:] = obs
         return obs.copy(), rewards.astype(np.float32), dones, infos
@@ -74,8 +88,9 @@ class VibroBotSB3VecEnv(EngineObservation, VecEnv):
         return [self.copies[i].get_wrapper_attr(attr_name) for i in self._indices(indices)]
 
     def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
+        """Set ``attr_name`` on the copies (see the module docstring for what is refused)."""
         for i in self._indices(indices):
-            setattr(self.copies[i], attr_name, value)
+            self.copies[i].set_wrapper_attr(attr_name, value)
 
     def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs):
         return [
@@ -94,9 +109,13 @@ class EngineCopy:
     """One copy of the adapter's engine, standing where DummyVecEnv has an env object.
 
     ``get_attr``, ``set_attr`` and ``env_method`` act on these: attributes of the copy
-    (``spec``, ``render_mode``, ``config``, ``params`` of its current episode, the spaces,
-    ``metadata``) and of the engine are readable; attributes set through ``set_attr`` are
-    stored on the copy; ``reset(seed=None, options=None)`` starts a new episode in this copy.
+    (``spec``, ``render_mode``, ``config``, ``params`` of its current episode, ``np_random``
+    (the copy's generator), the spaces, ``metadata``) and of the engine are readable;
+    ``reset(seed=None, options=None)`` starts a new episode in this copy, ``step(action)``
+    steps it alone (no autoreset, as a ``gym.make`` env), ``render()`` returns None.
+    ``set_attr`` stores new attributes of the user's own and ``np_random`` (the generator
+    this copy's next episodes draw from); it refuses the episode length and everything else
+    the copy or the engine defines, which setting would change nothing.
     """
 
     metadata = VibroBotEnv.metadata
@@ -110,6 +129,8 @@ class EngineCopy:
         self.spec = gym.spec(ENV_ID)
         self.observation_space = observation_space
         self.action_space = action_space
+        #: The attributes set through ``set_attr`` (the user's own, not the copy's).
+        self.user_attributes: set[str] = set()
 
     @property
     def unwrapped(self) -> EngineCopy:
@@ -127,6 +148,30 @@ class EngineCopy:
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         return self.engine.reset_one(self.index, seed, options)
 
+    @property
+    def np_random(self) -> np.random.Generator:
+        """The generator of this copy (plants, targets and noise of its episodes)."""
+        return self.engine.rngs[self.index]
+
+    @np_random.setter
+    def np_random(self, value: np.random.Generator) -> None:
+        if not isinstance(value, np.random.Generator):
+            raise TypeError(f"np_random must be a numpy Generator, got {type(value).__name__}")
+        self.engine.rngs[self.index] = value
+
+    def step(self, action: Any):
+        """Step this copy alone: ``(obs, reward, terminated, truncated, info)`` as the single
+        env's step (no autoreset: call ``reset`` after the end, as with ``gym.make``)."""
+        obs, reward, terminated, truncated, info = self.engine.step_one(self.index, action)
+        if terminated:
+            info["termination"] = TERMINAL_EVENTS[info["terminal_event"]]
+        return obs, reward, terminated, truncated, info
+
+    def render(self) -> None:
+        """None, with the single env's warning: the adapter has no render mode."""
+        gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array'")
+        return None
+
     def has_wrapper_attr(self, name: str) -> bool:
         return hasattr(self, name) or hasattr(self.engine, name)
 
@@ -138,7 +183,25 @@ class EngineCopy:
         raise AttributeError(f"VibroBot env copy {self.index} has no attribute {name!r}")
 
     def set_wrapper_attr(self, name: str, value: Any) -> None:
+        if name in EPISODE_LENGTH_ATTRIBUTES:
+            raise ValueError(
+                f"set_attr({name!r}): the SB3 adapter's copies share one compiled engine, whose "
+                f"episode length is its config's max_episode_steps "
+                f"({self.engine.config['max_episode_steps']}); build the adapter with "
+                f"config={{'max_episode_steps': {value!r}}} instead"
+            )
+        if name != "np_random" and name not in self.user_attributes:
+            if hasattr(self, name) or hasattr(self.engine, name):
+                raise ValueError(
+                    f"set_attr({name!r}): {name!r} is the VibroBot env copy's own; setting it "
+                    "would not change what the adapter does (build a new adapter instead)"
+                )
+            self.user_attributes.add(name)
         setattr(self, name, value)
+
+
+#: The names ``set_attr`` refuses: the episode length is the engine's, the same for all copies.
+EPISODE_LENGTH_ATTRIBUTES = ("_max_episode_steps", "max_episode_steps", "_elapsed_steps")
 
 
 def make_sb3_vec_env(
