@@ -90,8 +90,10 @@ def test_sac_resume_continues_with_the_checkpoint_replay_buffer(tmp_path):
     ckpt = tmp_path / "run" / "checkpoints" / "ckpt_128_steps.zip"
     from stable_baselines3 import SAC
 
+    from agents.rl.model_files import load_replay_buffer
+
     saved = SAC.load(ckpt)
-    saved.load_replay_buffer(replay_buffer_path(ckpt))
+    load_replay_buffer(saved, replay_buffer_path(ckpt))
     assert saved.replay_buffer.size() > 0
     resumed = run(hp, tmp_path / "run", resume=ckpt)
     assert first.num_timesteps == 128 and resumed.num_timesteps == 192

@@ -63,6 +63,8 @@ def _tune_reporter(tune: Any) -> Callable[..., None]:
     a model is given."""
 
     def report(metrics: dict[str, Any], model_zip: Path | None = None, logs: tuple[Path, ...] = ()) -> None:
+        from agents.rl.model_files import replay_buffer_path
+
         if model_zip is None:
             tune.report(metrics)
             return
@@ -70,7 +72,7 @@ def _tune_reporter(tune: Any) -> Callable[..., None]:
             for f in (
                 model_zip,
                 model_zip.with_name(model_zip.stem + "_vecnormalize.pkl"),
-                model_zip.with_name(model_zip.stem + "_replay_buffer.pkl"),
+                replay_buffer_path(model_zip),
                 *logs,
             ):
                 if f.exists():

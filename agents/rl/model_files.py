@@ -10,7 +10,9 @@ a file that is not a zip / is damaged, has no vibrobot metadata, or was trained 
 observation layout or velocity normalisation.
 
 No pickles are read: the normalisation statistics come from the JSON metadata
-(:func:`normalization_from_metadata`, :func:`vecnormalize_from_metadata`).  SB3's
+(:func:`normalization_from_metadata`, :func:`vecnormalize_from_metadata`), and an off-policy
+checkpoint's replay buffer is ``<stem>_replay_buffer.npz`` (:func:`save_replay_buffer`, read
+back with ``allow_pickle=False`` by :func:`load_replay_buffer`).  SB3's
 ``<stem>_vecnormalize.pkl`` is still written beside the model for SB3 users
 (``VecNormalize.load``), but nothing in this project reads it; a pickle runs code when it is
 loaded.  The SB3 zip itself holds cloudpickled objects (the policy class, the spaces, the
@@ -46,13 +48,17 @@ __all__ = [
     "Normalization",
     "build_metadata",
     "check_compatible",
+    "check_recorded_env_config",
     "checkpoint_files",
     "load_model",
+    "load_replay_buffer",
     "load_vecnormalize",
     "normalization_from_metadata",
+    "pickled_replay_buffer_path",
     "read_metadata",
     "replay_buffer_path",
     "save_model",
+    "save_replay_buffer",
     "trained_layout",
     "vecnormalize_from_metadata",
     "vecnormalize_path",
@@ -67,6 +73,14 @@ READ_FORMATS = (MODEL_FORMAT, "vibrobot-ppo")
 MODEL_FORMAT_VERSION = 1
 #: Relative tolerance on v_top between the training env and the env a model is used on.
 V_TOP_RTOL = 1e-3
+#: A zip's end-of-central-directory record: its signature and size without the comment.
+END_RECORD_SIGNATURE = b"PK\x05\x06"
+END_RECORD_SIZE = 22
+#: The arrays of SB3's ``ReplayBuffer`` that :func:`save_replay_buffer` stores
+#: (``next_observations`` is None with ``optimize_memory_usage``).
+REPLAY_BUFFER_ARRAYS = ("observations", "next_observations", "actions", "rewards", "dones", "timeouts")
+#: The ``format`` recorded in a replay buffer file's scalars.
+REPLAY_BUFFER_FORMAT = "vibrobot-replay-buffer"
 
 
 def vecnormalize_path(model_path: str | os.PathLike[str]) -> Path:
@@ -77,10 +91,18 @@ def vecnormalize_path(model_path: str | os.PathLike[str]) -> Path:
 
 
 def replay_buffer_path(model_path: str | os.PathLike[str]) -> Path:
-    """``<stem>_replay_buffer.pkl`` beside ``<stem>.zip`` (an off-policy checkpoint's buffer)."""
+    """``<stem>_replay_buffer.npz`` beside ``<stem>.zip`` (an off-policy checkpoint's buffer,
+    :func:`save_replay_buffer`)."""
     p = Path(model_path)
     stem = p.name[:-4] if p.name.endswith(".zip") else p.name
-    return p.with_name(f"{stem}_replay_buffer.pkl")
+    return p.with_name(f"{stem}_replay_buffer.npz")
+
+
+def pickled_replay_buffer_path(model_path: str | os.PathLike[str]) -> Path:
+    """``<stem>_replay_buffer.pkl``: SB3's pickled buffer, which earlier versions wrote beside
+    a checkpoint; never read (a pickle runs code when it is loaded)."""
+    p = replay_buffer_path(model_path)
+    return p.with_name(p.name[: -len(".npz")] + ".pkl")
 
 
 def zip_path(path: str | os.PathLike[str]) -> Path:
@@ -180,19 +202,35 @@ def save_model(model: Any, path: str | os.PathLike[str], meta: dict[str, Any], v
     return zpath
 
 
+def _ends_with_its_end_record(zpath: Path, zf: zipfile.ZipFile) -> bool:
+    """Whether the zip's end-of-archive record (+ its comment) ends the file: a truncated
+    model zip can still open, on a record of an archive nested inside it (SB3's policy.pth)."""
+    tail_size = END_RECORD_SIZE + len(zf.comment)
+    size = zpath.stat().st_size
+    if size < tail_size:
+        return False
+    with open(zpath, "rb") as fh:
+        fh.seek(size - tail_size)
+        return fh.read(4) == END_RECORD_SIGNATURE
+
+
 def read_metadata(path: str | os.PathLike[str]) -> dict[str, Any]:
     """The vibrobot metadata of a saved model; ``ValueError`` if the file is missing, not a
-    zip, damaged, or not a vibrobot model."""
+    zip, damaged or truncated, not a vibrobot model, or records an env config the env's own
+    validation (:func:`vibrobot_env.config.make_config`) refuses."""
     zpath = Path(path)
     if not zpath.exists() and zip_path(zpath).exists():
         zpath = zip_path(zpath)
     if not zpath.is_file():
         raise ValueError(f"model file {str(zpath)!r} does not exist")
+    damaged = f"model file {str(zpath)!r} is damaged or truncated (or not a model zip)"
     try:
         with zipfile.ZipFile(zpath) as zf:
+            if not _ends_with_its_end_record(zpath, zf):
+                raise ValueError(f"{damaged}: the zip's end record is not at the end of the file")
             bad = zf.testzip()
             if bad is not None:
-                raise ValueError(f"member {bad!r} fails its CRC check")
+                raise ValueError(f"{damaged}: member {bad!r} fails its CRC check")
             names = zf.namelist()
             if META_NAME not in names:
                 raise ValueError(
@@ -201,16 +239,34 @@ def read_metadata(path: str | os.PathLike[str]) -> dict[str, Any]:
                 )
             meta = json.loads(zf.read(META_NAME).decode("utf-8"))
     except (zipfile.BadZipFile, EOFError, OSError, zlib.error) as err:
-        raise ValueError(f"model file {str(zpath)!r} is corrupt or not a model zip: {err}") from None
+        raise ValueError(f"{damaged}: {err}") from None
     except (json.JSONDecodeError, UnicodeDecodeError) as err:
         raise ValueError(f"model file {str(zpath)!r}: unreadable {META_NAME}: {err}") from None
     except ValueError as err:
         if "model file" in str(err):
             raise
-        raise ValueError(f"model file {str(zpath)!r} is corrupt: {err}") from None
+        raise ValueError(f"{damaged}: {err}") from None
     if not isinstance(meta, dict) or meta.get("format") not in READ_FORMATS:
         raise ValueError(f"model file {str(zpath)!r} is not a {MODEL_FORMAT} model")
+    check_recorded_env_config(meta, f"model file {str(zpath)!r}")
     return meta
+
+
+def check_recorded_env_config(meta: dict[str, Any], source: str) -> None:
+    """``ValueError`` naming ``source`` and the key if the metadata's ``env_config`` is not a
+    config the env accepts (:func:`vibrobot_env.config.make_config`, which refuses unknown
+    keys and invalid values); a model that records none passes."""
+    from vibrobot_env.config import make_config
+
+    recorded = meta.get("env_config")
+    if recorded is None:
+        return
+    if not isinstance(recorded, dict):
+        raise ValueError(f"{source}: {META_NAME} key 'env_config' must be a mapping, got {recorded!r}")
+    try:
+        make_config(recorded)
+    except (ValueError, TypeError) as err:
+        raise ValueError(f"{source}: {META_NAME} key 'env_config' is not a valid env config: {err}") from None
 
 
 def trained_layout(meta: dict[str, Any], source: str = "model") -> Any:
@@ -231,6 +287,7 @@ def check_compatible(meta: dict[str, Any], v_top: float | None = None, source: s
             f"{source}: model format version {meta.get('format_version')!r}, this "
             f"library reads version {MODEL_FORMAT_VERSION}"
         )
+    check_recorded_env_config(meta, source)
     problems = []
     obs = trained_layout(meta, source)
     if meta.get("obs_layout_version") != obs.version:
@@ -383,3 +440,72 @@ def load_vecnormalize(path: Path, venv: Any) -> Any:
         return VecNormalize.load(str(path), venv)
     except (pickle.UnpicklingError, EOFError, AttributeError, ValueError, KeyError) as err:
         raise ValueError(f"normalization statistics {str(path)!r} are corrupt: {err}") from None
+
+
+def save_replay_buffer(model: Any, path: str | os.PathLike[str]) -> Path:
+    """Write the off-policy ``model``'s replay buffer to ``path`` (``*.npz``) without pickle:
+    its arrays (:data:`REPLAY_BUFFER_ARRAYS`) as arrays, its scalars (``pos``, ``full``, the
+    sizes) as JSON in the 0-d string array ``scalars``.  Written to a temporary file first,
+    then renamed."""
+    from stable_baselines3.common.buffers import ReplayBuffer
+
+    rb = model.replay_buffer
+    if type(rb) is not ReplayBuffer:
+        raise ValueError(f"cannot save a {type(rb).__name__} without pickle (only SB3's ReplayBuffer)")
+    arrays = {name: getattr(rb, name) for name in REPLAY_BUFFER_ARRAYS if getattr(rb, name) is not None}
+    scalars = {
+        "format": REPLAY_BUFFER_FORMAT,
+        "format_version": 1,
+        "pos": int(rb.pos),
+        "full": bool(rb.full),
+        "buffer_size": int(rb.buffer_size),
+        "n_envs": int(rb.n_envs),
+        "optimize_memory_usage": bool(rb.optimize_memory_usage),
+    }
+    final = Path(path)
+    final.parent.mkdir(parents=True, exist_ok=True)
+    tmp = final.with_name(final.name + ".tmp.npz")
+    with open(tmp, "wb") as fh:
+        np.savez(fh, scalars=np.array(json.dumps(scalars)), **arrays)
+    os.replace(tmp, final)
+    return final
+
+
+def load_replay_buffer(model: Any, path: str | os.PathLike[str]) -> None:
+    """Fill the off-policy ``model``'s replay buffer from a file of :func:`save_replay_buffer`
+    (``np.load(allow_pickle=False)``: nothing is unpickled).  ``ValueError`` naming the file
+    if it is damaged, truncated, not such a file, or does not fit the model's buffer (another
+    size, shape or dtype); the model's buffer is unchanged then."""
+    path = Path(path)
+    where = f"replay buffer {str(path)!r}"
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            stored = {name: z[name] for name in z.files}
+    except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile, zlib.error) as err:
+        raise ValueError(f"{where} is damaged, truncated or not a replay buffer file: {err}") from None
+    try:
+        scalars = json.loads(str(stored.pop("scalars")[()]))
+    except (KeyError, IndexError, json.JSONDecodeError) as err:
+        raise ValueError(f"{where} has no readable 'scalars' record: {err}") from None
+    if not isinstance(scalars, dict) or scalars.get("format") != REPLAY_BUFFER_FORMAT:
+        raise ValueError(f"{where} is not a {REPLAY_BUFFER_FORMAT} file")
+    rb = model.replay_buffer
+    problems = []
+    for key in ("buffer_size", "n_envs", "optimize_memory_usage"):
+        if scalars.get(key) != getattr(rb, key):
+            problems.append(f"{key} {scalars.get(key)!r} != the model's {getattr(rb, key)!r}")
+    pos, full = scalars.get("pos"), scalars.get("full")
+    if type(pos) is not int or not 0 <= pos < rb.buffer_size or type(full) is not bool:
+        problems.append(f"pos {pos!r} / full {full!r} are not a position in the buffer and a bool")
+    expected = {name: getattr(rb, name) for name in REPLAY_BUFFER_ARRAYS if getattr(rb, name) is not None}
+    if set(stored) != set(expected):
+        problems.append(f"arrays {sorted(stored)} != {sorted(expected)}")
+    for name in sorted(set(stored) & set(expected)):
+        got, ref = stored[name], expected[name]
+        if got.shape != ref.shape or got.dtype != ref.dtype:
+            problems.append(f"{name}: {got.dtype}{list(got.shape)} != {ref.dtype}{list(ref.shape)}")
+    if problems:
+        raise ValueError(f"{where} does not fit the model's replay buffer: " + "; ".join(problems))
+    for name, value in stored.items():
+        setattr(rb, name, np.array(value, copy=True))
+    rb.pos, rb.full = pos, full

@@ -13,8 +13,9 @@ non-empty output folder is refused unless resuming or ``overwrite=True``; a resu
 the best score, the evaluation history and the wall time, and is refused if its settings
 contradict the checkpoint's.
 An off-policy algorithm (SAC, TD3, TQC) also saves its replay buffer beside each checkpoint
-(``<stem>_replay_buffer.pkl``, SB3's pickle, read back only to resume from that checkpoint of
-this run), so a resumed run learns from the same buffer.
+(``<stem>_replay_buffer.npz``: arrays and JSON scalars, read back without pickle,
+:func:`agents.rl.model_files.load_replay_buffer`), so a resumed run learns from the same
+buffer.
 Seeding is deterministic: ``set_random_seed(seed)``, ``<Algo>(seed=seed)``, env copy ``i``
 seeded ``seed + i`` (a resumed run reseeds its envs with ``seed + num_timesteps``, so it is
 reproducible from the checkpoint, though not bit-identical to an uninterrupted run).
@@ -46,9 +47,12 @@ from agents.rl.model_files import (
     build_metadata,
     check_compatible,
     load_model,
+    load_replay_buffer,
+    pickled_replay_buffer_path,
     read_metadata,
     replay_buffer_path,
     save_model,
+    save_replay_buffer,
     vecnormalize_from_metadata,
 )
 from agents.rl.plots import plot_learning_curve
@@ -210,17 +214,25 @@ def learn(
     return False
 
 
-def load_replay_buffer(model: Any, checkpoint: str | os.PathLike[str]) -> None:
-    """Load the replay buffer saved beside ``checkpoint`` into the off-policy ``model``; a
-    warning says so when there is none (the run then refills an empty buffer)."""
+def resume_replay_buffer(model: Any, checkpoint: str | os.PathLike[str]) -> None:
+    """Load the replay buffer saved beside ``checkpoint`` into the off-policy ``model``
+    (``ValueError`` naming the file if it is damaged); a warning says so when there is none
+    (the run then refills an empty buffer), or only the pickled buffer of an earlier version,
+    which is never unpickled."""
     import warnings
 
     path = replay_buffer_path(checkpoint)
     if path.exists():
-        model.load_replay_buffer(path)
+        load_replay_buffer(model, path)
         return
+    pickled = pickled_replay_buffer_path(checkpoint)
+    why = (
+        f"{str(pickled)!r} is SB3's pickle of an earlier version, which is not read (a pickle runs code)"
+        if pickled.exists()
+        else f"{str(path)!r} is missing"
+    )
     warnings.warn(
-        f"resuming from {str(checkpoint)!r} without a replay buffer ({str(path)!r} is missing): "
+        f"resuming from {str(checkpoint)!r} without a replay buffer ({why}): "
         "the off-policy learner starts again from an empty buffer",
         stacklevel=3,
     )
@@ -357,7 +369,7 @@ def train(
     if resume is not None:
         model, _ = load_model(resume, env=envs.train_env, device=device, v_top=envs.v_top, tensorboard_log=tb)
         if off_policy:
-            load_replay_buffer(model, resume)
+            resume_replay_buffer(model, resume)
     else:
         model = algorithm_class(hp.algo)(
             hp.policy,
@@ -388,7 +400,7 @@ def train(
     def save_checkpoint(path: Path) -> Path:
         saved = save(path)
         if off_policy:
-            model.save_replay_buffer(replay_buffer_path(saved))
+            save_replay_buffer(model, replay_buffer_path(saved))
         return saved
 
     # 3. callbacks, learning, the final model
