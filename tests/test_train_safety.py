@@ -201,7 +201,9 @@ def test_cli_refuses_zero_timesteps_and_negative_frequencies(tmp_path):
         ["--eval-freq", "-1"],
         ["--checkpoint-freq", "-100"],
     ):
-        assert main(base + extra) == 2, extra
+        with pytest.raises(SystemExit) as exit_:  # argparse's usage error
+            main(base + extra)
+        assert exit_.value.code == 2, extra
     assert not (tmp_path / "run").exists()
 
 

@@ -10,14 +10,36 @@ works too, with ``--algo`` naming its algorithm as in rl-zoo, default: the file'
 if it is an algorithm's, else ppo.)  See :mod:`agents.rl.hyperparams` for the file format and
 :mod:`agents.rl.training` for the files written.  A non-empty ``--out`` is refused unless
 ``--resume`` (continue that run: its best model, evaluation history and wall time are kept) or
-``--overwrite``.  Ctrl-C or SIGTERM saves ``interrupted.zip`` and exits with status 130.
+``--overwrite``; a resume that would replace or cut off later work of the run (later
+checkpoints, models or evaluations), or that goes into another run's non-empty folder, is
+refused unless ``--overwrite``.  A second run into a folder a run is using is refused (the
+folder is locked).  Ctrl-C or SIGTERM saves ``interrupted.zip`` and exits with status 130.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import shlex
 import sys
+
+
+def timesteps(minimum: int):
+    """An argparse type: a whole number of timesteps >= ``minimum``, in integer or float
+    syntax (``1e6``); inf, nan and fractions are usage errors naming the value."""
+
+    def parse(text: str) -> int:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a number of timesteps, got {text!r}") from None
+        if not math.isfinite(value) or value != int(value):
+            raise argparse.ArgumentTypeError(f"expected a whole, finite number of timesteps, got {text!r}")
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"expected a number of timesteps >= {minimum}, got {text!r}")
+        return int(value)
+
+    return parse
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -54,7 +76,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--timesteps",
         "-n",
-        type=float,
+        type=timesteps(1),
         default=None,
         help="total timesteps (default: n_timesteps of the file)",
     )
@@ -63,25 +85,26 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         default=None,
         metavar="CHECKPOINT.zip",
         help="continue from a checkpoint saved by vibrobot train (into the run's "
-        "--out, whose best model and evaluation history are kept); the settings "
+        "--out, whose best model and evaluation history are kept, or a new one); the settings "
         "must be the checkpoint's",
     )
     p.add_argument(
         "--overwrite",
         action="store_true",
         help="replace the run in a non-empty --out (removes its models, "
-        "checkpoints and logs); without it a non-empty --out is refused",
+        "checkpoints and logs); with --resume, discard the run's work after the checkpoint "
+        "(later checkpoints, models, evaluations); without it nothing is removed",
     )
     p.add_argument(
         "--eval-freq",
-        type=float,
+        type=timesteps(0),
         default=20_000,
         help="evaluate every this many timesteps (0: never; default 20000)",
     )
     p.add_argument("--eval-episodes", type=int, default=32, help="held-out evaluation episodes (default 32)")
     p.add_argument(
         "--checkpoint-freq",
-        type=float,
+        type=timesteps(0),
         default=100_000,
         help="checkpoint every this many timesteps (0: never; default 100000)",
     )
@@ -105,35 +128,22 @@ def run(args: argparse.Namespace) -> int:
         else "vibrobot train "
         + " ".join(f"{k}={v}" for k, v in sorted(vars(args).items()) if k not in ("func", "command"))
     )
-    total = None if args.timesteps is None else int(args.timesteps)
-    if total is not None and total < 1:
-        raise ValueError(f"--timesteps must be >= 1, got {args.timesteps:g}")
-    for name in ("eval_freq", "checkpoint_freq"):
-        if getattr(args, name) < 0:
-            raise ValueError(
-                f"--{name.replace('_', '-')} must be >= 0 (0: never), got {getattr(args, name):g}"
-            )
-    print(
-        f"training {hp.algo.upper()}: {hp.n_envs} envs, {total or hp.n_timesteps} timesteps, seed "
-        f"{args.seed}, output {args.out}"
-    )
-    if args.resume and args.overwrite:
-        raise ValueError("--resume continues the run in --out; --overwrite would delete it: give one of them")
     res = train(
         hp,
         args.out,
         seed=args.seed,
-        n_timesteps=total,
+        n_timesteps=args.timesteps,
         resume=args.resume,
         overwrite=args.overwrite,
-        eval_freq=int(args.eval_freq),
+        eval_freq=args.eval_freq,
         n_eval_episodes=args.eval_episodes,
-        checkpoint_freq=int(args.checkpoint_freq),
+        checkpoint_freq=args.checkpoint_freq,
         progress_bar=not args.no_progress,
         tensorboard=not args.no_tensorboard,
         threads=args.threads,
         verbose=args.verbose,
         command=command,
+        announce=print,
     )
     ev = res.info.get("eval", {})
     print(

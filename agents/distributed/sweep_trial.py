@@ -144,13 +144,14 @@ def _train(
     hp = sp.hyperparams_for(point["hyperparams"], str(point["env_setting"]), point["algorithm"])
     ppo_dir = work / "training"
     every = int(sp.train["checkpoint_freq"])
-    # a retry without a checkpoint starts over in the folder of the failed attempt
+    # a retry without a checkpoint starts over in the folder of the failed attempt; one with a
+    # checkpoint continues from it, discarding what the failed attempt did after it
     result = train(
         hp,
         ppo_dir,
         seed=int(point["seed"]),
         resume=resume,
-        overwrite=resume is None,
+        overwrite=True,
         eval_freq=sp.train["eval_freq"],
         n_eval_episodes=sp.train["n_eval_episodes"],
         checkpoint_freq=every,

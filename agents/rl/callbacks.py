@@ -21,6 +21,7 @@ __all__ = [
     "EVAL_LOG_COLUMNS",
     "CheckpointReportCallback",
     "MetaCheckpointCallback",
+    "PlainProgressCallback",
     "SaveBestCallback",
     "SeededEvalCallback",
 ]
@@ -148,4 +149,35 @@ class CheckpointReportCallback(BaseCallback):
             if ckpts:
                 self.last = self.num_timesteps
                 self.report(int(self.num_timesteps), ckpts[-1])
+        return True
+
+
+class PlainProgressCallback(BaseCallback):
+    """Plain progress lines for logs (where a progress bar shows only at the end): one line
+    ``progress: 30% (3072/10240 timesteps, 41 s)`` each time another ``every_percent`` of the
+    ``total`` timesteps is done (a resumed run counts its earlier timesteps), printed to
+    stdout and flushed.  ``t_start`` is the ``time.perf_counter()`` origin of the time shown."""
+
+    def __init__(self, total: int, every_percent: int = 10, t_start: float | None = None):
+        super().__init__()
+        self.total, self.every = int(total), int(every_percent)
+        self.t_start = time.perf_counter() if t_start is None else t_start
+        self.next_percent = self.every
+
+    def _percent_done(self) -> int:
+        return int(100 * self.num_timesteps // self.total) if self.total > 0 else 100
+
+    def _on_training_start(self) -> None:
+        done = self._percent_done()
+        self.next_percent = (done // self.every + 1) * self.every
+
+    def _on_step(self) -> bool:
+        done = self._percent_done()
+        if done >= self.next_percent:
+            print(
+                f"progress: {min(done, 100)}% ({self.num_timesteps}/{self.total} timesteps, "
+                f"{time.perf_counter() - self.t_start:.0f} s)",
+                flush=True,
+            )
+            self.next_percent = (done // self.every + 1) * self.every
         return True

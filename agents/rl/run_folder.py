@@ -1,10 +1,17 @@
 """The output folder of a training run, and what a resumed run carries over from it.
 
-A run never loses earlier work (issue 13, items 5-7):
+A run never loses earlier work (issue 13, items 5-7; issue 20, items 7-8):
 
-* :func:`prepare_output` refuses a non-empty ``out`` unless the run resumes (``resume``) or
-  ``overwrite`` is given; ``overwrite`` removes the files an earlier run wrote there
-  (:data:`RUN_FILES`) and nothing else.
+* :func:`locked_run_folder` holds an OS file lock (``filelock``) on ``out/.vibrobot_train.lock``
+  for the whole run: a second run into the same folder is refused while the first is in it
+  (the lock goes with the process, also when it crashes or is killed).
+* :func:`prepare_output` (under that lock) refuses a non-empty ``out`` unless the run resumes
+  (``resume``) or ``overwrite`` is given; ``overwrite`` removes the files an earlier run wrote
+  there (:data:`RUN_FILES`) and nothing else.  A resume is refused, unless ``overwrite``, into
+  a non-empty folder that is not the checkpoint's own run folder, and in its own folder when
+  that holds later work than the checkpoint (:func:`later_work`: later checkpoints, a later
+  final or interrupted model, evaluations after the checkpoint's timesteps), which the resumed
+  run would replace or cut off; with ``overwrite`` that later work is removed first.
 * :func:`check_resume_settings` refuses a resume whose hyperparameters or env config
   contradict the checkpoint's (e.g. a file without ``normalize`` for a checkpoint trained
   with VecNormalize), naming each setting.
@@ -17,10 +24,12 @@ A run never loses earlier work (issue 13, items 5-7):
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import math
 import os
 import shutil
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -29,7 +38,15 @@ import numpy as np
 
 from vibrobot_env.files import json_safe, writable_folder
 
-__all__ = ["RUN_FILES", "RunHistory", "check_resume_settings", "prepare_output"]
+__all__ = [
+    "LOCK_NAME",
+    "RUN_FILES",
+    "RunHistory",
+    "check_resume_settings",
+    "later_work",
+    "locked_run_folder",
+    "prepare_output",
+]
 
 #: What :func:`agents.rl.training.train` writes into its output folder (``*`` globs).
 RUN_FILES = (
@@ -47,17 +64,141 @@ RUN_FILES = (
     "train_info.json",
     "*.tmp.zip",
     "*.pkl.tmp",
+    "*.tmp.npz",
 )
+#: The lock file of a run folder (:func:`locked_run_folder`), ignored by the emptiness check.
+LOCK_NAME = ".vibrobot_train.lock"
 #: Hyperparameters that may change when resuming (the total budget).
 RESUMABLE_KEYS = ("n_timesteps",)
 
 
-def prepare_output(out: Path, resume: Any, overwrite: bool) -> None:
-    """Create ``out``; refuse a non-empty one unless resuming or ``overwrite`` (which then
-    removes an earlier run's files, :data:`RUN_FILES`)."""
+@contextlib.contextmanager
+def locked_run_folder(out: Path) -> Iterator[Path]:
+    """Create ``out`` and hold an OS lock on ``out/``:data:`LOCK_NAME` for the block;
+    ``ValueError`` naming the folder if another run (another process) holds it.  The lock file
+    stays (removing it would let a third run lock a file the second still waits on); the
+    folder checks ignore it."""
+    import filelock
+
     if out.exists() and not out.is_dir():
         raise ValueError(f"output folder {str(out)!r} exists and is not a folder")
-    content = sorted(p.name for p in out.iterdir()) if out.is_dir() else []
+    writable_folder(out)
+    lock = filelock.FileLock(out / LOCK_NAME)
+    try:
+        lock.acquire(timeout=0)
+    except filelock.Timeout:
+        raise ValueError(
+            f"output folder {str(out)!r} is in use by another vibrobot train run (it holds "
+            f"{str(out / LOCK_NAME)!r}): wait until it ends, or give another --out"
+        ) from None
+    try:
+        yield out
+    finally:
+        lock.release()
+
+
+def folder_content(out: Path) -> list[str]:
+    """The names in ``out`` but its lock file (empty if it does not exist)."""
+    return sorted(p.name for p in out.iterdir() if p.name != LOCK_NAME) if out.is_dir() else []
+
+
+def is_run_folder_of(out: Path, checkpoint: Any) -> bool:
+    """Whether ``checkpoint`` is of the run in ``out``: it lies in ``out`` or
+    ``out/checkpoints``, or is a byte-for-byte copy of one of ``out``'s checkpoints (as a Ray
+    Tune sweep restores one)."""
+    path = Path(checkpoint)
+    own = out.resolve()
+    if path.resolve().parent in (own, own / "checkpoints"):
+        return True
+    twin = out / "checkpoints" / path.name
+    return twin.is_file() and path.is_file() and twin.read_bytes() == path.read_bytes()
+
+
+def _steps_of_checkpoint(path: Path) -> int | None:
+    try:
+        return int(path.name.split("_")[1])
+    except (IndexError, ValueError):
+        return None
+
+
+def later_work(out: Path, checkpoint: Any, steps: int) -> list[tuple[str, list[Path]]]:
+    """What the run in ``out`` holds beyond ``steps`` timesteps (those of ``checkpoint``),
+    which resuming from ``checkpoint`` would replace or cut off: ``(description, files)`` for
+    each later checkpoint (with its statistics and replay buffer), a later ``final_model`` or
+    ``interrupted`` model (an unreadable one counts), and the evaluations after ``steps``."""
+    from agents.rl.model_files import (
+        checkpoint_files,
+        pickled_replay_buffer_path,
+        read_metadata,
+        replay_buffer_path,
+        vecnormalize_path,
+    )
+
+    source = Path(checkpoint).resolve()
+
+    def with_companions(model: Path) -> list[Path]:
+        near = (vecnormalize_path(model), replay_buffer_path(model), pickled_replay_buffer_path(model))
+        return [model, *(p for p in near if p.exists())]
+
+    found: list[tuple[str, list[Path]]] = []
+    for ckpt in checkpoint_files(out / "checkpoints"):
+        n = _steps_of_checkpoint(ckpt)
+        if n is not None and n > steps and ckpt.resolve() != source:
+            found.append((f"checkpoints/{ckpt.name}", with_companions(ckpt)))
+    for name in ("final_model.zip", "interrupted.zip"):
+        model = out / name
+        if not model.is_file() or model.resolve() == source:
+            continue
+        try:
+            n = int(read_metadata(model).get("num_timesteps", 0))
+        except (ValueError, TypeError):
+            found.append((f"{name} (unreadable)", with_companions(model)))
+            continue
+        if n > steps:
+            found.append((f"{name} ({n} timesteps)", with_companions(model)))
+    rows = _later_rows(out / "eval_log.csv", steps)
+    if rows:
+        found.append((f"{rows} evaluation(s) after {steps} timesteps in eval_log.csv", []))
+    return found
+
+
+def _later_rows(path: Path, steps: int) -> int:
+    if not path.is_file():
+        return 0
+    with open(path, newline="") as fh:
+        rows = list(csv.reader(fh))[1:]
+    later = 0
+    for row in rows:
+        try:
+            later += bool(row) and int(float(row[0])) > steps
+        except ValueError:
+            later += 1  # a row that cannot be read would be cut off too
+    return later
+
+
+def _remove_run_files(out: Path) -> None:
+    for pattern in RUN_FILES:
+        for p in out.glob(pattern):
+            if p.is_dir() and not p.is_symlink():
+                shutil.rmtree(p)
+            else:
+                p.unlink()
+
+
+def prepare_output(
+    out: Path, resume: Any, overwrite: bool, resume_steps: int = 0, check_only: bool = False
+) -> None:
+    """Create ``out``; refuse a non-empty one unless resuming or ``overwrite`` (which then
+    removes an earlier run's files, :data:`RUN_FILES`).  When resuming from ``resume``
+    (``resume_steps`` timesteps): refuse, unless ``overwrite``, a non-empty ``out`` that is
+    not the checkpoint's run folder (``overwrite``: its run's files are removed) and the
+    checkpoint's own folder when it holds :func:`later_work` (``overwrite``: that is removed;
+    the evaluations after the checkpoint are cut by :meth:`RunHistory.resume`).  Call it with
+    the folder locked (:func:`locked_run_folder`); ``check_only`` refuses as it would, but
+    neither creates nor removes anything (to refuse before taking the lock)."""
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"output folder {str(out)!r} exists and is not a folder")
+    content = folder_content(out)
     if content and resume is None:
         if not overwrite:
             shown = ", ".join(content[:6]) + (", ..." if len(content) > 6 else "")
@@ -66,13 +207,33 @@ def prepare_output(out: Path, resume: Any, overwrite: bool) -> None:
                 "--resume CHECKPOINT.zip to continue that run, --overwrite to "
                 "replace it, or another --out"
             )
-        for pattern in RUN_FILES:
-            for p in out.glob(pattern):
-                if p.is_dir() and not p.is_symlink():
-                    shutil.rmtree(p)
-                else:
+        if not check_only:
+            _remove_run_files(out)
+    elif content and not is_run_folder_of(out, resume):
+        if not overwrite:
+            raise ValueError(
+                f"output folder {str(out)!r} is not empty and is not the folder of the run "
+                f"{str(resume)!r} comes from: resuming there would mix two runs' files; give "
+                "an empty or new --out, --overwrite to replace the run in it, or resume into "
+                "the checkpoint's own run folder"
+            )
+        if not check_only:
+            _remove_run_files(out)
+    elif content:
+        later = later_work(out, resume, resume_steps)
+        if later and not overwrite:
+            raise ValueError(
+                f"resuming from {str(resume)!r} ({resume_steps} timesteps) in {str(out)!r} would "
+                "replace or cut off the run's later work: "
+                + ", ".join(what for what, _ in later)
+                + "; give --overwrite to discard it, or resume into a new --out"
+            )
+        for _, files in later:
+            for p in files:
+                if not check_only:
                     p.unlink()
-    writable_folder(out)
+    if not check_only:
+        writable_folder(out)
 
 
 def _flatten(value: Any, prefix: str) -> dict[str, Any]:

@@ -35,8 +35,10 @@ import json
 import math
 import os
 import signal
+import sys
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -56,7 +58,7 @@ from agents.rl.model_files import (
     vecnormalize_from_metadata,
 )
 from agents.rl.plots import plot_learning_curve
-from agents.rl.run_folder import RunHistory, check_resume_settings, prepare_output
+from agents.rl.run_folder import RunHistory, check_resume_settings, locked_run_folder, prepare_output
 from vibrobot_env.envs.engine import default_num_threads
 from vibrobot_env.files import deep_merge, json_safe
 
@@ -330,6 +332,7 @@ def train(
     references: bool = True,
     command: str = "",
     overwrite: bool = False,
+    announce: Callable[[str], None] | None = None,
 ) -> TrainResult:
     """Train (or resume) ``hyperparams.algo`` on the SB3 adapter; see the module docstring.
 
@@ -341,6 +344,12 @@ def train(
     ``eval_log.csv``, ``tb/``, ``learning_curve.png`` and ``train_info.json``; each model
     with SB3's ``*_vecnormalize.pkl`` when VecNormalize is used (for SB3 users: the
     statistics this project reads are in the model's metadata).
+
+    ``out_dir`` is locked for the run (:func:`agents.rl.run_folder.locked_run_folder`: a second
+    run into it is refused while this one is in it).  ``announce`` (e.g. ``print``) receives
+    one line saying what the run does, once every check has passed.  ``progress_bar``: SB3's
+    progress bar when stdout is a terminal, else plain progress lines on stdout every 10 %
+    (:class:`agents.rl.callbacks.PlainProgressCallback`), so that logs show the progress.
     """
     import torch
     from stable_baselines3.common.utils import set_random_seed
@@ -354,101 +363,119 @@ def train(
     check_train_arguments(total, eval_freq, n_eval_episodes, checkpoint_freq, threads)
     resume_meta = None if resume is None else resume_point(resume, hp, total)
     out = Path(out_dir)
-    prepare_output(out, resume, overwrite)
-    history = RunHistory() if resume_meta is None else RunHistory.resume(resume_meta, out, n_eval_episodes)
-    # the wall-time origin: earlier sessions of a resumed run count
-    t_start = time.perf_counter() - history.wall_time_s
-    torch.set_num_threads(int(threads))
-    set_random_seed(seed)
     start_steps = 0 if resume_meta is None else int(resume_meta.get("num_timesteps", 0))
-
-    # 2. envs and model
-    envs = make_training_envs(hp, seed + start_steps, n_eval_episodes, resume_meta)
-    tb = str(out / "tb") if tensorboard else None
-    off_policy = algorithm(hp.algo).off_policy
-    if resume is not None:
-        model, _ = load_model(resume, env=envs.train_env, device=device, v_top=envs.v_top, tensorboard_log=tb)
-        if off_policy:
-            resume_replay_buffer(model, resume)
-    else:
-        model = algorithm_class(hp.algo)(
-            hp.policy,
-            envs.train_env,
-            seed=seed,
-            device=device,
-            verbose=verbose,
-            tensorboard_log=tb,
-            **hp.algo_kwargs,
+    # refused before anything is written; checked again (and acted on) under the folder's lock
+    prepare_output(out, resume, overwrite, start_steps, check_only=True)
+    with locked_run_folder(out):
+        prepare_output(out, resume, overwrite, start_steps)
+        if announce is not None:
+            resuming = "" if resume is None else f", resuming from {resume!s} at {start_steps}"
+            announce(
+                f"training {hp.algo.upper()}: {hp.n_envs} envs, {total} timesteps, seed {seed}, "
+                f"output {out}{resuming}"
+            )
+        history = (
+            RunHistory() if resume_meta is None else RunHistory.resume(resume_meta, out, n_eval_episodes)
         )
-    extra = {"hyperparams_file": hp.source, "hyperparams": hp.raw, "command": command}
-    residual = find_residual(envs.train_env)
-    if residual is not None:
-        extra["residual"] = residual  # SB3Policy.load rebuilds the base controller from it
-    callbacks: list[Any] = []
+        # the wall-time origin: earlier sessions of a resumed run count
+        t_start = time.perf_counter() - history.wall_time_s
+        torch.set_num_threads(int(threads))
+        set_random_seed(seed)
 
-    def save(path: Path) -> Path:
-        best = callbacks[0].best_mean_reward if eval_freq > 0 else history.best_mean_reward
-        run = {
-            "wall_time_s": round(time.perf_counter() - t_start, 2),
-            "best_mean_reward": best if math.isfinite(best) else None,
+        # 2. envs and model
+        envs = make_training_envs(hp, seed + start_steps, n_eval_episodes, resume_meta)
+        tb = str(out / "tb") if tensorboard else None
+        off_policy = algorithm(hp.algo).off_policy
+        if resume is not None:
+            model, _ = load_model(
+                resume, env=envs.train_env, device=device, v_top=envs.v_top, tensorboard_log=tb
+            )
+            if off_policy:
+                resume_replay_buffer(model, resume)
+        else:
+            model = algorithm_class(hp.algo)(
+                hp.policy,
+                envs.train_env,
+                seed=seed,
+                device=device,
+                verbose=verbose,
+                tensorboard_log=tb,
+                **hp.algo_kwargs,
+            )
+        extra = {"hyperparams_file": hp.source, "hyperparams": hp.raw, "command": command}
+        residual = find_residual(envs.train_env)
+        if residual is not None:
+            extra["residual"] = residual  # SB3Policy.load rebuilds the base controller from it
+        callbacks: list[Any] = []
+
+        def save(path: Path) -> Path:
+            best = callbacks[0].best_mean_reward if eval_freq > 0 else history.best_mean_reward
+            run = {
+                "wall_time_s": round(time.perf_counter() - t_start, 2),
+                "best_mean_reward": best if math.isfinite(best) else None,
+            }
+            meta = build_metadata(
+                model, hp.env_config, envs.v_top, envs.amplitude_scale, envs.vecnorm, seed, {**extra, **run}
+            )
+            return save_model(model, path, meta, envs.vecnorm)
+
+        def save_checkpoint(path: Path) -> Path:
+            saved = save(path)
+            if off_policy:
+                save_replay_buffer(model, replay_buffer_path(saved))
+            return saved
+
+        # 3. callbacks, learning, the final model
+        callbacks += make_callbacks(
+            envs,
+            save,
+            out,
+            hp.n_envs,
+            eval_freq,
+            n_eval_episodes,
+            checkpoint_freq,
+            t_start,
+            history,
+            save_checkpoint,
+        )
+        callbacks += list(extra_callbacks or [])
+        terminal = progress_bar and sys.stdout.isatty()
+        if progress_bar and not terminal:
+            from agents.rl.callbacks import PlainProgressCallback
+
+            callbacks.append(PlainProgressCallback(total, t_start=t_start))
+        t_learn = time.perf_counter()
+        resumed = resume is not None
+        interrupted = learn(
+            model, callbacks, total - start_steps, terminal, resumed, log_name=hp.algo.upper()
+        )
+        learn_time = time.perf_counter() - t_learn
+        final = save(out / ("interrupted" if interrupted else "final_model"))
+
+        # 4. train_info.json
+        wall = time.perf_counter() - t_start
+        info: dict[str, Any] = {
+            "command": command,
+            "seed": seed,
+            "algorithm": hp.algo,
+            "hyperparams_file": hp.source,
+            "hyperparams": json_safe(hp.raw),
+            "n_timesteps": total,
+            "num_timesteps": int(model.num_timesteps),
+            "resumed_from": str(resume) if resume else None,
+            "resumed_at": start_steps,
+            "interrupted": interrupted,
+            "model": final.name,
+            "learn_wall_time_s": round(learn_time, 2),
+            "total_wall_time_s": round(wall, 2),
+            "session_wall_time_s": round(wall - history.wall_time_s, 2),
+            "torch_threads": torch.get_num_threads(),
+            "cpu_count": os.cpu_count(),
+            "engine_threads": default_num_threads(),
+            "v_top": envs.v_top,
+            "env_config": json_safe(hp.env_config),
         }
-        meta = build_metadata(
-            model, hp.env_config, envs.v_top, envs.amplitude_scale, envs.vecnorm, seed, {**extra, **run}
-        )
-        return save_model(model, path, meta, envs.vecnorm)
-
-    def save_checkpoint(path: Path) -> Path:
-        saved = save(path)
-        if off_policy:
-            save_replay_buffer(model, replay_buffer_path(saved))
-        return saved
-
-    # 3. callbacks, learning, the final model
-    callbacks += make_callbacks(
-        envs,
-        save,
-        out,
-        hp.n_envs,
-        eval_freq,
-        n_eval_episodes,
-        checkpoint_freq,
-        t_start,
-        history,
-        save_checkpoint,
-    )
-    callbacks += list(extra_callbacks or [])
-    t_learn = time.perf_counter()
-    resumed = resume is not None
-    interrupted = learn(
-        model, callbacks, total - start_steps, progress_bar, resumed, log_name=hp.algo.upper()
-    )
-    learn_time = time.perf_counter() - t_learn
-    final = save(out / ("interrupted" if interrupted else "final_model"))
-
-    # 4. train_info.json
-    wall = time.perf_counter() - t_start
-    info: dict[str, Any] = {
-        "command": command,
-        "seed": seed,
-        "algorithm": hp.algo,
-        "hyperparams_file": hp.source,
-        "hyperparams": json_safe(hp.raw),
-        "n_timesteps": total,
-        "num_timesteps": int(model.num_timesteps),
-        "resumed_from": str(resume) if resume else None,
-        "resumed_at": start_steps,
-        "interrupted": interrupted,
-        "model": final.name,
-        "learn_wall_time_s": round(learn_time, 2),
-        "total_wall_time_s": round(wall, 2),
-        "session_wall_time_s": round(wall - history.wall_time_s, 2),
-        "torch_threads": torch.get_num_threads(),
-        "cpu_count": os.cpu_count(),
-        "engine_threads": default_num_threads(),
-        "v_top": envs.v_top,
-        "env_config": json_safe(hp.env_config),
-    }
-    summarize_eval_log(info, out, n_eval_episodes, envs.eval_config, references and not interrupted)
-    (out / "train_info.json").write_text(json.dumps(info, indent=1))
-    envs.venv.close()
-    return TrainResult(final, out, interrupted, int(model.num_timesteps), wall, info)
+        summarize_eval_log(info, out, n_eval_episodes, envs.eval_config, references and not interrupted)
+        (out / "train_info.json").write_text(json.dumps(info, indent=1))
+        envs.venv.close()
+        return TrainResult(final, out, interrupted, int(model.num_timesteps), wall, info)
