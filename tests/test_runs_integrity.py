@@ -127,9 +127,28 @@ class Crash(BaseCallback):
         raise RuntimeError("boom")
 
 
+class TryLock(BaseCallback):
+    """Tries, during the run, to take the run folder's lock as another holder would."""
+
+    def __init__(self, path: Path):
+        super().__init__()
+        self.path, self.refused = path, None
+
+    def _on_step(self) -> bool:
+        if self.refused is None:
+            try:
+                filelock.FileLock(self.path).acquire(timeout=0).lock.release()
+                self.refused = False
+            except filelock.Timeout:
+                self.refused = True
+        return True
+
+
 def test_the_folder_lock_is_released_after_a_run_and_after_a_crash(tmp_path):
     out = tmp_path / "run"
-    run(out)
+    probe = TryLock(out / LOCK_NAME)
+    run(out, extra_callbacks=[probe])
+    assert probe.refused is True  # held while the run is in the folder
     lock = filelock.FileLock(out / LOCK_NAME)
     lock.acquire(timeout=0)  # free after a run
     lock.release()
