@@ -236,6 +236,22 @@ def test_non_finite_numbers_are_usage_errors_naming_the_option(tmp_path, capsys,
     assert not (tmp_path / "run").exists()
 
 
+@pytest.mark.parametrize(
+    "kw, name",
+    [
+        ({"n_timesteps": float("inf")}, "n_timesteps"),
+        ({"n_timesteps": float("nan")}, "n_timesteps"),
+        ({"eval_freq": float("inf")}, "eval_freq"),
+        ({"checkpoint_freq": float("nan")}, "checkpoint_freq"),
+        ({"checkpoint_freq": 64.5}, "checkpoint_freq"),
+    ],
+)
+def test_train_refuses_non_finite_budgets_and_frequencies(tmp_path, kw, name):
+    with pytest.raises(ValueError, match=name):
+        run(tmp_path / "run", **kw)
+    assert not (tmp_path / "run").exists()
+
+
 def test_large_float_syntax_still_works():
     from vibrobot_cli.main import build_parser
 

@@ -20,11 +20,12 @@ Seeding is deterministic: ``set_random_seed(seed)``, ``<Algo>(seed=seed)``, env 
 seeded ``seed + i`` (a resumed run reseeds its envs with ``seed + num_timesteps``, so it is
 reproducible from the checkpoint, though not bit-identical to an uninterrupted run).
 
-The steps of :func:`train`, in order: check the arguments and the output folder, start the
-threads, find the resume point (and check it), build the training and evaluation envs
-(:class:`TrainingEnvs`), build or load the model, build the callbacks, learn (catching Ctrl-C
-and SIGTERM), save the final model, write ``train_info.json`` (with the eval-log summary, the
-model-based reference levels and the learning curve).
+The steps of :func:`train`, in order: check the arguments, find the resume point (and check
+it), lock and check the output folder, announce the run, start the threads, build the
+training and evaluation envs (:class:`TrainingEnvs`), build or load the model, build the
+callbacks, learn (catching Ctrl-C and SIGTERM), save the final model, write
+``train_info.json`` (with the eval-log summary, the model-based reference levels and the
+learning curve).
 """
 
 from __future__ import annotations
@@ -240,6 +241,18 @@ def resume_replay_buffer(model: Any, checkpoint: str | os.PathLike[str]) -> None
     )
 
 
+def whole_timesteps(value: Any, name: str) -> int:
+    """``value`` as an int when it is a whole, finite number (``1e6`` is); ``ValueError``
+    naming ``name`` otherwise (inf, nan, fractions, non-numbers)."""
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a whole number of timesteps, got {value!r}") from None
+    if not math.isfinite(number) or number != int(number):
+        raise ValueError(f"{name} must be a whole, finite number of timesteps, got {value!r}")
+    return int(number)
+
+
 def check_train_arguments(
     total: int, eval_freq: int, n_eval_episodes: int, checkpoint_freq: int, threads: int
 ) -> None:
@@ -359,7 +372,9 @@ def train(
 
     # 1. arguments, output folder, threads, seeds
     hp = hyperparams
-    total = int(hp.n_timesteps if n_timesteps is None else n_timesteps)
+    total = whole_timesteps(hp.n_timesteps if n_timesteps is None else n_timesteps, "n_timesteps")
+    eval_freq = whole_timesteps(eval_freq, "eval_freq")
+    checkpoint_freq = whole_timesteps(checkpoint_freq, "checkpoint_freq")
     check_train_arguments(total, eval_freq, n_eval_episodes, checkpoint_freq, threads)
     resume_meta = None if resume is None else resume_point(resume, hp, total)
     out = Path(out_dir)
