@@ -63,6 +63,8 @@ def _tune_reporter(tune: Any) -> Callable[..., None]:
     a model is given."""
 
     def report(metrics: dict[str, Any], model_zip: Path | None = None, logs: tuple[Path, ...] = ()) -> None:
+        from agents.rl.model_files import replay_buffer_path
+
         if model_zip is None:
             tune.report(metrics)
             return
@@ -70,7 +72,7 @@ def _tune_reporter(tune: Any) -> Callable[..., None]:
             for f in (
                 model_zip,
                 model_zip.with_name(model_zip.stem + "_vecnormalize.pkl"),
-                model_zip.with_name(model_zip.stem + "_replay_buffer.pkl"),
+                replay_buffer_path(model_zip),
                 *logs,
             ):
                 if f.exists():
@@ -142,13 +144,14 @@ def _train(
     hp = sp.hyperparams_for(point["hyperparams"], str(point["env_setting"]), point["algorithm"])
     ppo_dir = work / "training"
     every = int(sp.train["checkpoint_freq"])
-    # a retry without a checkpoint starts over in the folder of the failed attempt
+    # a retry without a checkpoint starts over in the folder of the failed attempt; one with a
+    # checkpoint continues from it, discarding what the failed attempt did after it
     result = train(
         hp,
         ppo_dir,
         seed=int(point["seed"]),
         resume=resume,
-        overwrite=resume is None,
+        overwrite=True,
         eval_freq=sp.train["eval_freq"],
         n_eval_episodes=sp.train["n_eval_episodes"],
         checkpoint_freq=every,
