@@ -223,3 +223,21 @@ def test_mlp_forward_needs_no_particular_layout():
     x = np.random.default_rng(3).normal(size=(10, 6))[:, ::2]
     assert actor.act(x).tolist() == actor.act(np.ascontiguousarray(x)).tolist()
     assert mlp_forward.__doc__ and "fixed order" in mlp_forward.__doc__
+
+
+def test_packaged_models_load_by_name_from_any_directory(tmp_path, monkeypatch):
+    """Issue 20, item 11: ``SB3Policy.load("ppo_memory")`` from any working directory; the
+    path form stays for the user's own files, and a name that is neither is refused."""
+    from agents.rl.policy import SB3Policy
+
+    monkeypatch.chdir(tmp_path)
+    by_name = SB3Policy.load("ppo_memory")
+    assert Path(by_name.path).resolve() == (PRETRAINED / "ppo_memory.zip").resolve()
+    by_path = SB3Policy.load(PRETRAINED / "ppo_memory.zip")
+    obs = np.linspace(-1, 1, 18).reshape(2, 9)
+    assert by_name.predict(obs)[0].tolist() == by_path.predict(obs)[0].tolist()
+    (tmp_path / "ppo_memory.zip").write_bytes(b"not a zip")  # the user's own file comes first
+    with pytest.raises(ValueError, match="ppo_memory.zip"):
+        SB3Policy.load("ppo_memory.zip")
+    with pytest.raises(ValueError, match="no_such_model"):
+        SB3Policy.load("no_such_model")

@@ -50,10 +50,13 @@ class TrialFailure(RuntimeError):
 
 
 def _metrics_flat(results: dict[str, Any]) -> dict[str, float]:
+    """``group/metric`` -> value; a metric a group does not define (None: the steady-state
+    metrics of a group whose targets never hold still) is left out."""
     return {
         f"{group}/{metric}": float(value)
         for group, block in results.items()
         for metric, value in block.items()
+        if value is not None
     }
 
 

@@ -12,6 +12,7 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback, EvalCallback
 
 from agents.evaluation.scenarios import EVAL_SEED
+from agents.rl.exported_actor import ExportedActor
 from agents.rl.model_files import checkpoint_files
 
 #: The columns of ``eval_log.csv``.
@@ -20,11 +21,37 @@ EVAL_LOG_COLUMNS = ("timesteps", "wall_time_s", "mean_reward", "std_reward", "me
 __all__ = [
     "EVAL_LOG_COLUMNS",
     "CheckpointReportCallback",
+    "ExportedPredictor",
     "MetaCheckpointCallback",
     "PlainProgressCallback",
     "SaveBestCallback",
     "SeededEvalCallback",
 ]
+
+
+class ExportedPredictor:
+    """A model as :class:`agents.rl.policy.SB3Policy` will run it once saved: deterministic
+    actions from its exported actor (:mod:`agents.rl.exported_actor`) on the (normalised,
+    float32) observations; stochastic ones, and every other attribute, the model's.  The
+    evaluation callback evaluates through it, so a logged validation error is what the saved
+    model gives when it is reloaded."""
+
+    def __init__(self, model: Any):
+        self.model = model
+        self.actor = ExportedActor.from_sb3(model)
+
+    def predict(
+        self, observation: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True
+    ):
+        if not deterministic:
+            return self.model.predict(observation, state, episode_start, deterministic)
+        obs = np.asarray(observation, dtype=np.float32)
+        single = obs.ndim == 1
+        actions = self.actor.act(obs[None, :] if single else obs).astype(np.float32)
+        return (actions[0] if single else actions), state
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.model, name)
 
 
 class SeededEvalCallback(EvalCallback):
@@ -80,11 +107,16 @@ class SeededEvalCallback(EvalCallback):
 
     def _on_step(self) -> bool:
         due = self.eval_freq > 0 and self.n_calls % self.eval_freq == 0
+        model = self.model
         if due:
             self.eval_env.seed(self.eval_seed)
             self._error_sums, self._step_counts, self._episode_errors = {}, {}, []
             self._terminated = 0
-        ok = super()._on_step()
+            self.model = ExportedPredictor(model)  # evaluate what the saved model will do
+        try:
+            ok = super()._on_step()
+        finally:
+            self.model = model
         if due and self.csv_path and self.evaluations_results:
             rewards = np.asarray(self.evaluations_results[-1], dtype=float)
             new = not Path(self.csv_path).exists()

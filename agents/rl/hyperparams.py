@@ -59,6 +59,7 @@ from typing import Any
 
 from agents.rl.algorithms import ALGORITHMS, algorithm, algorithm_class
 from vibrobot_env.config import make_config
+from vibrobot_env.errors import UserInputError
 from vibrobot_env.files import find_file, read_yaml
 from vibrobot_env.registration import ENV_ID
 
@@ -92,7 +93,7 @@ def _eval_expr(text: str, what: str) -> Any:
             {"dict": dict, "nn": nn, "th": torch, "True": True, "False": False, "None": None},
         )
     except Exception as err:
-        raise ValueError(f"hyperparameter {what} = {text!r} is not a valid expression: {err}") from None
+        raise UserInputError(f"hyperparameter {what} = {text!r} is not a valid expression: {err}") from None
 
 
 def _schedule(value: Any, what: str) -> Any:
@@ -101,7 +102,7 @@ def _schedule(value: Any, what: str) -> Any:
             try:
                 start = float(value[4:])
             except ValueError:
-                raise ValueError(f"hyperparameter {what} = {value!r}: expected lin_<float>") from None
+                raise UserInputError(f"hyperparameter {what} = {value!r}: expected lin_<float>") from None
 
             def linear(progress_remaining: float) -> float:
                 return progress_remaining * start
@@ -111,7 +112,9 @@ def _schedule(value: Any, what: str) -> Any:
         try:
             return float(value)
         except ValueError:
-            raise ValueError(f"hyperparameter {what} = {value!r}: expected a number or lin_<float>") from None
+            raise UserInputError(
+                f"hyperparameter {what} = {value!r}: expected a number or lin_<float>"
+            ) from None
     return value
 
 
@@ -121,7 +124,7 @@ def env_config_of(env_kwargs: Any) -> dict[str, Any]:
     directory, or a packaged config name; :func:`vibrobot_env.config.make_config`)."""
     kw = {} if env_kwargs is None else env_kwargs
     if not isinstance(kw, dict):
-        raise ValueError(f"hyperparameter env_kwargs must be a mapping, got {kw!r}")
+        raise UserInputError(f"hyperparameter env_kwargs must be a mapping, got {kw!r}")
     if "config_file" in kw:
         ref = kw["config_file"]
         fix = (
@@ -129,7 +132,7 @@ def env_config_of(env_kwargs: Any) -> dict[str, Any]:
             if not kw.get("config")
             else f"config: <the content of {ref}, merged with the config mapping>"
         )
-        raise ValueError(
+        raise UserInputError(
             "hyperparameter env_kwargs.config_file is no longer read: rl-zoo passes env_kwargs "
             "to gym.make unchanged and the env has no config_file argument; the env's config "
             "takes a mapping, a YAML path or a packaged config name, so write env_kwargs: "
@@ -137,7 +140,9 @@ def env_config_of(env_kwargs: Any) -> dict[str, Any]:
         )
     unknown = sorted(set(kw) - {"config"})
     if unknown:
-        raise ValueError(f"hyperparameter env_kwargs may only hold 'config' (the env config), got {unknown}")
+        raise UserInputError(
+            f"hyperparameter env_kwargs may only hold 'config' (the env config), got {unknown}"
+        )
     return make_config(kw.get("config"))
 
 
@@ -179,7 +184,7 @@ def parse_vec_env_wrappers(value: Any) -> list[tuple[type, dict[str, Any]]]:
         else:
             name, kwargs = item, {}
         if not isinstance(name, str) or "." not in name or not isinstance(kwargs, dict):
-            raise ValueError(
+            raise UserInputError(
                 f"hyperparameter vec_env_wrapper entry {item!r}: expected 'module.Class' or "
                 "{'module.Class': {keyword: value}}"
             )
@@ -187,9 +192,11 @@ def parse_vec_env_wrappers(value: Any) -> list[tuple[type, dict[str, Any]]]:
         try:
             cls = getattr(importlib.import_module(module), attr)
         except (ImportError, AttributeError) as err:
-            raise ValueError(f"hyperparameter vec_env_wrapper {name!r} cannot be imported: {err}") from None
+            raise UserInputError(
+                f"hyperparameter vec_env_wrapper {name!r} cannot be imported: {err}"
+            ) from None
         if not (isinstance(cls, type) and issubclass(cls, VecEnvWrapper)):
-            raise ValueError(f"hyperparameter vec_env_wrapper {name!r} is not an SB3 VecEnvWrapper class")
+            raise UserInputError(f"hyperparameter vec_env_wrapper {name!r} is not an SB3 VecEnvWrapper class")
         out.append((cls, dict(kwargs)))
     return out
 
@@ -232,7 +239,7 @@ def load_hyperparams(
     data = read_yaml(path, "hyperparameter file")
     if not isinstance(data, dict) or env_id not in data:
         keys = list(data) if isinstance(data, dict) else []
-        raise ValueError(f"hyperparameter file {str(path)!r} has no entry {env_id!r} (found {keys})")
+        raise UserInputError(f"hyperparameter file {str(path)!r} has no entry {env_id!r} (found {keys})")
     chosen = resolve_algorithm(algo, path)
     return parse_hyperparams(data[env_id], env_config=env_config, source=str(path), algo=chosen)
 
@@ -250,12 +257,12 @@ def parse_hyperparams(
     spec = algorithm(algo)
     cls = algorithm_class(spec.name)
     if not isinstance(entry, dict):
-        raise ValueError(f"hyperparameter entry must be a mapping, got {entry!r}")
+        raise UserInputError(f"hyperparameter entry must be a mapping, got {entry!r}")
     bad = [k for k in entry if k in UNSUPPORTED_ZOO_KEYS]
     if bad:
-        raise ValueError(f"hyperparameter key(s) {bad} are not supported by vibrobot train")
+        raise UserInputError(f"hyperparameter key(s) {bad} are not supported by vibrobot train")
     if "normalize_kwargs" in entry:
-        raise ValueError(
+        raise UserInputError(
             "hyperparameter key 'normalize_kwargs' is not an rl-zoo key (the zoo "
             f"would pass it to {cls.__name__}); give the VecNormalize arguments in normalize, "
             'e.g. normalize: "dict(norm_obs=True, norm_reward=False)"'
@@ -272,7 +279,7 @@ def parse_hyperparams(
     }
     unknown = [k for k in entry if k not in ZOO_KEYS and k not in allowed]
     if unknown:
-        raise ValueError(
+        raise UserInputError(
             f"unknown hyperparameter key(s) {unknown}; {cls.__name__} accepts "
             f"{sorted(allowed)} plus the zoo keys {list(ZOO_KEYS)}"
         )
@@ -280,9 +287,9 @@ def parse_hyperparams(
         n_envs = int(entry.get("n_envs", 1))
         n_timesteps = int(float(entry.get("n_timesteps", 1e6)))
     except (TypeError, ValueError):
-        raise ValueError("hyperparameters n_envs and n_timesteps must be numbers") from None
+        raise UserInputError("hyperparameters n_envs and n_timesteps must be numbers") from None
     if n_envs < 1 or n_timesteps < 1:
-        raise ValueError(f"n_envs and n_timesteps must be >= 1, got {n_envs}, {n_timesteps}")
+        raise UserInputError(f"n_envs and n_timesteps must be >= 1, got {n_envs}, {n_timesteps}")
     norm = entry.get("normalize", False)
     if isinstance(norm, str):
         norm = _eval_expr(norm, "normalize")
@@ -291,7 +298,7 @@ def parse_hyperparams(
     elif norm is False or norm is None:
         norm = None
     elif not isinstance(norm, dict):
-        raise ValueError(f"hyperparameter normalize must be a bool or a mapping, got {norm!r}")
+        raise UserInputError(f"hyperparameter normalize must be a bool or a mapping, got {norm!r}")
     if norm is not None:
         norm = {"norm_obs": True, "norm_reward": True, **norm}
     if env_config is None:
@@ -307,7 +314,9 @@ def parse_hyperparams(
             try:
                 algo_kwargs[key] = int(float(algo_kwargs[key]))
             except (TypeError, ValueError):
-                raise ValueError(f"hyperparameter {key} must be a number, got {algo_kwargs[key]!r}") from None
+                raise UserInputError(
+                    f"hyperparameter {key} must be a number, got {algo_kwargs[key]!r}"
+                ) from None
     if isinstance(algo_kwargs.get("train_freq"), list):  # zoo: [n, "step"] (YAML has no tuples)
         algo_kwargs["train_freq"] = tuple(algo_kwargs["train_freq"])
     pk = entry.get("policy_kwargs")
@@ -315,7 +324,7 @@ def parse_hyperparams(
         pk = _eval_expr(pk, "policy_kwargs")
     if pk is not None:
         if not isinstance(pk, dict):
-            raise ValueError(f"hyperparameter policy_kwargs must be a mapping, got {pk!r}")
+            raise UserInputError(f"hyperparameter policy_kwargs must be a mapping, got {pk!r}")
         algo_kwargs["policy_kwargs"] = pk
     return Hyperparams(
         n_envs=n_envs,

@@ -39,6 +39,7 @@ import numpy as np
 
 from agents.rl.exported_actor import ExportedActor
 from vibrobot_env.envs.layout import OBS_LAYOUT_ALIASES, observation_layout
+from vibrobot_env.errors import UserInputError
 from vibrobot_env.files import json_safe
 from vibrobot_env.registration import ENV_ID
 
@@ -230,32 +231,32 @@ def read_metadata(path: str | os.PathLike[str]) -> dict[str, Any]:
     if not zpath.exists() and zip_path(zpath).exists():
         zpath = zip_path(zpath)
     if not zpath.is_file():
-        raise ValueError(f"model file {str(zpath)!r} does not exist")
+        raise UserInputError(f"model file {str(zpath)!r} does not exist")
     damaged = f"model file {str(zpath)!r} is damaged or truncated (or not a model zip)"
     try:
         with zipfile.ZipFile(zpath) as zf:
             if not _ends_with_its_end_record(zpath, zf):
-                raise ValueError(f"{damaged}: the zip's end record is not at the end of the file")
+                raise UserInputError(f"{damaged}: the zip's end record is not at the end of the file")
             bad = zf.testzip()
             if bad is not None:
-                raise ValueError(f"{damaged}: member {bad!r} fails its CRC check")
+                raise UserInputError(f"{damaged}: member {bad!r} fails its CRC check")
             names = zf.namelist()
             if META_NAME not in names:
-                raise ValueError(
+                raise UserInputError(
                     f"model file {str(zpath)!r} has no {META_NAME}: it was not "
                     "saved by vibrobot (agents.rl.model_files.save_model)"
                 )
             meta = json.loads(zf.read(META_NAME).decode("utf-8"))
     except (zipfile.BadZipFile, EOFError, OSError, zlib.error) as err:
-        raise ValueError(f"{damaged}: {err}") from None
+        raise UserInputError(f"{damaged}: {err}") from None
     except (json.JSONDecodeError, UnicodeDecodeError) as err:
-        raise ValueError(f"model file {str(zpath)!r}: unreadable {META_NAME}: {err}") from None
+        raise UserInputError(f"model file {str(zpath)!r}: unreadable {META_NAME}: {err}") from None
     except ValueError as err:
         if "model file" in str(err):
             raise
-        raise ValueError(f"{damaged}: {err}") from None
+        raise UserInputError(f"{damaged}: {err}") from None
     if not isinstance(meta, dict) or meta.get("format") not in READ_FORMATS:
-        raise ValueError(f"model file {str(zpath)!r} is not a {MODEL_FORMAT} model")
+        raise UserInputError(f"model file {str(zpath)!r} is not a {MODEL_FORMAT} model")
     check_recorded_env_config(meta, f"model file {str(zpath)!r}")
     return meta
 
@@ -270,11 +271,13 @@ def check_recorded_env_config(meta: dict[str, Any], source: str) -> None:
     if recorded is None:
         return
     if not isinstance(recorded, dict):
-        raise ValueError(f"{source}: {META_NAME} key 'env_config' must be a mapping, got {recorded!r}")
+        raise UserInputError(f"{source}: {META_NAME} key 'env_config' must be a mapping, got {recorded!r}")
     try:
         make_config(recorded)
     except (ValueError, TypeError) as err:
-        raise ValueError(f"{source}: {META_NAME} key 'env_config' is not a valid env config: {err}") from None
+        raise UserInputError(
+            f"{source}: {META_NAME} key 'env_config' is not a valid env config: {err}"
+        ) from None
 
 
 def trained_layout(meta: dict[str, Any], source: str = "model") -> Any:
@@ -283,7 +286,7 @@ def trained_layout(meta: dict[str, Any], source: str = "model") -> Any:
     try:
         return observation_layout(meta.get("env_config") or None)
     except ValueError as err:
-        raise ValueError(f"{source}: its recorded env config is not valid here: {err}") from None
+        raise UserInputError(f"{source}: its recorded env config is not valid here: {err}") from None
 
 
 def check_compatible(meta: dict[str, Any], v_top: float | None = None, source: str = "model") -> Any:
@@ -291,7 +294,7 @@ def check_compatible(meta: dict[str, Any], v_top: float | None = None, source: s
     library's env gives for the model's training config (:func:`trained_layout`), or, given
     ``v_top``, another velocity normalisation; returns that layout."""
     if meta.get("format_version") != MODEL_FORMAT_VERSION:
-        raise ValueError(
+        raise UserInputError(
             f"{source}: model format version {meta.get('format_version')!r}, this "
             f"library reads version {MODEL_FORMAT_VERSION}"
         )
@@ -312,11 +315,11 @@ def check_compatible(meta: dict[str, Any], v_top: float | None = None, source: s
     if list(meta.get("action_shape", [])) != [2]:
         problems.append(f"action shape {meta.get('action_shape')!r} != [2]")
     if problems:
-        raise ValueError(f"{source} was trained on another observation layout: " + "; ".join(problems))
+        raise UserInputError(f"{source} was trained on another observation layout: " + "; ".join(problems))
     if v_top is not None:
         trained = float(meta.get("v_top", math.nan))
         if not (abs(trained - v_top) <= V_TOP_RTOL * abs(v_top)):
-            raise ValueError(
+            raise UserInputError(
                 f"{source} was trained with velocity normalisation v_top = {trained:.6g}, but "
                 f"this env uses v_top = {v_top:.6g}: the observations would be scaled "
                 "differently (was the model trained before vibrobot_env/exact_map.py existed, or "
@@ -344,9 +347,9 @@ def load_model(
     try:
         model = algorithm_class(meta.get("algorithm", "PPO")).load(zpath, env=env, device=device, **kwargs)
     except (ValueError, KeyError, RuntimeError, zipfile.BadZipFile, pickle.UnpicklingError, EOFError) as err:
-        raise ValueError(f"model file {str(zpath)!r} is corrupt or incompatible: {err}") from None
+        raise UserInputError(f"model file {str(zpath)!r} is corrupt or incompatible: {err}") from None
     if tuple(model.observation_space.shape) != (size,):
-        raise ValueError(
+        raise UserInputError(
             f"model file {str(zpath)!r} expects observations of shape "
             f"{model.observation_space.shape}, not ({size},)"
         )
@@ -373,9 +376,11 @@ def _stats(
     try:
         value = np.asarray(norm[key], dtype=np.float64)
     except (KeyError, TypeError, ValueError):
-        raise ValueError(f"{source}: normalization statistics {key!r} are missing or not numbers") from None
+        raise UserInputError(
+            f"{source}: normalization statistics {key!r} are missing or not numbers"
+        ) from None
     if value.shape != shape or not np.all(np.isfinite(value)) or (nonneg and np.any(value < 0)):
-        raise ValueError(
+        raise UserInputError(
             f"{source}: normalization statistics {key!r} must be "
             f"{'non-negative ' if nonneg else ''}finite numbers of shape {shape}, "
             f"got {norm[key]!r}"
@@ -391,7 +396,7 @@ def normalization_from_metadata(meta: dict[str, Any], source: str = "model") -> 
     if norm is None:
         return None
     if not isinstance(norm, dict):
-        raise ValueError(f"{source}: metadata 'normalize' must be a mapping or null, got {norm!r}")
+        raise UserInputError(f"{source}: metadata 'normalize' must be a mapping or null, got {norm!r}")
     if not norm.get("norm_obs", False):
         return None
     size = trained_layout(meta, source).size
@@ -412,7 +417,7 @@ def vecnormalize_from_metadata(meta: dict[str, Any], venv: Any, source: str = "m
 
     norm = meta.get("normalize")
     if not isinstance(norm, dict):
-        raise ValueError(f"{source} was trained without VecNormalize")
+        raise UserInputError(f"{source} was trained without VecNormalize")
     kw = {k: norm[k] for k in ("clip_obs", "clip_reward", "gamma", "epsilon") if k in norm}
     vn = VecNormalize(
         venv,
@@ -447,7 +452,7 @@ def load_vecnormalize(path: Path, venv: Any) -> Any:
     try:
         return VecNormalize.load(str(path), venv)
     except (pickle.UnpicklingError, EOFError, AttributeError, ValueError, KeyError) as err:
-        raise ValueError(f"normalization statistics {str(path)!r} are corrupt: {err}") from None
+        raise UserInputError(f"normalization statistics {str(path)!r} are corrupt: {err}") from None
 
 
 def save_replay_buffer(model: Any, path: str | os.PathLike[str]) -> Path:
@@ -459,7 +464,7 @@ def save_replay_buffer(model: Any, path: str | os.PathLike[str]) -> Path:
 
     rb = model.replay_buffer
     if type(rb) is not ReplayBuffer:
-        raise ValueError(f"cannot save a {type(rb).__name__} without pickle (only SB3's ReplayBuffer)")
+        raise UserInputError(f"cannot save a {type(rb).__name__} without pickle (only SB3's ReplayBuffer)")
     arrays = {name: getattr(rb, name) for name in REPLAY_BUFFER_ARRAYS if getattr(rb, name) is not None}
     scalars = {
         "format": REPLAY_BUFFER_FORMAT,
@@ -490,13 +495,13 @@ def load_replay_buffer(model: Any, path: str | os.PathLike[str]) -> None:
         with np.load(path, allow_pickle=False) as z:
             stored = {name: z[name] for name in z.files}
     except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile, zlib.error) as err:
-        raise ValueError(f"{where} is damaged, truncated or not a replay buffer file: {err}") from None
+        raise UserInputError(f"{where} is damaged, truncated or not a replay buffer file: {err}") from None
     try:
         scalars = json.loads(str(stored.pop("scalars")[()]))
     except (KeyError, IndexError, json.JSONDecodeError) as err:
-        raise ValueError(f"{where} has no readable 'scalars' record: {err}") from None
+        raise UserInputError(f"{where} has no readable 'scalars' record: {err}") from None
     if not isinstance(scalars, dict) or scalars.get("format") != REPLAY_BUFFER_FORMAT:
-        raise ValueError(f"{where} is not a {REPLAY_BUFFER_FORMAT} file")
+        raise UserInputError(f"{where} is not a {REPLAY_BUFFER_FORMAT} file")
     rb = model.replay_buffer
     problems = []
     for key in ("buffer_size", "n_envs", "optimize_memory_usage"):
@@ -513,7 +518,7 @@ def load_replay_buffer(model: Any, path: str | os.PathLike[str]) -> None:
         if got.shape != ref.shape or got.dtype != ref.dtype:
             problems.append(f"{name}: {got.dtype}{list(got.shape)} != {ref.dtype}{list(ref.shape)}")
     if problems:
-        raise ValueError(f"{where} does not fit the model's replay buffer: " + "; ".join(problems))
+        raise UserInputError(f"{where} does not fit the model's replay buffer: " + "; ".join(problems))
     for name, value in stored.items():
         setattr(rb, name, np.array(value, copy=True))
     rb.pos, rb.full = pos, full

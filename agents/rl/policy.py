@@ -18,6 +18,8 @@ from agents.rl.model_files import (
     trained_layout,
     zip_path,
 )
+from vibrobot_env.errors import UserInputError
+from vibrobot_env.files import find_file
 
 __all__ = ["PPOPolicy", "SB3Policy"]
 
@@ -30,7 +32,9 @@ class SB3Policy(BasePolicy):
     loaded).
 
     ``SB3Policy.load(path, v_top=env.engine.scales.velocity)`` also checks the velocity
-    normalisation.  Observations may be single or batched, of the layout the model was
+    normalisation; ``path`` is a model zip, or the name of a packaged one (``"ppo_memory"``:
+    ``agents/pretrained/ppo_memory.zip``, from any working directory).  Observations may be
+    single or batched, of the layout the model was
     trained on (:attr:`obs_sizes`); a model trained with the error-integral observation asks
     for it in :attr:`env_overrides` (the benchmark's rollout builds its env with them).
     :attr:`name` is the algorithm's name in lower case (``ppo``, ``sac``).  A model trained
@@ -41,9 +45,9 @@ class SB3Policy(BasePolicy):
     :class:`~agents.rl.exported_actor.ExportedActor` (float64, a fixed order of operations),
     not torch: the same actions on any CPU, thread count or torch version.  The actor is read
     from the zip (member ``vibrobot_actor.npz``, written by ``save_model``; no torch needed) or,
-    for an older zip, exported from the SB3 model at load time.  The normalisation is applied
-    in float64 too.  ``deterministic=False`` samples through the SB3 model (:attr:`model`,
-    loaded with torch on first use), as SB3 does.
+    for an older zip, exported from the SB3 model at load time.  The normalised observation is
+    rounded to float32, as VecNormalize gives it to the network.  ``deterministic=False``
+    samples through the SB3 model (:attr:`model`, loaded with torch on first use), as SB3 does.
     """
 
     name = "sb3"
@@ -85,6 +89,12 @@ class SB3Policy(BasePolicy):
         cls, path: str | os.PathLike[str], v_top: float | None = None, device: str = "cpu"
     ) -> BasePolicy:
         zpath = zip_path(path) if not Path(path).exists() else Path(path)
+        if not zpath.exists():  # a packaged model by name ("ppo_memory"), from any directory
+            zpath = (
+                find_file(zpath.name, "agents", "pretrained", suffix=".zip")
+                if len(Path(path).parts) == 1
+                else zpath
+            )
         meta = read_metadata(zpath)
         norm = normalization_from_metadata(meta, source=f"model {str(zpath)!r}")
         actor = ExportedActor.from_model_zip(zpath)
@@ -93,7 +103,7 @@ class SB3Policy(BasePolicy):
         else:
             size = check_compatible(meta, v_top, source=f"model file {str(zpath)!r}").size
             if actor.input_size != size or actor.output_size != 2:
-                raise ValueError(
+                raise UserInputError(
                     f"model file {str(zpath)!r}: its exported actor maps {actor.input_size} to "
                     f"{actor.output_size} values, the env {size} to 2"
                 )
@@ -122,7 +132,9 @@ class SB3Policy(BasePolicy):
 
     def _act(self, obs, state, deterministic):
         if deterministic:
-            return self.actor.act(self.normalize(obs)), None
+            # the normalised observation rounded to float32, as VecNormalize hands it to the
+            # network in training and in the evaluation callback (which runs this actor too)
+            return self.actor.act(self.normalize(obs).astype(np.float32)), None
         x = self.normalize(obs).astype(np.float32)
         actions, _ = self.model.predict(x, deterministic=False)
         return np.clip(actions, -1.0, 1.0), None

@@ -36,6 +36,7 @@ from typing import Any
 
 import numpy as np
 
+from vibrobot_env.errors import UserInputError
 from vibrobot_env.files import json_safe, writable_folder
 
 __all__ = [
@@ -81,13 +82,13 @@ def locked_run_folder(out: Path) -> Iterator[Path]:
     import filelock
 
     if out.exists() and not out.is_dir():
-        raise ValueError(f"output folder {str(out)!r} exists and is not a folder")
+        raise UserInputError(f"output folder {str(out)!r} exists and is not a folder")
     writable_folder(out)
     lock = filelock.FileLock(out / LOCK_NAME)
     try:
         lock.acquire(timeout=0)
     except filelock.Timeout:
-        raise ValueError(
+        raise UserInputError(
             f"output folder {str(out)!r} is in use by another vibrobot train run (it holds "
             f"{str(out / LOCK_NAME)!r}): wait until it ends, or give another --out"
         ) from None
@@ -197,12 +198,12 @@ def prepare_output(
     the folder locked (:func:`locked_run_folder`); ``check_only`` refuses as it would, but
     neither creates nor removes anything (to refuse before taking the lock)."""
     if out.exists() and not out.is_dir():
-        raise ValueError(f"output folder {str(out)!r} exists and is not a folder")
+        raise UserInputError(f"output folder {str(out)!r} exists and is not a folder")
     content = folder_content(out)
     if content and resume is None:
         if not overwrite:
             shown = ", ".join(content[:6]) + (", ..." if len(content) > 6 else "")
-            raise ValueError(
+            raise UserInputError(
                 f"output folder {str(out)!r} is not empty ({shown}): give "
                 "--resume CHECKPOINT.zip to continue that run, --overwrite to "
                 "replace it, or another --out"
@@ -211,7 +212,7 @@ def prepare_output(
             _remove_run_files(out)
     elif content and not is_run_folder_of(out, resume):
         if not overwrite:
-            raise ValueError(
+            raise UserInputError(
                 f"output folder {str(out)!r} is not empty and is not the folder of the run "
                 f"{str(resume)!r} comes from: resuming there would mix two runs' files; give "
                 "an empty or new --out, --overwrite to replace the run in it, or resume into "
@@ -222,7 +223,7 @@ def prepare_output(
     elif content:
         later = later_work(out, resume, resume_steps)
         if later and not overwrite:
-            raise ValueError(
+            raise UserInputError(
                 f"resuming from {str(resume)!r} ({resume_steps} timesteps) in {str(out)!r} would "
                 "replace or cut off the run's later work: "
                 + ", ".join(what for what, _ in later)
@@ -296,7 +297,7 @@ def check_resume_settings(meta: dict[str, Any], hp: Any, source: str) -> None:
             "",
         )
     if problems:
-        raise ValueError(
+        raise UserInputError(
             f"cannot resume from {source}: these settings differ from the "
             "checkpoint's (resume with the hyperparameter file and env config it "
             "was trained with, or start a new run): " + "; ".join(problems)
@@ -334,14 +335,14 @@ class RunHistory:
                     results = np.asarray(z["results"], dtype=np.float64)
                     lengths = np.asarray(z["ep_lengths"], dtype=np.int64)
             except (OSError, KeyError, ValueError) as err:
-                raise ValueError(
+                raise UserInputError(
                     f"cannot resume into {str(out)!r}: {str(npz)!r} is "
                     f"unreadable ({err}); move it away to start a new history"
                 ) from None
             if results.ndim != 2 or len(results) != len(timesteps):
-                raise ValueError(f"cannot resume into {str(out)!r}: {str(npz)!r} is malformed")
+                raise UserInputError(f"cannot resume into {str(out)!r}: {str(npz)!r} is malformed")
             if len(results) and results.shape[1] != n_eval_episodes:
-                raise ValueError(
+                raise UserInputError(
                     f"cannot resume into {str(out)!r}: its evaluations used "
                     f"{results.shape[1]} episodes, now {n_eval_episodes} "
                     "(--eval-episodes); the best score would not be comparable"

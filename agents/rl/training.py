@@ -61,6 +61,7 @@ from agents.rl.model_files import (
 from agents.rl.plots import plot_learning_curve
 from agents.rl.run_folder import RunHistory, check_resume_settings, locked_run_folder, prepare_output
 from vibrobot_env.envs.engine import default_num_threads
+from vibrobot_env.errors import UserInputError
 from vibrobot_env.files import deep_merge, json_safe
 
 __all__ = ["TrainResult", "TrainingEnvs", "reference_levels", "train"]
@@ -247,9 +248,9 @@ def whole_timesteps(value: Any, name: str) -> int:
     try:
         number = float(value)
     except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a whole number of timesteps, got {value!r}") from None
+        raise UserInputError(f"{name} must be a whole number of timesteps, got {value!r}") from None
     if not math.isfinite(number) or number != int(number):
-        raise ValueError(f"{name} must be a whole, finite number of timesteps, got {value!r}")
+        raise UserInputError(f"{name} must be a whole, finite number of timesteps, got {value!r}")
     return int(number)
 
 
@@ -259,14 +260,14 @@ def check_train_arguments(
     """``ValueError`` for a budget < 1 timestep, negative frequencies, no evaluation episodes
     (when evaluating) or fewer than one thread."""
     if total < 1:
-        raise ValueError(f"the number of timesteps must be >= 1, got {total}")
+        raise UserInputError(f"the number of timesteps must be >= 1, got {total}")
     for name, value in (("eval_freq", eval_freq), ("checkpoint_freq", checkpoint_freq)):
         if value < 0:
-            raise ValueError(f"{name} must be >= 0 timesteps (0: never), got {value}")
+            raise UserInputError(f"{name} must be >= 0 timesteps (0: never), got {value}")
     if eval_freq > 0 and n_eval_episodes < 1:
-        raise ValueError(f"n_eval_episodes must be >= 1, got {n_eval_episodes}")
+        raise UserInputError(f"n_eval_episodes must be >= 1, got {n_eval_episodes}")
     if threads < 1:
-        raise ValueError(f"threads must be >= 1, got {threads}")
+        raise UserInputError(f"threads must be >= 1, got {threads}")
 
 
 def resume_point(resume: str | os.PathLike[str], hp: Hyperparams, total: int) -> dict[str, Any]:
@@ -278,7 +279,7 @@ def resume_point(resume: str | os.PathLike[str], hp: Hyperparams, total: int) ->
     check_resume_settings(meta, hp, source)
     done = int(meta.get("num_timesteps", 0))
     if total <= done:
-        raise ValueError(
+        raise UserInputError(
             f"{source} already has {done} timesteps; the budget ({total}) is the "
             f"total, not the number of further steps: give more than {done}"
         )
