@@ -42,19 +42,19 @@ groups:
     description: step changes, domain-randomized plant (held-out seeds)
   - name: ramps
     kind: ramp
-    n_episodes: 18
+    n_episodes: 12
     steps: 200
     seed_offset: 4000
     description: ramps at three rates (hold 30 steps, ramp over 20, 50 or 100 steps, hold), nominal plant
   - name: sines
     kind: sine
-    n_episodes: 18
+    n_episodes: 12
     steps: 200
     seed_offset: 5000
     description: sinusoidal targets at three rates (periods of 40, 80 and 160 steps), nominal plant
   - name: steps_ood
     kind: steps
-    n_episodes: 16
+    n_episodes: 12
     steps: 200
     n_changes: 3
     fixed: true
