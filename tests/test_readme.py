@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 
 from agents.controllers.feedback import FeedbackGains
+from agents.evaluation.registry import TRAINED_NAMES
 from agents.evaluation.report import markdown_statistics_table, markdown_table
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -28,15 +29,7 @@ SLOW_POLICIES = ("oracle", "averaged_mpc")
 #: exported actors are bit-reproducible, tests/test_exported_actor.py, but a libm that rounds
 #: tanh differently would move them) and the averaged MPC (numpy's vectorised kernels differ
 #: between CPUs at the last bit, issue 19).
-TOLERANT_POLICIES = (
-    "ppo",
-    "ppo_memory",
-    "sac",
-    "ppo_residual",
-    "ppo_large",
-    "ppo_memory_large",
-    "averaged_mpc",
-)
+TOLERANT_POLICIES = (*TRAINED_NAMES, "averaged_mpc")
 
 
 def _block(text: str, name: str) -> str:

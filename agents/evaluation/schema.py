@@ -14,6 +14,7 @@ __all__ = [
     "METRIC_AGGREGATES",
     "NULLABLE_METRICS",
     "SCHEMA_VERSION",
+    "SUITE_SETTINGS",
     "validate_results",
 ]
 
@@ -36,6 +37,16 @@ METRIC_AGGREGATES = {"collisions": "sum", "max_deflection": "max"}
 
 _NUM = {"type": "number"}
 _NUM_OR_NULL = {"type": ["number", "null"]}
+#: The settings of a suite record that make two runs' numbers comparable (besides its groups).
+SUITE_SETTINGS = (
+    "v_top",
+    "v_range",
+    "range_fraction",
+    "settle_band",
+    "steady_window",
+    "phase_change_tol",
+    "seed_base",
+)
 #: Metrics a group may leave undefined (null): the steady-state ones, for a group whose targets
 #: never hold still (sinusoids).
 NULLABLE_METRICS = ("steady_state_error", "settling_time", "settled_fraction")
@@ -112,17 +123,7 @@ JSON_SCHEMA: dict[str, Any] = {
         "wall_time_s": _NUM,
         "suite": {
             "type": "object",
-            "required": [
-                "name",
-                "v_top",
-                "v_range",
-                "range_fraction",
-                "settle_band",
-                "steady_window",
-                "phase_change_tol",
-                "seed_base",
-                "groups",
-            ],
+            "required": ["name", *SUITE_SETTINGS, "groups"],
             "properties": {
                 "name": {"type": "string"},
                 "v_top": _NUM,

@@ -46,6 +46,7 @@ from typing import Any
 
 import numpy as np
 
+from agents.evaluation.schema import SUITE_SETTINGS
 from vibrobot_env.errors import UserInputError
 
 __all__ = [
@@ -375,18 +376,9 @@ def reference_groups(
     ref = references.get("suite")
     if not isinstance(ref, dict) or not isinstance(ref.get("groups"), list):
         raise UserInputError(f"{name} has no 'suite': not a benchmark results JSON of vibrobot benchmark")
-    settings = (
-        "v_top",
-        "v_range",
-        "range_fraction",
-        "settle_band",
-        "steady_window",
-        "phase_change_tol",
-        "seed_base",
-    )
     by_name = {g.get("name"): g for g in ref["groups"] if isinstance(g, dict)}
     names = [g["name"] for g in suite["groups"]]
-    if any(ref.get(k) != suite.get(k) for k in settings) or any(
+    if any(ref.get(k) != suite.get(k) for k in SUITE_SETTINGS) or any(
         by_name.get(g["name"]) != g for g in suite["groups"]
     ):
         raise UserInputError(f"{name} was run on another suite than the study's runs")
