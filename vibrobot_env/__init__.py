@@ -23,6 +23,11 @@ from vibrobot_env.averaged import (
     steady_states,
     steady_velocity,
 )
+from vibrobot_env.averaged_corrected import (
+    corrected_controls_for_velocity,
+    corrected_rhs,
+    corrected_steady_state,
+)
 from vibrobot_env.controls import Controls
 from vibrobot_env.dynamics import (
     STATE_SIZE,
@@ -54,6 +59,9 @@ __all__ = [
     "advance_batch",
     "approximate_steady_state",
     "controls_for_velocity",
+    "corrected_controls_for_velocity",
+    "corrected_rhs",
+    "corrected_steady_state",
     "exact_velocity_map",
     "integrate_averaged",
     "make_state",
