@@ -292,6 +292,15 @@ def test_slow_dynamics_from_rest_reach_the_steady_state():
     assert tr.psi[-1] == pytest.approx(st.psi, abs=1e-4)
 
 
+def test_transient_stops_where_a_body_stands_still():
+    corner = VibroParams(eps=0.042, alpha=0.38, beta=3.5, delta=0.8)  # exact: stuck 72 % at 0.3
+    tr = integrate_corrected(corner, 0.3, -1, np.linspace(0.0, 3000.0, 31))
+    assert tr.body_stuck and tr.stuck_time is not None and tr.stuck_time < 3000.0
+    assert tr.t[-1] <= tr.stuck_time
+    for phi0, sign in ((0.3, 1), (0.3, -1), (1.0, -1)):
+        assert not integrate_corrected(P, phi0, sign, [0.0, 3000.0]).body_stuck
+
+
 # ---------------------------------------------------------------------------- inverse
 def test_inverse_controls_hit_the_target_on_the_exact_map():
     m = exact_velocity_map()

@@ -47,9 +47,11 @@ from vibrobot_env.params import VibroParams, check_detuning_sign, check_phase_sh
 
 __all__ = [
     "BRANCH_NODES",
+    "STICK_GUARD",
     "CorrectedBranch",
     "CorrectedSteadyState",
     "CorrectedTrajectory",
+    "body_velocity_amplitudes",
     "corrected_branch",
     "corrected_controls_for_velocity",
     "corrected_rhs",
@@ -238,6 +240,30 @@ def corrected_rhs(
         da = np.where(ok, (c * dc + d * dd) / np.where(ok, a, 1.0), np.nan)
         dpsi = np.where(ok, (c * dd - d * dc) / np.where(ok, a * a, 1.0), np.nan)
     return np.stack([dV, da, dpsi]).astype(float)
+
+
+#: :func:`integrate_corrected` stops when a body's velocity ``V + P sin(theta) + Q cos(theta)``
+#: comes within ``STICK_GUARD * eps beta nu`` of zero as a whole (``hypot(V, hypot(P, Q))``): the
+#: body then stands still, which the stick-free model cannot resolve.  At the regular steady
+#: states of the prototype and the randomisation box (phi0 >= 0.3) this distance is >= 0.068.
+STICK_GUARD = 0.03
+
+
+def body_velocity_amplitudes(
+    params: VibroParams, state: ArrayLike, phi0: float, detuning_sign: int
+) -> NDArray[np.float64]:
+    """``(R1, R2)``: amplitudes of the rotor harmonic of the bodies' velocities
+    ``x_i' = V + P_i sin(theta) + Q_i cos(theta)`` in the Cartesian state ``(V, c, d)``.
+
+    ``V = 0`` together with ``R_i = 0`` is where body i stands still: the corrected model's
+    friction average is discontinuous there and the stick-free model does not apply (see
+    :class:`CorrectedBranch`).  A controller can use this to detect that regime."""
+    sign = check_detuning_sign(detuning_sign)
+    phi0 = check_phase_shift(phi0)
+    _, c, d = np.asarray(state, dtype=float)
+    nu = params.rotor_speed(sign)
+    r = params.eps * params.beta * nu * math.cos(0.5 * phi0)
+    return np.stack([np.hypot(r + nu * c, nu * d), np.hypot(r - nu * c, nu * d)])
 
 
 def corrected_start_state(params: VibroParams, phi0: float, detuning_sign: int) -> NDArray[np.float64]:
@@ -632,13 +658,18 @@ def corrected_controls_for_velocity(params: VibroParams, v_target: ArrayLike) ->
 class CorrectedTrajectory:
     """A solution of the corrected slow dynamics sampled at ``t``: ``velocity`` V(t),
     ``amplitude`` a(t), ``psi`` (t) [rad, in (-pi, pi]], and the Cartesian ``cartesian``
-    (3, len(t)) = (V, a cos psi, a sin psi)."""
+    (3, len(t)) = (V, a cos psi, a sin psi).
+
+    ``body_stuck`` is True if the integration stopped at ``stuck_time`` because a body came to a
+    standstill (:data:`STICK_GUARD`); the arrays then end there."""
 
     t: NDArray[np.float64]
     velocity: NDArray[np.float64]
     amplitude: NDArray[np.float64]
     psi: NDArray[np.float64]
     cartesian: NDArray[np.float64]
+    body_stuck: bool = False
+    stuck_time: float | None = None
 
 
 def integrate_corrected(
@@ -652,7 +683,9 @@ def integrate_corrected(
     atol: float = 1e-10,
 ) -> CorrectedTrajectory:
     """Integrate :func:`corrected_rhs_cartesian` from ``t = 0`` (``solve_ivp``, RK45; the
-    Cartesian field is bounded and continuous at ``a = 0``).
+    Cartesian field is bounded and continuous at ``a = 0``).  Stops early, with
+    ``body_stuck = True``, where a body comes to a standstill (:data:`STICK_GUARD`): the field is
+    discontinuous there and an adaptive solver would stall.
 
     ``state0`` is a Cartesian ``(V, c, d)``; default :func:`corrected_start_state` (the exact
     rest start).  ``t_eval``: non-decreasing sample times >= 0 ending after 0.
@@ -669,21 +702,32 @@ def integrate_corrected(
     x0 = corrected_start_state(params, phi0, sign) if state0 is None else np.asarray(state0, dtype=float)
     if x0.shape != (3,) or not np.all(np.isfinite(x0)):
         raise ValueError(f"state0 must be a finite Cartesian (V, c, d), got {state0!r}")
+    guard = STICK_GUARD * params.eps * params.beta * params.rotor_speed(sign)
+
+    def standstill(_t: float, y: NDArray[np.float64]) -> float:
+        return float(np.min(np.hypot(y[0], body_velocity_amplitudes(params, y, phi0, sign))) - guard)
+
+    standstill.terminal = True  # type: ignore[attr-defined]
+    standstill.direction = -1  # type: ignore[attr-defined]
     sol = solve_ivp(
         lambda _t, y: corrected_rhs_cartesian(params, y, phi0, sign),
         (0.0, float(times[-1])),
         x0,
         t_eval=times,
+        events=standstill,
         rtol=rtol,
         atol=atol,
     )
     if sol.status < 0:
         raise ValueError(f"corrected slow dynamics: integration failed: {sol.message}")
     y = sol.y
+    stuck = sol.status == 1
     return CorrectedTrajectory(
         t=sol.t,
         velocity=y[0],
         amplitude=np.hypot(y[1], y[2]),
         psi=np.arctan2(y[2], y[1]),
         cartesian=y,
+        body_stuck=stuck,
+        stuck_time=float(sol.t_events[0][0]) if stuck else None,
     )
