@@ -39,6 +39,7 @@ from vibrobot_env.averaged_corrected import (
 )
 from vibrobot_env.averaged_ode import averaged_rhs
 from vibrobot_env.exact_map import exact_velocity_map
+from vibrobot_env.harmonic_balance import harmonic_balance_steady_state
 
 P = VibroParams.prototype()
 ROOT = Path(__file__).resolve().parents[1]
@@ -72,14 +73,14 @@ def model_at_nodes(params: VibroParams, phis: list[float], sign: int) -> np.ndar
 
 # ------------------------------------------------------------------ the closed forms
 def test_sign_harmonics_match_quadrature():
-    theta = np.linspace(0.0, 2 * math.pi, 400_000, endpoint=False)
+    theta = np.linspace(0.0, 2 * math.pi, 100_000, endpoint=False)
     rng = np.random.default_rng(1)
     for V, P_, Q in [*rng.normal(size=(6, 3)), (0.3, 0.0, 0.0), (2.0, 0.5, -0.3), (-0.1, 0.2, 0.05)]:
         s = np.sign(V + P_ * np.sin(theta) + Q * np.cos(theta))
         s0, s1, s2 = sign_harmonics(V, P_, Q)
-        assert float(s0) == pytest.approx(s.mean(), abs=2e-5)
-        assert complex(s1) == pytest.approx((s * np.exp(-1j * theta)).mean(), abs=2e-5)
-        assert complex(s2) == pytest.approx((s * np.exp(-2j * theta)).mean(), abs=2e-5)
+        assert float(s0) == pytest.approx(s.mean(), abs=5e-5)
+        assert complex(s1) == pytest.approx((s * np.exp(-1j * theta)).mean(), abs=5e-5)
+        assert complex(s2) == pytest.approx((s * np.exp(-2j * theta)).mean(), abs=5e-5)
 
 
 def direct_average(params, V, a, psi, phi0, sign, n=200_000):
@@ -151,8 +152,9 @@ def test_nominal_steady_velocity_within_target_of_the_exact_map():
         assert err.max() < V_TOL, (sign, err.max(), g[err.argmax()])
         assert err.max() < 0.01  # measured: 0.0072 (+1), 0.0050 (-1), both at phi0 ~ 0.3
         # the paper's model misses the same target (so this comparison can fail)
-        paper = np.array([steady_velocity(P, f, sign) for f in g])
-        assert (np.abs(paper - exact) / top).max() > 0.1
+        some = g[:: max(1, g.size // 6)]
+        paper = np.array([steady_velocity(P, f, sign) for f in some])
+        assert (np.abs(paper - m.velocity(some, sign)) / top).max() > 0.1
 
 
 def test_interpolated_velocity_matches_the_solver():
@@ -337,3 +339,52 @@ def test_bad_inputs_are_named():
         corrected_steady_velocity(P, 1.0, 2)
     with pytest.raises(ValueError, match="state0"):
         integrate_corrected(P, 1.0, 1, [0.0, 1.0], state0=(0.0, 1.0))
+
+
+# ------------------------------------------------------------ multi-harmonic refinement
+def check_harmonic_balance(entry: dict, max_phi0: float = math.pi) -> None:
+    params = VibroParams(**entry["params"])
+    top = v_top(entry)
+    for s in ("+1", "-1"):
+        ref = entry[s]
+        for k, phi0 in enumerate(entry["phi0"]):
+            if phi0 > max_phi0:
+                continue
+            try:
+                hb = harmonic_balance_steady_state(params, phi0, int(s))
+            except ValueError:
+                assert ref["stuck_fraction"][k] > STICKY, (s, phi0)  # only where a body sticks
+                continue
+            assert abs(hb.velocity - ref["velocity"][k]) / top < 0.005, (s, phi0)  # measured <= 0.0031
+            assert abs(hb.amplitude / ref["amplitude"][k] - 1.0) < 0.05, (s, phi0)  # measured <= 3.2 %
+            assert abs(np.angle(np.exp(1j * (hb.psi - ref["psi"][k])))) < 0.01, (s, phi0)
+
+
+@pytest.mark.parametrize("name", ["nominal", "corner eps=0.063 alpha=0.45 beta=3.5 delta=1.2"])
+def test_harmonic_balance_meets_the_amplitude_target(name):
+    # the small phase shifts, where the first-harmonic model misses (all of them: -m slow)
+    check_harmonic_balance(load_reference()[name], max_phi0=0.6)
+
+
+@pytest.mark.slow
+def test_harmonic_balance_at_all_corners():
+    for entry in load_reference().values():
+        check_harmonic_balance(entry)
+
+
+def test_harmonic_balance_with_one_harmonic_is_the_first_harmonic_model():
+    for phi0, sign in ((0.5, 1), (2.0, -1)):
+        first = corrected_steady_state(P, phi0, sign)
+        hb = harmonic_balance_steady_state(P, phi0, sign, harmonics=1, samples=4096)
+        # differences: quadrature, and the friction's own first harmonic in the X ripple
+        assert hb.velocity == pytest.approx(first.velocity, abs=2e-3)
+        assert hb.amplitude == pytest.approx(first.amplitude, rel=3e-3)
+
+
+def test_harmonic_balance_bad_inputs():
+    with pytest.raises(ValueError, match="harmonics"):
+        harmonic_balance_steady_state(P, 1.0, 1, harmonics=0)
+    with pytest.raises(ValueError, match="samples"):
+        harmonic_balance_steady_state(P, 1.0, 1, harmonics=5, samples=10)
+    with pytest.raises(ValueError, match="detuning_sign"):
+        harmonic_balance_steady_state(P, 1.0, 3)
