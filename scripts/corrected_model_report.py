@@ -4,9 +4,10 @@
 * the worst errors of the corrected model against the exact plant at the nominal plant and the
   16 corners of the randomisation box (``tests/data/corrected_reference.json``, written by
   ``scripts/make_corrected_reference.py``), next to the paper's model;
+* the same for the multi-harmonic refinement (:mod:`vibrobot_env.harmonic_balance`);
 * the cost per evaluation.
 
-Usage: ``python scripts/corrected_model_report.py`` (about 20 s).
+Usage: ``python scripts/corrected_model_report.py`` (about a minute).
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ from vibrobot_env.averaged_corrected import (
     drift_velocity,
 )
 from vibrobot_env.exact_map import exact_velocity_map
+from vibrobot_env.harmonic_balance import harmonic_balance_steady_state
 
 REFERENCE = Path(__file__).resolve().parents[1] / "tests" / "data" / "corrected_reference.json"
 
@@ -110,6 +112,30 @@ def worst_errors() -> None:
         )
 
 
+def harmonic_balance_errors() -> None:
+    ref = json.loads(REFERENCE.read_text())["plants"]
+    print("\n## Multi-harmonic balance (5 harmonics), worst errors over all 17 plants\n")
+    dv = da = dpsi = 0.0
+    skipped = 0
+    for e in ref.values():
+        p = VibroParams(**e["params"])
+        top = max(abs(v) for s in ("+1", "-1") for v in e[s]["velocity"])
+        for s in ("+1", "-1"):
+            for k, f in enumerate(e["phi0"]):
+                try:
+                    hb = harmonic_balance_steady_state(p, f, int(s))
+                except ValueError:
+                    skipped += 1
+                    continue
+                dv = max(dv, abs(hb.velocity - e[s]["velocity"][k]) / top)
+                da = max(da, abs(hb.amplitude / e[s]["amplitude"][k] - 1.0))
+                dpsi = max(dpsi, abs(float(np.angle(np.exp(1j * (hb.psi - e[s]["psi"][k]))))))
+    print(
+        f"max dV/v_top {dv:.4f}, max da/a {100 * da:.1f} %, max dpsi {dpsi:.4f} rad; "
+        f"{skipped} nodes without a stick-free steady state"
+    )
+
+
 def cost() -> None:
     p = VibroParams.prototype()
     print("\n## Cost per evaluation (this machine, one core)\n")
@@ -137,6 +163,10 @@ def cost() -> None:
         corrected_steady_velocity(p, phis, 1)
     print(f"corrected_steady_velocity, 100 phase shifts: {1e3 * (time.perf_counter() - t) / 200:.2f} ms")
     t = time.perf_counter()
+    for k in range(20):
+        harmonic_balance_steady_state(p, 0.5 + 0.1 * k, 1)
+    print(f"harmonic_balance_steady_state (5 harmonics): {1e3 * (time.perf_counter() - t) / 20:.0f} ms")
+    t = time.perf_counter()
     for _ in range(50):
         corrected_controls_for_velocity(p, 1.234)
     print(f"corrected_controls_for_velocity, one target: {1e3 * (time.perf_counter() - t) / 50:.2f} ms")
@@ -145,4 +175,5 @@ def cost() -> None:
 if __name__ == "__main__":
     breakdown()
     worst_errors()
+    harmonic_balance_errors()
     cost()
