@@ -30,7 +30,10 @@ Public API (what a controller needs):
 * :func:`corrected_controls_for_velocity` -> :class:`vibrobot_env.controls.Controls`;
 * :func:`corrected_rhs` / :func:`corrected_rhs_cartesian`: the slow dynamics for an
   integrator or an MPC; :func:`corrected_start_state` (the exact rest start);
-  :func:`integrate_corrected`.
+  :func:`integrate_corrected`; :func:`body_velocity_amplitudes` (to detect a body at rest).
+
+Refined steady states (more rotor harmonics, ~40 ms each):
+:func:`vibrobot_env.harmonic_balance.harmonic_balance_steady_state`.
 """
 
 from __future__ import annotations
