@@ -4,22 +4,32 @@ The command is run once, with its default settings (the real output), into a tem
 Expected values are the paper's printed numbers (typed in below from section 4), compared with
 tolerances derived from how the paper obtained them; other checks are independent
 re-computations (a root solve of eq. (31), an exact ``advance`` over the reported window).
+The table of the three velocity models (issue 23: the paper's averaged model, the corrected
+one, the exact map) is recomputed through the models' public functions, and the committed
+``docs/reproduce/`` must be what the command writes.
 """
 
 from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 from scipy.optimize import brentq
 
 from vibrobot_cli.main import main
+from vibrobot_env.averaged import steady_state
+from vibrobot_env.averaged_corrected import corrected_steady_state
 from vibrobot_env.dynamics import advance, rest_state
+from vibrobot_env.envs import plant_scales
+from vibrobot_env.exact_map import exact_velocity_map
 from vibrobot_env.paper import steady_onset
 from vibrobot_env.params import VibroParams
 
+ROOT = Path(__file__).resolve().parents[1]
+COMMITTED = ROOT / "docs" / "reproduce"
 P = VibroParams.prototype()
 SQ2 = math.sqrt(2.0)
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -63,10 +73,11 @@ def rows(numbers):
 
 
 # ------------------------------------------------------------------------------ outputs
-def test_writes_four_pngs(produced):
+def test_writes_the_five_pngs(produced):
     out, _, _ = produced
     pngs = sorted(out.glob("*.png"))
-    assert [p.name[:4] for p in pngs] == ["fig3", "fig4", "fig5", "fig6"]
+    assert [p.name[:4] for p in pngs] == ["fig3", "fig4", "fig5", "fig6", "fig_"]
+    assert pngs[-1].name == "fig_velocity_models.png"
     for p in pngs:
         data = p.read_bytes()
         assert data[:8] == PNG_SIGNATURE, p
@@ -204,3 +215,129 @@ def test_cli_default_periods_matches_library():
     from vibrobot_env.paper import DEFAULT_N_PERIODS
 
     assert cli_default == DEFAULT_N_PERIODS
+
+
+# ------------------------------------------- three velocity models side by side (issue 23)
+#: The phase shifts of the table, and the range of the worst error (issue 23).
+MODEL_PHI0S = (0.2, 0.57, 1.0, 1.67, 2.2, 2.7, math.pi)
+WORST_FROM = 0.3
+
+
+def _paper_v(phi0: float, sign: int) -> float | None:
+    try:
+        return steady_state(P, phi0, sign).velocity
+    except ValueError:  # below the threshold of (28): no steady motion
+        return None
+
+
+def test_velocity_models_rows_are_the_models(produced):
+    vm = produced[2]["velocity_models"]
+    vmap = exact_velocity_map(P)
+    v_top = plant_scales(P).velocity  # how the env normalises velocities
+    assert v_top == pytest.approx(3.122, abs=5e-4)
+    assert vm["v_top"] == pytest.approx(v_top, rel=1e-12)
+    got = {(r["phi0"], r["sign"]): r for r in vm["rows"]}
+    assert set(got) == {(f, s) for f in MODEL_PHI0S for s in (1, -1)}
+    for phi0 in MODEL_PHI0S:
+        for s in (1, -1):
+            r = got[(phi0, s)]
+            exact = vmap.velocity(phi0, s)
+            corrected = corrected_steady_state(P, phi0, s).velocity
+            paper = _paper_v(phi0, s)
+            assert r["exact"] == pytest.approx(exact, rel=1e-12)
+            assert r["corrected"] == pytest.approx(corrected, rel=1e-9)
+            assert r["corrected_error"] == pytest.approx((corrected - exact) / v_top, abs=1e-9)
+            if paper is None:
+                assert r["paper"] is None and r["paper_error"] is None
+            else:
+                assert r["paper"] == pytest.approx(paper, rel=1e-12)
+                assert r["paper_error"] == pytest.approx((paper - exact) / v_top, abs=1e-12)
+    # the paper's model has no steady motion at phi0 = 0.2 (its threshold is above it)
+    assert got[(0.2, 1)]["paper"] is None
+    # the paper's model is symmetric in the sign, the corrected one and the plant are not
+    assert got[(math.pi, -1)]["paper"] == pytest.approx(-got[(math.pi, 1)]["paper"], rel=1e-12)
+
+
+def test_velocity_models_worst_error_over_the_map_nodes(produced):
+    vm = produced[2]["velocity_models"]
+    vmap = exact_velocity_map(P)
+    v_top = max(abs(vmap.v_min), abs(vmap.v_max))
+    nodes = vmap.phi0_grid[vmap.phi0_grid >= WORST_FROM]
+    worst = {(w["model"], w["sign"]): w for w in vm["worst"]}
+    assert set(worst) == {(m, s) for m in ("paper", "corrected") for s in (1, -1)}
+    for s in (1, -1):
+        exact = vmap.velocity_grid[vmap.row(s)][vmap.phi0_grid >= WORST_FROM]
+        for model, f in (("paper", steady_state), ("corrected", corrected_steady_state)):
+            err = np.abs([f(P, float(x), s).velocity for x in nodes] - exact) / v_top
+            w = worst[(model, s)]
+            assert w["nodes"] == nodes.size and w["missing"] == 0
+            assert w["error"] == pytest.approx(err.max(), rel=1e-9)
+            assert w["phi0"] == pytest.approx(nodes[np.argmax(err)], abs=1e-12)
+    overall = vm["worst_overall"]
+    for model in ("paper", "corrected"):
+        assert overall[model] == max(worst[(model, s)]["error"] for s in (1, -1))
+    # what the correction buys (issue 23's target for the velocity is 0.03 v_top)
+    assert overall["corrected"] < 0.03 < 0.1 < overall["paper"]
+
+
+def test_velocity_models_table_is_written_and_printed(produced):
+    out, stdout, numbers = produced
+    text = (out / "velocity_models.md").read_text(encoding="utf-8")
+    assert text in stdout
+    header = (
+        "| φ0 | Δ sign | paper's model (28)-(29) | corrected model | exact map "
+        "| error, paper's model [v_top] | error, corrected model [v_top] |"
+    )
+    assert header in text
+    for r in numbers["velocity_models"]["rows"]:
+        paper = "—" if r["paper"] is None else f"{r['paper']:+.3f}"
+        paper_err = "—" if r["paper_error"] is None else f"{r['paper_error']:+.4f}"
+        row = (
+            f"| {r['phi0']:.2f} | {r['sign']:+d} | {paper} | {r['corrected']:+.3f} | {r['exact']:+.3f} "
+            f"| {paper_err} | {r['corrected_error']:+.4f} |"
+        )
+        assert row in text, row
+    for w in numbers["velocity_models"]["worst"]:
+        assert f"{w['error']:.4f}" in text
+
+
+def test_readme_quotes_the_worst_errors():
+    """The README's first section states what the correction buys, with the committed numbers."""
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    first = readme.split("## Install and use")[0]
+    vm = json.loads((COMMITTED / "numbers.json").read_text(encoding="utf-8"))["velocity_models"]
+    overall = vm["worst_overall"]
+    assert f"v_top = {vm['v_top']:.3f}" in first
+    assert f"{overall['paper']:.3f} v_top" in first
+    assert f"{overall['corrected']:.4f} v_top" in first
+    assert "vibrobot reproduce" in first
+
+
+def _same_numbers(committed, fresh, where="numbers.json"):
+    """Equal JSON documents, floats to 1e-6 (relative).  The exact runs' last bits differ between
+    machines, and spreads of nearly equal period means (``max_rel_deviation``) amplify that: the
+    file committed before issue 23 differed from a fresh run by 8e-9 there, by <= 5e-11
+    elsewhere.  Any change of the physics or the definitions is far larger."""
+    if isinstance(committed, dict):
+        assert isinstance(fresh, dict) and list(committed) == list(fresh), where
+        for k in committed:
+            _same_numbers(committed[k], fresh[k], f"{where}/{k}")
+    elif isinstance(committed, list):
+        assert isinstance(fresh, list) and len(committed) == len(fresh), where
+        for i, (a, b) in enumerate(zip(committed, fresh, strict=True)):
+            _same_numbers(a, b, f"{where}[{i}]")
+    elif isinstance(committed, float) and not isinstance(committed, bool):
+        assert fresh == pytest.approx(committed, rel=1e-6, abs=1e-12), where
+    else:
+        assert fresh == committed, where
+
+
+def test_committed_outputs_are_what_the_command_writes(produced):
+    """docs/reproduce/ is ``vibrobot reproduce --out docs/reproduce`` of today's code."""
+    out, _, numbers = produced
+    assert sorted(p.name for p in COMMITTED.iterdir()) == sorted(p.name for p in out.iterdir())
+    for name in ("table.md", "velocity_models.md"):
+        assert (COMMITTED / name).read_text(encoding="utf-8") == (out / name).read_text(encoding="utf-8"), (
+            name
+        )
+    _same_numbers(json.loads((COMMITTED / "numbers.json").read_text(encoding="utf-8")), numbers)

@@ -1,4 +1,6 @@
-"""``vibrobot reproduce``: the paper's section 4 -- Figs. 3-6, table.md and numbers.json.
+"""``vibrobot reproduce``: the paper's section 4 -- Figs. 3-6, table.md and numbers.json -- and
+the paper's model, the corrected model and the exact map side by side (velocity_models.md,
+fig_velocity_models.png).
 
 The computation lives in :mod:`vibrobot_env.paper` (definitions of "steady", amplitude etc.
 in :mod:`vibrobot_env.paper.exact_runs`); this module only parses options, times the run and
@@ -19,10 +21,14 @@ DEFAULT_N_PERIODS = 400
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "reproduce",
-        help="reproduce the paper's section 4: Figs. 3-6 (PNG), table.md, numbers.json",
+        help="reproduce the paper's section 4: Figs. 3-6 (PNG), table.md, numbers.json; "
+        "the paper's model vs the corrected model vs the exact map",
         description="Compute every number of the paper's section 4 with the averaged model and "
         "the exact ODE (from rest, detuning +1), write Figs. 3-6 as PNG, DIR/table.md and "
-        "DIR/numbers.json, and print the table.",
+        "DIR/numbers.json, and print the table. Also put the steady velocity of the paper's "
+        "averaged model, the corrected averaged model and the exact map side by side, both "
+        "detuning signs, with their errors in units of the top speed: DIR/velocity_models.md "
+        "(printed) and DIR/fig_velocity_models.png.",
     )
     p.add_argument("--out", default="out/reproduce", help="output folder (default: out/reproduce)")
     p.add_argument(
@@ -38,7 +44,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from vibrobot_env.errors import UserInputError
-    from vibrobot_env.paper import reproduce, table_markdown, write_outputs
+    from vibrobot_env.paper import reproduce, table_markdown, velocity_models_markdown, write_outputs
     from vibrobot_env.paper.exact_runs import DEFAULT_WINDOW
 
     if args.periods < DEFAULT_WINDOW:
@@ -59,6 +65,7 @@ def run(args: argparse.Namespace) -> int:
     paths = write_outputs(rep, out, figures=figures)
     elapsed = time.perf_counter() - t0
     print(table_markdown(rep))
+    print(velocity_models_markdown(rep.velocity_models))
     for path in paths.values():
         print(f"wrote {path}")
     print(f"computed in {t_compute:.1f} s, total {elapsed:.1f} s")

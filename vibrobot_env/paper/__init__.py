@@ -14,9 +14,13 @@ Modules, each importing only the ones above it:
   (:func:`measure_exact`, :func:`steady_onset`);
 * :mod:`~vibrobot_env.paper.comparison` -- exact vs averaged (:func:`compare_with_averaged`,
   :func:`averaged_with_rotor_speed`);
+* :mod:`~vibrobot_env.paper.velocity_models` -- the paper's model, the corrected averaged model
+  and the exact map side by side (:func:`compare_velocity_models`);
 * :mod:`~vibrobot_env.paper.reproduction` -- every number of section 4 (:func:`reproduce`);
-* :mod:`~vibrobot_env.paper.figures` -- Figs. 3-6 and :func:`plot_exact_vs_averaged`;
-* :mod:`~vibrobot_env.paper.report` -- ``table.md``, ``numbers.json``, Markdown tables.
+* :mod:`~vibrobot_env.paper.figures` -- Figs. 3-6, ``fig_velocity_models.png`` and
+  :func:`plot_exact_vs_averaged`;
+* :mod:`~vibrobot_env.paper.report` -- ``table.md``, ``velocity_models.md``, ``numbers.json``,
+  Markdown tables.
 """
 
 from vibrobot_env.paper.comparison import (
@@ -34,10 +38,21 @@ from vibrobot_env.paper.exact_runs import (
     measure_exact,
     steady_onset,
 )
-from vibrobot_env.paper.figures import FIGURES, plot_exact_vs_averaged, write_figures
+from vibrobot_env.paper.figures import FIGURES, VELOCITY_MODELS_FIGURE, plot_exact_vs_averaged, write_figures
 from vibrobot_env.paper.printed import CASES, PAPER, ROUNDED, amplitude_printed_29
-from vibrobot_env.paper.report import comparison_markdown, table_markdown, write_outputs
+from vibrobot_env.paper.report import (
+    comparison_markdown,
+    table_markdown,
+    velocity_models_markdown,
+    write_outputs,
+)
 from vibrobot_env.paper.reproduction import Reproduction, reproduce
+from vibrobot_env.paper.velocity_models import (
+    TABLE_PHI0S,
+    WORST_FROM,
+    VelocityModels,
+    compare_velocity_models,
+)
 
 __all__ = [
     "CASES",
@@ -49,11 +64,16 @@ __all__ = [
     "PAPER",
     "ROUNDED",
     "SETTLE_RTOL",
+    "TABLE_PHI0S",
+    "VELOCITY_MODELS_FIGURE",
+    "WORST_FROM",
     "ExactRun",
     "Reproduction",
+    "VelocityModels",
     "amplitude_printed_29",
     "averaged_steady_or_nan",
     "averaged_with_rotor_speed",
+    "compare_velocity_models",
     "compare_with_averaged",
     "comparison_markdown",
     "measure_exact",
@@ -61,6 +81,7 @@ __all__ = [
     "reproduce",
     "steady_onset",
     "table_markdown",
+    "velocity_models_markdown",
     "write_figures",
     "write_outputs",
 ]

@@ -6,7 +6,9 @@
   (:func:`~vibrobot_env.paper.printed.amplitude_printed_29`), with the approximate system (35);
 * Figs. 5-6 -- the motion from rest at phi0 = pi and pi/2: the exact ODE (6)-(8), its period
   means and steady window (:mod:`vibrobot_env.paper.exact_runs`), and the averaged transient;
-* :func:`plot_exact_vs_averaged` -- the exact steady-state map against (28)-(29), versus phi0.
+* :func:`plot_exact_vs_averaged` -- the exact steady-state map against (28)-(29), versus phi0;
+* ``fig_velocity_models.png`` -- V against phi0, both signs: the paper's model, the corrected
+  model and the exact map (:mod:`vibrobot_env.paper.velocity_models`), with their errors.
 
 matplotlib is imported by the functions that draw (the ``plot`` extra).
 """
@@ -24,8 +26,9 @@ from vibrobot_env.exact_map import SIGNS, VelocityMap, exact_velocity_map
 from vibrobot_env.paper.comparison import averaged_steady_or_nan
 from vibrobot_env.paper.printed import PAPER, amplitude_printed_29
 from vibrobot_env.paper.reproduction import Reproduction
+from vibrobot_env.paper.velocity_models import VelocityModels
 
-__all__ = ["FIGURES", "plot_exact_vs_averaged", "write_figures"]
+__all__ = ["FIGURES", "VELOCITY_MODELS_FIGURE", "plot_exact_vs_averaged", "write_figures"]
 
 PI = math.pi
 
@@ -214,12 +217,14 @@ FIGURES = ("fig3_phi0_of_u.png", "fig4_a_of_u.png", "fig5_sim_phi0_pi.png", "fig
 
 
 def write_figures(rep: Reproduction, out: Path) -> list[Path]:
-    """Write Figs. 3-6 as PNG into ``out``; returns the paths (matplotlib imported here)."""
-    paths = [out / name for name in FIGURES]
+    """Write Figs. 3-6 and ``fig_velocity_models.png`` as PNG into ``out``; returns the paths
+    (matplotlib imported here)."""
+    paths = [out / name for name in (*FIGURES, VELOCITY_MODELS_FIGURE)]
     _fig3(rep, paths[0])
     _fig4(rep, paths[1])
     _fig_sim(rep, "pi", "π", PAPER["sim_pi.V"][1], 5, paths[2])
     _fig_sim(rep, "half_pi", "π/2", PAPER["sim_half_pi.V"][1], 6, paths[3])
+    _fig_velocity_models(rep.velocity_models, paths[4])
     return paths
 
 
@@ -262,3 +267,64 @@ def plot_exact_vs_averaged(
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
     return ax
+
+
+#: File name of the three-model velocity figure (issue 23).
+VELOCITY_MODELS_FIGURE = "fig_velocity_models.png"
+
+
+def _fig_velocity_models(vm: VelocityModels, path: Path) -> None:
+    """V against phi0, both signs: the paper's model, the corrected model and the exact map;
+    below, each model's error in units of v_top."""
+    plt = _plt()
+    c = vm.curves
+    phi = c["phi0"]
+    colors = {1: "tab:blue", -1: "tab:red"}
+    styles = {"paper": (":", 1.6), "corrected": ("--", 1.6), "exact": ("-", 2.4)}
+    names = {"paper": "paper's model (28)-(29)", "corrected": "corrected model", "exact": "exact map"}
+    fig, (ax1, ax2) = plt.subplots(
+        2, 1, figsize=(7.2, 7.0), sharex=True, gridspec_kw={"height_ratios": [1.6, 1]}
+    )
+    for s in SIGNS:
+        for m in ("exact", "paper", "corrected"):
+            ls, lw = styles[m]
+            alpha = 0.45 if m == "exact" else 1.0
+            ax1.plot(
+                phi, c[(m, s)], ls=ls, lw=lw, color=colors[s], alpha=alpha, label=f"{names[m]}, Δ sign {s:+d}"
+            )
+        nodes = vm.vmap.velocity_grid[vm.vmap.row(s)]
+        ax1.plot(vm.vmap.phi0_grid, nodes, ".", color=colors[s], ms=2.0, alpha=0.6)
+        for m in ("paper", "corrected"):
+            ls, lw = styles[m]
+            ax2.plot(phi, (c[(m, s)] - c[("exact", s)]) / vm.v_top, ls=ls, lw=lw, color=colors[s])
+    overall = vm.worst_overall
+    for ax in (ax1, ax2):
+        ax.axvspan(0.0, vm.worst_from, color="0.92")
+        ax.axhline(0.0, color="0.6", lw=0.6)
+        ax.grid(alpha=0.3)
+    ax1.set_ylabel("steady velocity V [l / time unit]")
+    ax1.set_title("Steady velocity V(φ0), prototype: paper's model, corrected model, exact map", fontsize=10)
+    ax1.legend(fontsize=7, ncol=2, loc="upper left")
+    ax2.set_ylabel("(model − exact) / v_top")
+    ax2.set_title(
+        f"error in units of v_top = {vm.v_top:.3f}; worst for φ0 ≥ {vm.worst_from:g}: paper's model "
+        f"{overall['paper']:.3f}, corrected {overall['corrected']:.4f}",
+        fontsize=9,
+    )
+    ax2.text(
+        0.5 * vm.worst_from,
+        0.5,
+        "stick-slip (excluded)",
+        transform=ax2.get_xaxis_transform(),
+        ha="center",
+        va="center",
+        fontsize=7,
+        rotation=90,
+        color="0.4",
+    )
+    ax2.set_xlim(0.0, PI)
+    ax2.set_xticks([0, PI / 4, PI / 2, 3 * PI / 4, PI], ["0", "π/4", "π/2", "3π/4", "π"])
+    ax2.set_xlabel("phase shift φ0 [rad]")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)

@@ -4,8 +4,10 @@
   number of :data:`~vibrobot_env.paper.printed.PAPER`) with the notes below it: the errata of
   (29) and of the reading u = 0.65, the definitions of the exact column, and why the exact ODE
   differs from the averaged model;
-* :func:`write_outputs` -- ``table.md``, ``numbers.json`` (:meth:`Reproduction.numbers`) and the
-  figures of :mod:`vibrobot_env.paper.figures`;
+* :func:`velocity_models_markdown` -- ``velocity_models.md``: the paper's model, the corrected
+  model and the exact map side by side (:mod:`vibrobot_env.paper.velocity_models`);
+* :func:`write_outputs` -- ``table.md``, ``velocity_models.md``, ``numbers.json``
+  (:meth:`Reproduction.numbers`) and the figures of :mod:`vibrobot_env.paper.figures`;
 * :func:`comparison_markdown` -- the rows of
   :func:`~vibrobot_env.paper.comparison.compare_with_averaged` as a Markdown table.
 """
@@ -19,8 +21,9 @@ from pathlib import Path
 from vibrobot_env.paper.exact_runs import ExactRun
 from vibrobot_env.paper.figures import write_figures
 from vibrobot_env.paper.reproduction import Reproduction
+from vibrobot_env.paper.velocity_models import MODELS, VelocityModels
 
-__all__ = ["comparison_markdown", "table_markdown", "write_outputs"]
+__all__ = ["comparison_markdown", "table_markdown", "velocity_models_markdown", "write_outputs"]
 
 
 def _fmt(key: str, value: float | None) -> str:
@@ -188,14 +191,82 @@ _NOTE_EQ36 = [
 ]
 
 
+_MODEL_LABELS = {"paper": "paper's model (28)-(29)", "corrected": "corrected model"}
+
+
+def _signed(value: float | None, digits: int) -> str:
+    return "—" if value is None else f"{value:+.{digits}f}"
+
+
+def velocity_models_markdown(vm: VelocityModels) -> str:
+    """The three velocity models side by side, with the worst errors (``velocity_models.md``)."""
+    lines = [
+        "# The paper's model, the corrected model and the exact map",
+        "",
+        "Steady velocity V (l per time unit) at the prototype of eq. (36), both detuning signs. "
+        "Errors are (model − exact) / v_top, with v_top = "
+        f"{vm.v_top:.3f} the exact map's top speed (`vibrobot_env.envs.plant_scales(p).velocity`, "
+        "the environment's velocity scale).",
+        "",
+        "| φ0 | Δ sign | paper's model (28)-(29) | corrected model | exact map "
+        "| error, paper's model [v_top] | error, corrected model [v_top] |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in vm.rows:
+        lines.append(
+            f"| {r['phi0']:.2f} | {r['sign']:+d} | "
+            + " | ".join(_signed(r[m], 3) for m in MODELS)
+            + f" | {r['exact']:+.3f} | "
+            + " | ".join(_signed(r[f"{m}_error"], 4) for m in MODELS)
+            + " |"
+        )
+    nodes = vm.worst[0]["nodes"]
+    overall = vm.worst_overall
+    lines += [
+        "",
+        f"**Worst error over φ0 ∈ [{vm.worst_from:g}, π]**, max |model − exact| / v_top over the exact "
+        f"map's {nodes} nodes there (each model solved at each node, no interpolation):",
+        "",
+        "| model | Δ sign +1 | Δ sign −1 | both signs |",
+        "|---|---|---|---|",
+    ]
+    for m in MODELS:
+        cells = []
+        for s in (1, -1):
+            w = next(w for w in vm.worst if w["model"] == m and w["sign"] == s)
+            where = "" if w["error"] is None else f" (φ0 = {w['phi0']:.3f})"
+            missing = f", no steady state at {w['missing']} nodes" if w["missing"] else ""
+            err = "—" if w["error"] is None else f"{w['error']:.4f}"
+            cells.append(f"{err}{where}{missing}")
+        both = overall[m]
+        both_text = "—" if both is None else f"**{both:.{3 if m == 'paper' else 4}f}**"
+        lines.append(f"| {_MODEL_LABELS[m]} | {cells[0]} | {cells[1]} | {both_text} |")
+    lines += [
+        "",
+        "**Columns.** *Paper's model*: the steady state of (28)-(29) (`vibrobot_env.averaged.steady_state`), "
+        "the averaged column of `table.md`; symmetric under Δ → −Δ, and without motion below its "
+        "threshold (—). *Corrected model*: `vibrobot_env.averaged_corrected.corrected_steady_state` "
+        "(true rotor speed, mass ratio εβ of any size, the rotor-frequency ripple; "
+        '`docs/averaged_model.md`, "A corrected averaged model"): nothing in it is fitted to or runs '
+        "the exact plant. *Exact map*: the exact ODE's measured steady velocity, "
+        "`exact_velocity_map(p).velocity(phi0, sign)` (PCHIP between its nodes, exact at them). "
+        f"Below φ0 = {vm.worst_from:g} the plant sticks and slips, which neither averaged model "
+        "describes. Figure: `fig_velocity_models.png`.",
+    ]
+    return "\n".join(lines) + "\n"
+
+
 def write_outputs(rep: Reproduction, out: Path, figures: bool = True) -> dict[str, Path]:
-    """Write ``table.md``, ``numbers.json`` and (if ``figures``) the PNGs into ``out``."""
+    """Write ``table.md``, ``velocity_models.md``, ``numbers.json`` and (if ``figures``) the
+    PNGs into ``out``."""
     out.mkdir(parents=True, exist_ok=True)
     table = out / "table.md"
     table.write_text(table_markdown(rep), encoding="utf-8")
+    models = out / "velocity_models.md"
+    models.write_text(velocity_models_markdown(rep.velocity_models), encoding="utf-8")
     numbers = out / "numbers.json"
     numbers.write_text(json.dumps(rep.numbers(), indent=2, ensure_ascii=False) + "\n", encoding="utf-8")
-    paths = {"table": table, "numbers": numbers}
+    paths = {"table": table, "velocity_models": models, "numbers": numbers}
     if figures:
         for path in write_figures(rep, out):
             paths[path.stem] = path

@@ -9,6 +9,10 @@
 * **exact ODE** -- eqs. (6)-(8) from rest, detuning Delta = +1 as in the paper's simulations,
   measured by :func:`~vibrobot_env.paper.exact_runs.measure_exact`.
 
+Beside it, :attr:`Reproduction.velocity_models` puts the paper's model, the corrected averaged
+model and the exact map side by side over phi0, both detuning signs
+(:mod:`vibrobot_env.paper.velocity_models`).
+
 Everything is computed (nothing is read back from a cache), in a few seconds.  The result,
 :class:`Reproduction`, is written out by :mod:`vibrobot_env.paper.report` and
 :mod:`vibrobot_env.paper.figures`.
@@ -39,6 +43,7 @@ from vibrobot_env.paper.exact_runs import (
     measure_exact,
 )
 from vibrobot_env.paper.printed import CASES, PAPER, ROUNDED, amplitude_printed_29
+from vibrobot_env.paper.velocity_models import VelocityModels, compare_velocity_models
 from vibrobot_env.params import VibroParams
 
 __all__ = ["Reproduction", "reproduce"]
@@ -58,6 +63,7 @@ class Reproduction:
     exact: dict[str, ExactRun]
     exact_rounded: dict[str, float]
     transients: dict[str, AveragedTrajectory] = field(repr=False)
+    velocity_models: VelocityModels = field(repr=False)
 
     def numbers(self) -> dict[str, Any]:
         """The JSON document written to ``numbers.json``."""
@@ -85,6 +91,7 @@ class Reproduction:
             "exact": {k: r.summary() for k, r in self.exact.items()},
             "exact_velocity_rounded_params": self.exact_rounded,
             "printed_29": self.printed_29,
+            "velocity_models": self.velocity_models.summary(),
         }
 
     @property
@@ -105,7 +112,8 @@ def reproduce(
     window: int = DEFAULT_WINDOW,
     rtol: float = DEFAULT_RTOL,
 ) -> Reproduction:
-    """Compute every number of section 4 with the averaged model and the exact ODE."""
+    """Compute every number of section 4 with the averaged model and the exact ODE, and the
+    three velocity models side by side (:func:`compare_velocity_models`)."""
     p = VibroParams.prototype() if params is None else params
     sign = +1
     averaged: dict[str, dict[str, float]] = {}
@@ -163,4 +171,5 @@ def reproduce(
         }
         for key, (label, paper, printed, source) in PAPER.items()
     ]
-    return Reproduction(p, rows, averaged, approximate, nu_corr, exact, rounded, transients)
+    models = compare_velocity_models(p)
+    return Reproduction(p, rows, averaged, approximate, nu_corr, exact, rounded, transients, models)
