@@ -27,6 +27,7 @@ from vibrobot_env.paper.comparison import averaged_steady_or_nan
 from vibrobot_env.paper.printed import PAPER, amplitude_printed_29
 from vibrobot_env.paper.reproduction import Reproduction
 from vibrobot_env.paper.velocity_models import VelocityModels
+from vibrobot_env.params import VibroParams
 
 __all__ = ["FIGURES", "VELOCITY_MODELS_FIGURE", "plot_exact_vs_averaged", "write_figures"]
 
@@ -303,7 +304,8 @@ def _fig_velocity_models(vm: VelocityModels, path: Path) -> None:
         ax.axhline(0.0, color="0.6", lw=0.6)
         ax.grid(alpha=0.3)
     ax1.set_ylabel("steady velocity V [l / time unit]")
-    ax1.set_title("Steady velocity V(φ0), prototype: paper's model, corrected model, exact map", fontsize=10)
+    plant = "prototype" if vm.params == VibroParams.prototype() else "given params"
+    ax1.set_title(f"Steady velocity V(φ0), {plant}: paper's model, corrected model, exact map", fontsize=10)
     ax1.legend(fontsize=7, ncol=2, loc="upper left")
     ax2.set_ylabel("(model − exact) / v_top")
     ax2.set_title(
@@ -314,7 +316,7 @@ def _fig_velocity_models(vm: VelocityModels, path: Path) -> None:
     ax2.text(
         0.5 * vm.worst_from,
         0.5,
-        "stick-slip (excluded)",
+        f"φ0 < {vm.worst_from:g}: excluded",
         transform=ax2.get_xaxis_transform(),
         ha="center",
         va="center",

@@ -22,6 +22,7 @@ from vibrobot_env.paper.exact_runs import ExactRun
 from vibrobot_env.paper.figures import write_figures
 from vibrobot_env.paper.reproduction import Reproduction
 from vibrobot_env.paper.velocity_models import MODELS, VelocityModels
+from vibrobot_env.params import VibroParams
 
 __all__ = ["comparison_markdown", "table_markdown", "velocity_models_markdown", "write_outputs"]
 
@@ -200,10 +201,11 @@ def _signed(value: float | None, digits: int) -> str:
 
 def velocity_models_markdown(vm: VelocityModels) -> str:
     """The three velocity models side by side, with the worst errors (``velocity_models.md``)."""
+    plant = "the prototype of eq. (36)" if vm.params == VibroParams.prototype() else f"`{vm.params!r}`"
     lines = [
         "# The paper's model, the corrected model and the exact map",
         "",
-        "Steady velocity V (l per time unit) at the prototype of eq. (36), both detuning signs. "
+        f"Steady velocity V (l per time unit) at {plant}, both detuning signs. "
         "Errors are (model − exact) / v_top, with v_top = "
         f"{vm.v_top:.3f} the exact map's top speed (`vibrobot_env.envs.plant_scales(p).velocity`, "
         "the environment's velocity scale).",
@@ -250,8 +252,9 @@ def velocity_models_markdown(vm: VelocityModels) -> str:
         '`docs/averaged_model.md`, "A corrected averaged model"): nothing in it is fitted to or runs '
         "the exact plant. *Exact map*: the exact ODE's measured steady velocity, "
         "`exact_velocity_map(p).velocity(phi0, sign)` (PCHIP between its nodes, exact at them). "
-        f"Below φ0 = {vm.worst_from:g} the plant sticks and slips, which neither averaged model "
-        "describes. Figure: `fig_velocity_models.png`.",
+        "At small φ0 the bodies stick and slip (`docs/paper_reproduction.md`), which neither "
+        f"averaged model describes: the worst error leaves out φ0 < {vm.worst_from:g}. Figure: "
+        "`fig_velocity_models.png`.",
     ]
     return "\n".join(lines) + "\n"
 

@@ -16,8 +16,9 @@ next to each other at the phase shifts :data:`TABLE_PHI0S`, with the errors
 the environment normalises by (``vibrobot_env.envs.plant_scales(p).velocity``: 3.122 at the
 prototype).  The *worst* error of each model is ``max |model - exact| / v_top`` over the exact
 map's own nodes with ``phi0`` in [:data:`WORST_FROM`, pi] (node values: no interpolation), the
-model solved at each node.  Below 0.3 the plant sticks and slips, which neither averaged model
-describes.
+model solved at each node.  At small phi0 (up to about 0.25 at the prototype) the bodies stick
+and slip, which neither averaged model describes; [0.3, pi] is the range of issue 23's targets
+(``docs/averaged_model.md``).
 
 ``vibrobot reproduce`` writes the result as ``velocity_models.md`` (:mod:`~vibrobot_env.paper.report`),
 in ``numbers.json`` (:meth:`VelocityModels.summary`) and as ``fig_velocity_models.png``
