@@ -21,6 +21,7 @@ from vibrobot_env.averaged import (
     amplitude_from_u,
     approximate_steady_state,
     averaged_rhs,
+    averaged_rhs_cartesian,
     controls_for_velocity,
     gamma_squared_from_u,
     integrate_averaged,
@@ -254,6 +255,26 @@ def test_rhs_is_the_phi_average_of_eq13(u, a, psi, chi, d1, d2):
     mine = averaged_rhs(0.0, [V, a, psi, chi], P, d1, d2)
     scale = P.eps * np.array([1.0, 1.0, 1.0 / a, 1.0]) * (1 + P.beta)
     assert np.all(np.abs(mine - numeric) <= 1e-4 * scale)
+
+
+def test_cartesian_rhs_is_the_polar_rhs():
+    """(V', p', q') of the Cartesian form = (V', a' cos psi - a psi' sin psi, ...) of averaged_rhs."""
+    rng = np.random.default_rng(4)
+    n = 200
+    V, a = rng.uniform(-3, 3, n), rng.uniform(0.05, 5, n)
+    psi, chi = rng.uniform(-np.pi, np.pi, n), rng.uniform(-np.pi, np.pi, n)
+    d1, d2 = 0.7, -0.3
+    dV, da, dpsi, _ = averaged_rhs(0.0, [V, a, psi, chi], P, d1, d2)
+    mean_detuning = 0.5 * P.eps * (d1 + d2)
+    cV, cp, cq = averaged_rhs_cartesian(
+        V, a * np.cos(psi), a * np.sin(psi), chi, mean_detuning, P.eps, P.alpha, P.beta
+    )
+    np.testing.assert_allclose(cV, dV, rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(cp, da * np.cos(psi) - a * dpsi * np.sin(psi), rtol=1e-10, atol=1e-13)
+    np.testing.assert_allclose(cq, da * np.sin(psi) + a * dpsi * np.cos(psi), rtol=1e-10, atol=1e-13)
+    # bounded at a = 0: psi taken as 0
+    zero = averaged_rhs_cartesian(0.5, 0.0, 0.0, 1.0, mean_detuning, P.eps, P.alpha, P.beta)
+    assert all(np.isfinite(x) for x in zero)
 
 
 def test_eq13_follows_from_eq6():

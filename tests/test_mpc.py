@@ -12,7 +12,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from agents.controllers import mpc_oracle
-from agents.controllers.averaged_mpc import S_BRAKING, AveragedMPCController, plan_slew
+from agents.controllers.averaged_mpc import S_BRAKING, AveragedMPCController
 from agents.controllers.mpc_common import (
     MPCSettings,
     engine_rollout,
@@ -229,7 +229,7 @@ def test_averaged_mpc_predictions_match_solve_ivp(substeps, tol):
     np.testing.assert_allclose(means[0], ref, rtol=0, atol=tol * ctrl.v_top)
 
 
-def test_plan_slew_twin_matches_the_kernel():
+def test_vectorised_plan_slew_matches_the_kernel():
     rng = np.random.default_rng(0)
     prm = VibroParams.prototype()
     for _ in range(200):
@@ -240,8 +240,7 @@ def test_plan_slew_twin_matches_the_kernel():
         st = np.zeros(STATE_SIZE)
         st[PHI2] = c
         rate, t = kernel.plan_slew(st, tgt, nu, prm.alpha, 0.1)
-        up, down = kernel.slew_rates(prm.alpha, nu, 0.1)
-        r2, t2 = plan_slew(np.array([c]), np.array([tgt]), np.array([up]), down)
+        r2, t2 = kernel.plan_slews(np.array([c]), np.array([tgt]), np.array([nu]), prm.alpha, 0.1)
         assert r2[0] == pytest.approx(rate) and t2[0] == pytest.approx(t)
 
 

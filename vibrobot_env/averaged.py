@@ -62,6 +62,7 @@ from vibrobot_env.averaged_ode import (
     AveragedTrajectory,
     averaged_jacobian,
     averaged_rhs,
+    averaged_rhs_cartesian,
     integrate_averaged,
 )
 from vibrobot_env.averaged_steady import (
@@ -91,6 +92,7 @@ __all__ = [
     "approximate_steady_state",
     "averaged_jacobian",
     "averaged_rhs",
+    "averaged_rhs_cartesian",
     "controls_for_velocity",
     "gamma_squared_from_u",
     "integrate_averaged",

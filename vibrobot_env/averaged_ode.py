@@ -21,6 +21,7 @@ __all__ = [
     "AveragedTrajectory",
     "averaged_jacobian",
     "averaged_rhs",
+    "averaged_rhs_cartesian",
     "integrate_averaged",
 ]
 
@@ -31,6 +32,8 @@ PI = math.pi
 #: exact motion from rest has ``a = 0``; see :func:`integrate_averaged` for why a small ``a0``
 #: with ``V0 = 0``, ``psi0 = 0`` represents it.
 DEFAULT_START_AMPLITUDE = 1e-3
+#: Amplitude at or below which :func:`averaged_rhs_cartesian` takes the direction psi as 0.
+TINY_AMPLITUDE = 1e-9
 
 
 def _solve_ivp(*args, **kwargs):
@@ -91,6 +94,47 @@ def averaged_rhs(
     ) + 0.5 * eps * (detuning_1 + detuning_2)
     dchi = np.broadcast_to(0.5 * eps * (detuning_2 - detuning_1), np.shape(dV))
     return np.stack([dV, da, dpsi, dchi]).astype(float)
+
+
+def averaged_rhs_cartesian(
+    V: ArrayLike,
+    p: ArrayLike,
+    q: ArrayLike,
+    chi: ArrayLike,
+    mean_detuning: ArrayLike,
+    eps: ArrayLike,
+    alpha: ArrayLike,
+    beta: ArrayLike,
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """The averaged equations (19)-(21) of :func:`averaged_rhs` in the Cartesian amplitude
+    coordinates ``p = a cos psi``, ``q = a sin psi``, which are bounded at ``a = 0``.
+
+    ``p' = a' cos psi - a psi' sin psi`` and ``q' = a' sin psi + a psi' cos psi``, with ``a'``
+    of (20) and ``a psi'`` of (21) (the ``1/a`` of (21) cancels).  ``mean_detuning`` is the
+    last term of (21), ``eps (Delta_1 + Delta_2) / 2``; chi (eq. 22) is an input, so the
+    caller integrates it.  ``eps``, ``alpha`` and ``beta`` are passed explicitly (not as
+    :class:`VibroParams`) so that a caller may evaluate the equations with modified forcing
+    coefficients.  At ``a <= TINY_AMPLITUDE`` psi is taken as 0 and ``u`` as ``2 sgn V``.
+
+    Returns ``(V', p', q')``; the arguments broadcast against each other.
+    """
+    a = np.hypot(p, q)
+    small = a <= TINY_AMPLITUDE
+    a_safe = np.where(small, 1.0, a)
+    c_psi = np.where(small, 1.0, p / a_safe)
+    s_psi = np.where(small, 0.0, q / a_safe)
+    u = np.where(small, np.sign(V) * 2.0, V / (SQRT2 * a_safe))
+    arc, w = _inner_terms(u)
+    uc = np.clip(u, -1.0, 1.0)
+    s_chi = np.sin(chi)
+    dV = -(2.0 * eps / PI) * (arc - 2.0 * alpha * s_chi * s_psi * w)
+    da = -(eps / (SQRT2 * PI)) * (
+        2.0 * w - PI * beta * s_chi * c_psi - 2.0 * alpha * s_chi * s_psi * (arc - uc * w)
+    )
+    a_dpsi = (eps / (SQRT2 * PI)) * (
+        -PI * beta * s_chi * s_psi + 2.0 * alpha * s_chi * c_psi * (arc + uc * w)
+    ) + mean_detuning * a
+    return dV, da * c_psi - a_dpsi * s_psi, da * s_psi + a_dpsi * c_psi
 
 
 def averaged_jacobian(

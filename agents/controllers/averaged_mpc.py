@@ -11,11 +11,11 @@ observation alone.  It is the analytic theory used for control beyond its steady
 Prediction model
 ----------------
 Slow state ``(V, a, psi)`` in the Cartesian amplitude coordinates ``p = a cos psi``,
-``q = a sin psi`` (bounded at ``a = 0``, where psi is undefined; see
-:func:`vibrobot_env.averaged.integrate_averaged`), plus ``chi = c / 2`` from the unfolded rotor
-phase difference ``c = phi2 - phi1``.  Per control interval the rotors slew the phase shift to
-the command exactly as the env's actuator does (:func:`plan_slew`, the twin of
-:func:`vibrobot_env.envs.kernel.plan_slew`): rotor 2 runs ``rate`` faster for ``t_slew``, so
+``q = a sin psi`` (bounded at ``a = 0``, where psi is undefined; the right-hand side is the
+env's :func:`vibrobot_env.averaged_ode.averaged_rhs_cartesian`), plus ``chi = c / 2`` from the
+unfolded rotor phase difference ``c = phi2 - phi1``.  Per control interval the rotors slew the
+phase shift to the command by the env's own actuator plan
+(:func:`vibrobot_env.envs.kernel.plan_slews`): rotor 2 runs ``rate`` faster for ``t_slew``, so
 ``chi' = rate / 2`` and the mean detuning in psi' gains ``rate / 2`` (eq. 22 with
 ``Delta_2 - Delta_1 = rate / eps``), then both rotors turn at ``nu = sqrt(2) + sign eps delta``.
 Each piece is integrated with ``substeps`` classical Runge-Kutta steps, together with
@@ -75,7 +75,13 @@ from numpy.typing import NDArray
 from agents.controllers.base import BasePolicy, default_v_top, env_core
 from agents.controllers.model_based import TabulatedInverse
 from agents.controllers.mpc_common import (
+    N_PLAN_COMMON,
+    PLAN_COST,
+    PLAN_SIGN_HELD,
+    PLAN_STARTED,
+    PLAN_TARGET,
     MPCSettings,
+    PlanStateLayout,
     horizon_weights,
     plan_cost,
     search_plans,
@@ -83,7 +89,8 @@ from agents.controllers.mpc_common import (
     target_changed,
 )
 from vibrobot_env.averaged import controls_for_velocity, max_velocity
-from vibrobot_env.envs.kernel import LIFT_OFF_HEADROOM
+from vibrobot_env.averaged_ode import TINY_AMPLITUDE, averaged_rhs_cartesian
+from vibrobot_env.envs.kernel import plan_slews
 from vibrobot_env.envs.layout import (
     OBS_MEAN_VELOCITY,
     OBS_PHASE_SHIFT,
@@ -93,12 +100,10 @@ from vibrobot_env.envs.layout import (
 )
 from vibrobot_env.params import VibroParams
 
-__all__ = ["DEFAULT_SETTINGS", "AveragedMPCController", "averaged_rhs_cartesian", "plan_slew"]
+__all__ = ["DEFAULT_SETTINGS", "AveragedMPCController"]
 
 SQRT2 = math.sqrt(2.0)
 TWO_PI = 2.0 * math.pi
-#: Amplitude below which the direction psi is taken as 0 (a Cartesian-coordinate guard).
-TINY_AMPLITUDE = 1e-9
 #: Largest factor by which the velocity offset is rescaled on a target change.
 MAX_RESCALE = 2.0
 #: Default search settings: the oracle's, with a sign dwell of 3 intervals (without it the
@@ -111,73 +116,11 @@ PSI_STEP, PSI_DAMPING, PSI_MAX_STEP = 0.05, 1e-3, 0.5
 #: plan that stays below it).
 AMPLITUDE_PENALTY = 100.0
 
-# columns of the per-copy controller state (then the plan: H phases, H signs)
-(
-    S_V,
-    S_P,
-    S_Q,
-    S_C,
-    S_OFFSET,
-    S_AMP_OFFSET,
-    S_TARGET,
-    S_STARTED,
-    S_LAST_A0,
-    S_LAST_SIGN,
-    S_SIGN_HELD,
-    S_COST,
-    S_BRAKING,
-) = range(13)
-N_FILTER = 13
-
-
-def averaged_rhs_cartesian(V, p, q, chi, mean_detuning, eps, alpha, beta):
-    """Averaged equations (19)-(21) (derived forms, :func:`vibrobot_env.averaged.averaged_rhs`)
-    in ``(V, p = a cos psi, q = a sin psi)``; ``mean_detuning`` is ``eps (Delta_1 + Delta_2)/2``.
-
-    Returns ``(V', p', q')``; arrays broadcast.  Bounded at ``a = 0`` (psi = 0 there).
-    """
-    a = np.hypot(p, q)
-    small = a <= TINY_AMPLITUDE
-    a_safe = np.where(small, 1.0, a)
-    cpsi = np.where(small, 1.0, p / a_safe)
-    spsi = np.where(small, 0.0, q / a_safe)
-    u = np.where(small, np.sign(V) * 2.0, V / (SQRT2 * a_safe))
-    uc = np.clip(u, -1.0, 1.0)
-    arc = np.arcsin(uc)
-    w = np.sqrt(np.maximum(1.0 - uc * uc, 0.0))
-    s_chi = np.sin(chi)
-    dV = -(2.0 * eps / math.pi) * (arc - 2.0 * alpha * s_chi * spsi * w)
-    da = -(eps / (SQRT2 * math.pi)) * (
-        2.0 * w - math.pi * beta * s_chi * cpsi - 2.0 * alpha * s_chi * spsi * (arc - uc * w)
-    )
-    a_dpsi = (eps / (SQRT2 * math.pi)) * (
-        -math.pi * beta * s_chi * spsi + 2.0 * alpha * s_chi * cpsi * (arc + uc * w)
-    ) + mean_detuning * a
-    return dV, da * cpsi - a_dpsi * spsi, da * spsi + a_dpsi * cpsi
-
-
-def plan_slew(c, phase_target, rate_up, rate_down):
-    """Vectorised twin of :func:`vibrobot_env.envs.kernel.plan_slew`: the rotor-2 speed offset
-    and the time that bring the unfolded phase difference ``c`` (in [0, 2 pi)) to
-    ``phase_target`` or ``2 pi - phase_target``, whichever is fastest."""
-    c = np.mod(c, TWO_PI)
-    best_t = np.full(np.shape(c), np.inf)
-    best_rate = np.zeros(np.shape(c))
-    done = np.zeros(np.shape(c), dtype=np.bool_)
-    for tgt in (phase_target, TWO_PI - phase_target):
-        d_up = np.mod(tgt - c, TWO_PI)
-        d_down = np.mod(c - tgt, TWO_PI)
-        done |= (d_up < 1e-13) | (d_down < 1e-13)
-        with np.errstate(divide="ignore"):
-            t_up = np.where(rate_up > 0.0, d_up / np.where(rate_up > 0.0, rate_up, 1.0), np.inf)
-        take = t_up < best_t
-        best_t = np.where(take, t_up, best_t)
-        best_rate = np.where(take, rate_up, best_rate)
-        t_down = d_down / rate_down
-        take = t_down < best_t
-        best_t = np.where(take, t_down, best_t)
-        best_rate = np.where(take, -rate_down, best_rate)
-    return np.where(done, 0.0, best_rate), np.where(done, 0.0, best_t)
+#: The controller's own slots of the carried state (:class:`~.mpc_common.PlanStateLayout`):
+#: the slow-state estimate ``V, p, q, c``, the velocity and amplitude offsets, and whether the
+#: envelope supervisor brakes.
+S_V, S_P, S_Q, S_C, S_OFFSET, S_AMP_OFFSET, S_BRAKING = range(N_PLAN_COMMON, N_PLAN_COMMON + 7)
+N_OWN_SLOTS = 7
 
 
 class AveragedMPCController(BasePolicy):
@@ -303,7 +246,8 @@ class AveragedMPCController(BasePolicy):
         self.release_amplitude = min(release_fraction * half, self.brake_amplitude)
         self.seed = seed
         self.rng = np.random.default_rng(seed)
-        self.state_size = N_FILTER + 2 * self.horizon
+        self.layout = PlanStateLayout(self.horizon, N_OWN_SLOTS)
+        self.state_size = self.layout.size
         self.weights = horizon_weights(self.horizon, self.settings.terminal_weight)
         self._inverse = self._steady_inverse()
 
@@ -346,15 +290,6 @@ class AveragedMPCController(BasePolicy):
 
         return TabulatedInverse(controls, -vmax, vmax)
 
-    def slew_rates(self, sign: NDArray[np.float64]) -> tuple[NDArray[np.float64], float]:
-        """(rate_up, rate_down) of the actuator at detuning ``sign`` (kernel.slew_rates)."""
-        prm = self.params
-        nu = SQRT2 + sign * prm.eps * prm.delta
-        up = np.clip(
-            np.minimum(self.phase_slew, LIFT_OFF_HEADROOM * (1.0 / math.sqrt(prm.alpha) - nu)), 0.0, None
-        )
-        return up, self.phase_slew
-
     def _integrate_piece(self, y, duration, chi0, chi_rate, mean_detuning, eps, alpha, beta):
         """RK4 over one piece of constant rotor speeds; ``y = [V, p, q, X]`` (arrays)."""
         dt = duration / self.substeps
@@ -384,8 +319,9 @@ class AveragedMPCController(BasePolicy):
         phase_target = 0.5 * (np.clip(a0, -1.0, 1.0) + 1.0) * math.pi
         nu = SQRT2 + sign * prm.eps * prm.delta
         duration = self.periods_per_step * TWO_PI / nu
-        up, down = self.slew_rates(sign)
-        rate, t_slew = plan_slew(c, phase_target, up, down)
+        rate, t_slew = plan_slews(
+            np.asarray(c, dtype=np.float64), phase_target, nu, prm.alpha, self.phase_slew
+        )
         t_slew = np.minimum(t_slew, duration)
         eps, alpha, beta = self.model_params(sign)
         detuning = sign * prm.eps * prm.delta
@@ -415,7 +351,7 @@ class AveragedMPCController(BasePolicy):
         """Advance the estimate over the last interval and correct psi (not measured) by one
         Gauss-Newton step on the velocity and amplitude innovations, with the sensitivity of
         the prediction to the start psi taken by a finite difference of the model."""
-        args = (st[:, S_C], st[:, S_LAST_A0], st[:, S_LAST_SIGN])
+        args = (st[:, S_C], st[:, self.layout.a0.start], st[:, self.layout.sign.start])
         V, p, q, c, vbar = self.predict_interval(st[:, S_V], st[:, S_P], st[:, S_Q], *args)
         a_pred = np.hypot(p, q)
         if self.psi_gain <= 0.0:
@@ -495,12 +431,12 @@ class AveragedMPCController(BasePolicy):
         self.rng = np.random.default_rng(self.seed)
 
     def _act(self, obs, state, deterministic):
-        h = self.horizon
+        lay = self.layout
         st = state.copy()
-        fresh = st[:, S_STARTED] == 0.0
+        fresh = st[:, PLAN_STARTED] == 0.0
         self._observe(obs, st, fresh)
         target = obs[:, OBS_TARGET_VELOCITY] * self.v_top
-        last = st[:, S_TARGET]
+        last = st[:, PLAN_TARGET]
         changed = fresh | target_changed(target, last, self.v_top)
         # a copy the supervisor has just released re-plans from the structured family (its
         # warm start is the coasting plan)
@@ -509,8 +445,8 @@ class AveragedMPCController(BasePolicy):
         ratio = np.clip(np.abs(target / np.where(last == 0.0, 1.0, last)), 0.0, MAX_RESCALE)
         st[:, S_OFFSET] = np.where(changed & ~fresh, st[:, S_OFFSET] * ratio, st[:, S_OFFSET])
         offset = st[:, S_OFFSET]
-        plan_a0 = st[:, N_FILTER : N_FILTER + h]
-        plan_s = st[:, N_FILTER + h : N_FILTER + 2 * h]
+        plan_a0, plan_s = st[:, lay.a0], st[:, lay.sign]
+        last_a0, last_sign = plan_a0[:, 0].copy(), plan_s[:, 0].copy()  # the action applied last
         warm_a0, warm_s = shift_plans(plan_a0, plan_s)
 
         # move suppression that grows with the measured amplitude above a steady one: large
@@ -529,7 +465,7 @@ class AveragedMPCController(BasePolicy):
             cost = plan_cost(errors, self.weights) + AMPLITUDE_PENALTY * over
             weight = self.change_weight + self.amplitude_change_weight * excess[owners]
             if np.any(weight > 0.0):
-                prev = np.concatenate([st[owners, S_LAST_A0][:, None], a0[:, :-1]], axis=1)
+                prev = np.concatenate([last_a0[owners][:, None], a0[:, :-1]], axis=1)
                 cost = cost + weight * np.abs(a0 - prev).mean(axis=1)
             return cost
 
@@ -538,7 +474,7 @@ class AveragedMPCController(BasePolicy):
         # the steady inverse of r - d to the other sign (e.g. a target near zero that the
         # plant misses at phi0 = 0), search the structured plans around it again
         changed |= ~fresh & (hold_sign != plan_s[:, -1])
-        held = np.where(fresh, np.inf, st[:, S_SIGN_HELD])
+        held = np.where(fresh, np.inf, st[:, PLAN_SIGN_HELD])
         best_a0, best_s, best_score = search_plans(
             score,
             changed,
@@ -549,21 +485,19 @@ class AveragedMPCController(BasePolicy):
             hold_sign,
             self.settings,
             self.rng,
-            last_sign=st[:, S_LAST_SIGN],
+            last_sign=last_sign,
             held=held,
-            previous_cost=np.where(fresh, np.inf, st[:, S_COST]),
+            previous_cost=np.where(fresh, np.inf, st[:, PLAN_COST]),
         )
-        st[:, S_COST] = best_score
+        st[:, PLAN_COST] = best_score
         runaway = self._supervise(obs, st, fresh)
         best_a0[runaway] = -1.0
-        best_s[runaway] = st[runaway, S_LAST_SIGN][:, None]
-        st[:, S_SIGN_HELD] = np.where(best_s[:, 0] == st[:, S_LAST_SIGN], held + 1.0, 1.0)
-        st[:, N_FILTER : N_FILTER + h] = best_a0
-        st[:, N_FILTER + h : N_FILTER + 2 * h] = best_s
-        st[:, S_TARGET] = np.where(changed, target, last)  # the target of the last re-plan
-        st[:, S_STARTED] = 1.0
-        st[:, S_LAST_A0] = best_a0[:, 0]
-        st[:, S_LAST_SIGN] = best_s[:, 0]
+        best_s[runaway] = last_sign[runaway][:, None]
+        st[:, PLAN_SIGN_HELD] = np.where(best_s[:, 0] == last_sign, held + 1.0, 1.0)
+        st[:, lay.a0] = best_a0
+        st[:, lay.sign] = best_s
+        st[:, PLAN_TARGET] = np.where(changed, target, last)  # the target of the last re-plan
+        st[:, PLAN_STARTED] = 1.0
         return np.stack([best_a0[:, 0], best_s[:, 0]], axis=1), st
 
     def __repr__(self) -> str:

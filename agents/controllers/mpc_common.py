@@ -40,9 +40,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 __all__ = [
+    "N_PLAN_COMMON",
+    "PLAN_COST",
+    "PLAN_SIGN_HELD",
+    "PLAN_STARTED",
+    "PLAN_TARGET",
     "REPLAN_TARGET_CHANGE",
     "CrossEntropySampler",
     "MPCSettings",
+    "PlanStateLayout",
     "best_per_owner",
     "cross_entropy_passes",
     "engine_rollout",
@@ -149,6 +155,37 @@ class MPCSettings:
             )
         if self.refine_elite < 1:
             raise ValueError(f"refine_elite must be >= 1, got {self.refine_elite!r}")
+
+
+#: The common slots of the carried state (see the module docstring), then their number.
+PLAN_TARGET, PLAN_STARTED, PLAN_SIGN_HELD, PLAN_COST = range(4)
+N_PLAN_COMMON = 4
+
+
+@dataclass(frozen=True)
+class PlanStateLayout:
+    """Columns of the carried state: the ``N_PLAN_COMMON`` common slots, ``n_own`` slots of
+    the controller (columns ``N_PLAN_COMMON ...``), then the plan (``H`` phases, ``H`` signs)."""
+
+    horizon: int
+    n_own: int = 0
+
+    @property
+    def size(self) -> int:
+        """Length of a state row."""
+        return N_PLAN_COMMON + self.n_own + 2 * self.horizon
+
+    @property
+    def a0(self) -> slice:
+        """Columns of the plan's phases ``a0``."""
+        start = N_PLAN_COMMON + self.n_own
+        return slice(start, start + self.horizon)
+
+    @property
+    def sign(self) -> slice:
+        """Columns of the plan's detuning signs."""
+        start = N_PLAN_COMMON + self.n_own + self.horizon
+        return slice(start, start + self.horizon)
 
 
 def horizon_weights(horizon: int, terminal_weight: float) -> NDArray[np.float64]:

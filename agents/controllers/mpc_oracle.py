@@ -64,7 +64,12 @@ from numpy.typing import NDArray
 from agents.controllers.base import BasePolicy, env_core
 from agents.controllers.model_based import TabulatedInverse
 from agents.controllers.mpc_common import (
+    PLAN_COST,
+    PLAN_SIGN_HELD,
+    PLAN_STARTED,
+    PLAN_TARGET,
     MPCSettings,
+    PlanStateLayout,
     best_per_owner,
     horizon_weights,
     phase_to_a0,
@@ -152,7 +157,8 @@ class MPCOracle(BasePolicy):
         self.seed = seed
         self.rng = np.random.default_rng(seed)
         self.v_top = float(engine.scales.velocity)
-        self.state_size = 2 * self.horizon + 4
+        self.layout = PlanStateLayout(self.horizon)
+        self.state_size = self.layout.size
         self.weights = horizon_weights(self.horizon, self.settings.terminal_weight)
         from vibrobot_env.exact_map import exact_velocity_map
 
@@ -243,14 +249,14 @@ class MPCOracle(BasePolicy):
                 f"the oracle controls {self.engine.n} engine copies; got {n} "
                 "observations (row i must belong to engine copy i)"
             )
-        h = self.horizon
+        lay = self.layout
         target = obs[:, OBS_TARGET_VELOCITY] * self.v_top
-        plan_a0, plan_s = state[:, :h], state[:, h : 2 * h]
-        fresh = state[:, 2 * h + 1] == 0.0
-        planned = state[:, 2 * h]
+        plan_a0, plan_s = state[:, lay.a0], state[:, lay.sign]
+        fresh = state[:, PLAN_STARTED] == 0.0
+        planned = state[:, PLAN_TARGET]
         changed = fresh | target_changed(target, planned, self.v_top)
         warm_a0, warm_s = shift_plans(plan_a0, plan_s)
-        held = np.where(fresh, np.inf, state[:, 2 * h + 2])
+        held = np.where(fresh, np.inf, state[:, PLAN_SIGN_HELD])
 
         def score(owners, a0, sg):
             return self.score(owners, a0, sg, target[owners])
@@ -277,16 +283,16 @@ class MPCOracle(BasePolicy):
                 self.rng,
                 last_sign=plan_s[:, 0],
                 held=held,
-                previous_cost=np.where(fresh, np.inf, state[:, 2 * h + 3]),
+                previous_cost=np.where(fresh, np.inf, state[:, PLAN_COST]),
             )
         self.stats["fallbacks"] += int((best_score >= INFEASIBLE_PENALTY).sum())
         new_state = state.copy()
-        new_state[:, :h] = best_a0
-        new_state[:, h : 2 * h] = best_s
-        new_state[:, 2 * h] = np.where(changed, target, planned)  # the target of the last re-plan
-        new_state[:, 2 * h + 1] = 1.0
-        new_state[:, 2 * h + 2] = np.where(best_s[:, 0] == plan_s[:, 0], held + 1.0, 1.0)
-        new_state[:, 2 * h + 3] = best_score
+        new_state[:, PLAN_SIGN_HELD] = np.where(best_s[:, 0] == plan_s[:, 0], held + 1.0, 1.0)
+        new_state[:, lay.a0] = best_a0
+        new_state[:, lay.sign] = best_s
+        new_state[:, PLAN_TARGET] = np.where(changed, target, planned)  # the target of the last re-plan
+        new_state[:, PLAN_STARTED] = 1.0
+        new_state[:, PLAN_COST] = best_score
         actions = np.stack([best_a0[:, 0], best_s[:, 0]], axis=1)
         self.stats["decisions"] += n
         self.stats["predict_time"] += time.perf_counter() - t0

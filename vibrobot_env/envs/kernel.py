@@ -137,14 +137,11 @@ def slew_rates(alpha, nu, slew):
 
 
 @nb.njit(cache=True)
-def plan_slew(state, phase_target, nu, alpha, slew):
-    """Rotor-2 speed offset and time that bring the phase shift to ``phase_target`` fastest.
-
-    Either ``phase_target`` or ``2 pi - phase_target`` is acceptable (identical bodies), and
-    rotor 2 may run faster (``+rate_up``) or slower (``-rate_down``).
-    """
-    c = (state[PHI2] - state[PHI1]) % TWO_PI
-    up, down = slew_rates(alpha, nu, slew)
+def slew_to_phase(c, phase_target, rate_up, rate_down):
+    """Rotor-2 speed offset and time that bring the phase difference ``c`` (in [0, 2 pi)) to
+    ``phase_target`` or ``2 pi - phase_target`` fastest (identical bodies), rotor 2 running
+    faster (``+rate_up``; not if ``rate_up <= 0``) or slower (``-rate_down``).  ``(0, 0)``
+    when ``c`` is already there."""
     best_t = np.inf
     best_rate = 0.0
     for tgt in (phase_target, TWO_PI - phase_target):
@@ -152,13 +149,37 @@ def plan_slew(state, phase_target, nu, alpha, slew):
         d_down = (c - tgt) % TWO_PI
         if d_up < 1e-13 or d_down < 1e-13:
             return 0.0, 0.0
-        if up > 0.0 and d_up / up < best_t:
-            best_t = d_up / up
-            best_rate = up
-        if d_down / down < best_t:
-            best_t = d_down / down
-            best_rate = -down
+        if rate_up > 0.0 and d_up / rate_up < best_t:
+            best_t = d_up / rate_up
+            best_rate = rate_up
+        if d_down / rate_down < best_t:
+            best_t = d_down / rate_down
+            best_rate = -rate_down
     return best_rate, best_t
+
+
+@nb.njit(cache=True)
+def plan_slew(state, phase_target, nu, alpha, slew):
+    """Rotor-2 speed offset and time that bring the phase shift of ``state`` to
+    ``phase_target`` fastest, within the slew limits :func:`slew_rates` at rotor speed ``nu``
+    (:func:`slew_to_phase`)."""
+    c = (state[PHI2] - state[PHI1]) % TWO_PI
+    up, down = slew_rates(alpha, nu, slew)
+    return slew_to_phase(c, phase_target, up, down)
+
+
+@nb.njit(cache=True)
+def plan_slews(phase_difference, phase_target, nu, alpha, slew):
+    """:func:`plan_slew` for arrays: unfolded phase differences ``phi2 - phi1``, phase targets
+    and rotor speeds ``nu`` (1-D, one length; ``alpha`` and ``slew`` scalars).  Returns the
+    arrays ``(rate, t_slew)``; the prediction model of the averaged MPC uses it."""
+    n = phase_difference.shape[0]
+    rate = np.empty(n)
+    t_slew = np.empty(n)
+    for i in range(n):
+        up, down = slew_rates(alpha, nu[i], slew)
+        rate[i], t_slew[i] = slew_to_phase(phase_difference[i] % TWO_PI, phase_target[i], up, down)
+    return rate, t_slew
 
 
 @nb.njit(cache=True)
@@ -405,8 +426,10 @@ __all__ = [
     "phase_shift_of",
     "plan_pieces",
     "plan_slew",
+    "plan_slews",
     "reset_copy",
     "slew_rates",
+    "slew_to_phase",
     "step_copies",
     "step_copy",
     "update_error_integral",
