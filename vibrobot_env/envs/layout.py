@@ -324,23 +324,6 @@ INFO_FIELDS = (
 INFO_KEYS = tuple(name for name, _, _ in INFO_FIELDS)
 
 
-def _info_source() -> str:
-    """The dict display of ``info`` over ``row`` (a list of one copy's outputs), generated
-    from :data:`INFO_FIELDS`."""
-    items = ", ".join(
-        f"{name!r}: {'int' if kind is int else ''}(row[{slot}])" for name, slot, kind in INFO_FIELDS
-    )
-    return f"{{{items}}}"
-
-
-def _generated(source: str, name: str, doc: str):
-    namespace: dict[str, Any] = {"episode_end": episode_end}
-    exec(source, namespace)  # built from the constant tables of this module, no outside input
-    function = namespace[name]
-    function.__doc__ = doc
-    return function
-
-
 _INFO_SLOTS = np.array([slot for _, slot, _ in INFO_FIELDS])
 
 
@@ -441,21 +424,34 @@ def episode_end(terminal_event: Any, steps: Any, max_steps: int) -> tuple[Any, A
 
 
 # ----------------------------------------------------------------------------- fast paths
-# The single env builds an ``info`` every step; a generated dict display costs half of a loop
-# over the table (about 0.6 us against 1.4 us), and the table stays the only statement.
-info_from_outputs = _generated(
-    f"def info_from_outputs(outputs):\n    row = outputs.tolist()\n    return {_info_source()}\n",
-    "info_from_outputs",
-    "The ``info`` dict of one copy from its output row (Python scalars).",
-)
+def info_from_row(row: list[float]) -> dict[str, Any]:
+    """The ``info`` dict of one copy from its output row as a list (``outputs.tolist()``):
+    :data:`INFO_FIELDS` written out as one dict display, the single env's per-step fast path
+    (``tests/test_env_contract.py`` checks it against the table)."""
+    return {
+        "time": row[O_TIME],
+        "X": row[O_X],
+        "mean_velocity": row[O_MEAN_VELOCITY],
+        "target": row[O_TARGET],
+        "phase_shift": row[O_PHASE_SHIFT],
+        "detuning_sign": int(row[O_DETUNING_SIGN]),
+        "stuck_fraction": row[O_STUCK_FRACTION],
+        "amplitude": row[O_AMPLITUDE],
+        "n_switches": int(row[O_N_SWITCHES]),
+        "deflection": row[O_DEFLECTION],
+        "terminal_event": int(row[O_TERMINAL_EVENT]),
+    }
 
-step_result = _generated(
-    "def step_result(outputs, max_steps):\n"
-    "    row = outputs.tolist()\n"
-    f"    terminated, truncated = episode_end(row[{O_TERMINAL_EVENT}], row[{O_STEPS}], max_steps)\n"
-    f"    return row[{O_REWARD}], terminated, truncated, {_info_source()}\n",
-    "step_result",
+
+def info_from_outputs(outputs: np.ndarray) -> dict[str, Any]:
+    """The ``info`` dict of one copy from its output row (Python scalars)."""
+    return info_from_row(outputs.tolist())
+
+
+def step_result(outputs: np.ndarray, max_steps: float) -> tuple[float, bool, bool, dict[str, Any]]:
     """``(reward, terminated, truncated, info)`` of one copy from its output row after a step,
     with Python scalars; the episode end is :func:`episode_end`'s (one conversion of the row
-    for all four: the single env's fast path).""",
-)
+    for all four: the single env's fast path)."""
+    row = outputs.tolist()
+    terminated, truncated = episode_end(row[O_TERMINAL_EVENT], row[O_STEPS], max_steps)
+    return row[O_REWARD], terminated, truncated, info_from_row(row)
