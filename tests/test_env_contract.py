@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from vibrobot_env import VibroParams, make_state, simulate
-from vibrobot_env.envs import layout
+from vibrobot_env.envs import data_contract
 
 PERIODS = 2
 STEPS = 12
@@ -112,9 +112,9 @@ def test_every_observation_component_against_direct_simulation(run, k):
         "previous_mean_velocity": v_prev / v_top,
         "stuck_fraction": stuck,
     }
-    assert layout.OBS_LAYOUT == tuple(expected)
+    assert data_contract.OBS_LAYOUT == tuple(expected)
     for name, value in expected.items():
-        got = float(obs[layout.OBS_LAYOUT.index(name)])
+        got = float(obs[data_contract.OBS_LAYOUT.index(name)])
         assert got == pytest.approx(value, abs=2e-6), name  # float32 observation
     if k < 2 and run["sign"] < 0:
         # the bodies stick for different times here, so a one-body stuck fraction is caught
@@ -139,10 +139,10 @@ def test_every_observation_component_against_direct_simulation(run, k):
 
 def test_reset_observation_shows_first_target(run):
     obs0, info0 = run["obs0"], run["info0"]
-    assert obs0[layout.OBS_TARGET_VELOCITY] == pytest.approx(run["targets"][0] / run["v_top"])
-    assert obs0[layout.OBS_MEAN_VELOCITY] == 0.0
-    assert obs0[layout.OBS_PREVIOUS_MEAN_VELOCITY] == 0.0
-    assert obs0[layout.OBS_PHASE_SHIFT] == pytest.approx(2 * run["phi0"] / math.pi - 1)
+    assert obs0[data_contract.OBS_TARGET_VELOCITY] == pytest.approx(run["targets"][0] / run["v_top"])
+    assert obs0[data_contract.OBS_MEAN_VELOCITY] == 0.0
+    assert obs0[data_contract.OBS_PREVIOUS_MEAN_VELOCITY] == 0.0
+    assert obs0[data_contract.OBS_PHASE_SHIFT] == pytest.approx(2 * run["phi0"] / math.pi - 1)
     assert info0["time"] == 0.0 and info0["target"] == run["targets"][0]
 
 
@@ -158,34 +158,39 @@ def test_phase_and_sign_components_follow_the_plant_under_random_actions():
         st = engine.states[0]
         c = (st[5] - st[4]) % (2 * math.pi)
         folded = min(c, 2 * math.pi - c)
-        assert obs[layout.OBS_PHASE_SHIFT] == pytest.approx(2 * folded / math.pi - 1, abs=1e-6)
-        assert obs[layout.OBS_DETUNING_SIGN] == (1.0 if action[1] >= 0 else -1.0)
+        assert obs[data_contract.OBS_PHASE_SHIFT] == pytest.approx(2 * folded / math.pi - 1, abs=1e-6)
+        assert obs[data_contract.OBS_DETUNING_SIGN] == (1.0 if action[1] >= 0 else -1.0)
         assert info["detuning_sign"] == (1 if action[1] >= 0 else -1)
         v_top = engine.scales.velocity
-        assert obs[layout.OBS_PREVIOUS_MEAN_VELOCITY] == pytest.approx(prev_v / v_top, abs=1e-6)
-        assert obs[layout.OBS_TRACKING_ERROR] == pytest.approx(
-            obs[layout.OBS_TARGET_VELOCITY] - obs[layout.OBS_MEAN_VELOCITY], abs=1e-6
+        assert obs[data_contract.OBS_PREVIOUS_MEAN_VELOCITY] == pytest.approx(prev_v / v_top, abs=1e-6)
+        assert obs[data_contract.OBS_TRACKING_ERROR] == pytest.approx(
+            obs[data_contract.OBS_TARGET_VELOCITY] - obs[data_contract.OBS_MEAN_VELOCITY], abs=1e-6
         )
         prev_v = info["mean_velocity"]
 
 
 def test_info_builder_matches_the_table():
-    outputs = np.arange(layout.N_OUTPUT, dtype=np.float64) + 0.5
-    info = layout.info_from_outputs(outputs)
-    assert tuple(info) == layout.INFO_KEYS
-    for name, slot, kind in layout.INFO_FIELDS:
+    outputs = np.arange(data_contract.N_OUTPUT, dtype=np.float64) + 0.5
+    info = data_contract.info_from_outputs(outputs)
+    assert tuple(info) == data_contract.INFO_KEYS
+    for name, slot, kind in data_contract.INFO_FIELDS:
         assert info[name] == kind(outputs[slot]) and type(info[name]) is kind
-    many = layout.infos_from_outputs(np.stack([outputs, outputs + 1]))
-    for name, slot, _ in layout.INFO_FIELDS:
+    many = data_contract.infos_from_outputs(np.stack([outputs, outputs + 1]))
+    for name, slot, _ in data_contract.INFO_FIELDS:
         np.testing.assert_array_equal(
             many[name], (np.stack([outputs, outputs + 1])[:, slot]).astype(many[name].dtype)
         )
 
 
 def test_slot_names_are_unique_and_dense():
-    for names in (layout.PARAM_SLOTS, layout.OUTPUT_SLOTS, layout.MEMORY_SLOTS, layout.OBS_LAYOUT):
+    for names in (
+        data_contract.PARAM_SLOTS,
+        data_contract.OUTPUT_SLOTS,
+        data_contract.MEMORY_SLOTS,
+        data_contract.OBS_LAYOUT,
+    ):
         assert len(set(names)) == len(names)
-    assert layout.RECORD_SIZE == sum(n for _, n in layout.RECORD_FIELDS)
-    rec = np.arange(layout.RECORD_SIZE, dtype=np.float64)
-    seen = np.concatenate([layout.record_field(rec, f) for f, _ in layout.RECORD_FIELDS])
+    assert data_contract.RECORD_SIZE == sum(n for _, n in data_contract.RECORD_FIELDS)
+    rec = np.arange(data_contract.RECORD_SIZE, dtype=np.float64)
+    seen = np.concatenate([data_contract.record_field(rec, f) for f, _ in data_contract.RECORD_FIELDS])
     np.testing.assert_array_equal(seen, rec)

@@ -18,8 +18,8 @@ from agents.evaluation.metrics import tracking_metrics
 from agents.evaluation.rollout import Episode, rollout
 from agents.rl.sb3_vec_env import VibroBotSB3VecEnv
 from vibrobot_env.config import ERROR_INTEGRAL_DEFAULTS, error_integral_option, make_config
-from vibrobot_env.envs import VibroBotEngine, layout
-from vibrobot_env.envs.layout import (
+from vibrobot_env.envs import VibroBotEngine, data_contract
+from vibrobot_env.envs.data_contract import (
     ERROR_INTEGRAL_LAYOUT_VERSION,
     OBS_ERROR_INTEGRAL,
     OBS_LAYOUT,
@@ -89,7 +89,7 @@ def test_single_env_integral_is_the_clipped_sum_of_observed_errors(option):
     expected = recompute(obs[1:, OBS_TRACKING_ERROR], full["gain"], full["limit"])
     np.testing.assert_array_equal(obs[1:, OBS_ERROR_INTEGRAL], expected)
     # the episode is non-trivial: the target changed and the integral moved
-    assert len(np.unique(obs[:, layout.OBS_TARGET_VELOCITY])) >= 4
+    assert len(np.unique(obs[:, data_contract.OBS_TARGET_VELOCITY])) >= 4
     assert np.abs(np.diff(obs[:, OBS_ERROR_INTEGRAL])).max() > 1e-3
     if option is TIGHT:  # the anti-windup clip was reached, and holds
         assert np.isclose(np.abs(obs[:, OBS_ERROR_INTEGRAL]).max(), np.float32(TIGHT["limit"]))
@@ -101,7 +101,9 @@ def test_the_integral_uses_the_noisy_observed_error():
     """Observation noise enters the integral (the error the policy sees, not the true one)."""
     noisy, _, infos = _run_single(_config(TIGHT))
     v_top = VibroBotEngine(1, _config()).scales.velocity
-    true_err = noisy[1:, layout.OBS_TARGET_VELOCITY] - np.array([i["mean_velocity"] for i in infos]) / v_top
+    true_err = (
+        noisy[1:, data_contract.OBS_TARGET_VELOCITY] - np.array([i["mean_velocity"] for i in infos]) / v_top
+    )
     assert np.abs(noisy[1:, OBS_TRACKING_ERROR] - true_err).max() > 1e-3
     np.testing.assert_array_equal(
         noisy[1:, OBS_ERROR_INTEGRAL], recompute(noisy[1:, OBS_TRACKING_ERROR], 0.7, 0.25)
@@ -157,7 +159,7 @@ def test_reset_zeroes_the_integral():
     assert obs[OBS_ERROR_INTEGRAL] != 0.0
     obs, _ = env.reset()  # no seed: a new episode all the same
     assert obs[OBS_ERROR_INTEGRAL] == 0.0
-    assert env.unwrapped.engine.memory[0, layout.M_ERROR_INTEGRAL] == 0.0
+    assert env.unwrapped.engine.memory[0, data_contract.M_ERROR_INTEGRAL] == 0.0
     obs, *_ = env.step(_actions(n=1)[0])
     assert obs[OBS_ERROR_INTEGRAL] == recompute([obs[OBS_TRACKING_ERROR]], 0.7, 0.25)[0]
 
@@ -247,16 +249,16 @@ def test_layout_version_and_components():
     assert (
         (off.components, off.version, off.size) == (OBS_LAYOUT, OBS_LAYOUT_VERSION, 8) == (OBS_LAYOUT, 1, 8)
     )
-    np.testing.assert_array_equal(off.low, layout.OBS_LOW)
-    np.testing.assert_array_equal(off.high, layout.OBS_HIGH)
+    np.testing.assert_array_equal(off.low, data_contract.OBS_LOW)
+    np.testing.assert_array_equal(off.high, data_contract.OBS_HIGH)
     on = observation_layout(True)
     components, version, low, high = on
     assert version == ERROR_INTEGRAL_LAYOUT_VERSION == 2
     assert components == (*OBS_LAYOUT, "error_integral")
-    assert components == layout.OBS_LAYOUTS[2]
+    assert components == data_contract.OBS_LAYOUTS[2]
     assert components[OBS_ERROR_INTEGRAL] == "error_integral"
-    np.testing.assert_array_equal(low[:8], layout.OBS_LOW)
-    np.testing.assert_array_equal(high[:8], layout.OBS_HIGH)
+    np.testing.assert_array_equal(low[:8], data_contract.OBS_LOW)
+    np.testing.assert_array_equal(high[:8], data_contract.OBS_HIGH)
     assert (low[8], high[8]) == (-1.0, 1.0) and low.dtype == high.dtype == np.float32
     assert (
         observation_layout({"observation": {"error_integral": {"enabled": True, "limit": 0.5}}}).high[8]

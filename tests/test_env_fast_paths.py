@@ -17,7 +17,7 @@ import pytest
 
 from vibrobot_env import ENV_ID
 from vibrobot_env.dynamics import amplitude_of, make_state
-from vibrobot_env.envs import layout
+from vibrobot_env.envs import data_contract
 from vibrobot_env.envs.engine import TARGET_CHUNK
 from vibrobot_env.envs.targets import TargetStream
 
@@ -34,7 +34,7 @@ def test_open_horizon_targets_are_the_streams_whole_draw():
         obs, _, terminated, truncated, info = env.step(HOLD)
         assert not (terminated or truncated)
         seen.append(info["target"])
-        shown.append(float(obs[layout.OBS_TARGET_VELOCITY]))
+        shown.append(float(obs[data_contract.OBS_TARGET_VELOCITY]))
     engine = env.unwrapped.engine
     # the same stream, drawn in one call (its generator is seeded as reset seeds it)
     rng = np.random.default_rng(4)
@@ -70,10 +70,10 @@ def test_reset_is_make_states_rest_and_its_observation(config):
         np.testing.assert_array_equal(engine.states[0], make_state(prm, rotor_speeds=(nu, nu)))
         amp = amplitude_of(engine.states[0], nu)
         assert info["amplitude"] == amp and info["X"] == 0.0 and info["time"] == 0.0
-        assert obs[layout.OBS_SPRING_AMPLITUDE] == np.float32(amp / engine.scales.amplitude)
-        assert obs[layout.OBS_TARGET_VELOCITY] == np.float32(info["target"] / engine.scales.velocity)
-        assert obs[layout.OBS_MEAN_VELOCITY] == 0.0 and obs[layout.OBS_DETUNING_SIGN] == 1.0
-        np.testing.assert_array_equal(engine.copy_params[0, layout.P_EPS], prm.eps)
+        assert obs[data_contract.OBS_SPRING_AMPLITUDE] == np.float32(amp / engine.scales.amplitude)
+        assert obs[data_contract.OBS_TARGET_VELOCITY] == np.float32(info["target"] / engine.scales.velocity)
+        assert obs[data_contract.OBS_MEAN_VELOCITY] == 0.0 and obs[data_contract.OBS_DETUNING_SIGN] == 1.0
+        np.testing.assert_array_equal(engine.copy_params[0, data_contract.P_EPS], prm.eps)
 
 
 def test_reset_with_a_state_keeps_it():
@@ -89,17 +89,17 @@ def test_step_result_is_episode_end_and_the_info_table():
     rng = np.random.default_rng(0)
     for horizon in (math.inf, 7):
         for _ in range(20):
-            row = rng.normal(size=layout.N_OUTPUT)
-            row[layout.O_TERMINAL_EVENT] = rng.integers(0, 3)
-            row[layout.O_STEPS] = rng.integers(0, 10)
-            reward, terminated, truncated, info = layout.step_result(row, horizon)
-            want_term, want_trunc = layout.episode_end(
-                row[layout.O_TERMINAL_EVENT], row[layout.O_STEPS], horizon
+            row = rng.normal(size=data_contract.N_OUTPUT)
+            row[data_contract.O_TERMINAL_EVENT] = rng.integers(0, 3)
+            row[data_contract.O_STEPS] = rng.integers(0, 10)
+            reward, terminated, truncated, info = data_contract.step_result(row, horizon)
+            want_term, want_trunc = data_contract.episode_end(
+                row[data_contract.O_TERMINAL_EVENT], row[data_contract.O_STEPS], horizon
             )
-            assert reward == row[layout.O_REWARD] and type(reward) is float
+            assert reward == row[data_contract.O_REWARD] and type(reward) is float
             assert (terminated, truncated) == (bool(want_term), bool(want_trunc))
             assert type(terminated) is bool and type(truncated) is bool
-            assert info == layout.info_from_outputs(row)
+            assert info == data_contract.info_from_outputs(row)
 
 
 def test_bench_helpers_measure_what_they_say():

@@ -18,7 +18,7 @@ import vibrobot_env
 from tests.data.make_v0_golden import trajectories as v0_trajectories
 from vibrobot_env import SpringEnvelope, VibroParams, simulate
 from vibrobot_env.config import make_config
-from vibrobot_env.envs import layout
+from vibrobot_env.envs import data_contract
 from vibrobot_env.envs.vibrobot import VibroBotEnv
 
 ENV_ID = "vibrobot_env/VibroBot-v1"
@@ -33,19 +33,19 @@ def toggling(k: int) -> np.ndarray:
 
 def check_identities(obs: np.ndarray, info: dict, v_top: float, a_scale: float) -> None:
     """The documented observation identities, which hold only if nothing clipped."""
-    assert obs[layout.OBS_MEAN_VELOCITY] == pytest.approx(info["mean_velocity"] / v_top, abs=1e-5)
-    assert obs[layout.OBS_TRACKING_ERROR] == pytest.approx(
-        obs[layout.OBS_TARGET_VELOCITY] - obs[layout.OBS_MEAN_VELOCITY], abs=1e-5
+    assert obs[data_contract.OBS_MEAN_VELOCITY] == pytest.approx(info["mean_velocity"] / v_top, abs=1e-5)
+    assert obs[data_contract.OBS_TRACKING_ERROR] == pytest.approx(
+        obs[data_contract.OBS_TARGET_VELOCITY] - obs[data_contract.OBS_MEAN_VELOCITY], abs=1e-5
     )
-    assert obs[layout.OBS_SPRING_AMPLITUDE] == pytest.approx(info["amplitude"] / a_scale, abs=1e-5)
+    assert obs[data_contract.OBS_SPRING_AMPLITUDE] == pytest.approx(info["amplitude"] / a_scale, abs=1e-5)
     for i in (
-        layout.OBS_MEAN_VELOCITY,
-        layout.OBS_TARGET_VELOCITY,
-        layout.OBS_TRACKING_ERROR,
-        layout.OBS_SPRING_AMPLITUDE,
-        layout.OBS_PREVIOUS_MEAN_VELOCITY,
+        data_contract.OBS_MEAN_VELOCITY,
+        data_contract.OBS_TARGET_VELOCITY,
+        data_contract.OBS_TRACKING_ERROR,
+        data_contract.OBS_SPRING_AMPLITUDE,
+        data_contract.OBS_PREVIOUS_MEAN_VELOCITY,
     ):
-        assert layout.OBS_LOW[i] < obs[i] < layout.OBS_HIGH[i] or obs[i] == 0.0
+        assert data_contract.OBS_LOW[i] < obs[i] < data_contract.OBS_HIGH[i] or obs[i] == 0.0
 
 
 # ----------------------------------------------------------------------------- the envelope
@@ -83,7 +83,7 @@ def test_sign_toggling_terminates_with_a_reason_and_identities_hold_every_step()
         v_top, a_scale = engine.scales.velocity, engine.scales.amplitude
         for k in range(200):
             obs, reward, terminated, truncated, info = env.step(toggling(k))
-            assert info["amplitude"] / a_scale < layout.OBS_HIGH[layout.OBS_SPRING_AMPLITUDE]
+            assert info["amplitude"] / a_scale < data_contract.OBS_HIGH[data_contract.OBS_SPRING_AMPLITUDE]
             check_identities(obs, info, v_top, a_scale)
             if terminated:
                 break

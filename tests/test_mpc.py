@@ -23,7 +23,7 @@ from agents.controllers.mpc_oracle import MPCOracle
 from agents.evaluation import Episode
 from vibrobot_env.dynamics import PHI1, PHI2, STATE_SIZE, V1, V2, X1, X2
 from vibrobot_env.envs import VibroBotEngine, kernel
-from vibrobot_env.envs.layout import O_TERMINAL_EVENT
+from vibrobot_env.envs.data_contract import O_TERMINAL_EVENT
 from vibrobot_env.params import VibroParams
 
 SMALL = MPCSettings(
@@ -341,7 +341,7 @@ def test_a_reused_averaged_mpc_gives_the_same_rollout_again():
 
 def _obs(amplitude: float, target: float = 0.5, velocity: float = 0.0) -> np.ndarray:
     """One observation (normalised units; the controller below has amplitude_scale 1)."""
-    from vibrobot_env.envs.layout import (
+    from vibrobot_env.envs.data_contract import (
         OBS_DETUNING_SIGN,
         OBS_MEAN_VELOCITY,
         OBS_PHASE_SHIFT,

@@ -70,7 +70,7 @@ def default_config(version: int = 1) -> dict[str, Any]:
         normalised units of the observation.
     observation: ``error_integral``: ``enabled`` (bool, default false) appends the component
         ``error_integral`` to the observation (layout version 2,
-        :func:`vibrobot_env.envs.layout.observation_layout`), ``I_k = clip(I_{k-1} + gain e_k,
+        :func:`vibrobot_env.envs.data_contract.observation_layout`), ``I_k = clip(I_{k-1} + gain e_k,
         -limit, limit)`` with ``e_k`` the observed ``tracking_error`` and ``I = 0`` at reset;
         ``gain`` > 0 (default 0.1) and ``limit`` > 0 (default 1.0).  It changes nothing else.
     domain_randomization: per-episode uniform ranges ``[lo, hi]`` (or null) for eps, alpha,

@@ -90,14 +90,14 @@ from agents.controllers.mpc_common import (
 )
 from vibrobot_env.averaged import controls_for_velocity, max_velocity
 from vibrobot_env.averaged_ode import TINY_AMPLITUDE, averaged_rhs_cartesian
-from vibrobot_env.envs.kernel import plan_slews
-from vibrobot_env.envs.layout import (
+from vibrobot_env.envs.data_contract import (
     OBS_MEAN_VELOCITY,
     OBS_PHASE_SHIFT,
     OBS_PREVIOUS_MEAN_VELOCITY,
     OBS_SPRING_AMPLITUDE,
     OBS_TARGET_VELOCITY,
 )
+from vibrobot_env.envs.kernel import plan_slews
 from vibrobot_env.params import VibroParams
 
 __all__ = ["DEFAULT_SETTINGS", "AveragedMPCController"]

@@ -6,7 +6,7 @@ Every policy of :mod:`agents.controllers` (and :class:`agents.rl.PPOPolicy`) imp
                                    deterministic=True)
 
 * ``observation``: one observation of shape (8,) or a batch of shape (N, 8), laid out as in
-  :class:`vibrobot_env.envs.vibrobot.VibroBotEnv` (:data:`vibrobot_env.envs.layout.OBS_LAYOUT`),
+  :class:`vibrobot_env.envs.vibrobot.VibroBotEnv` (:data:`vibrobot_env.envs.data_contract.OBS_LAYOUT`),
   or of shape (9,) / (N, 9) in the error-integral layout (version 2: the same 8 components,
   then ``error_integral``; config option ``observation.error_integral``).  The hand-written
   controllers read the first 8 components by index and ignore a 9th; a policy accepts the
@@ -35,13 +35,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from vibrobot_env.envs.layout import OBS_LAYOUT, OBS_LAYOUT_VERSION, OBS_LAYOUTS, OBS_SIZE
+from vibrobot_env.envs.data_contract import OBS_LAYOUT, OBS_LAYOUT_VERSION, OBS_LAYOUTS, OBS_SIZE
 from vibrobot_env.params import VibroParams
 
 #: Observation widths of the env's layouts (8: version 1; 9: with ``error_integral``).
 OBS_SIZES = tuple(sorted({len(names) for names in OBS_LAYOUTS.values()}))
 
-# The observation layout is the env's (vibrobot_env.envs.layout); re-exported for policies.
+# The observation layout is the env's (vibrobot_env.envs.data_contract); re-exported for policies.
 __all__ = [
     "OBS_LAYOUT",
     "OBS_LAYOUT_VERSION",

@@ -15,7 +15,7 @@ from numpy.typing import NDArray
 
 from agents.controllers.model_based import InverseModelPolicy, TabulatedInverse
 from vibrobot_env.averaged import controls_for_velocity
-from vibrobot_env.envs.layout import (
+from vibrobot_env.envs.data_contract import (
     OBS_MEAN_VELOCITY,
     OBS_PREVIOUS_MEAN_VELOCITY,
     OBS_TARGET_VELOCITY,

@@ -15,7 +15,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from agents.controllers.base import BasePolicy, default_v_top, env_core
 from vibrobot_env.averaged import controls_for_velocity
-from vibrobot_env.envs.layout import OBS_TARGET_VELOCITY
+from vibrobot_env.envs.data_contract import OBS_TARGET_VELOCITY
 from vibrobot_env.envs.vibrobot import controls_to_action
 from vibrobot_env.params import VibroParams
 

@@ -79,7 +79,7 @@ from agents.controllers.mpc_common import (
     target_changed,
 )
 from vibrobot_env.dynamics import V1, V2, X1, X2
-from vibrobot_env.envs.layout import (
+from vibrobot_env.envs.data_contract import (
     N_OUTPUT,
     O_MEAN_VELOCITY,
     O_STATUS,

@@ -16,7 +16,7 @@ from numpy.typing import NDArray
 
 from vibrobot_env.dynamics import V1, V2
 from vibrobot_env.envs import VibroBotEngine, check_action
-from vibrobot_env.envs.layout import O_PHASE_COMMAND, O_TERMINAL_EVENT, TERMINAL_NONE
+from vibrobot_env.envs.data_contract import O_PHASE_COMMAND, O_TERMINAL_EVENT, TERMINAL_NONE
 from vibrobot_env.files import deep_merge
 from vibrobot_env.params import VibroParams
 

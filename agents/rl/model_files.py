@@ -38,7 +38,7 @@ from typing import Any
 import numpy as np
 
 from agents.rl.exported_actor import ExportedActor
-from vibrobot_env.envs.layout import OBS_LAYOUT_ALIASES, observation_layout
+from vibrobot_env.envs.data_contract import OBS_LAYOUT_ALIASES, observation_layout
 from vibrobot_env.errors import UserInputError
 from vibrobot_env.files import json_safe
 from vibrobot_env.registration import ENV_ID
@@ -281,7 +281,7 @@ def check_recorded_env_config(meta: dict[str, Any], source: str) -> None:
 
 
 def trained_layout(meta: dict[str, Any], source: str = "model") -> Any:
-    """The observation layout (:func:`vibrobot_env.envs.layout.observation_layout`) of the env
+    """The observation layout (:func:`vibrobot_env.envs.data_contract.observation_layout`) of the env
     config a model was trained on (layout version 1 for a model that records no config)."""
     try:
         return observation_layout(meta.get("env_config") or None)

@@ -35,7 +35,7 @@ from stable_baselines3.common.vec_env import VecEnvWrapper, unwrap_vec_wrapper
 
 from agents.controllers.base import BasePolicy
 from agents.controllers.feedback import FeedbackController, FeedbackGains
-from vibrobot_env.envs.layout import ACTION_DIRECTION, ACTION_PHASE
+from vibrobot_env.envs.data_contract import ACTION_DIRECTION, ACTION_PHASE
 
 __all__ = [
     "RESIDUAL_BASES",

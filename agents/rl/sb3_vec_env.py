@@ -30,7 +30,7 @@ import numpy as np
 from stable_baselines3.common.vec_env import VecEnv, VecMonitor
 
 from vibrobot_env.envs import EngineObservation, VibroBotEngine, VibroBotEnv, action_space
-from vibrobot_env.envs.layout import TERMINAL_EVENTS, check_action
+from vibrobot_env.envs.data_contract import TERMINAL_EVENTS, check_action
 from vibrobot_env.registration import ENV_ID
 
 

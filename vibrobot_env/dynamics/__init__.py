@@ -17,7 +17,7 @@ regularisation and no velocity dead band, stuck bodies have exactly zero velocit
 
 Package layout
 --------------
-:mod:`.layout` (state and ``out`` slots, status codes, :func:`switch_budget`,
+:mod:`.state_layout` (state and ``out`` slots, status codes, :func:`switch_budget`,
 :func:`fold_phase_shift`), :mod:`.segments` (closed-form segments), :mod:`.events` (event
 location and the Coulomb decisions), :mod:`.integrator` (the compiled integrator and its entry
 :func:`advance_in_place`), :mod:`.states` (building and checking states), :mod:`.envelope`
@@ -141,7 +141,7 @@ from vibrobot_env.dynamics.envelope import (
 )
 from vibrobot_env.dynamics.inputs import MAX_DURATION, PHASE_LIMIT, InputTypeError
 from vibrobot_env.dynamics.integrator import advance_in_place, advance_many
-from vibrobot_env.dynamics.layout import (
+from vibrobot_env.dynamics.state_layout import (
     ENVELOPE_COLLISION,
     ENVELOPE_NONE,
     ENVELOPE_OVER_STRETCH,

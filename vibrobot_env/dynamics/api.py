@@ -22,7 +22,7 @@ from vibrobot_env.dynamics.inputs import (
     real_array,
 )
 from vibrobot_env.dynamics.integrator import advance_in_place, advance_many, integrate
-from vibrobot_env.dynamics.layout import (
+from vibrobot_env.dynamics.state_layout import (
     ENVELOPE_NONE,
     OUT_AMPLITUDE,
     OUT_ENVELOPE_EVENT,

@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from vibrobot_env.dynamics.layout import (
+from vibrobot_env.dynamics.state_layout import (
     ENVELOPE_COLLISION,
     ENVELOPE_NONE,
     ENVELOPE_OVER_STRETCH,

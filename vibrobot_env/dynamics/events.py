@@ -26,7 +26,13 @@ import math
 import numba as nb
 import numpy as np
 
-from vibrobot_env.dynamics.layout import (
+from vibrobot_env.dynamics.segments import (
+    contact_force,
+    deflection_bound,
+    eval_body,
+    trig_values,
+)
+from vibrobot_env.dynamics.state_layout import (
     ENVELOPE_COLLISION,
     ENVELOPE_NONE,
     ENVELOPE_OVER_STRETCH,
@@ -37,12 +43,6 @@ from vibrobot_env.dynamics.layout import (
     V1,
     X1,
     X2,
-)
-from vibrobot_env.dynamics.segments import (
-    contact_force,
-    deflection_bound,
-    eval_body,
-    trig_values,
 )
 
 #: |g| below which a decreasing switching function is taken as crossing (then Newton-corrected).

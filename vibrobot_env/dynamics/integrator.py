@@ -16,7 +16,15 @@ import numba as nb
 import numpy as np
 
 from vibrobot_env.dynamics.events import envelope_crossing, next_event, next_event_sliding, resolve_start
-from vibrobot_env.dynamics.layout import (
+from vibrobot_env.dynamics.segments import (
+    amplitude,
+    build_segment,
+    contact_force,
+    position_velocity,
+    segment_bounds,
+    trig_values,
+)
+from vibrobot_env.dynamics.state_layout import (
     ENVELOPE_COLLISION,
     ENVELOPE_NONE,
     ENVELOPE_OVER_STRETCH,
@@ -39,14 +47,6 @@ from vibrobot_env.dynamics.layout import (
     V2,
     X1,
     X2,
-)
-from vibrobot_env.dynamics.segments import (
-    amplitude,
-    build_segment,
-    contact_force,
-    position_velocity,
-    segment_bounds,
-    trig_values,
 )
 
 

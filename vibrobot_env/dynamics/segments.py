@@ -20,7 +20,7 @@ import math
 
 import numba as nb
 
-from vibrobot_env.dynamics.layout import MODE1, MODE2, PHI1, PHI2, V1, V2, X1, X2
+from vibrobot_env.dynamics.state_layout import MODE1, MODE2, PHI1, PHI2, V1, V2, X1, X2
 from vibrobot_env.params import SQRT2
 
 

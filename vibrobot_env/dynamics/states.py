@@ -1,4 +1,4 @@
-"""Building and checking states of the exact core (layout in :mod:`~vibrobot_env.dynamics.layout`)."""
+"""Building and checking states of the exact core (layout in :mod:`~vibrobot_env.dynamics.state_layout`)."""
 
 from __future__ import annotations
 
@@ -14,8 +14,8 @@ from vibrobot_env.dynamics.inputs import (
     check_sign,
     real_array,
 )
-from vibrobot_env.dynamics.layout import MODE1, PHI1, PHI2, STATE_SIZE, V1, V2
 from vibrobot_env.dynamics.segments import amplitude
+from vibrobot_env.dynamics.state_layout import MODE1, PHI1, PHI2, STATE_SIZE, V1, V2
 from vibrobot_env.params import VibroParams
 
 

@@ -3,13 +3,12 @@
 * :class:`VibroBotEnv` (single copy) and :class:`VibroBotVectorEnv` (native vector env);
 * :class:`VibroBotEngine`: the batched engine behind both and behind the SB3 adapter in
   ``agents`` (N copies stepped by one compiled call), with :func:`plant_scales`;
-* the data contract of :mod:`vibrobot_env.envs.layout`: observation layouts and versions
+* the data contract of :mod:`vibrobot_env.envs.data_contract`: observation layouts and versions
   (:func:`observation_layout`), the spaces, the action mapping both ways, the ``info``
   table and the episode end.
 """
 
-from vibrobot_env.envs.engine import EngineObservation, PlantScales, VibroBotEngine, plant_scales
-from vibrobot_env.envs.layout import (
+from vibrobot_env.envs.data_contract import (
     ERROR_INTEGRAL_LAYOUT_VERSION,
     INFO_KEYS,
     OBS_COMPONENTS,
@@ -26,6 +25,7 @@ from vibrobot_env.envs.layout import (
     observation_layout,
     observation_space,
 )
+from vibrobot_env.envs.engine import EngineObservation, PlantScales, VibroBotEngine, plant_scales
 from vibrobot_env.envs.vector import VibroBotVectorEnv
 from vibrobot_env.envs.vibrobot import VibroBotEnv
 

@@ -1,7 +1,7 @@
 """Batched engine behind :class:`VibroBotEnv`, :class:`VibroBotVectorEnv` and the SB3 adapter.
 
 It owns N copies of the plant: states, per-episode parameters, target schedules, random
-generators and step counters, all laid out as :mod:`vibrobot_env.envs.layout` names them.
+generators and step counters, all laid out as :mod:`vibrobot_env.envs.data_contract` names them.
 All three front ends call it, so a given seed and action sequence produce the same
 trajectory in each of them, and :meth:`VibroBotEngine.episode_end` decides for all of them
 when an episode ends.  Copy ``i`` of a vector env seeded with ``seed`` uses ``seed + i``,
@@ -29,9 +29,8 @@ from vibrobot_env.dynamics import (
     check_state,
 )
 from vibrobot_env.dynamics import make_state as make_plant_state
-from vibrobot_env.envs import kernel, layout
-from vibrobot_env.envs.kernel import step_copy
-from vibrobot_env.envs.layout import (
+from vibrobot_env.envs import data_contract, kernel
+from vibrobot_env.envs.data_contract import (
     M_STEPS,
     M_TIME,
     NOISE_AMPLITUDE,
@@ -45,6 +44,7 @@ from vibrobot_env.envs.layout import (
     P_EPS,
     step_result,
 )
+from vibrobot_env.envs.kernel import step_copy
 from vibrobot_env.envs.targets import TargetStream, sample_schedule, schedule_from_option
 from vibrobot_env.exact_map import exact_velocity_map
 from vibrobot_env.params import VibroParams
@@ -137,7 +137,7 @@ class EpisodeStart:
 class VibroBotEngine:
     """N plants stepped by one compiled call; see :mod:`vibrobot_env.envs.vibrobot`.
 
-    Per-copy arrays (rows are copies; columns are the slots of :mod:`~vibrobot_env.envs.layout`):
+    Per-copy arrays (rows are copies; columns are the slots of :mod:`~vibrobot_env.envs.data_contract`):
     ``records`` holds the float64 fields of each copy, viewed as ``states`` (plant states),
     ``copy_params``, ``memory``, ``noise`` (the measurement noise of the coming step) and
     ``outputs``; ``obs`` (float32) and ``targets`` (per-step schedules) are separate arrays.
@@ -145,7 +145,7 @@ class VibroBotEngine:
     :data:`TARGET_CHUNK` at a time: entries of ``targets`` not drawn yet are NaN, and a step
     draws what it needs before the compiled step reads it.
 
-    ``obs`` is laid out as :attr:`obs_layout` says (``layout.observation_layout(config)``):
+    ``obs`` is laid out as :attr:`obs_layout` says (``data_contract.observation_layout(config)``):
     :attr:`obs_components` (names) of layout version :attr:`obs_layout_version`; with the config
     option ``observation.error_integral`` (:attr:`error_integral`: its gain and limit, or None)
     a 9th component ``error_integral``, computed in the compiled step.
@@ -201,8 +201,8 @@ class VibroBotEngine:
         self.noise_std = (float(noise["velocity"]), float(noise["amplitude"]))
         self._noisy = self.noise_std != (0.0, 0.0)
         self.error_integral = error_integral_option(self.config)
-        self.obs_layout = layout.observation_layout(self.config)
-        self.records = np.zeros((self.n, layout.RECORD_SIZE))
+        self.obs_layout = data_contract.observation_layout(self.config)
+        self.records = np.zeros((self.n, data_contract.RECORD_SIZE))
         self._make_views()
         self.episode_params: list[VibroParams] = [self.params] * self.n
         self.targets = np.zeros((self.n, int(self.config["max_episode_steps"])))
@@ -217,7 +217,9 @@ class VibroBotEngine:
         for i in range(self.n):
             self._set_params(i, self.params)
         # the largest |target| the observation can show
-        self._target_bound = float(layout.OBS_HIGH[layout.OBS_TARGET_VELOCITY]) * self.scales.velocity
+        self._target_bound = (
+            float(data_contract.OBS_HIGH[data_contract.OBS_TARGET_VELOCITY]) * self.scales.velocity
+        )
         # v1 draws its random targets in target_range (checked at a reset that draws them)
         self._range_shown = max(abs(self.target_range[0]), abs(self.target_range[1])) <= self._target_bound
 
@@ -226,12 +228,12 @@ class VibroBotEngine:
     _VIEWS = ("states", "copy_params", "memory", "noise", "outputs", "_rows")
 
     def _make_views(self) -> None:
-        """The field views into ``records`` (:func:`layout.record_field`) and the row views."""
-        self.states = layout.record_field(self.records, "state")
-        self.copy_params = layout.record_field(self.records, "params")
-        self.memory = layout.record_field(self.records, "memory")
-        self.noise = layout.record_field(self.records, "noise")
-        self.outputs = layout.record_field(self.records, "outputs")
+        """The field views into ``records`` (:func:`data_contract.record_field`) and the row views."""
+        self.states = data_contract.record_field(self.records, "state")
+        self.copy_params = data_contract.record_field(self.records, "params")
+        self.memory = data_contract.record_field(self.records, "memory")
+        self.noise = data_contract.record_field(self.records, "noise")
+        self.outputs = data_contract.record_field(self.records, "outputs")
         if hasattr(self, "targets"):
             self._make_rows()
 
@@ -287,7 +289,7 @@ class VibroBotEngine:
                     raise ValueError(f"{where.format(slew=slew)}: {err}") from None
 
     def _param_row(self, prm: VibroParams) -> np.ndarray:
-        """The parameter field of a copy running plant ``prm`` (layout.PARAM_SLOTS)."""
+        """The parameter field of a copy running plant ``prm`` (data_contract.PARAM_SLOTS)."""
         c = self.config
         values = {
             "eps": prm.eps,
@@ -307,7 +309,7 @@ class VibroBotEngine:
             "error_integral_gain": self.error_integral["gain"] if self.error_integral else 0.0,
             "error_integral_limit": self.error_integral["limit"] if self.error_integral else 0.0,
         }
-        return np.array([values[name] for name in layout.PARAM_SLOTS], dtype=np.float64)
+        return np.array([values[name] for name in data_contract.PARAM_SLOTS], dtype=np.float64)
 
     def _set_params(self, i: int, prm: VibroParams) -> None:
         self.episode_params[i] = prm
@@ -467,7 +469,7 @@ class VibroBotEngine:
         if worst > bound:
             raise ValueError(
                 f"target velocity {worst:g} is beyond what the observation can show: "
-                f"|target| <= {bound:g} (= {layout.OBS_HIGH[layout.OBS_TARGET_VELOCITY]:g}"
+                f"|target| <= {bound:g} (= {data_contract.OBS_HIGH[data_contract.OBS_TARGET_VELOCITY]:g}"
                 f" v_top, v_top = {self.scales.velocity:g})"
             )
 
@@ -493,7 +495,7 @@ class VibroBotEngine:
 
     @property
     def obs_components(self) -> tuple[str, ...]:
-        """Names of the observation components, in order (:func:`layout.observation_layout`)."""
+        """Names of the observation components, in order (:func:`data_contract.observation_layout`)."""
         return self.obs_layout.components
 
     @property
@@ -515,28 +517,28 @@ class VibroBotEngine:
 
     def episode_end(self, i: int | None = None) -> tuple[Any, Any]:
         """``(terminated, truncated)`` of copy ``i`` (bools) or of all copies (bool arrays),
-        by :func:`layout.episode_end`."""
+        by :func:`data_contract.episode_end`."""
         if i is None:
-            return layout.episode_end(
+            return data_contract.episode_end(
                 self.outputs[:, O_TERMINAL_EVENT], self.memory[:, M_STEPS], self._horizon
             )
-        terminated, truncated = layout.episode_end(
+        terminated, truncated = data_contract.episode_end(
             self.outputs[i, O_TERMINAL_EVENT], self.memory[i, M_STEPS], self._horizon
         )
         return bool(terminated), bool(truncated)
 
     def step_one(self, i: int, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """Step copy ``i`` (the single env's fast path); returns obs, reward, terminated,
-        truncated and info.  ``action`` is validated as :func:`layout.check_action` says."""
+        truncated and info.  ``action`` is validated as :func:`data_contract.check_action` says."""
         if type(action) is not np.ndarray or action.shape != (2,) or action.dtype not in FAST_DTYPES:
-            action = layout.check_action(action)
+            action = data_contract.check_action(action)
         record, targets, obs, outputs, memory = self._rows[i]
         # (a closed horizon holds its last target: v0 steps on after its truncation)
         extend = self.max_steps is None and memory[M_STEPS] + 2.0 > self._filled[i]
         if (self._noisy or extend) and not (math.isfinite(action[0]) and math.isfinite(action[1])):
             # refused before the noise draw and the target draw (the compiled step refuses a
             # non-finite action too, but only after them)
-            layout.check_action(action)
+            data_contract.check_action(action)
         if self._noisy:
             self._draw_noise(i)
         if extend:
@@ -556,7 +558,7 @@ class VibroBotEngine:
         Returns obs, rewards, terminated, truncated; inactive copies keep their observation,
         reward 0 and are neither terminated nor truncated.
         """
-        actions = layout.check_action(actions, self.n)
+        actions = data_contract.check_action(actions, self.n)
         if self.max_steps is None:
             for i in np.flatnonzero(self.memory[:, M_STEPS] + 2.0 > self._filled):
                 if self.memory[i, M_STEPS] + 2.0 > self._filled[i]:  # (an earlier growth may cover it)
@@ -631,8 +633,8 @@ class VibroBotEngine:
 
     def info(self, i: int) -> dict[str, Any]:
         """Physical quantities of copy ``i`` after its last step (dimensionless units)."""
-        return layout.info_from_outputs(self.outputs[i])
+        return data_contract.info_from_outputs(self.outputs[i])
 
     def infos(self) -> dict[str, np.ndarray]:
         """:meth:`info` of all copies as arrays."""
-        return layout.infos_from_outputs(self.outputs)
+        return data_contract.infos_from_outputs(self.outputs)

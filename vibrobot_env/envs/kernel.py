@@ -4,7 +4,7 @@ One call turns an action into rotor-speed pieces, advances the exact plant
 (:mod:`vibrobot_env.dynamics`) over one control interval, scores it and writes the
 observation, so that the single env, the native vector env and the SB3 adapter run the very
 same code and give bit-identical trajectories.  Every array is indexed through the slot
-names of :mod:`vibrobot_env.envs.layout`.
+names of :mod:`vibrobot_env.envs.data_contract`.
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ from vibrobot_env.dynamics import (
 )
 from vibrobot_env.dynamics.events import resolve_start
 from vibrobot_env.dynamics.segments import amplitude
-from vibrobot_env.envs.layout import (
+from vibrobot_env.envs.data_contract import (
     ACTION_DIRECTION,
     ACTION_PHASE,
     M_DETUNING_SIGN,
@@ -110,7 +110,7 @@ STATUS_BAD_ACTION = -1
 def command_from_action(a0, a1):
     """Action -> (phase_shift in [0, pi], detuning_sign): a0 in [-1, 1] maps linearly, a1 >= 0 -> +1.
 
-    Out-of-range a0 is clipped to [-1, 1] (compiled twin of ``layout.action_to_controls``).
+    Out-of-range a0 is clipped to [-1, 1] (compiled twin of ``data_contract.action_to_controls``).
     """
     if a0 < -1.0:
         a0 = -1.0
@@ -184,7 +184,7 @@ def plan_slews(phase_difference, phase_target, nu, alpha, slew):
 
 @nb.njit(cache=True)
 def write_obs(obs, v_meas, target_n, amp_n, phase, sign, v_prev_n, stuck):
-    """Fill the normalised observation (layout.OBS_COMPONENTS), clipped to its bounds."""
+    """Fill the normalised observation (data_contract.OBS_COMPONENTS), clipped to its bounds."""
     obs[OBS_MEAN_VELOCITY] = v_meas
     obs[OBS_TARGET_VELOCITY] = target_n
     obs[OBS_TRACKING_ERROR] = target_n - v_meas
@@ -270,7 +270,7 @@ def interval_reward(record, v, target, event, phase_target, sign):
 def step_copy(record, action, targets, obs):
     """Advance one env copy by one control interval; returns the status (STATUS_OK on success).
 
-    ``record`` is the copy's record (layout.RECORD_FIELDS: state, params, memory, noise,
+    ``record`` is the copy's record (data_contract.RECORD_FIELDS: state, params, memory, noise,
     outputs, scratch), updated in place, and ``obs`` (float32) is written.  The interval is
     scored against ``targets[k]`` and the observation shows ``targets[k + 1]`` (the target of
     the coming interval), ``k`` being the steps since reset (both capped at the last entry).

@@ -8,9 +8,9 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from vibrobot_env.envs import layout
+from vibrobot_env.envs import data_contract
+from vibrobot_env.envs.data_contract import INFO_KEYS
 from vibrobot_env.envs.engine import EngineObservation, VibroBotEngine
-from vibrobot_env.envs.layout import INFO_KEYS
 
 
 class VibroBotVectorEnv(EngineObservation, VectorEnv):
@@ -48,7 +48,7 @@ class VibroBotVectorEnv(EngineObservation, VectorEnv):
         self.num_envs = num_envs
         self.config = self.engine.config
         self.render_mode = None
-        self.single_action_space = layout.action_space()
+        self.single_action_space = data_contract.action_space()
         self.single_observation_space = self.engine.obs_layout.space()
         self.action_space = batch_space(self.single_action_space, num_envs)
         self.observation_space = batch_space(self.single_observation_space, num_envs)

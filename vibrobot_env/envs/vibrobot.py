@@ -6,9 +6,9 @@ from typing import Any
 
 import gymnasium as gym
 
-from vibrobot_env.envs import layout
+from vibrobot_env.envs import data_contract
+from vibrobot_env.envs.data_contract import action_to_controls, controls_to_action
 from vibrobot_env.envs.engine import EngineObservation, VibroBotEngine
-from vibrobot_env.envs.layout import action_to_controls, controls_to_action
 from vibrobot_env.envs.render import HumanWindow, Renderer
 
 __all__ = ["VibroBotEnv", "action_to_controls", "controls_to_action"]
@@ -78,9 +78,9 @@ class VibroBotEnv(EngineObservation, gym.Env):
     | 6   | `previous_mean_velocity` | mean velocity of the interval before     | / v_top    | [-10, 10] |
     | 7   | `stuck_fraction`         | fraction of the last interval stuck      | both bodies | [0, 1]   |
 
-    The names, bounds and the layout version (:data:`~vibrobot_env.envs.layout.OBS_LAYOUT`,
+    The names, bounds and the layout version (:data:`~vibrobot_env.envs.data_contract.OBS_LAYOUT`,
     ``OBS_LAYOUT_VERSION``; index constants ``OBS_MEAN_VELOCITY`` ...) are in
-    :mod:`vibrobot_env.envs.layout`.
+    :mod:`vibrobot_env.envs.data_contract`.
 
     ``previous_mean_velocity`` gives a memoryless policy the velocity trend (the plant's slow
     dynamics in ``(V, a)`` are second order); ``stuck_fraction`` flags stick-dominated motion.
@@ -106,7 +106,7 @@ class VibroBotEnv(EngineObservation, gym.Env):
     0-7, rewards, ``info`` and the plant are those of the same seed without it.  The layout
     is version 2 (version 1: the 8 components above); ``env.unwrapped.obs_components`` and
     ``obs_layout_version`` say which an env uses, and
-    :func:`~vibrobot_env.envs.layout.observation_layout` which a config gives.
+    :func:`~vibrobot_env.envs.data_contract.observation_layout` which a config gives.
 
     ## Rewards
 
@@ -164,7 +164,7 @@ class VibroBotEnv(EngineObservation, gym.Env):
 
     ``info`` holds ``time, X, mean_velocity, target, phase_shift, detuning_sign,
     stuck_fraction, amplitude, n_switches, deflection, terminal_event`` in the paper's
-    dimensionless units (:data:`~vibrobot_env.envs.layout.INFO_FIELDS`); ``target`` is the
+    dimensionless units (:data:`~vibrobot_env.envs.data_contract.INFO_FIELDS`); ``target`` is the
     target the last interval was scored against.
 
     ## Vectorized environment
@@ -208,7 +208,7 @@ class VibroBotEnv(EngineObservation, gym.Env):
         self.config = self.engine.config
         self.params = self.engine.params
         self.render_mode = render_mode
-        self.action_space = layout.action_space()
+        self.action_space = data_contract.action_space()
         self.observation_space = self.engine.obs_layout.space()
         self._renderer: Renderer | None = None
         self._window: HumanWindow | None = None
@@ -247,7 +247,7 @@ class VibroBotEnv(EngineObservation, gym.Env):
         if terminated or truncated:
             self._episode_over = True
             if terminated:
-                info["termination"] = layout.TERMINAL_EVENTS[info["terminal_event"]]
+                info["termination"] = data_contract.TERMINAL_EVENTS[info["terminal_event"]]
         if self._renderer is not None:
             self._renderer.record(info)
             if self._window is not None:
@@ -259,7 +259,7 @@ class VibroBotEnv(EngineObservation, gym.Env):
         control envs do).  v1 after termination: the plant is not integrated past the envelope
         (the model is not the robot there); the last observation comes back, reward 0.  v0
         after its own truncation: the plant goes on as before."""
-        action = layout.check_action(action)  # a refused action changes nothing, not even the warning
+        action = data_contract.check_action(action)  # a refused action changes nothing, not even the warning
         if not self._warned_after_end:
             gym.logger.warn(
                 "You are calling 'step()' even though this environment has already returned "
@@ -271,7 +271,7 @@ class VibroBotEnv(EngineObservation, gym.Env):
         terminated, _ = self.engine.episode_end(0)
         if terminated:
             info = self.engine.info(0)
-            info["termination"] = layout.TERMINAL_EVENTS[info["terminal_event"]]
+            info["termination"] = data_contract.TERMINAL_EVENTS[info["terminal_event"]]
             return self.engine.obs[0].copy(), 0.0, True, False, info
         return self.engine.step_one(0, action)
 
