@@ -4,7 +4,7 @@ One call turns an action into rotor-speed pieces, advances the exact plant
 (:mod:`vibrobot_env.dynamics`) over one control interval, scores it and writes the
 observation, so that the single env, the native vector env and the SB3 adapter run the very
 same code and give bit-identical trajectories.  Every array is indexed through the slot
-names of :mod:`vibrobot_env.envs.layout`.
+names of :mod:`vibrobot_env.envs.data_contract`.
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ from vibrobot_env.dynamics import (
 )
 from vibrobot_env.dynamics.events import resolve_start
 from vibrobot_env.dynamics.segments import amplitude
-from vibrobot_env.envs.layout import (
+from vibrobot_env.envs.data_contract import (
     ACTION_DIRECTION,
     ACTION_PHASE,
     M_DETUNING_SIGN,
@@ -110,7 +110,7 @@ STATUS_BAD_ACTION = -1
 def command_from_action(a0, a1):
     """Action -> (phase_shift in [0, pi], detuning_sign): a0 in [-1, 1] maps linearly, a1 >= 0 -> +1.
 
-    Out-of-range a0 is clipped to [-1, 1] (compiled twin of ``layout.action_to_controls``).
+    Out-of-range a0 is clipped to [-1, 1] (compiled twin of ``data_contract.action_to_controls``).
     """
     if a0 < -1.0:
         a0 = -1.0
@@ -137,14 +137,11 @@ def slew_rates(alpha, nu, slew):
 
 
 @nb.njit(cache=True)
-def plan_slew(state, phase_target, nu, alpha, slew):
-    """Rotor-2 speed offset and time that bring the phase shift to ``phase_target`` fastest.
-
-    Either ``phase_target`` or ``2 pi - phase_target`` is acceptable (identical bodies), and
-    rotor 2 may run faster (``+rate_up``) or slower (``-rate_down``).
-    """
-    c = (state[PHI2] - state[PHI1]) % TWO_PI
-    up, down = slew_rates(alpha, nu, slew)
+def slew_to_phase(c, phase_target, rate_up, rate_down):
+    """Rotor-2 speed offset and time that bring the phase difference ``c`` (in [0, 2 pi)) to
+    ``phase_target`` or ``2 pi - phase_target`` fastest (identical bodies), rotor 2 running
+    faster (``+rate_up``; not if ``rate_up <= 0``) or slower (``-rate_down``).  ``(0, 0)``
+    when ``c`` is already there."""
     best_t = np.inf
     best_rate = 0.0
     for tgt in (phase_target, TWO_PI - phase_target):
@@ -152,18 +149,42 @@ def plan_slew(state, phase_target, nu, alpha, slew):
         d_down = (c - tgt) % TWO_PI
         if d_up < 1e-13 or d_down < 1e-13:
             return 0.0, 0.0
-        if up > 0.0 and d_up / up < best_t:
-            best_t = d_up / up
-            best_rate = up
-        if d_down / down < best_t:
-            best_t = d_down / down
-            best_rate = -down
+        if rate_up > 0.0 and d_up / rate_up < best_t:
+            best_t = d_up / rate_up
+            best_rate = rate_up
+        if d_down / rate_down < best_t:
+            best_t = d_down / rate_down
+            best_rate = -rate_down
     return best_rate, best_t
 
 
 @nb.njit(cache=True)
+def plan_slew(state, phase_target, nu, alpha, slew):
+    """Rotor-2 speed offset and time that bring the phase shift of ``state`` to
+    ``phase_target`` fastest, within the slew limits :func:`slew_rates` at rotor speed ``nu``
+    (:func:`slew_to_phase`)."""
+    c = (state[PHI2] - state[PHI1]) % TWO_PI
+    up, down = slew_rates(alpha, nu, slew)
+    return slew_to_phase(c, phase_target, up, down)
+
+
+@nb.njit(cache=True)
+def plan_slews(phase_difference, phase_target, nu, alpha, slew):
+    """:func:`plan_slew` for arrays: unfolded phase differences ``phi2 - phi1``, phase targets
+    and rotor speeds ``nu`` (1-D, one length; ``alpha`` and ``slew`` scalars).  Returns the
+    arrays ``(rate, t_slew)``; the prediction model of the averaged MPC uses it."""
+    n = phase_difference.shape[0]
+    rate = np.empty(n)
+    t_slew = np.empty(n)
+    for i in range(n):
+        up, down = slew_rates(alpha, nu[i], slew)
+        rate[i], t_slew[i] = slew_to_phase(phase_difference[i] % TWO_PI, phase_target[i], up, down)
+    return rate, t_slew
+
+
+@nb.njit(cache=True)
 def write_obs(obs, v_meas, target_n, amp_n, phase, sign, v_prev_n, stuck):
-    """Fill the normalised observation (layout.OBS_COMPONENTS), clipped to its bounds."""
+    """Fill the normalised observation (data_contract.OBS_COMPONENTS), clipped to its bounds."""
     obs[OBS_MEAN_VELOCITY] = v_meas
     obs[OBS_TARGET_VELOCITY] = target_n
     obs[OBS_TRACKING_ERROR] = target_n - v_meas
@@ -249,7 +270,7 @@ def interval_reward(record, v, target, event, phase_target, sign):
 def step_copy(record, action, targets, obs):
     """Advance one env copy by one control interval; returns the status (STATUS_OK on success).
 
-    ``record`` is the copy's record (layout.RECORD_FIELDS: state, params, memory, noise,
+    ``record`` is the copy's record (data_contract.RECORD_FIELDS: state, params, memory, noise,
     outputs, scratch), updated in place, and ``obs`` (float32) is written.  The interval is
     scored against ``targets[k]`` and the observation shows ``targets[k + 1]`` (the target of
     the coming interval), ``k`` being the steps since reset (both capped at the last entry).
@@ -405,8 +426,10 @@ __all__ = [
     "phase_shift_of",
     "plan_pieces",
     "plan_slew",
+    "plan_slews",
     "reset_copy",
     "slew_rates",
+    "slew_to_phase",
     "step_copies",
     "step_copy",
     "update_error_integral",
