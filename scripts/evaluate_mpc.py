@@ -35,12 +35,12 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
+from agents.benchmarking.suite import default_suite  # noqa: E402
 from agents.controllers import AveragedModelController, FeedbackController  # noqa: E402
 from agents.controllers.averaged_mpc import DEFAULT_SETTINGS, AveragedMPCController  # noqa: E402
 from agents.controllers.mpc_common import MPCSettings, engine_rollout  # noqa: E402
 from agents.controllers.mpc_oracle import MPCOracle  # noqa: E402
 from agents.evaluation import tracking_metrics  # noqa: E402
-from agents.evaluation.suite import default_suite  # noqa: E402
 from vibrobot_env.envs import VibroBotEngine  # noqa: E402
 
 POLICIES = ("averaged", "feedback", "averaged_mpc", "oracle")

@@ -223,7 +223,7 @@ def test_former_module_paths_still_export_their_names():
     from agents.controllers import FeedbackController as new
 
     assert agents.policies.FeedbackController is new
-    assert agents.benchmark.run_benchmark.__module__ == "agents.evaluation.benchmark"
+    assert agents.benchmark.run_benchmark.__module__ == "agents.benchmarking.benchmark"
     assert agents.scenarios.BENCHMARK_SEED == 9_000_000
     assert callable(agents.tuning.main)
 

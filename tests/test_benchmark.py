@@ -8,11 +8,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from agents.evaluation.benchmark import METRICS, run_benchmark
-from agents.evaluation.registry import standard_policies
-from agents.evaluation.report import plot_results, results_table
-from agents.evaluation.schema import JSON_SCHEMA, validate_results
-from agents.evaluation.suite import Group, Suite, default_suite, full_suite, load_suite
+from agents.benchmarking.benchmark import METRICS, run_benchmark
+from agents.benchmarking.registry import standard_policies
+from agents.benchmarking.report import plot_results, results_table
+from agents.benchmarking.schema import JSON_SCHEMA, validate_results
+from agents.benchmarking.suite import Group, Suite, default_suite, full_suite, load_suite
 
 ROOT = Path(__file__).resolve().parents[1]
 DR = {
@@ -190,9 +190,9 @@ class SignToggling:
 
 
 def test_sign_toggling_terminates_in_every_episode_of_the_suite():
-    from agents.evaluation.benchmark import velocity_range
+    from agents.benchmarking.benchmark import velocity_range
+    from agents.benchmarking.suite import default_suite
     from agents.evaluation.rollout import rollout
-    from agents.evaluation.suite import default_suite
 
     suite = default_suite()
     _, v_range = velocity_range(suite)
@@ -211,7 +211,7 @@ def test_benchmark_with_the_mpc_rows_reports_ratios_to_the_oracle():
     """The benchmark JSON has the oracle's and the averaged MPC's rows and ``ratio_to_oracle``
     (the oracle is built for each rollout's own engine), and the README table gains
     ``× oracle`` (issue 11)."""
-    from agents.evaluation.report import markdown_table
+    from agents.benchmarking.report import markdown_table
 
     pols = standard_policies(None, ["averaged", "feedback", "averaged_mpc", "oracle"])
     data, _ = run_benchmark(pols, tiny_suite(), command="pytest")

@@ -13,18 +13,18 @@ import copy
 import numpy as np
 import pytest
 
-from agents.evaluation import benchmark as bench
-from agents.evaluation.benchmark import (
+from agents.benchmarking import benchmark as bench
+from agents.benchmarking.benchmark import (
     compare_results,
     replicate_episodes,
     resolvable_tolerance,
     run_benchmark,
 )
+from agents.benchmarking.statistics import stratified_mean_interval
+from agents.benchmarking.suite import Group, Suite, full_suite, load_suite
 from agents.evaluation.metrics import tracking_metrics
 from agents.evaluation.rollout import rollout
 from agents.evaluation.scenarios import RAMP_HOLD, RAMP_STEPS, SINE_PERIODS, ramp_episodes, sine_episodes
-from agents.evaluation.statistics import stratified_mean_interval
-from agents.evaluation.suite import Group, Suite, full_suite, load_suite
 from vibrobot_env.files import packaged_file, read_yaml
 
 V_RANGE = (-2.5, 2.8)

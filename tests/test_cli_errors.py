@@ -16,7 +16,7 @@ ROOT = Path(__file__).resolve().parents[1]
 @pytest.fixture
 def no_benchmark(monkeypatch):
     """Replace the benchmark run: the checks under test must come before it."""
-    import agents.evaluation.benchmark as benchmark
+    import agents.benchmarking.benchmark as benchmark
 
     calls = []
 

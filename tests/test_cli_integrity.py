@@ -179,7 +179,7 @@ def copy_runs(tmp_path: Path, *names: str) -> Path:
 
 
 def test_two_distinct_committed_runs_load(tmp_path):
-    from agents.evaluation.study import load_runs
+    from agents.study import load_runs
 
     runs = copy_runs(tmp_path, "ppo_seed0", "ppo_seed1")
     loaded = load_runs(runs)
@@ -190,7 +190,7 @@ def test_two_distinct_committed_runs_load(tmp_path):
 
 
 def test_a_duplicated_run_folder_is_refused_naming_both(tmp_path, capsys):
-    from agents.evaluation.study import load_runs
+    from agents.study import load_runs
     from vibrobot_env.errors import UserInputError
 
     runs = copy_runs(tmp_path, "ppo_seed0", "ppo_seed1")
@@ -208,7 +208,7 @@ def test_a_duplicated_run_folder_is_refused_naming_both(tmp_path, capsys):
 
 def test_a_copied_run_relabelled_as_another_algorithm_is_refused(tmp_path):
     """The same files under another algorithm name and seed: the same run all the same."""
-    from agents.evaluation.study import load_runs
+    from agents.study import load_runs
     from vibrobot_env.errors import UserInputError
 
     runs = copy_runs(tmp_path, "ppo_seed1")
@@ -222,7 +222,7 @@ def test_a_copied_run_relabelled_as_another_algorithm_is_refused(tmp_path):
 
 def test_the_same_algorithm_and_seed_twice_is_refused(tmp_path):
     """Two folders of one (algorithm, seed) made with other settings: which one is the run?"""
-    from agents.evaluation.study import load_runs
+    from agents.study import load_runs
     from vibrobot_env.errors import UserInputError
 
     runs = copy_runs(tmp_path, "ppo_seed1", "ppo_seed2")
@@ -283,7 +283,7 @@ def tamper_csv(folder: Path, row: int, column: str, value: str) -> None:
     ],
 )
 def test_a_tampered_run_file_is_an_error_naming_the_file_and_the_run(tmp_path, capsys, file, tamper, match):
-    from agents.evaluation.study import load_runs
+    from agents.study import load_runs
     from vibrobot_env.errors import UserInputError
 
     runs = copy_runs(tmp_path, "ppo_seed0", "ppo_seed1")
@@ -317,7 +317,7 @@ def test_a_malformed_references_file_is_named(tmp_path, capsys):
 @pytest.fixture
 def fake_report(monkeypatch):
     """Record what ``vibrobot study`` passes to the statistics (the real ones take a minute)."""
-    import agents.evaluation.study as study
+    import agents.study as study
 
     calls = []
 
@@ -370,7 +370,7 @@ def test_a_given_missing_references_file_is_not_replaced(tmp_path, monkeypatch, 
 
 # ============================================================== item 11: progress lines in logs
 def test_study_prints_progress_lines(tmp_path, monkeypatch, capsys):
-    import agents.evaluation.study as study
+    import agents.study as study
 
     runs = copy_runs(tmp_path, "ppo_seed0", "ppo_seed1", "sac_seed0", "sac_seed1")
     monkeypatch.setattr(study, "validation_reference", lambda env_config, n: 0.15)

@@ -16,8 +16,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from agents.benchmarking.report import markdown_statistics_table, markdown_table
 from agents.controllers.feedback import FeedbackGains
-from agents.evaluation.report import markdown_statistics_table, markdown_table
 
 ROOT = Path(__file__).resolve().parents[1]
 README = (ROOT / "README.md").read_text()
@@ -52,9 +52,9 @@ def test_benchmark_tables_are_the_committed_results():
 
 
 def _fresh(names: list[str], replicates: int = 1, wrap=None) -> dict:
-    from agents.evaluation.benchmark import run_benchmark
-    from agents.evaluation.registry import TRAINED_NAMES, standard_policies
-    from agents.evaluation.suite import load_suite
+    from agents.benchmarking.benchmark import run_benchmark
+    from agents.benchmarking.registry import TRAINED_NAMES, standard_policies
+    from agents.benchmarking.suite import load_suite
 
     committed = json.loads(RESULTS.read_text())
     models = {n: ROOT / "agents" / "pretrained" / f"{n}.zip" for n in names if n in TRAINED_NAMES}
@@ -69,7 +69,7 @@ def _fresh(names: list[str], replicates: int = 1, wrap=None) -> dict:
 def test_committed_results_are_a_fresh_run():
     """Every row but the slow MPC ones, run again: bit for bit, or within the committed spread
     for the rows of TOLERANT_POLICIES."""
-    from agents.evaluation.benchmark import compare_results
+    from agents.benchmarking.benchmark import compare_results
 
     committed = json.loads(RESULTS.read_text())
     names = [n for n in committed["results"] if n not in SLOW_POLICIES]
@@ -80,8 +80,8 @@ def test_committed_results_are_a_fresh_run():
 def test_committed_statistics_follow_from_the_committed_episodes():
     """The intervals and paired comparisons are a function of the per-episode errors (seeded
     bootstrap): recomputed from the committed episodes, they are the committed ones."""
-    from agents.evaluation.benchmark import REFERENCES
-    from agents.evaluation.statistics import stratified_mean_interval
+    from agents.benchmarking.benchmark import REFERENCES
+    from agents.benchmarking.statistics import stratified_mean_interval
 
     data = json.loads(RESULTS.read_text())
     groups = [g["name"] for g in data["suite"]["groups"]]
@@ -112,7 +112,7 @@ def test_committed_statistics_follow_from_the_committed_episodes():
 def test_committed_replicate_spread_is_a_fresh_run():
     """The perturbation replicates of two rows run again: the feedback controller's bit for
     bit (its arithmetic is the same on every CPU), PPO's within the committed spread."""
-    from agents.evaluation.benchmark import resolvable_tolerance
+    from agents.benchmarking.benchmark import resolvable_tolerance
 
     committed = json.loads(RESULTS.read_text())
     fresh = _fresh(["feedback", "ppo"], replicates=committed["replicates"]["k"])
@@ -139,7 +139,7 @@ class _LastBit:
 def test_a_last_bit_change_of_a_learned_row_stays_within_the_tolerance():
     """The tolerance of the committed check is not vacuous and not too tight: PPO with every
     action moved by its last bit is another run (its errors differ), and it passes."""
-    from agents.evaluation.benchmark import compare_results
+    from agents.benchmarking.benchmark import compare_results
 
     committed = json.loads(RESULTS.read_text())
     fresh = _fresh(["ppo"], wrap=_LastBit)
@@ -168,7 +168,7 @@ STUDY = ROOT / "docs" / "rl_study" / "study.json"
 
 
 def test_rl_study_table_is_the_committed_study():
-    from agents.evaluation.study import study_table
+    from agents.study import study_table
 
     report = json.loads(STUDY.read_text())
     assert _block(README, "rl-study") == study_table(report).strip()
@@ -180,7 +180,7 @@ def test_committed_study_is_recomputed_from_its_runs():
     pytest.importorskip("rliable")
     pytest.importorskip("torch")
     from agents.distributed.sweep_spec import load_sweep
-    from agents.evaluation.study import study_report
+    from agents.study import study_report
 
     committed = json.loads(STUDY.read_text())
     spec = load_sweep("study")

@@ -1,4 +1,4 @@
-"""agents.evaluation.statistics: rliable's IQM, stratified-bootstrap CIs, profiles and curves.
+"""agents.benchmarking.statistics: rliable's IQM, stratified-bootstrap CIs, profiles and curves.
 
 Expected values come from independent formulas (numpy sorting, hand counts, an enumeration
 of every bootstrap resample), never from the module itself.
@@ -16,7 +16,7 @@ import scipy.stats
 
 pytest.importorskip("rliable")
 
-from agents.evaluation import statistics as st
+from agents.benchmarking import statistics as st
 
 REPS = 300
 
@@ -311,7 +311,7 @@ def test_bad_options_and_vectors_are_named():
 
 def test_import_is_light():
     code = (
-        "import sys, agents.evaluation, agents.evaluation.statistics\n"
+        "import sys, agents.evaluation, agents.benchmarking.statistics\n"
         "heavy = [m for m in ('rliable', 'matplotlib', 'torch', 'stable_baselines3', 'ray', 'arch')"
         " if m in sys.modules]\n"
         "assert not heavy, heavy\n"

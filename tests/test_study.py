@@ -1,6 +1,6 @@
 """The RL study end to end, tiny: `vibrobot sweep study_smoke` (2 algorithms x 2 seeds, tiny
 budgets, Ray Tune) into a results folder, a rerun that finds every trial there, and the
-study's statistics (agents.evaluation.study) checked against independent computations from
+study's statistics (agents.study) checked against independent computations from
 the runs' own files (benchmark.json, eval_log.csv)."""
 
 from __future__ import annotations
@@ -19,8 +19,8 @@ pytest.importorskip("rliable")
 import vibrobot_env  # noqa: F401
 from agents.distributed.sweep import run_sweep
 from agents.distributed.sweep_spec import load_sweep
-from agents.evaluation.study import load_runs, plot_study, select_models, study_report, study_table
 from agents.rl.policy import SB3Policy
+from agents.study import load_runs, plot_study, select_models, study_report, study_table
 
 pytestmark = pytest.mark.ray
 

@@ -151,7 +151,7 @@ for blocked in ("ray", "rliable", "matplotlib", "pygame", "arch"):
     sys.modules[blocked] = None  # import raises ImportError
 import gymnasium as gym
 import vibrobot_env
-from agents.evaluation.registry import TRAINED_NAMES, packaged_models
+from agents.benchmarking.registry import TRAINED_NAMES, packaged_models
 from agents.rl.policy import SB3Policy
 models = packaged_models()
 assert set(models) == set(TRAINED_NAMES), models

@@ -1,6 +1,6 @@
 """``vibrobot benchmark``: every policy on a fixed, seeded tracking suite on the exact env.
 
-Prints a rich table, writes ``results.json`` (schema in :mod:`agents.evaluation.schema`) and
+Prints a rich table, writes ``results.json`` (schema in :mod:`agents.benchmarking.schema`) and
 PNG plots of the mean velocity vs the target per policy into ``--out``, which is created and
 checked for writing before the suite runs.
 """
@@ -40,7 +40,7 @@ def positive_int(option: str) -> Any:
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    from agents.evaluation.registry import POLICY_NAMES
+    from agents.benchmarking.registry import POLICY_NAMES
 
     p = sub.add_parser(
         "benchmark", help="benchmark all policies on the tracking suite", description=__doc__.splitlines()[0]
@@ -99,7 +99,7 @@ def trained_models(args: argparse.Namespace, include: list[str] | None, console:
     """The model file of each trained row to run: ``--model NAME=PATH`` / ``--ppo``, else the
     packaged ones (a missing packaged model is left out with a note; a missing given one is
     an error)."""
-    from agents.evaluation.registry import TRAINED_NAMES, packaged_models
+    from agents.benchmarking.registry import TRAINED_NAMES, packaged_models
 
     if args.no_rl:
         return {}
@@ -129,7 +129,7 @@ def show_study(path: str) -> int:
     import json
     from pathlib import Path
 
-    from agents.evaluation.study import study_table
+    from agents.study import study_table
 
     try:
         report = json.loads(Path(path).read_text())
@@ -153,10 +153,10 @@ def run(args: argparse.Namespace) -> int:
         return show_study(args.study)
     from rich.console import Console
 
-    from agents.evaluation.benchmark import run_benchmark
-    from agents.evaluation.registry import POLICY_NAMES, PREDICTIVE_NAMES, TRAINED_NAMES, standard_policies
-    from agents.evaluation.report import plot_results, results_table
-    from agents.evaluation.suite import full_suite, load_suite
+    from agents.benchmarking.benchmark import run_benchmark
+    from agents.benchmarking.registry import POLICY_NAMES, PREDICTIVE_NAMES, TRAINED_NAMES, standard_policies
+    from agents.benchmarking.report import plot_results, results_table
+    from agents.benchmarking.suite import full_suite, load_suite
 
     console = Console()
     if console.width < 130:

@@ -7,7 +7,7 @@ Example (the README's RL table; after ``vibrobot sweep study``)::
 
 Reads every finished run in the sweep's ``results_dir`` (no training, no Ray), computes
 rliable's IQM with 95 % stratified-bootstrap intervals, performance profiles and learning
-curves (:mod:`agents.evaluation.study`), and writes ``study.json``, ``table.md`` and the
+curves (:mod:`agents.study`), and writes ``study.json``, ``table.md`` and the
 figures to ``--out``.  The ratios use the committed benchmark (``--references``), which must
 have been run on the same suite.  The default results folder and references are the
 checkout's (``docs/...``): relative to the working directory, or, when they are not there,
@@ -105,7 +105,7 @@ def results_folder(args: argparse.Namespace, spec) -> Path:
 
 def run(args: argparse.Namespace) -> int:
     from agents.distributed.sweep_spec import load_sweep
-    from agents.evaluation.study import plot_study, select_models, study_report, study_table
+    from agents.study import plot_study, select_models, study_report, study_table
     from vibrobot_env.errors import UserInputError
 
     spec = load_sweep(args.sweep_file)

@@ -35,6 +35,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from vibrobot_env.envs import plant_scales
 from vibrobot_env.envs.layout import OBS_LAYOUT, OBS_LAYOUT_VERSION, OBS_LAYOUTS, OBS_SIZE
 from vibrobot_env.params import VibroParams
 
@@ -75,7 +76,6 @@ def env_core(env: Any):
 
 def default_v_top(params: VibroParams) -> float:
     """The env's velocity normaliser for a plant with nominal parameters ``params``."""
-    from vibrobot_env.envs import plant_scales
 
     return float(plant_scales(params).velocity)
 

@@ -14,13 +14,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from agents.controllers.model_based import InverseModelPolicy, TabulatedInverse
-from vibrobot_env.averaged import controls_for_velocity
+from vibrobot_env.averaged import controls_for_velocity, max_velocity
 from vibrobot_env.envs.layout import (
     OBS_MEAN_VELOCITY,
     OBS_PREVIOUS_MEAN_VELOCITY,
     OBS_TARGET_VELOCITY,
 )
 from vibrobot_env.envs.vibrobot import controls_to_action
+from vibrobot_env.exact_map import exact_velocity_map
 from vibrobot_env.params import VibroParams
 
 __all__ = ["MAX_RESCALE", "TUNED_GAINS", "FeedbackController", "FeedbackGains"]
@@ -194,15 +195,11 @@ class FeedbackController(InverseModelPolicy):
         self.feedforward = feedforward
         if feedforward == "exact":
             if velocity_map is None:
-                from vibrobot_env.exact_map import exact_velocity_map
-
                 velocity_map = exact_velocity_map(self.params)
             self.velocity_map = velocity_map
             self.v_lo, self.v_hi = float(velocity_map.v_min), float(velocity_map.v_max)
             controls = velocity_map.controls_for
         else:
-            from vibrobot_env.averaged import max_velocity
-
             self.velocity_map = None
             vmax = float(max_velocity(self.params))
             self.v_lo, self.v_hi = -vmax, vmax

@@ -17,6 +17,7 @@ from agents.controllers.base import BasePolicy, default_v_top, env_core
 from vibrobot_env.averaged import controls_for_velocity
 from vibrobot_env.envs.layout import OBS_TARGET_VELOCITY
 from vibrobot_env.envs.vibrobot import controls_to_action
+from vibrobot_env.exact_map import exact_velocity_map
 from vibrobot_env.params import VibroParams
 
 __all__ = ["AveragedModelController", "ExactMapController", "InverseModelPolicy", "TabulatedInverse"]
@@ -86,8 +87,6 @@ class ExactMapController(InverseModelPolicy):
     ):
         super().__init__(params, v_top)
         if velocity_map is None:
-            from vibrobot_env.exact_map import exact_velocity_map
-
             velocity_map = exact_velocity_map(self.params)
         self.velocity_map = velocity_map
 

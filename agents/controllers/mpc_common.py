@@ -39,6 +39,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from agents.evaluation.rollout import EngineBound, rollout
+
 __all__ = [
     "REPLAN_TARGET_CHANGE",
     "CrossEntropySampler",
@@ -320,13 +322,10 @@ def engine_rollout(
     deterministic: bool = True,
 ) -> tuple[Any, dict[str, NDArray[np.float64]]]:
     """:func:`agents.evaluation.rollout.rollout` of the policy ``policy_for_engine(engine)``
-    builds for the rollout's engine (:class:`~agents.evaluation.registry.EngineBound`), with
+    builds for the rollout's engine (:class:`~agents.evaluation.rollout.EngineBound`), with
     per-episode envelope diagnostics: ``max_deflection`` (largest ``|x2 - x1|`` at interval
     ends), ``max_envelope`` (largest ``sqrt(d^2 + (d'/sqrt 2)^2)`` there, ``d = x2 - x1``) and
     ``terminal_events`` (1 if the episode ended at the envelope)."""
-    from agents.evaluation.registry import EngineBound
-    from agents.evaluation.rollout import rollout
-
     ro = rollout(
         EngineBound(policy_for_engine, repr(policy_for_engine)), episodes, config, steps, deterministic
     )

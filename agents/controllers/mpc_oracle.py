@@ -84,6 +84,7 @@ from vibrobot_env.envs.layout import (
     R_STATE,
     TERMINAL_NONE,
 )
+from vibrobot_env.exact_map import exact_velocity_map
 
 __all__ = ["MPCOracle"]
 
@@ -154,7 +155,6 @@ class MPCOracle(BasePolicy):
         self.v_top = float(engine.scales.velocity)
         self.state_size = 2 * self.horizon + 4
         self.weights = horizon_weights(self.horizon, self.settings.terminal_weight)
-        from vibrobot_env.exact_map import exact_velocity_map
 
         vmap = exact_velocity_map(engine.params)
         self._hold = TabulatedInverse(vmap.controls_for, vmap.v_min, vmap.v_max)

@@ -36,6 +36,7 @@ from agents.evaluation.metrics import tracking_metrics
 from agents.evaluation.rollout import Episode, rollout
 from agents.evaluation.scenarios import TUNING_SEED, constant_episodes, step_episodes
 from vibrobot_env.config import load_config
+from vibrobot_env.envs import plant_scales
 from vibrobot_env.files import json_safe
 from vibrobot_env.params import VibroParams
 
@@ -93,8 +94,6 @@ def training_scenarios(
 ) -> list[tuple[str, dict[str, Any] | None, list[Episode], int]]:
     """``(group, env config, episodes, steps)`` for the four tuning groups."""
     if v_range is None:
-        from vibrobot_env.envs import plant_scales
-
         sc = plant_scales(VibroParams.prototype())
         v_range = (0.9 * sc.v_min, 0.9 * sc.v_max)
     lo, hi = v_range

@@ -212,6 +212,7 @@ def init_ray(address: str | None, num_cpus: int | None) -> None:
     """Join the Ray cluster at ``address``, or start a local instance with ``num_cpus``
     (no dashboard, 256 MiB object store); nothing if Ray is already initialised.
     ``ValueError`` for ``num_cpus`` < 1 (:func:`check_num_cpus`)."""
+    # deferred: Ray (ray extra) is optional
     import ray
 
     check_num_cpus(address, num_cpus)
@@ -284,6 +285,7 @@ def compute_map_grid(
     terminal, lines in a log).  A task that fails (after Ray's
     retries) is warned about and left out: the index then has ``complete: false``.
     """
+    # deferred: Ray (ray extra) is optional
     import ray
 
     check_num_cpus(address, num_cpus)

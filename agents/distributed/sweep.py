@@ -3,7 +3,7 @@ the benchmark.
 
 A *trial* (:mod:`agents.distributed.sweep_trial`) is one training run of PPO, SAC, ...
 (:func:`agents.rl.train`, stable-baselines3 on the batched SB3 adapter of VibroBot-v1) followed
-by the tracking benchmark (:func:`agents.evaluation.benchmark.run_benchmark`) of the trained
+by the tracking benchmark (:func:`agents.benchmarking.benchmark.run_benchmark`) of the trained
 policy.  A *sweep* runs one trial per combination of seed,
 hyperparameter values and env setting on a Ray cluster -- a local Ray instance by default --
 and summarises the benchmark metrics over the seeds of each configuration (mean, standard
@@ -41,7 +41,7 @@ Sweep file (e.g. ``agents/configs/sweep/*.yaml``)
     train: {eval_freq: 50000, n_eval_episodes: 16, checkpoint_freq: 50000, threads: 1}
     benchmark:
       suite: quick                 # default | quick | a suite YAML (relative to this file)
-      baselines: [averaged, feedback]   # agents.evaluation.registry.BASELINE_NAMES
+      baselines: [averaged, feedback]   # agents.benchmarking.registry.BASELINE_NAMES
     resources: {cpus_per_trial: 1, max_concurrent: null}
     failure: {max_failures: 2}     # Ray Tune FailureConfig: retries of a crashing trial
 
@@ -99,7 +99,9 @@ import time
 from pathlib import Path
 from typing import Any
 
-from agents.distributed.map_grid import check_num_cpus
+from agents.benchmarking.benchmark import run_benchmark
+from agents.benchmarking.registry import standard_policies
+from agents.distributed.map_grid import check_num_cpus, init_ray
 from agents.distributed.sweep_spec import SweepSpec, config_label, load_sweep, parse_sweep, trial_point
 from agents.distributed.sweep_summary import (
     SCHEMA_VERSION,
@@ -108,7 +110,13 @@ from agents.distributed.sweep_summary import (
     sweep_table,
     write_outputs,
 )
-from agents.distributed.sweep_trial import DONE_KEY, TrialFailure, run_trial
+from agents.distributed.sweep_trial import (
+    DONE_KEY,
+    TrialFailure,
+    run_trial,
+    stored_settings_differences,
+    trial_key,
+)
 from vibrobot_env.errors import UserInputError
 
 __all__ = [
@@ -147,8 +155,6 @@ def check_results_dir(spec: SweepSpec) -> None:
         return
     import itertools
 
-    from agents.distributed.sweep_trial import stored_settings_differences, trial_key
-
     problems = []
     for run, combo, setting in itertools.product(spec.runs(), spec.hyperparam_combos(), spec.env_configs):
         point = {**run, "env_setting": setting, "hyperparams": combo}
@@ -165,7 +171,6 @@ def check_results_dir(spec: SweepSpec) -> None:
 
 
 def _init_ray(address: str | None, num_cpus: int | None) -> None:
-    from agents.distributed.map_grid import init_ray
 
     # tiny trials checkpoint often; Tune's warning about frequent state snapshots is noise here
     os.environ.setdefault("TUNE_WARN_EXCESSIVE_EXPERIMENT_CHECKPOINT_SYNC_THRESHOLD_S", "0")
@@ -174,8 +179,6 @@ def _init_ray(address: str | None, num_cpus: int | None) -> None:
 
 def compute_baselines(spec: SweepSpec) -> dict[str, Any]:
     """Benchmark results of the baseline policies on the sweep's suite (deterministic)."""
-    from agents.evaluation.benchmark import run_benchmark
-    from agents.evaluation.registry import standard_policies
 
     policies = standard_policies(None, include=list(spec.baselines))
     data, _ = run_benchmark(policies, spec.make_suite(), command=f"vibrobot sweep ({spec.name})")
@@ -199,6 +202,7 @@ def _load_or_compute_baselines(spec: SweepSpec, exp: Path) -> dict[str, Any]:
 
 
 def _trainable(spec: SweepSpec, baselines: dict[str, Any]) -> Any:
+    # deferred: Ray (ray extra) is optional
     from ray import tune
 
     overall = {name: res["overall"]["mean_abs_error"] for name, res in baselines["results"].items()}
@@ -235,6 +239,7 @@ class TrialProgress:
 
 
 def _run_config(spec: SweepSpec, exp: Path, verbose: int) -> Any:
+    # deferred: Ray (ray extra) is optional
     from ray import tune
 
     class TrialProgressCallback(TrialProgress, tune.Callback):
@@ -261,6 +266,7 @@ def run_sweep(
     """Run a sweep into the experiment folder ``<out_dir>/<spec.name>``; returns the summary
     (also written there, see the module docstring).  Raises ``ValueError`` if that folder
     already holds an experiment (resume it with :func:`resume_sweep`)."""
+    # deferred: Ray (ray extra) is optional
     from ray import tune
 
     check_num_cpus(address, num_cpus, spec.cpus_per_trial)
@@ -300,6 +306,7 @@ def resume_sweep(
     ``retry_failed`` also reruns the trials that had errored.  A sweep that had completed
     is only summarised again.
     """
+    # deferred: Ray (ray extra) is optional
     from ray import tune
 
     exp = Path(experiment).resolve()

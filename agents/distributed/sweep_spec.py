@@ -13,9 +13,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from agents.evaluation.registry import BASELINE_NAMES
+from agents.benchmarking.registry import BASELINE_NAMES
+from agents.benchmarking.suite import Group, Suite, default_suite, load_suite
+from agents.rl.hyperparams import packaged_folder, parse_hyperparams, resolve_algorithm
+from vibrobot_env.config import load_config, make_config, plant_params
 from vibrobot_env.errors import UserInputError
 from vibrobot_env.files import deep_merge, find_file, read_yaml
+from vibrobot_env.params import VibroParams
+from vibrobot_env.registration import ENV_ID
 
 __all__ = ["SweepSpec", "config_label", "load_sweep", "parse_sweep", "read_sweep_file", "trial_point"]
 
@@ -137,7 +142,6 @@ class SweepSpec:
     ) -> Any:
         """The :class:`agents.rl.Hyperparams` of one trial (of ``algorithm``, a name of
         ``algorithms``, when the sweep has them: its own file, env and budget)."""
-        from agents.rl.hyperparams import parse_hyperparams
 
         block = None if algorithm is None else self.algorithms[algorithm]
         return parse_hyperparams(
@@ -149,13 +153,13 @@ class SweepSpec:
         )
 
     def make_suite(self) -> Any:
-        from agents.evaluation.suite import Group, Suite
 
         data = dict(self.suite)
         return Suite(**{**data, "groups": [Group(**g) for g in data["groups"]]})
 
     def param_space(self) -> dict[str, Any]:
         """Tune's param space: grid searches over seeds, env settings and every axis."""
+        # deferred: Ray (ray extra) is optional
         from ray import tune
 
         if self.algorithms:
@@ -197,7 +201,6 @@ def _mapping(value: Any, what: str, allowed: set[str] | None = None) -> dict[str
 
 
 def _suite_dict(value: Any, base_dir: Path) -> dict[str, Any]:
-    from agents.evaluation.suite import default_suite, load_suite
 
     if value in (None, "default", "quick"):
         suite = default_suite(quick=value == "quick")
@@ -327,8 +330,6 @@ def _env_configs(settings: Any, base_env: dict[str, Any], base: Path) -> dict[st
     """The training env of every named setting: the hyperparameter file's env config, replaced
     by ``config_file`` if given (a path relative to the sweep file or a packaged env config
     name), with the setting's overrides merged in; the nominal plant may not change."""
-    from vibrobot_env.config import load_config, make_config, plant_params
-    from vibrobot_env.params import VibroParams
 
     nominal = VibroParams.prototype()
     out = {}
@@ -355,7 +356,6 @@ def _algorithms(value: Any, base: Path, env_id: str, seeds: list[int], source: s
     """The sweep key ``algorithms``: name -> ``{hyperparams, algo, seeds, n_timesteps}``
     (``hyperparams`` as the top-level key; ``algo`` default: the file's folder name or ppo;
     ``seeds`` default: the sweep's), each parsed once."""
-    from agents.rl.hyperparams import packaged_folder, parse_hyperparams, resolve_algorithm
 
     out: dict[str, Any] = {}
     for name, block in _mapping(value, "algorithms").items():
@@ -411,8 +411,6 @@ def parse_sweep(
     Raises ``ValueError`` naming the offending key.  Parses every trial's hyperparameters
     once (imports stable-baselines3 and torch, not Ray).
     """
-    from agents.rl.hyperparams import parse_hyperparams
-    from vibrobot_env.registration import ENV_ID
 
     if not isinstance(data, dict):
         raise UserInputError(f"a sweep file must hold a mapping, got {type(data).__name__}")

@@ -10,6 +10,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from agents.benchmarking.schema import METRICS
 from agents.distributed.sweep_spec import SweepSpec, config_label
 from vibrobot_env.files import json_safe
 
@@ -55,7 +56,6 @@ def summarize(
 ) -> dict[str, Any]:
     """Group trials by configuration (hyperparameters x env setting) and compute the seed
     statistics; returns the ``sweep_results.json`` content (see the module docstring)."""
-    from agents.evaluation.schema import METRICS
 
     groups = [g["name"] for g in spec.suite["groups"]] + ["overall"]
     base_res = baselines.get("results", {})
@@ -185,9 +185,11 @@ def plot_sweep(summary: dict[str, Any], path: str | os.PathLike[str]) -> Path | 
     """Overall mean tracking error per configuration: each seed, mean ± std, baselines as
     horizontal lines.  None without matplotlib."""
     try:
+        # deferred: matplotlib (plot extra) is optional
         import matplotlib
 
         matplotlib.use("Agg")
+        # deferred: matplotlib (plot extra) is optional
         import matplotlib.pyplot as plt
     except ImportError:
         return None

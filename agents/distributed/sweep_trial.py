@@ -24,7 +24,13 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from agents.distributed.sweep_spec import SweepSpec, trial_point
+from agents.benchmarking.benchmark import run_benchmark
+from agents.distributed.sweep_spec import SweepSpec, config_label, trial_point
+from agents.rl.model_files import checkpoint_files, replay_buffer_path
+from agents.rl.policy import SB3Policy
+from agents.rl.training import train
+from vibrobot_env.envs import VibroBotEngine
+from vibrobot_env.files import json_safe
 
 __all__ = [
     "DONE_KEY",
@@ -66,7 +72,6 @@ def _tune_reporter(tune: Any) -> Callable[..., None]:
     a model is given."""
 
     def report(metrics: dict[str, Any], model_zip: Path | None = None, logs: tuple[Path, ...] = ()) -> None:
-        from agents.rl.model_files import replay_buffer_path
 
         if model_zip is None:
             tune.report(metrics)
@@ -103,7 +108,6 @@ def _restore(tune: Any, work: Path) -> tuple[Path | None, Path | None, str | Non
                 if (restored / log).exists():
                     shutil.copy2(restored / log, work / "training" / log)
             return restored / name, None, name
-    from agents.rl.model_files import checkpoint_files
 
     zips = checkpoint_files(restored)
     resume = zips[-1] if zips else None
@@ -113,7 +117,6 @@ def _restore(tune: Any, work: Path) -> tuple[Path | None, Path | None, str | Non
 def trial_key(sp: SweepSpec, point: dict[str, Any]) -> str:
     """The folder name of a trial's results: ``<algorithm>_seed<seed>``, with the env setting
     and the grid values when the sweep has several."""
-    from agents.distributed.sweep_spec import config_label
 
     name = f"{point['algorithm'] or sp.algo_of(None)}_seed{point['seed']}"
     extra = (
@@ -136,8 +139,8 @@ def _train(
 ) -> tuple[Path, dict[str, Any]]:
     """Train the trial's model; returns the model to benchmark (the best on the validation
     episodes, else the final one) and ``{num_timesteps, train_time_s, algorithm}``."""
+    # deferred: stable-baselines3 (train extra) is optional
     from agents.rl.callbacks import CheckpointReportCallback
-    from agents.rl.training import train
 
     def report_checkpoint(timesteps: int, checkpoint: Path) -> None:
         report({"phase": "training", "timesteps": timesteps}, checkpoint)
@@ -181,9 +184,6 @@ def _train(
 
 def _benchmark(sp: SweepSpec, final: Path, work: Path) -> tuple[dict[str, Any], float, int]:
     """Benchmark the trained model on the sweep's suite; writes ``benchmark.json``."""
-    from agents.evaluation.benchmark import run_benchmark
-    from agents.rl.policy import SB3Policy
-    from vibrobot_env.envs import VibroBotEngine
 
     core = VibroBotEngine(1, None)
     policy = SB3Policy.load(final, v_top=core.scales.velocity)
@@ -200,7 +200,6 @@ def _benchmark(sp: SweepSpec, final: Path, work: Path) -> tuple[dict[str, Any], 
 def trial_settings(sp: SweepSpec, point: dict[str, Any]) -> dict[str, Any]:
     """What a trial's results depend on: its algorithm, zoo entry (with the budget), training
     env, training settings and benchmark suite (JSON-able)."""
-    from vibrobot_env.files import json_safe
 
     algorithm = point["algorithm"]
     return json_safe(
@@ -270,6 +269,8 @@ def run_trial(
     hook for instrumentation and for the tests' fault injection (tests/sweep_faults.py).
     """
     import numba
+
+    # deferred: Ray (ray extra) is optional
     from ray import tune
 
     sp = SweepSpec.from_dict(spec)

@@ -1,15 +1,11 @@
-"""Evaluation of policies on the exact plant: rollouts, metrics, scenarios and the benchmark.
+"""The low evaluation layer: rollouts of a policy on the exact plant, metrics and scenarios.
 
-* :mod:`~agents.evaluation.rollout` -- :func:`rollout`: N episodes at once in one batched core;
+* :mod:`~agents.evaluation.rollout` -- :func:`rollout`: N episodes at once in one batched core,
+  and :class:`~agents.evaluation.rollout.EngineBound` (a policy built for the rollout's engine);
 * :mod:`~agents.evaluation.metrics` -- :func:`tracking_metrics` of a :class:`Rollout`;
-* :mod:`~agents.evaluation.scenarios` -- constant and step-change episodes, the seed ranges;
-* :mod:`~agents.evaluation.suite` -- benchmark suites (``agents/configs/benchmark/*.yaml``);
-* :mod:`~agents.evaluation.registry` -- the named policies (benchmark line-up, sweep baselines);
-* :mod:`~agents.evaluation.benchmark` -- :func:`run_benchmark` and the metric definitions;
-* :mod:`~agents.evaluation.schema` -- the results' JSON Schema, checked with ``jsonschema``;
-* :mod:`~agents.evaluation.report` -- the results table and the plots;
-* :mod:`~agents.evaluation.statistics` -- rliable's IQM, bootstrap CIs, profiles and curves.
+* :mod:`~agents.evaluation.scenarios` -- constant and step-change episodes, the seed ranges.
 
+It imports only ``vibrobot_env``; the benchmark built on it is :mod:`agents.benchmarking`.
 The names of the former module ``agents.evaluation`` are re-exported here.
 """
 

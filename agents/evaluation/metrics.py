@@ -1,6 +1,6 @@
 """Tracking metrics of a recorded :class:`~agents.evaluation.rollout.Rollout` (the benchmark's).
 
-The definitions are in :mod:`agents.evaluation.benchmark` (module docstring).
+The definitions are in :mod:`agents.benchmarking.benchmark` (module docstring).
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ def tracking_metrics(
     steady_window: int = STEADY_WINDOW,
     phase_tol: float = PHASE_CHANGE_TOL,
 ) -> dict[str, NDArray[np.float64]]:
-    """Per-episode metrics (arrays of length N); see :mod:`agents.evaluation.benchmark` for definitions."""
+    """Per-episode metrics (arrays of length N); see :mod:`agents.benchmarking.benchmark` for definitions."""
     err = np.abs(ro.velocity - ro.target) / ro.v_top
     n, t_steps = err.shape
     mae = err.mean(axis=1)

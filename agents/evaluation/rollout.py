@@ -8,6 +8,7 @@ goes to :func:`agents.evaluation.metrics.tracking_metrics`.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -20,7 +21,24 @@ from vibrobot_env.envs.layout import O_PHASE_COMMAND, O_TERMINAL_EVENT, TERMINAL
 from vibrobot_env.files import deep_merge
 from vibrobot_env.params import VibroParams
 
-__all__ = ["POLICY_ENV_KEYS", "Episode", "Rollout", "rollout", "with_policy_overrides"]
+__all__ = ["POLICY_ENV_KEYS", "EngineBound", "Episode", "Rollout", "rollout", "with_policy_overrides"]
+
+
+class EngineBound:
+    """A policy made for the engine of the rollout that runs it: ``rollout`` calls
+    ``for_engine(engine)`` once the episodes are reset (the MPC oracle reads the true state
+    and parameters of that engine's copies)."""
+
+    def __init__(self, make: Callable[[Any], Any], description: str):
+        self.make = make
+        self.description = description
+
+    def for_engine(self, engine: Any) -> Any:
+        return self.make(engine)
+
+    def __repr__(self) -> str:
+        return self.description
+
 
 #: Top-level env config keys a policy's ``env_overrides`` may set (what it observes).
 POLICY_ENV_KEYS = ("observation",)
@@ -89,7 +107,7 @@ class Rollout:
     TERMINAL_* code, 0 for none) and ``terminal_step[i]`` (the step it ended on, -1 for none);
     after that step it is not integrated further (the model is not the robot there) and is
     recorded as standing still: velocity 0 against the schedule's targets, so that the steps
-    it lost score exactly as standing still would (:mod:`agents.evaluation.benchmark`).
+    it lost score exactly as standing still would (:mod:`agents.benchmarking.benchmark`).
     """
 
     velocity: NDArray[np.float64]
@@ -136,7 +154,7 @@ def rollout(
     """Run ``policy`` on ``episodes`` of the env ``config`` (its ``max_episode_steps`` unless
     ``steps`` is given), all at once.  ``policy`` has the SB3 ``predict`` interface; its state is
     threaded through and reset at the start (``episode_start`` True on the first step only).
-    A policy with ``for_engine(engine)`` (:class:`agents.evaluation.registry.EngineBound`) is
+    A policy with ``for_engine(engine)`` (:class:`EngineBound`) is
     built for the rollout's engine first.  The engine's config is ``config`` deep-merged with
     the policy's ``env_overrides`` (:attr:`agents.controllers.base.BasePolicy.env_overrides`,
     e.g. the error-integral observation a policy was trained on); they may only set keys of

@@ -9,7 +9,7 @@ use                        seeds               where
 PPO training               ``seed + i``        ``vibrobot train --seed`` (default 0), i < n_envs
 PPO evaluation callback    1_000_000 + i       :data:`EVAL_SEED`
 feedback tuning            2_000_000 + i       :data:`TUNING_SEED`, :mod:`agents.controllers.tuning`
-benchmark suite            9_000_000 + i       :data:`BENCHMARK_SEED`, :mod:`agents.evaluation.suite`
+benchmark suite            9_000_000 + i       :data:`BENCHMARK_SEED`, :mod:`agents.benchmarking.suite`
 benchmark replicates       9_500_000 + ...     :data:`REPLICATE_SEED`: replicate ``k`` of episode
                                                ``j`` of a group: ``+ 100_000 k + offset + j``
 =========================  ==================  =================================================

@@ -168,6 +168,7 @@ class ExportedActor:
         SAC, TQC or TD3), its layers copied to float64.  ``ValueError`` for an architecture
         this format cannot express (another features extractor, a layer other than Linear
         and one activation, state-dependent exploration)."""
+        # deferred: torch (train extra) is optional
         import torch.nn as nn
 
         policy = model.policy
@@ -261,6 +262,7 @@ class ExportedActor:
 def _check_flatten(extractor: Any) -> None:
     if extractor is None:
         return
+    # deferred: stable-baselines3 (train extra) is optional
     from stable_baselines3.common.torch_layers import FlattenExtractor
 
     if not isinstance(extractor, FlattenExtractor):

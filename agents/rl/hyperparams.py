@@ -83,6 +83,7 @@ UNSUPPORTED_ZOO_KEYS = ("env_wrapper", "frame_stack", "callback", "eval_env_kwar
 
 
 def _eval_expr(text: str, what: str) -> Any:
+    # deferred: torch (train extra) is optional
     import torch
     from torch import nn
 
@@ -173,6 +174,7 @@ def parse_vec_env_wrappers(value: Any) -> list[tuple[type, dict[str, Any]]]:
         return []
     import importlib
 
+    # deferred: stable-baselines3 (train extra) is optional
     from stable_baselines3.common.vec_env import VecEnvWrapper
 
     items = value if isinstance(value, list) else [value]

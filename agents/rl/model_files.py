@@ -37,7 +37,9 @@ from typing import Any
 
 import numpy as np
 
+from agents.rl.algorithms import algorithm_class
 from agents.rl.exported_actor import ExportedActor
+from vibrobot_env.config import make_config
 from vibrobot_env.envs.layout import OBS_LAYOUT_ALIASES, observation_layout
 from vibrobot_env.errors import UserInputError
 from vibrobot_env.files import json_safe
@@ -137,6 +139,7 @@ def build_metadata(
     extra: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """The ``vibrobot_meta.json`` content for ``model`` (see the module docstring)."""
+    # deferred: stable-baselines3 (train extra), torch (train extra) are optional
     import stable_baselines3
     import torch
 
@@ -265,7 +268,6 @@ def check_recorded_env_config(meta: dict[str, Any], source: str) -> None:
     """``ValueError`` naming ``source`` and the key if the metadata's ``env_config`` is not a
     config the env accepts (:func:`vibrobot_env.config.make_config`, which refuses unknown
     keys and invalid values); a model that records none passes."""
-    from vibrobot_env.config import make_config
 
     recorded = meta.get("env_config")
     if recorded is None:
@@ -337,7 +339,6 @@ def load_model(
 ):
     """Load a model saved by :func:`save_model` (its class from the metadata's
     ``algorithm``) after checking its metadata; returns ``(model, meta)``."""
-    from agents.rl.algorithms import algorithm_class
 
     zpath = Path(path)
     if not zpath.exists() and zip_path(zpath).exists():
@@ -413,6 +414,7 @@ def vecnormalize_from_metadata(meta: dict[str, Any], venv: Any, source: str = "m
     were recorded resume with fresh reward statistics (a warning says so)."""
     import warnings
 
+    # deferred: stable-baselines3 (train extra) is optional
     from stable_baselines3.common.vec_env import VecNormalize
 
     norm = meta.get("normalize")
@@ -447,6 +449,7 @@ def load_vecnormalize(path: Path, venv: Any) -> Any:
     """SB3's ``VecNormalize.load`` of a ``*_vecnormalize.pkl``; ``ValueError`` if the file is
     corrupt.  It unpickles the file, which runs code: only for files you trust.  Nothing in
     this project calls it (use :func:`vecnormalize_from_metadata`); kept for SB3 users."""
+    # deferred: stable-baselines3 (train extra) is optional
     from stable_baselines3.common.vec_env import VecNormalize
 
     try:
@@ -460,6 +463,7 @@ def save_replay_buffer(model: Any, path: str | os.PathLike[str]) -> Path:
     its arrays (:data:`REPLAY_BUFFER_ARRAYS`) as arrays, its scalars (``pos``, ``full``, the
     sizes) as JSON in the 0-d string array ``scalars``.  Written to a temporary file first,
     then renamed."""
+    # deferred: stable-baselines3 (train extra) is optional
     from stable_baselines3.common.buffers import ReplayBuffer
 
     rb = model.replay_buffer

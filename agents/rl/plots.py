@@ -20,9 +20,11 @@ def plot_learning_curve(
     """Eval-log learning curve: tracking error vs timesteps (and wall time); None if matplotlib
     is missing or the log is empty."""
     try:
+        # deferred: matplotlib (plot extra) is optional
         import matplotlib
 
         matplotlib.use("Agg")
+        # deferred: matplotlib (plot extra) is optional
         import matplotlib.pyplot as plt
     except ImportError:
         return None

@@ -112,6 +112,7 @@ class SB3Policy(BasePolicy):
         policy = cls(model, meta, actor, *stats, path=str(zpath), device=device)
         if meta.get("residual") is None:
             return policy
+        # deferred: stable-baselines3 (train extra) is optional
         from agents.rl.residual import ResidualPolicy
 
         return ResidualPolicy.from_metadata(policy, meta)

@@ -35,6 +35,7 @@ from stable_baselines3.common.vec_env import VecEnvWrapper, unwrap_vec_wrapper
 
 from agents.controllers.base import BasePolicy
 from agents.controllers.feedback import FeedbackController, FeedbackGains
+from vibrobot_env.envs import VibroBotEngine
 from vibrobot_env.envs.layout import ACTION_DIRECTION, ACTION_PHASE
 
 __all__ = [
@@ -154,7 +155,6 @@ class ResidualPolicy(BasePolicy):
     def from_metadata(cls, learned: Any, meta: dict[str, Any]) -> ResidualPolicy:
         """Rebuild from a model's metadata ``residual`` (base, scale, gains) and its training
         env config (the base's nominal plant and velocity normaliser)."""
-        from vibrobot_env.envs import VibroBotEngine
 
         spec = meta.get("residual")
         if not isinstance(spec, dict) or "scale" not in spec:

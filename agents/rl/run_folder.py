@@ -36,6 +36,13 @@ from typing import Any
 
 import numpy as np
 
+from agents.rl.model_files import (
+    checkpoint_files,
+    pickled_replay_buffer_path,
+    read_metadata,
+    replay_buffer_path,
+    vecnormalize_path,
+)
 from vibrobot_env.errors import UserInputError
 from vibrobot_env.files import json_safe, writable_folder
 
@@ -127,13 +134,6 @@ def later_work(out: Path, checkpoint: Any, steps: int) -> list[tuple[str, list[P
     which resuming from ``checkpoint`` would replace or cut off: ``(description, files)`` for
     each later checkpoint (with its statistics and replay buffer), a later ``final_model`` or
     ``interrupted`` model (an unreadable one counts), and the evaluations after ``steps``."""
-    from agents.rl.model_files import (
-        checkpoint_files,
-        pickled_replay_buffer_path,
-        read_metadata,
-        replay_buffer_path,
-        vecnormalize_path,
-    )
 
     source = Path(checkpoint).resolve()
 
@@ -322,7 +322,6 @@ class RunHistory:
         replaces it; without a ``best_model.zip`` in ``out`` the first evaluation makes one.
         ``out``'s evaluation history (npz and csv) is truncated to the checkpoint's
         timesteps."""
-        from agents.rl.model_files import read_metadata
 
         steps = int(meta.get("num_timesteps", 0))
         hist = cls(wall_time_s=_number(meta.get("wall_time_s"), 0.0))

@@ -44,7 +44,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from agents.controllers import AveragedModelController, ExactMapController, FeedbackController
+from agents.evaluation.metrics import tracking_metrics
+from agents.evaluation.rollout import Episode, rollout
 from agents.evaluation.scenarios import EVAL_SEED
+from agents.rl.algorithms import algorithm, algorithm_class
 from agents.rl.hyperparams import Hyperparams
 from agents.rl.model_files import (
     build_metadata,
@@ -60,6 +64,7 @@ from agents.rl.model_files import (
 )
 from agents.rl.plots import plot_learning_curve
 from agents.rl.run_folder import RunHistory, check_resume_settings, locked_run_folder, prepare_output
+from vibrobot_env.envs import VibroBotEngine
 from vibrobot_env.envs.engine import default_num_threads
 from vibrobot_env.errors import UserInputError
 from vibrobot_env.files import deep_merge, json_safe
@@ -100,8 +105,10 @@ def make_training_envs(
     """The training envs (copy ``i`` seeded ``seed + i``), VecNormalize (new, or the
     checkpoint's statistics from its metadata when resuming: no pickle is read) and the
     held-out evaluation env."""
+    # deferred: stable-baselines3 (train extra) is optional
     from stable_baselines3.common.vec_env import VecNormalize
 
+    # deferred: stable-baselines3 (train extra) is optional
     from agents.rl.sb3_vec_env import make_sb3_vec_env
 
     venv = make_sb3_vec_env(hp.n_envs, hp.env_config, seed=seed)
@@ -150,6 +157,7 @@ def make_callbacks(
     """The evaluation (with best-model saving; continuing ``history`` when resuming) and
     checkpoint callbacks (``save_checkpoint``, default ``save``); frequencies are in
     timesteps (0 disables), converted to calls of the ``n_envs``-copy env."""
+    # deferred: stable-baselines3 (train extra) is optional
     from agents.rl.callbacks import MetaCheckpointCallback, SaveBestCallback, SeededEvalCallback
 
     callbacks: list[Any] = []
@@ -202,6 +210,7 @@ def learn(
 ) -> bool:
     """``model.learn`` for ``timesteps`` more steps; True if it was interrupted (Ctrl-C or
     SIGTERM)."""
+    # deferred: stable-baselines3 (train extra) is optional
     from stable_baselines3.common.callbacks import CallbackList
 
     try:
@@ -288,10 +297,6 @@ def resume_point(resume: str | os.PathLike[str], hp: Hyperparams, total: int) ->
 
 def reference_levels(env_config: dict[str, Any], n: int) -> dict[str, float]:
     """Mean absolute tracking error of the model-based controllers on the eval episodes."""
-    from agents.controllers import AveragedModelController, ExactMapController, FeedbackController
-    from agents.evaluation.metrics import tracking_metrics
-    from agents.evaluation.rollout import Episode, rollout
-    from vibrobot_env.envs import VibroBotEngine
 
     core = VibroBotEngine(1, env_config)
     episodes = [Episode(None, EVAL_SEED + i) for i in range(n)]
@@ -365,10 +370,11 @@ def train(
     progress bar when stdout is a terminal, else plain progress lines on stdout every 10 %
     (:class:`agents.rl.callbacks.PlainProgressCallback`), so that logs show the progress.
     """
+    # deferred: stable-baselines3 (train extra), torch (train extra) are optional
     import torch
     from stable_baselines3.common.utils import set_random_seed
 
-    from agents.rl.algorithms import algorithm, algorithm_class
+    # deferred: stable-baselines3 (train extra) is optional
     from agents.rl.residual import find_residual
 
     # 1. arguments, output folder, threads, seeds
@@ -457,6 +463,7 @@ def train(
         callbacks += list(extra_callbacks or [])
         terminal = progress_bar and sys.stdout.isatty()
         if progress_bar and not terminal:
+            # deferred: stable-baselines3 (train extra) is optional
             from agents.rl.callbacks import PlainProgressCallback
 
             callbacks.append(PlainProgressCallback(total, t_start=t_start))

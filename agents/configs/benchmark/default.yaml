@@ -1,4 +1,4 @@
-# The RL study's tracking suite (agents.evaluation.suite.default_suite(); the sweeps' `suite: default`):
+# The RL study's tracking suite (agents.benchmarking.suite.default_suite(); the sweeps' `suite: default`):
 # the first four groups of full.yaml (the suite `vibrobot benchmark` runs).  Kept as it is, so
 # that the study's committed runs stay comparable with new ones.
 # Episode j of a group is reset with seed = seed_base + seed_offset + j (held out: PPO training,

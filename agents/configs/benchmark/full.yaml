@@ -1,4 +1,4 @@
-# The full tracking suite of `vibrobot benchmark` (agents.evaluation.suite.full_suite()): the RL
+# The full tracking suite of `vibrobot benchmark` (agents.benchmarking.suite.full_suite()): the RL
 # study's suite (default.yaml, the first four groups) plus ramps and sinusoids at three rates each
 # and step changes on a plant outside the randomization box.
 # Episode j of a group is reset with seed = seed_base + seed_offset + j (held out: PPO training,

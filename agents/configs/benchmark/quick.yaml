@@ -1,5 +1,5 @@
 # `vibrobot benchmark --quick`: 6 episodes per group, all step schedules drawn at random
-# (agents.evaluation.suite.default_suite(quick=True)).  The project's targets refer to the default suite.
+# (agents.benchmarking.suite.default_suite(quick=True)).  The project's targets refer to the default suite.
 # Episode j of a group is reset with seed = seed_base + seed_offset + j (held out: PPO training,
 # its eval callback and the feedback tuning use other seeds, see agents/evaluation/scenarios.py).
 name: quick

@@ -159,9 +159,11 @@ def plot_results(
     and ``steady_velocity_vs_target.png`` comparing all policies.  Returns the paths written
     (none without matplotlib)."""
     try:
+        # deferred: matplotlib (plot extra) is optional
         import matplotlib
 
         matplotlib.use("Agg")
+        # deferred: matplotlib (plot extra) is optional
         import matplotlib.pyplot as plt
     except ImportError:
         return []

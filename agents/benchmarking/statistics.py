@@ -130,10 +130,11 @@ def _freeze_arrays(obj: Any) -> None:
 def _rliable() -> tuple[Any, Any]:
     """``(rliable.library, rliable.metrics)``, or an ImportError that says what to install."""
     try:
+        # deferred: rliable (stats extra) is optional
         from rliable import library, metrics
     except ImportError as exc:
         raise ImportError(
-            "agents.evaluation.statistics needs rliable: pip install 'vibrobot[stats]'"
+            "agents.benchmarking.statistics needs rliable: pip install 'vibrobot[stats]'"
         ) from exc
     except TypeError as exc:  # arch < 8 (which rliable 1.2 needs) fails to import on pandas 3
         raise ImportError(
@@ -407,7 +408,7 @@ def stratified_mean_interval(
     ``groups``: one 1-D array of per-episode values per group (stratum); groups may differ in
     size.  Every bootstrap replicate redraws, independently in each group, as many episodes
     as it has, with replacement; the overall replicate is the mean of the groups' replicates,
-    so it is the stratified bootstrap of :mod:`agents.evaluation.benchmark`'s ``overall`` (the
+    so it is the stratified bootstrap of :mod:`agents.benchmarking.benchmark`'s ``overall`` (the
     unweighted mean over groups).  Returns ``([per group], overall)``; the points are the
     plain means.
 
@@ -487,6 +488,7 @@ def to_jsonable(obj: Any) -> Any:
 
 
 def _save(fig: Any, path: str | Path) -> Path:
+    # deferred: matplotlib (plot extra) is optional
     import matplotlib.pyplot as plt
 
     out = Path(path)
@@ -512,6 +514,7 @@ def plot_interval_estimates(
         missing = [m for m in metrics if m not in per_metric]
         if missing:
             raise ValueError(f"aggregates[{name!r}] lacks {missing}")
+    # deferred: matplotlib (plot extra), rliable (stats extra) are optional
     import matplotlib.pyplot as plt
     from rliable import plot_utils
 
@@ -544,6 +547,7 @@ def plot_performance_profiles(
     """The performance profiles (fraction with error <= tau) with their bands; writes a PNG."""
     if not profiles:
         raise ValueError("profiles is empty")
+    # deferred: matplotlib (plot extra), rliable (stats extra) are optional
     import matplotlib.pyplot as plt
     from rliable import plot_utils
 
@@ -578,6 +582,7 @@ def plot_sample_efficiency(
     (e.g. ``{"averaged controller": e, "0.6 x averaged": 0.6 * e}``).  Writes a PNG."""
     if not curves_results:
         raise ValueError("curves_results is empty")
+    # deferred: matplotlib (plot extra), rliable (stats extra) are optional
     import matplotlib.pyplot as plt
     from rliable import plot_utils
 

@@ -1,6 +1,6 @@
 """The JSON Schema of the benchmark results (``results.json``), checked with ``jsonschema``.
 
-The layout is described in :mod:`agents.evaluation.benchmark` (module docstring).
+The layout is described in :mod:`agents.benchmarking.benchmark` (module docstring).
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ __all__ = [
 ]
 
 SCHEMA_VERSION = 3  # 2: VibroBot-v1, collisions and max_deflection; 3: replicates, CIs, comparisons
-#: Metrics reported per policy and group (see :mod:`agents.evaluation.benchmark`).
+#: Metrics reported per policy and group (see :mod:`agents.benchmarking.benchmark`).
 METRICS = (
     "mean_abs_error",
     "steady_state_error",

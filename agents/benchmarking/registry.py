@@ -11,14 +11,26 @@ import os
 from collections.abc import Callable
 from typing import Any
 
+from agents.controllers import (
+    AveragedModelController,
+    ConstantPolicy,
+    ExactMapController,
+    FeedbackController,
+    RandomPolicy,
+)
+from agents.controllers.averaged_mpc import AveragedMPCController
+from agents.controllers.mpc_oracle import MPCOracle
+from agents.evaluation.rollout import EngineBound
+from agents.rl.policy import SB3Policy
+from vibrobot_env.envs import VibroBotEngine
 from vibrobot_env.errors import UserInputError
+from vibrobot_env.files import packaged_file
 
 __all__ = [
     "BASELINE_NAMES",
     "POLICY_NAMES",
     "PREDICTIVE_NAMES",
     "TRAINED_NAMES",
-    "EngineBound",
     "packaged_models",
     "standard_policies",
 ]
@@ -48,42 +60,15 @@ TRAINED_NAMES = ("ppo", "ppo_memory", "sac", "ppo_residual", "ppo_large", "ppo_m
 BASELINE_NAMES = tuple(n for n in POLICY_NAMES if n not in TRAINED_NAMES)
 
 
-class EngineBound:
-    """A policy made for the engine of the rollout that runs it: ``rollout`` calls
-    ``for_engine(engine)`` once the episodes are reset (the MPC oracle reads the true state
-    and parameters of that engine's copies)."""
-
-    def __init__(self, make: Callable[[Any], Any], description: str):
-        self.make = make
-        self.description = description
-
-    def for_engine(self, engine: Any) -> Any:
-        return self.make(engine)
-
-    def __repr__(self) -> str:
-        return self.description
-
-
 def packaged_models() -> dict[str, Any]:
     """The trained models shipped in ``agents/pretrained/`` (``<name>.zip`` for each of
     :data:`TRAINED_NAMES`, the RL study's selections), those present."""
-    from vibrobot_env.files import packaged_file
 
     found = {name: packaged_file("agents", "pretrained", f"{name}.zip") for name in TRAINED_NAMES}
     return {name: path for name, path in found.items() if path.exists()}
 
 
 def _makers(models: dict[str, Any], seed: int) -> dict[str, Callable[[], Any] | None]:
-    from agents.controllers import (
-        AveragedModelController,
-        ConstantPolicy,
-        ExactMapController,
-        FeedbackController,
-        RandomPolicy,
-    )
-    from agents.controllers.averaged_mpc import AveragedMPCController
-    from agents.controllers.mpc_oracle import MPCOracle
-    from vibrobot_env.envs import VibroBotEngine
 
     core = VibroBotEngine(1, None)
     makers: dict[str, Callable[[], Any] | None] = {
@@ -103,8 +88,6 @@ def _makers(models: dict[str, Any], seed: int) -> dict[str, Callable[[], Any] | 
         "oracle": lambda: EngineBound(MPCOracle.from_engine, "MPCOracle (exact plant, privileged state)"),
     }
     if models:
-        from agents.rl.policy import SB3Policy
-
         for name, path in models.items():
             makers[name] = lambda path=path: SB3Policy.load(path, v_top=core.scales.velocity)
     assert tuple(makers) == POLICY_NAMES

@@ -8,7 +8,7 @@ numbers (``vibrobot study``), with no training and no Ray:
 * **Benchmark errors** (held-out suite): each run's per-episode mean ``|v - r| / v_top`` over
   every episode of the suite; per algorithm the matrix (runs x episodes) gives rliable's
   interquartile mean, mean and median with 95 % stratified-bootstrap intervals and the
-  performance profile (:mod:`agents.evaluation.statistics`).  The ratios ``x averaged``,
+  performance profile (:mod:`agents.benchmarking.statistics`).  The ratios ``x averaged``,
   ``x feedback``, ``x oracle`` divide the IQM by those controllers' overall error on the same
   suite (the committed benchmark, ``docs/benchmark/results.json``; its suite must be the
   runs').
@@ -46,7 +46,25 @@ from typing import Any
 
 import numpy as np
 
+from agents.benchmarking.statistics import (
+    IntervalEstimate,
+    ProfileResult,
+    aggregate_errors,
+    first_crossing,
+    performance_profile,
+    plot_interval_estimates,
+    plot_performance_profiles,
+    plot_sample_efficiency,
+    resample_curve,
+    sample_efficiency,
+    to_jsonable,
+)
+from agents.distributed.sweep_trial import RESULT_FILE
+from agents.rl.model_files import read_metadata
+from agents.rl.training import reference_levels
+from vibrobot_env.config import make_config
 from vibrobot_env.errors import UserInputError
+from vibrobot_env.files import deep_merge
 
 __all__ = [
     "STUDY_SCHEMA",
@@ -153,7 +171,6 @@ def _read_json(folder: Path, file: str) -> dict[str, Any]:
 
 def _read_result(folder: Path) -> dict[str, Any]:
     """A run's ``result.json``, checked for what the study reads."""
-    from agents.distributed.sweep_trial import RESULT_FILE
 
     result = _read_json(folder, RESULT_FILE)
     algorithm = result.get("algorithm")
@@ -283,8 +300,6 @@ def load_runs(results_dir: str | Path) -> list[StudyRun]:
     algorithm and seed.  ``UserInputError`` naming the run and the file if a file is missing
     or malformed, and naming both folders if two folders hold one run
     (:func:`check_distinct_runs`)."""
-    from agents.distributed.sweep_trial import RESULT_FILE
-    from agents.rl.model_files import read_metadata
 
     root = Path(results_dir)
     if not root.is_dir():
@@ -325,16 +340,12 @@ def load_runs(results_dir: str | Path) -> list[StudyRun]:
 def validation_reference(env_config: dict[str, Any], n_episodes: int) -> float:
     """The averaged-model controller's mean error on the validation episodes of a training
     with ``env_config`` (its evaluation env: the control-change penalty off)."""
-    from agents.rl.training import reference_levels
-    from vibrobot_env.config import make_config
-    from vibrobot_env.files import deep_merge
 
     config = make_config(deep_merge(env_config, {"reward": {"control_change_weight": 0.0}}))
     return float(reference_levels(config, n_episodes)["averaged"])
 
 
 def _reach(run: StudyRun, level: float) -> dict[str, float | None]:
-    from agents.evaluation.statistics import first_crossing
 
     return {
         "wall_time_s": first_crossing(run.eval_wall, run.eval_error, level),
@@ -346,7 +357,6 @@ def _curves(runs: list[StudyRun], reps: int, seed: int) -> dict[str, Any]:
     """Validation error vs steps (the evaluation steps every run has) and vs wall time (a
     common grid where every run has been evaluated; each run's last evaluation carried
     forward), IQM over runs with bands."""
-    from agents.evaluation.statistics import resample_curve, sample_efficiency
 
     steps = sorted(set.intersection(*(set(r.eval_steps.tolist()) for r in runs)))
     at_step = [dict(zip(r.eval_steps.tolist(), r.eval_error, strict=True)) for r in runs]
@@ -441,7 +451,6 @@ def study_report(
     with a line of text at each stage (the command line prints them).  ``references_name``
     names the references in errors (e.g. ``"--references 'results.json'"``).
     """
-    from agents.evaluation.statistics import aggregate_errors, performance_profile, to_jsonable
 
     runs = load_runs(results_dir)
     if not runs:
@@ -595,13 +604,6 @@ def study_table(report: dict[str, Any]) -> str:
 def plot_study(report: dict[str, Any], curves: dict[str, Any], out_dir: str | Path) -> list[Path]:
     """The study's figures in ``out_dir``: IQM intervals, performance profiles, and the
     validation curves against environment steps and wall time."""
-    from agents.evaluation.statistics import (
-        IntervalEstimate,
-        ProfileResult,
-        plot_interval_estimates,
-        plot_performance_profiles,
-        plot_sample_efficiency,
-    )
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

@@ -1,4 +1,4 @@
-"""Benchmark suites: groups of seeded scenarios (see :mod:`agents.evaluation.benchmark`).
+"""Benchmark suites: groups of seeded scenarios (see :mod:`agents.benchmarking.benchmark`).
 
 A suite file (``agents/configs/benchmark/full.yaml`` is ``vibrobot benchmark``'s suite,
 ``default.yaml`` its first four groups, the RL study's, ``quick.yaml`` the ``--quick`` one)
@@ -31,7 +31,7 @@ from vibrobot_env.files import deep_merge, find_file, packaged_file, read_yaml
 
 __all__ = ["GROUP_KINDS", "Group", "Suite", "default_suite", "full_suite", "load_suite"]
 
-#: The scenario families of a group (see :mod:`agents.evaluation.benchmark`).
+#: The scenario families of a group (see :mod:`agents.benchmarking.benchmark`).
 GROUP_KINDS = ("constant", "steps", "ramp", "sine")
 
 

@@ -2,9 +2,9 @@
 
 Suite
 -----
-A suite (:mod:`agents.evaluation.suite`: ``agents/configs/benchmark/*.yaml``;
-:func:`~agents.evaluation.suite.full_suite` is ``vibrobot benchmark``'s, its first four groups
-:func:`~agents.evaluation.suite.default_suite`, the RL study's) is a list of *groups*; each
+A suite (:mod:`agents.benchmarking.suite`: ``agents/configs/benchmark/*.yaml``;
+:func:`~agents.benchmarking.suite.full_suite` is ``vibrobot benchmark``'s, its first four groups
+:func:`~agents.benchmarking.suite.default_suite`, the RL study's) is a list of *groups*; each
 group runs ``n_episodes`` episodes of ``steps`` control intervals, all at once in one batched
 :class:`~vibrobot_env.envs.VibroBotEngine`:
 
@@ -74,7 +74,7 @@ it can resolve:
   error the perturbation leaves on replicate 0's value (pooled over episodes).
 * **Intervals.**  ``statistics[p]["mean_abs_error_ci"][g]``: the 95 % stratified-bootstrap
   CI of the group's (and the overall) mean |e| over its episodes, with the study's rliable
-  resampling (:func:`agents.evaluation.statistics.stratified_mean_interval`; strata = groups).
+  resampling (:func:`agents.benchmarking.statistics.stratified_mean_interval`; strata = groups).
 * **Paired comparisons.**  ``comparisons[p][ref][g]``: the mean over episodes of the
   per-episode difference ``e(p) - e(ref)`` for ``ref`` in :data:`REFERENCES` (the feedback
   and the averaged controller), its bootstrap CI and a verdict: ``lower`` / ``higher`` when
@@ -119,8 +119,8 @@ JSON output (``schema_version`` 3)
                                     "params": [{"eps", "alpha", "beta", "delta"}]}}}
     }
 
-:data:`agents.evaluation.schema.JSON_SCHEMA` is the same as a JSON Schema document, checked
-with ``jsonschema`` by :func:`~agents.evaluation.schema.validate_results` on every run.
+:data:`agents.benchmarking.schema.JSON_SCHEMA` is the same as a JSON Schema document, checked
+with ``jsonschema`` by :func:`~agents.benchmarking.schema.validate_results` on every run.
 """
 
 from __future__ import annotations
@@ -130,11 +130,13 @@ from typing import Any
 
 import numpy as np
 
+from agents.benchmarking.schema import METRIC_AGGREGATES, METRICS, SCHEMA_VERSION, validate_results
+from agents.benchmarking.statistics import stratified_mean_interval
+from agents.benchmarking.suite import Group, Suite, full_suite
 from agents.evaluation.metrics import tracking_metrics
 from agents.evaluation.rollout import Episode, Rollout, rollout
 from agents.evaluation.scenarios import REPLICATE_SEED
-from agents.evaluation.schema import METRIC_AGGREGATES, METRICS, SCHEMA_VERSION, validate_results
-from agents.evaluation.suite import Group, Suite, full_suite
+from vibrobot_env.envs import VibroBotEngine
 
 __all__ = [
     "METRICS",
@@ -168,7 +170,6 @@ BOOTSTRAP_SEED = 0
 def velocity_range(suite: Suite) -> tuple[float, tuple[float, float]]:
     """``(v_top, (v_lo, v_hi))`` of the suite: the nominal plant's top speed and the target
     range ``range_fraction * [v_min, v_max]`` of its exact map."""
-    from vibrobot_env.envs import VibroBotEngine
 
     core = VibroBotEngine(1, None)
     sc = core.scales
@@ -339,7 +340,6 @@ def _collision_rate(spread: dict[str, Any], n_episodes: int, confidence: float) 
 
 def _intervals(episodes_out: dict[str, Any], suite: Suite, confidence: float) -> dict[str, Any]:
     """95 % stratified-bootstrap CIs of one policy's mean |e| per group and overall."""
-    from agents.evaluation.statistics import stratified_mean_interval
 
     names = [g.name for g in suite.groups]
     per_group, overall = stratified_mean_interval(
@@ -360,7 +360,6 @@ def _paired(
     over episodes of the per-episode difference of mean |e| (policy - reference), its 95 %
     stratified-bootstrap CI, and the verdict ``lower`` / ``higher`` (the CI excludes 0) or
     ``tie``."""
-    from agents.evaluation.statistics import stratified_mean_interval
 
     names = [g.name for g in suite.groups]
     diffs = [
