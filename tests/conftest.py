@@ -9,10 +9,16 @@ a missing install step.
 from __future__ import annotations
 
 import os
+from pathlib import Path
 
 import pytest
 
 from vibrobot_env import ENV_ID, VibroParams
+
+#: The checkout's root (the folder of pyproject.toml); ``from conftest import ROOT``.
+ROOT = Path(__file__).resolve().parents[1]
+#: The paper's prototype, eq. (36) (frozen, so one instance serves every test).
+PROTOTYPE = VibroParams.prototype()
 
 _SKIPPED: list[str] = []
 
@@ -20,7 +26,7 @@ _SKIPPED: list[str] = []
 @pytest.fixture(scope="session")
 def prototype() -> VibroParams:
     """The paper's prototype, eq. (36)."""
-    return VibroParams.prototype()
+    return PROTOTYPE
 
 
 @pytest.fixture(scope="session")

@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import json
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import PROTOTYPE as P
+from conftest import ROOT
 
 from agents.controllers import (
     OBS_SIZE,
@@ -21,12 +22,9 @@ from agents.controllers import (
 )
 from agents.evaluation.metrics import segments, tracking_metrics
 from agents.evaluation.rollout import Episode, rollout
-from vibrobot_env import VibroParams, controls_for_velocity
+from vibrobot_env import controls_for_velocity
 from vibrobot_env.envs import VibroBotEngine
 from vibrobot_env.envs.vibrobot import action_to_controls
-
-P = VibroParams.prototype()
-ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")

@@ -11,6 +11,7 @@ import math
 
 import numpy as np
 import pytest
+from conftest import PROTOTYPE as P
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.optimize import fsolve
@@ -31,9 +32,7 @@ from vibrobot_env.averaged import (
     steady_states,
     steady_velocity,
 )
-from vibrobot_env.params import VibroParams
 
-P = VibroParams.prototype()
 SQ2 = math.sqrt(2.0)
 
 

@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import ROOT
 
 from agents.benchmarking.benchmark import METRICS, run_benchmark
 from agents.benchmarking.registry import standard_policies
@@ -14,7 +14,6 @@ from agents.benchmarking.report import plot_results, results_table
 from agents.benchmarking.schema import JSON_SCHEMA, validate_results
 from agents.benchmarking.suite import Group, Suite, default_suite, full_suite, load_suite
 
-ROOT = Path(__file__).resolve().parents[1]
 DR = {
     "domain_randomization": {
         "eps": [0.045, 0.06],

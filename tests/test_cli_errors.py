@@ -3,14 +3,11 @@ arguments fail at once, before any suite runs or Ray starts, with one line and s
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import pytest
 import yaml
+from conftest import ROOT
 
 from vibrobot_cli.main import build_parser, main
-
-ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture

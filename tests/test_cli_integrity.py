@@ -13,10 +13,10 @@ import sys
 from pathlib import Path
 
 import pytest
+from conftest import ROOT
 
 from vibrobot_cli.main import main
 
-ROOT = Path(__file__).resolve().parents[1]
 RUNS = ROOT / "docs" / "rl_study" / "runs"
 
 

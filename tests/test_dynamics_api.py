@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import PROTOTYPE
 
 from vibrobot_env import (
     STATE_SIZE,
@@ -22,16 +23,14 @@ from vibrobot_env import (
     simulate,
 )
 
-PROTO = VibroParams.prototype()
-
 
 # ----------------------------------------------------------------------------- parameters
 def test_prototype_matches_eq_36():
     # the paper prints eps = 0.052, alpha = 0.44, beta = 4.41
-    assert PROTO.eps == pytest.approx(0.052, abs=5e-4)
-    assert PROTO.alpha == pytest.approx(0.44, abs=5e-3)
-    assert PROTO.beta == pytest.approx(4.41, abs=5e-3)
-    assert PROTO.delta == 1.0
+    assert PROTOTYPE.eps == pytest.approx(0.052, abs=5e-4)
+    assert PROTOTYPE.alpha == pytest.approx(0.44, abs=5e-3)
+    assert PROTOTYPE.beta == pytest.approx(4.41, abs=5e-3)
+    assert PROTOTYPE.delta == 1.0
 
 
 def test_from_physical_is_eq_5_with_omega_the_time_scale():
@@ -70,33 +69,33 @@ def test_lift_off_condition_is_checked():
 
 def test_params_are_frozen():
     with pytest.raises(AttributeError):
-        PROTO.eps = 0.1  # type: ignore[misc]
+        PROTOTYPE.eps = 0.1  # type: ignore[misc]
 
 
 # ----------------------------------------------------------------------------- API contracts
 def test_default_start_is_rest_with_phase_shift():
-    traj = simulate(PROTO, 1.0, -1, [0.0, 1.0])
+    traj = simulate(PROTOTYPE, 1.0, -1, [0.0, 1.0])
     np.testing.assert_allclose([traj.x1[0], traj.x2[0], traj.v1[0], traj.v2[0]], 0.0, atol=1e-15)
     assert traj.phi1[0] == 0.0 and traj.phi2[0] == 1.0
-    nu = PROTO.rotor_speed(-1)
+    nu = PROTOTYPE.rotor_speed(-1)
     assert traj.phi1[1] == pytest.approx(nu)
     np.testing.assert_allclose(traj.X, 0.5 * (traj.x1 + traj.x2))
 
 
 def test_simulate_and_advance_agree():
-    nu = PROTO.rotor_speed(+1)
+    nu = PROTOTYPE.rotor_speed(+1)
     t = np.array([0.0, 50.0, 123.4])
-    traj = simulate(PROTO, math.pi, +1, t)
-    st = rest_state(PROTO, math.pi, +1)
+    traj = simulate(PROTOTYPE, math.pi, +1, t)
+    st = rest_state(PROTOTYPE, math.pi, +1)
     for k in range(1, t.size):
-        st = advance(PROTO, st, [nu, nu], t[k] - t[k - 1]).state
+        st = advance(PROTOTYPE, st, [nu, nu], t[k] - t[k - 1]).state
         assert st[0] == pytest.approx(traj.x1[k], abs=1e-10)
         assert st[3] == pytest.approx(traj.v2[k], abs=1e-10)
 
 
 def test_batch_equals_single_calls():
     rng = np.random.default_rng(0)
-    params = [PROTO, PROTO.replace(eps=0.08), PROTO.replace(beta=3.0, delta=0.5)]
+    params = [PROTOTYPE, PROTOTYPE.replace(eps=0.08), PROTOTYPE.replace(beta=3.0, delta=0.5)]
     states = np.array([rest_state(p, phi, 1) for p, phi in zip(params, rng.uniform(0, 6, 3), strict=True)])
     nu = [p.rotor_speed(1) for p in params]
     speeds = np.array([[[n, n - 0.05], [n, n]] for n in nu])
@@ -110,21 +109,21 @@ def test_batch_equals_single_calls():
 
 
 def test_advance_does_not_modify_its_input():
-    st = rest_state(PROTO, 2.0, 1)
+    st = rest_state(PROTOTYPE, 2.0, 1)
     copy = st.copy()
-    advance(PROTO, st, [1.4, 1.4], 10.0)
+    advance(PROTOTYPE, st, [1.4, 1.4], 10.0)
     np.testing.assert_array_equal(st, copy)
 
 
 def test_angles_are_continuous_across_calls():
     """Changing the speeds between calls keeps the rotor angles continuous (no forcing jump)."""
-    st = rest_state(PROTO, 0.5, 1)
-    nu = PROTO.rotor_speed(1)
-    r1 = advance(PROTO, st, [nu, nu - 0.1], 3.0)
+    st = rest_state(PROTOTYPE, 0.5, 1)
+    nu = PROTOTYPE.rotor_speed(1)
+    r1 = advance(PROTOTYPE, st, [nu, nu - 0.1], 3.0)
     phase = (r1.state[5] - r1.state[4]) % (2 * math.pi)
     assert phase == pytest.approx(0.5 - 0.3, abs=1e-12)
-    one_call = advance(PROTO, st, [[nu, nu - 0.1], [nu, nu]], [3.0, 4.0])
-    two_calls = advance(PROTO, r1.state, [nu, nu], 4.0)
+    one_call = advance(PROTOTYPE, st, [[nu, nu - 0.1], [nu, nu]], [3.0, 4.0])
+    two_calls = advance(PROTOTYPE, r1.state, [nu, nu], 4.0)
     np.testing.assert_allclose(two_calls.state[:4], one_call.state[:4], atol=1e-12)
 
 
@@ -147,14 +146,14 @@ def test_switch_log_is_consistent_with_samples():
 
 # ----------------------------------------------------------------------------- bad input
 def test_non_finite_state_raises():
-    st = rest_state(PROTO, 1.0, 1)
+    st = rest_state(PROTOTYPE, 1.0, 1)
     st[2] = np.nan
     with pytest.raises(ValueError, match="finite"):
-        advance(PROTO, st, [1.4, 1.4], 1.0)
+        advance(PROTOTYPE, st, [1.4, 1.4], 1.0)
     with pytest.raises(ValueError, match="finite"):
-        simulate(PROTO, 1.0, 1, [0.0, 1.0], state0=st)
+        simulate(PROTOTYPE, 1.0, 1, [0.0, 1.0], state0=st)
     with pytest.raises(ValueError, match="finite"):
-        make_state(PROTO, x1=np.inf)
+        make_state(PROTOTYPE, x1=np.inf)
 
 
 @pytest.mark.parametrize(
@@ -162,58 +161,58 @@ def test_non_finite_state_raises():
 )
 def test_bad_t_eval_raises(t_eval):
     with pytest.raises(ValueError, match="t_eval"):
-        simulate(PROTO, 1.0, 1, t_eval)
+        simulate(PROTOTYPE, 1.0, 1, t_eval)
 
 
 def test_negative_interval_raises():
     with pytest.raises(ValueError, match="durations"):
-        advance(PROTO, rest_state(PROTO), [1.4, 1.4], -1.0)
+        advance(PROTOTYPE, rest_state(PROTOTYPE), [1.4, 1.4], -1.0)
     with pytest.raises(ValueError, match="durations"):
-        advance_batch(PROTO, np.tile(rest_state(PROTO), (2, 1)), [[1.4, 1.4]], [-0.5])
+        advance_batch(PROTOTYPE, np.tile(rest_state(PROTOTYPE), (2, 1)), [[1.4, 1.4]], [-0.5])
 
 
 @pytest.mark.parametrize("shape", [(7,), (9,), (2, 8)])
 def test_wrong_state_shape_raises(shape):
     with pytest.raises(ValueError, match="shape"):
-        advance(PROTO, np.zeros(shape), [1.4, 1.4], 1.0)
+        advance(PROTOTYPE, np.zeros(shape), [1.4, 1.4], 1.0)
     with pytest.raises(ValueError, match="shape"):
-        advance_batch(PROTO, np.zeros((3, STATE_SIZE + 1)), [[1.4, 1.4]], [1.0])
+        advance_batch(PROTOTYPE, np.zeros((3, STATE_SIZE + 1)), [[1.4, 1.4]], [1.0])
 
 
 def test_inconsistent_mode_raises():
-    st = rest_state(PROTO)
+    st = rest_state(PROTOTYPE)
     st[2] = 0.5  # moving forwards ...
     st[6] = -1.0  # ... but marked as sliding backwards
     with pytest.raises(ValueError, match="mode"):
-        advance(PROTO, st, [1.4, 1.4], 1.0)
+        advance(PROTOTYPE, st, [1.4, 1.4], 1.0)
 
 
 @pytest.mark.parametrize("sign", [0, 2, 0.5, "+", None, np.nan])
 def test_bad_detuning_sign_raises(sign):
     with pytest.raises(ValueError, match="detuning_sign"):
-        simulate(PROTO, 1.0, sign, [0.0, 1.0])
+        simulate(PROTOTYPE, 1.0, sign, [0.0, 1.0])
 
 
 def test_bad_rotor_speed_raises():
     with pytest.raises(ValueError, match=r"\(9\)"):
-        advance(PROTO, rest_state(PROTO), [1.4, 1.6], 1.0)  # alpha * 1.6^2 > 1
+        advance(PROTOTYPE, rest_state(PROTOTYPE), [1.4, 1.6], 1.0)  # alpha * 1.6^2 > 1
     with pytest.raises(ValueError, match="natural frequency"):
-        advance(PROTO, rest_state(PROTO), [math.sqrt(2), 1.4], 1.0)
+        advance(PROTOTYPE, rest_state(PROTOTYPE), [math.sqrt(2), 1.4], 1.0)
     with pytest.raises(ValueError, match="shape"):
-        advance(PROTO, rest_state(PROTO), [[1.4, 1.4, 1.4]], 1.0)
+        advance(PROTOTYPE, rest_state(PROTOTYPE), [[1.4, 1.4, 1.4]], 1.0)
 
 
 def test_switch_accumulation_raises_and_loses_nothing(monkeypatch):
     monkeypatch.setattr(dynamics.api, "switch_budget", lambda duration: 5)
-    st = rest_state(PROTO, math.pi, 1)
+    st = rest_state(PROTOTYPE, math.pi, 1)
     copy = st.copy()
     with pytest.raises(SwitchAccumulationError, match="switches"):
-        advance(PROTO, st, [1.4, 1.4], 100.0)
+        advance(PROTOTYPE, st, [1.4, 1.4], 100.0)
     np.testing.assert_array_equal(st, copy)
     with pytest.raises(SwitchAccumulationError, match="system 0"):
-        advance_batch(PROTO, st[None, :], [[1.4, 1.4]], [100.0])
+        advance_batch(PROTOTYPE, st[None, :], [[1.4, 1.4]], [100.0])
     with pytest.raises(SwitchAccumulationError):
-        simulate(PROTO, math.pi, 1, [0.0, 100.0])
+        simulate(PROTOTYPE, math.pi, 1, [0.0, 100.0])
 
 
 # ----------------------------------------------------------------------------- switch log memory
@@ -247,17 +246,19 @@ def test_switch_log_grows_from_any_first_buffer_bit_identically(monkeypatch, cas
         "rest": dict(phi0=math.pi, detuning_sign=1),
         "in phase": dict(phi0=0.0, detuning_sign=1),
         "backwards": dict(phi0=2.0, detuning_sign=-1),
-        "state0": dict(phi0=0.0, detuning_sign=-1, state0=make_state(PROTO, 0.1, -0.2, 0.3, 0.0, 1.0, 2.5)),
+        "state0": dict(
+            phi0=0.0, detuning_sign=-1, state0=make_state(PROTOTYPE, 0.1, -0.2, 0.3, 0.0, 1.0, 2.5)
+        ),
         "envelope": dict(phi0=1.0, detuning_sign=1, envelope=dynamics.SpringEnvelope(2.0, 0.05)),
     }[case]
     monkeypatch.setattr(
         dynamics.api, "SWITCH_LOG_FIRST_ROWS", dynamics.switch_budget(float(t[-1])) + 2
     )  # the old preallocation
-    reference = simulate(PROTO, t_eval=t, **kwargs)
+    reference = simulate(PROTOTYPE, t_eval=t, **kwargs)
     assert reference.n_switches > 20 or case == "envelope"
     for first in (0, 1, 3, 16):
         monkeypatch.setattr(dynamics.api, "SWITCH_LOG_FIRST_ROWS", first)
-        traj = simulate(PROTO, t_eval=t, **kwargs)
+        traj = simulate(PROTOTYPE, t_eval=t, **kwargs)
         for name in TRAJECTORY_FIELDS:
             assert np.array_equal(getattr(traj, name), getattr(reference, name)), (first, name)
         assert traj.switch_times.size == traj.n_switches
@@ -266,7 +267,6 @@ def test_switch_log_grows_from_any_first_buffer_bit_identically(monkeypatch, cas
 MEMORY_PROBE = """
 import math, re, resource
 from vibrobot_env import VibroParams, simulate
-P = VibroParams.prototype()
 simulate(P, math.pi, 1, [0.0, 10.0])  # load the compiled code before the limit
 with open("/proc/self/status") as f:
     size = int(re.search(r"VmSize:\\s+(\\d+) kB", f.read()).group(1)) * 1024
@@ -290,4 +290,4 @@ def test_long_horizon_takes_memory_for_its_switches_not_for_the_bound():
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300)
     assert run.returncode == 0, run.stderr[-2000:]
     n_switches, logged = (int(v) for v in run.stdout.split())
-    assert n_switches == logged == simulate(PROTO, math.pi, 1, [0.0, 1e5]).n_switches
+    assert n_switches == logged == simulate(PROTOTYPE, math.pi, 1, [0.0, 1e5]).n_switches

@@ -13,6 +13,7 @@ import math
 
 import numpy as np
 import pytest
+from conftest import PROTOTYPE
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from reference_solver import reference_advance, reference_simulate
@@ -31,7 +32,6 @@ from vibrobot_env.dynamics import (
     switch_budget,
 )
 
-PROTO = VibroParams.prototype()
 STICKY = VibroParams(eps=0.5, alpha=0.2, beta=1.0, delta=0.5)  # body 2 stuck ~60 % of the time
 T_TOL = 1e-9  # event times, as for stick/slip switches in test_dynamics_reference.py
 X_TOL = 1e-8  # states at contact (the reference budget is ~2e-9 over t in [0, 1000])
@@ -105,23 +105,23 @@ def test_envelope_from_physical_lengths():
 
 def test_envelope_argument_must_be_an_envelope():
     with pytest.raises(TypeError, match="SpringEnvelope"):
-        simulate(PROTO, math.pi, 1, [0.0, 1.0], envelope=(5.0, 5.0))
+        simulate(PROTOTYPE, math.pi, 1, [0.0, 1.0], envelope=(5.0, 5.0))
 
 
 # ----------------------------------------------------------------------- against the reference
 def test_collision_from_rest_at_the_prototype():
     """From rest at phi0 = pi into the steady motion; the transient's compression passes 5 l."""
-    traj = _compare(PROTO, math.pi, 1, 40.0, SpringEnvelope(5.0, 100.0), "collision")
+    traj = _compare(PROTOTYPE, math.pi, 1, 40.0, SpringEnvelope(5.0, 100.0), "collision")
     assert 10.0 < traj.event_time < 30.0
 
 
 def test_over_stretch_from_rest_at_the_prototype():
-    _compare(PROTO, math.pi, 1, 40.0, SpringEnvelope(100.0, 5.0), "over_stretch")
+    _compare(PROTOTYPE, math.pi, 1, 40.0, SpringEnvelope(100.0, 5.0), "over_stretch")
 
 
 def test_limit_hit_late_in_the_transient():
     """|d| overshoots to ~11.45 only once: a limit of 11 is first reached late (t ~ 51)."""
-    traj = _compare(PROTO, math.pi, 1, 80.0, SpringEnvelope(11.0, 11.0), "over_stretch")
+    traj = _compare(PROTOTYPE, math.pi, 1, 80.0, SpringEnvelope(11.0, 11.0), "over_stretch")
     assert traj.event_time > 40.0
 
 
@@ -141,12 +141,18 @@ def test_envelope_near_a_stick_phase(env, expected, stuck_body):
 def test_advance_with_pieces_matches_reference():
     """A phase slew (rotor 2 slower) then equal speeds, stopped by the envelope."""
     env = SpringEnvelope(5.0, 5.0)
-    st0 = rest_state(PROTO, math.pi, 1)
-    nu = PROTO.rotor_speed(1)
+    st0 = rest_state(PROTOTYPE, math.pi, 1)
+    nu = PROTOTYPE.rotor_speed(1)
     speeds, durations = [[nu, nu - 0.02], [nu, nu]], [3.0, 77.0]
-    res = advance(PROTO, st0, speeds, durations, envelope=env)
+    res = advance(PROTOTYPE, st0, speeds, durations, envelope=env)
     ref = reference_advance(
-        PROTO.eps, PROTO.alpha, PROTO.beta, st0, speeds, durations, deflection_limits=(env.d_min, env.d_max)
+        PROTOTYPE.eps,
+        PROTOTYPE.alpha,
+        PROTOTYPE.beta,
+        st0,
+        speeds,
+        durations,
+        deflection_limits=(env.d_min, env.d_max),
     )
     assert res.envelope_event == ref["envelope_event"] == "collision"
     assert abs(res.event_time - ref["envelope_time"]) <= T_TOL
@@ -171,8 +177,8 @@ def test_advance_with_pieces_matches_reference():
 def test_random_limits_match_reference(rest, stretch, phi0, sign):
     env = SpringEnvelope(rest, stretch)
     t = np.linspace(0.0, 60.0, 61)
-    traj = simulate(PROTO, phi0, sign, t, envelope=env)
-    ref = _reference(PROTO, phi0, sign, t, env)
+    traj = simulate(PROTOTYPE, phi0, sign, t, envelope=env)
+    ref = _reference(PROTOTYPE, phi0, sign, t, env)
     assert traj.event == ref["envelope_event"]
     if traj.event is None:
         np.testing.assert_allclose(traj.X, ref["X"], rtol=0, atol=X_TOL * (1 + abs(ref["X"][-1])))
@@ -185,8 +191,8 @@ def test_random_limits_match_reference(rest, stretch, phi0, sign):
 @pytest.mark.parametrize(
     ("params", "phi0", "sign", "env"),
     [
-        (PROTO, math.pi, 1, SpringEnvelope(11.0, 11.0)),
-        (PROTO, math.pi / 2, -1, SpringEnvelope(6.0, 7.0)),
+        (PROTOTYPE, math.pi, 1, SpringEnvelope(11.0, 11.0)),
+        (PROTOTYPE, math.pi / 2, -1, SpringEnvelope(6.0, 7.0)),
         (STICKY, 2.0, -1, SpringEnvelope(100.0, 0.5)),
     ],
 )
@@ -209,7 +215,7 @@ def test_no_envelope_is_the_pre_envelope_core():
     """Values of the core before the envelope existed (np.array_equal was checked when it was
     added; round-off level here so that the test is portable across libm versions)."""
     t = np.linspace(0.0, 300.0, 3001)
-    traj = simulate(PROTO, math.pi, 1, t)
+    traj = simulate(PROTOTYPE, math.pi, 1, t)
     pinned = [
         float.fromhex(h)
         for h in (
@@ -223,7 +229,7 @@ def test_no_envelope_is_the_pre_envelope_core():
     ]
     np.testing.assert_allclose(traj.final_state[:6], pinned, rtol=1e-12, atol=1e-12)
     assert traj.n_switches == 279 and traj.event is None and traj.event_time is None
-    again = simulate(PROTO, math.pi, 1, t, envelope=None)
+    again = simulate(PROTOTYPE, math.pi, 1, t, envelope=None)
     for name in ("x1", "x2", "v1", "v2", "final_state", "switch_times"):
         assert np.array_equal(getattr(traj, name), getattr(again, name))
 
@@ -231,10 +237,10 @@ def test_no_envelope_is_the_pre_envelope_core():
 def test_unreached_limits_give_identical_results():
     """Limits just outside the motion's range (searched, never crossed): bit-identical."""
     t = np.linspace(0.0, 150.0, 15001)
-    free = simulate(PROTO, math.pi, 1, t)
+    free = simulate(PROTOTYPE, math.pi, 1, t)
     d = free.x2 - free.x1
     env = SpringEnvelope(-d.min() + 1e-3, d.max() + 1e-3)
-    near = simulate(PROTO, math.pi, 1, t, envelope=env)
+    near = simulate(PROTOTYPE, math.pi, 1, t, envelope=env)
     assert near.event is None
     for name in (
         "t",
@@ -250,24 +256,33 @@ def test_unreached_limits_give_identical_results():
         "switch_modes",
     ):
         assert np.array_equal(getattr(free, name), getattr(near, name)), name
-    st0 = rest_state(PROTO, math.pi, 1)
-    nu = PROTO.rotor_speed(1)
-    a = advance(PROTO, st0, [[nu, nu], [nu, nu]], [3.0, 147.0])
-    b = advance(PROTO, st0, [[nu, nu], [nu, nu]], [3.0, 147.0], envelope=env)
+    st0 = rest_state(PROTOTYPE, math.pi, 1)
+    nu = PROTOTYPE.rotor_speed(1)
+    a = advance(PROTOTYPE, st0, [[nu, nu], [nu, nu]], [3.0, 147.0])
+    b = advance(PROTOTYPE, st0, [[nu, nu], [nu, nu]], [3.0, 147.0], envelope=env)
     assert np.array_equal(a.state, b.state) and b.envelope_event is None
     assert (a.mean_velocity, a.amplitude, a.n_switches) == (b.mean_velocity, b.amplitude, b.n_switches)
 
 
 def test_compiled_entry_reports_the_event():
-    st0 = rest_state(PROTO, math.pi, 1)
-    nu = PROTO.rotor_speed(1)
+    st0 = rest_state(PROTOTYPE, math.pi, 1)
+    nu = PROTOTYPE.rotor_speed(1)
     speeds, durations = np.array([[nu, nu]]), np.array([40.0])
     out = np.zeros(OUT_SIZE)
     work = st0.copy()
     advance_in_place(
-        work, speeds, durations, PROTO.eps, PROTO.alpha, PROTO.beta, switch_budget(40.0), -5.0, 100.0, out
+        work,
+        speeds,
+        durations,
+        PROTOTYPE.eps,
+        PROTOTYPE.alpha,
+        PROTOTYPE.beta,
+        switch_budget(40.0),
+        -5.0,
+        100.0,
+        out,
     )
-    res = advance(PROTO, st0, speeds, durations, envelope=SpringEnvelope(5.0, 100.0))
+    res = advance(PROTOTYPE, st0, speeds, durations, envelope=SpringEnvelope(5.0, 100.0))
     assert out[OUT_ENVELOPE_EVENT] == ENVELOPE_COLLISION
     assert out[OUT_EVENT_TIME] == res.event_time
     assert np.array_equal(work, res.state)
@@ -276,9 +291,9 @@ def test_compiled_entry_reports_the_event():
         st0.copy(),
         speeds,
         durations,
-        PROTO.eps,
-        PROTO.alpha,
-        PROTO.beta,
+        PROTOTYPE.eps,
+        PROTOTYPE.alpha,
+        PROTOTYPE.beta,
         switch_budget(40.0),
         -np.inf,
         np.inf,
@@ -288,30 +303,34 @@ def test_compiled_entry_reports_the_event():
 
 
 def test_start_outside_the_envelope_stops_at_once():
-    st0 = make_state(PROTO, x1=0.0, x2=6.0)
+    st0 = make_state(PROTOTYPE, x1=0.0, x2=6.0)
     env = SpringEnvelope(5.0, 5.0)
-    traj = simulate(PROTO, 0.0, 1, [0.0, 1.0, 2.0], state0=st0, envelope=env)
+    traj = simulate(PROTOTYPE, 0.0, 1, [0.0, 1.0, 2.0], state0=st0, envelope=env)
     assert traj.event == "over_stretch" and traj.event_time == 0.0
     assert traj.t.tolist() == [0.0] and traj.x2[0] == 6.0
-    res = advance(PROTO, st0, [1.4, 1.4], 3.0, envelope=env)
+    res = advance(PROTOTYPE, st0, [1.4, 1.4], 3.0, envelope=env)
     assert res.envelope_event == "over_stretch" and res.event_time == 0.0
     assert np.array_equal(res.state, st0) and res.mean_velocity == 0.0
 
 
 def test_batch_matches_single_calls():
-    nu = PROTO.rotor_speed(1)
+    nu = PROTOTYPE.rotor_speed(1)
     states = np.stack(
-        [rest_state(PROTO, math.pi, 1), rest_state(PROTO, math.pi / 2, 1), rest_state(PROTO, math.pi, 1)]
+        [
+            rest_state(PROTOTYPE, math.pi, 1),
+            rest_state(PROTOTYPE, math.pi / 2, 1),
+            rest_state(PROTOTYPE, math.pi, 1),
+        ]
     )
     envs = [SpringEnvelope(5.0, 100.0), None, SpringEnvelope(100.0, 5.0)]
-    batch = advance_batch(PROTO, states, [[nu, nu]], [40.0], envelope=envs)
+    batch = advance_batch(PROTOTYPE, states, [[nu, nu]], [40.0], envelope=envs)
     assert batch.envelope_event.tolist() == [ENVELOPE_COLLISION, ENVELOPE_NONE, ENVELOPE_OVER_STRETCH]
     for i, env in enumerate(envs):
-        one = advance(PROTO, states[i], [nu, nu], 40.0, envelope=env)
+        one = advance(PROTOTYPE, states[i], [nu, nu], 40.0, envelope=env)
         assert np.array_equal(batch.states[i], one.state)
         if env is None:
             assert math.isnan(batch.event_time[i])
         else:
             assert batch.event_time[i] == one.event_time
     with pytest.raises(ValueError, match="envelopes"):
-        advance_batch(PROTO, states, [[nu, nu]], [1.0], envelope=envs[:2])
+        advance_batch(PROTOTYPE, states, [[nu, nu]], [1.0], envelope=envs[:2])

@@ -6,8 +6,9 @@ import math
 
 import numpy as np
 import pytest
+from conftest import PROTOTYPE
 
-from vibrobot_env import VibroParams, advance, rest_state
+from vibrobot_env import advance, rest_state
 from vibrobot_env.dynamics import (
     OUT_AMPLITUDE,
     OUT_ENVELOPE_EVENT,
@@ -25,8 +26,6 @@ from vibrobot_env.dynamics import (
 )
 from vibrobot_env.params import check_detuning_sign, check_detuning_signs
 
-PROTO = VibroParams.prototype()
-
 
 def test_out_slots_are_distinct_and_fit():
     slots = [
@@ -43,15 +42,24 @@ def test_out_slots_are_distinct_and_fit():
 
 
 def test_advance_in_place_matches_advance():
-    st = rest_state(PROTO, math.pi, 1)
-    nu = PROTO.rotor_speed(1)
+    st = rest_state(PROTOTYPE, math.pi, 1)
+    nu = PROTOTYPE.rotor_speed(1)
     speeds = np.array([[nu, nu - 0.02], [nu, nu]])
     durations = np.array([2.0, 30.0])
-    ref = advance(PROTO, st, speeds, durations)
+    ref = advance(PROTOTYPE, st, speeds, durations)
     work = st.copy()
     out = np.zeros(OUT_SIZE)
     advance_in_place(
-        work, speeds, durations, PROTO.eps, PROTO.alpha, PROTO.beta, switch_budget(32.0), -np.inf, np.inf, out
+        work,
+        speeds,
+        durations,
+        PROTOTYPE.eps,
+        PROTOTYPE.alpha,
+        PROTOTYPE.beta,
+        switch_budget(32.0),
+        -np.inf,
+        np.inf,
+        out,
     )
     assert out[OUT_STATUS] == STATUS_OK
     np.testing.assert_array_equal(work, ref.state)
@@ -65,17 +73,17 @@ def test_advance_in_place_leaves_the_state_if_it_raises_and_takes_strided_arrays
     """The compiled entry works on a copy: an exception mid-way (a zero rotor speed in a later
     piece divides by zero) leaves the caller's state as it was; and strided state and output
     arrays (a column of a batch) are accepted, with the same result as contiguous ones."""
-    st = rest_state(PROTO, math.pi, 1)
-    nu = PROTO.rotor_speed(1)
+    st = rest_state(PROTOTYPE, math.pi, 1)
+    nu = PROTOTYPE.rotor_speed(1)
     before = st.copy()
     with pytest.raises(ZeroDivisionError):
         advance_in_place(
             st,
             np.array([[nu, nu], [0.0, 0.0]]),
             np.array([3.0, 1.0]),
-            PROTO.eps,
-            PROTO.alpha,
-            PROTO.beta,
+            PROTOTYPE.eps,
+            PROTOTYPE.alpha,
+            PROTOTYPE.beta,
             switch_budget(4.0),
             -np.inf,
             np.inf,
@@ -85,7 +93,7 @@ def test_advance_in_place_leaves_the_state_if_it_raises_and_takes_strided_arrays
     speeds = np.array([[nu, nu]])
     durations = np.array([5.0])
     dense, out_dense = st.copy(), np.zeros(OUT_SIZE)
-    args = (PROTO.eps, PROTO.alpha, PROTO.beta, switch_budget(5.0), -np.inf, np.inf)
+    args = (PROTOTYPE.eps, PROTOTYPE.alpha, PROTOTYPE.beta, switch_budget(5.0), -np.inf, np.inf)
     advance_in_place(dense, speeds, durations, *args, out_dense)
     states = np.tile(st, (2, 1)).T.copy()  # columns: strided states
     outs = np.zeros((OUT_SIZE, 2))

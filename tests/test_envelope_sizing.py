@@ -6,11 +6,10 @@ from __future__ import annotations
 
 import importlib.util
 import re
-from pathlib import Path
+
+from conftest import ROOT
 
 from vibrobot_env.config import make_config
-
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def _script():

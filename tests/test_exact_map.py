@@ -15,15 +15,13 @@ from importlib import resources
 
 import numpy as np
 import pytest
+from conftest import PROTOTYPE
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from vibrobot_env import exact_map as em
 from vibrobot_env.controls import Controls
 from vibrobot_env.dynamics import amplitude_of, make_state, simulate
-from vibrobot_env.params import VibroParams
-
-PROTO = VibroParams.prototype()
 
 
 @pytest.fixture(scope="module")
@@ -51,12 +49,12 @@ def test_packaged_file_loads_and_is_consistent(vmap):
     with ref.open("rb") as fh:
         packaged = em.load_velocity_map(fh)
     assert packaged.meta["format_version"] == em.FORMAT_VERSION
-    assert packaged.params == PROTO
+    assert packaged.params == PROTOTYPE
     assert packaged.meta["params"] == {
-        "eps": PROTO.eps,
-        "alpha": PROTO.alpha,
-        "beta": PROTO.beta,
-        "delta": PROTO.delta,
+        "eps": PROTOTYPE.eps,
+        "alpha": PROTOTYPE.alpha,
+        "beta": PROTOTYPE.beta,
+        "delta": PROTOTYPE.delta,
     }
     assert "code_version" in packaged.meta and "settings" in packaged.meta
     np.testing.assert_array_equal(packaged.phi0_grid, em.default_grid())
@@ -78,23 +76,23 @@ def test_packaged_map_matches_fresh_simulation(vmap, sign, phi):
     """Nodes at pi, pi/2, in the stick-slip region (~0.157) and at 0."""
     i = nearest_node(vmap, phi)
     phi0 = float(vmap.phi0_grid[i])
-    v_ref, a_ref = steady_from_rest(PROTO, phi0, sign)
+    v_ref, a_ref = steady_from_rest(PROTOTYPE, phi0, sign)
     r = vmap.row(sign)
     assert vmap.velocity_grid[r, i] == pytest.approx(v_ref, rel=2e-5, abs=2e-6)
     assert vmap.amplitude_grid[r, i] == pytest.approx(a_ref, rel=1e-4, abs=1e-6)
     # the 1 %-settling time is consistent with the trajectory: from it on the 5-period means
     # stay within 1 % (+1e-3) of the steady velocity, and the chunk before it is outside
-    period = PROTO.excitation_period(sign)
+    period = PROTOTYPE.excitation_period(sign)
     v_map = vmap.velocity_grid[r, i]
     band = 1e-2 * abs(v_map) + 1e-3
     t0 = vmap.settle_time[r, i]
     t = t0 + 5 * period * np.arange(0, 40)
-    traj = simulate(PROTO, phi0, sign, t)
+    traj = simulate(PROTOTYPE, phi0, sign, t)
     means = np.diff(traj.X) / np.diff(t)
     assert np.all(np.abs(means - v_map) <= band + 1e-9)
     if t0 > 0:
         t_prev = np.array([t0 - 5 * period, t0])
-        prev = simulate(PROTO, phi0, sign, t_prev)
+        prev = simulate(PROTOTYPE, phi0, sign, t_prev)
         assert abs((prev.X[1] - prev.X[0]) / (5 * period) - v_map) > band - 1e-9
 
 
@@ -105,10 +103,10 @@ def test_stick_slip_fraction_matches_trajectory(vmap):
     r = vmap.row(1)
     i = int(np.argmax(vmap.stuck_fraction[r].max(axis=1)))
     assert vmap.stuck_fraction[r, i].max() > 0
-    period = PROTO.excitation_period(1)
+    period = PROTOTYPE.excitation_period(1)
     t = np.linspace(795 * period, 800 * period, 20001)[:-1]
     for node in (i, vmap.phi0_grid.size - 1):  # the most sticky node, and phi0 = pi
-        traj = simulate(PROTO, float(vmap.phi0_grid[node]), 1, t)
+        traj = simulate(PROTOTYPE, float(vmap.phi0_grid[node]), 1, t)
         frac = np.array([(traj.mode1 == 0).mean(), (traj.mode2 == 0).mean()])
         np.testing.assert_allclose(frac, vmap.stuck_fraction[r, node], atol=2e-3)
 
@@ -119,13 +117,13 @@ def test_other_initial_state_reaches_the_same_steady_motion(vmap, sign):
     exact ODE settles on the velocity the map has from rest."""
     i = nearest_node(vmap, math.pi / 2)
     phi0 = float(vmap.phi0_grid[i])
-    nu = PROTO.rotor_speed(sign)
+    nu = PROTOTYPE.rotor_speed(sign)
     state0 = make_state(
-        PROTO, x1=3.0, x2=-3.0, v1=-4.0, v2=-2.0, phi1=1.0, phi2=1.0 + phi0, rotor_speeds=(nu, nu)
+        PROTOTYPE, x1=3.0, x2=-3.0, v1=-4.0, v2=-2.0, phi1=1.0, phi2=1.0 + phi0, rotor_speeds=(nu, nu)
     )
-    period = PROTO.excitation_period(sign)
+    period = PROTOTYPE.excitation_period(sign)
     t = np.array([760 * period, 800 * period])
-    traj = simulate(PROTO, phi0, sign, t, state0=state0)
+    traj = simulate(PROTOTYPE, phi0, sign, t, state0=state0)
     v = (traj.X[1] - traj.X[0]) / (t[1] - t[0])
     assert v == pytest.approx(vmap.velocity_grid[vmap.row(sign), i], rel=2e-5, abs=2e-6)
     assert vmap.unique.shape == vmap.velocity_grid.shape
@@ -151,7 +149,7 @@ def test_interpolation_between_nodes_is_accurate(vmap):
         (1, 0.5 * (vmap.phi0_grid[120] + vmap.phi0_grid[121])),
         (-1, 0.5 * (vmap.phi0_grid[30] + vmap.phi0_grid[31])),
     ):
-        v_ref, _ = steady_from_rest(PROTO, phi, sign)
+        v_ref, _ = steady_from_rest(PROTOTYPE, phi, sign)
         assert vmap.velocity(phi, sign) == pytest.approx(v_ref, abs=5e-4)
 
 
@@ -195,7 +193,7 @@ def test_reduce_phase_shift():
 def test_symmetry_holds_for_the_exact_ode(vmap, sign):
     """phi0 and 2 pi - phi0 (bodies relabelled) give the same steady velocity from rest."""
     phi = float(vmap.phi0_grid[nearest_node(vmap, math.pi / 2)])
-    v_ref, _ = steady_from_rest(PROTO, 2 * math.pi - phi, sign)
+    v_ref, _ = steady_from_rest(PROTOTYPE, 2 * math.pi - phi, sign)
     assert vmap.velocity(2 * math.pi - phi, sign) == pytest.approx(v_ref, rel=2e-5, abs=2e-6)
 
 
@@ -333,17 +331,17 @@ def test_load_rejects_bad_files(vmap, tmp_path):
 
 def test_grid_validation():
     with pytest.raises(ValueError, match="span"):
-        em.exact_velocity_map(PROTO, grid=[0.1, 1.0, math.pi])
+        em.exact_velocity_map(PROTOTYPE, grid=[0.1, 1.0, math.pi])
     with pytest.raises(ValueError, match="increasing"):
-        em.exact_velocity_map(PROTO, grid=[0.0, 2.0, 1.0, math.pi])
+        em.exact_velocity_map(PROTOTYPE, grid=[0.0, 2.0, 1.0, math.pi])
     with pytest.raises(ValueError, match="n_phi"):
-        em.exact_velocity_map(PROTO, n_phi=2)
+        em.exact_velocity_map(PROTOTYPE, n_phi=2)
     with pytest.raises(ValueError, match="either"):
-        em.exact_velocity_map(PROTO, n_phi=5, grid=[0.0, 1.0, math.pi])
+        em.exact_velocity_map(PROTOTYPE, n_phi=5, grid=[0.0, 1.0, math.pi])
 
 
 # ============================================================================ caches
-OTHER = PROTO.replace(delta=1.5)
+OTHER = PROTOTYPE.replace(delta=1.5)
 FAST = em.MapSettings(rtol=1e-4, atol=1e-6, check_uniqueness=False)
 
 
@@ -396,7 +394,7 @@ def test_corrupt_cache_file_is_recomputed(cache_tmp, damage):
     elif damage == "truncated":
         path.write_bytes(path.read_bytes()[:200])
     else:  # a valid map file, but for other parameters
-        em.compute_velocity_map(PROTO, n_phi=5, settings=FAST).save(path)
+        em.compute_velocity_map(PROTOTYPE, n_phi=5, settings=FAST).save(path)
     em.clear_memory_cache()
     with pytest.warns(RuntimeWarning, match="recomputing"):
         m2 = em.exact_velocity_map(OTHER, n_phi=5, settings=FAST)

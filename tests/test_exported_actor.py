@@ -19,10 +19,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import ROOT
 
 from agents.rl.exported_actor import ACTOR_MEMBER, ExportedActor, mlp_forward
 
-ROOT = Path(__file__).resolve().parents[1]
 PRETRAINED = ROOT / "agents" / "pretrained"
 NAMES = ["ppo", "ppo_memory", "sac", "ppo_residual", "ppo_large", "ppo_memory_large"]
 

@@ -4,15 +4,13 @@ from __future__ import annotations
 
 import json
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import ROOT
 
 from vibrobot_env.config import config_file, load_config, make_config, packaged_config_names
 from vibrobot_env.files import deep_merge, find_file, json_safe, packaged_file, read_yaml
-
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_deep_merge_merges_mappings_and_replaces_the_rest():

@@ -8,12 +8,13 @@ import os
 import subprocess
 import sys
 import warnings
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 pytest.importorskip("ray")
+
+from conftest import ROOT
 
 from agents.distributed.map_grid import map_jobs
 from vibrobot_env.exact_map import (
@@ -24,7 +25,6 @@ from vibrobot_env.exact_map import (
 )
 from vibrobot_env.params import VibroParams
 
-ROOT = Path(__file__).resolve().parents[1]
 SETTINGS = MapSettings(check_uniqueness=False, max_periods=150)
 N_PHI = 5
 FIELDS = (

@@ -11,15 +11,14 @@ from __future__ import annotations
 
 import json
 import re
-from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import ROOT
 
 from agents.benchmarking.report import markdown_statistics_table, markdown_table
 from agents.controllers.feedback import FeedbackGains
 
-ROOT = Path(__file__).resolve().parents[1]
 README = (ROOT / "README.md").read_text()
 RESULTS = ROOT / "docs" / "benchmark" / "results.json"
 #: Rows too slow for the test suite: they are checked against the committed JSON only.

@@ -13,14 +13,13 @@ import math
 
 import numpy as np
 import pytest
+from conftest import PROTOTYPE as P
 from scipy.optimize import brentq
 
 from vibrobot_cli.main import main
 from vibrobot_env.dynamics import advance, rest_state
 from vibrobot_env.paper import steady_onset
-from vibrobot_env.params import VibroParams
 
-P = VibroParams.prototype()
 SQ2 = math.sqrt(2.0)
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 

@@ -31,7 +31,6 @@ from agents.rl.training import train
 from tests.tiny_training import tiny_ppo, tiny_sac
 from vibrobot_cli.main import main
 
-ROOT = Path(__file__).resolve().parents[1]
 ENV_ID = "vibrobot_env/VibroBot-v1"
 QUIET = {"progress_bar": False, "tensorboard": False, "references": False, "n_eval_episodes": 2}
 BUFFER_ARRAYS = ("observations", "next_observations", "actions", "rewards", "dones", "timeouts")

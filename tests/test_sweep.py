@@ -16,11 +16,11 @@ import pytest
 
 pytest.importorskip("ray")
 import yaml
+from conftest import ROOT
 
 from agents.distributed.sweep import SweepSpec, load_sweep, parse_sweep, summarize
 from tests.tiny_training import tiny_ppo
 
-ROOT = Path(__file__).resolve().parents[1]
 TINY_HP = tiny_ppo(policy_kwargs="dict(net_arch=[8, 8], activation_fn=nn.Tanh)")
 TINY_SUITE = {
     "name": "tiny",

@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import json
 import zipfile
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 pytest.importorskip("stable_baselines3")
 
+from conftest import ROOT
 from stable_baselines3.common.callbacks import BaseCallback
 
 from agents.rl.hyperparams import load_hyperparams, parse_hyperparams
@@ -19,7 +19,6 @@ from agents.rl.policy import PPOPolicy
 from agents.rl.training import train
 from tests.tiny_training import tiny_ppo
 
-ROOT = Path(__file__).resolve().parents[1]
 ENV_ID = "vibrobot_env/VibroBot-v1"
 TINY = tiny_ppo()
 

@@ -18,13 +18,14 @@ import pytest
 
 pytest.importorskip("stable_baselines3")
 
+from conftest import ROOT
+
 from agents.rl.hyperparams import parse_hyperparams
 from agents.rl.model_files import META_NAME, read_metadata, vecnormalize_path
 from agents.rl.policy import PPOPolicy
 from agents.rl.training import train
 from tests.tiny_training import tiny_ppo
 
-ROOT = Path(__file__).resolve().parents[1]
 ENV_ID = "vibrobot_env/VibroBot-v1"
 TINY = tiny_ppo()
 QUIET = {"progress_bar": False, "tensorboard": False, "references": False, "n_eval_episodes": 2}

@@ -17,8 +17,8 @@ import sysconfig
 from pathlib import Path
 
 import pytest
+from conftest import ROOT
 
-ROOT = Path(__file__).resolve().parents[1]
 SOURCES = ("pyproject.toml", "README.md", "vibrobot_env", "agents", "vibrobot_cli")
 
 

@@ -17,9 +17,10 @@ import vibrobot_env  # noqa: F401  (registers the env)
 
 pytest.importorskip("stable_baselines3")
 
+from conftest import ROOT
+
 from agents.rl.hyperparams import UNSUPPORTED_ZOO_KEYS, load_hyperparams, parse_hyperparams
 
-ROOT = Path(__file__).resolve().parents[1]
 ENV_ID = "vibrobot_env/VibroBot-v1"
 #: (algorithm, file) of every committed zoo file: agents/configs/<algo>/*.yaml
 ZOO_FILES = [
