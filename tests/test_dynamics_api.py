@@ -267,6 +267,7 @@ def test_switch_log_grows_from_any_first_buffer_bit_identically(monkeypatch, cas
 MEMORY_PROBE = """
 import math, re, resource
 from vibrobot_env import VibroParams, simulate
+P = VibroParams.prototype()
 simulate(P, math.pi, 1, [0.0, 10.0])  # load the compiled code before the limit
 with open("/proc/self/status") as f:
     size = int(re.search(r"VmSize:\\s+(\\d+) kB", f.read()).group(1)) * 1024
