@@ -8,10 +8,11 @@ import dataclasses
 import itertools
 import json
 import os
-import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+import jsonschema
 
 from agents.benchmarking.registry import BASELINE_NAMES
 from agents.benchmarking.suite import Group, Suite, default_suite, load_suite
@@ -24,26 +25,88 @@ from vibrobot_env.registration import ENV_ID
 
 __all__ = ["SweepSpec", "config_label", "load_sweep", "parse_sweep", "read_sweep_file", "trial_point"]
 
-_TOP_KEYS = {
-    "name",
-    "algorithms",
-    "results_dir",
-    "hyperparams",
-    "env_id",
-    "n_timesteps",
-    "seeds",
-    "grid",
-    "env_settings",
-    "train",
-    "benchmark",
-    "resources",
-    "failure",
+#: ``train`` keys and their defaults.
+TRAIN_DEFAULTS = {"eval_freq": 0, "n_eval_episodes": 8, "checkpoint_freq": 0, "threads": 1}
+
+_NUMBER = {  # a count; YAML reads ``1e6`` as a string, so numeric strings are numbers too
+    "anyOf": [
+        {"type": "number"},
+        {"type": "string", "pattern": r"^\s*[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?\s*$"},
+    ]
 }
-_TRAIN_KEYS = {"eval_freq": 0, "n_eval_episodes": 8, "checkpoint_freq": 0, "threads": 1}
-_BENCH_KEYS = {"suite", "baselines"}
-_RESOURCE_KEYS = {"cpus_per_trial", "max_concurrent"}
-_FAILURE_KEYS = {"max_failures"}
-_ALGORITHM_KEYS = {"hyperparams", "algo", "seeds", "n_timesteps"}
+_SEEDS = {
+    "anyOf": [
+        {"type": "integer", "minimum": 1},
+        {"type": "array", "minItems": 1, "uniqueItems": True, "items": {"type": "integer"}},
+    ]
+}
+_HYPERPARAMS = {"type": ["string", "object"]}  # a zoo file (path or packaged name) or an entry
+
+
+def _block(properties: dict[str, Any], **more: Any) -> dict[str, Any]:
+    return {"type": ["object", "null"], "additionalProperties": False, "properties": properties, **more}
+
+
+#: The sweep file's JSON Schema (the format is described in :mod:`agents.distributed.sweep`);
+#: the rules that need more than one key, a file or the hyperparameter parser are in code.
+SWEEP_SCHEMA: dict[str, Any] = {
+    "$schema": "https://json-schema.org/draft/2020-12/schema",
+    "type": "object",
+    "additionalProperties": False,
+    "properties": {
+        "name": {"type": "string", "pattern": r"^[A-Za-z0-9_-][A-Za-z0-9._-]*$"},
+        "algorithms": {
+            "type": "object",
+            "minProperties": 1,
+            "propertyNames": {"pattern": r"^[A-Za-z0-9_-]+$"},
+            "additionalProperties": {
+                "type": "object",
+                "additionalProperties": False,
+                "required": ["hyperparams"],
+                "properties": {
+                    "hyperparams": _HYPERPARAMS,
+                    "algo": {"type": ["string", "null"]},
+                    "seeds": _SEEDS,
+                    "n_timesteps": {"anyOf": [_NUMBER, {"type": "null"}]},
+                },
+            },
+        },
+        "results_dir": {"type": ["string", "null"], "pattern": r"\S"},
+        "hyperparams": _HYPERPARAMS,
+        "env_id": {"type": "string"},
+        "n_timesteps": {"anyOf": [_NUMBER, {"type": "null"}]},
+        "seeds": _SEEDS,
+        "grid": {
+            "type": ["object", "null"],
+            "additionalProperties": {"type": "array", "minItems": 1},
+        },
+        "env_settings": {"type": ["object", "null"], "additionalProperties": {"type": ["object", "null"]}},
+        "train": _block({key: _NUMBER for key in TRAIN_DEFAULTS}),
+        "benchmark": _block(
+            {
+                "suite": {"type": ["string", "null"]},  # default, quick or a suite YAML path
+                "baselines": {"type": ["array", "null"], "items": {"enum": list(BASELINE_NAMES)}},
+            }
+        ),
+        "resources": _block(
+            {
+                "cpus_per_trial": {"type": "number", "exclusiveMinimum": 0},
+                "max_concurrent": {"type": ["integer", "null"], "minimum": 1},
+            }
+        ),
+        "failure": _block({"max_failures": {"type": "integer", "minimum": -1}}),  # -1: retry forever
+    },
+}
+jsonschema.Draft202012Validator.check_schema(SWEEP_SCHEMA)
+_VALIDATOR = jsonschema.Draft202012Validator(SWEEP_SCHEMA)
+
+
+def check_sweep_schema(data: Any) -> None:
+    """``UserInputError`` naming the key if ``data`` does not follow :data:`SWEEP_SCHEMA`."""
+    error = jsonschema.exceptions.best_match(_VALIDATOR.iter_errors(data))
+    if error is not None:
+        where = ".".join(str(k) for k in error.absolute_path)
+        raise UserInputError(f"sweep key {where!r}: {error.message}" if where else f"sweep: {error.message}")
 
 
 def trial_point(config: dict[str, Any]) -> dict[str, Any]:
@@ -74,7 +137,7 @@ class SweepSpec:
     suite: dict[str, Any]
     baselines: list[str] = field(default_factory=lambda: ["averaged", "feedback"])
     n_timesteps: int | None = None
-    train: dict[str, Any] = field(default_factory=lambda: dict(_TRAIN_KEYS))
+    train: dict[str, Any] = field(default_factory=lambda: dict(TRAIN_DEFAULTS))
     cpus_per_trial: float = 1.0
     max_concurrent: int | None = None
     max_failures: int = 2
@@ -186,155 +249,72 @@ class SweepSpec:
 
 
 # ============================================================================ parsing
-def _mapping(value: Any, what: str, allowed: set[str] | None = None) -> dict[str, Any]:
-    if value is None:
-        return {}
-    if not isinstance(value, dict):
-        raise UserInputError(f"sweep key {what!r} must be a mapping, got {value!r}")
-    if allowed is not None:
-        unknown = set(value) - allowed
-        if unknown:
-            raise UserInputError(
-                f"unknown sweep key(s) {sorted(what + '.' + k for k in unknown)}; known: {sorted(allowed)}"
-            )
-    return dict(value)
+def _count(value: Any, what: str, minimum: int) -> int:
+    """``value`` (a number or a numeric string, as the schema allows) as an int >= ``minimum``."""
+    n = int(float(value))
+    if n < minimum:
+        raise UserInputError(f"sweep key {what!r} must be >= {minimum}, got {n}")
+    return n
 
 
-def _suite_dict(value: Any, base_dir: Path) -> dict[str, Any]:
+def _seed_list(seeds: int | list[int]) -> list[int]:
+    """The sweep key ``seeds``: a count ``n`` (seeds ``0 .. n-1``) or the list of seeds."""
+    return list(range(seeds)) if isinstance(seeds, int) else list(seeds)
 
+
+def _n_timesteps(value: Any, what: str = "n_timesteps") -> int | None:
+    return None if value is None else _count(value, what, 1)
+
+
+def _suite_dict(value: str | None, base_dir: Path) -> dict[str, Any]:
     if value in (None, "default", "quick"):
         suite = default_suite(quick=value == "quick")
-    elif isinstance(value, str):
-        suite = load_suite(value, base_dir)
     else:
-        raise UserInputError(
-            f"sweep key 'benchmark.suite' must be 'default', 'quick' or a suite YAML path, got {value!r}"
-        )
+        suite = load_suite(value, base_dir)
     return dataclasses.asdict(suite)
 
 
 def _hyperparams_entry(
-    hp: Any, base: Path, env_id: str, source: str | None, folder: str = "configs/ppo"
+    hp: str | dict[str, Any], base: Path, env_id: str, source: str | None, folder: str = "configs/ppo"
 ) -> tuple[dict[str, Any], Path, str]:
     """(zoo entry, its base folder, its source) of the sweep key ``hyperparams``: a zoo file
     (relative to the sweep file, or the name of one in agents/``folder``/) or an entry."""
-    if isinstance(hp, str):
-        try:
-            hp_path = find_file(hp, "agents", folder, base).resolve()
-            content = read_yaml(hp_path)
-        except ValueError as err:
-            raise UserInputError(f"sweep key 'hyperparams': {err}") from None
-        if not isinstance(content, dict) or env_id not in content:
-            raise UserInputError(f"sweep key 'hyperparams': {str(hp_path)!r} has no entry {env_id!r}")
-        return dict(content[env_id]), hp_path.parent, str(hp_path)
     if isinstance(hp, dict):
         return dict(hp), base, f"{source or '<sweep>'}:hyperparams"
-    raise UserInputError(f"sweep key 'hyperparams' must be a file path or a mapping, got {hp!r}")
-
-
-def _results_dir(value: Any) -> str | None:
-    """The sweep key ``results_dir``: a folder (relative to the working directory) that keeps
-    each finished trial's results; a trial whose results are there is not run again."""
-    if value is None:
-        return None
-    if not isinstance(value, str) or not value.strip():
-        raise UserInputError(f"sweep key 'results_dir' must be a folder path, got {value!r}")
-    return str(Path(value).resolve())
-
-
-def _seeds(seeds: Any) -> list[int]:
-    if isinstance(seeds, int) and not isinstance(seeds, bool):
-        seeds = list(range(seeds))
-    if (
-        not isinstance(seeds, list)
-        or not seeds
-        or not all(isinstance(s, int) and not isinstance(s, bool) for s in seeds)
-    ):
-        raise UserInputError(
-            f"sweep key 'seeds' must be a positive integer or a non-empty list of integers, got {seeds!r}"
-        )
-    if len(set(seeds)) != len(seeds):
-        raise UserInputError(f"sweep key 'seeds' has duplicates: {seeds!r}")
-    return list(seeds)
-
-
-def _grid(value: Any) -> dict[str, list[Any]]:
-    grid = _mapping(value, "grid")
-    for key, values in grid.items():
-        if key in ("env_kwargs", "n_timesteps"):
-            raise UserInputError(
-                f"sweep key 'grid.{key}': use "
-                f"{'env_settings' if key == 'env_kwargs' else 'n_timesteps'} instead"
-            )
-        if not isinstance(values, list) or not values:
-            raise UserInputError(f"sweep key 'grid.{key}' must be a non-empty list, got {values!r}")
-    return grid
-
-
-def _n_timesteps(value: Any) -> int | None:
-    if value is None:
-        return None
     try:
-        n = int(float(value))
-    except (TypeError, ValueError):
-        raise UserInputError(f"sweep key 'n_timesteps' must be a number, got {value!r}") from None
-    if n < 1:
-        raise UserInputError(f"sweep key 'n_timesteps' must be >= 1, got {n}")
-    return n
+        hp_path = find_file(hp, "agents", folder, base).resolve()
+        content = read_yaml(hp_path)
+    except ValueError as err:
+        raise UserInputError(f"sweep key 'hyperparams': {err}") from None
+    if not isinstance(content, dict) or env_id not in content:
+        raise UserInputError(f"sweep key 'hyperparams': {str(hp_path)!r} has no entry {env_id!r}")
+    return dict(content[env_id]), hp_path.parent, str(hp_path)
 
 
-def _train(value: Any) -> dict[str, int]:
-    train = {**_TRAIN_KEYS, **_mapping(value, "train", set(_TRAIN_KEYS))}
-    for key, v in train.items():
-        try:
-            train[key] = int(float(v))
-        except (TypeError, ValueError):
-            raise UserInputError(f"sweep key 'train.{key}' must be a number, got {v!r}") from None
-        if train[key] < (1 if key in ("threads", "n_eval_episodes") else 0):
-            raise UserInputError(f"sweep key 'train.{key}' = {train[key]} is out of range")
-    return train
+def _check_grid(grid: dict[str, list[Any]]) -> None:
+    for key in grid:
+        if key in ("env_kwargs", "n_timesteps"):
+            instead = "env_settings" if key == "env_kwargs" else "n_timesteps"
+            raise UserInputError(f"sweep key 'grid.{key}': use {instead} instead")
 
 
-def _baselines(value: Any) -> list[str]:
-    baselines = ["averaged", "feedback"] if value is None else value
-    if not isinstance(baselines, list) or not all(isinstance(b, str) for b in baselines):
-        raise UserInputError(f"sweep key 'benchmark.baselines' must be a list of names, got {baselines!r}")
-    bad = [b for b in baselines if b not in BASELINE_NAMES]
-    if bad:
-        raise UserInputError(
-            f"sweep key 'benchmark.baselines': unknown policy name(s) {bad}; known: {sorted(BASELINE_NAMES)}"
-        )
-    return list(baselines)
+def _train(value: dict[str, Any] | None) -> dict[str, int]:
+    train = {**TRAIN_DEFAULTS, **(value or {})}
+    return {
+        k: _count(v, f"train.{k}", 1 if k in ("threads", "n_eval_episodes") else 0) for k, v in train.items()
+    }
 
 
-def _resources(res: dict[str, Any], fail: dict[str, Any]) -> tuple[float, int | None, int]:
-    """(cpus_per_trial, max_concurrent, max_failures)."""
-    cpus = float(res.get("cpus_per_trial", 1))
-    if not cpus > 0:
-        raise UserInputError(f"sweep key 'resources.cpus_per_trial' must be > 0, got {cpus!r}")
-    max_conc = res.get("max_concurrent")
-    if max_conc is not None and (isinstance(max_conc, bool) or not isinstance(max_conc, int) or max_conc < 1):
-        raise UserInputError(
-            f"sweep key 'resources.max_concurrent' must be null or an integer >= 1, got {max_conc!r}"
-        )
-    max_failures = fail.get("max_failures", 2)
-    if isinstance(max_failures, bool) or not isinstance(max_failures, int) or max_failures < -1:
-        raise UserInputError(
-            f"sweep key 'failure.max_failures' must be an integer >= -1 (-1: retry "
-            f"forever), got {max_failures!r}"
-        )
-    return cpus, max_conc, max_failures
-
-
-def _env_configs(settings: Any, base_env: dict[str, Any], base: Path) -> dict[str, dict[str, Any]]:
+def _env_configs(
+    settings: dict[str, Any] | None, base_env: dict[str, Any], base: Path
+) -> dict[str, dict[str, Any]]:
     """The training env of every named setting: the hyperparameter file's env config, replaced
     by ``config_file`` if given (a path relative to the sweep file or a packaged env config
     name), with the setting's overrides merged in; the nominal plant may not change."""
-
     nominal = VibroParams.prototype()
     out = {}
-    for sname, over in _mapping(settings or {"default": {}}, "env_settings").items():
-        over = _mapping(over, f"env_settings.{sname}")
+    for sname, over in (settings or {"default": {}}).items():
+        over = dict(over or {})
         cfg = base_env
         try:
             if over.get("config_file"):
@@ -352,19 +332,15 @@ def _env_configs(settings: Any, base_env: dict[str, Any], base: Path) -> dict[st
     return out
 
 
-def _algorithms(value: Any, base: Path, env_id: str, seeds: list[int], source: str | None) -> dict[str, Any]:
+def _algorithms(
+    blocks: dict[str, Any], base: Path, env_id: str, seeds: list[int], source: str | None
+) -> dict[str, Any]:
     """The sweep key ``algorithms``: name -> ``{hyperparams, algo, seeds, n_timesteps}``
     (``hyperparams`` as the top-level key; ``algo`` default: the file's folder name or ppo;
     ``seeds`` default: the sweep's), each parsed once."""
-
     out: dict[str, Any] = {}
-    for name, block in _mapping(value, "algorithms").items():
+    for name, block in blocks.items():
         what = f"algorithms.{name}"
-        if not re.fullmatch(r"[A-Za-z0-9_-]+", str(name)):
-            raise UserInputError(f"sweep key {what!r}: a name of letters, digits, '_' and '-' only")
-        block = _mapping(block, what, _ALGORITHM_KEYS)
-        if "hyperparams" not in block:
-            raise UserInputError(f"sweep key '{what}.hyperparams' is missing (a zoo file or an entry)")
         given = block.get("algo")
         try:
             entry, hp_dir, hp_source = _hyperparams_entry(
@@ -372,8 +348,7 @@ def _algorithms(value: Any, base: Path, env_id: str, seeds: list[int], source: s
             )
             algo = resolve_algorithm(given, hp_source)
             hp = parse_hyperparams(dict(entry), base_dir=hp_dir, source=hp_source, algo=algo)
-            run_seeds = _seeds(block.get("seeds", seeds))
-            n_timesteps = _n_timesteps(block.get("n_timesteps"))
+            n_timesteps = _n_timesteps(block.get("n_timesteps"), f"{what}.n_timesteps")
         except ValueError as err:
             raise UserInputError(f"sweep key {what!r}: {err}") from None
         out[str(name)] = {
@@ -382,22 +357,10 @@ def _algorithms(value: Any, base: Path, env_id: str, seeds: list[int], source: s
             "base_dir": str(hp_dir),
             "hyperparams_source": hp_source,
             "env_config": hp.env_config,
-            "seeds": run_seeds,
+            "seeds": _seed_list(block["seeds"]) if "seeds" in block else list(seeds),
             "n_timesteps": n_timesteps,
         }
-    if not out:
-        raise UserInputError("sweep key 'algorithms' must name at least one algorithm")
     return out
-
-
-def _experiment_name(name: Any) -> str:
-    """The experiment folder name: letters, digits, ``.``, ``_``, ``-`` (not leading ``.``)."""
-    if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z0-9_-][A-Za-z0-9._-]*", name):
-        raise UserInputError(
-            "sweep key 'name' (the experiment folder name) must be a string of "
-            f"letters, digits, '.', '_' and '-', got {name!r}"
-        )
-    return name
 
 
 def parse_sweep(
@@ -408,15 +371,13 @@ def parse_sweep(
 ) -> SweepSpec:
     """Validate a sweep mapping (the content of a sweep file) and resolve its paths.
 
-    Raises ``ValueError`` naming the offending key.  Parses every trial's hyperparameters
-    once (imports stable-baselines3 and torch, not Ray).
+    Raises ``UserInputError`` (a ``ValueError``) naming the offending key: first the schema
+    (:data:`SWEEP_SCHEMA`), then the rules across keys and files.  Parses every trial's
+    hyperparameters once (imports stable-baselines3 and torch, not Ray).
     """
-
     if not isinstance(data, dict):
         raise UserInputError(f"a sweep file must hold a mapping, got {type(data).__name__}")
-    unknown = set(data) - _TOP_KEYS
-    if unknown:
-        raise UserInputError(f"unknown sweep key(s) {sorted(unknown)}; known: {sorted(_TOP_KEYS)}")
+    check_sweep_schema({**data, "name": data.get("name", name)})
     base = Path(base_dir).resolve()
     env_id = str(data.get("env_id", ENV_ID))
     if "algorithms" in data:
@@ -427,34 +388,32 @@ def parse_sweep(
                 "trains on its own hyperparameter file and its env)"
             )
     entry, hp_dir, hp_source = _hyperparams_entry(data.get("hyperparams", "vibrobot"), base, env_id, source)
-    bench = _mapping(data.get("benchmark"), "benchmark", _BENCH_KEYS)
-    cpus, max_conc, max_failures = _resources(
-        _mapping(data.get("resources"), "resources", _RESOURCE_KEYS),
-        _mapping(data.get("failure"), "failure", _FAILURE_KEYS),
-    )
+    bench = data.get("benchmark") or {}
+    resources = data.get("resources") or {}
+    grid = dict(data.get("grid") or {})
+    _check_grid(grid)
+    results_dir = data.get("results_dir")
     spec = SweepSpec(
-        name=_experiment_name(data.get("name", name)),
+        name=data.get("name", name),
         entry=entry,
         base_dir=str(hp_dir),
         hyperparams_source=hp_source,
         env_id=env_id,
-        seeds=_seeds(data.get("seeds", [0])),
-        grid=_grid(data.get("grid")),
+        seeds=_seed_list(data.get("seeds", [0])),
+        grid=grid,
         env_configs={},
         suite=_suite_dict(bench.get("suite"), base),
-        baselines=_baselines(bench.get("baselines")),
+        baselines=list(bench.get("baselines") or ["averaged", "feedback"]),
         n_timesteps=_n_timesteps(data.get("n_timesteps")),
         train=_train(data.get("train")),
-        cpus_per_trial=cpus,
-        max_concurrent=max_conc,
-        max_failures=max_failures,
+        cpus_per_trial=float(resources.get("cpus_per_trial", 1)),
+        max_concurrent=resources.get("max_concurrent"),
+        max_failures=(data.get("failure") or {}).get("max_failures", 2),
         source=source,
-        results_dir=_results_dir(data.get("results_dir")),
+        results_dir=None if results_dir is None else str(Path(results_dir).resolve()),
     )
     if "algorithms" in data:
         spec.algorithms = _algorithms(data["algorithms"], base, env_id, spec.seeds, source)
-    if not spec.name or "/" in spec.name or spec.name.startswith("."):
-        raise UserInputError(f"sweep key 'name' must be a plain folder name, got {spec.name!r}")
     base_hp = parse_hyperparams(dict(entry), base_dir=hp_dir, source=hp_source)
     spec.env_configs = _env_configs(data.get("env_settings"), base_hp.env_config, base)
     for combo in spec.hyperparam_combos():  # every trial's hyperparameters parse
