@@ -3,20 +3,17 @@ arguments fail at once, before any suite runs or Ray starts, with one line and s
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import pytest
 import yaml
+from conftest import ROOT
 
 from vibrobot_cli.main import build_parser, main
-
-ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture
 def no_benchmark(monkeypatch):
     """Replace the benchmark run: the checks under test must come before it."""
-    import agents.evaluation.benchmark as benchmark
+    import agents.benchmarking.benchmark as benchmark
 
     calls = []
 

@@ -13,10 +13,11 @@ from __future__ import annotations
 
 import json
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import PROTOTYPE as P
+from conftest import ROOT
 from scipy.optimize import brentq
 
 from vibrobot_cli.main import main
@@ -26,11 +27,8 @@ from vibrobot_env.dynamics import advance, rest_state
 from vibrobot_env.envs import plant_scales
 from vibrobot_env.exact_map import exact_velocity_map
 from vibrobot_env.paper import steady_onset
-from vibrobot_env.params import VibroParams
 
-ROOT = Path(__file__).resolve().parents[1]
 COMMITTED = ROOT / "docs" / "reproduce"
-P = VibroParams.prototype()
 SQ2 = math.sqrt(2.0)
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 

@@ -89,6 +89,7 @@ from vibrobot_env.envs.data_contract import (
     R_STATE,
     TERMINAL_NONE,
 )
+from vibrobot_env.exact_map import exact_velocity_map
 
 __all__ = ["MPCOracle"]
 
@@ -160,7 +161,6 @@ class MPCOracle(BasePolicy):
         self.layout = PlanStateLayout(self.horizon)
         self.state_size = self.layout.size
         self.weights = horizon_weights(self.horizon, self.settings.terminal_weight)
-        from vibrobot_env.exact_map import exact_velocity_map
 
         vmap = exact_velocity_map(engine.params)
         self._hold = TabulatedInverse(vmap.controls_for, vmap.v_min, vmap.v_max)
