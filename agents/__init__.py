@@ -10,7 +10,7 @@ Sub-packages by kind, imported on demand (importing ``agents`` imports nothing e
   :class:`~agents.rl.PPOPolicy`, training, the SB3 adapter (torch is imported when used);
 * :mod:`agents.distributed` -- Ray Tune sweeps and the distributed exact map (``ray`` extra).
 
-Runtime configs ship in ``agents/configs/`` (ppo, benchmark, sweep).  The former flat modules
+Runtime configs ship in ``configs/`` (ppo, benchmark, sweep).  The former flat modules
 (``agents.policies``, ``agents.ppo``, ``agents.benchmark``, ``agents.scenarios``,
 ``agents.sweep``, ``agents.tuning``) re-export their names from the new places.
 """

@@ -52,7 +52,7 @@ def build_config(
     env_config: dict[str, Any] | None = None, *, tiny: bool = False, num_env_runners: int = 0, seed: int = 0
 ) -> Any:
     """A ``PPOConfig`` for VibroBot-v1.  ``tiny``: a 64-step iteration with a small network,
-    for tests; otherwise settings in the spirit of ``agents/configs/ppo/vibrobot.yaml``."""
+    for tests; otherwise settings in the spirit of ``configs/ppo/vibrobot.yaml``."""
     from ray.rllib.algorithms.ppo import PPOConfig
     from ray.rllib.core.rl_module.default_model_config import DefaultModelConfig
 

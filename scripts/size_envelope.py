@@ -2,7 +2,7 @@
 behind VibroBot-v1's default envelope (docs/physical_envelope.md).
 
 For every phase shift on a grid, both detuning signs, the nominal prototype (36) and every
-corner of the domain randomisation of ``vibrobot_env/configs/domain_randomized.yaml``, the
+corner of the domain randomisation of ``configs/env/domain_randomized.yaml``, the
 exact ODE runs from rest to ``--t-end`` and records the extreme deflections ``x2 - x1`` of
 the transient and of the steady motion (t > ``--t-steady``), in units of the rotor arm l.
 

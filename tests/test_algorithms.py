@@ -52,7 +52,7 @@ def test_algorithm_table_names_real_classes():
 
 
 def test_algorithm_of_file_and_packaged_files():
-    assert algorithm_of_file("agents/configs/sac/vibrobot.yaml") == "sac"
+    assert algorithm_of_file("configs/sac/vibrobot.yaml") == "sac"
     assert algorithm_of_file("my/hyperparams.yaml") == "ppo"
     hp = load_hyperparams("vibrobot", algo="sac")
     assert hp.algo == "sac" and hp.algo_kwargs["gradient_steps"] == 2

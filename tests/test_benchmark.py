@@ -97,7 +97,7 @@ def test_table_and_plots(tiny_results, tmp_path):
 
 def test_suite_files_match_the_builtin_suites():
     for quick, name in ((False, "default.yaml"), (True, "quick.yaml")):
-        from_file = load_suite(ROOT / "agents" / "configs" / "benchmark" / name)
+        from_file = load_suite(ROOT / "configs" / "benchmark" / name)
         builtin = default_suite(quick=quick)
         assert [g.__dict__ for g in from_file.groups] == [g.__dict__ for g in builtin.groups]
         assert from_file.seed_base == builtin.seed_base == 9_000_000
@@ -143,7 +143,7 @@ def test_cli_benchmark(tmp_path):
         "name: cli\nrange_fraction: 0.8\ngroups:\n"
         "  - {name: constant, kind: constant, n_episodes: 1, steps: 8}\n"
         "  - {name: dr, kind: steps, n_episodes: 1, steps: 10, n_changes: 1,\n"
-        f"     env_config: {ROOT / 'vibrobot_env' / 'configs' / 'domain_randomized.yaml'}}}\n"
+        f"     env_config: {ROOT / 'configs' / 'env' / 'domain_randomized.yaml'}}}\n"
     )
     out = tmp_path / "out"
     rc = main(

@@ -25,7 +25,7 @@ from agents.evaluation.rollout import rollout
 from agents.evaluation.scenarios import RAMP_HOLD, RAMP_STEPS, SINE_PERIODS, ramp_episodes, sine_episodes
 from agents.evaluation.statistics import stratified_mean_interval
 from agents.evaluation.suite import Group, Suite, full_suite, load_suite
-from vibrobot_env.files import packaged_file, read_yaml
+from vibrobot_env.files import CONFIGS_PACKAGE, packaged_file, read_yaml
 
 V_RANGE = (-2.5, 2.8)
 
@@ -104,7 +104,7 @@ def test_ramps_and_sines_are_what_their_docstrings_say():
 def test_ood_group_plants_lie_outside_the_randomisation_box():
     from vibrobot_env.envs import VibroBotEngine
 
-    box = read_yaml(packaged_file("vibrobot_env", "configs", "domain_randomized.yaml"), "c")["env"]
+    box = read_yaml(packaged_file(CONFIGS_PACKAGE, "env", "domain_randomized.yaml"), "c")["env"]
     suite = full_suite()
     (ood,) = [g for g in suite.groups if g.name == "steps_ood"]
     engine = VibroBotEngine(1, ood.config)

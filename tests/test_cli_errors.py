@@ -155,3 +155,20 @@ def test_malformed_hyperparameter_yaml_is_one_line(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "not valid YAML (line" in err
     assert not (tmp_path / "run").exists()
+
+
+# --------------------------------------------------------------------- config-path (issue 21)
+def test_config_path_prints_the_shipped_file_from_any_directory(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    assert main(["config-path", "ppo/vibrobot"]) == 0
+    printed = Path(capsys.readouterr().out.strip())
+    assert printed.is_absolute() and printed == (ROOT / "configs" / "ppo" / "vibrobot.yaml").resolve()
+    assert main(["config-path", "env/domain_randomized.yaml"]) == 0
+    assert capsys.readouterr().out.strip().endswith("domain_randomized.yaml")
+
+
+def test_config_path_of_an_unknown_name_lists_the_known_ones(capsys):
+    assert main(["config-path", "ppo/no_such"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1
+    assert "'ppo/no_such'" in err and "ppo/vibrobot" in err and "benchmark/full" in err

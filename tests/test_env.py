@@ -349,10 +349,10 @@ def test_bad_config_names_the_key(override, message):
 
 def test_yaml_configs_load(tmp_path):
     for name in ("default_v0", "domain_randomized", "one_period"):
-        cfg = load_config(f"vibrobot_env/configs/{name}.yaml", version=0)
+        cfg = load_config(f"configs/env/{name}.yaml", version=0)
         VibroBotEnv(version=0, config=cfg)
-    assert load_config("vibrobot_env/configs/default.yaml") == make_config()
-    assert load_config("vibrobot_env/configs/default_v0.yaml") == make_config(version=0)
+    assert load_config("configs/env/default.yaml") == make_config()
+    assert load_config("configs/env/default_v0.yaml") == make_config(version=0)
     bad = tmp_path / "bad.yaml"
     bad.write_text("env:\n  target: {kind: constant, hold: 3}\n")
     with pytest.raises(ValueError, match="target.hold"):

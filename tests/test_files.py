@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from vibrobot_env.config import config_file, load_config, make_config, packaged_config_names
-from vibrobot_env.files import deep_merge, find_file, json_safe, packaged_file, read_yaml
+from vibrobot_env.files import CONFIGS_PACKAGE, deep_merge, find_file, json_safe, packaged_file, read_yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -58,15 +58,15 @@ def test_packaged_configs_by_name_or_path(tmp_path, monkeypatch):
     assert (
         dr
         == load_config("domain_randomized.yaml")
-        == load_config(ROOT / "vibrobot_env" / "configs" / "domain_randomized.yaml")
+        == load_config(ROOT / "configs" / "env" / "domain_randomized.yaml")
     )
     assert load_config("default") == make_config()
-    assert config_file("one_period") == packaged_file("vibrobot_env", "configs", "one_period.yaml")
+    assert config_file("one_period") == packaged_file(CONFIGS_PACKAGE, "env", "one_period.yaml")
     # a file in the working directory (or base_dir) wins over the packaged one of that name
     (tmp_path / "default.yaml").write_text("env: {periods_per_step: 2}\n")
     assert load_config("default.yaml", tmp_path)["periods_per_step"] == 2
     monkeypatch.chdir(tmp_path)
     assert load_config("default.yaml")["periods_per_step"] == 2
-    assert find_file("vibrobot", "agents", "configs/ppo").name == "vibrobot.yaml"
+    assert find_file("vibrobot", CONFIGS_PACKAGE, "ppo").name == "vibrobot.yaml"
     with pytest.raises(ValueError, match="cannot read config file"):
         load_config("no_such_config")

@@ -58,7 +58,7 @@ def write_sweep(tmp_path: Path, **changes) -> Path:
 
 # ----------------------------------------------------------------------------- files
 def test_shipped_sweep_files_parse():
-    files = sorted((ROOT / "agents" / "configs" / "sweep").glob("*.yaml"))
+    files = sorted((ROOT / "configs" / "sweep").glob("*.yaml"))
     assert {f.name for f in files} >= {"default.yaml", "smoke.yaml"}
     for f in files:
         spec = load_sweep(f)
@@ -66,7 +66,7 @@ def test_shipped_sweep_files_parse():
         assert spec.suite["groups"]
         json.dumps(spec.to_dict())
         assert SweepSpec.from_dict(json.loads(json.dumps(spec.to_dict()))).n_trials == spec.n_trials
-    default = load_sweep(ROOT / "agents" / "configs" / "sweep" / "default.yaml")
+    default = load_sweep(ROOT / "configs" / "sweep" / "default.yaml")
     assert default.n_trials == 3 * 2 * 2
     assert default.env_configs["randomized"]["domain_randomization"]["eps"] is not None
     assert default.env_configs["nominal"]["domain_randomization"]["eps"] is None

@@ -68,7 +68,7 @@ def trained(tmp_path_factory):
 
 # ------------------------------------------------------------------------- hyperparameters
 def test_shipped_hyperparameter_files_parse():
-    files = sorted((ROOT / "agents" / "configs" / "ppo").glob("*.yaml"))
+    files = sorted((ROOT / "configs" / "ppo").glob("*.yaml"))
     assert files
     for f in files:
         hp = load_hyperparams(f)

@@ -14,12 +14,14 @@ import shutil
 import subprocess
 import sys
 import sysconfig
+import tomllib
+import zipfile
 from pathlib import Path
 
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-SOURCES = ("pyproject.toml", "README.md", "vibrobot_env", "agents", "vibrobot_cli")
+SOURCES = ("pyproject.toml", "README.md", "vibrobot_env", "agents", "vibrobot_cli", "configs")
 
 
 @pytest.fixture(scope="module")
@@ -80,6 +82,19 @@ def fresh_venv(tmp_path_factory) -> Path:
     )
     assert run.returncode == 0, run.stderr[-3000:]
     return venv
+
+
+def test_pyproject_lists_every_package():
+    """pyproject.toml lists the packages (configs/ is mapped to vibrobot_configs, which
+    setuptools' package discovery cannot add): the list must name every package of the repo."""
+    listed = set(tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
+    found = {
+        ".".join(init.parent.relative_to(ROOT).parts)
+        for top in ("vibrobot_env", "agents", "vibrobot_cli")
+        for init in (ROOT / top).rglob("__init__.py")
+    }
+    assert (ROOT / "configs" / "__init__.py").is_file()
+    assert listed == found | {"vibrobot_configs"}
 
 
 def _env() -> dict[str, str]:
@@ -169,3 +184,16 @@ print("ok")
     rc = run_python(fresh_venv, code, tmp_path)
     assert rc.stdout.strip().endswith("ok")
     assert "ppo_memory (9,)" in rc.stdout
+
+
+def test_installed_wheel_ships_every_config(fresh_venv, tmp_path):
+    """configs/ is in the wheel as the package vibrobot_configs, file for file, and
+    ``vibrobot config-path`` finds the installed copy from an unrelated folder."""
+    (wheel,) = (fresh_venv.parent / "wheels").glob("vibrobot-*.whl")
+    with zipfile.ZipFile(wheel) as zf:
+        shipped = {n.removeprefix("vibrobot_configs/") for n in zf.namelist() if n.endswith(".yaml")}
+    assert shipped == {p.relative_to(ROOT / "configs").as_posix() for p in (ROOT / "configs").rglob("*.yaml")}
+    rc = run_installed(fresh_venv, ["vibrobot", "config-path", "ppo/vibrobot"], tmp_path)
+    path = Path(rc.stdout.strip())
+    assert path.is_file() and str(path).startswith(str(fresh_venv)), path
+    assert path.read_text() == (ROOT / "configs" / "ppo" / "vibrobot.yaml").read_text()

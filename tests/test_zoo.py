@@ -21,11 +21,11 @@ from agents.rl.hyperparams import UNSUPPORTED_ZOO_KEYS, load_hyperparams, parse_
 
 ROOT = Path(__file__).resolve().parents[1]
 ENV_ID = "vibrobot_env/VibroBot-v1"
-#: (algorithm, file) of every committed zoo file: agents/configs/<algo>/*.yaml
+#: (algorithm, file) of every committed zoo file: configs/<algo>/*.yaml
 ZOO_FILES = [
     (algo, path)
     for algo in ("ppo", "sac", "td3", "tqc")
-    for path in sorted((ROOT / "agents" / "configs" / algo).glob("*.yaml"))
+    for path in sorted((ROOT / "configs" / algo).glob("*.yaml"))
 ]
 #: the command-line budget shrink per algorithm (`-params`), as a user would write it
 TINY_PARAMS = {

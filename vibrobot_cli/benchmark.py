@@ -49,7 +49,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "--suite",
         default=None,
         help="suite YAML, or the name of a packaged suite (full, default, quick; default: full, "
-        "agents/configs/benchmark/full.yaml)",
+        "configs/benchmark/full.yaml)",
     )
     p.add_argument("--quick", action="store_true", help="small suite (6 episodes per group) for a fast check")
     p.add_argument(

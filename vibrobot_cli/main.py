@@ -20,7 +20,7 @@ import sys
 import textwrap
 import traceback
 
-SUBCOMMANDS = ("demo", "reproduce", "bench", "train", "benchmark", "sweep", "study", "map")
+SUBCOMMANDS = ("demo", "reproduce", "bench", "train", "benchmark", "sweep", "study", "map", "config_path")
 
 #: The exit statuses of every ``vibrobot`` command.
 EXIT_STATUSES = {

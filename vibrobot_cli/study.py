@@ -2,7 +2,7 @@
 
 Example (the README's RL table; after ``vibrobot sweep study``)::
 
-    vibrobot study                       # agents/configs/sweep/study.yaml's results_dir
+    vibrobot study                       # configs/sweep/study.yaml's results_dir
     vibrobot study --select              # also copy each algorithm's selected model
 
 Reads every finished run in the sweep's ``results_dir`` (no training, no Ray), computes

@@ -2,7 +2,7 @@
 
 Examples::
 
-    vibrobot sweep default                    # agents/configs/sweep/default.yaml, local Ray, 2 CPUs
+    vibrobot sweep default                    # configs/sweep/default.yaml, local Ray, 2 CPUs
     vibrobot sweep my_sweep.yaml --address auto   # a sweep file; join a running cluster
     vibrobot sweep --resume out/sweep/default     # continue an interrupted sweep
 
@@ -36,7 +36,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         nargs="?",
         default=None,
         help="sweep YAML, or the name of a packaged one (default, smoke = "
-        "agents/configs/sweep/*.yaml); not with --resume",
+        "configs/sweep/*.yaml); not with --resume",
     )
     p.add_argument(
         "--resume",

@@ -5,7 +5,7 @@ Examples::
     vibrobot train --hyperparams vibrobot --seed 0 --out runs/ppo
     vibrobot train --algo sac --hyperparams vibrobot --seed 0 --out runs/sac
 
-(``vibrobot``: agents/configs/<algo>/vibrobot.yaml, shipped with the package; any file path
+(``vibrobot``: configs/<algo>/vibrobot.yaml, shipped with the package; any file path
 works too, with ``--algo`` naming its algorithm as in rl-zoo, default: the file's folder name
 if it is an algorithm's, else ppo.)  See :mod:`agents.rl.hyperparams` for the file format and
 :mod:`agents.rl.training` for the files written.  A non-empty ``--out`` is refused unless
@@ -58,7 +58,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "--hyperparams",
         "-c",
         default="vibrobot",
-        help="rl-zoo style YAML, or the name of a packaged one in agents/configs/<algo>/ (ppo: "
+        help="rl-zoo style YAML, or the name of a packaged one in configs/<algo>/ (ppo: "
         "vibrobot, vibrobot_memory, vibrobot_residual, vibrobot_large, vibrobot_memory_large, "
         "vibrobot_no_penalty; sac: vibrobot; default: vibrobot)",
     )

@@ -5,7 +5,7 @@ Overrides are nested dicts merged into the defaults (HighwayEnv style)::
     gym.make("vibrobot_env/VibroBot-v0", config={"periods_per_step": 2, "target": {"kind": "constant"}})
 
 or YAML files loaded with :func:`load_config` (a path, or the name of a config shipped in
-``vibrobot_env/configs/``: ``default``, ``domain_randomized``, ``one_period``; see
+``configs/env/``: ``default``, ``domain_randomized``, ``one_period``; see
 :func:`packaged_config_names`).  Unknown keys, wrong types and out-of-range values raise
 ``ValueError`` naming the full key, e.g. ``config key 'target.kind'``.
 """
@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from vibrobot_env.errors import UserInputError
-from vibrobot_env.files import deep_merge, find_file, packaged_names, read_yaml
+from vibrobot_env.files import CONFIGS_PACKAGE, deep_merge, find_file, packaged_names, read_yaml
 from vibrobot_env.params import VibroParams
 
 TARGET_KINDS = ("constant", "steps", "schedule")
@@ -352,14 +352,14 @@ def error_integral_option(
 
 
 def packaged_config_names() -> list[str]:
-    """Names of the env configs shipped in ``vibrobot_env/configs/``."""
-    return packaged_names("vibrobot_env", "configs")
+    """Names of the env configs shipped in ``configs/env/``."""
+    return packaged_names(CONFIGS_PACKAGE, "env")
 
 
 def config_file(ref: str | os.PathLike[str], base_dir: str | os.PathLike[str] | None = None) -> Path:
     """The env config file ``ref`` names: a path (relative to ``base_dir``, default the
     working directory) or the name of a packaged config (``"domain_randomized"``)."""
-    return find_file(ref, "vibrobot_env", "configs", base_dir)
+    return find_file(ref, CONFIGS_PACKAGE, "env", base_dir)
 
 
 def load_config(

@@ -4,8 +4,9 @@
   else, lists included, is replaced by the override).
 * :func:`read_yaml` -- YAML from a path or a packaged resource, with errors naming the file.
 * :func:`json_safe` -- a plain-JSON copy of a value (the one sanitising rule of the project).
-* :func:`packaged_file` / :func:`find_file` -- runtime configs shipped inside the packages
-  (``vibrobot_env/configs/``, ``agents/configs/``), read with :mod:`importlib.resources`.
+* :func:`packaged_file` / :func:`find_file` -- data files shipped inside the packages, read
+  with :mod:`importlib.resources`; the shipped configs (the top-level ``configs/`` folder) are
+  the package :data:`CONFIGS_PACKAGE` (:func:`configs_root`, :func:`shipped_config`).
 * :func:`create_temp_file` -- a new temporary file for an atomic write whose mode honours
   the umask (unlike :func:`tempfile.mkstemp`, which makes every file 0600).
 * :func:`writable_folder` -- create an output folder and check that files can be written
@@ -28,6 +29,8 @@ from deepmerge import Merger
 from vibrobot_env.errors import UserInputError
 
 __all__ = [
+    "CONFIGS_PACKAGE",
+    "configs_root",
     "create_temp_file",
     "deep_merge",
     "find_file",
@@ -35,6 +38,8 @@ __all__ = [
     "packaged_file",
     "packaged_names",
     "read_yaml",
+    "shipped_config",
+    "shipped_configs",
     "writable_folder",
 ]
 
@@ -86,15 +91,36 @@ def json_safe(value: Any) -> Any:
     return repr(value)
 
 
+#: The package of the shipped configs: the top-level ``configs/`` folder (``env/``, ``ppo/``,
+#: ``sac/``, ``sweep/``, ``benchmark/``), mapped to this package name in the wheel
+#: (``pyproject.toml``).  Pass it as ``package`` to the functions below.
+CONFIGS_PACKAGE = "vibrobot_configs"
+
+_CHECKOUT = Path(__file__).resolve().parents[1]
+
+
+def configs_root() -> Path:
+    """The folder of the shipped configs: ``configs/`` of the source checkout that this module
+    belongs to (recognised by its ``pyproject.toml``), else the installed package
+    :data:`CONFIGS_PACKAGE` (the same files, mapped into the wheel)."""
+    if (_CHECKOUT / "pyproject.toml").is_file() and (_CHECKOUT / "configs").is_dir():
+        return _CHECKOUT / "configs"
+    return Path(str(resources.files(CONFIGS_PACKAGE)))
+
+
+def _package_root(package: str) -> Any:
+    return configs_root() if package == CONFIGS_PACKAGE else resources.files(package)
+
+
 def packaged_file(package: str, *parts: str) -> Path:
     """The path of a data file shipped inside ``package`` (``importlib.resources``; wheels are
     installed unzipped, so it is a real file)."""
-    return Path(str(resources.files(package).joinpath(*parts)))
+    return Path(str(_package_root(package).joinpath(*parts)))
 
 
 def packaged_names(package: str, folder: str, suffix: str = ".yaml") -> list[str]:
     """Names (without ``suffix``) of the files in ``package``'s data folder ``folder``."""
-    root = resources.files(package).joinpath(folder)
+    root = _package_root(package).joinpath(folder)
     if not root.is_dir():
         return []
     return sorted(p.name[: -len(suffix)] for p in root.iterdir() if p.name.endswith(suffix))
@@ -122,6 +148,28 @@ def find_file(
         if packaged.is_file():
             return packaged
     return path
+
+
+def shipped_configs() -> dict[str, Path]:
+    """Every shipped config by name, ``<folder>/<stem>`` (``env/domain_randomized``,
+    ``ppo/vibrobot``, ``benchmark/full``, ...): its path."""
+    root = configs_root()
+    return {
+        f"{folder.name}/{name}": folder / f"{name}.yaml"
+        for folder in sorted(root.iterdir())
+        if folder.is_dir() and not folder.name.startswith(("_", "."))
+        for name in packaged_names(CONFIGS_PACKAGE, folder.name)
+    }
+
+
+def shipped_config(name: str) -> Path:
+    """The path of the shipped config ``name`` (``ppo/vibrobot``; a ``.yaml`` suffix is
+    allowed); :class:`UserInputError` naming it and listing the known names if there is none."""
+    known = shipped_configs()
+    key = name[: -len(".yaml")] if name.endswith(".yaml") else name
+    if key not in known:
+        raise UserInputError(f"no shipped config {name!r}; known: {', '.join(known)}")
+    return known[key]
 
 
 def create_temp_file(

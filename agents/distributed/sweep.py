@@ -14,16 +14,16 @@ sweep.  ``vibrobot sweep`` is the command line.  The sweep file is parsed by
 :mod:`agents.distributed.sweep_spec`, the results summarised by
 :mod:`agents.distributed.sweep_summary`; this module is the driver.
 
-Sweep file (e.g. ``agents/configs/sweep/*.yaml``)
+Sweep file (e.g. ``configs/sweep/*.yaml``)
 -------------------------------------------------
 ::
 
     name: lr_x_env                 # experiment folder name (default: the file's stem)
     hyperparams: vibrobot          # zoo-style file (relative to this file, or the name of one in
-                                   # agents/configs/ppo/; default: vibrobot) or an inline entry
+                                   # configs/ppo/; default: vibrobot) or an inline entry
     env_id: vibrobot_env/VibroBot-v1    # entry of that file
     # or, instead of hyperparams / grid / env_settings, several algorithms, each with its own
-    # file, seeds and budget (agents/configs/sweep/study.yaml):
+    # file, seeds and budget (configs/sweep/study.yaml):
     # algorithms:
     #   ppo: {hyperparams: ../ppo/vibrobot.yaml, seeds: 5, n_timesteps: 1e6}
     #   sac: {hyperparams: ../sac/vibrobot.yaml, algo: sac, seeds: 3}
@@ -36,7 +36,7 @@ Sweep file (e.g. ``agents/configs/sweep/*.yaml``)
     env_settings:                  # named training-env variants (default: {default: {}})
       randomized: {}               # {} = the hyperparameter file's env
       nominal: {config_file: default}   # an env config (a path or a name in
-                                        # vibrobot_env/configs/) replaces it first,
+                                        # configs/env/) replaces it first,
       noisy: {observation_noise: {velocity: 0.03}}  # then these overrides are merged in
     train: {eval_freq: 50000, n_eval_episodes: 16, checkpoint_freq: 50000, threads: 1}
     benchmark:

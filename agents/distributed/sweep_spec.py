@@ -15,7 +15,7 @@ from typing import Any
 
 from agents.evaluation.registry import BASELINE_NAMES
 from vibrobot_env.errors import UserInputError
-from vibrobot_env.files import deep_merge, find_file, read_yaml
+from vibrobot_env.files import CONFIGS_PACKAGE, deep_merge, find_file, read_yaml
 
 __all__ = ["SweepSpec", "config_label", "load_sweep", "parse_sweep", "read_sweep_file", "trial_point"]
 
@@ -211,13 +211,13 @@ def _suite_dict(value: Any, base_dir: Path) -> dict[str, Any]:
 
 
 def _hyperparams_entry(
-    hp: Any, base: Path, env_id: str, source: str | None, folder: str = "configs/ppo"
+    hp: Any, base: Path, env_id: str, source: str | None, folder: str = "ppo"
 ) -> tuple[dict[str, Any], Path, str]:
     """(zoo entry, its base folder, its source) of the sweep key ``hyperparams``: a zoo file
-    (relative to the sweep file, or the name of one in agents/``folder``/) or an entry."""
+    (relative to the sweep file, or the name of one in configs/``folder``/) or an entry."""
     if isinstance(hp, str):
         try:
-            hp_path = find_file(hp, "agents", folder, base).resolve()
+            hp_path = find_file(hp, CONFIGS_PACKAGE, folder, base).resolve()
             content = read_yaml(hp_path)
         except ValueError as err:
             raise UserInputError(f"sweep key 'hyperparams': {err}") from None
@@ -471,8 +471,8 @@ def parse_sweep(
 
 def read_sweep_file(path: str | os.PathLike[str]) -> tuple[dict[str, Any], Path]:
     """The mapping in a sweep YAML and the file's path: ``path`` is a file path or the name of
-    a sweep shipped in ``agents/configs/sweep/`` (``default``, ``smoke``)."""
-    path = find_file(path, "agents", "configs/sweep")
+    a sweep shipped in ``configs/sweep/`` (``default``, ``smoke``)."""
+    path = find_file(path, CONFIGS_PACKAGE, "sweep")
     data = read_yaml(path, "sweep file")
     if not isinstance(data, dict):
         raise UserInputError(f"sweep file {str(path)!r} must hold a mapping")

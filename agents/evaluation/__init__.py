@@ -3,7 +3,7 @@
 * :mod:`~agents.evaluation.rollout` -- :func:`rollout`: N episodes at once in one batched core;
 * :mod:`~agents.evaluation.metrics` -- :func:`tracking_metrics` of a :class:`Rollout`;
 * :mod:`~agents.evaluation.scenarios` -- constant and step-change episodes, the seed ranges;
-* :mod:`~agents.evaluation.suite` -- benchmark suites (``agents/configs/benchmark/*.yaml``);
+* :mod:`~agents.evaluation.suite` -- benchmark suites (``configs/benchmark/*.yaml``);
 * :mod:`~agents.evaluation.registry` -- the named policies (benchmark line-up, sweep baselines);
 * :mod:`~agents.evaluation.benchmark` -- :func:`run_benchmark` and the metric definitions;
 * :mod:`~agents.evaluation.schema` -- the results' JSON Schema, checked with ``jsonschema``;

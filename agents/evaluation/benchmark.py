@@ -2,7 +2,7 @@
 
 Suite
 -----
-A suite (:mod:`agents.evaluation.suite`: ``agents/configs/benchmark/*.yaml``;
+A suite (:mod:`agents.evaluation.suite`: ``configs/benchmark/*.yaml``;
 :func:`~agents.evaluation.suite.full_suite` is ``vibrobot benchmark``'s, its first four groups
 :func:`~agents.evaluation.suite.default_suite`, the RL study's) is a list of *groups*; each
 group runs ``n_episodes`` episodes of ``steps`` control intervals, all at once in one batched
@@ -21,7 +21,7 @@ group runs ``n_episodes`` episodes of ``steps`` control intervals, all at once i
   (:func:`agents.evaluation.scenarios.sine_episodes`);
 * ``env_config`` (a YAML path, relative to the suite file) / ``env`` (inline overrides) set
   the plant: the nominal prototype by default, ``domain_randomized`` (shipped in
-  ``vibrobot_env/configs/``), where every episode's eps, alpha, beta, delta are drawn from the
+  ``configs/env/``), where every episode's eps, alpha, beta, delta are drawn from the
   episode's seed (and observation noise is added), or ``out_of_distribution``, whose plants
   lie outside that randomisation box in all four parameters.
 

@@ -1,6 +1,6 @@
 """The RL study's report: statistics over training runs, read from a sweep's results folder.
 
-``vibrobot sweep study`` trains every (algorithm, seed) of ``agents/configs/sweep/study.yaml``
+``vibrobot sweep study`` trains every (algorithm, seed) of ``configs/sweep/study.yaml``
 and keeps each finished run in its ``results_dir`` (``<algorithm>_seed<seed>/``, see
 :mod:`agents.distributed.sweep_trial`).  This module turns that folder into the study's
 numbers (``vibrobot study``), with no training and no Ray:

@@ -1,9 +1,9 @@
 """Benchmark suites: groups of seeded scenarios (see :mod:`agents.evaluation.benchmark`).
 
-A suite file (``agents/configs/benchmark/full.yaml`` is ``vibrobot benchmark``'s suite,
+A suite file (``configs/benchmark/full.yaml`` is ``vibrobot benchmark``'s suite,
 ``default.yaml`` its first four groups, the RL study's, ``quick.yaml`` the ``--quick`` one)
 holds the metric settings and a list of groups; a group's ``env_config`` is an env config
-path (relative to the suite file) or the name of one shipped in ``vibrobot_env/configs/``
+path (relative to the suite file) or the name of one shipped in ``configs/env/``
 (``domain_randomized``, ``out_of_distribution``), ``env`` inline overrides on top.
 """
 
@@ -27,12 +27,25 @@ from agents.evaluation.scenarios import (
 )
 from vibrobot_env.config import load_overrides, make_config
 from vibrobot_env.errors import UserInputError
-from vibrobot_env.files import deep_merge, find_file, packaged_file, read_yaml
+from vibrobot_env.files import CONFIGS_PACKAGE, deep_merge, find_file, packaged_file, read_yaml
 
-__all__ = ["GROUP_KINDS", "Group", "Suite", "default_suite", "full_suite", "load_suite"]
+__all__ = [
+    "GROUP_KINDS",
+    "PACKAGED_SUITE_SOURCE",
+    "Group",
+    "Suite",
+    "default_suite",
+    "full_suite",
+    "load_suite",
+]
 
 #: The scenario families of a group (see :mod:`agents.evaluation.benchmark`).
 GROUP_KINDS = ("constant", "steps", "ramp", "sine")
+#: The recorded ``source`` of a shipped suite (``configs/benchmark/<name>.yaml``), formatted
+#: with the file name.  It keeps the name the suites had when they shipped in
+#: ``agents/configs/``, so that results recorded before the move (docs/benchmark/results.json,
+#: docs/rl_study/runs/*/benchmark.json) compare equal to new ones.
+PACKAGED_SUITE_SOURCE = "agents:configs/benchmark/{}"
 
 
 @dataclass
@@ -109,13 +122,13 @@ class Suite:
 
 
 def default_suite(quick: bool = False) -> Suite:
-    """The RL study's suite: ``agents/configs/benchmark/default.yaml`` (or ``quick.yaml``), the
+    """The RL study's suite: ``configs/benchmark/default.yaml`` (or ``quick.yaml``), the
     four groups of constants and steps on the nominal and the randomised plant."""
     return load_suite("quick" if quick else "default")
 
 
 def full_suite(quick: bool = False) -> Suite:
-    """The suite of ``vibrobot benchmark``: ``agents/configs/benchmark/full.yaml`` (or
+    """The suite of ``vibrobot benchmark``: ``configs/benchmark/full.yaml`` (or
     ``quick.yaml``), :func:`default_suite`'s groups plus ramps, sinusoids and step changes on a
     plant outside the randomisation box."""
     return load_suite("quick" if quick else "full")
@@ -123,8 +136,8 @@ def full_suite(quick: bool = False) -> Suite:
 
 def load_suite(path: str | os.PathLike[str], base_dir: str | os.PathLike[str] | None = None) -> Suite:
     """Read a suite YAML: a file path (relative to ``base_dir``) or the name of a suite
-    shipped in ``agents/configs/benchmark/`` (``default``, ``quick``)."""
-    path = find_file(path, "agents", "configs/benchmark", base_dir)
+    shipped in ``configs/benchmark/`` (``default``, ``full``, ``quick``)."""
+    path = find_file(path, CONFIGS_PACKAGE, "benchmark", base_dir)
     data = read_yaml(path, "benchmark suite")
     if not isinstance(data, dict) or not isinstance(data.get("groups"), list) or not data["groups"]:
         raise UserInputError(f"benchmark suite {str(path)!r} needs a non-empty list 'groups'")
@@ -138,11 +151,11 @@ def load_suite(path: str | os.PathLike[str], base_dir: str | os.PathLike[str] | 
 
 
 def _source(path: Path) -> str:
-    """The suite's ``source`` in the results: ``agents:configs/benchmark/<name>.yaml`` for a
+    """The suite's ``source`` in the results: :data:`PACKAGED_SUITE_SOURCE` for a
     packaged suite (the same on every machine), else the path as given."""
-    folder = packaged_file("agents", "configs", "benchmark")
+    folder = packaged_file(CONFIGS_PACKAGE, "benchmark")
     if path.parent.resolve() == folder.resolve():
-        return f"agents:configs/benchmark/{path.name}"
+        return PACKAGED_SUITE_SOURCE.format(path.name)
     return str(path)
 
 

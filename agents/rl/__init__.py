@@ -1,6 +1,6 @@
 """RL (Stable-Baselines3: PPO, SAC, ...) for VibroBot-v1.
 
-* :mod:`~agents.rl.hyperparams` -- rl-baselines3-zoo hyperparameter files (``agents/configs/ppo/``);
+* :mod:`~agents.rl.hyperparams` -- rl-baselines3-zoo hyperparameter files (``configs/ppo/``);
 * :mod:`~agents.rl.model_files` -- the saved-model format (SB3 zip + vibrobot metadata), checks,
   the normalisation read from the metadata (no pickle);
 * :mod:`~agents.rl.policy` -- :class:`SB3Policy` (alias :class:`PPOPolicy`), a saved model

@@ -2,7 +2,7 @@
 
 Hyperparameter files
 --------------------
-``agents/configs/<algo>/*.yaml`` (``ppo``, ``sac``, ...; :mod:`agents.rl.algorithms`) use
+``configs/<algo>/*.yaml`` (``ppo``, ``sac``, ...; :mod:`agents.rl.algorithms`) use
 rl-baselines3-zoo's format: a top-level key per env id (here ``vibrobot_env/VibroBot-v1``)
 mapping to::
 
@@ -18,7 +18,7 @@ mapping to::
     env_kwargs:                 # optional: the keyword arguments of gym.make, i.e.
       config: domain_randomized #   the env's `config`: a mapping of overrides, a YAML path
                                 #   (relative to the working directory) or the name of a
-                                #   config in vibrobot_env/configs/ (vibrobot_env.config.make_config)
+                                #   config in configs/env/ (vibrobot_env.config.make_config)
     # every other key is a constructor argument of the algorithm: for PPO n_steps,
     # batch_size, gamma, gae_lambda, n_epochs, ent_coef, ...; for SAC buffer_size,
     # learning_starts, batch_size, train_freq, gradient_steps, tau, ent_coef, ...
@@ -26,15 +26,15 @@ mapping to::
 As in the zoo, the file does not name its algorithm: the zoo takes ``--algo``, and so do
 ``vibrobot train --algo`` and the ``algo`` of a sweep's ``algorithms`` entry.  Without it the
 algorithm is the name of the file's folder when that is an algorithm's name
-(``agents/configs/sac/vibrobot.yaml`` is SAC), else PPO.
+(``configs/sac/vibrobot.yaml`` is SAC), else PPO.
 
 The same file trains unchanged in rl-baselines3-zoo, which passes ``env_kwargs`` to
 ``gym.make`` as they are::
 
     python -m rl_zoo3.train --algo ppo --env vibrobot_env/VibroBot-v0 \
-        --gym-packages vibrobot_env -conf agents/configs/ppo/vibrobot.yaml
+        --gym-packages vibrobot_env -conf configs/ppo/vibrobot.yaml
     python -m rl_zoo3.train --algo sac --env vibrobot_env/VibroBot-v1 \
-        --gym-packages vibrobot_env -conf agents/configs/sac/vibrobot.yaml
+        --gym-packages vibrobot_env -conf configs/sac/vibrobot.yaml
 
 so ``vibrobot train`` reads only what the zoo reads, the same way: ``env_kwargs`` may hold
 only ``config``; the former ``env_kwargs.config_file`` (which only ``vibrobot train``
@@ -60,7 +60,7 @@ from typing import Any
 from agents.rl.algorithms import ALGORITHMS, algorithm, algorithm_class
 from vibrobot_env.config import make_config
 from vibrobot_env.errors import UserInputError
-from vibrobot_env.files import find_file, read_yaml
+from vibrobot_env.files import CONFIGS_PACKAGE, find_file, read_yaml
 from vibrobot_env.registration import ENV_ID
 
 __all__ = [
@@ -209,9 +209,9 @@ def algorithm_of_file(path: str | os.PathLike[str]) -> str:
 
 
 def packaged_folder(algo: str | None) -> str:
-    """The folder under ``agents/`` where a packaged file name is looked up: ``configs/<algo>``
-    (PPO's when no algorithm is named)."""
-    return "configs/" + algorithm("ppo" if algo is None else algo).name
+    """The folder of the shipped configs (``configs/``) where a packaged file name is looked
+    up: ``<algo>`` (PPO's when no algorithm is named)."""
+    return algorithm("ppo" if algo is None else algo).name
 
 
 def resolve_algorithm(algo: str | None, path: str | os.PathLike[str]) -> str:
@@ -227,7 +227,7 @@ def load_hyperparams(
     algo: str | None = None,
 ) -> Hyperparams:
     """Read a zoo-style YAML file and parse the entry for ``env_id``.  ``path`` is a file
-    path or the name of a file shipped in ``agents/configs/<algo>/`` (for PPO ``vibrobot``,
+    path or the name of a file shipped in ``configs/<algo>/`` (for PPO ``vibrobot``,
     ``vibrobot_memory``, ``vibrobot_residual``, ``vibrobot_large``, ``vibrobot_memory_large``,
     ``vibrobot_no_penalty``; for SAC ``vibrobot``).
 
@@ -235,7 +235,7 @@ def load_hyperparams(
     ``env_config`` (already-merged overrides, e.g. from ``--env-config``) replaces the file's
     ``env_kwargs``.
     """
-    path = find_file(path, "agents", packaged_folder(algo))
+    path = find_file(path, CONFIGS_PACKAGE, packaged_folder(algo))
     data = read_yaml(path, "hyperparameter file")
     if not isinstance(data, dict) or env_id not in data:
         keys = list(data) if isinstance(data, dict) else []

@@ -1,6 +1,6 @@
 # vibrobot.yaml with a larger network (256-256 ReLU, as rl-zoo's continuous-control PPO files
 # use) and gamma 0.99: a single-seed screen on the 16 validation episodes
-# (agents/configs/sweep/ppo_screen.yaml, 500 k steps; docs/rl_study.md) gave 0.104 against
+# (configs/sweep/ppo_screen.yaml, 500 k steps; docs/rl_study.md) gave 0.104 against
 # 0.120 for the 64-64 tanh network.  The study's 5 seeds x 1 M steps did not confirm it: on
 # the suite this file is worse than vibrobot.yaml (docs/rl_study.md), so the screen's gain was
 # one seed's luck.  Kept as the study's record.  `vibrobot train --hyperparams vibrobot_large`.
@@ -22,7 +22,7 @@ vibrobot_env/VibroBot-v1:
   env_kwargs:
     # passed to gym.make unchanged (by rl-zoo and by vibrobot train): the env's `config`, a
     # mapping of overrides, a YAML path or a packaged config name.  This is
-    # vibrobot_env/configs/domain_randomized.yaml plus the control-change penalty.
+    # configs/env/domain_randomized.yaml plus the control-change penalty.
     config:
       domain_randomization:
         eps: [0.042, 0.063]

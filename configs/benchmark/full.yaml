@@ -1,9 +1,9 @@
-# The RL study's tracking suite (agents.evaluation.suite.default_suite(); the sweeps' `suite: default`):
-# the first four groups of full.yaml (the suite `vibrobot benchmark` runs).  Kept as it is, so
-# that the study's committed runs stay comparable with new ones.
+# The full tracking suite of `vibrobot benchmark` (agents.evaluation.suite.full_suite()): the RL
+# study's suite (default.yaml, the first four groups) plus ramps and sinusoids at three rates each
+# and step changes on a plant outside the randomization box.
 # Episode j of a group is reset with seed = seed_base + seed_offset + j (held out: PPO training,
 # its eval callback and the feedback tuning use other seeds, see agents/evaluation/scenarios.py).
-name: default
+name: full
 range_fraction: 0.9        # targets within 0.9 * [v_min, v_max] of the nominal exact map
 settle_band: 0.05          # |v - target| / v_top band of the settling time
 steady_window: 10          # final steps of a segment used for the steady-state error
@@ -29,7 +29,7 @@ groups:
     n_episodes: 24
     steps: 100
     seed_offset: 2000
-    env_config: domain_randomized   # shipped in vibrobot_env/configs/ (or a path relative to this file)
+    env_config: domain_randomized   # shipped in configs/env/ (or a path relative to this file)
     description: constant targets, domain-randomized plant (held-out seeds)
   - name: steps_dr
     kind: steps
@@ -38,5 +38,26 @@ groups:
     n_changes: 3
     fixed: true
     seed_offset: 3000
-    env_config: domain_randomized   # shipped in vibrobot_env/configs/ (or a path relative to this file)
+    env_config: domain_randomized   # shipped in configs/env/ (or a path relative to this file)
     description: step changes, domain-randomized plant (held-out seeds)
+  - name: ramps
+    kind: ramp
+    n_episodes: 18
+    steps: 200
+    seed_offset: 4000
+    description: ramps at three rates (hold 30 steps, ramp over 20, 50 or 100 steps, hold), nominal plant
+  - name: sines
+    kind: sine
+    n_episodes: 18
+    steps: 200
+    seed_offset: 5000
+    description: sinusoidal targets at three rates (periods of 40, 80 and 160 steps), nominal plant
+  - name: steps_ood
+    kind: steps
+    n_episodes: 16
+    steps: 200
+    n_changes: 3
+    fixed: true
+    seed_offset: 6000
+    env_config: out_of_distribution   # a plant outside the randomization box (configs/env/)
+    description: step changes, plant outside the randomization box (held-out seeds)

@@ -9,7 +9,7 @@ grid:                                 # full product; values replace the file's 
   learning_rate: [lin_3e-4, lin_1e-3]
 env_settings:                         # training env only; the benchmark suite is the same for all
   randomized: {}                      # the hyperparameter file's env: domain randomization + noise
-  nominal: {config_file: default}   # vibrobot_env/configs/default.yaml: the nominal prototype
+  nominal: {config_file: default}   # configs/env/default.yaml: the nominal prototype
 train:
   eval_freq: 100000                   # held-out evaluation every this many timesteps (0: never)
   n_eval_episodes: 16

@@ -18,5 +18,5 @@ vibrobot_env/VibroBot-v1:
   policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), activation_fn=nn.Tanh, log_std_init=-1.0)"
   env_kwargs:
     # passed to gym.make unchanged (by rl-zoo and by vibrobot train): the env's `config`, a
-    # mapping of overrides, a YAML path or the name of a config in vibrobot_env/configs/
+    # mapping of overrides, a YAML path or the name of a config in configs/env/
     config: domain_randomized

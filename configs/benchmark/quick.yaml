@@ -28,7 +28,7 @@ groups:
     n_episodes: 6
     steps: 100
     seed_offset: 2000
-    env_config: domain_randomized   # shipped in vibrobot_env/configs/ (or a path relative to this file)
+    env_config: domain_randomized   # shipped in configs/env/ (or a path relative to this file)
     description: constant targets, domain-randomized plant (held-out seeds)
   - name: steps_dr
     kind: steps
@@ -37,7 +37,7 @@ groups:
     n_changes: 3
     fixed: false
     seed_offset: 3000
-    env_config: domain_randomized   # shipped in vibrobot_env/configs/ (or a path relative to this file)
+    env_config: domain_randomized   # shipped in configs/env/ (or a path relative to this file)
     description: step changes, domain-randomized plant (held-out seeds)
   - name: ramps
     kind: ramp
@@ -58,5 +58,5 @@ groups:
     n_changes: 3
     fixed: false
     seed_offset: 6000
-    env_config: out_of_distribution   # a plant outside the randomization box (vibrobot_env/configs/)
+    env_config: out_of_distribution   # a plant outside the randomization box (configs/env/)
     description: step changes, plant outside the randomization box (held-out seeds)

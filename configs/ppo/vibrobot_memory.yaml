@@ -1,8 +1,9 @@
-# PPO hyperparameters for VibroBot-v1, rl-baselines3-zoo format; the file behind agents/pretrained/
-# (`vibrobot train --hyperparams vibrobot --seed 0`; the CLI's default file).
-# The training reward carries a small penalty on control changes (reward.control_change_weight;
-# the evaluation callback still measures the tracking error alone).  Without it PPO learns to
-# toggle the detuning sign every step (see vibrobot_no_penalty.yaml and agents/README.md).
+# PPO with memory for VibroBot-v1 (rl-baselines3-zoo format; `vibrobot train --hyperparams
+# vibrobot_memory`): vibrobot.yaml plus the env's error-integral observation (a 9th component,
+# observation layout version 2: I_k = clip(I_{k-1} + gain * tracking_error_k, -limit, limit)),
+# so that the policy can remove the steady-state error a memoryless policy keeps, as the
+# feedback controller's integrator does.  The model records the option in its metadata; the
+# benchmark builds its envs with it (SB3Policy.env_overrides).
 vibrobot_env/VibroBot-v1:
   n_envs: 16
   n_timesteps: !!float 1.5e6
@@ -20,7 +21,7 @@ vibrobot_env/VibroBot-v1:
   env_kwargs:
     # passed to gym.make unchanged (by rl-zoo and by vibrobot train): the env's `config`, a
     # mapping of overrides, a YAML path or a packaged config name.  This is
-    # vibrobot_env/configs/domain_randomized.yaml plus the control-change penalty.
+    # configs/env/domain_randomized.yaml plus the control-change penalty.
     config:
       domain_randomization:
         eps: [0.042, 0.063]
@@ -29,3 +30,5 @@ vibrobot_env/VibroBot-v1:
         delta: [0.8, 1.2]
       observation_noise: {velocity: 0.01, amplitude: 0.01}
       reward: {control_change_weight: 0.02}
+      observation:
+        error_integral: {enabled: true, gain: 0.1, limit: 1.0}

@@ -3,7 +3,7 @@
 # actions.  Tuned for wall time on 2 CPU cores: 8 batched env copies, one vector step per
 # train call and 2 gradient steps per call, i.e. 0.25 gradient steps per transition (SAC's
 # default is 1; on a CPU the gradient steps, not the env, set the wall time), small networks.
-# The training env of agents/configs/ppo/vibrobot.yaml (domain randomisation, observation
+# The training env of configs/ppo/vibrobot.yaml (domain randomisation, observation
 # noise) with a control-change penalty 5x PPO's (0.1): at PPO's 0.02, SAC learned to toggle
 # the detuning sign, which pumps the spring to the envelope (84 collisions of its 3 runs on
 # the benchmark suite; docs/rl_study.md).
