@@ -7,10 +7,9 @@ Sub-packages by kind, imported on demand (importing ``agents`` imports nothing e
 * :mod:`agents.evaluation` -- rollouts, metrics, scenarios, the benchmark suite, the policy
   registry, the results schema, table and plots;
 * :mod:`agents.rl` -- PPO (stable-baselines3): hyperparameter files, model files,
-  :class:`~agents.rl.PPOPolicy`, training, the SB3 adapter (torch is imported when used);
+  :class:`~agents.rl.SB3Policy`, training, the SB3 adapter (torch is imported when used);
 * :mod:`agents.distributed` -- Ray Tune sweeps and the distributed exact map (``ray`` extra).
 
-Runtime configs ship in ``configs/`` (ppo, benchmark, sweep).  The former flat modules
-(``agents.policies``, ``agents.ppo``, ``agents.benchmark``, ``agents.scenarios``,
-``agents.sweep``, ``agents.tuning``) re-export their names from the new places.
+The runtime configs (zoo files, benchmark suites, sweeps) are in the top-level ``configs/``
+(the package ``vibrobot_configs``; :data:`vibrobot_env.files.CONFIGS_PACKAGE`).
 """

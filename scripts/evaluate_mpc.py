@@ -2,9 +2,9 @@
 
 Runs :class:`~agents.controllers.mpc_oracle.MPCOracle` (bound to each rollout's engine),
 :class:`~agents.controllers.averaged_mpc.AveragedMPCController`, the
-:class:`~agents.policies.FeedbackController` and the
-:class:`~agents.policies.AveragedModelController` on the suite of
-:func:`agents.benchmark.default_suite` (same episodes, seeds and metric as ``vibrobot
+:class:`~agents.controllers.FeedbackController` and the
+:class:`~agents.controllers.AveragedModelController` on the suite of
+:func:`agents.evaluation.suite.default_suite` (same episodes, seeds and metric as ``vibrobot
 benchmark``), and prints the per-group ``mean_abs_error`` table with the ratios to the
 averaged controller, the feedback controller and the oracle, the sign flips and control
 changes per episode, the largest spring deflection ``|x2 - x1|`` at interval ends and the wall
@@ -17,7 +17,10 @@ time of each row::
 
 With ``--max-episodes`` every group is cut to its first N episodes (the table is then not the
 benchmark's), which with ``--policies`` gives a quick timing sample; the oracle's time per
-decision (one copy, one control step) is printed from its own counters.
+decision (one copy, one control step) is printed from its own counters.  The benchmark's own
+rows of these policies: ``vibrobot benchmark --policies averaged,feedback,averaged_mpc,oracle``;
+this script adds the horizon override, the episode cap, the ratios, the envelope diagnostics
+and the timing.
 """
 
 from __future__ import annotations
@@ -31,17 +34,13 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
-
-from agents.controllers import AveragedModelController, FeedbackController  # noqa: E402
-from agents.controllers.averaged_mpc import DEFAULT_SETTINGS, AveragedMPCController  # noqa: E402
-from agents.controllers.mpc_common import MPCSettings, engine_rollout  # noqa: E402
-from agents.controllers.mpc_oracle import MPCOracle  # noqa: E402
-from agents.evaluation import tracking_metrics  # noqa: E402
-from agents.evaluation.suite import default_suite  # noqa: E402
-from vibrobot_env.envs import VibroBotEngine  # noqa: E402
+from agents.controllers import AveragedModelController, FeedbackController
+from agents.controllers.averaged_mpc import DEFAULT_SETTINGS, AveragedMPCController
+from agents.controllers.mpc_common import MPCSettings, engine_rollout
+from agents.controllers.mpc_oracle import MPCOracle
+from agents.evaluation import tracking_metrics
+from agents.evaluation.suite import default_suite
+from vibrobot_env.envs import VibroBotEngine
 
 POLICIES = ("averaged", "feedback", "averaged_mpc", "oracle")
 

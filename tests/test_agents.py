@@ -215,19 +215,6 @@ def test_default_gains_are_the_tuned_gains():
     assert FeedbackController(P, gains=FeedbackGains(ki=0.3)).gains.kp == best["kp"]
 
 
-def test_former_module_paths_still_export_their_names():
-    import agents.benchmark
-    import agents.policies
-    import agents.scenarios
-    import agents.tuning
-    from agents.controllers import FeedbackController as new
-
-    assert agents.policies.FeedbackController is new
-    assert agents.benchmark.run_benchmark.__module__ == "agents.evaluation.benchmark"
-    assert agents.scenarios.BENCHMARK_SEED == 9_000_000
-    assert callable(agents.tuning.main)
-
-
 def test_evaluation_package_names_the_rollout_function_whatever_was_imported_first():
     """``from agents.evaluation import rollout`` is the function even after the submodule
     ``agents.evaluation.rollout`` was imported (a lazy re-export returned the module)."""

@@ -64,11 +64,3 @@ def test_exact_map_does_not_import_the_averaged_theory_or_the_paper(path):
         if m.startswith(("vibrobot_env.averaged", "vibrobot_env.paper", "vibrobot_env.envs"))
     }
     assert not bad, f"{path.name} imports {sorted(bad)}"
-
-
-def test_reproduce_module_is_an_alias_of_the_paper_package():
-    import vibrobot_env.paper as paper
-    import vibrobot_env.reproduce as alias
-
-    for name in alias.__all__:
-        assert getattr(alias, name) is getattr(paper, name), name

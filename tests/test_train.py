@@ -15,7 +15,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 from agents.rl.hyperparams import load_hyperparams, parse_hyperparams
 from agents.rl.model_files import META_NAME, load_model, read_metadata, vecnormalize_path
-from agents.rl.policy import PPOPolicy
+from agents.rl.policy import SB3Policy
 from agents.rl.training import train
 from tests.tiny_training import tiny_ppo
 
@@ -125,8 +125,8 @@ def test_smoke_training_saves_reloads_and_predicts_identically(trained):
     rng = np.random.default_rng(0)
     obs = rng.uniform(-1, 1, (6, 8)).astype(np.float32)
     obs[:, 3] = np.abs(obs[:, 3])
-    p1 = PPOPolicy.load(out / "final_model.zip")
-    p2 = PPOPolicy.load(out / "final_model.zip")
+    p1 = SB3Policy.load(out / "final_model.zip")
+    p2 = SB3Policy.load(out / "final_model.zip")
     a1, _ = p1.predict(obs)
     a2, _ = p2.predict(obs)
     np.testing.assert_array_equal(a1, a2)
@@ -144,7 +144,7 @@ def test_smoke_training_saves_reloads_and_predicts_identically(trained):
     # the metadata copy of the statistics gives the same actions without the .pkl
     vecnormalize_path(out / "best_model.zip").rename(out / "stats.bak")
     try:
-        pb = PPOPolicy.load(out / "best_model.zip")
+        pb = SB3Policy.load(out / "best_model.zip")
         assert pb.obs_mean is not None
     finally:
         (out / "stats.bak").rename(vecnormalize_path(out / "best_model.zip"))
@@ -154,8 +154,8 @@ def test_training_is_deterministic(trained, tmp_path):
     res = run_tiny(tmp_path, eval_freq=0, checkpoint_freq=0)
     obs = np.zeros((3, 8), dtype=np.float32)
     obs[:, 1] = [-0.5, 0.2, 0.7]
-    a = PPOPolicy.load(res.model_path).predict(obs)[0]
-    b = PPOPolicy.load(trained.model_path).predict(obs)[0]
+    a = SB3Policy.load(res.model_path).predict(obs)[0]
+    b = SB3Policy.load(trained.model_path).predict(obs)[0]
     np.testing.assert_array_equal(a, b)
 
 
@@ -177,7 +177,7 @@ def test_keyboard_interrupt_saves_everything(tmp_path):
     assert res.interrupted and res.num_timesteps < 200
     assert res.model_path.name == "interrupted.zip"
     assert vecnormalize_path(res.model_path).exists()
-    pol = PPOPolicy.load(res.model_path)
+    pol = SB3Policy.load(res.model_path)
     assert pol.meta["num_timesteps"] == res.num_timesteps
     assert pol.predict(np.zeros(8, dtype=np.float32))[0].shape == (2,)
 
@@ -238,13 +238,13 @@ def test_corrupt_and_foreign_model_files(trained, tmp_path):
     garbage = tmp_path / "garbage.zip"
     garbage.write_bytes(b"this is not a zip file at all")
     with pytest.raises(ValueError, match="corrupt"):
-        PPOPolicy.load(garbage)
+        SB3Policy.load(garbage)
     truncated = tmp_path / "truncated.zip"
     truncated.write_bytes(good.read_bytes()[: good.stat().st_size // 2])
     with pytest.raises(ValueError, match="corrupt"):
-        PPOPolicy.load(truncated)
+        SB3Policy.load(truncated)
     with pytest.raises(ValueError, match="does not exist"):
-        PPOPolicy.load(tmp_path / "nothing.zip")
+        SB3Policy.load(tmp_path / "nothing.zip")
 
     def rewrite(path, meta_change=None, drop_meta=False):
         with zipfile.ZipFile(good) as src, zipfile.ZipFile(path, "w") as dst:
@@ -261,28 +261,28 @@ def test_corrupt_and_foreign_model_files(trained, tmp_path):
     plain = tmp_path / "plain.zip"
     rewrite(plain, drop_meta=True)
     with pytest.raises(ValueError, match="not saved by vibrobot"):
-        PPOPolicy.load(plain)
+        SB3Policy.load(plain)
     other = tmp_path / "other_layout.zip"
     rewrite(other, {"obs_layout_version": 0, "obs_shape": [6]})
     with pytest.raises(ValueError, match="another observation layout"):
-        PPOPolicy.load(other)
+        SB3Policy.load(other)
     with pytest.raises(ValueError, match="another observation layout"):
         load_model(other)
     v_top = read_metadata(good)["v_top"]
     with pytest.raises(ValueError, match="v_top"):
-        PPOPolicy.load(good, v_top=1.1 * v_top)
-    PPOPolicy.load(good, v_top=v_top)
+        SB3Policy.load(good, v_top=1.1 * v_top)
+    SB3Policy.load(good, v_top=v_top)
     # the statistics come from the metadata: a damaged *_vecnormalize.pkl beside the model is
     # not read (issue 13, item 15), damaged statistics in the metadata are refused
     beside = tmp_path / "stats.zip"
     beside.write_bytes(good.read_bytes())
     vecnormalize_path(beside).write_bytes(b"not a pickle")
-    PPOPolicy.load(beside)
+    SB3Policy.load(beside)
     norm = read_metadata(good)["normalize"]
     bad_stats = tmp_path / "bad_stats.zip"
     rewrite(bad_stats, {"normalize": {**norm, "obs_var": [1.0, 2.0]}})
     with pytest.raises(ValueError, match="obs_var"):
-        PPOPolicy.load(bad_stats)
+        SB3Policy.load(bad_stats)
 
 
 @pytest.mark.parametrize(

@@ -20,7 +20,7 @@ pytest.importorskip("stable_baselines3")
 
 from agents.rl.hyperparams import parse_hyperparams
 from agents.rl.model_files import META_NAME, read_metadata, vecnormalize_path
-from agents.rl.policy import PPOPolicy
+from agents.rl.policy import SB3Policy
 from agents.rl.training import train
 from tests.tiny_training import tiny_ppo
 
@@ -77,9 +77,9 @@ def test_loading_or_resuming_a_model_never_unpickles_the_file_beside_it(finished
     model = tmp_path / "model.zip"
     model.write_bytes(finished.model_path.read_bytes())
     vecnormalize_path(model).write_bytes(trap)
-    pol = PPOPolicy.load(model)
+    pol = SB3Policy.load(model)
     assert not marker.exists()
-    ref = PPOPolicy.load(finished.model_path)
+    ref = SB3Policy.load(finished.model_path)
     np.testing.assert_array_equal(pol.obs_mean, ref.obs_mean)
     obs = np.full((3, 8), 0.3, dtype=np.float32)
     np.testing.assert_array_equal(pol.predict(obs)[0], ref.predict(obs)[0])

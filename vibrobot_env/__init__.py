@@ -8,8 +8,9 @@ Layers, each importing only the ones before it::
            -> exact_map (measured steady states) -> paper (section 4 reproduced, exact map
            vs averaged theory) -> envs (Gymnasium)
 
-Importing this package registers ``vibrobot_env/VibroBot-v0`` with Gymnasium.  It never
-imports torch or stable-baselines3, nor ``vibrobot_env.paper`` (imported where it is used).
+Importing this package registers ``vibrobot_env/VibroBot-v1`` (and the first build's
+``vibrobot_env/VibroBot-v0``) with Gymnasium.  It never imports torch or stable-baselines3,
+nor ``vibrobot_env.paper`` (imported where it is used).
 """
 
 from vibrobot_env.averaged import (

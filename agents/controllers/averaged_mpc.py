@@ -6,7 +6,7 @@ what the robot measures.
 with the averaged theory of :mod:`vibrobot_env.averaged` (the derived forms of (19)-(22), see
 the errata there) for the env's *nominal* parameters, and its slow state is estimated from the
 observation alone.  It is the analytic theory used for control beyond its steady inverse
-(which is what :class:`~agents.policies.AveragedModelController` uses).
+(which is what :class:`~agents.controllers.AveragedModelController` uses).
 
 Prediction model
 ----------------
@@ -227,7 +227,6 @@ class AveragedMPCController(BasePolicy):
         large amplitude the MPC otherwise commands large back-and-forth phase slews; a slew
         moves the rotors' mean speed by ``rate / 2`` onto the spring's resonance, and the
         model, which does not know psi, predicts damping where the plant is pumped.
-    coast_amplitude: an upper bound on the brake threshold (legacy; inf by default).
     change_weight: cost per unit of mean |change of a0| between consecutive intervals of a
         plan (move suppression; 0: none).
     seed: seed of the cross-entropy sampling (deterministic given it).
@@ -260,7 +259,6 @@ class AveragedMPCController(BasePolicy):
         steady_fraction: float = 0.25,
         brake_fraction: float = 0.64,
         release_fraction: float = 0.2,
-        coast_amplitude: float = math.inf,
         change_weight: float = 0.0,
         seed: int = 0,
     ):
@@ -290,7 +288,6 @@ class AveragedMPCController(BasePolicy):
         self.amplitude_offset_limit = float(amplitude_offset_limit)
         self.psi_gain = float(psi_gain)
         self.change_weight = float(change_weight)
-        self.coast_amplitude = float(coast_amplitude)
         half = math.inf if deflection_limit is None else 0.5 * float(deflection_limit)
         if not 0.0 < release_fraction <= brake_fraction:
             raise ValueError(
@@ -299,7 +296,7 @@ class AveragedMPCController(BasePolicy):
         self.deflection_limit = None if deflection_limit is None else float(deflection_limit)
         self.amplitude_change_weight = float(amplitude_change_weight)
         self.steady_amplitude = steady_fraction * half if math.isfinite(half) else 3.25
-        self.brake_amplitude = min(brake_fraction * half, self.coast_amplitude)
+        self.brake_amplitude = brake_fraction * half
         self.release_amplitude = min(release_fraction * half, self.brake_amplitude)
         self.seed = seed
         self.rng = np.random.default_rng(seed)

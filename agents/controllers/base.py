@@ -1,6 +1,6 @@
 """The ``predict`` plumbing of every VibroBot-v1 policy (Stable-Baselines3's interface).
 
-Every policy of :mod:`agents.controllers` (and :class:`agents.rl.PPOPolicy`) implements::
+Every policy of :mod:`agents.controllers` (and :class:`agents.rl.SB3Policy`) implements::
 
     action, state = policy.predict(observation, state=None, episode_start=None,
                                    deterministic=True)

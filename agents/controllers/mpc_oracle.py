@@ -67,7 +67,6 @@ from agents.controllers.mpc_common import (
     MPCSettings,
     best_per_owner,
     horizon_weights,
-    phase_to_a0,
     plan_cost,
     search_plans,
     shift_plans,
@@ -291,11 +290,6 @@ class MPCOracle(BasePolicy):
         self.stats["decisions"] += n
         self.stats["predict_time"] += time.perf_counter() - t0
         return actions, new_state
-
-    def hold_action(self, target: Any) -> NDArray[np.float64]:
-        """Action of the hold centre for ``target`` (nominal exact map): for diagnostics."""
-        phase, sign = self._hold(np.atleast_1d(np.asarray(target, dtype=np.float64)))
-        return np.stack([phase_to_a0(phase), np.asarray(sign, dtype=np.float64)], axis=1)
 
     def __repr__(self) -> str:
         return (

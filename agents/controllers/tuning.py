@@ -12,10 +12,9 @@ with one value per env copy, so ``n_candidates * n_episodes`` copies run in one
 sweeps one gain at a time over a value list, keeps the best value, and repeats; it starts
 from :data:`TUNING_START` (the hand-set gains before tuning).
 
-Run ``python -m agents.controllers.tuning`` (or the older ``python -m agents.tuning``) to
-reproduce the default gains of :class:`FeedbackGains` (a few minutes on 2 cores); the
-committed log of that search is agents/feedback_tuning.json (``start``: TUNING_START,
-``best``: the defaults).
+Run ``python -m agents.controllers.tuning`` to reproduce the default gains of
+:class:`FeedbackGains` (a few minutes on 2 cores); the committed log of that search is
+agents/feedback_tuning.json (``start``: TUNING_START, ``best``: the defaults).
 """
 
 from __future__ import annotations

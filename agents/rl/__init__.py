@@ -3,7 +3,7 @@
 * :mod:`~agents.rl.hyperparams` -- rl-baselines3-zoo hyperparameter files (``configs/ppo/``);
 * :mod:`~agents.rl.model_files` -- the saved-model format (SB3 zip + vibrobot metadata), checks,
   the normalisation read from the metadata (no pickle);
-* :mod:`~agents.rl.policy` -- :class:`SB3Policy` (alias :class:`PPOPolicy`), a saved model
+* :mod:`~agents.rl.policy` -- :class:`SB3Policy`, a saved model
   behind ``predict``;
 * :mod:`~agents.rl.residual` -- residual RL on the feedback controller: the training wrapper
   and the policy (imports SB3);
@@ -28,14 +28,13 @@ from agents.rl.model_files import (
     save_model,
     vecnormalize_path,
 )
-from agents.rl.policy import PPOPolicy, SB3Policy
+from agents.rl.policy import SB3Policy
 from agents.rl.training import TrainResult, train
 
 __all__ = [
     "META_NAME",
     "MODEL_FORMAT_VERSION",
     "Hyperparams",
-    "PPOPolicy",
     "SB3Policy",
     "TrainResult",
     "build_metadata",

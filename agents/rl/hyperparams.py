@@ -31,10 +31,10 @@ algorithm is the name of the file's folder when that is an algorithm's name
 The same file trains unchanged in rl-baselines3-zoo, which passes ``env_kwargs`` to
 ``gym.make`` as they are::
 
-    python -m rl_zoo3.train --algo ppo --env vibrobot_env/VibroBot-v0 \
-        --gym-packages vibrobot_env -conf configs/ppo/vibrobot.yaml
+    python -m rl_zoo3.train --algo ppo --env vibrobot_env/VibroBot-v1 \
+        --gym-packages vibrobot_env -conf "$(vibrobot config-path ppo/vibrobot)"
     python -m rl_zoo3.train --algo sac --env vibrobot_env/VibroBot-v1 \
-        --gym-packages vibrobot_env -conf configs/sac/vibrobot.yaml
+        --gym-packages vibrobot_env -conf "$(vibrobot config-path sac/vibrobot)"
 
 so ``vibrobot train`` reads only what the zoo reads, the same way: ``env_kwargs`` may hold
 only ``config``; the former ``env_kwargs.config_file`` (which only ``vibrobot train``

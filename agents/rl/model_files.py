@@ -6,9 +6,9 @@ loading one.
 :mod:`agents.rl.exported_actor`): format version, observation layout (names, version,
 shape, bounds), action shape, ``v_top``, the env config, the VecNormalize statistics, the
 number of timesteps, the seed, the training's wall time and best evaluation so far, and the
-library versions.  :func:`load_model` / :class:`PPOPolicy` refuse (``ValueError`` saying why)
-a file that is not a zip / is damaged, has no vibrobot metadata, or was trained on another
-observation layout or velocity normalisation.
+library versions.  :func:`load_model` / :class:`~agents.rl.policy.SB3Policy` refuse
+(``ValueError`` saying why) a file that is not a zip / is damaged, has no vibrobot metadata,
+or was trained on another observation layout or velocity normalisation.
 
 No pickles are read: the normalisation statistics come from the JSON metadata
 (:func:`normalization_from_metadata`, :func:`vecnormalize_from_metadata`), and an off-policy
@@ -38,7 +38,7 @@ from typing import Any
 import numpy as np
 
 from agents.rl.exported_actor import ExportedActor
-from vibrobot_env.envs.layout import OBS_LAYOUT_ALIASES, observation_layout
+from vibrobot_env.envs.layout import observation_layout
 from vibrobot_env.errors import UserInputError
 from vibrobot_env.files import json_safe
 from vibrobot_env.registration import ENV_ID
@@ -55,7 +55,6 @@ __all__ = [
     "checkpoint_files",
     "load_model",
     "load_replay_buffer",
-    "load_vecnormalize",
     "normalization_from_metadata",
     "pickled_replay_buffer_path",
     "read_metadata",
@@ -304,7 +303,7 @@ def check_compatible(meta: dict[str, Any], v_top: float | None = None, source: s
     if meta.get("obs_layout_version") != obs.version:
         problems.append(f"observation layout version {meta.get('obs_layout_version')!r} != {obs.version}")
     recorded = tuple(meta.get("obs_layout", []))
-    if recorded != obs.components and recorded != OBS_LAYOUT_ALIASES.get(obs.version):
+    if recorded != obs.components:
         problems.append(f"observation components {meta.get('obs_layout')!r} != {list(obs.components)}")
     if list(meta.get("obs_shape", [])) != [obs.size]:
         problems.append(f"observation shape {meta.get('obs_shape')!r} != [{obs.size}]")
@@ -441,18 +440,6 @@ def vecnormalize_from_metadata(meta: dict[str, Any], venv: Any, source: str = "m
             stacklevel=2,
         )
     return vn
-
-
-def load_vecnormalize(path: Path, venv: Any) -> Any:
-    """SB3's ``VecNormalize.load`` of a ``*_vecnormalize.pkl``; ``ValueError`` if the file is
-    corrupt.  It unpickles the file, which runs code: only for files you trust.  Nothing in
-    this project calls it (use :func:`vecnormalize_from_metadata`); kept for SB3 users."""
-    from stable_baselines3.common.vec_env import VecNormalize
-
-    try:
-        return VecNormalize.load(str(path), venv)
-    except (pickle.UnpicklingError, EOFError, AttributeError, ValueError, KeyError) as err:
-        raise UserInputError(f"normalization statistics {str(path)!r} are corrupt: {err}") from None
 
 
 def save_replay_buffer(model: Any, path: str | os.PathLike[str]) -> Path:

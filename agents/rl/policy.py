@@ -21,7 +21,7 @@ from agents.rl.model_files import (
 from vibrobot_env.errors import UserInputError
 from vibrobot_env.files import find_file
 
-__all__ = ["PPOPolicy", "SB3Policy"]
+__all__ = ["SB3Policy"]
 
 
 class SB3Policy(BasePolicy):
@@ -142,7 +142,3 @@ class SB3Policy(BasePolicy):
     def __repr__(self) -> str:
         steps = self.meta.get("num_timesteps")
         return f"{type(self).__name__}({self.path!r}, algorithm={self.name}, timesteps={steps})"
-
-
-#: The name the first build gave :class:`SB3Policy` (it loaded PPO models only).
-PPOPolicy = SB3Policy

@@ -213,19 +213,6 @@ OBS_LAYOUT = tuple(c.name for c in OBS_COMPONENTS)
 #: config option ``observation.error_integral`` uses :data:`ERROR_INTEGRAL_LAYOUT_VERSION`
 #: (:func:`observation_layout` says which layout a config gives).
 OBS_LAYOUT_VERSION = 1
-#: Earlier names of the components of a layout version, as older model files recorded them.
-OBS_LAYOUT_ALIASES = {
-    1: (
-        "v_last/v_top",
-        "target/v_top",
-        "error/v_top",
-        "amplitude/a_scale",
-        "2*phi0/pi-1",
-        "detuning_sign",
-        "v_prev/v_top",
-        "stuck_fraction",
-    )
-}
 OBS_SIZE = len(OBS_COMPONENTS)
 (
     OBS_MEAN_VELOCITY,

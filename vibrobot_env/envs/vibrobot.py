@@ -1,4 +1,4 @@
-"""The VibroBot-v0 Gymnasium environment (single copy)."""
+"""The VibroBot Gymnasium environment, single copy: ``VibroBot-v1`` (and the first build's v0)."""
 
 from __future__ import annotations
 
