@@ -23,6 +23,7 @@ import sys
 from pathlib import Path
 
 from vibrobot_cli.arguments import positive_int
+from vibrobot_env.files import configs_root
 
 #: The default of ``--references`` (relative to the checkout).
 DEFAULT_REFERENCES = "docs/benchmark/results.json"
@@ -85,7 +86,6 @@ def checkout_default(relative: str, option: str, what: str) -> Path:
 def results_folder(args: argparse.Namespace, spec) -> Path:
     """``--results``, else the sweep file's ``results_dir`` (relative to the working
     directory; for a sweep file shipped in the package, also to its checkout)."""
-    import agents
     from vibrobot_env.errors import UserInputError
 
     if args.results:
@@ -93,7 +93,7 @@ def results_folder(args: argparse.Namespace, spec) -> Path:
     if not spec.results_dir:
         raise UserInputError(f"sweep {spec.name!r} has no results_dir; give --results")
     results = Path(spec.results_dir)
-    packaged = spec.source and Path(spec.source).is_relative_to(Path(agents.__file__).resolve().parent)
+    packaged = spec.source and Path(spec.source).is_relative_to(configs_root().resolve())
     if results.exists() or not packaged:
         return results
     try:
