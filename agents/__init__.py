@@ -6,7 +6,7 @@ Sub-packages by kind, imported on demand (importing ``agents`` imports nothing e
   controllers, the gain tuning and the MPCs (on vibrobot_env and agents.evaluation);
 * :mod:`agents.evaluation` -- rollouts, metrics, scenarios (the layer below the controllers);
 * :mod:`agents.rl` -- PPO (stable-baselines3): hyperparameter files, model files,
-  :class:`~agents.rl.PPOPolicy`, training, the SB3 adapter (torch is imported when used);
+  :class:`~agents.rl.SB3Policy`, training, the SB3 adapter (torch is imported when used);
 * :mod:`agents.benchmarking` -- the benchmark suites, the policy registry, the results schema,
   table, plots and statistics;
 * :mod:`agents.distributed` -- Ray Tune sweeps and the distributed exact map (``ray`` extra);
@@ -15,7 +15,6 @@ Sub-packages by kind, imported on demand (importing ``agents`` imports nothing e
 Imports go one way: vibrobot_env -> evaluation -> controllers -> rl -> benchmarking ->
 distributed -> study -> vibrobot_cli (tests/test_import_layers.py).
 
-Runtime configs ship in ``agents/configs/`` (ppo, benchmark, sweep).  The former flat modules
-(``agents.policies``, ``agents.ppo``, ``agents.benchmark``, ``agents.scenarios``,
-``agents.sweep``, ``agents.tuning``) re-export their names from the new places.
+The runtime configs (zoo files, benchmark suites, sweeps) are in the top-level ``configs/``
+(the package ``vibrobot_configs``; :data:`vibrobot_env.files.CONFIGS_PACKAGE`).
 """

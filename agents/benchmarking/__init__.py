@@ -1,6 +1,6 @@
 """The tracking benchmark over the controllers and the trained policies, and its statistics.
 
-* :mod:`~agents.benchmarking.suite` -- benchmark suites (``agents/configs/benchmark/*.yaml``);
+* :mod:`~agents.benchmarking.suite` -- benchmark suites (``configs/benchmark/*.yaml``);
 * :mod:`~agents.benchmarking.registry` -- the named policies (benchmark line-up, sweep baselines);
 * :mod:`~agents.benchmarking.benchmark` -- :func:`run_benchmark` and the metric definitions;
 * :mod:`~agents.benchmarking.schema` -- the results' JSON Schema, checked with ``jsonschema``;
