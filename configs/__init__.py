@@ -8,7 +8,7 @@ directory; a source checkout reads it in place (:func:`vibrobot_env.files.config
   :func:`vibrobot_env.config.load_config`);
 * ``ppo/``, ``sac/`` -- rl-baselines3-zoo hyperparameter files (:mod:`agents.rl.hyperparams`);
 * ``sweep/`` -- Ray Tune sweeps and the RL study (:mod:`agents.distributed.sweep_spec`);
-* ``benchmark/`` -- benchmark suites (:mod:`agents.evaluation.suite`).
+* ``benchmark/`` -- benchmark suites (:mod:`agents.benchmarking.suite`).
 
 A file is named by its folder and stem, e.g. ``ppo/vibrobot``; ``vibrobot config-path NAME``
 prints its path.

@@ -4,7 +4,7 @@ Runs :class:`~agents.controllers.mpc_oracle.MPCOracle` (bound to each rollout's 
 :class:`~agents.controllers.averaged_mpc.AveragedMPCController`, the
 :class:`~agents.controllers.FeedbackController` and the
 :class:`~agents.controllers.AveragedModelController` on the suite of
-:func:`agents.evaluation.suite.default_suite` (same episodes, seeds and metric as ``vibrobot
+:func:`agents.benchmarking.suite.default_suite` (same episodes, seeds and metric as ``vibrobot
 benchmark``), and prints the per-group ``mean_abs_error`` table with the ratios to the
 averaged controller, the feedback controller and the oracle, the sign flips and control
 changes per episode, the largest spring deflection ``|x2 - x1|`` at interval ends and the wall

@@ -269,3 +269,14 @@ def test_replicates_must_be_a_positive_integer():
     for bad in (0, -1, 1.5, True):
         with pytest.raises(ValueError, match="replicates"):
             run_benchmark({"constant": ConstantPolicy()}, _tiny_suite(), replicates=bad)
+
+
+def test_replicates_leave_the_suite_run_as_it_was():
+    """Replicate 0 is the suite as it is, also for a policy that draws from one generator
+    across rollouts (RandomPolicy): its numbers do not depend on the number of replicates."""
+    from agents.controllers import RandomPolicy
+
+    suite = _tiny_suite()
+    one, _ = run_benchmark({"random": RandomPolicy(3)}, suite, replicates=1)
+    three, _ = run_benchmark({"random": RandomPolicy(3)}, suite, replicates=3)
+    assert one["results"] == three["results"] and one["episodes"] == three["episodes"]

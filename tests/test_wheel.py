@@ -198,7 +198,7 @@ def test_installed_wheel_ships_every_config(fresh_venv, tmp_path):
     assert path.is_file() and str(path).startswith(str(fresh_venv)), path
     assert path.read_text() == (ROOT / "configs" / "ppo" / "vibrobot.yaml").read_text()
     code = """
-from agents.evaluation.suite import load_suite
+from agents.benchmarking.suite import load_suite
 suite = load_suite("quick")
 assert suite.source == "agents:configs/benchmark/quick.yaml", suite.source
 assert {g.name: g.randomized for g in suite.groups}["steps_dr"]

@@ -205,16 +205,21 @@ def _run_policy(
     episodes_out: dict[str, Any] = {}
     rollouts: dict[str, Rollout] = {}
     per_replicate: dict[str, list[dict[str, Any]]] = {}
-    for group, episodes in groups:
-        reps = []
-        for k in range(replicates):
+    # replicate 0 of every group first, in the suite's order, then the replicates: a policy
+    # that draws from one generator across rollouts (RandomPolicy) sees the suite's episodes
+    # in the same order with or without replicates
+    for k in range(replicates):
+        for group, episodes in groups:
             if progress is not None:
                 progress(name, group.name if k == 0 else f"{group.name}, replicate {k}")
             eps = episodes if k == 0 else replicate_episodes(episodes, rollouts[group.name].params, group, k)
             ro = rollout(policy, eps, group.config, steps=group.steps)
-            reps.append(tracking_metrics(ro, suite.settle_band, suite.steady_window, suite.phase_change_tol))
+            metrics = tracking_metrics(ro, suite.settle_band, suite.steady_window, suite.phase_change_tol)
+            per_replicate.setdefault(group.name, []).append(metrics)
             if k == 0:
                 rollouts[group.name] = ro
+    for group, episodes in groups:
+        reps = per_replicate[group.name]
         m = reps[0]
         res: dict[str, Any] = {k: _aggregate(k, m[k]) for k in METRICS}
         res["n_episodes"] = len(episodes)
@@ -225,7 +230,6 @@ def _run_policy(
             "mean_abs_error": [float(x) for x in m["mean_abs_error"]],
             "params": [{"eps": p.eps, "alpha": p.alpha, "beta": p.beta, "delta": p.delta} for p in ro.params],
         }
-        per_replicate[group.name] = reps
     results["overall"] = {k: _aggregate(k, [results[g.name][k] for g in suite.groups]) for k in METRICS}
     results["overall"]["n_episodes"] = sum(len(e) for _, e in groups)
     return results, episodes_out, rollouts, per_replicate
@@ -459,9 +463,16 @@ def resolvable_tolerance(data: dict[str, Any], policy: str, group: str = "overal
     """How far a fresh run of ``policy``'s ``group`` mean |e| may lie from ``data``'s on
     another machine: :data:`TOLERANCE_SIGMAS` replicate standard errors.  A row whose
     arithmetic is not bit-reproducible across CPUs differs from the committed run like one
-    perturbation replicate from another (``sqrt(2)`` standard errors apart, typically)."""
-    se = data["statistics"][policy]["replicates"][group]["standard_error"]
-    return TOLERANCE_SIGMAS * float(se)
+    perturbation replicate from another (``sqrt(2)`` standard errors apart, typically).  In
+    some groups the perturbation dies out (a noise-free plant under a smooth policy) while a
+    last-bit change of an action does not, so a group's standard error is floored at the
+    root mean square of the row's group standard errors."""
+    blocks = data["statistics"][policy]["replicates"]
+    se = float(blocks[group]["standard_error"])
+    if group != "overall":
+        groups = [g for g in blocks if g != "overall"]
+        se = max(se, float(np.sqrt(np.mean([blocks[g]["standard_error"] ** 2 for g in groups]))))
+    return TOLERANCE_SIGMAS * se
 
 
 def compare_results(
