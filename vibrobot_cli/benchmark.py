@@ -21,7 +21,7 @@ from vibrobot_env.files import writable_folder
 #: Replicates per episode of the committed benchmark (``docs/benchmark/results.json``) and of
 #: ``--quick``.
 DEFAULT_REPLICATES = 2
-QUICK_REPLICATES = 2
+QUICK_REPLICATES = 1
 
 
 def positive_int(option: str) -> Any:
