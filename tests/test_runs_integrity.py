@@ -28,7 +28,7 @@ from agents.rl.hyperparams import load_hyperparams, parse_hyperparams
 from agents.rl.model_files import META_NAME, load_model, read_metadata, replay_buffer_path
 from agents.rl.run_folder import LOCK_NAME
 from agents.rl.training import train
-from tests.tiny_training import tiny_ppo, tiny_sac
+from tests.tiny_training import Trap, tiny_ppo, tiny_sac
 from vibrobot_cli.main import main
 
 ENV_ID = "vibrobot_env/VibroBot-v1"
@@ -316,14 +316,6 @@ def test_a_resumed_sac_run_has_the_saved_replay_buffer_array_for_array(tmp_path)
     for name in BUFFER_ARRAYS:
         np.testing.assert_array_equal(resumed[name], saved[name], err_msg=name)
         assert resumed[name].dtype == saved[name].dtype, name
-
-
-class Trap:
-    def __init__(self, marker: Path):
-        self.marker = str(marker)
-
-    def __reduce__(self):
-        return (open, (self.marker, "w"))
 
 
 @pytest.fixture(scope="module")

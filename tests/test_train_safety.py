@@ -24,7 +24,7 @@ from agents.rl.hyperparams import parse_hyperparams
 from agents.rl.model_files import META_NAME, read_metadata, vecnormalize_path
 from agents.rl.policy import SB3Policy
 from agents.rl.training import train
-from tests.tiny_training import tiny_ppo
+from tests.tiny_training import Trap, tiny_ppo
 
 ENV_ID = "vibrobot_env/VibroBot-v1"
 TINY = tiny_ppo()
@@ -50,16 +50,6 @@ def rewrite_meta(path: Path, **changes) -> None:
                 data = json.dumps({**json.loads(data), **changes}).encode()
             dst.writestr(item, data)
     tmp.replace(path)
-
-
-class Trap:
-    """Unpickling this creates ``marker`` (a stand-in for any code a pickle can run)."""
-
-    def __init__(self, marker: Path):
-        self.marker = str(marker)
-
-    def __reduce__(self):
-        return (open, (self.marker, "w"))
 
 
 @pytest.fixture(scope="module")

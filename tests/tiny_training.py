@@ -1,8 +1,10 @@
-"""The tiny PPO settings the training, resume-safety and sweep tests share (zoo format)."""
+"""The tiny PPO and SAC settings the training, resume-safety and sweep tests share (zoo format),
+and a pickle that runs code when it is loaded."""
 
 from __future__ import annotations
 
 import copy
+from pathlib import Path
 
 #: Two envs, 128 timesteps, a 16-16 network, 16-step episodes: seconds, not minutes.
 _TINY_PPO = {
@@ -18,6 +20,16 @@ _TINY_PPO = {
     "policy_kwargs": "dict(net_arch=[16, 16], activation_fn=nn.Tanh)",
     "env_kwargs": {"config": {"max_episode_steps": 16, "target": {"min_hold": 4, "max_hold": 8}}},
 }
+
+
+class Trap:
+    """Unpickling this creates ``marker`` (a stand-in for any code a pickle can run)."""
+
+    def __init__(self, marker: Path):
+        self.marker = str(marker)
+
+    def __reduce__(self):
+        return (open, (self.marker, "w"))
 
 
 def tiny_ppo(**changes) -> dict:

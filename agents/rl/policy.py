@@ -89,12 +89,8 @@ class SB3Policy(BasePolicy):
         cls, path: str | os.PathLike[str], v_top: float | None = None, device: str = "cpu"
     ) -> BasePolicy:
         zpath = zip_path(path) if not Path(path).exists() else Path(path)
-        if not zpath.exists():  # a packaged model by name ("ppo_memory"), from any directory
-            zpath = (
-                find_file(zpath.name, "agents", "pretrained", suffix=".zip")
-                if len(Path(path).parts) == 1
-                else zpath
-            )
+        if not zpath.exists() and len(Path(path).parts) == 1:  # a packaged model by name ("ppo_memory")
+            zpath = find_file(zpath.name, "agents", "pretrained", suffix=".zip")
         meta = read_metadata(zpath)
         norm = normalization_from_metadata(meta, source=f"model {str(zpath)!r}")
         actor = ExportedActor.from_model_zip(zpath)
