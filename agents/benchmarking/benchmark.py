@@ -342,19 +342,20 @@ def _collision_rate(spread: dict[str, Any], n_episodes: int, confidence: float) 
     }
 
 
-def _intervals(episodes_out: dict[str, Any], suite: Suite, confidence: float) -> dict[str, Any]:
-    """95 % stratified-bootstrap CIs of one policy's mean |e| per group and overall."""
-
+def _group_intervals(values: dict[str, Any], suite: Suite, confidence: float) -> dict[str, Any]:
+    """``{group or "overall": IntervalEstimate}``: the stratified-bootstrap CI of each group's
+    mean of the per-episode ``values[group]`` and of their mean over the groups."""
     names = [g.name for g in suite.groups]
     per_group, overall = stratified_mean_interval(
-        [episodes_out[n]["mean_abs_error"] for n in names],
-        reps=BOOTSTRAP_REPS,
-        confidence=confidence,
-        seed=BOOTSTRAP_SEED,
+        [values[n] for n in names], reps=BOOTSTRAP_REPS, confidence=confidence, seed=BOOTSTRAP_SEED
     )
-    out = {n: [e.low, e.high] for n, e in zip(names, per_group, strict=True)}
-    out["overall"] = [overall.low, overall.high]
-    return out
+    return {**dict(zip(names, per_group, strict=True)), "overall": overall}
+
+
+def _intervals(episodes_out: dict[str, Any], suite: Suite, confidence: float) -> dict[str, Any]:
+    """95 % stratified-bootstrap CIs of one policy's mean |e| per group and overall."""
+    errors = {n: block["mean_abs_error"] for n, block in episodes_out.items()}
+    return {n: [e.low, e.high] for n, e in _group_intervals(errors, suite, confidence).items()}
 
 
 def _paired(
@@ -364,18 +365,13 @@ def _paired(
     over episodes of the per-episode difference of mean |e| (policy - reference), its 95 %
     stratified-bootstrap CI, and the verdict ``lower`` / ``higher`` (the CI excludes 0) or
     ``tie``."""
-
-    names = [g.name for g in suite.groups]
-    diffs = [
-        np.asarray(episodes_out[policy][n]["mean_abs_error"])
+    diffs = {
+        n: np.asarray(episodes_out[policy][n]["mean_abs_error"])
         - np.asarray(episodes_out[reference][n]["mean_abs_error"])
-        for n in names
-    ]
-    per_group, overall = stratified_mean_interval(
-        diffs, reps=BOOTSTRAP_REPS, confidence=confidence, seed=BOOTSTRAP_SEED
-    )
+        for n in episodes_out[policy]
+    }
     out = {}
-    for n, e in [*zip(names, per_group, strict=True), ("overall", overall)]:
+    for n, e in _group_intervals(diffs, suite, confidence).items():
         verdict = "lower" if e.high < 0 else "higher" if e.low > 0 else "tie"
         out[n] = {"difference": e.point, "ci": [e.low, e.high], "verdict": verdict}
     return out
