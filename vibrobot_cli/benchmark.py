@@ -15,6 +15,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from vibrobot_cli.arguments import positive_int
 from vibrobot_env.errors import UserInputError
 from vibrobot_env.files import writable_folder
 
@@ -22,21 +23,6 @@ from vibrobot_env.files import writable_folder
 #: ``--quick``.
 DEFAULT_REPLICATES = 2
 QUICK_REPLICATES = 1
-
-
-def positive_int(option: str) -> Any:
-    """An argparse type: a positive integer, refused naming ``option`` otherwise."""
-
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{option} must be a positive integer, got {text!r}") from None
-        if value < 1:
-            raise argparse.ArgumentTypeError(f"{option} must be a positive integer, got {text!r}")
-        return value
-
-    return parse
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -54,7 +40,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--quick", action="store_true", help="small suite (6 episodes per group) for a fast check")
     p.add_argument(
         "--replicates",
-        type=positive_int("--replicates"),
+        type=positive_int,
         default=None,
         metavar="K",
         help=f"run every episode K times, replicates 1..K-1 perturbed (default {DEFAULT_REPLICATES}, "
