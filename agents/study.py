@@ -58,14 +58,13 @@ from agents.benchmarking.statistics import (
     plot_sample_efficiency,
     resample_curve,
     sample_efficiency,
-    to_jsonable,
 )
 from agents.distributed.sweep_trial import RESULT_FILE
 from agents.rl.model_files import read_metadata
 from agents.rl.training import reference_levels
 from vibrobot_env.config import make_config
 from vibrobot_env.errors import UserInputError
-from vibrobot_env.files import deep_merge
+from vibrobot_env.files import deep_merge, json_safe
 
 __all__ = [
     "STUDY_SCHEMA",
@@ -481,7 +480,7 @@ def study_report(
             "n_runs": len(mine),
             "seeds": [r.seed for r in mine],
             "missing_seeds": sorted(set((expected or {}).get(a, [])) - {r.seed for r in mine}),
-            "aggregates": {m: est.as_dict() for m, est in aggregates[a].items()},
+            "aggregates": aggregates[a],
             "ratio_iqm_to": {n: iqm.point / v for n, v in ref_overall.items() if v > 0},
             "steady_state_error": {
                 "median_over_runs": float(np.median([r.metrics["overall/steady_state_error"] for r in mine])),
@@ -506,8 +505,8 @@ def study_report(
                 "suite_overall_error": chosen.metrics["overall/mean_abs_error"],
                 "rule": SELECTION_RULE if clear else SELECTION_RULE + " (no run's model was clear of it)",
             },
-            "profile": profiles[a].as_dict(),
-            "curves": {k: v.as_dict() for k, v in curves[a].items()},
+            "profile": profiles[a],
+            "curves": curves[a],
             "runs": [
                 {
                     "seed": r.seed,
@@ -535,7 +534,7 @@ def study_report(
         "suite": suite.get("name"),
         "algorithms": report_algos,
     }
-    return to_jsonable(report), curves
+    return json_safe(report), curves
 
 
 def select_models(report: dict[str, Any], results_dir: str | Path, out_dir: str | Path) -> list[Path]:

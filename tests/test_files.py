@@ -32,7 +32,7 @@ def test_json_safe_rule():
         "d": object,
     }
     out = json_safe(value)
-    assert out == {"1": ["inf", "-inf", "nan"], "a": [0, 1], "b": True, "c": None, "d": repr(object)}
+    assert out == {"1": ["inf", "-inf", None], "a": [0, 1], "b": True, "c": None, "d": repr(object)}
     json.dumps(out, allow_nan=False)
     # the rule of the committed tuning log: its floats written back give the same file
     path = ROOT / "agents" / "feedback_tuning.json"

@@ -216,8 +216,10 @@ def test_first_crossing_hand_cases():
 # ----------------------------------------------------------------------------- JSON, plots
 
 
-def test_to_jsonable_gives_plain_values():
+def test_results_become_plain_json_with_the_project_converter():
     import json
+
+    from vibrobot_env.files import json_safe
 
     data = {"a": _errors(11, 3, 4)}
     out = {
@@ -226,13 +228,12 @@ def test_to_jsonable_gives_plain_values():
         "curve": st.sample_efficiency(data, [1.0, 2.0, 3.0, 4.0], reps=20),
         "extra": [np.float64(np.nan), np.int64(3), np.arange(2), None, "x"],
     }
-    plain = st.to_jsonable(out)
+    plain = json_safe(out)
     assert json.loads(json.dumps(plain, allow_nan=False)) == plain
     assert set(plain["agg"]["a"]["iqm"]) == {"point", "low", "high"}
     assert plain["prof"]["a"]["thresholds"] == [0.1, 0.5]
+    assert set(plain["curve"]["a"]) == {"x", "iqm", "low", "high"}
     assert plain["extra"] == [None, 3, [0, 1], None, "x"]
-    with pytest.raises(TypeError, match="object"):
-        st.to_jsonable(object())
 
 
 def test_plots_write_png_and_leave_matplotlib_alone(tmp_path):

@@ -3,7 +3,8 @@
 * :func:`deep_merge` -- nested overrides (``deepmerge``: mappings merge key by key, anything
   else, lists included, is replaced by the override).
 * :func:`read_yaml` -- YAML from a path or a packaged resource, with errors naming the file.
-* :func:`json_safe` -- a plain-JSON copy of a value (the one sanitising rule of the project).
+* :func:`json_safe` -- a plain-JSON copy of a value (the one JSON converter of the project;
+  NaN becomes ``null``).
 * :func:`packaged_file` / :func:`find_file` -- data files shipped inside the packages, read
   with :mod:`importlib.resources`; the shipped configs (the top-level ``configs/`` folder) are
   the package :data:`CONFIGS_PACKAGE` (:func:`configs_root`, :func:`shipped_config`).
@@ -16,9 +17,11 @@
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 import os
 import secrets
+from collections.abc import Mapping
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -71,21 +74,27 @@ def read_yaml(path: str | os.PathLike[str] | Any, what: str = "file") -> Any:
 
 
 def json_safe(value: Any) -> Any:
-    """A copy of ``value`` that ``json.dumps(..., allow_nan=False)`` accepts.
+    """A copy of ``value`` that ``json.dumps(..., allow_nan=False)`` accepts: the one JSON
+    converter of the project.
 
-    Mapping keys become strings, tuples and numpy arrays lists, numpy scalars Python numbers,
-    and non-finite floats the strings ``"inf"``, ``"-inf"`` and ``"nan"`` (``float()`` reads
-    them back; e.g. the ``boost_on`` gain of agents/feedback_tuning.json).  ``None``, bools,
-    ints, finite floats and strings stay; anything else becomes its ``repr``.
+    Mapping keys become strings, dataclass instances dicts of their fields, tuples and numpy
+    arrays lists, numpy scalars Python numbers.  NaN becomes ``null`` (JSON has no NaN; a NaN
+    here means "no value", e.g. a curve before a run's first evaluation, and ``null`` is how
+    JSON says that); the infinities become the strings ``"inf"`` and ``"-inf"`` (a value, not
+    a gap: ``float()`` reads them back, e.g. the ``boost_on`` gain of
+    agents/feedback_tuning.json).  ``None``, bools, ints, finite floats and strings stay;
+    anything else becomes its ``repr``.
     """
-    if isinstance(value, dict):
+    if isinstance(value, Mapping):
         return {str(k): json_safe(v) for k, v in value.items()}
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return {f.name: json_safe(getattr(value, f.name)) for f in dataclasses.fields(value)}
     if isinstance(value, list | tuple):
         return [json_safe(v) for v in value]
     if hasattr(value, "tolist") and not isinstance(value, str | bytes):  # numpy
         return json_safe(value.tolist())
     if isinstance(value, float) and not math.isfinite(value):
-        return str(value)
+        return None if math.isnan(value) else str(value)
     if value is None or isinstance(value, bool | int | float | str):
         return value
     return repr(value)

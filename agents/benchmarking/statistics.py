@@ -1,35 +1,9 @@
-"""The statistics the deep-RL field reports, computed with ``rliable`` (the ``stats`` extra).
+"""rliable's statistics of the errors: IQM and bootstrap CIs, profiles, sample-efficiency curves.
 
-Agarwal et al., "Deep RL at the Edge of the Statistical Precipice" (NeurIPS 2021), and their
-library ``rliable``: the interquartile mean (IQM) with stratified bootstrap confidence
-intervals, performance profiles and sample-efficiency curves with interval bands.
-
-Our metric is an **error** (per-episode mean ``|v - r| / v_top``): lower is better.  The data
-of one algorithm is a matrix ``errors[name]`` of shape ``(n_runs, n_episodes)``: a row per
-training run (seed), a column per held-out benchmark episode; the episodes play the part of
-rliable's "tasks".  What rliable computes, exactly (``rliable.metrics``, ``rliable.library``):
-
-* IQM: ``scipy.stats.trim_mean(errors, 0.25, axis=None)``: all ``n = n_runs * n_episodes``
-  values pooled, ``int(0.25 n)`` of them cut from each end, the rest averaged (whole values
-  are cut, no fractional weights; with fewer than 4 values it is the plain mean);
-* mean: the mean over episodes of the per-episode mean over runs (= the grand mean);
-* median: the median over episodes of the per-episode mean over runs;
-* stratified bootstrap: every replicate redraws, *independently for each episode*,
-  ``n_runs`` runs with replacement (the episodes are kept; ``task_bootstrap=False``); the
-  interval is the percentile one (``np.percentile`` of the replicates at ``(1 - c) / 2`` and
-  ``(1 + c) / 2``).
-
-**Random state.**  rliable 1.2's ``StratifiedBootstrap.update_indices`` draws with the
-*global* ``np.random.choice``: its ``random_state`` argument is passed to ``arch`` but never
-used for the indices (and ``create_performance_profile`` does not take one).  Each function
-here therefore seeds the global ``np.random`` with ``seed`` for the duration of the rliable
-call and restores the previous state afterwards (:func:`_global_numpy_seed`): the results are
-reproducible for a seed and the caller's ``np.random`` stream is left where it was.  The
-global generator is process state, so do not run these functions concurrently in threads
-that also use ``np.random``.
-
-rliable and matplotlib are imported inside the functions, so importing this module does not
-import them, and it needs neither torch nor SB3 nor Ray.
+``errors[name]`` has shape ``(n_runs, n_episodes)``; lower is better.  What rliable computes,
+why the global ``np.random`` is seeded around each rliable call (rliable 1.2 draws from it),
+and the modes of :func:`resample_curve`: docs/statistics.md.  rliable and matplotlib (optional
+extras) are imported only when called.
 """
 
 from __future__ import annotations
@@ -59,7 +33,6 @@ __all__ = [
     "resample_curve",
     "sample_efficiency",
     "stratified_mean_interval",
-    "to_jsonable",
 ]
 
 #: The aggregates of :func:`aggregate_errors`, in this order (rliable.metrics functions).
@@ -69,9 +42,7 @@ AGGREGATE_METRICS: tuple[str, ...] = ("iqm", "mean", "median")
 ERROR_LABEL = r"error (mean $|v - r|\,/\,v_{top}$)"
 
 ResampleMode = Literal["last", "best", "linear"]
-
-
-# --------------------------------------------------------------------------- results
+_MATRIX = "2-D (n_runs, n_episodes) with at least one of each"
 
 
 @dataclass(frozen=True)
@@ -82,23 +53,19 @@ class IntervalEstimate:
     low: float
     high: float
 
-    def as_dict(self) -> dict[str, float]:
-        return {"point": self.point, "low": self.low, "high": self.high}
 
-
-class ArrayResult:
-    """Base of the array-valued results: the arrays are made read-only, ``==`` is identity
-    (compare the fields with numpy) and :meth:`as_dict` gives plain lists."""
+class _ReadOnlyArrays:
+    """The fields become read-only float arrays (copies); ``==`` is identity."""
 
     def __post_init__(self) -> None:
-        _freeze_arrays(self)
-
-    def as_dict(self) -> dict[str, list[float | None]]:
-        return {f.name: _floats(getattr(self, f.name)) for f in dataclasses.fields(self)}
+        for f in dataclasses.fields(self):  # type: ignore[arg-type]
+            arr = np.array(getattr(self, f.name), dtype=float)
+            arr.setflags(write=False)
+            object.__setattr__(self, f.name, arr)
 
 
 @dataclass(frozen=True, eq=False)
-class ProfileResult(ArrayResult):
+class ProfileResult(_ReadOnlyArrays):
     """A performance profile: the fraction of (run, episode) pairs with error <= tau."""
 
     thresholds: np.ndarray
@@ -108,23 +75,13 @@ class ProfileResult(ArrayResult):
 
 
 @dataclass(frozen=True, eq=False)
-class CurveResult(ArrayResult):
+class CurveResult(_ReadOnlyArrays):
     """A sample-efficiency curve: the IQM of the error at each ``x``, with pointwise CIs."""
 
     x: np.ndarray
     iqm: np.ndarray
     low: np.ndarray
     high: np.ndarray
-
-
-# --------------------------------------------------------------------------- helpers
-
-
-def _freeze_arrays(obj: Any) -> None:
-    for f in dataclasses.fields(obj):
-        arr = np.array(getattr(obj, f.name), dtype=float)  # a copy, then read-only
-        arr.setflags(write=False)
-        object.__setattr__(obj, f.name, arr)
 
 
 def _rliable() -> tuple[Any, Any]:
@@ -156,57 +113,48 @@ def _global_numpy_seed(seed: int) -> Iterator[None]:
 
 
 def _check_options(reps: int, confidence: float, seed: int) -> None:
-    if isinstance(reps, bool) or not isinstance(reps, int | np.integer) or reps < 1:
+    def is_int(v: Any) -> bool:
+        return isinstance(v, int | np.integer) and not isinstance(v, bool)
+
+    if not is_int(reps) or reps < 1:
         raise ValueError(f"reps must be a positive integer, got {reps!r}")
     if not (isinstance(confidence, int | float) and 0.0 < confidence < 1.0):
         raise ValueError(f"confidence must be in (0, 1), got {confidence!r}")
-    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or not 0 <= seed < 2**32:
+    if not is_int(seed) or not 0 <= seed < 2**32:
         raise ValueError(f"seed must be an integer in [0, 2**32), got {seed!r}")
 
 
-def _check_matrices(
-    data: Mapping[str, Any], what: str, axes: str, ndims: tuple[int, ...] = (2,)
-) -> dict[str, np.ndarray]:
-    """Each value as a finite float array of ``ndims`` dimensions, none of them empty."""
-    if not isinstance(data, Mapping) or not data:
-        raise ValueError(f"{what} must be a non-empty mapping name -> array, got {data!r}")
-    out: dict[str, np.ndarray] = {}
-    for name, value in data.items():
-        try:
-            arr = np.asarray(value, dtype=float)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"{what}[{name!r}] is not a numeric array: {exc}") from exc
-        if arr.ndim not in ndims or arr.size < 1:
-            raise ValueError(
-                f"{what}[{name!r}] must be {axes} with at least one of each, got shape {arr.shape}"
-            )
-        if not np.all(np.isfinite(arr)):
-            bad = np.argwhere(~np.isfinite(arr))[0]
-            raise ValueError(
-                f"{what}[{name!r}] (shape {arr.shape}) has a non-finite value "
-                f"{arr[tuple(bad)]!r} at {tuple(int(i) for i in bad)}"
-            )
-        out[str(name)] = arr
-    return out
-
-
-def _check_vector(value: Any, name: str, *, increasing: bool = False) -> np.ndarray:
+def _array(
+    value: Any,
+    name: str,
+    shape: str = "a non-empty 1-D array",
+    ndims: tuple[int, ...] = (1,),
+    *,
+    increasing: bool = False,
+    finite: bool = True,
+) -> np.ndarray:
+    """``value`` as a float array of ``ndims`` dimensions, none empty; ``ValueError`` naming
+    ``name`` and the shape, or the first non-finite value and where it is."""
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError) as exc:
         raise ValueError(f"{name} is not a numeric array: {exc}") from exc
-    if arr.ndim != 1 or arr.size < 1:
-        raise ValueError(f"{name} must be a non-empty 1-D array, got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} has a non-finite value: {arr!r}")
+    if arr.ndim not in ndims or arr.size < 1:
+        raise ValueError(f"{name} must be {shape}, got shape {arr.shape}")
+    if finite and not np.all(np.isfinite(arr)):
+        bad = tuple(int(i) for i in np.argwhere(~np.isfinite(arr))[0])
+        raise ValueError(f"{name} (shape {arr.shape}) has a non-finite value {arr[bad]!r} at {bad}")
     if increasing and np.any(np.diff(arr) <= 0):
         raise ValueError(f"{name} must be strictly increasing, got {arr!r}")
     return arr
 
 
-def _floats(values: Any) -> list[float | None]:
-    """Plain floats, NaN as None (JSON has no NaN)."""
-    return [None if math.isnan(v) else float(v) for v in np.asarray(values, dtype=float).ravel()]
+def _matrices(
+    data: Mapping[str, Any], what: str, shape: str, ndims: tuple[int, ...] = (2,)
+) -> dict[str, np.ndarray]:
+    if not isinstance(data, Mapping) or not data:
+        raise ValueError(f"{what} must be a non-empty mapping name -> array, got {data!r}")
+    return {str(k): _array(v, f"{what}[{k!r}]", shape, ndims) for k, v in data.items()}
 
 
 def _bootstrap(
@@ -216,11 +164,8 @@ def _bootstrap(
     confidence: float,
     seed: int,
 ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
-    """rliable's ``get_interval_estimates`` (percentile stratified bootstrap), seeded.
-
-    Each algorithm gets its own seeded stream (``seed``), so an algorithm's interval does not
-    depend on which other algorithms are in ``data`` or on their order.
-    """
+    """rliable's ``get_interval_estimates`` (percentile stratified bootstrap), each algorithm
+    with its own stream seeded with ``seed``."""
     library, _ = _rliable()
     points: dict[str, np.ndarray] = {}
     intervals: dict[str, np.ndarray] = {}
@@ -238,36 +183,23 @@ def _bootstrap(
     return points, intervals
 
 
-# --------------------------------------------------------------------------- statistics
-
-
 def aggregate_errors(
-    errors: Mapping[str, np.ndarray],
-    *,
-    reps: int = 2000,
-    confidence: float = 0.95,
-    seed: int = 0,
+    errors: Mapping[str, np.ndarray], *, reps: int = 2000, confidence: float = 0.95, seed: int = 0
 ) -> dict[str, dict[str, IntervalEstimate]]:
-    """IQM, mean and median of each algorithm's errors, with stratified-bootstrap CIs.
-
-    ``errors[name]``: shape ``(n_runs, n_episodes)``.  Returns ``{name: {"iqm": ..., "mean":
-    ..., "median": ...}}`` (see the module docstring for rliable's exact definitions).  The
-    three aggregates share one bootstrap (rliable evaluates the three on every replicate).
-    """
+    """``{name: {"iqm", "mean", "median": IntervalEstimate}}`` of each ``(n_runs, n_episodes)``
+    matrix, the three sharing one stratified bootstrap (docs/statistics.md)."""
     _check_options(reps, confidence, seed)
-    data = _check_matrices(errors, "errors", "2-D (n_runs, n_episodes)")
+    data = _matrices(errors, "errors", _MATRIX)
     _, metrics = _rliable()
     funcs = {"iqm": metrics.aggregate_iqm, "mean": metrics.aggregate_mean, "median": metrics.aggregate_median}
 
     def aggregate(scores: np.ndarray) -> np.ndarray:
         return np.array([funcs[m](scores) for m in AGGREGATE_METRICS])
 
-    points, intervals = _bootstrap(data, aggregate, reps, confidence, seed)
+    points, cis = _bootstrap(data, aggregate, reps, confidence, seed)
     return {
         name: {
-            m: IntervalEstimate(
-                float(points[name][i]), float(intervals[name][0, i]), float(intervals[name][1, i])
-            )
+            m: IntervalEstimate(float(points[name][i]), float(cis[name][0, i]), float(cis[name][1, i]))
             for i, m in enumerate(AGGREGATE_METRICS)
         }
         for name in data
@@ -282,18 +214,11 @@ def performance_profile(
     confidence: float = 0.95,
     seed: int = 0,
 ) -> dict[str, ProfileResult]:
-    """The fraction of (run, episode) pairs with ``error <= tau`` at each threshold, with CIs.
-
-    rliable's ``create_performance_profile`` with a ``custom_profile_func``: its default
-    profile counts ``score > tau``, and negating errors and thresholds would count
-    ``error < tau`` (a tie at ``tau`` would be missed), so the profile here counts
-    ``error <= tau`` directly and rliable does the stratified bootstrap.  The fraction is
-    non-decreasing in ``tau``.  (The global ``np.random`` is seeded for rliable and restored,
-    as in :func:`aggregate_errors`.)
-    """
+    """The fraction of (run, episode) pairs with ``error <= tau`` (ties count) at each
+    threshold, with stratified-bootstrap CIs (rliable's profile with a custom count)."""
     _check_options(reps, confidence, seed)
-    data = _check_matrices(errors, "errors", "2-D (n_runs, n_episodes)")
-    taus = _check_vector(thresholds, "thresholds")
+    data = _matrices(errors, "errors", _MATRIX)
+    taus = _array(thresholds, "thresholds")
     library, _ = _rliable()
 
     def fraction_at_most(scores: np.ndarray, tau_list: np.ndarray) -> np.ndarray:
@@ -323,39 +248,30 @@ def sample_efficiency(
     confidence: float = 0.95,
     seed: int = 0,
 ) -> dict[str, CurveResult]:
-    """The IQM of the error at each ``x``, with stratified-bootstrap CIs (pointwise bands).
+    """The IQM of the error at each ``x`` with pointwise stratified-bootstrap bands.
 
-    ``curves[name]``: the error at the common ``x`` (environment steps or wall seconds; see
-    :func:`resample_curve` for runs evaluated at different ``x``), either of shape
-    ``(n_runs, n_points)`` (one number per run and point, e.g. its mean over the held-out
-    episodes: the IQM is over runs) or ``(n_runs, n_episodes, n_points)`` (per episode: the
-    IQM is over all (run, episode) pairs at each point, as :func:`aggregate_errors`).  As in
-    rliable's sample-efficiency curves, each (episode and) point is a stratum: a replicate
-    redraws the runs independently in each, so the band is a pointwise interval.  The values
-    must be finite: keep ``x`` within the range where every run has been evaluated.
+    ``curves[name]``: finite errors at the common ``x``, of shape ``(n_runs, n_points)`` (IQM
+    over runs) or ``(n_runs, n_episodes, n_points)`` (IQM over (run, episode) pairs); see
+    docs/statistics.md.
     """
     _check_options(reps, confidence, seed)
-    data = _check_matrices(
-        curves, "curves", "2-D (n_runs, n_points) or 3-D (n_runs, n_episodes, n_points)", (2, 3)
-    )
-    xs = _check_vector(x, "x", increasing=True)
+    shape = "2-D (n_runs, n_points) or 3-D (n_runs, n_episodes, n_points) with at least one of each"
+    data = _matrices(curves, "curves", shape, (2, 3))
+    xs = _array(x, "x", increasing=True)
     for name, arr in data.items():
         if arr.shape[-1] != xs.size:
             raise ValueError(
                 f"curves[{name!r}] has {arr.shape[-1]} points (shape {arr.shape}), x has {xs.size}"
             )
     _rliable()
-    import scipy.stats
+    import scipy.stats  # deferred: scipy.stats takes ~0.3 s to import, only needed here
 
     def iqm_per_point(scores: np.ndarray) -> np.ndarray:
-        # rliable.metrics.aggregate_iqm is trim_mean(scores, 0.25, axis=None) of a (runs x
-        # episodes) matrix; here the same call on the pooled (run, episode) values of every
-        # point at once (a call per point is ~30x slower)
-        pooled = scores.reshape(-1, scores.shape[-1])
-        return scipy.stats.trim_mean(pooled, proportiontocut=0.25, axis=0)
+        # rliable's aggregate_iqm (trim_mean of the pooled values) for every point at once
+        return scipy.stats.trim_mean(scores.reshape(-1, scores.shape[-1]), proportiontocut=0.25, axis=0)
 
-    points, intervals = _bootstrap(data, iqm_per_point, reps, confidence, seed)
-    return {name: CurveResult(xs, points[name], intervals[name][0], intervals[name][1]) for name in data}
+    points, cis = _bootstrap(data, iqm_per_point, reps, confidence, seed)
+    return {name: CurveResult(xs, points[name], cis[name][0], cis[name][1]) for name in data}
 
 
 def resample_curve(
@@ -365,76 +281,50 @@ def resample_curve(
     *,
     mode: ResampleMode = "last",
 ) -> np.ndarray:
-    """One run's curve ``y_run`` (evaluated at ``x_run``) on the grid ``x_common``.
-
-    * ``"last"`` (default): the last evaluation at or before each ``x`` (carried forward):
-      the error of the policy the run had at that point;
-    * ``"best"``: the best (lowest) error of the evaluations at or before ``x`` (the running
-      minimum, i.e. keeping the best checkpoint by the evaluation itself; optimistic);
-    * ``"linear"``: linear interpolation between evaluations, the last value held after the
-      final one.
-
-    Before the first evaluation the value is NaN in every mode.  ``x_run`` must be strictly
-    increasing; ``y_run`` finite.
-    """
-    xr = _check_vector(x_run, "x_run", increasing=True)
-    yr = _check_vector(y_run, "y_run")
+    """One run's curve ``y_run`` (at strictly increasing ``x_run``) on the grid ``x_common``:
+    ``"last"`` evaluation at or before each ``x``, running ``"best"`` (minimum), or
+    ``"linear"`` interpolation; NaN before the first evaluation (docs/statistics.md)."""
+    xr = _array(x_run, "x_run", increasing=True)
+    yr = _array(y_run, "y_run")
     if yr.size != xr.size:
         raise ValueError(f"y_run has {yr.size} values, x_run has {xr.size}")
-    xc = _check_vector(x_common, "x_common")
+    xc = _array(x_common, "x_common")
     if mode not in ("last", "best", "linear"):
         raise ValueError(f"mode must be 'last', 'best' or 'linear', got {mode!r}")
-    before = xc < xr[0]
     if mode == "linear":
         out = np.interp(xc, xr, yr)
     else:
         source = np.minimum.accumulate(yr) if mode == "best" else yr
-        idx = np.searchsorted(xr, xc, side="right") - 1
-        out = source[np.clip(idx, 0, None)]
+        out = source[np.clip(np.searchsorted(xr, xc, side="right") - 1, 0, None)]
     out = np.asarray(out, dtype=float)
-    out[before] = np.nan
+    out[xc < xr[0]] = np.nan
     return out
 
 
 def stratified_mean_interval(
-    groups: Sequence[Any],
-    *,
-    reps: int = 2000,
-    confidence: float = 0.95,
-    seed: int = 0,
+    groups: Sequence[Any], *, reps: int = 2000, confidence: float = 0.95, seed: int = 0
 ) -> tuple[list[IntervalEstimate], IntervalEstimate]:
     """Percentile stratified-bootstrap CIs of each group's mean and of their unweighted mean.
 
-    ``groups``: one 1-D array of per-episode values per group (stratum); groups may differ in
-    size.  Every bootstrap replicate redraws, independently in each group, as many episodes
-    as it has, with replacement; the overall replicate is the mean of the groups' replicates,
-    so it is the stratified bootstrap of :mod:`agents.benchmarking.benchmark`'s ``overall`` (the
-    unweighted mean over groups).  Returns ``([per group], overall)``; the points are the
-    plain means.
-
-    The draws are rliable's: its ``StratifiedBootstrap`` on the group's ``(n, 1)`` matrix
-    draws each replicate's indices with ``np.random.choice(n, (n, 1))`` from the global
-    ``np.random``, here seeded with ``seed + g`` for group ``g`` (and restored afterwards).
-    The same indices are drawn here for all replicates in one call, which gives the same
-    stream (a test checks the replicates against rliable's, bit for bit) without arch's
-    per-replicate Python loop (about 0.4 ms a replicate).
+    ``groups``: one 1-D array of per-episode values per group (stratum; sizes may differ).
+    Returns ``([per group], overall)``; the points are the plain means.  The draws are
+    rliable's ``StratifiedBootstrap``'s for the seeds ``seed + g``, drawn for all replicates in
+    one call (docs/statistics.md).
     """
     _check_options(reps, confidence, seed)
-    values = [_check_vector(g, f"groups[{i}]") for i, g in enumerate(groups)]
+    values = [_array(g, f"groups[{i}]") for i, g in enumerate(groups)]
     if not values:
         raise ValueError("stratified_mean_interval needs at least one group")
-    lo_q, hi_q = 100 * (1 - confidence) / 2, 100 * (1 + confidence) / 2
+    quantiles = [100 * (1 - confidence) / 2, 100 * (1 + confidence) / 2]
     draws = []
     per_group = []
     for g, v in enumerate(values):
         with _global_numpy_seed(seed + g):
             idx = np.random.choice(v.size, (int(reps), v.size), replace=True)  # noqa: NPY002
-        means = v[idx].mean(axis=1)
-        draws.append(means)
-        lo, hi = np.percentile(means, [lo_q, hi_q])
+        draws.append(v[idx].mean(axis=1))
+        lo, hi = np.percentile(draws[-1], quantiles)
         per_group.append(IntervalEstimate(float(np.mean(v)), float(lo), float(hi)))
-    overall_draws = np.mean(np.stack(draws), axis=0)
-    lo, hi = np.percentile(overall_draws, [lo_q, hi_q])
+    lo, hi = np.percentile(np.mean(np.stack(draws), axis=0), quantiles)
     point = float(np.mean([np.mean(v) for v in values]))
     return per_group, IntervalEstimate(point, float(lo), float(hi))
 
@@ -442,16 +332,12 @@ def stratified_mean_interval(
 def first_crossing(
     x: Sequence[float] | np.ndarray, y: Sequence[float] | np.ndarray, level: float
 ) -> float | None:
-    """The first ``x[i]`` with ``y[i] <= level`` (no interpolation between points); None if none.
+    """The first ``x[i]`` with ``y[i] <= level`` (no interpolation; NaN never crosses), or None.
 
     E.g. the wall time at which a curve first reaches 0.6 x the averaged controller's error.
-    NaN values of ``y`` (before a run's first evaluation) never count as crossings.
     """
-    xs = _check_vector(x, "x", increasing=True)
-    try:
-        ys = np.asarray(y, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"y is not a numeric array: {exc}") from exc
+    xs = _array(x, "x", increasing=True)
+    ys = _array(y, "y", finite=False, ndims=(0, 1, 2, 3))
     if ys.shape != xs.shape:
         raise ValueError(f"y must have the shape of x {xs.shape}, got {ys.shape}")
     if not isinstance(level, int | float | np.floating | np.integer) or not math.isfinite(level):
@@ -460,36 +346,8 @@ def first_crossing(
     return float(xs[hits[0]]) if hits.size else None
 
 
-# --------------------------------------------------------------------------- JSON
-
-
-def to_jsonable(obj: Any) -> Any:
-    """Results (dataclasses, dicts, arrays, numpy scalars) as plain JSON values; NaN -> None."""
-    if isinstance(obj, IntervalEstimate | ProfileResult | CurveResult):
-        return obj.as_dict()
-    if isinstance(obj, Mapping):
-        return {str(k): to_jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, np.ndarray):
-        return to_jsonable(obj.tolist())
-    if isinstance(obj, list | tuple):
-        return [to_jsonable(v) for v in obj]
-    if isinstance(obj, bool | np.bool_):
-        return bool(obj)
-    if isinstance(obj, int | np.integer):
-        return int(obj)
-    if isinstance(obj, float | np.floating):
-        return None if math.isnan(obj) else float(obj)
-    if obj is None or isinstance(obj, str):
-        return obj
-    raise TypeError(f"to_jsonable: cannot convert {type(obj).__name__} {obj!r}")
-
-
-# --------------------------------------------------------------------------- plots
-
-
 def _save(fig: Any, path: str | Path) -> Path:
-    # deferred: matplotlib (plot extra) is optional
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # deferred: matplotlib (plot extra) is optional
 
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -518,31 +376,27 @@ def plot_interval_estimates(
     import matplotlib.pyplot as plt
     from rliable import plot_utils
 
-    algorithms = list(aggregates)
-    points = {a: np.array([aggregates[a][m].point for m in metrics]) for a in algorithms}
+    names = list(aggregates)
+    points = {a: np.array([aggregates[a][m].point for m in metrics]) for a in names}
     intervals = {
         a: np.array([[aggregates[a][m].low for m in metrics], [aggregates[a][m].high for m in metrics]])
-        for a in algorithms
+        for a in names
     }
-    labels = [m.upper() if m == "iqm" else m.capitalize() for m in metrics]
     with plt.style.context("default"):
         fig, _ = plot_utils.plot_interval_estimates(
             points,
             intervals,
-            metric_names=labels,
-            algorithms=algorithms,
+            metric_names=[m.upper() if m == "iqm" else m.capitalize() for m in metrics],
+            algorithms=names,
             xlabel=xlabel,
-            row_height=max(0.37, 1.6 / max(len(algorithms), 1)),
+            row_height=max(0.37, 1.6 / max(len(names), 1)),
             xlabel_y_coordinate=-0.25,
         )
         return _save(fig, path)
 
 
 def plot_performance_profiles(
-    profiles: Mapping[str, ProfileResult],
-    path: str | Path,
-    *,
-    xlabel: str = r"error threshold $\tau$",
+    profiles: Mapping[str, ProfileResult], path: str | Path, *, xlabel: str = r"error threshold $\tau$"
 ) -> Path:
     """The performance profiles (fraction with error <= tau) with their bands; writes a PNG."""
     if not profiles:
@@ -553,13 +407,13 @@ def plot_performance_profiles(
 
     with plt.style.context("default"):
         fig, ax = plt.subplots(figsize=(7, 4.5))
-        for name, prof in profiles.items():  # rliable takes one tau list for all profiles
+        for i, (name, prof) in enumerate(profiles.items()):  # rliable: one tau list for all
             plot_utils.plot_performance_profiles(
                 {name: prof.fraction},
                 prof.thresholds,
                 performance_profile_cis={name: (prof.low, prof.high)},
                 ax=ax,
-                colors={name: f"C{list(profiles).index(name)}"},
+                colors={name: f"C{i}"},
                 xlabel=xlabel,
                 ylabel=r"fraction of (run, episode) pairs with error $\leq \tau$",
                 labelsize="large",
