@@ -16,7 +16,14 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import subprocess
+import sys
 import time
+
+import gymnasium as gym
+import numpy as np
+
+from vibrobot_env import UserInputError, VibroParams, advance, rest_state
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -90,8 +97,6 @@ def mean_episode_length(env, steps: int = 20_000) -> float:
 
 def vector_steps_per_second(venv, n_envs: int, seconds: float) -> float:
     """Env-steps/s (copies x steps) of a vector env with one fixed action for all copies."""
-    import numpy as np
-
     venv.reset(seed=0)
     actions = np.tile(np.array([0.5, 1.0], dtype=np.float32), (n_envs, 1))
     for _ in range(3):
@@ -120,8 +125,6 @@ def compare(make_a, make_b, measure, rounds: int) -> tuple[float, float, float]:
 
 
 def vector_table(sec: float, rounds: int) -> list[tuple[int, float, float, float]]:
-    import gymnasium as gym
-
     rows = []
     for n in (1, 4, 16, 64, 256):
 
@@ -139,15 +142,6 @@ def vector_table(sec: float, rounds: int) -> list[tuple[int, float, float, float
 
 
 def run(args: argparse.Namespace) -> int:
-    import subprocess
-    import sys
-
-    import gymnasium as gym
-    import numpy as np
-
-    import vibrobot_env  # noqa: F401  (registers the env)
-    from vibrobot_env import UserInputError, VibroParams, advance, rest_state
-
     sec = float(args.seconds)
     if not sec > 0:
         raise UserInputError(f"--seconds must be > 0, got {args.seconds!r}")

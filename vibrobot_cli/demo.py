@@ -12,6 +12,8 @@ import math
 import time
 from pathlib import Path
 
+from vibrobot_env import UserInputError, VibroParams, steady_state
+
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("demo", help="simulate the prototype from rest and plot X(t)")
@@ -21,7 +23,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from vibrobot_env import UserInputError, VibroParams, steady_state
+    # deferred: vibrobot_env.paper adds ~0.5 s CPU to every `vibrobot` start (0.7 s; measured
+    # after build_parser())
     from vibrobot_env.paper import measure_exact
 
     if args.periods < 40:

@@ -20,6 +20,8 @@ import sys
 import textwrap
 import traceback
 
+from vibrobot_env.errors import UserInputError
+
 SUBCOMMANDS = ("demo", "reproduce", "bench", "train", "benchmark", "sweep", "study", "map", "config_path")
 
 #: The exit statuses of every ``vibrobot`` command.
@@ -69,8 +71,6 @@ def main(argv: list[str] | None = None) -> int:
     A :class:`~vibrobot_env.errors.UserInputError` (the user's input is unusable) is shown as
     one line, status 2; any other exception is a bug and is shown with its traceback, status 1
     (a plain ``ValueError`` too: it does not say that the user's input was at fault)."""
-    from vibrobot_env.errors import UserInputError
-
     parser = build_parser()
     args = parser.parse_args(argv)
     try:

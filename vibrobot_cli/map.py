@@ -21,13 +21,15 @@ import sys
 import time
 from pathlib import Path
 
+from agents.distributed import map_grid
 from vibrobot_cli.arguments import positive_int
+from vibrobot_env.errors import UserInputError
+from vibrobot_env.exact_map import MapSettings, resolve_grid
+from vibrobot_env.params import VibroParams
 
 
 def parse_values(text: str, name: str) -> list[float]:
     """``"a,b,c"`` or ``"lo:hi:n"`` (n values, ends included) -> floats."""
-    from vibrobot_env.errors import UserInputError
-
     try:
         if ":" in text:
             parts = text.split(":")
@@ -130,11 +132,6 @@ def plot_grid(index: dict, maps: list, path: Path) -> Path | None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from agents.distributed.map_grid import compute_map_grid, load_map_grid
-    from vibrobot_env.errors import UserInputError
-    from vibrobot_env.exact_map import MapSettings, resolve_grid
-    from vibrobot_env.params import VibroParams
-
     try:
         import ray  # noqa: F401
     except ImportError as err:
@@ -171,7 +168,7 @@ def run(args: argparse.Namespace) -> int:
         except ValueError as err:
             raise UserInputError(f"--n-phi: {err}") from None
     t0 = time.perf_counter()
-    index = compute_map_grid(
+    index = map_grid.compute_map_grid(
         deltas,
         eps,
         args.out,
@@ -198,7 +195,7 @@ def run(args: argparse.Namespace) -> int:
             f"{m['v_max']:+.4f}]{flag}"
         )
     if not args.no_plot and index["maps"]:
-        index, maps = load_map_grid(out)
+        index, maps = map_grid.load_map_grid(out)
         png = plot_grid(index, maps, out / "map_grid.png")
         if png is not None:
             print(f"wrote {png}")

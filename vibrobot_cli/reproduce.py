@@ -13,6 +13,8 @@ import argparse
 import time
 from pathlib import Path
 
+from vibrobot_env.errors import UserInputError
+
 #: Same as vibrobot_env.paper.DEFAULT_N_PERIODS (not imported here: building the parser must
 #: not import the package).
 DEFAULT_N_PERIODS = 400
@@ -43,7 +45,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from vibrobot_env.errors import UserInputError
+    # deferred: vibrobot_env.paper adds ~0.5 s CPU to every `vibrobot` start (0.7 s; measured
+    # after build_parser())
     from vibrobot_env.paper import reproduce, table_markdown, velocity_models_markdown, write_outputs
     from vibrobot_env.paper.exact_runs import DEFAULT_WINDOW
 

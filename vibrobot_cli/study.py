@@ -22,7 +22,9 @@ import json
 import sys
 from pathlib import Path
 
+import agents
 from vibrobot_cli.arguments import positive_int
+from vibrobot_env.errors import UserInputError
 from vibrobot_env.files import configs_root
 
 #: The default of ``--references`` (relative to the checkout).
@@ -58,8 +60,6 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 def checkout_root() -> Path | None:
     """The source checkout the package runs from (an editable install, with the committed
     ``docs/``), or None (e.g. installed from a wheel)."""
-    import agents
-
     root = Path(agents.__file__).resolve().parent.parent
     return root if (root / "pyproject.toml").is_file() and (root / "docs").is_dir() else None
 
@@ -68,8 +68,6 @@ def checkout_default(relative: str, option: str, what: str) -> Path:
     """A default path of the checkout: ``relative`` to the working directory if it is there,
     else in the package's checkout (said on stderr); ``UserInputError`` saying what to pass
     otherwise."""
-    from vibrobot_env.errors import UserInputError
-
     path = Path(relative)
     if path.exists():
         return path
@@ -86,8 +84,6 @@ def checkout_default(relative: str, option: str, what: str) -> Path:
 def results_folder(args: argparse.Namespace, spec) -> Path:
     """``--results``, else the sweep file's ``results_dir`` (relative to the working
     directory; for a sweep file shipped in the package, also to its checkout)."""
-    from vibrobot_env.errors import UserInputError
-
     if args.results:
         return Path(args.results)
     if not spec.results_dir:
@@ -104,9 +100,10 @@ def results_folder(args: argparse.Namespace, spec) -> Path:
 
 
 def run(args: argparse.Namespace) -> int:
+    # deferred: agents.study and sweep_spec (jsonschema) add ~0.15 s CPU to every `vibrobot`
+    # start (0.7 s), measured after build_parser()
     from agents.distributed.sweep_spec import load_sweep
     from agents.study import plot_study, select_models, study_report, study_table
-    from vibrobot_env.errors import UserInputError
 
     spec = load_sweep(args.sweep_file)
     results = results_folder(args, spec)

@@ -23,6 +23,7 @@ import sys
 from pathlib import Path
 
 from vibrobot_cli.arguments import positive_int
+from vibrobot_env.errors import UserInputError
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -90,8 +91,6 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def _seeds(text: str) -> int | list[int]:
-    from vibrobot_env.errors import UserInputError
-
     try:
         if "," in text:
             return [int(s) for s in text.split(",") if s.strip()]
@@ -109,8 +108,9 @@ def _last_line(text: str | None) -> str:
 
 def _resume(args: argparse.Namespace, command: str) -> dict:
     """``vibrobot sweep --resume``: the settings a sweep was started with cannot change."""
+    # deferred: agents.distributed.sweep (with jsonschema) adds ~0.15 s CPU to every
+    # `vibrobot` start (0.7 s), measured after build_parser()
     from agents.distributed.sweep import resume_sweep
-    from vibrobot_env.errors import UserInputError
 
     if args.sweep_file:
         raise UserInputError("give either a sweep file or --resume, not both")
@@ -135,9 +135,9 @@ def _resume(args: argparse.Namespace, command: str) -> dict:
 
 def _start(args: argparse.Namespace, command: str, console) -> dict:
     """``vibrobot sweep FILE``: the file's sweep with the command line's overrides."""
+    # deferred: as in _resume (~0.15 s CPU at every `vibrobot` start)
     from agents.distributed.sweep import parse_sweep, run_sweep
     from agents.distributed.sweep_spec import read_sweep_file
-    from vibrobot_env.errors import UserInputError
 
     if not args.sweep_file:
         raise UserInputError("a sweep file is required (or --resume EXPERIMENT_DIR)")
@@ -184,8 +184,8 @@ def _start(args: argparse.Namespace, command: str, console) -> dict:
 def run(args: argparse.Namespace) -> int:
     from rich.console import Console
 
+    # deferred: as in _resume (~0.15 s CPU at every `vibrobot` start)
     from agents.distributed.sweep import sweep_table
-    from vibrobot_env.errors import UserInputError
 
     try:
         import ray.tune  # noqa: F401

@@ -23,6 +23,10 @@ import math
 import shlex
 import sys
 
+from agents.rl.hyperparams import load_hyperparams
+from agents.rl import training
+from vibrobot_env.config import load_config
+
 
 def timesteps(minimum: int):
     """An argparse type: a whole number of timesteps >= ``minimum``, in integer or float
@@ -116,9 +120,6 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from agents.rl.hyperparams import load_hyperparams
-    from agents.rl.training import train
-    from vibrobot_env.config import load_config
 
     env_config = load_config(args.env_config) if args.env_config else None
     hp = load_hyperparams(args.hyperparams, env_id=args.env_id, env_config=env_config, algo=args.algo)
@@ -128,7 +129,7 @@ def run(args: argparse.Namespace) -> int:
         else "vibrobot train "
         + " ".join(f"{k}={v}" for k, v in sorted(vars(args).items()) if k not in ("func", "command"))
     )
-    res = train(
+    res = training.train(
         hp,
         args.out,
         seed=args.seed,
