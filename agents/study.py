@@ -1,36 +1,6 @@
 """The RL study's report: statistics over training runs, read from a sweep's results folder.
 
-``vibrobot sweep study`` trains every (algorithm, seed) of ``configs/sweep/study.yaml``
-and keeps each finished run in its ``results_dir`` (``<algorithm>_seed<seed>/``, see
-:mod:`agents.distributed.sweep_trial`).  This module turns that folder into the study's
-numbers (``vibrobot study``), with no training and no Ray:
-
-* **Benchmark errors** (held-out suite): each run's per-episode mean ``|v - r| / v_top`` over
-  every episode of the suite; per algorithm the matrix (runs x episodes) gives rliable's
-  interquartile mean, mean and median with 95 % stratified-bootstrap intervals and the
-  performance profile (:mod:`agents.benchmarking.statistics`).  The ratios ``x averaged``,
-  ``x feedback``, ``x oracle`` divide the IQM by those controllers' overall error on the same
-  suite (the committed benchmark, ``docs/benchmark/results.json``; its suite must be the
-  runs').
-* **Validation** (the episodes of the training's evaluation callback, seeds ``EVAL_SEED +
-  i``, disjoint from the suite's): the learning curves (error vs environment steps and vs
-  wall time, IQM over runs with pointwise bands), the wall time and steps at which a run first
-  reaches 0.6 x the averaged controller's error on the same episodes, and the **selection**:
-  each run's model is its best validation checkpoint (``best_model.zip``, chosen by the
-  evaluation's mean reward, which on fixed episodes ranks like the error but also counts the
-  envelope's penalty), and each algorithm's committed model is the run whose model has the
-  lowest validation error among those whose validation episodes all kept clear of the
-  envelope (a model that drives the plant into it is not the robot's; when no run's model
-  is clear, the lowest error, flagged).  The suite is never used to choose.
-* Per algorithm also: the steady-state error (median over runs and the selected run's),
-  collisions at evaluation (all runs), training time (per run and in total), and every run's
-  own numbers: no run is dropped; expected runs that are missing are listed.
-* No run counts twice: two folders that hold one run (copies of the same files, or the same
-  algorithm and seed twice) are refused, naming both (:func:`check_distinct_runs`), and a
-  missing or malformed file is an error naming the run and the file
-  (:class:`~vibrobot_env.errors.UserInputError`).
-
-The bootstrap is seeded: the report is a deterministic function of the results folder.
+Design notes and rationale: docs/agents_design.md, section ``agents/study.py``.
 """
 
 from __future__ import annotations

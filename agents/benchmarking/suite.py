@@ -1,10 +1,6 @@
 """Benchmark suites: groups of seeded scenarios (see :mod:`agents.benchmarking.benchmark`).
 
-A suite file (``configs/benchmark/full.yaml`` is ``vibrobot benchmark``'s suite,
-``default.yaml`` its first four groups, the RL study's, ``quick.yaml`` the ``--quick`` one)
-holds the metric settings and a list of groups; a group's ``env_config`` is an env config
-path (relative to the suite file) or the name of one shipped in ``configs/env/``
-(``domain_randomized``, ``out_of_distribution``), ``env`` inline overrides on top.
+Design notes and rationale: docs/agents_design.md, section ``agents/benchmarking/suite.py``.
 """
 
 from __future__ import annotations

@@ -1,15 +1,6 @@
 """Controllers for VibroBot-v1, all behind Stable-Baselines3's ``predict`` interface.
 
-* :mod:`~agents.controllers.base` -- the ``predict`` plumbing (:class:`BasePolicy`) and the
-  observation layout the controllers read (:data:`OBS_LAYOUT`, :data:`OBS_LAYOUT_VERSION`);
-* :mod:`~agents.controllers.baselines` -- :class:`RandomPolicy`, :class:`ConstantPolicy`;
-* :mod:`~agents.controllers.model_based` -- open loop through an inverse steady-state model:
-  :class:`AveragedModelController`, :class:`ExactMapController`, :class:`TabulatedInverse`;
-* :mod:`~agents.controllers.feedback` -- :class:`FeedbackController` and its
-  :class:`FeedbackGains` (defaults: the tuned gains);
-* :mod:`~agents.controllers.tuning` -- the gain search (``python -m agents.controllers.tuning``).
-
-Importing this package needs numpy and vibrobot_env only (no torch).
+Design notes and rationale: docs/agents_design.md, section ``agents/controllers/__init__.py``.
 """
 
 from agents.controllers.base import OBS_LAYOUT, OBS_LAYOUT_VERSION, OBS_SIZE, BasePolicy, env_core

@@ -1,31 +1,6 @@
 """The ``predict`` plumbing of every VibroBot-v1 policy (Stable-Baselines3's interface).
 
-Every policy of :mod:`agents.controllers` (and :class:`agents.rl.SB3Policy`) implements::
-
-    action, state = policy.predict(observation, state=None, episode_start=None,
-                                   deterministic=True)
-
-* ``observation``: one observation of shape (8,) or a batch of shape (N, 8), laid out as in
-  :class:`vibrobot_env.envs.vibrobot.VibroBotEnv` (:data:`vibrobot_env.envs.data_contract.OBS_LAYOUT`),
-  or of shape (9,) / (N, 9) in the error-integral layout (version 2: the same 8 components,
-  then ``error_integral``; config option ``observation.error_integral``).  The hand-written
-  controllers read the first 8 components by index and ignore a 9th; a policy accepts the
-  widths in :attr:`BasePolicy.obs_sizes`.
-* ``action``: float32, shape (2,) for a single observation, (N, 2) for a batch, in the env's
-  action convention (``phi0 = (a0 + 1) pi / 2``, ``a1 >= 0`` -> detuning sign +1).
-* ``state``: ``None`` for stateless policies.  A stateful policy (:class:`FeedbackController`)
-  returns its internal state, an array of shape (N, S) for a batch or (S,) for a single
-  observation, and expects it back on the next call, SB3 recurrent-policy style.  Rows where
-  ``episode_start`` is True (a bool or an array of N bools) are re-initialised, and so is
-  everything when ``state`` is None.
-* ``deterministic``: only :class:`RandomPolicy` (ignores it: it is always random) and PPO look
-  at it.
-
-The model-based controllers read the target from the observation, ``v_target = obs[1] *
-v_top``, so they need the env's velocity normaliser ``v_top`` (``env.engine.scales.velocity``;
-note that it belongs to the env's *nominal* parameters even when the plant is
-domain-randomized).  Pass it as ``v_top=`` or build the controller with ``from_env(env)``; by
-default it is computed from the exact steady-state map of ``params`` the way the env does.
+Design notes and rationale: docs/agents_design.md, section ``agents/controllers/base.py``.
 """
 
 from __future__ import annotations

@@ -1,8 +1,6 @@
 """Model-based open-loop controllers: the target mapped through an inverse steady-state model.
 
-:class:`AveragedModelController` inverts the averaged theory (eqs. 28-29),
-:class:`ExactMapController` the exact steady-state map; :class:`TabulatedInverse` is the fast
-tabulated inverse the feedback controller evaluates every step.
+Design notes and rationale: docs/agents_design.md, section ``agents/controllers/model_based.py``.
 """
 
 from __future__ import annotations

@@ -1,20 +1,6 @@
 """Tuning of :class:`~agents.controllers.FeedbackController` by batched search on training scenarios.
 
-The training scenario set (:func:`training_scenarios`) mirrors the benchmark's four groups --
-constant targets and step changes with reversals, on the nominal plant and on
-domain-randomized plants -- but is drawn from :data:`agents.evaluation.scenarios.TUNING_SEED`, disjoint
-from the benchmark's seeds.  The objective is the mean over the four groups of the mean
-absolute tracking error (normalised by v_top), i.e. the benchmark's headline metric.
-
-All candidate gain sets are simulated together: :class:`FeedbackGains` fields may be arrays
-with one value per env copy, so ``n_candidates * n_episodes`` copies run in one
-:class:`~vibrobot_env.envs.VibroBotEngine` per plant config.  :func:`coordinate_search`
-sweeps one gain at a time over a value list, keeps the best value, and repeats; it starts
-from :data:`TUNING_START` (the hand-set gains before tuning).
-
-Run ``python -m agents.controllers.tuning`` to reproduce the default gains of
-:class:`FeedbackGains` (a few minutes on 2 cores); the committed log of that search is
-agents/feedback_tuning.json (``start``: TUNING_START, ``best``: the defaults).
+Design notes and rationale: docs/agents_design.md, section ``agents/controllers/tuning.py``.
 """
 
 from __future__ import annotations

@@ -1,27 +1,6 @@
 """The exact steady-state map over a parameter grid, computed as Ray tasks.
 
-For every pair (Delta, eps) of a grid, one Ray task calls
-:func:`vibrobot_env.exact_map.compute_velocity_map` for
-``VibroParams(eps, alpha, beta, delta=Delta)`` (``alpha``, ``beta`` from a base plant, the
-prototype by default), which measures the steady velocity and amplitude of the exact ODE on
-its phi0 grid for both detuning signs.  The grid is therefore phi0 x sign x Delta x eps.
-
-Output folder
--------------
-* ``exact_map/exact_map_v<FORMAT_VERSION>_<key>.npz`` -- one map per pair, written by
-  :meth:`~vibrobot_env.exact_map.VelocityMap.save` in the package's own file format (version
-  1, documented in :mod:`vibrobot_env.exact_map`), under the very name of the disk cache.  So
-  the folder is a cache directory: ``exact_velocity_map(params, n_phi=..., settings=...,
-  cache_directory=OUT)`` (or ``VIBROBOT_CACHE_DIR=OUT``) loads these maps instead of
-  recomputing them, and :func:`~vibrobot_env.exact_map.load_velocity_map` reads any file.
-* ``index.json`` -- ``{"schema": "vibrobot-map-grid", "schema_version": 1, "base": {alpha,
-  beta}, "deltas", "eps", "n_phi", "settings", "grid_sha256", "maps": [{"delta", "eps",
-  "file", "key", "v_min", "v_max", "converged", "unique", "n_nodes", "compute_seconds"}]}``
-  with ``maps`` ordered Delta-major (as the ``deltas`` x ``eps`` product).
-
-Each map is written as soon as its task returns, so an interrupted run keeps what it has; a
-rerun with the same arguments skips the pairs whose file is already there (and valid).
-Ray is imported only by :func:`compute_map_grid`; ``import vibrobot_env`` never imports it.
+Design notes and rationale: docs/agents_design.md, section ``agents/distributed/map_grid.py``.
 """
 
 from __future__ import annotations

@@ -1,17 +1,7 @@
 """One sweep trial, run by Ray Tune: train one algorithm (PPO, SAC, ...) for one grid point,
 then benchmark it.
 
-:func:`run_trial` reports Tune checkpoints (the SB3 checkpoint files, with an off-policy
-learner's replay buffer, then the final model), so a retried or resumed trial continues from
-its latest checkpoint; a trial whose training had finished only reruns the benchmark.
-
-The model benchmarked is the run's ``best_model.zip`` -- the best of its held-out evaluations
-on the validation episodes (seeds ``EVAL_SEED + i``, disjoint from the benchmark suite's) --
-or its final model when the run had no evaluation.  With the sweep key ``results_dir`` a
-finished trial copies its results there (``<algorithm>_seed<seed>/``: ``result.json``,
-``benchmark.json`` with the per-episode errors, ``eval_log.csv``, ``train_info.json`` and the
-model, ``model.zip``); a trial that finds its results there reports them without running
-again, so a study whose results folder is committed resumes on any machine.
+Design notes and rationale: docs/agents_design.md, section ``agents/distributed/sweep_trial.py``.
 """
 
 from __future__ import annotations

@@ -1,9 +1,6 @@
 """Batched closed-loop evaluation of a policy on the exact plant: :func:`rollout`.
 
-:func:`rollout` runs N episodes at once in one :class:`~vibrobot_env.envs.VibroBotEngine`
-(all copies advance in one parallel compiled call), so a policy is evaluated on a whole
-scenario group with one ``predict`` call per control step.  The recorded :class:`Rollout`
-goes to :func:`agents.evaluation.metrics.tracking_metrics`.
+Design notes and rationale: docs/agents_design.md, section ``agents/evaluation/rollout.py``.
 """
 
 from __future__ import annotations

@@ -1,21 +1,7 @@
 """Tracking scenarios (constant targets, step changes with reversals, ramps, sinusoids) and
 the seed ranges.
 
-Seed ranges are disjoint so that nothing is tuned or trained on the benchmark:
-
-=========================  ==================  =================================================
-use                        seeds               where
-=========================  ==================  =================================================
-PPO training               ``seed + i``        ``vibrobot train --seed`` (default 0), i < n_envs
-PPO evaluation callback    1_000_000 + i       :data:`EVAL_SEED`
-feedback tuning            2_000_000 + i       :data:`TUNING_SEED`, :mod:`agents.controllers.tuning`
-benchmark suite            9_000_000 + i       :data:`BENCHMARK_SEED`, :mod:`agents.benchmarking.suite`
-benchmark replicates       9_500_000 + ...     :data:`REPLICATE_SEED`: replicate ``k`` of episode
-                                               ``j`` of a group: ``+ 100_000 k + offset + j``
-=========================  ==================  =================================================
-
-(An env copy seeded with ``s`` draws all its episodes from one generator seeded with ``s``,
-so training with seeds 0..n_envs-1 never sees a benchmark episode.)
+Design notes and rationale: docs/agents_design.md, section ``agents/evaluation/scenarios.py``.
 """
 
 from __future__ import annotations

@@ -1,16 +1,6 @@
 """The Stable-Baselines3 algorithms that ``vibrobot train`` and ``vibrobot sweep`` can train.
 
-One table, :data:`ALGORITHMS`: for each name (as rl-baselines3-zoo spells its ``--algo``), the
-class (stable-baselines3 or sb3-contrib), the hyperparameters that are schedules (``lin_<x>``)
-or integers in a zoo file, and whether it learns off-policy (a replay buffer, saved with the
-checkpoints so that a resumed run continues with it).
-
-* ``ppo`` -- on-policy, the project's first algorithm;
-* ``sac`` -- off-policy, continuous actions (the env's action is a Box in [-1, 1]^2);
-* ``td3``, ``tqc`` -- off-policy alternatives (TQC from sb3-contrib), trainable with the same
-  files; the RL study (docs/rl_study.md) says which it runs and why.
-
-Importing this module does not import SB3 (:func:`algorithm_class` does).
+Design notes and rationale: docs/agents_design.md, section ``agents/rl/algorithms.py``.
 """
 
 from __future__ import annotations

@@ -1,32 +1,6 @@
 """A trained actor network run from its exported weights: the same action on every machine.
 
-Why: the plant is chaotic at the scale that matters, so a last-bit change of one action moves
-a benchmark episode's error by up to a few per cent and can flip a collision.  torch's float32
-kernels (its matrix products, their blocking and vector width) differ at the last bit between
-CPUs, thread counts and torch versions, so a learned row of the benchmark run through torch is
-not reproducible across machines.  An :class:`ExportedActor` is the deterministic part of a
-trained SB3 policy (the action it takes with ``deterministic=True``) as plain float64 arrays,
-evaluated by one compiled loop with a fixed order of operations:
-
-* every dense layer ``z_i = b_i + sum_j W_ij h_j``, the sum taken for ``j = 0, 1, ...`` in
-  order, in float64 (no fused multiply-add: numba compiles without fast-math, so LLVM may
-  neither contract nor reorder);
-* hidden activations ``tanh`` (``math.tanh``) or ReLU;
-* the output as the algorithm maps it: PPO's Gaussian mean clipped to the action box
-  (``output = "clip"``), SAC's and TQC's squashed mean ``tanh(mu)`` (``output = "tanh"``),
-  TD3's final ``Tanh`` layer (``output = "tanh"``).
-
-The float32 weights are exactly representable in float64, so the network is the trained one;
-its float64 evaluation differs from torch's float32 one by about 1e-7 relative, and is the
-same, bit for bit, on any x86-64 or aarch64 CPU, with any number of threads and with any
-torch version (torch is not needed at all: the arrays are read with numpy).
-
-The format (``vibrobot-actor`` version 1) is a ``.npz`` read with ``allow_pickle=False``: the
-arrays ``weight_<k>`` (shape (out, in)) and ``bias_<k>`` (shape (out,)) of the layers
-``k = 0 .. L-1`` in order, float64, and the 0-d strings ``format``, ``activation`` and
-``output``.  :func:`agents.rl.model_files.save_model` stores it in the model zip as the
-member :data:`ACTOR_MEMBER` (SB3 ignores members that are not ``.pth``), so every model this
-project saves carries it.
+Design notes and rationale: docs/agents_design.md, section ``agents/rl/exported_actor.py``.
 """
 
 from __future__ import annotations

@@ -1,52 +1,6 @@
 """rl-baselines3-zoo hyperparameter files for the SB3 algorithms on VibroBot-v1.
 
-Hyperparameter files
---------------------
-``configs/<algo>/*.yaml`` (``ppo``, ``sac``, ...; :mod:`agents.rl.algorithms`) use
-rl-baselines3-zoo's format: a top-level key per env id (here ``vibrobot_env/VibroBot-v1``)
-mapping to::
-
-    n_envs: 16                  # copies of the SB3 adapter (agents.rl.sb3_vec_env), no subprocesses
-    n_timesteps: !!float 1e6
-    policy: MlpPolicy
-    normalize: "dict(norm_obs=True, norm_reward=False)"   # or true / false / a mapping
-    policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), activation_fn=nn.Tanh)"
-    learning_rate: lin_3e-4     # a float or lin_<float> (linear decay to 0), as in the zoo
-    clip_range: 0.2             # idem
-    vec_env_wrapper:            # optional, as in the zoo: SB3 VecEnvWrapper classes (with
-      - agents.rl.residual.ResidualVecEnv: {scale: 0.5}   # keyword arguments), inside VecNormalize
-    env_kwargs:                 # optional: the keyword arguments of gym.make, i.e.
-      config: domain_randomized #   the env's `config`: a mapping of overrides, a YAML path
-                                #   (relative to the working directory) or the name of a
-                                #   config in configs/env/ (vibrobot_env.config.make_config)
-    # every other key is a constructor argument of the algorithm: for PPO n_steps,
-    # batch_size, gamma, gae_lambda, n_epochs, ent_coef, ...; for SAC buffer_size,
-    # learning_starts, batch_size, train_freq, gradient_steps, tau, ent_coef, ...
-
-As in the zoo, the file does not name its algorithm: the zoo takes ``--algo``, and so do
-``vibrobot train --algo`` and the ``algo`` of a sweep's ``algorithms`` entry.  Without it the
-algorithm is the name of the file's folder when that is an algorithm's name
-(``configs/sac/vibrobot.yaml`` is SAC), else PPO.
-
-The same file trains unchanged in rl-baselines3-zoo, which passes ``env_kwargs`` to
-``gym.make`` as they are::
-
-    python -m rl_zoo3.train --algo ppo --env vibrobot_env/VibroBot-v1 \
-        --gym-packages vibrobot_env -conf "$(vibrobot config-path ppo/vibrobot)"
-    python -m rl_zoo3.train --algo sac --env vibrobot_env/VibroBot-v1 \
-        --gym-packages vibrobot_env -conf "$(vibrobot config-path sac/vibrobot)"
-
-so ``vibrobot train`` reads only what the zoo reads, the same way: ``env_kwargs`` may hold
-only ``config``; the former ``env_kwargs.config_file`` (which only ``vibrobot train``
-understood) is refused with a message saying how to write it.  Unknown keys, and the zoo keys
-this trainer does not implement (:data:`UNSUPPORTED_ZOO_KEYS`), raise ``ValueError`` naming
-them.  ``vec_env_wrapper`` names classes to import, as the zoo does (each must be an SB3
-``VecEnvWrapper``); they wrap the training and the evaluation envs, innermost first, and
-VecNormalize goes around them.  ``policy_kwargs``/``normalize`` strings are Python
-expressions passed to ``eval`` with only ``dict``, ``nn`` (torch.nn) and ``th`` (torch) in
-scope; the zoo evaluates them with
-``eval`` too.  Neither is a sandbox: a hyperparameter file is code (see "Trust model" in
-agents/README.md).
+Design notes and rationale: docs/agents_design.md, section ``agents/rl/hyperparams.py``.
 """
 
 from __future__ import annotations

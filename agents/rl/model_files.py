@@ -1,24 +1,7 @@
 """Saved models (PPO, SAC, ...): SB3's zip plus vibrobot metadata, and the checks made when
 loading one.
 
-:func:`save_model` writes ``<stem>.zip`` (SB3's format) and adds a member
-``vibrobot_meta.json`` to the archive (and ``vibrobot_actor.npz``, the deterministic actor of
-:mod:`agents.rl.exported_actor`): format version, observation layout (names, version,
-shape, bounds), action shape, ``v_top``, the env config, the VecNormalize statistics, the
-number of timesteps, the seed, the training's wall time and best evaluation so far, and the
-library versions.  :func:`load_model` / :class:`~agents.rl.policy.SB3Policy` refuse
-(``ValueError`` saying why) a file that is not a zip / is damaged, has no vibrobot metadata,
-or was trained on another observation layout or velocity normalisation.
-
-No pickles are read: the normalisation statistics come from the JSON metadata
-(:func:`normalization_from_metadata`, :func:`vecnormalize_from_metadata`), and an off-policy
-checkpoint's replay buffer is ``<stem>_replay_buffer.npz`` (:func:`save_replay_buffer`, read
-back with ``allow_pickle=False`` by :func:`load_replay_buffer`).  SB3's
-``<stem>_vecnormalize.pkl`` is still written beside the model for SB3 users
-(``VecNormalize.load``), but nothing in this project reads it; a pickle runs code when it is
-loaded.  The SB3 zip itself holds cloudpickled objects (the policy class, the spaces, the
-schedules), which ``PPO.load`` / ``SAC.load`` unpickle, as in SB3: a model zip is only as trustworthy as its
-source (see "Trust model" in agents/README.md).
+Design notes and rationale: docs/agents_design.md, section ``agents/rl/model_files.py``.
 """
 
 from __future__ import annotations

@@ -1,29 +1,6 @@
 """Residual RL: the agent learns a correction to the feedback controller's command.
 
-Residual policy learning (Silver et al. 2018, arXiv:1812.06298; Johannink et al. 2019,
-arXiv:1812.03201): the action applied to the plant is a base controller's plus a learned
-residual.  Here the base is :class:`agents.controllers.FeedbackController` with its tuned
-gains, and the residual acts on the phase command only::
-
-    a_env = (clip(a_base[0] + scale * r[0], -1, 1),  a_base[1])
-
-``r`` is the agent's action in ``[-1, 1]^2`` (its second component is ignored: the detuning
-sign, the direction, stays the feedback controller's, whose brake and reversal logic is what
-keeps the plant clear of the envelope).  The clip is explicit here (the env would clip
-component 0 the same way).  A residual of zero is the feedback controller exactly, so
-training starts from the hand-tuned controller and the question is whether RL improves on
-it.  The agent observes the env's observation unchanged; the base's internal state (its
-integrator, brake and boost flags) is a function of the observation history.
-
-Two faces, one rule (:func:`combine_actions`):
-
-* :class:`ResidualVecEnv`, an SB3 ``VecEnvWrapper`` for training, named in a hyperparameter
-  file by rl-baselines3-zoo's ``vec_env_wrapper`` key (the zoo applies it the same way,
-  inside VecNormalize);
-* :class:`ResidualPolicy`, the ``predict`` interface of a trained residual model (what
-  :meth:`agents.rl.SB3Policy.load` returns for a model whose metadata has ``residual``).
-
-Importing this module imports Stable-Baselines3.
+Design notes and rationale: docs/agents_design.md, section ``agents/rl/residual.py``.
 """
 
 from __future__ import annotations

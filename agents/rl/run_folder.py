@@ -1,25 +1,6 @@
 """The output folder of a training run, and what a resumed run carries over from it.
 
-A run never loses earlier work (issue 13, items 5-7; issue 20, items 7-8):
-
-* :func:`locked_run_folder` holds an OS file lock (``filelock``) on ``out/.vibrobot_train.lock``
-  for the whole run: a second run into the same folder is refused while the first is in it
-  (the lock goes with the process, also when it crashes or is killed).
-* :func:`prepare_output` (under that lock) refuses a non-empty ``out`` unless the run resumes
-  (``resume``) or ``overwrite`` is given; ``overwrite`` removes the files an earlier run wrote
-  there (:data:`RUN_FILES`) and nothing else.  A resume is refused, unless ``overwrite``, into
-  a non-empty folder that is not the checkpoint's own run folder, and in its own folder when
-  that holds later work than the checkpoint (:func:`later_work`: later checkpoints, a later
-  final or interrupted model, evaluations after the checkpoint's timesteps), which the resumed
-  run would replace or cut off; with ``overwrite`` that later work is removed first.
-* :func:`check_resume_settings` refuses a resume whose hyperparameters or env config
-  contradict the checkpoint's (e.g. a file without ``normalize`` for a checkpoint trained
-  with VecNormalize), naming each setting.
-* :class:`RunHistory` is what a resumed run continues from: the wall time and the best
-  evaluation recorded in the checkpoint (and in ``out/best_model.zip``), and the evaluation
-  history of ``out`` (``eval/evaluations.npz``, ``eval_log.csv``) up to the checkpoint's
-  timesteps.  Resume into the run's own folder to continue its history; in a new folder the
-  history starts at the checkpoint, the best score and the wall time still carry over.
+Design notes and rationale: docs/agents_design.md, section ``agents/rl/run_folder.py``.
 """
 
 from __future__ import annotations

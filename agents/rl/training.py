@@ -1,31 +1,7 @@
 """Training (PPO, SAC, ...: :mod:`agents.rl.algorithms`) on the batched SB3 adapter:
 :func:`train`, read top to bottom.
 
-:func:`train` -- used by ``vibrobot train`` -- builds the SB3 adapter
-(:func:`agents.rl.sb3_vec_env.make_sb3_vec_env`, seeded ``seed + i``), optional VecNormalize,
-an :class:`EvalCallback` on held-out seeds (:data:`agents.evaluation.scenarios.EVAL_SEED`, the same
-episodes at every evaluation; its reward is the tracking error alone, without the training
-env's ``reward.control_change_weight``), a checkpoint callback (model + statistics + metadata),
-TensorBoard logs and a progress bar.  ``resume=`` continues from a checkpoint up to
-``n_timesteps``; a ``KeyboardInterrupt`` (Ctrl-C) or SIGTERM saves ``interrupted.zip`` (+
-statistics) first.  A run never loses earlier work (:mod:`agents.rl.run_folder`): a
-non-empty output folder is refused unless resuming or ``overwrite=True``; a resumed run keeps
-the best score, the evaluation history and the wall time, and is refused if its settings
-contradict the checkpoint's.
-An off-policy algorithm (SAC, TD3, TQC) also saves its replay buffer beside each checkpoint
-(``<stem>_replay_buffer.npz``: arrays and JSON scalars, read back without pickle,
-:func:`agents.rl.model_files.load_replay_buffer`), so a resumed run learns from the same
-buffer.
-Seeding is deterministic: ``set_random_seed(seed)``, ``<Algo>(seed=seed)``, env copy ``i``
-seeded ``seed + i`` (a resumed run reseeds its envs with ``seed + num_timesteps``, so it is
-reproducible from the checkpoint, though not bit-identical to an uninterrupted run).
-
-The steps of :func:`train`, in order: check the arguments, find the resume point (and check
-it), lock and check the output folder, announce the run, start the threads, build the
-training and evaluation envs (:class:`TrainingEnvs`), build or load the model, build the
-callbacks, learn (catching Ctrl-C and SIGTERM), save the final model, write
-``train_info.json`` (with the eval-log summary, the model-based reference levels and the
-learning curve).
+Design notes and rationale: docs/agents_design.md, section ``agents/rl/training.py``.
 """
 
 from __future__ import annotations
