@@ -120,7 +120,7 @@ def make_training_envs(
 
 def make_callbacks(
     envs: TrainingEnvs,
-    save: Any,
+    saver: ModelSaver,
     out: Path,
     n_envs: int,
     eval_freq: int,
@@ -128,13 +128,22 @@ def make_callbacks(
     checkpoint_freq: int,
     t_start: float,
     history: RunHistory | None = None,
-    save_checkpoint: Any = None,
+    extra: list[Any] = (),
+    progress_total: int | None = None,
 ) -> list[Any]:
     """The evaluation (with best-model saving; continuing ``history`` when resuming) and
-    checkpoint callbacks (``save_checkpoint``, default ``save``); frequencies are in
-    timesteps (0 disables), converted to calls of the ``n_envs``-copy env."""
+    checkpoint callbacks, then ``extra``, then plain progress lines up to ``progress_total``
+    timesteps (None: none); frequencies are in timesteps (0 disables), converted to calls of
+    the ``n_envs``-copy env."""
     # deferred: stable-baselines3 (train extra) is optional
-    from agents.rl.callbacks import MetaCheckpointCallback, SaveBestCallback, SeededEvalCallback
+    from agents.rl.callbacks import (
+        MetaCheckpointCallback,
+        PlainProgressCallback,
+        SaveBestCallback,
+        SeededEvalCallback,
+    )
+
+    save = saver.save
 
     callbacks: list[Any] = []
     if eval_freq > 0:
@@ -157,9 +166,12 @@ def make_callbacks(
     if checkpoint_freq > 0:
         callbacks.append(
             MetaCheckpointCallback(
-                save_checkpoint or save, max(1, checkpoint_freq // n_envs), str(out / "checkpoints")
+                saver.save_checkpoint, max(1, checkpoint_freq // n_envs), str(out / "checkpoints")
             )
         )
+    callbacks += list(extra)
+    if progress_total is not None:
+        callbacks.append(PlainProgressCallback(progress_total, t_start=t_start))
     return callbacks
 
 
@@ -309,6 +321,125 @@ def summarize_eval_log(
         info["learning_curve"] = png.name
 
 
+def build_model(
+    hp: Hyperparams, envs: TrainingEnvs, resume: Any, seed: int, device: str, verbose: int, tb: str | None
+) -> Any:
+    """A new ``hp.algo`` model on ``envs.train_env``, or the one resumed from ``resume`` (with
+    its replay buffer, for an off-policy algorithm)."""
+    if resume is None:
+        return algorithm_class(hp.algo)(
+            hp.policy,
+            envs.train_env,
+            seed=seed,
+            device=device,
+            verbose=verbose,
+            tensorboard_log=tb,
+            **hp.algo_kwargs,
+        )
+    model, _ = load_model(resume, env=envs.train_env, device=device, v_top=envs.v_top, tensorboard_log=tb)
+    if algorithm(hp.algo).off_policy:
+        resume_replay_buffer(model, resume)
+    return model
+
+
+@dataclass
+class ModelSaver:
+    """Saves ``model`` with its metadata (the run's wall time and best reward so far) and, for
+    the checkpoints of an off-policy run, its replay buffer."""
+
+    model: Any
+    hp: Hyperparams
+    envs: TrainingEnvs
+    seed: int
+    extra: dict[str, Any]
+    t_start: float
+    history: RunHistory
+    eval_callback: Any = None  # its best reward, once there is one, else the history's
+
+    def save(self, path: Path) -> Path:
+        source = self.history if self.eval_callback is None else self.eval_callback
+        best = source.best_mean_reward
+        run = {
+            "wall_time_s": round(time.perf_counter() - self.t_start, 2),
+            "best_mean_reward": best if math.isfinite(best) else None,
+        }
+        envs = self.envs
+        meta = build_metadata(
+            self.model,
+            self.hp.env_config,
+            envs.v_top,
+            envs.amplitude_scale,
+            envs.vecnorm,
+            self.seed,
+            {**self.extra, **run},
+        )
+        return save_model(self.model, path, meta, envs.vecnorm)
+
+    def save_checkpoint(self, path: Path) -> Path:
+        saved = self.save(path)
+        if algorithm(self.hp.algo).off_policy:
+            save_replay_buffer(self.model, replay_buffer_path(saved))
+        return saved
+
+
+def checked_budget(
+    n_timesteps: Any, eval_freq: Any, checkpoint_freq: Any, n_eval_episodes: int, threads: int
+) -> tuple[int, int, int]:
+    """``(n_timesteps, eval_freq, checkpoint_freq)`` as whole timesteps, every argument checked."""
+    total = whole_timesteps(n_timesteps, "n_timesteps")
+    eval_freq = whole_timesteps(eval_freq, "eval_freq")
+    checkpoint_freq = whole_timesteps(checkpoint_freq, "checkpoint_freq")
+    check_train_arguments(total, eval_freq, n_eval_episodes, checkpoint_freq, threads)
+    return total, eval_freq, checkpoint_freq
+
+
+def announcement(hp: Hyperparams, total: int, seed: int, out: Path, resume: Any, start_steps: int) -> str:
+    """The one line that says what a training run does."""
+    resuming = "" if resume is None else f", resuming from {resume!s} at {start_steps}"
+    return (
+        f"training {hp.algo.upper()}: {hp.n_envs} envs, {total} timesteps, seed {seed}, output {out}"
+        + resuming
+    )
+
+
+def run_info(
+    hp: Hyperparams,
+    model: Any,
+    envs: TrainingEnvs,
+    command: str,
+    seed: int,
+    total: int,
+    resume: Any,
+    start_steps: int,
+    interrupted: bool,
+    final: Path,
+    timing: dict[str, float],
+) -> dict[str, Any]:
+    """``train_info.json`` but for the evaluation's summary: what ran, from where, how long
+    (``timing``: ``learn``, ``total`` and ``session`` wall time, s), on what machine."""
+    import torch  # deferred: torch (train extra) is optional
+
+    return {
+        "command": command,
+        "seed": seed,
+        "algorithm": hp.algo,
+        "hyperparams_file": hp.source,
+        "hyperparams": json_safe(hp.raw),
+        "n_timesteps": total,
+        "num_timesteps": int(model.num_timesteps),
+        "resumed_from": str(resume) if resume else None,
+        "resumed_at": start_steps,
+        "interrupted": interrupted,
+        "model": final.name,
+        **{f"{k}_wall_time_s": round(v, 2) for k, v in timing.items()},
+        "torch_threads": torch.get_num_threads(),
+        "cpu_count": os.cpu_count(),
+        "engine_threads": default_num_threads(),
+        "v_top": envs.v_top,
+        "env_config": json_safe(hp.env_config),
+    }
+
+
 def train(
     hyperparams: Hyperparams,
     out_dir: str | os.PathLike[str],
@@ -329,49 +460,29 @@ def train(
     overwrite: bool = False,
     announce: Callable[[str], None] | None = None,
 ) -> TrainResult:
-    """Train (or resume) ``hyperparams.algo`` on the SB3 adapter; see the module docstring.
-
-    ``eval_freq`` and ``checkpoint_freq`` are in timesteps (0 disables); ``n_timesteps`` is
-    the total budget, a resumed run's included.  ``out_dir`` must be empty or absent unless
-    resuming (then the run continues there) or ``overwrite`` (then the earlier run's files
-    are removed first).  Writes into ``out_dir``: ``final_model.zip`` (or
-    ``interrupted.zip``), ``best_model.zip``, ``checkpoints/``, ``eval/evaluations.npz``,
-    ``eval_log.csv``, ``tb/``, ``learning_curve.png`` and ``train_info.json``; each model
-    with SB3's ``*_vecnormalize.pkl`` when VecNormalize is used (for SB3 users: the
-    statistics this project reads are in the model's metadata).
-
-    ``out_dir`` is locked for the run (:func:`agents.rl.run_folder.locked_run_folder`: a second
-    run into it is refused while this one is in it).  ``announce`` (e.g. ``print``) receives
-    one line saying what the run does, once every check has passed.  ``progress_bar``: SB3's
-    progress bar when stdout is a terminal, else plain progress lines on stdout every 10 %
-    (:class:`agents.rl.callbacks.PlainProgressCallback`), so that logs show the progress.
-    """
-    # deferred: stable-baselines3 (train extra), torch (train extra) are optional
+    """Train (or resume) ``hyperparams.algo`` on the SB3 adapter into ``out_dir`` (locked; empty
+    unless resuming or ``overwrite``).  ``n_timesteps``: the total budget, a resumed run's
+    included; frequencies in timesteps (0 disables); ``announce`` (e.g. ``print``) gets one line
+    once every check passed; ``progress_bar``: SB3's on a terminal, else plain lines every 10 %.
+    The files written: docs/agents_design.md, section ``agents/rl/training.py``."""
+    # deferred: stable-baselines3 and torch (train extra) are optional
     import torch
     from stable_baselines3.common.utils import set_random_seed
 
-    # deferred: stable-baselines3 (train extra) is optional
-    from agents.rl.residual import find_residual
+    from agents.rl.residual import find_residual  # imports stable-baselines3
 
-    # 1. arguments, output folder, threads, seeds
-    hp = hyperparams
-    total = whole_timesteps(hp.n_timesteps if n_timesteps is None else n_timesteps, "n_timesteps")
-    eval_freq = whole_timesteps(eval_freq, "eval_freq")
-    checkpoint_freq = whole_timesteps(checkpoint_freq, "checkpoint_freq")
-    check_train_arguments(total, eval_freq, n_eval_episodes, checkpoint_freq, threads)
+    hp = hyperparams  # 1. arguments, output folder, threads, seeds
+    budget = hp.n_timesteps if n_timesteps is None else n_timesteps
+    total, eval_freq, checkpoint_freq = checked_budget(
+        budget, eval_freq, checkpoint_freq, n_eval_episodes, threads
+    )
     resume_meta = None if resume is None else resume_point(resume, hp, total)
-    out = Path(out_dir)
-    start_steps = 0 if resume_meta is None else int(resume_meta.get("num_timesteps", 0))
-    # refused before anything is written; checked again (and acted on) under the folder's lock
-    prepare_output(out, resume, overwrite, start_steps, check_only=True)
+    out, start_steps = Path(out_dir), 0 if resume_meta is None else int(resume_meta.get("num_timesteps", 0))
+    prepare_output(out, resume, overwrite, start_steps, check_only=True)  # again, acted on, under the lock
     with locked_run_folder(out):
         prepare_output(out, resume, overwrite, start_steps)
         if announce is not None:
-            resuming = "" if resume is None else f", resuming from {resume!s} at {start_steps}"
-            announce(
-                f"training {hp.algo.upper()}: {hp.n_envs} envs, {total} timesteps, seed {seed}, "
-                f"output {out}{resuming}"
-            )
+            announce(announcement(hp, total, seed, out, resume, start_steps))
         history = (
             RunHistory() if resume_meta is None else RunHistory.resume(resume_meta, out, n_eval_episodes)
         )
@@ -379,101 +490,32 @@ def train(
         t_start = time.perf_counter() - history.wall_time_s
         torch.set_num_threads(int(threads))
         set_random_seed(seed)
-
         # 2. envs and model
         envs = make_training_envs(hp, seed + start_steps, n_eval_episodes, resume_meta)
-        tb = str(out / "tb") if tensorboard else None
-        off_policy = algorithm(hp.algo).off_policy
-        if resume is not None:
-            model, _ = load_model(
-                resume, env=envs.train_env, device=device, v_top=envs.v_top, tensorboard_log=tb
-            )
-            if off_policy:
-                resume_replay_buffer(model, resume)
-        else:
-            model = algorithm_class(hp.algo)(
-                hp.policy,
-                envs.train_env,
-                seed=seed,
-                device=device,
-                verbose=verbose,
-                tensorboard_log=tb,
-                **hp.algo_kwargs,
-            )
+        model = build_model(hp, envs, resume, seed, device, verbose, str(out / "tb") if tensorboard else None)
         extra = {"hyperparams_file": hp.source, "hyperparams": hp.raw, "command": command}
-        residual = find_residual(envs.train_env)
-        if residual is not None:
+        if (residual := find_residual(envs.train_env)) is not None:
             extra["residual"] = residual  # SB3Policy.load rebuilds the base controller from it
-        callbacks: list[Any] = []
-
-        def save(path: Path) -> Path:
-            best = callbacks[0].best_mean_reward if eval_freq > 0 else history.best_mean_reward
-            run = {
-                "wall_time_s": round(time.perf_counter() - t_start, 2),
-                "best_mean_reward": best if math.isfinite(best) else None,
-            }
-            meta = build_metadata(
-                model, hp.env_config, envs.v_top, envs.amplitude_scale, envs.vecnorm, seed, {**extra, **run}
-            )
-            return save_model(model, path, meta, envs.vecnorm)
-
-        def save_checkpoint(path: Path) -> Path:
-            saved = save(path)
-            if off_policy:
-                save_replay_buffer(model, replay_buffer_path(saved))
-            return saved
-
+        saver = ModelSaver(model, hp, envs, seed, extra, t_start, history)
         # 3. callbacks, learning, the final model
-        callbacks += make_callbacks(
-            envs,
-            save,
-            out,
-            hp.n_envs,
-            eval_freq,
-            n_eval_episodes,
-            checkpoint_freq,
-            t_start,
-            history,
-            save_checkpoint,
-        )
-        callbacks += list(extra_callbacks or [])
         terminal = progress_bar and sys.stdout.isatty()
-        if progress_bar and not terminal:
-            # deferred: stable-baselines3 (train extra) is optional
-            from agents.rl.callbacks import PlainProgressCallback
-
-            callbacks.append(PlainProgressCallback(total, t_start=t_start))
+        callbacks = make_callbacks(
+            envs, saver, out, hp.n_envs, eval_freq, n_eval_episodes, checkpoint_freq, t_start, history,
+            list(extra_callbacks or []), total if progress_bar and not terminal else None,
+        )  # fmt: skip
+        saver.eval_callback = callbacks[0] if eval_freq > 0 else None
         t_learn = time.perf_counter()
-        resumed = resume is not None
         interrupted = learn(
-            model, callbacks, total - start_steps, terminal, resumed, log_name=hp.algo.upper()
+            model, callbacks, total - start_steps, terminal, resume is not None, log_name=hp.algo.upper()
         )
         learn_time = time.perf_counter() - t_learn
-        final = save(out / ("interrupted" if interrupted else "final_model"))
-
+        final = saver.save(out / ("interrupted" if interrupted else "final_model"))
         # 4. train_info.json
         wall = time.perf_counter() - t_start
-        info: dict[str, Any] = {
-            "command": command,
-            "seed": seed,
-            "algorithm": hp.algo,
-            "hyperparams_file": hp.source,
-            "hyperparams": json_safe(hp.raw),
-            "n_timesteps": total,
-            "num_timesteps": int(model.num_timesteps),
-            "resumed_from": str(resume) if resume else None,
-            "resumed_at": start_steps,
-            "interrupted": interrupted,
-            "model": final.name,
-            "learn_wall_time_s": round(learn_time, 2),
-            "total_wall_time_s": round(wall, 2),
-            "session_wall_time_s": round(wall - history.wall_time_s, 2),
-            "torch_threads": torch.get_num_threads(),
-            "cpu_count": os.cpu_count(),
-            "engine_threads": default_num_threads(),
-            "v_top": envs.v_top,
-            "env_config": json_safe(hp.env_config),
-        }
+        timing = {"learn": learn_time, "total": wall, "session": wall - history.wall_time_s}
+        info = run_info(
+            hp, model, envs, command, seed, total, resume, start_steps, interrupted, final, timing
+        )
         summarize_eval_log(info, out, n_eval_episodes, envs.eval_config, references and not interrupted)
         (out / "train_info.json").write_text(json.dumps(info, indent=1))
         envs.venv.close()
