@@ -27,7 +27,7 @@ from agents.benchmarking.statistics import (
     sample_efficiency,
 )
 from agents.distributed.sweep_runs import StudyRun, check_distinct_runs, is_number, load_runs
-from agents.rl.training import reference_levels
+from agents.rl.run_record import reference_levels
 from vibrobot_env.config import make_config
 from vibrobot_env.errors import UserInputError
 from vibrobot_env.files import deep_merge, json_safe

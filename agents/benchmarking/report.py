@@ -151,6 +151,38 @@ def markdown_statistics_table(data: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def _plot_group(ax: Any, ro: Rollout, group: dict[str, Any], result: dict[str, Any], window: int) -> None:
+    """One group's panel: steady velocity vs target (constant targets), else velocity and
+    target vs time for the first two episodes."""
+    if group["kind"] == "constant":
+        tgt = ro.target[:, -1]
+        v = ro.velocity[:, -window:].mean(axis=1)
+        lim = [min(tgt.min(), v.min()) - 0.2, max(tgt.max(), v.max()) + 0.2]
+        ax.plot(lim, lim, color="gray", lw=0.8, ls="--", label="v = target")
+        ax.plot(tgt, v, "o", ms=4, label=f"steady mean velocity (last {window} steps)")
+        ax.set_xlabel("target velocity")
+        ax.set_ylabel("mean velocity")
+    else:
+        t = np.arange(ro.velocity.shape[1])
+        for i in range(min(2, ro.n_episodes)):
+            (line,) = ax.plot(t, ro.velocity[i], lw=1.2, label=f"velocity, episode {i}")
+            ax.plot(t, ro.target[i], ls="--", lw=1.0, color=line.get_color(), label=f"target, episode {i}")
+        ax.set_xlabel("control step")
+        ax.set_ylabel("mean velocity per interval")
+    ax.set_title(
+        f"{group['name']} ({group['plant']}): mean |e| = {result['mean_abs_error']:.3f}", fontsize=10
+    )
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+
+
+def _save(fig: Any, path: Path, plt: Any) -> Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
 def plot_results(
     rollouts: dict[str, dict[str, Rollout]], data: dict[str, Any], out_dir: str | Path
 ) -> list[Path]:
@@ -163,7 +195,6 @@ def plot_results(
         import matplotlib
 
         matplotlib.use("Agg")
-        # deferred: matplotlib (plot extra) is optional
         import matplotlib.pyplot as plt
     except ImportError:
         return []
@@ -173,42 +204,14 @@ def plot_results(
     written = []
     groups = data["suite"]["groups"]
     for pname, by_group in rollouts.items():
-        n = len(groups)
-        cols = 2
-        rows = math.ceil(n / cols)
-        fig, axes = plt.subplots(rows, cols, figsize=(11, 3.6 * rows), squeeze=False)
+        rows = math.ceil(len(groups) / 2)
+        fig, axes = plt.subplots(rows, 2, figsize=(11, 3.6 * rows), squeeze=False)
         for ax, g in zip(axes.flat, groups, strict=False):
-            ro = by_group[g["name"]]
-            r = data["results"][pname][g["name"]]
-            if g["kind"] == "constant":
-                tgt = ro.target[:, -1]
-                v = ro.velocity[:, -window:].mean(axis=1)
-                lim = [min(tgt.min(), v.min()) - 0.2, max(tgt.max(), v.max()) + 0.2]
-                ax.plot(lim, lim, color="gray", lw=0.8, ls="--", label="v = target")
-                ax.plot(tgt, v, "o", ms=4, label=f"steady mean velocity (last {window} steps)")
-                ax.set_xlabel("target velocity")
-                ax.set_ylabel("mean velocity")
-            else:
-                k = min(2, ro.n_episodes)
-                t = np.arange(ro.velocity.shape[1])
-                for i in range(k):
-                    (line,) = ax.plot(t, ro.velocity[i], lw=1.2, label=f"velocity, episode {i}")
-                    ax.plot(
-                        t, ro.target[i], ls="--", lw=1.0, color=line.get_color(), label=f"target, episode {i}"
-                    )
-                ax.set_xlabel("control step")
-                ax.set_ylabel("mean velocity per interval")
-            ax.set_title(f"{g['name']} ({g['plant']}): mean |e| = {r['mean_abs_error']:.3f}", fontsize=10)
-            ax.grid(alpha=0.3)
-            ax.legend(fontsize=7)
-        for ax in list(axes.flat)[n:]:
+            _plot_group(ax, by_group[g["name"]], g, data["results"][pname][g["name"]], window)
+        for ax in list(axes.flat)[len(groups) :]:
             ax.set_visible(False)
         fig.suptitle(f"{pname}: mean velocity vs target")
-        fig.tight_layout()
-        path = out / f"velocity_{pname}.png"
-        fig.savefig(path, dpi=100)
-        plt.close(fig)
-        written.append(path)
+        written.append(_save(fig, out / f"velocity_{pname}.png", plt))
     const = [g["name"] for g in groups if g["kind"] == "constant"]
     if const:
         fig, axes = plt.subplots(1, len(const), figsize=(5.5 * len(const), 4.5), squeeze=False)
@@ -227,9 +230,5 @@ def plot_results(
             ax.set_title(gname)
             ax.grid(alpha=0.3)
             ax.legend(fontsize=7)
-        fig.tight_layout()
-        path = out / "steady_velocity_vs_target.png"
-        fig.savefig(path, dpi=100)
-        plt.close(fig)
-        written.append(path)
+        written.append(_save(fig, out / "steady_velocity_vs_target.png", plt))
     return written

@@ -243,6 +243,53 @@ class MapProgress:
             self.bar.close()
 
 
+def run_map_tasks(
+    todo: list[MapJob],
+    grid: np.ndarray,
+    settings: MapSettings,
+    finished: Any,
+    bar: MapProgress | None,
+) -> None:
+    """Run one Ray task per job (Ray initialised); ``finished(job, map)`` as each one ends.  A
+    task that fails after Ray's retries is warned about and left out."""
+    # deferred: Ray (ray extra) is optional
+    import ray
+
+    remote = ray.remote(num_cpus=1, max_retries=2)(_task)
+    grid_ref = ray.put(grid.tolist())
+    settings_d = asdict(settings)
+    pending = {}
+    for job in todo:
+        params = {
+            "eps": job.params.eps,
+            "alpha": job.params.alpha,
+            "beta": job.params.beta,
+            "delta": job.params.delta,
+        }
+        pending[remote.remote(params, grid_ref, settings_d)] = job
+    while pending:
+        ready, _ = ray.wait(list(pending), num_returns=1)
+        for ref in ready:
+            job = pending.pop(ref)
+            label = f"Delta={job.delta:g} eps={job.eps:g}"
+            try:
+                vmap = ray.get(ref)
+            except ray.exceptions.RayError as err:  # after its retries
+                lines = [ln for ln in str(err).splitlines() if ln.strip()]
+                warnings.warn(
+                    f"map task (Delta={job.delta:g}, eps={job.eps:g}) failed: "
+                    f"{lines[-1] if lines else type(err).__name__}",
+                    RuntimeWarning,
+                    stacklevel=3,
+                )
+                if bar is not None:
+                    bar.update(label, failed=True)
+                continue
+            finished(job, vmap)
+            if bar is not None:
+                bar.update(label)
+
+
 def compute_map_grid(
     deltas: Any,
     eps: Any,
@@ -264,9 +311,6 @@ def compute_map_grid(
     terminal, lines in a log).  A task that fails (after Ray's
     retries) is warned about and left out: the index then has ``complete: false``.
     """
-    # deferred: Ray (ray extra) is optional
-    import ray
-
     check_num_cpus(address, num_cpus)
     t0 = time.perf_counter()
     base = VibroParams.prototype() if base is None else base
@@ -287,42 +331,13 @@ def compute_map_grid(
     try:
         if todo:
             init_ray(address, num_cpus)
-            remote = ray.remote(num_cpus=1, max_retries=2)(_task)
-            grid_ref = ray.put(g.tolist())
-            settings_d = asdict(settings)
-            pending = {}
-            for job in todo:
-                params = {
-                    "eps": job.params.eps,
-                    "alpha": job.params.alpha,
-                    "beta": job.params.beta,
-                    "delta": job.params.delta,
-                }
-                pending[remote.remote(params, grid_ref, settings_d)] = job
-            while pending:
-                ready, _ = ray.wait(list(pending), num_returns=1)
-                for ref in ready:
-                    job = pending.pop(ref)
-                    try:
-                        vmap = ray.get(ref)
-                    except ray.exceptions.RayError as err:  # after its retries
-                        lines = [ln for ln in str(err).splitlines() if ln.strip()]
-                        warnings.warn(
-                            f"map task (Delta={job.delta:g}, eps={job.eps:g}) failed: "
-                            f"{lines[-1] if lines else type(err).__name__}",
-                            RuntimeWarning,
-                            stacklevel=2,
-                        )
-                        if bar is not None:
-                            bar.update(f"Delta={job.delta:g} eps={job.eps:g}", failed=True)
-                        continue
-                    vmap.save(job.path)
-                    entries[job.key] = _entry(job, vmap, out)
-                    _write_index(
-                        out, base, deltas_l, eps_l, g, settings, entries, jobs, time.perf_counter() - t0
-                    )
-                    if bar is not None:
-                        bar.update(f"Delta={job.delta:g} eps={job.eps:g}")
+
+            def finished(job: MapJob, vmap: VelocityMap) -> None:
+                vmap.save(job.path)
+                entries[job.key] = _entry(job, vmap, out)
+                _write_index(out, base, deltas_l, eps_l, g, settings, entries, jobs, time.perf_counter() - t0)
+
+            run_map_tasks(todo, g, settings, finished, bar)
     finally:
         if bar is not None:
             bar.close()

@@ -5,6 +5,7 @@ Design notes and rationale: docs/agents_design.md, section ``agents/evaluation/r
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -141,6 +142,39 @@ class Rollout:
         return self.velocity.shape[0]
 
 
+#: The per-step arrays of a :class:`Rollout`, recorded by :func:`rollout`.
+RECORDED = (
+    "velocity",
+    "target",
+    "phase_command",
+    "phase",
+    "sign",
+    "time",
+    "amplitude",
+    "stuck",
+    "reward",
+    "deflection",
+    "deflection_rate",
+)
+
+
+def _record(
+    rec: dict[str, np.ndarray], k: int, core: Any, info: dict[str, Any], ended: np.ndarray, rewards: Any
+) -> None:
+    """Step ``k``'s values into ``rec`` (an ended copy: velocity 0, its scheduled target)."""
+    rec["velocity"][:, k] = np.where(ended, 0.0, info["mean_velocity"])
+    rec["target"][:, k] = np.where(ended, core.targets[:, min(k, core.targets.shape[1] - 1)], info["target"])
+    rec["deflection"][:, k] = info["deflection"]
+    rec["deflection_rate"][:, k] = core.states[:, V2] - core.states[:, V1]
+    rec["phase_command"][:, k] = core.outputs[:, O_PHASE_COMMAND]
+    rec["phase"][:, k] = info["phase_shift"]
+    rec["sign"][:, k] = info["detuning_sign"]
+    rec["time"][:, k] = info["time"]
+    rec["amplitude"][:, k] = info["amplitude"]
+    rec["stuck"][:, k] = info["stuck_fraction"]
+    rec["reward"][:, k] = rewards
+
+
 def rollout(
     policy: Any,
     episodes: list[Episode],
@@ -158,8 +192,6 @@ def rollout(
     :data:`POLICY_ENV_KEYS`, which change what the policy observes but neither the plant nor
     the reward, so the scenarios and the scoring stay the same for every policy.
     """
-    import time as _time
-
     if not episodes:
         raise ValueError("rollout needs at least one episode")
     cfg = dict(config or {})
@@ -168,28 +200,13 @@ def rollout(
     cfg = with_policy_overrides(cfg, policy)
     core = VibroBotEngine(len(episodes), cfg)
     n, t_steps = core.n, core.max_steps
-    t0 = _time.perf_counter()
+    t0 = time.perf_counter()
     for i, ep in enumerate(episodes):
         core.reset_one(i, seed=ep.seed, options=ep.options())
     if hasattr(policy, "for_engine"):  # e.g. the MPC oracle, which reads this engine's copies
         policy = policy.for_engine(core)
     obs = core.obs.copy()
-    rec = {
-        k: np.zeros((n, t_steps))
-        for k in (
-            "velocity",
-            "target",
-            "phase_command",
-            "phase",
-            "sign",
-            "time",
-            "amplitude",
-            "stuck",
-            "reward",
-            "deflection",
-            "deflection_rate",
-        )
-    }
+    rec = {k: np.zeros((n, t_steps)) for k in RECORDED}
     terminal_event = np.zeros(n, dtype=np.int64)
     terminal_step = np.full(n, -1, dtype=np.int64)
     state = None
@@ -204,20 +221,8 @@ def rollout(
         hit = ~ended & (core.outputs[:, O_TERMINAL_EVENT] != TERMINAL_NONE)
         terminal_event[hit] = core.outputs[hit, O_TERMINAL_EVENT].astype(np.int64)
         terminal_step[hit] = k
-        rec["velocity"][:, k] = np.where(ended, 0.0, info["mean_velocity"])
-        rec["target"][:, k] = np.where(
-            ended, core.targets[:, min(k, core.targets.shape[1] - 1)], info["target"]
-        )
-        rec["deflection"][:, k] = info["deflection"]
-        rec["deflection_rate"][:, k] = core.states[:, V2] - core.states[:, V1]
-        rec["phase_command"][:, k] = core.outputs[:, O_PHASE_COMMAND]
-        rec["phase"][:, k] = info["phase_shift"]
-        rec["sign"][:, k] = info["detuning_sign"]
-        rec["time"][:, k] = info["time"]
-        rec["amplitude"][:, k] = info["amplitude"]
-        rec["stuck"][:, k] = info["stuck_fraction"]
-        rec["reward"][:, k] = rewards
-    wall = _time.perf_counter() - t0
+        _record(rec, k, core, info, ended, rewards)
+    wall = time.perf_counter() - t0
     rec["sign"] = rec["sign"].astype(np.int64)
     return Rollout(
         **rec,

@@ -200,18 +200,9 @@ def load_hyperparams(
     return parse_hyperparams(data[env_id], env_config=env_config, source=str(path), algo=chosen)
 
 
-def parse_hyperparams(
-    entry: dict[str, Any],
-    base_dir: str | os.PathLike[str] = ".",
-    env_config: dict[str, Any] | None = None,
-    source: str = "",
-    algo: str = "ppo",
-) -> Hyperparams:
-    """Parse one zoo entry for the algorithm ``algo`` (see the module docstring).
-    ``base_dir`` is unused: paths in ``env_kwargs.config`` are relative to the working
-    directory, as in ``gym.make`` and rl-zoo (the argument is kept for callers that pass it)."""
-    spec = algorithm(algo)
-    cls = algorithm_class(spec.name)
+def check_keys(entry: Any, cls: type) -> None:
+    """``UserInputError`` for an entry that is not a mapping or has a key that neither the zoo
+    nor ``cls`` (the SB3 algorithm) takes, naming the key and what is accepted."""
     if not isinstance(entry, dict):
         raise UserInputError(f"hyperparameter entry must be a mapping, got {entry!r}")
     bad = [k for k in entry if k in UNSUPPORTED_ZOO_KEYS]
@@ -239,14 +230,11 @@ def parse_hyperparams(
             f"unknown hyperparameter key(s) {unknown}; {cls.__name__} accepts "
             f"{sorted(allowed)} plus the zoo keys {list(ZOO_KEYS)}"
         )
-    try:
-        n_envs = int(entry.get("n_envs", 1))
-        n_timesteps = int(float(entry.get("n_timesteps", 1e6)))
-    except (TypeError, ValueError):
-        raise UserInputError("hyperparameters n_envs and n_timesteps must be numbers") from None
-    if n_envs < 1 or n_timesteps < 1:
-        raise UserInputError(f"n_envs and n_timesteps must be >= 1, got {n_envs}, {n_timesteps}")
-    norm = entry.get("normalize", False)
+
+
+def normalize_kwargs(norm: Any) -> dict[str, Any] | None:
+    """The zoo's ``normalize`` (bool, mapping or its Python expression) as VecNormalize's
+    keyword arguments, or None for no normalisation."""
     if isinstance(norm, str):
         norm = _eval_expr(norm, "normalize")
     if norm is True:
@@ -257,10 +245,12 @@ def parse_hyperparams(
         raise UserInputError(f"hyperparameter normalize must be a bool or a mapping, got {norm!r}")
     if norm is not None:
         norm = {"norm_obs": True, "norm_reward": True, **norm}
-    if env_config is None:
-        env_config = env_config_of(entry.get("env_kwargs"))
-    else:
-        env_config = make_config(env_config)
+    return norm
+
+
+def algorithm_kwargs(entry: dict[str, Any], spec: Any) -> dict[str, Any]:
+    """The entry's keyword arguments of the algorithm: schedules and integers parsed, a
+    ``train_freq`` list as a tuple, ``policy_kwargs`` evaluated."""
     algo_kwargs = {k: v for k, v in entry.items() if k not in ZOO_KEYS}
     for key in spec.schedules:
         if key in algo_kwargs:
@@ -282,6 +272,35 @@ def parse_hyperparams(
         if not isinstance(pk, dict):
             raise UserInputError(f"hyperparameter policy_kwargs must be a mapping, got {pk!r}")
         algo_kwargs["policy_kwargs"] = pk
+    return algo_kwargs
+
+
+def parse_hyperparams(
+    entry: dict[str, Any],
+    base_dir: str | os.PathLike[str] = ".",
+    env_config: dict[str, Any] | None = None,
+    source: str = "",
+    algo: str = "ppo",
+) -> Hyperparams:
+    """Parse one zoo entry for the algorithm ``algo`` (see the module docstring).
+    ``base_dir`` is unused: paths in ``env_kwargs.config`` are relative to the working
+    directory, as in ``gym.make`` and rl-zoo (the argument is kept for callers that pass it)."""
+    spec = algorithm(algo)
+    cls = algorithm_class(spec.name)
+    check_keys(entry, cls)
+    try:
+        n_envs = int(entry.get("n_envs", 1))
+        n_timesteps = int(float(entry.get("n_timesteps", 1e6)))
+    except (TypeError, ValueError):
+        raise UserInputError("hyperparameters n_envs and n_timesteps must be numbers") from None
+    if n_envs < 1 or n_timesteps < 1:
+        raise UserInputError(f"n_envs and n_timesteps must be >= 1, got {n_envs}, {n_timesteps}")
+    norm = normalize_kwargs(entry.get("normalize", False))
+    if env_config is None:
+        env_config = env_config_of(entry.get("env_kwargs"))
+    else:
+        env_config = make_config(env_config)
+    algo_kwargs = algorithm_kwargs(entry, spec)
     return Hyperparams(
         n_envs=n_envs,
         n_timesteps=n_timesteps,
