@@ -195,6 +195,7 @@ def plot_results(
         import matplotlib
 
         matplotlib.use("Agg")
+        # deferred: matplotlib (plot extra) is optional
         import matplotlib.pyplot as plt
     except ImportError:
         return []
