@@ -7,7 +7,8 @@ Examples::
     vibrobot sweep --resume out/sweep/default     # continue an interrupted sweep
 
 Writes into the experiment folder ``<out>/<name>``: Ray Tune's state and one folder per trial,
-``sweep_results.json``, ``sweep_table.txt`` and ``sweep.png`` (see :mod:`agents.distributed.sweep`).
+``sweep_results.json``, ``sweep_table.txt`` and ``sweep.png`` (see docs/agents_design.md,
+section ``agents/distributed/sweep.py``).
 Exit status (the scheme of every ``vibrobot`` command): 0 when every trial succeeded, 1 when
 some failed (after their retries; the results of the others are written), 2 for a usage or
 input error (a malformed sweep file, ``--num-cpus 0``: reported before Ray starts), 130 when

@@ -7,8 +7,9 @@ Examples::
 
 (``vibrobot``: configs/<algo>/vibrobot.yaml, shipped with the package; any file path
 works too, with ``--algo`` naming its algorithm as in rl-zoo, default: the file's folder name
-if it is an algorithm's, else ppo.)  See :mod:`agents.rl.hyperparams` for the file format and
-:mod:`agents.rl.training` for the files written.  A non-empty ``--out`` is refused unless
+if it is an algorithm's, else ppo.)  See docs/agents_design.md (sections
+``agents/rl/hyperparams.py`` and ``agents/rl/training.py``) for the file format and the files
+written.  A non-empty ``--out`` is refused unless
 ``--resume`` (continue that run: its best model, evaluation history and wall time are kept) or
 ``--overwrite``; a resume that would replace or cut off later work of the run (later
 checkpoints, models or evaluations), or that goes into another run's non-empty folder, is
@@ -23,8 +24,8 @@ import math
 import shlex
 import sys
 
-from agents.rl.hyperparams import load_hyperparams
 from agents.rl import training
+from agents.rl.hyperparams import load_hyperparams
 from vibrobot_env.config import load_config
 
 

@@ -46,7 +46,7 @@ PACKAGED_SUITE_SOURCE = "agents:configs/benchmark/{}"
 
 @dataclass
 class Group:
-    """One scenario group (see the module docstring)."""
+    """One scenario group (docs/agents_design.md, section ``agents/benchmarking/suite.py``)."""
 
     name: str
     kind: str = "constant"

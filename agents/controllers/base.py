@@ -110,7 +110,7 @@ class BasePolicy:
     def predict(
         self, observation: ArrayLike, state: Any = None, episode_start: Any = None, deterministic: bool = True
     ) -> tuple[np.ndarray, Any]:
-        """SB3-style predict; see the module docstring."""
+        """SB3-style predict; docs/agents_design.md, section ``agents/controllers/base.py``."""
         obs, single = _as_batch(observation, self.obs_sizes)
         n = obs.shape[0]
         if self.state_size == 0:

@@ -303,7 +303,7 @@ def compute_map_grid(
     progress: bool = True,
 ) -> dict[str, Any]:
     """Compute the maps of every (Delta, eps) pair as Ray tasks into ``out_dir``; returns
-    the index (see the module docstring).
+    the index (docs/agents_design.md, section ``agents/distributed/map_grid.py``).
 
     ``address`` joins a running Ray cluster (``"auto"``, ``"HOST:6379"``); otherwise a local
     Ray instance with ``num_cpus`` CPUs is started (unless Ray is already initialised).

@@ -178,7 +178,7 @@ def run_sweep(
     command: str = "",
 ) -> dict[str, Any]:
     """Run a sweep into the experiment folder ``<out_dir>/<spec.name>``; returns the summary
-    (also written there, see the module docstring).  Raises ``ValueError`` if that folder
+    (also written there, docs/agents_design.md).  Raises ``ValueError`` if that folder
     already holds an experiment (resume it with :func:`resume_sweep`)."""
     # deferred: Ray (ray extra) is optional
     from ray import tune

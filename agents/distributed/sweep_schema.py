@@ -35,7 +35,7 @@ def _block(properties: dict[str, Any], **more: Any) -> dict[str, Any]:
     return {"type": ["object", "null"], "additionalProperties": False, "properties": properties, **more}
 
 
-#: The sweep file's JSON Schema (the format is described in :mod:`agents.distributed.sweep`);
+#: The sweep file's JSON Schema (the format: docs/agents_design.md);
 #: the rules that need more than one key, a file or the hyperparameter parser are in code.
 SWEEP_SCHEMA: dict[str, Any] = {
     "$schema": "https://json-schema.org/draft/2020-12/schema",

@@ -1,5 +1,5 @@
-"""Sweep files: parsing and validation into a :class:`SweepSpec` (the format is described in
-:mod:`agents.distributed.sweep`).  Loading a sweep file does not import Ray."""
+"""Sweep files: parsing and validation into a :class:`SweepSpec` (the format: docs/agents_design.md,
+section ``agents/distributed/sweep.py``).  Loading a sweep file does not import Ray."""
 
 from __future__ import annotations
 
@@ -39,7 +39,7 @@ def trial_point(config: dict[str, Any]) -> dict[str, Any]:
 
 @dataclass
 class SweepSpec:
-    """A parsed sweep file (see the module docstring); plain data, JSON-serialisable."""
+    """A parsed sweep file (the format: docs/agents_design.md); plain data, JSON-serialisable."""
 
     name: str
     entry: dict[str, Any]

@@ -55,7 +55,7 @@ def summarize(
     command: str = "",
 ) -> dict[str, Any]:
     """Group trials by configuration (hyperparameters x env setting) and compute the seed
-    statistics; returns the ``sweep_results.json`` content (see the module docstring)."""
+    statistics; returns the ``sweep_results.json`` content (docs/agents_design.md)."""
 
     groups = [g["name"] for g in spec.suite["groups"]] + ["overall"]
     base_res = baselines.get("results", {})

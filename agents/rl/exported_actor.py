@@ -83,7 +83,7 @@ def mlp_forward(
 
 @dataclass(frozen=True)
 class ExportedActor:
-    """The deterministic actor of a trained policy (see the module docstring).
+    """The deterministic actor of a trained policy (docs/agents_design.md).
 
     ``weights[k]`` (out, in) and ``biases[k]`` (out,) are float64; ``activation`` is a key of
     :data:`ACTIVATIONS`, ``output`` of :data:`OUTPUTS`.  ``act(obs)`` takes the observation as
@@ -183,7 +183,7 @@ class ExportedActor:
 
     # ------------------------------------------------------------------ the file format
     def to_bytes(self) -> bytes:
-        """The ``.npz`` of the module docstring."""
+        """The ``.npz`` of docs/agents_design.md, section ``agents/rl/exported_actor.py``."""
         arrays: dict[str, np.ndarray] = {
             "format": np.array(ACTOR_FORMAT),
             "activation": np.array(self.activation),

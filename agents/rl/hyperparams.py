@@ -282,7 +282,7 @@ def parse_hyperparams(
     source: str = "",
     algo: str = "ppo",
 ) -> Hyperparams:
-    """Parse one zoo entry for the algorithm ``algo`` (see the module docstring).
+    """Parse one zoo entry for the algorithm ``algo`` (docs/agents_design.md).
     ``base_dir`` is unused: paths in ``env_kwargs.config`` are relative to the working
     directory, as in ``gym.make`` and rl-zoo (the argument is kept for callers that pass it)."""
     spec = algorithm(algo)

@@ -116,7 +116,7 @@ def build_metadata(
     seed: int | None = None,
     extra: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """The ``vibrobot_meta.json`` content for ``model`` (see the module docstring)."""
+    """The ``vibrobot_meta.json`` content for ``model`` (docs/agents_design.md)."""
     # deferred: stable-baselines3 (train extra), torch (train extra) are optional
     import stable_baselines3
     import torch

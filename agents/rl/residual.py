@@ -66,7 +66,7 @@ def residual_base(
 
 
 class ResidualVecEnv(VecEnvWrapper):
-    """An SB3 VecEnv whose actions are residuals on the feedback controller (module docstring).
+    """An SB3 VecEnv whose actions are residuals on the feedback controller (docs/agents_design.md).
 
     Wraps any VecEnv of VibroBot copies (the project's SB3 adapter, or rl-zoo's DummyVecEnv of
     ``gym.make`` envs): the base is built from copy 0's engine.  Observations, rewards and

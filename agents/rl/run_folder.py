@@ -287,7 +287,7 @@ def check_resume_settings(meta: dict[str, Any], hp: Any, source: str) -> None:
 
 @dataclass
 class RunHistory:
-    """What a resumed run continues from (see the module docstring); empty for a new run."""
+    """What a resumed run continues from (docs/agents_design.md); empty for a new run."""
 
     wall_time_s: float = 0.0
     best_mean_reward: float = -math.inf
