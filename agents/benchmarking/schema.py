@@ -94,6 +94,12 @@ _COMPARISON = {
     },
 }
 
+
+def _map_of_maps(inner: dict[str, Any]) -> dict[str, Any]:
+    """The schema of ``{name: {name: inner}}``."""
+    return {"type": "object", "additionalProperties": {"type": "object", "additionalProperties": inner}}
+
+
 #: JSON Schema (draft 2020-12) of the benchmark output.
 JSON_SCHEMA: dict[str, Any] = {
     "$schema": "https://json-schema.org/draft/2020-12/schema",
@@ -161,18 +167,9 @@ JSON_SCHEMA: dict[str, Any] = {
             "properties": {"k": {"type": "integer", "minimum": 1}, "perturbation": _NUM},
         },
         "statistics": {"type": "object", "additionalProperties": _STATISTICS},
-        "comparisons": {
-            "type": "object",
-            "additionalProperties": {"type": "object", "additionalProperties": _COMPARISON},
-        },
-        "ratio_to_averaged": {
-            "type": "object",
-            "additionalProperties": {"type": "object", "additionalProperties": _NUM_OR_NULL},
-        },
-        "ratio_to_oracle": {
-            "type": "object",
-            "additionalProperties": {"type": "object", "additionalProperties": _NUM_OR_NULL},
-        },
+        "comparisons": _map_of_maps(_COMPARISON),
+        "ratio_to_averaged": _map_of_maps(_NUM_OR_NULL),
+        "ratio_to_oracle": _map_of_maps(_NUM_OR_NULL),
         "targets": {
             "type": "object",
             "additionalProperties": {
