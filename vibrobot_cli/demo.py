@@ -52,6 +52,7 @@ def run(args: argparse.Namespace) -> int:
             f"({window}); averaged model V = {steady_state(params, phi0, +1).velocity:.4f}; "
             f"{run_.n_switches} contact switches, {elapsed * 1e3:.0f} ms"
         )
+    # deferred: matplotlib (plot extra) is optional
     try:
         import matplotlib
 

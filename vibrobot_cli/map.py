@@ -99,6 +99,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 def plot_grid(index: dict, maps: list, path: Path) -> Path | None:
     """v_max and v_min vs Delta, one line per eps; None without matplotlib."""
+    # deferred: matplotlib (plot extra) is optional
     try:
         import matplotlib
 
@@ -132,6 +133,7 @@ def plot_grid(index: dict, maps: list, path: Path) -> Path | None:
 
 
 def run(args: argparse.Namespace) -> int:
+    # deferred: Ray (ray extra) is optional; imported here to refuse its absence early
     try:
         import ray  # noqa: F401
     except ImportError as err:

@@ -60,6 +60,7 @@ def run(args: argparse.Namespace) -> int:
     t_compute = time.perf_counter() - t0
     figures = not args.no_figures
     if figures:
+        # deferred: matplotlib (plot extra) is optional
         try:
             import matplotlib  # noqa: F401
         except ImportError:

@@ -183,11 +183,12 @@ def _start(args: argparse.Namespace, command: str, console) -> dict:
 
 
 def run(args: argparse.Namespace) -> int:
-    from rich.console import Console
+    from rich.console import Console  # deferred: rich.console takes ~0.1 s to import
 
     # deferred: as in _resume (~0.15 s CPU at every `vibrobot` start)
     from agents.distributed.sweep import sweep_table
 
+    # deferred: Ray (ray extra) is optional; imported here to refuse its absence early
     try:
         import ray.tune  # noqa: F401
     except ImportError as err:
