@@ -7,8 +7,9 @@ Examples::
 
 (``vibrobot``: configs/<algo>/vibrobot.yaml, shipped with the package; any file path
 works too, with ``--algo`` naming its algorithm as in rl-zoo, default: the file's folder name
-if it is an algorithm's, else ppo.)  See :mod:`agents.rl.hyperparams` for the file format and
-:mod:`agents.rl.training` for the files written.  A non-empty ``--out`` is refused unless
+if it is an algorithm's, else ppo.)  See docs/agents_design.md (sections
+``agents/rl/hyperparams.py`` and ``agents/rl/training.py``) for the file format and the files
+written.  A non-empty ``--out`` is refused unless
 ``--resume`` (continue that run: its best model, evaluation history and wall time are kept) or
 ``--overwrite``; a resume that would replace or cut off later work of the run (later
 checkpoints, models or evaluations), or that goes into another run's non-empty folder, is
@@ -22,6 +23,10 @@ import argparse
 import math
 import shlex
 import sys
+
+from agents.rl import training
+from agents.rl.hyperparams import load_hyperparams
+from vibrobot_env.config import load_config
 
 
 def timesteps(minimum: int):
@@ -116,9 +121,6 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from agents.rl.hyperparams import load_hyperparams
-    from agents.rl.training import train
-    from vibrobot_env.config import load_config
 
     env_config = load_config(args.env_config) if args.env_config else None
     hp = load_hyperparams(args.hyperparams, env_id=args.env_id, env_config=env_config, algo=args.algo)
@@ -128,7 +130,7 @@ def run(args: argparse.Namespace) -> int:
         else "vibrobot train "
         + " ".join(f"{k}={v}" for k, v in sorted(vars(args).items()) if k not in ("func", "command"))
     )
-    res = train(
+    res = training.train(
         hp,
         args.out,
         seed=args.seed,

@@ -1,27 +1,6 @@
 """The exact steady-state map over a parameter grid, computed as Ray tasks.
 
-For every pair (Delta, eps) of a grid, one Ray task calls
-:func:`vibrobot_env.exact_map.compute_velocity_map` for
-``VibroParams(eps, alpha, beta, delta=Delta)`` (``alpha``, ``beta`` from a base plant, the
-prototype by default), which measures the steady velocity and amplitude of the exact ODE on
-its phi0 grid for both detuning signs.  The grid is therefore phi0 x sign x Delta x eps.
-
-Output folder
--------------
-* ``exact_map/exact_map_v<FORMAT_VERSION>_<key>.npz`` -- one map per pair, written by
-  :meth:`~vibrobot_env.exact_map.VelocityMap.save` in the package's own file format (version
-  1, documented in :mod:`vibrobot_env.exact_map`), under the very name of the disk cache.  So
-  the folder is a cache directory: ``exact_velocity_map(params, n_phi=..., settings=...,
-  cache_directory=OUT)`` (or ``VIBROBOT_CACHE_DIR=OUT``) loads these maps instead of
-  recomputing them, and :func:`~vibrobot_env.exact_map.load_velocity_map` reads any file.
-* ``index.json`` -- ``{"schema": "vibrobot-map-grid", "schema_version": 1, "base": {alpha,
-  beta}, "deltas", "eps", "n_phi", "settings", "grid_sha256", "maps": [{"delta", "eps",
-  "file", "key", "v_min", "v_max", "converged", "unique", "n_nodes", "compute_seconds"}]}``
-  with ``maps`` ordered Delta-major (as the ``deltas`` x ``eps`` product).
-
-Each map is written as soon as its task returns, so an interrupted run keeps what it has; a
-rerun with the same arguments skips the pairs whose file is already there (and valid).
-Ray is imported only by :func:`compute_map_grid`; ``import vibrobot_env`` never imports it.
+Design notes and rationale: docs/agents_design.md, section ``agents/distributed/map_grid.py``.
 """
 
 from __future__ import annotations
@@ -264,6 +243,53 @@ class MapProgress:
             self.bar.close()
 
 
+def run_map_tasks(
+    todo: list[MapJob],
+    grid: np.ndarray,
+    settings: MapSettings,
+    finished: Any,
+    bar: MapProgress | None,
+) -> None:
+    """Run one Ray task per job (Ray initialised); ``finished(job, map)`` as each one ends.  A
+    task that fails after Ray's retries is warned about and left out."""
+    # deferred: Ray (ray extra) is optional
+    import ray
+
+    remote = ray.remote(num_cpus=1, max_retries=2)(_task)
+    grid_ref = ray.put(grid.tolist())
+    settings_d = asdict(settings)
+    pending = {}
+    for job in todo:
+        params = {
+            "eps": job.params.eps,
+            "alpha": job.params.alpha,
+            "beta": job.params.beta,
+            "delta": job.params.delta,
+        }
+        pending[remote.remote(params, grid_ref, settings_d)] = job
+    while pending:
+        ready, _ = ray.wait(list(pending), num_returns=1)
+        for ref in ready:
+            job = pending.pop(ref)
+            label = f"Delta={job.delta:g} eps={job.eps:g}"
+            try:
+                vmap = ray.get(ref)
+            except ray.exceptions.RayError as err:  # after its retries
+                lines = [ln for ln in str(err).splitlines() if ln.strip()]
+                warnings.warn(
+                    f"map task (Delta={job.delta:g}, eps={job.eps:g}) failed: "
+                    f"{lines[-1] if lines else type(err).__name__}",
+                    RuntimeWarning,
+                    stacklevel=3,
+                )
+                if bar is not None:
+                    bar.update(label, failed=True)
+                continue
+            finished(job, vmap)
+            if bar is not None:
+                bar.update(label)
+
+
 def compute_map_grid(
     deltas: Any,
     eps: Any,
@@ -277,7 +303,7 @@ def compute_map_grid(
     progress: bool = True,
 ) -> dict[str, Any]:
     """Compute the maps of every (Delta, eps) pair as Ray tasks into ``out_dir``; returns
-    the index (see the module docstring).
+    the index (docs/agents_design.md, section ``agents/distributed/map_grid.py``).
 
     ``address`` joins a running Ray cluster (``"auto"``, ``"HOST:6379"``); otherwise a local
     Ray instance with ``num_cpus`` CPUs is started (unless Ray is already initialised).
@@ -285,9 +311,6 @@ def compute_map_grid(
     terminal, lines in a log).  A task that fails (after Ray's
     retries) is warned about and left out: the index then has ``complete: false``.
     """
-    # deferred: Ray (ray extra) is optional
-    import ray
-
     check_num_cpus(address, num_cpus)
     t0 = time.perf_counter()
     base = VibroParams.prototype() if base is None else base
@@ -308,42 +331,13 @@ def compute_map_grid(
     try:
         if todo:
             init_ray(address, num_cpus)
-            remote = ray.remote(num_cpus=1, max_retries=2)(_task)
-            grid_ref = ray.put(g.tolist())
-            settings_d = asdict(settings)
-            pending = {}
-            for job in todo:
-                params = {
-                    "eps": job.params.eps,
-                    "alpha": job.params.alpha,
-                    "beta": job.params.beta,
-                    "delta": job.params.delta,
-                }
-                pending[remote.remote(params, grid_ref, settings_d)] = job
-            while pending:
-                ready, _ = ray.wait(list(pending), num_returns=1)
-                for ref in ready:
-                    job = pending.pop(ref)
-                    try:
-                        vmap = ray.get(ref)
-                    except ray.exceptions.RayError as err:  # after its retries
-                        lines = [ln for ln in str(err).splitlines() if ln.strip()]
-                        warnings.warn(
-                            f"map task (Delta={job.delta:g}, eps={job.eps:g}) failed: "
-                            f"{lines[-1] if lines else type(err).__name__}",
-                            RuntimeWarning,
-                            stacklevel=2,
-                        )
-                        if bar is not None:
-                            bar.update(f"Delta={job.delta:g} eps={job.eps:g}", failed=True)
-                        continue
-                    vmap.save(job.path)
-                    entries[job.key] = _entry(job, vmap, out)
-                    _write_index(
-                        out, base, deltas_l, eps_l, g, settings, entries, jobs, time.perf_counter() - t0
-                    )
-                    if bar is not None:
-                        bar.update(f"Delta={job.delta:g} eps={job.eps:g}")
+
+            def finished(job: MapJob, vmap: VelocityMap) -> None:
+                vmap.save(job.path)
+                entries[job.key] = _entry(job, vmap, out)
+                _write_index(out, base, deltas_l, eps_l, g, settings, entries, jobs, time.perf_counter() - t0)
+
+            run_map_tasks(todo, g, settings, finished, bar)
     finally:
         if bar is not None:
             bar.close()

@@ -1,93 +1,7 @@
 """Sweeps of RL training on Ray Tune: algorithms x seeds x hyperparameters x env settings, then
 the benchmark.
 
-A *trial* (:mod:`agents.distributed.sweep_trial`) is one training run of PPO, SAC, ...
-(:func:`agents.rl.train`, stable-baselines3 on the batched SB3 adapter of VibroBot-v1) followed
-by the tracking benchmark (:func:`agents.benchmarking.benchmark.run_benchmark`) of the trained
-policy.  A *sweep* runs one trial per combination of seed,
-hyperparameter values and env setting on a Ray cluster -- a local Ray instance by default --
-and summarises the benchmark metrics over the seeds of each configuration (mean, standard
-deviation, min, max) against the model-based baselines
-(:class:`~agents.controllers.AveragedModelController`,
-:class:`~agents.controllers.FeedbackController`), which are deterministic and run once per
-sweep.  ``vibrobot sweep`` is the command line.  The sweep file is parsed by
-:mod:`agents.distributed.sweep_spec`, the results summarised by
-:mod:`agents.distributed.sweep_summary`; this module is the driver.
-
-Sweep file (e.g. ``configs/sweep/*.yaml``)
--------------------------------------------------
-::
-
-    name: lr_x_env                 # experiment folder name (default: the file's stem)
-    hyperparams: vibrobot          # zoo-style file (relative to this file, or the name of one in
-                                   # configs/ppo/; default: vibrobot) or an inline entry
-    env_id: vibrobot_env/VibroBot-v1    # entry of that file
-    # or, instead of hyperparams / grid / env_settings, several algorithms, each with its own
-    # file, seeds and budget (configs/sweep/study.yaml):
-    # algorithms:
-    #   ppo: {hyperparams: ../ppo/vibrobot.yaml, seeds: 5, n_timesteps: 1e6}
-    #   sac: {hyperparams: ../sac/vibrobot.yaml, algo: sac, seeds: 3}
-    # results_dir: docs/rl_study/runs  # keeps each finished trial; a rerun skips it
-    n_timesteps: 200000            # per trial (default: the file's n_timesteps)
-    seeds: [0, 1, 2]               # or an integer n: seeds 0 .. n-1
-    grid:                          # hyperparameter axes, full product; values replace the entry's
-      learning_rate: [lin_3e-4, lin_1e-3]
-      n_epochs: [5, 10]
-    env_settings:                  # named training-env variants (default: {default: {}})
-      randomized: {}               # {} = the hyperparameter file's env
-      nominal: {config_file: default}   # an env config (a path or a name in
-                                        # configs/env/) replaces it first,
-      noisy: {observation_noise: {velocity: 0.03}}  # then these overrides are merged in
-    train: {eval_freq: 50000, n_eval_episodes: 16, checkpoint_freq: 50000, threads: 1}
-    benchmark:
-      suite: quick                 # default | quick | a suite YAML (relative to this file)
-      baselines: [averaged, feedback]   # agents.benchmarking.registry.BASELINE_NAMES
-    resources: {cpus_per_trial: 1, max_concurrent: null}
-    failure: {max_failures: 2}     # Ray Tune FailureConfig: retries of a crashing trial
-
-Env settings change the *training* env only; every trial and baseline is benchmarked on the
-same suite (so the numbers are comparable).  A setting may not change the nominal plant
-(``plant``): the benchmark and the PPO model's velocity normalisation are defined on the
-prototype -- vary the plant with ``domain_randomization`` instead.
-
-Fault tolerance
----------------
-* A trial reports a Ray Tune checkpoint (the SB3 checkpoint files written by
-  :func:`agents.rl.train` every ``train.checkpoint_freq`` timesteps, then the final model).
-  A crashing trial is retried up to ``failure.max_failures`` times (Tune's ``FailureConfig``),
-  from its latest checkpoint: training resumes from the last SB3 checkpoint, a trial that
-  had finished training only reruns the benchmark.  The other trials go on; a trial that
-  still fails is reported (``status: error`` with the error) and the sweep completes.
-* Everything lives in the experiment folder ``<out>/<name>``: Tune's experiment state, one
-  folder per trial (``params.json``, ``result.json``, checkpoints), and this module's
-  ``sweep_spec.json``, ``baselines.json`` and results.  An interrupted sweep (Ctrl-C, a
-  killed driver) is resumed with ``vibrobot sweep --resume <out>/<name>``
-  (:func:`resume_sweep`, ``Tuner.restore``): finished trials are kept, unfinished ones restart
-  from their latest checkpoint; ``--retry-failed`` also reruns the trials that errored.
-
-Results (in the experiment folder)
-----------------------------------
-``sweep_results.json`` (``schema`` "vibrobot-sweep", version 1)::
-
-    {"schema", "schema_version", "name", "created", "command", "experiment_path",
-     "complete": bool,                  # every trial finished (ok or error)
-     "metrics": [...], "groups": [...], # benchmark metric and group names ("overall" last)
-     "baselines": {policy: {group: {metric: float}}},
-     "configs": [{"label", "hyperparams", "env_setting", "seeds", "n_ok", "failed_seeds",
-                  "metrics": {group: {metric: {"mean", "std", "min", "max", "n", "values"}}},
-                  "ratio_to": {baseline: {"mean", "std", "min", "max", "n", "values"}}}],
-     "trials": [{"trial_id", "label", "seed", "hyperparams", "env_setting", "status",
-                 "error", "failures", "path", "num_timesteps", "train_time_s", "overall"}],
-     "n_trials", "n_ok", "n_error", "n_unfinished"}
-
-``std`` is the sample standard deviation over seeds (null for one seed); ``ratio_to`` is the
-per-seed ratio of the overall ``mean_abs_error`` to each baseline's.  Also written:
-``sweep_table.txt`` (the table printed by ``vibrobot sweep``) and ``sweep.png`` (overall
-tracking error per configuration: every seed, mean +- std, and the baselines).
-
-This module imports Ray only inside the functions that need it; loading a sweep file does not.
-The fault injection of the tests is a test-only trainable wrapper (tests/sweep_faults.py),
-not part of the sweep file.
+Design notes and rationale: docs/agents_design.md, section ``agents/distributed/sweep.py``.
 """
 
 from __future__ import annotations
@@ -264,7 +178,7 @@ def run_sweep(
     command: str = "",
 ) -> dict[str, Any]:
     """Run a sweep into the experiment folder ``<out_dir>/<spec.name>``; returns the summary
-    (also written there, see the module docstring).  Raises ``ValueError`` if that folder
+    (also written there, docs/agents_design.md).  Raises ``ValueError`` if that folder
     already holds an experiment (resume it with :func:`resume_sweep`)."""
     # deferred: Ray (ray extra) is optional
     from ray import tune
