@@ -129,7 +129,11 @@ class VibroBotEnv(EngineObservation, gym.Env):
     accepts 6 values ``(x1, x2, v1, v2, phi1, phi2)`` or a full 8-value state.
 
     A refused ``reset`` or ``step`` (``ValueError``) leaves the running episode exactly as it
-    was, random generators included.  Copies of the env (``pickle.loads(pickle.dumps(env))``,
+    was, random generators included; through ``gym.make`` also Gymnasium's wrappers (the
+    registered :class:`~vibrobot_env.envs.refused_calls.RefusedCallGuard` above ``TimeLimit``
+    restores its step count, so the episode still ends at its ``max_episode_steps``).  A
+    ``step`` after a refused *first* reset raises Gymnasium's ``ResetNeeded``: the env was
+    never reset.  Copies of the env (``pickle.loads(pickle.dumps(env))``,
     ``copy.deepcopy(env)``, also through ``gym.make``'s wrappers) are exact: a copy continues
     the episode bit for bit, independently of the original.
 
