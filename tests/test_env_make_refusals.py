@@ -121,15 +121,35 @@ def test_refused_first_step_is_still_checked_later():
     assert checker.checked_step
 
 
-@pytest.mark.parametrize("make_kwargs", [{}, {"max_episode_steps": 20}, {"max_episode_steps": -1}])
-def test_the_spec_and_the_stack_stay_what_make_gives(make_kwargs):
-    env = gym.make(ENV_ID, **make_kwargs)
-    steps = make_kwargs.get("max_episode_steps", 200)
-    assert env.spec.max_episode_steps == (None if steps == -1 else steps)
-    assert [w.class_name() for w in _stack(env)][:1] == ["RefusedCallGuard"]
-    again = gym.make(env.spec)
-    assert [type(w) for w in _stack(again)] == [type(w) for w in _stack(env)]
-    assert again.spec.max_episode_steps == env.spec.max_episode_steps
+def test_the_spec_the_stack_and_make_vec_stay_what_they_were():
+    env = gym.make(ENV_ID, max_episode_steps=20)
+    assert env.spec.max_episode_steps == 20 and gym.make(ENV_ID).spec.max_episode_steps == 200
+    assert [type(w).__name__ for w in _stack(env)] == ["TimeLimit", "OrderEnforcing", "PassiveEnvChecker"]
+    assert gym.spec(ENV_ID).additional_wrappers == ()  # make_vec's vector entry point refuses any
+    venv = gym.make_vec(ENV_ID, num_envs=2, vectorization_mode="vector_entry_point")
+    assert type(venv).__name__ == "VibroBotVectorEnv"
+
+
+def test_a_refused_reset_restores_only_the_wrappers_that_passed_it_down():
+    """A second TimeLimit around the same env, not in the refused call, keeps its count."""
+    env = gym.make(ENV_ID, max_episode_steps=20)
+    other = gym.wrappers.TimeLimit(env.unwrapped, 50)
+    env.reset(seed=SEED)
+    for k in range(4):
+        env.step(action(k))
+    other._elapsed_steps = 9
+    with pytest.raises(ValueError):
+        env.reset(**REFUSED_RESET)
+    assert env.get_wrapper_attr("_elapsed_steps") == 4
+    assert other._elapsed_steps == 9
+
+
+def test_a_wrapper_above_time_limit_sees_the_same_episode():
+    config = {"target": {"kind": "constant"}}
+    wrap = gym.wrappers.RecordEpisodeStatistics
+    expected = episode(wrap(gym.make(ENV_ID, config=config, max_episode_steps=12)))
+    got = episode(wrap(gym.make(ENV_ID, config=config, max_episode_steps=12)), 5)
+    assert got == expected
 
 
 @pytest.mark.parametrize("how", [copy.deepcopy, lambda e: pickle.loads(pickle.dumps(e))])

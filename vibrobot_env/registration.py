@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import gymnasium as gym
-from gymnasium.envs.registration import WrapperSpec
 
 #: The current version: the physical envelope (collisions and over-stretch end the episode).
 ENV_ID = "vibrobot_env/VibroBot-v1"
@@ -12,25 +11,17 @@ ENV_ID_V0 = "vibrobot_env/VibroBot-v0"
 #: Control intervals per episode of VibroBot-v1 (``spec.max_episode_steps``; gym.make's
 #: ``max_episode_steps=N`` gives N-step episodes).
 MAX_EPISODE_STEPS = 200
-#: The wrapper ``gym.make`` puts above its ``TimeLimit``: a refused ``reset`` or ``step``
-#: leaves Gymnasium's wrappers as they were (:mod:`vibrobot_env.envs.refused_calls`).
-REFUSED_CALL_GUARD = WrapperSpec(
-    name="RefusedCallGuard",
-    entry_point="vibrobot_env.envs.refused_calls:RefusedCallGuard",
-    kwargs={},
-)
 
 
 def register_envs() -> None:
-    """Register VibroBot-v0 and -v1 with their native vector entry points and the refused-call
-    guard; a second call does nothing."""
+    """Register VibroBot-v0 and -v1 with their native vector entry points; a second call does
+    nothing."""
     if ENV_ID_V0 not in gym.registry:
         gym.register(
             id=ENV_ID_V0,
             entry_point="vibrobot_env.envs.vibrobot:VibroBotEnv",
             vector_entry_point="vibrobot_env.envs.vector:VibroBotVectorEnv",
             kwargs={"version": 0},
-            additional_wrappers=(REFUSED_CALL_GUARD,),
         )
     if ENV_ID not in gym.registry:
         gym.register(
@@ -39,5 +30,4 @@ def register_envs() -> None:
             vector_entry_point="vibrobot_env.envs.vector:VibroBotVectorEnv",
             max_episode_steps=MAX_EPISODE_STEPS,
             kwargs={"version": 1},
-            additional_wrappers=(REFUSED_CALL_GUARD,),
         )

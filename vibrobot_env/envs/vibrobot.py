@@ -9,6 +9,7 @@ import gymnasium as gym
 from vibrobot_env.envs import data_contract
 from vibrobot_env.envs.data_contract import action_to_controls, controls_to_action
 from vibrobot_env.envs.engine import EngineObservation, VibroBotEngine
+from vibrobot_env.envs.refused_calls import restore_callers
 from vibrobot_env.envs.render import HumanWindow, Renderer
 
 __all__ = ["VibroBotEnv", "action_to_controls", "controls_to_action"]
@@ -129,9 +130,9 @@ class VibroBotEnv(EngineObservation, gym.Env):
     accepts 6 values ``(x1, x2, v1, v2, phi1, phi2)`` or a full 8-value state.
 
     A refused ``reset`` or ``step`` (``ValueError``) leaves the running episode exactly as it
-    was, random generators included; through ``gym.make`` also Gymnasium's wrappers (the
-    registered :class:`~vibrobot_env.envs.refused_calls.RefusedCallGuard` above ``TimeLimit``
-    restores its step count, so the episode still ends at its ``max_episode_steps``).  A
+    was, random generators included; through ``gym.make`` also Gymnasium's wrappers that passed the
+    call down (:mod:`~vibrobot_env.envs.refused_calls`: ``TimeLimit``'s step count, so the
+    episode still ends at its ``max_episode_steps``, ``OrderEnforcing`` and the checker).  A
     ``step`` after a refused *first* reset raises Gymnasium's ``ResetNeeded``: the env was
     never reset.  Copies of the env (``pickle.loads(pickle.dumps(env))``,
     ``copy.deepcopy(env)``, also through ``gym.make``'s wrappers) are exact: a copy continues
@@ -209,6 +210,9 @@ class VibroBotEnv(EngineObservation, gym.Env):
         self.version = self.engine.version
         self._warned_after_end = False
         self._episode_over = False
+        # what gym.make's wrappers counted: steps since the last reset (None: never reset)
+        self._steps_since_reset: int | None = None
+        self._stepped = False
         self.config = self.engine.config
         self.params = self.engine.params
         self.render_mode = render_mode
@@ -235,7 +239,9 @@ class VibroBotEnv(EngineObservation, gym.Env):
             obs, info = self.engine.reset_one(0, seed=seed, options=options)
         except BaseException:
             self._np_random, self._np_random_seed = np_random, np_random_seed
+            self._restore_callers(reset=True)
             raise
+        self._steps_since_reset = 0
         self._episode_over = False
         self._warned_after_end = False
         if self._renderer is not None:
@@ -244,7 +250,28 @@ class VibroBotEnv(EngineObservation, gym.Env):
                 self.render()
         return obs, info
 
+    def _restore_callers(self, reset: bool) -> None:
+        """A refused call: put back what gym.make's wrappers changed (refused_calls)."""
+        restore_callers(
+            self,
+            steps=self._steps_since_reset,
+            was_reset=self._steps_since_reset is not None,
+            was_stepped=self._stepped,
+            reset=reset,
+        )
+
     def step(self, action: Any):
+        try:
+            result = self._step(action)
+        except BaseException:
+            self._restore_callers(reset=False)
+            raise
+        if self._steps_since_reset is not None:
+            self._steps_since_reset += 1
+        self._stepped = True
+        return result
+
+    def _step(self, action: Any):
         if self._episode_over:
             return self._step_after_end(action)
         obs, reward, terminated, truncated, info = self.engine.step_one(0, action)
