@@ -37,6 +37,15 @@ MAX_PERIODS_PER_STEP = 1_000
 #: off; when enabled, ``I_k = clip(I_{k-1} + gain * e_k, -limit, limit)`` per control step,
 #: ``e_k`` the observed ``tracking_error`` (see the env docstring).
 ERROR_INTEGRAL_DEFAULTS = {"enabled": False, "gain": 0.1, "limit": 1.0}
+#: Defaults of the observation history (``observation.history``): off; when enabled, the
+#: last ``length`` observations and actions are appended (:mod:`vibrobot_env.envs.options`).
+HISTORY_DEFAULTS = {"enabled": False, "length": 4}
+MAX_HISTORY_LENGTH = 64
+#: Defaults of the privileged observation (``observation.privileged``): off.
+PRIVILEGED_DEFAULTS = {"enabled": False}
+#: Action modes (``action.mode``): ``controls`` (phase command and direction, the default)
+#: or ``velocity`` (a velocity command the nominal exact map turns into controls).
+ACTION_MODES = ("controls", "velocity")
 
 
 def default_config(version: int = 1) -> dict[str, Any]:
@@ -73,6 +82,12 @@ def default_config(version: int = 1) -> dict[str, Any]:
         :func:`vibrobot_env.envs.data_contract.observation_layout`), ``I_k = clip(I_{k-1} + gain e_k,
         -limit, limit)`` with ``e_k`` the observed ``tracking_error`` and ``I = 0`` at reset;
         ``gain`` > 0 (default 0.1) and ``limit`` > 0 (default 1.0).  It changes nothing else.
+        ``history``: ``enabled`` (default false) appends the last ``length`` (int in [1, 64],
+        default 4) observations and actions; ``privileged``: ``enabled`` (default false)
+        makes the observation a Dict with the key ``privileged`` (true plant parameters and
+        state: not deployable).  Both are in :mod:`vibrobot_env.envs.options`.
+    action: ``mode``: ``controls`` (default: phase command and direction) or ``velocity`` (one
+        velocity command / v_top, turned into controls by the nominal exact map).
     domain_randomization: per-episode uniform ranges ``[lo, hi]`` (or null) for eps, alpha,
         beta, delta.
     render: ``width``, ``height`` [px] and ``history`` (steps shown in the strip chart).
@@ -96,7 +111,12 @@ def default_config(version: int = 1) -> dict[str, Any]:
         },
         "reward": {"control_change_weight": 0.0},
         "observation_noise": {"velocity": 0.0, "amplitude": 0.0},
-        "observation": {"error_integral": dict(ERROR_INTEGRAL_DEFAULTS)},
+        "observation": {
+            "error_integral": dict(ERROR_INTEGRAL_DEFAULTS),
+            "history": dict(HISTORY_DEFAULTS),
+            "privileged": dict(PRIVILEGED_DEFAULTS),
+        },
+        "action": {"mode": "controls"},
         "domain_randomization": {"eps": None, "alpha": None, "beta": None, "delta": None},
         "render": {"width": 600, "height": 400, "history": 200},
     }
@@ -309,18 +329,35 @@ def validate_config(cfg: dict[str, Any]) -> None:
     for key in ("velocity", "amplitude"):
         _require_number(cfg["observation_noise"], key, f"observation_noise.{key}", lo=0.0)
     _check_error_integral(cfg["observation"]["error_integral"])
+    _check_history(cfg["observation"]["history"])
+    _check_enabled(cfg["observation"]["privileged"], "observation.privileged")
+    _check_action_mode(cfg["action"]["mode"])
     for key, value in cfg["domain_randomization"].items():
         _require_range(value, f"domain_randomization.{key}", positive=True)
     for key in ("width", "height", "history"):
         _require_number(cfg["render"], key, f"render.{key}", lo=16 if key != "history" else 2, integer=True)
 
 
-def _check_error_integral(option: dict[str, Any]) -> None:
-    """Validate a (complete) ``observation.error_integral`` mapping."""
-    prefix = "observation.error_integral"
+def _check_enabled(option: dict[str, Any], prefix: str) -> None:
     enabled = option["enabled"]
     if not isinstance(enabled, bool):
         raise UserInputError(f"config key '{prefix}.enabled' must be true or false, got {enabled!r}")
+
+
+def _check_action_mode(mode: Any) -> None:
+    if not isinstance(mode, str) or mode not in ACTION_MODES:
+        raise UserInputError(f"config key 'action.mode' = {mode!r} must be one of {ACTION_MODES}")
+
+
+def _check_history(option: dict[str, Any]) -> None:
+    _check_enabled(option, "observation.history")
+    _require_number(option, "length", "observation.history.length", lo=1, hi=MAX_HISTORY_LENGTH, integer=True)
+
+
+def _check_error_integral(option: dict[str, Any]) -> None:
+    """Validate a (complete) ``observation.error_integral`` mapping."""
+    prefix = "observation.error_integral"
+    _check_enabled(option, prefix)
     _require_number(option, "gain", f"{prefix}.gain", lo=0.0, lo_open=True)
     _require_number(option, "limit", f"{prefix}.limit", lo=0.0, lo_open=True)
 
@@ -337,18 +374,43 @@ def error_integral_option(
     and validated (``ValueError`` naming the key and the value).
     """
     if isinstance(config, bool):
-        option: Any = {"enabled": config}
+        option = config_option({"observation": {"error_integral": {"enabled": config}}}, "error_integral")
     else:
-        observation = as_overrides(config).get("observation", {})
-        if not isinstance(observation, dict):
-            raise UserInputError(f"config key 'observation' must be a mapping, got {observation!r}")
-        option = observation.get("error_integral", {})
-    _check_override(ERROR_INTEGRAL_DEFAULTS, option, "observation.error_integral", 1)
-    option = {**ERROR_INTEGRAL_DEFAULTS, **option}
-    _check_error_integral(option)
+        option = config_option(config, "error_integral")
     if not option["enabled"]:
         return None
     return {"gain": float(option["gain"]), "limit": float(option["limit"])}
+
+
+#: The options :func:`config_option` reads: ``(path, defaults, validator)``.
+_OPTIONS: dict[str, tuple[tuple[str, ...], dict[str, Any], Any]] = {
+    "error_integral": (("observation", "error_integral"), ERROR_INTEGRAL_DEFAULTS, _check_error_integral),
+    "history": (("observation", "history"), HISTORY_DEFAULTS, _check_history),
+    "privileged": (
+        ("observation", "privileged"),
+        PRIVILEGED_DEFAULTS,
+        lambda option: _check_enabled(option, "observation.privileged"),
+    ),
+    "action": (("action",), {"mode": "controls"}, lambda option: _check_action_mode(option["mode"])),
+}
+
+
+def config_option(config: dict[str, Any] | str | os.PathLike[str] | None, name: str) -> dict[str, Any]:
+    """One option of an env config, completed with its defaults and validated: ``name`` is
+    ``error_integral``, ``history``, ``privileged`` (under ``observation``) or ``action``.
+    ``config`` is a merged config or what :func:`make_config` takes; only that option is read."""
+    path, defaults, check = _OPTIONS[name]
+    node: Any = as_overrides(config)
+    for depth, key in enumerate(path):
+        node = node.get(key, {})
+        if not isinstance(node, dict):
+            raise UserInputError(
+                f"config key '{'.'.join(path[: depth + 1])}' must be a mapping, got {node!r}"
+            )
+    _check_override(defaults, node, ".".join(path), 1)
+    option = {**defaults, **node}
+    check(option)
+    return option
 
 
 def packaged_config_names() -> list[str]:

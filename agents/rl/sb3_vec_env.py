@@ -4,10 +4,14 @@ All copies advance in one parallel compiled call (the same kernel as the Gymnasi
 SB3's conventions apply: a copy that is truncated is reset in the same step, its last
 observation is ``infos[i]["terminal_observation"]`` and ``infos[i]["TimeLimit.truncated"]``
 is True; a terminated copy's info names its ``"termination"`` (``"collision"`` or
-``"over_stretch"``), as the single env's does.  Actions must have shape ``(num_envs, 2)``
-(``ValueError`` otherwise, never a silent reshape).  Seeding follows SB3: ``seed(s)`` makes
-copy ``i`` use ``s + i`` at the next reset, so copy ``i`` reproduces
-``gym.make("vibrobot_env/VibroBot-v1")`` reset with ``seed=s + i``.
+``"over_stretch"``), as the single env's does.  Actions must have shape ``(num_envs, 2)``,
+``(num_envs, 1)`` with the velocity action (``ValueError`` otherwise, never a silent
+reshape).  The env options of :mod:`vibrobot_env.envs.options` apply as in the single env:
+with the privileged one, observations (and ``terminal_observation``) are dicts of arrays
+``{"observation": ..., "privileged": ...}``, as ``VecNormalize`` and ``MultiInputPolicy``
+take them.  Seeding follows SB3: ``seed(s)`` makes copy ``i`` use ``s + i`` at the next
+reset, so copy ``i`` reproduces ``gym.make("vibrobot_env/VibroBot-v1")`` reset with
+``seed=s + i``.
 
 The per-env interface (``get_attr``, ``set_attr``, ``env_method``) acts on one
 :class:`EngineCopy` per copy, as DummyVecEnv's acts on its envs: ``np_random``, ``reset``,
@@ -29,7 +33,7 @@ import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnv, VecMonitor
 
-from vibrobot_env.envs import EngineObservation, VibroBotEngine, VibroBotEnv, action_space
+from vibrobot_env.envs import EngineObservation, VibroBotEngine, VibroBotEnv
 from vibrobot_env.envs.data_contract import TERMINAL_EVENTS, check_action
 from vibrobot_env.registration import ENV_ID
 
@@ -41,7 +45,7 @@ class VibroBotSB3VecEnv(EngineObservation, VecEnv):
         self.engine = VibroBotEngine(num_envs, config)
         self.config = self.engine.config
         self.render_mode = None
-        obs_space, act_space = self.engine.obs_layout.space(), action_space()
+        obs_space, act_space = self.engine.observation_space(), self.engine.options.action_space()
         self.copies = [EngineCopy(self.engine, i, obs_space, act_space) for i in range(num_envs)]
         super().__init__(num_envs, obs_space, act_space)
         self._actions: np.ndarray | None = None
@@ -52,10 +56,10 @@ class VibroBotSB3VecEnv(EngineObservation, VecEnv):
             _, self.reset_infos[i] = self.engine.reset_one(i, self._seeds[i], self._options[i] or None)
         self._reset_seeds()
         self._reset_options()
-        return self.engine.obs.copy()
+        return self.engine.present(self.engine.obs)
 
     def step_async(self, actions: np.ndarray) -> None:
-        self._actions = check_action(actions, self.num_envs)
+        self._actions = check_action(actions, self.num_envs, self.engine.action_size)
 
     def step_wait(self):
         if self._actions is None:
@@ -65,13 +69,13 @@ class VibroBotSB3VecEnv(EngineObservation, VecEnv):
         infos: list[dict[str, Any]] = [self.engine.info(i) for i in range(self.num_envs)]
         dones = terminated | truncated
         for i in np.flatnonzero(dones):
-            infos[i]["terminal_observation"] = obs[i].copy()
+            infos[i]["terminal_observation"] = self.engine.present(obs[i])
             infos[i]["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
             if terminated[i]:
                 infos[i]["termination"] = TERMINAL_EVENTS[infos[i]["terminal_event"]]
             obs[i], self.reset_infos[i] = self.engine.reset_one(int(i))
         self.engine.obs[:] = obs
-        return obs.copy(), rewards.astype(np.float32), dones, infos
+        return self.engine.present(obs), rewards.astype(np.float32), dones, infos
 
     def close(self) -> None:
         self.engine.close()
@@ -146,7 +150,8 @@ class EngineCopy:
         return self.engine.episode_params[self.index]
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        return self.engine.reset_one(self.index, seed, options)
+        obs, info = self.engine.reset_one(self.index, seed, options)
+        return self.engine.present(obs), info
 
     @property
     def np_random(self) -> np.random.Generator:
@@ -165,7 +170,7 @@ class EngineCopy:
         obs, reward, terminated, truncated, info = self.engine.step_one(self.index, action)
         if terminated:
             info["termination"] = TERMINAL_EVENTS[info["terminal_event"]]
-        return obs, reward, terminated, truncated, info
+        return self.engine.present(obs), reward, terminated, truncated, info
 
     def render(self) -> None:
         """None, with the single env's warning: the adapter has no render mode."""

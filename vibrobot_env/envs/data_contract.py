@@ -12,7 +12,9 @@ Per-copy arrays of the engine (float64 unless noted):
 * ``outputs`` (:data:`OUTPUT_SLOTS`): what the last step measured and decided.
 * ``memory`` (:data:`MEMORY_SLOTS`): what the next step needs to remember.
 * ``noise``: the measurement noise of the coming step (velocity, amplitude).
-* ``obs`` (float32, :data:`OBS_COMPONENTS`): the observation.
+* ``obs`` (float32, :data:`OBS_COMPONENTS`): the observation; with the options of
+  :mod:`vibrobot_env.envs.options` a row is the current observation, its history
+  (:func:`history_name`) and the privileged components (:data:`PRIVILEGED_COMPONENTS`).
 
 The float64 arrays of one copy are consecutive fields of one record, a row of the engine's
 ``records`` array (:data:`RECORD_FIELDS`), so that the compiled step takes one argument for
@@ -54,6 +56,9 @@ PARAM_SLOTS = (
     "terminal_penalty",  # lost on the step that ends the episode at the envelope (v1)
     "error_integral_gain",  # gain of the error-integral observation (0: the option is off)
     "error_integral_limit",  # its anti-windup clip: |error_integral| <= limit
+    "history_length",  # observations and actions of the history option (0: off)
+    "privileged",  # 1: the observation row ends with the privileged components
+    "velocity_actions",  # 1: the action is a velocity command (action.mode "velocity")
 )
 (
     P_EPS,
@@ -71,6 +76,9 @@ PARAM_SLOTS = (
     P_TERMINAL_PENALTY,
     P_ERROR_INTEGRAL_GAIN,
     P_ERROR_INTEGRAL_LIMIT,
+    P_HISTORY_LENGTH,
+    P_PRIVILEGED,
+    P_VELOCITY_ACTIONS,
 ) = range(len(PARAM_SLOTS))
 N_PARAM = len(PARAM_SLOTS)
 
@@ -253,8 +261,80 @@ OBS_LAYOUTS = {
 }
 
 
+# ----------------------------------------------------------------------------- options
+# (issue 22; built and documented in vibrobot_env.envs.options)
+#: Layout version of an observation with the history or the privileged option (the
+#: component names say which, and the history's length).
+OPTIONS_LAYOUT_VERSION = 3
+#: Action components of the two action modes (config ``action.mode``), as the history shows them.
+CONTROL_ACTION_COMPONENTS = ("phase_command", "direction")
+VELOCITY_ACTION_COMPONENTS = ("velocity_command",)
+TWO_PI_32 = float(np.float32(2.0 * math.pi))  # the bound of an angle in [0, 2 pi) as float32
+
+
+def history_name(name: str, lag: int) -> str:
+    """The history component of ``name`` (an observation or action component) ``lag`` steps back."""
+    return f"{name}_lag{lag}"
+
+
+#: The privileged components (config ``observation.privileged``; not deployable): the
+#: episode's true plant, its full mechanical state (``vibrobot_env.dynamics`` state slots)
+#: and the nominal exact map's feedforward for the coming target, in paper units.
+PRIVILEGED_COMPONENTS = (
+    ObsComponent("plant_eps", "the episode's true eps (eq. 5)", "none", 0.0, math.inf),
+    ObsComponent("plant_alpha", "the episode's true alpha (eq. 5)", "none", 0.0, math.inf),
+    ObsComponent("plant_beta", "the episode's true beta (eq. 5)", "none", 0.0, math.inf),
+    ObsComponent("plant_delta", "the episode's true |Delta| (eq. 11)", "none", 0.0, math.inf),
+    ObsComponent("deflection", "spring deflection x2 - x1", "units of l", -math.inf, math.inf),
+    ObsComponent("deflection_rate", "v2 - v1", "dimensionless", -math.inf, math.inf),
+    ObsComponent("velocity_1", "velocity of body 1", "dimensionless", -math.inf, math.inf),
+    ObsComponent("velocity_2", "velocity of body 2", "dimensionless", -math.inf, math.inf),
+    ObsComponent("rotor_phase", "rotor 1 angle phi1 mod 2 pi", "rad", 0.0, TWO_PI_32),
+    ObsComponent("phase_difference", "phi2 - phi1 mod 2 pi (not folded)", "rad", 0.0, TWO_PI_32),
+    ObsComponent("contact_mode_1", "body 1: +1/-1 sliding forwards/backwards, 0 stuck", "mode", -1.0, 1.0),
+    ObsComponent("contact_mode_2", "body 2: +1/-1 sliding forwards/backwards, 0 stuck", "mode", -1.0, 1.0),
+    ObsComponent(
+        "feedforward_phase_command",
+        "nominal exact-map phi0 for the coming target",
+        "2 phi0/pi - 1",
+        -1.0,
+        1.0,
+    ),
+    ObsComponent("feedforward_direction", "its detuning sign", "+-1", -1.0, 1.0),
+)
+PRIVILEGED_LAYOUT = tuple(c.name for c in PRIVILEGED_COMPONENTS)
+N_PRIVILEGED = len(PRIVILEGED_COMPONENTS)
+(
+    PRIV_EPS,
+    PRIV_ALPHA,
+    PRIV_BETA,
+    PRIV_DELTA,
+    PRIV_DEFLECTION,
+    PRIV_DEFLECTION_RATE,
+    PRIV_VELOCITY_1,
+    PRIV_VELOCITY_2,
+    PRIV_ROTOR_PHASE,
+    PRIV_PHASE_DIFFERENCE,
+    PRIV_CONTACT_MODE_1,
+    PRIV_CONTACT_MODE_2,
+    PRIV_FEEDFORWARD_PHASE,
+    PRIV_FEEDFORWARD_DIRECTION,
+) = range(N_PRIVILEGED)
+#: The keys of the Dict observation of an env with the privileged option.
+OBS_KEY, PRIVILEGED_KEY = "observation", "privileged"
+
+
+def privileged_space() -> spaces.Box:
+    """The space of the Dict observation's ``privileged`` key (:data:`PRIVILEGED_COMPONENTS`)."""
+    low = np.array([c.low for c in PRIVILEGED_COMPONENTS], dtype=np.float32)
+    high = np.array([c.high for c in PRIVILEGED_COMPONENTS], dtype=np.float32)
+    return spaces.Box(low, high, dtype=np.float32)
+
+
 class ObsLayout(NamedTuple):
-    """The observation layout of an env: component names, layout version and bounds."""
+    """The observation layout of an env: component names, layout version and bounds (of the
+    deployable observation; with the privileged option the engine's rows end with
+    :data:`PRIVILEGED_LAYOUT`, shown under the Dict key ``privileged``)."""
 
     components: tuple[str, ...]
     version: int
@@ -277,20 +357,27 @@ def observation_layout(config: Any = None) -> ObsLayout:
     name) or a bool (the error-integral option on with its defaults / off).  Without the
     option ``observation.error_integral.enabled`` this is layout version 1
     (:data:`OBS_COMPONENTS`, 8 components); with it, version 2 (9 components, the last
-    ``error_integral`` in ``[-limit, limit]``).
+    ``error_integral`` in ``[-limit, limit]``).  With ``observation.history`` or
+    ``observation.privileged`` (:mod:`vibrobot_env.envs.options`), version 3: that layout
+    with the history appended and the privileged components in ``privileged``.
     """
     from vibrobot_env.config import error_integral_option
+    from vibrobot_env.envs.options import env_options, options_layout
 
     option = error_integral_option(config)
     if option is None:
-        return ObsLayout(OBS_LAYOUT, OBS_LAYOUT_VERSION, OBS_LOW.copy(), OBS_HIGH.copy())
-    comp = error_integral_component(option["limit"])
-    return ObsLayout(
-        OBS_LAYOUTS[ERROR_INTEGRAL_LAYOUT_VERSION],
-        ERROR_INTEGRAL_LAYOUT_VERSION,
-        np.append(OBS_LOW, np.float32(comp.low)),
-        np.append(OBS_HIGH, np.float32(comp.high)),
-    )
+        base = ObsLayout(OBS_LAYOUT, OBS_LAYOUT_VERSION, OBS_LOW.copy(), OBS_HIGH.copy())
+    else:
+        comp = error_integral_component(option["limit"])
+        base = ObsLayout(
+            OBS_LAYOUTS[ERROR_INTEGRAL_LAYOUT_VERSION],
+            ERROR_INTEGRAL_LAYOUT_VERSION,
+            np.append(OBS_LOW, np.float32(comp.low)),
+            np.append(OBS_HIGH, np.float32(comp.high)),
+        )
+    if isinstance(config, bool):
+        return base
+    return options_layout(base, env_options(config))
 
 
 # ----------------------------------------------------------------------------- info
@@ -347,9 +434,9 @@ ACTION_PHASE, ACTION_DIRECTION = 0, 1
 REAL_DTYPE_KINDS = "biuf"
 
 
-def check_action(action: Any, n: int | None = None) -> np.ndarray:
-    """Validate an action (shape (2,), or (n, 2) for n copies) as float64; NaN/inf raise, so
-    do complex values and text.
+def check_action(action: Any, n: int | None = None, size: int = 2) -> np.ndarray:
+    """Validate an action (shape (size,), or (n, size) for n copies; size 2, or 1 for the
+    velocity action) as float64; NaN/inf raise, so do complex values and text.
 
     Out-of-range values are allowed: component 0 is clipped to [-1, 1], component 1 only
     matters by its sign.
@@ -363,7 +450,7 @@ def check_action(action: Any, n: int | None = None) -> np.ndarray:
         except (TypeError, ValueError):
             raise ValueError(f"action must be real numbers (not complex), got {action!r}") from None
     arr = arr.astype(np.float64, copy=False)
-    shape = (2,) if n is None else (n, 2)
+    shape = (size,) if n is None else (n, size)
     if arr.shape != shape:
         raise ValueError(f"action must have shape {shape}, got {arr.shape}")
     if not np.isfinite(arr).all():

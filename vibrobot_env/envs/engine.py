@@ -30,6 +30,7 @@ from vibrobot_env.dynamics import (
 )
 from vibrobot_env.dynamics import make_state as make_plant_state
 from vibrobot_env.envs import data_contract, kernel
+from vibrobot_env.envs import options as env_option_layouts
 from vibrobot_env.envs.data_contract import (
     M_STEPS,
     M_TIME,
@@ -45,6 +46,7 @@ from vibrobot_env.envs.data_contract import (
     step_result,
 )
 from vibrobot_env.envs.kernel import step_copy
+from vibrobot_env.envs.options import NO_INVERSE, env_options, inverse_table
 from vibrobot_env.envs.targets import TargetStream, sample_schedule, schedule_from_option
 from vibrobot_env.exact_map import exact_velocity_map
 from vibrobot_env.params import VibroParams
@@ -109,8 +111,14 @@ class EngineObservation:
 
     @property
     def obs_layout_version(self) -> int:
-        """The observation layout version (1: 8 components; 2: plus ``error_integral``)."""
+        """The observation layout version (1: 8 components; 2: plus ``error_integral``; 3:
+        with the history or privileged option)."""
         return self.engine.obs_layout_version
+
+    @property
+    def privileged_components(self) -> tuple[str, ...]:
+        """Names of the ``privileged`` key's components (empty: the option is off)."""
+        return env_option_layouts.privileged_components(self.engine.options)
 
 
 @dataclass
@@ -201,13 +209,17 @@ class VibroBotEngine:
         self.noise_std = (float(noise["velocity"]), float(noise["amplitude"]))
         self._noisy = self.noise_std != (0.0, 0.0)
         self.error_integral = error_integral_option(self.config)
+        self.options = env_options(self.config)  # issue 22's (vibrobot_env.envs.options)
+        self.action_size = len(self.options.action_components)
+        self.inverse = inverse_table(self.params) if self.options.needs_inverse else NO_INVERSE
         self.obs_layout = data_contract.observation_layout(self.config)
         self.records = np.zeros((self.n, data_contract.RECORD_SIZE))
         self._make_views()
         self.episode_params: list[VibroParams] = [self.params] * self.n
         self.targets = np.zeros((self.n, int(self.config["max_episode_steps"])))
         self.streams: list[TargetStream | None] = [None] * self.n
-        self.obs = np.zeros((self.n, self.obs_layout.size), dtype=np.float32)
+        self.row_size = self.options.row_size(self.obs_layout)  # with the privileged part
+        self.obs = np.zeros((self.n, self.row_size), dtype=np.float32)
         self.rngs = [np.random.default_rng() for _ in range(self.n)]
         self._all_active = np.ones(self.n, dtype=np.bool_)
         self._all_active.flags.writeable = False
@@ -308,6 +320,9 @@ class VibroBotEngine:
             # the kernel's error-integral update is off while the limit slot is 0
             "error_integral_gain": self.error_integral["gain"] if self.error_integral else 0.0,
             "error_integral_limit": self.error_integral["limit"] if self.error_integral else 0.0,
+            "history_length": self.options.history_length,
+            "privileged": 1.0 if self.options.privileged else 0.0,
+            "velocity_actions": 1.0 if self.options.velocity_actions else 0.0,
         }
         return np.array([values[name] for name in data_contract.PARAM_SLOTS], dtype=np.float64)
 
@@ -460,7 +475,7 @@ class VibroBotEngine:
         row[: targets.shape[0]] = targets
         row[targets.shape[0] :] = np.nan  # not drawn yet: a step draws them before they are used
         self._filled[i] = targets.shape[0]
-        kernel.reset_copy(self.records[i], self.obs[i], targets[0], at_rest)
+        kernel.reset_copy(self.records[i], self.obs[i], targets[0], at_rest, self.inverse)
 
     def _check_targets(self, targets: np.ndarray) -> None:
         """Refuse targets the observation cannot show (beyond its target_velocity bound)."""
@@ -503,6 +518,14 @@ class VibroBotEngine:
         """The observation layout version (1: the 8 components; 2: plus ``error_integral``)."""
         return self.obs_layout.version
 
+    def observation_space(self) -> Any:
+        """A front end's observation space: the layout's Box, or a Dict with the privileged part."""
+        return env_option_layouts.observation_space(self.obs_layout, self.options)
+
+    def present(self, rows: np.ndarray) -> Any:
+        """What a front end returns for observation rows: a copy, or the privileged Dict."""
+        return env_option_layouts.present(self.obs_layout, self.options, rows)
+
     @property
     def steps(self) -> np.ndarray:
         """Steps since reset, per copy."""
@@ -530,21 +553,22 @@ class VibroBotEngine:
     def step_one(self, i: int, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """Step copy ``i`` (the single env's fast path); returns obs, reward, terminated,
         truncated and info.  ``action`` is validated as :func:`data_contract.check_action` says."""
-        if type(action) is not np.ndarray or action.shape != (2,) or action.dtype not in FAST_DTYPES:
-            action = data_contract.check_action(action)
+        size = self.action_size
+        if type(action) is not np.ndarray or action.shape != (size,) or action.dtype not in FAST_DTYPES:
+            action = data_contract.check_action(action, size=size)
         record, targets, obs, outputs, memory = self._rows[i]
         # (a closed horizon holds its last target: v0 steps on after its truncation)
         extend = self.max_steps is None and memory[M_STEPS] + 2.0 > self._filled[i]
-        if (self._noisy or extend) and not (math.isfinite(action[0]) and math.isfinite(action[1])):
+        if (self._noisy or extend) and not np.isfinite(action).all():
             # refused before the noise draw and the target draw (the compiled step refuses a
             # non-finite action too, but only after them)
-            data_contract.check_action(action)
+            data_contract.check_action(action, size=size)
         if self._noisy:
             self._draw_noise(i)
         if extend:
             self._extend_targets(i)
             record, targets, obs, outputs, memory = self._rows[i]
-        status = step_copy(record, action, targets, obs)
+        status = step_copy(record, action, targets, obs, self.inverse)
         if status != 0:
             raise self._failure(i, status, action)
         reward, terminated, truncated, info = step_result(outputs, self._horizon)
@@ -558,7 +582,7 @@ class VibroBotEngine:
         Returns obs, rewards, terminated, truncated; inactive copies keep their observation,
         reward 0 and are neither terminated nor truncated.
         """
-        actions = data_contract.check_action(actions, self.n)
+        actions = data_contract.check_action(actions, self.n, self.action_size)
         if self.max_steps is None:
             for i in np.flatnonzero(self.memory[:, M_STEPS] + 2.0 > self._filled):
                 if self.memory[i, M_STEPS] + 2.0 > self._filled[i]:  # (an earlier growth may cover it)
@@ -596,22 +620,20 @@ class VibroBotEngine:
         candidate futures of a predictive controller) in one compiled call, split over this
         engine's own threads when the batch is large enough.  The kernel releases the GIL;
         nothing global is configured.  Arguments as :func:`kernel.step_copies`."""
-        if obs.ndim != 2 or obs.shape[1] != self.obs_layout.size:
-            raise ValueError(
-                f"obs must have shape (N, {self.obs_layout.size}) (components {self.obs_components}), "
-                f"got {obs.shape}"
-            )
+        width = self.row_size
+        if obs.ndim != 2 or obs.shape[1] != width:
+            raise ValueError(f"obs must have shape (N, {width}) (the engine's rows), got {obs.shape}")
         n = records.shape[0]
         periods = n * int(self.config["periods_per_step"])
         threads = min(self.num_threads, n)
         if threads == 1 or periods < THREADED_MIN_PERIODS:
-            kernel.step_copies(records, actions, targets, obs, active, 0, n)
+            kernel.step_copies(records, actions, targets, obs, active, 0, n, self.inverse)
             return
         if self._pool is None:
             self._pool = ThreadPoolExecutor(self.num_threads, thread_name_prefix="vibrobot-engine")
         bounds = np.linspace(0, n, threads + 1).astype(int)
         jobs = [
-            self._pool.submit(kernel.step_copies, records, actions, targets, obs, active, a, b)
+            self._pool.submit(kernel.step_copies, records, actions, targets, obs, active, a, b, self.inverse)
             for a, b in itertools.pairwise(bounds.tolist())
         ]
         for job in jobs:

@@ -97,6 +97,13 @@ from vibrobot_env.envs.data_contract import (
     R_STATE,
     TERMINAL_NONE,
 )
+from vibrobot_env.envs.kernel_options import (
+    fill_history,
+    inverse_command,
+    shift_history,
+    velocity_actions,
+    write_privileged,
+)
 from vibrobot_env.params import SQRT2
 
 TWO_PI = 2.0 * math.pi
@@ -267,7 +274,7 @@ def interval_reward(record, v, target, event, phase_target, sign):
 
 
 @nb.njit(cache=True)
-def step_copy(record, action, targets, obs):
+def step_copy(record, action, targets, obs, inverse):
     """Advance one env copy by one control interval; returns the status (STATUS_OK on success).
 
     ``record`` is the copy's record (data_contract.RECORD_FIELDS: state, params, memory, noise,
@@ -278,10 +285,15 @@ def step_copy(record, action, targets, obs):
     (normalised units).  On failure nothing but the output ``status`` changes.  At the
     envelope (v1) the integration stops at the contact instant: the interval ends there, its
     measurements cover the time up to it and the state is the state at contact.
+
+    The options of :mod:`vibrobot_env.envs.options` (parameter slots ``history_length``,
+    ``privileged``, ``velocity_actions``): ``inverse`` is the nominal inverse table the
+    velocity action and the privileged feedforward read (unread when both are off).
     """
     state = record[R_STATE:R_PARAMS]  # the only field passed on as an array (to the core)
+    by_velocity = velocity_actions(record)
     a0 = action[ACTION_PHASE]
-    a1 = action[ACTION_DIRECTION]
+    a1 = 0.0 if by_velocity else action[ACTION_DIRECTION]  # a velocity action has one component
     if not (math.isfinite(a0) and math.isfinite(a1)):
         record[R_OUTPUTS + O_STATUS] = STATUS_BAD_ACTION
         return STATUS_BAD_ACTION
@@ -291,7 +303,11 @@ def step_copy(record, action, targets, obs):
     next_target = targets[min(k + 1, last)]
     eps, alpha, beta = record[R_PARAMS + P_EPS], record[R_PARAMS + P_ALPHA], record[R_PARAMS + P_BETA]
     v_scale = record[R_PARAMS + P_VELOCITY_SCALE]
-    phase_target, sign = command_from_action(a0, a1)
+    if by_velocity:
+        a0 = min(max(a0, -1.0), 1.0)
+        phase_target, sign = inverse_command(inverse, a0 * v_scale)
+    else:
+        phase_target, sign = command_from_action(a0, a1)
     nu = SQRT2 + sign * eps * record[R_PARAMS + P_DELTA]
     duration = record[R_PARAMS + P_PERIODS_PER_STEP] * TWO_PI / nu
     speeds, durations = plan_pieces(
@@ -323,6 +339,7 @@ def step_copy(record, action, targets, obs):
     stuck = 0.5 * (out[OUT_STUCK1] + out[OUT_STUCK2])
     reward = interval_reward(record, v, target, event, phase_target, sign)
     phase = phase_shift_of(state)
+    shift_history(record, obs, min(max(a0, -1.0), 1.0), sign)
     write_obs(
         obs,
         v / v_scale + record[R_NOISE + NOISE_VELOCITY],
@@ -334,6 +351,7 @@ def step_copy(record, action, targets, obs):
         stuck,
     )
     update_error_integral(record, obs)
+    write_privileged(record, obs, state, next_target, inverse)
     record[R_MEMORY + M_PHASE_COMMAND] = phase_target
     record[R_MEMORY + M_DETUNING_SIGN] = sign
     record[R_MEMORY + M_MEAN_VELOCITY] = v
@@ -358,14 +376,15 @@ def step_copy(record, action, targets, obs):
 
 
 @nb.njit(cache=True)
-def reset_copy(record, obs, first_target, at_rest):
+def reset_copy(record, obs, first_target, at_rest, inverse):
     """Start an episode in one env copy whose parameter field is set: memory, observation and
     outputs as after zero steps, at the detuning sign +1 and the rotor speed ``nu`` of eq. (11).
 
     With ``at_rest`` the state becomes rest at the origin with both rotor angles 0, its contact
     modes decided by the Coulomb law (7) (as :func:`vibrobot_env.dynamics.make_state` builds
     it); otherwise the state field is taken as it is.  The observation shows
-    ``first_target``, the target of the first interval.
+    ``first_target``, the target of the first interval; the options' history holds the
+    reset observation and the reset command, their privileged part the reset state.
     """
     state = record[R_STATE:R_PARAMS]
     params = record[R_PARAMS:R_MEMORY]
@@ -391,8 +410,13 @@ def reset_copy(record, obs, first_target, at_rest):
         0.0,
         0.0,
     )
-    if obs.shape[0] > OBS_ERROR_INTEGRAL:
+    if params[P_ERROR_INTEGRAL_LIMIT] > 0.0:
         obs[OBS_ERROR_INTEGRAL] = 0.0  # the memory's integral is zero
+    if velocity_actions(record):
+        fill_history(record, obs, 0.0, 0.0)
+    else:
+        fill_history(record, obs, 2.0 * phase / math.pi - 1.0, 1.0)
+    write_privileged(record, obs, state, first_target, inverse)
     outputs[:] = 0.0
     outputs[O_AMPLITUDE] = amp
     outputs[O_PHASE_SHIFT] = phase
@@ -404,8 +428,9 @@ def reset_copy(record, obs, first_target, at_rest):
 
 
 @nb.njit(cache=True, nogil=True)
-def step_copies(records, actions, targets, obs, active, start, stop):
-    """:func:`step_copy` for the copies ``start <= i < stop`` with ``active[i]``, serially.
+def step_copies(records, actions, targets, obs, active, start, stop, inverse):
+    """:func:`step_copy` for the copies ``start <= i < stop`` with ``active[i]``, serially
+    (``inverse``: the engine's nominal inverse table, as :func:`step_copy` takes it).
 
     Statuses are in the records' output ``status`` (inactive copies: STATUS_OK, nothing else
     changes).  The GIL is released, so threads stepping disjoint ranges run in parallel; no
@@ -415,7 +440,7 @@ def step_copies(records, actions, targets, obs, active, start, stop):
         if not active[i]:
             records[i, R_OUTPUTS + O_STATUS] = STATUS_OK
             continue
-        step_copy(records[i], actions[i], targets[i], obs[i])
+        step_copy(records[i], actions[i], targets[i], obs[i], inverse)
 
 
 __all__ = [

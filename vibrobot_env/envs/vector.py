@@ -8,7 +8,6 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from vibrobot_env.envs import data_contract
 from vibrobot_env.envs.data_contract import INFO_KEYS
 from vibrobot_env.envs.engine import EngineObservation, VibroBotEngine
 
@@ -48,8 +47,8 @@ class VibroBotVectorEnv(EngineObservation, VectorEnv):
         self.num_envs = num_envs
         self.config = self.engine.config
         self.render_mode = None
-        self.single_action_space = data_contract.action_space()
-        self.single_observation_space = self.engine.obs_layout.space()
+        self.single_action_space = self.engine.options.action_space()
+        self.single_observation_space = self.engine.observation_space()
         self.action_space = batch_space(self.single_action_space, num_envs)
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self._needs_reset = np.zeros(num_envs, dtype=np.bool_)
@@ -74,7 +73,7 @@ class VibroBotVectorEnv(EngineObservation, VectorEnv):
         self.engine.reset_many(indices, [seeds[i] for i in indices], options)
         self._needs_reset[mask] = False
         self._started = True
-        return self.engine.obs.copy(), self._with_masks(self.engine.infos(), mask)
+        return self.engine.present(self.engine.obs), self._with_masks(self.engine.infos(), mask)
 
     def step(self, actions: Any):
         if not self._started:
@@ -85,8 +84,12 @@ class VibroBotVectorEnv(EngineObservation, VectorEnv):
             obs, rewards, terminated, truncated = self.engine.step_all(actions, active=~resetting)
             for i in np.flatnonzero(resetting):
                 obs[i], _ = self.engine.reset_one(int(i))
+            if self.engine.options.privileged:
+                obs = self.engine.present(obs)
         else:
             obs, rewards, terminated, truncated = self.engine.step_all(actions)
+            if self.engine.options.privileged:
+                obs = self.engine.present(obs)
         self._needs_reset = terminated | truncated
         mask = np.ones(self.num_envs, dtype=np.bool_)
         return obs, rewards, terminated, truncated, self._with_masks(self.engine.infos(), mask)

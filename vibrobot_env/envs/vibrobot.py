@@ -156,6 +156,31 @@ class VibroBotEnv(EngineObservation, gym.Env):
     truncates itself after config ``max_episode_steps``.  All front ends decide the episode end
     by ``VibroBotEngine.episode_end``.
 
+    ## Options for learners
+
+    Off by default (the observation, action and every trajectory are then as above); each is
+    computed in the compiled step and bit-identical on all three front ends.  The full
+    specification is :mod:`vibrobot_env.envs.options`; the names are in
+    :mod:`~vibrobot_env.envs.data_contract`.
+
+    * ``observation.history: {enabled: true, length: k}`` (k in [1, 64], default 4): the
+      observation is the current one followed by ``k`` groups, newest first, each an earlier
+      observation and the action taken after it (``<component>_lag<j>``); before the first
+      step the reset observation and the reset command.  Layout version 3.
+    * ``observation.privileged: {enabled: true}``: the observation is
+      ``Dict({"observation": Box, "privileged": Box((14,))})``; ``privileged``
+      (:data:`~vibrobot_env.envs.data_contract.PRIVILEGED_COMPONENTS`) is **not deployable**:
+      the episode's true ``eps, alpha, beta, delta``, the full mechanical state (deflection
+      ``x2 - x1`` and its rate, both body velocities, rotor 1's angle mod 2 pi, the phase
+      difference ``phi2 - phi1`` mod 2 pi, both contact modes) and the nominal exact map's
+      feedforward ``(2 phi0 / pi - 1, sign)`` for the coming target, in paper units.  It is for
+      asymmetric critics, privileged teachers and labels, never for a policy to deploy.
+    * ``action.mode: velocity`` (default ``controls``): the action is ``Box(-1, 1, (1,),
+      float32)``, a velocity command ``c``; the env asks the nominal plant's exact steady-state
+      map for the controls whose steady velocity is ``clip(c, -1, 1) v_top`` (saturating at
+      ``v_min`` and ``v_max`` of the map) and applies them as if they had been commanded.
+      NaN, inf, complex values, text or a shape other than ``(1,)`` raise ``ValueError``.
+
     ## Arguments
 
     ``gym.make("vibrobot_env/VibroBot-v1", config=..., render_mode=None)``; ``config`` is a
@@ -181,6 +206,9 @@ class VibroBotEnv(EngineObservation, gym.Env):
     seed exactly.
 
     ## Version History
+
+    * (no new version) issue 22's options, off by default: observation history, privileged
+      information, velocity action; the default env is unchanged bit for bit.
 
     * v1: the physical envelope: collisions and over-stretch end the episode, with a terminal
       penalty; the reward is the improvement over standing still; the episode length is the
@@ -216,8 +244,10 @@ class VibroBotEnv(EngineObservation, gym.Env):
         self.config = self.engine.config
         self.params = self.engine.params
         self.render_mode = render_mode
-        self.action_space = data_contract.action_space()
-        self.observation_space = self.engine.obs_layout.space()
+        self.action_space = self.engine.options.action_space()
+        self.observation_space = self.engine.observation_space()
+        # the privileged option's Dict observation (vibrobot_env.envs.options), else the row
+        self._present = self.engine.present if self.engine.options.privileged else None
         self._renderer: Renderer | None = None
         self._window: HumanWindow | None = None
         if render_mode is not None:
@@ -248,7 +278,7 @@ class VibroBotEnv(EngineObservation, gym.Env):
             self._renderer.clear()
             if self._window is not None:
                 self.render()
-        return obs, info
+        return (obs if self._present is None else self._present(obs)), info
 
     def _restore_callers(self, reset: bool) -> None:
         """A refused call: put back what gym.make's wrappers changed (refused_calls)."""
@@ -283,6 +313,8 @@ class VibroBotEnv(EngineObservation, gym.Env):
             self._renderer.record(info)
             if self._window is not None:
                 self.render()
+        if self._present is not None:
+            obs = self._present(obs)
         return obs, reward, terminated, truncated, info
 
     def _step_after_end(self, action: Any):
@@ -290,7 +322,8 @@ class VibroBotEnv(EngineObservation, gym.Env):
         control envs do).  v1 after termination: the plant is not integrated past the envelope
         (the model is not the robot there); the last observation comes back, reward 0.  v0
         after its own truncation: the plant goes on as before."""
-        action = data_contract.check_action(action)  # a refused action changes nothing, not even the warning
+        # a refused action changes nothing, not even the warning
+        action = data_contract.check_action(action, size=self.engine.action_size)
         if not self._warned_after_end:
             gym.logger.warn(
                 "You are calling 'step()' even though this environment has already returned "
@@ -303,8 +336,9 @@ class VibroBotEnv(EngineObservation, gym.Env):
         if terminated:
             info = self.engine.info(0)
             info["termination"] = data_contract.TERMINAL_EVENTS[info["terminal_event"]]
-            return self.engine.obs[0].copy(), 0.0, True, False, info
-        return self.engine.step_one(0, action)
+            return self.engine.present(self.engine.obs[0]), 0.0, True, False, info
+        obs, reward, terminated, truncated, info = self.engine.step_one(0, action)
+        return (obs if self._present is None else self._present(obs)), reward, terminated, truncated, info
 
     def render(self):
         if self.render_mode is None:
