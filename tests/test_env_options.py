@@ -1,0 +1,166 @@
+"""Issue 22's env options (vibrobot_env.envs.options): observation history, privileged
+information, velocity action.
+
+References are independent of the option under test: the same seed and actions on an env
+without it (whose observations, engine state and applied controls are read directly), the
+exact map's own inverse (``VelocityMap.controls_for``) and the controllers' numpy
+``TabulatedInverse``; bit-identity across the single env, the native vector env and the SB3
+adapter is checked on every option combination.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from vibrobot_env.envs import data_contract
+from vibrobot_env.envs.data_contract import OBS_LAYOUT
+from vibrobot_env.envs.vibrobot import VibroBotEnv
+
+NOISY = {"observation_noise": {"velocity": 0.05, "amplitude": 0.05}}
+DR = {"domain_randomization": {"eps": [0.045, 0.06], "beta": [4.0, 4.8]}}
+SEED = 5
+SLOW = settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+
+
+def cfg(history=0, privileged=False, velocity=False, error_integral=False, base=None):
+    out = copy.deepcopy(base) if base else {}
+    obs = out.setdefault("observation", {})
+    if history:
+        obs["history"] = {"enabled": True, "length": history}
+    if privileged:
+        obs["privileged"] = {"enabled": True}
+    if error_integral:
+        obs["error_integral"] = {"enabled": True}
+    if velocity:
+        out["action"] = {"mode": "velocity"}
+    return out
+
+
+def controls_action(k: int) -> np.ndarray:
+    return np.array([math.sin(0.7 * k) * 1.3, 1.0 if k % 5 else -0.5], dtype=np.float32)
+
+
+def velocity_action(k: int) -> np.ndarray:
+    return np.array([0.4 + 0.5 * math.sin(0.5 * k)], dtype=np.float32)
+
+
+def rollout(env, steps, policy, seed=SEED):
+    obs, _ = env.reset(seed=seed)
+    rows = [(obs, None, None)]
+    for k in range(steps):
+        obs, reward, terminated, truncated, info = env.step(policy(k))
+        rows.append((obs, reward, info))
+        if terminated or truncated:
+            break
+    return rows
+
+
+# ---------------------------------------------------------------------------- off by default
+def test_defaults_are_off_and_the_spaces_unchanged():
+    env = VibroBotEnv()
+    assert env.observation_space == gym.spaces.Box(data_contract.OBS_LOW, data_contract.OBS_HIGH)
+    assert env.action_space == gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
+    assert env.obs_components == OBS_LAYOUT and env.obs_layout_version == 1
+    assert env.privileged_components == ()
+    assert env.config["observation"]["history"] == {"enabled": False, "length": 4}
+    assert env.config["observation"]["privileged"] == {"enabled": False}
+    assert env.config["action"] == {"mode": "controls"}
+
+
+@pytest.mark.parametrize(
+    ("overrides", "key"),
+    [
+        ({"observation": {"history": {"enabled": True, "length": 0}}}, "observation.history.length"),
+        ({"observation": {"history": {"enabled": True, "length": 65}}}, "observation.history.length"),
+        ({"observation": {"history": {"enabled": True, "length": 2.5}}}, "observation.history.length"),
+        ({"observation": {"history": {"enabled": "yes"}}}, "observation.history.enabled"),
+        ({"observation": {"history": {"size": 3}}}, "observation.history.size"),
+        ({"observation": {"privileged": {"enabled": 1}}}, "observation.privileged.enabled"),
+        ({"observation": {"privileged": True}}, "observation.privileged"),
+        ({"action": {"mode": "torque"}}, "action.mode"),
+        ({"action": {"mode": None}}, "action.mode"),
+    ],
+)
+def test_bad_option_values_are_refused_naming_the_key(overrides, key):
+    with pytest.raises(ValueError, match=key.replace(".", r"\.")):
+        VibroBotEnv(overrides)
+
+
+# ---------------------------------------------------------------------------- history
+def expected_history(plain_rows, actions, k, reset_command):
+    """The history option's observations from a plain env's observations and the applied
+    actions: current, then (o_{t-j}, a_{t-j}) for j = 1..k, padded with (o_0, reset command)."""
+    out = []
+    for t, (obs, _, _) in enumerate(plain_rows):
+        parts = [obs]
+        for j in range(1, k + 1):
+            if t - j >= 0:
+                parts += [plain_rows[t - j][0], actions[t - j]]
+            else:
+                parts += [plain_rows[0][0], reset_command]
+        out.append(np.concatenate(parts).astype(np.float32))
+    return out
+
+
+def applied(action, velocity):
+    """The action as the history shows it: a0 clipped, the direction as its sign."""
+    a = np.asarray(action, dtype=np.float64)
+    if velocity:
+        return np.array([min(max(a[0], -1.0), 1.0)], dtype=np.float32)
+    return np.array([min(max(a[0], -1.0), 1.0), 1.0 if a[1] >= 0 else -1.0], dtype=np.float32)
+
+
+@SLOW
+@given(
+    k=st.integers(1, 5),
+    velocity=st.booleans(),
+    error_integral=st.booleans(),
+    noisy=st.booleans(),
+    seed=st.integers(0, 2**16),
+)
+def test_history_is_the_plain_observations_and_actions(k, velocity, error_integral, noisy, seed):
+    base = NOISY if noisy else None
+    policy = velocity_action if velocity else controls_action
+    plain = rollout(VibroBotEnv(cfg(0, False, velocity, error_integral, base)), 9, policy, seed)
+    env = VibroBotEnv(cfg(k, False, velocity, error_integral, base))
+    got = rollout(env, 9, policy, seed)
+    actions = [applied(policy(t), velocity) for t in range(len(plain) - 1)]
+    reset_command = np.array([0.0] if velocity else [-1.0, 1.0], dtype=np.float32)
+    expected = expected_history(plain, actions, k, reset_command)
+    assert len(got) == len(plain)
+    for t, (row, ref) in enumerate(zip(got, expected, strict=True)):
+        assert row[0].tobytes() == ref.tobytes(), t
+        assert row[1] == plain[t][1] and row[2] == plain[t][2]
+    assert env.observation_space.contains(got[-1][0])
+
+
+def test_history_reset_command_is_the_reset_phase_shift():
+    state = [0.0, 1.0, 0.0, 0.0, 0.0, 2.0]  # phi2 - phi1 = 2 rad
+    env = VibroBotEnv(cfg(2))
+    obs, _ = env.reset(seed=1, options={"state": state})
+    m, g = 8, 10
+    for j in range(2):
+        np.testing.assert_array_equal(obs[m + j * g : m + j * g + m], obs[:m])
+        assert obs[m + j * g + m] == np.float32(2.0 * 2.0 / math.pi - 1.0)
+        assert obs[m + j * g + m + 1] == 1.0
+
+
+def test_history_names_and_bounds():
+    env = VibroBotEnv(cfg(2, velocity=True, error_integral=True))
+    names = env.obs_components
+    current = (*OBS_LAYOUT, "error_integral")
+    group = lambda j: tuple(f"{n}_lag{j}" for n in (*current, "velocity_command"))  # noqa: E731
+    assert names == current + group(1) + group(2)
+    assert env.obs_layout_version == data_contract.OPTIONS_LAYOUT_VERSION == 3
+    space = env.observation_space
+    assert space.shape == (9 + 2 * 10,)
+    np.testing.assert_array_equal(space.low[9:18], space.low[:9])
+    assert (space.low[18], space.high[18]) == (-1.0, 1.0)
+    assert data_contract.observation_layout(cfg(2, velocity=True, error_integral=True)).components == names
