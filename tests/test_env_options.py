@@ -19,9 +19,11 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from agents.controllers.model_based import TabulatedInverse
 from vibrobot_env.envs import data_contract
-from vibrobot_env.envs.data_contract import OBS_LAYOUT
+from vibrobot_env.envs.data_contract import OBS_LAYOUT, PRIVILEGED_LAYOUT
 from vibrobot_env.envs.vibrobot import VibroBotEnv
+from vibrobot_env.exact_map import exact_velocity_map
 
 NOISY = {"observation_noise": {"velocity": 0.05, "amplitude": 0.05}}
 DR = {"domain_randomization": {"eps": [0.045, 0.06], "beta": [4.0, 4.8]}}
@@ -164,3 +166,65 @@ def test_history_names_and_bounds():
     np.testing.assert_array_equal(space.low[9:18], space.low[:9])
     assert (space.low[18], space.high[18]) == (-1.0, 1.0)
     assert data_contract.observation_layout(cfg(2, velocity=True, error_integral=True)).components == names
+
+
+# ---------------------------------------------------------------------------- privileged
+def expected_privileged(engine, target, tab):
+    """Privileged components from a plain engine's own state and episode parameters."""
+    st_, prm = engine.states[0], engine.episode_params[0]
+    phi, sign = tab(target)
+    return np.array(
+        [
+            prm.eps,
+            prm.alpha,
+            prm.beta,
+            prm.delta,
+            st_[1] - st_[0],
+            st_[3] - st_[2],
+            st_[2],
+            st_[3],
+            st_[4] % (2 * math.pi),
+            (st_[5] - st_[4]) % (2 * math.pi),
+            st_[6],
+            st_[7],
+            2.0 * float(phi) / math.pi - 1.0,
+            float(sign),
+        ],
+        dtype=np.float32,
+    )
+
+
+@SLOW
+@given(velocity=st.booleans(), k=st.sampled_from([0, 2]), seed=st.integers(0, 2**16))
+def test_privileged_is_the_true_plant_and_state(velocity, k, seed):
+    base = {**NOISY, **DR}
+    policy = velocity_action if velocity else controls_action
+    plain = VibroBotEnv(cfg(k, False, velocity, False, base))
+    env = VibroBotEnv(cfg(k, True, velocity, False, base))
+    assert isinstance(env.observation_space, gym.spaces.Dict)
+    assert env.privileged_components == PRIVILEGED_LAYOUT
+    vmap = exact_velocity_map(plain.params)
+    tab = TabulatedInverse(vmap.controls_for, vmap.v_min, vmap.v_max)
+    obs_p, _ = plain.reset(seed=seed)
+    obs, _ = env.reset(seed=seed)
+    for t in range(8):
+        assert set(obs) == {"observation", "privileged"}
+        assert obs["observation"].tobytes() == obs_p.tobytes()
+        target = plain.engine.targets[0, t]  # the coming interval's (after t steps)
+        assert obs["privileged"].tobytes() == expected_privileged(plain.engine, target, tab).tobytes(), t
+        assert env.observation_space.contains(obs)
+        obs_p, r_p, *_ = plain.step(policy(t))
+        obs, r, *_ = env.step(policy(t))
+        assert r == r_p
+
+
+def test_feedforward_is_the_exact_maps_inverse():
+    env = VibroBotEnv(cfg(privileged=True, base={"target": {"kind": "constant"}}))
+    vmap = exact_velocity_map(env.params)
+    v_top = env.engine.scales.velocity
+    for v in np.linspace(-0.7, 0.9, 17) * v_top:
+        obs, _ = env.reset(options={"target_schedule": float(v)})
+        c = vmap.controls_for(float(v))
+        priv = obs["privileged"]
+        assert priv[-1] == c.detuning_sign
+        assert abs((priv[-2] + 1.0) * math.pi / 2 - c.phi0) < 1e-4
