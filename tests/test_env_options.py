@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import copy
 import math
+import pickle
 
 import gymnasium as gym
 import numpy as np
@@ -20,8 +21,10 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from agents.controllers.model_based import TabulatedInverse
+from vibrobot_env import ENV_ID
 from vibrobot_env.envs import data_contract
-from vibrobot_env.envs.data_contract import OBS_LAYOUT, PRIVILEGED_LAYOUT
+from vibrobot_env.envs.data_contract import O_PHASE_COMMAND, OBS_LAYOUT, PRIVILEGED_LAYOUT
+from vibrobot_env.envs.vector import VibroBotVectorEnv
 from vibrobot_env.envs.vibrobot import VibroBotEnv
 from vibrobot_env.exact_map import exact_velocity_map
 
@@ -228,3 +231,157 @@ def test_feedforward_is_the_exact_maps_inverse():
         priv = obs["privileged"]
         assert priv[-1] == c.detuning_sign
         assert abs((priv[-2] + 1.0) * math.pi / 2 - c.phi0) < 1e-4
+
+
+# ---------------------------------------------------------------------------- velocity action
+def test_velocity_action_applies_the_exact_maps_inverse():
+    env = VibroBotEnv(cfg(velocity=True))
+    assert env.action_space == gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
+    vmap = exact_velocity_map(env.params)
+    v_top = env.engine.scales.velocity
+    env.reset(seed=SEED)
+    for c in [0.9, -0.3, 0.0, 0.55, -0.7, 0.2, 1.7, -4.0]:
+        _, _, _, _, info = env.step(np.array([c], dtype=np.float32))
+        ref = vmap.controls_for(min(max(float(np.float32(c)), -1.0), 1.0) * v_top)
+        assert info["detuning_sign"] == ref.detuning_sign
+        assert abs(env.engine.outputs[0, O_PHASE_COMMAND] - ref.phi0) < 1e-4
+
+
+def test_velocity_action_reaches_the_commanded_speed_on_the_nominal_plant():
+    """Held long enough, the plant's mean velocity is the command (the map is exact)."""
+    env = VibroBotEnv(cfg(velocity=True))
+    env.reset(seed=SEED)
+    for _ in range(40):
+        _, _, _, _, info = env.step(np.array([0.5], dtype=np.float32))
+    assert abs(info["mean_velocity"] / env.engine.scales.velocity - 0.5) < 5e-3
+
+
+@pytest.mark.parametrize(
+    "bad",
+    [
+        np.array([np.nan], dtype=np.float32),
+        np.array([np.inf]),
+        [0.5, 1.0],
+        np.array([[0.5]]),
+        [1j],
+        ["0.5"],
+        None,
+    ],
+)
+def test_velocity_action_refuses_bad_input_and_changes_nothing(bad):
+    config = cfg(velocity=True, history=2, base=NOISY)
+    expected = rollout(VibroBotEnv(config), 5, velocity_action)
+    env = VibroBotEnv(config)
+    env.reset(seed=SEED)
+    got = [expected[0]]
+    for k in range(5):
+        if k == 2:
+            with pytest.raises(ValueError, match="action"):
+                env.step(bad)
+        obs, reward, _, _, info = env.step(velocity_action(k))
+        got.append((obs, reward, info))
+    for (a, ra, ia), (b, rb, ib) in zip(got[1:], expected[1:], strict=True):
+        assert a.tobytes() == b.tobytes() and ra == rb and ia == ib
+
+
+# ---------------------------------------------------------------------------- three front ends
+def as_bytes(obs):
+    if isinstance(obs, dict):
+        return tuple(obs[key].tobytes() for key in sorted(obs))
+    return obs.tobytes()
+
+
+def pick(obs, i):
+    """Copy ``i`` of a batched observation (an array or a Dict of arrays)."""
+    return {key: obs[key][i] for key in obs} if isinstance(obs, dict) else obs[i]
+
+
+COMBOS = [
+    cfg(3),
+    cfg(privileged=True),
+    cfg(velocity=True),
+    cfg(2, True, True, True, {**NOISY, **DR, "max_episode_steps": 6}),
+]
+
+
+@pytest.mark.parametrize("config", COMBOS, ids=["history", "privileged", "velocity", "all"])
+def test_single_vector_and_sb3_are_bit_identical(config):
+    pytest.importorskip("stable_baselines3")
+    from agents.rl.sb3_vec_env import VibroBotSB3VecEnv
+
+    n, steps = 2, 8
+    velocity = config.get("action", {}).get("mode") == "velocity"
+    policy = velocity_action if velocity else controls_action
+    horizon = config.get("max_episode_steps", 200)
+    single = []
+    single_config = {key: value for key, value in config.items() if key != "max_episode_steps"}
+    for i in range(n):
+        env = gym.make(ENV_ID, config=single_config, max_episode_steps=horizon)
+        obs, _ = env.reset(seed=SEED + i)
+        rows = [as_bytes(obs)]
+        for k in range(steps):
+            obs, reward, terminated, truncated, _ = env.step(policy(k))
+            rows.append((as_bytes(obs), reward))
+            if terminated or truncated:
+                break
+        single.append(rows)
+    vec = VibroBotVectorEnv(n, config)
+    sb3 = VibroBotSB3VecEnv(n, config)
+    sb3.seed(SEED)
+    obs_v, _ = vec.reset(seed=SEED)
+    obs_s = sb3.reset()
+    for i in range(n):
+        assert as_bytes(pick(obs_v, i)) == as_bytes(pick(obs_s, i)) == single[i][0]
+    for k in range(steps):
+        actions = np.stack([policy(k)] * n)
+        obs_v, r_v, term_v, trunc_v, _ = vec.step(actions)
+        obs_s, r_s, done_s, infos = sb3.step(actions)
+        for i in range(n):
+            if k + 1 < len(single[i]):
+                ref_obs, ref_r = single[i][k + 1]
+                assert as_bytes(pick(obs_v, i)) == ref_obs
+                assert r_v[i] == ref_r and np.float32(ref_r) == r_s[i]
+                if done_s[i]:
+                    assert as_bytes(infos[i]["terminal_observation"]) == ref_obs
+                else:
+                    assert as_bytes(pick(obs_s, i)) == ref_obs
+    assert vec.single_observation_space == gym.make(ENV_ID, config=single_config).observation_space
+    assert sb3.observation_space == vec.single_observation_space
+    assert sb3.action_space == vec.single_action_space
+
+
+def test_sb3_vecnormalize_takes_the_privileged_dict():
+    pytest.importorskip("stable_baselines3")
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from agents.rl.sb3_vec_env import make_sb3_vec_env
+
+    venv = VecNormalize(make_sb3_vec_env(2, cfg(2, True, base={"max_episode_steps": 3}), seed=1))
+    obs = venv.reset()
+    assert set(obs) == {"observation", "privileged"} and obs["privileged"].shape == (2, 14)
+    for _ in range(4):
+        obs, _, dones, infos = venv.step(np.zeros((2, 2), dtype=np.float32))
+        if dones.any():
+            i = int(np.flatnonzero(dones)[0])
+            assert set(infos[i]["terminal_observation"]) == {"observation", "privileged"}
+    assert obs["observation"].shape == (2, 8 + 2 * 10)
+    venv.close()
+
+
+@pytest.mark.parametrize("how", [copy.deepcopy, lambda e: pickle.loads(pickle.dumps(e))])
+def test_copies_with_options_are_exact(how):
+    config = cfg(2, True, True, True, NOISY)
+    env = VibroBotEnv(config)
+    env.reset(seed=SEED)
+    for k in range(3):
+        env.step(velocity_action(k))
+    clone = how(env)
+    for k in range(3, 6):
+        a, b = env.step(velocity_action(k)), clone.step(velocity_action(k))
+        assert as_bytes(a[0]) == as_bytes(b[0]) and a[1:] == b[1:]
+
+
+def test_gymnasium_env_checker_passes_with_every_option():
+    from gymnasium.utils.env_checker import check_env
+
+    check_env(VibroBotEnv(cfg(2, True, True, True)), skip_render_check=True)
