@@ -385,3 +385,12 @@ def test_gymnasium_env_checker_passes_with_every_option():
     from gymnasium.utils.env_checker import check_env
 
     check_env(VibroBotEnv(cfg(2, True, True, True)), skip_render_check=True)
+
+
+def test_step_records_refuses_controls_for_a_velocity_engine():
+    """A predictive controller's clones step with controls (N, 2): a velocity engine would
+    read them as velocity commands, so it refuses them."""
+    engine = VibroBotEnv(cfg(velocity=True)).engine
+    records = engine.records.copy()
+    with pytest.raises(ValueError, match=r"actions must have shape \(N, 1\)"):
+        engine.step_records(records, np.zeros((1, 2)), engine.targets, engine.obs.copy(), np.ones(1, bool))

@@ -623,6 +623,8 @@ class VibroBotEngine:
         width = self.row_size
         if obs.ndim != 2 or obs.shape[1] != width:
             raise ValueError(f"obs must have shape (N, {width}) (the engine's rows), got {obs.shape}")
+        if actions.ndim != 2 or actions.shape[1] != self.action_size:  # e.g. controls for velocity
+            raise ValueError(f"actions must have shape (N, {self.action_size}), got {actions.shape}")
         n = records.shape[0]
         periods = n * int(self.config["periods_per_step"])
         threads = min(self.num_threads, n)
