@@ -169,6 +169,8 @@ def test_history_names_and_bounds():
     np.testing.assert_array_equal(space.low[9:18], space.low[:9])
     assert (space.low[18], space.high[18]) == (-1.0, 1.0)
     assert data_contract.observation_layout(cfg(2, velocity=True, error_integral=True)).components == names
+    assert data_contract.observation_space(cfg(2, velocity=True, error_integral=True)) == space
+    assert data_contract.observation_space(cfg(1, True)) == VibroBotEnv(cfg(1, True)).observation_space
 
 
 # ---------------------------------------------------------------------------- privileged

@@ -416,12 +416,16 @@ def action_space() -> spaces.Box:
     return spaces.Box(-1.0, 1.0, (2,), np.float32)
 
 
-def observation_space(config: Any = None) -> spaces.Box:
-    """The observation space of an env config (:func:`observation_layout`); without one
-    ``Box(OBS_LOW, OBS_HIGH, (OBS_SIZE,), float32)``."""
+def observation_space(config: Any = None) -> spaces.Box | spaces.Dict:
+    """The observation space of an env config (:func:`observation_layout`; a Dict with the
+    privileged option); without one ``Box(OBS_LOW, OBS_HIGH, (OBS_SIZE,), float32)``."""
     if config is None:
         return spaces.Box(OBS_LOW, OBS_HIGH, dtype=np.float32)
-    return observation_layout(config).space()
+    if isinstance(config, bool):
+        return observation_layout(config).space()
+    from vibrobot_env.envs import options
+
+    return options.observation_space(observation_layout(config), options.env_options(config))
 
 
 # ----------------------------------------------------------------------------- actions
