@@ -74,9 +74,15 @@ def test_defaults_are_off_and_the_spaces_unchanged():
     assert env.action_space == gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
     assert env.obs_components == OBS_LAYOUT and env.obs_layout_version == 1
     assert env.privileged_components == ()
-    assert env.config["observation"]["history"] == {"enabled": False, "length": 4}
-    assert env.config["observation"]["privileged"] == {"enabled": False}
-    assert env.config["action"] == {"mode": "controls"}
+    # the option keys are optional: a config (and a model file recording it) stays as it was
+    assert set(env.config["observation"]) == {"error_integral"} and "action" not in env.config
+    on = VibroBotEnv(cfg(3, True, True)).config
+    assert on["observation"]["history"] == {"enabled": True, "length": 3}
+    assert on["observation"]["privileged"] == {"enabled": True} and on["action"] == {"mode": "velocity"}
+    assert VibroBotEnv({"observation": {"history": {"enabled": True}}}).config["observation"]["history"] == {
+        "enabled": True,
+        "length": 4,
+    }
 
 
 @pytest.mark.parametrize(
@@ -91,6 +97,8 @@ def test_defaults_are_off_and_the_spaces_unchanged():
         ({"observation": {"privileged": True}}, "observation.privileged"),
         ({"action": {"mode": "torque"}}, "action.mode"),
         ({"action": {"mode": None}}, "action.mode"),
+        ({"action": {"kind": "velocity"}}, "action.kind"),
+        ({"observation": {"histroy": {"enabled": True}}}, "observation.histroy"),
     ],
 )
 def test_bad_option_values_are_refused_naming_the_key(overrides, key):

@@ -46,6 +46,13 @@ PRIVILEGED_DEFAULTS = {"enabled": False}
 #: Action modes (``action.mode``): ``controls`` (phase command and direction, the default)
 #: or ``velocity`` (a velocity command the nominal exact map turns into controls).
 ACTION_MODES = ("controls", "velocity")
+#: Keys a config may set that the defaults leave out (so that a config without them, and
+#: the model files and run settings that record it, stay what they were): their defaults.
+OPTIONAL_KEYS = {
+    "observation.history": HISTORY_DEFAULTS,
+    "observation.privileged": PRIVILEGED_DEFAULTS,
+    "action": {"mode": "controls"},
+}
 
 
 def default_config(version: int = 1) -> dict[str, Any]:
@@ -82,11 +89,12 @@ def default_config(version: int = 1) -> dict[str, Any]:
         :func:`vibrobot_env.envs.data_contract.observation_layout`), ``I_k = clip(I_{k-1} + gain e_k,
         -limit, limit)`` with ``e_k`` the observed ``tracking_error`` and ``I = 0`` at reset;
         ``gain`` > 0 (default 0.1) and ``limit`` > 0 (default 1.0).  It changes nothing else.
+        Optional keys, absent from the defaults (a config without them stays what it was):
         ``history``: ``enabled`` (default false) appends the last ``length`` (int in [1, 64],
         default 4) observations and actions; ``privileged``: ``enabled`` (default false)
         makes the observation a Dict with the key ``privileged`` (true plant parameters and
         state: not deployable).  Both are in :mod:`vibrobot_env.envs.options`.
-    action: ``mode``: ``controls`` (default: phase command and direction) or ``velocity`` (one
+    action (optional key): ``mode``: ``controls`` (default: phase command and direction) or ``velocity`` (one
         velocity command / v_top, turned into controls by the nominal exact map).
     domain_randomization: per-episode uniform ranges ``[lo, hi]`` (or null) for eps, alpha,
         beta, delta.
@@ -111,12 +119,7 @@ def default_config(version: int = 1) -> dict[str, Any]:
         },
         "reward": {"control_change_weight": 0.0},
         "observation_noise": {"velocity": 0.0, "amplitude": 0.0},
-        "observation": {
-            "error_integral": dict(ERROR_INTEGRAL_DEFAULTS),
-            "history": dict(HISTORY_DEFAULTS),
-            "privileged": dict(PRIVILEGED_DEFAULTS),
-        },
-        "action": {"mode": "controls"},
+        "observation": {"error_integral": dict(ERROR_INTEGRAL_DEFAULTS)},
         "domain_randomization": {"eps": None, "alpha": None, "beta": None, "delta": None},
         "render": {"width": 600, "height": 400, "history": 200},
     }
@@ -167,8 +170,14 @@ def _check_override(base: dict, override: Any, prefix: str, version: int) -> Non
                     "units or dimensionless, not both"
                 )
             continue
+        if key not in base and full in OPTIONAL_KEYS:
+            _check_override(OPTIONAL_KEYS[full], value, full, version)
+            continue
         if key not in base:
-            raise UserInputError(f"unknown config key '{full}'; known at this level: {sorted(base)}")
+            known = sorted(
+                {*base, *(k.rpartition(".")[2] for k in OPTIONAL_KEYS if k.rpartition(".")[0] == prefix)}
+            )
+            raise UserInputError(f"unknown config key '{full}'; known at this level: {known}")
         if isinstance(base[key], dict):
             _check_override(base[key], value, full, version)
 
@@ -251,6 +260,11 @@ def make_config(
         _check_override(cfg, overrides, "", env_version)
         cfg = deep_merge(cfg, overrides)
     _resolve_physical(cfg, overrides)
+    for full, defaults in OPTIONAL_KEYS.items():  # an optional key that is set shows all its values
+        parent, _, key = full.rpartition(".")
+        node = cfg[parent] if parent else cfg
+        if isinstance(node.get(key), dict):
+            node[key] = {**defaults, **node[key]}
     validate_config(cfg)
     return cfg
 
@@ -329,9 +343,8 @@ def validate_config(cfg: dict[str, Any]) -> None:
     for key in ("velocity", "amplitude"):
         _require_number(cfg["observation_noise"], key, f"observation_noise.{key}", lo=0.0)
     _check_error_integral(cfg["observation"]["error_integral"])
-    _check_history(cfg["observation"]["history"])
-    _check_enabled(cfg["observation"]["privileged"], "observation.privileged")
-    _check_action_mode(cfg["action"]["mode"])
+    for name in ("history", "privileged", "action"):
+        config_option(cfg, name)  # the optional keys, if set (completed with their defaults)
     for key, value in cfg["domain_randomization"].items():
         _require_range(value, f"domain_randomization.{key}", positive=True)
     for key in ("width", "height", "history"):
