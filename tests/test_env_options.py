@@ -257,6 +257,22 @@ def test_velocity_action_applies_the_exact_maps_inverse():
         assert abs(env.engine.outputs[0, O_PHASE_COMMAND] - ref.phi0) < 1e-4
 
 
+@settings(max_examples=200, deadline=None)
+@given(command=st.floats(-1.0, 1.0))
+def test_velocity_inverse_gives_the_commanded_steady_speed(command):
+    """On the nominal map (an independent evaluation of it), the tabulated inverse's
+    controls reach the command within 1e-4 v_top, or its nearest end."""
+    from vibrobot_env.envs.kernel_options import inverse_command
+    from vibrobot_env.envs.options import inverse_table
+
+    params = VibroBotEnv().params
+    vmap = exact_velocity_map(params)
+    v_top = max(abs(vmap.v_min), abs(vmap.v_max))
+    phi, sign = inverse_command(inverse_table(params), command * v_top)
+    reached = min(max(command * v_top, vmap.v_min), vmap.v_max)
+    assert abs(vmap.velocity(phi, int(sign)) - reached) <= 1e-4 * v_top
+
+
 def test_velocity_action_reaches_the_commanded_speed_on_the_nominal_plant():
     """Held long enough, the plant's mean velocity is the command (the map is exact)."""
     env = VibroBotEnv(cfg(velocity=True))

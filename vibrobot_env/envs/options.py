@@ -43,8 +43,12 @@ steady velocity ``clip(c, -1, 1) v_top`` (``v_top`` the nominal plant's top spee
 env turns it into ``phi0`` and the detuning sign by the nominal plant's exact steady-state
 map (:meth:`~vibrobot_env.exact_map.VelocityMap.controls_for`, the exact-map controller's
 inverse), tabulated on :data:`INVERSE_NODES` velocities in ``[v_min, v_max]`` and
-interpolated linearly within a cell that does not change branch (else the nearer node;
-phase error < 1e-4 rad); commands beyond ``[v_min, v_max]`` give the nearest end's
+interpolated linearly within a cell that does not change branch (else the nearer node).
+The steady velocity of the controls it gives, on the nominal map, is the command within
+1e-4 v_top (measured: at most 7.3e-5 v_top over 20 000 uniform commands, median 4e-9);
+``phi0`` itself may differ from the exact inverse's by up to 0.006 rad where the map is flat
+(near ``v_min`` and ``v_max``) and by a branch's jump within one cell (6.7e-4) of a change of
+branch, where both reach the same speed.  Commands beyond ``[v_min, v_max]`` give the nearest end's
 controls (at the prototype ``v_min = -0.77 v_top``).  On a randomised plant the same
 command reaches another speed: the map is the nominal one.  The slew limits, the envelope
 and the control-change penalty act on the resulting controls as in the controls mode.
