@@ -9,6 +9,7 @@ import gymnasium as gym
 from vibrobot_env.envs import data_contract
 from vibrobot_env.envs.data_contract import action_to_controls, controls_to_action
 from vibrobot_env.envs.engine import EngineObservation, VibroBotEngine
+from vibrobot_env.envs.refused_calls import restore_callers
 from vibrobot_env.envs.render import HumanWindow, Renderer
 
 __all__ = ["VibroBotEnv", "action_to_controls", "controls_to_action"]
@@ -129,7 +130,11 @@ class VibroBotEnv(EngineObservation, gym.Env):
     accepts 6 values ``(x1, x2, v1, v2, phi1, phi2)`` or a full 8-value state.
 
     A refused ``reset`` or ``step`` (``ValueError``) leaves the running episode exactly as it
-    was, random generators included.  Copies of the env (``pickle.loads(pickle.dumps(env))``,
+    was, random generators included; through ``gym.make`` also Gymnasium's wrappers that passed the
+    call down (:mod:`~vibrobot_env.envs.refused_calls`: ``TimeLimit``'s step count, so the
+    episode still ends at its ``max_episode_steps``, ``OrderEnforcing`` and the checker).  A
+    ``step`` after a refused *first* reset raises Gymnasium's ``ResetNeeded``: the env was
+    never reset.  Copies of the env (``pickle.loads(pickle.dumps(env))``,
     ``copy.deepcopy(env)``, also through ``gym.make``'s wrappers) are exact: a copy continues
     the episode bit for bit, independently of the original.
 
@@ -150,6 +155,31 @@ class VibroBotEnv(EngineObservation, gym.Env):
     The vector env and the SB3 adapter truncate after their ``max_episode_steps``.  v0
     truncates itself after config ``max_episode_steps``.  All front ends decide the episode end
     by ``VibroBotEngine.episode_end``.
+
+    ## Options for learners
+
+    Off by default (the observation, action and every trajectory are then as above); each is
+    computed in the compiled step and bit-identical on all three front ends.  The full
+    specification is :mod:`vibrobot_env.envs.options`; the names are in
+    :mod:`~vibrobot_env.envs.data_contract`.
+
+    * ``observation.history: {enabled: true, length: k}`` (k in [1, 64], default 4): the
+      observation is the current one followed by ``k`` groups, newest first, each an earlier
+      observation and the action taken after it (``<component>_lag<j>``); before the first
+      step the reset observation and the reset command.  Layout version 3.
+    * ``observation.privileged: {enabled: true}``: the observation is
+      ``Dict({"observation": Box, "privileged": Box((14,))})``; ``privileged``
+      (:data:`~vibrobot_env.envs.data_contract.PRIVILEGED_COMPONENTS`) is **not deployable**:
+      the episode's true ``eps, alpha, beta, delta``, the full mechanical state (deflection
+      ``x2 - x1`` and its rate, both body velocities, rotor 1's angle mod 2 pi, the phase
+      difference ``phi2 - phi1`` mod 2 pi, both contact modes) and the nominal exact map's
+      feedforward ``(2 phi0 / pi - 1, sign)`` for the coming target, in paper units.  It is for
+      asymmetric critics, privileged teachers and labels, never for a policy to deploy.
+    * ``action.mode: velocity`` (default ``controls``): the action is ``Box(-1, 1, (1,),
+      float32)``, a velocity command ``c``; the env asks the nominal plant's exact steady-state
+      map for the controls whose steady velocity is ``clip(c, -1, 1) v_top`` (saturating at
+      ``v_min`` and ``v_max`` of the map) and applies them as if they had been commanded.
+      NaN, inf, complex values, text or a shape other than ``(1,)`` raise ``ValueError``.
 
     ## Arguments
 
@@ -176,6 +206,9 @@ class VibroBotEnv(EngineObservation, gym.Env):
     seed exactly.
 
     ## Version History
+
+    * (no new version) issue 22's options, off by default: observation history, privileged
+      information, velocity action; the default env is unchanged bit for bit.
 
     * v1: the physical envelope: collisions and over-stretch end the episode, with a terminal
       penalty; the reward is the improvement over standing still; the episode length is the
@@ -205,11 +238,16 @@ class VibroBotEnv(EngineObservation, gym.Env):
         self.version = self.engine.version
         self._warned_after_end = False
         self._episode_over = False
+        # what gym.make's wrappers counted: steps since the last reset (None: never reset)
+        self._steps_since_reset: int | None = None
+        self._stepped = False
         self.config = self.engine.config
         self.params = self.engine.params
         self.render_mode = render_mode
-        self.action_space = data_contract.action_space()
-        self.observation_space = self.engine.obs_layout.space()
+        self.action_space = self.engine.options.action_space()
+        self.observation_space = self.engine.observation_space()
+        # the privileged option's Dict observation (vibrobot_env.envs.options), else the row
+        self._present = self.engine.present if self.engine.options.privileged else None
         self._renderer: Renderer | None = None
         self._window: HumanWindow | None = None
         if render_mode is not None:
@@ -231,16 +269,39 @@ class VibroBotEnv(EngineObservation, gym.Env):
             obs, info = self.engine.reset_one(0, seed=seed, options=options)
         except BaseException:
             self._np_random, self._np_random_seed = np_random, np_random_seed
+            self._restore_callers(reset=True)
             raise
+        self._steps_since_reset = 0
         self._episode_over = False
         self._warned_after_end = False
         if self._renderer is not None:
             self._renderer.clear()
             if self._window is not None:
                 self.render()
-        return obs, info
+        return (obs if self._present is None else self._present(obs)), info
+
+    def _restore_callers(self, reset: bool) -> None:
+        """A refused call: put back what gym.make's wrappers changed (refused_calls)."""
+        restore_callers(
+            self,
+            steps=self._steps_since_reset,
+            was_reset=self._steps_since_reset is not None,
+            was_stepped=self._stepped,
+            reset=reset,
+        )
 
     def step(self, action: Any):
+        try:
+            result = self._step(action)
+        except BaseException:
+            self._restore_callers(reset=False)
+            raise
+        if self._steps_since_reset is not None:
+            self._steps_since_reset += 1
+        self._stepped = True
+        return result
+
+    def _step(self, action: Any):
         if self._episode_over:
             return self._step_after_end(action)
         obs, reward, terminated, truncated, info = self.engine.step_one(0, action)
@@ -252,6 +313,8 @@ class VibroBotEnv(EngineObservation, gym.Env):
             self._renderer.record(info)
             if self._window is not None:
                 self.render()
+        if self._present is not None:
+            obs = self._present(obs)
         return obs, reward, terminated, truncated, info
 
     def _step_after_end(self, action: Any):
@@ -259,7 +322,8 @@ class VibroBotEnv(EngineObservation, gym.Env):
         control envs do).  v1 after termination: the plant is not integrated past the envelope
         (the model is not the robot there); the last observation comes back, reward 0.  v0
         after its own truncation: the plant goes on as before."""
-        action = data_contract.check_action(action)  # a refused action changes nothing, not even the warning
+        # a refused action changes nothing, not even the warning
+        action = data_contract.check_action(action, size=self.engine.action_size)
         if not self._warned_after_end:
             gym.logger.warn(
                 "You are calling 'step()' even though this environment has already returned "
@@ -272,8 +336,9 @@ class VibroBotEnv(EngineObservation, gym.Env):
         if terminated:
             info = self.engine.info(0)
             info["termination"] = data_contract.TERMINAL_EVENTS[info["terminal_event"]]
-            return self.engine.obs[0].copy(), 0.0, True, False, info
-        return self.engine.step_one(0, action)
+            return self.engine.present(self.engine.obs[0]), 0.0, True, False, info
+        obs, reward, terminated, truncated, info = self.engine.step_one(0, action)
+        return (obs if self._present is None else self._present(obs)), reward, terminated, truncated, info
 
     def render(self):
         if self.render_mode is None:
