@@ -229,6 +229,33 @@ def test_averaged_mpc_predictions_match_solve_ivp(substeps, tol):
     np.testing.assert_allclose(means[0], ref, rtol=0, atol=tol * ctrl.v_top)
 
 
+@pytest.mark.parametrize("forcing_correction", [False, True])
+def test_compiled_prediction_matches_the_numpy_model(forcing_correction):
+    """predict_means (compiled, :func:`predict_plans`) against predict_interval (numpy, interval
+    by interval) on random states and plans, incl. a = 0, a below TINY_AMPLITUDE, unfolded
+    phases and commands outside [-1, 1].  The two do the same operations in the same order;
+    they agree to the last bit where numpy and the C library evaluate sin / asin / hypot
+    alike (on the machine that wrote them), so the test asks for 1e-12 only."""
+    ctrl = AveragedMPCController(VibroParams.prototype(), forcing_correction=forcing_correction)
+    rng = np.random.default_rng(7)
+    k, h = 300, 6
+    V = rng.normal(0.0, 1.0, k)
+    a = rng.uniform(0.0, 8.0, k)
+    a[:20], a[20:30] = 0.0, 1e-10
+    psi = rng.uniform(0.0, 2 * math.pi, k)
+    c = rng.uniform(-10.0, 10.0, k)
+    p, q = a * np.cos(psi), a * np.sin(psi)
+    a0 = rng.uniform(-1.2, 1.2, (k, h))
+    sg = rng.choice([-1.0, 1.0], (k, h))
+    means, amps = ctrl.predict_means(V, p, q, c, a0, sg)
+    ref_means, ref_amps = np.zeros((k, h)), np.zeros((k, h))
+    for j in range(h):
+        V, p, q, c, ref_means[:, j] = ctrl.predict_interval(V, p, q, c, a0[:, j], sg[:, j])
+        ref_amps[:, j] = np.hypot(p, q)
+    np.testing.assert_allclose(means, ref_means, rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(amps, ref_amps, rtol=1e-12, atol=1e-14)
+
+
 def test_vectorised_plan_slew_matches_the_kernel():
     rng = np.random.default_rng(0)
     prm = VibroParams.prototype()

@@ -20,7 +20,11 @@ phase shift to the command by the env's own actuator plan
 ``Delta_2 - Delta_1 = rate / eps``), then both rotors turn at ``nu = sqrt(2) + sign eps delta``.
 Each piece is integrated with ``substeps`` classical Runge-Kutta steps, together with
 ``X' = V``, so the model predicts the interval's mean velocity, the quantity the benchmark
-scores.  The interval lasts ``periods_per_step 2 pi / nu``.
+scores.  The interval lasts ``periods_per_step 2 pi / nu``.  The plan search predicts all
+its candidates with the compiled :func:`predict_plans` (the same arithmetic as the numpy
+:meth:`AveragedMPCController.predict_interval`, in the same order, one candidate at a time:
+about 10x faster on the benchmark than the numpy version, and equal to it to the last bit on
+the machines tried).
 
 ``forcing_correction=True`` evaluates the averaged equations with ``alpha nu^2 / 2`` and
 ``beta nu^2 / 2`` in place of alpha and beta (the rotor speed's true ``nu^2`` instead of
@@ -69,6 +73,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
+import numba as nb
 import numpy as np
 from numpy.typing import NDArray
 
@@ -97,13 +102,14 @@ from vibrobot_env.envs.data_contract import (
     OBS_SPRING_AMPLITUDE,
     OBS_TARGET_VELOCITY,
 )
-from vibrobot_env.envs.kernel import plan_slews
+from vibrobot_env.envs.kernel import plan_slews, slew_rates, slew_to_phase
 from vibrobot_env.params import VibroParams
 
-__all__ = ["DEFAULT_SETTINGS", "AveragedMPCController"]
+__all__ = ["DEFAULT_SETTINGS", "AveragedMPCController", "predict_plans"]
 
 SQRT2 = math.sqrt(2.0)
 TWO_PI = 2.0 * math.pi
+PI = math.pi
 #: Largest factor by which the velocity offset is rescaled on a target change.
 MAX_RESCALE = 2.0
 #: Default search settings: the oracle's, with a sign dwell of 3 intervals (without it the
@@ -121,6 +127,140 @@ AMPLITUDE_PENALTY = 100.0
 #: envelope supervisor brakes.
 S_V, S_P, S_Q, S_C, S_OFFSET, S_AMP_OFFSET, S_BRAKING = range(N_PLAN_COMMON, N_PLAN_COMMON + 7)
 N_OWN_SLOTS = 7
+
+
+# ---------------------------------------------------------------------- compiled prediction
+# The same arithmetic as AveragedMPCController.predict_interval (numpy, the reference), one
+# candidate at a time: the same operations in the same order (numba does not reassociate or
+# contract floating-point operations without fastmath), so the two agree to the last bit
+# wherever numpy's and the C library's sin / asin / hypot do (tests/test_mpc.py checks it).
+
+
+@nb.njit(cache=True)
+def _rhs_cartesian(V, p, q, chi, mean_detuning, eps, alpha, beta):
+    """One state of :func:`vibrobot_env.averaged_ode.averaged_rhs_cartesian` (eqs. 19-21)."""
+    a = math.hypot(p, q)
+    if a <= TINY_AMPLITUDE:
+        c_psi = 1.0
+        s_psi = 0.0
+        u = np.sign(V) * 2.0
+    else:
+        c_psi = p / a
+        s_psi = q / a
+        u = V / (SQRT2 * a)
+    uc = min(max(u, -1.0), 1.0)
+    arc = math.asin(uc)
+    w = math.sqrt(max(1.0 - uc * uc, 0.0))
+    s_chi = math.sin(chi)
+    dV = -(2.0 * eps / PI) * (arc - 2.0 * alpha * s_chi * s_psi * w)
+    da = -(eps / (SQRT2 * PI)) * (
+        2.0 * w - PI * beta * s_chi * c_psi - 2.0 * alpha * s_chi * s_psi * (arc - uc * w)
+    )
+    a_dpsi = (eps / (SQRT2 * PI)) * (
+        -PI * beta * s_chi * s_psi + 2.0 * alpha * s_chi * c_psi * (arc + uc * w)
+    ) + mean_detuning * a
+    return dV, da * c_psi - a_dpsi * s_psi, da * s_psi + a_dpsi * c_psi
+
+
+@nb.njit(cache=True)
+def _integrate_piece_one(V, p, q, X, duration, substeps, chi0, chi_rate, mean_detuning, eps, alpha, beta):
+    """Classical RK4 over one piece of constant rotor speeds (``X' = V`` alongside)."""
+    dt = duration / substeps
+    t = 0.0
+    for _ in range(substeps):
+        k1v, k1p, k1q = _rhs_cartesian(V, p, q, chi0 + chi_rate * t, mean_detuning, eps, alpha, beta)
+        k1x = V
+        t2 = t + 0.5 * dt
+        h = 0.5 * dt
+        v2, p2, q2 = V + h * k1v, p + h * k1p, q + h * k1q
+        k2v, k2p, k2q = _rhs_cartesian(v2, p2, q2, chi0 + chi_rate * t2, mean_detuning, eps, alpha, beta)
+        k2x = v2
+        v3, p3, q3 = V + h * k2v, p + h * k2p, q + h * k2q
+        k3v, k3p, k3q = _rhs_cartesian(v3, p3, q3, chi0 + chi_rate * t2, mean_detuning, eps, alpha, beta)
+        k3x = v3
+        v4, p4, q4 = V + dt * k3v, p + dt * k3p, q + dt * k3q
+        k4v, k4p, k4q = _rhs_cartesian(
+            v4, p4, q4, chi0 + chi_rate * (t + dt), mean_detuning, eps, alpha, beta
+        )
+        k4x = v4
+        w6 = dt / 6.0
+        V = V + w6 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v)
+        p = p + w6 * (k1p + 2.0 * k2p + 2.0 * k3p + k4p)
+        q = q + w6 * (k1q + 2.0 * k2q + 2.0 * k3q + k4q)
+        X = X + w6 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x)
+        t = t + dt
+    return V, p, q, X
+
+
+@nb.njit(cache=True)
+def predict_plans(
+    V0,
+    p0,
+    q0,
+    c0,
+    a0,
+    sign,
+    eps,
+    alpha,
+    beta,
+    delta,
+    periods_per_step,
+    phase_slew,
+    substeps,
+    forcing_correction,
+):
+    """The averaged model over plans: :meth:`AveragedMPCController.predict_means` compiled.
+
+    ``V0, p0, q0, c0`` (K,) are the slow states, ``a0, sign`` (K, H) the plans, ``eps, alpha,
+    beta, delta`` the nominal plant.  Returns ``(means, amplitudes, V, p, q, c)``: the
+    interval-mean velocities and end amplitudes ``a = hypot(p, q)`` (K, H) and the states
+    (K,) at the end of the horizon.
+    """
+    k_count, h_count = a0.shape
+    means = np.empty((k_count, h_count))
+    amplitudes = np.empty((k_count, h_count))
+    V_end = np.empty(k_count)
+    p_end = np.empty(k_count)
+    q_end = np.empty(k_count)
+    c_end = np.empty(k_count)
+    for i in range(k_count):
+        V, p, q, c = V0[i], p0[i], q0[i], c0[i]
+        for j in range(h_count):
+            sg = sign[i, j]
+            phase_target = 0.5 * (min(max(a0[i, j], -1.0), 1.0) + 1.0) * math.pi
+            nu = SQRT2 + sg * eps * delta
+            duration = periods_per_step * TWO_PI / nu
+            up, down = slew_rates(alpha, nu, phase_slew)
+            rate, t_slew = slew_to_phase(c % TWO_PI, phase_target, up, down)
+            t_slew = min(t_slew, duration)
+            m_alpha, m_beta = alpha, beta
+            if forcing_correction:
+                nu2 = (SQRT2 + sg * eps * delta) ** 2
+                m_alpha = alpha * nu2 / 2.0
+                m_beta = beta * nu2 / 2.0
+            detuning = sg * eps * delta
+            V, p, q, X = _integrate_piece_one(
+                V,
+                p,
+                q,
+                0.0,
+                t_slew,
+                substeps,
+                0.5 * c,
+                0.5 * rate,
+                detuning + 0.5 * rate,
+                eps,
+                m_alpha,
+                m_beta,
+            )
+            c = (c + rate * t_slew) % TWO_PI
+            V, p, q, X = _integrate_piece_one(
+                V, p, q, X, duration - t_slew, substeps, 0.5 * c, 0.0, detuning, eps, m_alpha, m_beta
+            )
+            means[i, j] = X / duration
+            amplitudes[i, j] = math.hypot(p, q)
+        V_end[i], p_end[i], q_end[i], c_end[i] = V, p, q, c
+    return means, amplitudes, V_end, p_end, q_end, c_end
 
 
 class AveragedMPCController(BasePolicy):
@@ -335,13 +475,37 @@ class AveragedMPCController(BasePolicy):
 
     def predict_means(self, V, p, q, c, a0, sign) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Model interval-mean velocities and end amplitudes ``(K, H)`` of plans ``a0``,
-        ``sign`` ``(K, H)`` from slow states ``V, p, q, c`` ``(K,)`` (no offset added)."""
-        means = np.zeros(np.shape(a0))
-        amplitudes = np.zeros(np.shape(a0))
-        for j in range(np.shape(a0)[1]):
-            V, p, q, c, means[:, j] = self.predict_interval(V, p, q, c, a0[:, j], sign[:, j])
-            amplitudes[:, j] = np.hypot(p, q)
+        ``sign`` ``(K, H)`` from slow states ``V, p, q, c`` ``(K,)`` (no offset added): the
+        compiled :func:`predict_plans`, which repeats :meth:`predict_interval` interval by
+        interval."""
+        means, amplitudes, *_ = self._predict_plans(V, p, q, c, a0, sign)
         return means, amplitudes
+
+    def _predict_plans(self, V, p, q, c, a0, sign):
+        prm = self.params
+        return predict_plans(
+            np.ascontiguousarray(V, dtype=np.float64),
+            np.ascontiguousarray(p, dtype=np.float64),
+            np.ascontiguousarray(q, dtype=np.float64),
+            np.ascontiguousarray(c, dtype=np.float64),
+            np.ascontiguousarray(a0, dtype=np.float64),
+            np.ascontiguousarray(sign, dtype=np.float64),
+            float(prm.eps),
+            float(prm.alpha),
+            float(prm.beta),
+            float(prm.delta),
+            float(self.periods_per_step),
+            self.phase_slew,
+            self.substeps,
+            self.forcing_correction,
+        )
+
+    def _advance(self, V, p, q, c, a0, sign):
+        """:meth:`predict_interval` of one interval per copy, compiled: ``(V, p, q, c, mean)``."""
+        means, _, V, p, q, c = self._predict_plans(
+            V, p, q, c, np.reshape(a0, (-1, 1)), np.reshape(sign, (-1, 1))
+        )
+        return V, p, q, c, means[:, 0]
 
     # ------------------------------------------------------------------ the observer
     def _predict_with_psi_correction(self, st, v_meas, a_meas):
@@ -349,7 +513,7 @@ class AveragedMPCController(BasePolicy):
         Gauss-Newton step on the velocity and amplitude innovations, with the sensitivity of
         the prediction to the start psi taken by a finite difference of the model."""
         args = (st[:, S_C], st[:, self.layout.a0.start], st[:, self.layout.sign.start])
-        V, p, q, c, vbar = self.predict_interval(st[:, S_V], st[:, S_P], st[:, S_Q], *args)
+        V, p, q, c, vbar = self._advance(st[:, S_V], st[:, S_P], st[:, S_Q], *args)
         a_pred = np.hypot(p, q)
         if self.psi_gain <= 0.0:
             return V, p, q, c, vbar, a_pred
@@ -357,7 +521,7 @@ class AveragedMPCController(BasePolicy):
         p0, q0 = st[:, S_P], st[:, S_Q]
         p1 = p0 * math.cos(h) - q0 * math.sin(h)
         q1 = p0 * math.sin(h) + q0 * math.cos(h)
-        V1, p1e, q1e, _, vbar1 = self.predict_interval(st[:, S_V], p1, q1, *args)
+        V1, p1e, q1e, _, vbar1 = self._advance(st[:, S_V], p1, q1, *args)
         jac_v = (vbar1 - vbar) / (h * self.v_top)
         jac_a = (np.hypot(p1e, q1e) - a_pred) / (h * self.amplitude_scale)
         res_v = (v_meas - st[:, S_OFFSET] - vbar) / self.v_top
