@@ -137,8 +137,9 @@ N_OWN_SLOTS = 7
 
 
 @nb.njit(cache=True)
-def _rhs_cartesian(V, p, q, chi, mean_detuning, eps, alpha, beta):
-    """One state of :func:`vibrobot_env.averaged_ode.averaged_rhs_cartesian` (eqs. 19-21)."""
+def _rhs_cartesian(V, p, q, s_chi, mean_detuning, eps, alpha, beta):
+    """One state of :func:`vibrobot_env.averaged_ode.averaged_rhs_cartesian` (eqs. 19-21),
+    given ``s_chi = sin(chi)``."""
     a = math.hypot(p, q)
     if a <= TINY_AMPLITUDE:
         c_psi = 1.0
@@ -151,7 +152,6 @@ def _rhs_cartesian(V, p, q, chi, mean_detuning, eps, alpha, beta):
     uc = min(max(u, -1.0), 1.0)
     arc = math.asin(uc)
     w = math.sqrt(max(1.0 - uc * uc, 0.0))
-    s_chi = math.sin(chi)
     dV = -(2.0 * eps / PI) * (arc - 2.0 * alpha * s_chi * s_psi * w)
     da = -(eps / (SQRT2 * PI)) * (
         2.0 * w - PI * beta * s_chi * c_psi - 2.0 * alpha * s_chi * s_psi * (arc - uc * w)
@@ -164,31 +164,35 @@ def _rhs_cartesian(V, p, q, chi, mean_detuning, eps, alpha, beta):
 
 @nb.njit(cache=True)
 def _integrate_piece_one(V, p, q, X, duration, substeps, chi0, chi_rate, mean_detuning, eps, alpha, beta):
-    """Classical RK4 over one piece of constant rotor speeds (``X' = V`` alongside)."""
+    """Classical RK4 over one piece of constant rotor speeds (``X' = V`` alongside).  A piece
+    of zero duration (no slew) leaves the state as it is; at a constant chi (``chi_rate``
+    0) sin(chi) is evaluated once."""
+    if duration == 0.0:
+        return V, p, q, X
     dt = duration / substeps
+    h = 0.5 * dt
+    w6 = dt / 6.0
+    fixed_chi = chi_rate == 0.0
+    s_fixed = math.sin(chi0 + chi_rate * 0.0)
     t = 0.0
     for _ in range(substeps):
-        k1v, k1p, k1q = _rhs_cartesian(V, p, q, chi0 + chi_rate * t, mean_detuning, eps, alpha, beta)
-        k1x = V
         t2 = t + 0.5 * dt
-        h = 0.5 * dt
+        t4 = t + dt
+        s1 = s_fixed if fixed_chi else math.sin(chi0 + chi_rate * t)
+        s2 = s_fixed if fixed_chi else math.sin(chi0 + chi_rate * t2)
+        s4 = s_fixed if fixed_chi else math.sin(chi0 + chi_rate * t4)
+        k1v, k1p, k1q = _rhs_cartesian(V, p, q, s1, mean_detuning, eps, alpha, beta)
         v2, p2, q2 = V + h * k1v, p + h * k1p, q + h * k1q
-        k2v, k2p, k2q = _rhs_cartesian(v2, p2, q2, chi0 + chi_rate * t2, mean_detuning, eps, alpha, beta)
-        k2x = v2
+        k2v, k2p, k2q = _rhs_cartesian(v2, p2, q2, s2, mean_detuning, eps, alpha, beta)
         v3, p3, q3 = V + h * k2v, p + h * k2p, q + h * k2q
-        k3v, k3p, k3q = _rhs_cartesian(v3, p3, q3, chi0 + chi_rate * t2, mean_detuning, eps, alpha, beta)
-        k3x = v3
+        k3v, k3p, k3q = _rhs_cartesian(v3, p3, q3, s2, mean_detuning, eps, alpha, beta)
         v4, p4, q4 = V + dt * k3v, p + dt * k3p, q + dt * k3q
-        k4v, k4p, k4q = _rhs_cartesian(
-            v4, p4, q4, chi0 + chi_rate * (t + dt), mean_detuning, eps, alpha, beta
-        )
-        k4x = v4
-        w6 = dt / 6.0
+        k4v, k4p, k4q = _rhs_cartesian(v4, p4, q4, s4, mean_detuning, eps, alpha, beta)
+        X = X + w6 * (V + 2.0 * v2 + 2.0 * v3 + v4)
         V = V + w6 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v)
         p = p + w6 * (k1p + 2.0 * k2p + 2.0 * k3p + k4p)
         q = q + w6 * (k1q + 2.0 * k2q + 2.0 * k3q + k4q)
-        X = X + w6 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x)
-        t = t + dt
+        t = t4
     return V, p, q, X
 
 
