@@ -227,3 +227,49 @@ def test_benchmark_with_the_mpc_rows_reports_ratios_to_the_oracle():
     assert all(data["results"][n]["overall"]["collisions"] == 0 for n in data["results"])
     table = markdown_table(data)
     assert "× oracle" in table.splitlines()[0]
+
+
+def parallel_suite() -> Suite:
+    """Two episodes per group, one of them with the randomized, noisy plant of
+    configs/env/domain_randomized.yaml (its noise streams come from the replicate seeds)."""
+    noisy = load_suite(ROOT / "configs" / "benchmark" / "quick.yaml").groups[2].env_overrides
+    return Suite(
+        "parallel",
+        [
+            Group("steps", "steps", 2, 12, 10, n_changes=1, fixed=True),
+            Group("sines", "sine", 2, 12, 30),
+            Group("constant_dr", "constant", 2, 10, 20, env_overrides=noisy),
+        ],
+    )
+
+
+def test_worker_processes_give_the_serial_results_bit_for_bit():
+    """``workers=2`` (spawned processes; the MPC rows split into one job per replicate and
+    group, RandomPolicy, whose generator runs across rollouts, kept in one job) against the
+    serial run: every row, every statistic, every per-episode number and rollout equal."""
+    from agents.benchmarking.benchmark import independent_rollouts
+
+    names = ["feedback", "random", "averaged_mpc", "oracle"]
+    pols = standard_policies(None, names)
+    assert [independent_rollouts(pols[n]) for n in names] == [True, False, True, True]
+    serial, serial_rollouts = run_benchmark(pols, parallel_suite(), replicates=2, workers=1)
+    pols = standard_policies(None, names)
+    parallel, parallel_rollouts = run_benchmark(pols, parallel_suite(), replicates=2, workers=2)
+    for key in ("results", "statistics", "comparisons", "episodes", "ratio_to_averaged"):
+        assert parallel.get(key) == serial.get(key), key
+    assert set(parallel["policies"]) == set(names)
+    for name in names:
+        for group, ro in serial_rollouts[name].items():
+            other = parallel_rollouts[name][group]
+            for field in ("velocity", "phase_command", "sign", "deflection"):
+                np.testing.assert_array_equal(getattr(other, field), getattr(ro, field))
+    # the replicate jobs ran (on the noisy group they differ from replicate 0)
+    reps = parallel["statistics"]["oracle"]["replicates"]["constant_dr"]["mean_abs_error"]
+    assert len(reps) == 2 and reps[0] != reps[1]
+
+
+def test_workers_must_be_a_positive_integer():
+    pols = standard_policies(None, ["constant"])
+    for bad in (0, -1, 1.5, True):
+        with pytest.raises(ValueError, match="workers"):
+            run_benchmark(pols, tiny_suite(), workers=bad)

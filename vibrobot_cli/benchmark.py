@@ -47,6 +47,14 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         f"with --quick {QUICK_REPLICATES})",
     )
     p.add_argument(
+        "--workers",
+        type=positive_int,
+        default=None,
+        metavar="N",
+        help="processes that run the rollouts (default: the CPUs this process may use; 1: all in "
+        "this process); the results are the same bit for bit with any N",
+    )
+    p.add_argument(
         "--ppo",
         default=None,
         metavar="MODEL.zip",
@@ -139,7 +147,7 @@ def run(args: argparse.Namespace) -> int:
         return show_study(args.study)
     from rich.console import Console
 
-    from agents.benchmarking.benchmark import run_benchmark
+    from agents.benchmarking.benchmark import run_benchmark, usable_cpus
     from agents.benchmarking.registry import POLICY_NAMES, PREDICTIVE_NAMES, TRAINED_NAMES, standard_policies
     from agents.benchmarking.report import plot_results, results_table
     from agents.benchmarking.suite import full_suite, load_suite
@@ -160,6 +168,7 @@ def run(args: argparse.Namespace) -> int:
     else:
         suite = full_suite(quick=args.quick)
     replicates = args.replicates or (QUICK_REPLICATES if args.quick else DEFAULT_REPLICATES)
+    workers = args.workers or usable_cpus()
     # the trained rows run their exported actors (agents.rl.exported_actor): no torch
     models = trained_models(args, include, console)
     if include is not None:
@@ -183,13 +192,13 @@ def run(args: argparse.Namespace) -> int:
             def progress(p: str, g: str) -> None:
                 status.update(f"benchmark: {p} on {g} ({time.perf_counter() - started:.0f} s so far)")
 
-            data, rollouts = run_benchmark(policies, suite, command, progress, replicates)
+            data, rollouts = run_benchmark(policies, suite, command, progress, replicates, workers=workers)
     else:  # a log file, CI, a notebook: one plain line per run, flushed
 
         def progress(p: str, g: str) -> None:
             print(f"benchmark: {p} on {g} ({time.perf_counter() - started:.0f} s so far)", flush=True)
 
-        data, rollouts = run_benchmark(policies, suite, command, progress, replicates)
+        data, rollouts = run_benchmark(policies, suite, command, progress, replicates, workers=workers)
     console.print(results_table(data))
     if data["suite"]["name"] != "default":
         console.print("[dim]the targets below refer to the default suite[/dim]")

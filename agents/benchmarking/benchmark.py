@@ -85,6 +85,19 @@ it can resolve:
   bit for bit for rows whose arithmetic is the same on every CPU, within
   :func:`resolvable_tolerance` (``TOLERANCE_SIGMAS`` replicate standard errors) for the others.
 
+Worker processes
+----------------
+``run_benchmark(..., workers=N)`` (``vibrobot benchmark --workers``, default there: the usable
+CPUs) runs the rollouts in N spawned processes.  Every rollout resets its episodes from their
+seeds, so where a run happens changes nothing: the results are the serial ones bit for bit
+(``tests/test_benchmark.py``).  A policy whose rollouts are independent of each other
+(:func:`independent_rollouts`: the MPC rows, the feedback rows) is split into one job per
+replicate and group; any other (``RandomPolicy`` draws from one generator across its
+rollouts) runs as one job in the serial order.  The jobs go out longest first (the MPC
+rows').  Nothing is configured in the workers: each engine steps on its own threads as in
+the serial run.  A script that calls ``run_benchmark`` with ``workers > 1`` needs the usual
+``if __name__ == "__main__":`` guard of ``multiprocessing``'s spawn start method.
+
 JSON output (``schema_version`` 3)
 ---------------------------------
 ::
@@ -125,7 +138,10 @@ with ``jsonschema`` by :func:`~agents.benchmarking.schema.validate_results` on e
 
 from __future__ import annotations
 
+import multiprocessing
+import os
 import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from typing import Any
 
 import numpy as np
@@ -133,8 +149,9 @@ import numpy as np
 from agents.benchmarking.schema import METRIC_AGGREGATES, METRICS, SCHEMA_VERSION, validate_results
 from agents.benchmarking.statistics import stratified_mean_interval
 from agents.benchmarking.suite import Group, Suite, full_suite
+from agents.controllers.base import BasePolicy
 from agents.evaluation.metrics import tracking_metrics
-from agents.evaluation.rollout import Episode, Rollout, rollout
+from agents.evaluation.rollout import EngineBound, Episode, Rollout, rollout, with_policy_overrides
 from agents.evaluation.scenarios import REPLICATE_SEED
 from vibrobot_env.envs import VibroBotEngine
 
@@ -145,10 +162,12 @@ __all__ = [
     "TARGETS",
     "TOLERANCE_SIGMAS",
     "compare_results",
+    "independent_rollouts",
     "ratios_to",
     "replicate_episodes",
     "resolvable_tolerance",
     "run_benchmark",
+    "usable_cpus",
     "velocity_range",
 ]
 
@@ -191,6 +210,14 @@ def replicate_episodes(episodes: list[Episode], params: list[Any], group: Group,
     return out
 
 
+def _run_group(
+    policy: Any, group: Group, episodes: list[Episode], suite: Suite
+) -> tuple[dict[str, Any], Rollout]:
+    """One rollout of ``policy`` on ``episodes`` of ``group``: (per-episode metrics, rollout)."""
+    ro = rollout(policy, episodes, group.config, steps=group.steps)
+    return tracking_metrics(ro, suite.settle_band, suite.steady_window, suite.phase_change_tol), ro
+
+
 def _run_policy(
     policy: Any,
     groups: list[tuple[Group, list[Episode]]],
@@ -198,11 +225,9 @@ def _run_policy(
     progress: Any,
     name: str,
     replicates: int,
-) -> tuple[dict[str, Any], dict[str, Any], dict[str, Rollout], dict[str, list[dict[str, Any]]]]:
-    """One policy on every group: (metrics per group + overall, episode records, rollouts of
-    replicate 0, per-episode metrics of every replicate per group)."""
-    results: dict[str, Any] = {}
-    episodes_out: dict[str, Any] = {}
+) -> tuple[dict[str, Rollout], dict[str, list[dict[str, Any]]]]:
+    """One policy on every group, in the serial order: (rollouts of replicate 0, per-episode
+    metrics of every replicate per group)."""
     rollouts: dict[str, Rollout] = {}
     per_replicate: dict[str, list[dict[str, Any]]] = {}
     # replicate 0 of every group first, in the suite's order, then the replicates: a policy
@@ -213,11 +238,22 @@ def _run_policy(
             if progress is not None:
                 progress(name, group.name if k == 0 else f"{group.name}, replicate {k}")
             eps = episodes if k == 0 else replicate_episodes(episodes, rollouts[group.name].params, group, k)
-            ro = rollout(policy, eps, group.config, steps=group.steps)
-            metrics = tracking_metrics(ro, suite.settle_band, suite.steady_window, suite.phase_change_tol)
+            metrics, ro = _run_group(policy, group, eps, suite)
             per_replicate.setdefault(group.name, []).append(metrics)
             if k == 0:
                 rollouts[group.name] = ro
+    return rollouts, per_replicate
+
+
+def _policy_results(
+    groups: list[tuple[Group, list[Episode]]],
+    suite: Suite,
+    rollouts: dict[str, Rollout],
+    per_replicate: dict[str, list[dict[str, Any]]],
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """One policy's metrics per group + overall (replicate 0's) and its episode records."""
+    results: dict[str, Any] = {}
+    episodes_out: dict[str, Any] = {}
     for group, episodes in groups:
         reps = per_replicate[group.name]
         m = reps[0]
@@ -232,7 +268,118 @@ def _run_policy(
         }
     results["overall"] = {k: _aggregate(k, [results[g.name][k] for g in suite.groups]) for k in METRICS}
     results["overall"]["n_episodes"] = sum(len(e) for _, e in groups)
-    return results, episodes_out, rollouts, per_replicate
+    return results, episodes_out
+
+
+# ------------------------------------------------------------------------ worker processes
+def usable_cpus() -> int:
+    """The CPUs this process may run on (its affinity mask where the OS has one)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def independent_rollouts(policy: Any) -> bool:
+    """Whether each rollout of ``policy`` is independent of the rollouts it ran before, so
+    that its runs may go to different processes in any order: an
+    :class:`~agents.evaluation.rollout.EngineBound` (a fresh policy per rollout, e.g. the
+    oracle), or a :class:`~agents.controllers.base.BasePolicy` that carries a state (its
+    ``restart`` starts every rollout afresh, re-seeding its generator; the averaged MPC).
+    Any other policy (one that draws from one generator across rollouts, such as
+    :class:`~agents.controllers.RandomPolicy`, or an object the benchmark knows nothing of)
+    runs as one job, in the serial order."""
+    if isinstance(policy, EngineBound):
+        return True
+    return isinstance(policy, BasePolicy) and int(getattr(policy, "state_size", 0)) > 0
+
+
+def _replicate_plants(policy: Any, group: Group, episodes: list[Episode]) -> list[Any]:
+    """The plants replicate 0 of ``group`` runs on (what ``rollout`` resets its engine to,
+    with the policy's env overrides), without running it: what a replicate needs
+    (:func:`replicate_episodes`) when it runs apart from replicate 0."""
+    cfg = dict(group.config)
+    cfg["max_episode_steps"] = int(group.steps)
+    core = VibroBotEngine(len(episodes), with_policy_overrides(cfg, policy))
+    for i, ep in enumerate(episodes):
+        core.reset_one(i, seed=ep.seed, options=ep.options())
+    return list(core.episode_params)
+
+
+def _job(
+    policy: Any, runs: list[tuple[int, int]], groups: list[tuple[Group, list[Episode]]], suite: Suite
+) -> list[tuple[int, int, dict[str, Any], Rollout | None, float]]:
+    """A worker's job: the runs ``(replicate, group index)`` of one policy, in the given
+    order; for each, ``(k, g, metrics, rollout of replicate 0 or None, seconds)``."""
+    out = []
+    plants: dict[int, list[Any]] = {}
+    for k, g in runs:
+        t0 = time.perf_counter()
+        group, episodes = groups[g]
+        if k > 0 and g not in plants:
+            plants[g] = _replicate_plants(policy, group, episodes)
+        eps = episodes if k == 0 else replicate_episodes(episodes, plants[g], group, k)
+        metrics, ro = _run_group(policy, group, eps, suite)
+        if k == 0:
+            plants[g] = ro.params
+        out.append((k, g, metrics, ro if k == 0 else None, time.perf_counter() - t0))
+    return out
+
+
+#: Relative cost per episode step of a predictive row (a plan search per step) against a
+#: direct one, for ordering the jobs (longest first).
+PREDICTIVE_COST = 200.0
+
+
+def _job_cost(policy: Any, runs: list[tuple[int, int]], groups: list[tuple[Group, list[Episode]]]) -> float:
+    weight = PREDICTIVE_COST if isinstance(policy, EngineBound) or hasattr(policy, "horizon") else 1.0
+    return weight * sum(len(groups[g][1]) * groups[g][0].steps for _, g in runs)
+
+
+def _run_parallel(
+    policies: dict[str, Any],
+    groups: list[tuple[Group, list[Episode]]],
+    suite: Suite,
+    progress: Any,
+    replicates: int,
+    workers: int,
+) -> tuple[dict[str, dict[str, Rollout]], dict[str, dict[str, list[dict[str, Any]]]], dict[str, float]]:
+    """Every policy's runs in ``workers`` processes ('spawn': nothing of this process's
+    threads is copied): a policy with :func:`independent_rollouts` as one job per replicate
+    and group, any other as one job of all its runs in the serial order.  Every run resets
+    its episodes from their seeds, so the results are the serial ones, bit for bit."""
+    serial_order = [(k, g) for k in range(replicates) for g in range(len(groups))]
+    jobs = []
+    for name, policy in policies.items():
+        if independent_rollouts(policy):
+            jobs += [(name, [run]) for run in serial_order]
+        else:
+            jobs.append((name, serial_order))
+    jobs.sort(key=lambda job: -_job_cost(policies[job[0]], job[1], groups))
+    rollouts: dict[str, dict[str, Rollout]] = {n: {} for n in policies}
+    metrics: dict[str, dict[tuple[int, int], dict[str, Any]]] = {n: {} for n in policies}
+    seconds = dict.fromkeys(policies, 0.0)
+    context = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
+        futures = {pool.submit(_job, policies[name], runs, groups, suite): name for name, runs in jobs}
+        for future in as_completed(futures):
+            name = futures[future]
+            for k, g, m, ro, sec in future.result():
+                metrics[name][(k, g)] = m
+                seconds[name] += sec
+                if ro is not None:
+                    rollouts[name][groups[g][0].name] = ro
+                if progress is not None:
+                    label = groups[g][0].name if k == 0 else f"{groups[g][0].name}, replicate {k}"
+                    progress(name, f"{label} (done)")
+    per_replicate = {
+        name: {
+            group.name: [metrics[name][(k, g)] for k in range(replicates)]
+            for g, (group, _) in enumerate(groups)
+        }
+        for name in policies
+    }
+    return rollouts, per_replicate, seconds
 
 
 def _aggregate(metric: str, values: Any) -> float | None:
@@ -384,6 +531,7 @@ def run_benchmark(
     progress: Any = None,
     replicates: int = 1,
     confidence: float = 0.95,
+    workers: int = 1,
 ) -> tuple[dict[str, Any], dict[str, dict[str, Rollout]]]:
     """Run every policy on every group; returns ``(results JSON dict, rollouts)``.
 
@@ -391,9 +539,16 @@ def run_benchmark(
     given, is called as ``progress(policy_name, group_name)`` before each run.  Every episode
     runs ``replicates`` times (:func:`replicate_episodes`); the metrics are replicate 0's
     (the suite as it is), the replicates give the spread.  The rollouts are replicate 0's.
+
+    ``workers`` > 1 runs the policies' rollouts in that many processes
+    (:func:`_run_parallel`; the policies must pickle): the same results bit for bit, in a
+    fraction of the time.  Then ``progress`` is called as each run finishes, and a policy's
+    ``wall_time_s`` is the sum of its runs' times (they overlap).  1: all in this process.
     """
     if isinstance(replicates, bool) or not isinstance(replicates, int | np.integer) or replicates < 1:
         raise ValueError(f"replicates must be a positive integer, got {replicates!r}")
+    if isinstance(workers, bool) or not isinstance(workers, int | np.integer) or workers < 1:
+        raise ValueError(f"workers must be a positive integer, got {workers!r}")
     suite = full_suite() if suite is None else suite
     t0 = time.perf_counter()
     v_top, v_range = velocity_range(suite)
@@ -403,13 +558,23 @@ def run_benchmark(
     pol_info: dict[str, Any] = {}
     rollouts: dict[str, dict[str, Rollout]] = {}
     spread: dict[str, Any] = {}
-    for pname, policy in policies.items():
-        t_p = time.perf_counter()
-        results[pname], episodes_out[pname], rollouts[pname], per_rep = _run_policy(
-            policy, groups, suite, progress, pname, int(replicates)
+    per_rep: dict[str, dict[str, list[dict[str, Any]]]] = {}
+    seconds: dict[str, float] = {}
+    if workers > 1:
+        rollouts, per_rep, seconds = _run_parallel(
+            policies, groups, suite, progress, int(replicates), int(workers)
         )
-        spread[pname] = _spread(per_rep, suite)
-        pol_info[pname] = {"description": repr(policy), "wall_time_s": round(time.perf_counter() - t_p, 3)}
+    else:
+        for pname, policy in policies.items():
+            t_p = time.perf_counter()
+            rollouts[pname], per_rep[pname] = _run_policy(
+                policy, groups, suite, progress, pname, int(replicates)
+            )
+            seconds[pname] = time.perf_counter() - t_p
+    for pname, policy in policies.items():
+        results[pname], episodes_out[pname] = _policy_results(groups, suite, rollouts[pname], per_rep[pname])
+        spread[pname] = _spread(per_rep[pname], suite)
+        pol_info[pname] = {"description": repr(policy), "wall_time_s": round(seconds[pname], 3)}
     n_total = sum(len(e) for _, e in groups)
     statistics = {
         pname: {
