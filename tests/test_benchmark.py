@@ -273,3 +273,21 @@ def test_workers_must_be_a_positive_integer():
     for bad in (0, -1, 1.5, True):
         with pytest.raises(ValueError, match="workers"):
             run_benchmark(pols, tiny_suite(), workers=bad)
+
+
+def test_quick_mpc_rows_use_the_lighter_search():
+    from agents.controllers.mpc_common import QUICK_SEARCH, MPCSettings
+    from vibrobot_env.envs import VibroBotEngine
+
+    full = standard_policies(None, ["averaged_mpc", "oracle"])
+    quick = standard_policies(None, ["averaged_mpc", "oracle"], quick_mpc=True)
+    assert full["averaged_mpc"].settings.refine_passes == MPCSettings().refine_passes == 3
+    assert full["averaged_mpc"].settings.min_sign_hold == quick["averaged_mpc"].settings.min_sign_hold == 3
+    engine = VibroBotEngine(1, None)
+    oracles = {"full": full["oracle"].for_engine(engine), "quick": quick["oracle"].for_engine(engine)}
+    assert oracles["full"].settings == MPCSettings()
+    for key, value in QUICK_SEARCH.items():
+        assert getattr(quick["averaged_mpc"].settings, key) == value
+        assert getattr(oracles["quick"].settings, key) == value
+        assert getattr(oracles["full"].settings, key) != value
+    assert "quick search" in repr(quick["oracle"]) and "quick" not in repr(full["oracle"])

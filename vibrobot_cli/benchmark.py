@@ -37,7 +37,13 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         help="suite YAML, or the name of a packaged suite (full, default, quick; default: full, "
         "configs/benchmark/full.yaml)",
     )
-    p.add_argument("--quick", action="store_true", help="small suite (6 episodes per group) for a fast check")
+    p.add_argument(
+        "--quick",
+        action="store_true",
+        help="a fast check: the small suite (6 episodes per group, 1 replicate) and the MPC rows "
+        "with a lighter plan search (one cross-entropy pass of 64 samples after a target change, "
+        "16 in a transient; agents.controllers.mpc_common.QUICK_SEARCH)",
+    )
     p.add_argument(
         "--replicates",
         type=positive_int,
@@ -74,7 +80,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--no-mpc",
         action="store_true",
-        help="leave the model-predictive rows out (averaged_mpc, oracle: minutes on the full suite)",
+        help="leave the model-predictive rows out (averaged_mpc, oracle: most of the full suite's time)",
     )
     p.add_argument("--policies", default=None, help=f"comma-separated subset of: {', '.join(POLICY_NAMES)}")
     p.add_argument("--out", "-o", default="out/benchmark", help="output folder (default: out/benchmark)")
@@ -183,7 +189,7 @@ def run(args: argparse.Namespace) -> int:
             raise UserInputError("--no-mpc leaves no policy to run")
     if include is None:
         include = [n for n in POLICY_NAMES if n not in TRAINED_NAMES or n in models]
-    policies = standard_policies(None, include, models=models)
+    policies = standard_policies(None, include, models=models, quick_mpc=args.quick)
     command = "vibrobot " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     started = time.perf_counter()
     if console.is_terminal:

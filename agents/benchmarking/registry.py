@@ -18,7 +18,9 @@ from agents.controllers import (
     FeedbackController,
     RandomPolicy,
 )
+from agents.controllers.averaged_mpc import DEFAULT_SETTINGS as AVERAGED_MPC_SETTINGS
 from agents.controllers.averaged_mpc import AveragedMPCController
+from agents.controllers.mpc_common import MPCSettings, quick_settings
 from agents.controllers.mpc_oracle import MPCOracle
 from agents.evaluation.rollout import EngineBound
 from agents.rl.policy import SB3Policy
@@ -68,9 +70,21 @@ def packaged_models() -> dict[str, Any]:
     return {name: path for name, path in found.items() if path.exists()}
 
 
-def _makers(models: dict[str, Any], seed: int) -> dict[str, Callable[[], Any] | None]:
+def _quick_oracle(engine: Any) -> MPCOracle:
+    """The oracle with the lighter search of ``--quick``
+    (:data:`agents.controllers.mpc_common.QUICK_SEARCH`)."""
+    return MPCOracle.from_engine(engine, settings=quick_settings(MPCSettings()))
+
+
+def _makers(models: dict[str, Any], seed: int, quick_mpc: bool) -> dict[str, Callable[[], Any] | None]:
 
     core = VibroBotEngine(1, None)
+    if quick_mpc:
+        mpc_settings = quick_settings(AVERAGED_MPC_SETTINGS)
+        oracle = EngineBound(_quick_oracle, "MPCOracle (exact plant, privileged state; quick search)")
+    else:
+        mpc_settings = AVERAGED_MPC_SETTINGS
+        oracle = EngineBound(MPCOracle.from_engine, "MPCOracle (exact plant, privileged state)")
     makers: dict[str, Callable[[], Any] | None] = {
         "averaged": lambda: AveragedModelController.from_env(core),
         "exact_map": lambda: ExactMapController.from_env(core),
@@ -84,8 +98,10 @@ def _makers(models: dict[str, Any], seed: int) -> dict[str, Callable[[], Any] | 
         "ppo_memory_large": None,
         "random": lambda: RandomPolicy(seed),
         "constant": lambda: ConstantPolicy(),
-        "averaged_mpc": lambda: AveragedMPCController(core.params, v_top=core.scales.velocity),
-        "oracle": lambda: EngineBound(MPCOracle.from_engine, "MPCOracle (exact plant, privileged state)"),
+        "averaged_mpc": lambda: AveragedMPCController(
+            core.params, v_top=core.scales.velocity, settings=mpc_settings
+        ),
+        "oracle": lambda: oracle,
     }
     if models:
         for name, path in models.items():
@@ -99,12 +115,15 @@ def standard_policies(
     include: list[str] | None = None,
     seed: int = 0,
     models: dict[str, str | os.PathLike[str]] | None = None,
+    quick_mpc: bool = False,
 ) -> dict[str, Any]:
     """The benchmark's policies for the nominal prototype env: averaged, exact_map, feedback,
     feedback_averaged (feedback on the averaged-model feedforward), the trained ones of
     ``models`` (name in :data:`TRAINED_NAMES` -> model file; ``ppo_path`` is ``models["ppo"]``),
     random, constant and the two MPC rows.  ``include`` selects a subset by name
-    (``ValueError`` for a name not in :data:`POLICY_NAMES`)."""
+    (``ValueError`` for a name not in :data:`POLICY_NAMES`).  ``quick_mpc``: the two MPC rows
+    with the lighter plan search of ``vibrobot benchmark --quick``
+    (:func:`agents.controllers.mpc_common.quick_settings`)."""
     names = list(POLICY_NAMES) if include is None else list(include)
     unknown = [n for n in names if n not in POLICY_NAMES]
     if unknown:
@@ -115,5 +134,5 @@ def standard_policies(
         raise UserInputError(f"models for unknown trained policy name(s) {bad}; known: {list(TRAINED_NAMES)}")
     if ppo_path is not None:
         models["ppo"] = ppo_path
-    makers = _makers(models, seed)
+    makers = _makers(models, seed, quick_mpc)
     return {n: makers[n]() for n in names if makers[n] is not None}

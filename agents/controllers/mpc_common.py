@@ -47,6 +47,7 @@ __all__ = [
     "PLAN_SIGN_HELD",
     "PLAN_STARTED",
     "PLAN_TARGET",
+    "QUICK_SEARCH",
     "REPLAN_TARGET_CHANGE",
     "CrossEntropySampler",
     "MPCSettings",
@@ -59,6 +60,7 @@ __all__ = [
     "phase_to_a0",
     "plan_cost",
     "prefix_variants",
+    "quick_settings",
     "round_a0",
     "search_plans",
     "shift_plans",
@@ -157,6 +159,21 @@ class MPCSettings:
             )
         if self.refine_elite < 1:
             raise ValueError(f"refine_elite must be >= 1, got {self.refine_elite!r}")
+
+
+#: The lighter plan search of ``vibrobot benchmark --quick`` (:func:`quick_settings`): one
+#: cross-entropy pass of 64 samples after a target change instead of 3 of 128, and 16 samples
+#: in a transient instead of 32.  About a third less CPU time on the quick suite for both MPC
+#: rows (most of it on the sinusoids, where the target moves enough to re-plan nearly every
+#: step), at +2 % (oracle) and +4 % (averaged MPC) overall error there.
+QUICK_SEARCH = {"refine_passes": 1, "refine_samples": 64, "transient_samples": 16}
+
+
+def quick_settings(settings: MPCSettings) -> MPCSettings:
+    """``settings`` with the lighter search :data:`QUICK_SEARCH`."""
+    from dataclasses import replace
+
+    return replace(settings, **QUICK_SEARCH)
 
 
 #: The common slots of the carried state (see the module docstring), then their number.
