@@ -10,7 +10,7 @@ the load average before and after (another job on the cores stretches the wall t
 CPU time it does not), each row's share (``wall_time_s`` of ``results.json``: with workers,
 the sum of the row's runs), and whether the target is met.  Exit status 1 if one is missed.
 
-Usage: ``python scripts/bench_benchmark.py [--full] [--workers N]`` (``--quick`` always
+Usage: ``python scripts/bench_benchmark.py [--full] [--workers N] [--keep DIR]`` (``--quick`` always
 runs; ``--full`` adds the full benchmark, about 8 minutes on 2 idle cores).
 """
 
@@ -36,8 +36,9 @@ def children_cpu() -> float:
     return usage.ru_utime + usage.ru_stime
 
 
-def timed_run(name: str, extra: list[str], workers: int | None) -> bool:
-    with tempfile.TemporaryDirectory() as out:
+def timed_run(name: str, extra: list[str], workers: int | None, keep: Path | None) -> bool:
+    with tempfile.TemporaryDirectory() as tmp:
+        out = str(keep / name) if keep is not None else tmp
         cmd = [sys.executable, "-m", "vibrobot_cli", "benchmark", "--no-plots", "--out", out, *extra]
         if workers is not None:
             cmd += ["--workers", str(workers)]
@@ -64,10 +65,11 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--full", action="store_true", help="also time the full benchmark")
     parser.add_argument("--workers", type=int, default=None, help="vibrobot benchmark --workers")
+    parser.add_argument("--keep", type=Path, default=None, help="keep the results in KEEP/quick, KEEP/full")
     args = parser.parse_args()
-    ok = timed_run("quick", ["--quick"], args.workers)
+    ok = timed_run("quick", ["--quick"], args.workers, args.keep)
     if args.full:
-        ok = timed_run("full", [], args.workers) and ok
+        ok = timed_run("full", [], args.workers, args.keep) and ok
     return 0 if ok else 1
 
 
