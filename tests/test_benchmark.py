@@ -168,12 +168,13 @@ def test_cli_benchmark(tmp_path):
     assert len(data["statistics"]["random"]["replicates"]["overall"]["mean_abs_error"]) == 2
     rc = main(["benchmark", "--suite", str(suite), "--ppo", str(tmp_path / "missing.zip"), "--out", str(out)])
     assert rc == 2
-    for bad in ("0", "-1", "1.5", "inf"):
-        try:
-            rc = main(["benchmark", "--replicates", bad, "--out", str(out)])
-        except SystemExit as exc:  # argparse's usage error
-            rc = exc.code
-        assert rc == 2, bad
+    for option in ("--replicates", "--workers"):
+        for bad in ("0", "-1", "1.5", "inf"):
+            try:
+                rc = main(["benchmark", option, bad, "--out", str(out)])
+            except SystemExit as exc:  # argparse's usage error
+                rc = exc.code
+            assert rc == 2, (option, bad)
 
 
 class SignToggling:
