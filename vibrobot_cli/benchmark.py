@@ -37,7 +37,13 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         help="suite YAML, or the name of a packaged suite (full, default, quick; default: full, "
         "configs/benchmark/full.yaml)",
     )
-    p.add_argument("--quick", action="store_true", help="small suite (6 episodes per group) for a fast check")
+    p.add_argument(
+        "--quick",
+        action="store_true",
+        help="a fast check: the small suite (6 episodes per group, 1 replicate) and the MPC rows "
+        "with a lighter plan search (one cross-entropy pass of 64 samples after a target change, "
+        "16 in a transient; agents.controllers.mpc_common.QUICK_SEARCH)",
+    )
     p.add_argument(
         "--replicates",
         type=positive_int,
@@ -45,6 +51,14 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         metavar="K",
         help=f"run every episode K times, replicates 1..K-1 perturbed (default {DEFAULT_REPLICATES}, "
         f"with --quick {QUICK_REPLICATES})",
+    )
+    p.add_argument(
+        "--workers",
+        type=positive_int,
+        default=None,
+        metavar="N",
+        help="processes that run the rollouts (default: the CPUs this process may use; 1: all in "
+        "this process); the results are the same bit for bit with any N",
     )
     p.add_argument(
         "--ppo",
@@ -66,7 +80,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--no-mpc",
         action="store_true",
-        help="leave the model-predictive rows out (averaged_mpc, oracle: minutes on the full suite)",
+        help="leave the model-predictive rows out (averaged_mpc, oracle: most of the full suite's time)",
     )
     p.add_argument("--policies", default=None, help=f"comma-separated subset of: {', '.join(POLICY_NAMES)}")
     p.add_argument("--out", "-o", default="out/benchmark", help="output folder (default: out/benchmark)")
@@ -139,7 +153,7 @@ def run(args: argparse.Namespace) -> int:
         return show_study(args.study)
     from rich.console import Console
 
-    from agents.benchmarking.benchmark import run_benchmark
+    from agents.benchmarking.benchmark import run_benchmark, usable_cpus
     from agents.benchmarking.registry import POLICY_NAMES, PREDICTIVE_NAMES, TRAINED_NAMES, standard_policies
     from agents.benchmarking.report import plot_results, results_table
     from agents.benchmarking.suite import full_suite, load_suite
@@ -160,6 +174,7 @@ def run(args: argparse.Namespace) -> int:
     else:
         suite = full_suite(quick=args.quick)
     replicates = args.replicates or (QUICK_REPLICATES if args.quick else DEFAULT_REPLICATES)
+    workers = args.workers or usable_cpus()
     # the trained rows run their exported actors (agents.rl.exported_actor): no torch
     models = trained_models(args, include, console)
     if include is not None:
@@ -174,7 +189,7 @@ def run(args: argparse.Namespace) -> int:
             raise UserInputError("--no-mpc leaves no policy to run")
     if include is None:
         include = [n for n in POLICY_NAMES if n not in TRAINED_NAMES or n in models]
-    policies = standard_policies(None, include, models=models)
+    policies = standard_policies(None, include, models=models, quick_mpc=args.quick)
     command = "vibrobot " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     started = time.perf_counter()
     if console.is_terminal:
@@ -183,13 +198,13 @@ def run(args: argparse.Namespace) -> int:
             def progress(p: str, g: str) -> None:
                 status.update(f"benchmark: {p} on {g} ({time.perf_counter() - started:.0f} s so far)")
 
-            data, rollouts = run_benchmark(policies, suite, command, progress, replicates)
+            data, rollouts = run_benchmark(policies, suite, command, progress, replicates, workers=workers)
     else:  # a log file, CI, a notebook: one plain line per run, flushed
 
         def progress(p: str, g: str) -> None:
             print(f"benchmark: {p} on {g} ({time.perf_counter() - started:.0f} s so far)", flush=True)
 
-        data, rollouts = run_benchmark(policies, suite, command, progress, replicates)
+        data, rollouts = run_benchmark(policies, suite, command, progress, replicates, workers=workers)
     console.print(results_table(data))
     if data["suite"]["name"] != "default":
         console.print("[dim]the targets below refer to the default suite[/dim]")
