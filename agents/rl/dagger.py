@@ -1,0 +1,471 @@
+"""Teacher-student distillation by DAgger: a deployable student trained against a privileged
+teacher (issue 22, learner (c)).
+
+DAgger (Ross, Gordon and Bagnell 2011, "A reduction of imitation learning and structured
+prediction to no-regret online learning"), as Chen et al. 2019 ("Learning by cheating") use it
+with a privileged teacher:
+
+1. Iteration 0 rolls the teacher out on ``episodes`` training episodes and labels every visited
+   state with the teacher's action.
+2. Iteration ``i >= 1`` rolls out the mixture ``beta_i * teacher + (1 - beta_i) * student``
+   (per step and episode: the teacher's action with probability ``beta_i``, else the current
+   student's), labels every visited state with the teacher's action, adds the labels to the
+   data set and refits the student on all of it.  ``beta_i = beta_decay ** i``.
+
+The **teacher** is a policy bound to the engine it labels (``teacher(engine)``); by default
+the exact-plant MPC oracle (:class:`agents.controllers.mpc_oracle.MPCOracle`), which reads the
+true plant state and parameters of every copy and labels all episodes of an iteration in one
+engine (every candidate of every copy in one compiled call per interval).  It is *not*
+deployable; the student is: it sees the env's observation only (the hyperparameter file's
+observation option, e.g. the error integral).
+
+The **student** is the actor of an SB3 model built from the hyperparameter file
+(:class:`agents.rl.hyperparams.Hyperparams`: its network and observation), fitted by least
+squares to the teacher's actions: its deterministic action (the Gaussian's mean, clipped to
+the action box as SB3 does) is what is fitted.  Observations are normalised with statistics
+of iteration 0's data, stored as VecNormalize statistics, so that the saved model is an
+ordinary vibrobot model: :class:`agents.rl.policy.SB3Policy` loads it by its exported actor,
+the benchmark runs it, and PPO can fine-tune it.
+
+Validation (each iteration): the student's mean ``|v - r| / v_top`` on the training's
+held-out evaluation episodes (seeds :data:`agents.evaluation.scenarios.EVAL_SEED` ``+ i``,
+the evaluation callback's), run through the exported actor exactly as the benchmark runs the
+saved model.  The student of the iteration with the lowest validation error among those with
+no envelope event is ``best_model.zip``.
+
+The run folder (:func:`distil`) keeps every iteration's labels (``labels_<i>.npz``) and
+student (``student_<i>.zip``) and a log (``dagger_log.csv``); an interrupted run resumes
+from its last complete iteration with the same settings, and no file of an earlier run is
+replaced unless ``overwrite``.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from agents.controllers.mpc_oracle import MPCOracle
+from agents.evaluation.scenarios import EVAL_SEED
+from agents.rl.exported_actor import ExportedActor
+from agents.rl.hyperparams import Hyperparams
+from agents.rl.model_files import build_metadata, save_model
+from agents.rl.run_folder import folder_content, locked_run_folder
+from vibrobot_env.envs import VibroBotEngine
+from vibrobot_env.envs.data_contract import O_TERMINAL_EVENT, TERMINAL_NONE
+from vibrobot_env.errors import UserInputError
+from vibrobot_env.files import deep_merge, json_safe
+
+__all__ = [
+    "DAGGER_LOG_COLUMNS",
+    "DaggerResult",
+    "DaggerSettings",
+    "LabelledData",
+    "collect_labels",
+    "distil",
+    "fit_student",
+    "validation_error",
+]
+
+#: Seeds of the training episodes: run seed ``s``, iteration ``i``, episode ``j`` is reset with
+#: ``DAGGER_SEED + 100_000 s + 1_000 i + j``: disjoint from the evaluation callback's
+#: (:data:`~agents.evaluation.scenarios.EVAL_SEED`), the feedback tuning's and the suite's
+#: seeds for ``s < MAX_SEED``, ``i < 100`` and ``j < 1000``.
+DAGGER_SEED = 3_000_000
+MAX_SEED = 60
+MAX_ITERATIONS = 99
+MAX_EPISODES = 1000
+#: Columns of ``dagger_log.csv``.
+DAGGER_LOG_COLUMNS = (
+    "iteration",
+    "beta",
+    "labels",
+    "rollout_error",
+    "fit_loss",
+    "validation_error",
+    "validation_terminated",
+    "wall_time_s",
+)
+
+
+@dataclass(frozen=True)
+class DaggerSettings:
+    """The DAgger schedule (see the module docstring).
+
+    iterations: DAgger iterations after iteration 0 (the teacher's own rollouts).
+    episodes: training episodes per iteration (all in one engine).
+    beta_decay: ``beta_i = beta_decay ** i``, the teacher's share of the actions in iteration i.
+    epochs: passes over the aggregated data per refit.
+    batch_size, learning_rate: of the Adam least-squares fit.
+    """
+
+    iterations: int = 5
+    episodes: int = 64
+    beta_decay: float = 0.5
+    epochs: int = 30
+    batch_size: int = 256
+    learning_rate: float = 1e-3
+
+    def __post_init__(self) -> None:
+        for name in ("iterations", "episodes", "epochs", "batch_size"):
+            value = getattr(self, name)
+            if (
+                not isinstance(value, int)
+                or isinstance(value, bool)
+                or value < (0 if name == "iterations" else 1)
+            ):
+                raise UserInputError(f"DAgger setting {name} must be a positive integer, got {value!r}")
+        if self.iterations > MAX_ITERATIONS or self.episodes > MAX_EPISODES:
+            raise UserInputError(
+                f"DAgger settings: at most {MAX_ITERATIONS} iterations and {MAX_EPISODES} episodes "
+                f"(the seed ranges), got {self.iterations} and {self.episodes}"
+            )
+        for name, lo, hi in (("beta_decay", 0.0, 1.0), ("learning_rate", 0.0, 1.0)):
+            value = getattr(self, name)
+            if not isinstance(value, float | int) or isinstance(value, bool) or not lo <= value <= hi:
+                raise UserInputError(f"DAgger setting {name} must be a number in [{lo}, {hi}], got {value!r}")
+
+    def beta(self, iteration: int) -> float:
+        """The teacher's share of the actions in ``iteration`` (1 for iteration 0)."""
+        return float(self.beta_decay**iteration) if iteration > 0 else 1.0
+
+
+@dataclass
+class LabelledData:
+    """Observations (raw, the env's float32) and the teacher's actions for them."""
+
+    obs: NDArray[np.float32]
+    actions: NDArray[np.float64]
+
+    def __len__(self) -> int:
+        return self.obs.shape[0]
+
+    def save(self, path: Path) -> None:
+        np.savez(path, obs=self.obs, actions=self.actions)
+
+    @classmethod
+    def load(cls, path: Path) -> LabelledData:
+        with np.load(path, allow_pickle=False) as data:
+            return cls(data["obs"].astype(np.float32), data["actions"].astype(np.float64))
+
+    @classmethod
+    def concatenate(cls, parts: list[LabelledData]) -> LabelledData:
+        return cls(np.concatenate([p.obs for p in parts]), np.concatenate([p.actions for p in parts]))
+
+
+def collect_labels(
+    engine: VibroBotEngine,
+    teacher: Any,
+    student: Callable[[NDArray[np.float32]], NDArray[np.float64]] | None,
+    beta: float,
+    rng: np.random.Generator,
+) -> tuple[LabelledData, float]:
+    """Run the engine's episodes (already reset) to their end with the mixture of ``teacher``
+    (a policy with ``predict``, bound to ``engine``) and ``student`` (observations -> actions;
+    None: the teacher alone), labelling every visited observation with the teacher's action.
+    Returns the labels and the rollout's mean ``|v - r| / v_top``.  Episodes that end at the
+    envelope stop there (their later steps are neither run nor labelled)."""
+    n, t_steps = engine.n, int(engine.max_steps)
+    obs = engine.obs.copy()
+    state, starts = None, np.ones(n, dtype=np.bool_)
+    ended = np.zeros(n, dtype=np.bool_)
+    seen_obs, seen_actions = [], []
+    error_sum, error_count = 0.0, 0
+    v_top = float(engine.scales.velocity)
+    for _ in range(t_steps):
+        labels, state = teacher.predict(obs, state=state, episode_start=starts)
+        starts[:] = False
+        labels = np.asarray(labels, dtype=np.float64).reshape(n, 2)
+        live = ~ended
+        seen_obs.append(obs[live].copy())
+        seen_actions.append(labels[live].copy())
+        actions = labels.copy()
+        if student is not None and beta < 1.0:
+            own = rng.random(n) >= beta
+            if own.any():
+                actions[own] = np.asarray(student(obs[own]), dtype=np.float64).reshape(-1, 2)
+        obs, _, _, _ = engine.step_all(actions, active=live if ended.any() else None)
+        info = engine.infos()
+        error = np.abs(info["mean_velocity"] - info["target"]) / v_top
+        error_sum += float(error[live].sum())
+        error_count += int(live.sum())
+        ended |= engine.outputs[:, O_TERMINAL_EVENT] != TERMINAL_NONE
+        if ended.all():
+            break
+    data = LabelledData(np.concatenate(seen_obs).astype(np.float32), np.concatenate(seen_actions))
+    return data, error_sum / max(error_count, 1)
+
+
+class Student:
+    """The student: an SB3 model's actor behind fixed observation statistics (torch)."""
+
+    def __init__(
+        self, model: Any, obs_mean: NDArray[np.float64], obs_var: NDArray[np.float64], clip_obs: float
+    ):
+        self.model = model
+        self.obs_mean = obs_mean
+        self.obs_var = obs_var
+        self.clip_obs = clip_obs
+        self.epsilon = 1e-8
+        self.actor: ExportedActor | None = None
+
+    def normalize(self, obs: NDArray[Any]) -> NDArray[np.float32]:
+        x = (np.asarray(obs, dtype=np.float64) - self.obs_mean) / np.sqrt(self.obs_var + self.epsilon)
+        return np.clip(x, -self.clip_obs, self.clip_obs).astype(np.float32)
+
+    def exported(self) -> ExportedActor:
+        """The exported actor of the current weights (made again after a fit)."""
+        if self.actor is None:
+            self.actor = ExportedActor.from_sb3(self.model)
+        return self.actor
+
+    def act(self, obs: NDArray[Any]) -> NDArray[np.float64]:
+        """Deterministic actions through the exported actor, rounded to float32: what the saved
+        model's ``SB3Policy.predict`` returns."""
+        return np.asarray(self.exported().act(self.normalize(obs)), dtype=np.float32).astype(np.float64)
+
+
+def fit_student(
+    student: Student, data: LabelledData, settings: DaggerSettings, rng: np.random.Generator
+) -> float:
+    """Least-squares fit of the student's deterministic action (the actor's mean) to the
+    teacher's actions, ``settings.epochs`` passes of Adam over ``data`` in random
+    mini-batches; returns the last epoch's mean squared error.  Only the actor's layers are
+    trained (the critic is left for a later fine-tuning by RL)."""
+    # deferred: torch (train extra) is optional
+    import torch
+
+    policy = student.model.policy
+    params = list(policy.mlp_extractor.policy_net.parameters()) + list(policy.action_net.parameters())
+    if policy.features_extractor is not None:
+        params += list(policy.features_extractor.parameters())
+    optimiser = torch.optim.Adam(params, lr=settings.learning_rate)
+    x = torch.as_tensor(student.normalize(data.obs))
+    y = torch.as_tensor(np.clip(data.actions, -1.0, 1.0), dtype=torch.float32)
+    n = len(data)
+    loss_value = float("nan")
+    policy.train()
+    for _ in range(settings.epochs):
+        order = torch.as_tensor(rng.permutation(n))
+        total = 0.0
+        for start in range(0, n, settings.batch_size):
+            idx = order[start : start + settings.batch_size]
+            features = policy.extract_features(x[idx], policy.pi_features_extractor)
+            mean = policy.action_net(policy.mlp_extractor.forward_actor(features))
+            loss = torch.mean((mean - y[idx]) ** 2)
+            optimiser.zero_grad()
+            loss.backward()
+            optimiser.step()
+            total += float(loss.detach()) * len(idx)
+        loss_value = total / n
+    policy.eval()
+    student.actor = None  # the weights changed
+    return loss_value
+
+
+def validation_error(
+    act: Callable[[NDArray[np.float32]], NDArray[np.float64]], config: dict[str, Any], n_episodes: int
+) -> tuple[float, int]:
+    """Mean ``|v - r| / v_top`` of ``act`` on the held-out evaluation episodes (seeds
+    ``EVAL_SEED + i``, the evaluation callback's) and how many ended at the envelope; an
+    ended episode's error is over the steps it ran (as the callback counts)."""
+    engine = VibroBotEngine(n_episodes, config)
+    for i in range(n_episodes):
+        engine.reset_one(i, seed=EVAL_SEED + i)
+    v_top = float(engine.scales.velocity)
+    sums, counts = np.zeros(n_episodes), np.zeros(n_episodes)
+    ended = np.zeros(n_episodes, dtype=np.bool_)
+    obs = engine.obs.copy()
+    for _ in range(int(engine.max_steps)):
+        live = ~ended
+        obs, _, _, _ = engine.step_all(
+            np.asarray(act(obs), dtype=np.float64), active=live if ended.any() else None
+        )
+        info = engine.infos()
+        sums[live] += np.abs(info["mean_velocity"] - info["target"])[live]
+        counts[live] += 1
+        ended |= engine.outputs[:, O_TERMINAL_EVENT] != TERMINAL_NONE
+        if ended.all():
+            break
+    return float(np.mean(sums / counts / v_top)), int(ended.sum())
+
+
+@dataclass
+class DaggerResult:
+    """What :func:`distil` made: the folder, the best iteration and the log rows."""
+
+    out: Path
+    best_iteration: int
+    log: list[dict[str, Any]]
+
+
+def oracle_teacher(engine: VibroBotEngine) -> MPCOracle:
+    """The default teacher: the exact-plant MPC oracle bound to ``engine``."""
+    return MPCOracle.from_engine(engine)
+
+
+def _new_student(hp: Hyperparams, obs_mean, obs_var, clip_obs: float, seed: int) -> Student:
+    # deferred: stable-baselines3 (train extra) is optional
+    from agents.rl.algorithms import algorithm_class
+    from agents.rl.sb3_vec_env import make_sb3_vec_env
+
+    venv = make_sb3_vec_env(1, hp.env_config, seed=seed)
+    model = algorithm_class(hp.algo)(hp.policy, venv, seed=seed, device="cpu", **hp.algo_kwargs)
+    return Student(model, obs_mean, obs_var, clip_obs)
+
+
+def _save_student(student: Student, hp: Hyperparams, path: Path, seed: int, extra: dict[str, Any]) -> Path:
+    # deferred: stable-baselines3 (train extra) is optional
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    venv = student.model.get_env()
+    vecnorm = VecNormalize(venv, training=False, norm_obs=True, norm_reward=False, clip_obs=student.clip_obs)
+    vecnorm.obs_rms.mean = student.obs_mean.copy()
+    vecnorm.obs_rms.var = student.obs_var.copy()
+    vecnorm.obs_rms.count = float(extra.get("labels", 1))
+    engine = venv.venv.engine if hasattr(venv, "venv") else venv.engine
+    meta = build_metadata(
+        student.model,
+        hp.env_config,
+        float(engine.scales.velocity),
+        float(engine.scales.amplitude),
+        vecnorm=vecnorm,
+        seed=seed,
+        extra={"dagger": extra},
+    )
+    return save_model(student.model, path, meta)
+
+
+def distil(
+    hp: Hyperparams,
+    out: str | Path,
+    settings: DaggerSettings | None = None,
+    teacher: Callable[[VibroBotEngine], Any] = oracle_teacher,
+    seed: int = 0,
+    n_eval_episodes: int = 16,
+    overwrite: bool = False,
+    log: Callable[[str], None] = print,
+) -> DaggerResult:
+    """Train a deployable student of ``hp``'s network and observation by DAgger against
+    ``teacher`` (see the module docstring) into the run folder ``out``; resumes a run of
+    the same settings found there."""
+    # deferred: torch (train extra) is optional
+    settings = DaggerSettings() if settings is None else settings
+    if not isinstance(seed, int) or isinstance(seed, bool) or not 0 <= seed < MAX_SEED:
+        raise UserInputError(f"DAgger seed must be an integer in [0, {MAX_SEED}), got {seed!r}")
+    out = Path(out)
+    record = {
+        "settings": asdict(settings),
+        "seed": seed,
+        "n_eval_episodes": n_eval_episodes,
+        "hyperparams": hp.source,
+        "env_config": json_safe(hp.env_config),
+    }
+    eval_config = deep_merge(hp.env_config, {"reward": {"control_change_weight": 0.0}})
+    with locked_run_folder(out):
+        settings_path = out / "dagger_settings.json"
+        if folder_content(out) and not overwrite:
+            if not settings_path.is_file():
+                raise UserInputError(f"output folder {str(out)!r} is not empty and holds no DAgger run")
+            recorded = json.loads(settings_path.read_text())
+            if recorded != json.loads(json.dumps(record)):
+                raise UserInputError(
+                    f"output folder {str(out)!r} holds a DAgger run with other settings "
+                    f"({settings_path}); use another folder or overwrite"
+                )
+        elif overwrite:
+            for p in out.iterdir():
+                if p.name.startswith(("labels_", "student_", "dagger_", "best_model", "final_model")):
+                    p.unlink()
+        settings_path.write_text(json.dumps(record, indent=1))
+        log_path = out / "dagger_log.csv"
+        rows: list[dict[str, Any]] = []
+        if log_path.is_file():
+            with open(log_path, newline="") as fh:
+                rows = [dict(r) for r in csv.DictReader(fh)]
+        done = len(rows)
+        parts = [LabelledData.load(out / f"labels_{i}.npz") for i in range(done)]
+        student: Student | None = None
+        t_start = time.perf_counter() - (float(rows[-1]["wall_time_s"]) if rows else 0.0)
+        for iteration in range(settings.iterations + 1):
+            if iteration < done:
+                continue
+            if student is None and done > 0:
+                student = _load_student(hp, out / f"student_{done - 1}.zip", seed)
+            rng = np.random.default_rng([seed, iteration])  # the same whether resumed or not
+            beta = settings.beta(iteration)
+            engine = VibroBotEngine(settings.episodes, hp.env_config)
+            base = DAGGER_SEED + 100_000 * seed + 1_000 * iteration
+            for j in range(settings.episodes):
+                engine.reset_one(j, seed=base + j)
+            data, rollout_error = collect_labels(
+                engine, teacher(engine), None if student is None else student.act, beta, rng
+            )
+            data.save(out / f"labels_{iteration}.npz")
+            parts.append(data)
+            if student is None:
+                mean = data.obs.astype(np.float64).mean(axis=0)
+                var = data.obs.astype(np.float64).var(axis=0)
+                clip = float((hp.normalize or {}).get("clip_obs", 10.0))
+                student = _new_student(hp, mean, var, clip, seed)
+            loss = fit_student(student, LabelledData.concatenate(parts), settings, rng)
+            error, terminated = validation_error(student.act, eval_config, n_eval_episodes)
+            labels = sum(len(p) for p in parts)
+            _save_student(
+                student,
+                hp,
+                out / f"student_{iteration}.zip",
+                seed,
+                {"iteration": iteration, "labels": labels, "settings": asdict(settings)},
+            )
+            row = {
+                "iteration": str(iteration),
+                "beta": f"{beta:.6f}",
+                "labels": str(labels),
+                "rollout_error": f"{rollout_error:.6f}",
+                "fit_loss": f"{loss:.6f}",
+                "validation_error": f"{error:.6f}",
+                "validation_terminated": str(terminated),
+                "wall_time_s": f"{time.perf_counter() - t_start:.2f}",
+            }
+            rows.append(row)
+            new = not log_path.is_file()
+            with open(log_path, "a", newline="") as fh:
+                w = csv.DictWriter(fh, fieldnames=DAGGER_LOG_COLUMNS)
+                if new:
+                    w.writeheader()
+                w.writerow(row)
+            log(
+                f"dagger iteration {iteration}: beta {beta:.3f}, {labels} labels, "
+                f"rollout {rollout_error:.4f}, fit {loss:.5f}, validation {error:.4f} "
+                f"({terminated} ended at the envelope)"
+            )
+        clear = [r for r in rows if int(r["validation_terminated"]) == 0] or rows
+        best = min(clear, key=lambda r: float(r["validation_error"]))
+        best_iteration = int(best["iteration"])
+        for name, iteration in (
+            ("best_model.zip", best_iteration),
+            ("final_model.zip", int(rows[-1]["iteration"])),
+        ):
+            (out / name).write_bytes((out / f"student_{iteration}.zip").read_bytes())
+        return DaggerResult(out, best_iteration, rows)
+
+
+def _load_student(hp: Hyperparams, path: Path, seed: int) -> Student:
+    """The student saved at ``path`` (torch weights and its normalisation) to continue from."""
+    # deferred: stable-baselines3 (train extra) is optional
+    from agents.rl.model_files import load_model, normalization_from_metadata, read_metadata
+
+    meta = read_metadata(path)
+    norm = normalization_from_metadata(meta, source=str(path))
+    model, _ = load_model(path, device="cpu")
+    student = _new_student(hp, norm.mean, norm.var, norm.clip_obs, seed)
+    student.model.policy.load_state_dict(model.policy.state_dict())
+    return student

@@ -1,0 +1,188 @@
+"""DAgger (agents.rl.dagger) on a toy teacher whose action is a known function of the
+observation: the labels are the teacher's, the executed actions the mixture's, the student
+learns the teacher, the saved student reproduces its logged validation error through
+SB3Policy, and a resumed run continues the interrupted one bit for bit."""
+
+from __future__ import annotations
+
+import csv
+import math
+
+import numpy as np
+import pytest
+
+pytest.importorskip("torch")
+
+from agents.rl.dagger import DaggerSettings, collect_labels, distil, validation_error
+from agents.rl.hyperparams import parse_hyperparams
+from agents.rl.policy import SB3Policy
+from tests.tiny_training import tiny_ppo
+from vibrobot_env.envs import VibroBotEngine
+from vibrobot_env.envs.data_contract import O_PHASE_COMMAND, OBS_TARGET_VELOCITY
+from vibrobot_env.errors import UserInputError
+
+CONFIG = {"max_episode_steps": 12, "target": {"min_hold": 4, "max_hold": 6}}
+
+
+def toy_action(obs: np.ndarray) -> np.ndarray:
+    """The toy teacher: phase command a0 = 0.2 + 0.5 * target (normalised), sign of the target."""
+    target = np.asarray(obs, dtype=np.float64)[:, OBS_TARGET_VELOCITY]
+    return np.stack([0.2 + 0.5 * target, np.where(target >= 0.0, 1.0, -1.0)], axis=1)
+
+
+class ToyTeacher:
+    """A policy bound to an engine (as the oracle is): counts its calls, keeps no state."""
+
+    def __init__(self, engine):
+        self.engine = engine
+        self.calls = 0
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        self.calls += 1
+        return toy_action(obs), None
+
+
+def engine_with(n: int, seed: int = 0) -> VibroBotEngine:
+    engine = VibroBotEngine(n, CONFIG)
+    for i in range(n):
+        engine.reset_one(i, seed=seed + i)
+    return engine
+
+
+def test_teacher_alone_labels_and_executes_its_own_actions():
+    engine = engine_with(3)
+    teacher = ToyTeacher(engine)
+    commands = []
+    original = engine.step_all
+
+    def spy(actions, active=None):
+        commands.append(np.asarray(actions, dtype=np.float64).copy())
+        return original(actions, active)
+
+    engine.step_all = spy
+    data, _ = collect_labels(engine, teacher, None, 1.0, np.random.default_rng(0))
+    assert len(data) == 3 * 12 and teacher.calls == 12
+    np.testing.assert_array_equal(data.actions, toy_action(data.obs))
+    executed = np.concatenate(commands)
+    np.testing.assert_array_equal(executed, data.actions)  # step k's rows follow step k's labels
+
+
+def test_the_student_acts_where_beta_is_zero_and_the_labels_stay_the_teachers():
+    engine = engine_with(4)
+    student_action = np.array([-0.6, -1.0])
+    data, _ = collect_labels(
+        engine,
+        ToyTeacher(engine),
+        lambda obs: np.tile(student_action, (len(obs), 1)),
+        0.0,
+        np.random.default_rng(1),
+    )
+    np.testing.assert_array_equal(data.actions, toy_action(data.obs))
+    # the plant ran the student's command: phi0 = (a0 + 1) pi / 2
+    np.testing.assert_allclose(engine.outputs[:, O_PHASE_COMMAND], (student_action[0] + 1.0) * math.pi / 2)
+
+
+def test_a_mixture_uses_both():
+    engine = engine_with(64)
+    student_action = np.array([-0.6, -1.0])
+    commands = []
+    original = engine.step_all
+
+    def spy(actions, active=None):
+        commands.append(np.asarray(actions, dtype=np.float64).copy())
+        return original(actions, active)
+
+    engine.step_all = spy
+    collect_labels(
+        engine,
+        ToyTeacher(engine),
+        lambda obs: np.tile(student_action, (len(obs), 1)),
+        0.5,
+        np.random.default_rng(2),
+    )
+    first = commands[0]
+    share = np.mean(np.all(first == student_action, axis=1))
+    assert 0.3 < share < 0.7  # Binomial(64, 0.5): outside this band with probability < 0.2 %
+
+
+def hyperparams():
+    return parse_hyperparams(tiny_ppo(env_kwargs={"config": CONFIG}))
+
+
+SETTINGS = DaggerSettings(
+    iterations=1, episodes=8, beta_decay=0.5, epochs=60, batch_size=32, learning_rate=3e-3
+)
+
+
+@pytest.fixture(scope="module")
+def toy_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("dagger") / "run"
+    result = distil(
+        hyperparams(), out, SETTINGS, teacher=ToyTeacher, seed=3, n_eval_episodes=4, log=lambda s: None
+    )
+    return out, result
+
+
+def test_the_student_learns_the_teacher(toy_run):
+    out, result = toy_run
+    assert [int(r["iteration"]) for r in result.log] == [0, 1]
+    policy = SB3Policy.load(out / "final_model.zip")
+    engine = engine_with(16, seed=777)  # states the student was not fitted on
+    obs = engine.obs.copy()
+    actions, _ = policy.predict(obs)
+    np.testing.assert_allclose(actions[:, 0], toy_action(obs)[:, 0], atol=0.1)
+    clear = np.abs(obs[:, OBS_TARGET_VELOCITY]) > 0.2  # a smooth fit of a step is off near the step
+    assert clear.sum() >= 8
+    np.testing.assert_array_equal(np.sign(actions[clear, 1]), toy_action(obs)[clear, 1])
+
+
+def test_a_reloaded_student_reproduces_its_logged_validation_error(toy_run):
+    out, result = toy_run
+    for row in result.log:
+        policy = SB3Policy.load(out / f"student_{row['iteration']}.zip")
+        error, ended = validation_error(lambda obs, p=policy: p.predict(obs)[0], CONFIG, 4)
+        assert f"{error:.6f}" == row["validation_error"] and ended == int(row["validation_terminated"])
+
+
+def test_a_resumed_run_continues_the_interrupted_one(toy_run, tmp_path):
+    out, result = toy_run
+    copy = tmp_path / "run"
+    copy.mkdir()
+    for name in ("dagger_settings.json", "labels_0.npz", "student_0.zip"):
+        (copy / name).write_bytes((out / name).read_bytes())
+    with open(out / "dagger_log.csv", newline="") as fh:
+        lines = fh.read().splitlines(keepends=True)
+    (copy / "dagger_log.csv").write_text("".join(lines[:2]))  # header and iteration 0
+    resumed = distil(
+        hyperparams(), copy, SETTINGS, teacher=ToyTeacher, seed=3, n_eval_episodes=4, log=lambda s: None
+    )
+    for a, b in zip(resumed.log, result.log, strict=True):
+        assert {k: v for k, v in a.items() if k != "wall_time_s"} == {
+            k: v for k, v in b.items() if k != "wall_time_s"
+        }
+    np.testing.assert_array_equal(np.load(copy / "labels_1.npz")["obs"], np.load(out / "labels_1.npz")["obs"])
+
+
+def test_a_folder_of_other_settings_is_refused(toy_run):
+    out, _ = toy_run
+    other = DaggerSettings(iterations=2, episodes=8, epochs=60, batch_size=32, learning_rate=3e-3)
+    with pytest.raises(UserInputError, match="other settings"):
+        distil(hyperparams(), out, other, teacher=ToyTeacher, seed=3, n_eval_episodes=4, log=lambda s: None)
+    with open(out / "dagger_log.csv", newline="") as fh:
+        assert len(list(csv.DictReader(fh))) == 2  # nothing of the run was touched
+
+
+@pytest.mark.parametrize(
+    ("field", "value"),
+    [
+        ("iterations", -1),
+        ("episodes", 0),
+        ("episodes", 5000),
+        ("beta_decay", 1.5),
+        ("epochs", 2.5),
+        ("batch_size", True),
+    ],
+)
+def test_bad_settings_are_refused_by_name(field, value):
+    with pytest.raises(UserInputError, match=field if field != "episodes" or value != 5000 else "episodes"):
+        DaggerSettings(**{field: value})
