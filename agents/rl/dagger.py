@@ -233,14 +233,29 @@ class Student:
 
 
 def fit_student(
-    student: Student, data: LabelledData, settings: DaggerSettings, rng: np.random.Generator
+    student: Student, data: LabelledData, settings: DaggerSettings, rng: np.random.Generator, threads: int = 1
 ) -> float:
     """Least-squares fit of the student's deterministic action (the actor's mean) to the
     teacher's actions, ``settings.epochs`` passes of Adam over ``data`` in random
     mini-batches; returns the last epoch's mean squared error.  Only the actor's layers are
-    trained (the critic is left for a later fine-tuning by RL)."""
+    trained (the critic is left for a later fine-tuning by RL).  torch runs ``threads``
+    threads during the fit and is set back to its earlier count after it (a 64-64 network
+    on batches of 256 gains nothing from more, and on a loaded machine two threads took 35x
+    the wall time of one)."""
     # deferred: torch (train extra) is optional
     import torch
+
+    earlier = torch.get_num_threads()
+    torch.set_num_threads(int(threads))
+    try:
+        return _fit(torch, student, data, settings, rng)
+    finally:
+        torch.set_num_threads(earlier)
+
+
+def _fit(
+    torch: Any, student: Student, data: LabelledData, settings: DaggerSettings, rng: np.random.Generator
+) -> float:
 
     policy = student.model.policy
     params = list(policy.mlp_extractor.policy_net.parameters()) + list(policy.action_net.parameters())
