@@ -179,8 +179,10 @@ def collect_labels(
     seen_obs, seen_actions = [], []
     error_sum, error_count = 0.0, 0
     v_top = float(engine.scales.velocity)
+    # the teacher sees the current observation (an observation history's lags follow it)
+    width = sum(1 for name in engine.obs_layout.components if "_lag" not in name)
     for _ in range(t_steps):
-        labels, state = teacher.predict(obs, state=state, episode_start=starts)
+        labels, state = teacher.predict(obs[:, :width], state=state, episode_start=starts)
         starts[:] = False
         labels = np.asarray(labels, dtype=np.float64).reshape(n, 2)
         live = ~ended
