@@ -186,3 +186,78 @@ def test_a_folder_of_other_settings_is_refused(toy_run):
 def test_bad_settings_are_refused_by_name(field, value):
     with pytest.raises(UserInputError, match=field if field != "episodes" or value != 5000 else "episodes"):
         DaggerSettings(**{field: value})
+
+
+# ---------------------------------------------------------------- the DAgger file and the CLI
+def test_the_packaged_files_load_with_their_students():
+    from agents.rl.dagger import load_dagger_file
+    from vibrobot_env.envs.data_contract import observation_layout
+
+    memory = load_dagger_file("vibrobot_memory")
+    history = load_dagger_file("vibrobot_history")
+    assert memory.teacher == history.teacher == "oracle"
+    assert memory.settings == history.settings == DaggerSettings()
+    assert observation_layout(memory.student.env_config).size == 9  # the error integral
+    names = observation_layout(history.student.env_config).components
+    assert "error_integral" in names and "mean_velocity_lag4" in names and "mean_velocity_lag5" not in names
+
+
+@pytest.mark.parametrize(
+    ("change", "match"),
+    [
+        ({"iterationz": 3}, "iterationz"),
+        ({"teacher": "feedback"}, "teacher 'feedback'"),
+        ({"episodes": 0}, "episodes"),
+    ],
+)
+def test_a_bad_dagger_file_is_refused_by_key(tmp_path, change, match):
+    import yaml
+
+    from agents.rl.dagger import load_dagger_file
+
+    entry = {"student": "vibrobot_memory", "teacher": "oracle", **change}
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump({"vibrobot_env/VibroBot-v1": entry}))
+    with pytest.raises(UserInputError, match=match):
+        load_dagger_file(path)
+
+
+def test_train_algo_dagger_refuses_timesteps_by_name(capsys):
+    from vibrobot_cli.main import main
+
+    assert main(["train", "--algo", "dagger", "--hyperparams", "vibrobot_memory", "--timesteps", "100"]) == 2
+    assert "--timesteps" in capsys.readouterr().err
+
+
+def test_train_algo_dagger_runs_the_oracle_teacher_end_to_end(tmp_path, capsys):
+    """The real teacher: the MPC oracle labels a tiny run; the best model loads and acts."""
+    import yaml
+
+    from vibrobot_cli.main import main
+
+    student = tmp_path / "student.yaml"
+    student.write_text(yaml.safe_dump({"vibrobot_env/VibroBot-v1": tiny_ppo(env_kwargs={"config": CONFIG})}))
+    spec = tmp_path / "dagger.yaml"
+    spec.write_text(
+        yaml.safe_dump(
+            {
+                "vibrobot_env/VibroBot-v1": {
+                    "student": "student.yaml",
+                    "iterations": 1,
+                    "episodes": 2,
+                    "epochs": 2,
+                }
+            }
+        )
+    )
+    out = tmp_path / "run"
+    rc = main(
+        ["train", "--algo", "dagger", "--hyperparams", str(spec), "--out", str(out), "--eval-episodes", "2"]
+    )
+    assert rc == 0, capsys.readouterr().err
+    with open(out / "dagger_log.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert [r["iteration"] for r in rows] == ["0", "1"] and [r["labels"] for r in rows] == ["24", "48"]
+    policy = SB3Policy.load(out / "best_model.zip")
+    actions, _ = policy.predict(engine_with(2).obs)
+    assert actions.shape == (2, 2) and np.isfinite(actions).all()

@@ -4,6 +4,11 @@ Examples::
 
     vibrobot train --hyperparams vibrobot --seed 0 --out runs/ppo
     vibrobot train --algo sac --hyperparams vibrobot --seed 0 --out runs/sac
+    vibrobot train --algo dagger --hyperparams vibrobot_history --seed 0 --out runs/dagger
+
+(``--algo dagger``: a deployable student distilled from the MPC oracle,
+:mod:`agents.rl.dagger`, from a file of ``configs/dagger/``; it resumes an interrupted run
+found in ``--out`` by itself and takes neither ``--timesteps`` nor ``--resume``.)
 
 (``vibrobot``: configs/<algo>/vibrobot.yaml, shipped with the package; any file path
 works too, with ``--algo`` naming its algorithm as in rl-zoo, default: the file's folder name
@@ -24,9 +29,10 @@ import math
 import shlex
 import sys
 
-from agents.rl import training
+from agents.rl import dagger, training
 from agents.rl.hyperparams import load_hyperparams
 from vibrobot_env.config import load_config
+from vibrobot_env.errors import UserInputError
 
 
 def timesteps(minimum: int):
@@ -56,8 +62,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--algo",
         default=None,
-        help="ppo, sac, td3 or tqc (agents/rl/algorithms.py; default: the hyperparameter file's "
-        "folder name if it is one of these, else ppo)",
+        help="ppo, sac, td3 or tqc (agents/rl/algorithms.py), or dagger (agents/rl/dagger.py, "
+        "files in configs/dagger/); default: the hyperparameter file's folder name if it is "
+        "one of these, else ppo",
     )
     p.add_argument(
         "--hyperparams",
@@ -120,7 +127,47 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
+def run_dagger(args: argparse.Namespace) -> int:
+    """``--algo dagger``: :func:`agents.rl.dagger.distil` from a DAgger file."""
+    given = [
+        flag
+        for flag, value in (
+            ("--timesteps", args.timesteps),
+            ("--resume", args.resume),
+            ("--env-config", args.env_config),
+        )
+        if value is not None
+    ]
+    if given:
+        raise UserInputError(
+            f"vibrobot train --algo dagger does not take {', '.join(given)}: the DAgger file sets the "
+            "schedule and the student's env, and a run resumes from its own --out"
+        )
+    spec = dagger.load_dagger_file(args.hyperparams, env_id=args.env_id)
+    print(
+        f"DAgger: student {spec.student.source}, teacher {spec.teacher}, seed {args.seed}, output {args.out}"
+    )
+    result = dagger.distil(
+        spec.student,
+        args.out,
+        spec.settings,
+        teacher=dagger.TEACHERS[spec.teacher],
+        seed=args.seed,
+        n_eval_episodes=args.eval_episodes,
+        overwrite=args.overwrite,
+        threads=args.threads,
+    )
+    best = result.log[result.best_iteration]
+    print(
+        f"done: best iteration {result.best_iteration}, validation mean |e|/v_top = "
+        f"{float(best['validation_error']):.4f}; model: {result.out / 'best_model.zip'}"
+    )
+    return 0
+
+
 def run(args: argparse.Namespace) -> int:
+    if args.algo is not None and str(args.algo).lower() == "dagger":
+        return run_dagger(args)
 
     env_config = load_config(args.env_config) if args.env_config else None
     hp = load_hyperparams(args.hyperparams, env_id=args.env_id, env_config=env_config, algo=args.algo)

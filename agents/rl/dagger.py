@@ -54,23 +54,33 @@ from numpy.typing import NDArray
 
 from agents.controllers.mpc_oracle import MPCOracle
 from agents.evaluation.scenarios import EVAL_SEED
+from agents.rl.algorithms import algorithm_class
 from agents.rl.exported_actor import ExportedActor
-from agents.rl.hyperparams import Hyperparams
-from agents.rl.model_files import build_metadata, save_model
+from agents.rl.hyperparams import Hyperparams, load_hyperparams
+from agents.rl.model_files import (
+    build_metadata,
+    load_model,
+    normalization_from_metadata,
+    read_metadata,
+    save_model,
+)
 from agents.rl.run_folder import folder_content, locked_run_folder
 from vibrobot_env.envs import VibroBotEngine
 from vibrobot_env.envs.data_contract import O_TERMINAL_EVENT, TERMINAL_NONE
 from vibrobot_env.errors import UserInputError
-from vibrobot_env.files import deep_merge, json_safe
+from vibrobot_env.files import CONFIGS_PACKAGE, deep_merge, find_file, json_safe, read_yaml
 
 __all__ = [
     "DAGGER_LOG_COLUMNS",
+    "TEACHERS",
+    "DaggerFile",
     "DaggerResult",
     "DaggerSettings",
     "LabelledData",
     "collect_labels",
     "distil",
     "fit_student",
+    "load_dagger_file",
     "validation_error",
 ]
 
@@ -330,7 +340,6 @@ def oracle_teacher(engine: VibroBotEngine) -> MPCOracle:
 
 def _new_student(hp: Hyperparams, obs_mean, obs_var, clip_obs: float, seed: int) -> Student:
     # deferred: stable-baselines3 (train extra) is optional
-    from agents.rl.algorithms import algorithm_class
     from agents.rl.sb3_vec_env import make_sb3_vec_env
 
     venv = make_sb3_vec_env(1, hp.env_config, seed=seed)
@@ -368,11 +377,12 @@ def distil(
     seed: int = 0,
     n_eval_episodes: int = 16,
     overwrite: bool = False,
+    threads: int = 1,
     log: Callable[[str], None] = print,
 ) -> DaggerResult:
     """Train a deployable student of ``hp``'s network and observation by DAgger against
     ``teacher`` (see the module docstring) into the run folder ``out``; resumes a run of
-    the same settings found there."""
+    the same settings found there.  ``threads``: torch's threads during each fit."""
     # deferred: torch (train extra) is optional
     settings = DaggerSettings() if settings is None else settings
     if not isinstance(seed, int) or isinstance(seed, bool) or not 0 <= seed < MAX_SEED:
@@ -432,7 +442,7 @@ def distil(
                 var = data.obs.astype(np.float64).var(axis=0)
                 clip = float((hp.normalize or {}).get("clip_obs", 10.0))
                 student = _new_student(hp, mean, var, clip, seed)
-            loss = fit_student(student, LabelledData.concatenate(parts), settings, rng)
+            loss = fit_student(student, LabelledData.concatenate(parts), settings, rng, threads=threads)
             error, terminated = validation_error(student.act, eval_config, n_eval_episodes)
             labels = sum(len(p) for p in parts)
             _save_student(
@@ -477,12 +487,59 @@ def distil(
 
 def _load_student(hp: Hyperparams, path: Path, seed: int) -> Student:
     """The student saved at ``path`` (torch weights and its normalisation) to continue from."""
-    # deferred: stable-baselines3 (train extra) is optional
-    from agents.rl.model_files import load_model, normalization_from_metadata, read_metadata
-
     meta = read_metadata(path)
     norm = normalization_from_metadata(meta, source=str(path))
     model, _ = load_model(path, device="cpu")
     student = _new_student(hp, norm.mean, norm.var, norm.clip_obs, seed)
     student.model.policy.load_state_dict(model.policy.state_dict())
     return student
+
+
+#: Teachers by the name a DAgger file gives (``teacher:``).
+TEACHERS: dict[str, Callable[[VibroBotEngine], Any]] = {"oracle": oracle_teacher}
+
+
+@dataclass(frozen=True)
+class DaggerFile:
+    """A parsed DAgger file (``configs/dagger/``): the student's hyperparameters (an rl-zoo
+    file: network, observation and env), the teacher's name and the schedule."""
+
+    student: Hyperparams
+    teacher: str
+    settings: DaggerSettings
+    source: str
+
+
+def load_dagger_file(path: str | Path, env_id: str = "vibrobot_env/VibroBot-v1") -> DaggerFile:
+    """Read a DAgger file: a file path or the name of one shipped in ``configs/dagger/``
+    (``vibrobot_memory``, ``vibrobot_history``).  Its entry for ``env_id`` has ``student``
+    (an rl-zoo hyperparameter file, relative to the DAgger file's folder or a packaged PPO
+    name), ``teacher`` (a name of :data:`TEACHERS`) and the fields of
+    :class:`DaggerSettings`; an unknown key is an error naming it."""
+    path = find_file(path, CONFIGS_PACKAGE, "dagger")
+    data = read_yaml(path, "DAgger file")
+    if not isinstance(data, dict) or not isinstance(data.get(env_id), dict):
+        raise UserInputError(f"DAgger file {str(path)!r} has no entry {env_id!r}")
+    entry = dict(data[env_id])
+    fields = set(DaggerSettings.__dataclass_fields__)
+    unknown = sorted(set(entry) - fields - {"student", "teacher"})
+    if unknown:
+        raise UserInputError(
+            f"DAgger file {str(path)!r}: unknown key(s) {unknown}; "
+            f"accepted: student, teacher, {sorted(fields)}"
+        )
+    if "student" not in entry:
+        raise UserInputError(f"DAgger file {str(path)!r}: no 'student' (the rl-zoo file of the student)")
+    teacher = entry.pop("teacher", "oracle")
+    if teacher not in TEACHERS:
+        raise UserInputError(
+            f"DAgger file {str(path)!r}: unknown teacher {teacher!r}; known: {sorted(TEACHERS)}"
+        )
+    student_ref = str(entry.pop("student"))
+    local = Path(path).parent / student_ref
+    student = load_hyperparams(local if local.is_file() else student_ref, env_id=env_id, algo="ppo")
+    try:
+        settings = DaggerSettings(**entry)
+    except UserInputError as err:
+        raise UserInputError(f"DAgger file {str(path)!r}: {err}") from None
+    return DaggerFile(student, teacher, settings, str(path))
