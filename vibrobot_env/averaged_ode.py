@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numba as nb
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -22,6 +23,7 @@ __all__ = [
     "averaged_jacobian",
     "averaged_rhs",
     "averaged_rhs_cartesian",
+    "averaged_rhs_cartesian_one",
     "integrate_averaged",
 ]
 
@@ -127,6 +129,34 @@ def averaged_rhs_cartesian(
     arc, w = _inner_terms(u)
     uc = np.clip(u, -1.0, 1.0)
     s_chi = np.sin(chi)
+    dV = -(2.0 * eps / PI) * (arc - 2.0 * alpha * s_chi * s_psi * w)
+    da = -(eps / (SQRT2 * PI)) * (
+        2.0 * w - PI * beta * s_chi * c_psi - 2.0 * alpha * s_chi * s_psi * (arc - uc * w)
+    )
+    a_dpsi = (eps / (SQRT2 * PI)) * (
+        -PI * beta * s_chi * s_psi + 2.0 * alpha * s_chi * c_psi * (arc + uc * w)
+    ) + mean_detuning * a
+    return dV, da * c_psi - a_dpsi * s_psi, da * s_psi + a_dpsi * c_psi
+
+
+@nb.njit(cache=True)
+def averaged_rhs_cartesian_one(V, p, q, s_chi, mean_detuning, eps, alpha, beta):
+    """:func:`averaged_rhs_cartesian` (eqs. 19-21) for one state, compiled, given
+    ``s_chi = sin(chi)``: the same operations in the same order (numba does not reassociate
+    without fastmath), so the two agree to the last bit wherever numpy's and the C library's
+    sin / asin / hypot do.  The averaged MPC's compiled prediction calls it."""
+    a = math.hypot(p, q)
+    if a <= TINY_AMPLITUDE:
+        c_psi = 1.0
+        s_psi = 0.0
+        u = np.sign(V) * 2.0
+    else:
+        c_psi = p / a
+        s_psi = q / a
+        u = V / (SQRT2 * a)
+    uc = min(max(u, -1.0), 1.0)
+    arc = math.asin(uc)
+    w = math.sqrt(max(1.0 - uc * uc, 0.0))
     dV = -(2.0 * eps / PI) * (arc - 2.0 * alpha * s_chi * s_psi * w)
     da = -(eps / (SQRT2 * PI)) * (
         2.0 * w - PI * beta * s_chi * c_psi - 2.0 * alpha * s_chi * s_psi * (arc - uc * w)

@@ -94,7 +94,7 @@ from agents.controllers.mpc_common import (
     target_changed,
 )
 from vibrobot_env.averaged import controls_for_velocity, max_velocity
-from vibrobot_env.averaged_ode import TINY_AMPLITUDE, averaged_rhs_cartesian
+from vibrobot_env.averaged_ode import TINY_AMPLITUDE, averaged_rhs_cartesian, averaged_rhs_cartesian_one
 from vibrobot_env.envs.data_contract import (
     OBS_MEAN_VELOCITY,
     OBS_PHASE_SHIFT,
@@ -137,32 +137,6 @@ N_OWN_SLOTS = 7
 
 
 @nb.njit(cache=True)
-def _rhs_cartesian(V, p, q, s_chi, mean_detuning, eps, alpha, beta):
-    """One state of :func:`vibrobot_env.averaged_ode.averaged_rhs_cartesian` (eqs. 19-21),
-    given ``s_chi = sin(chi)``."""
-    a = math.hypot(p, q)
-    if a <= TINY_AMPLITUDE:
-        c_psi = 1.0
-        s_psi = 0.0
-        u = np.sign(V) * 2.0
-    else:
-        c_psi = p / a
-        s_psi = q / a
-        u = V / (SQRT2 * a)
-    uc = min(max(u, -1.0), 1.0)
-    arc = math.asin(uc)
-    w = math.sqrt(max(1.0 - uc * uc, 0.0))
-    dV = -(2.0 * eps / PI) * (arc - 2.0 * alpha * s_chi * s_psi * w)
-    da = -(eps / (SQRT2 * PI)) * (
-        2.0 * w - PI * beta * s_chi * c_psi - 2.0 * alpha * s_chi * s_psi * (arc - uc * w)
-    )
-    a_dpsi = (eps / (SQRT2 * PI)) * (
-        -PI * beta * s_chi * s_psi + 2.0 * alpha * s_chi * c_psi * (arc + uc * w)
-    ) + mean_detuning * a
-    return dV, da * c_psi - a_dpsi * s_psi, da * s_psi + a_dpsi * c_psi
-
-
-@nb.njit(cache=True)
 def _integrate_piece_one(V, p, q, X, duration, substeps, chi0, chi_rate, mean_detuning, eps, alpha, beta):
     """Classical RK4 over one piece of constant rotor speeds (``X' = V`` alongside).  A piece
     of zero duration (no slew) leaves the state as it is; at a constant chi (``chi_rate``
@@ -181,13 +155,13 @@ def _integrate_piece_one(V, p, q, X, duration, substeps, chi0, chi_rate, mean_de
         s1 = s_fixed if fixed_chi else math.sin(chi0 + chi_rate * t)
         s2 = s_fixed if fixed_chi else math.sin(chi0 + chi_rate * t2)
         s4 = s_fixed if fixed_chi else math.sin(chi0 + chi_rate * t4)
-        k1v, k1p, k1q = _rhs_cartesian(V, p, q, s1, mean_detuning, eps, alpha, beta)
+        k1v, k1p, k1q = averaged_rhs_cartesian_one(V, p, q, s1, mean_detuning, eps, alpha, beta)
         v2, p2, q2 = V + h * k1v, p + h * k1p, q + h * k1q
-        k2v, k2p, k2q = _rhs_cartesian(v2, p2, q2, s2, mean_detuning, eps, alpha, beta)
+        k2v, k2p, k2q = averaged_rhs_cartesian_one(v2, p2, q2, s2, mean_detuning, eps, alpha, beta)
         v3, p3, q3 = V + h * k2v, p + h * k2p, q + h * k2q
-        k3v, k3p, k3q = _rhs_cartesian(v3, p3, q3, s2, mean_detuning, eps, alpha, beta)
+        k3v, k3p, k3q = averaged_rhs_cartesian_one(v3, p3, q3, s2, mean_detuning, eps, alpha, beta)
         v4, p4, q4 = V + dt * k3v, p + dt * k3p, q + dt * k3q
-        k4v, k4p, k4q = _rhs_cartesian(v4, p4, q4, s4, mean_detuning, eps, alpha, beta)
+        k4v, k4p, k4q = averaged_rhs_cartesian_one(v4, p4, q4, s4, mean_detuning, eps, alpha, beta)
         X = X + w6 * (V + 2.0 * v2 + 2.0 * v3 + v4)
         V = V + w6 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v)
         p = p + w6 * (k1p + 2.0 * k2p + 2.0 * k3p + k4p)
