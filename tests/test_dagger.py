@@ -49,10 +49,9 @@ def engine_with(n: int, seed: int = 0) -> VibroBotEngine:
     return engine
 
 
-def test_teacher_alone_labels_and_executes_its_own_actions():
-    engine = engine_with(3)
-    teacher = ToyTeacher(engine)
-    commands = []
+def record_commands(engine: VibroBotEngine) -> list[np.ndarray]:
+    """The actions of every later ``engine.step_all`` call, appended to the returned list."""
+    commands: list[np.ndarray] = []
     original = engine.step_all
 
     def spy(actions, active=None):
@@ -60,6 +59,13 @@ def test_teacher_alone_labels_and_executes_its_own_actions():
         return original(actions, active)
 
     engine.step_all = spy
+    return commands
+
+
+def test_teacher_alone_labels_and_executes_its_own_actions():
+    engine = engine_with(3)
+    teacher = ToyTeacher(engine)
+    commands = record_commands(engine)
     data, _ = collect_labels(engine, teacher, None, 1.0, np.random.default_rng(0))
     assert len(data) == 3 * 12 and teacher.calls == 12
     np.testing.assert_array_equal(data.actions, toy_action(data.obs))
@@ -85,14 +91,7 @@ def test_the_student_acts_where_beta_is_zero_and_the_labels_stay_the_teachers():
 def test_a_mixture_uses_both():
     engine = engine_with(64)
     student_action = np.array([-0.6, -1.0])
-    commands = []
-    original = engine.step_all
-
-    def spy(actions, active=None):
-        commands.append(np.asarray(actions, dtype=np.float64).copy())
-        return original(actions, active)
-
-    engine.step_all = spy
+    commands = record_commands(engine)
     collect_labels(
         engine,
         ToyTeacher(engine),
