@@ -56,7 +56,9 @@ def main() -> None:
     stats = aggregate_errors(matrices)
     feedback_stats = aggregate_errors({"feedback": episode_errors(results, "feedback")[None, :]})["feedback"]
     report = {"feedback": {"overall": feedback, "mean": feedback_stats["mean"]}, "learners": {}}
-    print("| learner | runs | IQM [95 % CI] | × feedback | per run | control changes | collisions |")
+    print(
+        "| learner | runs | IQM [95 % CI] | × feedback | per run | control changes | collisions (per run) |"
+    )
     print("|---|---|---|---|---|---|---|")
     for name, runs in learners.items():
         rows = [results["results"][f"{name}#{i}"]["overall"] for i in range(len(runs))]
@@ -67,14 +69,14 @@ def main() -> None:
             "ratio_to_feedback": iqm.point / feedback,
             "per_run": [r["mean_abs_error"] for r in rows],
             "control_changes": float(np.mean([r["control_changes"] for r in rows])),
-            "collisions": float(np.sum([r["collisions"] * r["n_episodes"] for r in rows])),
+            "collisions": [int(r["collisions"]) for r in rows],
         }
         report["learners"][name] = entry
         per_run = ", ".join(f"{v:.4f}" for v in entry["per_run"])
         print(
             f"| {name} | {len(runs)} | {iqm.point:.4f} [{iqm.low:.4f}, {iqm.high:.4f}] | "
             f"{entry['ratio_to_feedback']:.2f} | {per_run} | {entry['control_changes']:.1f} | "
-            f"{entry['collisions']:.0f} |"
+            f"{sum(entry['collisions'])} ({', '.join(map(str, entry['collisions']))}) |"
         )
     print(
         f"| feedback | 1 | {feedback:.4f} (mean) | 1 | | "
