@@ -47,6 +47,7 @@ def _model_validation(folder):
     return float(best["mean_abs_error"]), int(best["terminated"])
 
 
+@pytest.mark.slow  # a real Ray Tune sweep of the smoke study: minutes on 2 cores
 def test_every_trial_lands_in_the_results_folder(study):
     root, spec, summary = study
     assert summary["n_ok"] == 4 and summary["complete"]
@@ -63,6 +64,7 @@ def test_every_trial_lands_in_the_results_folder(study):
     assert labels == ["ppo", "sac"]
 
 
+@pytest.mark.slow  # a real Ray Tune sweep of the smoke study: minutes on 2 cores
 def test_a_rerun_takes_the_finished_trials_from_the_results_folder(study, tmp_path):
     root, spec, _ = study
     before = {p.name: (p / "result.json").read_text() for p in (root / "runs").iterdir()}
@@ -77,6 +79,7 @@ def test_a_rerun_takes_the_finished_trials_from_the_results_folder(study, tmp_pa
         assert not (tmp_path / "sweep" / spec.name / t["path"].split("/")[-1] / "training").exists()
 
 
+@pytest.mark.slow  # a real Ray Tune sweep of the smoke study: minutes on 2 cores
 def test_statistics_of_the_tiny_study(study, tmp_path):
     root, spec, _ = study
     runs_dir = root / "runs"

@@ -200,6 +200,7 @@ def _phases(trial_dir: Path) -> list[str]:
 
 
 @pytest.mark.ray
+@pytest.mark.slow  # three Ray trials with a crash, a hang and a resume: about 2 minutes
 def test_sweep_crash_retry_interrupt_and_resume(tmp_path):
     """3 trials, one at a time.  Seed 0 runs through.  Seed 1 hangs at its first start, while
     the test interrupts the driver (SIGINT, as Ctrl-C): the sweep stops with exit 130.
