@@ -157,6 +157,23 @@ def test_averaged_controller_lands_where_the_exact_map_says(core, vmap):
         assert abs(expected - v) > 0.15  # the averaged model is off by > 0.15
 
 
+def test_corrected_controller_lands_near_the_target_where_the_paper_s_does_not(core, vmap):
+    """Open loop on the nominal plant: the corrected theory's controls settle within 0.05
+    (0.016 v_top) of the target by the exact map (an independent reference), where the
+    paper's theory misses by more than 0.15 (issue 23: corrected model within 0.0072 v_top)."""
+    from agents.controllers import CorrectedAveragedController
+
+    targets = [-1.5, 1.0, 2.0]
+    policy = CorrectedAveragedController.from_env(core)
+    ro = rollout(policy, [Episode(v, 0) for v in targets], None, steps=40)
+    for i, v in enumerate(targets):
+        phi0, sign = policy.inverse(np.array([v]))
+        assert vmap.velocity(float(phi0[0]), int(sign[0])) == pytest.approx(v, abs=0.05)
+        assert ro.velocity[i, -5:].mean() == pytest.approx(v, abs=0.05)
+        c = controls_for_velocity(P, v)
+        assert abs(vmap.velocity(c.phi0, c.detuning_sign) - v) > 0.15
+
+
 def test_feedback_removes_the_steady_state_error(core):
     targets = [-1.5, 1.0, 2.0]
     episodes = [Episode(v, 0) for v in targets]

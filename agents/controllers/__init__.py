@@ -8,6 +8,7 @@ from agents.controllers.baselines import ConstantPolicy, RandomPolicy
 from agents.controllers.feedback import TUNED_GAINS, FeedbackController, FeedbackGains
 from agents.controllers.model_based import (
     AveragedModelController,
+    CorrectedAveragedController,
     ExactMapController,
     InverseModelPolicy,
     TabulatedInverse,
@@ -21,6 +22,7 @@ __all__ = [
     "AveragedModelController",
     "BasePolicy",
     "ConstantPolicy",
+    "CorrectedAveragedController",
     "ExactMapController",
     "FeedbackController",
     "FeedbackGains",

@@ -13,12 +13,19 @@ from numpy.typing import ArrayLike, NDArray
 
 from agents.controllers.base import BasePolicy, default_v_top, env_core
 from vibrobot_env.averaged import controls_for_velocity
+from vibrobot_env.averaged_corrected import corrected_branch, corrected_controls_for_velocity
 from vibrobot_env.envs.data_contract import OBS_TARGET_VELOCITY
 from vibrobot_env.envs.vibrobot import controls_to_action
 from vibrobot_env.exact_map import exact_velocity_map
 from vibrobot_env.params import VibroParams
 
-__all__ = ["AveragedModelController", "ExactMapController", "InverseModelPolicy", "TabulatedInverse"]
+__all__ = [
+    "AveragedModelController",
+    "CorrectedAveragedController",
+    "ExactMapController",
+    "InverseModelPolicy",
+    "TabulatedInverse",
+]
 
 
 class InverseModelPolicy(BasePolicy):
@@ -67,6 +74,31 @@ class AveragedModelController(InverseModelPolicy):
     def inverse(self, v):
         c = controls_for_velocity(self.params, v)
         return np.asarray(c.phi0, dtype=np.float64), np.asarray(c.detuning_sign)
+
+
+class CorrectedAveragedController(InverseModelPolicy):
+    """Open loop with the corrected averaged theory's inverse
+    (:func:`vibrobot_env.averaged_corrected.corrected_controls_for_velocity`, issue 23): the
+    analytic controller rebuilt on the model derived again with the true rotor frequency, a
+    finite mass ratio and the drift term (docs/averaged_model.md).  Like
+    :class:`AveragedModelController` it measures nothing; unlike it, its steady velocity on
+    the nominal plant is within about 0.01 v_top of the target.  The inverse is tabulated once
+    (:class:`TabulatedInverse`) over the corrected model's reachable velocities.
+    """
+
+    name = "corrected"
+
+    def __init__(self, params: VibroParams | None = None, v_top: float | None = None):
+        super().__init__(params, v_top)
+        velocities = corrected_branch(self.params).velocity
+        self._inverse = TabulatedInverse(
+            lambda v: corrected_controls_for_velocity(self.params, v),
+            float(np.nanmin(velocities)),
+            float(np.nanmax(velocities)),
+        )
+
+    def inverse(self, v):
+        return self._inverse(v)
 
 
 class ExactMapController(InverseModelPolicy):
