@@ -98,6 +98,26 @@ def averaged_rhs(
     return np.stack([dV, da, dpsi, dchi]).astype(float)
 
 
+def cartesian_terms(arc, w, uc, a, c_psi, s_psi, s_chi, mean_detuning, eps, alpha, beta):
+    """The right-hand side of eqs. (19)-(21) in (V, p, q) from the friction terms
+    ``arc = asin(uc)``, ``w = sqrt(1 - uc^2)`` (``uc`` the clipped ``V / (sqrt 2 a)``), the
+    amplitude ``a``, the spring phase's cos / sin and ``sin(chi)``: arithmetic only, so the
+    same expression serves numpy arrays (:func:`averaged_rhs_cartesian`) and, compiled,
+    scalars (:func:`averaged_rhs_cartesian_one`), the same operations in the same order."""
+    dV = -(2.0 * eps / PI) * (arc - 2.0 * alpha * s_chi * s_psi * w)
+    da = -(eps / (SQRT2 * PI)) * (
+        2.0 * w - PI * beta * s_chi * c_psi - 2.0 * alpha * s_chi * s_psi * (arc - uc * w)
+    )
+    a_dpsi = (eps / (SQRT2 * PI)) * (
+        -PI * beta * s_chi * s_psi + 2.0 * alpha * s_chi * c_psi * (arc + uc * w)
+    ) + mean_detuning * a
+    return dV, da * c_psi - a_dpsi * s_psi, da * s_psi + a_dpsi * c_psi
+
+
+#: :func:`cartesian_terms` compiled for scalars.
+cartesian_terms_compiled = nb.njit(cache=True)(cartesian_terms)
+
+
 def averaged_rhs_cartesian(
     V: ArrayLike,
     p: ArrayLike,
@@ -129,14 +149,7 @@ def averaged_rhs_cartesian(
     arc, w = _inner_terms(u)
     uc = np.clip(u, -1.0, 1.0)
     s_chi = np.sin(chi)
-    dV = -(2.0 * eps / PI) * (arc - 2.0 * alpha * s_chi * s_psi * w)
-    da = -(eps / (SQRT2 * PI)) * (
-        2.0 * w - PI * beta * s_chi * c_psi - 2.0 * alpha * s_chi * s_psi * (arc - uc * w)
-    )
-    a_dpsi = (eps / (SQRT2 * PI)) * (
-        -PI * beta * s_chi * s_psi + 2.0 * alpha * s_chi * c_psi * (arc + uc * w)
-    ) + mean_detuning * a
-    return dV, da * c_psi - a_dpsi * s_psi, da * s_psi + a_dpsi * c_psi
+    return cartesian_terms(arc, w, uc, a, c_psi, s_psi, s_chi, mean_detuning, eps, alpha, beta)
 
 
 @nb.njit(cache=True)
@@ -157,14 +170,7 @@ def averaged_rhs_cartesian_one(V, p, q, s_chi, mean_detuning, eps, alpha, beta):
     uc = min(max(u, -1.0), 1.0)
     arc = math.asin(uc)
     w = math.sqrt(max(1.0 - uc * uc, 0.0))
-    dV = -(2.0 * eps / PI) * (arc - 2.0 * alpha * s_chi * s_psi * w)
-    da = -(eps / (SQRT2 * PI)) * (
-        2.0 * w - PI * beta * s_chi * c_psi - 2.0 * alpha * s_chi * s_psi * (arc - uc * w)
-    )
-    a_dpsi = (eps / (SQRT2 * PI)) * (
-        -PI * beta * s_chi * s_psi + 2.0 * alpha * s_chi * c_psi * (arc + uc * w)
-    ) + mean_detuning * a
-    return dV, da * c_psi - a_dpsi * s_psi, da * s_psi + a_dpsi * c_psi
+    return cartesian_terms_compiled(arc, w, uc, a, c_psi, s_psi, s_chi, mean_detuning, eps, alpha, beta)
 
 
 def averaged_jacobian(
