@@ -81,6 +81,7 @@ __all__ = [
     "distil",
     "fit_student",
     "load_dagger_file",
+    "step_live",
     "validation_error",
 ]
 
@@ -170,6 +171,19 @@ class LabelledData:
         return cls(np.concatenate([p.obs for p in parts]), np.concatenate([p.actions for p in parts]))
 
 
+def step_live(
+    engine: VibroBotEngine, actions: NDArray[np.float64], ended: NDArray[np.bool_]
+) -> tuple[NDArray[np.float32], NDArray[np.float64]]:
+    """Step the copies of ``engine`` whose episode has not ``ended`` (all of them in one call
+    while none has); returns the observations and every copy's tracking error ``|v - r|`` of
+    the interval (meaningful for the stepped copies only), and marks in ``ended`` the copies
+    whose episode ended at the envelope."""
+    obs, _, _, _ = engine.step_all(actions, active=~ended if ended.any() else None)
+    info = engine.infos()
+    ended |= engine.outputs[:, O_TERMINAL_EVENT] != TERMINAL_NONE
+    return obs, np.abs(info["mean_velocity"] - info["target"])
+
+
 def collect_labels(
     engine: VibroBotEngine,
     teacher: Any,
@@ -203,12 +217,10 @@ def collect_labels(
             own = rng.random(n) >= beta
             if own.any():
                 actions[own] = np.asarray(student(obs[own]), dtype=np.float64).reshape(-1, 2)
-        obs, _, _, _ = engine.step_all(actions, active=live if ended.any() else None)
-        info = engine.infos()
-        error = np.abs(info["mean_velocity"] - info["target"]) / v_top
+        obs, error = step_live(engine, actions, ended)
+        error = error / v_top
         error_sum += float(error[live].sum())
         error_count += int(live.sum())
-        ended |= engine.outputs[:, O_TERMINAL_EVENT] != TERMINAL_NONE
         if ended.all():
             break
     data = LabelledData(np.concatenate(seen_obs).astype(np.float32), np.concatenate(seen_actions))
@@ -312,13 +324,9 @@ def validation_error(
     obs = engine.obs.copy()
     for _ in range(int(engine.max_steps)):
         live = ~ended
-        obs, _, _, _ = engine.step_all(
-            np.asarray(act(obs), dtype=np.float64), active=live if ended.any() else None
-        )
-        info = engine.infos()
-        sums[live] += np.abs(info["mean_velocity"] - info["target"])[live]
+        obs, error = step_live(engine, np.asarray(act(obs), dtype=np.float64), ended)
+        sums[live] += error[live]
         counts[live] += 1
-        ended |= engine.outputs[:, O_TERMINAL_EVENT] != TERMINAL_NONE
         if ended.all():
             break
     return float(np.mean(sums / counts / v_top)), int(ended.sum())
@@ -383,7 +391,6 @@ def distil(
     """Train a deployable student of ``hp``'s network and observation by DAgger against
     ``teacher`` (see the module docstring) into the run folder ``out``; resumes a run of
     the same settings found there.  ``threads``: torch's threads during each fit."""
-    # deferred: torch (train extra) is optional
     settings = DaggerSettings() if settings is None else settings
     if not isinstance(seed, int) or isinstance(seed, bool) or not 0 <= seed < MAX_SEED:
         raise UserInputError(f"DAgger seed must be an integer in [0, {MAX_SEED}), got {seed!r}")
