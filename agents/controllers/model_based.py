@@ -131,8 +131,11 @@ class TabulatedInverse:
     the cell straddles a change of detuning sign or a jump of phi0 (a change of branch), where
     the nearer node is taken.  Targets outside the table are clamped to its ends.
 
-    With the default 8193 nodes the phase error is < 1e-4 rad, far below what matters for
-    the plant; a feedback controller evaluates its inverse every step on every env copy, and
+    With the default 8193 nodes the controls reach the target velocity within 1e-4 v_top
+    (``tests/test_env_options.py``; measured at most 7.3e-5 over 20 000 targets).  The phase
+    itself can differ from the exact inverse's by up to about 0.006 rad where the map is flat
+    (many phases give nearly the same velocity), and by more in a cell that straddles a change
+    of branch.  A feedback controller evaluates its inverse every step on every env copy, and
     the exact inverse (bisection on the PCHIP map) would dominate its cost.
     """
 
