@@ -33,17 +33,19 @@ demo: $(STAMP)
 	$(VENV)/bin/vibrobot demo --out out/demo
 	$(VENV)/bin/vibrobot benchmark --out out/benchmark
 
+# The suite runs on every usable CPU (pytest-xdist); the tests that start Ray share one worker
+# (tests/conftest.py).
 test: $(STAMP) $(RLLIB_STAMP)
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n auto --dist loadgroup
 	$(RLLIB_PY) -m pytest -q tests/rllib
 
 test-rllib: $(RLLIB_STAMP)
 	$(RLLIB_PY) -m pytest -q tests/rllib
 
 test-all: $(STAMP)
-	$(PY) -m pytest -q -m "slow or not slow"
+	$(PY) -m pytest -q -n auto --dist loadgroup -m "slow or not slow"
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .

@@ -35,6 +35,14 @@ def env_id() -> str:
     return ENV_ID
 
 
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Under pytest-xdist (``make test`` runs ``-n auto --dist loadgroup``) the tests that start
+    a local Ray instance all run on one worker, one after the other, as in a serial run."""
+    for item in items:
+        if item.get_closest_marker("ray") is not None:
+            item.add_marker(pytest.mark.xdist_group("ray"))
+
+
 def pytest_runtest_logreport(report: pytest.TestReport) -> None:
     if report.skipped and os.environ.get("CI"):
         _SKIPPED.append(f"{report.nodeid}: {report.longrepr}")
