@@ -47,7 +47,7 @@ __all__ = [
 ]
 
 STUDY_SCHEMA = "vibrobot-rl-study"
-STUDY_SCHEMA_VERSION = 1
+STUDY_SCHEMA_VERSION = 2  # 2: control and sign changes per algorithm
 #: Performance-profile thresholds on the per-episode error.
 PROFILE_THRESHOLDS = np.round(np.linspace(0.0, 0.3, 61), 6)
 #: How an algorithm's committed model is chosen, without the suite.
@@ -171,6 +171,13 @@ def algorithm_block(
             "median_over_runs": float(np.median([r.metrics["overall/steady_state_error"] for r in mine])),
             "selected_run": chosen.metrics["overall/steady_state_error"],
         },
+        **{
+            name: {
+                "median_over_runs": float(np.median([r.metrics[f"overall/{name}"] for r in mine])),
+                "selected_run": chosen.metrics[f"overall/{name}"],
+            }
+            for name in ("control_changes", "sign_changes")
+        },
         "collisions": int(sum(r.metrics["overall/collisions"] for r in mine)),
         "validation_reference_averaged": val_ref,
         "reach_0.6x_averaged": {
@@ -203,6 +210,7 @@ def _run_row(r: StudyRun, reach: dict[str, float | None]) -> dict[str, Any]:
         "overall_error": r.metrics["overall/mean_abs_error"],
         "steady_state_error": r.metrics["overall/steady_state_error"],
         "collisions": int(r.metrics["overall/collisions"]),
+        "control_changes": r.metrics["overall/control_changes"],
         "sign_changes": r.metrics["overall/sign_changes"],
         "validation_error_of_model": r.model_validation_error,
         "validation_terminated_of_model": r.model_validation_terminated,
@@ -307,8 +315,9 @@ def study_table(report: dict[str, Any]) -> str:
     """The README table (markdown) of a :func:`study_report`."""
     head = (
         "| algorithm | runs | IQM [95 % CI] | × averaged | × feedback | × oracle | steady (median; selected) "
+        "| control changes / episode (median; selected) | sign changes / episode (median; selected) "
         "| collisions | time to 0.6× averaged | training time |\n"
-        "|---|---|---|---|---|---|---|---|---|---|\n"
+        "|---|---|---|---|---|---|---|---|---|---|---|---|\n"
     )
     lines = []
     for name, b in report["algorithms"].items():
@@ -321,11 +330,14 @@ def study_table(report: dict[str, Any]) -> str:
             else f"never (0/{b['n_runs']} runs)"
         )
         steady = b["steady_state_error"]
+        changes, signs = b["control_changes"], b["sign_changes"]
         lines.append(
             f"| {name} | {b['n_runs']} | {iqm['point']:.4f} [{iqm['low']:.4f}, {iqm['high']:.4f}] "
             f"| {_fmt(ratio.get('averaged'), '.2f')} | {_fmt(ratio.get('feedback'), '.2f')} "
             f"| {_fmt(ratio.get('oracle'), '.2f')} "
-            f"| {steady['median_over_runs']:.4f}; {steady['selected_run']:.4f} | {b['collisions']} "
+            f"| {steady['median_over_runs']:.4f}; {steady['selected_run']:.4f} "
+            f"| {changes['median_over_runs']:.1f}; {changes['selected_run']:.1f} "
+            f"| {signs['median_over_runs']:.1f}; {signs['selected_run']:.1f} | {b['collisions']} "
             f"| {reached} | {b['train_time_s']['per_run_median'] / 60:.1f} min per run, "
             f"{b['train_time_s']['total'] / 60:.0f} min total |"
         )

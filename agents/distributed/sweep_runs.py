@@ -74,6 +74,7 @@ REQUIRED_METRICS = (
     "overall/mean_abs_error",
     "overall/steady_state_error",
     "overall/collisions",
+    "overall/control_changes",
     "overall/sign_changes",
 )
 
