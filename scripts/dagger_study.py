@@ -1,15 +1,21 @@
 """The DAgger students over seeds on the held-out suite, with rliable's IQM and 95 % CIs.
 
-    python scripts/dagger_study.py --out docs/rl_study/dagger/study.json \\
+    python scripts/dagger_study.py --out docs/rl_study/dagger \\
         history=docs/rl_study/dagger/history_seed0,docs/rl_study/dagger/history_seed1 ...
 
 Each ``NAME=RUN[,RUN...]`` is one learner; each run folder's ``best_model.zip`` (chosen on
 validation by :func:`agents.rl.dagger.distil`) runs on the default suite
-(``configs/benchmark/default.yaml``, one replicate) next to the feedback controller. Per
-learner: the IQM over every (run, episode) pair with its stratified-bootstrap CI (as the RL
-study, :func:`agents.benchmarking.statistics.aggregate_errors`), the ratio to the feedback
-controller's overall error, control changes and collisions. Writes the JSON and prints a
-Markdown table.
+(``configs/benchmark/default.yaml``, two replicates as the committed benchmark) next to the
+feedback controller. Per learner: the IQM over every (run, episode) pair of the first
+replicate with its stratified-bootstrap CI (as the RL study,
+:func:`agents.benchmarking.statistics.aggregate_errors`), the ratio to the feedback
+controller's overall error, control changes and collisions.
+
+Writes ``<out>/results.json`` (the benchmark's results, both replicates) and
+``<out>/study.json`` (the statistics, a function of the results) and prints the Markdown
+table that ``docs/rl_study.md`` holds between ``<!-- dagger-study:begin/end -->``.
+``tests/test_dagger_study.py`` checks that table, the statistics and, within the replicate
+spread, the results against a fresh run.
 """
 
 from __future__ import annotations
@@ -17,6 +23,7 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -27,62 +34,116 @@ from agents.benchmarking.suite import default_suite
 from agents.rl.policy import SB3Policy
 from vibrobot_env.files import json_safe
 
+REPLICATES = 2
+#: How the table names the learners of the committed study.
+LABELS = {"history": "DAgger, memory + history 4", "memory": "DAgger, memory"}
 
-def episode_errors(results: dict, name: str) -> np.ndarray:
+
+def parse_learners(items: list[str]) -> dict[str, list[str]]:
+    """``NAME=RUN[,RUN...]`` items as ``{name: [run folder, ...]}``."""
+    learners = {}
+    for item in items:
+        name, _, runs = item.partition("=")
+        learners[name] = [r for r in runs.split(",") if r]
+    return learners
+
+
+def evaluate(
+    learners: dict[str, list[str]], root: Path = Path("."), workers: int = 1, replicates: int = REPLICATES
+) -> dict[str, Any]:
+    """The benchmark results of the feedback controller and every run's ``best_model.zip``
+    (policy ``<name>#<i>``) on the default suite; run folders relative to ``root``."""
+    policies = dict(standard_policies(include=["feedback"]))
+    for name, runs in learners.items():
+        for i, run in enumerate(runs):
+            policies[f"{name}#{i}"] = SB3Policy.load(root / run / "best_model.zip")
+    results, _ = run_benchmark(
+        policies, default_suite(), command="scripts/dagger_study.py", replicates=replicates, workers=workers
+    )
+    return results
+
+
+def episode_errors(results: dict[str, Any], name: str) -> np.ndarray:
     """Per-episode mean |v - r| / v_top of ``name`` over every group, in suite order."""
     groups = results["episodes"][name]
     return np.concatenate([np.asarray(groups[g]["mean_abs_error"], dtype=float) for g in groups])
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("learners", nargs="+", metavar="NAME=RUN[,RUN...]")
-    parser.add_argument("--out", required=True, help="JSON file to write")
-    args = parser.parse_args()
-    learners = {}
-    for item in args.learners:
-        name, _, runs = item.partition("=")
-        learners[name] = [Path(r) for r in runs.split(",") if r]
-    policies = dict(standard_policies(include=["feedback"]))
-    for name, runs in learners.items():
-        for i, run in enumerate(runs):
-            policies[f"{name}#{i}"] = SB3Policy.load(run / "best_model.zip")
-    results, _ = run_benchmark(policies, default_suite(), command="scripts/dagger_study.py")
-    feedback = results["results"]["feedback"]["overall"]["mean_abs_error"]
+def study(results: dict[str, Any], learners: dict[str, list[str]]) -> dict[str, Any]:
+    """The statistics of :func:`evaluate`'s ``results`` (seeded bootstrap: deterministic)."""
+    feedback = results["results"]["feedback"]["overall"]
     matrices = {
         name: np.stack([episode_errors(results, f"{name}#{i}") for i in range(len(runs))])
         for name, runs in learners.items()
     }
     stats = aggregate_errors(matrices)
-    feedback_stats = aggregate_errors({"feedback": episode_errors(results, "feedback")[None, :]})["feedback"]
-    report = {"feedback": {"overall": feedback, "mean": feedback_stats["mean"]}, "learners": {}}
-    print(
-        "| learner | runs | IQM [95 % CI] | × feedback | per run | control changes | collisions (per run) |"
-    )
-    print("|---|---|---|---|---|---|---|")
+    report: dict[str, Any] = {
+        "feedback": {
+            "overall": feedback["mean_abs_error"],
+            "control_changes": feedback["control_changes"],
+            "sign_changes": feedback["sign_changes"],
+            "steady_state_error": feedback["steady_state_error"],
+        },
+        "learners": {},
+    }
     for name, runs in learners.items():
         rows = [results["results"][f"{name}#{i}"]["overall"] for i in range(len(runs))]
         iqm = stats[name]["iqm"]
-        entry = {
-            "runs": [str(r) for r in runs],
+        report["learners"][name] = {
+            "runs": list(runs),
             "iqm": iqm,
-            "ratio_to_feedback": iqm.point / feedback,
+            "ratio_to_feedback": iqm.point / feedback["mean_abs_error"],
             "per_run": [r["mean_abs_error"] for r in rows],
             "control_changes": float(np.mean([r["control_changes"] for r in rows])),
+            "sign_changes": float(np.mean([r["sign_changes"] for r in rows])),
+            "steady_state_error": float(np.mean([r["steady_state_error"] for r in rows])),
             "collisions": [int(r["collisions"]) for r in rows],
         }
-        report["learners"][name] = entry
-        per_run = ", ".join(f"{v:.4f}" for v in entry["per_run"])
-        print(
-            f"| {name} | {len(runs)} | {iqm.point:.4f} [{iqm.low:.4f}, {iqm.high:.4f}] | "
-            f"{entry['ratio_to_feedback']:.2f} | {per_run} | {entry['control_changes']:.1f} | "
-            f"{sum(entry['collisions'])} ({', '.join(map(str, entry['collisions']))}) |"
+    return json_safe(report)
+
+
+def table(report: dict[str, Any]) -> str:
+    """The Markdown table of a :func:`study` report."""
+    lines = [
+        "| learner | runs | IQM [95 % CI] | × feedback | per run (mean) | steady | control changes "
+        "| sign changes | collisions (per run) |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for name, e in report["learners"].items():
+        iqm = e["iqm"]
+        interval = (
+            f"{iqm['point']:.4f} [{iqm['low']:.4f}, {iqm['high']:.4f}]"
+            if len(e["runs"]) > 1
+            else f"{iqm['point']:.4f}"
         )
-    print(
-        f"| feedback | 1 | {feedback:.4f} (mean) | 1 | | "
-        f"{results['results']['feedback']['overall']['control_changes']:.1f} | 0 |"
+        lines.append(
+            f"| {LABELS.get(name, name)} | {len(e['runs'])} | {interval} | {e['ratio_to_feedback']:.2f} "
+            f"| {', '.join(f'{v:.4f}' for v in e['per_run'])} | {e['steady_state_error']:.4f} "
+            f"| {e['control_changes']:.1f} | {e['sign_changes']:.1f} "
+            f"| {sum(e['collisions'])} ({', '.join(map(str, e['collisions']))}) |"
+        )
+    fb = report["feedback"]
+    lines.append(
+        f"| feedback controller | – | {fb['overall']:.4f} (mean) | 1 | | {fb['steady_state_error']:.4f} "
+        f"| {fb['control_changes']:.1f} "
+        f"| {fb['sign_changes']:.1f} | 0 |"
     )
-    Path(args.out).write_text(json.dumps(json_safe(report), indent=1))
+    return "\n".join(lines) + "\n"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("learners", nargs="+", metavar="NAME=RUN[,RUN...]")
+    parser.add_argument("--out", required=True, help="folder for results.json and study.json")
+    parser.add_argument("--workers", type=int, default=1, help="benchmark worker processes")
+    args = parser.parse_args()
+    learners = parse_learners(args.learners)
+    out = Path(args.out)
+    results = evaluate(learners, workers=args.workers)
+    report = study(results, learners)
+    (out / "results.json").write_text(json.dumps(json_safe(results), indent=1) + "\n")
+    (out / "study.json").write_text(json.dumps(report, indent=1) + "\n")
+    print(table(report), end="")
 
 
 if __name__ == "__main__":
