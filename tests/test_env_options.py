@@ -171,6 +171,9 @@ def test_history_names_and_bounds():
     current = (*OBS_LAYOUT, "error_integral")
     group = lambda j: tuple(f"{n}_lag{j}" for n in (*current, "velocity_command"))  # noqa: E731
     assert names == current + group(1) + group(2)
+    layout = data_contract.observation_layout(cfg(2, velocity=True, error_integral=True))
+    assert layout.current_size == len(current) == 9
+    assert data_contract.observation_layout(cfg(0, velocity=False, error_integral=False)).current_size == 8
     assert env.obs_layout_version == data_contract.OPTIONS_LAYOUT_VERSION == 3
     space = env.observation_space
     assert space.shape == (9 + 2 * 10,)

@@ -204,7 +204,7 @@ def collect_labels(
     error_sum, error_count = 0.0, 0
     v_top = float(engine.scales.velocity)
     # the teacher sees the current observation (an observation history's lags follow it)
-    width = sum(1 for name in engine.obs_layout.components if "_lag" not in name)
+    width = engine.obs_layout.current_size
     for _ in range(t_steps):
         labels, state = teacher.predict(obs[:, :width], state=state, episode_start=starts)
         starts[:] = False

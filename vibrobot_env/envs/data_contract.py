@@ -345,6 +345,14 @@ class ObsLayout(NamedTuple):
     def size(self) -> int:
         return len(self.components)
 
+    @property
+    def current_size(self) -> int:
+        """How many leading components describe the current step: all of them, or with the
+        observation history (which starts with the first component's lag 1,
+        :func:`history_name`) those before it."""
+        first_lag = history_name(self.components[0], 1)
+        return self.components.index(first_lag) if first_lag in self.components else self.size
+
     def space(self) -> spaces.Box:
         """``Box(low, high, (size,), float32)``."""
         return spaces.Box(self.low.copy(), self.high.copy(), dtype=np.float32)
