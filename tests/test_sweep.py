@@ -18,6 +18,7 @@ pytest.importorskip("ray")
 import yaml
 from conftest import ROOT
 
+from agents.benchmarking.schema import METRICS
 from agents.distributed.sweep import SweepSpec, load_sweep, parse_sweep, summarize
 from tests.tiny_training import tiny_ppo
 
@@ -112,17 +113,7 @@ def test_grid_and_env_settings_expand(tmp_path):
 
 def test_summary_statistics(tmp_path):
     spec = load_sweep(write_sweep(tmp_path, seeds=3, grid={"gamma": [0.9, 0.95]}))
-    metrics = (
-        "mean_abs_error",
-        "steady_state_error",
-        "settling_time",
-        "settled_fraction",
-        "control_changes",
-        "sign_changes",
-        "collisions",
-        "max_deflection",
-    )
-    block = {m: 1.0 for m in metrics}
+    block = {m: 1.0 for m in METRICS}  # a benchmark row of the reference controllers
     baselines = {
         "results": {
             "averaged": {g: {**block, "mean_abs_error": 0.2} for g in ("constant", "steps", "overall")},
@@ -148,7 +139,7 @@ def test_summary_statistics(tmp_path):
                     "metrics": {
                         f"{g}/{m}": (e if m == "mean_abs_error" else 1.0)
                         for g in ("constant", "steps", "overall")
-                        for m in metrics
+                        for m in METRICS
                     }
                     if ok
                     else {},
