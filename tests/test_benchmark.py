@@ -177,6 +177,41 @@ def test_cli_benchmark(tmp_path):
             assert rc == 2, (option, bad)
 
 
+def test_cli_benchmark_agent_rows(tmp_path, capsys):
+    """``--agent NAME=MODEL.zip`` adds a row of one's own: the same episodes as the standard
+    row of that model, and a model with observation options (a DAgger student with the
+    history) runs with them; a taken name, a repeated one, a missing file or a malformed
+    item is a usage error naming it."""
+    from vibrobot_cli.main import main
+
+    suite = tmp_path / "suite.yaml"
+    suite.write_text(
+        "name: cli\ngroups:\n  - {name: steps, kind: steps, n_episodes: 2, steps: 12, n_changes: 1}\n"
+    )
+    out = tmp_path / "out"
+    memory = ROOT / "agents" / "pretrained" / "ppo_memory.zip"
+    student = ROOT / "docs" / "rl_study" / "dagger" / "history_seed0" / "best_model.zip"
+    base = ["benchmark", "--suite", str(suite), "--replicates", "1", "--no-plots", "--out", str(out)]
+    argv = [*base, "--policies", "ppo_memory", "--agent", f"mine={memory}", "--agent", f"student={student}"]
+    assert main(argv) == 0
+    data = json.loads((out / "results.json").read_text())
+    validate_results(data)
+    assert list(data["results"]) == ["ppo_memory", "mine", "student"]
+    assert data["episodes"]["mine"] == data["episodes"]["ppo_memory"]
+    assert data["episodes"]["student"] != data["episodes"]["mine"]
+    capsys.readouterr()
+    for items, needle in (
+        ([f"feedback={memory}"], "'feedback' is taken"),
+        ([f"a={memory}", f"a={memory}"], "'a' is taken"),
+        ([f"a={tmp_path / 'missing.zip'}"], "does not exist"),
+        (["a"], "expected NAME=MODEL.zip"),
+        ([f"={memory}"], "expected NAME=MODEL.zip"),
+    ):
+        argv = [*base, "--policies", "feedback"] + [x for item in items for x in ("--agent", item)]
+        assert main(argv) == 2, items
+        assert needle in capsys.readouterr().err, items
+
+
 class SignToggling:
     """Open loop: phi0 = pi with the detuning sign flipped every step (v0's resonance exploit)."""
 

@@ -75,6 +75,15 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "ppo_memory_large; default: agents/pretrained/NAME.zip)",
     )
     p.add_argument(
+        "--agent",
+        action="append",
+        default=[],
+        metavar="NAME=MODEL.zip",
+        help="a row of your own for a model saved by vibrobot train (any algorithm, a DAgger "
+        "student, a model with the observation options), named NAME; repeatable. It runs with "
+        "the env options its metadata records, next to the rows --policies selects",
+    )
+    p.add_argument(
         "--no-rl", "--no-ppo", dest="no_rl", action="store_true", help="leave the trained rows out"
     )
     p.add_argument(
@@ -122,6 +131,26 @@ def trained_models(args: argparse.Namespace, include: list[str] | None, console:
         if name not in models:
             console.print(f"[yellow]no model for {name} (agents/pretrained/{name}.zip); left out[/yellow]")
     return {n: Path(models[n]) for n in wanted if n in models}
+
+
+def agent_models(args: argparse.Namespace, taken: tuple[str, ...]) -> dict[str, Path]:
+    """The ``--agent NAME=MODEL.zip`` rows: NAME must be new (not a standard row's name nor
+    given twice) and the file must exist."""
+    agents: dict[str, Path] = {}
+    for item in args.agent:
+        name, sep, path = item.partition("=")
+        name = name.strip()
+        if not sep or not name or not path:
+            raise UserInputError(f"--agent {item!r}: expected NAME=MODEL.zip")
+        if name in taken or name in agents:
+            raise UserInputError(
+                f"--agent {item!r}: the name {name!r} is taken (a standard row or another --agent); "
+                "choose another"
+            )
+        if not Path(path).is_file():
+            raise UserInputError(f"--agent {name}: {path!r} does not exist")
+        agents[name] = Path(path)
+    return agents
 
 
 def show_study(path: str) -> int:
@@ -177,6 +206,7 @@ def run(args: argparse.Namespace) -> int:
     workers = args.workers or usable_cpus()
     # the trained rows run their exported actors (agents.rl.exported_actor): no torch
     models = trained_models(args, include, console)
+    agents = agent_models(args, tuple(POLICY_NAMES))
     if include is not None:
         include = [n for n in include if n not in TRAINED_NAMES or n in models]
         if not include:
@@ -190,6 +220,10 @@ def run(args: argparse.Namespace) -> int:
     if include is None:
         include = [n for n in POLICY_NAMES if n not in TRAINED_NAMES or n in models]
     policies = standard_policies(None, include, models=models, quick_mpc=args.quick)
+    if agents:
+        from agents.rl.policy import SB3Policy
+
+        policies.update({name: SB3Policy.load(path) for name, path in agents.items()})
     command = "vibrobot " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     started = time.perf_counter()
     if console.is_terminal:
