@@ -312,3 +312,36 @@ def test_pretrained_models_match_this_env_and_their_provenance(name):
         a, _ = pol.predict(obs)
         assert a.shape == (2,) and np.all(np.isfinite(a))
         obs, *_ = env.step(a)
+
+
+def test_velocity_action_model_runs_in_the_benchmark_with_its_action_mode(tmp_path):
+    """A model trained on velocity commands (``action: {mode: velocity}``) acts with one value,
+    and the benchmark's rollout builds its env in that mode: its episodes are those of the
+    same velocity commands stepped by hand on the velocity env."""
+    import yaml
+
+    from agents.evaluation.rollout import Episode, rollout
+    from agents.rl.policy import SB3Policy
+    from vibrobot_cli.main import main
+    from vibrobot_env.envs import VibroBotEngine
+
+    settings = tiny_ppo()
+    settings["env_kwargs"]["config"]["action"] = {"mode": "velocity"}
+    hp = tmp_path / "hp.yaml"
+    hp.write_text(yaml.safe_dump({ENV_ID: {**settings, "n_timesteps": 64}}))
+    argv = ["train", "-c", str(hp), "--out", str(tmp_path / "run"), "--eval-freq", "0"]
+    assert main([*argv, "--checkpoint-freq", "0", "--no-progress", "--no-tensorboard"]) == 0
+    policy = SB3Policy.load(tmp_path / "run" / "final_model.zip")
+    assert policy.env_overrides == {"action": {"mode": "velocity"}}
+    episodes = [Episode(0.4, seed=3), Episode(-0.3, seed=4)]
+    ro = rollout(policy, episodes, {}, steps=6)
+    engine = VibroBotEngine(2, {"action": {"mode": "velocity"}, "max_episode_steps": 6})
+    for i, ep in enumerate(episodes):
+        engine.reset_one(i, seed=ep.seed, options=ep.options())
+    velocities = []
+    for _ in range(6):
+        actions, _ = policy.predict(engine.obs.copy(), deterministic=True)
+        assert np.asarray(actions).shape == (2, 1)
+        engine.step_all(np.asarray(actions, dtype=np.float64))
+        velocities.append(engine.infos()["mean_velocity"])
+    np.testing.assert_array_equal(ro.velocity, np.stack(velocities, axis=1))

@@ -38,8 +38,10 @@ class EngineBound:
         return self.description
 
 
-#: Top-level env config keys a policy's ``env_overrides`` may set (what it observes).
-POLICY_ENV_KEYS = ("observation",)
+#: Top-level env config keys a policy's ``env_overrides`` may set: what it observes and how it
+#: commands (``action.mode``: velocity commands turned into controls by the nominal map, a
+#: part of the controller, not of the plant).
+POLICY_ENV_KEYS = ("observation", "action")
 
 
 def with_policy_overrides(config: dict[str, Any], policy: Any) -> dict[str, Any]:
@@ -53,7 +55,7 @@ def with_policy_overrides(config: dict[str, Any], policy: Any) -> dict[str, Any]
     if foreign:
         raise ValueError(
             f"{policy!r}: env_overrides may only set {list(POLICY_ENV_KEYS)} (what the policy "
-            f"observes), not {foreign}: the plant, targets and reward are the suite's"
+            f"observes and how it commands), not {foreign}: the plant, targets and reward are the suite's"
         )
     return deep_merge(config, overrides) if overrides else config
 
@@ -214,7 +216,7 @@ def rollout(
     for k in range(t_steps):
         actions, state = policy.predict(obs, state=state, episode_start=starts, deterministic=deterministic)
         starts = np.zeros(n, dtype=np.bool_)
-        acts = check_action(np.asarray(actions, dtype=np.float64).reshape(n, 2), n)
+        acts = check_action(np.asarray(actions, dtype=np.float64).reshape(n, -1), n, core.action_size)
         ended = terminal_step >= 0
         obs, rewards, _, _ = core.step_all(acts, active=~ended if ended.any() else None)
         info = core.infos()

@@ -18,6 +18,7 @@ from agents.rl.model_files import (
     trained_layout,
     zip_path,
 )
+from vibrobot_env.envs.options import env_options
 from vibrobot_env.errors import UserInputError
 from vibrobot_env.files import find_file
 
@@ -76,12 +77,17 @@ class SB3Policy(BasePolicy):
         self.device = device
         layout = trained_layout(meta)
         self.obs_sizes = (layout.size,)
-        observation = (meta.get("env_config") or {}).get("observation")
-        self._env_overrides = {"observation": observation} if layout.version != 1 and observation else {}
+        config = meta.get("env_config") or {}
+        self._env_overrides = {}
+        if layout.version != 1 and config.get("observation"):
+            self._env_overrides["observation"] = config["observation"]
+        if (config.get("action") or {}).get("mode", "controls") != "controls":
+            self._env_overrides["action"] = config["action"]  # e.g. velocity commands
 
     @property
     def env_overrides(self) -> dict[str, Any]:
-        """The observation option the model was trained with (empty for layout version 1)."""
+        """The env options the model was trained with and needs at test time: its observation
+        option (none for layout version 1) and a non-default action mode."""
         return self._env_overrides
 
     @classmethod
@@ -98,10 +104,11 @@ class SB3Policy(BasePolicy):
             model, meta = load_model(zpath, device=device, v_top=v_top)
         else:
             size = check_compatible(meta, v_top, source=f"model file {str(zpath)!r}").size
-            if actor.input_size != size or actor.output_size != 2:
+            actions = len(env_options(meta.get("env_config") or {}).action_components)
+            if actor.input_size != size or actor.output_size != actions:
                 raise UserInputError(
                     f"model file {str(zpath)!r}: its exported actor maps {actor.input_size} to "
-                    f"{actor.output_size} values, the env {size} to 2"
+                    f"{actor.output_size} values, the env {size} to {actions}"
                 )
             model = None
         stats = () if norm is None else (norm.mean, norm.var, norm.clip_obs, norm.epsilon)
