@@ -36,7 +36,11 @@ from vibrobot_env.files import json_safe
 
 REPLICATES = 2
 #: How the table names the learners of the committed study.
-LABELS = {"history": "DAgger, memory + history 4", "memory": "DAgger, memory"}
+LABELS = {
+    "history": "DAgger, memory + history 4",
+    "memory": "DAgger, memory",
+    "switched": "history student, then the feedback controller (scripts/switched_student.py)",
+}
 
 
 def parse_learners(items: list[str]) -> dict[str, list[str]]:

@@ -17,6 +17,7 @@ import pytest
 from conftest import ROOT
 
 DAGGER = ROOT / "docs" / "rl_study" / "dagger"
+SWITCHED = ROOT / "docs" / "rl_study" / "switched"
 
 
 def _script():
@@ -30,19 +31,21 @@ def _learners(report: dict) -> dict[str, list[str]]:
     return {name: list(entry["runs"]) for name, entry in report["learners"].items()}
 
 
-def test_docs_table_is_the_committed_study():
+@pytest.mark.parametrize("block,folder", [("dagger-study", DAGGER), ("switched-study", SWITCHED)])
+def test_docs_table_is_the_committed_study(block, folder):
     text = (ROOT / "docs" / "rl_study.md").read_text()
-    match = re.search(r"<!-- dagger-study:begin -->\n(.*?)<!-- dagger-study:end -->", text, re.S)
-    assert match is not None, "docs/rl_study.md has no dagger-study block"
-    report = json.loads((DAGGER / "study.json").read_text())
+    match = re.search(rf"<!-- {block}:begin -->\n(.*?)<!-- {block}:end -->", text, re.S)
+    assert match is not None, f"docs/rl_study.md has no {block} block"
+    report = json.loads((folder / "study.json").read_text())
     assert match.group(1) == _script().table(report)
 
 
-def test_committed_study_follows_from_the_committed_results():
+@pytest.mark.parametrize("folder", [DAGGER, SWITCHED])
+def test_committed_study_follows_from_the_committed_results(folder):
     pytest.importorskip("rliable")
     script = _script()
-    report = json.loads((DAGGER / "study.json").read_text())
-    results = json.loads((DAGGER / "results.json").read_text())
+    report = json.loads((folder / "study.json").read_text())
+    results = json.loads((folder / "results.json").read_text())
     assert script.study(results, _learners(report)) == report
     # the study covers every run folder of the committed students, each once
     runs = [r for entry in report["learners"].values() for r in entry["runs"]]
@@ -61,3 +64,25 @@ def test_committed_results_are_a_fresh_run():
     learned = tuple(n for n in committed["results"] if "#" in n)
     assert learned, "the committed results hold no student"
     assert compare_results(fresh, committed, tolerant=learned) == []
+
+
+def test_committed_switched_results_are_a_fresh_run():
+    """The first student switched with the feedback controller at the selected
+    transient_steps, run again (the other runs are the same code with other students)."""
+    pytest.importorskip("torch")
+    from agents.benchmarking.benchmark import compare_results, run_benchmark
+    from agents.benchmarking.registry import standard_policies
+    from agents.benchmarking.suite import default_suite
+    from agents.rl.policy import SB3Policy
+    from agents.rl.switched import SwitchedPolicy
+
+    report = json.loads((SWITCHED / "study.json").read_text())
+    steps = json.loads((SWITCHED / "selection.json").read_text())["transient_steps"]
+    committed = json.loads((SWITCHED / "results.json").read_text())
+    first = ROOT / report["learners"]["switched"]["runs"][0] / "best_model.zip"
+    policies = {
+        **standard_policies(include=["feedback"]),
+        "switched#0": SwitchedPolicy(SB3Policy.load(first), steps),
+    }
+    fresh, _ = run_benchmark(policies, default_suite())
+    assert compare_results(fresh, committed, tolerant=("switched#0",)) == []

@@ -1,0 +1,79 @@
+"""A learned policy for the transients, the feedback controller for the steady state.
+
+:class:`SwitchedPolicy` acts with a learned policy (a DAgger student of the MPC oracle,
+:mod:`agents.rl.dagger`) for the first ``transient_steps`` control intervals after every
+target change (and after the start), and with the feedback controller
+(:class:`agents.controllers.feedback.FeedbackController`) otherwise.  The student copies the
+oracle's boost and brake plans, where the feedback controller's hand-set brake is slow; the
+feedback controller's integrator removes the steady-state bias the student keeps (its labels
+never show how: docs/rl_study.md, "Precision and chatter").  The feedback controller runs on
+every step, so its integrator and brake state are current when it takes over.
+
+Both parts see only the deployable observation (the student its history as well): the
+switched policy is deployable.  ``transient_steps`` is a setting of the composition, chosen
+on the validation episodes (``scripts/switched_student.py``), never on the suite.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from agents.controllers.base import BasePolicy
+from agents.controllers.feedback import FeedbackController
+from vibrobot_env.envs.data_contract import OBS_LAYOUT, OBS_TARGET_VELOCITY
+from vibrobot_env.errors import UserInputError
+
+__all__ = ["SwitchedPolicy"]
+
+
+class SwitchedPolicy(BasePolicy):
+    """``student`` for ``transient_steps`` intervals after each target change, ``base`` (the
+    feedback controller by default) otherwise.  State per env copy: the base's state, the
+    intervals since the last target change and that target."""
+
+    name = "switched"
+
+    def __init__(self, student: Any, transient_steps: int, base: FeedbackController | None = None):
+        if not isinstance(transient_steps, int | np.integer) or isinstance(transient_steps, bool):
+            raise UserInputError(f"transient_steps must be an integer >= 0, got {transient_steps!r}")
+        if transient_steps < 0:
+            raise UserInputError(f"transient_steps must be an integer >= 0, got {transient_steps!r}")
+        self.student = student
+        self.base = FeedbackController() if base is None else base
+        self.transient_steps = int(transient_steps)
+        self.obs_sizes = tuple(getattr(student, "obs_sizes", BasePolicy.obs_sizes))
+        self.state_size = self.base.state_size + 2
+
+    @property
+    def env_overrides(self) -> dict[str, Any]:
+        """The student's (its observation options)."""
+        return getattr(self.student, "env_overrides", {})
+
+    def initial_state(self, n: int) -> NDArray[np.float64]:
+        state = np.zeros((n, self.state_size))
+        state[:, : self.base.state_size] = self.base.initial_state(n)
+        state[:, -2] = np.inf  # no target yet: the first step counts as a change
+        return state
+
+    def _act(self, obs: NDArray[np.float64], state: NDArray[np.float64], deterministic: bool):
+        k = self.base.state_size
+        target = obs[:, OBS_TARGET_VELOCITY]
+        changed = ~(target == state[:, -1]) | ~np.isfinite(state[:, -2])
+        since = np.where(changed, 0.0, state[:, -2] + 1.0)
+        base_actions, base_state = self.base.predict(obs[:, : len(OBS_LAYOUT)], state=state[:, :k])
+        actions = np.asarray(base_actions, dtype=np.float32).copy()
+        learned = since < self.transient_steps
+        if learned.any():
+            student_actions, _ = self.student.predict(obs[learned], deterministic=deterministic)
+            actions[learned] = np.asarray(student_actions, dtype=np.float32).reshape(-1, actions.shape[1])
+        new_state = np.empty_like(state)
+        new_state[:, :k] = base_state
+        new_state[:, -2] = since
+        new_state[:, -1] = target
+        return actions, new_state
+
+    def __repr__(self) -> str:
+        return f"SwitchedPolicy({self.student!r}, transient_steps={self.transient_steps}, base={self.base!r})"

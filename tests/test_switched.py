@@ -1,0 +1,81 @@
+"""SwitchedPolicy: the student for the first transient_steps intervals after each target
+change, the feedback controller otherwise (agents/rl/switched.py)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import ROOT
+
+from agents.controllers.base import BasePolicy
+from agents.controllers.feedback import FeedbackController
+from agents.evaluation.rollout import Episode, rollout
+from agents.rl.switched import SwitchedPolicy
+from vibrobot_env.envs.data_contract import OBS_TARGET_VELOCITY
+from vibrobot_env.errors import UserInputError
+
+MARK = np.float32(0.123456)
+
+
+class Marker(BasePolicy):
+    """A stand-in student whose phase command is MARK (no controller gives it)."""
+
+    def _act(self, obs, state, deterministic):
+        return np.tile(np.array([MARK, 1.0], dtype=np.float32), (obs.shape[0], 1)), None
+
+
+def _obs(targets: list[float]) -> np.ndarray:
+    rows = np.zeros((len(targets), 8))
+    rows[:, OBS_TARGET_VELOCITY] = targets
+    return rows
+
+
+def test_the_student_acts_for_transient_steps_after_each_change():
+    policy = SwitchedPolicy(Marker(), transient_steps=3)
+    targets = [0.5] * 6 + [-0.3] * 5 + [-0.3]
+    state, used = None, []
+    for k, r in enumerate(targets):
+        actions, state = policy.predict(_obs([r]), state=state, episode_start=np.array([k == 0]))
+        used.append(bool(actions[0, 0] == MARK))
+    # steps 0-2 after the start, steps 6-8 after the change; the feedback controller otherwise
+    assert used == [True, True, True, False, False, False, True, True, True, False, False, False]
+
+
+def test_a_new_episode_starts_with_the_student_again():
+    policy = SwitchedPolicy(Marker(), transient_steps=2)
+    state = None
+    for k in range(4):
+        actions, state = policy.predict(_obs([0.5, 0.5]), state=state, episode_start=np.array([k == 0] * 2))
+    actions, state = policy.predict(_obs([0.5, 0.5]), state=state, episode_start=np.array([True, False]))
+    assert actions[0, 0] == MARK and actions[1, 0] != MARK
+
+
+@pytest.fixture(scope="module")
+def student():
+    pytest.importorskip("torch")
+    from agents.rl.policy import SB3Policy
+
+    return SB3Policy.load(ROOT / "docs" / "rl_study" / "dagger" / "history_seed0" / "best_model.zip")
+
+
+EPISODES = [Episode([(0, 0.6), (8, -0.4)], seed=11), Episode([(0, -0.2), (5, 0.3)], seed=12)]
+
+
+def test_zero_transient_steps_is_the_feedback_controller(student):
+    switched = rollout(SwitchedPolicy(student, 0), EPISODES, {}, steps=14)
+    feedback = rollout(FeedbackController(), EPISODES, {}, steps=14)
+    np.testing.assert_array_equal(switched.velocity, feedback.velocity)
+    np.testing.assert_array_equal(switched.phase_command, feedback.phase_command)
+
+
+def test_longer_than_the_episode_is_the_student(student):
+    switched = rollout(SwitchedPolicy(student, 1000), EPISODES, {}, steps=14)
+    alone = rollout(student, EPISODES, {}, steps=14)
+    np.testing.assert_array_equal(switched.velocity, alone.velocity)
+    assert SwitchedPolicy(student, 5).env_overrides == student.env_overrides
+
+
+@pytest.mark.parametrize("bad", [-1, 1.5, True, "3", None])
+def test_bad_transient_steps_are_refused(bad):
+    with pytest.raises(UserInputError, match="transient_steps"):
+        SwitchedPolicy(Marker(), bad)
