@@ -42,6 +42,7 @@ import math
 from dataclasses import dataclass
 from functools import lru_cache
 
+import numba as nb
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -59,6 +60,7 @@ __all__ = [
     "corrected_controls_for_velocity",
     "corrected_rhs",
     "corrected_rhs_cartesian",
+    "corrected_rhs_cartesian_one",
     "corrected_start_state",
     "corrected_steady_state",
     "corrected_steady_velocity",
@@ -153,6 +155,46 @@ def _rhs_scalar(
         m1 = s1 - an * (ep * s0 - ep.conjugate() * s2) / 2j
         moments.append((m0, m1))
     (m0_1, m1_1), (m0_2, m1_2) = moments
+    W = 0.5j * eps * beta * nu * nu * math.sin(chi) - 0.5 * eps * (m1_2 - m1_1)
+    dA = (1j / nu) * (kappa * complex(c, d) + W.conjugate())
+    return -0.5 * eps * (m0_1 + m0_2), dA.real, dA.imag
+
+
+@nb.njit(cache=True)
+def _sign_harmonics_compiled(V, P, Q):
+    """:func:`_sign_harmonics_scalar`, compiled (the same formulas)."""
+    R = math.hypot(P, Q)
+    if R == 0.0:
+        s = 0.0 if V == 0.0 else math.copysign(1.0, V)
+        return s, 0j, 0j
+    u = min(1.0, max(-1.0, V / R))
+    w = math.sqrt(max(1.0 - u * u, 0.0))
+    e = complex(P, Q) / R
+    return (2.0 / PI) * math.asin(u), (-2j / PI) * w * e, (2.0 / PI) * u * w * e * e
+
+
+@nb.njit(cache=True)
+def _friction_moments_compiled(V, P, Q, an, ep):
+    """``(<n s>, <n s e^{-i theta}>)`` of one body (:func:`_friction_moments`), compiled;
+    ``ep = e^{i phase}`` of its normal-force modulation."""
+    s0, s1, s2 = _sign_harmonics_compiled(V, P, Q)
+    m0 = s0 - an * ((ep * s1.conjugate() - ep.conjugate() * s1) / 2j).real
+    m1 = s1 - an * (ep * s0 - ep.conjugate() * s2) / 2j
+    return m0, m1
+
+
+@nb.njit(cache=True)
+def corrected_rhs_cartesian_one(eps, beta, an, nu, kappa, r, chi, V, c, d):
+    """:func:`corrected_rhs_cartesian` (docs/averaged_model.md, step 5) for one state,
+    compiled: ``(V', c', d')`` from ``eps``, ``beta``, ``an = alpha nu^2``, the rotor speed
+    ``nu``, ``kappa = (nu^2 - 2)/2``, the ripple ``r = eps beta nu cos(chi)`` and
+    ``chi = phi0/2`` (any real chi: the arguments are taken as they are, so a caller may slew
+    chi within a step).  The same formulas as the numpy form, so the two agree to rounding
+    (``tests/test_corrected_mpc.py``).  The corrected MPC's prediction calls it."""
+    e1 = complex(math.cos(chi), -math.sin(chi))  # e^{i phase} of body 1 (phase -chi)
+    e2 = e1.conjugate()
+    m0_1, m1_1 = _friction_moments_compiled(V, r + nu * c, -nu * d, an, e1)
+    m0_2, m1_2 = _friction_moments_compiled(V, r - nu * c, nu * d, an, e2)
     W = 0.5j * eps * beta * nu * nu * math.sin(chi) - 0.5 * eps * (m1_2 - m1_1)
     dA = (1j / nu) * (kappa * complex(c, d) + W.conjugate())
     return -0.5 * eps * (m0_1 + m0_2), dA.real, dA.imag
