@@ -105,7 +105,7 @@ from vibrobot_env.envs.data_contract import (
 from vibrobot_env.envs.kernel import plan_slews, slew_rates, slew_to_phase
 from vibrobot_env.params import VibroParams
 
-__all__ = ["DEFAULT_SETTINGS", "AveragedMPCController", "predict_plans"]
+__all__ = ["DEFAULT_SETTINGS", "AveragedMPCController", "predict_plans", "unfold_phase"]
 
 SQRT2 = math.sqrt(2.0)
 TWO_PI = 2.0 * math.pi
@@ -241,6 +241,16 @@ def predict_plans(
     return means, amplitudes, V_end, p_end, q_end, c_end
 
 
+def unfold_phase(folded: NDArray[np.float64], predicted: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The unfolded phase difference ``c = phi2 - phi1`` (mod 2 pi) from the measured folded
+    phase shift ``folded`` in [0, pi]: of ``folded`` and ``2 pi - folded``, the one nearer the
+    ``predicted`` c."""
+    alt = TWO_PI - folded
+    dist = np.abs(np.mod(folded - predicted + math.pi, TWO_PI) - math.pi)
+    dist_alt = np.abs(np.mod(alt - predicted + math.pi, TWO_PI) - math.pi)
+    return np.where(dist <= dist_alt, folded, alt)
+
+
 class AveragedMPCController(BasePolicy):
     """Observation-only MPC on the averaged model (see the module docstring).
 
@@ -294,6 +304,8 @@ class AveragedMPCController(BasePolicy):
     """
 
     name = "averaged_mpc"
+    #: Whether the velocity offset is rescaled by ``|r_new / r_old|`` on a target change.
+    rescale_offset_on_change = True
 
     def __init__(
         self,
@@ -520,11 +532,7 @@ class AveragedMPCController(BasePolicy):
         a_meas = obs[:, OBS_SPRING_AMPLITUDE] * self.amplitude_scale
         folded = 0.5 * (obs[:, OBS_PHASE_SHIFT] + 1.0) * math.pi
         V, p, q, c, vbar, a_pred = self._predict_with_psi_correction(st, v_meas, a_meas)
-        # the phase: f or 2 pi - f, whichever is nearer the prediction
-        alt = TWO_PI - folded
-        dist = np.abs(np.mod(folded - c + math.pi, TWO_PI) - math.pi)
-        dist_alt = np.abs(np.mod(alt - c + math.pi, TWO_PI) - math.pi)
-        c = np.where(dist <= dist_alt, folded, alt)
+        c = unfold_phase(folded, c)
         limit = self.offset_limit * self.v_top
         v_prev = obs[:, OBS_PREVIOUS_MEAN_VELOCITY] * self.v_top
         settled = np.abs(v_meas - v_prev) <= self.offset_settle_band * self.v_top
@@ -549,6 +557,17 @@ class AveragedMPCController(BasePolicy):
         st[:, S_C] = np.where(fresh, folded, c)
         st[:, S_OFFSET] = np.where(fresh, 0.0, offset)
         st[:, S_AMP_OFFSET] = np.where(fresh, 0.0, a_off)
+
+    def _target_path(self, st, target, fresh):
+        """The targets ``(n, 1)`` or ``(n, H)`` the plan cost compares the horizon's predicted
+        velocities with: here the target the observation shows, held constant (``st``, the
+        carried state, may be updated in place by a subclass)."""
+        return target[:, None]
+
+    def _amplitude_excess(self, st, owners, amplitudes):
+        """Sum over a plan's intervals of the predicted amplitude above ``max_amplitude``
+        (``amplitudes`` (K, H) of the plans of copies ``owners``; ``st`` the carried state)."""
+        return np.maximum(amplitudes - self.max_amplitude, 0.0).sum(axis=1)
 
     # ------------------------------------------------------------------ the supervisor
     def _supervise(self, obs, st, fresh):
@@ -582,7 +601,8 @@ class AveragedMPCController(BasePolicy):
         a_now = obs[:, OBS_SPRING_AMPLITUDE] * self.amplitude_scale
         changed |= (st[:, S_BRAKING] > 0.0) & (a_now <= self.release_amplitude)
         ratio = np.clip(np.abs(target / np.where(last == 0.0, 1.0, last)), 0.0, MAX_RESCALE)
-        st[:, S_OFFSET] = np.where(changed & ~fresh, st[:, S_OFFSET] * ratio, st[:, S_OFFSET])
+        if self.rescale_offset_on_change:
+            st[:, S_OFFSET] = np.where(changed & ~fresh, st[:, S_OFFSET] * ratio, st[:, S_OFFSET])
         offset = st[:, S_OFFSET]
         plan_a0, plan_s = st[:, lay.a0], st[:, lay.sign]
         last_a0, last_sign = plan_a0[:, 0].copy(), plan_s[:, 0].copy()  # the action applied last
@@ -595,12 +615,14 @@ class AveragedMPCController(BasePolicy):
         a_obs = obs[:, OBS_SPRING_AMPLITUDE] * self.amplitude_scale
         excess = np.maximum(a_obs - self.steady_amplitude, 0.0)
 
+        target_path = self._target_path(st, target, fresh)
+
         def score(owners, a0, sg):
             means, amps = self.predict_means(
                 st[owners, S_V], st[owners, S_P], st[owners, S_Q], st[owners, S_C], a0, sg
             )
-            over = np.maximum(amps - self.max_amplitude, 0.0).sum(axis=1)
-            errors = np.abs(means + offset[owners, None] - target[owners, None]) / self.v_top
+            over = self._amplitude_excess(st, owners, amps)
+            errors = np.abs(means + offset[owners, None] - target_path[owners]) / self.v_top
             cost = plan_cost(errors, self.weights) + AMPLITUDE_PENALTY * over
             weight = self.change_weight + self.amplitude_change_weight * excess[owners]
             if np.any(weight > 0.0):
