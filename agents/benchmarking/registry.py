@@ -14,12 +14,14 @@ from typing import Any
 from agents.controllers import (
     AveragedModelController,
     ConstantPolicy,
+    CorrectedAveragedController,
     ExactMapController,
     FeedbackController,
     RandomPolicy,
 )
 from agents.controllers.averaged_mpc import DEFAULT_SETTINGS as AVERAGED_MPC_SETTINGS
 from agents.controllers.averaged_mpc import AveragedMPCController
+from agents.controllers.corrected_mpc import CORRECTED_MPC_SETTINGS, CorrectedMPCController
 from agents.controllers.mpc_common import MPCSettings, quick_settings
 from agents.controllers.mpc_oracle import MPCOracle
 from agents.evaluation.rollout import EngineBound
@@ -40,6 +42,7 @@ __all__ = [
 #: Every policy name, in the benchmark's order.
 POLICY_NAMES = (
     "averaged",
+    "corrected",
     "exact_map",
     "feedback",
     "feedback_averaged",
@@ -52,10 +55,11 @@ POLICY_NAMES = (
     "random",
     "constant",
     "averaged_mpc",
+    "corrected_mpc",
     "oracle",
 )
 #: The model-predictive rows: minutes, not seconds, on the suite (``vibrobot benchmark --no-mpc``).
-PREDICTIVE_NAMES = ("averaged_mpc", "oracle")
+PREDICTIVE_NAMES = ("averaged_mpc", "corrected_mpc", "oracle")
 #: The trained policies (a model file each; the RL study's selected models by default).
 TRAINED_NAMES = ("ppo", "ppo_memory", "sac", "ppo_residual", "ppo_large", "ppo_memory_large")
 #: The policies that need no trained model.
@@ -81,12 +85,15 @@ def _makers(models: dict[str, Any], seed: int, quick_mpc: bool) -> dict[str, Cal
     core = VibroBotEngine(1, None)
     if quick_mpc:
         mpc_settings = quick_settings(AVERAGED_MPC_SETTINGS)
+        corrected_settings = quick_settings(CORRECTED_MPC_SETTINGS)
         oracle = EngineBound(_quick_oracle, "MPCOracle (exact plant, privileged state; quick search)")
     else:
         mpc_settings = AVERAGED_MPC_SETTINGS
+        corrected_settings = CORRECTED_MPC_SETTINGS
         oracle = EngineBound(MPCOracle.from_engine, "MPCOracle (exact plant, privileged state)")
     makers: dict[str, Callable[[], Any] | None] = {
         "averaged": lambda: AveragedModelController.from_env(core),
+        "corrected": lambda: CorrectedAveragedController.from_env(core),
         "exact_map": lambda: ExactMapController.from_env(core),
         "feedback": lambda: FeedbackController.from_env(core),
         "feedback_averaged": lambda: FeedbackController.from_env(core, feedforward="averaged"),
@@ -100,6 +107,9 @@ def _makers(models: dict[str, Any], seed: int, quick_mpc: bool) -> dict[str, Cal
         "constant": lambda: ConstantPolicy(),
         "averaged_mpc": lambda: AveragedMPCController(
             core.params, v_top=core.scales.velocity, settings=mpc_settings
+        ),
+        "corrected_mpc": lambda: CorrectedMPCController(
+            core.params, v_top=core.scales.velocity, settings=corrected_settings
         ),
         "oracle": lambda: oracle,
     }

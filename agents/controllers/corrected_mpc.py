@@ -1,0 +1,494 @@
+"""A deployable MPC on the corrected slow dynamics of (V, a, psi) (issue 23), with an extended
+Kalman filter as its observer.
+
+:class:`CorrectedMPCController` keeps the averaged MPC's horizon, cost, plan search
+(:func:`agents.controllers.mpc_common.search_plans`) and decision loop
+(:class:`~agents.controllers.averaged_mpc.AveragedMPCController`, which it extends), and
+replaces its two model-dependent parts:
+
+Prediction model
+----------------
+The corrected averaged model of :mod:`vibrobot_env.averaged_corrected` (docs/averaged_model.md,
+"A corrected averaged model", step 5), for the env's *nominal* parameters: Cartesian slow state
+``(V, c, d) = (V, a cos psi, a sin psi)``, right-hand side
+:func:`vibrobot_env.averaged_corrected.corrected_rhs_cartesian_one` (the compiled form of
+:func:`~vibrobot_env.averaged_corrected.corrected_rhs_cartesian`), with the true rotor speed
+``nu = sqrt(2) + sign eps delta`` of the interval's detuning sign.  Per control interval the
+rotors slew the phase shift to the command by the env's own actuator plan
+(:func:`vibrobot_env.envs.kernel.slew_rates`, :func:`~vibrobot_env.envs.kernel.slew_to_phase`):
+rotor 2 runs ``rate`` faster for ``t_slew``.  During the slew ``chi = c/2`` moves at
+``rate/2`` and the mean rotor phase ``theta`` turns ``rate/2`` faster than the model's basis,
+so ``A = c + i d`` (the spring mode's phase relative to ``theta``) gains ``i (rate/2) A``.
+Each piece (slew, hold) is integrated by ``substeps`` classical RK4 steps together with
+``X' = V``; the interval's predicted mean velocity is ``X / duration`` (the rotor ripple
+``X_r'`` averages out over the interval's whole rotor periods).
+
+Observer: an extended Kalman filter
+-----------------------------------
+State ``x = (V, c, d, b)`` at the start of the last interval, ``b`` an output bias of the
+velocity (what the nominal model gets wrong on this plant: a random walk, the online estimate
+of the plant's velocity error), covariance ``P`` (4 x 4).  The measurements after an interval
+are the observation's ``mean_velocity`` (``z_v = Vbar(x) + b``) and ``spring_amplitude`` at the
+interval's end (``z_a = |A_end(x)|``, the first rotor harmonic of ``(x2 - x1)/2``), both
+functions of the interval's start state.  So each step:
+
+1. the interval map ``x -> (Vbar, |A_end|, x_end)`` and its Jacobians by forward differences
+   (three more model predictions per copy);
+2. the Kalman update of the start state (``S = H P H^T + R``, ``K = P H^T S^-1``, Joseph form);
+3. the updated start state predicted over the interval again (``x_end``), and
+   ``P <- F P F^T + Q``.
+
+psi is never measured: it is inferred through the model's response of ``V`` and ``a`` to the
+forcing, with the covariance telling how well.  The rotor phase difference is re-synchronised
+to the measured folded phase shift.  Only the observation is read (nominal parameters, no
+privileged state).
+
+The supervisors of the averaged MPC (sign dwell, amplitude cap, envelope brake, move
+suppression) remain available through the same parameters; which ones this model still needs
+is measured in docs/mpc.md, section "The corrected MPC".
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+from numpy.typing import NDArray
+
+from agents.controllers.averaged_mpc import (
+    N_OWN_SLOTS,
+    S_AMP_OFFSET,
+    S_C,
+    S_OFFSET,
+    S_P,
+    S_Q,
+    S_V,
+    AveragedMPCController,
+    unfold_phase,
+)
+from agents.controllers.model_based import TabulatedInverse
+from agents.controllers.mpc_common import N_PLAN_COMMON, PLAN_COST, MPCSettings, PlanStateLayout
+from vibrobot_env.averaged_corrected import (
+    corrected_branch,
+    corrected_controls_for_velocity,
+    corrected_rhs_cartesian_one,
+)
+from vibrobot_env.envs.data_contract import (
+    OBS_MEAN_VELOCITY,
+    OBS_PHASE_SHIFT,
+    OBS_PREVIOUS_MEAN_VELOCITY,
+    OBS_SPRING_AMPLITUDE,
+)
+from vibrobot_env.envs.kernel import slew_rates, slew_to_phase
+from vibrobot_env.errors import UserInputError
+from vibrobot_env.params import VibroParams
+
+__all__ = ["CORRECTED_MPC_SETTINGS", "CorrectedMPCController", "predict_plans_corrected"]
+
+SQRT2 = math.sqrt(2.0)
+TWO_PI = 2.0 * math.pi
+
+#: Default search settings: the oracle's (no sign dwell; see docs/mpc.md, "The corrected MPC").
+CORRECTED_MPC_SETTINGS = MPCSettings(min_sign_hold=0)
+
+#: Covariance slots (upper triangle of the 4 x 4 ``P`` of ``(V, c, d, b)``), after the averaged
+#: MPC's own slots.
+S_COV = N_PLAN_COMMON + N_OWN_SLOTS
+N_STATE = 4
+_IU = np.triu_indices(N_STATE)
+N_COV = len(_IU[0])
+#: The target the observation showed at the previous decision.
+S_LAST_TARGET = S_COV + N_COV
+#: Bounds of the online amplitude ratio ``g`` (:class:`CorrectedMPCController`).
+RATIO_LIMITS = (0.7, 1.6)
+#: Forward-difference steps of the filter's Jacobians (V, c, d).
+FD_STEP = 0.02
+
+
+# ---------------------------------------------------------------------- compiled prediction
+@nb.njit(cache=True)
+def _integrate_piece(V, c, d, X, duration, substeps, chi0, chi_rate, spin, eps, beta, an, nu, kappa):
+    """Classical RK4 of the corrected slow dynamics over one piece of constant rotor speeds
+    (``X' = V`` alongside).  ``chi = chi0 + chi_rate t``; ``spin``: the extra turning rate of
+    the mean rotor phase over the model's basis (``A' += i spin A``)."""
+    if duration == 0.0:
+        return V, c, d, X
+    dt = duration / substeps
+    h = 0.5 * dt
+    w6 = dt / 6.0
+    t = 0.0
+    for _ in range(substeps):
+        chi1 = chi0 + chi_rate * t
+        chi2 = chi0 + chi_rate * (t + h)
+        chi4 = chi0 + chi_rate * (t + dt)
+        r1 = eps * beta * nu * math.cos(chi1)
+        r2 = eps * beta * nu * math.cos(chi2)
+        r4 = eps * beta * nu * math.cos(chi4)
+        k1v, k1c, k1d = corrected_rhs_cartesian_one(eps, beta, an, nu, kappa, r1, chi1, V, c, d)
+        k1c, k1d = k1c - spin * d, k1d + spin * c
+        v2, c2, d2 = V + h * k1v, c + h * k1c, d + h * k1d
+        k2v, k2c, k2d = corrected_rhs_cartesian_one(eps, beta, an, nu, kappa, r2, chi2, v2, c2, d2)
+        k2c, k2d = k2c - spin * d2, k2d + spin * c2
+        v3, c3, d3 = V + h * k2v, c + h * k2c, d + h * k2d
+        k3v, k3c, k3d = corrected_rhs_cartesian_one(eps, beta, an, nu, kappa, r2, chi2, v3, c3, d3)
+        k3c, k3d = k3c - spin * d3, k3d + spin * c3
+        v4, c4, d4 = V + dt * k3v, c + dt * k3c, d + dt * k3d
+        k4v, k4c, k4d = corrected_rhs_cartesian_one(eps, beta, an, nu, kappa, r4, chi4, v4, c4, d4)
+        k4c, k4d = k4c - spin * d4, k4d + spin * c4
+        X = X + w6 * (V + 2.0 * v2 + 2.0 * v3 + v4)
+        V = V + w6 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v)
+        c = c + w6 * (k1c + 2.0 * k2c + 2.0 * k3c + k4c)
+        d = d + w6 * (k1d + 2.0 * k2d + 2.0 * k3d + k4d)
+        t = t + dt
+    return V, c, d, X
+
+
+@nb.njit(cache=True)
+def predict_plans_corrected(
+    V0, c0, d0, ph0, a0, sign, eps, alpha, beta, delta, periods_per_step, phase_slew, substeps
+):
+    """The corrected slow dynamics over plans (see the module docstring).
+
+    ``V0, c0, d0`` (K,) are the Cartesian slow states, ``ph0`` (K,) the unfolded rotor phase
+    differences, ``a0, sign`` (K, H) the plans, ``eps, alpha, beta, delta`` the nominal plant.
+    Returns ``(means, amplitudes, V, c, d, ph)``: the interval-mean velocities and end
+    amplitudes ``hypot(c, d)`` (K, H) and the states (K,) at the end of the horizon.
+    """
+    k_count, h_count = a0.shape
+    means = np.empty((k_count, h_count))
+    amplitudes = np.empty((k_count, h_count))
+    V_end = np.empty(k_count)
+    c_end = np.empty(k_count)
+    d_end = np.empty(k_count)
+    ph_end = np.empty(k_count)
+    for i in range(k_count):
+        V, c, d, ph = V0[i], c0[i], d0[i], ph0[i]
+        for j in range(h_count):
+            sg = sign[i, j]
+            phase_target = 0.5 * (min(max(a0[i, j], -1.0), 1.0) + 1.0) * math.pi
+            nu = SQRT2 + sg * eps * delta
+            kappa = 0.5 * (nu * nu - 2.0)
+            an = alpha * nu * nu
+            duration = periods_per_step * TWO_PI / nu
+            up, down = slew_rates(alpha, nu, phase_slew)
+            rate, t_slew = slew_to_phase(ph % TWO_PI, phase_target, up, down)
+            t_slew = min(t_slew, duration)
+            V, c, d, X = _integrate_piece(
+                V, c, d, 0.0, t_slew, substeps, 0.5 * ph, 0.5 * rate, 0.5 * rate, eps, beta, an, nu, kappa
+            )
+            ph = (ph + rate * t_slew) % TWO_PI
+            V, c, d, X = _integrate_piece(
+                V, c, d, X, duration - t_slew, substeps, 0.5 * ph, 0.0, 0.0, eps, beta, an, nu, kappa
+            )
+            means[i, j] = X / duration
+            amplitudes[i, j] = math.hypot(c, d)
+        V_end[i], c_end[i], d_end[i], ph_end[i] = V, c, d, ph
+    return means, amplitudes, V_end, c_end, d_end, ph_end
+
+
+def _positive(name: str, value: float) -> float:
+    v = float(value)
+    if not (math.isfinite(v) and v > 0.0):
+        raise UserInputError(f"{name} must be finite and > 0, got {value!r}")
+    return v
+
+
+def _non_negative(name: str, value: float) -> float:
+    v = float(value)
+    if not (math.isfinite(v) and v >= 0.0):
+        raise UserInputError(f"{name} must be finite and >= 0, got {value!r}")
+    return v
+
+
+class CorrectedMPCController(AveragedMPCController):
+    """Observation-only MPC on the corrected slow dynamics, with an EKF (module docstring).
+
+    Parameters
+    ----------
+    params, v_top, amplitude_scale, periods_per_step, phase_slew, settings, substeps, seed:
+        as :class:`~agents.controllers.averaged_mpc.AveragedMPCController` (``params`` are
+        the *nominal* plant: the model's parameters).
+    velocity_noise, amplitude_noise: std of the filter's measurement errors, in units of
+        ``v_top`` and of the amplitude [l] (observation noise plus what the first-harmonic
+        model misses: its steady velocity is within 0.01 v_top and its amplitude within a few
+        per cent at the prototype, docs/averaged_model.md).
+    process_velocity, process_amplitude: std per interval of the model error of ``V``
+        (units of v_top) and of ``c, d`` [l] (transients, the plant's higher harmonics).
+    bias_walk: std per interval of the random walk of the velocity bias ``b`` (units of v_top).
+    bias_prior: prior std of ``b`` at the start of an episode (units of v_top: the randomised
+        plants' steady velocity differs from the nominal model's by up to about 0.1 v_top).
+    offset_limit: ``b`` is clipped to ``+-offset_limit v_top``.
+    bias_settle_band: ``b`` is updated only while the measured velocity has settled,
+        ``|v - v_prev| <=`` this (units of v_top): it stands for the model's steady error, and
+        a transient's mismatch goes into the slow state (the gain's ``b`` row is zeroed; the
+        Joseph form keeps the covariance consistent with that gain).
+    bias_gain: 0: ``b`` is a state of the filter.  > 0: ``b`` is left out of the filter and
+        integrates the settled velocity innovation with this gain (the averaged MPC's
+        offset), and the filter then corrects ``(V, c, d)`` only.
+    max_amplitude, deflection_limit, brake_fraction, release_fraction,
+    amplitude_change_weight, steady_fraction, change_weight: the averaged MPC's supervisors
+        (same meaning; the defaults here are what the corrected model still needs, measured in
+        docs/mpc.md).  ``brake_fraction=inf`` switches the envelope brake off,
+        ``amplitude_change_weight=0`` the move suppression, ``max_amplitude=inf`` the cap.
+    amplitude_ratio_gain: gain of the online estimate ``g`` of the plant's amplitude relative
+        to the nominal model's: while the controller holds a plan it rates as on target
+        (previous plan cost below 0.01) and the velocity has settled, ``g`` moves by this
+        fraction towards ``a_meas / a_model`` (the model's steady amplitude at the applied
+        controls).  The amplitude cap ``max_amplitude`` applies to ``g`` times the predicted
+        amplitude, so a plant that swings more than the nominal one (a larger beta, a smaller
+        detuning) is not pushed onto the envelope by plans the model rates as safe.  0: off.
+    extrapolation_steps, ramp_limit: the plan cost's target over the horizon.  The target's
+        change since the previous decision, if at most ``ramp_limit v_top`` (a ramp or a
+        sinusoid, not a step), is extrapolated linearly for ``extrapolation_steps`` intervals
+        and then held (a prediction from the targets already shown, not a preview).  0: the
+        target held constant, as the averaged MPC does.
+    rescale_bias: rescale ``b`` by ``|r_new / r_old|`` (at most 2) on a target change.
+    """
+
+    name = "corrected_mpc"
+
+    def __init__(
+        self,
+        params: VibroParams | None = None,
+        v_top: float | None = None,
+        *,
+        amplitude_scale: float | None = None,
+        periods_per_step: int = 5,
+        phase_slew: float = 0.1,
+        settings: MPCSettings | None = None,
+        substeps: int = 3,
+        velocity_noise: float = 0.01,
+        amplitude_noise: float = 0.15,
+        process_velocity: float = 0.001,
+        process_amplitude: float = 0.05,
+        bias_walk: float = 0.008,
+        bias_prior: float = 0.03,
+        offset_limit: float = 0.15,
+        bias_settle_band: float = 0.04,
+        bias_gain: float = 0.0,
+        max_amplitude: float = 8.0,
+        deflection_limit: float | None = 25.0,
+        amplitude_change_weight: float = 0.03,
+        steady_fraction: float = 0.25,
+        brake_fraction: float = math.inf,
+        release_fraction: float = 0.2,
+        change_weight: float = 0.0,
+        rescale_bias: bool = True,
+        extrapolation_steps: int = 1,
+        ramp_limit: float = 0.2,
+        amplitude_ratio_gain: float = 0.3,
+        seed: int = 0,
+    ):
+        if int(substeps) != substeps or int(substeps) < 1:
+            raise UserInputError(f"substeps must be an integer >= 1, got {substeps!r}")
+        if deflection_limit is not None:
+            _positive("deflection_limit", deflection_limit)
+        if not (0.0 < float(release_fraction) <= float(brake_fraction)):
+            raise UserInputError(
+                f"need 0 < release_fraction <= brake_fraction, got release_fraction={release_fraction!r}, "
+                f"brake_fraction={brake_fraction!r}"
+            )
+        if not (float(max_amplitude) > 0.0):
+            raise UserInputError(f"max_amplitude must be > 0, got {max_amplitude!r}")
+        super().__init__(
+            params,
+            v_top,
+            amplitude_scale=amplitude_scale,
+            periods_per_step=periods_per_step,
+            phase_slew=phase_slew,
+            settings=CORRECTED_MPC_SETTINGS if settings is None else settings,
+            substeps=int(substeps),
+            offset_limit=_positive("offset_limit", offset_limit),
+            max_amplitude=max_amplitude,
+            deflection_limit=deflection_limit,
+            amplitude_change_weight=_non_negative("amplitude_change_weight", amplitude_change_weight),
+            steady_fraction=steady_fraction,
+            brake_fraction=brake_fraction,
+            release_fraction=release_fraction,
+            change_weight=_non_negative("change_weight", change_weight),
+            seed=seed,
+        )
+        self.measurement_std = (
+            _positive("velocity_noise", velocity_noise) * self.v_top,
+            _positive("amplitude_noise", amplitude_noise),
+        )
+        self.process_std = np.array(
+            [
+                _non_negative("process_velocity", process_velocity) * self.v_top,
+                _non_negative("process_amplitude", process_amplitude),
+                process_amplitude,
+                _non_negative("bias_walk", bias_walk) * self.v_top,
+            ]
+        )
+        self.bias_prior = _non_negative("bias_prior", bias_prior) * self.v_top
+        self.bias_settle_band = _non_negative("bias_settle_band", bias_settle_band)
+        if not (0.0 <= float(bias_gain) <= 1.0):
+            raise UserInputError(f"bias_gain must be in [0, 1], got {bias_gain!r}")
+        self.bias_gain = float(bias_gain)
+        self.rescale_offset_on_change = bool(rescale_bias)
+        if int(extrapolation_steps) != extrapolation_steps or int(extrapolation_steps) < 0:
+            raise UserInputError(f"extrapolation_steps must be an integer >= 0, got {extrapolation_steps!r}")
+        self.extrapolation_steps = int(extrapolation_steps)
+        self.ramp_limit = _non_negative("ramp_limit", ramp_limit)
+        velocities = corrected_branch(self.params).velocity
+        self._velocity_range = (float(np.nanmin(velocities)), float(np.nanmax(velocities)))
+        if not (0.0 <= float(amplitude_ratio_gain) <= 1.0):
+            raise UserInputError(f"amplitude_ratio_gain must be in [0, 1], got {amplitude_ratio_gain!r}")
+        self.amplitude_ratio_gain = float(amplitude_ratio_gain)
+        branch = corrected_branch(self.params)
+        self._steady_amplitude_table = [
+            (branch.phi0_grid[branch.regular[r]], branch.amplitude[r, branch.regular[r]]) for r in (0, 1)
+        ]
+        self.layout = PlanStateLayout(self.horizon, N_OWN_SLOTS + N_COV + 1)
+        self.state_size = self.layout.size
+
+    # ------------------------------------------------------------------ the model
+    def _steady_inverse(self) -> TabulatedInverse:
+        """The corrected model's steady inverse (the hold centre of the structured plans)."""
+        prm = self.params
+        velocities = corrected_branch(prm).velocity
+        return TabulatedInverse(
+            lambda v: corrected_controls_for_velocity(prm, v),
+            float(np.nanmin(velocities)),
+            float(np.nanmax(velocities)),
+        )
+
+    def _predict_plans(self, V, p, q, c, a0, sign):
+        prm = self.params
+        return predict_plans_corrected(
+            np.ascontiguousarray(V, dtype=np.float64),
+            np.ascontiguousarray(p, dtype=np.float64),
+            np.ascontiguousarray(q, dtype=np.float64),
+            np.ascontiguousarray(c, dtype=np.float64),
+            np.ascontiguousarray(a0, dtype=np.float64),
+            np.ascontiguousarray(sign, dtype=np.float64),
+            float(prm.eps),
+            float(prm.alpha),
+            float(prm.beta),
+            float(prm.delta),
+            float(self.periods_per_step),
+            self.phase_slew,
+            self.substeps,
+        )
+
+    def predict_interval(self, V, p, q, c, a0, sign):
+        """Advance the model one control interval under ``(a0, sign)`` (arrays):
+        ``(V, c, d, phase, mean_velocity)`` at its end."""
+        V, p, q, c, mean = self._advance(V, p, q, c, a0, sign)
+        return V, p, q, c, mean
+
+    # ------------------------------------------------------------------ the observer
+    def covariance(self, st: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The filter's covariances ``(n, 4, 4)`` of ``(V, c, d, b)`` from state rows ``st``."""
+        n = st.shape[0]
+        P = np.zeros((n, N_STATE, N_STATE))
+        P[:, _IU[0], _IU[1]] = st[:, S_COV : S_COV + N_COV]
+        P[:, _IU[1], _IU[0]] = st[:, S_COV : S_COV + N_COV]
+        return P
+
+    def _observe(self, obs, st, fresh):
+        """One EKF step on the last interval's measurements (updates ``st`` in place)."""
+        n = st.shape[0]
+        lay = self.layout
+        v_meas = obs[:, OBS_MEAN_VELOCITY] * self.v_top
+        a_meas = obs[:, OBS_SPRING_AMPLITUDE] * self.amplitude_scale
+        folded = 0.5 * (obs[:, OBS_PHASE_SHIFT] + 1.0) * math.pi
+        x = np.stack([st[:, S_V], st[:, S_P], st[:, S_Q]], axis=1)  # (n, 3)
+        b = st[:, S_OFFSET]
+        P = self.covariance(st)
+        a0 = st[:, lay.a0.start]
+        sg = st[:, lay.sign.start]
+        ph = st[:, S_C]
+        # the interval map at x and at x + FD_STEP e_j (j = V, c, d)
+        xs = np.concatenate([x] + [x + FD_STEP * np.eye(3)[j] for j in range(3)], axis=0)
+        tile = (np.tile(ph, 4), np.tile(a0, 4), np.tile(sg, 4))
+        Ve, ce, de, _, vbar = self._advance(xs[:, 0], xs[:, 1], xs[:, 2], *tile)
+        vbar, a_end = vbar.reshape(4, n), np.hypot(ce, de).reshape(4, n)
+        ends = np.stack([Ve, ce, de], axis=1).reshape(4, n, 3)
+        H = np.zeros((n, 2, N_STATE))
+        H[:, 0, :3] = ((vbar[1:] - vbar[0]) / FD_STEP).T
+        H[:, 0, 3] = 1.0
+        H[:, 1, :3] = ((a_end[1:] - a_end[0]) / FD_STEP).T
+        F = np.zeros((n, N_STATE, N_STATE))
+        F[:, :3, :3] = np.transpose((ends[1:] - ends[0]) / FD_STEP, (1, 2, 0))
+        F[:, 3, 3] = 1.0
+        v_prev = obs[:, OBS_PREVIOUS_MEAN_VELOCITY] * self.v_top
+        unsettled = np.abs(v_meas - v_prev) > self.bias_settle_band * self.v_top
+        if self.bias_gain > 0.0:
+            # the bias as an integrator of the settled innovation (outside the filter)
+            b = np.where(unsettled, b, b + self.bias_gain * (v_meas - vbar[0] - b))
+        # the Kalman update of the interval's start state
+        innovation = np.stack([v_meas - vbar[0] - b, a_meas - a_end[0]], axis=1)
+        R = np.diag(np.square(self.measurement_std))
+        PHt = P @ np.transpose(H, (0, 2, 1))
+        S = H @ PHt + R
+        K = PHt @ np.linalg.inv(S)
+        # the bias stands for the model's steady error: it learns only while the measured
+        # velocity has settled (a transient's mismatch goes into the slow state instead)
+        K[unsettled | (self.bias_gain > 0.0), 3, :] = 0.0
+        dx = np.einsum("nij,nj->ni", K, innovation)
+        IKH = np.eye(N_STATE) - K @ H
+        P = IKH @ P @ np.transpose(IKH, (0, 2, 1)) + K @ R @ np.transpose(K, (0, 2, 1))
+        x_new = x + dx[:, :3]
+        limit = self.offset_limit * self.v_top
+        b_new = np.clip(b + dx[:, 3], -limit, limit)
+        # the updated start state over the interval again, and the covariance with it
+        V, c, d, ph_end, _ = self._advance(x_new[:, 0], x_new[:, 1], x_new[:, 2], ph, a0, sg)
+        P = F @ P @ np.transpose(F, (0, 2, 1)) + np.diag(np.square(self.process_std))
+        ph_end = unfold_phase(folded, ph_end)
+        # a fresh episode: the plant starts at rest (a = 0, V = 0 at rotor angles 0)
+        P0 = np.diag(
+            [
+                (0.02 * self.v_top) ** 2,
+                self.process_std[1] ** 2,
+                self.process_std[2] ** 2,
+                self.bias_prior**2,
+            ]
+        )
+        P = np.where(fresh[:, None, None], P0, P)
+        st[:, S_V] = np.where(fresh, v_meas, V)
+        st[:, S_P] = np.where(fresh, a_meas, c)
+        st[:, S_Q] = np.where(fresh, 0.0, d)
+        st[:, S_C] = np.where(fresh, folded, ph_end)
+        st[:, S_OFFSET] = np.where(fresh, 0.0, b_new)
+        # the online amplitude ratio (held in the averaged MPC's amplitude-offset slot)
+        g = st[:, S_AMP_OFFSET]
+        a_model = self.model_steady_amplitude(0.5 * (a0 + 1.0) * math.pi, sg)
+        steady = ~unsettled & (st[:, PLAN_COST] < 0.01) & (a_model > 0.5) & (a_meas > 0.5)
+        ratio = np.clip(a_meas / np.where(steady, a_model, 1.0), RATIO_LIMITS[0], RATIO_LIMITS[1])
+        g = np.where(steady, g + self.amplitude_ratio_gain * (ratio - g), g)
+        st[:, S_AMP_OFFSET] = np.where(fresh, 1.0, g)
+        st[:, S_COV : S_COV + N_COV] = P[:, _IU[0], _IU[1]]
+
+    def model_steady_amplitude(self, phi0, sign) -> NDArray[np.float64]:
+        """The corrected model's steady amplitude at ``(phi0, sign)`` (arrays; phi0 folded to
+        [0, pi]; interpolated on the cached branch table, NaN-free: 0 where it has no node)."""
+        phi = np.abs(np.mod(np.asarray(phi0, dtype=np.float64) + math.pi, TWO_PI) - math.pi)
+        out = np.zeros(np.shape(phi))
+        for r, sgn in enumerate((1.0, -1.0)):
+            grid, amp = self._steady_amplitude_table[r]
+            m = np.asarray(sign) == sgn
+            if grid.size and np.any(m):
+                out[m] = np.interp(phi[m], grid, amp)
+        return out
+
+    def _target_path(self, st, target, fresh):
+        """The shown target, its recent slope extrapolated (``extrapolation_steps``)."""
+        last = st[:, S_LAST_TARGET].copy()
+        st[:, S_LAST_TARGET] = target
+        if self.extrapolation_steps == 0:
+            return target[:, None]
+        slope = np.where(fresh, 0.0, target - last)
+        slope = np.where(np.abs(slope) <= self.ramp_limit * self.v_top, slope, 0.0)
+        k = np.minimum(np.arange(self.horizon), self.extrapolation_steps)
+        lo, hi = self._velocity_range
+        return np.clip(target[:, None] + slope[:, None] * k[None, :], lo, hi)
+
+    def _amplitude_excess(self, st, owners, amplitudes):
+        """Predicted amplitudes scaled by the online ratio ``g`` above ``max_amplitude``."""
+        g = st[owners, S_AMP_OFFSET]
+        return np.maximum(amplitudes * g[:, None] - self.max_amplitude, 0.0).sum(axis=1)
+
+    def __repr__(self) -> str:
+        return f"CorrectedMPCController({self.params!r}, v_top={self.v_top:.6g}, settings={self.settings!r})"
