@@ -46,12 +46,14 @@ privileged state).
 Supervisors
 -----------
 The averaged MPC's supervisors remain available through the same parameters.  By default it
-keeps only the two that this model still needs.  Measured in docs/mpc.md, section "The
-corrected MPC":
+keeps what this model still needs, as measured in docs/mpc.md, section "The corrected MPC":
 * the amplitude cap in the plan cost (without it, 6 collisions on the default suite);
-* the amplitude-gated move suppression.
+* the amplitude-gated move suppression;
+* an envelope brake on a runaway only: a measured amplitude at or above 0.64 a_env that has
+  also grown by 2 l over the last interval (``brake_growth``).  A fast sine of the full suite
+  collided without it.
 
-The sign dwell and the envelope brake are off (``min_sign_hold=0``, ``brake_fraction=inf``).
+The sign dwell is off (``min_sign_hold=0``).
 
 The cost's target is the observed target, with a ramp's slope extrapolated by one interval
 (``extrapolation_steps``).
@@ -240,7 +242,7 @@ class CorrectedMPCController(AveragedMPCController):
         offset), and the filter then corrects ``(V, c, d)`` only.
     max_amplitude, deflection_limit, brake_fraction, release_fraction,
     amplitude_change_weight, steady_fraction, change_weight: the averaged MPC's supervisors
-        (same meaning).  ``brake_fraction=inf``, the default, switches the envelope brake off,
+        (same meaning).  ``brake_fraction=inf`` switches the envelope brake off,
         ``amplitude_change_weight=0`` the move suppression, ``max_amplitude=inf`` the cap.
     amplitude_ratio_gain: gain of the online estimate ``g`` of the plant's amplitude relative
         to the nominal model's: while the controller holds a plan it rates as on target

@@ -1,0 +1,214 @@
+"""The corrected MPC (agents/controllers/corrected_mpc.py, issue 23): its compiled model against
+the numpy equations and an adaptive integrator, its observer against the exact plant's first
+harmonic (tests/data/corrected_reference.json, measured on the exact plant by
+scripts/make_corrected_reference.py), its refusals, that it reads only the observation, and a
+short rollout on the exact plant."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.integrate import solve_ivp
+
+from agents.benchmarking.registry import POLICY_NAMES, PREDICTIVE_NAMES, standard_policies
+from agents.controllers import CorrectedAveragedController
+from agents.controllers.corrected_mpc import CorrectedMPCController
+from agents.controllers.mpc_common import engine_rollout
+from agents.evaluation import Episode
+from vibrobot_env.averaged_corrected import corrected_rhs_cartesian, corrected_rhs_cartesian_one
+from vibrobot_env.dynamics import PHI1, PHI2, STATE_SIZE
+from vibrobot_env.envs import VibroBotEngine, kernel
+from vibrobot_env.envs.data_contract import controls_to_action
+from vibrobot_env.errors import UserInputError
+from vibrobot_env.params import VibroParams
+
+P = VibroParams.prototype()
+REFERENCE = Path(__file__).resolve().parents[1] / "tests" / "data" / "corrected_reference.json"
+
+
+def _one(prm, x, phi0, sign):
+    nu = prm.rotor_speed(sign)
+    chi = 0.5 * phi0
+    r = prm.eps * prm.beta * nu * math.cos(chi)
+    return np.array(
+        corrected_rhs_cartesian_one(
+            prm.eps, prm.beta, prm.alpha * nu * nu, nu, 0.5 * (nu * nu - 2.0), r, chi, *x
+        )
+    )
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    V=st.floats(-4.0, 4.0),
+    c=st.floats(-6.0, 6.0),
+    d=st.floats(-6.0, 6.0),
+    phi0=st.floats(0.0, 2.0 * math.pi),
+    sign=st.sampled_from([1, -1]),
+)
+def test_compiled_rhs_matches_the_batched_numpy_form(V, c, d, phi0, sign):
+    """The compiled one-state form against the batched numpy path (another code path:
+    sign_harmonics / _friction_moments on arrays)."""
+    batched = corrected_rhs_cartesian(P, np.array([[V, V], [c, c], [d, d]]), phi0, sign)[:, 0]
+    np.testing.assert_allclose(_one(P, (V, c, d), phi0, sign), batched, rtol=1e-12, atol=1e-14)
+
+
+def _reference_means(prm, x, ph, plan, periods=5, slew=0.1):
+    """Interval means of X' by solve_ivp on the numpy right-hand side, with the slew from the
+    compiled kernel's plan_slew: chi = c/2 moves at rate/2 and A turns at rate/2 meanwhile."""
+    y = [*x, 0.0]
+    out = []
+    for a0, sign in plan:
+        phase = 0.5 * (a0 + 1.0) * math.pi
+        nu = prm.rotor_speed(sign)
+        dur = periods * 2.0 * math.pi / nu
+        state = np.zeros(STATE_SIZE)
+        state[PHI1], state[PHI2] = 0.0, ph
+        rate, t_slew = kernel.plan_slew(state, phase, nu, prm.alpha, slew)
+        t_slew = min(t_slew, dur)
+        y[3] = 0.0
+        for t0, t1, r in ((0.0, t_slew, rate), (t_slew, dur, 0.0)):
+            if t1 <= t0:
+                continue
+
+            def rhs(t, z, c0=ph, r=r, t0=t0, sign=sign):
+                dV, dc, dd = corrected_rhs_cartesian(prm, z[:3], c0 + r * (t - t0), sign)
+                return [dV, dc - 0.5 * r * z[2], dd + 0.5 * r * z[1], z[0]]
+
+            y = list(solve_ivp(rhs, (t0, t1), y, rtol=1e-10, atol=1e-12).y[:, -1])
+            ph = (ph + r * (t1 - t0)) % (2.0 * math.pi)
+        out.append(y[3] / dur)
+    return np.array(out)
+
+
+@pytest.mark.parametrize("substeps, tol", [(3, 3e-3), (24, 1e-5)])
+def test_prediction_matches_solve_ivp(substeps, tol):
+    ctrl = CorrectedMPCController(P, substeps=substeps)
+    plan = [(0.6, 1.0), (0.6, 1.0), (-0.2, -1.0), (1.0, -1.0), (-1.0, 1.0)]
+    x, ph = (0.8, 1.2, 1.6), 1.0
+    ref = _reference_means(P, x, ph, plan)
+    a0 = np.array([[p[0] for p in plan]])
+    sg = np.array([[p[1] for p in plan]])
+    means, _ = ctrl.predict_means(
+        np.array([x[0]]), np.array([x[1]]), np.array([x[2]]), np.array([ph]), a0, sg
+    )
+    np.testing.assert_allclose(means[0], ref, rtol=0, atol=tol * ctrl.v_top)
+
+
+@pytest.mark.parametrize("phi0, sign", [(2.1, 1), (1.5, -1), (3.141592653589793, -1), (0.8, 1)])
+def test_observer_converges_to_the_exact_first_harmonic(phi0, sign):
+    """Constant controls on the nominal exact plant; the filter sees only the observations.
+    After 60 intervals its (V + b, a, psi) is compared with the exact plant's steady velocity
+    and the first rotor harmonic of (x2 - x1)/2 (the reference table).  Tolerances: 0.005 v_top,
+    2 % of a, 0.02 rad.  Measured at these four nodes: within 1e-4 v_top, 0.7 % and 0.003 rad;
+    the corrected model's own steady errors at the nominal plant are at most 0.007 v_top,
+    2.4 % (phi0 >= 0.5) and 0.014 rad (docs/averaged_model.md)."""
+    ref = json.loads(REFERENCE.read_text())["plants"]["nominal"]
+    k = int(np.argmin(np.abs(np.asarray(ref["phi0"]) - phi0)))
+    assert abs(ref["phi0"][k] - phi0) < 1e-9
+    exact = ref["+1" if sign == 1 else "-1"]
+    eng = VibroBotEngine(1, {"max_episode_steps": 80})
+    obs, _ = eng.reset_one(0, seed=5, options={"target_schedule": 0.0})
+    ctrl = CorrectedMPCController(P, v_top=eng.scales.velocity)
+    action = controls_to_action(phi0, sign).astype(np.float32).astype(np.float64)
+    state = np.zeros((1, ctrl.state_size))
+    fresh = np.array([True])
+    for _ in range(60):
+        state = ctrl.observe(obs[None, :], state, fresh)
+        state[:, ctrl.layout.a0] = action[0]
+        state[:, ctrl.layout.sign] = action[1]
+        obs = eng.step_all(action[None, :].astype(np.float32))[0][0]
+        fresh = np.array([False])
+    state = ctrl.observe(obs[None, :], state, fresh)
+    est = ctrl.estimate(state)
+    v_top = max(abs(v) for s in ("+1", "-1") for v in ref[s]["velocity"])
+    assert abs(est["velocity"][0] + est["bias"][0] - exact["velocity"][k]) < 0.005 * v_top
+    assert abs(est["amplitude"][0] / exact["amplitude"][k] - 1.0) < 0.02
+    dpsi = (est["psi"][0] - exact["psi"][k] + math.pi) % (2.0 * math.pi) - math.pi
+    assert abs(dpsi) < 0.02
+
+
+@pytest.mark.parametrize(
+    "kwargs, needle",
+    [
+        ({"substeps": 0}, "substeps"),
+        ({"velocity_noise": -1.0}, "velocity_noise"),
+        ({"amplitude_noise": float("nan")}, "amplitude_noise"),
+        ({"bias_walk": -0.1}, "bias_walk"),
+        ({"bias_gain": 1.5}, "bias_gain"),
+        ({"amplitude_ratio_gain": 2.0}, "amplitude_ratio_gain"),
+        ({"extrapolation_steps": -1}, "extrapolation_steps"),
+        ({"release_fraction": 0.8, "brake_fraction": 0.5}, "release_fraction"),
+        ({"max_amplitude": 0.0}, "max_amplitude"),
+        ({"deflection_limit": -3.0}, "deflection_limit"),
+        ({"offset_limit": 0.0}, "offset_limit"),
+    ],
+)
+def test_bad_settings_are_refused_with_the_value(kwargs, needle):
+    with pytest.raises(UserInputError) as info:
+        CorrectedMPCController(P, **kwargs)
+    message = str(info.value)
+    assert needle in message
+    assert any(repr(v) in message for v in kwargs.values())
+
+
+def _rollout_obs_actions(plant: dict | None, seed: int = 3):
+    config = {"max_episode_steps": 40} if plant is None else {"max_episode_steps": 40, "plant": plant}
+    ctrl = CorrectedMPCController(P, v_top=VibroBotEngine(1, None).scales.velocity, seed=seed)
+    seen = []
+
+    def recording(engine):
+        class Recorder:
+            def predict(self, obs, state=None, episode_start=None, deterministic=True):
+                actions, new_state = ctrl.predict(obs, state, episode_start, deterministic)
+                seen.append((np.array(obs, copy=True), np.array(actions, copy=True)))
+                return actions, new_state
+
+        return Recorder()
+
+    ro, _ = engine_rollout(recording, [Episode(1.5, 11)], config)
+    return ro, seen
+
+
+def test_reads_only_the_observation():
+    """On a plant whose true parameters differ from the nominal model, the controller still
+    tracks; and its actions are a function of the observation sequence alone: replaying the
+    recorded observations into a fresh controller, with no env at all, gives the same actions."""
+    other = {"eps": 0.06, "alpha": 0.40, "beta": 5.0, "delta": 0.85}
+    ro, seen = _rollout_obs_actions(other)
+    assert ro.params[0].beta == pytest.approx(5.0)
+    err = np.abs(ro.velocity[0, -5:] - ro.target[0, -5:]).mean() / ro.v_top
+    assert err < 0.05, err
+    replay = CorrectedMPCController(P, v_top=VibroBotEngine(1, None).scales.velocity, seed=3)
+    state = None
+    for j, (obs, actions) in enumerate(seen):
+        got, state = replay.predict(obs, state, np.array([j == 0]))
+        np.testing.assert_array_equal(got, actions)
+
+
+def test_short_rollout_on_the_exact_plant_lands_near_the_target():
+    eng = VibroBotEngine(1, None)
+    episodes = [Episode(1.5, 11), Episode(-1.0, 12), Episode(2.6, 13)]
+
+    def run():
+        ctrl = CorrectedMPCController.from_env(eng, seed=3)
+        return engine_rollout(lambda e: ctrl, episodes, {"max_episode_steps": 40})
+
+    (a, diag), (b, _) = run(), run()
+    np.testing.assert_array_equal(a.velocity, b.velocity)
+    err = np.abs(a.velocity[:, -5:] - a.target[:, -5:]).mean(axis=1) / a.v_top
+    assert np.all(err < 0.02), err
+    assert np.all(diag["terminal_events"] == 0.0)
+
+
+def test_registry_rows():
+    assert "corrected" in POLICY_NAMES and "corrected_mpc" in POLICY_NAMES
+    assert "corrected_mpc" in PREDICTIVE_NAMES
+    pols = standard_policies(include=["corrected", "corrected_mpc"])
+    assert isinstance(pols["corrected"], CorrectedAveragedController)
+    assert isinstance(pols["corrected_mpc"], CorrectedMPCController)
