@@ -12,8 +12,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
 from agents.benchmarking.registry import POLICY_NAMES, PREDICTIVE_NAMES, standard_policies
@@ -41,21 +39,6 @@ def _one(prm, x, phi0, sign):
             prm.eps, prm.beta, prm.alpha * nu * nu, nu, 0.5 * (nu * nu - 2.0), r, chi, *x
         )
     )
-
-
-@settings(max_examples=200, deadline=None)
-@given(
-    V=st.floats(-4.0, 4.0),
-    c=st.floats(-6.0, 6.0),
-    d=st.floats(-6.0, 6.0),
-    phi0=st.floats(0.0, 2.0 * math.pi),
-    sign=st.sampled_from([1, -1]),
-)
-def test_compiled_rhs_matches_the_batched_numpy_form(V, c, d, phi0, sign):
-    """The compiled one-state form against the batched numpy path (another code path:
-    sign_harmonics / _friction_moments on arrays)."""
-    batched = corrected_rhs_cartesian(P, np.array([[V, V], [c, c], [d, d]]), phi0, sign)[:, 0]
-    np.testing.assert_allclose(_one(P, (V, c, d), phi0, sign), batched, rtol=1e-12, atol=1e-14)
 
 
 def _reference_means(prm, x, ph, plan, periods=5, slew=0.1):

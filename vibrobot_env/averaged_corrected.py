@@ -65,8 +65,10 @@ __all__ = [
     "corrected_steady_state",
     "corrected_steady_velocity",
     "drift_velocity",
+    "friction_moments_one",
     "integrate_corrected",
     "sign_harmonics",
+    "sign_harmonics_one",
 ]
 
 SQRT2 = math.sqrt(2.0)
@@ -77,107 +79,51 @@ BRANCH_NODES = 181
 
 
 # ================================================================== friction averages
-def sign_harmonics(
-    V: ArrayLike, P: ArrayLike, Q: ArrayLike
-) -> tuple[NDArray[np.float64], NDArray[np.complex128], NDArray[np.complex128]]:
-    """Fourier coefficients of ``s(theta) = sgn(V + P sin(theta) + Q cos(theta))``.
-
-    Returns ``(<s>, <s e^{-i theta}>, <s e^{-2 i theta}>)`` (averages over one period).  With
-    ``R = hypot(P, Q)``, ``eta = atan2(Q, P)``, ``tau = theta + eta`` and ``u = clip(V/R, -1, 1)``,
-    ``p = arcsin u``, ``w = sqrt(1 - u^2)``: ``s = (2/pi) p + (4/pi) w sin(tau)
-    + (4/pi) u w cos(2 tau) + ...`` (``s`` depends on ``sin(tau)`` only), hence
-    ``<s> = 2p/pi``, ``<s e^{-i theta}> = (2 w / (i pi)) e^{i eta}``,
-    ``<s e^{-2 i theta}> = (2 u w / pi) e^{2 i eta}``.  ``R = 0`` gives ``s = sgn(V)``.
-    """
-    V = np.asarray(V, dtype=float)
-    P = np.asarray(P, dtype=float)
-    Q = np.asarray(Q, dtype=float)
-    R = np.hypot(P, Q)
-    moving = R > 0.0
-    with np.errstate(divide="ignore", invalid="ignore"):
-        u = np.where(moving, V / np.where(moving, R, 1.0), np.sign(V))
-    u = np.clip(u, -1.0, 1.0)
-    w = np.where(moving, np.sqrt(np.maximum(1.0 - u * u, 0.0)), 0.0)
-    e = np.where(moving, (P + 1j * Q) / np.where(moving, R, 1.0), 1.0)  # e^{i eta}
-    s0 = np.where(moving, (2.0 / PI) * np.arcsin(u), np.sign(V))
-    s1 = (2.0 / (1j * PI)) * w * e
-    s2 = (2.0 / PI) * u * w * e * e
-    return s0, s1, s2
-
-
-def _friction_moments(
-    V: NDArray[np.float64],
-    P: NDArray[np.float64],
-    Q: NDArray[np.float64],
-    normal_amplitude: float,
-    phase: float,
-) -> tuple[NDArray[np.float64], NDArray[np.complex128]]:
-    """``(<n s>, <n s e^{-i theta}>)`` for ``n = 1 - normal_amplitude sin(theta + phase)`` and
-    ``s = sgn(V + P sin(theta) + Q cos(theta))``."""
-    s0, s1, s2 = sign_harmonics(V, P, Q)
-    ep = complex(math.cos(phase), math.sin(phase))
-    # <s sin(theta+phase) e^{-i m theta}> = (e^{i phase} S_{m-1} - e^{-i phase} S_{m+1}) / (2i)
-    m0 = s0 - normal_amplitude * ((ep * np.conj(s1) - np.conj(ep) * s1) / 2j).real
-    m1 = s1 - normal_amplitude * (ep * s0 - np.conj(ep) * s2) / 2j
-    return m0, m1
-
-
-def _sign_harmonics_scalar(V: float, P: float, Q: float) -> tuple[float, complex, complex]:
-    """Scalar :func:`sign_harmonics` (math/cmath; the fast path of the Newton solver and MPC)."""
-    R = math.hypot(P, Q)
-    if R == 0.0:
-        return (0.0 if V == 0.0 else math.copysign(1.0, V)), 0j, 0j
-    u = min(1.0, max(-1.0, V / R))
-    w = math.sqrt(max(1.0 - u * u, 0.0))
-    e = complex(P, Q) / R
-    return (2.0 / PI) * math.asin(u), (-2j / PI) * w * e, (2.0 / PI) * u * w * e * e
-
-
-def _rhs_scalar(
-    eps: float,
-    beta: float,
-    an: float,
-    nu: float,
-    kappa: float,
-    r: float,
-    chi: float,
-    V: float,
-    c: float,
-    d: float,
-) -> tuple[float, float, float]:
-    """Scalar :func:`corrected_rhs_cartesian` (same formulas, no numpy overhead)."""
-    e1 = complex(math.cos(chi), -math.sin(chi))  # e^{i phase} of body 1 (phase -chi)
-    e2 = e1.conjugate()
-    moments = []
-    for ep, P, Q in ((e1, r + nu * c, -nu * d), (e2, r - nu * c, nu * d)):
-        s0, s1, s2 = _sign_harmonics_scalar(V, P, Q)
-        m0 = s0 - an * ((ep * s1.conjugate() - ep.conjugate() * s1) / 2j).real
-        m1 = s1 - an * (ep * s0 - ep.conjugate() * s2) / 2j
-        moments.append((m0, m1))
-    (m0_1, m1_1), (m0_2, m1_2) = moments
-    W = 0.5j * eps * beta * nu * nu * math.sin(chi) - 0.5 * eps * (m1_2 - m1_1)
-    dA = (1j / nu) * (kappa * complex(c, d) + W.conjugate())
-    return -0.5 * eps * (m0_1 + m0_2), dA.real, dA.imag
-
-
 @nb.njit(cache=True)
-def _sign_harmonics_compiled(V, P, Q):
-    """:func:`_sign_harmonics_scalar`, compiled (the same formulas)."""
+def sign_harmonics_one(V: float, P: float, Q: float) -> tuple[float, complex, complex]:
+    """Fourier coefficients of ``s(theta) = sgn(V + P sin(theta) + Q cos(theta))`` for one
+    ``(V, P, Q)``, compiled: ``(<s>, <s e^{-i theta}>, <s e^{-2 i theta}>)`` (averages over one
+    period).  With ``R = hypot(P, Q)``, ``eta = atan2(Q, P)``, ``tau = theta + eta`` and
+    ``u = clip(V/R, -1, 1)``, ``p = arcsin u``, ``w = sqrt(1 - u^2)``: ``s = (2/pi) p + (4/pi) w
+    sin(tau) + (4/pi) u w cos(2 tau) + ...`` (``s`` depends on ``sin(tau)`` only), hence
+    ``<s> = 2p/pi``, ``<s e^{-i theta}> = (2 w / (i pi)) e^{i eta}``,
+    ``<s e^{-2 i theta}> = (2 u w / pi) e^{2 i eta}``.  ``R = 0`` gives ``s = sgn(V)``."""
     R = math.hypot(P, Q)
     if R == 0.0:
         s = 0.0 if V == 0.0 else math.copysign(1.0, V)
         return s, 0j, 0j
     u = min(1.0, max(-1.0, V / R))
     w = math.sqrt(max(1.0 - u * u, 0.0))
-    e = complex(P, Q) / R
+    e = complex(P, Q) / R  # e^{i eta}
     return (2.0 / PI) * math.asin(u), (-2j / PI) * w * e, (2.0 / PI) * u * w * e * e
 
 
 @nb.njit(cache=True)
-def _friction_moments_compiled(V, P, Q, an, ep):
-    """``(<n s>, <n s e^{-i theta}>)`` of one body (:func:`_friction_moments`), compiled;
-    ``ep = e^{i phase}`` of its normal-force modulation."""
-    s0, s1, s2 = _sign_harmonics_compiled(V, P, Q)
+def _sign_harmonics_many(V, P, Q, s0, s1, s2):
+    for k in range(V.size):
+        s0[k], s1[k], s2[k] = sign_harmonics_one(V[k], P[k], Q[k])
+
+
+def sign_harmonics(
+    V: ArrayLike, P: ArrayLike, Q: ArrayLike
+) -> tuple[NDArray[np.float64], NDArray[np.complex128], NDArray[np.complex128]]:
+    """:func:`sign_harmonics_one` on arrays (broadcast together)."""
+    arrays = np.broadcast_arrays(*(np.asarray(x, dtype=float) for x in (V, P, Q)))
+    shape = arrays[0].shape
+    V, P, Q = (np.array(x, dtype=float).reshape(-1) for x in arrays)  # contiguous copies
+    s0 = np.empty(V.size)
+    s1 = np.empty(V.size, dtype=complex)
+    s2 = np.empty(V.size, dtype=complex)
+    _sign_harmonics_many(V, P, Q, s0, s1, s2)
+    return s0.reshape(shape), s1.reshape(shape), s2.reshape(shape)
+
+
+@nb.njit(cache=True)
+def friction_moments_one(V: float, P: float, Q: float, an: float, ep: complex) -> tuple[float, complex]:
+    """``(<n s>, <n s e^{-i theta}>)`` of one body, compiled: ``n = 1 - an sin(theta + phase)``
+    (``ep = e^{i phase}``) and ``s = sgn(V + P sin(theta) + Q cos(theta))``, from
+    ``<s sin(theta+phase) e^{-i m theta}> = (e^{i phase} S_{m-1} - e^{-i phase} S_{m+1}) / (2i)``."""
+    s0, s1, s2 = sign_harmonics_one(V, P, Q)
     m0 = s0 - an * ((ep * s1.conjugate() - ep.conjugate() * s1) / 2j).real
     m1 = s1 - an * (ep * s0 - ep.conjugate() * s2) / 2j
     return m0, m1
@@ -189,15 +135,23 @@ def corrected_rhs_cartesian_one(eps, beta, an, nu, kappa, r, chi, V, c, d):
     compiled: ``(V', c', d')`` from ``eps``, ``beta``, ``an = alpha nu^2``, the rotor speed
     ``nu``, ``kappa = (nu^2 - 2)/2``, the ripple ``r = eps beta nu cos(chi)`` and
     ``chi = phi0/2`` (any real chi: the arguments are taken as they are, so a caller may slew
-    chi within a step).  The same formulas as the numpy form, so the two agree to rounding
-    (``tests/test_corrected_mpc.py``).  The corrected MPC's prediction calls it."""
+    chi within a step).  The one implementation of the equations: the array form, the
+    Newton solver and the corrected MPC's prediction call it."""
     e1 = complex(math.cos(chi), -math.sin(chi))  # e^{i phase} of body 1 (phase -chi)
     e2 = e1.conjugate()
-    m0_1, m1_1 = _friction_moments_compiled(V, r + nu * c, -nu * d, an, e1)
-    m0_2, m1_2 = _friction_moments_compiled(V, r - nu * c, nu * d, an, e2)
+    m0_1, m1_1 = friction_moments_one(V, r + nu * c, -nu * d, an, e1)
+    m0_2, m1_2 = friction_moments_one(V, r - nu * c, nu * d, an, e2)
     W = 0.5j * eps * beta * nu * nu * math.sin(chi) - 0.5 * eps * (m1_2 - m1_1)
     dA = (1j / nu) * (kappa * complex(c, d) + W.conjugate())
     return -0.5 * eps * (m0_1 + m0_2), dA.real, dA.imag
+
+
+@nb.njit(cache=True)
+def _rhs_many(eps, beta, an, nu, kappa, r, chi, V, c, d, out):
+    for k in range(V.size):
+        out[0, k], out[1, k], out[2, k] = corrected_rhs_cartesian_one(
+            eps, beta, an, nu, kappa, r, chi, V[k], c[k], d[k]
+        )
 
 
 def _basis(params: VibroParams, detuning_sign: int, true_rotor_speed: bool) -> tuple[float, float]:
@@ -245,14 +199,15 @@ def corrected_rhs_cartesian(
     r = eps * params.beta * nu * math.cos(chi) if rotor_ripple else 0.0
     an = params.alpha * nu * nu
     if x.shape == (3,):
-        return np.array(_rhs_scalar(eps, params.beta, an, nu, kappa, r, chi, x[0], x[1], x[2]))
-    V, c, d = x
-    m0_1, m1_1 = _friction_moments(V, r + nu * c, -nu * d, an, -chi)
-    m0_2, m1_2 = _friction_moments(V, r - nu * c, nu * d, an, chi)
-    dV = -0.5 * eps * (m0_1 + m0_2)
-    W = 0.5j * eps * params.beta * nu * nu * math.sin(chi) - 0.5 * eps * (m1_2 - m1_1)
-    dA = (1j / nu) * (kappa * (c + 1j * d) + np.conj(W))
-    return np.stack([dV, dA.real, dA.imag]).astype(float)
+        return np.array(
+            corrected_rhs_cartesian_one(eps, params.beta, an, nu, kappa, r, chi, x[0], x[1], x[2])
+        )
+    if x.ndim == 0 or x.shape[0] != 3:
+        raise ValueError(f"state must have shape (3, ...), got {x.shape}")
+    flat = np.ascontiguousarray(x.reshape(3, -1))
+    out = np.empty(flat.shape)
+    _rhs_many(eps, params.beta, an, nu, kappa, r, chi, flat[0].copy(), flat[1].copy(), flat[2].copy(), out)
+    return out.reshape(x.shape)
 
 
 def corrected_rhs(
@@ -371,7 +326,7 @@ def _field(params: VibroParams, phi0: float, sign: int):
     consts = (params.eps, params.beta, params.alpha * nu * nu, nu, kappa, r, chi)
 
     def fun(x: NDArray[np.float64]) -> NDArray[np.float64]:
-        return np.array(_rhs_scalar(*consts, x[0], x[1], x[2]))
+        return np.array(corrected_rhs_cartesian_one(*consts, x[0], x[1], x[2]))
 
     return fun
 
