@@ -23,12 +23,12 @@ from agents.controllers.feedback import FeedbackGains
 README = (ROOT / "README.md").read_text()
 RESULTS = ROOT / "docs" / "benchmark" / "results.json"
 #: Rows too slow for the test suite: they are checked against the committed JSON only.
-SLOW_POLICIES = ("oracle", "averaged_mpc")
+SLOW_POLICIES = ("oracle", "averaged_mpc", "corrected_mpc")
 #: Rows compared within the committed replicate spread, not bit for bit: the learned ones (their
 #: exported actors are bit-reproducible, tests/test_exported_actor.py, but a libm that rounds
 #: tanh differently would move them) and the averaged MPC (numpy's vectorised kernels differ
 #: between CPUs at the last bit, issue 19).
-TOLERANT_POLICIES = (*TRAINED_NAMES, "averaged_mpc")
+TOLERANT_POLICIES = (*TRAINED_NAMES, "averaged_mpc", "corrected_mpc")
 
 
 def _block(text: str, name: str) -> str:
@@ -45,11 +45,11 @@ def test_benchmark_tables_are_the_committed_results():
 
 def _fresh(names: list[str], replicates: int = 1, wrap=None) -> dict:
     from agents.benchmarking.benchmark import run_benchmark
-    from agents.benchmarking.registry import TRAINED_NAMES, standard_policies
+    from agents.benchmarking.registry import packaged_models, standard_policies
     from agents.benchmarking.suite import load_suite
 
     committed = json.loads(RESULTS.read_text())
-    models = {n: ROOT / "agents" / "pretrained" / f"{n}.zip" for n in names if n in TRAINED_NAMES}
+    models = {n: path for n, path in packaged_models().items() if n in names}
     policies = standard_policies(None, names, models=models)
     if wrap is not None:
         policies = {n: wrap(p) for n, p in policies.items()}

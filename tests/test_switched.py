@@ -79,3 +79,12 @@ def test_longer_than_the_episode_is_the_student(student):
 def test_bad_transient_steps_are_refused(bad):
     with pytest.raises(UserInputError, match="transient_steps"):
         SwitchedPolicy(Marker(), bad)
+
+
+def test_the_benchmark_row_uses_the_committed_selection():
+    import json
+
+    from agents.rl.switched import SELECTED_TRANSIENT_STEPS
+
+    selection = json.loads((ROOT / "docs" / "rl_study" / "switched" / "selection.json").read_text())
+    assert selection["transient_steps"] == SELECTED_TRANSIENT_STEPS

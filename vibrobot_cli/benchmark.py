@@ -72,7 +72,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         default=[],
         metavar="NAME=MODEL.zip",
         help="the model of a trained row (ppo, ppo_memory, sac, ppo_residual, ppo_large, "
-        "ppo_memory_large; default: agents/pretrained/NAME.zip)",
+        "ppo_memory_large, dagger; switched: the DAgger student it switches with the feedback "
+        "controller; default: agents/pretrained/NAME.zip, switched: dagger.zip)",
     )
     p.add_argument(
         "--agent",

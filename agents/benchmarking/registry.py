@@ -26,6 +26,7 @@ from agents.controllers.mpc_common import MPCSettings, quick_settings
 from agents.controllers.mpc_oracle import MPCOracle
 from agents.evaluation.rollout import EngineBound
 from agents.rl.policy import SB3Policy
+from agents.rl.switched import SELECTED_TRANSIENT_STEPS, SwitchedPolicy
 from vibrobot_env.envs import VibroBotEngine
 from vibrobot_env.errors import UserInputError
 from vibrobot_env.files import packaged_file
@@ -52,6 +53,8 @@ POLICY_NAMES = (
     "ppo_residual",
     "ppo_large",
     "ppo_memory_large",
+    "dagger",
+    "switched",
     "random",
     "constant",
     "averaged_mpc",
@@ -61,7 +64,19 @@ POLICY_NAMES = (
 #: The model-predictive rows: minutes, not seconds, on the suite (``vibrobot benchmark --no-mpc``).
 PREDICTIVE_NAMES = ("averaged_mpc", "corrected_mpc", "oracle")
 #: The trained policies (a model file each; the RL study's selected models by default).
-TRAINED_NAMES = ("ppo", "ppo_memory", "sac", "ppo_residual", "ppo_large", "ppo_memory_large")
+TRAINED_NAMES = (
+    "ppo",
+    "ppo_memory",
+    "sac",
+    "ppo_residual",
+    "ppo_large",
+    "ppo_memory_large",
+    "dagger",
+    "switched",
+)
+#: Trained rows whose packaged model is another row's file: the switched row runs the DAgger
+#: student (:class:`agents.rl.switched.SwitchedPolicy` around it).
+PACKAGED_MODEL_OF = {"switched": "dagger"}
 #: The policies that need no trained model.
 BASELINE_NAMES = tuple(n for n in POLICY_NAMES if n not in TRAINED_NAMES)
 
@@ -70,7 +85,10 @@ def packaged_models() -> dict[str, Any]:
     """The trained models shipped in ``agents/pretrained/`` (``<name>.zip`` for each of
     :data:`TRAINED_NAMES`, the RL study's selections), those present."""
 
-    found = {name: packaged_file("agents", "pretrained", f"{name}.zip") for name in TRAINED_NAMES}
+    found = {
+        name: packaged_file("agents", "pretrained", f"{PACKAGED_MODEL_OF.get(name, name)}.zip")
+        for name in TRAINED_NAMES
+    }
     return {name: path for name, path in found.items() if path.exists()}
 
 
@@ -103,6 +121,8 @@ def _makers(models: dict[str, Any], seed: int, quick_mpc: bool) -> dict[str, Cal
         "ppo_residual": None,
         "ppo_large": None,
         "ppo_memory_large": None,
+        "dagger": None,
+        "switched": None,
         "random": lambda: RandomPolicy(seed),
         "constant": lambda: ConstantPolicy(),
         "averaged_mpc": lambda: AveragedMPCController(
@@ -116,6 +136,11 @@ def _makers(models: dict[str, Any], seed: int, quick_mpc: bool) -> dict[str, Cal
     if models:
         for name, path in models.items():
             makers[name] = lambda path=path: SB3Policy.load(path, v_top=core.scales.velocity)
+        if "switched" in models:
+            path = models["switched"]
+            makers["switched"] = lambda: SwitchedPolicy(
+                SB3Policy.load(path, v_top=core.scales.velocity), SELECTED_TRANSIENT_STEPS
+            )
     assert tuple(makers) == POLICY_NAMES
     return makers
 

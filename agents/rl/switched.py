@@ -26,7 +26,12 @@ from agents.controllers.feedback import FeedbackController
 from vibrobot_env.envs.data_contract import OBS_LAYOUT, OBS_TARGET_VELOCITY
 from vibrobot_env.errors import UserInputError
 
-__all__ = ["SwitchedPolicy"]
+__all__ = ["SELECTED_TRANSIENT_STEPS", "SwitchedPolicy"]
+
+#: ``transient_steps`` of the benchmark's ``switched`` row: the choice of
+#: ``scripts/switched_student.py`` on the tuning scenarios (docs/rl_study/switched/selection.json;
+#: tests/test_switched.py checks that they agree).
+SELECTED_TRANSIENT_STEPS = 12
 
 
 class SwitchedPolicy(BasePolicy):
