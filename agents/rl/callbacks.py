@@ -45,7 +45,8 @@ class ExportedPredictor:
     ):
         if not deterministic:
             return self.model.predict(observation, state, episode_start, deterministic)
-        obs = np.asarray(observation, dtype=np.float32)
+        # a Dict observation (the privileged option): the keys the actor reads, concatenated
+        obs = np.asarray(self.actor.actor_input(observation), dtype=np.float32)
         single = obs.ndim == 1
         actions = self.actor.act(obs[None, :] if single else obs).astype(np.float32)
         return (actions[0] if single else actions), state

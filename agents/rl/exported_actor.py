@@ -88,14 +88,22 @@ class ExportedActor:
     ``weights[k]`` (out, in) and ``biases[k]`` (out,) are float64; ``activation`` is a key of
     :data:`ACTIVATIONS`, ``output`` of :data:`OUTPUTS`.  ``act(obs)`` takes the observation as
     the network sees it (already normalised) and returns the actions, float64 (N, out).
+
+    ``input_keys``: for a model on a Dict observation (the env's privileged option), the keys
+    the actor reads, its input being their parts concatenated in this order
+    (:meth:`actor_input`): ``("observation",)`` for the asymmetric actor
+    (:mod:`agents.rl.asymmetric`, deployable), ``("observation", "privileged")`` for a
+    privileged teacher (``MultiInputPolicy``, not deployable); empty for a Box observation.
     """
 
     weights: tuple[np.ndarray, ...]
     biases: tuple[np.ndarray, ...]
     activation: str
     output: str
+    input_keys: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "input_keys", tuple(str(k) for k in self.input_keys))
         if self.activation not in ACTIVATIONS:
             raise ValueError(f"actor activation {self.activation!r} is not one of {sorted(ACTIVATIONS)}")
         if self.output not in OUTPUTS:
@@ -135,6 +143,27 @@ class ExportedActor:
             raise ValueError(f"actor takes observations of shape (N, {self.input_size}), got {x.shape}")
         return mlp_forward(x, self._flat, self._shapes, ACTIVATIONS[self.activation], OUTPUTS[self.output])
 
+    def actor_input(self, observation: Any) -> np.ndarray:
+        """The actor's input from an observation as the model's env gives it: the array itself
+        (no :attr:`input_keys`), or the parts of a Dict observation under :attr:`input_keys`,
+        concatenated along the last axis (``ValueError`` naming a missing key)."""
+        if not self.input_keys:
+            if isinstance(observation, dict):
+                raise ValueError(
+                    f"this actor takes an array observation, got a dict with keys {sorted(observation)}"
+                )
+            return np.asarray(observation)
+        if not isinstance(observation, dict):
+            raise ValueError(
+                f"this actor reads the Dict observation keys {list(self.input_keys)}, got an array"
+            )
+        missing = [k for k in self.input_keys if k not in observation]
+        if missing:
+            raise ValueError(
+                f"the observation has no key(s) {missing} (the actor reads {list(self.input_keys)})"
+            )
+        return np.concatenate([np.asarray(observation[k]) for k in self.input_keys], axis=-1)
+
     # ------------------------------------------------------------------ from SB3
     @classmethod
     def from_sb3(cls, model: Any) -> ExportedActor:
@@ -149,20 +178,21 @@ class ExportedActor:
         if hasattr(policy, "mlp_extractor") and hasattr(policy, "action_net"):  # PPO, A2C
             if getattr(policy, "use_sde", False) or getattr(policy, "squash_output", False):
                 raise ValueError("the exported actor does not support gSDE or squashed PPO outputs")
-            _check_flatten(policy.pi_features_extractor if hasattr(policy, "pi_features_extractor") else None)
+            extractor = policy.pi_features_extractor if hasattr(policy, "pi_features_extractor") else None
+            input_keys = _input_keys(extractor)
             modules, output = [*policy.mlp_extractor.policy_net, policy.action_net], "clip"
         elif hasattr(policy, "actor") and hasattr(policy.actor, "latent_pi"):  # SAC, TQC
             actor = policy.actor
             if getattr(actor, "use_sde", False):
                 raise ValueError("the exported actor does not support gSDE")
             _check_flatten(actor.features_extractor)
-            modules, output = [*actor.latent_pi, actor.mu], "tanh"
+            modules, output, input_keys = [*actor.latent_pi, actor.mu], "tanh", ()
         elif hasattr(policy, "actor") and isinstance(getattr(policy.actor, "mu", None), nn.Sequential):  # TD3
             _check_flatten(policy.actor.features_extractor)
             modules = list(policy.actor.mu)
             if not modules or not isinstance(modules[-1], nn.Tanh):
                 raise ValueError("a TD3 actor must end in Tanh")
-            modules, output = modules[:-1], "tanh"
+            modules, output, input_keys = modules[:-1], "tanh", ()
         else:
             raise ValueError(f"cannot export the actor of {type(policy).__name__}")
         weights, biases, kinds = [], [], set()
@@ -179,7 +209,7 @@ class ExportedActor:
                 raise ValueError(f"the exported actor does not support the layer {m!r}")
         if len(kinds) > 1:
             raise ValueError(f"the exported actor supports one activation, got {sorted(kinds)}")
-        return cls(tuple(weights), tuple(biases), kinds.pop() if kinds else "tanh", output)
+        return cls(tuple(weights), tuple(biases), kinds.pop() if kinds else "tanh", output, input_keys)
 
     # ------------------------------------------------------------------ the file format
     def to_bytes(self) -> bytes:
@@ -189,6 +219,8 @@ class ExportedActor:
             "activation": np.array(self.activation),
             "output": np.array(self.output),
         }
+        if self.input_keys:  # absent for a Box observation (the format of earlier zips)
+            arrays["input_keys"] = np.array(list(self.input_keys))
         for k, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
             arrays[f"weight_{k}"] = np.asarray(w, dtype=np.float64)
             arrays[f"bias_{k}"] = np.asarray(b, dtype=np.float64)
@@ -211,7 +243,8 @@ class ExportedActor:
         try:
             weights = tuple(np.asarray(arrays[f"weight_{k}"], dtype=np.float64) for k in range(n))
             biases = tuple(np.asarray(arrays[f"bias_{k}"], dtype=np.float64) for k in range(n))
-            return cls(weights, biases, str(arrays["activation"]), str(arrays["output"]))
+            keys = tuple(str(k) for k in arrays["input_keys"]) if "input_keys" in arrays else ()
+            return cls(weights, biases, str(arrays["activation"]), str(arrays["output"]), keys)
         except (KeyError, ValueError) as err:
             raise ValueError(f"{source}: the exported actor is malformed: {err}") from None
 
@@ -231,6 +264,30 @@ class ExportedActor:
             if ACTOR_MEMBER in zf.namelist():
                 raise ValueError(f"model file {str(path)!r} already has an exported actor")
             zf.writestr(ACTOR_MEMBER, self.to_bytes())
+
+
+def _input_keys(extractor: Any) -> tuple[str, ...]:
+    """The Dict keys a PPO actor's features extractor reads, in its order: () for SB3's
+    ``FlattenExtractor`` (a Box), ``(key,)`` for :class:`agents.rl.asymmetric.ObservationKeyExtractor`,
+    the keys of a ``CombinedExtractor`` whose parts are all ``nn.Flatten`` (on Box keys);
+    ``ValueError`` for any other."""
+    # deferred: stable-baselines3 and torch (train extra) are optional
+    import torch.nn as nn
+    from stable_baselines3.common.torch_layers import CombinedExtractor
+
+    from agents.rl.asymmetric import ObservationKeyExtractor
+
+    if extractor is None:
+        return ()
+    if isinstance(extractor, ObservationKeyExtractor):
+        return (extractor.key,)
+    if isinstance(extractor, CombinedExtractor):
+        parts = dict(extractor.extractors.items())
+        if not all(isinstance(m, nn.Flatten) for m in parts.values()):
+            raise ValueError("the exported actor needs a CombinedExtractor of nn.Flatten parts")
+        return tuple(parts)
+    _check_flatten(extractor)
+    return ()
 
 
 def _check_flatten(extractor: Any) -> None:

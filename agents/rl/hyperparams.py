@@ -27,6 +27,7 @@ __all__ = [
     "packaged_folder",
     "parse_hyperparams",
     "parse_vec_env_wrappers",
+    "policy_argument",
     "resolve_algorithm",
 ]
 
@@ -155,6 +156,29 @@ def parse_vec_env_wrappers(value: Any) -> list[tuple[type, dict[str, Any]]]:
             raise UserInputError(f"hyperparameter vec_env_wrapper {name!r} is not an SB3 VecEnvWrapper class")
         out.append((cls, dict(kwargs)))
     return out
+
+
+def policy_argument(policy: str) -> Any:
+    """What the algorithm's constructor takes for the entry's ``policy``: an SB3 alias
+    (``MlpPolicy``, ``MultiInputPolicy``) as it is, or a dotted class path (e.g.
+    ``agents.rl.asymmetric.AsymmetricActorCriticPolicy``) imported (a hyperparameter file is
+    code, as for ``vec_env_wrapper``); ``UserInputError`` naming a path that is not an SB3
+    policy class."""
+    if "." not in policy:
+        return policy
+    import importlib
+
+    # deferred: stable-baselines3 (train extra) is optional
+    from stable_baselines3.common.policies import BasePolicy
+
+    module, _, attr = policy.rpartition(".")
+    try:
+        cls = getattr(importlib.import_module(module), attr)
+    except (ImportError, AttributeError) as err:
+        raise UserInputError(f"hyperparameter policy {policy!r} cannot be imported: {err}") from None
+    if not (isinstance(cls, type) and issubclass(cls, BasePolicy)):
+        raise UserInputError(f"hyperparameter policy {policy!r} is not an SB3 policy class")
+    return cls
 
 
 def algorithm_of_file(path: str | os.PathLike[str]) -> str:
@@ -301,6 +325,7 @@ def parse_hyperparams(
     else:
         env_config = make_config(env_config)
     algo_kwargs = algorithm_kwargs(entry, spec)
+    policy_argument(str(entry.get("policy", "MlpPolicy")))  # a class path must import
     return Hyperparams(
         n_envs=n_envs,
         n_timesteps=n_timesteps,

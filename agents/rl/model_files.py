@@ -24,7 +24,7 @@ from agents.rl.algorithms import algorithm_class
 from agents.rl.exported_actor import ExportedActor
 from agents.rl.replay_buffer_files import load_replay_buffer, save_replay_buffer
 from vibrobot_env.config import make_config
-from vibrobot_env.envs.data_contract import observation_layout
+from vibrobot_env.envs.data_contract import N_PRIVILEGED, OBS_KEY, PRIVILEGED_KEY, observation_layout
 from vibrobot_env.errors import UserInputError
 from vibrobot_env.files import json_safe
 from vibrobot_env.registration import ENV_ID
@@ -43,6 +43,7 @@ __all__ = [
     "load_replay_buffer",
     "normalization_from_metadata",
     "pickled_replay_buffer_path",
+    "privileged_normalization_from_metadata",
     "read_metadata",
     "replay_buffer_path",
     "save_model",
@@ -149,6 +150,10 @@ def build_metadata(
     }
     if vecnorm is not None:
         rms, ret = vecnorm.obs_rms, vecnorm.ret_rms
+        # a Dict observation (the privileged option): the deployable key's statistics under
+        # obs_*, as for a Box, and the privileged key's under privileged_*
+        privileged = rms.get(PRIVILEGED_KEY) if isinstance(rms, dict) else None
+        rms = rms[OBS_KEY] if isinstance(rms, dict) else rms
         meta["normalize"] = {
             "norm_obs": bool(vecnorm.norm_obs),
             "norm_reward": bool(vecnorm.norm_reward),
@@ -163,6 +168,10 @@ def build_metadata(
             "ret_var": float(np.asarray(ret.var).reshape(-1)[0]),
             "ret_count": float(ret.count),
         }
+        if privileged is not None:
+            meta["normalize"]["privileged_mean"] = np.asarray(privileged.mean, dtype=float).tolist()
+            meta["normalize"]["privileged_var"] = np.asarray(privileged.var, dtype=float).tolist()
+            meta["normalize"]["privileged_count"] = float(privileged.count)
     if extra:
         meta.update(json_safe(extra))
     return meta
@@ -327,10 +336,11 @@ def load_model(
         model = algorithm_class(meta.get("algorithm", "PPO")).load(zpath, env=env, device=device, **kwargs)
     except (ValueError, KeyError, RuntimeError, zipfile.BadZipFile, pickle.UnpicklingError, EOFError) as err:
         raise UserInputError(f"model file {str(zpath)!r} is corrupt or incompatible: {err}") from None
-    if tuple(model.observation_space.shape) != (size,):
+    space = model.observation_space
+    space = space.spaces.get(OBS_KEY, space) if hasattr(space, "spaces") else space  # the privileged Dict
+    if tuple(space.shape or ()) != (size,):
         raise UserInputError(
-            f"model file {str(zpath)!r} expects observations of shape "
-            f"{model.observation_space.shape}, not ({size},)"
+            f"model file {str(zpath)!r} expects observations of shape {space.shape}, not ({size},)"
         )
     return model, meta
 
@@ -386,6 +396,22 @@ def normalization_from_metadata(meta: dict[str, Any], source: str = "model") -> 
     return Normalization(mean, var, float(clip), float(eps))
 
 
+def privileged_normalization_from_metadata(
+    meta: dict[str, Any], source: str = "model"
+) -> Normalization | None:
+    """The normalisation of the privileged key of a model trained on the privileged Dict
+    observation (metadata ``normalize.privileged_mean`` / ``privileged_var``); None when the
+    model records none (a Box observation, or no observation normalisation)."""
+    norm = meta.get("normalize")
+    if not isinstance(norm, dict) or not norm.get("norm_obs", False) or "privileged_mean" not in norm:
+        return None
+    mean = _stats(norm, "privileged_mean", (N_PRIVILEGED,), source)
+    var = _stats(norm, "privileged_var", (N_PRIVILEGED,), source, nonneg=True)
+    clip = _stats(norm, "clip_obs", (), source, nonneg=True)
+    eps = _stats(norm, "epsilon", (), source, nonneg=True)
+    return Normalization(mean, var, float(clip), float(eps))
+
+
 def vecnormalize_from_metadata(meta: dict[str, Any], venv: Any, source: str = "model") -> Any:
     """A VecNormalize around ``venv`` with the statistics recorded in ``meta['normalize']``
     (to resume training; no pickle is read).  Checkpoints written before the reward statistics
@@ -407,9 +433,17 @@ def vecnormalize_from_metadata(meta: dict[str, Any], venv: Any, source: str = "m
         **{k: float(v) for k, v in kw.items()},
     )
     size = trained_layout(meta, source).size
-    vn.obs_rms.mean = _stats(norm, "obs_mean", (size,), source)
-    vn.obs_rms.var = _stats(norm, "obs_var", (size,), source, nonneg=True)
-    vn.obs_rms.count = float(_stats(norm, "obs_count", (), source, nonneg=True))
+    obs_rms = vn.obs_rms[OBS_KEY] if isinstance(vn.obs_rms, dict) else vn.obs_rms
+    obs_rms.mean = _stats(norm, "obs_mean", (size,), source)
+    obs_rms.var = _stats(norm, "obs_var", (size,), source, nonneg=True)
+    obs_rms.count = float(_stats(norm, "obs_count", (), source, nonneg=True))
+    if isinstance(vn.obs_rms, dict) and PRIVILEGED_KEY in vn.obs_rms:
+        if "privileged_mean" not in norm:
+            raise UserInputError(f"{source} records no normalisation of the privileged observation")
+        priv = vn.obs_rms[PRIVILEGED_KEY]
+        priv.mean = _stats(norm, "privileged_mean", (N_PRIVILEGED,), source)
+        priv.var = _stats(norm, "privileged_var", (N_PRIVILEGED,), source, nonneg=True)
+        priv.count = float(_stats(norm, "privileged_count", (), source, nonneg=True))
     if "ret_mean" in norm:
         vn.ret_rms.mean = _stats(norm, "ret_mean", (), source)
         vn.ret_rms.var = _stats(norm, "ret_var", (), source, nonneg=True)

@@ -14,10 +14,12 @@ from agents.rl.model_files import (
     check_compatible,
     load_model,
     normalization_from_metadata,
+    privileged_normalization_from_metadata,
     read_metadata,
     trained_layout,
     zip_path,
 )
+from vibrobot_env.envs.data_contract import N_PRIVILEGED, OBS_KEY, PRIVILEGED_KEY
 from vibrobot_env.errors import UserInputError
 from vibrobot_env.files import find_file
 
@@ -48,6 +50,18 @@ class SB3Policy(BasePolicy):
     for an older zip, exported from the SB3 model at load time.  The normalised observation is
     rounded to float32, as VecNormalize gives it to the network.  ``deterministic=False``
     samples through the SB3 model (:attr:`model`, loaded with torch on first use), as SB3 does.
+
+    **Models on the privileged Dict observation** (the env's option ``observation.privileged``;
+    the exported actor's ``input_keys`` say what the actor reads):
+
+    * the asymmetric actor (:mod:`agents.rl.asymmetric`, ``input_keys == ("observation",)``)
+      is deployable: :attr:`env_overrides` drop the privileged option, so the benchmark's env
+      gives the deployable observation alone, and the actor runs on it;
+    * a privileged teacher (``MultiInputPolicy``, ``("observation", "privileged")``) is **not
+      deployable**: :attr:`env_overrides` keep the option, so the benchmark's env rows are the
+      observation followed by the 14 privileged components
+      (:data:`~vibrobot_env.envs.data_contract.PRIVILEGED_COMPONENTS`), each part normalised
+      with its own recorded statistics (:attr:`privileged`).
     """
 
     name = "sb3"
@@ -75,13 +89,21 @@ class SB3Policy(BasePolicy):
         self.path = path
         self.device = device
         layout = trained_layout(meta)
-        self.obs_sizes = (layout.size,)
-        observation = (meta.get("env_config") or {}).get("observation")
+        keys = self.actor.input_keys
+        if keys not in ((), (OBS_KEY,), (OBS_KEY, PRIVILEGED_KEY)):
+            raise UserInputError(f"model {path!r}: its actor reads the observation keys {list(keys)}")
+        #: Whether the actor reads the privileged part (a teacher: not deployable).
+        self.privileged = PRIVILEGED_KEY in keys
+        self.obs_sizes = (layout.size + (N_PRIVILEGED if self.privileged else 0),)
+        observation = dict((meta.get("env_config") or {}).get("observation") or {})
+        if keys == (OBS_KEY,):  # the asymmetric actor: deployable, the env without the option
+            observation.pop(PRIVILEGED_KEY, None)
         self._env_overrides = {"observation": observation} if layout.version != 1 and observation else {}
 
     @property
     def env_overrides(self) -> dict[str, Any]:
-        """The observation option the model was trained with (empty for layout version 1)."""
+        """The observation option the model was trained with (empty for layout version 1),
+        without the privileged option for the asymmetric actor (class docstring)."""
         return self._env_overrides
 
     @classmethod
@@ -94,10 +116,18 @@ class SB3Policy(BasePolicy):
         meta = read_metadata(zpath)
         norm = normalization_from_metadata(meta, source=f"model {str(zpath)!r}")
         actor = ExportedActor.from_model_zip(zpath)
+        if norm is not None and actor is not None and PRIVILEGED_KEY in actor.input_keys:
+            # a privileged teacher: its rows are [observation, privileged], each part
+            # normalised with its own statistics (VecNormalize on the Dict)
+            priv = privileged_normalization_from_metadata(meta, source=f"model {str(zpath)!r}")
+            if priv is None:
+                raise UserInputError(f"model {str(zpath)!r} records no normalisation of its privileged input")
+            norm.mean, norm.var = np.concatenate([norm.mean, priv.mean]), np.concatenate([norm.var, priv.var])
         if actor is None:  # a zip saved before the exported actor: export it from torch
             model, meta = load_model(zpath, device=device, v_top=v_top)
         else:
             size = check_compatible(meta, v_top, source=f"model file {str(zpath)!r}").size
+            size += N_PRIVILEGED if PRIVILEGED_KEY in actor.input_keys else 0
             if actor.input_size != size or actor.output_size != 2:
                 raise UserInputError(
                     f"model file {str(zpath)!r}: its exported actor maps {actor.input_size} to "
@@ -133,6 +163,12 @@ class SB3Policy(BasePolicy):
             # network in training and in the evaluation callback (which runs this actor too)
             return self.actor.act(self.normalize(obs).astype(np.float32)), None
         x = self.normalize(obs).astype(np.float32)
+        if self.actor.input_keys:  # a model on the Dict observation: the keys its actor reads
+            size = self.obs_sizes[0] - (N_PRIVILEGED if self.privileged else 0)
+            parts = {OBS_KEY: x[:, :size]}
+            if self.privileged:
+                parts[PRIVILEGED_KEY] = x[:, size:]
+            x = parts
         actions, _ = self.model.predict(x, deterministic=False)
         return np.clip(actions, -1.0, 1.0), None
 

@@ -142,8 +142,12 @@ def run_info(
 
 
 def reference_levels(env_config: dict[str, Any], n: int) -> dict[str, float]:
-    """Mean absolute tracking error of the model-based controllers on the eval episodes."""
-
+    """Mean absolute tracking error of the model-based controllers on the eval episodes (on
+    the env without the privileged option, whose Dict rows the controllers do not read: the
+    plant, targets and noise are the same)."""
+    observation = dict(env_config.get("observation") or {})
+    if observation.pop("privileged", None) is not None:
+        env_config = {**env_config, "observation": observation}
     core = VibroBotEngine(1, env_config)
     episodes = [Episode(None, EVAL_SEED + i) for i in range(n)]
     out = {}

@@ -21,7 +21,7 @@ from typing import Any
 
 from agents.evaluation.scenarios import EVAL_SEED
 from agents.rl.algorithms import algorithm, algorithm_class
-from agents.rl.hyperparams import Hyperparams
+from agents.rl.hyperparams import Hyperparams, policy_argument
 from agents.rl.model_files import (
     build_metadata,
     load_model,
@@ -244,7 +244,7 @@ def build_model(
     its replay buffer, for an off-policy algorithm)."""
     if resume is None:
         return algorithm_class(hp.algo)(
-            hp.policy,
+            policy_argument(hp.policy),
             envs.train_env,
             seed=seed,
             device=device,
