@@ -275,6 +275,7 @@ def _input_keys(extractor: Any) -> tuple[str, ...]:
     import torch.nn as nn
     from stable_baselines3.common.torch_layers import CombinedExtractor
 
+    # deferred: imports stable-baselines3 (train extra), which is optional
     from agents.rl.asymmetric import ObservationKeyExtractor
 
     if extractor is None:
