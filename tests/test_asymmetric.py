@@ -164,7 +164,7 @@ def trained(tmp_path_factory):
         out = folder / "run"
         rc = main(
             ["train", "--algo", "ppo", "-c", str(hp), "--seed", "1", "--out", str(out), "--eval-freq", "64",
-             "--eval-episodes", "2", "--checkpoint-freq", "0", "--no-progress", "--no-tensorboard"]
+             "--eval-episodes", "2", "--checkpoint-freq", "32", "--no-progress", "--no-tensorboard"]
         )  # fmt: skip
         assert rc == 0
         runs[learner] = out
@@ -238,3 +238,26 @@ def test_saved_model_round_trip_and_benchmark_rollout(trained, learner):
     assert np.abs(mine - theirs).max() < 1e-5
     ro = rollout(policy, [Episode(1.0, 5), Episode(None, 6)], {"max_episode_steps": 6})
     assert np.isfinite(ro.velocity).all() and ro.velocity.shape == (2, 6)
+
+
+@pytest.mark.parametrize("learner", LEARNERS)
+def test_resume_restores_both_keys_normalisation(trained, learner, tmp_path):
+    from agents.rl.model_files import vecnormalize_from_metadata
+    from agents.rl.sb3_vec_env import make_sb3_vec_env
+    from agents.rl.training import train
+
+    first = trained[learner] / "checkpoints" / "ckpt_32_steps.zip"
+    meta = read_metadata(first)
+    hp = load_hyperparams(trained[learner].parent / "hp.yaml")
+    venv = make_sb3_vec_env(2, hp.env_config, seed=0)
+    vn = vecnormalize_from_metadata(meta, venv)
+    assert np.array_equal(vn.obs_rms[OBS_KEY].mean, meta["normalize"]["obs_mean"])
+    assert np.array_equal(vn.obs_rms[PRIVILEGED_KEY].var, meta["normalize"]["privileged_var"])
+    assert vn.obs_rms[PRIVILEGED_KEY].count == meta["normalize"]["privileged_count"]
+    venv.close()
+    res = train(
+        hp, tmp_path, seed=1, n_timesteps=64, resume=first, eval_freq=0, checkpoint_freq=0,
+        progress_bar=False, tensorboard=False, references=False,
+    )  # fmt: skip
+    assert res.num_timesteps >= 64 and not res.interrupted  # whole rollouts of 2 x 32 steps
+    assert json.loads((tmp_path / "train_info.json").read_text())["resumed_at"] == 32

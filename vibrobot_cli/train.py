@@ -72,7 +72,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         default="vibrobot",
         help="rl-zoo style YAML, or the name of a packaged one in configs/<algo>/ (ppo: "
         "vibrobot, vibrobot_memory, vibrobot_residual, vibrobot_large, vibrobot_memory_large, "
-        "vibrobot_no_penalty; sac: vibrobot; default: vibrobot)",
+        "vibrobot_no_penalty, vibrobot_history, vibrobot_asymmetric, vibrobot_privileged (a "
+        "teacher, not deployable); sac: vibrobot; default: vibrobot)",
     )
     p.add_argument(
         "--env-id", default="vibrobot_env/VibroBot-v1", help="entry of the hyperparameter file to use"

@@ -209,7 +209,8 @@ def load_hyperparams(
     """Read a zoo-style YAML file and parse the entry for ``env_id``.  ``path`` is a file
     path or the name of a file shipped in ``configs/<algo>/`` (for PPO ``vibrobot``,
     ``vibrobot_memory``, ``vibrobot_residual``, ``vibrobot_large``, ``vibrobot_memory_large``,
-    ``vibrobot_no_penalty``; for SAC ``vibrobot``).
+    ``vibrobot_no_penalty``, ``vibrobot_history``, ``vibrobot_asymmetric``,
+    ``vibrobot_privileged``; for SAC ``vibrobot``).
 
     ``algo`` names the algorithm (default: :func:`algorithm_of_file`, PPO for a name).
     ``env_config`` (already-merged overrides, e.g. from ``--env-config``) replaces the file's
