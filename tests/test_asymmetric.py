@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import functools
 import json
+import zipfile
 
 import numpy as np
 import pytest
@@ -27,7 +28,7 @@ from stable_baselines3.common.policies import MultiInputActorCriticPolicy
 
 from agents.evaluation.rollout import Episode, rollout, with_policy_overrides
 from agents.rl.asymmetric import AsymmetricActorCriticPolicy, ObservationKeyExtractor
-from agents.rl.exported_actor import ExportedActor
+from agents.rl.exported_actor import ACTOR_MEMBER, ExportedActor
 from agents.rl.hyperparams import load_hyperparams, policy_argument
 from agents.rl.model_files import read_metadata
 from agents.rl.policy import SB3Policy
@@ -184,7 +185,7 @@ def test_packaged_files_parse():
 
 
 @pytest.mark.parametrize("learner", LEARNERS)
-def test_saved_model_round_trip_and_benchmark_rollout(trained, learner):
+def test_saved_model_round_trip_and_benchmark_rollout(trained, learner, tmp_path):
     out = trained[learner]
     info = json.loads((out / "train_info.json").read_text())
     assert info["interrupted"] is False
@@ -238,6 +239,16 @@ def test_saved_model_round_trip_and_benchmark_rollout(trained, learner):
     assert np.abs(mine - theirs).max() < 1e-5
     ro = rollout(policy, [Episode(1.0, 5), Episode(None, 6)], {"max_episode_steps": 6})
     assert np.isfinite(ro.velocity).all() and ro.velocity.shape == (2, 6)
+    # a zip without the exported actor (as saved before it existed): exported at load time,
+    # the same normalisation of each part, the same actions
+    bare = tmp_path / "bare.zip"
+    with zipfile.ZipFile(zpath) as src, zipfile.ZipFile(bare, "w") as dst:
+        for item in src.infolist():
+            if item.filename != ACTOR_MEMBER:
+                dst.writestr(item, src.read(item.filename))
+    old = SB3Policy.load(bare)
+    assert old.model is not None and old.env_overrides == policy.env_overrides
+    assert np.array_equal(old.predict(rows)[0], mine)
 
 
 @pytest.mark.parametrize("learner", LEARNERS)

@@ -116,15 +116,9 @@ class SB3Policy(BasePolicy):
         meta = read_metadata(zpath)
         norm = normalization_from_metadata(meta, source=f"model {str(zpath)!r}")
         actor = ExportedActor.from_model_zip(zpath)
-        if norm is not None and actor is not None and PRIVILEGED_KEY in actor.input_keys:
-            # a privileged teacher: its rows are [observation, privileged], each part
-            # normalised with its own statistics (VecNormalize on the Dict)
-            priv = privileged_normalization_from_metadata(meta, source=f"model {str(zpath)!r}")
-            if priv is None:
-                raise UserInputError(f"model {str(zpath)!r} records no normalisation of its privileged input")
-            norm.mean, norm.var = np.concatenate([norm.mean, priv.mean]), np.concatenate([norm.var, priv.var])
         if actor is None:  # a zip saved before the exported actor: export it from torch
             model, meta = load_model(zpath, device=device, v_top=v_top)
+            actor = ExportedActor.from_sb3(model)
         else:
             size = check_compatible(meta, v_top, source=f"model file {str(zpath)!r}").size
             size += N_PRIVILEGED if PRIVILEGED_KEY in actor.input_keys else 0
@@ -134,6 +128,13 @@ class SB3Policy(BasePolicy):
                     f"{actor.output_size} values, the env {size} to 2"
                 )
             model = None
+        if norm is not None and PRIVILEGED_KEY in actor.input_keys:
+            # a privileged teacher: its rows are [observation, privileged], each part
+            # normalised with its own statistics (VecNormalize on the Dict)
+            priv = privileged_normalization_from_metadata(meta, source=f"model {str(zpath)!r}")
+            if priv is None:
+                raise UserInputError(f"model {str(zpath)!r} records no normalisation of its privileged input")
+            norm.mean, norm.var = np.concatenate([norm.mean, priv.mean]), np.concatenate([norm.var, priv.var])
         stats = () if norm is None else (norm.mean, norm.var, norm.clip_obs, norm.epsilon)
         policy = cls(model, meta, actor, *stats, path=str(zpath), device=device)
         if meta.get("residual") is None:
