@@ -1,15 +1,23 @@
-"""The DAgger students over seeds on the held-out suite, with rliable's IQM and 95 % CIs.
+"""Learners over seeds on the held-out suite, with rliable's IQM and 95 % CIs: the DAgger
+students, and any other run folders with a ``best_model.zip`` (the PPO runs of ``vibrobot
+train``: the privileged teacher, asymmetric PPO).
 
     python scripts/dagger_study.py --out docs/rl_study/dagger \\
         history=docs/rl_study/dagger/history_seed0,docs/rl_study/dagger/history_seed1 ...
 
 Each ``NAME=RUN[,RUN...]`` is one learner; each run folder's ``best_model.zip`` (chosen on
-validation by :func:`agents.rl.dagger.distil`) runs on the default suite
+validation: by :func:`agents.rl.dagger.distil`, or by ``vibrobot train``'s evaluation
+callback) runs on the default suite
 (``configs/benchmark/default.yaml``, two replicates as the committed benchmark) next to the
 feedback controller. Per learner: the IQM over every (run, episode) pair of the first
 replicate with its stratified-bootstrap CI (as the RL study,
 :func:`agents.benchmarking.statistics.aggregate_errors`), the ratio to the feedback
-controller's overall error, control changes and collisions.
+controller's overall error and to the MPC oracle's (the oracle's default-suite overall is
+the mean of its first four groups in the committed benchmark, ``docs/benchmark/results.json``:
+its suite metrics are replicate 0's, so they are what a run here would give), control
+changes, detuning-sign changes and collisions.  A model on the privileged Dict observation
+runs with its training env's observation option (``SB3Policy.env_overrides``: the teacher's
+rows carry the privileged part, the asymmetric actor's env has none).
 
 Writes ``<out>/results.json`` (the benchmark's results, both replicates) and
 ``<out>/study.json`` (the statistics, a function of the results) and prints the Markdown
@@ -35,8 +43,12 @@ from agents.rl.policy import SB3Policy
 from vibrobot_env.files import json_safe
 
 REPLICATES = 2
+#: The committed benchmark, whose oracle row gives the "× oracle" ratio.
+REFERENCE = Path(__file__).resolve().parents[1] / "docs" / "benchmark" / "results.json"
 #: How the table names the learners of the committed study.
 LABELS = {
+    "privileged": "privileged PPO teacher (not deployable)",
+    "asymmetric": "asymmetric PPO (critic privileged, actor deployable)",
     "history": "DAgger, memory + history 4",
     "memory": "DAgger, memory",
     "switched": "history student, then the feedback controller (scripts/switched_student.py)",
@@ -73,8 +85,20 @@ def episode_errors(results: dict[str, Any], name: str) -> np.ndarray:
     return np.concatenate([np.asarray(groups[g]["mean_abs_error"], dtype=float) for g in groups])
 
 
-def study(results: dict[str, Any], learners: dict[str, list[str]]) -> dict[str, Any]:
-    """The statistics of :func:`evaluate`'s ``results`` (seeded bootstrap: deterministic)."""
+def oracle_overall(reference: Path, groups: list[str]) -> float:
+    """The MPC oracle's overall error on ``groups`` (the mean of the groups' errors, as the
+    benchmark's overall) in the benchmark results ``reference``; ``ValueError`` naming the
+    file if it has no oracle row for one of them."""
+    rows = json.loads(Path(reference).read_text())["results"].get("oracle", {})
+    missing = [g for g in groups if g not in rows]
+    if missing:
+        raise ValueError(f"{reference}: no oracle result for the group(s) {missing}")
+    return float(np.mean([rows[g]["mean_abs_error"] for g in groups]))
+
+
+def study(results: dict[str, Any], learners: dict[str, list[str]], oracle: float) -> dict[str, Any]:
+    """The statistics of :func:`evaluate`'s ``results`` (seeded bootstrap: deterministic);
+    ``oracle``: the oracle's overall error on the same groups (:func:`oracle_overall`)."""
     feedback = results["results"]["feedback"]["overall"]
     matrices = {
         name: np.stack([episode_errors(results, f"{name}#{i}") for i in range(len(runs))])
@@ -88,6 +112,7 @@ def study(results: dict[str, Any], learners: dict[str, list[str]]) -> dict[str, 
             "sign_changes": feedback["sign_changes"],
             "steady_state_error": feedback["steady_state_error"],
         },
+        "oracle": {"overall": oracle},
         "learners": {},
     }
     for name, runs in learners.items():
@@ -97,6 +122,7 @@ def study(results: dict[str, Any], learners: dict[str, list[str]]) -> dict[str, 
             "runs": list(runs),
             "iqm": iqm,
             "ratio_to_feedback": iqm.point / feedback["mean_abs_error"],
+            "ratio_to_oracle": iqm.point / oracle,
             "per_run": [r["mean_abs_error"] for r in rows],
             "control_changes": float(np.mean([r["control_changes"] for r in rows])),
             "sign_changes": float(np.mean([r["sign_changes"] for r in rows])),
@@ -109,9 +135,9 @@ def study(results: dict[str, Any], learners: dict[str, list[str]]) -> dict[str, 
 def table(report: dict[str, Any]) -> str:
     """The Markdown table of a :func:`study` report."""
     lines = [
-        "| learner | runs | IQM [95 % CI] | × feedback | per run (mean) | steady | control changes "
-        "| sign changes | collisions (per run) |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| learner | runs | IQM [95 % CI] | × feedback | × oracle | per run (mean) | steady "
+        "| control changes | sign changes | collisions (per run) |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name, e in report["learners"].items():
         iqm = e["iqm"]
@@ -122,13 +148,15 @@ def table(report: dict[str, Any]) -> str:
         )
         lines.append(
             f"| {LABELS.get(name, name)} | {len(e['runs'])} | {interval} | {e['ratio_to_feedback']:.2f} "
+            f"| {e['ratio_to_oracle']:.2f} "
             f"| {', '.join(f'{v:.4f}' for v in e['per_run'])} | {e['steady_state_error']:.4f} "
             f"| {e['control_changes']:.1f} | {e['sign_changes']:.1f} "
             f"| {sum(e['collisions'])} ({', '.join(map(str, e['collisions']))}) |"
         )
     fb = report["feedback"]
     lines.append(
-        f"| feedback controller | – | {fb['overall']:.4f} (mean) | 1 | | {fb['steady_state_error']:.4f} "
+        f"| feedback controller | – | {fb['overall']:.4f} (mean) | 1 "
+        f"| {fb['overall'] / report['oracle']['overall']:.2f} | | {fb['steady_state_error']:.4f} "
         f"| {fb['control_changes']:.1f} "
         f"| {fb['sign_changes']:.1f} | 0 |"
     )
@@ -144,7 +172,7 @@ def main() -> None:
     learners = parse_learners(args.learners)
     out = Path(args.out)
     results = evaluate(learners, workers=args.workers)
-    report = study(results, learners)
+    report = study(results, learners, oracle_overall(REFERENCE, list(results["episodes"]["feedback"])))
     (out / "results.json").write_text(json.dumps(json_safe(results), indent=1) + "\n")
     (out / "study.json").write_text(json.dumps(report, indent=1) + "\n")
     print(table(report), end="")

@@ -18,6 +18,7 @@ from conftest import ROOT
 
 DAGGER = ROOT / "docs" / "rl_study" / "dagger"
 SWITCHED = ROOT / "docs" / "rl_study" / "switched"
+PRIVILEGED = ROOT / "docs" / "rl_study" / "privileged_asymmetric"
 
 
 def _script():
@@ -31,7 +32,10 @@ def _learners(report: dict) -> dict[str, list[str]]:
     return {name: list(entry["runs"]) for name, entry in report["learners"].items()}
 
 
-@pytest.mark.parametrize("block,folder", [("dagger-study", DAGGER), ("switched-study", SWITCHED)])
+@pytest.mark.parametrize(
+    "block,folder",
+    [("dagger-study", DAGGER), ("switched-study", SWITCHED), ("privileged-study", PRIVILEGED)],
+)
 def test_docs_table_is_the_committed_study(block, folder):
     text = (ROOT / "docs" / "rl_study.md").read_text()
     match = re.search(rf"<!-- {block}:begin -->\n(.*?)<!-- {block}:end -->", text, re.S)
@@ -40,13 +44,16 @@ def test_docs_table_is_the_committed_study(block, folder):
     assert match.group(1) == _script().table(report)
 
 
-@pytest.mark.parametrize("folder", [DAGGER, SWITCHED])
+@pytest.mark.parametrize("folder", [DAGGER, SWITCHED, PRIVILEGED])
 def test_committed_study_follows_from_the_committed_results(folder):
     pytest.importorskip("rliable")
     script = _script()
     report = json.loads((folder / "study.json").read_text())
     results = json.loads((folder / "results.json").read_text())
-    assert script.study(results, _learners(report)) == report
+    groups = list(results["episodes"]["feedback"])
+    oracle = script.oracle_overall(ROOT / "docs" / "benchmark" / "results.json", groups)
+    assert report["oracle"]["overall"] == oracle  # the committed benchmark's oracle row
+    assert script.study(results, _learners(report), oracle) == report
     # the study covers every run folder of the committed students, each once
     runs = [r for entry in report["learners"].values() for r in entry["runs"]]
     assert len(set(runs)) == len(runs)
@@ -86,3 +93,17 @@ def test_committed_switched_results_are_a_fresh_run():
     }
     fresh, _ = run_benchmark(policies, default_suite())
     assert compare_results(fresh, committed, tolerant=("switched#0",)) == []
+
+
+def test_committed_privileged_and_asymmetric_results_are_a_fresh_run():
+    """The first run of the privileged teacher (its rows carry the privileged part) and of
+    asymmetric PPO (its env has none), run again."""
+    pytest.importorskip("torch")
+    from agents.benchmarking.benchmark import compare_results
+
+    report = json.loads((PRIVILEGED / "study.json").read_text())
+    committed = json.loads((PRIVILEGED / "results.json").read_text())
+    firsts = {name: entry["runs"][:1] for name, entry in report["learners"].items()}
+    fresh = _script().evaluate(firsts, root=ROOT, replicates=1)
+    assert set(fresh["results"]) == {"feedback", "privileged#0", "asymmetric#0"}
+    assert compare_results(fresh, committed, tolerant=("privileged#0", "asymmetric#0")) == []

@@ -27,6 +27,7 @@ __all__ = [
     "packaged_folder",
     "parse_hyperparams",
     "parse_vec_env_wrappers",
+    "policy_argument",
     "resolve_algorithm",
 ]
 
@@ -157,6 +158,29 @@ def parse_vec_env_wrappers(value: Any) -> list[tuple[type, dict[str, Any]]]:
     return out
 
 
+def policy_argument(policy: str) -> Any:
+    """What the algorithm's constructor takes for the entry's ``policy``: an SB3 alias
+    (``MlpPolicy``, ``MultiInputPolicy``) as it is, or a dotted class path (e.g.
+    ``agents.rl.asymmetric.AsymmetricActorCriticPolicy``) imported (a hyperparameter file is
+    code, as for ``vec_env_wrapper``); ``UserInputError`` naming a path that is not an SB3
+    policy class."""
+    if "." not in policy:
+        return policy
+    import importlib
+
+    # deferred: stable-baselines3 (train extra) is optional
+    from stable_baselines3.common.policies import BasePolicy
+
+    module, _, attr = policy.rpartition(".")
+    try:
+        cls = getattr(importlib.import_module(module), attr)
+    except (ImportError, AttributeError) as err:
+        raise UserInputError(f"hyperparameter policy {policy!r} cannot be imported: {err}") from None
+    if not (isinstance(cls, type) and issubclass(cls, BasePolicy)):
+        raise UserInputError(f"hyperparameter policy {policy!r} is not an SB3 policy class")
+    return cls
+
+
 def algorithm_of_file(path: str | os.PathLike[str]) -> str:
     """The algorithm a hyperparameter file is for when none is named: its folder's name if
     that is an algorithm's (``configs/sac/x.yaml`` -> ``sac``), else ``ppo``."""
@@ -185,7 +209,8 @@ def load_hyperparams(
     """Read a zoo-style YAML file and parse the entry for ``env_id``.  ``path`` is a file
     path or the name of a file shipped in ``configs/<algo>/`` (for PPO ``vibrobot``,
     ``vibrobot_memory``, ``vibrobot_residual``, ``vibrobot_large``, ``vibrobot_memory_large``,
-    ``vibrobot_no_penalty``; for SAC ``vibrobot``).
+    ``vibrobot_no_penalty``, ``vibrobot_history``, ``vibrobot_asymmetric``,
+    ``vibrobot_privileged``; for SAC ``vibrobot``).
 
     ``algo`` names the algorithm (default: :func:`algorithm_of_file`, PPO for a name).
     ``env_config`` (already-merged overrides, e.g. from ``--env-config``) replaces the file's
@@ -301,6 +326,7 @@ def parse_hyperparams(
     else:
         env_config = make_config(env_config)
     algo_kwargs = algorithm_kwargs(entry, spec)
+    policy_argument(str(entry.get("policy", "MlpPolicy")))  # a class path must import
     return Hyperparams(
         n_envs=n_envs,
         n_timesteps=n_timesteps,
