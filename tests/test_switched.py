@@ -41,6 +41,16 @@ def test_the_student_acts_for_transient_steps_after_each_change():
     assert used == [True, True, True, False, False, False, True, True, True, False, False, False]
 
 
+def test_a_slope_of_the_target_stays_with_the_feedback_controller():
+    policy = SwitchedPolicy(Marker(), transient_steps=2, jump=0.2)
+    targets = [0.1, 0.1, 0.1, 0.25, 0.4, 0.55, 0.7, 0.95, 0.95]  # a ramp of 0.15 per step, then +0.25
+    state, used = None, []
+    for k, r in enumerate(targets):
+        actions, state = policy.predict(_obs([r]), state=state, episode_start=np.array([k == 0]))
+        used.append(bool(actions[0, 0] == MARK))
+    assert used == [True, True, False, False, False, False, False, True, True]
+
+
 def test_a_new_episode_starts_with_the_student_again():
     policy = SwitchedPolicy(Marker(), transient_steps=2)
     state = None
@@ -79,6 +89,12 @@ def test_longer_than_the_episode_is_the_student(student):
 def test_bad_transient_steps_are_refused(bad):
     with pytest.raises(UserInputError, match="transient_steps"):
         SwitchedPolicy(Marker(), bad)
+
+
+@pytest.mark.parametrize("bad", [0.0, -0.1, 2.5, True, "0.2", float("nan")])
+def test_bad_jumps_are_refused(bad):
+    with pytest.raises(UserInputError, match="jump"):
+        SwitchedPolicy(Marker(), 3, jump=bad)
 
 
 def test_the_benchmark_row_uses_the_committed_selection():

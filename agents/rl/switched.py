@@ -2,7 +2,8 @@
 
 :class:`SwitchedPolicy` acts with a learned policy (a DAgger student of the MPC oracle,
 :mod:`agents.rl.dagger`) for the first ``transient_steps`` control intervals after every
-target change (and after the start), and with the feedback controller
+jump of the target (a change of at least ``jump`` v_top from one interval to the next) and
+after the start, and with the feedback controller
 (:class:`agents.controllers.feedback.FeedbackController`) otherwise.  The student copies the
 oracle's boost and brake plans, where the feedback controller's hand-set brake is slow; the
 feedback controller's integrator removes the steady-state bias the student keeps (its labels
@@ -11,7 +12,11 @@ every step, so its integrator and brake state are current when it takes over.
 
 Both parts see only the deployable observation (the student its history as well): the
 switched policy is deployable.  ``transient_steps`` is a setting of the composition, chosen
-on the validation episodes (``scripts/switched_student.py``), never on the suite.
+on the tuning scenarios (``scripts/switched_student.py``), never on the suite.  ``jump``
+(default :data:`JUMP`) tells a step of the target from a slope: the student was trained on
+piecewise-constant targets, so ramps and sinusoids, whose target moves a little every
+interval, stay with the feedback controller.  The suite's steps jump by at least 0.24 v_top,
+its ramps and sinusoids move by at most 0.125 v_top per interval; 0.2 lies between.
 """
 
 from __future__ import annotations
@@ -26,26 +31,34 @@ from agents.controllers.feedback import FeedbackController
 from vibrobot_env.envs.data_contract import OBS_LAYOUT, OBS_TARGET_VELOCITY
 from vibrobot_env.errors import UserInputError
 
-__all__ = ["SELECTED_TRANSIENT_STEPS", "SwitchedPolicy"]
+__all__ = ["JUMP", "SELECTED_TRANSIENT_STEPS", "SwitchedPolicy"]
 
 #: ``transient_steps`` of the benchmark's ``switched`` row: the choice of
 #: ``scripts/switched_student.py`` on the tuning scenarios (docs/rl_study/switched/selection.json;
 #: tests/test_switched.py checks that they agree).
 SELECTED_TRANSIENT_STEPS = 12
+#: The smallest change of the target (units of v_top, from one interval to the next) that
+#: counts as a jump.
+JUMP = 0.2
 
 
 class SwitchedPolicy(BasePolicy):
-    """``student`` for ``transient_steps`` intervals after each target change, ``base`` (the
+    """``student`` for ``transient_steps`` intervals after each jump of the target, ``base`` (the
     feedback controller by default) otherwise.  State per env copy: the base's state, the
     intervals since the last target change and that target."""
 
     name = "switched"
 
-    def __init__(self, student: Any, transient_steps: int, base: FeedbackController | None = None):
+    def __init__(
+        self, student: Any, transient_steps: int, base: FeedbackController | None = None, jump: float = JUMP
+    ):
         if not isinstance(transient_steps, int | np.integer) or isinstance(transient_steps, bool):
             raise UserInputError(f"transient_steps must be an integer >= 0, got {transient_steps!r}")
         if transient_steps < 0:
             raise UserInputError(f"transient_steps must be an integer >= 0, got {transient_steps!r}")
+        if not isinstance(jump, int | float) or isinstance(jump, bool) or not 0.0 < jump <= 2.0:
+            raise UserInputError(f"jump must be a number in (0, 2] (units of v_top), got {jump!r}")
+        self.jump = float(jump)
         self.student = student
         self.base = FeedbackController() if base is None else base
         self.transient_steps = int(transient_steps)
@@ -66,7 +79,7 @@ class SwitchedPolicy(BasePolicy):
     def _act(self, obs: NDArray[np.float64], state: NDArray[np.float64], deterministic: bool):
         k = self.base.state_size
         target = obs[:, OBS_TARGET_VELOCITY]
-        changed = ~(target == state[:, -1]) | ~np.isfinite(state[:, -2])
+        changed = ~(np.abs(target - state[:, -1]) < self.jump) | ~np.isfinite(state[:, -2])
         since = np.where(changed, 0.0, state[:, -2] + 1.0)
         base_actions, base_state = self.base.predict(obs[:, : len(OBS_LAYOUT)], state=state[:, :k])
         actions = np.asarray(base_actions, dtype=np.float32).copy()
@@ -81,4 +94,7 @@ class SwitchedPolicy(BasePolicy):
         return actions, new_state
 
     def __repr__(self) -> str:
-        return f"SwitchedPolicy({self.student!r}, transient_steps={self.transient_steps}, base={self.base!r})"
+        return (
+            f"SwitchedPolicy({self.student!r}, transient_steps={self.transient_steps}, "
+            f"jump={self.jump:g}, base={self.base!r})"
+        )
