@@ -33,12 +33,13 @@ demo: $(STAMP)
 	$(VENV)/bin/vibrobot demo --out out/demo
 	$(VENV)/bin/vibrobot benchmark --out out/benchmark
 
-# The suite runs on every usable CPU (pytest-xdist); the tests that start Ray share one worker
-# (tests/conftest.py).
+# The suite runs on every usable CPU (pytest-xdist), then the tests that start a local Ray
+# instance on their own, one after the other (a loaded machine can time Ray's start-up out).
 test: $(STAMP) $(RLLIB_STAMP)
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
-	$(PY) -m pytest -q -n auto --dist loadgroup
+	$(PY) -m pytest -q -n auto --dist loadgroup -m "not slow and not ray"
+	$(PY) -m pytest -q -m "ray and not slow"
 	$(RLLIB_PY) -m pytest -q tests/rllib
 
 test-rllib: $(RLLIB_STAMP)
