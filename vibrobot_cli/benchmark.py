@@ -90,7 +90,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--no-mpc",
         action="store_true",
-        help="leave the model-predictive rows out (averaged_mpc, oracle: most of the full suite's time)",
+        help="leave the model-predictive rows out (averaged_mpc, corrected_mpc, oracle: most of "
+        "the full suite's time)",
     )
     p.add_argument("--policies", default=None, help=f"comma-separated subset of: {', '.join(POLICY_NAMES)}")
     p.add_argument("--out", "-o", default="out/benchmark", help="output folder (default: out/benchmark)")
