@@ -471,15 +471,17 @@ class AveragedMPCController(BasePolicy):
         means, amplitudes, *_ = self._predict_plans(V, p, q, c, a0, sign)
         return means, amplitudes
 
+    def _plan_model(self) -> tuple[Any, tuple[Any, ...]]:
+        """The compiled prediction over plans and its arguments after the common ones (a
+        subclass with another model returns its own)."""
+        return predict_plans, (self.forcing_correction,)
+
     def _predict_plans(self, V, p, q, c, a0, sign):
+        kernel, extra = self._plan_model()
         prm = self.params
-        return predict_plans(
-            np.ascontiguousarray(V, dtype=np.float64),
-            np.ascontiguousarray(p, dtype=np.float64),
-            np.ascontiguousarray(q, dtype=np.float64),
-            np.ascontiguousarray(c, dtype=np.float64),
-            np.ascontiguousarray(a0, dtype=np.float64),
-            np.ascontiguousarray(sign, dtype=np.float64),
+        arrays = (np.ascontiguousarray(x, dtype=np.float64) for x in (V, p, q, c, a0, sign))
+        return kernel(
+            *arrays,
             float(prm.eps),
             float(prm.alpha),
             float(prm.beta),
@@ -487,7 +489,7 @@ class AveragedMPCController(BasePolicy):
             float(self.periods_per_step),
             self.phase_slew,
             self.substeps,
-            self.forcing_correction,
+            *extra,
         )
 
     def _advance(self, V, p, q, c, a0, sign):

@@ -375,23 +375,8 @@ class CorrectedMPCController(AveragedMPCController):
             float(np.nanmax(velocities)),
         )
 
-    def _predict_plans(self, V, p, q, c, a0, sign):
-        prm = self.params
-        return predict_plans_corrected(
-            np.ascontiguousarray(V, dtype=np.float64),
-            np.ascontiguousarray(p, dtype=np.float64),
-            np.ascontiguousarray(q, dtype=np.float64),
-            np.ascontiguousarray(c, dtype=np.float64),
-            np.ascontiguousarray(a0, dtype=np.float64),
-            np.ascontiguousarray(sign, dtype=np.float64),
-            float(prm.eps),
-            float(prm.alpha),
-            float(prm.beta),
-            float(prm.delta),
-            float(self.periods_per_step),
-            self.phase_slew,
-            self.substeps,
-        )
+    def _plan_model(self):
+        return predict_plans_corrected, ()
 
     def predict_interval(self, V, p, q, c, a0, sign):
         """Advance the model one control interval under ``(a0, sign)`` (arrays):
