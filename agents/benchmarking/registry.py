@@ -40,29 +40,6 @@ __all__ = [
     "standard_policies",
 ]
 
-#: Every policy name, in the benchmark's order.
-POLICY_NAMES = (
-    "averaged",
-    "corrected",
-    "exact_map",
-    "feedback",
-    "feedback_averaged",
-    "ppo",
-    "ppo_memory",
-    "sac",
-    "ppo_residual",
-    "ppo_large",
-    "ppo_memory_large",
-    "dagger",
-    "switched",
-    "random",
-    "constant",
-    "averaged_mpc",
-    "corrected_mpc",
-    "oracle",
-)
-#: The model-predictive rows: minutes, not seconds, on the suite (``vibrobot benchmark --no-mpc``).
-PREDICTIVE_NAMES = ("averaged_mpc", "corrected_mpc", "oracle")
 #: The trained policies (a model file each; the RL study's selected models by default).
 TRAINED_NAMES = (
     "ppo",
@@ -73,6 +50,20 @@ TRAINED_NAMES = (
     "ppo_memory_large",
     "dagger",
     "switched",
+)
+#: The model-predictive rows: minutes, not seconds, on the suite (``vibrobot benchmark --no-mpc``).
+PREDICTIVE_NAMES = ("averaged_mpc", "corrected_mpc", "oracle")
+#: Every policy name, in the benchmark's order.
+POLICY_NAMES = (
+    "averaged",
+    "corrected",
+    "exact_map",
+    "feedback",
+    "feedback_averaged",
+    *TRAINED_NAMES,
+    "random",
+    "constant",
+    *PREDICTIVE_NAMES,
 )
 #: Trained rows whose packaged model is another row's file: the switched row runs the DAgger
 #: student (:class:`agents.rl.switched.SwitchedPolicy` around it).
