@@ -21,8 +21,8 @@ SWITCHED = ROOT / "docs" / "rl_study" / "switched"
 PRIVILEGED = ROOT / "docs" / "rl_study" / "privileged_asymmetric"
 
 
-def _script():
-    spec = importlib.util.spec_from_file_location("dagger_study", ROOT / "scripts" / "dagger_study.py")
+def _script(name: str = "dagger_study"):
+    spec = importlib.util.spec_from_file_location(name, ROOT / "scripts" / f"{name}.py")
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
@@ -77,21 +77,15 @@ def test_committed_switched_results_are_a_fresh_run():
     """The first student switched with the feedback controller at the selected
     transient_steps, run again (the other runs are the same code with other students)."""
     pytest.importorskip("torch")
-    from agents.benchmarking.benchmark import compare_results, run_benchmark
-    from agents.benchmarking.registry import standard_policies
-    from agents.benchmarking.suite import default_suite
-    from agents.rl.policy import SB3Policy
-    from agents.rl.switched import SwitchedPolicy
+    from agents.benchmarking.benchmark import compare_results
 
+    script = _script("switched_student")
     report = json.loads((SWITCHED / "study.json").read_text())
     steps = json.loads((SWITCHED / "selection.json").read_text())["transient_steps"]
     committed = json.loads((SWITCHED / "results.json").read_text())
-    first = ROOT / report["learners"]["switched"]["runs"][0] / "best_model.zip"
-    policies = {
-        **standard_policies(include=["feedback"]),
-        "switched#0": SwitchedPolicy(SB3Policy.load(first), steps),
-    }
-    fresh, _ = run_benchmark(policies, default_suite())
+    first = report["learners"]["switched"]["runs"][:1]
+    fresh = script.evaluate(first, steps, root=ROOT, replicates=1)
+    assert set(fresh["results"]) == {"feedback", "switched#0"}
     assert compare_results(fresh, committed, tolerant=("switched#0",)) == []
 
 
