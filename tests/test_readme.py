@@ -27,8 +27,9 @@ SLOW_POLICIES = ("oracle", "averaged_mpc", "corrected_mpc")
 #: Rows compared within the committed replicate spread, not bit for bit: the learned ones (their
 #: exported actors are bit-reproducible, tests/test_exported_actor.py, but a libm that rounds
 #: tanh differently would move them) and the averaged MPC (numpy's vectorised kernels differ
-#: between CPUs at the last bit, issue 19).
-TOLERANT_POLICIES = (*TRAINED_NAMES, "averaged_mpc", "corrected_mpc")
+#: between CPUs at the last bit, issue 19), and the corrected open-loop controller (its
+#: steady-state inverse is a Newton solve through LAPACK, whose kernels OpenBLAS picks per CPU).
+TOLERANT_POLICIES = (*TRAINED_NAMES, "averaged_mpc", "corrected", "corrected_mpc")
 
 
 def _block(text: str, name: str) -> str:
