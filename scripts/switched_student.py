@@ -8,10 +8,11 @@
    (:func:`agents.controllers.tuning.training_scenarios`: the suite's four groups with the
    seeds :data:`~agents.evaluation.scenarios.TUNING_SEED`, disjoint from the suite's).  For
    every value in :data:`CANDIDATES` (the largest, longer than any episode, is the student
-   alone; 0 is the feedback controller), every run's ``best_model.zip`` switched with the
-   feedback controller runs on them; the value with the lowest mean error over the runs (the
-   mean over the four groups, as the benchmark's overall) is kept.  The suite is not used to
-   choose.
+   alone; 0 is the feedback controller) and both handovers (plain, and bumpless:
+   :class:`~agents.rl.switched.SwitchedPolicy`'s ``bumpless``), every run's
+   ``best_model.zip`` switched with the feedback controller runs on them; the pair with the
+   lowest mean error over the runs (the mean over the four groups, as the benchmark's
+   overall) is kept.  The suite is not used to choose.
 2. **The suite.**  The feedback controller and every run's switched policy (``switched#<i>``)
    on the default suite, two replicates; the statistics as ``scripts/dagger_study.py`` (IQM
    over (run, episode) pairs with its 95 % CI).
@@ -43,6 +44,8 @@ from vibrobot_env.files import json_safe
 
 #: Candidate ``transient_steps``: 0 is the feedback controller, 1000 the student alone.
 CANDIDATES = (0, 4, 8, 12, 16, 20, 30, 1000)
+#: The handovers compared: the feedback controller's own state, or bumpless.
+HANDOVERS = {"plain": False, "bumpless": True}
 NAME = "switched"
 
 
@@ -63,21 +66,41 @@ def tuning_error(policy: SwitchedPolicy) -> float:
 
 
 def select(runs: list[str], root: Path = Path(".")) -> dict[str, Any]:
-    """Tuning error per candidate and run, and the chosen ``transient_steps``."""
+    """Tuning error per handover, candidate and run, and the chosen ``transient_steps`` and
+    handover (``bumpless``); ties go to the plain handover and the fewer steps."""
     students = [SB3Policy.load(root / run / "best_model.zip") for run in runs]
-    table = {str(k): [tuning_error(SwitchedPolicy(s, k)) for s in students] for k in CANDIDATES}
-    chosen = min(CANDIDATES, key=lambda k: (float(np.mean(table[str(k)])), k))
-    return {"candidates": list(CANDIDATES), "tuning_error": table, "transient_steps": chosen}
+    table = {
+        handover: {
+            str(k): [tuning_error(SwitchedPolicy(s, k, bumpless=bumpless)) for s in students]
+            for k in CANDIDATES
+        }
+        for handover, bumpless in HANDOVERS.items()
+    }
+    pairs = [(h, k) for h in HANDOVERS for k in CANDIDATES]
+    handover, chosen = min(
+        pairs, key=lambda p: (float(np.mean(table[p[0]][str(p[1])])), p[0] != "plain", p[1])
+    )
+    return {
+        "candidates": list(CANDIDATES),
+        "tuning_error": table,
+        "transient_steps": chosen,
+        "bumpless": HANDOVERS[handover],
+    }
 
 
 def evaluate(
-    runs: list[str], transient_steps: int, root: Path = Path("."), workers: int = 1, replicates: int = 2
+    runs: list[str],
+    transient_steps: int,
+    root: Path = Path("."),
+    workers: int = 1,
+    replicates: int = 2,
+    bumpless: bool = False,
 ) -> dict[str, Any]:
     """The suite's results of the feedback controller and ``switched#<i>`` for every run."""
     policies = dict(standard_policies(include=["feedback"]))
     for i, run in enumerate(runs):
         policies[f"{NAME}#{i}"] = SwitchedPolicy(
-            SB3Policy.load(root / run / "best_model.zip"), transient_steps
+            SB3Policy.load(root / run / "best_model.zip"), transient_steps, bumpless=bumpless
         )
     results, _ = run_benchmark(
         policies,
@@ -99,12 +122,15 @@ def main() -> None:
     out.mkdir(parents=True, exist_ok=True)
     selection = select(args.runs)
     (out / "selection.json").write_text(json.dumps(json_safe(selection), indent=1) + "\n")
-    for k in CANDIDATES:
-        errors = selection["tuning_error"][str(k)]
-        runs = ", ".join(f"{e:.4f}" for e in errors)
-        print(f"transient_steps {k:4d}: tuning error {np.mean(errors):.4f} (runs {runs})")
-    print(f"chosen: {selection['transient_steps']}")
-    results = evaluate(args.runs, selection["transient_steps"], workers=args.workers)
+    for handover in HANDOVERS:
+        for k in CANDIDATES:
+            errors = selection["tuning_error"][handover][str(k)]
+            runs = ", ".join(f"{e:.4f}" for e in errors)
+            print(f"{handover:8s} transient_steps {k:4d}: tuning error {np.mean(errors):.4f} (runs {runs})")
+    print(f"chosen: {selection['transient_steps']}, bumpless {selection['bumpless']}")
+    results = evaluate(
+        args.runs, selection["transient_steps"], workers=args.workers, bumpless=selection["bumpless"]
+    )
     study_module = _dagger_study()
     oracle = study_module.oracle_overall(study_module.REFERENCE, list(results["episodes"]["feedback"]))
     report = study_module.study(results, {NAME: list(args.runs)}, oracle)

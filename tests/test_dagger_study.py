@@ -81,10 +81,11 @@ def test_committed_switched_results_are_a_fresh_run():
 
     script = _script("switched_student")
     report = json.loads((SWITCHED / "study.json").read_text())
-    steps = json.loads((SWITCHED / "selection.json").read_text())["transient_steps"]
+    selection = json.loads((SWITCHED / "selection.json").read_text())
+    steps, bumpless = selection["transient_steps"], selection["bumpless"]
     committed = json.loads((SWITCHED / "results.json").read_text())
     first = report["learners"]["switched"]["runs"][:1]
-    fresh = script.evaluate(first, steps, root=ROOT, replicates=1)
+    fresh = script.evaluate(first, steps, root=ROOT, replicates=1, bumpless=bumpless)
     assert set(fresh["results"]) == {"feedback", "switched#0"}
     assert compare_results(fresh, committed, tolerant=("switched#0",)) == []
 

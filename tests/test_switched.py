@@ -11,8 +11,10 @@ from agents.controllers.base import BasePolicy
 from agents.controllers.feedback import FeedbackController
 from agents.evaluation.rollout import Episode, rollout
 from agents.rl.switched import SwitchedPolicy
-from vibrobot_env.envs.data_contract import OBS_TARGET_VELOCITY
+from vibrobot_env.envs.data_contract import OBS_MEAN_VELOCITY, OBS_TARGET_VELOCITY
 from vibrobot_env.errors import UserInputError
+from vibrobot_env.exact_map import exact_velocity_map
+from vibrobot_env.params import VibroParams
 
 MARK = np.float32(0.123456)
 
@@ -100,7 +102,57 @@ def test_bad_jumps_are_refused(bad):
 def test_the_benchmark_row_uses_the_committed_selection():
     import json
 
-    from agents.rl.switched import SELECTED_TRANSIENT_STEPS
+    from agents.benchmarking.registry import standard_policies
+    from agents.rl.switched import SELECTED_BUMPLESS, SELECTED_TRANSIENT_STEPS
 
     selection = json.loads((ROOT / "docs" / "rl_study" / "switched" / "selection.json").read_text())
     assert selection["transient_steps"] == SELECTED_TRANSIENT_STEPS
+    assert selection["bumpless"] == SELECTED_BUMPLESS
+    dagger = ROOT / "agents" / "pretrained" / "dagger.zip"
+    row = standard_policies(include=["switched"], models={"switched": dagger})
+    assert row["switched"].transient_steps == SELECTED_TRANSIENT_STEPS
+    assert row["switched"].bumpless == SELECTED_BUMPLESS
+
+
+def _handover_command(bumpless: bool) -> tuple[float, int]:
+    """The first command of the feedback controller after the Marker student's 3 steps, on a
+    target of 0.5 v_top and a measured 0.3 v_top (no integration: the velocity is not settled)."""
+    policy = SwitchedPolicy(Marker(), transient_steps=3, bumpless=bumpless)
+    obs = _obs([0.5])
+    obs[:, OBS_MEAN_VELOCITY] = 0.3
+    state = None
+    for k in range(4):
+        actions, state = policy.predict(obs, state=state, episode_start=np.array([k == 0]))
+    assert actions[0, 0] != MARK  # the feedback controller's step
+    return 0.5 * (float(actions[0, 0]) + 1.0) * np.pi, 1 if actions[0, 1] >= 0 else -1
+
+
+def test_a_bumpless_handover_continues_the_students_command():
+    """The nominal exact map (an independent evaluation of the handed-over command) gives the
+    feedback controller's first command the student's velocity; without it, the PI's own."""
+    vmap = exact_velocity_map(VibroParams.prototype())
+    v_top = float(vmap.v_max)
+    student_velocity = float(vmap.velocity(0.5 * (float(MARK) + 1.0) * np.pi, 1)) / v_top
+    phi0, sign = _handover_command(bumpless=True)
+    assert float(vmap.velocity(phi0, sign)) / v_top == pytest.approx(student_velocity, abs=2e-3)
+    phi0, sign = _handover_command(bumpless=False)
+    pi_command = 0.5 + 0.25 * (0.5 - 0.3)  # r + kp e, the integral still 0
+    assert float(vmap.velocity(phi0, sign)) / v_top == pytest.approx(pi_command, abs=2e-3)
+    assert abs(pi_command - student_velocity) > 0.05
+
+
+def test_bumpless_with_zero_transient_steps_is_the_feedback_controller(student):
+    switched = rollout(SwitchedPolicy(student, 0, bumpless=True), EPISODES, {}, steps=14)
+    feedback = rollout(FeedbackController(), EPISODES, {}, steps=14)
+    np.testing.assert_array_equal(switched.phase_command, feedback.phase_command)
+
+
+@pytest.mark.parametrize("bad", ["yes", 1, None])
+def test_bad_bumpless_values_are_refused(bad):
+    with pytest.raises(UserInputError, match="bumpless"):
+        SwitchedPolicy(Marker(), 3, bumpless=bad)
+
+
+def test_bumpless_needs_the_exact_map_feedforward():
+    with pytest.raises(UserInputError, match="exact-map feedforward"):
+        SwitchedPolicy(Marker(), 3, base=FeedbackController(feedforward="averaged"), bumpless=True)

@@ -10,6 +10,14 @@ feedback controller's integrator removes the steady-state bias the student keeps
 never show how: docs/rl_study.md, "Precision and chatter").  The feedback controller runs on
 every step, so its integrator and brake state are current when it takes over.
 
+**Bumpless handover** (``bumpless=True``): when the feedback controller takes over, its
+integral correction is set so that its first command is the velocity of the student's last
+command on the nominal exact map (``v_cmd = r + I + kp e``, so ``I = v_student - r - kp e``,
+clipped to ``i_max``), the textbook bumpless transfer between two controllers.  On a
+randomised plant the student's command already holds what it has inferred of the plant; the
+feedback controller's own integrator, which does not run during a transient, would start from
+its last steady value instead.
+
 Both parts see only the deployable observation (the student its history as well): the
 switched policy is deployable.  ``transient_steps`` is a setting of the composition, chosen
 on the tuning scenarios (``scripts/switched_student.py``), never on the suite.  ``jump``
@@ -27,16 +35,24 @@ import numpy as np
 from numpy.typing import NDArray
 
 from agents.controllers.base import BasePolicy
-from agents.controllers.feedback import FeedbackController
-from vibrobot_env.envs.data_contract import OBS_LAYOUT, OBS_TARGET_VELOCITY
+from agents.controllers.feedback import FB_INTEGRAL, FeedbackController
+from vibrobot_env.envs.data_contract import (
+    ACTION_DIRECTION,
+    ACTION_PHASE,
+    OBS_LAYOUT,
+    OBS_MEAN_VELOCITY,
+    OBS_TARGET_VELOCITY,
+)
 from vibrobot_env.errors import UserInputError
 
-__all__ = ["JUMP", "SELECTED_TRANSIENT_STEPS", "SwitchedPolicy"]
+__all__ = ["JUMP", "SELECTED_BUMPLESS", "SELECTED_TRANSIENT_STEPS", "SwitchedPolicy"]
 
 #: ``transient_steps`` of the benchmark's ``switched`` row: the choice of
 #: ``scripts/switched_student.py`` on the tuning scenarios (docs/rl_study/switched/selection.json;
 #: tests/test_switched.py checks that they agree).
-SELECTED_TRANSIENT_STEPS = 12
+SELECTED_TRANSIENT_STEPS = 20
+#: ... and its handover (the same selection).
+SELECTED_BUMPLESS = True
 #: The smallest change of the target (units of v_top, from one interval to the next) that
 #: counts as a jump.
 JUMP = 0.2
@@ -45,12 +61,19 @@ JUMP = 0.2
 class SwitchedPolicy(BasePolicy):
     """``student`` for ``transient_steps`` intervals after each jump of the target, ``base`` (the
     feedback controller by default) otherwise.  State per env copy: the base's state, the
-    intervals since the last target change and that target."""
+    nominal-map velocity of the student's last command (units of v_top), the intervals since
+    the last target change and that target.  ``bumpless``: hand over without a bump (module
+    docstring); it needs a base with the exact-map feedforward."""
 
     name = "switched"
 
     def __init__(
-        self, student: Any, transient_steps: int, base: FeedbackController | None = None, jump: float = JUMP
+        self,
+        student: Any,
+        transient_steps: int,
+        base: FeedbackController | None = None,
+        jump: float = JUMP,
+        bumpless: bool = False,
     ):
         if not isinstance(transient_steps, int | np.integer) or isinstance(transient_steps, bool):
             raise UserInputError(f"transient_steps must be an integer >= 0, got {transient_steps!r}")
@@ -58,12 +81,19 @@ class SwitchedPolicy(BasePolicy):
             raise UserInputError(f"transient_steps must be an integer >= 0, got {transient_steps!r}")
         if not isinstance(jump, int | float) or isinstance(jump, bool) or not 0.0 < jump <= 2.0:
             raise UserInputError(f"jump must be a number in (0, 2] (units of v_top), got {jump!r}")
+        if not isinstance(bumpless, bool | np.bool_):
+            raise UserInputError(f"bumpless must be True or False, got {bumpless!r}")
         self.jump = float(jump)
         self.student = student
         self.base = FeedbackController() if base is None else base
+        self.bumpless = bool(bumpless)
+        if self.bumpless and getattr(self.base, "velocity_map", None) is None:
+            raise UserInputError(
+                f"bumpless handover needs a base controller with the exact-map feedforward, got {self.base!r}"
+            )
         self.transient_steps = int(transient_steps)
         self.obs_sizes = tuple(getattr(student, "obs_sizes", BasePolicy.obs_sizes))
-        self.state_size = self.base.state_size + 2
+        self.state_size = self.base.state_size + 3
 
     @property
     def env_overrides(self) -> dict[str, Any]:
@@ -76,12 +106,27 @@ class SwitchedPolicy(BasePolicy):
         state[:, -2] = np.inf  # no target yet: the first step counts as a change
         return state
 
+    def _handover(self, obs: NDArray[np.float64], base_state: NDArray[np.float64], student_velocity) -> None:
+        """Set the base's integral so that its next command is ``student_velocity`` (in place)."""
+        g = self.base.gains.as_arrays(obs.shape[0])
+        r = obs[:, OBS_TARGET_VELOCITY]
+        e = r - obs[:, OBS_MEAN_VELOCITY]
+        integral = np.clip(student_velocity - r - g["kp"] * e, -g["i_max"], g["i_max"])
+        base_state[:, FB_INTEGRAL] = integral
+
     def _act(self, obs: NDArray[np.float64], state: NDArray[np.float64], deterministic: bool):
         k = self.base.state_size
         target = obs[:, OBS_TARGET_VELOCITY]
         changed = ~(np.abs(target - state[:, -1]) < self.jump) | ~np.isfinite(state[:, -2])
         since = np.where(changed, 0.0, state[:, -2] + 1.0)
-        base_actions, base_state = self.base.predict(obs[:, : len(OBS_LAYOUT)], state=state[:, :k])
+        base_in = state[:, :k].copy()
+        if self.bumpless and self.transient_steps > 0:
+            handover = since == self.transient_steps
+            if handover.any():
+                sub = base_in[handover]
+                self._handover(obs[handover], sub, state[handover, -3])
+                base_in[handover] = sub
+        base_actions, base_state = self.base.predict(obs[:, : len(OBS_LAYOUT)], state=base_in)
         actions = np.asarray(base_actions, dtype=np.float32).copy()
         learned = since < self.transient_steps
         if learned.any():
@@ -89,6 +134,12 @@ class SwitchedPolicy(BasePolicy):
             actions[learned] = np.asarray(student_actions, dtype=np.float32).reshape(-1, actions.shape[1])
         new_state = np.empty_like(state)
         new_state[:, :k] = base_state
+        new_state[:, -3] = state[:, -3]
+        if self.bumpless and learned.any():
+            a = actions[learned].astype(np.float64)
+            phi0 = 0.5 * (np.clip(a[:, ACTION_PHASE], -1.0, 1.0) + 1.0) * np.pi
+            sign = np.where(a[:, ACTION_DIRECTION] >= 0.0, 1, -1)
+            new_state[learned, -3] = self.base.velocity_map.velocity(phi0, sign) / self.base.v_top
         new_state[:, -2] = since
         new_state[:, -1] = target
         return actions, new_state
@@ -96,5 +147,5 @@ class SwitchedPolicy(BasePolicy):
     def __repr__(self) -> str:
         return (
             f"SwitchedPolicy({self.student!r}, transient_steps={self.transient_steps}, "
-            f"jump={self.jump:g}, base={self.base!r})"
+            f"jump={self.jump:g}, {'bumpless=True, ' if self.bumpless else ''}base={self.base!r})"
         )
