@@ -23,6 +23,8 @@ algorithms:
   # privileged teacher sees it all and is not deployable; the asymmetric actor reads only the
   # deployable key (its critic the rest).  The DAgger student (c) is not an SB3 algorithm: its
   # five seeds are `vibrobot train --algo dagger` runs (docs/rl_study.md, scripts/dagger_study.py).
+  # Not yet in results_dir (session 9): their five seeds each, trained by `vibrobot train`,
+  # are in docs/rl_study/privileged/ and docs/rl_study/asymmetric/ (scripts/dagger_study.py).
   ppo_privileged: {hyperparams: ../ppo/vibrobot_privileged.yaml, seeds: 5, n_timesteps: !!float 1e6}
   ppo_asymmetric: {hyperparams: ../ppo/vibrobot_asymmetric.yaml, seeds: 5, n_timesteps: !!float 1e6}
 train:
