@@ -82,6 +82,7 @@ __all__ = [
     "fit_student",
     "load_dagger_file",
     "step_live",
+    "training_engine",
     "validation_error",
 ]
 
@@ -404,26 +405,8 @@ def distil(
     }
     eval_config = deep_merge(hp.env_config, {"reward": {"control_change_weight": 0.0}})
     with locked_run_folder(out):
-        settings_path = out / "dagger_settings.json"
-        if folder_content(out) and not overwrite:
-            if not settings_path.is_file():
-                raise UserInputError(f"output folder {str(out)!r} is not empty and holds no DAgger run")
-            recorded = json.loads(settings_path.read_text())
-            if recorded != json.loads(json.dumps(record)):
-                raise UserInputError(
-                    f"output folder {str(out)!r} holds a DAgger run with other settings "
-                    f"({settings_path}); use another folder or overwrite"
-                )
-        elif overwrite:
-            for p in out.iterdir():
-                if p.name.startswith(("labels_", "student_", "dagger_", "best_model", "final_model")):
-                    p.unlink()
-        settings_path.write_text(json.dumps(record, indent=1))
+        rows = _open_run_folder(out, record, overwrite)
         log_path = out / "dagger_log.csv"
-        rows: list[dict[str, Any]] = []
-        if log_path.is_file():
-            with open(log_path, newline="") as fh:
-                rows = [dict(r) for r in csv.DictReader(fh)]
         done = len(rows)
         parts = [LabelledData.load(out / f"labels_{i}.npz") for i in range(done)]
         student: Student | None = None
@@ -435,20 +418,16 @@ def distil(
                 student = _load_student(hp, out / f"student_{done - 1}.zip", seed)
             rng = np.random.default_rng([seed, iteration])  # the same whether resumed or not
             beta = settings.beta(iteration)
-            engine = VibroBotEngine(settings.episodes, hp.env_config)
-            base = DAGGER_SEED + 100_000 * seed + 1_000 * iteration
-            for j in range(settings.episodes):
-                engine.reset_one(j, seed=base + j)
+            engine = training_engine(hp.env_config, settings.episodes, seed, iteration)
             data, rollout_error = collect_labels(
                 engine, teacher(engine), None if student is None else student.act, beta, rng
             )
             data.save(out / f"labels_{iteration}.npz")
             parts.append(data)
-            if student is None:
-                mean = data.obs.astype(np.float64).mean(axis=0)
-                var = data.obs.astype(np.float64).var(axis=0)
+            if student is None:  # normalised with iteration 0's statistics
+                obs = data.obs.astype(np.float64)
                 clip = float((hp.normalize or {}).get("clip_obs", 10.0))
-                student = _new_student(hp, mean, var, clip, seed)
+                student = _new_student(hp, obs.mean(axis=0), obs.var(axis=0), clip, seed)
             loss = fit_student(student, LabelledData.concatenate(parts), settings, rng, threads=threads)
             error, terminated = validation_error(student.act, eval_config, n_eval_episodes)
             labels = sum(len(p) for p in parts)
@@ -470,26 +449,71 @@ def distil(
                 "wall_time_s": f"{time.perf_counter() - t_start:.2f}",
             }
             rows.append(row)
-            new = not log_path.is_file()
-            with open(log_path, "a", newline="") as fh:
-                w = csv.DictWriter(fh, fieldnames=DAGGER_LOG_COLUMNS)
-                if new:
-                    w.writeheader()
-                w.writerow(row)
+            _append_log_row(log_path, row)
             log(
                 f"dagger iteration {iteration}: beta {beta:.3f}, {labels} labels, "
                 f"rollout {rollout_error:.4f}, fit {loss:.5f}, validation {error:.4f} "
                 f"({terminated} ended at the envelope)"
             )
-        clear = [r for r in rows if int(r["validation_terminated"]) == 0] or rows
-        best = min(clear, key=lambda r: float(r["validation_error"]))
-        best_iteration = int(best["iteration"])
-        for name, iteration in (
-            ("best_model.zip", best_iteration),
-            ("final_model.zip", int(rows[-1]["iteration"])),
-        ):
-            (out / name).write_bytes((out / f"student_{iteration}.zip").read_bytes())
-        return DaggerResult(out, best_iteration, rows)
+        return DaggerResult(out, _keep_best(out, rows), rows)
+
+
+def training_engine(config: dict[str, Any], episodes: int, seed: int, iteration: int) -> VibroBotEngine:
+    """The engine of run ``seed``'s ``iteration``: its ``episodes`` reset with the seeds
+    ``DAGGER_SEED + 100_000 seed + 1_000 iteration + j``."""
+    engine = VibroBotEngine(episodes, config)
+    base = DAGGER_SEED + 100_000 * seed + 1_000 * iteration
+    for j in range(episodes):
+        engine.reset_one(j, seed=base + j)
+    return engine
+
+
+def _open_run_folder(out: Path, record: dict[str, Any], overwrite: bool) -> list[dict[str, Any]]:
+    """Check that ``out`` is empty or holds a run of the same settings (``record``), clear it
+    if ``overwrite``, write the settings and return the log rows of the iterations done."""
+    settings_path = out / "dagger_settings.json"
+    if folder_content(out) and not overwrite:
+        if not settings_path.is_file():
+            raise UserInputError(f"output folder {str(out)!r} is not empty and holds no DAgger run")
+        recorded = json.loads(settings_path.read_text())
+        if recorded != json.loads(json.dumps(record)):
+            raise UserInputError(
+                f"output folder {str(out)!r} holds a DAgger run with other settings "
+                f"({settings_path}); use another folder or overwrite"
+            )
+    elif overwrite:
+        for p in out.iterdir():
+            if p.name.startswith(("labels_", "student_", "dagger_", "best_model", "final_model")):
+                p.unlink()
+    settings_path.write_text(json.dumps(record, indent=1))
+    log_path = out / "dagger_log.csv"
+    if not log_path.is_file():
+        return []
+    with open(log_path, newline="") as fh:
+        return [dict(r) for r in csv.DictReader(fh)]
+
+
+def _append_log_row(log_path: Path, row: dict[str, str]) -> None:
+    new = not log_path.is_file()
+    with open(log_path, "a", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=DAGGER_LOG_COLUMNS)
+        if new:
+            writer.writeheader()
+        writer.writerow(row)
+
+
+def _keep_best(out: Path, rows: list[dict[str, Any]]) -> int:
+    """Copy the best iteration's student (lowest validation error among the iterations with
+    no envelope event, if any) to ``best_model.zip`` and the last to ``final_model.zip``;
+    returns the best iteration."""
+    clear = [r for r in rows if int(r["validation_terminated"]) == 0] or rows
+    best_iteration = int(min(clear, key=lambda r: float(r["validation_error"]))["iteration"])
+    for name, iteration in (
+        ("best_model.zip", best_iteration),
+        ("final_model.zip", int(rows[-1]["iteration"])),
+    ):
+        (out / name).write_bytes((out / f"student_{iteration}.zip").read_bytes())
+    return best_iteration
 
 
 def _load_student(hp: Hyperparams, path: Path, seed: int) -> Student:
