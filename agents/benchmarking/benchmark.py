@@ -556,40 +556,14 @@ def run_benchmark(
     results: dict[str, Any] = {}
     episodes_out: dict[str, Any] = {}
     pol_info: dict[str, Any] = {}
-    rollouts: dict[str, dict[str, Rollout]] = {}
     spread: dict[str, Any] = {}
-    per_rep: dict[str, dict[str, list[dict[str, Any]]]] = {}
-    seconds: dict[str, float] = {}
-    if workers > 1:
-        rollouts, per_rep, seconds = _run_parallel(
-            policies, groups, suite, progress, int(replicates), int(workers)
-        )
-    else:
-        for pname, policy in policies.items():
-            t_p = time.perf_counter()
-            rollouts[pname], per_rep[pname] = _run_policy(
-                policy, groups, suite, progress, pname, int(replicates)
-            )
-            seconds[pname] = time.perf_counter() - t_p
+    rollouts, per_rep, seconds = _run_all(policies, groups, suite, progress, int(replicates), int(workers))
     for pname, policy in policies.items():
         results[pname], episodes_out[pname] = _policy_results(groups, suite, rollouts[pname], per_rep[pname])
         spread[pname] = _spread(per_rep[pname], suite)
         pol_info[pname] = {"description": repr(policy), "wall_time_s": round(seconds[pname], 3)}
     n_total = sum(len(e) for _, e in groups)
-    statistics = {
-        pname: {
-            "mean_abs_error_ci": _intervals(episodes_out[pname], suite, confidence),
-            "replicates": spread[pname],
-            "collision_rate": _collision_rate(spread[pname], n_total, confidence),
-        }
-        for pname in results
-    }
-    comparisons = {
-        pname: {
-            ref: _paired(episodes_out, pname, ref, suite, confidence) for ref in REFERENCES if ref in results
-        }
-        for pname in results
-    }
+    statistics, comparisons = _statistics(results, episodes_out, spread, suite, confidence, n_total)
     ratios, targets = _ratios_and_targets(results)
     out = {
         "schema": "vibrobot-benchmark",
@@ -618,6 +592,50 @@ def run_benchmark(
     }
     validate_results(out)
     return out, rollouts
+
+
+def _run_all(
+    policies: dict[str, Any], groups: list, suite: Suite, progress: Any, replicates: int, workers: int
+) -> tuple[dict[str, dict[str, Rollout]], dict[str, Any], dict[str, float]]:
+    """Every policy's rollouts and per-replicate metrics and its wall time: in ``workers``
+    processes (:func:`_run_parallel`), or in this one."""
+    if workers > 1:
+        return _run_parallel(policies, groups, suite, progress, replicates, workers)
+    rollouts: dict[str, dict[str, Rollout]] = {}
+    per_rep: dict[str, Any] = {}
+    seconds: dict[str, float] = {}
+    for pname, policy in policies.items():
+        t_p = time.perf_counter()
+        rollouts[pname], per_rep[pname] = _run_policy(policy, groups, suite, progress, pname, replicates)
+        seconds[pname] = time.perf_counter() - t_p
+    return rollouts, per_rep, seconds
+
+
+def _statistics(
+    results: dict[str, Any],
+    episodes_out: dict[str, Any],
+    spread: dict[str, Any],
+    suite: Suite,
+    confidence: float,
+    n_total: int,
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The results' ``statistics`` (intervals, replicate spread, collision rate) and paired
+    ``comparisons`` against the :data:`REFERENCES`."""
+    statistics = {
+        pname: {
+            "mean_abs_error_ci": _intervals(episodes_out[pname], suite, confidence),
+            "replicates": spread[pname],
+            "collision_rate": _collision_rate(spread[pname], n_total, confidence),
+        }
+        for pname in results
+    }
+    comparisons = {
+        pname: {
+            ref: _paired(episodes_out, pname, ref, suite, confidence) for ref in REFERENCES if ref in results
+        }
+        for pname in results
+    }
+    return statistics, comparisons
 
 
 def resolvable_tolerance(data: dict[str, Any], policy: str, group: str = "overall") -> float:
