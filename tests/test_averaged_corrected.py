@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import PROTOTYPE
 
 from vibrobot_env import VibroParams, simulate
 from vibrobot_env.averaged import integrate_averaged, steady_velocity
@@ -41,7 +42,7 @@ from vibrobot_env.averaged_ode import averaged_rhs
 from vibrobot_env.exact_map import exact_velocity_map
 from vibrobot_env.harmonic_balance import harmonic_balance_steady_state
 
-P = VibroParams.prototype()
+P = PROTOTYPE
 ROOT = Path(__file__).resolve().parents[1]
 REFERENCE = ROOT / "tests" / "data" / "corrected_reference.json"
 #: Fraction of v_top, the issue's velocity tolerance.
