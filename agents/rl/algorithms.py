@@ -9,7 +9,7 @@ import importlib
 from dataclasses import dataclass
 from typing import Any
 
-__all__ = ["ALGORITHMS", "Algorithm", "algorithm", "algorithm_class"]
+__all__ = ["ALGORITHMS", "Algorithm", "algorithm", "algorithm_class", "algorithm_name"]
 
 
 @dataclass(frozen=True)
@@ -22,6 +22,11 @@ class Algorithm:
     schedules: tuple[str, ...]
     integers: tuple[str, ...]
     off_policy: bool
+
+    @property
+    def recurrent(self) -> bool:
+        """Whether the policy carries a hidden state from step to step (RecurrentPPO)."""
+        return self.class_name == "RecurrentPPO"
 
 
 _OFF_POLICY_INTS = ("buffer_size", "learning_starts", "batch_size", "gradient_steps", "policy_delay")
@@ -36,22 +41,49 @@ ALGORITHMS: dict[str, Algorithm] = {
         ("batch_size", "n_steps", "n_epochs"),
         False,
     ),
+    # sb3-contrib's RecurrentPPO (an LSTM before the actor's and the critic's MLPs), under
+    # rl-baselines3-zoo's name for it (rl_zoo3.utils.ALGOS["ppo_lstm"])
+    "ppo_lstm": Algorithm(
+        "ppo_lstm",
+        "sb3_contrib",
+        "RecurrentPPO",
+        ("learning_rate", "clip_range", "clip_range_vf"),
+        ("batch_size", "n_steps", "n_epochs"),
+        False,
+    ),
     "sac": Algorithm("sac", "stable_baselines3", "SAC", ("learning_rate",), _OFF_POLICY_INTS, True),
     "td3": Algorithm("td3", "stable_baselines3", "TD3", ("learning_rate",), _OFF_POLICY_INTS, True),
     "tqc": Algorithm("tqc", "sb3_contrib", "TQC", ("learning_rate",), _OFF_POLICY_INTS, True),
 }
 
 
+#: The algorithms by the lower-case name of their class (a model's metadata records the class:
+#: ``RecurrentPPO`` for ``ppo_lstm``).
+_BY_CLASS = {spec.class_name.lower(): spec for spec in ALGORITHMS.values()}
+
+
 def algorithm(name: Any) -> Algorithm:
-    """The :class:`Algorithm` called ``name`` (case-insensitive); ``ValueError`` naming the
-    known ones otherwise."""
+    """The :class:`Algorithm` called ``name``, its zoo name or its class's (case-insensitive:
+    ``ppo_lstm`` or ``RecurrentPPO``); ``ValueError`` naming the known ones otherwise."""
     key = str(name).lower() if isinstance(name, str) else None
-    if key not in ALGORITHMS:
-        raise ValueError(f"unknown algorithm {name!r}; known: {sorted(ALGORITHMS)}")
-    return ALGORITHMS[key]
+    if key in ALGORITHMS:
+        return ALGORITHMS[key]
+    if key in _BY_CLASS:
+        return _BY_CLASS[key]
+    raise ValueError(f"unknown algorithm {name!r}; known: {sorted(ALGORITHMS)}")
 
 
 def algorithm_class(name: Any) -> Any:
     """The SB3 class of the algorithm ``name`` (imports stable-baselines3 / sb3-contrib)."""
     algo = algorithm(name)
     return getattr(importlib.import_module(algo.module), algo.class_name)
+
+
+def algorithm_name(recorded: Any) -> str:
+    """The zoo name of the algorithm a model's metadata records by its class
+    (``RecurrentPPO`` -> ``ppo_lstm``, ``PPO`` -> ``ppo``); the record in lower case for a
+    class outside :data:`ALGORITHMS`."""
+    try:
+        return algorithm(recorded).name
+    except ValueError:
+        return str(recorded).lower()

@@ -32,7 +32,8 @@ __all__ = [
 class ExportedPredictor:
     """A model as :class:`agents.rl.policy.SB3Policy` will run it once saved: deterministic
     actions from its exported actor (:mod:`agents.rl.exported_actor`) on the (normalised,
-    float32) observations; stochastic ones, and every other attribute, the model's.  The
+    float32) observations, a recurrent actor's state carried per env copy and reset at an
+    episode's start; stochastic ones, and every other attribute, the model's.  The
     evaluation callback evaluates through it, so a logged validation error is what the saved
     model gives when it is reloaded."""
 
@@ -48,8 +49,20 @@ class ExportedPredictor:
         # a Dict observation (the privileged option): the keys the actor reads, concatenated
         obs = np.asarray(self.actor.actor_input(observation), dtype=np.float32)
         single = obs.ndim == 1
-        actions = self.actor.act(obs[None, :] if single else obs).astype(np.float32)
-        return (actions[0] if single else actions), state
+        obs = obs[None, :] if single else obs
+        if not self.actor.recurrent:
+            actions = self.actor.act(obs).astype(np.float32)
+            return (actions[0] if single else actions), state
+        # a recurrent actor (RecurrentPPO): its state [h, c] per env copy, zero where an
+        # episode starts, as SB3Policy carries it in the benchmark
+        n = obs.shape[0]
+        st = self.actor.initial_state(n) if state is None else np.array(state, dtype=np.float64)
+        st = st.reshape(n, self.actor.state_size)
+        if episode_start is not None:
+            st[np.asarray(episode_start, dtype=bool).reshape(n)] = 0.0
+        actions, st = self.actor.step(obs, st)
+        actions = actions.astype(np.float32)
+        return (actions[0] if single else actions), (st[0] if single else st)
 
     def __getattr__(self, name: str) -> Any:
         return getattr(self.model, name)

@@ -15,11 +15,26 @@ from typing import Any
 import numba
 import numpy as np
 
-__all__ = ["ACTIVATIONS", "ACTOR_FORMAT", "ACTOR_MEMBER", "OUTPUTS", "ExportedActor", "mlp_forward"]
+__all__ = [
+    "ACTIVATIONS",
+    "ACTOR_FORMAT",
+    "ACTOR_MEMBER",
+    "LSTM_ARRAYS",
+    "OUTPUTS",
+    "RECURRENT_ACTOR_FORMAT",
+    "ExportedActor",
+    "lstm_forward",
+    "mlp_forward",
+]
 
 #: The zip member holding a model's exported actor.
 ACTOR_MEMBER = "vibrobot_actor.npz"
 ACTOR_FORMAT = "vibrobot-actor-1"
+#: The format of an actor with an LSTM before its MLP (RecurrentPPO): the arrays of
+#: :data:`ACTOR_FORMAT` plus :data:`LSTM_ARRAYS` (a reader of version 1 alone refuses it).
+RECURRENT_ACTOR_FORMAT = "vibrobot-recurrent-actor-1"
+#: The LSTM's arrays, torch's ``nn.LSTM`` parameters of its one layer (gate rows i, f, g, o).
+LSTM_ARRAYS = ("lstm_weight_ih", "lstm_weight_hh", "lstm_bias_ih", "lstm_bias_hh")
 #: Hidden-layer activations, by name (their code in :func:`mlp_forward`).
 ACTIVATIONS = {"tanh": 0, "relu": 1}
 #: Output maps, by name: clip the last layer to [-1, 1], or squash it with tanh.
@@ -81,6 +96,49 @@ def mlp_forward(
     return out
 
 
+@numba.njit(cache=True)
+def lstm_forward(
+    x: np.ndarray,
+    state: np.ndarray,
+    w_ih: np.ndarray,
+    w_hh: np.ndarray,
+    b_ih: np.ndarray,
+    b_hh: np.ndarray,
+) -> np.ndarray:
+    """One step of a one-layer LSTM on a batch: the new state (N, 2H), ``[h', c']``, from the
+    inputs ``x`` (N, d) and the state ``state`` (N, 2H), ``[h, c]``, float64.
+
+    torch's ``nn.LSTM`` cell, its gate rows in torch's order i, f, g, o (rows ``0:H``,
+    ``H:2H``, ``2H:3H``, ``3H:4H`` of ``w_ih`` (4H, d), ``w_hh`` (4H, H), ``b_ih``, ``b_hh``):
+    ``z = (W_ih x + b_ih) + (W_hh h + b_hh)``, ``i = s(z_i)``, ``f = s(z_f)``, ``g = tanh(z_g)``,
+    ``o = s(z_o)`` with ``s(v) = 1 / (1 + exp(-v))``, ``c' = f c + i g``, ``h' = o tanh(c')``.
+    Sequential sums, no fast-math, like :func:`mlp_forward`.
+    """
+    n = x.shape[0]
+    d = x.shape[1]
+    hidden = w_hh.shape[1]
+    out = np.empty((n, 2 * hidden))
+    z = np.empty(4 * hidden)
+    for r in range(n):
+        for q in range(4 * hidden):
+            acc = 0.0
+            for j in range(d):
+                acc += w_ih[q, j] * x[r, j]
+            acc_h = 0.0
+            for j in range(hidden):
+                acc_h += w_hh[q, j] * state[r, j]
+            z[q] = (acc + b_ih[q]) + (acc_h + b_hh[q])
+        for q in range(hidden):
+            gate_i = 1.0 / (1.0 + math.exp(-z[q]))
+            gate_f = 1.0 / (1.0 + math.exp(-z[hidden + q]))
+            gate_g = math.tanh(z[2 * hidden + q])
+            gate_o = 1.0 / (1.0 + math.exp(-z[3 * hidden + q]))
+            c_new = gate_f * state[r, hidden + q] + gate_i * gate_g
+            out[r, hidden + q] = c_new
+            out[r, q] = gate_o * math.tanh(c_new)
+    return out
+
+
 @dataclass(frozen=True)
 class ExportedActor:
     """The deterministic actor of a trained policy (docs/agents_design.md).
@@ -94,6 +152,12 @@ class ExportedActor:
     (:meth:`actor_input`): ``("observation",)`` for the asymmetric actor
     (:mod:`agents.rl.asymmetric`, deployable), ``("observation", "privileged")`` for a
     privileged teacher (``MultiInputPolicy``, not deployable); empty for a Box observation.
+
+    ``lstm``: for a recurrent actor (sb3-contrib's RecurrentPPO), the four arrays of
+    :data:`LSTM_ARRAYS` of its one LSTM layer (:func:`lstm_forward`), whose output ``h``
+    feeds the MLP; None for a feed-forward actor.  A recurrent actor runs with
+    :meth:`step` on a state (N, :attr:`state_size`) that is ``[h, c]``, zero at an
+    episode's start; :meth:`act` refuses it.
     """
 
     weights: tuple[np.ndarray, ...]
@@ -101,9 +165,12 @@ class ExportedActor:
     activation: str
     output: str
     input_keys: tuple[str, ...] = ()
+    lstm: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "input_keys", tuple(str(k) for k in self.input_keys))
+        if self.lstm is not None:
+            self._check_lstm()
         if self.activation not in ACTIVATIONS:
             raise ValueError(f"actor activation {self.activation!r} is not one of {sorted(ACTIVATIONS)}")
         if self.output not in OUTPUTS:
@@ -128,20 +195,84 @@ class ExportedActor:
         shapes = np.array([w.shape for w in self.weights], dtype=np.int64)
         object.__setattr__(self, "_shapes", shapes)
 
+    def _check_lstm(self) -> None:
+        if len(self.lstm) != len(LSTM_ARRAYS):
+            raise ValueError(f"actor LSTM needs the {len(LSTM_ARRAYS)} arrays {list(LSTM_ARRAYS)}")
+        w_ih, w_hh, b_ih, b_hh = (np.ascontiguousarray(a, dtype=np.float64) for a in self.lstm)
+        hidden = w_hh.shape[1] if w_hh.ndim == 2 else -1
+        if (
+            w_ih.ndim != 2
+            or w_hh.shape != (4 * hidden, hidden)
+            or w_ih.shape[0] != 4 * hidden
+            or b_ih.shape != (4 * hidden,)
+            or b_hh.shape != (4 * hidden,)
+        ):
+            shapes = [a.shape for a in (w_ih, w_hh, b_ih, b_hh)]
+            raise ValueError(f"actor LSTM arrays {list(LSTM_ARRAYS)} have inconsistent shapes {shapes}")
+        if not all(np.isfinite(a).all() for a in (w_ih, w_hh, b_ih, b_hh)):
+            raise ValueError("actor LSTM has non-finite weights")
+        if self.weights and self.weights[0].ndim == 2 and self.weights[0].shape[1] != hidden:
+            raise ValueError(
+                f"actor LSTM of {hidden} units does not feed the first layer {self.weights[0].shape}"
+            )
+        object.__setattr__(self, "lstm", (w_ih, w_hh, b_ih, b_hh))
+
+    @property
+    def recurrent(self) -> bool:
+        """Whether the actor has an LSTM (runs with :meth:`step`)."""
+        return self.lstm is not None
+
+    @property
+    def state_size(self) -> int:
+        """The width of the recurrent state ``[h, c]`` (0 for a feed-forward actor)."""
+        return 0 if self.lstm is None else 2 * int(self.lstm[1].shape[1])
+
     @property
     def input_size(self) -> int:
+        if self.lstm is not None:
+            return int(self.lstm[0].shape[1])
         return int(self.weights[0].shape[1])
 
     @property
     def output_size(self) -> int:
         return int(self.weights[-1].shape[0])
 
-    def act(self, obs: np.ndarray) -> np.ndarray:
-        """Actions (N, out), float64, for the normalised observations ``obs`` (N, in)."""
+    def _input(self, obs: np.ndarray) -> np.ndarray:
         x = np.ascontiguousarray(obs, dtype=np.float64)
         if x.ndim != 2 or x.shape[1] != self.input_size:
             raise ValueError(f"actor takes observations of shape (N, {self.input_size}), got {x.shape}")
+        return x
+
+    def _mlp(self, x: np.ndarray) -> np.ndarray:
         return mlp_forward(x, self._flat, self._shapes, ACTIVATIONS[self.activation], OUTPUTS[self.output])
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        """Actions (N, out), float64, for the normalised observations ``obs`` (N, in) of a
+        feed-forward actor (``ValueError`` for a recurrent one: :meth:`step`)."""
+        if self.lstm is not None:
+            raise ValueError("a recurrent actor needs its state: call step(obs, state)")
+        return self._mlp(self._input(obs))
+
+    def initial_state(self, n: int) -> np.ndarray:
+        """The state (n, :attr:`state_size`) of ``n`` episodes at their start: zeros."""
+        return np.zeros((int(n), self.state_size))
+
+    def step(self, obs: np.ndarray, state: np.ndarray | None) -> tuple[np.ndarray, np.ndarray | None]:
+        """``(actions (N, out), new state)`` for the normalised observations ``obs`` (N, in):
+        a recurrent actor advances its LSTM from ``state`` (N, :attr:`state_size`; None: the
+        episodes' start) and acts on the new ``h``; a feed-forward one ignores ``state`` and
+        returns None for it."""
+        x = self._input(obs)
+        if self.lstm is None:
+            return self._mlp(x), None
+        n = x.shape[0]
+        st = self.initial_state(n) if state is None else np.ascontiguousarray(state, dtype=np.float64)
+        if st.shape != (n, self.state_size):
+            raise ValueError(
+                f"recurrent actor state must have shape ({n}, {self.state_size}), got {st.shape}"
+            )
+        new = lstm_forward(x, st, *self.lstm)
+        return self._mlp(np.ascontiguousarray(new[:, : self.state_size // 2])), new
 
     def actor_input(self, observation: Any) -> np.ndarray:
         """The actor's input from an observation as the model's env gives it: the array itself
@@ -175,7 +306,10 @@ class ExportedActor:
         import torch.nn as nn
 
         policy = model.policy
-        if hasattr(policy, "mlp_extractor") and hasattr(policy, "action_net"):  # PPO, A2C
+        lstm = None
+        if isinstance(getattr(policy, "lstm_actor", None), nn.LSTM):  # RecurrentPPO
+            lstm = _lstm_arrays(policy.lstm_actor)
+        if hasattr(policy, "mlp_extractor") and hasattr(policy, "action_net"):  # PPO, A2C, RecurrentPPO
             if getattr(policy, "use_sde", False) or getattr(policy, "squash_output", False):
                 raise ValueError("the exported actor does not support gSDE or squashed PPO outputs")
             extractor = policy.pi_features_extractor if hasattr(policy, "pi_features_extractor") else None
@@ -209,13 +343,14 @@ class ExportedActor:
                 raise ValueError(f"the exported actor does not support the layer {m!r}")
         if len(kinds) > 1:
             raise ValueError(f"the exported actor supports one activation, got {sorted(kinds)}")
-        return cls(tuple(weights), tuple(biases), kinds.pop() if kinds else "tanh", output, input_keys)
+        activation = kinds.pop() if kinds else "tanh"
+        return cls(tuple(weights), tuple(biases), activation, output, input_keys, lstm)
 
     # ------------------------------------------------------------------ the file format
     def to_bytes(self) -> bytes:
         """The ``.npz`` of docs/agents_design.md, section ``agents/rl/exported_actor.py``."""
         arrays: dict[str, np.ndarray] = {
-            "format": np.array(ACTOR_FORMAT),
+            "format": np.array(ACTOR_FORMAT if self.lstm is None else RECURRENT_ACTOR_FORMAT),
             "activation": np.array(self.activation),
             "output": np.array(self.output),
         }
@@ -224,6 +359,8 @@ class ExportedActor:
         for k, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
             arrays[f"weight_{k}"] = np.asarray(w, dtype=np.float64)
             arrays[f"bias_{k}"] = np.asarray(b, dtype=np.float64)
+        if self.lstm is not None:
+            arrays.update(zip(LSTM_ARRAYS, self.lstm, strict=True))
         buf = io.BytesIO()
         np.savez(buf, **arrays)
         return buf.getvalue()
@@ -237,14 +374,18 @@ class ExportedActor:
                 arrays = {k: z[k] for k in z.files}
         except (ValueError, OSError, EOFError, zipfile.BadZipFile) as err:
             raise ValueError(f"{source}: the exported actor is damaged: {err}") from None
-        if str(arrays.get("format", "")) != ACTOR_FORMAT:
-            raise ValueError(f"{source}: not a {ACTOR_FORMAT} exported actor")
+        fmt = str(arrays.get("format", ""))
+        if fmt not in (ACTOR_FORMAT, RECURRENT_ACTOR_FORMAT):
+            raise ValueError(f"{source}: not a {ACTOR_FORMAT} or {RECURRENT_ACTOR_FORMAT} exported actor")
         n = sum(1 for k in arrays if k.startswith("weight_"))
         try:
             weights = tuple(np.asarray(arrays[f"weight_{k}"], dtype=np.float64) for k in range(n))
             biases = tuple(np.asarray(arrays[f"bias_{k}"], dtype=np.float64) for k in range(n))
             keys = tuple(str(k) for k in arrays["input_keys"]) if "input_keys" in arrays else ()
-            return cls(weights, biases, str(arrays["activation"]), str(arrays["output"]), keys)
+            lstm = None
+            if fmt == RECURRENT_ACTOR_FORMAT:
+                lstm = tuple(np.asarray(arrays[k], dtype=np.float64) for k in LSTM_ARRAYS)
+            return cls(weights, biases, str(arrays["activation"]), str(arrays["output"]), keys, lstm)
         except (KeyError, ValueError) as err:
             raise ValueError(f"{source}: the exported actor is malformed: {err}") from None
 
@@ -264,6 +405,19 @@ class ExportedActor:
             if ACTOR_MEMBER in zf.namelist():
                 raise ValueError(f"model file {str(path)!r} already has an exported actor")
             zf.writestr(ACTOR_MEMBER, self.to_bytes())
+
+
+def _lstm_arrays(lstm: Any) -> tuple[np.ndarray, ...]:
+    """The float64 copies of the parameters of ``lstm`` (torch's ``nn.LSTM``) in the order of
+    :data:`LSTM_ARRAYS`; ``ValueError`` for an LSTM :func:`lstm_forward` does not compute
+    (several layers, bidirectional, projected, without biases)."""
+    if lstm.num_layers != 1 or lstm.bidirectional or getattr(lstm, "proj_size", 0) or not lstm.bias:
+        raise ValueError(
+            "the exported actor supports one unidirectional LSTM layer with biases, got "
+            f"num_layers={lstm.num_layers}, bidirectional={lstm.bidirectional}, bias={lstm.bias}"
+        )
+    names = ("weight_ih_l0", "weight_hh_l0", "bias_ih_l0", "bias_hh_l0")
+    return tuple(getattr(lstm, k).detach().cpu().double().numpy().copy() for k in names)
 
 
 def _input_keys(extractor: Any) -> tuple[str, ...]:

@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 
 from agents.controllers.base import BasePolicy
+from agents.rl.algorithms import algorithm_name
 from agents.rl.exported_actor import ExportedActor
 from agents.rl.model_files import (
     check_compatible,
@@ -40,7 +41,10 @@ class SB3Policy(BasePolicy):
     single or batched, of the layout the model was
     trained on (:attr:`obs_sizes`); a model trained with the error-integral observation asks
     for it in :attr:`env_overrides` (the benchmark's rollout builds its env with them).
-    :attr:`name` is the algorithm's name in lower case (``ppo``, ``sac``).  A model trained
+    :attr:`name` is the algorithm's zoo name (``ppo``, ``sac``, ``ppo_lstm``).  A recurrent
+    model (RecurrentPPO, ``ppo_lstm``) has a state per episode, its LSTM's ``[h, c]``
+    (:attr:`state_size` > 0): ``predict`` takes and returns it, zero where
+    ``episode_start`` is True, as the benchmark's rollout threads it.  A model trained
     as a residual on the feedback controller (metadata ``residual``,
     :mod:`agents.rl.residual`) loads as a :class:`agents.rl.residual.ResidualPolicy` around it.
 
@@ -82,13 +86,16 @@ class SB3Policy(BasePolicy):
         self._model = model
         self.actor = ExportedActor.from_sb3(model) if actor is None else actor
         self.meta = meta
-        self.name = str(meta.get("algorithm", "ppo")).lower()
+        self.name = algorithm_name(meta.get("algorithm", "ppo"))
         self.obs_mean = None if obs_mean is None else np.asarray(obs_mean, dtype=np.float64)
         self.obs_var = None if obs_var is None else np.asarray(obs_var, dtype=np.float64)
         self.clip_obs = float(clip_obs)
         self.epsilon = float(epsilon)
         self.path = path
         self.device = device
+        #: A recurrent actor's state per episode, ``[h, c]`` (RecurrentPPO; BasePolicy.predict
+        #: carries it and sets it to zero where ``episode_start`` is True); 0: stateless.
+        self.state_size = self.actor.state_size
         layout = trained_layout(meta)
         keys = self.actor.input_keys
         if keys not in ((), (OBS_KEY,), (OBS_KEY, PRIVILEGED_KEY)):
@@ -168,8 +175,16 @@ class SB3Policy(BasePolicy):
         if deterministic:
             # the normalised observation rounded to float32, as VecNormalize hands it to the
             # network in training and in the evaluation callback (which runs this actor too)
-            return self.actor.act(self.normalize(obs).astype(np.float32)), None
+            return self.actor.step(self.normalize(obs).astype(np.float32), state)
         x = self.normalize(obs).astype(np.float32)
+        if self.actor.recurrent:  # RecurrentPPO samples from its LSTM state (h, c), float32
+            half = self.state_size // 2
+            lstm_state = tuple(
+                np.asarray(part, dtype=np.float32)[None] for part in (state[:, :half], state[:, half:])
+            )
+            starts = np.zeros(x.shape[0], dtype=bool)  # predict has reset the new episodes' state
+            actions, (h, c) = self.model.predict(x, lstm_state, starts, deterministic=False)
+            return np.clip(actions, -1.0, 1.0), np.concatenate([h[0], c[0]], axis=1).astype(np.float64)
         if self.actor.input_keys:  # a model on the Dict observation: the keys its actor reads
             size = self.obs_sizes[0] - (N_PRIVILEGED if self.privileged else 0)
             parts = {OBS_KEY: x[:, :size]}

@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from agents.rl.algorithms import algorithm_name
 from agents.rl.model_files import (
     checkpoint_files,
     pickled_replay_buffer_path,
@@ -247,7 +248,7 @@ def check_resume_settings(meta: dict[str, Any], hp: Any, source: str) -> None:
     the normalisation, the env config, and (when the checkpoint records them) the other
     hyperparameters except :data:`RESUMABLE_KEYS`."""
     problems = []
-    trained = str(meta.get("algorithm", "PPO")).lower()
+    trained = algorithm_name(meta.get("algorithm", "PPO"))
     if trained != getattr(hp, "algo", "ppo"):
         problems.append(f"algorithm: the checkpoint is {trained}, the hyperparameters are {hp.algo}'s")
     ckpt_norm = meta.get("normalize")
