@@ -25,12 +25,13 @@ ENV_ID = "vibrobot_env/VibroBot-v1"
 #: (algorithm, file) of every committed zoo file: configs/<algo>/*.yaml
 ZOO_FILES = [
     (algo, path)
-    for algo in ("ppo", "sac", "td3", "tqc")
+    for algo in ("ppo", "ppo_lstm", "sac", "td3", "tqc")
     for path in sorted((ROOT / "configs" / algo).glob("*.yaml"))
 ]
 #: the command-line budget shrink per algorithm (`-params`), as a user would write it
 TINY_PARAMS = {
     "ppo": ["n_envs:2", "n_steps:64", "batch_size:64", "n_epochs:1"],
+    "ppo_lstm": ["n_envs:2", "n_steps:64", "batch_size:64", "n_epochs:1"],
     "sac": ["n_envs:2", "learning_starts:32", "batch_size:32", "buffer_size:1000"],
 }
 #: what rl-zoo3 (exp_manager._preprocess_hyperparams) takes out of an entry before the rest
@@ -109,9 +110,10 @@ def run_zoo(module: str, args: list[str], cwd: Path, algo: str = "ppo") -> subpr
 
 
 #: The files rl-zoo trains in the default run: the residual PPO file (it also exercises the
-#: zoo's vec_env_wrapper and the error-integral observation) and SAC; the other PPO files
-#: differ from it only in env_kwargs, which the test above checks for every file.
-ZOO_DEFAULT_RUN = {("ppo", "vibrobot_residual"), ("sac", "vibrobot")}
+#: zoo's vec_env_wrapper and the error-integral observation), SAC and recurrent PPO (the zoo's
+#: ppo_lstm, another policy class); the other PPO files differ from the residual one only in
+#: env_kwargs, which the test above checks for every file.
+ZOO_DEFAULT_RUN = {("ppo", "vibrobot_residual"), ("ppo_lstm", "vibrobot"), ("sac", "vibrobot")}
 
 
 @pytest.mark.parametrize(

@@ -4,6 +4,7 @@ Examples::
 
     vibrobot train --hyperparams vibrobot --seed 0 --out runs/ppo
     vibrobot train --algo sac --hyperparams vibrobot --seed 0 --out runs/sac
+    vibrobot train --algo ppo_lstm --hyperparams vibrobot --seed 0 --out runs/ppo_lstm
     vibrobot train --algo dagger --hyperparams vibrobot_history --seed 0 --out runs/dagger
 
 (``--algo dagger``: a deployable student distilled from the MPC oracle,
@@ -62,9 +63,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--algo",
         default=None,
-        help="ppo, sac, td3 or tqc (agents/rl/algorithms.py), or dagger (agents/rl/dagger.py, "
-        "files in configs/dagger/); default: the hyperparameter file's folder name if it is "
-        "one of these, else ppo",
+        help="ppo, ppo_lstm (recurrent PPO), sac, td3 or tqc (agents/rl/algorithms.py), or dagger "
+        "(agents/rl/dagger.py, files in configs/dagger/); default: the hyperparameter file's "
+        "folder name if it is one of these, else ppo",
     )
     p.add_argument(
         "--hyperparams",
@@ -73,7 +74,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         help="rl-zoo style YAML, or the name of a packaged one in configs/<algo>/ (ppo: "
         "vibrobot, vibrobot_memory, vibrobot_residual, vibrobot_large, vibrobot_memory_large, "
         "vibrobot_no_penalty, vibrobot_history, vibrobot_asymmetric, vibrobot_privileged (a "
-        "teacher, not deployable); sac: vibrobot; default: vibrobot)",
+        "teacher, not deployable); ppo_lstm: vibrobot; sac: vibrobot; default: vibrobot)",
     )
     p.add_argument(
         "--env-id", default="vibrobot_env/VibroBot-v1", help="entry of the hyperparameter file to use"

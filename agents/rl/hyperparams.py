@@ -210,7 +210,7 @@ def load_hyperparams(
     path or the name of a file shipped in ``configs/<algo>/`` (for PPO ``vibrobot``,
     ``vibrobot_memory``, ``vibrobot_residual``, ``vibrobot_large``, ``vibrobot_memory_large``,
     ``vibrobot_no_penalty``, ``vibrobot_history``, ``vibrobot_asymmetric``,
-    ``vibrobot_privileged``; for SAC ``vibrobot``).
+    ``vibrobot_privileged``; for SAC and for recurrent PPO, ``ppo_lstm``, ``vibrobot``).
 
     ``algo`` names the algorithm (default: :func:`algorithm_of_file`, PPO for a name).
     ``env_config`` (already-merged overrides, e.g. from ``--env-config``) replaces the file's
