@@ -129,6 +129,26 @@ def test_reloaded_model_reproduces_the_logged_validation_error(trained):
     assert float(other["mean_abs_error"].mean()) != pytest.approx(logged, rel=1e-5, abs=1e-6)
 
 
+def test_a_recurrent_residual_reloads_as_the_policy_the_validation_measured(tmp_path):
+    """A tiny ppo_lstm residual on the feedback controller: the reloaded ResidualPolicy
+    carries the feedback controller's state and the LSTM's, and its rollout reproduces the
+    logged validation error."""
+    from agents.rl.residual import ResidualPolicy
+
+    entry = tiny_lstm()
+    entry["vec_env_wrapper"] = [{"agents.rl.residual.ResidualVecEnv": {"scale": 0.75}}]
+    hp = parse_hyperparams(entry, algo="ppo_lstm")
+    run(hp, tmp_path / "run", eval_freq=64, n_eval_episodes=3, checkpoint_freq=0)
+    policy = SB3Policy.load(tmp_path / "run" / "best_model.zip")
+    assert isinstance(policy, ResidualPolicy) and policy.name == "ppo_lstm_residual"
+    assert policy.state_size == policy.base.state_size + 16
+    rows = list(csv.DictReader(open(tmp_path / "run" / "eval_log.csv")))
+    logged = min(float(r["mean_abs_error"]) for r in rows)
+    config = make_config(deep_merge(hp.env_config, {"reward": {"control_change_weight": 0.0}}))
+    ro = rollout(policy, [Episode(None, EVAL_SEED + i) for i in range(3)], config)
+    assert float(tracking_metrics(ro)["mean_abs_error"].mean()) == pytest.approx(logged, rel=1e-5, abs=1e-6)
+
+
 def test_resume_continues_the_recurrent_run(trained, tmp_path):
     hp, out = trained
     res = run(hp, tmp_path / "resumed", n_timesteps=256, resume=out / "checkpoints" / "ckpt_128_steps.zip")

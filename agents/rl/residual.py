@@ -116,7 +116,8 @@ class ResidualPolicy(BasePolicy):
 
     ``learned`` is the agent (an :class:`agents.rl.SB3Policy`, or any policy with the same
     ``predict``), ``base`` the feedback controller it corrects.  The state is the base's
-    (:attr:`state_size` 5, SB3 recurrent style); the observation layout and
+    (5 values, SB3 recurrent style) followed by the agent's (a recurrent agent's LSTM state,
+    none for a feed-forward one): :attr:`state_size` is their sum; the observation layout and
     :attr:`env_overrides` are the agent's.  :attr:`name` is ``<algorithm>_residual``.
     """
 
@@ -124,7 +125,7 @@ class ResidualPolicy(BasePolicy):
         self.learned = learned
         self.base = base
         self.scale = check_scale(scale)
-        self.state_size = base.state_size
+        self.state_size = base.state_size + int(getattr(learned, "state_size", 0))
         self.obs_sizes = tuple(learned.obs_sizes)
         self.name = f"{getattr(learned, 'name', 'policy')}_residual"
 
@@ -164,12 +165,19 @@ class ResidualPolicy(BasePolicy):
         self.learned.restart()
 
     def initial_state(self, n: int) -> np.ndarray:
-        return self.base.initial_state(n)
+        if self.state_size == self.base.state_size:
+            return self.base.initial_state(n)
+        return np.concatenate([self.base.initial_state(n), self.learned.initial_state(n)], axis=1)
 
     def _act(self, obs, state, deterministic):
         # the outer predict has already restarted the rows that begin an episode
-        base_action, new_state = self.base.predict(obs, state, deterministic=deterministic)
-        residual, _ = self.learned.predict(obs, deterministic=deterministic)
+        split = self.base.state_size
+        base_action, base_state = self.base.predict(obs, state[:, :split], deterministic=deterministic)
+        if self.state_size == split:  # a feed-forward agent
+            residual, _ = self.learned.predict(obs, deterministic=deterministic)
+            return combine_actions(base_action, residual, self.scale), base_state
+        residual, learned_state = self.learned.predict(obs, state[:, split:], deterministic=deterministic)
+        new_state = np.concatenate([np.asarray(base_state), np.asarray(learned_state)], axis=1)
         return combine_actions(base_action, residual, self.scale), new_state
 
     def __repr__(self) -> str:
