@@ -30,27 +30,16 @@ class Algorithm:
 
 
 _OFF_POLICY_INTS = ("buffer_size", "learning_starts", "batch_size", "gradient_steps", "policy_delay")
+#: PPO's schedules and integer settings (RecurrentPPO's too).
+_PPO_SCHEDULES = ("learning_rate", "clip_range", "clip_range_vf")
+_PPO_INTS = ("batch_size", "n_steps", "n_epochs")
 
 #: The algorithms by zoo name.
 ALGORITHMS: dict[str, Algorithm] = {
-    "ppo": Algorithm(
-        "ppo",
-        "stable_baselines3",
-        "PPO",
-        ("learning_rate", "clip_range", "clip_range_vf"),
-        ("batch_size", "n_steps", "n_epochs"),
-        False,
-    ),
+    "ppo": Algorithm("ppo", "stable_baselines3", "PPO", _PPO_SCHEDULES, _PPO_INTS, False),
     # sb3-contrib's RecurrentPPO (an LSTM before the actor's and the critic's MLPs), under
     # rl-baselines3-zoo's name for it (rl_zoo3.utils.ALGOS["ppo_lstm"])
-    "ppo_lstm": Algorithm(
-        "ppo_lstm",
-        "sb3_contrib",
-        "RecurrentPPO",
-        ("learning_rate", "clip_range", "clip_range_vf"),
-        ("batch_size", "n_steps", "n_epochs"),
-        False,
-    ),
+    "ppo_lstm": Algorithm("ppo_lstm", "sb3_contrib", "RecurrentPPO", _PPO_SCHEDULES, _PPO_INTS, False),
     "sac": Algorithm("sac", "stable_baselines3", "SAC", ("learning_rate",), _OFF_POLICY_INTS, True),
     "td3": Algorithm("td3", "stable_baselines3", "TD3", ("learning_rate",), _OFF_POLICY_INTS, True),
     "tqc": Algorithm("tqc", "sb3_contrib", "TQC", ("learning_rate",), _OFF_POLICY_INTS, True),
