@@ -471,6 +471,19 @@ class AveragedMPCController(BasePolicy):
         means, amplitudes, *_ = self._predict_plans(V, p, q, c, a0, sign)
         return means, amplitudes
 
+    def _plan_means(self, st, owners, a0, sign):
+        """:meth:`predict_means` of plans ``a0, sign`` ``(K, H)`` from the slow states of the
+        copies ``owners`` ``(K,)`` in the carried state ``st`` (a subclass whose model has
+        per-copy parameters reads them from ``st``)."""
+        return self.predict_means(
+            st[owners, S_V], st[owners, S_P], st[owners, S_Q], st[owners, S_C], a0, sign
+        )
+
+    def _hold_controls(self, st, velocity):
+        """The steady controls ``(phase, sign)`` for the velocities ``velocity`` ``(n,)`` of
+        the model (the hold centre of the structured plans; ``st`` the carried state)."""
+        return self._inverse(velocity)
+
     def _plan_model(self) -> tuple[Any, tuple[Any, ...]]:
         """The compiled prediction over plans and its arguments after the common ones (a
         subclass with another model returns its own)."""
@@ -620,9 +633,7 @@ class AveragedMPCController(BasePolicy):
         target_path = self._target_path(st, target, fresh)
 
         def score(owners, a0, sg):
-            means, amps = self.predict_means(
-                st[owners, S_V], st[owners, S_P], st[owners, S_Q], st[owners, S_C], a0, sg
-            )
+            means, amps = self._plan_means(st, owners, a0, sg)
             over = self._amplitude_excess(st, owners, amps)
             errors = np.abs(means + offset[owners, None] - target_path[owners]) / self.v_top
             cost = plan_cost(errors, self.weights) + AMPLITUDE_PENALTY * over
@@ -632,7 +643,7 @@ class AveragedMPCController(BasePolicy):
                 cost = cost + weight * np.abs(a0 - prev).mean(axis=1)
             return cost
 
-        hold_phase, hold_sign = self._inverse(target - offset)
+        hold_phase, hold_sign = self._hold_controls(st, target - offset)
         # the local search keeps the plan's detuning sign: when the learnt offset has moved
         # the steady inverse of r - d to the other sign (e.g. a target near zero that the
         # plant misses at phi0 = 0), search the structured plans around it again

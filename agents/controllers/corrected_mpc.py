@@ -91,6 +91,7 @@ from vibrobot_env.envs.data_contract import (
     OBS_PHASE_SHIFT,
     OBS_PREVIOUS_MEAN_VELOCITY,
     OBS_SPRING_AMPLITUDE,
+    OBS_TARGET_VELOCITY,
 )
 from vibrobot_env.envs.kernel import slew_rates, slew_to_phase
 from vibrobot_env.errors import UserInputError
@@ -114,6 +115,31 @@ N_COV = len(_IU[0])
 S_LAST_TARGET = S_COV + N_COV
 #: The amplitude the observation showed at the previous decision.
 S_LAST_AMPLITUDE = S_LAST_TARGET + 1
+#: The log forcing scale ``theta`` of the filter (``forcing_walk > 0``): the model's ``beta`` is
+#: ``exp(theta)`` times the nominal one.
+S_THETA = S_LAST_AMPLITUDE + 1
+#: The integral of the settled velocity error (``integral_gain > 0``) [velocity].
+S_INTEGRAL = S_THETA + 1
+#: The targets shown 2, 3 and 4 decisions ago (``target_model="sine"``), and how many
+#: decisions the episode has had (capped).
+S_TARGET_HISTORY = S_INTEGRAL + 1
+S_TARGET_COUNT = S_TARGET_HISTORY + 3
+#: Covariance slots of the 5 x 5 ``P`` of ``(V, c, d, b, theta)`` (``forcing_walk > 0``).
+N_STATE_FORCING = 5
+_IU5 = np.triu_indices(N_STATE_FORCING)
+S_COV_FORCING = S_TARGET_COUNT + 1
+N_COV_FORCING = len(_IU5[0])
+N_CORRECTED_SLOTS = S_COV_FORCING + N_COV_FORCING - (N_PLAN_COMMON + N_OWN_SLOTS)
+#: Forward-difference step of the filter's Jacobian in ``theta``.
+FD_THETA = 0.02
+#: Target models of the plan cost (``target_model``).
+TARGET_MODELS = ("linear", "sine")
+#: The sine fit of the target (``target_model="sine"``) is used only for periods of at least
+#: this many decisions and a recurrence residual below ``SINE_FIT_TOLERANCE v_top``, and only
+#: while the fitted ``w = 2 cos(omega)`` is below ``2 - SINE_MIN_CURVATURE`` (else: a ramp).
+SINE_MIN_PERIOD = 8
+SINE_FIT_TOLERANCE = 1e-3
+SINE_MIN_CURVATURE = 1e-4
 #: Bounds of the online amplitude ratio ``g`` (:class:`CorrectedMPCController`).
 RATIO_LIMITS = (0.7, 1.6)
 #: Forward-difference steps of the filter's Jacobians (V, c, d).
@@ -160,12 +186,14 @@ def _integrate_piece(V, c, d, X, duration, substeps, chi0, chi_rate, spin, eps, 
 
 @nb.njit(cache=True)
 def predict_plans_corrected(
-    V0, c0, d0, ph0, a0, sign, eps, alpha, beta, delta, periods_per_step, phase_slew, substeps
+    V0, c0, d0, ph0, a0, sign, eps, alpha, beta, delta, periods_per_step, phase_slew, substeps, forcing
 ):
     """The corrected slow dynamics over plans (see the module docstring).
 
     ``V0, c0, d0`` (K,) are the Cartesian slow states, ``ph0`` (K,) the unfolded rotor phase
-    differences, ``a0, sign`` (K, H) the plans, ``eps, alpha, beta, delta`` the nominal plant.
+    differences, ``a0, sign`` (K, H) the plans, ``eps, alpha, beta, delta`` the nominal plant,
+    ``forcing`` (K,) the forcing scale of each plan's model: its ``beta`` is
+    ``forcing * beta`` (1: the nominal model).
     Returns ``(means, amplitudes, V, c, d, ph)``: the interval-mean velocities and end
     amplitudes ``hypot(c, d)`` (K, H) and the states (K,) at the end of the horizon.
     """
@@ -178,6 +206,7 @@ def predict_plans_corrected(
     ph_end = np.empty(k_count)
     for i in range(k_count):
         V, c, d, ph = V0[i], c0[i], d0[i], ph0[i]
+        beta_i = beta * forcing[i]
         for j in range(h_count):
             sg = sign[i, j]
             phase_target = 0.5 * (min(max(a0[i, j], -1.0), 1.0) + 1.0) * math.pi
@@ -189,11 +218,11 @@ def predict_plans_corrected(
             rate, t_slew = slew_to_phase(ph % TWO_PI, phase_target, up, down)
             t_slew = min(t_slew, duration)
             V, c, d, X = _integrate_piece(
-                V, c, d, 0.0, t_slew, substeps, 0.5 * ph, 0.5 * rate, 0.5 * rate, eps, beta, an, nu, kappa
+                V, c, d, 0.0, t_slew, substeps, 0.5 * ph, 0.5 * rate, 0.5 * rate, eps, beta_i, an, nu, kappa
             )
             ph = (ph + rate * t_slew) % TWO_PI
             V, c, d, X = _integrate_piece(
-                V, c, d, X, duration - t_slew, substeps, 0.5 * ph, 0.0, 0.0, eps, beta, an, nu, kappa
+                V, c, d, X, duration - t_slew, substeps, 0.5 * ph, 0.0, 0.0, eps, beta_i, an, nu, kappa
             )
             means[i, j] = X / duration
             amplitudes[i, j] = math.hypot(c, d)
@@ -263,6 +292,31 @@ class CorrectedMPCController(AveragedMPCController):
         it on the level alone (``brake_growth=0``, the averaged MPC's rule) cost 0.003 v_top on
         the default suite.
     rescale_bias: rescale ``b`` by ``|r_new / r_old|`` (at most 2) on a target change.
+    forcing_walk: std per interval of the random walk of ``theta``, the log of the plant's
+        forcing scale (0: off, the model is the nominal one).  > 0: ``theta`` is a fifth
+        state of the filter, and the model's ``beta`` is ``exp(theta) beta_nominal`` in the
+        filter, in the plans and (scaling the velocity) in the hold centre.  Over the
+        randomisation box the steady map depends mostly on ``beta / delta``: the nominal
+        model's steady velocity is up to 0.47 v_top off at the box's corners, the model with
+        ``beta`` scaled by the true ``beta / delta`` ratio at most 0.05 v_top
+        (docs/mpc.md, "The corrected MPC").  The amplitude ratio ``g`` is then measured
+        against the scaled model.
+    forcing_prior: prior std of ``theta`` at the start of an episode.
+    forcing_limit: ``theta`` is clipped to ``+-forcing_limit``.
+    forcing_settle_only: ``theta`` learns only while the measured velocity has settled (as
+        ``b``); False: on every interval.
+    integral_gain, integral_limit: integral action on the velocity error: while the measured
+        velocity has settled and the target has not stepped (changed by more than
+        ``ramp_limit v_top``), ``I += integral_gain (r - v)`` per interval, clipped to
+        ``+-integral_limit v_top``; the plan cost's target path and the hold centre are
+        ``r + I``.  A step of the target resets ``I``.  0: off.
+    target_model: ``"linear"``: the target path of ``extrapolation_steps``.  ``"sine"``: the
+        last five shown targets are fitted by the recurrence of a sinusoid with an offset,
+        ``d_{k+1} = w d_k - d_{k-1}`` of the differences ``d_k = r_k - r_{k-1}`` (least
+        squares in ``w = 2 cos omega``); where the fit holds (residual below
+        :data:`SINE_FIT_TOLERANCE` v_top, a period of at least :data:`SINE_MIN_PERIOD`
+        decisions, no step), the target path over the whole horizon is that recurrence, else
+        the linear path.  A prediction from the targets already shown, not a preview.
     """
 
     name = "corrected_mpc"
@@ -298,6 +352,13 @@ class CorrectedMPCController(AveragedMPCController):
         extrapolation_steps: int = 1,
         ramp_limit: float = 0.2,
         amplitude_ratio_gain: float = 0.3,
+        forcing_walk: float = 0.0,
+        forcing_prior: float = 0.2,
+        forcing_limit: float = 0.6,
+        forcing_settle_only: bool = False,
+        integral_gain: float = 0.0,
+        integral_limit: float = 0.1,
+        target_model: str = "linear",
         seed: int = 0,
     ):
         if int(substeps) != substeps or int(substeps) < 1:
@@ -361,7 +422,19 @@ class CorrectedMPCController(AveragedMPCController):
         self._steady_amplitude_table = [
             (branch.phi0_grid[branch.regular[r]], branch.amplitude[r, branch.regular[r]]) for r in (0, 1)
         ]
-        self.layout = PlanStateLayout(self.horizon, N_OWN_SLOTS + N_COV + 2)
+        self.forcing_walk = _non_negative("forcing_walk", forcing_walk)
+        self.forcing_prior = _non_negative("forcing_prior", forcing_prior)
+        self.forcing_limit = _positive("forcing_limit", forcing_limit)
+        self.forcing_settle_only = bool(forcing_settle_only)
+        self.n_state = N_STATE_FORCING if self.forcing_walk > 0.0 else N_STATE
+        if not (0.0 <= float(integral_gain) <= 1.0):
+            raise UserInputError(f"integral_gain must be in [0, 1], got {integral_gain!r}")
+        self.integral_gain = float(integral_gain)
+        self.integral_limit = _non_negative("integral_limit", integral_limit)
+        if target_model not in TARGET_MODELS:
+            raise UserInputError(f"target_model must be one of {list(TARGET_MODELS)}, got {target_model!r}")
+        self.target_model = str(target_model)
+        self.layout = PlanStateLayout(self.horizon, N_OWN_SLOTS + N_CORRECTED_SLOTS)
         self.state_size = self.layout.size
 
     # ------------------------------------------------------------------ the model
@@ -378,20 +451,87 @@ class CorrectedMPCController(AveragedMPCController):
     def _plan_model(self):
         return predict_plans_corrected, ()
 
+    def _predict_plans(self, V, p, q, c, a0, sign, forcing=None):
+        """The compiled :func:`predict_plans_corrected`; ``forcing`` (K,) the plans' forcing
+        scales (None: 1, the nominal model)."""
+        prm = self.params
+        arrays = [np.ascontiguousarray(x, dtype=np.float64) for x in (V, p, q, c, a0, sign)]
+        if forcing is None:
+            forcing = np.ones(arrays[4].shape[0])
+        return predict_plans_corrected(
+            *arrays,
+            float(prm.eps),
+            float(prm.alpha),
+            float(prm.beta),
+            float(prm.delta),
+            float(self.periods_per_step),
+            self.phase_slew,
+            self.substeps,
+            np.ascontiguousarray(forcing, dtype=np.float64),
+        )
+
+    def predict_means(self, V, p, q, c, a0, sign, forcing=None):
+        """Model interval-mean velocities and end amplitudes ``(K, H)`` of plans ``a0``,
+        ``sign`` ``(K, H)`` from slow states ``V, c, d, phase`` ``(K,)`` (no bias added), for
+        the forcing scales ``forcing`` (K,) (None: the nominal model)."""
+        means, amplitudes, *_ = self._predict_plans(V, p, q, c, a0, sign, forcing)
+        return means, amplitudes
+
+    def _advance(self, V, p, q, c, a0, sign, forcing=None):
+        """One interval per copy: ``(V, c, d, phase, mean)`` at its end."""
+        means, _, V, p, q, c = self._predict_plans(
+            V, p, q, c, np.reshape(a0, (-1, 1)), np.reshape(sign, (-1, 1)), forcing
+        )
+        return V, p, q, c, means[:, 0]
+
     def predict_interval(self, V, p, q, c, a0, sign):
         """Advance the model one control interval under ``(a0, sign)`` (arrays):
         ``(V, c, d, phase, mean_velocity)`` at its end."""
         V, p, q, c, mean = self._advance(V, p, q, c, a0, sign)
         return V, p, q, c, mean
 
+    def forcing_scale(self, st: NDArray[np.float64]) -> NDArray[np.float64] | None:
+        """The model's forcing scales ``exp(theta)`` of state rows ``st`` (None when
+        ``forcing_walk`` is 0: the nominal model)."""
+        if self.n_state == N_STATE:
+            return None
+        return np.exp(st[:, S_THETA])
+
+    def _plan_means(self, st, owners, a0, sign):
+        forcing = None if self.n_state == N_STATE else np.exp(st[owners, S_THETA])
+        return self.predict_means(
+            st[owners, S_V], st[owners, S_P], st[owners, S_Q], st[owners, S_C], a0, sign, forcing
+        )
+
+    def _hold_controls(self, st, velocity):
+        """The steady inverse of ``velocity + I`` (the integral action), divided by the forcing
+        scale (the steady velocity scales about as ``beta``: at phi0 = pi, 0.789 v_top at
+        beta = 3.5 against 3.5 / 4.41 = 0.794)."""
+        if self.integral_gain > 0.0:
+            velocity = velocity + st[:, S_INTEGRAL]
+        if self.n_state != N_STATE:
+            velocity = velocity / np.exp(st[:, S_THETA])
+        return self._inverse(velocity)
+
     # ------------------------------------------------------------------ the observer
     def covariance(self, st: NDArray[np.float64]) -> NDArray[np.float64]:
-        """The filter's covariances ``(n, 4, 4)`` of ``(V, c, d, b)`` from state rows ``st``."""
+        """The filter's covariances ``(n, k, k)`` of ``(V, c, d, b)`` (k = 4) or of
+        ``(V, c, d, b, theta)`` (k = 5, ``forcing_walk > 0``) from state rows ``st``."""
         n = st.shape[0]
-        P = np.zeros((n, N_STATE, N_STATE))
-        P[:, _IU[0], _IU[1]] = st[:, S_COV : S_COV + N_COV]
-        P[:, _IU[1], _IU[0]] = st[:, S_COV : S_COV + N_COV]
+        if self.n_state == N_STATE:
+            iu, start, count = _IU, S_COV, N_COV
+        else:
+            iu, start, count = _IU5, S_COV_FORCING, N_COV_FORCING
+        P = np.zeros((n, self.n_state, self.n_state))
+        P[:, iu[0], iu[1]] = st[:, start : start + count]
+        P[:, iu[1], iu[0]] = st[:, start : start + count]
         return P
+
+    def _store_covariance(self, st, P):
+        if self.n_state == N_STATE:
+            st[:, S_COV : S_COV + N_COV] = P[:, _IU[0], _IU[1]]
+        else:
+            st[:, S_COV_FORCING : S_COV_FORCING + N_COV_FORCING] = P[:, _IU5[0], _IU5[1]]
 
     def observe(
         self, obs: NDArray[np.float64], state: NDArray[np.float64], fresh: NDArray[np.bool_]
@@ -407,19 +547,25 @@ class CorrectedMPCController(AveragedMPCController):
 
     def estimate(self, state: NDArray[np.float64]) -> dict[str, NDArray[np.float64]]:
         """The filter's estimate in carried states ``state`` ``(n, state_size)``: ``velocity``
-        V, ``amplitude`` a, ``psi`` [rad], ``bias`` b and ``amplitude_ratio`` g."""
+        V, ``amplitude`` a, ``psi`` [rad], ``bias`` b, ``amplitude_ratio`` g, ``forcing_scale``
+        ``exp(theta)`` (1 when not estimated) and ``integral`` I."""
         st = np.atleast_2d(state)
+        forcing = self.forcing_scale(st)
         return {
             "velocity": st[:, S_V].copy(),
             "amplitude": np.hypot(st[:, S_P], st[:, S_Q]),
             "psi": np.arctan2(st[:, S_Q], st[:, S_P]),
             "bias": st[:, S_OFFSET].copy(),
             "amplitude_ratio": st[:, S_AMP_OFFSET].copy(),
+            "forcing_scale": np.ones(st.shape[0]) if forcing is None else forcing,
+            "integral": st[:, S_INTEGRAL].copy(),
         }
 
     def _observe(self, obs, st, fresh):
         """One EKF step on the last interval's measurements (updates ``st`` in place)."""
         n = st.shape[0]
+        ns = self.n_state
+        with_forcing = ns == N_STATE_FORCING
         lay = self.layout
         v_meas = obs[:, OBS_MEAN_VELOCITY] * self.v_top
         a_meas = obs[:, OBS_SPRING_AMPLITUDE] * self.amplitude_scale
@@ -430,19 +576,31 @@ class CorrectedMPCController(AveragedMPCController):
         a0 = st[:, lay.a0.start]
         sg = st[:, lay.sign.start]
         ph = st[:, S_C]
-        # the interval map at x and at x + FD_STEP e_j (j = V, c, d)
-        xs = np.concatenate([x] + [x + FD_STEP * np.eye(3)[j] for j in range(3)], axis=0)
-        tile = (np.tile(ph, 4), np.tile(a0, 4), np.tile(sg, 4))
-        Ve, ce, de, _, vbar = self._advance(xs[:, 0], xs[:, 1], xs[:, 2], *tile)
-        vbar, a_end = vbar.reshape(4, n), np.hypot(ce, de).reshape(4, n)
-        ends = np.stack([Ve, ce, de], axis=1).reshape(4, n, 3)
-        H = np.zeros((n, 2, N_STATE))
-        H[:, 0, :3] = ((vbar[1:] - vbar[0]) / FD_STEP).T
+        theta = st[:, S_THETA] if with_forcing else None
+        # the interval map at x and at x + FD_STEP e_j (j = V, c, d), and at theta + FD_THETA
+        copies = [x] + [x + FD_STEP * np.eye(3)[j] for j in range(3)]
+        forcing = None
+        if with_forcing:
+            copies.append(x)
+            forcing = np.concatenate([np.tile(np.exp(theta), 4), np.exp(theta + FD_THETA)])
+        m = len(copies)
+        xs = np.concatenate(copies, axis=0)
+        tile = (np.tile(ph, m), np.tile(a0, m), np.tile(sg, m))
+        Ve, ce, de, _, vbar = self._advance(xs[:, 0], xs[:, 1], xs[:, 2], *tile, forcing)
+        vbar, a_end = vbar.reshape(m, n), np.hypot(ce, de).reshape(m, n)
+        ends = np.stack([Ve, ce, de], axis=1).reshape(m, n, 3)
+        H = np.zeros((n, 2, ns))
+        H[:, 0, :3] = ((vbar[1:4] - vbar[0]) / FD_STEP).T
         H[:, 0, 3] = 1.0
-        H[:, 1, :3] = ((a_end[1:] - a_end[0]) / FD_STEP).T
-        F = np.zeros((n, N_STATE, N_STATE))
-        F[:, :3, :3] = np.transpose((ends[1:] - ends[0]) / FD_STEP, (1, 2, 0))
+        H[:, 1, :3] = ((a_end[1:4] - a_end[0]) / FD_STEP).T
+        F = np.zeros((n, ns, ns))
+        F[:, :3, :3] = np.transpose((ends[1:4] - ends[0]) / FD_STEP, (1, 2, 0))
         F[:, 3, 3] = 1.0
+        if with_forcing:
+            H[:, 0, 4] = (vbar[4] - vbar[0]) / FD_THETA
+            H[:, 1, 4] = (a_end[4] - a_end[0]) / FD_THETA
+            F[:, :3, 4] = (ends[4] - ends[0]) / FD_THETA
+            F[:, 4, 4] = 1.0
         v_prev = obs[:, OBS_PREVIOUS_MEAN_VELOCITY] * self.v_top
         unsettled = np.abs(v_meas - v_prev) > self.bias_settle_band * self.v_top
         if self.bias_gain > 0.0:
@@ -457,39 +615,64 @@ class CorrectedMPCController(AveragedMPCController):
         # the bias stands for the model's steady error: it learns only while the measured
         # velocity has settled (a transient's mismatch goes into the slow state instead)
         K[unsettled | (self.bias_gain > 0.0), 3, :] = 0.0
+        if with_forcing and self.forcing_settle_only:
+            K[unsettled, 4, :] = 0.0
         dx = np.einsum("nij,nj->ni", K, innovation)
-        IKH = np.eye(N_STATE) - K @ H
+        IKH = np.eye(ns) - K @ H
         P = IKH @ P @ np.transpose(IKH, (0, 2, 1)) + K @ R @ np.transpose(K, (0, 2, 1))
         x_new = x + dx[:, :3]
         limit = self.offset_limit * self.v_top
         b_new = np.clip(b + dx[:, 3], -limit, limit)
+        forcing_new = None
+        if with_forcing:
+            theta_new = np.clip(theta + dx[:, 4], -self.forcing_limit, self.forcing_limit)
+            forcing_new = np.exp(theta_new)
         # the updated start state over the interval again, and the covariance with it
-        V, c, d, ph_end, _ = self._advance(x_new[:, 0], x_new[:, 1], x_new[:, 2], ph, a0, sg)
-        P = F @ P @ np.transpose(F, (0, 2, 1)) + np.diag(np.square(self.process_std))
+        V, c, d, ph_end, _ = self._advance(x_new[:, 0], x_new[:, 1], x_new[:, 2], ph, a0, sg, forcing_new)
+        Q = np.square(self.process_std)
+        if with_forcing:
+            Q = np.append(Q, self.forcing_walk**2)
+        P = F @ P @ np.transpose(F, (0, 2, 1)) + np.diag(Q)
         ph_end = unfold_phase(folded, ph_end)
         # a fresh episode: the plant starts at rest (a = 0, V = 0 at rotor angles 0)
-        P0 = np.diag(
-            [
-                (0.02 * self.v_top) ** 2,
-                self.process_std[1] ** 2,
-                self.process_std[2] ** 2,
-                self.bias_prior**2,
-            ]
-        )
-        P = np.where(fresh[:, None, None], P0, P)
+        prior = [
+            (0.02 * self.v_top) ** 2,
+            self.process_std[1] ** 2,
+            self.process_std[2] ** 2,
+            self.bias_prior**2,
+        ]
+        if with_forcing:
+            prior.append(self.forcing_prior**2)
+        P = np.where(fresh[:, None, None], np.diag(prior), P)
         st[:, S_V] = np.where(fresh, v_meas, V)
         st[:, S_P] = np.where(fresh, a_meas, c)
         st[:, S_Q] = np.where(fresh, 0.0, d)
         st[:, S_C] = np.where(fresh, folded, ph_end)
         st[:, S_OFFSET] = np.where(fresh, 0.0, b_new)
+        if with_forcing:
+            st[:, S_THETA] = np.where(fresh, 0.0, theta_new)
         # the online amplitude ratio (held in the averaged MPC's amplitude-offset slot)
         g = st[:, S_AMP_OFFSET]
         a_model = self.model_steady_amplitude(0.5 * (a0 + 1.0) * math.pi, sg)
+        if with_forcing:
+            a_model = a_model * forcing_new
         steady = ~unsettled & (st[:, PLAN_COST] < 0.01) & (a_model > 0.5) & (a_meas > 0.5)
         ratio = np.clip(a_meas / np.where(steady, a_model, 1.0), RATIO_LIMITS[0], RATIO_LIMITS[1])
         g = np.where(steady, g + self.amplitude_ratio_gain * (ratio - g), g)
         st[:, S_AMP_OFFSET] = np.where(fresh, 1.0, g)
-        st[:, S_COV : S_COV + N_COV] = P[:, _IU[0], _IU[1]]
+        self._store_covariance(st, P)
+        if self.integral_gain > 0.0:
+            # the integral of the settled error against the target of the last interval; a
+            # step of the target resets it
+            shown = st[:, S_LAST_TARGET]
+            target = obs[:, OBS_TARGET_VELOCITY] * self.v_top
+            stepped = np.abs(target - shown) > self.ramp_limit * self.v_top
+            integral = np.where(
+                unsettled, st[:, S_INTEGRAL], st[:, S_INTEGRAL] + self.integral_gain * (shown - v_meas)
+            )
+            bound = self.integral_limit * self.v_top
+            integral = np.clip(integral, -bound, bound)
+            st[:, S_INTEGRAL] = np.where(fresh | stepped, 0.0, integral)
 
     def model_steady_amplitude(self, phi0, sign) -> NDArray[np.float64]:
         """The corrected model's steady amplitude at ``(phi0, sign)`` (arrays; phi0 folded to
@@ -504,16 +687,56 @@ class CorrectedMPCController(AveragedMPCController):
         return out
 
     def _target_path(self, st, target, fresh):
-        """The shown target, its recent slope extrapolated (``extrapolation_steps``)."""
+        """The shown target, its recent slope extrapolated (``extrapolation_steps``) or its
+        fitted sinusoid continued (``target_model="sine"``), plus the integral action ``I``."""
         last = st[:, S_LAST_TARGET].copy()
         st[:, S_LAST_TARGET] = target
-        if self.extrapolation_steps == 0:
-            return target[:, None]
-        slope = np.where(fresh, 0.0, target - last)
-        slope = np.where(np.abs(slope) <= self.ramp_limit * self.v_top, slope, 0.0)
-        k = np.minimum(np.arange(self.horizon), self.extrapolation_steps)
-        lo, hi = self._velocity_range
-        return np.clip(target[:, None] + slope[:, None] * k[None, :], lo, hi)
+        history = None
+        if self.target_model == "sine":
+            history = st[:, S_TARGET_HISTORY : S_TARGET_HISTORY + 3].copy()
+            count = np.where(fresh, 0.0, st[:, S_TARGET_COUNT])
+            st[:, S_TARGET_HISTORY] = np.where(fresh, target, last)
+            st[:, S_TARGET_HISTORY + 1 : S_TARGET_HISTORY + 3] = np.where(
+                fresh[:, None], target[:, None], history[:, :2]
+            )
+            st[:, S_TARGET_COUNT] = np.minimum(count + 1.0, 8.0)
+        if self.extrapolation_steps == 0 and history is None:
+            path = target[:, None]
+        else:
+            slope = np.where(fresh, 0.0, target - last)
+            slope = np.where(np.abs(slope) <= self.ramp_limit * self.v_top, slope, 0.0)
+            k = np.minimum(np.arange(self.horizon), self.extrapolation_steps)
+            lo, hi = self._velocity_range
+            path = target[:, None] + slope[:, None] * k[None, :]
+            if history is not None:
+                sine = self._sine_path(target, last, history, count)
+                path = np.where(np.isnan(sine[:, :1]), path, sine)
+            path = np.clip(path, lo, hi)
+        if self.integral_gain > 0.0:
+            path = path + st[:, S_INTEGRAL][:, None]
+        return path
+
+    def _sine_path(self, target, last, history, count):
+        """The target continued over the horizon by the recurrence of a sinusoid with an
+        offset fitted to the last five shown targets (``target_model``); rows where the fit
+        does not hold are NaN."""
+        r = np.concatenate([target[:, None], last[:, None], history], axis=1)  # r_k ... r_{k-4}
+        d = r[:, :-1] - r[:, 1:]  # d_k, d_{k-1}, d_{k-2}, d_{k-3}
+        den = d[:, 1] ** 2 + d[:, 2] ** 2
+        ok = (count >= 4.0) & (den > (1e-3 * self.v_top) ** 2)
+        ok &= np.all(np.abs(d) <= self.ramp_limit * self.v_top, axis=1)
+        w = (d[:, 1] * (d[:, 0] + d[:, 2]) + d[:, 2] * (d[:, 1] + d[:, 3])) / np.where(ok, den, 1.0)
+        residual = np.abs(d[:, 0] + d[:, 2] - w * d[:, 1]) + np.abs(d[:, 1] + d[:, 3] - w * d[:, 2])
+        ok &= residual <= SINE_FIT_TOLERANCE * self.v_top
+        ok &= (w >= 2.0 * math.cos(TWO_PI / SINE_MIN_PERIOD)) & (w <= 2.0 - SINE_MIN_CURVATURE)
+        path = np.full((target.size, self.horizon), np.nan)
+        value, d_now, d_prev = target.copy(), d[:, 0].copy(), d[:, 1].copy()
+        path[ok, 0] = value[ok]
+        for j in range(1, self.horizon):
+            d_now, d_prev = w * d_now - d_prev, d_now
+            value = value + d_now
+            path[ok, j] = value[ok]
+        return path
 
     def _supervise(self, obs, st, fresh):
         """The envelope brake on a runaway (see ``brake_growth``): updates ``st[:, S_BRAKING]``
