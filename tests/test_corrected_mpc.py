@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -19,7 +20,11 @@ from agents.controllers import CorrectedAveragedController
 from agents.controllers.corrected_mpc import CorrectedMPCController
 from agents.controllers.mpc_common import engine_rollout
 from agents.evaluation import Episode
-from vibrobot_env.averaged_corrected import corrected_rhs_cartesian, corrected_rhs_cartesian_one
+from vibrobot_env.averaged_corrected import (
+    corrected_branch,
+    corrected_rhs_cartesian,
+    corrected_rhs_cartesian_one,
+)
 from vibrobot_env.dynamics import PHI1, PHI2, STATE_SIZE
 from vibrobot_env.envs import VibroBotEngine, kernel
 from vibrobot_env.envs.data_contract import controls_to_action
@@ -195,3 +200,142 @@ def test_registry_rows():
     pols = standard_policies(include=["corrected", "corrected_mpc"])
     assert isinstance(pols["corrected"], CorrectedAveragedController)
     assert isinstance(pols["corrected_mpc"], CorrectedMPCController)
+
+
+# ---------------------------------------------------------------------- online forcing scale
+def test_forcing_scale_is_the_model_with_beta_scaled():
+    """The kernel's per-plan forcing scale s against a controller whose nominal plant has
+    ``beta`` multiplied by s (an independent construction of the same model)."""
+    scaled = CorrectedMPCController(replace(P, beta=1.25 * P.beta))
+    ctrl = CorrectedMPCController(P)
+    V, c, d, ph = (np.array([v]) for v in (0.8, 1.2, 1.6, 1.0))
+    a0 = np.array([[0.6, 0.6, -0.2, 1.0]])
+    sg = np.array([[1.0, 1.0, -1.0, -1.0]])
+    ref, ref_amp = scaled.predict_means(V, c, d, ph, a0, sg)
+    got, got_amp = ctrl.predict_means(V, c, d, ph, a0, sg, forcing=np.array([1.25]))
+    np.testing.assert_allclose(got, ref, rtol=1e-13, atol=1e-13)
+    np.testing.assert_allclose(got_amp, ref_amp, rtol=1e-13, atol=1e-13)
+    nominal, _ = ctrl.predict_means(V, c, d, ph, a0, sg)
+    assert np.abs(got - nominal).max() > 0.004  # the scale matters (0.0098 here)
+
+
+def _fixed_plant_rollout(plant: dict, target: float, steps: int = 60, seed: int = 4, **kwargs):
+    """An episode on the default env config (no privileged observation) whose plant is drawn
+    from a degenerate randomisation box at ``plant``: the controller knows only the nominal
+    parameters and the observation.  Returns the controller, its estimates over the episode,
+    the observations and the actions."""
+    config = {
+        "max_episode_steps": steps,
+        "domain_randomization": {k: [v, v] for k, v in plant.items()},
+    }
+    eng = VibroBotEngine(1, config)
+    assert not eng.config["observation"].get("privileged", {}).get("enabled", False)
+    ctrl = CorrectedMPCController.from_env(eng, seed=3, **kwargs)
+    assert ctrl.params == P  # the model's parameters are the nominal ones
+    obs, _ = eng.reset_one(0, seed=seed, options={"target_schedule": target})
+    assert isinstance(obs, np.ndarray) and obs.ndim == 1  # the flat deployable observation
+    state, start = None, np.array([True])
+    estimates, seen = [], []
+    for _ in range(steps):
+        actions, state = ctrl.predict(obs[None, :], state, start)
+        seen.append((obs[None, :].copy(), actions.copy()))
+        start = np.array([False])
+        obs = eng.step_all(actions.astype(np.float32))[0][0]
+        estimates.append(ctrl.estimate(state))
+    return ctrl, estimates, seen, obs
+
+
+@pytest.mark.parametrize(
+    "plant",
+    [
+        {"beta": 5.0, "delta": 0.85},  # beta / delta 1.33 x nominal
+        {"beta": 3.7, "delta": 1.15},  # 0.73 x nominal
+        {"eps": 0.06, "alpha": 0.40, "beta": 4.9, "delta": 1.1},
+    ],
+)
+def test_forcing_estimate_converges_towards_the_true_ratio(plant):
+    """The filter's forcing scale after 60 intervals of tracking, against the plant's true
+    ``(beta / delta) / (beta0 / delta0)`` taken from the env config (the steady map over the
+    box depends mostly on that ratio, docs/mpc.md).  It must have closed at least 80 % of the
+    gap from the nominal 1 and be within 0.08 of the ratio (the third plant: eps and alpha
+    off, the ratio nearly nominal; the estimate must not wander).  Measured: 1.303 against
+    1.334, 0.739 against 0.729, 1.024 against 1.010; with ``forcing_walk=0`` it stays 1."""
+    full = {"eps": P.eps, "alpha": P.alpha, "beta": P.beta, "delta": P.delta, **plant}
+    true = (full["beta"] / full["delta"]) / (P.beta / P.delta)
+    _, estimates, _, obs = _fixed_plant_rollout(full, 1.5, forcing_walk=0.01)
+    late = np.array([e["forcing_scale"][0] for e in estimates[-10:]])
+    assert np.all(np.abs(late - true) < 0.08), (late, true)
+    if abs(true - 1.0) > 0.1:
+        assert np.all(np.abs(late - true) < 0.2 * abs(true - 1.0)), (late, true)
+
+
+def test_forcing_option_reads_only_the_observation():
+    """Deployability with the forcing estimate on: on a plant off the nominal one the
+    controller tracks, and replaying its recorded observations into a fresh controller with
+    no env gives the same actions (nothing else is read)."""
+    plant = {"eps": 0.06, "alpha": 0.40, "beta": 5.0, "delta": 0.85}
+    kwargs = {"forcing_walk": 0.01, "integral_gain": 0.2, "target_model": "sine"}
+    ctrl, _, seen, obs = _fixed_plant_rollout(plant, 1.5, steps=40, **kwargs)
+    assert abs(obs[0] * ctrl.v_top - 1.5) < 0.05 * ctrl.v_top
+    replay = CorrectedMPCController(P, v_top=ctrl.v_top, seed=3, **kwargs)
+    state = None
+    for j, (o, actions) in enumerate(seen):
+        got, state = replay.predict(o, state, np.array([j == 0]))
+        np.testing.assert_array_equal(got, actions)
+
+
+@pytest.mark.parametrize(
+    "kwargs, needle",
+    [
+        ({"forcing_walk": -0.01}, "forcing_walk"),
+        ({"forcing_prior": float("nan")}, "forcing_prior"),
+        ({"forcing_limit": 0.0}, "forcing_limit"),
+        ({"integral_gain": 1.5}, "integral_gain"),
+        ({"integral_limit": -0.1}, "integral_limit"),
+        ({"target_model": "cubic"}, "target_model"),
+    ],
+)
+def test_bad_estimator_options_are_refused_with_the_value(kwargs, needle):
+    with pytest.raises(UserInputError) as info:
+        CorrectedMPCController(P, **kwargs)
+    message = str(info.value)
+    assert needle in message
+    assert any(repr(v) in message for v in kwargs.values())
+
+
+# ---------------------------------------------------------------------- the target path
+def _shown(ctrl, targets):
+    state = np.zeros((1, ctrl.state_size))
+    paths = []
+    for k, r in enumerate(targets):
+        path, state = ctrl.target_path(state, np.array([r]), np.array([k == 0]))
+        paths.append(path[0])
+    return paths
+
+
+@pytest.mark.parametrize("period", [40, 80, 160])
+def test_sine_target_model_continues_a_sinusoid(period):
+    """After five shown targets of ``c + A sin(2 pi k / P + theta)`` the path over the horizon
+    is the sinusoid's future (math.sin, the schedule's own formula), within 1e-9 v_top."""
+    ctrl = CorrectedMPCController(P, target_model="sine")
+    c, amp, th = 0.4, 1.1, 0.7
+
+    def r(k):
+        return c + amp * math.sin(2.0 * math.pi * k / period + th)
+
+    paths = _shown(ctrl, [r(k) for k in range(12)])
+    reachable = corrected_branch(P).velocity
+    for k in range(4, 12):
+        want = np.clip([r(k + j) for j in range(ctrl.horizon)], np.nanmin(reachable), np.nanmax(reachable))
+        np.testing.assert_allclose(paths[k], want, rtol=0, atol=1e-9 * ctrl.v_top)
+
+
+def test_sine_target_model_leaves_ramps_and_steps_to_the_linear_path():
+    ctrl = CorrectedMPCController(P, target_model="sine", extrapolation_steps=1)
+    ramp = [0.5 + 0.03 * k for k in range(8)]
+    path = _shown(ctrl, ramp)[-1]
+    np.testing.assert_allclose(path, [ramp[-1]] + [ramp[-1] + 0.03] * (ctrl.horizon - 1), atol=1e-12)
+    steps = [0.5] * 5 + [2.0] * 3
+    paths = _shown(ctrl, steps)
+    np.testing.assert_allclose(paths[5], 2.0, atol=1e-12)  # the step itself: held
+    np.testing.assert_allclose(paths[-1], 2.0, atol=1e-12)

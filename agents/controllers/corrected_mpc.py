@@ -301,6 +301,11 @@ class CorrectedMPCController(AveragedMPCController):
         ``beta`` scaled by the true ``beta / delta`` ratio at most 0.05 v_top
         (docs/mpc.md, "The corrected MPC").  The amplitude ratio ``g`` is then measured
         against the scaled model.
+    ratio_forcing: the slower estimate instead of ``theta``: the model's forcing scale is the
+        online amplitude ratio ``g`` (``amplitude_ratio_gain``, measured against the nominal
+        model's steady amplitude while a plan is held on target and settled; the steady
+        amplitude scales about as ``beta / delta``), and the amplitude cap applies to the
+        scaled model's amplitude as it is.
     forcing_prior: prior std of ``theta`` at the start of an episode.
     forcing_limit: ``theta`` is clipped to ``+-forcing_limit``.
     forcing_settle_only: ``theta`` learns only while the measured velocity has settled (as
@@ -353,6 +358,7 @@ class CorrectedMPCController(AveragedMPCController):
         ramp_limit: float = 0.2,
         amplitude_ratio_gain: float = 0.3,
         forcing_walk: float = 0.0,
+        ratio_forcing: bool = False,
         forcing_prior: float = 0.2,
         forcing_limit: float = 0.6,
         forcing_settle_only: bool = False,
@@ -426,6 +432,12 @@ class CorrectedMPCController(AveragedMPCController):
         self.forcing_prior = _non_negative("forcing_prior", forcing_prior)
         self.forcing_limit = _positive("forcing_limit", forcing_limit)
         self.forcing_settle_only = bool(forcing_settle_only)
+        self.ratio_forcing = bool(ratio_forcing)
+        if self.ratio_forcing and self.forcing_walk > 0.0:
+            raise UserInputError(
+                f"ratio_forcing and forcing_walk > 0 are two estimates of one scale; got "
+                f"ratio_forcing={ratio_forcing!r}, forcing_walk={forcing_walk!r}"
+            )
         self.n_state = N_STATE_FORCING if self.forcing_walk > 0.0 else N_STATE
         if not (0.0 <= float(integral_gain) <= 1.0):
             raise UserInputError(f"integral_gain must be in [0, 1], got {integral_gain!r}")
@@ -491,14 +503,17 @@ class CorrectedMPCController(AveragedMPCController):
         return V, p, q, c, mean
 
     def forcing_scale(self, st: NDArray[np.float64]) -> NDArray[np.float64] | None:
-        """The model's forcing scales ``exp(theta)`` of state rows ``st`` (None when
-        ``forcing_walk`` is 0: the nominal model)."""
-        if self.n_state == N_STATE:
-            return None
-        return np.exp(st[:, S_THETA])
+        """The model's forcing scales of state rows ``st``: ``exp(theta)`` of the filter
+        (``forcing_walk > 0``), the amplitude ratio ``g`` (``ratio_forcing``), or None (the
+        nominal model)."""
+        if self.n_state != N_STATE:
+            return np.exp(st[:, S_THETA])
+        if self.ratio_forcing:
+            return st[:, S_AMP_OFFSET].copy()
+        return None
 
     def _plan_means(self, st, owners, a0, sign):
-        forcing = None if self.n_state == N_STATE else np.exp(st[owners, S_THETA])
+        forcing = self.forcing_scale(st[owners])
         return self.predict_means(
             st[owners, S_V], st[owners, S_P], st[owners, S_Q], st[owners, S_C], a0, sign, forcing
         )
@@ -509,8 +524,9 @@ class CorrectedMPCController(AveragedMPCController):
         beta = 3.5 against 3.5 / 4.41 = 0.794)."""
         if self.integral_gain > 0.0:
             velocity = velocity + st[:, S_INTEGRAL]
-        if self.n_state != N_STATE:
-            velocity = velocity / np.exp(st[:, S_THETA])
+        forcing = self.forcing_scale(st)
+        if forcing is not None:
+            velocity = velocity / forcing
         return self._inverse(velocity)
 
     # ------------------------------------------------------------------ the observer
@@ -583,6 +599,8 @@ class CorrectedMPCController(AveragedMPCController):
         if with_forcing:
             copies.append(x)
             forcing = np.concatenate([np.tile(np.exp(theta), 4), np.exp(theta + FD_THETA)])
+        elif self.ratio_forcing:
+            forcing = np.tile(st[:, S_AMP_OFFSET], 4)
         m = len(copies)
         xs = np.concatenate(copies, axis=0)
         tile = (np.tile(ph, m), np.tile(a0, m), np.tile(sg, m))
@@ -623,7 +641,7 @@ class CorrectedMPCController(AveragedMPCController):
         x_new = x + dx[:, :3]
         limit = self.offset_limit * self.v_top
         b_new = np.clip(b + dx[:, 3], -limit, limit)
-        forcing_new = None
+        forcing_new = st[:, S_AMP_OFFSET].copy() if self.ratio_forcing else None
         if with_forcing:
             theta_new = np.clip(theta + dx[:, 4], -self.forcing_limit, self.forcing_limit)
             forcing_new = np.exp(theta_new)
@@ -685,6 +703,16 @@ class CorrectedMPCController(AveragedMPCController):
             if grid.size and np.any(m):
                 out[m] = np.interp(phi[m], grid, amp)
         return out
+
+    def target_path(
+        self, state: NDArray[np.float64], target: NDArray[np.float64], fresh: NDArray[np.bool_]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The plan cost's targets ``(n, 1)`` or ``(n, H)`` for the shown targets ``target``
+        ``(n,)`` (velocity units) in carried states ``state``, and the new carried state (the
+        target history updated); ``fresh`` marks copies whose episode starts now."""
+        st = np.array(state, dtype=np.float64, copy=True)
+        path = self._target_path(st, np.asarray(target, dtype=np.float64), np.asarray(fresh, dtype=np.bool_))
+        return path, st
 
     def _target_path(self, st, target, fresh):
         """The shown target, its recent slope extrapolated (``extrapolation_steps``) or its
@@ -753,6 +781,8 @@ class CorrectedMPCController(AveragedMPCController):
 
     def _amplitude_excess(self, st, owners, amplitudes):
         """Predicted amplitudes scaled by the online ratio ``g`` above ``max_amplitude``."""
+        if self.ratio_forcing:
+            return np.maximum(amplitudes - self.max_amplitude, 0.0).sum(axis=1)
         g = st[owners, S_AMP_OFFSET]
         return np.maximum(amplitudes * g[:, None] - self.max_amplitude, 0.0).sum(axis=1)
 
