@@ -73,6 +73,11 @@ def main(argv: list[str]) -> int:
         defl = max(res[g]["max_deflection"] for g in groups)
         coll = sum(res[g]["collisions"] for g in groups if g != "overall")
         print(name.ljust(14), row, f"{defl:10.1f} {coll:10.0f}")
+    for name, res in results.items():
+        hit = {
+            g: (res[g]["collisions"], round(res[g]["max_deflection"], 1)) for g in groups if g != "overall"
+        }
+        print(name, "collisions, max|x2-x1| per group:", hit)
     for name in results:
         per = data["episodes"][name]
         print(name, {g: [round(x, 3) for x in per[g]["mean_abs_error"]] for g in groups if g in per})

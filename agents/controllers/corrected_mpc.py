@@ -310,6 +310,8 @@ class CorrectedMPCController(AveragedMPCController):
     forcing_limit: ``theta`` is clipped to ``+-forcing_limit``.
     forcing_settle_only: ``theta`` learns only while the measured velocity has settled (as
         ``b``); False: on every interval.
+    forcing_amplitude_only: ``theta`` learns from the amplitude innovation only (the gain's
+        velocity entry of its row zeroed): the velocity error is left to ``b``.
     integral_gain, integral_limit: integral action on the velocity error: while the measured
         velocity has settled and the target has not stepped (changed by more than
         ``ramp_limit v_top``), ``I += integral_gain (r - v)`` per interval, clipped to
@@ -322,6 +324,8 @@ class CorrectedMPCController(AveragedMPCController):
         :data:`SINE_FIT_TOLERANCE` v_top, a period of at least :data:`SINE_MIN_PERIOD`
         decisions, no step), the target path over the whole horizon is that recurrence, else
         the linear path.  A prediction from the targets already shown, not a preview.
+    sine_steps: the fitted sinusoid is continued for this many intervals and then held
+        (None: the whole horizon).
     """
 
     name = "corrected_mpc"
@@ -362,9 +366,11 @@ class CorrectedMPCController(AveragedMPCController):
         forcing_prior: float = 0.2,
         forcing_limit: float = 0.6,
         forcing_settle_only: bool = False,
+        forcing_amplitude_only: bool = False,
         integral_gain: float = 0.0,
         integral_limit: float = 0.1,
         target_model: str = "linear",
+        sine_steps: int | None = None,
         seed: int = 0,
     ):
         if int(substeps) != substeps or int(substeps) < 1:
@@ -433,6 +439,7 @@ class CorrectedMPCController(AveragedMPCController):
         self.forcing_limit = _positive("forcing_limit", forcing_limit)
         self.forcing_settle_only = bool(forcing_settle_only)
         self.ratio_forcing = bool(ratio_forcing)
+        self.forcing_amplitude_only = bool(forcing_amplitude_only)
         if self.ratio_forcing and self.forcing_walk > 0.0:
             raise UserInputError(
                 f"ratio_forcing and forcing_walk > 0 are two estimates of one scale; got "
@@ -446,6 +453,11 @@ class CorrectedMPCController(AveragedMPCController):
         if target_model not in TARGET_MODELS:
             raise UserInputError(f"target_model must be one of {list(TARGET_MODELS)}, got {target_model!r}")
         self.target_model = str(target_model)
+        if sine_steps is None:
+            sine_steps = self.horizon
+        if int(sine_steps) != sine_steps or int(sine_steps) < 0:
+            raise UserInputError(f"sine_steps must be an integer >= 0 or None, got {sine_steps!r}")
+        self.sine_steps = int(sine_steps)
         self.layout = PlanStateLayout(self.horizon, N_OWN_SLOTS + N_CORRECTED_SLOTS)
         self.state_size = self.layout.size
 
@@ -635,6 +647,8 @@ class CorrectedMPCController(AveragedMPCController):
         K[unsettled | (self.bias_gain > 0.0), 3, :] = 0.0
         if with_forcing and self.forcing_settle_only:
             K[unsettled, 4, :] = 0.0
+        if with_forcing and self.forcing_amplitude_only:
+            K[:, 4, 0] = 0.0
         dx = np.einsum("nij,nj->ni", K, innovation)
         IKH = np.eye(ns) - K @ H
         P = IKH @ P @ np.transpose(IKH, (0, 2, 1)) + K @ R @ np.transpose(K, (0, 2, 1))
@@ -761,8 +775,9 @@ class CorrectedMPCController(AveragedMPCController):
         value, d_now, d_prev = target.copy(), d[:, 0].copy(), d[:, 1].copy()
         path[ok, 0] = value[ok]
         for j in range(1, self.horizon):
-            d_now, d_prev = w * d_now - d_prev, d_now
-            value = value + d_now
+            if j <= self.sine_steps:
+                d_now, d_prev = w * d_now - d_prev, d_now
+                value = value + d_now
             path[ok, j] = value[ok]
         return path
 
