@@ -119,13 +119,16 @@ S_LAST_AMPLITUDE = S_LAST_TARGET + 1
 #: ``exp(theta)`` times the nominal one.
 S_THETA = S_LAST_AMPLITUDE + 1
 #: The integral of the settled velocity error (``integral_gain > 0``) [velocity].
-S_INTEGRAL = S_THETA + 1
+#: The log eps scale ``theta_eps`` of the filter (``eps_walk > 0``).
+S_THETA_EPS = S_THETA + 1
+S_INTEGRAL = S_THETA_EPS + 1
 #: The targets shown 2, 3 and 4 decisions ago (``target_model="sine"``), and how many
 #: decisions the episode has had (capped).
 S_TARGET_HISTORY = S_INTEGRAL + 1
 S_TARGET_COUNT = S_TARGET_HISTORY + 3
-#: Covariance slots of the 5 x 5 ``P`` of ``(V, c, d, b, theta)`` (``forcing_walk > 0``).
-N_STATE_FORCING = 5
+#: Covariance slots of the up to 6 x 6 ``P`` of ``(V, c, d, b, theta, theta_eps)`` (the
+#: estimated parameters present).
+N_STATE_FORCING = 6
 _IU5 = np.triu_indices(N_STATE_FORCING)
 S_COV_FORCING = S_TARGET_COUNT + 1
 N_COV_FORCING = len(_IU5[0])
@@ -186,14 +189,29 @@ def _integrate_piece(V, c, d, X, duration, substeps, chi0, chi_rate, spin, eps, 
 
 @nb.njit(cache=True)
 def predict_plans_corrected(
-    V0, c0, d0, ph0, a0, sign, eps, alpha, beta, delta, periods_per_step, phase_slew, substeps, forcing
+    V0,
+    c0,
+    d0,
+    ph0,
+    a0,
+    sign,
+    eps,
+    alpha,
+    beta,
+    delta,
+    periods_per_step,
+    phase_slew,
+    substeps,
+    forcing,
+    eps_scale,
 ):
     """The corrected slow dynamics over plans (see the module docstring).
 
     ``V0, c0, d0`` (K,) are the Cartesian slow states, ``ph0`` (K,) the unfolded rotor phase
     differences, ``a0, sign`` (K, H) the plans, ``eps, alpha, beta, delta`` the nominal plant,
     ``forcing`` (K,) the forcing scale of each plan's model: its ``beta`` is
-    ``forcing * beta`` (1: the nominal model).
+    ``forcing * beta`` (1: the nominal model), ``eps_scale`` (K,) the scale of its ``eps``
+    (the friction and detuning scale: ``eps_scale * eps``).
     Returns ``(means, amplitudes, V, c, d, ph)``: the interval-mean velocities and end
     amplitudes ``hypot(c, d)`` (K, H) and the states (K,) at the end of the horizon.
     """
@@ -207,10 +225,11 @@ def predict_plans_corrected(
     for i in range(k_count):
         V, c, d, ph = V0[i], c0[i], d0[i], ph0[i]
         beta_i = beta * forcing[i]
+        eps_i = eps * eps_scale[i]
         for j in range(h_count):
             sg = sign[i, j]
             phase_target = 0.5 * (min(max(a0[i, j], -1.0), 1.0) + 1.0) * math.pi
-            nu = SQRT2 + sg * eps * delta
+            nu = SQRT2 + sg * eps_i * delta
             kappa = 0.5 * (nu * nu - 2.0)
             an = alpha * nu * nu
             duration = periods_per_step * TWO_PI / nu
@@ -218,11 +237,11 @@ def predict_plans_corrected(
             rate, t_slew = slew_to_phase(ph % TWO_PI, phase_target, up, down)
             t_slew = min(t_slew, duration)
             V, c, d, X = _integrate_piece(
-                V, c, d, 0.0, t_slew, substeps, 0.5 * ph, 0.5 * rate, 0.5 * rate, eps, beta_i, an, nu, kappa
+                V, c, d, 0.0, t_slew, substeps, 0.5 * ph, 0.5 * rate, 0.5 * rate, eps_i, beta_i, an, nu, kappa
             )
             ph = (ph + rate * t_slew) % TWO_PI
             V, c, d, X = _integrate_piece(
-                V, c, d, X, duration - t_slew, substeps, 0.5 * ph, 0.0, 0.0, eps, beta_i, an, nu, kappa
+                V, c, d, X, duration - t_slew, substeps, 0.5 * ph, 0.0, 0.0, eps_i, beta_i, an, nu, kappa
             )
             means[i, j] = X / duration
             amplitudes[i, j] = math.hypot(c, d)
@@ -311,7 +330,11 @@ class CorrectedMPCController(AveragedMPCController):
     forcing_settle_only: ``theta`` learns only while the measured velocity has settled (as
         ``b``); False: on every interval.
     forcing_amplitude_only: ``theta`` learns from the amplitude innovation only (the gain's
-        velocity entry of its row zeroed): the velocity error is left to ``b``.
+        velocity entry of its row zeroed): the velocity error is left to ``b``.  Both
+        ``forcing_*`` switches apply to ``theta_eps`` too.
+    eps_walk, eps_prior, eps_limit: the same for ``theta_eps``, the log of the plant's eps
+        scale (friction, detuning and the time scale of the slow dynamics; 0: off), a further
+        state of the filter; the model's ``eps`` is ``exp(theta_eps) eps_nominal``.
     integral_gain, integral_limit: integral action on the velocity error: while the measured
         velocity has settled and the target has not stepped (changed by more than
         ``ramp_limit v_top``), ``I += integral_gain (r - v)`` per interval, clipped to
@@ -367,6 +390,9 @@ class CorrectedMPCController(AveragedMPCController):
         forcing_limit: float = 0.6,
         forcing_settle_only: bool = False,
         forcing_amplitude_only: bool = False,
+        eps_walk: float = 0.0,
+        eps_prior: float = 0.15,
+        eps_limit: float = 0.4,
         integral_gain: float = 0.0,
         integral_limit: float = 0.1,
         target_model: str = "linear",
@@ -445,7 +471,20 @@ class CorrectedMPCController(AveragedMPCController):
                 f"ratio_forcing and forcing_walk > 0 are two estimates of one scale; got "
                 f"ratio_forcing={ratio_forcing!r}, forcing_walk={forcing_walk!r}"
             )
-        self.n_state = N_STATE_FORCING if self.forcing_walk > 0.0 else N_STATE
+        self.eps_walk = _non_negative("eps_walk", eps_walk)
+        self.eps_prior = _non_negative("eps_prior", eps_prior)
+        self.eps_limit = _positive("eps_limit", eps_limit)
+        self._estimated = []
+        if self.forcing_walk > 0.0:
+            self._estimated.append(
+                (S_THETA, "forcing", self.forcing_walk, self.forcing_prior, self.forcing_limit)
+            )
+        if self.eps_walk > 0.0:
+            self._estimated.append((S_THETA_EPS, "eps", self.eps_walk, self.eps_prior, self.eps_limit))
+        self.n_state = N_STATE + len(self._estimated)
+        self._filter_columns = np.array(
+            [0, 1, 2, 3] + [4] * (self.forcing_walk > 0.0) + [5] * (self.eps_walk > 0.0), dtype=np.int64
+        )
         if not (0.0 <= float(integral_gain) <= 1.0):
             raise UserInputError(f"integral_gain must be in [0, 1], got {integral_gain!r}")
         self.integral_gain = float(integral_gain)
@@ -475,13 +514,15 @@ class CorrectedMPCController(AveragedMPCController):
     def _plan_model(self):
         return predict_plans_corrected, ()
 
-    def _predict_plans(self, V, p, q, c, a0, sign, forcing=None):
-        """The compiled :func:`predict_plans_corrected`; ``forcing`` (K,) the plans' forcing
-        scales (None: 1, the nominal model)."""
+    def _predict_plans(self, V, p, q, c, a0, sign, forcing=None, eps_scale=None):
+        """The compiled :func:`predict_plans_corrected`; ``forcing``, ``eps_scale`` (K,) the
+        plans' forcing and eps scales (None: 1, the nominal model)."""
         prm = self.params
         arrays = [np.ascontiguousarray(x, dtype=np.float64) for x in (V, p, q, c, a0, sign)]
         if forcing is None:
             forcing = np.ones(arrays[4].shape[0])
+        if eps_scale is None:
+            eps_scale = np.ones(arrays[4].shape[0])
         return predict_plans_corrected(
             *arrays,
             float(prm.eps),
@@ -492,19 +533,20 @@ class CorrectedMPCController(AveragedMPCController):
             self.phase_slew,
             self.substeps,
             np.ascontiguousarray(forcing, dtype=np.float64),
+            np.ascontiguousarray(eps_scale, dtype=np.float64),
         )
 
-    def predict_means(self, V, p, q, c, a0, sign, forcing=None):
+    def predict_means(self, V, p, q, c, a0, sign, forcing=None, eps_scale=None):
         """Model interval-mean velocities and end amplitudes ``(K, H)`` of plans ``a0``,
         ``sign`` ``(K, H)`` from slow states ``V, c, d, phase`` ``(K,)`` (no bias added), for
-        the forcing scales ``forcing`` (K,) (None: the nominal model)."""
-        means, amplitudes, *_ = self._predict_plans(V, p, q, c, a0, sign, forcing)
+        the forcing and eps scales ``forcing``, ``eps_scale`` (K,) (None: nominal)."""
+        means, amplitudes, *_ = self._predict_plans(V, p, q, c, a0, sign, forcing, eps_scale)
         return means, amplitudes
 
-    def _advance(self, V, p, q, c, a0, sign, forcing=None):
+    def _advance(self, V, p, q, c, a0, sign, forcing=None, eps_scale=None):
         """One interval per copy: ``(V, c, d, phase, mean)`` at its end."""
         means, _, V, p, q, c = self._predict_plans(
-            V, p, q, c, np.reshape(a0, (-1, 1)), np.reshape(sign, (-1, 1)), forcing
+            V, p, q, c, np.reshape(a0, (-1, 1)), np.reshape(sign, (-1, 1)), forcing, eps_scale
         )
         return V, p, q, c, means[:, 0]
 
@@ -518,16 +560,28 @@ class CorrectedMPCController(AveragedMPCController):
         """The model's forcing scales of state rows ``st``: ``exp(theta)`` of the filter
         (``forcing_walk > 0``), the amplitude ratio ``g`` (``ratio_forcing``), or None (the
         nominal model)."""
-        if self.n_state != N_STATE:
+        if self.forcing_walk > 0.0:
             return np.exp(st[:, S_THETA])
         if self.ratio_forcing:
             return st[:, S_AMP_OFFSET].copy()
         return None
 
+    def eps_scale(self, st: NDArray[np.float64]) -> NDArray[np.float64] | None:
+        """The model's eps scales ``exp(theta_eps)`` of state rows ``st`` (None when
+        ``eps_walk`` is 0)."""
+        return np.exp(st[:, S_THETA_EPS]) if self.eps_walk > 0.0 else None
+
     def _plan_means(self, st, owners, a0, sign):
-        forcing = self.forcing_scale(st[owners])
+        rows = st[owners]
         return self.predict_means(
-            st[owners, S_V], st[owners, S_P], st[owners, S_Q], st[owners, S_C], a0, sign, forcing
+            rows[:, S_V],
+            rows[:, S_P],
+            rows[:, S_Q],
+            rows[:, S_C],
+            a0,
+            sign,
+            self.forcing_scale(rows),
+            self.eps_scale(rows),
         )
 
     def _hold_controls(self, st, velocity):
@@ -547,19 +601,24 @@ class CorrectedMPCController(AveragedMPCController):
         ``(V, c, d, b, theta)`` (k = 5, ``forcing_walk > 0``) from state rows ``st``."""
         n = st.shape[0]
         if self.n_state == N_STATE:
-            iu, start, count = _IU, S_COV, N_COV
-        else:
-            iu, start, count = _IU5, S_COV_FORCING, N_COV_FORCING
-        P = np.zeros((n, self.n_state, self.n_state))
-        P[:, iu[0], iu[1]] = st[:, start : start + count]
-        P[:, iu[1], iu[0]] = st[:, start : start + count]
-        return P
+            P = np.zeros((n, N_STATE, N_STATE))
+            P[:, _IU[0], _IU[1]] = st[:, S_COV : S_COV + N_COV]
+            P[:, _IU[1], _IU[0]] = st[:, S_COV : S_COV + N_COV]
+            return P
+        P = np.zeros((n, N_STATE_FORCING, N_STATE_FORCING))
+        P[:, _IU5[0], _IU5[1]] = st[:, S_COV_FORCING : S_COV_FORCING + N_COV_FORCING]
+        P[:, _IU5[1], _IU5[0]] = st[:, S_COV_FORCING : S_COV_FORCING + N_COV_FORCING]
+        keep = self._filter_columns
+        return P[:, keep[:, None], keep[None, :]]
 
     def _store_covariance(self, st, P):
         if self.n_state == N_STATE:
             st[:, S_COV : S_COV + N_COV] = P[:, _IU[0], _IU[1]]
         else:
-            st[:, S_COV_FORCING : S_COV_FORCING + N_COV_FORCING] = P[:, _IU5[0], _IU5[1]]
+            full = np.zeros((P.shape[0], N_STATE_FORCING, N_STATE_FORCING))
+            keep = self._filter_columns
+            full[:, keep[:, None], keep[None, :]] = P
+            st[:, S_COV_FORCING : S_COV_FORCING + N_COV_FORCING] = full[:, _IU5[0], _IU5[1]]
 
     def observe(
         self, obs: NDArray[np.float64], state: NDArray[np.float64], fresh: NDArray[np.bool_]
@@ -576,7 +635,7 @@ class CorrectedMPCController(AveragedMPCController):
     def estimate(self, state: NDArray[np.float64]) -> dict[str, NDArray[np.float64]]:
         """The filter's estimate in carried states ``state`` ``(n, state_size)``: ``velocity``
         V, ``amplitude`` a, ``psi`` [rad], ``bias`` b, ``amplitude_ratio`` g, ``forcing_scale``
-        ``exp(theta)`` (1 when not estimated) and ``integral`` I."""
+        ``exp(theta)`` (1 when not estimated), ``eps_scale`` and ``integral`` I."""
         st = np.atleast_2d(state)
         forcing = self.forcing_scale(st)
         return {
@@ -586,6 +645,7 @@ class CorrectedMPCController(AveragedMPCController):
             "bias": st[:, S_OFFSET].copy(),
             "amplitude_ratio": st[:, S_AMP_OFFSET].copy(),
             "forcing_scale": np.ones(st.shape[0]) if forcing is None else forcing,
+            "eps_scale": np.exp(st[:, S_THETA_EPS]) if self.eps_walk > 0.0 else np.ones(st.shape[0]),
             "integral": st[:, S_INTEGRAL].copy(),
         }
 
@@ -593,7 +653,7 @@ class CorrectedMPCController(AveragedMPCController):
         """One EKF step on the last interval's measurements (updates ``st`` in place)."""
         n = st.shape[0]
         ns = self.n_state
-        with_forcing = ns == N_STATE_FORCING
+        estimated = self._estimated  # (slot, kind, walk, prior, limit) of theta, theta_eps
         lay = self.layout
         v_meas = obs[:, OBS_MEAN_VELOCITY] * self.v_top
         a_meas = obs[:, OBS_SPRING_AMPLITUDE] * self.amplitude_scale
@@ -604,19 +664,25 @@ class CorrectedMPCController(AveragedMPCController):
         a0 = st[:, lay.a0.start]
         sg = st[:, lay.sign.start]
         ph = st[:, S_C]
-        theta = st[:, S_THETA] if with_forcing else None
-        # the interval map at x and at x + FD_STEP e_j (j = V, c, d), and at theta + FD_THETA
+        forcing0, eps0 = self.forcing_scale(st), self.eps_scale(st)
+        # the interval map at x, at x + FD_STEP e_j (j = V, c, d) and at each estimated
+        # parameter's theta + FD_THETA
         copies = [x] + [x + FD_STEP * np.eye(3)[j] for j in range(3)]
-        forcing = None
-        if with_forcing:
+        forcing = None if forcing0 is None else [forcing0] * 4
+        eps_scale = None if eps0 is None else [eps0] * 4
+        for slot, kind, *_ in estimated:
             copies.append(x)
-            forcing = np.concatenate([np.tile(np.exp(theta), 4), np.exp(theta + FD_THETA)])
-        elif self.ratio_forcing:
-            forcing = np.tile(st[:, S_AMP_OFFSET], 4)
+            bumped = np.exp(st[:, slot] + FD_THETA)
+            if forcing is not None:
+                forcing.append(bumped if kind == "forcing" else forcing0)
+            if eps_scale is not None:
+                eps_scale.append(bumped if kind == "eps" else eps0)
+        forcing = None if forcing is None else np.concatenate(forcing)
+        eps_scale = None if eps_scale is None else np.concatenate(eps_scale)
         m = len(copies)
         xs = np.concatenate(copies, axis=0)
         tile = (np.tile(ph, m), np.tile(a0, m), np.tile(sg, m))
-        Ve, ce, de, _, vbar = self._advance(xs[:, 0], xs[:, 1], xs[:, 2], *tile, forcing)
+        Ve, ce, de, _, vbar = self._advance(xs[:, 0], xs[:, 1], xs[:, 2], *tile, forcing, eps_scale)
         vbar, a_end = vbar.reshape(m, n), np.hypot(ce, de).reshape(m, n)
         ends = np.stack([Ve, ce, de], axis=1).reshape(m, n, 3)
         H = np.zeros((n, 2, ns))
@@ -626,11 +692,11 @@ class CorrectedMPCController(AveragedMPCController):
         F = np.zeros((n, ns, ns))
         F[:, :3, :3] = np.transpose((ends[1:4] - ends[0]) / FD_STEP, (1, 2, 0))
         F[:, 3, 3] = 1.0
-        if with_forcing:
-            H[:, 0, 4] = (vbar[4] - vbar[0]) / FD_THETA
-            H[:, 1, 4] = (a_end[4] - a_end[0]) / FD_THETA
-            F[:, :3, 4] = (ends[4] - ends[0]) / FD_THETA
-            F[:, 4, 4] = 1.0
+        for k in range(len(estimated)):
+            H[:, 0, 4 + k] = (vbar[4 + k] - vbar[0]) / FD_THETA
+            H[:, 1, 4 + k] = (a_end[4 + k] - a_end[0]) / FD_THETA
+            F[:, :3, 4 + k] = (ends[4 + k] - ends[0]) / FD_THETA
+            F[:, 4 + k, 4 + k] = 1.0
         v_prev = obs[:, OBS_PREVIOUS_MEAN_VELOCITY] * self.v_top
         unsettled = np.abs(v_meas - v_prev) > self.bias_settle_band * self.v_top
         if self.bias_gain > 0.0:
@@ -645,25 +711,26 @@ class CorrectedMPCController(AveragedMPCController):
         # the bias stands for the model's steady error: it learns only while the measured
         # velocity has settled (a transient's mismatch goes into the slow state instead)
         K[unsettled | (self.bias_gain > 0.0), 3, :] = 0.0
-        if with_forcing and self.forcing_settle_only:
-            K[unsettled, 4, :] = 0.0
-        if with_forcing and self.forcing_amplitude_only:
-            K[:, 4, 0] = 0.0
+        if estimated and self.forcing_settle_only:
+            K[unsettled, 4:, :] = 0.0
+        if estimated and self.forcing_amplitude_only:
+            K[:, 4:, 0] = 0.0
         dx = np.einsum("nij,nj->ni", K, innovation)
         IKH = np.eye(ns) - K @ H
         P = IKH @ P @ np.transpose(IKH, (0, 2, 1)) + K @ R @ np.transpose(K, (0, 2, 1))
         x_new = x + dx[:, :3]
         limit = self.offset_limit * self.v_top
         b_new = np.clip(b + dx[:, 3], -limit, limit)
-        forcing_new = st[:, S_AMP_OFFSET].copy() if self.ratio_forcing else None
-        if with_forcing:
-            theta_new = np.clip(theta + dx[:, 4], -self.forcing_limit, self.forcing_limit)
-            forcing_new = np.exp(theta_new)
+        for k, (slot, _, _, _, bound) in enumerate(estimated):
+            st[:, slot] = np.where(fresh, 0.0, np.clip(st[:, slot] + dx[:, 4 + k], -bound, bound))
+        forcing_new, eps_new = self.forcing_scale(st), self.eps_scale(st)
         # the updated start state over the interval again, and the covariance with it
-        V, c, d, ph_end, _ = self._advance(x_new[:, 0], x_new[:, 1], x_new[:, 2], ph, a0, sg, forcing_new)
+        V, c, d, ph_end, _ = self._advance(
+            x_new[:, 0], x_new[:, 1], x_new[:, 2], ph, a0, sg, forcing_new, eps_new
+        )
         Q = np.square(self.process_std)
-        if with_forcing:
-            Q = np.append(Q, self.forcing_walk**2)
+        if estimated:
+            Q = np.append(Q, [walk**2 for _, _, walk, _, _ in estimated])
         P = F @ P @ np.transpose(F, (0, 2, 1)) + np.diag(Q)
         ph_end = unfold_phase(folded, ph_end)
         # a fresh episode: the plant starts at rest (a = 0, V = 0 at rotor angles 0)
@@ -673,20 +740,17 @@ class CorrectedMPCController(AveragedMPCController):
             self.process_std[2] ** 2,
             self.bias_prior**2,
         ]
-        if with_forcing:
-            prior.append(self.forcing_prior**2)
+        prior += [p0**2 for _, _, _, p0, _ in estimated]
         P = np.where(fresh[:, None, None], np.diag(prior), P)
         st[:, S_V] = np.where(fresh, v_meas, V)
         st[:, S_P] = np.where(fresh, a_meas, c)
         st[:, S_Q] = np.where(fresh, 0.0, d)
         st[:, S_C] = np.where(fresh, folded, ph_end)
         st[:, S_OFFSET] = np.where(fresh, 0.0, b_new)
-        if with_forcing:
-            st[:, S_THETA] = np.where(fresh, 0.0, theta_new)
         # the online amplitude ratio (held in the averaged MPC's amplitude-offset slot)
         g = st[:, S_AMP_OFFSET]
         a_model = self.model_steady_amplitude(0.5 * (a0 + 1.0) * math.pi, sg)
-        if with_forcing:
+        if self.forcing_walk > 0.0:
             a_model = a_model * forcing_new
         steady = ~unsettled & (st[:, PLAN_COST] < 0.01) & (a_model > 0.5) & (a_meas > 0.5)
         ratio = np.clip(a_meas / np.where(steady, a_model, 1.0), RATIO_LIMITS[0], RATIO_LIMITS[1])
