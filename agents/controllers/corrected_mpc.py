@@ -332,6 +332,8 @@ class CorrectedMPCController(AveragedMPCController):
     forcing_amplitude_only: ``theta`` learns from the amplitude innovation only (the gain's
         velocity entry of its row zeroed): the velocity error is left to ``b``.  Both
         ``forcing_*`` switches apply to ``theta_eps`` too.
+    bias_target_band: ``b`` learns only while the shown target has moved by at most this
+        (units of v_top) since the last decision (inf: always, as before).
     eps_walk, eps_prior, eps_limit: the same for ``theta_eps``, the log of the plant's eps
         scale (friction, detuning and the time scale of the slow dynamics; 0: off), a further
         state of the filter; the model's ``eps`` is ``exp(theta_eps) eps_nominal``.
@@ -390,6 +392,7 @@ class CorrectedMPCController(AveragedMPCController):
         forcing_limit: float = 0.6,
         forcing_settle_only: bool = False,
         forcing_amplitude_only: bool = False,
+        bias_target_band: float = math.inf,
         eps_walk: float = 0.0,
         eps_prior: float = 0.15,
         eps_limit: float = 0.4,
@@ -471,6 +474,9 @@ class CorrectedMPCController(AveragedMPCController):
                 f"ratio_forcing and forcing_walk > 0 are two estimates of one scale; got "
                 f"ratio_forcing={ratio_forcing!r}, forcing_walk={forcing_walk!r}"
             )
+        if not (float(bias_target_band) >= 0.0):
+            raise UserInputError(f"bias_target_band must be >= 0 (inf: off), got {bias_target_band!r}")
+        self.bias_target_band = float(bias_target_band)
         self.eps_walk = _non_negative("eps_walk", eps_walk)
         self.eps_prior = _non_negative("eps_prior", eps_prior)
         self.eps_limit = _positive("eps_limit", eps_limit)
@@ -710,7 +716,13 @@ class CorrectedMPCController(AveragedMPCController):
         K = PHt @ np.linalg.inv(S)
         # the bias stands for the model's steady error: it learns only while the measured
         # velocity has settled (a transient's mismatch goes into the slow state instead)
-        K[unsettled | (self.bias_gain > 0.0), 3, :] = 0.0
+        frozen = unsettled | (self.bias_gain > 0.0)
+        if math.isfinite(self.bias_target_band):
+            # and only while the target holds still (a ramp's or sinusoid's moving target
+            # keeps the plant in a transient the bias does not stand for)
+            shown_now = obs[:, OBS_TARGET_VELOCITY] * self.v_top
+            frozen = frozen | (np.abs(shown_now - st[:, S_LAST_TARGET]) > self.bias_target_band * self.v_top)
+        K[frozen, 3, :] = 0.0
         if estimated and self.forcing_settle_only:
             K[unsettled, 4:, :] = 0.0
         if estimated and self.forcing_amplitude_only:
