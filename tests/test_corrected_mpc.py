@@ -293,6 +293,11 @@ def test_forcing_option_reads_only_the_observation():
         ({"integral_gain": 1.5}, "integral_gain"),
         ({"integral_limit": -0.1}, "integral_limit"),
         ({"target_model": "cubic"}, "target_model"),
+        ({"sine_steps": -2}, "sine_steps"),
+        ({"eps_walk": -0.5}, "eps_walk"),
+        ({"eps_limit": 0.0}, "eps_limit"),
+        ({"bias_target_band": -1.0}, "bias_target_band"),
+        ({"ratio_forcing": True, "forcing_walk": 0.01}, "forcing_walk"),
     ],
 )
 def test_bad_estimator_options_are_refused_with_the_value(kwargs, needle):

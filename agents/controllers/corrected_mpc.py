@@ -43,6 +43,19 @@ forcing, with the covariance telling how well.  The rotor phase difference is re
 to the measured folded phase shift.  Only the observation is read (nominal parameters, no
 privileged state).
 
+Online parameter estimates (options, off by default)
+----------------------------------------------------
+Over the randomisation box the corrected model's steady map depends mostly on
+``beta / delta`` (docs/mpc.md, "Online estimates").  ``forcing_walk > 0`` adds ``theta``, the
+log of a forcing scale (the model's ``beta`` is ``exp(theta) beta_nominal``), as a fifth state
+of the filter (a random walk), with its Jacobian by one more forward difference; the plans,
+the filter and the hold centre then use the estimate.  ``eps_walk > 0`` does the same for
+the scale of ``eps``.  ``ratio_forcing`` uses the slower amplitude ratio ``g`` as the forcing
+scale instead.  ``integral_gain`` adds an integral of the settled velocity error to the
+cost's target, ``target_model="sine"`` continues a sinusoidal target over the horizon, and
+``bias_target_band`` freezes ``b`` while the target moves.  What each did on the tuning
+episodes is in docs/mpc.md.
+
 Supervisors
 -----------
 The averaged MPC's supervisors remain available through the same parameters.  By default it
