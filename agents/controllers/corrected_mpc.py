@@ -75,6 +75,8 @@ The cost's target is the observed target, with a ramp's slope extrapolated by on
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass, fields
+from typing import Any
 
 import numba as nb
 import numpy as np
@@ -110,7 +112,7 @@ from vibrobot_env.envs.kernel import slew_rates, slew_to_phase
 from vibrobot_env.errors import UserInputError
 from vibrobot_env.params import VibroParams
 
-__all__ = ["CORRECTED_MPC_SETTINGS", "CorrectedMPCController", "predict_plans_corrected"]
+__all__ = ["CORRECTED_MPC_SETTINGS", "CorrectedMPCController", "EstimatorOptions", "predict_plans_corrected"]
 
 SQRT2 = math.sqrt(2.0)
 TWO_PI = 2.0 * math.pi
@@ -276,6 +278,95 @@ def _non_negative(name: str, value: float) -> float:
     return v
 
 
+#: EstimatorOptions' fields that must be finite and > 0, finite and >= 0, or in [0, 1].
+_POSITIVE_OPTIONS = ("velocity_noise", "amplitude_noise", "forcing_limit", "eps_limit")
+_NON_NEGATIVE_OPTIONS = (
+    "process_velocity",
+    "process_amplitude",
+    "bias_walk",
+    "bias_prior",
+    "bias_settle_band",
+    "brake_growth",
+    "ramp_limit",
+    "forcing_walk",
+    "forcing_prior",
+    "eps_walk",
+    "eps_prior",
+    "integral_limit",
+)
+_UNIT_OPTIONS = ("bias_gain", "amplitude_ratio_gain", "integral_gain")
+
+
+@dataclass(frozen=True)
+class EstimatorOptions:
+    """The corrected MPC's own settings beyond the averaged MPC's: the filter's noise model, the
+    velocity bias, the online estimates, the brake's growth rule, the integral action and the
+    target model (their meaning: :class:`CorrectedMPCController`'s parameters).  Validated on
+    construction: a bad value raises :class:`~vibrobot_env.errors.UserInputError` naming it."""
+
+    velocity_noise: float = 0.01
+    amplitude_noise: float = 0.15
+    process_velocity: float = 0.001
+    process_amplitude: float = 0.05
+    bias_walk: float = 0.008
+    bias_prior: float = 0.03
+    bias_settle_band: float = 0.04
+    bias_gain: float = 0.0
+    rescale_bias: bool = True
+    bias_target_band: float = math.inf
+    brake_growth: float = 2.0
+    extrapolation_steps: int = 1
+    ramp_limit: float = 0.2
+    amplitude_ratio_gain: float = 0.3
+    forcing_walk: float = 0.0
+    ratio_forcing: bool = False
+    forcing_prior: float = 0.2
+    forcing_limit: float = 0.6
+    forcing_settle_only: bool = False
+    forcing_amplitude_only: bool = False
+    eps_walk: float = 0.0
+    eps_prior: float = 0.15
+    eps_limit: float = 0.4
+    integral_gain: float = 0.0
+    integral_limit: float = 0.1
+    target_model: str = "linear"
+    sine_steps: int | None = None
+
+    def __post_init__(self) -> None:
+        for name in _POSITIVE_OPTIONS:
+            object.__setattr__(self, name, _positive(name, getattr(self, name)))
+        for name in _NON_NEGATIVE_OPTIONS:
+            object.__setattr__(self, name, _non_negative(name, getattr(self, name)))
+        for name in _UNIT_OPTIONS:
+            value = getattr(self, name)
+            if not (0.0 <= float(value) <= 1.0):
+                raise UserInputError(f"{name} must be in [0, 1], got {value!r}")
+            object.__setattr__(self, name, float(value))
+        for name in ("rescale_bias", "ratio_forcing", "forcing_settle_only", "forcing_amplitude_only"):
+            object.__setattr__(self, name, bool(getattr(self, name)))
+        steps = self.extrapolation_steps
+        if int(steps) != steps or int(steps) < 0:
+            raise UserInputError(f"extrapolation_steps must be an integer >= 0, got {steps!r}")
+        object.__setattr__(self, "extrapolation_steps", int(steps))
+        if self.ratio_forcing and self.forcing_walk > 0.0:
+            raise UserInputError(
+                f"ratio_forcing and forcing_walk > 0 are two estimates of one scale; got "
+                f"ratio_forcing={self.ratio_forcing!r}, forcing_walk={self.forcing_walk!r}"
+            )
+        if not (float(self.bias_target_band) >= 0.0):
+            raise UserInputError(f"bias_target_band must be >= 0 (inf: off), got {self.bias_target_band!r}")
+        object.__setattr__(self, "bias_target_band", float(self.bias_target_band))
+        if self.target_model not in TARGET_MODELS:
+            raise UserInputError(
+                f"target_model must be one of {list(TARGET_MODELS)}, got {self.target_model!r}"
+            )
+        steps = self.sine_steps
+        if steps is not None:
+            if int(steps) != steps or int(steps) < 0:
+                raise UserInputError(f"sine_steps must be an integer >= 0 or None, got {steps!r}")
+            object.__setattr__(self, "sine_steps", int(steps))
+
+
 class CorrectedMPCController(AveragedMPCController):
     """Observation-only MPC on the corrected slow dynamics, with an EKF (module docstring).
 
@@ -378,43 +469,24 @@ class CorrectedMPCController(AveragedMPCController):
         phase_slew: float = 0.1,
         settings: MPCSettings | None = None,
         substeps: int = 3,
-        velocity_noise: float = 0.01,
-        amplitude_noise: float = 0.15,
-        process_velocity: float = 0.001,
-        process_amplitude: float = 0.05,
-        bias_walk: float = 0.008,
-        bias_prior: float = 0.03,
         offset_limit: float = 0.15,
-        bias_settle_band: float = 0.04,
-        bias_gain: float = 0.0,
         max_amplitude: float = 8.0,
         deflection_limit: float | None = 25.0,
         amplitude_change_weight: float = 0.03,
         steady_fraction: float = 0.25,
         brake_fraction: float = 0.64,
-        brake_growth: float = 2.0,
         release_fraction: float = 0.2,
         change_weight: float = 0.0,
-        rescale_bias: bool = True,
-        extrapolation_steps: int = 1,
-        ramp_limit: float = 0.2,
-        amplitude_ratio_gain: float = 0.3,
-        forcing_walk: float = 0.0,
-        ratio_forcing: bool = False,
-        forcing_prior: float = 0.2,
-        forcing_limit: float = 0.6,
-        forcing_settle_only: bool = False,
-        forcing_amplitude_only: bool = False,
-        bias_target_band: float = math.inf,
-        eps_walk: float = 0.0,
-        eps_prior: float = 0.15,
-        eps_limit: float = 0.4,
-        integral_gain: float = 0.0,
-        integral_limit: float = 0.1,
-        target_model: str = "linear",
-        sine_steps: int | None = None,
         seed: int = 0,
+        **options: Any,
     ):
+        unknown = sorted(set(options) - {f.name for f in fields(EstimatorOptions)})
+        if unknown:
+            raise UserInputError(
+                f"unknown CorrectedMPCController option(s) {unknown}; known: the parameters above "
+                f"and {[f.name for f in fields(EstimatorOptions)]}"
+            )
+        estimator = EstimatorOptions(**options)
         if int(substeps) != substeps or int(substeps) < 1:
             raise UserInputError(f"substeps must be an integer >= 1, got {substeps!r}")
         if deflection_limit is not None:
@@ -444,55 +516,45 @@ class CorrectedMPCController(AveragedMPCController):
             change_weight=_non_negative("change_weight", change_weight),
             seed=seed,
         )
-        self.measurement_std = (
-            _positive("velocity_noise", velocity_noise) * self.v_top,
-            _positive("amplitude_noise", amplitude_noise),
-        )
-        self.process_std = np.array(
-            [
-                _non_negative("process_velocity", process_velocity) * self.v_top,
-                _non_negative("process_amplitude", process_amplitude),
-                process_amplitude,
-                _non_negative("bias_walk", bias_walk) * self.v_top,
-            ]
-        )
-        self.bias_prior = _non_negative("bias_prior", bias_prior) * self.v_top
-        self.bias_settle_band = _non_negative("bias_settle_band", bias_settle_band)
-        if not (0.0 <= float(bias_gain) <= 1.0):
-            raise UserInputError(f"bias_gain must be in [0, 1], got {bias_gain!r}")
-        self.bias_gain = float(bias_gain)
-        self.rescale_offset_on_change = bool(rescale_bias)
-        self.brake_growth = _non_negative("brake_growth", brake_growth)
-        if int(extrapolation_steps) != extrapolation_steps or int(extrapolation_steps) < 0:
-            raise UserInputError(f"extrapolation_steps must be an integer >= 0, got {extrapolation_steps!r}")
-        self.extrapolation_steps = int(extrapolation_steps)
-        self.ramp_limit = _non_negative("ramp_limit", ramp_limit)
-        velocities = corrected_branch(self.params).velocity
-        self._velocity_range = (float(np.nanmin(velocities)), float(np.nanmax(velocities)))
-        if not (0.0 <= float(amplitude_ratio_gain) <= 1.0):
-            raise UserInputError(f"amplitude_ratio_gain must be in [0, 1], got {amplitude_ratio_gain!r}")
-        self.amplitude_ratio_gain = float(amplitude_ratio_gain)
+        self.estimator = estimator
+        self._apply_estimator(estimator)
         branch = corrected_branch(self.params)
+        self._velocity_range = (float(np.nanmin(branch.velocity)), float(np.nanmax(branch.velocity)))
         self._steady_amplitude_table = [
             (branch.phi0_grid[branch.regular[r]], branch.amplitude[r, branch.regular[r]]) for r in (0, 1)
         ]
-        self.forcing_walk = _non_negative("forcing_walk", forcing_walk)
-        self.forcing_prior = _non_negative("forcing_prior", forcing_prior)
-        self.forcing_limit = _positive("forcing_limit", forcing_limit)
-        self.forcing_settle_only = bool(forcing_settle_only)
-        self.ratio_forcing = bool(ratio_forcing)
-        self.forcing_amplitude_only = bool(forcing_amplitude_only)
-        if self.ratio_forcing and self.forcing_walk > 0.0:
-            raise UserInputError(
-                f"ratio_forcing and forcing_walk > 0 are two estimates of one scale; got "
-                f"ratio_forcing={ratio_forcing!r}, forcing_walk={forcing_walk!r}"
-            )
-        if not (float(bias_target_band) >= 0.0):
-            raise UserInputError(f"bias_target_band must be >= 0 (inf: off), got {bias_target_band!r}")
-        self.bias_target_band = float(bias_target_band)
-        self.eps_walk = _non_negative("eps_walk", eps_walk)
-        self.eps_prior = _non_negative("eps_prior", eps_prior)
-        self.eps_limit = _positive("eps_limit", eps_limit)
+        self.layout = PlanStateLayout(self.horizon, N_OWN_SLOTS + N_CORRECTED_SLOTS)
+        self.state_size = self.layout.size
+
+    def _apply_estimator(self, o: EstimatorOptions) -> None:
+        """The filter's and the estimates' working values from the (validated) options."""
+        self.measurement_std = (o.velocity_noise * self.v_top, o.amplitude_noise)
+        self.process_std = np.array(
+            [
+                o.process_velocity * self.v_top,
+                o.process_amplitude,
+                o.process_amplitude,
+                o.bias_walk * self.v_top,
+            ]
+        )
+        self.bias_prior = o.bias_prior * self.v_top
+        self.bias_settle_band = o.bias_settle_band
+        self.bias_gain = o.bias_gain
+        self.rescale_offset_on_change = o.rescale_bias
+        self.brake_growth = o.brake_growth
+        self.extrapolation_steps = o.extrapolation_steps
+        self.ramp_limit = o.ramp_limit
+        self.amplitude_ratio_gain = o.amplitude_ratio_gain
+        self.forcing_walk = o.forcing_walk
+        self.forcing_prior = o.forcing_prior
+        self.forcing_limit = o.forcing_limit
+        self.forcing_settle_only = o.forcing_settle_only
+        self.ratio_forcing = o.ratio_forcing
+        self.forcing_amplitude_only = o.forcing_amplitude_only
+        self.bias_target_band = o.bias_target_band
+        self.eps_walk = o.eps_walk
+        self.eps_prior = o.eps_prior
+        self.eps_limit = o.eps_limit
         self._estimated = []
         if self.forcing_walk > 0.0:
             self._estimated.append(
@@ -504,20 +566,10 @@ class CorrectedMPCController(AveragedMPCController):
         self._filter_columns = np.array(
             [0, 1, 2, 3] + [4] * (self.forcing_walk > 0.0) + [5] * (self.eps_walk > 0.0), dtype=np.int64
         )
-        if not (0.0 <= float(integral_gain) <= 1.0):
-            raise UserInputError(f"integral_gain must be in [0, 1], got {integral_gain!r}")
-        self.integral_gain = float(integral_gain)
-        self.integral_limit = _non_negative("integral_limit", integral_limit)
-        if target_model not in TARGET_MODELS:
-            raise UserInputError(f"target_model must be one of {list(TARGET_MODELS)}, got {target_model!r}")
-        self.target_model = str(target_model)
-        if sine_steps is None:
-            sine_steps = self.horizon
-        if int(sine_steps) != sine_steps or int(sine_steps) < 0:
-            raise UserInputError(f"sine_steps must be an integer >= 0 or None, got {sine_steps!r}")
-        self.sine_steps = int(sine_steps)
-        self.layout = PlanStateLayout(self.horizon, N_OWN_SLOTS + N_CORRECTED_SLOTS)
-        self.state_size = self.layout.size
+        self.integral_gain = o.integral_gain
+        self.integral_limit = o.integral_limit
+        self.target_model = o.target_model
+        self.sine_steps = self.horizon if o.sine_steps is None else o.sine_steps
 
     # ------------------------------------------------------------------ the model
     def _steady_inverse(self) -> TabulatedInverse:
@@ -670,7 +722,6 @@ class CorrectedMPCController(AveragedMPCController):
 
     def _observe(self, obs, st, fresh):
         """One EKF step on the last interval's measurements (updates ``st`` in place)."""
-        n = st.shape[0]
         ns = self.n_state
         estimated = self._estimated  # (slot, kind, walk, prior, limit) of theta, theta_eps
         lay = self.layout
@@ -684,38 +735,7 @@ class CorrectedMPCController(AveragedMPCController):
         sg = st[:, lay.sign.start]
         ph = st[:, S_C]
         forcing0, eps0 = self.forcing_scale(st), self.eps_scale(st)
-        # the interval map at x, at x + FD_STEP e_j (j = V, c, d) and at each estimated
-        # parameter's theta + FD_THETA
-        copies = [x] + [x + FD_STEP * np.eye(3)[j] for j in range(3)]
-        forcing = None if forcing0 is None else [forcing0] * 4
-        eps_scale = None if eps0 is None else [eps0] * 4
-        for slot, kind, *_ in estimated:
-            copies.append(x)
-            bumped = np.exp(st[:, slot] + FD_THETA)
-            if forcing is not None:
-                forcing.append(bumped if kind == "forcing" else forcing0)
-            if eps_scale is not None:
-                eps_scale.append(bumped if kind == "eps" else eps0)
-        forcing = None if forcing is None else np.concatenate(forcing)
-        eps_scale = None if eps_scale is None else np.concatenate(eps_scale)
-        m = len(copies)
-        xs = np.concatenate(copies, axis=0)
-        tile = (np.tile(ph, m), np.tile(a0, m), np.tile(sg, m))
-        Ve, ce, de, _, vbar = self._advance(xs[:, 0], xs[:, 1], xs[:, 2], *tile, forcing, eps_scale)
-        vbar, a_end = vbar.reshape(m, n), np.hypot(ce, de).reshape(m, n)
-        ends = np.stack([Ve, ce, de], axis=1).reshape(m, n, 3)
-        H = np.zeros((n, 2, ns))
-        H[:, 0, :3] = ((vbar[1:4] - vbar[0]) / FD_STEP).T
-        H[:, 0, 3] = 1.0
-        H[:, 1, :3] = ((a_end[1:4] - a_end[0]) / FD_STEP).T
-        F = np.zeros((n, ns, ns))
-        F[:, :3, :3] = np.transpose((ends[1:4] - ends[0]) / FD_STEP, (1, 2, 0))
-        F[:, 3, 3] = 1.0
-        for k in range(len(estimated)):
-            H[:, 0, 4 + k] = (vbar[4 + k] - vbar[0]) / FD_THETA
-            H[:, 1, 4 + k] = (a_end[4 + k] - a_end[0]) / FD_THETA
-            F[:, :3, 4 + k] = (ends[4 + k] - ends[0]) / FD_THETA
-            F[:, 4 + k, 4 + k] = 1.0
+        vbar, a_end, H, F = self._linearise(st, x, ph, a0, sg, forcing0, eps0)
         v_prev = obs[:, OBS_PREVIOUS_MEAN_VELOCITY] * self.v_top
         unsettled = np.abs(v_meas - v_prev) > self.bias_settle_band * self.v_top
         if self.bias_gain > 0.0:
@@ -772,7 +792,54 @@ class CorrectedMPCController(AveragedMPCController):
         st[:, S_Q] = np.where(fresh, 0.0, d)
         st[:, S_C] = np.where(fresh, folded, ph_end)
         st[:, S_OFFSET] = np.where(fresh, 0.0, b_new)
-        # the online amplitude ratio (held in the averaged MPC's amplitude-offset slot)
+        self._update_amplitude_ratio(st, a_meas, a0, sg, forcing_new, unsettled, fresh)
+        self._store_covariance(st, P)
+        if self.integral_gain > 0.0:
+            self._update_integral(st, obs, v_meas, unsettled, fresh)
+
+    def _linearise(self, st, x, ph, a0, sg, forcing0, eps0):
+        """The interval map's mean velocity ``vbar`` and end amplitude ``a_end`` at the start
+        state ``x`` (row 0) and its forward-difference perturbations, and the Jacobians ``H``
+        (measurements) and ``F`` (the state over the interval) of the filter's state."""
+        n, ns = st.shape[0], self.n_state
+        estimated = self._estimated
+        # the interval map at x, at x + FD_STEP e_j (j = V, c, d) and at each estimated
+        # parameter's theta + FD_THETA
+        copies = [x] + [x + FD_STEP * np.eye(3)[j] for j in range(3)]
+        forcing = None if forcing0 is None else [forcing0] * 4
+        eps_scale = None if eps0 is None else [eps0] * 4
+        for slot, kind, *_ in estimated:
+            copies.append(x)
+            bumped = np.exp(st[:, slot] + FD_THETA)
+            if forcing is not None:
+                forcing.append(bumped if kind == "forcing" else forcing0)
+            if eps_scale is not None:
+                eps_scale.append(bumped if kind == "eps" else eps0)
+        forcing = None if forcing is None else np.concatenate(forcing)
+        eps_scale = None if eps_scale is None else np.concatenate(eps_scale)
+        m = len(copies)
+        xs = np.concatenate(copies, axis=0)
+        tile = (np.tile(ph, m), np.tile(a0, m), np.tile(sg, m))
+        Ve, ce, de, _, vbar = self._advance(xs[:, 0], xs[:, 1], xs[:, 2], *tile, forcing, eps_scale)
+        vbar, a_end = vbar.reshape(m, n), np.hypot(ce, de).reshape(m, n)
+        ends = np.stack([Ve, ce, de], axis=1).reshape(m, n, 3)
+        H = np.zeros((n, 2, ns))
+        H[:, 0, :3] = ((vbar[1:4] - vbar[0]) / FD_STEP).T
+        H[:, 0, 3] = 1.0
+        H[:, 1, :3] = ((a_end[1:4] - a_end[0]) / FD_STEP).T
+        F = np.zeros((n, ns, ns))
+        F[:, :3, :3] = np.transpose((ends[1:4] - ends[0]) / FD_STEP, (1, 2, 0))
+        F[:, 3, 3] = 1.0
+        for k in range(len(estimated)):
+            H[:, 0, 4 + k] = (vbar[4 + k] - vbar[0]) / FD_THETA
+            H[:, 1, 4 + k] = (a_end[4 + k] - a_end[0]) / FD_THETA
+            F[:, :3, 4 + k] = (ends[4 + k] - ends[0]) / FD_THETA
+            F[:, 4 + k, 4 + k] = 1.0
+        return vbar, a_end, H, F
+
+    def _update_amplitude_ratio(self, st, a_meas, a0, sg, forcing_new, unsettled, fresh) -> None:
+        """The online amplitude ratio ``g`` (module docstring; in place)."""
+        # held in the averaged MPC's amplitude-offset slot
         g = st[:, S_AMP_OFFSET]
         a_model = self.model_steady_amplitude(0.5 * (a0 + 1.0) * math.pi, sg)
         if self.forcing_walk > 0.0:
@@ -781,19 +848,20 @@ class CorrectedMPCController(AveragedMPCController):
         ratio = np.clip(a_meas / np.where(steady, a_model, 1.0), RATIO_LIMITS[0], RATIO_LIMITS[1])
         g = np.where(steady, g + self.amplitude_ratio_gain * (ratio - g), g)
         st[:, S_AMP_OFFSET] = np.where(fresh, 1.0, g)
-        self._store_covariance(st, P)
-        if self.integral_gain > 0.0:
-            # the integral of the settled error against the target of the last interval; a
-            # step of the target resets it
-            shown = st[:, S_LAST_TARGET]
-            target = obs[:, OBS_TARGET_VELOCITY] * self.v_top
-            stepped = np.abs(target - shown) > self.ramp_limit * self.v_top
-            integral = np.where(
-                unsettled, st[:, S_INTEGRAL], st[:, S_INTEGRAL] + self.integral_gain * (shown - v_meas)
-            )
-            bound = self.integral_limit * self.v_top
-            integral = np.clip(integral, -bound, bound)
-            st[:, S_INTEGRAL] = np.where(fresh | stepped, 0.0, integral)
+
+    def _update_integral(self, st, obs, v_meas, unsettled, fresh) -> None:
+        """The integral action's state (``integral_gain`` > 0; in place)."""
+        # the integral of the settled error against the target of the last interval; a
+        # step of the target resets it
+        shown = st[:, S_LAST_TARGET]
+        target = obs[:, OBS_TARGET_VELOCITY] * self.v_top
+        stepped = np.abs(target - shown) > self.ramp_limit * self.v_top
+        integral = np.where(
+            unsettled, st[:, S_INTEGRAL], st[:, S_INTEGRAL] + self.integral_gain * (shown - v_meas)
+        )
+        bound = self.integral_limit * self.v_top
+        integral = np.clip(integral, -bound, bound)
+        st[:, S_INTEGRAL] = np.where(fresh | stepped, 0.0, integral)
 
     def model_steady_amplitude(self, phi0, sign) -> NDArray[np.float64]:
         """The corrected model's steady amplitude at ``(phi0, sign)`` (arrays; phi0 folded to
