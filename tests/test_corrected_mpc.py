@@ -344,3 +344,8 @@ def test_sine_target_model_leaves_ramps_and_steps_to_the_linear_path():
     paths = _shown(ctrl, steps)
     np.testing.assert_allclose(paths[5], 2.0, atol=1e-12)  # the step itself: held
     np.testing.assert_allclose(paths[-1], 2.0, atol=1e-12)
+
+
+def test_an_unknown_option_is_refused_by_name():
+    with pytest.raises(UserInputError, match="forcing_wlak"):
+        CorrectedMPCController(P, forcing_wlak=0.003)
