@@ -53,6 +53,18 @@ def test_a_slope_of_the_target_stays_with_the_feedback_controller():
     assert used == [True, True, False, False, False, False, False, True, True]
 
 
+def test_a_moving_target_ends_the_students_transient():
+    """A ramp from the start: the student's first interval only, then the feedback controller
+    (the student never saw a moving target); a jump after it starts the student again."""
+    policy = SwitchedPolicy(Marker(), transient_steps=10, jump=0.2)
+    targets = [0.1, 0.1, 0.15, 0.2, 0.25, 0.25, 0.6, 0.6, 0.65]
+    state, used = None, []
+    for k, r in enumerate(targets):
+        actions, state = policy.predict(_obs([r]), state=state, episode_start=np.array([k == 0]))
+        used.append(bool(actions[0, 0] == MARK))
+    assert used == [True, True, False, False, False, False, True, True, False]
+
+
 def test_a_new_episode_starts_with_the_student_again():
     policy = SwitchedPolicy(Marker(), transient_steps=2)
     state = None
@@ -70,7 +82,8 @@ def student():
     return SB3Policy.load(ROOT / "docs" / "rl_study" / "dagger" / "history_seed0" / "best_model.zip")
 
 
-EPISODES = [Episode([(0, 0.6), (8, -0.4)], seed=11), Episode([(0, -0.2), (5, 0.3)], seed=12)]
+#: Both target changes are jumps (0.32 and 0.26 v_top, v_top = 3.12).
+EPISODES = [Episode([(0, 0.6), (8, -0.4)], seed=11), Episode([(0, -0.2), (5, 0.6)], seed=12)]
 
 
 def test_zero_transient_steps_is_the_feedback_controller(student):

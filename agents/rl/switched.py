@@ -23,8 +23,10 @@ switched policy is deployable.  ``transient_steps`` is a setting of the composit
 on the tuning scenarios (``scripts/switched_student.py``), never on the suite.  ``jump``
 (default :data:`JUMP`) tells a step of the target from a slope: the student was trained on
 piecewise-constant targets, so ramps and sinusoids, whose target moves a little every
-interval, stay with the feedback controller.  The suite's steps jump by at least 0.24 v_top,
-its ramps and sinusoids move by at most 0.125 v_top per interval; 0.2 lies between.
+interval, stay with the feedback controller: a change of the target smaller than a jump ends
+the student's transient at once (so a ramp or a sinusoid from the start of an episode is the
+feedback controller's after its first interval).  The suite's steps jump by at least 0.24
+v_top, its ramps and sinusoids move by at most 0.125 v_top per interval; 0.2 lies between.
 """
 
 from __future__ import annotations
@@ -119,6 +121,10 @@ class SwitchedPolicy(BasePolicy):
         target = obs[:, OBS_TARGET_VELOCITY]
         changed = ~(np.abs(target - state[:, -1]) < self.jump) | ~np.isfinite(state[:, -2])
         since = np.where(changed, 0.0, state[:, -2] + 1.0)
+        # a target that moves by less than a jump (a ramp, a sinusoid: never in the student's
+        # training) ends the student's transient now
+        moving = ~changed & (target != state[:, -1])
+        since = np.where(moving, np.maximum(since, float(self.transient_steps)), since)
         base_in = state[:, :k].copy()
         if self.bumpless and self.transient_steps > 0:
             handover = since == self.transient_steps
