@@ -65,6 +65,19 @@ def test_a_moving_target_ends_the_students_transient():
     assert used == [True, True, False, False, False, False, True, True, False]
 
 
+def test_a_transient_cut_short_by_a_moving_target_hands_over_plainly():
+    actions = {}
+    for bumpless in (False, True):
+        policy = SwitchedPolicy(Marker(), transient_steps=10, bumpless=bumpless)
+        state = None
+        for k, r in enumerate([0.5, 0.5, 0.55]):
+            obs = _obs([r])
+            obs[:, OBS_MEAN_VELOCITY] = 0.3
+            actions[bumpless], state = policy.predict(obs, state=state, episode_start=np.array([k == 0]))
+    assert actions[True][0, 0] != MARK
+    np.testing.assert_array_equal(actions[True], actions[False])
+
+
 def test_a_new_episode_starts_with_the_student_again():
     policy = SwitchedPolicy(Marker(), transient_steps=2)
     state = None

@@ -16,7 +16,8 @@ command on the nominal exact map (``v_cmd = r + I + kp e``, so ``I = v_student -
 clipped to ``i_max``), the textbook bumpless transfer between two controllers.  On a
 randomised plant the student's command already holds what it has inferred of the plant; the
 feedback controller's own integrator, which does not run during a transient, would start from
-its last steady value instead.
+its last steady value instead.  A transient cut short by a moving target is handed over
+plainly: the student's command is then a transient's, not a steady state.
 
 Both parts see only the deployable observation (the student its history as well): the
 switched policy is deployable.  ``transient_steps`` is a setting of the composition, chosen
@@ -124,10 +125,13 @@ class SwitchedPolicy(BasePolicy):
         # a target that moves by less than a jump (a ramp, a sinusoid: never in the student's
         # training) ends the student's transient now
         moving = ~changed & (target != state[:, -1])
+        cut_short = moving & (since < self.transient_steps)
         since = np.where(moving, np.maximum(since, float(self.transient_steps)), since)
         base_in = state[:, :k].copy()
         if self.bumpless and self.transient_steps > 0:
-            handover = since == self.transient_steps
+            # a transient cut short by a moving target hands over plainly: the student's
+            # command is a transient's (a boost), not a steady state to continue from
+            handover = (since == self.transient_steps) & ~cut_short
             if handover.any():
                 sub = base_in[handover]
                 self._handover(obs[handover], sub, state[handover, -3])
