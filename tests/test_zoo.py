@@ -110,10 +110,12 @@ def run_zoo(module: str, args: list[str], cwd: Path, algo: str = "ppo") -> subpr
 
 
 #: The files rl-zoo trains in the default run: the residual PPO file (it also exercises the
-#: zoo's vec_env_wrapper and the error-integral observation), SAC and recurrent PPO (the zoo's
-#: ppo_lstm, another policy class); the other PPO files differ from the residual one only in
-#: env_kwargs, which the test above checks for every file.
-ZOO_DEFAULT_RUN = {("ppo", "vibrobot_residual"), ("ppo_lstm", "vibrobot"), ("sac", "vibrobot")}
+#: zoo's vec_env_wrapper and the error-integral observation) and SAC; the other PPO files
+#: differ from it only in env_kwargs, which the test above checks for every file.  The
+#: recurrent PPO file (the zoo's ppo_lstm) trains with ``-m slow`` (40-50 s of a worker, which
+#: the default suite's 5-minute budget cannot take); its env_kwargs are checked above and its
+#: policy end to end in tests/test_recurrent.py.
+ZOO_DEFAULT_RUN = {("ppo", "vibrobot_residual"), ("sac", "vibrobot")}
 
 
 @pytest.mark.parametrize(
