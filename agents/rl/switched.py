@@ -64,8 +64,8 @@ JUMP = 0.2
 class SwitchedPolicy(BasePolicy):
     """``student`` for ``transient_steps`` intervals after each jump of the target, ``base`` (the
     feedback controller by default) otherwise.  State per env copy: the base's state, the
-    nominal-map velocity of the student's last command (units of v_top), the intervals since
-    the last target change and that target.  ``bumpless``: hand over without a bump (module
+    student's last action (both components), the intervals since the last target change and
+    that target.  ``bumpless``: hand over without a bump (module
     docstring); it needs a base with the exact-map feedforward."""
 
     name = "switched"
@@ -96,7 +96,7 @@ class SwitchedPolicy(BasePolicy):
             )
         self.transient_steps = int(transient_steps)
         self.obs_sizes = tuple(getattr(student, "obs_sizes", BasePolicy.obs_sizes))
-        self.state_size = self.base.state_size + 3
+        self.state_size = self.base.state_size + 4
 
     @property
     def env_overrides(self) -> dict[str, Any]:
@@ -109,8 +109,12 @@ class SwitchedPolicy(BasePolicy):
         state[:, -2] = np.inf  # no target yet: the first step counts as a change
         return state
 
-    def _handover(self, obs: NDArray[np.float64], base_state: NDArray[np.float64], student_velocity) -> None:
-        """Set the base's integral so that its next command is ``student_velocity`` (in place)."""
+    def _handover(self, obs: NDArray[np.float64], base_state: NDArray[np.float64], student_action) -> None:
+        """Set the base's integral so that its next command is the nominal-map velocity of
+        ``student_action`` (rows of the env's actions; in place)."""
+        phi0 = 0.5 * (np.clip(student_action[:, ACTION_PHASE], -1.0, 1.0) + 1.0) * np.pi
+        sign = np.where(student_action[:, ACTION_DIRECTION] >= 0.0, 1, -1)
+        student_velocity = self.base.velocity_map.velocity(phi0, sign) / self.base.v_top
         g = self.base.gains.as_arrays(obs.shape[0])
         r = obs[:, OBS_TARGET_VELOCITY]
         e = r - obs[:, OBS_MEAN_VELOCITY]
@@ -134,7 +138,7 @@ class SwitchedPolicy(BasePolicy):
             handover = (since == self.transient_steps) & ~cut_short
             if handover.any():
                 sub = base_in[handover]
-                self._handover(obs[handover], sub, state[handover, -3])
+                self._handover(obs[handover], sub, state[handover, -4:-2])
                 base_in[handover] = sub
         base_actions, base_state = self.base.predict(obs[:, : len(OBS_LAYOUT)], state=base_in)
         actions = np.asarray(base_actions, dtype=np.float32).copy()
@@ -144,12 +148,8 @@ class SwitchedPolicy(BasePolicy):
             actions[learned] = np.asarray(student_actions, dtype=np.float32).reshape(-1, actions.shape[1])
         new_state = np.empty_like(state)
         new_state[:, :k] = base_state
-        new_state[:, -3] = state[:, -3]
-        if self.bumpless and learned.any():
-            a = actions[learned].astype(np.float64)
-            phi0 = 0.5 * (np.clip(a[:, ACTION_PHASE], -1.0, 1.0) + 1.0) * np.pi
-            sign = np.where(a[:, ACTION_DIRECTION] >= 0.0, 1, -1)
-            new_state[learned, -3] = self.base.velocity_map.velocity(phi0, sign) / self.base.v_top
+        new_state[:, -4:-2] = state[:, -4:-2]
+        new_state[learned, -4:-2] = actions[learned]
         new_state[:, -2] = since
         new_state[:, -1] = target
         return actions, new_state
