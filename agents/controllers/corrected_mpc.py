@@ -538,37 +538,17 @@ class CorrectedMPCController(AveragedMPCController):
             ]
         )
         self.bias_prior = o.bias_prior * self.v_top
-        self.bias_settle_band = o.bias_settle_band
-        self.bias_gain = o.bias_gain
         self.rescale_offset_on_change = o.rescale_bias
-        self.brake_growth = o.brake_growth
-        self.extrapolation_steps = o.extrapolation_steps
-        self.ramp_limit = o.ramp_limit
-        self.amplitude_ratio_gain = o.amplitude_ratio_gain
-        self.forcing_walk = o.forcing_walk
-        self.forcing_prior = o.forcing_prior
-        self.forcing_limit = o.forcing_limit
-        self.forcing_settle_only = o.forcing_settle_only
-        self.ratio_forcing = o.ratio_forcing
-        self.forcing_amplitude_only = o.forcing_amplitude_only
-        self.bias_target_band = o.bias_target_band
-        self.eps_walk = o.eps_walk
-        self.eps_prior = o.eps_prior
-        self.eps_limit = o.eps_limit
         self._estimated = []
-        if self.forcing_walk > 0.0:
-            self._estimated.append(
-                (S_THETA, "forcing", self.forcing_walk, self.forcing_prior, self.forcing_limit)
-            )
-        if self.eps_walk > 0.0:
-            self._estimated.append((S_THETA_EPS, "eps", self.eps_walk, self.eps_prior, self.eps_limit))
+        if o.forcing_walk > 0.0:
+            self._estimated.append((S_THETA, "forcing", o.forcing_walk, o.forcing_prior, o.forcing_limit))
+        if o.eps_walk > 0.0:
+            self._estimated.append((S_THETA_EPS, "eps", o.eps_walk, o.eps_prior, o.eps_limit))
         self.n_state = N_STATE + len(self._estimated)
         self._filter_columns = np.array(
-            [0, 1, 2, 3] + [4] * (self.forcing_walk > 0.0) + [5] * (self.eps_walk > 0.0), dtype=np.int64
+            [0, 1, 2, 3] + [4] * (o.forcing_walk > 0.0) + [5] * (o.eps_walk > 0.0),
+            dtype=np.int64,
         )
-        self.integral_gain = o.integral_gain
-        self.integral_limit = o.integral_limit
-        self.target_model = o.target_model
         self.sine_steps = self.horizon if o.sine_steps is None else o.sine_steps
 
     # ------------------------------------------------------------------ the model
@@ -631,16 +611,16 @@ class CorrectedMPCController(AveragedMPCController):
         """The model's forcing scales of state rows ``st``: ``exp(theta)`` of the filter
         (``forcing_walk > 0``), the amplitude ratio ``g`` (``ratio_forcing``), or None (the
         nominal model)."""
-        if self.forcing_walk > 0.0:
+        if self.estimator.forcing_walk > 0.0:
             return np.exp(st[:, S_THETA])
-        if self.ratio_forcing:
+        if self.estimator.ratio_forcing:
             return st[:, S_AMP_OFFSET].copy()
         return None
 
     def eps_scale(self, st: NDArray[np.float64]) -> NDArray[np.float64] | None:
         """The model's eps scales ``exp(theta_eps)`` of state rows ``st`` (None when
         ``eps_walk`` is 0)."""
-        return np.exp(st[:, S_THETA_EPS]) if self.eps_walk > 0.0 else None
+        return np.exp(st[:, S_THETA_EPS]) if self.estimator.eps_walk > 0.0 else None
 
     def _plan_means(self, st, owners, a0, sign):
         rows = st[owners]
@@ -659,7 +639,7 @@ class CorrectedMPCController(AveragedMPCController):
         """The steady inverse of ``velocity + I`` (the integral action), divided by the forcing
         scale (the steady velocity scales about as ``beta``: at phi0 = pi, 0.789 v_top at
         beta = 3.5 against 3.5 / 4.41 = 0.794)."""
-        if self.integral_gain > 0.0:
+        if self.estimator.integral_gain > 0.0:
             velocity = velocity + st[:, S_INTEGRAL]
         forcing = self.forcing_scale(st)
         if forcing is not None:
@@ -716,7 +696,9 @@ class CorrectedMPCController(AveragedMPCController):
             "bias": st[:, S_OFFSET].copy(),
             "amplitude_ratio": st[:, S_AMP_OFFSET].copy(),
             "forcing_scale": np.ones(st.shape[0]) if forcing is None else forcing,
-            "eps_scale": np.exp(st[:, S_THETA_EPS]) if self.eps_walk > 0.0 else np.ones(st.shape[0]),
+            "eps_scale": np.exp(st[:, S_THETA_EPS])
+            if self.estimator.eps_walk > 0.0
+            else np.ones(st.shape[0]),
             "integral": st[:, S_INTEGRAL].copy(),
         }
 
@@ -737,10 +719,10 @@ class CorrectedMPCController(AveragedMPCController):
         forcing0, eps0 = self.forcing_scale(st), self.eps_scale(st)
         vbar, a_end, H, F = self._linearise(st, x, ph, a0, sg, forcing0, eps0)
         v_prev = obs[:, OBS_PREVIOUS_MEAN_VELOCITY] * self.v_top
-        unsettled = np.abs(v_meas - v_prev) > self.bias_settle_band * self.v_top
-        if self.bias_gain > 0.0:
+        unsettled = np.abs(v_meas - v_prev) > self.estimator.bias_settle_band * self.v_top
+        if self.estimator.bias_gain > 0.0:
             # the bias as an integrator of the settled innovation (outside the filter)
-            b = np.where(unsettled, b, b + self.bias_gain * (v_meas - vbar[0] - b))
+            b = np.where(unsettled, b, b + self.estimator.bias_gain * (v_meas - vbar[0] - b))
         # the Kalman update of the interval's start state
         innovation = np.stack([v_meas - vbar[0] - b, a_meas - a_end[0]], axis=1)
         R = np.diag(np.square(self.measurement_std))
@@ -749,16 +731,18 @@ class CorrectedMPCController(AveragedMPCController):
         K = PHt @ np.linalg.inv(S)
         # the bias stands for the model's steady error: it learns only while the measured
         # velocity has settled (a transient's mismatch goes into the slow state instead)
-        frozen = unsettled | (self.bias_gain > 0.0)
-        if math.isfinite(self.bias_target_band):
+        frozen = unsettled | (self.estimator.bias_gain > 0.0)
+        if math.isfinite(self.estimator.bias_target_band):
             # and only while the target holds still (a ramp's or sinusoid's moving target
             # keeps the plant in a transient the bias does not stand for)
             shown_now = obs[:, OBS_TARGET_VELOCITY] * self.v_top
-            frozen = frozen | (np.abs(shown_now - st[:, S_LAST_TARGET]) > self.bias_target_band * self.v_top)
+            frozen = frozen | (
+                np.abs(shown_now - st[:, S_LAST_TARGET]) > self.estimator.bias_target_band * self.v_top
+            )
         K[frozen, 3, :] = 0.0
-        if estimated and self.forcing_settle_only:
+        if estimated and self.estimator.forcing_settle_only:
             K[unsettled, 4:, :] = 0.0
-        if estimated and self.forcing_amplitude_only:
+        if estimated and self.estimator.forcing_amplitude_only:
             K[:, 4:, 0] = 0.0
         dx = np.einsum("nij,nj->ni", K, innovation)
         IKH = np.eye(ns) - K @ H
@@ -794,7 +778,7 @@ class CorrectedMPCController(AveragedMPCController):
         st[:, S_OFFSET] = np.where(fresh, 0.0, b_new)
         self._update_amplitude_ratio(st, a_meas, a0, sg, forcing_new, unsettled, fresh)
         self._store_covariance(st, P)
-        if self.integral_gain > 0.0:
+        if self.estimator.integral_gain > 0.0:
             self._update_integral(st, obs, v_meas, unsettled, fresh)
 
     def _linearise(self, st, x, ph, a0, sg, forcing0, eps0):
@@ -842,11 +826,11 @@ class CorrectedMPCController(AveragedMPCController):
         # held in the averaged MPC's amplitude-offset slot
         g = st[:, S_AMP_OFFSET]
         a_model = self.model_steady_amplitude(0.5 * (a0 + 1.0) * math.pi, sg)
-        if self.forcing_walk > 0.0:
+        if self.estimator.forcing_walk > 0.0:
             a_model = a_model * forcing_new
         steady = ~unsettled & (st[:, PLAN_COST] < 0.01) & (a_model > 0.5) & (a_meas > 0.5)
         ratio = np.clip(a_meas / np.where(steady, a_model, 1.0), RATIO_LIMITS[0], RATIO_LIMITS[1])
-        g = np.where(steady, g + self.amplitude_ratio_gain * (ratio - g), g)
+        g = np.where(steady, g + self.estimator.amplitude_ratio_gain * (ratio - g), g)
         st[:, S_AMP_OFFSET] = np.where(fresh, 1.0, g)
 
     def _update_integral(self, st, obs, v_meas, unsettled, fresh) -> None:
@@ -855,11 +839,11 @@ class CorrectedMPCController(AveragedMPCController):
         # step of the target resets it
         shown = st[:, S_LAST_TARGET]
         target = obs[:, OBS_TARGET_VELOCITY] * self.v_top
-        stepped = np.abs(target - shown) > self.ramp_limit * self.v_top
+        stepped = np.abs(target - shown) > self.estimator.ramp_limit * self.v_top
         integral = np.where(
-            unsettled, st[:, S_INTEGRAL], st[:, S_INTEGRAL] + self.integral_gain * (shown - v_meas)
+            unsettled, st[:, S_INTEGRAL], st[:, S_INTEGRAL] + self.estimator.integral_gain * (shown - v_meas)
         )
-        bound = self.integral_limit * self.v_top
+        bound = self.estimator.integral_limit * self.v_top
         integral = np.clip(integral, -bound, bound)
         st[:, S_INTEGRAL] = np.where(fresh | stepped, 0.0, integral)
 
@@ -891,7 +875,7 @@ class CorrectedMPCController(AveragedMPCController):
         last = st[:, S_LAST_TARGET].copy()
         st[:, S_LAST_TARGET] = target
         history = None
-        if self.target_model == "sine":
+        if self.estimator.target_model == "sine":
             history = st[:, S_TARGET_HISTORY : S_TARGET_HISTORY + 3].copy()
             count = np.where(fresh, 0.0, st[:, S_TARGET_COUNT])
             st[:, S_TARGET_HISTORY] = np.where(fresh, target, last)
@@ -899,19 +883,19 @@ class CorrectedMPCController(AveragedMPCController):
                 fresh[:, None], target[:, None], history[:, :2]
             )
             st[:, S_TARGET_COUNT] = np.minimum(count + 1.0, 8.0)
-        if self.extrapolation_steps == 0 and history is None:
+        if self.estimator.extrapolation_steps == 0 and history is None:
             path = target[:, None]
         else:
             slope = np.where(fresh, 0.0, target - last)
-            slope = np.where(np.abs(slope) <= self.ramp_limit * self.v_top, slope, 0.0)
-            k = np.minimum(np.arange(self.horizon), self.extrapolation_steps)
+            slope = np.where(np.abs(slope) <= self.estimator.ramp_limit * self.v_top, slope, 0.0)
+            k = np.minimum(np.arange(self.horizon), self.estimator.extrapolation_steps)
             lo, hi = self._velocity_range
             path = target[:, None] + slope[:, None] * k[None, :]
             if history is not None:
                 sine = self._sine_path(target, last, history, count)
                 path = np.where(np.isnan(sine[:, :1]), path, sine)
             path = np.clip(path, lo, hi)
-        if self.integral_gain > 0.0:
+        if self.estimator.integral_gain > 0.0:
             path = path + st[:, S_INTEGRAL][:, None]
         return path
 
@@ -923,7 +907,7 @@ class CorrectedMPCController(AveragedMPCController):
         d = r[:, :-1] - r[:, 1:]  # d_k, d_{k-1}, d_{k-2}, d_{k-3}
         den = d[:, 1] ** 2 + d[:, 2] ** 2
         ok = (count >= 4.0) & (den > (1e-3 * self.v_top) ** 2)
-        ok &= np.all(np.abs(d) <= self.ramp_limit * self.v_top, axis=1)
+        ok &= np.all(np.abs(d) <= self.estimator.ramp_limit * self.v_top, axis=1)
         w = (d[:, 1] * (d[:, 0] + d[:, 2]) + d[:, 2] * (d[:, 1] + d[:, 3])) / np.where(ok, den, 1.0)
         residual = np.abs(d[:, 0] + d[:, 2] - w * d[:, 1]) + np.abs(d[:, 1] + d[:, 3] - w * d[:, 2])
         ok &= residual <= SINE_FIT_TOLERANCE * self.v_top
@@ -945,7 +929,7 @@ class CorrectedMPCController(AveragedMPCController):
         a_meas = obs[:, OBS_SPRING_AMPLITUDE] * self.amplitude_scale
         growth = np.where(fresh, 0.0, a_meas - st[:, S_LAST_AMPLITUDE])
         st[:, S_LAST_AMPLITUDE] = a_meas
-        start = (a_meas >= self.brake_amplitude) & (growth >= self.brake_growth)
+        start = (a_meas >= self.brake_amplitude) & (growth >= self.estimator.brake_growth)
         braking = st[:, S_BRAKING] > 0.0
         braking = ~fresh & np.where(braking, a_meas > self.release_amplitude, start)
         st[:, S_BRAKING] = braking.astype(np.float64)
@@ -953,7 +937,7 @@ class CorrectedMPCController(AveragedMPCController):
 
     def _amplitude_excess(self, st, owners, amplitudes):
         """Predicted amplitudes scaled by the online ratio ``g`` above ``max_amplitude``."""
-        if self.ratio_forcing:
+        if self.estimator.ratio_forcing:
             return np.maximum(amplitudes - self.max_amplitude, 0.0).sum(axis=1)
         g = st[owners, S_AMP_OFFSET]
         return np.maximum(amplitudes * g[:, None] - self.max_amplitude, 0.0).sum(axis=1)
