@@ -135,6 +135,18 @@ def test_observer_converges_to_the_exact_first_harmonic(phi0, sign):
         ({"max_amplitude": 0.0}, "max_amplitude"),
         ({"deflection_limit": -3.0}, "deflection_limit"),
         ({"offset_limit": 0.0}, "offset_limit"),
+        # the estimator's options (EstimatorOptions)
+        ({"forcing_walk": -0.01}, "forcing_walk"),
+        ({"forcing_prior": float("nan")}, "forcing_prior"),
+        ({"forcing_limit": 0.0}, "forcing_limit"),
+        ({"integral_gain": 1.5}, "integral_gain"),
+        ({"integral_limit": -0.1}, "integral_limit"),
+        ({"target_model": "cubic"}, "target_model"),
+        ({"sine_steps": -2}, "sine_steps"),
+        ({"eps_walk": -0.5}, "eps_walk"),
+        ({"eps_limit": 0.0}, "eps_limit"),
+        ({"bias_target_band": -1.0}, "bias_target_band"),
+        ({"ratio_forcing": True, "forcing_walk": 0.01}, "forcing_walk"),
     ],
 )
 def test_bad_settings_are_refused_with_the_value(kwargs, needle):
@@ -282,30 +294,6 @@ def test_forcing_option_reads_only_the_observation():
     for j, (o, actions) in enumerate(seen):
         got, state = replay.predict(o, state, np.array([j == 0]))
         np.testing.assert_array_equal(got, actions)
-
-
-@pytest.mark.parametrize(
-    "kwargs, needle",
-    [
-        ({"forcing_walk": -0.01}, "forcing_walk"),
-        ({"forcing_prior": float("nan")}, "forcing_prior"),
-        ({"forcing_limit": 0.0}, "forcing_limit"),
-        ({"integral_gain": 1.5}, "integral_gain"),
-        ({"integral_limit": -0.1}, "integral_limit"),
-        ({"target_model": "cubic"}, "target_model"),
-        ({"sine_steps": -2}, "sine_steps"),
-        ({"eps_walk": -0.5}, "eps_walk"),
-        ({"eps_limit": 0.0}, "eps_limit"),
-        ({"bias_target_band": -1.0}, "bias_target_band"),
-        ({"ratio_forcing": True, "forcing_walk": 0.01}, "forcing_walk"),
-    ],
-)
-def test_bad_estimator_options_are_refused_with_the_value(kwargs, needle):
-    with pytest.raises(UserInputError) as info:
-        CorrectedMPCController(P, **kwargs)
-    message = str(info.value)
-    assert needle in message
-    assert any(repr(v) in message for v in kwargs.values())
 
 
 # ---------------------------------------------------------------------- the target path
