@@ -34,9 +34,11 @@ SEED = 5
 SLOW = settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 
-def cfg(history=0, privileged=False, velocity=False, error_integral=False, base=None):
+def cfg(history=0, privileged=False, velocity=False, error_integral=False, base=None, target_age=0):
     out = copy.deepcopy(base) if base else {}
     obs = out.setdefault("observation", {})
+    if target_age:
+        obs["target_age"] = {"enabled": True, "limit": target_age}
     if history:
         obs["history"] = {"enabled": True, "length": history}
     if privileged:
@@ -99,6 +101,11 @@ def test_defaults_are_off_and_the_spaces_unchanged():
         ({"action": {"mode": None}}, "action.mode"),
         ({"action": {"kind": "velocity"}}, "action.kind"),
         ({"observation": {"histroy": {"enabled": True}}}, "observation.histroy"),
+        ({"observation": {"target_age": {"enabled": True, "limit": 0}}}, "observation.target_age.limit"),
+        ({"observation": {"target_age": {"enabled": True, "limit": 10_001}}}, "observation.target_age.limit"),
+        ({"observation": {"target_age": {"enabled": True, "limit": 3.5}}}, "observation.target_age.limit"),
+        ({"observation": {"target_age": {"enabled": "on"}}}, "observation.target_age.enabled"),
+        ({"observation": {"target_age": {"cap": 3}}}, "observation.target_age.cap"),
     ],
 )
 def test_bad_option_values_are_refused_naming_the_key(overrides, key):
@@ -182,6 +189,66 @@ def test_history_names_and_bounds():
     assert data_contract.observation_layout(cfg(2, velocity=True, error_integral=True)).components == names
     assert data_contract.observation_space(cfg(2, velocity=True, error_integral=True)) == space
     assert data_contract.observation_space(cfg(1, True)) == VibroBotEnv(cfg(1, True)).observation_space
+
+
+# ---------------------------------------------------------------------------- target age
+def brute_force_age(targets, limit):
+    """Intervals each shown target has stayed the same (0 at a change and at reset), capped:
+    counted on the plain env's shown targets."""
+    ages = [0]
+    for t in range(1, len(targets)):
+        ages.append(min(ages[-1] + 1, limit) if targets[t] == targets[t - 1] else 0)
+    return ages
+
+
+@SLOW
+@given(
+    limit=st.integers(1, 40),
+    k=st.sampled_from([0, 2]),
+    privileged=st.booleans(),
+    error_integral=st.booleans(),
+    hold=st.integers(1, 6),
+    seed=st.integers(0, 2**16),
+)
+def test_target_age_counts_the_intervals_since_the_target_changed(
+    limit, k, privileged, error_integral, hold, seed
+):
+    """The age is the plain env's shown targets counted by brute force; everything else in
+    the row (the observation, its history, the privileged part), the reward and info are the
+    plain env's bit for bit."""
+    base = {**NOISY, **DR, "target": {"min_hold": hold, "max_hold": hold + 3}}
+    plain = VibroBotEnv(cfg(k, privileged, False, error_integral, base))
+    env = VibroBotEnv(cfg(k, privileged, False, error_integral, base, target_age=limit))
+    assert env.obs_components[-1] == "target_age"
+    assert env.obs_components[:-1] == plain.obs_components
+    got, ref = rollout(env, 30, controls_action, seed), rollout(plain, 30, controls_action, seed)
+    deployable = (lambda o: o["observation"]) if privileged else (lambda o: o)
+    shown = [float(deployable(o)[1]) for o, _, _ in ref]
+    ages = brute_force_age(shown, limit)
+    assert max(ages) > 0 and 0 in ages[1:]  # both branches are exercised
+    for t, ((o, r, info), (o_p, r_p, info_p)) in enumerate(zip(got, ref, strict=True)):
+        row, row_p = deployable(o), deployable(o_p)
+        assert row[-1] == ages[t], t
+        assert row[:-1].tobytes() == row_p.tobytes(), t
+        if privileged:
+            assert o["privileged"].tobytes() == o_p["privileged"].tobytes(), t
+        assert r == r_p and info == info_p
+        assert env.observation_space.contains(o)
+
+
+def test_target_age_stays_zero_on_a_moving_target_and_is_capped():
+    env = VibroBotEnv(cfg(target_age=5))
+    v_top = env.engine.scales.velocity
+    obs, _ = env.reset(seed=SEED, options={"target_schedule": np.linspace(0.1, 0.6, 12) * v_top})
+    ages = [obs[-1]] + [env.step(controls_action(k))[0][-1] for k in range(10)]
+    assert ages == [0.0] * 11  # a ramp changes the target every interval
+    schedule = np.array([0.3] * 8 + [0.5] * 2 + [0.3] * 3) * v_top
+    obs, _ = env.reset(seed=SEED, options={"target_schedule": schedule})
+    ages = [obs[-1]] + [env.step(controls_action(k))[0][-1] for k in range(12)]
+    assert ages == [0, 1, 2, 3, 4, 5, 5, 5, 0, 1, 0, 1, 2]
+    space = env.observation_space
+    assert (space.low[-1], space.high[-1]) == (0.0, 5.0)
+    assert data_contract.observation_layout(cfg(target_age=5)).components == (*OBS_LAYOUT, "target_age")
 
 
 # ---------------------------------------------------------------------------- privileged
@@ -329,11 +396,12 @@ COMBOS = [
     cfg(3),
     cfg(privileged=True),
     cfg(velocity=True),
-    cfg(2, True, True, True, {**NOISY, **DR, "max_episode_steps": 6}),
+    cfg(target_age=3, base={"target": {"min_hold": 2, "max_hold": 3}}),
+    cfg(2, True, True, True, {**NOISY, **DR, "max_episode_steps": 6}, target_age=4),
 ]
 
 
-@pytest.mark.parametrize("config", COMBOS, ids=["history", "privileged", "velocity", "all"])
+@pytest.mark.parametrize("config", COMBOS, ids=["history", "privileged", "velocity", "target_age", "all"])
 def test_single_vector_and_sb3_are_bit_identical(config):
     pytest.importorskip("stable_baselines3")
     from agents.rl.sb3_vec_env import VibroBotSB3VecEnv
@@ -399,7 +467,7 @@ def test_sb3_vecnormalize_takes_the_privileged_dict():
 
 @pytest.mark.parametrize("how", [copy.deepcopy, lambda e: pickle.loads(pickle.dumps(e))])
 def test_copies_with_options_are_exact(how):
-    config = cfg(2, True, True, True, NOISY)
+    config = cfg(2, True, True, True, NOISY, target_age=4)
     env = VibroBotEnv(config)
     env.reset(seed=SEED)
     for k in range(3):
@@ -413,7 +481,7 @@ def test_copies_with_options_are_exact(how):
 def test_gymnasium_env_checker_passes_with_every_option():
     from gymnasium.utils.env_checker import check_env
 
-    check_env(VibroBotEnv(cfg(2, True, True, True)), skip_render_check=True)
+    check_env(VibroBotEnv(cfg(2, True, True, True, target_age=8)), skip_render_check=True)
 
 
 def test_step_records_refuses_controls_for_a_velocity_engine():

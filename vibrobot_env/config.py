@@ -43,6 +43,11 @@ HISTORY_DEFAULTS = {"enabled": False, "length": 4}
 MAX_HISTORY_LENGTH = 64
 #: Defaults of the privileged observation (``observation.privileged``): off.
 PRIVILEGED_DEFAULTS = {"enabled": False}
+#: Defaults of the target-age observation (``observation.target_age``): off; when enabled, the
+#: intervals the shown target has stayed the same, capped at ``limit``
+#: (:mod:`vibrobot_env.envs.options`).
+TARGET_AGE_DEFAULTS = {"enabled": False, "limit": 32}
+MAX_TARGET_AGE_LIMIT = 10_000
 #: Action modes (``action.mode``): ``controls`` (phase command and direction, the default)
 #: or ``velocity`` (a velocity command the nominal exact map turns into controls).
 ACTION_MODES = ("controls", "velocity")
@@ -51,6 +56,7 @@ ACTION_MODES = ("controls", "velocity")
 OPTIONAL_KEYS = {
     "observation.history": HISTORY_DEFAULTS,
     "observation.privileged": PRIVILEGED_DEFAULTS,
+    "observation.target_age": TARGET_AGE_DEFAULTS,
     "action": {"mode": "controls"},
 }
 
@@ -93,7 +99,9 @@ def default_config(version: int = 1) -> dict[str, Any]:
         ``history``: ``enabled`` (default false) appends the last ``length`` (int in [1, 64],
         default 4) observations and actions; ``privileged``: ``enabled`` (default false)
         makes the observation a Dict with the key ``privileged`` (true plant parameters and
-        state: not deployable).  Both are in :mod:`vibrobot_env.envs.options`.
+        state: not deployable); ``target_age``: ``enabled`` (default false) appends how many
+        intervals the shown target has stayed the same, capped at ``limit`` (int in [1,
+        10000], default 32).  All three are in :mod:`vibrobot_env.envs.options`.
     action (optional key): ``mode``: ``controls`` (default: phase command and direction) or ``velocity`` (one
         velocity command / v_top, turned into controls by the nominal exact map).
     domain_randomization: per-episode uniform ranges ``[lo, hi]`` (or null) for eps, alpha,
@@ -343,7 +351,7 @@ def validate_config(cfg: dict[str, Any]) -> None:
     for key in ("velocity", "amplitude"):
         _require_number(cfg["observation_noise"], key, f"observation_noise.{key}", lo=0.0)
     _check_error_integral(cfg["observation"]["error_integral"])
-    for name in ("history", "privileged", "action"):
+    for name in ("history", "privileged", "target_age", "action"):
         config_option(cfg, name)  # the optional keys, if set (completed with their defaults)
     for key, value in cfg["domain_randomization"].items():
         _require_range(value, f"domain_randomization.{key}", positive=True)
@@ -365,6 +373,13 @@ def _check_action_mode(mode: Any) -> None:
 def _check_history(option: dict[str, Any]) -> None:
     _check_enabled(option, "observation.history")
     _require_number(option, "length", "observation.history.length", lo=1, hi=MAX_HISTORY_LENGTH, integer=True)
+
+
+def _check_target_age(option: dict[str, Any]) -> None:
+    _check_enabled(option, "observation.target_age")
+    _require_number(
+        option, "limit", "observation.target_age.limit", lo=1, hi=MAX_TARGET_AGE_LIMIT, integer=True
+    )
 
 
 def _check_error_integral(option: dict[str, Any]) -> None:
@@ -404,13 +419,15 @@ _OPTIONS: dict[str, tuple[tuple[str, ...], dict[str, Any], Any]] = {
         PRIVILEGED_DEFAULTS,
         lambda option: _check_enabled(option, "observation.privileged"),
     ),
+    "target_age": (("observation", "target_age"), TARGET_AGE_DEFAULTS, _check_target_age),
     "action": (("action",), {"mode": "controls"}, lambda option: _check_action_mode(option["mode"])),
 }
 
 
 def config_option(config: dict[str, Any] | str | os.PathLike[str] | None, name: str) -> dict[str, Any]:
     """One option of an env config, completed with its defaults and validated: ``name`` is
-    ``error_integral``, ``history``, ``privileged`` (under ``observation``) or ``action``.
+    ``error_integral``, ``history``, ``privileged``, ``target_age`` (under ``observation``) or
+    ``action``.
     ``config`` is a merged config or what :func:`make_config` takes; only that option is read."""
     path, defaults, check = _OPTIONS[name]
     node: Any = as_overrides(config)

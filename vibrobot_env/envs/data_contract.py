@@ -59,6 +59,7 @@ PARAM_SLOTS = (
     "history_length",  # observations and actions of the history option (0: off)
     "privileged",  # 1: the observation row ends with the privileged components
     "velocity_actions",  # 1: the action is a velocity command (action.mode "velocity")
+    "target_age_limit",  # cap of the target-age observation (0: the option is off)
 )
 (
     P_EPS,
@@ -79,6 +80,7 @@ PARAM_SLOTS = (
     P_HISTORY_LENGTH,
     P_PRIVILEGED,
     P_VELOCITY_ACTIONS,
+    P_TARGET_AGE_LIMIT,
 ) = range(len(PARAM_SLOTS))
 N_PARAM = len(PARAM_SLOTS)
 
@@ -263,13 +265,17 @@ OBS_LAYOUTS = {
 
 # ----------------------------------------------------------------------------- options
 # (issue 22; built and documented in vibrobot_env.envs.options)
-#: Layout version of an observation with the history or the privileged option (the
+#: Layout version of an observation with the history, target-age or privileged option (the
 #: component names say which, and the history's length).
 OPTIONS_LAYOUT_VERSION = 3
 #: Action components of the two action modes (config ``action.mode``), as the history shows them.
 CONTROL_ACTION_COMPONENTS = ("phase_command", "direction")
 VELOCITY_ACTION_COMPONENTS = ("velocity_command",)
 TWO_PI_32 = float(np.float32(2.0 * math.pi))  # the bound of an angle in [0, 2 pi) as float32
+
+
+#: The target-age component (config ``observation.target_age``), after the history.
+TARGET_AGE = "target_age"
 
 
 def history_name(name: str, lag: int) -> str:

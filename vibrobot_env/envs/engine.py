@@ -323,6 +323,7 @@ class VibroBotEngine:
             "history_length": self.options.history_length,
             "privileged": 1.0 if self.options.privileged else 0.0,
             "velocity_actions": 1.0 if self.options.velocity_actions else 0.0,
+            "target_age_limit": float(self.options.target_age_limit),
         }
         return np.array([values[name] for name in data_contract.PARAM_SLOTS], dtype=np.float64)
 

@@ -103,6 +103,7 @@ from vibrobot_env.envs.kernel_options import (
     shift_history,
     velocity_actions,
     write_privileged,
+    write_target_age,
 )
 from vibrobot_env.params import SQRT2
 
@@ -351,6 +352,7 @@ def step_copy(record, action, targets, obs, inverse):
         stuck,
     )
     update_error_integral(record, obs)
+    write_target_age(record, obs, next_target != target)
     write_privileged(record, obs, state, next_target, inverse)
     record[R_MEMORY + M_PHASE_COMMAND] = phase_target
     record[R_MEMORY + M_DETUNING_SIGN] = sign
@@ -416,6 +418,7 @@ def reset_copy(record, obs, first_target, at_rest, inverse):
         fill_history(record, obs, 0.0, 0.0)
     else:
         fill_history(record, obs, 2.0 * phase / math.pi - 1.0, 1.0)
+    write_target_age(record, obs, True)
     write_privileged(record, obs, state, first_target, inverse)
     outputs[:] = 0.0
     outputs[O_AMPLITUDE] = amp

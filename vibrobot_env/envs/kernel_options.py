@@ -1,12 +1,12 @@
 """Compiled parts of the env options of :mod:`vibrobot_env.envs.options` (issue 22): the
-nominal inverse for the velocity action and the feedforward, the observation history and
-the privileged components.  :func:`vibrobot_env.envs.kernel.step_copy` and
+nominal inverse for the velocity action and the feedforward, the observation history, the
+target age and the privileged components.  :func:`vibrobot_env.envs.kernel.step_copy` and
 :func:`~vibrobot_env.envs.kernel.reset_copy` call them; each does nothing while its
 parameter slot says the option is off.
 
 An observation row is laid out as: the current observation (``m`` components: 8, or 9 with
 the error integral), ``k`` history groups of ``m + a`` components (``a`` the action size),
-then the privileged components.
+the target age (one component, if on), then the privileged components.
 """
 
 from __future__ import annotations
@@ -26,6 +26,7 @@ from vibrobot_env.envs.data_contract import (
     P_ERROR_INTEGRAL_LIMIT,
     P_HISTORY_LENGTH,
     P_PRIVILEGED,
+    P_TARGET_AGE_LIMIT,
     P_VELOCITY_ACTIONS,
     PRIV_ALPHA,
     PRIV_BETA,
@@ -112,13 +113,35 @@ def fill_history(record, obs, act0, act1):
 
 
 @nb.njit(cache=True)
+def target_age_slot(record):
+    """Index of the target age in the observation row (after the history), -1 if it is off."""
+    if record[R_PARAMS + P_TARGET_AGE_LIMIT] <= 0.0:
+        return -1
+    m, a, k = row_sizes(record)
+    return m + k * (m + a)
+
+
+@nb.njit(cache=True)
+def write_target_age(record, obs, changed):
+    """The target age after a step (``changed``: the coming interval's target differs from the
+    last one's) or at reset (``changed`` True): 0 on a change, else one more, capped at the limit."""
+    p = target_age_slot(record)
+    if p < 0:
+        return
+    if changed:
+        obs[p] = 0.0
+    else:
+        obs[p] = min(obs[p] + 1.0, record[R_PARAMS + P_TARGET_AGE_LIMIT])
+
+
+@nb.njit(cache=True)
 def write_privileged(record, obs, state, target, inverse):
     """The privileged components (after the history), if the option is on: the copy's true
     parameters, its plant ``state`` and the feedforward of the nominal inverse at ``target``."""
     if record[R_PARAMS + P_PRIVILEGED] <= 0.0:
         return
     m, a, k = row_sizes(record)
-    p = m + k * (m + a)
+    p = m + k * (m + a) + (1 if record[R_PARAMS + P_TARGET_AGE_LIMIT] > 0.0 else 0)
     obs[p + PRIV_EPS] = record[R_PARAMS + P_EPS]
     obs[p + PRIV_ALPHA] = record[R_PARAMS + P_ALPHA]
     obs[p + PRIV_BETA] = record[R_PARAMS + P_BETA]

@@ -1,5 +1,5 @@
-"""The env's opt-in options for learners (issue 22): history, privileged information and the
-velocity action.  All are off by default; off, the env is what it was bit for bit.
+"""The env's opt-in options for learners (issue 22): history, target age, privileged
+information and the velocity action.  All are off by default; off, the env is what it was bit for bit.
 
 Each is computed in the compiled step (:mod:`vibrobot_env.envs.kernel_options`), like the
 error integral, so the single env, the native vector env and the SB3 adapter give
@@ -18,6 +18,15 @@ reset command: controls mode ``(2 phi0/pi - 1, +1)`` for the reset phase shift `
 (``(-1, +1)`` at rest at the origin), the controls the control-change penalty compares the
 first action with; velocity mode ``0``.  Bounds: those of the current components; actions
 [-1, 1].  Observation size ``m + k (m + a)``, ``a`` the action size.
+
+**Target age** (config ``observation: {target_age: {enabled: true, limit: L}}``, ``L`` an
+integer in [1, 10000], default 32): one component ``target_age`` after the history (or after
+the current observation without it): the number of intervals the shown target has stayed the
+same, capped at ``L``.  It is 0 at reset and whenever the coming interval's target differs
+from the last one's (any change: on a ramp or a sinusoid it stays 0), else the previous value
+plus 1.  Deployable: the robot knows its own target schedule.  Bounds ``[0, L]``.  Why: a
+planner that fixes a boost or brake plan when the target jumps acts on the time since the
+jump, which the observation (and a short history) does not show (docs/rl_study.md).
 
 **Privileged information** (config ``observation: {privileged: {enabled: true}}``): **not
 deployable** -- no robot measures it; it is for asymmetric critics, privileged teachers and
@@ -72,6 +81,7 @@ from vibrobot_env.envs.data_contract import (
     OPTIONS_LAYOUT_VERSION,
     PRIVILEGED_KEY,
     PRIVILEGED_LAYOUT,
+    TARGET_AGE,
     VELOCITY_ACTION_COMPONENTS,
     ObsLayout,
     history_name,
@@ -109,6 +119,7 @@ class EnvOptions:
     history_length: int  # 0: off
     privileged: bool
     velocity_actions: bool
+    target_age_limit: int = 0  # 0: off
 
     @property
     def needs_inverse(self) -> bool:
@@ -131,16 +142,18 @@ class EnvOptions:
 def env_options(config: Any) -> EnvOptions:
     """The options of ``config`` (a merged config or what ``make_config`` takes)."""
     history = config_option(config, "history")
+    target_age = config_option(config, "target_age")
     return EnvOptions(
         history_length=int(history["length"]) if history["enabled"] else 0,
         privileged=bool(config_option(config, "privileged")["enabled"]),
         velocity_actions=config_option(config, "action")["mode"] == "velocity",
+        target_age_limit=int(target_age["limit"]) if target_age["enabled"] else 0,
     )
 
 
 def options_layout(base: ObsLayout, options: EnvOptions) -> ObsLayout:
-    """The layout ``base`` (version 1 or 2) with the history and privileged options."""
-    if options.history_length == 0 and not options.privileged:
+    """The layout ``base`` (version 1 or 2) with the history, target-age and privileged options."""
+    if options.history_length == 0 and not options.privileged and options.target_age_limit == 0:
         return base
     names, low, high = list(base.components), [base.low], [base.high]
     actions = options.action_components
@@ -148,6 +161,10 @@ def options_layout(base: ObsLayout, options: EnvOptions) -> ObsLayout:
         names += [history_name(n, lag) for n in (*base.components, *actions)]
         low += [base.low, np.full(len(actions), -1.0, np.float32)]
         high += [base.high, np.full(len(actions), 1.0, np.float32)]
+    if options.target_age_limit:
+        names.append(TARGET_AGE)
+        low.append(np.zeros(1, np.float32))
+        high.append(np.full(1, float(options.target_age_limit), np.float32))
     return ObsLayout(
         tuple(names),
         OPTIONS_LAYOUT_VERSION,

@@ -167,6 +167,10 @@ class VibroBotEnv(EngineObservation, gym.Env):
       observation is the current one followed by ``k`` groups, newest first, each an earlier
       observation and the action taken after it (``<component>_lag<j>``); before the first
       step the reset observation and the reset command.  Layout version 3.
+    * ``observation.target_age: {enabled: true, limit: L}`` (L in [1, 10000], default 32): one
+      more component, ``target_age``, after the history: the intervals the shown target has
+      stayed the same (0 at reset and at every change of the target), capped at ``L``.
+      Deployable.  Layout version 3.
     * ``observation.privileged: {enabled: true}``: the observation is
       ``Dict({"observation": Box, "privileged": Box((14,))})``; ``privileged``
       (:data:`~vibrobot_env.envs.data_contract.PRIVILEGED_COMPONENTS`) is **not deployable**:
