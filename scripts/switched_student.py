@@ -12,7 +12,11 @@
    :class:`~agents.rl.switched.SwitchedPolicy`'s ``bumpless``), every run's
    ``best_model.zip`` switched with the feedback controller runs on them; the pair with the
    lowest mean error over the runs (the mean over the four groups, as the benchmark's
-   overall) is kept.  The suite is not used to choose.
+   overall) is kept.  Every candidate has the amplitude guard
+   (:class:`~agents.rl.switched.SwitchedPolicy`'s ``amplitude_guard``) at the largest spring
+   amplitude the feedback controller itself shows on the tuning scenarios (a rule, not a
+   fit: the student may not take the spring further than the controller that takes over
+   does).  The suite is not used to choose.
 2. **The suite.**  The feedback controller and every run's switched policy (``switched#<i>``)
    on the default suite, two replicates; the statistics as ``scripts/dagger_study.py`` (IQM
    over (run, episode) pairs with its 95 % CI).
@@ -40,6 +44,7 @@ from agents.evaluation.metrics import tracking_metrics
 from agents.evaluation.rollout import rollout
 from agents.rl.policy import SB3Policy
 from agents.rl.switched import SwitchedPolicy
+from vibrobot_env.envs import VibroBotEngine
 from vibrobot_env.files import json_safe
 
 #: Candidate ``transient_steps``: 0 is the feedback controller, 1000 the student alone.
@@ -65,13 +70,28 @@ def tuning_error(policy: SwitchedPolicy) -> float:
     return float(np.mean(errors))
 
 
+def feedback_amplitude() -> float:
+    """The largest spring amplitude the feedback controller's observations show on the tuning
+    scenarios (in the observation's units: the amplitude over the env's ``a_scale``)."""
+    largest = 0.0
+    for _, config, episodes, steps in training_scenarios():
+        ro = rollout(SwitchedPolicy(None, 0), episodes, config, steps=steps)
+        a_scale = VibroBotEngine(1, config).scales.amplitude
+        largest = max(largest, float(ro.amplitude.max()) / a_scale)
+    return largest
+
+
 def select(runs: list[str], root: Path = Path(".")) -> dict[str, Any]:
     """Tuning error per handover, candidate and run, and the chosen ``transient_steps`` and
-    handover (``bumpless``); ties go to the plain handover and the fewer steps."""
+    handover (``bumpless``), all with the amplitude guard of :func:`feedback_amplitude`;
+    ties go to the plain handover and the fewer steps."""
     students = [SB3Policy.load(root / run / "best_model.zip") for run in runs]
+    guard = feedback_amplitude()
     table = {
         handover: {
-            str(k): [tuning_error(SwitchedPolicy(s, k, bumpless=bumpless)) for s in students]
+            str(k): [
+                tuning_error(SwitchedPolicy(s, k, bumpless=bumpless, amplitude_guard=guard)) for s in students
+            ]
             for k in CANDIDATES
         }
         for handover, bumpless in HANDOVERS.items()
@@ -85,6 +105,7 @@ def select(runs: list[str], root: Path = Path(".")) -> dict[str, Any]:
         "tuning_error": table,
         "transient_steps": chosen,
         "bumpless": HANDOVERS[handover],
+        "amplitude_guard": guard,
     }
 
 
@@ -95,12 +116,16 @@ def evaluate(
     workers: int = 1,
     replicates: int = 2,
     bumpless: bool = False,
+    amplitude_guard: float = float("inf"),
 ) -> dict[str, Any]:
     """The suite's results of the feedback controller and ``switched#<i>`` for every run."""
     policies = dict(standard_policies(include=["feedback"]))
     for i, run in enumerate(runs):
         policies[f"{NAME}#{i}"] = SwitchedPolicy(
-            SB3Policy.load(root / run / "best_model.zip"), transient_steps, bumpless=bumpless
+            SB3Policy.load(root / run / "best_model.zip"),
+            transient_steps,
+            bumpless=bumpless,
+            amplitude_guard=amplitude_guard,
         )
     results, _ = run_benchmark(
         policies,
@@ -127,9 +152,16 @@ def main() -> None:
             errors = selection["tuning_error"][handover][str(k)]
             runs = ", ".join(f"{e:.4f}" for e in errors)
             print(f"{handover:8s} transient_steps {k:4d}: tuning error {np.mean(errors):.4f} (runs {runs})")
-    print(f"chosen: {selection['transient_steps']}, bumpless {selection['bumpless']}")
+    print(
+        f"chosen: {selection['transient_steps']}, bumpless {selection['bumpless']}, "
+        f"amplitude guard {selection['amplitude_guard']:.4f}"
+    )
     results = evaluate(
-        args.runs, selection["transient_steps"], workers=args.workers, bumpless=selection["bumpless"]
+        args.runs,
+        selection["transient_steps"],
+        workers=args.workers,
+        bumpless=selection["bumpless"],
+        amplitude_guard=selection["amplitude_guard"],
     )
     study_module = _dagger_study()
     oracle = study_module.oracle_overall(study_module.REFERENCE, list(results["episodes"]["feedback"]))

@@ -11,7 +11,7 @@ from agents.controllers.base import BasePolicy
 from agents.controllers.feedback import FeedbackController
 from agents.evaluation.rollout import Episode, rollout
 from agents.rl.switched import SwitchedPolicy
-from vibrobot_env.envs.data_contract import OBS_MEAN_VELOCITY, OBS_TARGET_VELOCITY
+from vibrobot_env.envs.data_contract import OBS_MEAN_VELOCITY, OBS_SPRING_AMPLITUDE, OBS_TARGET_VELOCITY
 from vibrobot_env.errors import UserInputError
 from vibrobot_env.exact_map import exact_velocity_map
 from vibrobot_env.params import VibroParams
@@ -78,6 +78,41 @@ def test_a_transient_cut_short_by_a_moving_target_hands_over_plainly():
     np.testing.assert_array_equal(actions[True], actions[False])
 
 
+def test_an_amplitude_above_the_guard_hands_over_plainly():
+    """A measured amplitude above the guard ends the transient at once (plain handover: the
+    same command as without the bumpless option), and the student waits for the next jump."""
+    amplitudes = [1.0, 1.0, 2.6, 1.0, 1.0, 1.0, 1.0]
+    targets = [0.5, 0.5, 0.5, 0.5, -0.2, -0.2, -0.2]
+    commands = {}
+    for bumpless in (False, True):
+        policy = SwitchedPolicy(Marker(), transient_steps=10, bumpless=bumpless, amplitude_guard=2.5)
+        state, used, rows = None, [], []
+        for k, (a, r) in enumerate(zip(amplitudes, targets, strict=True)):
+            obs = _obs([r])
+            obs[:, OBS_SPRING_AMPLITUDE] = a
+            obs[:, OBS_MEAN_VELOCITY] = 0.3
+            actions, state = policy.predict(obs, state=state, episode_start=np.array([k == 0]))
+            used.append(bool(actions[0, 0] == MARK))
+            rows.append(actions[0].copy())
+        assert used == [True, True, False, False, True, True, True]
+        commands[bumpless] = rows[2]
+    np.testing.assert_array_equal(commands[True], commands[False])
+    # the same amplitude below the guard: the student goes on
+    policy = SwitchedPolicy(Marker(), transient_steps=10, amplitude_guard=2.7)
+    state = None
+    for k, a in enumerate(amplitudes[:3]):
+        obs = _obs([0.5])
+        obs[:, OBS_SPRING_AMPLITUDE] = a
+        actions, state = policy.predict(obs, state=state, episode_start=np.array([k == 0]))
+    assert actions[0, 0] == MARK
+
+
+@pytest.mark.parametrize("bad", [0.0, -1.0, float("nan"), "3", None, True])
+def test_bad_amplitude_guards_are_refused(bad):
+    with pytest.raises(UserInputError, match="amplitude_guard"):
+        SwitchedPolicy(Marker(), 3, amplitude_guard=bad)
+
+
 def test_a_new_episode_starts_with_the_student_again():
     policy = SwitchedPolicy(Marker(), transient_steps=2)
     state = None
@@ -129,7 +164,7 @@ def test_the_benchmark_row_uses_the_committed_selection():
     import json
 
     from agents.benchmarking.registry import standard_policies
-    from agents.rl.switched import SELECTED_BUMPLESS, SELECTED_TRANSIENT_STEPS
+    from agents.rl.switched import SELECTED_AMPLITUDE_GUARD, SELECTED_BUMPLESS, SELECTED_TRANSIENT_STEPS
 
     selection = json.loads((ROOT / "docs" / "rl_study" / "switched" / "selection.json").read_text())
     assert selection["transient_steps"] == SELECTED_TRANSIENT_STEPS
@@ -138,6 +173,7 @@ def test_the_benchmark_row_uses_the_committed_selection():
     row = standard_policies(include=["switched"], models={"switched": dagger})
     assert row["switched"].transient_steps == SELECTED_TRANSIENT_STEPS
     assert row["switched"].bumpless == SELECTED_BUMPLESS
+    assert row["switched"].amplitude_guard == SELECTED_AMPLITUDE_GUARD
 
 
 def _handover_command(bumpless: bool) -> tuple[float, int]:

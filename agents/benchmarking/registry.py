@@ -26,7 +26,12 @@ from agents.controllers.mpc_common import MPCSettings, quick_settings
 from agents.controllers.mpc_oracle import MPCOracle
 from agents.evaluation.rollout import EngineBound
 from agents.rl.policy import SB3Policy
-from agents.rl.switched import SELECTED_BUMPLESS, SELECTED_TRANSIENT_STEPS, SwitchedPolicy
+from agents.rl.switched import (
+    SELECTED_AMPLITUDE_GUARD,
+    SELECTED_BUMPLESS,
+    SELECTED_TRANSIENT_STEPS,
+    SwitchedPolicy,
+)
 from vibrobot_env.envs import VibroBotEngine
 from vibrobot_env.errors import UserInputError
 from vibrobot_env.files import packaged_file
@@ -133,6 +138,7 @@ def _makers(models: dict[str, Any], seed: int, quick_mpc: bool) -> dict[str, Cal
                 SB3Policy.load(path, v_top=core.scales.velocity),
                 SELECTED_TRANSIENT_STEPS,
                 bumpless=SELECTED_BUMPLESS,
+                amplitude_guard=SELECTED_AMPLITUDE_GUARD,
             )
     assert tuple(makers) == POLICY_NAMES
     return makers

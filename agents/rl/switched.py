@@ -19,6 +19,15 @@ feedback controller's own integrator, which does not run during a transient, wou
 its last steady value instead.  A transient cut short by a moving target is handed over
 plainly: the student's command is then a transient's, not a steady state.
 
+**Amplitude guard** (``amplitude_guard``, in the units of the observation's
+``spring_amplitude``): a measured spring amplitude above it ends the student's transient at
+once and hands over plainly, and the student does not act again until the amplitude is below
+it at a jump.  The student copies an oracle that predicts the spring exactly; where its
+imitation pumps the spring instead (seed 3's student on one randomised plant went from 7 to
+12.6 l in four intervals and collided), the feedback controller, which never drives the spring
+that far, takes over.  Off (``inf``) by default; the benchmark's row uses the largest amplitude
+the feedback controller itself reaches on the tuning scenarios (``scripts/switched_student.py``).
+
 Both parts see only the deployable observation (the student its history as well): the
 switched policy is deployable.  ``transient_steps`` is a setting of the composition, chosen
 on the tuning scenarios (``scripts/switched_student.py``), never on the suite.  ``jump``
@@ -44,11 +53,18 @@ from vibrobot_env.envs.data_contract import (
     ACTION_PHASE,
     OBS_LAYOUT,
     OBS_MEAN_VELOCITY,
+    OBS_SPRING_AMPLITUDE,
     OBS_TARGET_VELOCITY,
 )
 from vibrobot_env.errors import UserInputError
 
-__all__ = ["JUMP", "SELECTED_BUMPLESS", "SELECTED_TRANSIENT_STEPS", "SwitchedPolicy"]
+__all__ = [
+    "JUMP",
+    "SELECTED_AMPLITUDE_GUARD",
+    "SELECTED_BUMPLESS",
+    "SELECTED_TRANSIENT_STEPS",
+    "SwitchedPolicy",
+]
 
 #: ``transient_steps`` of the benchmark's ``switched`` row: the choice of
 #: ``scripts/switched_student.py`` on the tuning scenarios (docs/rl_study/switched/selection.json;
@@ -56,6 +72,9 @@ __all__ = ["JUMP", "SELECTED_BUMPLESS", "SELECTED_TRANSIENT_STEPS", "SwitchedPol
 SELECTED_TRANSIENT_STEPS = 20
 #: ... and its handover (the same selection).
 SELECTED_BUMPLESS = True
+#: ... and its amplitude guard (the same script's rule: the feedback controller's largest
+#: observed spring amplitude on the tuning scenarios).
+SELECTED_AMPLITUDE_GUARD = float("inf")
 #: The smallest change of the target (units of v_top, from one interval to the next) that
 #: counts as a jump.
 JUMP = 0.2
@@ -66,7 +85,8 @@ class SwitchedPolicy(BasePolicy):
     feedback controller by default) otherwise.  State per env copy: the base's state, the
     student's last action (both components), the intervals since the last target change and
     that target.  ``bumpless``: hand over without a bump (module
-    docstring); it needs a base with the exact-map feedforward."""
+    docstring); it needs a base with the exact-map feedforward.  ``amplitude_guard``: the
+    measured spring amplitude above which the feedback controller acts (module docstring)."""
 
     name = "switched"
 
@@ -77,6 +97,7 @@ class SwitchedPolicy(BasePolicy):
         base: FeedbackController | None = None,
         jump: float = JUMP,
         bumpless: bool = False,
+        amplitude_guard: float = float("inf"),
     ):
         if not isinstance(transient_steps, int | np.integer) or isinstance(transient_steps, bool):
             raise UserInputError(f"transient_steps must be an integer >= 0, got {transient_steps!r}")
@@ -86,6 +107,13 @@ class SwitchedPolicy(BasePolicy):
             raise UserInputError(f"jump must be a number in (0, 2] (units of v_top), got {jump!r}")
         if not isinstance(bumpless, bool | np.bool_):
             raise UserInputError(f"bumpless must be True or False, got {bumpless!r}")
+        if (
+            not isinstance(amplitude_guard, int | float | np.floating | np.integer)
+            or isinstance(amplitude_guard, bool)
+            or not amplitude_guard > 0.0
+        ):
+            raise UserInputError(f"amplitude_guard must be a number > 0 (inf: off), got {amplitude_guard!r}")
+        self.amplitude_guard = float(amplitude_guard)
         self.jump = float(jump)
         self.student = student
         self.base = FeedbackController() if base is None else base
@@ -129,8 +157,10 @@ class SwitchedPolicy(BasePolicy):
         # a target that moves by less than a jump (a ramp, a sinusoid: never in the student's
         # training) ends the student's transient now
         moving = ~changed & (target != state[:, -1])
-        cut_short = moving & (since < self.transient_steps)
-        since = np.where(moving, np.maximum(since, float(self.transient_steps)), since)
+        # so does a spring amplitude above the guard (the student hands over plainly)
+        ended = moving | (obs[:, OBS_SPRING_AMPLITUDE] > self.amplitude_guard)
+        cut_short = ended & (since < self.transient_steps)
+        since = np.where(ended, np.maximum(since, float(self.transient_steps)), since)
         base_in = state[:, :k].copy()
         if self.bumpless and self.transient_steps > 0:
             # a transient cut short by a moving target hands over plainly: the student's
@@ -157,5 +187,7 @@ class SwitchedPolicy(BasePolicy):
     def __repr__(self) -> str:
         return (
             f"SwitchedPolicy({self.student!r}, transient_steps={self.transient_steps}, "
-            f"jump={self.jump:g}, {'bumpless=True, ' if self.bumpless else ''}base={self.base!r})"
+            f"jump={self.jump:g}, {'bumpless=True, ' if self.bumpless else ''}"
+            f"{f'amplitude_guard={self.amplitude_guard:g}, ' if np.isfinite(self.amplitude_guard) else ''}"
+            f"base={self.base!r})"
         )
