@@ -16,10 +16,17 @@
    * the body velocities and contact modes (the rest of the mechanical state);
    * the true plant parameters and the nominal map's feedforward (everything the oracle knows).
 
+   Two more rows add the env's target age (``observation.target_age``: the intervals since the
+   target last changed, deployable) to the first two sets (session 10).
+
    The mean squared error on the other 16 episodes says how much of the teacher's action each
    adds.  If the error stays where it is with everything, the teacher's labels are not a
    function of the state: the plan search's ties and its memory (a re-plan happens only at a
    target change) make them so, and no student input can remove that.
+3. A deterministic teacher (session 10): the oracle with its random refinement off
+   (``refine_passes`` and ``transient_samples`` 0: the structured plans, the warm start and its
+   local variants only) on the same episodes; its own error and its labels' predictability
+   from the first feature set.
 """
 
 from __future__ import annotations
@@ -31,7 +38,9 @@ from pathlib import Path
 
 import numpy as np
 
-from agents.rl.dagger import DAGGER_SEED, collect_labels, oracle_teacher
+from agents.controllers.mpc_common import MPCSettings
+from agents.controllers.mpc_oracle import MPCOracle
+from agents.rl.dagger import DAGGER_SEED, collect_labels
 from agents.rl.hyperparams import load_hyperparams
 from vibrobot_env.envs import VibroBotEngine
 from vibrobot_env.envs.data_contract import PRIVILEGED_COMPONENTS
@@ -53,15 +62,25 @@ FEATURE_SETS = (
     ),
 )
 ANGLES = ("rotor_phase", "phase_difference")
+#: The deterministic teacher's settings (step 3).
+STRUCTURED = {"refine_passes": 0, "transient_samples": 0}
 
 
-def collect() -> tuple[np.ndarray, np.ndarray, int]:
+def collect(settings: dict | None = None) -> tuple[np.ndarray, np.ndarray, int, float, float]:
+    """The oracle (with ``settings`` for its :class:`MPCSettings`) alone on the probe's
+    episodes: rows ``(steps, episodes, k)`` (the deployable observation with the target age
+    last, then the privileged part), its actions, the deployable width, its mean error and
+    the labelling time [s]."""
     hp = load_hyperparams("vibrobot_history")
-    config = deep_merge(hp.env_config, {"observation": {"privileged": {"enabled": True}}})
+    extra = {"privileged": {"enabled": True}, "target_age": {"enabled": True}}
+    config = deep_merge(hp.env_config, {"observation": extra})
     engine = VibroBotEngine(EPISODES, config)
     for j in range(EPISODES):
         engine.reset_one(j, seed=DAGGER_SEED + 100_000 * PROBE_SEED + j)
-    data, _ = collect_labels(engine, oracle_teacher(engine), None, 1.0, np.random.default_rng(0))
+    teacher = MPCOracle.from_engine(engine, settings=MPCSettings(**(settings or {})))
+    t0 = time.perf_counter()
+    data, error = collect_labels(engine, teacher, None, 1.0, np.random.default_rng(0))
+    seconds = time.perf_counter() - t0
     width = data.obs.shape[1] - len(PRIVILEGED_COMPONENTS)
     steps = len(data) // EPISODES
     if steps * EPISODES != len(data):
@@ -70,12 +89,16 @@ def collect() -> tuple[np.ndarray, np.ndarray, int]:
         data.obs.astype(np.float64).reshape(steps, EPISODES, -1),
         np.clip(data.actions, -1, 1).reshape(steps, EPISODES, 2),
         width,
+        error,
+        seconds,
     )
 
 
-def features(obs: np.ndarray, width: int, upto: int) -> np.ndarray:
+def features(obs: np.ndarray, width: int, upto: int, target_age: bool = False) -> np.ndarray:
+    """Feature set ``upto`` of :data:`FEATURE_SETS` (``width``: the deployable width, the
+    target age its last column), with or without the target age."""
     index = {c.name: width + i for i, c in enumerate(PRIVILEGED_COMPONENTS)}
-    parts = [obs[..., :width]]
+    parts = [obs[..., : width if target_age else width - 1]]
     for _, names in FEATURE_SETS[1 : upto + 1]:
         for name in names:
             x = obs[..., index[name]]
@@ -127,12 +150,14 @@ def main() -> None:
     parser.add_argument("--out", required=True, help="JSON file for the results")
     args = parser.parse_args()
     t0 = time.perf_counter()
-    obs, actions, width = collect()
+    obs, actions, width, teacher_error, label_time = collect()
     rows = []
-    for upto, (label, _) in enumerate(FEATURE_SETS):
-        x = features(obs, width, upto)
+    runs = [(upto, label, False, ([64, 64], [256, 256])) for upto, (label, _) in enumerate(FEATURE_SETS)]
+    runs += [(upto, FEATURE_SETS[upto][0] + " + target age", True, ([64, 64],)) for upto in (0, 1)]
+    for upto, label, target_age, archs in runs:
+        x = features(obs, width, upto, target_age)
         (tx, vx), (ty, vy) = split_episodes(x), split_episodes(actions)
-        for arch in ([64, 64], [256, 256]):
+        for arch in archs:
             train, test = fit(tx, ty, vx, vy, arch)
             rows.append(
                 {
@@ -147,10 +172,30 @@ def main() -> None:
                 f"| {label} | {x.shape[-1]} | {'-'.join(map(str, arch))} | {train:.4f} | {test:.4f} |",
                 flush=True,
             )
+    teachers = [{"teacher": "oracle", "error": teacher_error, "label_time_s": label_time}]
+    s_obs, s_actions, s_width, s_error, s_time = collect(STRUCTURED)
+    (tx, vx), (ty, vy) = split_episodes(features(s_obs, s_width, 0)), split_episodes(s_actions)
+    train, test = fit(tx, ty, vx, vy, [64, 64])
+    teachers.append(
+        {
+            "teacher": "oracle, refinement off",
+            "settings": STRUCTURED,
+            "error": s_error,
+            "label_time_s": s_time,
+            "train_mse": train,
+            "test_mse": test,
+        }
+    )
+    for t in teachers:
+        print(
+            f"teacher {t['teacher']}: error {t['error']:.4f}, labelling {t['label_time_s']:.0f} s", flush=True
+        )
+    print(f"refinement off, {FEATURE_SETS[0][0]}: train {train:.4f}, test {test:.4f}", flush=True)
     result = {
         "episodes": EPISODES,
         "train_episodes": TRAIN_EPISODES,
         "rows": rows,
+        "teachers": teachers,
         "wall_time_s": time.perf_counter() - t0,
     }
     Path(args.out).write_text(json.dumps(result, indent=1) + "\n")
