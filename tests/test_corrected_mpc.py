@@ -13,11 +13,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as hst
 from scipy.integrate import solve_ivp
 
 from agents.benchmarking.registry import POLICY_NAMES, PREDICTIVE_NAMES, standard_policies
 from agents.controllers import CorrectedAveragedController
-from agents.controllers.corrected_mpc import CorrectedMPCController
+from agents.controllers.corrected_mpc import CorrectedMPCController, project_to_bounds
 from agents.controllers.mpc_common import engine_rollout
 from agents.evaluation import Episode
 from vibrobot_env.averaged_corrected import (
@@ -337,3 +339,136 @@ def test_sine_target_model_leaves_ramps_and_steps_to_the_linear_path():
 def test_an_unknown_option_is_refused_by_name():
     with pytest.raises(UserInputError, match="forcing_wlak"):
         CorrectedMPCController(P, forcing_wlak=0.003)
+
+
+# ---------------------------------------------------------------------- clip-consistent filter
+def _conditional_by_precision(x, P, active, value):
+    """The Gaussian N(x, P) conditioned on x[active] = value, by the precision matrix
+    L = P^-1 (an independent route from project_to_bounds' covariance form): the free part's
+    mean is x_f - L_ff^-1 L_fa (value - x_a) and its covariance L_ff^-1."""
+    L = np.linalg.inv(P)
+    free = ~active
+    Lff = L[np.ix_(free, free)]
+    mean = x.copy()
+    mean[active] = value
+    mean[free] = x[free] - np.linalg.solve(Lff, L[np.ix_(free, active)] @ (value - x[active]))
+    cov = np.zeros_like(P)
+    cov[np.ix_(free, free)] = np.linalg.inv(Lff)
+    return mean, cov
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    hst.integers(2, 6),
+    hst.integers(0, 2**32 - 1),
+    hst.lists(hst.floats(-3.0, 3.0), min_size=6, max_size=6),
+)
+def test_projection_is_the_gaussian_conditional_at_the_bounds(k, seed, x_list):
+    """project_to_bounds against the conditional Gaussian by the precision matrix, for random
+    covariances and estimates with the last two components bounded to [-1, 1]: the result
+    lies in the box, the components it moved onto a bound sit exactly there with zero variance
+    and cross-covariance, the rest is the conditional given them, and P+ stays positive
+    semi-definite.  Inside the box nothing changes."""
+    rng = np.random.default_rng(seed)
+    A = rng.normal(size=(k, k))
+    P = A @ A.T + 0.1 * np.eye(k)
+    x = np.array(x_list[:k])
+    lower = np.full(k, -np.inf)
+    upper = np.full(k, np.inf)
+    lower[-2:], upper[-2:] = -1.0, 1.0
+    got, got_P, clipped = project_to_bounds(x[None], P[None], lower, upper)
+    got, got_P = got[0], got_P[0]
+    assert np.all(got >= lower) and np.all(got <= upper)
+    assert clipped[0] == bool(np.any((x < lower) | (x > upper)))
+    if not clipped[0]:
+        np.testing.assert_array_equal(got, x)
+        np.testing.assert_array_equal(got_P, P)
+        return
+    active = (np.abs(got - lower) == 0.0) | (np.abs(got - upper) == 0.0)
+    assert np.any(active)
+    assert np.all(np.abs(got_P[active]) < 1e-12)
+    mean, cov = _conditional_by_precision(x, P, active, got[active])
+    np.testing.assert_allclose(got, mean, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(got_P, cov, rtol=1e-8, atol=1e-9)
+    assert np.linalg.eigvalsh(got_P).min() > -1e-10
+
+
+def test_projection_of_one_bound_moves_a_correlated_state_by_its_regression():
+    """Hand-computed: V = 1 and b = -0.5 with variances 4 and 1 and covariance -1.5, b bounded
+    to [-0.3, 0.3].  Held at -0.3, b has moved by +0.2, so V moves by (-1.5 / 1) 0.2 = -0.3,
+    and V's variance becomes 4 - 1.5^2 / 1 = 1.75."""
+    P = np.array([[[4.0, -1.5], [-1.5, 1.0]]])
+    got, got_P, clipped = project_to_bounds(
+        np.array([[1.0, -0.5]]), P, np.array([-np.inf, -0.3]), np.array([np.inf, 0.3])
+    )
+    assert clipped[0]
+    np.testing.assert_allclose(got[0], [0.7, -0.3], atol=1e-15)
+    np.testing.assert_allclose(got_P[0], [[1.75, 0.0], [0.0, 0.0]], atol=1e-15)
+
+
+def _unreachable_observations(ctrl, steps):
+    """A synthetic observation sequence of an unreachable target: phi0 = pi and sign +1
+    applied throughout, the measured velocity stuck at 0.3 v_top (settled) and the amplitude
+    at 0.9 of the model's steady one, target 0.9 v_top.  Yields the observation and the
+    filter's carried state after it."""
+    from vibrobot_env.envs import data_contract as dc
+
+    a_model = float(ctrl.model_steady_amplitude(np.array([math.pi]), np.array([1.0]))[0])
+    st = ctrl.initial_state(1)
+    for k in range(steps):
+        obs = np.zeros((1, dc.OBS_SIZE))
+        obs[0, dc.OBS_MEAN_VELOCITY] = 0.3 if k > 0 else 0.0
+        obs[0, dc.OBS_PREVIOUS_MEAN_VELOCITY] = 0.3 if k > 1 else 0.0
+        obs[0, dc.OBS_SPRING_AMPLITUDE] = (0.9 * a_model if k > 0 else 0.0) / ctrl.amplitude_scale
+        obs[0, dc.OBS_PHASE_SHIFT] = 1.0
+        obs[0, dc.OBS_TARGET_VELOCITY] = 0.9
+        st[:, ctrl.layout.a0] = 1.0
+        st[:, ctrl.layout.sign] = 1.0
+        st = ctrl.observe(obs, st, np.array([k == 0]))
+        yield obs, st
+
+
+@pytest.mark.parametrize("project", [False, True])
+def test_a_clipped_bias_is_held_with_its_covariance(project):
+    """An unreachable target (the plant stuck at 0.3 v_top where the model, at any forcing
+    scale its amplitude allows, runs at 0.6-0.8): the bias ``b`` runs into its clip
+    ``offset_limit``.  The estimates stay inside their bounds either way.  With
+    ``project_clips`` the covariance says so: after an update that held ``b`` at the clip, b's
+    variance is the walk alone, ``(bias_walk v_top)^2`` (it was zero after the projection),
+    and its cross-covariances are zero (the dynamics do not mix b in).  Without, the filter
+    keeps a larger variance for a ``b`` it cannot move."""
+    v_top = VibroBotEngine(1, None).scales.velocity
+    kwargs = {"forcing_walk": 0.003, "forcing_prior": 0.1, "forcing_amplitude_only": True}
+    ctrl = CorrectedMPCController(P, v_top=v_top, project_clips=project, **kwargs)
+    walk_var = (ctrl.estimator.bias_walk * v_top) ** 2
+    clipped_steps = 0
+    for _, st in _unreachable_observations(ctrl, 40):
+        e = ctrl.estimate(st)
+        assert abs(e["bias"][0]) <= ctrl.offset_limit * v_top
+        assert abs(math.log(e["forcing_scale"][0])) <= ctrl.estimator.forcing_limit
+        Pm = ctrl.covariance(st)[0]
+        assert np.linalg.eigvalsh(Pm).min() > -1e-12
+        if abs(abs(e["bias"][0]) - ctrl.offset_limit * v_top) < 1e-12:
+            clipped_steps += 1
+            if project:
+                assert Pm[3, 3] == pytest.approx(walk_var, rel=1e-9)
+                np.testing.assert_allclose(np.delete(Pm[3], 3), 0.0, atol=1e-15)
+            else:
+                assert Pm[3, 3] > 2.0 * walk_var
+    assert clipped_steps >= 30
+
+
+def test_alpha_scale_is_the_model_with_alpha_scaled():
+    """The kernel's per-plan alpha scale against a controller whose nominal plant has
+    ``alpha`` multiplied by it (an independent construction of the same model)."""
+    scaled = CorrectedMPCController(replace(P, alpha=0.85 * P.alpha))
+    ctrl = CorrectedMPCController(P)
+    V, c, d, ph = (np.array([v]) for v in (0.8, 1.2, 1.6, 1.0))
+    a0 = np.array([[0.6, 0.6, -0.2, 1.0]])
+    sg = np.array([[1.0, 1.0, -1.0, -1.0]])
+    ref, ref_amp = scaled.predict_means(V, c, d, ph, a0, sg)
+    got, got_amp = ctrl.predict_means(V, c, d, ph, a0, sg, alpha_scale=np.array([0.85]))
+    np.testing.assert_allclose(got, ref, rtol=1e-13, atol=1e-13)
+    np.testing.assert_allclose(got_amp, ref_amp, rtol=1e-13, atol=1e-13)
+    nominal, _ = ctrl.predict_means(V, c, d, ph, a0, sg)
+    assert np.abs(got - nominal).max() > 0.1  # the scale matters

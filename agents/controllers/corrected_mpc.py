@@ -53,7 +53,11 @@ the filter and the hold centre then use the estimate.  ``eps_walk > 0`` does the
 the scale of ``eps``.  ``ratio_forcing`` uses the slower amplitude ratio ``g`` as the forcing
 scale instead.  ``integral_gain`` adds an integral of the settled velocity error to the
 cost's target, ``target_model="sine"`` continues a sinusoidal target over the horizon, and
-``bias_target_band`` freezes ``b`` while the target moves.  What each did on the tuning
+``bias_target_band`` freezes ``b`` while the target moves.  ``alpha_walk > 0`` estimates
+the scale of ``alpha`` from the velocity.  ``project_clips`` makes the filter consistent with
+the clips of ``b`` and ``theta`` (:func:`project_to_bounds`), ``bias_model_settle`` freezes
+``b`` while the model is in a transient, and ``innovation_gate`` inflates the slow state's
+covariance on an innovation the filter calls impossible.  What each did on the tuning
 episodes is in docs/mpc.md.
 
 Supervisors
@@ -112,7 +116,13 @@ from vibrobot_env.envs.kernel import slew_rates, slew_to_phase
 from vibrobot_env.errors import UserInputError
 from vibrobot_env.params import VibroParams
 
-__all__ = ["CORRECTED_MPC_SETTINGS", "CorrectedMPCController", "EstimatorOptions", "predict_plans_corrected"]
+__all__ = [
+    "CORRECTED_MPC_SETTINGS",
+    "CorrectedMPCController",
+    "EstimatorOptions",
+    "predict_plans_corrected",
+    "project_to_bounds",
+]
 
 SQRT2 = math.sqrt(2.0)
 TWO_PI = 2.0 * math.pi
@@ -141,11 +151,13 @@ S_INTEGRAL = S_THETA_EPS + 1
 #: decisions the episode has had (capped).
 S_TARGET_HISTORY = S_INTEGRAL + 1
 S_TARGET_COUNT = S_TARGET_HISTORY + 3
-#: Covariance slots of the up to 6 x 6 ``P`` of ``(V, c, d, b, theta, theta_eps)`` (the
-#: estimated parameters present).
-N_STATE_FORCING = 6
+#: The log alpha scale ``theta_alpha`` of the filter (``alpha_walk > 0``).
+S_THETA_ALPHA = S_TARGET_COUNT + 1
+#: Covariance slots of the up to 7 x 7 ``P`` of ``(V, c, d, b, theta, theta_eps,
+#: theta_alpha)`` (the estimated parameters present).
+N_STATE_FORCING = 7
 _IU5 = np.triu_indices(N_STATE_FORCING)
-S_COV_FORCING = S_TARGET_COUNT + 1
+S_COV_FORCING = S_THETA_ALPHA + 1
 N_COV_FORCING = len(_IU5[0])
 N_CORRECTED_SLOTS = S_COV_FORCING + N_COV_FORCING - (N_PLAN_COMMON + N_OWN_SLOTS)
 #: Forward-difference step of the filter's Jacobian in ``theta``.
@@ -160,6 +172,11 @@ SINE_FIT_TOLERANCE = 1e-3
 SINE_MIN_CURVATURE = 1e-4
 #: Bounds of the online amplitude ratio ``g`` (:class:`CorrectedMPCController`).
 RATIO_LIMITS = (0.7, 1.6)
+#: The steady velocity's elasticity in alpha at phi0 = pi: d ln V / d ln alpha = 0.517 / 1.028
+#: (sign +1) and 0.444 / 0.793 (sign -1) of d ln V / d ln beta, about 1/2 (the corrected
+#: model's steady map at the prototype).  The hold centre divides the target by
+#: ``alpha_scale ** ALPHA_VELOCITY_EXPONENT``.
+ALPHA_VELOCITY_EXPONENT = 0.5
 #: Forward-difference steps of the filter's Jacobians (V, c, d).
 FD_STEP = 0.02
 
@@ -219,6 +236,7 @@ def predict_plans_corrected(
     substeps,
     forcing,
     eps_scale,
+    alpha_scale,
 ):
     """The corrected slow dynamics over plans (see the module docstring).
 
@@ -226,7 +244,8 @@ def predict_plans_corrected(
     differences, ``a0, sign`` (K, H) the plans, ``eps, alpha, beta, delta`` the nominal plant,
     ``forcing`` (K,) the forcing scale of each plan's model: its ``beta`` is
     ``forcing * beta`` (1: the nominal model), ``eps_scale`` (K,) the scale of its ``eps``
-    (the friction and detuning scale: ``eps_scale * eps``).
+    (the friction and detuning scale: ``eps_scale * eps``), ``alpha_scale`` (K,) the scale of
+    its ``alpha`` (the normal force's modulation and the rotors' slew).
     Returns ``(means, amplitudes, V, c, d, ph)``: the interval-mean velocities and end
     amplitudes ``hypot(c, d)`` (K, H) and the states (K,) at the end of the horizon.
     """
@@ -241,14 +260,15 @@ def predict_plans_corrected(
         V, c, d, ph = V0[i], c0[i], d0[i], ph0[i]
         beta_i = beta * forcing[i]
         eps_i = eps * eps_scale[i]
+        alpha_i = alpha * alpha_scale[i]
         for j in range(h_count):
             sg = sign[i, j]
             phase_target = 0.5 * (min(max(a0[i, j], -1.0), 1.0) + 1.0) * math.pi
             nu = SQRT2 + sg * eps_i * delta
             kappa = 0.5 * (nu * nu - 2.0)
-            an = alpha * nu * nu
+            an = alpha_i * nu * nu
             duration = periods_per_step * TWO_PI / nu
-            up, down = slew_rates(alpha, nu, phase_slew)
+            up, down = slew_rates(alpha_i, nu, phase_slew)
             rate, t_slew = slew_to_phase(ph % TWO_PI, phase_target, up, down)
             t_slew = min(t_slew, duration)
             V, c, d, X = _integrate_piece(
@@ -262,6 +282,51 @@ def predict_plans_corrected(
             amplitudes[i, j] = math.hypot(c, d)
         V_end[i], c_end[i], d_end[i], ph_end[i] = V, c, d, ph
     return means, amplitudes, V_end, c_end, d_end, ph_end
+
+
+def project_to_bounds(
+    x: NDArray[np.float64], P: NDArray[np.float64], lower: NDArray[np.float64], upper: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
+    """A Kalman estimate ``x`` ``(n, k)`` with covariance ``P`` ``(n, k, k)`` made consistent
+    with the box ``lower <= x <= upper`` (``(k,)``, infinite: unbounded) by estimate
+    projection: each component outside its bound is held at that bound as a perfect
+    measurement ``D x = d`` (``D`` the rows of the identity of the active components),
+
+        x+ = x + P D^T (D P D^T)^-1 (d - D x),    P+ = P - P D^T (D P D^T)^-1 D P,
+
+    the covariance-weighted projection onto the constraint (the conditional mean and
+    covariance of a Gaussian given ``D x = d``).  The correlated components take the part of
+    the innovation the clipped one cannot, and the clipped one's variance and cross-covariances
+    are zero afterwards, so the filter does not go on trusting a state it cannot reach.  The
+    active set grows until no component is outside (a projection may push another one out).
+    Returns ``(x+, P+, clipped)``, ``clipped`` ``(n,)``: the rows that were projected."""
+    x = np.array(x, dtype=np.float64, copy=True)
+    P = np.array(P, dtype=np.float64, copy=True)
+    lower = np.asarray(lower, dtype=np.float64)
+    upper = np.asarray(upper, dtype=np.float64)
+    outside = (x < lower) | (x > upper)
+    clipped = outside.any(axis=1)
+    for i in np.flatnonzero(clipped):
+        x0, P0 = x[i].copy(), P[i].copy()
+        bound = np.where(x0 < lower, lower, upper)
+        active = outside[i].copy()
+        xi, Pi = x0, P0
+        for _ in range(x0.size):
+            idx = np.flatnonzero(active)
+            PDt = P0[:, idx]
+            gain = PDt @ np.linalg.pinv(P0[np.ix_(idx, idx)])
+            xi = x0 + gain @ (bound[idx] - x0[idx])
+            Pi = P0 - gain @ PDt.T
+            xi[idx] = bound[idx]  # exact (pinv of a vanishing variance), and so are
+            Pi[idx, :] = 0.0  # the held components' variances and cross-covariances
+            Pi[:, idx] = 0.0
+            more = ((xi < lower) | (xi > upper)) & ~active
+            if not more.any():
+                break
+            bound = np.where(more, np.where(xi < lower, lower, upper), bound)
+            active |= more
+        x[i], P[i] = xi, 0.5 * (Pi + Pi.T)
+    return x, P, clipped
 
 
 def _positive(name: str, value: float) -> float:
@@ -279,7 +344,7 @@ def _non_negative(name: str, value: float) -> float:
 
 
 #: EstimatorOptions' fields that must be finite and > 0, finite and >= 0, or in [0, 1].
-_POSITIVE_OPTIONS = ("velocity_noise", "amplitude_noise", "forcing_limit", "eps_limit")
+_POSITIVE_OPTIONS = ("velocity_noise", "amplitude_noise", "forcing_limit", "eps_limit", "alpha_limit")
 _NON_NEGATIVE_OPTIONS = (
     "process_velocity",
     "process_amplitude",
@@ -292,6 +357,8 @@ _NON_NEGATIVE_OPTIONS = (
     "forcing_prior",
     "eps_walk",
     "eps_prior",
+    "alpha_walk",
+    "alpha_prior",
     "integral_limit",
 )
 _UNIT_OPTIONS = ("bias_gain", "amplitude_ratio_gain", "integral_gain")
@@ -324,9 +391,16 @@ class EstimatorOptions:
     forcing_limit: float = 0.6
     forcing_settle_only: bool = False
     forcing_amplitude_only: bool = False
+    project_clips: bool = False
+    bias_model_settle: bool = False
+    innovation_gate: float = math.inf
+    alpha_velocity_only: bool = True
     eps_walk: float = 0.0
     eps_prior: float = 0.15
     eps_limit: float = 0.4
+    alpha_walk: float = 0.0
+    alpha_prior: float = 0.1
+    alpha_limit: float = 0.4
     integral_gain: float = 0.0
     integral_limit: float = 0.1
     target_model: str = "linear"
@@ -342,7 +416,15 @@ class EstimatorOptions:
             if not (0.0 <= float(value) <= 1.0):
                 raise UserInputError(f"{name} must be in [0, 1], got {value!r}")
             object.__setattr__(self, name, float(value))
-        for name in ("rescale_bias", "ratio_forcing", "forcing_settle_only", "forcing_amplitude_only"):
+        for name in (
+            "rescale_bias",
+            "ratio_forcing",
+            "forcing_settle_only",
+            "forcing_amplitude_only",
+            "project_clips",
+            "bias_model_settle",
+            "alpha_velocity_only",
+        ):
             object.__setattr__(self, name, bool(getattr(self, name)))
         steps = self.extrapolation_steps
         if int(steps) != steps or int(steps) < 0:
@@ -353,6 +435,9 @@ class EstimatorOptions:
                 f"ratio_forcing and forcing_walk > 0 are two estimates of one scale; got "
                 f"ratio_forcing={self.ratio_forcing!r}, forcing_walk={self.forcing_walk!r}"
             )
+        if not (float(self.innovation_gate) > 0.0):
+            raise UserInputError(f"innovation_gate must be > 0 (inf: off), got {self.innovation_gate!r}")
+        object.__setattr__(self, "innovation_gate", float(self.innovation_gate))
         if not (float(self.bias_target_band) >= 0.0):
             raise UserInputError(f"bias_target_band must be >= 0 (inf: off), got {self.bias_target_band!r}")
         object.__setattr__(self, "bias_target_band", float(self.bias_target_band))
@@ -436,11 +521,32 @@ class CorrectedMPCController(AveragedMPCController):
     forcing_amplitude_only: ``theta`` learns from the amplitude innovation only (the gain's
         velocity entry of its row zeroed): the velocity error is left to ``b``.  Both
         ``forcing_*`` switches apply to ``theta_eps`` too.
+    project_clips: make the filter consistent with the clips of ``b`` (``offset_limit``) and
+        ``theta`` (``forcing_limit``, ``eps_limit``): an updated estimate outside its bound is
+        projected onto it with the covariance weights (:func:`project_to_bounds`), so the
+        correlated states (``V`` above all) take the velocity error a clipped ``b`` cannot,
+        and the clipped state's variance is zero until the walk restores it.  False: the
+        estimate is clipped and the covariance left as it was.
+    bias_model_settle: ``b`` learns only while the model is settled too: its predicted mean
+        velocity over the interval within ``bias_settle_band v_top`` of its velocity at the
+        interval's start.
+    innovation_gate: a gate on the normalised innovation squared ``nu^T S^-1 nu`` (2 degrees
+        of freedom; 13.8 is the chi-square 99.9 % point).  Above it the covariance of
+        ``(V, c, d)`` is inflated by ``nis / gate`` before the update, so that a filter that
+        has lost the plant (a model far off on a mismatched plant) is pulled back by the
+        measurements instead of pushing the whole error into the clipped ``b``.  inf: off.
     bias_target_band: ``b`` learns only while the shown target has moved by at most this
         (units of v_top) since the last decision (inf: always, as before).
     eps_walk, eps_prior, eps_limit: the same for ``theta_eps``, the log of the plant's eps
         scale (friction, detuning and the time scale of the slow dynamics; 0: off), a further
         state of the filter; the model's ``eps`` is ``exp(theta_eps) eps_nominal``.
+    alpha_walk, alpha_prior, alpha_limit: the same for ``theta_alpha``, the log of the plant's
+        alpha scale (the normal force's modulation; 0: off); the model's ``alpha`` is
+        ``exp(theta_alpha) alpha_nominal``.  In the corrected model's steady map alpha moves
+        the velocity (about half as much as beta, relatively) and hardly the amplitude
+        (``|d ln a / d ln alpha| < 0.08`` for phi0 >= 0.6), so with ``theta`` learning from
+        the amplitude the two are separable.  ``forcing_amplitude_only`` does not apply to it.
+    alpha_velocity_only: ``theta_alpha`` learns from the velocity innovation only.
     integral_gain, integral_limit: integral action on the velocity error: while the measured
         velocity has settled and the target has not stepped (changed by more than
         ``ramp_limit v_top``), ``I += integral_gain (r - v)`` per interval, clipped to
@@ -544,9 +650,14 @@ class CorrectedMPCController(AveragedMPCController):
             self._estimated.append((S_THETA, "forcing", o.forcing_walk, o.forcing_prior, o.forcing_limit))
         if o.eps_walk > 0.0:
             self._estimated.append((S_THETA_EPS, "eps", o.eps_walk, o.eps_prior, o.eps_limit))
+        if o.alpha_walk > 0.0:
+            self._estimated.append((S_THETA_ALPHA, "alpha", o.alpha_walk, o.alpha_prior, o.alpha_limit))
         self.n_state = N_STATE + len(self._estimated)
         self._filter_columns = np.array(
-            [0, 1, 2, 3] + [4] * (o.forcing_walk > 0.0) + [5] * (o.eps_walk > 0.0),
+            [0, 1, 2, 3]
+            + [4] * (o.forcing_walk > 0.0)
+            + [5] * (o.eps_walk > 0.0)
+            + [6] * (o.alpha_walk > 0.0),
             dtype=np.int64,
         )
         self.sine_steps = self.horizon if o.sine_steps is None else o.sine_steps
@@ -565,7 +676,7 @@ class CorrectedMPCController(AveragedMPCController):
     def _plan_model(self):
         return predict_plans_corrected, ()
 
-    def _predict_plans(self, V, p, q, c, a0, sign, forcing=None, eps_scale=None):
+    def _predict_plans(self, V, p, q, c, a0, sign, forcing=None, eps_scale=None, alpha_scale=None):
         """The compiled :func:`predict_plans_corrected`; ``forcing``, ``eps_scale`` (K,) the
         plans' forcing and eps scales (None: 1, the nominal model)."""
         prm = self.params
@@ -574,6 +685,8 @@ class CorrectedMPCController(AveragedMPCController):
             forcing = np.ones(arrays[4].shape[0])
         if eps_scale is None:
             eps_scale = np.ones(arrays[4].shape[0])
+        if alpha_scale is None:
+            alpha_scale = np.ones(arrays[4].shape[0])
         return predict_plans_corrected(
             *arrays,
             float(prm.eps),
@@ -585,19 +698,21 @@ class CorrectedMPCController(AveragedMPCController):
             self.substeps,
             np.ascontiguousarray(forcing, dtype=np.float64),
             np.ascontiguousarray(eps_scale, dtype=np.float64),
+            np.ascontiguousarray(alpha_scale, dtype=np.float64),
         )
 
-    def predict_means(self, V, p, q, c, a0, sign, forcing=None, eps_scale=None):
+    def predict_means(self, V, p, q, c, a0, sign, forcing=None, eps_scale=None, alpha_scale=None):
         """Model interval-mean velocities and end amplitudes ``(K, H)`` of plans ``a0``,
         ``sign`` ``(K, H)`` from slow states ``V, c, d, phase`` ``(K,)`` (no bias added), for
-        the forcing and eps scales ``forcing``, ``eps_scale`` (K,) (None: nominal)."""
-        means, amplitudes, *_ = self._predict_plans(V, p, q, c, a0, sign, forcing, eps_scale)
+        the forcing, eps and alpha scales ``forcing``, ``eps_scale``, ``alpha_scale`` (K,)
+        (None: nominal)."""
+        means, amplitudes, *_ = self._predict_plans(V, p, q, c, a0, sign, forcing, eps_scale, alpha_scale)
         return means, amplitudes
 
-    def _advance(self, V, p, q, c, a0, sign, forcing=None, eps_scale=None):
+    def _advance(self, V, p, q, c, a0, sign, forcing=None, eps_scale=None, alpha_scale=None):
         """One interval per copy: ``(V, c, d, phase, mean)`` at its end."""
         means, _, V, p, q, c = self._predict_plans(
-            V, p, q, c, np.reshape(a0, (-1, 1)), np.reshape(sign, (-1, 1)), forcing, eps_scale
+            V, p, q, c, np.reshape(a0, (-1, 1)), np.reshape(sign, (-1, 1)), forcing, eps_scale, alpha_scale
         )
         return V, p, q, c, means[:, 0]
 
@@ -622,6 +737,11 @@ class CorrectedMPCController(AveragedMPCController):
         ``eps_walk`` is 0)."""
         return np.exp(st[:, S_THETA_EPS]) if self.estimator.eps_walk > 0.0 else None
 
+    def alpha_scale(self, st: NDArray[np.float64]) -> NDArray[np.float64] | None:
+        """The model's alpha scales ``exp(theta_alpha)`` of state rows ``st`` (None when
+        ``alpha_walk`` is 0)."""
+        return np.exp(st[:, S_THETA_ALPHA]) if self.estimator.alpha_walk > 0.0 else None
+
     def _plan_means(self, st, owners, a0, sign):
         rows = st[owners]
         return self.predict_means(
@@ -633,17 +753,22 @@ class CorrectedMPCController(AveragedMPCController):
             sign,
             self.forcing_scale(rows),
             self.eps_scale(rows),
+            self.alpha_scale(rows),
         )
 
     def _hold_controls(self, st, velocity):
         """The steady inverse of ``velocity + I`` (the integral action), divided by the forcing
         scale (the steady velocity scales about as ``beta``: at phi0 = pi, 0.789 v_top at
-        beta = 3.5 against 3.5 / 4.41 = 0.794)."""
+        beta = 3.5 against 3.5 / 4.41 = 0.794) and by the alpha scale to the power
+        :data:`ALPHA_VELOCITY_EXPONENT` (``alpha_walk > 0``)."""
         if self.estimator.integral_gain > 0.0:
             velocity = velocity + st[:, S_INTEGRAL]
         forcing = self.forcing_scale(st)
         if forcing is not None:
             velocity = velocity / forcing
+        alpha = self.alpha_scale(st)
+        if alpha is not None:
+            velocity = velocity / alpha**ALPHA_VELOCITY_EXPONENT
         return self._inverse(velocity)
 
     # ------------------------------------------------------------------ the observer
@@ -699,6 +824,9 @@ class CorrectedMPCController(AveragedMPCController):
             "eps_scale": np.exp(st[:, S_THETA_EPS])
             if self.estimator.eps_walk > 0.0
             else np.ones(st.shape[0]),
+            "alpha_scale": np.exp(st[:, S_THETA_ALPHA])
+            if self.estimator.alpha_walk > 0.0
+            else np.ones(st.shape[0]),
             "integral": st[:, S_INTEGRAL].copy(),
         }
 
@@ -716,8 +844,8 @@ class CorrectedMPCController(AveragedMPCController):
         a0 = st[:, lay.a0.start]
         sg = st[:, lay.sign.start]
         ph = st[:, S_C]
-        forcing0, eps0 = self.forcing_scale(st), self.eps_scale(st)
-        vbar, a_end, H, F = self._linearise(st, x, ph, a0, sg, forcing0, eps0)
+        forcing0, eps0, alpha0 = self.forcing_scale(st), self.eps_scale(st), self.alpha_scale(st)
+        vbar, a_end, H, F = self._linearise(st, x, ph, a0, sg, forcing0, eps0, alpha0)
         v_prev = obs[:, OBS_PREVIOUS_MEAN_VELOCITY] * self.v_top
         unsettled = np.abs(v_meas - v_prev) > self.estimator.bias_settle_band * self.v_top
         if self.estimator.bias_gain > 0.0:
@@ -728,10 +856,27 @@ class CorrectedMPCController(AveragedMPCController):
         R = np.diag(np.square(self.measurement_std))
         PHt = P @ np.transpose(H, (0, 2, 1))
         S = H @ PHt + R
+        if math.isfinite(self.estimator.innovation_gate):
+            # an innovation the covariance calls impossible (normalised square above the
+            # gate): the model has lost the plant, so the slow state's covariance is inflated
+            # by the excess (P <- D P D, D = diag(sqrt f, sqrt f, sqrt f, 1, ...), which keeps
+            # it positive definite) and the measurement pulls (V, c, d) back
+            nis = np.einsum("ni,ni->n", innovation, np.linalg.solve(S, innovation[:, :, None])[:, :, 0])
+            inflate = np.maximum(nis / self.estimator.innovation_gate, 1.0)
+            D = np.ones((inflate.size, ns))
+            D[:, :3] = np.sqrt(inflate)[:, None]
+            P = P * D[:, :, None] * D[:, None, :]
+            PHt = P @ np.transpose(H, (0, 2, 1))
+            S = H @ PHt + R
         K = PHt @ np.linalg.inv(S)
         # the bias stands for the model's steady error: it learns only while the measured
         # velocity has settled (a transient's mismatch goes into the slow state instead)
         frozen = unsettled | (self.estimator.bias_gain > 0.0)
+        if self.estimator.bias_model_settle:
+            # and only while the model, too, is settled: its interval mean within the band of
+            # its start velocity (a plant slow to start looks settled at rest while the model
+            # accelerates, and that error is a transient's, not a steady one)
+            frozen = frozen | (np.abs(vbar[0] - x[:, 0]) > self.estimator.bias_settle_band * self.v_top)
         if math.isfinite(self.estimator.bias_target_band):
             # and only while the target holds still (a ramp's or sinusoid's moving target
             # keeps the plant in a transient the bias does not stand for)
@@ -743,19 +888,35 @@ class CorrectedMPCController(AveragedMPCController):
         if estimated and self.estimator.forcing_settle_only:
             K[unsettled, 4:, :] = 0.0
         if estimated and self.estimator.forcing_amplitude_only:
-            K[:, 4:, 0] = 0.0
+            for k, (_, kind, *_) in enumerate(estimated):
+                if kind != "alpha":
+                    K[:, 4 + k, 0] = 0.0
+        if self.estimator.alpha_velocity_only:
+            for k, (_, kind, *_) in enumerate(estimated):
+                if kind == "alpha":
+                    K[:, 4 + k, 1] = 0.0
         dx = np.einsum("nij,nj->ni", K, innovation)
         IKH = np.eye(ns) - K @ H
         P = IKH @ P @ np.transpose(IKH, (0, 2, 1)) + K @ R @ np.transpose(K, (0, 2, 1))
-        x_new = x + dx[:, :3]
         limit = self.offset_limit * self.v_top
+        if self.estimator.project_clips:
+            # the clips of b and theta in the estimate and its covariance (project_to_bounds)
+            bounds = np.array([math.inf] * 3 + [limit] + [bound for *_, bound in estimated])
+            if self.estimator.bias_gain > 0.0:
+                bounds[3] = math.inf  # b outside the filter: clipped below as before
+            current = np.concatenate([x, b[:, None], st[:, [slot for slot, *_ in estimated]]], axis=1)
+            projected, P_projected, clipped = project_to_bounds(current + dx, P, -bounds, bounds)
+            clipped &= ~fresh
+            dx = np.where(clipped[:, None], projected - current, dx)
+            P = np.where(clipped[:, None, None], P_projected, P)
+        x_new = x + dx[:, :3]
         b_new = np.clip(b + dx[:, 3], -limit, limit)
         for k, (slot, _, _, _, bound) in enumerate(estimated):
             st[:, slot] = np.where(fresh, 0.0, np.clip(st[:, slot] + dx[:, 4 + k], -bound, bound))
         forcing_new, eps_new = self.forcing_scale(st), self.eps_scale(st)
         # the updated start state over the interval again, and the covariance with it
         V, c, d, ph_end, _ = self._advance(
-            x_new[:, 0], x_new[:, 1], x_new[:, 2], ph, a0, sg, forcing_new, eps_new
+            x_new[:, 0], x_new[:, 1], x_new[:, 2], ph, a0, sg, forcing_new, eps_new, self.alpha_scale(st)
         )
         Q = np.square(self.process_std)
         if estimated:
@@ -781,7 +942,7 @@ class CorrectedMPCController(AveragedMPCController):
         if self.estimator.integral_gain > 0.0:
             self._update_integral(st, obs, v_meas, unsettled, fresh)
 
-    def _linearise(self, st, x, ph, a0, sg, forcing0, eps0):
+    def _linearise(self, st, x, ph, a0, sg, forcing0, eps0, alpha0=None):
         """The interval map's mean velocity ``vbar`` and end amplitude ``a_end`` at the start
         state ``x`` (row 0) and its forward-difference perturbations, and the Jacobians ``H``
         (measurements) and ``F`` (the state over the interval) of the filter's state."""
@@ -792,6 +953,7 @@ class CorrectedMPCController(AveragedMPCController):
         copies = [x] + [x + FD_STEP * np.eye(3)[j] for j in range(3)]
         forcing = None if forcing0 is None else [forcing0] * 4
         eps_scale = None if eps0 is None else [eps0] * 4
+        alpha_scale = None if alpha0 is None else [alpha0] * 4
         for slot, kind, *_ in estimated:
             copies.append(x)
             bumped = np.exp(st[:, slot] + FD_THETA)
@@ -799,12 +961,17 @@ class CorrectedMPCController(AveragedMPCController):
                 forcing.append(bumped if kind == "forcing" else forcing0)
             if eps_scale is not None:
                 eps_scale.append(bumped if kind == "eps" else eps0)
+            if alpha_scale is not None:
+                alpha_scale.append(bumped if kind == "alpha" else alpha0)
         forcing = None if forcing is None else np.concatenate(forcing)
         eps_scale = None if eps_scale is None else np.concatenate(eps_scale)
+        alpha_scale = None if alpha_scale is None else np.concatenate(alpha_scale)
         m = len(copies)
         xs = np.concatenate(copies, axis=0)
         tile = (np.tile(ph, m), np.tile(a0, m), np.tile(sg, m))
-        Ve, ce, de, _, vbar = self._advance(xs[:, 0], xs[:, 1], xs[:, 2], *tile, forcing, eps_scale)
+        Ve, ce, de, _, vbar = self._advance(
+            xs[:, 0], xs[:, 1], xs[:, 2], *tile, forcing, eps_scale, alpha_scale
+        )
         vbar, a_end = vbar.reshape(m, n), np.hypot(ce, de).reshape(m, n)
         ends = np.stack([Ve, ce, de], axis=1).reshape(m, n, 3)
         H = np.zeros((n, 2, ns))
