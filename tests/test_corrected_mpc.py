@@ -149,6 +149,11 @@ def test_observer_converges_to_the_exact_first_harmonic(phi0, sign):
         ({"eps_limit": 0.0}, "eps_limit"),
         ({"bias_target_band": -1.0}, "bias_target_band"),
         ({"ratio_forcing": True, "forcing_walk": 0.01}, "forcing_walk"),
+        ({"innovation_gate": 0.0}, "innovation_gate"),
+        ({"innovation_gate": float("nan")}, "innovation_gate"),
+        ({"alpha_walk": -0.01}, "alpha_walk"),
+        ({"alpha_prior": float("inf")}, "alpha_prior"),
+        ({"alpha_limit": 0.0}, "alpha_limit"),
     ],
 )
 def test_bad_settings_are_refused_with_the_value(kwargs, needle):
@@ -233,7 +238,9 @@ def test_forcing_scale_is_the_model_with_beta_scaled():
     assert np.abs(got - nominal).max() > 0.004  # the scale matters (0.0098 here)
 
 
-def _fixed_plant_rollout(plant: dict, target: float, steps: int = 60, seed: int = 4, **kwargs):
+def _fixed_plant_rollout(
+    plant: dict, target: float, steps: int = 60, seed: int = 4, controller_seed: int = 3, **kwargs
+):
     """An episode on the default env config (no privileged observation) whose plant is drawn
     from a degenerate randomisation box at ``plant``: the controller knows only the nominal
     parameters and the observation.  Returns the controller, its estimates over the episode,
@@ -244,7 +251,7 @@ def _fixed_plant_rollout(plant: dict, target: float, steps: int = 60, seed: int 
     }
     eng = VibroBotEngine(1, config)
     assert not eng.config["observation"].get("privileged", {}).get("enabled", False)
-    ctrl = CorrectedMPCController.from_env(eng, seed=3, **kwargs)
+    ctrl = CorrectedMPCController.from_env(eng, seed=controller_seed, **kwargs)
     assert ctrl.params == P  # the model's parameters are the nominal ones
     obs, _ = eng.reset_one(0, seed=seed, options={"target_schedule": target})
     assert isinstance(obs, np.ndarray) and obs.ndim == 1  # the flat deployable observation
@@ -472,3 +479,56 @@ def test_alpha_scale_is_the_model_with_alpha_scaled():
     np.testing.assert_allclose(got_amp, ref_amp, rtol=1e-13, atol=1e-13)
     nominal, _ = ctrl.predict_means(V, c, d, ph, a0, sg)
     assert np.abs(got - nominal).max() > 0.1  # the scale matters
+
+
+#: The suite's constant_dr episode 23 (full suite, seed 9002023): a plant whose top speed,
+#: 0.78 v_top, is below the target of 0.90 v_top.
+UNREACHABLE_PLANT = {"eps": 0.06121671292464834, "alpha": 0.4466025436427459, "beta": 3.9028619941427154}
+UNREACHABLE_PLANT["delta"] = 1.1903862418138749
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="known: the forcing scale runs the wrong way on this plant (docs/mpc.md, third round)",
+)
+@pytest.mark.parametrize("project", [False, True])
+def test_forcing_scale_does_not_run_the_wrong_way_on_an_unreachable_target(project):
+    """The divergence of docs/mpc.md ("A clip-consistent filter", third round), alone in one
+    episode: with the sampler's seed 7 the final choice's filter sends exp(theta) to 1.30 on
+    a plant whose true beta / delta ratio is 0.74 (from the env config), and 60 intervals in
+    it still sits at 0.83 with the filter's V 0.12 v_top off the plant's; with
+    ``project_clips`` 1.30 and 1.13, the plant at 0.35 v_top.  What it should do: never
+    above 1.1 (the nominal model plus 0.1), and end within 0.08 of the ratio.  Strict: this
+    fails as soon as a change fixes it, so the mark must then go."""
+    true = (UNREACHABLE_PLANT["beta"] / UNREACHABLE_PLANT["delta"]) / (P.beta / P.delta)
+    v_top = VibroBotEngine(1, None).scales.velocity
+    options = {"forcing_walk": 0.003, "forcing_prior": 0.1, "forcing_amplitude_only": True}
+    _, estimates, _, _ = _fixed_plant_rollout(
+        UNREACHABLE_PLANT,
+        0.9 * v_top,
+        controller_seed=7,
+        max_amplitude=math.inf,
+        project_clips=project,
+        **options,
+    )
+    scale = np.array([e["forcing_scale"][0] for e in estimates])
+    assert scale.max() <= 1.1, scale.max()
+    assert np.all(np.abs(scale[-10:] - true) < 0.08), (scale[-10:], true)
+
+
+@pytest.mark.parametrize("lookahead, brakes", [(False, False), (True, True)])
+def test_the_brake_lookahead_starts_one_interval_earlier(lookahead, brakes):
+    """The runaway brake's start rule on a hand-made pair of amplitudes (a fast sine's
+    runaway, docs/mpc.md): 5.96 then 7.70 l, a growth of 1.74 l >= brake_growth 1.5.  The
+    level is 0.64 of the envelope's half-width, 0.64 * 12.5 = 8.0 l: 7.70 alone is below it,
+    7.70 + 1.74 = 9.44 one interval ahead is above it."""
+    from vibrobot_env.envs import data_contract as dc
+
+    ctrl = CorrectedMPCController(P, brake_growth=1.5, brake_lookahead=lookahead)
+    assert ctrl.brake_amplitude == pytest.approx(0.64 * 12.5)
+    obs = np.zeros((1, dc.OBS_SIZE))
+    st = ctrl.initial_state(1)
+    obs[0, dc.OBS_SPRING_AMPLITUDE] = 5.96 / ctrl.amplitude_scale
+    assert not ctrl._supervise(obs, st, np.array([True]))[0]
+    obs[0, dc.OBS_SPRING_AMPLITUDE] = 7.70 / ctrl.amplitude_scale
+    assert ctrl._supervise(obs, st, np.array([False]))[0] == brakes

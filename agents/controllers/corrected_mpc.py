@@ -56,8 +56,9 @@ cost's target, ``target_model="sine"`` continues a sinusoidal target over the ho
 ``bias_target_band`` freezes ``b`` while the target moves.  ``alpha_walk > 0`` estimates
 the scale of ``alpha`` from the velocity.  ``project_clips`` makes the filter consistent with
 the clips of ``b`` and ``theta`` (:func:`project_to_bounds`), ``bias_model_settle`` freezes
-``b`` while the model is in a transient, and ``innovation_gate`` inflates the slow state's
-covariance on an innovation the filter calls impossible.  What each did on the tuning
+``b`` while the model is in a transient, ``innovation_gate`` (with ``gate_velocity_only``)
+inflates the slow state's covariance on an innovation the filter calls impossible, and
+``brake_lookahead`` starts the runaway brake an interval earlier.  What each did on the tuning
 episodes is in docs/mpc.md.
 
 Supervisors
@@ -394,6 +395,8 @@ class EstimatorOptions:
     project_clips: bool = False
     bias_model_settle: bool = False
     innovation_gate: float = math.inf
+    gate_velocity_only: bool = False
+    brake_lookahead: bool = False
     alpha_velocity_only: bool = True
     eps_walk: float = 0.0
     eps_prior: float = 0.15
@@ -424,6 +427,8 @@ class EstimatorOptions:
             "project_clips",
             "bias_model_settle",
             "alpha_velocity_only",
+            "gate_velocity_only",
+            "brake_lookahead",
         ):
             object.__setattr__(self, name, bool(getattr(self, name)))
         steps = self.extrapolation_steps
@@ -535,6 +540,12 @@ class CorrectedMPCController(AveragedMPCController):
         ``(V, c, d)`` is inflated by ``nis / gate`` before the update, so that a filter that
         has lost the plant (a model far off on a mismatched plant) is pulled back by the
         measurements instead of pushing the whole error into the clipped ``b``.  inf: off.
+    brake_lookahead: the envelope brake's level test reads the measured amplitude one interval
+        ahead at its last growth, ``a + (a - a_prev)``, so that a runaway is braked an interval
+        earlier.
+    gate_velocity_only: the gate reads the velocity innovation alone, ``nu_v^2 / S_vv`` (1
+        degree of freedom; 10.8 is the chi-square 99.9 % point), and inflates the variance of
+        ``V`` alone (its cross-covariances by the square root).
     bias_target_band: ``b`` learns only while the shown target has moved by at most this
         (units of v_top) since the last decision (inf: always, as before).
     eps_walk, eps_prior, eps_limit: the same for ``theta_eps``, the log of the plant's eps
@@ -861,10 +872,16 @@ class CorrectedMPCController(AveragedMPCController):
             # gate): the model has lost the plant, so the slow state's covariance is inflated
             # by the excess (P <- D P D, D = diag(sqrt f, sqrt f, sqrt f, 1, ...), which keeps
             # it positive definite) and the measurement pulls (V, c, d) back
-            nis = np.einsum("ni,ni->n", innovation, np.linalg.solve(S, innovation[:, :, None])[:, :, 0])
+            if self.estimator.gate_velocity_only:
+                # the velocity innovation alone (1 degree of freedom), and V's variance alone
+                nis = innovation[:, 0] ** 2 / S[:, 0, 0]
+                inflated = 1
+            else:
+                nis = np.einsum("ni,ni->n", innovation, np.linalg.solve(S, innovation[:, :, None])[:, :, 0])
+                inflated = 3
             inflate = np.maximum(nis / self.estimator.innovation_gate, 1.0)
             D = np.ones((inflate.size, ns))
-            D[:, :3] = np.sqrt(inflate)[:, None]
+            D[:, :inflated] = np.sqrt(inflate)[:, None]
             P = P * D[:, :, None] * D[:, None, :]
             PHt = P @ np.transpose(H, (0, 2, 1))
             S = H @ PHt + R
@@ -1096,7 +1113,8 @@ class CorrectedMPCController(AveragedMPCController):
         a_meas = obs[:, OBS_SPRING_AMPLITUDE] * self.amplitude_scale
         growth = np.where(fresh, 0.0, a_meas - st[:, S_LAST_AMPLITUDE])
         st[:, S_LAST_AMPLITUDE] = a_meas
-        start = (a_meas >= self.brake_amplitude) & (growth >= self.estimator.brake_growth)
+        level = a_meas + growth if self.estimator.brake_lookahead else a_meas
+        start = (level >= self.brake_amplitude) & (growth >= self.estimator.brake_growth)
         braking = st[:, S_BRAKING] > 0.0
         braking = ~fresh & np.where(braking, a_meas > self.release_amplitude, start)
         st[:, S_BRAKING] = braking.astype(np.float64)
