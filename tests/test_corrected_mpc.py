@@ -532,3 +532,13 @@ def test_the_brake_lookahead_starts_one_interval_earlier(lookahead, brakes):
     assert not ctrl._supervise(obs, st, np.array([True]))[0]
     obs[0, dc.OBS_SPRING_AMPLITUDE] = 7.70 / ctrl.amplitude_scale
     assert ctrl._supervise(obs, st, np.array([False]))[0] == brakes
+
+
+@pytest.mark.parametrize(
+    "kwargs, needle",
+    [({"lookahead_sign_hold": -1}, "lookahead_sign_hold"), ({"forcing_sign_hold": 1.5}, "forcing_sign_hold")],
+)
+def test_sign_hold_options_are_refused_with_the_value(kwargs, needle):
+    with pytest.raises(UserInputError, match=needle) as info:
+        CorrectedMPCController(P, **kwargs)
+    assert repr(next(iter(kwargs.values()))) in str(info.value)

@@ -100,7 +100,14 @@ from agents.controllers.averaged_mpc import (
     unfold_phase,
 )
 from agents.controllers.model_based import TabulatedInverse
-from agents.controllers.mpc_common import N_PLAN_COMMON, PLAN_COST, PLAN_STARTED, MPCSettings, PlanStateLayout
+from agents.controllers.mpc_common import (
+    N_PLAN_COMMON,
+    PLAN_COST,
+    PLAN_SIGN_HELD,
+    PLAN_STARTED,
+    MPCSettings,
+    PlanStateLayout,
+)
 from vibrobot_env.averaged_corrected import (
     corrected_branch,
     corrected_controls_for_velocity,
@@ -397,6 +404,8 @@ class EstimatorOptions:
     innovation_gate: float = math.inf
     gate_velocity_only: bool = False
     brake_lookahead: bool = False
+    lookahead_sign_hold: int = 0
+    forcing_sign_hold: int = 0
     alpha_velocity_only: bool = True
     eps_walk: float = 0.0
     eps_prior: float = 0.15
@@ -431,6 +440,11 @@ class EstimatorOptions:
             "brake_lookahead",
         ):
             object.__setattr__(self, name, bool(getattr(self, name)))
+        for name in ("lookahead_sign_hold", "forcing_sign_hold"):
+            value = getattr(self, name)
+            if int(value) != value or int(value) < 0:
+                raise UserInputError(f"{name} must be an integer >= 0, got {value!r}")
+            object.__setattr__(self, name, int(value))
         steps = self.extrapolation_steps
         if int(steps) != steps or int(steps) < 0:
             raise UserInputError(f"extrapolation_steps must be an integer >= 0, got {steps!r}")
@@ -543,6 +557,11 @@ class CorrectedMPCController(AveragedMPCController):
     brake_lookahead: the envelope brake's level test reads the measured amplitude one interval
         ahead at its last growth, ``a + (a - a_prev)``, so that a runaway is braked an interval
         earlier.
+    lookahead_sign_hold: > 0: the look-ahead applies only while the applied detuning sign has
+        been held for fewer than this many intervals (a runaway by sign toggling; an ordinary
+        step transient keeps its sign).
+    forcing_sign_hold: > 0: the estimated parameters learn only once the applied detuning sign
+        has been held for at least this many intervals.
     gate_velocity_only: the gate reads the velocity innovation alone, ``nu_v^2 / S_vv`` (1
         degree of freedom; 10.8 is the chi-square 99.9 % point), and inflates the variance of
         ``V`` alone (its cross-covariances by the square root).
@@ -904,6 +923,10 @@ class CorrectedMPCController(AveragedMPCController):
         K[frozen, 3, :] = 0.0
         if estimated and self.estimator.forcing_settle_only:
             K[unsettled, 4:, :] = 0.0
+        if estimated and self.estimator.forcing_sign_hold > 0:
+            # not while the sign has just changed: a toggling sign pumps the spring beyond the
+            # model, and that is not a forcing scale
+            K[st[:, PLAN_SIGN_HELD] < self.estimator.forcing_sign_hold, 4:, :] = 0.0
         if estimated and self.estimator.forcing_amplitude_only:
             for k, (_, kind, *_) in enumerate(estimated):
                 if kind != "alpha":
@@ -1113,7 +1136,10 @@ class CorrectedMPCController(AveragedMPCController):
         a_meas = obs[:, OBS_SPRING_AMPLITUDE] * self.amplitude_scale
         growth = np.where(fresh, 0.0, a_meas - st[:, S_LAST_AMPLITUDE])
         st[:, S_LAST_AMPLITUDE] = a_meas
-        level = a_meas + growth if self.estimator.brake_lookahead else a_meas
+        lookahead = np.full(a_meas.shape, self.estimator.brake_lookahead)
+        if self.estimator.brake_lookahead and self.estimator.lookahead_sign_hold > 0:
+            lookahead &= st[:, PLAN_SIGN_HELD] < self.estimator.lookahead_sign_hold
+        level = np.where(lookahead, a_meas + growth, a_meas)
         start = (level >= self.brake_amplitude) & (growth >= self.estimator.brake_growth)
         braking = st[:, S_BRAKING] > 0.0
         braking = ~fresh & np.where(braking, a_meas > self.release_amplitude, start)
