@@ -13,11 +13,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as hst
 from scipy.integrate import solve_ivp
 
 from agents.benchmarking.registry import POLICY_NAMES, PREDICTIVE_NAMES, standard_policies
 from agents.controllers import CorrectedAveragedController
-from agents.controllers.corrected_mpc import CorrectedMPCController
+from agents.controllers.corrected_mpc import CorrectedMPCController, project_to_bounds
 from agents.controllers.mpc_common import engine_rollout
 from agents.evaluation import Episode
 from vibrobot_env.averaged_corrected import (
@@ -147,6 +149,11 @@ def test_observer_converges_to_the_exact_first_harmonic(phi0, sign):
         ({"eps_limit": 0.0}, "eps_limit"),
         ({"bias_target_band": -1.0}, "bias_target_band"),
         ({"ratio_forcing": True, "forcing_walk": 0.01}, "forcing_walk"),
+        ({"innovation_gate": 0.0}, "innovation_gate"),
+        ({"innovation_gate": float("nan")}, "innovation_gate"),
+        ({"alpha_walk": -0.01}, "alpha_walk"),
+        ({"alpha_prior": float("inf")}, "alpha_prior"),
+        ({"alpha_limit": 0.0}, "alpha_limit"),
     ],
 )
 def test_bad_settings_are_refused_with_the_value(kwargs, needle):
@@ -231,7 +238,9 @@ def test_forcing_scale_is_the_model_with_beta_scaled():
     assert np.abs(got - nominal).max() > 0.004  # the scale matters (0.0098 here)
 
 
-def _fixed_plant_rollout(plant: dict, target: float, steps: int = 60, seed: int = 4, **kwargs):
+def _fixed_plant_rollout(
+    plant: dict, target: float, steps: int = 60, seed: int = 4, controller_seed: int = 3, **kwargs
+):
     """An episode on the default env config (no privileged observation) whose plant is drawn
     from a degenerate randomisation box at ``plant``: the controller knows only the nominal
     parameters and the observation.  Returns the controller, its estimates over the episode,
@@ -242,7 +251,7 @@ def _fixed_plant_rollout(plant: dict, target: float, steps: int = 60, seed: int 
     }
     eng = VibroBotEngine(1, config)
     assert not eng.config["observation"].get("privileged", {}).get("enabled", False)
-    ctrl = CorrectedMPCController.from_env(eng, seed=3, **kwargs)
+    ctrl = CorrectedMPCController.from_env(eng, seed=controller_seed, **kwargs)
     assert ctrl.params == P  # the model's parameters are the nominal ones
     obs, _ = eng.reset_one(0, seed=seed, options={"target_schedule": target})
     assert isinstance(obs, np.ndarray) and obs.ndim == 1  # the flat deployable observation
@@ -337,3 +346,199 @@ def test_sine_target_model_leaves_ramps_and_steps_to_the_linear_path():
 def test_an_unknown_option_is_refused_by_name():
     with pytest.raises(UserInputError, match="forcing_wlak"):
         CorrectedMPCController(P, forcing_wlak=0.003)
+
+
+# ---------------------------------------------------------------------- clip-consistent filter
+def _conditional_by_precision(x, P, active, value):
+    """The Gaussian N(x, P) conditioned on x[active] = value, by the precision matrix
+    L = P^-1 (an independent route from project_to_bounds' covariance form): the free part's
+    mean is x_f - L_ff^-1 L_fa (value - x_a) and its covariance L_ff^-1."""
+    L = np.linalg.inv(P)
+    free = ~active
+    Lff = L[np.ix_(free, free)]
+    mean = x.copy()
+    mean[active] = value
+    mean[free] = x[free] - np.linalg.solve(Lff, L[np.ix_(free, active)] @ (value - x[active]))
+    cov = np.zeros_like(P)
+    cov[np.ix_(free, free)] = np.linalg.inv(Lff)
+    return mean, cov
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    hst.integers(2, 6),
+    hst.integers(0, 2**32 - 1),
+    hst.lists(hst.floats(-3.0, 3.0), min_size=6, max_size=6),
+)
+def test_projection_is_the_gaussian_conditional_at_the_bounds(k, seed, x_list):
+    """project_to_bounds against the conditional Gaussian by the precision matrix, for random
+    covariances and estimates with the last two components bounded to [-1, 1]: the result
+    lies in the box, the components it moved onto a bound sit exactly there with zero variance
+    and cross-covariance, the rest is the conditional given them, and P+ stays positive
+    semi-definite.  Inside the box nothing changes."""
+    rng = np.random.default_rng(seed)
+    A = rng.normal(size=(k, k))
+    P = A @ A.T + 0.1 * np.eye(k)
+    x = np.array(x_list[:k])
+    lower = np.full(k, -np.inf)
+    upper = np.full(k, np.inf)
+    lower[-2:], upper[-2:] = -1.0, 1.0
+    got, got_P, clipped = project_to_bounds(x[None], P[None], lower, upper)
+    got, got_P = got[0], got_P[0]
+    assert np.all(got >= lower) and np.all(got <= upper)
+    assert clipped[0] == bool(np.any((x < lower) | (x > upper)))
+    if not clipped[0]:
+        np.testing.assert_array_equal(got, x)
+        np.testing.assert_array_equal(got_P, P)
+        return
+    active = (np.abs(got - lower) == 0.0) | (np.abs(got - upper) == 0.0)
+    assert np.any(active)
+    assert np.all(np.abs(got_P[active]) < 1e-12)
+    mean, cov = _conditional_by_precision(x, P, active, got[active])
+    np.testing.assert_allclose(got, mean, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(got_P, cov, rtol=1e-8, atol=1e-9)
+    assert np.linalg.eigvalsh(got_P).min() > -1e-10
+
+
+def test_projection_of_one_bound_moves_a_correlated_state_by_its_regression():
+    """Hand-computed: V = 1 and b = -0.5 with variances 4 and 1 and covariance -1.5, b bounded
+    to [-0.3, 0.3].  Held at -0.3, b has moved by +0.2, so V moves by (-1.5 / 1) 0.2 = -0.3,
+    and V's variance becomes 4 - 1.5^2 / 1 = 1.75."""
+    P = np.array([[[4.0, -1.5], [-1.5, 1.0]]])
+    got, got_P, clipped = project_to_bounds(
+        np.array([[1.0, -0.5]]), P, np.array([-np.inf, -0.3]), np.array([np.inf, 0.3])
+    )
+    assert clipped[0]
+    np.testing.assert_allclose(got[0], [0.7, -0.3], atol=1e-15)
+    np.testing.assert_allclose(got_P[0], [[1.75, 0.0], [0.0, 0.0]], atol=1e-15)
+
+
+def _unreachable_observations(ctrl, steps):
+    """A synthetic observation sequence of an unreachable target: phi0 = pi and sign +1
+    applied throughout, the measured velocity stuck at 0.3 v_top (settled) and the amplitude
+    at 0.9 of the model's steady one, target 0.9 v_top.  Yields the observation and the
+    filter's carried state after it."""
+    from vibrobot_env.envs import data_contract as dc
+
+    a_model = float(ctrl.model_steady_amplitude(np.array([math.pi]), np.array([1.0]))[0])
+    st = ctrl.initial_state(1)
+    for k in range(steps):
+        obs = np.zeros((1, dc.OBS_SIZE))
+        obs[0, dc.OBS_MEAN_VELOCITY] = 0.3 if k > 0 else 0.0
+        obs[0, dc.OBS_PREVIOUS_MEAN_VELOCITY] = 0.3 if k > 1 else 0.0
+        obs[0, dc.OBS_SPRING_AMPLITUDE] = (0.9 * a_model if k > 0 else 0.0) / ctrl.amplitude_scale
+        obs[0, dc.OBS_PHASE_SHIFT] = 1.0
+        obs[0, dc.OBS_TARGET_VELOCITY] = 0.9
+        st[:, ctrl.layout.a0] = 1.0
+        st[:, ctrl.layout.sign] = 1.0
+        st = ctrl.observe(obs, st, np.array([k == 0]))
+        yield obs, st
+
+
+@pytest.mark.parametrize("project", [False, True])
+def test_a_clipped_bias_is_held_with_its_covariance(project):
+    """An unreachable target (the plant stuck at 0.3 v_top where the model, at any forcing
+    scale its amplitude allows, runs at 0.6-0.8): the bias ``b`` runs into its clip
+    ``offset_limit``.  The estimates stay inside their bounds either way.  With
+    ``project_clips`` the covariance says so: after an update that held ``b`` at the clip, b's
+    variance is the walk alone, ``(bias_walk v_top)^2`` (it was zero after the projection),
+    and its cross-covariances are zero (the dynamics do not mix b in).  Without, the filter
+    keeps a larger variance for a ``b`` it cannot move."""
+    v_top = VibroBotEngine(1, None).scales.velocity
+    kwargs = {"forcing_walk": 0.003, "forcing_prior": 0.1, "forcing_amplitude_only": True}
+    ctrl = CorrectedMPCController(P, v_top=v_top, project_clips=project, **kwargs)
+    walk_var = (ctrl.estimator.bias_walk * v_top) ** 2
+    clipped_steps = 0
+    for _, st in _unreachable_observations(ctrl, 40):
+        e = ctrl.estimate(st)
+        assert abs(e["bias"][0]) <= ctrl.offset_limit * v_top
+        assert abs(math.log(e["forcing_scale"][0])) <= ctrl.estimator.forcing_limit
+        Pm = ctrl.covariance(st)[0]
+        assert np.linalg.eigvalsh(Pm).min() > -1e-12
+        if abs(abs(e["bias"][0]) - ctrl.offset_limit * v_top) < 1e-12:
+            clipped_steps += 1
+            if project:
+                assert Pm[3, 3] == pytest.approx(walk_var, rel=1e-9)
+                np.testing.assert_allclose(np.delete(Pm[3], 3), 0.0, atol=1e-15)
+            else:
+                assert Pm[3, 3] > 2.0 * walk_var
+    assert clipped_steps >= 30
+
+
+def test_alpha_scale_is_the_model_with_alpha_scaled():
+    """The kernel's per-plan alpha scale against a controller whose nominal plant has
+    ``alpha`` multiplied by it (an independent construction of the same model)."""
+    scaled = CorrectedMPCController(replace(P, alpha=0.85 * P.alpha))
+    ctrl = CorrectedMPCController(P)
+    V, c, d, ph = (np.array([v]) for v in (0.8, 1.2, 1.6, 1.0))
+    a0 = np.array([[0.6, 0.6, -0.2, 1.0]])
+    sg = np.array([[1.0, 1.0, -1.0, -1.0]])
+    ref, ref_amp = scaled.predict_means(V, c, d, ph, a0, sg)
+    got, got_amp = ctrl.predict_means(V, c, d, ph, a0, sg, alpha_scale=np.array([0.85]))
+    np.testing.assert_allclose(got, ref, rtol=1e-13, atol=1e-13)
+    np.testing.assert_allclose(got_amp, ref_amp, rtol=1e-13, atol=1e-13)
+    nominal, _ = ctrl.predict_means(V, c, d, ph, a0, sg)
+    assert np.abs(got - nominal).max() > 0.1  # the scale matters
+
+
+#: The suite's constant_dr episode 23 (full suite, seed 9002023): a plant whose top speed,
+#: 0.78 v_top, is below the target of 0.90 v_top.
+UNREACHABLE_PLANT = {"eps": 0.06121671292464834, "alpha": 0.4466025436427459, "beta": 3.9028619941427154}
+UNREACHABLE_PLANT["delta"] = 1.1903862418138749
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="known: the forcing scale runs the wrong way on this plant (docs/mpc.md, third round)",
+)
+@pytest.mark.parametrize("project", [False, True])
+def test_forcing_scale_does_not_run_the_wrong_way_on_an_unreachable_target(project):
+    """The divergence of docs/mpc.md ("A clip-consistent filter", third round), alone in one
+    episode: with the sampler's seed 7 the final choice's filter sends exp(theta) to 1.30 on
+    a plant whose true beta / delta ratio is 0.74 (from the env config), and 60 intervals in
+    it still sits at 0.83 with the filter's V 0.12 v_top off the plant's; with
+    ``project_clips`` 1.30 and 1.13, the plant at 0.35 v_top.  What it should do: never
+    above 1.1 (the nominal model plus 0.1), and end within 0.08 of the ratio.  Strict: this
+    fails as soon as a change fixes it, so the mark must then go."""
+    true = (UNREACHABLE_PLANT["beta"] / UNREACHABLE_PLANT["delta"]) / (P.beta / P.delta)
+    v_top = VibroBotEngine(1, None).scales.velocity
+    options = {"forcing_walk": 0.003, "forcing_prior": 0.1, "forcing_amplitude_only": True}
+    _, estimates, _, _ = _fixed_plant_rollout(
+        UNREACHABLE_PLANT,
+        0.9 * v_top,
+        controller_seed=7,
+        max_amplitude=math.inf,
+        project_clips=project,
+        **options,
+    )
+    scale = np.array([e["forcing_scale"][0] for e in estimates])
+    assert scale.max() <= 1.1, scale.max()
+    assert np.all(np.abs(scale[-10:] - true) < 0.08), (scale[-10:], true)
+
+
+@pytest.mark.parametrize("lookahead, brakes", [(False, False), (True, True)])
+def test_the_brake_lookahead_starts_one_interval_earlier(lookahead, brakes):
+    """The runaway brake's start rule on a hand-made pair of amplitudes (a fast sine's
+    runaway, docs/mpc.md): 5.96 then 7.70 l, a growth of 1.74 l >= brake_growth 1.5.  The
+    level is 0.64 of the envelope's half-width, 0.64 * 12.5 = 8.0 l: 7.70 alone is below it,
+    7.70 + 1.74 = 9.44 one interval ahead is above it."""
+    from vibrobot_env.envs import data_contract as dc
+
+    ctrl = CorrectedMPCController(P, brake_growth=1.5, brake_lookahead=lookahead)
+    assert ctrl.brake_amplitude == pytest.approx(0.64 * 12.5)
+    obs = np.zeros((1, dc.OBS_SIZE))
+    st = ctrl.initial_state(1)
+    obs[0, dc.OBS_SPRING_AMPLITUDE] = 5.96 / ctrl.amplitude_scale
+    assert not ctrl._supervise(obs, st, np.array([True]))[0]
+    obs[0, dc.OBS_SPRING_AMPLITUDE] = 7.70 / ctrl.amplitude_scale
+    assert ctrl._supervise(obs, st, np.array([False]))[0] == brakes
+
+
+@pytest.mark.parametrize(
+    "kwargs, needle",
+    [({"lookahead_sign_hold": -1}, "lookahead_sign_hold"), ({"forcing_sign_hold": 1.5}, "forcing_sign_hold")],
+)
+def test_sign_hold_options_are_refused_with_the_value(kwargs, needle):
+    with pytest.raises(UserInputError, match=needle) as info:
+        CorrectedMPCController(P, **kwargs)
+    assert repr(next(iter(kwargs.values()))) in str(info.value)
