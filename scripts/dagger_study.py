@@ -52,6 +52,8 @@ LABELS = {
     "history": "DAgger, memory + history 4",
     "memory": "DAgger, memory",
     "switched": "history student, then the feedback controller (scripts/switched_student.py)",
+    "history_age": "DAgger, memory + history 4 + target age",
+    "switched_age": "history + target-age student, then the feedback controller, amplitude guard",
 }
 
 

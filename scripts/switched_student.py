@@ -51,6 +51,7 @@ from vibrobot_env.files import json_safe
 CANDIDATES = (0, 4, 8, 12, 16, 20, 30, 1000)
 #: The handovers compared: the feedback controller's own state, or bumpless.
 HANDOVERS = {"plain": False, "bumpless": True}
+#: The learner's name (its rows are ``<name>#<i>``) unless ``--name`` gives another.
 NAME = "switched"
 
 
@@ -117,11 +118,12 @@ def evaluate(
     replicates: int = 2,
     bumpless: bool = False,
     amplitude_guard: float = float("inf"),
+    name: str = NAME,
 ) -> dict[str, Any]:
     """The suite's results of the feedback controller and ``switched#<i>`` for every run."""
     policies = dict(standard_policies(include=["feedback"]))
     for i, run in enumerate(runs):
-        policies[f"{NAME}#{i}"] = SwitchedPolicy(
+        policies[f"{name}#{i}"] = SwitchedPolicy(
             SB3Policy.load(root / run / "best_model.zip"),
             transient_steps,
             bumpless=bumpless,
@@ -142,6 +144,7 @@ def main() -> None:
     parser.add_argument("runs", nargs="+", metavar="RUN", help="DAgger run folders (their best_model.zip)")
     parser.add_argument("--out", required=True, help="folder for selection.json, results.json, study.json")
     parser.add_argument("--workers", type=int, default=1, help="benchmark worker processes")
+    parser.add_argument("--name", default=NAME, help=f"the learner's name (default {NAME})")
     args = parser.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -162,10 +165,11 @@ def main() -> None:
         workers=args.workers,
         bumpless=selection["bumpless"],
         amplitude_guard=selection["amplitude_guard"],
+        name=args.name,
     )
     study_module = _dagger_study()
     oracle = study_module.oracle_overall(study_module.REFERENCE, list(results["episodes"]["feedback"]))
-    report = study_module.study(results, {NAME: list(args.runs)}, oracle)
+    report = study_module.study(results, {args.name: list(args.runs)}, oracle)
     (out / "results.json").write_text(json.dumps(json_safe(results), indent=1) + "\n")
     (out / "study.json").write_text(json.dumps(report, indent=1) + "\n")
     print(study_module.table(report), end="")

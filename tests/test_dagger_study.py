@@ -18,6 +18,7 @@ from conftest import ROOT
 
 DAGGER = ROOT / "docs" / "rl_study" / "dagger"
 SWITCHED = ROOT / "docs" / "rl_study" / "switched"
+SWITCHED_AGE = ROOT / "docs" / "rl_study" / "switched_age"
 PRIVILEGED = ROOT / "docs" / "rl_study" / "privileged_asymmetric"
 
 
@@ -34,7 +35,12 @@ def _learners(report: dict) -> dict[str, list[str]]:
 
 @pytest.mark.parametrize(
     "block,folder",
-    [("dagger-study", DAGGER), ("switched-study", SWITCHED), ("privileged-study", PRIVILEGED)],
+    [
+        ("dagger-study", DAGGER),
+        ("switched-study", SWITCHED),
+        ("switched-age-study", SWITCHED_AGE),
+        ("privileged-study", PRIVILEGED),
+    ],
 )
 def test_docs_table_is_the_committed_study(block, folder):
     text = (ROOT / "docs" / "rl_study.md").read_text()
@@ -44,7 +50,7 @@ def test_docs_table_is_the_committed_study(block, folder):
     assert match.group(1) == _script().table(report)
 
 
-@pytest.mark.parametrize("folder", [DAGGER, SWITCHED, PRIVILEGED])
+@pytest.mark.parametrize("folder", [DAGGER, SWITCHED, SWITCHED_AGE, PRIVILEGED])
 def test_committed_study_follows_from_the_committed_results(folder):
     pytest.importorskip("rliable")
     script = _script()
@@ -73,21 +79,31 @@ def test_committed_results_are_a_fresh_run():
     assert compare_results(fresh, committed, tolerant=learned) == []
 
 
-def test_committed_switched_results_are_a_fresh_run():
+@pytest.mark.parametrize("folder", [SWITCHED, SWITCHED_AGE])
+def test_committed_switched_results_are_a_fresh_run(folder):
     """The first student switched with the feedback controller at the selected
-    transient_steps, run again (the other runs are the same code with other students)."""
+    transient_steps, handover and amplitude guard, run again (the other runs are the same
+    code with other students)."""
     pytest.importorskip("torch")
     from agents.benchmarking.benchmark import compare_results
 
     script = _script("switched_student")
-    report = json.loads((SWITCHED / "study.json").read_text())
-    selection = json.loads((SWITCHED / "selection.json").read_text())
-    steps, bumpless = selection["transient_steps"], selection["bumpless"]
-    committed = json.loads((SWITCHED / "results.json").read_text())
-    first = report["learners"]["switched"]["runs"][:1]
-    fresh = script.evaluate(first, steps, root=ROOT, replicates=1, bumpless=bumpless)
-    assert set(fresh["results"]) == {"feedback", "switched#0"}
-    assert compare_results(fresh, committed, tolerant=("switched#0",)) == []
+    report = json.loads((folder / "study.json").read_text())
+    selection = json.loads((folder / "selection.json").read_text())
+    (name,) = report["learners"]
+    committed = json.loads((folder / "results.json").read_text())
+    first = report["learners"][name]["runs"][:1]
+    fresh = script.evaluate(
+        first,
+        selection["transient_steps"],
+        root=ROOT,
+        replicates=1,
+        bumpless=selection["bumpless"],
+        amplitude_guard=selection.get("amplitude_guard", float("inf")),  # session 9's has none
+        name=name,
+    )
+    assert set(fresh["results"]) == {"feedback", f"{name}#0"}
+    assert compare_results(fresh, committed, tolerant=(f"{name}#0",)) == []
 
 
 def test_committed_privileged_and_asymmetric_results_are_a_fresh_run():

@@ -169,6 +169,7 @@ def test_the_benchmark_row_uses_the_committed_selection():
     selection = json.loads((ROOT / "docs" / "rl_study" / "switched" / "selection.json").read_text())
     assert selection["transient_steps"] == SELECTED_TRANSIENT_STEPS
     assert selection["bumpless"] == SELECTED_BUMPLESS
+    assert selection["amplitude_guard"] == SELECTED_AMPLITUDE_GUARD
     dagger = ROOT / "agents" / "pretrained" / "dagger.zip"
     row = standard_policies(include=["switched"], models={"switched": dagger})
     assert row["switched"].transient_steps == SELECTED_TRANSIENT_STEPS

@@ -74,7 +74,7 @@ SELECTED_TRANSIENT_STEPS = 20
 SELECTED_BUMPLESS = True
 #: ... and its amplitude guard (the same script's rule: the feedback controller's largest
 #: observed spring amplitude on the tuning scenarios).
-SELECTED_AMPLITUDE_GUARD = float("inf")
+SELECTED_AMPLITUDE_GUARD = 3.2331943181336125
 #: The smallest change of the target (units of v_top, from one interval to the next) that
 #: counts as a jump.
 JUMP = 0.2
