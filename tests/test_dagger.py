@@ -6,6 +6,8 @@ SB3Policy, and a resumed run continues the interrupted one bit for bit."""
 from __future__ import annotations
 
 import csv
+import dataclasses
+import json
 import math
 
 import numpy as np
@@ -160,6 +162,32 @@ def test_a_resumed_run_continues_the_interrupted_one(toy_run, tmp_path):
             k: v for k, v in b.items() if k != "wall_time_s"
         }
     np.testing.assert_array_equal(np.load(copy / "labels_1.npz")["obs"], np.load(out / "labels_1.npz")["obs"])
+
+
+def _resumable_copy(toy_run, tmp_path):
+    """A copy of the toy run's folder after iteration 0."""
+    out, _ = toy_run
+    copy = tmp_path / "run"
+    copy.mkdir()
+    for name in ("dagger_settings.json", "labels_0.npz", "student_0.zip"):
+        (copy / name).write_bytes((out / name).read_bytes())
+    with open(out / "dagger_log.csv", newline="") as fh:
+        lines = fh.read().splitlines(keepends=True)
+    (copy / "dagger_log.csv").write_text("".join(lines[:2]))
+    return copy
+
+
+def test_the_same_student_file_elsewhere_resumes_and_an_edited_one_is_refused(toy_run, tmp_path):
+    copy = _resumable_copy(toy_run, tmp_path)
+    moved = dataclasses.replace(hyperparams(), source="/another/checkout/configs/ppo/student.yaml")
+    resumed = distil(moved, copy, SETTINGS, teacher=ToyTeacher, seed=3, n_eval_episodes=4, log=lambda s: None)
+    assert [r["validation_error"] for r in resumed.log] == [r["validation_error"] for r in toy_run[1].log]
+    recorded = json.loads((copy / "dagger_settings.json").read_text())
+    assert recorded["hyperparams"] == hyperparams().source  # the first run's, kept
+    edited = parse_hyperparams(tiny_ppo(env_kwargs={"config": CONFIG}, learning_rate=1e-2))
+    assert edited.raw != hyperparams().raw
+    with pytest.raises(UserInputError, match="student_hyperparams differ"):
+        distil(edited, copy, SETTINGS, teacher=ToyTeacher, seed=3, n_eval_episodes=4, log=lambda s: None)
 
 
 def test_a_folder_of_other_settings_is_refused(toy_run):

@@ -400,7 +400,8 @@ def distil(
         "settings": asdict(settings),
         "seed": seed,
         "n_eval_episodes": n_eval_episodes,
-        "hyperparams": hp.source,
+        "hyperparams": hp.source,  # where it was read; not compared on resume (see below)
+        "student_hyperparams": json_safe(hp.raw),
         "env_config": json_safe(hp.env_config),
     }
     eval_config = deep_merge(hp.env_config, {"reward": {"control_change_weight": 0.0}})
@@ -470,17 +471,28 @@ def training_engine(config: dict[str, Any], episodes: int, seed: int, iteration:
 
 def _open_run_folder(out: Path, record: dict[str, Any], overwrite: bool) -> list[dict[str, Any]]:
     """Check that ``out`` is empty or holds a run of the same settings (``record``), clear it
-    if ``overwrite``, write the settings and return the log rows of the iterations done."""
+    if ``overwrite``, write the settings and return the log rows of the iterations done.
+
+    The student's hyperparameters are compared by content (``student_hyperparams``), not by
+    the path they were read from (``hyperparams``): the same file in another checkout or
+    installation resumes, an edited one is refused.  A run recorded before the content was
+    kept (no ``student_hyperparams``) is compared on the rest."""
     settings_path = out / "dagger_settings.json"
     if folder_content(out) and not overwrite:
         if not settings_path.is_file():
             raise UserInputError(f"output folder {str(out)!r} is not empty and holds no DAgger run")
         recorded = json.loads(settings_path.read_text())
-        if recorded != json.loads(json.dumps(record)):
+        wanted = json.loads(json.dumps(record))
+        keys = (set(recorded) | set(wanted)) - {"hyperparams"}
+        if "student_hyperparams" not in recorded:
+            keys.discard("student_hyperparams")
+        differ = sorted(k for k in keys if recorded.get(k) != wanted.get(k))
+        if differ:
             raise UserInputError(
                 f"output folder {str(out)!r} holds a DAgger run with other settings "
-                f"({settings_path}); use another folder or overwrite"
+                f"({settings_path}: {', '.join(differ)} differ); use another folder or overwrite"
             )
+        record = {**wanted, "hyperparams": recorded.get("hyperparams", wanted["hyperparams"])}
     elif overwrite:
         for p in out.iterdir():
             if p.name.startswith(("labels_", "student_", "dagger_", "best_model", "final_model")):
