@@ -884,71 +884,15 @@ class CorrectedMPCController(AveragedMPCController):
         # the Kalman update of the interval's start state
         innovation = np.stack([v_meas - vbar[0] - b, a_meas - a_end[0]], axis=1)
         R = np.diag(np.square(self.measurement_std))
-        PHt = P @ np.transpose(H, (0, 2, 1))
-        S = H @ PHt + R
-        if math.isfinite(self.estimator.innovation_gate):
-            # an innovation the covariance calls impossible (normalised square above the
-            # gate): the model has lost the plant, so the slow state's covariance is inflated
-            # by the excess (P <- D P D, D = diag(sqrt f, sqrt f, sqrt f, 1, ...), which keeps
-            # it positive definite) and the measurement pulls (V, c, d) back
-            if self.estimator.gate_velocity_only:
-                # the velocity innovation alone (1 degree of freedom), and V's variance alone
-                nis = innovation[:, 0] ** 2 / S[:, 0, 0]
-                inflated = 1
-            else:
-                nis = np.einsum("ni,ni->n", innovation, np.linalg.solve(S, innovation[:, :, None])[:, :, 0])
-                inflated = 3
-            inflate = np.maximum(nis / self.estimator.innovation_gate, 1.0)
-            D = np.ones((inflate.size, ns))
-            D[:, :inflated] = np.sqrt(inflate)[:, None]
-            P = P * D[:, :, None] * D[:, None, :]
-            PHt = P @ np.transpose(H, (0, 2, 1))
-            S = H @ PHt + R
+        P, PHt, S = self._gated_covariance(P, H, R, innovation)
         K = PHt @ np.linalg.inv(S)
-        # the bias stands for the model's steady error: it learns only while the measured
-        # velocity has settled (a transient's mismatch goes into the slow state instead)
-        frozen = unsettled | (self.estimator.bias_gain > 0.0)
-        if self.estimator.bias_model_settle:
-            # and only while the model, too, is settled: its interval mean within the band of
-            # its start velocity (a plant slow to start looks settled at rest while the model
-            # accelerates, and that error is a transient's, not a steady one)
-            frozen = frozen | (np.abs(vbar[0] - x[:, 0]) > self.estimator.bias_settle_band * self.v_top)
-        if math.isfinite(self.estimator.bias_target_band):
-            # and only while the target holds still (a ramp's or sinusoid's moving target
-            # keeps the plant in a transient the bias does not stand for)
-            shown_now = obs[:, OBS_TARGET_VELOCITY] * self.v_top
-            frozen = frozen | (
-                np.abs(shown_now - st[:, S_LAST_TARGET]) > self.estimator.bias_target_band * self.v_top
-            )
-        K[frozen, 3, :] = 0.0
-        if estimated and self.estimator.forcing_settle_only:
-            K[unsettled, 4:, :] = 0.0
-        if estimated and self.estimator.forcing_sign_hold > 0:
-            # not while the sign has just changed: a toggling sign pumps the spring beyond the
-            # model, and that is not a forcing scale
-            K[st[:, PLAN_SIGN_HELD] < self.estimator.forcing_sign_hold, 4:, :] = 0.0
-        if estimated and self.estimator.forcing_amplitude_only:
-            for k, (_, kind, *_) in enumerate(estimated):
-                if kind != "alpha":
-                    K[:, 4 + k, 0] = 0.0
-        if self.estimator.alpha_velocity_only:
-            for k, (_, kind, *_) in enumerate(estimated):
-                if kind == "alpha":
-                    K[:, 4 + k, 1] = 0.0
+        self._mask_gain(K, obs, st, x, vbar, unsettled)
         dx = np.einsum("nij,nj->ni", K, innovation)
         IKH = np.eye(ns) - K @ H
         P = IKH @ P @ np.transpose(IKH, (0, 2, 1)) + K @ R @ np.transpose(K, (0, 2, 1))
         limit = self.offset_limit * self.v_top
         if self.estimator.project_clips:
-            # the clips of b and theta in the estimate and its covariance (project_to_bounds)
-            bounds = np.array([math.inf] * 3 + [limit] + [bound for *_, bound in estimated])
-            if self.estimator.bias_gain > 0.0:
-                bounds[3] = math.inf  # b outside the filter: clipped below as before
-            current = np.concatenate([x, b[:, None], st[:, [slot for slot, *_ in estimated]]], axis=1)
-            projected, P_projected, clipped = project_to_bounds(current + dx, P, -bounds, bounds)
-            clipped &= ~fresh
-            dx = np.where(clipped[:, None], projected - current, dx)
-            P = np.where(clipped[:, None, None], P_projected, P)
+            dx, P = self._project_clips(x, b, st, dx, P, fresh, limit)
         x_new = x + dx[:, :3]
         b_new = np.clip(b + dx[:, 3], -limit, limit)
         for k, (slot, _, _, _, bound) in enumerate(estimated):
@@ -981,6 +925,79 @@ class CorrectedMPCController(AveragedMPCController):
         self._store_covariance(st, P)
         if self.estimator.integral_gain > 0.0:
             self._update_integral(st, obs, v_meas, unsettled, fresh)
+
+    def _gated_covariance(self, P, H, R, innovation):
+        """``(P, P H^T, S)`` for the Kalman gain; with ``innovation_gate``, an innovation the
+        covariance calls impossible (normalised square above the gate) means the model has
+        lost the plant, so the slow state's covariance is inflated by the excess (``P <- D P
+        D``, ``D = diag(sqrt f, sqrt f, sqrt f, 1, ...)``, which keeps it positive definite)
+        and the measurement pulls (V, c, d) back."""
+        PHt = P @ np.transpose(H, (0, 2, 1))
+        S = H @ PHt + R
+        if not math.isfinite(self.estimator.innovation_gate):
+            return P, PHt, S
+        if self.estimator.gate_velocity_only:
+            # the velocity innovation alone (1 degree of freedom), and V's variance alone
+            nis = innovation[:, 0] ** 2 / S[:, 0, 0]
+            inflated = 1
+        else:
+            nis = np.einsum("ni,ni->n", innovation, np.linalg.solve(S, innovation[:, :, None])[:, :, 0])
+            inflated = 3
+        inflate = np.maximum(nis / self.estimator.innovation_gate, 1.0)
+        D = np.ones((inflate.size, self.n_state))
+        D[:, :inflated] = np.sqrt(inflate)[:, None]
+        P = P * D[:, :, None] * D[:, None, :]
+        PHt = P @ np.transpose(H, (0, 2, 1))
+        return P, PHt, H @ PHt + R
+
+    def _mask_gain(self, K, obs, st, x, vbar, unsettled) -> None:
+        """Zero the rows of the Kalman gain ``K`` (in place) of the estimates that must not
+        learn from this interval."""
+        estimated = self._estimated
+        # the bias stands for the model's steady error: it learns only while the measured
+        # velocity has settled (a transient's mismatch goes into the slow state instead)
+        frozen = unsettled | (self.estimator.bias_gain > 0.0)
+        if self.estimator.bias_model_settle:
+            # and only while the model, too, is settled: its interval mean within the band of
+            # its start velocity (a plant slow to start looks settled at rest while the model
+            # accelerates, and that error is a transient's, not a steady one)
+            frozen = frozen | (np.abs(vbar[0] - x[:, 0]) > self.estimator.bias_settle_band * self.v_top)
+        if math.isfinite(self.estimator.bias_target_band):
+            # and only while the target holds still (a ramp's or sinusoid's moving target
+            # keeps the plant in a transient the bias does not stand for)
+            shown_now = obs[:, OBS_TARGET_VELOCITY] * self.v_top
+            frozen = frozen | (
+                np.abs(shown_now - st[:, S_LAST_TARGET]) > self.estimator.bias_target_band * self.v_top
+            )
+        K[frozen, 3, :] = 0.0
+        if estimated and self.estimator.forcing_settle_only:
+            K[unsettled, 4:, :] = 0.0
+        if estimated and self.estimator.forcing_sign_hold > 0:
+            # not while the sign has just changed: a toggling sign pumps the spring beyond the
+            # model, and that is not a forcing scale
+            K[st[:, PLAN_SIGN_HELD] < self.estimator.forcing_sign_hold, 4:, :] = 0.0
+        if estimated and self.estimator.forcing_amplitude_only:
+            for k, (_, kind, *_) in enumerate(estimated):
+                if kind != "alpha":
+                    K[:, 4 + k, 0] = 0.0
+        if self.estimator.alpha_velocity_only:
+            for k, (_, kind, *_) in enumerate(estimated):
+                if kind == "alpha":
+                    K[:, 4 + k, 1] = 0.0
+
+    def _project_clips(self, x, b, st, dx, P, fresh, limit):
+        """The clips of b and theta in the update ``dx`` and its covariance ``P``
+        (:func:`project_to_bounds`); returns both."""
+        estimated = self._estimated
+        bounds = np.array([math.inf] * 3 + [limit] + [bound for *_, bound in estimated])
+        if self.estimator.bias_gain > 0.0:
+            bounds[3] = math.inf  # b outside the filter: clipped afterwards as before
+        current = np.concatenate([x, b[:, None], st[:, [slot for slot, *_ in estimated]]], axis=1)
+        projected, P_projected, clipped = project_to_bounds(current + dx, P, -bounds, bounds)
+        clipped &= ~fresh
+        dx = np.where(clipped[:, None], projected - current, dx)
+        P = np.where(clipped[:, None, None], P_projected, P)
+        return dx, P
 
     def _linearise(self, st, x, ph, a0, sg, forcing0, eps0, alpha0=None):
         """The interval map's mean velocity ``vbar`` and end amplitude ``a_end`` at the start
