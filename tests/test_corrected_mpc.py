@@ -222,20 +222,25 @@ def test_registry_rows():
 
 
 # ---------------------------------------------------------------------- online forcing scale
-def test_forcing_scale_is_the_model_with_beta_scaled():
-    """The kernel's per-plan forcing scale s against a controller whose nominal plant has
-    ``beta`` multiplied by s (an independent construction of the same model)."""
-    scaled = CorrectedMPCController(replace(P, beta=1.25 * P.beta))
+@pytest.mark.parametrize(
+    ("field", "scale", "keyword", "effect"),
+    [("beta", 1.25, "forcing", 0.004), ("alpha", 0.85, "alpha_scale", 0.1)],
+)
+def test_a_parameter_scale_is_the_model_with_that_parameter_scaled(field, scale, keyword, effect):
+    """The kernel's per-plan forcing scale (beta) or alpha scale against a controller whose
+    nominal plant has that parameter multiplied by it (an independent construction of the
+    same model)."""
+    scaled = CorrectedMPCController(replace(P, **{field: scale * getattr(P, field)}))
     ctrl = CorrectedMPCController(P)
     V, c, d, ph = (np.array([v]) for v in (0.8, 1.2, 1.6, 1.0))
     a0 = np.array([[0.6, 0.6, -0.2, 1.0]])
     sg = np.array([[1.0, 1.0, -1.0, -1.0]])
     ref, ref_amp = scaled.predict_means(V, c, d, ph, a0, sg)
-    got, got_amp = ctrl.predict_means(V, c, d, ph, a0, sg, forcing=np.array([1.25]))
+    got, got_amp = ctrl.predict_means(V, c, d, ph, a0, sg, **{keyword: np.array([scale])})
     np.testing.assert_allclose(got, ref, rtol=1e-13, atol=1e-13)
     np.testing.assert_allclose(got_amp, ref_amp, rtol=1e-13, atol=1e-13)
     nominal, _ = ctrl.predict_means(V, c, d, ph, a0, sg)
-    assert np.abs(got - nominal).max() > 0.004  # the scale matters (0.0098 here)
+    assert np.abs(got - nominal).max() > effect  # the scale matters (beta: 0.0098 here)
 
 
 def _fixed_plant_rollout(
@@ -463,22 +468,6 @@ def test_a_clipped_bias_is_held_with_its_covariance(project):
             else:
                 assert Pm[3, 3] > 2.0 * walk_var
     assert clipped_steps >= 30
-
-
-def test_alpha_scale_is_the_model_with_alpha_scaled():
-    """The kernel's per-plan alpha scale against a controller whose nominal plant has
-    ``alpha`` multiplied by it (an independent construction of the same model)."""
-    scaled = CorrectedMPCController(replace(P, alpha=0.85 * P.alpha))
-    ctrl = CorrectedMPCController(P)
-    V, c, d, ph = (np.array([v]) for v in (0.8, 1.2, 1.6, 1.0))
-    a0 = np.array([[0.6, 0.6, -0.2, 1.0]])
-    sg = np.array([[1.0, 1.0, -1.0, -1.0]])
-    ref, ref_amp = scaled.predict_means(V, c, d, ph, a0, sg)
-    got, got_amp = ctrl.predict_means(V, c, d, ph, a0, sg, alpha_scale=np.array([0.85]))
-    np.testing.assert_allclose(got, ref, rtol=1e-13, atol=1e-13)
-    np.testing.assert_allclose(got_amp, ref_amp, rtol=1e-13, atol=1e-13)
-    nominal, _ = ctrl.predict_means(V, c, d, ph, a0, sg)
-    assert np.abs(got - nominal).max() > 0.1  # the scale matters
 
 
 #: The suite's constant_dr episode 23 (full suite, seed 9002023): a plant whose top speed,

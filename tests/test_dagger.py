@@ -145,25 +145,6 @@ def test_a_reloaded_student_reproduces_its_logged_validation_error(toy_run):
         assert f"{error:.6f}" == row["validation_error"] and ended == int(row["validation_terminated"])
 
 
-def test_a_resumed_run_continues_the_interrupted_one(toy_run, tmp_path):
-    out, result = toy_run
-    copy = tmp_path / "run"
-    copy.mkdir()
-    for name in ("dagger_settings.json", "labels_0.npz", "student_0.zip"):
-        (copy / name).write_bytes((out / name).read_bytes())
-    with open(out / "dagger_log.csv", newline="") as fh:
-        lines = fh.read().splitlines(keepends=True)
-    (copy / "dagger_log.csv").write_text("".join(lines[:2]))  # header and iteration 0
-    resumed = distil(
-        hyperparams(), copy, SETTINGS, teacher=ToyTeacher, seed=3, n_eval_episodes=4, log=lambda s: None
-    )
-    for a, b in zip(resumed.log, result.log, strict=True):
-        assert {k: v for k, v in a.items() if k != "wall_time_s"} == {
-            k: v for k, v in b.items() if k != "wall_time_s"
-        }
-    np.testing.assert_array_equal(np.load(copy / "labels_1.npz")["obs"], np.load(out / "labels_1.npz")["obs"])
-
-
 def _resumable_copy(toy_run, tmp_path):
     """A copy of the toy run's folder after iteration 0."""
     out, _ = toy_run
@@ -173,8 +154,21 @@ def _resumable_copy(toy_run, tmp_path):
         (copy / name).write_bytes((out / name).read_bytes())
     with open(out / "dagger_log.csv", newline="") as fh:
         lines = fh.read().splitlines(keepends=True)
-    (copy / "dagger_log.csv").write_text("".join(lines[:2]))
+    (copy / "dagger_log.csv").write_text("".join(lines[:2]))  # header and iteration 0
     return copy
+
+
+def test_a_resumed_run_continues_the_interrupted_one(toy_run, tmp_path):
+    out, result = toy_run
+    copy = _resumable_copy(toy_run, tmp_path)
+    resumed = distil(
+        hyperparams(), copy, SETTINGS, teacher=ToyTeacher, seed=3, n_eval_episodes=4, log=lambda s: None
+    )
+    for a, b in zip(resumed.log, result.log, strict=True):
+        assert {k: v for k, v in a.items() if k != "wall_time_s"} == {
+            k: v for k, v in b.items() if k != "wall_time_s"
+        }
+    np.testing.assert_array_equal(np.load(copy / "labels_1.npz")["obs"], np.load(out / "labels_1.npz")["obs"])
 
 
 def test_the_same_student_file_elsewhere_resumes_and_an_edited_one_is_refused(toy_run, tmp_path):
