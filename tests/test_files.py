@@ -68,3 +68,20 @@ def test_packaged_configs_by_name_or_path(tmp_path, monkeypatch):
     assert find_file("vibrobot", CONFIGS_PACKAGE, "ppo").name == "vibrobot.yaml"
     with pytest.raises(ValueError, match="cannot read config file"):
         load_config("no_such_config")
+
+
+def test_a_shipped_config_is_recorded_by_its_place_in_configs(tmp_path, monkeypatch):
+    """Run records name a shipped config the same way from any checkout or working folder;
+    any other file keeps the path it was given."""
+    from vibrobot_env.files import recorded_config_path
+
+    shipped = find_file("vibrobot_history", CONFIGS_PACKAGE, "ppo")
+    assert recorded_config_path(shipped) == "configs/ppo/vibrobot_history.yaml"
+    monkeypatch.chdir(tmp_path)
+    relative = ROOT / "configs" / "ppo" / ".." / "dagger" / "vibrobot_history.yaml"
+    assert recorded_config_path(relative) == "configs/dagger/vibrobot_history.yaml"
+    own = tmp_path / "mine.yaml"
+    own.write_text("{}\n")
+    assert recorded_config_path(own) == str(own)
+    assert recorded_config_path("mine.yaml") == "mine.yaml"
+    assert recorded_config_path("") == ""

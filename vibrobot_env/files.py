@@ -41,6 +41,7 @@ __all__ = [
     "packaged_file",
     "packaged_names",
     "read_yaml",
+    "recorded_config_path",
     "shipped_config",
     "shipped_configs",
     "writable_folder",
@@ -106,6 +107,18 @@ def json_safe(value: Any) -> Any:
 CONFIGS_PACKAGE = "vibrobot_configs"
 
 _CHECKOUT = Path(__file__).resolve().parents[1]
+
+
+def recorded_config_path(path: str | os.PathLike[str]) -> str:
+    """How a run record names the config file it read: ``configs/<folder>/<file>`` for a
+    shipped config (the same in every checkout and installation), else the path as given."""
+    if not path:
+        return str(path)
+    resolved = Path(path).resolve()
+    root = configs_root().resolve()
+    if resolved.is_relative_to(root):
+        return (Path("configs") / resolved.relative_to(root)).as_posix()
+    return str(path)
 
 
 def configs_root() -> Path:

@@ -68,7 +68,14 @@ from agents.rl.run_folder import folder_content, locked_run_folder
 from vibrobot_env.envs import VibroBotEngine
 from vibrobot_env.envs.data_contract import O_TERMINAL_EVENT, TERMINAL_NONE
 from vibrobot_env.errors import UserInputError
-from vibrobot_env.files import CONFIGS_PACKAGE, deep_merge, find_file, json_safe, read_yaml
+from vibrobot_env.files import (
+    CONFIGS_PACKAGE,
+    deep_merge,
+    find_file,
+    json_safe,
+    read_yaml,
+    recorded_config_path,
+)
 
 __all__ = [
     "DAGGER_LOG_COLUMNS",
@@ -400,7 +407,7 @@ def distil(
         "settings": asdict(settings),
         "seed": seed,
         "n_eval_episodes": n_eval_episodes,
-        "hyperparams": hp.source,  # where it was read; not compared on resume (see below)
+        "hyperparams": recorded_config_path(hp.source),  # not compared on resume (see below)
         "student_hyperparams": json_safe(hp.raw),
         "env_config": json_safe(hp.env_config),
     }

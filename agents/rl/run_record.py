@@ -25,7 +25,7 @@ from agents.rl.run_folder import check_resume_settings
 from vibrobot_env.envs import VibroBotEngine
 from vibrobot_env.envs.engine import default_num_threads
 from vibrobot_env.errors import UserInputError
-from vibrobot_env.files import json_safe
+from vibrobot_env.files import json_safe, recorded_config_path
 
 __all__ = [
     "announcement",
@@ -124,7 +124,7 @@ def run_info(
         "command": command,
         "seed": seed,
         "algorithm": hp.algo,
-        "hyperparams_file": hp.source,
+        "hyperparams_file": recorded_config_path(hp.source),
         "hyperparams": json_safe(hp.raw),
         "n_timesteps": total,
         "num_timesteps": int(model.num_timesteps),

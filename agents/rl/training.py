@@ -41,7 +41,7 @@ from agents.rl.run_record import (
     run_info,
     summarize_eval_log,
 )
-from vibrobot_env.files import deep_merge
+from vibrobot_env.files import deep_merge, recorded_config_path
 
 __all__ = ["TrainResult", "TrainingEnvs", "reference_levels", "train"]
 
@@ -351,7 +351,11 @@ def train(
         # 2. envs and model
         envs = make_training_envs(hp, seed + start_steps, n_eval_episodes, resume_meta)
         model = build_model(hp, envs, resume, seed, device, verbose, str(out / "tb") if tensorboard else None)
-        extra = {"hyperparams_file": hp.source, "hyperparams": hp.raw, "command": command}
+        extra = {
+            "hyperparams_file": recorded_config_path(hp.source),
+            "hyperparams": hp.raw,
+            "command": command,
+        }
         if (residual := find_residual(envs.train_env)) is not None:
             extra["residual"] = residual  # SB3Policy.load rebuilds the base controller from it
         saver = ModelSaver(model, hp, envs, seed, extra, t_start, history)
