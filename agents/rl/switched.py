@@ -163,8 +163,8 @@ class SwitchedPolicy(BasePolicy):
         since = np.where(ended, np.maximum(since, float(self.transient_steps)), since)
         base_in = state[:, :k].copy()
         if self.bumpless and self.transient_steps > 0:
-            # a transient cut short by a moving target hands over plainly: the student's
-            # command is a transient's (a boost), not a steady state to continue from
+            # a transient cut short (a moving target, the amplitude guard) hands over plainly:
+            # the student's command is a transient's (a boost), not a steady state to continue from
             handover = (since == self.transient_steps) & ~cut_short
             if handover.any():
                 sub = base_in[handover]

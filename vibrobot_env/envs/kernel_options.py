@@ -113,12 +113,19 @@ def fill_history(record, obs, act0, act1):
 
 
 @nb.njit(cache=True)
+def after_history(record):
+    """Index of the first slot of the observation row after the current observation and its
+    history groups."""
+    m, a, k = row_sizes(record)
+    return m + k * (m + a)
+
+
+@nb.njit(cache=True)
 def target_age_slot(record):
     """Index of the target age in the observation row (after the history), -1 if it is off."""
     if record[R_PARAMS + P_TARGET_AGE_LIMIT] <= 0.0:
         return -1
-    m, a, k = row_sizes(record)
-    return m + k * (m + a)
+    return after_history(record)
 
 
 @nb.njit(cache=True)
@@ -136,12 +143,12 @@ def write_target_age(record, obs, changed):
 
 @nb.njit(cache=True)
 def write_privileged(record, obs, state, target, inverse):
-    """The privileged components (after the history), if the option is on: the copy's true
-    parameters, its plant ``state`` and the feedforward of the nominal inverse at ``target``."""
+    """The privileged components (after the history and the target age), if the option is on:
+    the copy's true parameters, its plant ``state`` and the feedforward of the nominal inverse
+    at ``target``."""
     if record[R_PARAMS + P_PRIVILEGED] <= 0.0:
         return
-    m, a, k = row_sizes(record)
-    p = m + k * (m + a) + (1 if record[R_PARAMS + P_TARGET_AGE_LIMIT] > 0.0 else 0)
+    p = after_history(record) + (0 if target_age_slot(record) < 0 else 1)
     obs[p + PRIV_EPS] = record[R_PARAMS + P_EPS]
     obs[p + PRIV_ALPHA] = record[R_PARAMS + P_ALPHA]
     obs[p + PRIV_BETA] = record[R_PARAMS + P_BETA]
