@@ -39,6 +39,7 @@ import numpy as np
 from agents.benchmarking.benchmark import run_benchmark
 from agents.benchmarking.registry import standard_policies
 from agents.benchmarking.suite import default_suite
+from agents.controllers.feedback import FeedbackController
 from agents.controllers.tuning import training_scenarios
 from agents.evaluation.metrics import tracking_metrics
 from agents.evaluation.rollout import rollout
@@ -76,7 +77,7 @@ def feedback_amplitude() -> float:
     scenarios (in the observation's units: the amplitude over the env's ``a_scale``)."""
     largest = 0.0
     for _, config, episodes, steps in training_scenarios():
-        ro = rollout(SwitchedPolicy(None, 0), episodes, config, steps=steps)
+        ro = rollout(FeedbackController(), episodes, config, steps=steps)
         a_scale = VibroBotEngine(1, config).scales.amplitude
         largest = max(largest, float(ro.amplitude.max()) / a_scale)
     return largest
@@ -120,7 +121,7 @@ def evaluate(
     amplitude_guard: float = float("inf"),
     name: str = NAME,
 ) -> dict[str, Any]:
-    """The suite's results of the feedback controller and ``switched#<i>`` for every run."""
+    """The suite's results of the feedback controller and ``<name>#<i>`` for every run."""
     policies = dict(standard_policies(include=["feedback"]))
     for i, run in enumerate(runs):
         policies[f"{name}#{i}"] = SwitchedPolicy(
