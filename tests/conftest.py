@@ -44,7 +44,9 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
 
 
 def pytest_runtest_logreport(report: pytest.TestReport) -> None:
-    if report.skipped and os.environ.get("CI"):
+    # An xfailed test ran and failed as its mark says; pytest reports it as skipped, with
+    # ``wasxfail`` set.  Only a test that did not run counts.
+    if report.skipped and not hasattr(report, "wasxfail") and os.environ.get("CI"):
         _SKIPPED.append(f"{report.nodeid}: {report.longrepr}")
 
 
