@@ -5,7 +5,9 @@ train``: the privileged teacher, asymmetric PPO).
     python scripts/dagger_study.py --out docs/rl_study/dagger \\
         history=docs/rl_study/dagger/history_seed0,docs/rl_study/dagger/history_seed1 ...
 
-Each ``NAME=RUN[,RUN...]`` is one learner; each run folder's ``best_model.zip`` (chosen on
+Each ``NAME=RUN[,RUN...]`` is one learner; a run is a folder, or several joined by ``+``: the
+ensemble of their students (:class:`agents.rl.ensemble.EnsemblePolicy`, the mean of their
+actions).  Each run folder's ``best_model.zip`` (chosen on
 validation: by :func:`agents.rl.dagger.distil`, or by ``vibrobot train``'s evaluation
 callback) runs on the default suite
 (``configs/benchmark/default.yaml``, two replicates as the committed benchmark) next to the
@@ -39,6 +41,7 @@ from agents.benchmarking.benchmark import run_benchmark
 from agents.benchmarking.registry import standard_policies
 from agents.benchmarking.statistics import aggregate_errors
 from agents.benchmarking.suite import default_suite
+from agents.rl.ensemble import EnsemblePolicy
 from agents.rl.policy import SB3Policy
 from vibrobot_env.files import json_safe
 
@@ -54,7 +57,25 @@ LABELS = {
     "switched": "history student, then the feedback controller (scripts/switched_student.py)",
     "history_age": "DAgger, memory + history 4 + target age",
     "switched_age": "history + target-age student, then the feedback controller, amplitude guard",
+    "ensemble3": "ensemble of 3 DAgger history students (the mean of their actions)",
+    "switched_ensemble3": "ensemble of 3 history students, then the feedback controller, amplitude guard",
+    "ensemble4": "ensemble of 4 DAgger history students (the mean of their actions)",
+    "switched_ensemble4": "ensemble of 4 history students, then the feedback controller, amplitude guard",
 }
+#: Joins the run folders of an ensemble in a run's name.
+ENSEMBLE_JOIN = "+"
+
+
+def run_folders(run: str) -> list[str]:
+    """The run folders of ``run``: itself, or an ensemble's members (joined by ``+``)."""
+    return run.split(ENSEMBLE_JOIN)
+
+
+def load_student(run: str, root: Path = Path(".")):
+    """The ``best_model.zip`` of the run folder ``run`` (relative to ``root``), or, for folders
+    joined by ``+``, the ensemble of theirs."""
+    students = [SB3Policy.load(root / folder / "best_model.zip") for folder in run_folders(run)]
+    return students[0] if len(students) == 1 else EnsemblePolicy(students)
 
 
 def parse_learners(items: list[str]) -> dict[str, list[str]]:
@@ -74,7 +95,7 @@ def evaluate(
     policies = dict(standard_policies(include=["feedback"]))
     for name, runs in learners.items():
         for i, run in enumerate(runs):
-            policies[f"{name}#{i}"] = SB3Policy.load(root / run / "best_model.zip")
+            policies[f"{name}#{i}"] = load_student(run, root)
     results, _ = run_benchmark(
         policies, default_suite(), command="scripts/dagger_study.py", replicates=replicates, workers=workers
     )

@@ -3,6 +3,9 @@
     python scripts/switched_student.py --out docs/rl_study/switched --workers 2 \\
         docs/rl_study/dagger/history_seed0 docs/rl_study/dagger/history_seed1 ...
 
+A run is a DAgger run folder, or several joined by ``+``: the ensemble of their students
+(:class:`agents.rl.ensemble.EnsemblePolicy`, the mean of their actions), switched as one.
+
 1. **Selection on the tuning episodes.**  ``transient_steps`` is a gain of the composition,
    chosen as the feedback controller's gains were: on the tuning scenarios
    (:func:`agents.controllers.tuning.training_scenarios`: the suite's four groups with the
@@ -29,6 +32,7 @@ statistics and a fresh run, as for the DAgger study).
 from __future__ import annotations
 
 import argparse
+import functools
 import importlib.util
 import json
 from pathlib import Path
@@ -43,7 +47,6 @@ from agents.controllers.feedback import FeedbackController
 from agents.controllers.tuning import training_scenarios
 from agents.evaluation.metrics import tracking_metrics
 from agents.evaluation.rollout import rollout
-from agents.rl.policy import SB3Policy
 from agents.rl.switched import SwitchedPolicy
 from vibrobot_env.envs import VibroBotEngine
 from vibrobot_env.files import json_safe
@@ -56,6 +59,7 @@ HANDOVERS = {"plain": False, "bumpless": True}
 NAME = "switched"
 
 
+@functools.cache
 def _dagger_study():
     spec = importlib.util.spec_from_file_location("dagger_study", Path(__file__).with_name("dagger_study.py"))
     module = importlib.util.module_from_spec(spec)
@@ -87,7 +91,7 @@ def select(runs: list[str], root: Path = Path(".")) -> dict[str, Any]:
     """Tuning error per handover, candidate and run, and the chosen ``transient_steps`` and
     handover (``bumpless``), all with the amplitude guard of :func:`feedback_amplitude`;
     ties go to the plain handover and the fewer steps."""
-    students = [SB3Policy.load(root / run / "best_model.zip") for run in runs]
+    students = [_dagger_study().load_student(run, root) for run in runs]
     guard = feedback_amplitude()
     table = {
         handover: {
@@ -125,7 +129,7 @@ def evaluate(
     policies = dict(standard_policies(include=["feedback"]))
     for i, run in enumerate(runs):
         policies[f"{name}#{i}"] = SwitchedPolicy(
-            SB3Policy.load(root / run / "best_model.zip"),
+            _dagger_study().load_student(run, root),
             transient_steps,
             bumpless=bumpless,
             amplitude_guard=amplitude_guard,
@@ -142,7 +146,12 @@ def evaluate(
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("runs", nargs="+", metavar="RUN", help="DAgger run folders (their best_model.zip)")
+    parser.add_argument(
+        "runs",
+        nargs="+",
+        metavar="RUN",
+        help="DAgger run folders (their best_model.zip), or folders joined by + (an ensemble)",
+    )
     parser.add_argument("--out", required=True, help="folder for selection.json, results.json, study.json")
     parser.add_argument("--workers", type=int, default=1, help="benchmark worker processes")
     parser.add_argument("--name", default=NAME, help=f"the learner's name (default {NAME})")

@@ -212,6 +212,31 @@ def test_cli_benchmark_agent_rows(tmp_path, capsys):
         assert needle in capsys.readouterr().err, items
 
 
+def test_cli_benchmark_agent_row_of_an_ensemble_folder(tmp_path):
+    """``--agent NAME=FOLDER``: the ensemble of the folder's model zips; two copies of one
+    student are that student, episode for episode."""
+    import shutil
+
+    from vibrobot_cli.main import main
+
+    suite = tmp_path / "suite.yaml"
+    suite.write_text(
+        "name: cli\ngroups:\n  - {name: steps, kind: steps, n_episodes: 2, steps: 12, n_changes: 1}\n"
+    )
+    student = ROOT / "docs" / "rl_study" / "dagger" / "history_seed0" / "best_model.zip"
+    folder = tmp_path / "ensemble"
+    folder.mkdir()
+    for name in ("a.zip", "b.zip"):
+        shutil.copy(student, folder / name)
+    out = tmp_path / "out"
+    argv = ["benchmark", "--suite", str(suite), "--replicates", "1", "--no-plots", "--out", str(out)]
+    argv += ["--policies", "feedback", "--agent", f"student={student}", "--agent", f"pair={folder}"]
+    assert main(argv) == 0
+    data = json.loads((out / "results.json").read_text())
+    assert list(data["results"]) == ["feedback", "student", "pair"]
+    assert data["episodes"]["pair"] == data["episodes"]["student"]
+
+
 class SignToggling:
     """Open loop: phi0 = pi with the detuning sign flipped every step (v0's resonance exploit)."""
 

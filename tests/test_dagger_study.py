@@ -19,6 +19,8 @@ from conftest import ROOT
 DAGGER = ROOT / "docs" / "rl_study" / "dagger"
 SWITCHED = ROOT / "docs" / "rl_study" / "switched"
 SWITCHED_AGE = ROOT / "docs" / "rl_study" / "switched_age"
+ENSEMBLE = ROOT / "docs" / "rl_study" / "ensemble3"
+SWITCHED_ENSEMBLE = ROOT / "docs" / "rl_study" / "switched_ensemble3"
 PRIVILEGED = ROOT / "docs" / "rl_study" / "privileged_asymmetric"
 
 
@@ -39,6 +41,8 @@ def _learners(report: dict) -> dict[str, list[str]]:
         ("dagger-study", DAGGER),
         ("switched-study", SWITCHED),
         ("switched-age-study", SWITCHED_AGE),
+        ("ensemble-study", ENSEMBLE),
+        ("switched-ensemble-study", SWITCHED_ENSEMBLE),
         ("privileged-study", PRIVILEGED),
     ],
 )
@@ -50,7 +54,7 @@ def test_docs_table_is_the_committed_study(block, folder):
     assert match.group(1) == _script().table(report)
 
 
-@pytest.mark.parametrize("folder", [DAGGER, SWITCHED, SWITCHED_AGE, PRIVILEGED])
+@pytest.mark.parametrize("folder", [DAGGER, SWITCHED, SWITCHED_AGE, ENSEMBLE, SWITCHED_ENSEMBLE, PRIVILEGED])
 def test_committed_study_follows_from_the_committed_results(folder):
     pytest.importorskip("rliable")
     script = _script()
@@ -60,26 +64,28 @@ def test_committed_study_follows_from_the_committed_results(folder):
     oracle = script.oracle_overall(ROOT / "docs" / "benchmark" / "results.json", groups)
     assert report["oracle"]["overall"] == oracle  # the committed benchmark's oracle row
     assert script.study(results, _learners(report), oracle) == report
-    # the study covers every run folder of the committed students, each once
-    runs = [r for entry in report["learners"].values() for r in entry["runs"]]
+    # the study covers every run folder of the committed students, each once (an ensemble's
+    # members too: no student is in two runs)
+    runs = [f for entry in report["learners"].values() for r in entry["runs"] for f in script.run_folders(r)]
     assert len(set(runs)) == len(runs)
     assert all((ROOT / r / "best_model.zip").is_file() for r in runs)
 
 
-def test_committed_results_are_a_fresh_run():
+@pytest.mark.parametrize("folder", [DAGGER, ENSEMBLE])
+def test_committed_results_are_a_fresh_run(folder):
     pytest.importorskip("torch")
     from agents.benchmarking.benchmark import compare_results
 
     script = _script()
-    report = json.loads((DAGGER / "study.json").read_text())
-    committed = json.loads((DAGGER / "results.json").read_text())
+    report = json.loads((folder / "study.json").read_text())
+    committed = json.loads((folder / "results.json").read_text())
     fresh = script.evaluate(_learners(report), root=ROOT, replicates=1)  # replicate 0: the results
     learned = tuple(n for n in committed["results"] if "#" in n)
     assert learned, "the committed results hold no student"
     assert compare_results(fresh, committed, tolerant=learned) == []
 
 
-@pytest.mark.parametrize("folder", [SWITCHED, SWITCHED_AGE])
+@pytest.mark.parametrize("folder", [SWITCHED, SWITCHED_AGE, SWITCHED_ENSEMBLE])
 def test_committed_switched_results_are_a_fresh_run(folder):
     """The first student switched with the feedback controller at the selected
     transient_steps, handover and amplitude guard, run again (the other runs are the same

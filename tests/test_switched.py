@@ -177,6 +177,39 @@ def test_the_benchmark_row_uses_the_committed_selection():
     assert row["switched"].amplitude_guard == SELECTED_AMPLITUDE_GUARD
 
 
+def test_the_ensemble_row_uses_the_committed_selection_and_ensemble():
+    """The switched_ensemble row: the ensemble study's selection (tuning scenarios), and the
+    packaged ensemble is that study's run with the lowest tuning error there, member for
+    member byte for byte the run folders' selected students."""
+    import json
+
+    from agents.benchmarking.registry import packaged_models, standard_policies
+    from agents.rl.ensemble import EnsemblePolicy
+    from agents.rl.switched import SELECTED_ENSEMBLE
+
+    folder = ROOT / "agents" / "pretrained" / "dagger_ensemble"
+    provenance = json.loads((folder / "provenance.json").read_text())
+    study = ROOT / provenance["study"]
+    selection = json.loads((study / "selection.json").read_text())
+    assert {k: selection[k] for k in SELECTED_ENSEMBLE} == SELECTED_ENSEMBLE
+    report = json.loads((study / "study.json").read_text())
+    (runs,) = [entry["runs"] for entry in report["learners"].values()]
+    handover = "bumpless" if selection["bumpless"] else "plain"
+    errors = selection["tuning_error"][handover][str(selection["transient_steps"])]
+    assert len(errors) == len(runs)
+    assert provenance["run"] == int(np.argmin(errors))
+    members = [f"{run}/best_model.zip" for run in runs[provenance["run"]].split("+")]
+    assert provenance["members"] == members
+    zips = sorted(folder.glob("*.zip"))
+    assert [p.read_bytes() for p in zips] == [(ROOT / m).read_bytes() for m in members]
+    row = standard_policies(include=["switched_ensemble"], models=packaged_models())["switched_ensemble"]
+    assert isinstance(row, SwitchedPolicy) and isinstance(row.student, EnsemblePolicy)
+    assert [m.path for m in row.student.members] == [str(p) for p in zips]
+    assert row.transient_steps == SELECTED_ENSEMBLE["transient_steps"]
+    assert row.bumpless == SELECTED_ENSEMBLE["bumpless"]
+    assert row.amplitude_guard == SELECTED_ENSEMBLE["amplitude_guard"]
+
+
 def _handover_command(bumpless: bool) -> tuple[float, int]:
     """The first command of the feedback controller after the Marker student's 3 steps, on a
     target of 0.5 v_top and a measured 0.3 v_top (no integration: the velocity is not settled)."""

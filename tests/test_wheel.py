@@ -167,12 +167,12 @@ for blocked in ("ray", "rliable", "matplotlib", "pygame", "arch"):
 import gymnasium as gym
 import vibrobot_env
 from agents.benchmarking.registry import TRAINED_NAMES, packaged_models
-from agents.rl.policy import SB3Policy
+from agents.rl.ensemble import load_trained_policy
 models = packaged_models()
 assert set(models) == set(TRAINED_NAMES), models
 for name, path in models.items():
     assert str(path).startswith(sys.prefix), path
-    policy = SB3Policy.load(path)
+    policy = load_trained_policy(path)
     env = gym.make("vibrobot_env/VibroBot-v1", config=policy.env_overrides or None)
     obs, _ = env.reset(seed=1)
     for _ in range(3):

@@ -73,7 +73,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         metavar="NAME=MODEL.zip",
         help="the model of a trained row (ppo, ppo_memory, sac, ppo_residual, ppo_large, "
         "ppo_memory_large, dagger; switched: the DAgger student it switches with the feedback "
-        "controller; default: agents/pretrained/NAME.zip, switched: dagger.zip)",
+        "controller; switched_ensemble: a folder of students, averaged, switched the same way; "
+        "default: agents/pretrained/NAME.zip, switched: dagger.zip, switched_ensemble: the "
+        "folder dagger_ensemble)",
     )
     p.add_argument(
         "--agent",
@@ -82,7 +84,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         metavar="NAME=MODEL.zip",
         help="a row of your own for a model saved by vibrobot train (any algorithm, a DAgger "
         "student, a model with the observation options), named NAME; repeatable. It runs with "
-        "the env options its metadata records, next to the rows --policies selects",
+        "the env options its metadata records, next to the rows --policies selects. A folder "
+        "of model zips is the ensemble of them (the mean of their actions)",
     )
     p.add_argument(
         "--no-rl", "--no-ppo", dest="no_rl", action="store_true", help="leave the trained rows out"
@@ -137,7 +140,7 @@ def trained_models(args: argparse.Namespace, include: list[str] | None, console:
 
 def agent_models(args: argparse.Namespace, taken: tuple[str, ...]) -> dict[str, Path]:
     """The ``--agent NAME=MODEL.zip`` rows: NAME must be new (not a standard row's name nor
-    given twice) and the file must exist."""
+    given twice) and the file (or an ensemble's folder) must exist."""
     agents: dict[str, Path] = {}
     for item in args.agent:
         name, sep, path = item.partition("=")
@@ -149,7 +152,7 @@ def agent_models(args: argparse.Namespace, taken: tuple[str, ...]) -> dict[str, 
                 f"--agent {item!r}: the name {name!r} is taken (a standard row or another --agent); "
                 "choose another"
             )
-        if not Path(path).is_file():
+        if not (Path(path).is_file() or Path(path).is_dir()):
             raise UserInputError(f"--agent {name}: {path!r} does not exist")
         agents[name] = Path(path)
     return agents
@@ -223,9 +226,9 @@ def run(args: argparse.Namespace) -> int:
         include = [n for n in POLICY_NAMES if n not in TRAINED_NAMES or n in models]
     policies = standard_policies(None, include, models=models, quick_mpc=args.quick)
     if agents:
-        from agents.rl.policy import SB3Policy
+        from agents.rl.ensemble import load_trained_policy
 
-        policies.update({name: SB3Policy.load(path) for name, path in agents.items()})
+        policies.update({name: load_trained_policy(path) for name, path in agents.items()})
     command = "vibrobot " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     started = time.perf_counter()
     if console.is_terminal:

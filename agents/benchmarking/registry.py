@@ -25,10 +25,11 @@ from agents.controllers.corrected_mpc import CORRECTED_MPC_SETTINGS, CorrectedMP
 from agents.controllers.mpc_common import MPCSettings, quick_settings
 from agents.controllers.mpc_oracle import MPCOracle
 from agents.evaluation.rollout import EngineBound
-from agents.rl.policy import SB3Policy
+from agents.rl.ensemble import load_trained_policy
 from agents.rl.switched import (
     SELECTED_AMPLITUDE_GUARD,
     SELECTED_BUMPLESS,
+    SELECTED_ENSEMBLE,
     SELECTED_TRANSIENT_STEPS,
     SwitchedPolicy,
 )
@@ -40,6 +41,7 @@ __all__ = [
     "BASELINE_NAMES",
     "POLICY_NAMES",
     "PREDICTIVE_NAMES",
+    "SWITCHED_SELECTIONS",
     "TRAINED_NAMES",
     "packaged_models",
     "standard_policies",
@@ -55,6 +57,7 @@ TRAINED_NAMES = (
     "ppo_memory_large",
     "dagger",
     "switched",
+    "switched_ensemble",
 )
 #: The model-predictive rows: minutes, not seconds, on the suite (``vibrobot benchmark --no-mpc``).
 PREDICTIVE_NAMES = ("averaged_mpc", "corrected_mpc", "oracle")
@@ -70,19 +73,31 @@ POLICY_NAMES = (
     "constant",
     *PREDICTIVE_NAMES,
 )
-#: Trained rows whose packaged model is another row's file: the switched row runs the DAgger
-#: student (:class:`agents.rl.switched.SwitchedPolicy` around it).
-PACKAGED_MODEL_OF = {"switched": "dagger"}
+#: Trained rows whose packaged model is not ``<name>.zip``: the switched row runs the DAgger
+#: student (:class:`agents.rl.switched.SwitchedPolicy` around it), the switched ensemble the
+#: folder of its students (:class:`agents.rl.ensemble.EnsemblePolicy`, the same switch).
+PACKAGED_MODEL_OF = {"switched": "dagger.zip", "switched_ensemble": "dagger_ensemble"}
+#: The trained rows that switch their model with the feedback controller, and their settings
+#: (each chosen on the tuning scenarios by scripts/switched_student.py).
+SWITCHED_SELECTIONS = {
+    "switched": {
+        "transient_steps": SELECTED_TRANSIENT_STEPS,
+        "bumpless": SELECTED_BUMPLESS,
+        "amplitude_guard": SELECTED_AMPLITUDE_GUARD,
+    },
+    "switched_ensemble": SELECTED_ENSEMBLE,
+}
 #: The policies that need no trained model.
 BASELINE_NAMES = tuple(n for n in POLICY_NAMES if n not in TRAINED_NAMES)
 
 
 def packaged_models() -> dict[str, Any]:
     """The trained models shipped in ``agents/pretrained/`` (``<name>.zip`` for each of
-    :data:`TRAINED_NAMES`, the RL study's selections), those present."""
+    :data:`TRAINED_NAMES` unless :data:`PACKAGED_MODEL_OF` names another file or an ensemble's
+    folder; the RL study's selections), those present."""
 
     found = {
-        name: packaged_file("agents", "pretrained", f"{PACKAGED_MODEL_OF.get(name, name)}.zip")
+        name: packaged_file("agents", "pretrained", PACKAGED_MODEL_OF.get(name, f"{name}.zip"))
         for name in TRAINED_NAMES
     }
     return {name: path for name, path in found.items() if path.exists()}
@@ -119,6 +134,7 @@ def _makers(models: dict[str, Any], seed: int, quick_mpc: bool) -> dict[str, Cal
         "ppo_memory_large": None,
         "dagger": None,
         "switched": None,
+        "switched_ensemble": None,
         "random": lambda: RandomPolicy(seed),
         "constant": lambda: ConstantPolicy(),
         "averaged_mpc": lambda: AveragedMPCController(
@@ -131,15 +147,12 @@ def _makers(models: dict[str, Any], seed: int, quick_mpc: bool) -> dict[str, Cal
     }
     if models:
         for name, path in models.items():
-            makers[name] = lambda path=path: SB3Policy.load(path, v_top=core.scales.velocity)
-        if "switched" in models:
-            path = models["switched"]
-            makers["switched"] = lambda: SwitchedPolicy(
-                SB3Policy.load(path, v_top=core.scales.velocity),
-                SELECTED_TRANSIENT_STEPS,
-                bumpless=SELECTED_BUMPLESS,
-                amplitude_guard=SELECTED_AMPLITUDE_GUARD,
-            )
+            makers[name] = lambda path=path: load_trained_policy(path, v_top=core.scales.velocity)
+        for name, selection in SWITCHED_SELECTIONS.items():
+            if name in models:
+                makers[name] = lambda path=models[name], selection=selection: SwitchedPolicy(
+                    load_trained_policy(path, v_top=core.scales.velocity), **selection
+                )
     assert tuple(makers) == POLICY_NAMES
     return makers
 
