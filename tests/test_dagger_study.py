@@ -19,8 +19,10 @@ from conftest import ROOT
 DAGGER = ROOT / "docs" / "rl_study" / "dagger"
 SWITCHED = ROOT / "docs" / "rl_study" / "switched"
 SWITCHED_AGE = ROOT / "docs" / "rl_study" / "switched_age"
-ENSEMBLE = ROOT / "docs" / "rl_study" / "ensemble3"
-SWITCHED_ENSEMBLE = ROOT / "docs" / "rl_study" / "switched_ensemble3"
+ENSEMBLE3 = ROOT / "docs" / "rl_study" / "ensemble3"
+SWITCHED_ENSEMBLE3 = ROOT / "docs" / "rl_study" / "switched_ensemble3"
+ENSEMBLE4 = ROOT / "docs" / "rl_study" / "ensemble4"
+SWITCHED_ENSEMBLE4 = ROOT / "docs" / "rl_study" / "switched_ensemble4"
 PRIVILEGED = ROOT / "docs" / "rl_study" / "privileged_asymmetric"
 
 
@@ -41,8 +43,10 @@ def _learners(report: dict) -> dict[str, list[str]]:
         ("dagger-study", DAGGER),
         ("switched-study", SWITCHED),
         ("switched-age-study", SWITCHED_AGE),
-        ("ensemble-study", ENSEMBLE),
-        ("switched-ensemble-study", SWITCHED_ENSEMBLE),
+        ("ensemble3-study", ENSEMBLE3),
+        ("switched-ensemble3-study", SWITCHED_ENSEMBLE3),
+        ("ensemble4-study", ENSEMBLE4),
+        ("switched-ensemble4-study", SWITCHED_ENSEMBLE4),
         ("privileged-study", PRIVILEGED),
     ],
 )
@@ -54,7 +58,19 @@ def test_docs_table_is_the_committed_study(block, folder):
     assert match.group(1) == _script().table(report)
 
 
-@pytest.mark.parametrize("folder", [DAGGER, SWITCHED, SWITCHED_AGE, ENSEMBLE, SWITCHED_ENSEMBLE, PRIVILEGED])
+@pytest.mark.parametrize(
+    "folder",
+    [
+        DAGGER,
+        SWITCHED,
+        SWITCHED_AGE,
+        ENSEMBLE3,
+        SWITCHED_ENSEMBLE3,
+        ENSEMBLE4,
+        SWITCHED_ENSEMBLE4,
+        PRIVILEGED,
+    ],
+)
 def test_committed_study_follows_from_the_committed_results(folder):
     pytest.importorskip("rliable")
     script = _script()
@@ -71,7 +87,7 @@ def test_committed_study_follows_from_the_committed_results(folder):
     assert all((ROOT / r / "best_model.zip").is_file() for r in runs)
 
 
-@pytest.mark.parametrize("folder", [DAGGER, ENSEMBLE])
+@pytest.mark.parametrize("folder", [DAGGER, ENSEMBLE3, ENSEMBLE4])
 def test_committed_results_are_a_fresh_run(folder):
     pytest.importorskip("torch")
     from agents.benchmarking.benchmark import compare_results
@@ -85,7 +101,7 @@ def test_committed_results_are_a_fresh_run(folder):
     assert compare_results(fresh, committed, tolerant=learned) == []
 
 
-@pytest.mark.parametrize("folder", [SWITCHED, SWITCHED_AGE, SWITCHED_ENSEMBLE])
+@pytest.mark.parametrize("folder", [SWITCHED, SWITCHED_AGE, SWITCHED_ENSEMBLE3, SWITCHED_ENSEMBLE4])
 def test_committed_switched_results_are_a_fresh_run(folder):
     """The first student switched with the feedback controller at the selected
     transient_steps, handover and amplitude guard, run again (the other runs are the same

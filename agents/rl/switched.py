@@ -78,7 +78,7 @@ SELECTED_BUMPLESS = True
 SELECTED_AMPLITUDE_GUARD = 3.2331943181336125
 #: The benchmark's ``switched_ensemble`` row (an ensemble of students,
 #: :class:`agents.rl.ensemble.EnsemblePolicy`): the same script's choice for the ensembles of
-#: the study (docs/rl_study/switched_ensemble3/selection.json; tests/test_switched.py).
+#: the study (docs/rl_study/switched_ensemble4/selection.json; tests/test_switched.py).
 SELECTED_ENSEMBLE = {"transient_steps": 20, "bumpless": True, "amplitude_guard": SELECTED_AMPLITUDE_GUARD}
 #: The smallest change of the target (units of v_top, from one interval to the next) that
 #: counts as a jump.
