@@ -212,6 +212,15 @@ def test_cli_benchmark_agent_rows(tmp_path, capsys):
         assert needle in capsys.readouterr().err, items
 
 
+def test_every_registry_row_has_a_display_name():
+    """The README table names every row of the registry (a new row without one would show its
+    registry key)."""
+    from agents.benchmarking.registry import POLICY_NAMES
+    from agents.benchmarking.report import DISPLAY_NAMES
+
+    assert set(POLICY_NAMES) <= set(DISPLAY_NAMES), set(POLICY_NAMES) - set(DISPLAY_NAMES)
+
+
 def test_cli_benchmark_agent_row_of_an_ensemble_folder(tmp_path):
     """``--agent NAME=FOLDER``: the ensemble of the folder's model zips; two copies of one
     student are that student, episode for episode."""

@@ -79,6 +79,7 @@ DISPLAY_NAMES = {
     "ppo_memory_large": "PPO + error integral, 256-256 network (study's selected run)",
     "dagger": "DAgger student of the oracle, history 4 (selected run)",
     "switched": "DAgger student, then FeedbackController (selected run)",
+    "switched_ensemble": "4 DAgger students averaged, then FeedbackController (selected run)",
     "corrected": "CorrectedAveragedController",
     "averaged_mpc": "AveragedMPCController",
     "corrected_mpc": "CorrectedMPCController",
