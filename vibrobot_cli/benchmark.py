@@ -152,7 +152,7 @@ def agent_models(args: argparse.Namespace, taken: tuple[str, ...]) -> dict[str, 
                 f"--agent {item!r}: the name {name!r} is taken (a standard row or another --agent); "
                 "choose another"
             )
-        if not (Path(path).is_file() or Path(path).is_dir()):
+        if not Path(path).exists():
             raise UserInputError(f"--agent {name}: {path!r} does not exist")
         agents[name] = Path(path)
     return agents

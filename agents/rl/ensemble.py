@@ -73,10 +73,11 @@ class EnsemblePolicy(BasePolicy):
                     f"ensemble member {i} ({member!r}) reads observations of width "
                     f"{tuple(member.obs_sizes)}, member 0 of width {tuple(first.obs_sizes)}"
                 )
-            if getattr(member, "env_overrides", {}) != getattr(first, "env_overrides", {}):
+            options = getattr(member, "env_overrides", {})
+            if options != getattr(first, "env_overrides", {}):
                 raise UserInputError(
-                    f"ensemble member {i} ({member!r}) needs the env options {member.env_overrides}, "
-                    f"member 0 {first.env_overrides}"
+                    f"ensemble member {i} ({member!r}) needs the env options {options}, "
+                    f"member 0 {getattr(first, 'env_overrides', {})}"
                 )
         self.members = members
         self.obs_sizes = tuple(first.obs_sizes)

@@ -6,10 +6,11 @@ The five history students (docs/rl_study/dagger/history_seed0-4) differ by seed 
 suite's per-run spread (0.039-0.042 switched) is larger than the levers tried so far; an
 average of their actions removes the part of each student's error that is its own seed's.
 :class:`agents.rl.ensemble.EnsemblePolicy` averages the members' deterministic actions (both
-components; the direction is then the sign of the mean, a vote weighted by confidence).  Each candidate runs
-switched as the benchmark's row (20 intervals, bumpless, the amplitude guard) on the tuning
-scenarios (scripts/switched_student.py's ``tuning_error``), never on the suite: the five
-students one by one, the ensemble of all five, and the five leave-one-out ensembles of four.
+components; the direction is then the sign of the mean, a vote weighted by confidence).  Each
+candidate runs switched as the benchmark's row (20 intervals, bumpless, the amplitude guard) on
+the tuning scenarios (scripts/switched_student.py's ``tuning_error``), never on the suite: the
+five students one by one, the ensemble of all five, the five leave-one-out ensembles of four,
+and every ensemble of two and of three (the students and the five-student ensemble also alone).
 """
 
 from __future__ import annotations

@@ -19,6 +19,7 @@ from pathlib import Path
 from agents.benchmarking.benchmark import run_benchmark
 from agents.benchmarking.registry import standard_policies
 from agents.benchmarking.suite import default_suite
+from agents.rl.ensemble import EnsemblePolicy
 from agents.rl.policy import SB3Policy
 from agents.rl.switched import SwitchedPolicy
 from vibrobot_env.files import json_safe
@@ -41,10 +42,10 @@ def main() -> None:
     probe = _load("ensemble_probe", HERE / "ensemble_probe.py")
     students = [SB3Policy.load(run / "best_model.zip") for run in probe.RUNS]
     policies = dict(standard_policies(include=["feedback"]))
-    policies["ensemble5_switched"] = probe.switched(probe.EnsemblePolicy(students))
-    policies["ensemble5_alone"] = SwitchedPolicy(probe.EnsemblePolicy(students), 1000)
+    policies["ensemble5_switched"] = probe.switched(EnsemblePolicy(students))
+    policies["ensemble5_alone"] = SwitchedPolicy(EnsemblePolicy(students), 1000)
     for i in range(5):
-        policies[f"loo#{i}"] = probe.switched(probe.EnsemblePolicy(students[:i] + students[i + 1 :]))
+        policies[f"loo#{i}"] = probe.switched(EnsemblePolicy(students[:i] + students[i + 1 :]))
     t0 = time.perf_counter()
     results, _ = run_benchmark(policies, default_suite(), command="suite_check.py", replicates=2)
     print(f"{time.perf_counter() - t0:.0f} s")
