@@ -282,3 +282,103 @@ def test_train_algo_dagger_runs_the_oracle_teacher_end_to_end(tmp_path, capsys):
     policy = SB3Policy.load(out / "best_model.zip")
     actions, _ = policy.predict(engine_with(2).obs)
     assert actions.shape == (2, 2) and np.isfinite(actions).all()
+
+
+# ---------------------------------------------------------------- a trained policy as the teacher
+HISTORY_CONFIG = {**CONFIG, "observation": {"history": {"enabled": True, "length": 2}}}
+
+
+class WidthTeacher(ToyTeacher):
+    """The toy teacher, declaring the observation widths it reads and recording those it gets."""
+
+    def __init__(self, engine, obs_sizes):
+        super().__init__(engine)
+        self.obs_sizes = obs_sizes
+        self.widths: set[int] = set()
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        self.widths.add(np.asarray(obs).shape[1])
+        return super().predict(obs, state, episode_start, deterministic)
+
+
+def test_a_teacher_that_reads_the_history_gets_it_and_the_oracle_the_current_observation():
+    engine = VibroBotEngine(2, HISTORY_CONFIG)
+    full, current = engine.obs_layout.size, engine.obs_layout.current_size
+    assert full > current
+    for sizes, expected in (((full,), full), ((8, 9), current), ((8, 9, full), current)):
+        engine = VibroBotEngine(2, HISTORY_CONFIG)
+        for i in range(2):
+            engine.reset_one(i, seed=i)
+        teacher = WidthTeacher(engine, sizes)
+        data, _ = collect_labels(engine, teacher, None, 1.0, np.random.default_rng(0))
+        assert teacher.widths == {expected}
+        np.testing.assert_array_equal(data.actions, toy_action(data.obs))  # the target is in both
+
+
+def test_a_student_distilled_from_a_trained_model_gets_that_models_actions(toy_run, tmp_path, capsys):
+    """`teacher:` a model zip beside the DAgger file: every label is what SB3Policy.load of
+    that zip predicts for the recorded observation, and the run records its teacher."""
+    import yaml
+
+    from vibrobot_cli.main import main
+
+    out, _ = toy_run
+    (tmp_path / "teacher.zip").write_bytes((out / "final_model.zip").read_bytes())
+    student = tmp_path / "student.yaml"
+    student.write_text(yaml.safe_dump({"vibrobot_env/VibroBot-v1": tiny_ppo(env_kwargs={"config": CONFIG})}))
+    spec = tmp_path / "dagger.yaml"
+    entry = {"student": "student.yaml", "teacher": "teacher.zip", "iterations": 1, "episodes": 2, "epochs": 2}
+    spec.write_text(yaml.safe_dump({"vibrobot_env/VibroBot-v1": entry}))
+    run = tmp_path / "run"
+    rc = main(
+        ["train", "--algo", "dagger", "--hyperparams", str(spec), "--out", str(run), "--eval-episodes", "2"]
+    )
+    assert rc == 0, capsys.readouterr().err
+    teacher = SB3Policy.load(tmp_path / "teacher.zip")
+    for i in (0, 1):
+        labels = np.load(run / f"labels_{i}.npz")
+        np.testing.assert_array_equal(labels["actions"], teacher.predict(labels["obs"])[0].astype(np.float64))
+    assert json.loads((run / "dagger_settings.json").read_text())["teacher"] == "teacher.zip"
+
+
+def test_a_teacher_of_another_observation_is_refused_by_width():
+    from agents.rl.dagger import policy_teacher
+
+    teacher = policy_teacher("dagger_ensemble")  # reads the history observation (53 values)
+    with pytest.raises(UserInputError, match=r"dagger_ensemble.*width \(53,\).*gives 8"):
+        teacher(engine_with(1))
+
+
+def test_an_unknown_teacher_is_refused_by_name():
+    from agents.rl.dagger import policy_teacher
+
+    with pytest.raises(UserInputError, match="no_such_teacher"):
+        policy_teacher("no_such_teacher")
+
+
+def test_a_run_of_another_teacher_is_refused_and_one_recorded_before_teachers_resumes(toy_run, tmp_path):
+    copy = _resumable_copy(toy_run, tmp_path)
+    with pytest.raises(UserInputError, match="teacher differ"):
+        distil(
+            hyperparams(), copy, SETTINGS, teacher=ToyTeacher, seed=3, n_eval_episodes=4,
+            log=lambda s: None, teacher_name="dagger_ensemble",
+        )  # fmt: skip
+    settings = copy / "dagger_settings.json"
+    recorded = json.loads(settings.read_text())
+    assert recorded["teacher"] == "oracle"
+    del recorded["teacher"]  # a run recorded before other teachers: it had the oracle
+    settings.write_text(json.dumps(recorded))
+    resumed = distil(
+        hyperparams(), copy, SETTINGS, teacher=ToyTeacher, seed=3, n_eval_episodes=4, log=lambda s: None
+    )
+    assert [r["validation_error"] for r in resumed.log] == [r["validation_error"] for r in toy_run[1].log]
+
+
+def test_the_packaged_distillation_file_names_the_packaged_ensemble():
+    from agents.rl.dagger import load_dagger_file, training_engine
+    from agents.rl.ensemble import EnsemblePolicy
+
+    spec = load_dagger_file("vibrobot_history_distil")
+    assert spec.teacher == "dagger_ensemble" and spec.settings.episodes == 256
+    teacher = spec.teacher_factory()(training_engine(spec.student.env_config, 1, 0, 0))
+    assert isinstance(teacher, EnsemblePolicy) and len(teacher.members) == 4

@@ -17,7 +17,11 @@ the exact-plant MPC oracle (:class:`agents.controllers.mpc_oracle.MPCOracle`), w
 true plant state and parameters of every copy and labels all episodes of an iteration in one
 engine (every candidate of every copy in one compiled call per interval).  It is *not*
 deployable; the student is: it sees the env's observation only (the hyperparameter file's
-observation option, e.g. the error integral).
+observation option, e.g. the error integral).  The teacher may also be a trained policy
+(:func:`policy_teacher`: a model zip, a folder of them, i.e. an ensemble, or a packaged name
+such as ``dagger_ensemble``) that reads the student's own observation, history included:
+distilling an ensemble of students into one network, whose labels cost a forward pass
+instead of the oracle's search.
 
 The **student** is the actor of an SB3 model built from the hyperparameter file
 (:class:`agents.rl.hyperparams.Hyperparams`: its network and observation), fitted by least
@@ -55,6 +59,7 @@ from numpy.typing import NDArray
 from agents.controllers.mpc_oracle import MPCOracle
 from agents.evaluation.scenarios import EVAL_SEED
 from agents.rl.algorithms import algorithm_class
+from agents.rl.ensemble import load_trained_policy
 from agents.rl.exported_actor import ExportedActor
 from agents.rl.hyperparams import Hyperparams, load_hyperparams
 from agents.rl.model_files import (
@@ -65,6 +70,7 @@ from agents.rl.model_files import (
     save_model,
 )
 from agents.rl.run_folder import folder_content, locked_run_folder
+from vibrobot_env.config import make_config
 from vibrobot_env.envs import VibroBotEngine
 from vibrobot_env.envs.data_contract import O_TERMINAL_EVENT, TERMINAL_NONE
 from vibrobot_env.errors import UserInputError
@@ -88,6 +94,7 @@ __all__ = [
     "distil",
     "fit_student",
     "load_dagger_file",
+    "policy_teacher",
     "step_live",
     "training_engine",
     "validation_error",
@@ -211,8 +218,11 @@ def collect_labels(
     seen_obs, seen_actions = [], []
     error_sum, error_count = 0.0, 0
     v_top = float(engine.scales.velocity)
-    # the teacher sees the current observation (an observation history's lags follow it)
-    width = engine.obs_layout.current_size
+    # the oracle sees the current observation (an observation history's lags follow it); a
+    # trained teacher that reads the whole observation (history included) gets all of it
+    full, current = engine.obs_layout.size, engine.obs_layout.current_size
+    accepted = tuple(getattr(teacher, "obs_sizes", (current,)))
+    width = full if full in accepted and current not in accepted else current
     for _ in range(t_steps):
         labels, state = teacher.predict(obs[:, :width], state=state, episode_start=starts)
         starts[:] = False
@@ -395,10 +405,12 @@ def distil(
     overwrite: bool = False,
     threads: int = 1,
     log: Callable[[str], None] = print,
+    teacher_name: str = "oracle",
 ) -> DaggerResult:
     """Train a deployable student of ``hp``'s network and observation by DAgger against
     ``teacher`` (see the module docstring) into the run folder ``out``; resumes a run of
-    the same settings found there.  ``threads``: torch's threads during each fit."""
+    the same settings found there, ``teacher_name`` included (the DAgger file's ``teacher``,
+    recorded).  ``threads``: torch's threads during each fit."""
     settings = DaggerSettings() if settings is None else settings
     if not isinstance(seed, int) or isinstance(seed, bool) or not 0 <= seed < MAX_SEED:
         raise UserInputError(f"DAgger seed must be an integer in [0, {MAX_SEED}), got {seed!r}")
@@ -406,6 +418,7 @@ def distil(
     record = {
         "settings": asdict(settings),
         "seed": seed,
+        "teacher": str(teacher_name),
         "n_eval_episodes": n_eval_episodes,
         "hyperparams": recorded_config_path(hp.source),  # not compared on resume (see below)
         "student_hyperparams": json_safe(hp.raw),
@@ -483,12 +496,14 @@ def _open_run_folder(out: Path, record: dict[str, Any], overwrite: bool) -> list
     The student's hyperparameters are compared by content (``student_hyperparams``), not by
     the path they were read from (``hyperparams``): the same file in another checkout or
     installation resumes, an edited one is refused.  A run recorded before the content was
-    kept (no ``student_hyperparams``) is compared on the rest."""
+    kept (no ``student_hyperparams``) is compared on the rest; one recorded before the
+    teacher was (no ``teacher``) had the oracle."""
     settings_path = out / "dagger_settings.json"
     if folder_content(out) and not overwrite:
         if not settings_path.is_file():
             raise UserInputError(f"output folder {str(out)!r} is not empty and holds no DAgger run")
         recorded = json.loads(settings_path.read_text())
+        recorded.setdefault("teacher", "oracle")  # recorded before other teachers: the oracle
         wanted = json.loads(json.dumps(record))
         keys = (set(recorded) | set(wanted)) - {"hyperparams"}
         if "student_hyperparams" not in recorded:
@@ -545,8 +560,54 @@ def _load_student(hp: Hyperparams, path: Path, seed: int) -> Student:
     return student
 
 
-#: Teachers by the name a DAgger file gives (``teacher:``).
+#: Teachers by the name a DAgger file gives (``teacher:``); any other value is a trained
+#: policy (:func:`policy_teacher`).
 TEACHERS: dict[str, Callable[[VibroBotEngine], Any]] = {"oracle": oracle_teacher}
+
+
+def policy_teacher(reference: str | Path, base: str | Path | None = None) -> Callable[[VibroBotEngine], Any]:
+    """A trained, deployable policy as the teacher: ``reference`` is a model zip or a folder
+    of them (an ensemble, :func:`agents.rl.ensemble.load_trained_policy`), relative to
+    ``base`` (a DAgger file's folder) if it is there, else as given or a packaged name
+    (``dagger_ensemble``).  It is loaded once; ``teacher(engine)`` checks that it reads the
+    engine's observation (the student's: the same width and observation option) and returns
+    it.  ``UserInputError`` names the reference it cannot load."""
+    local = Path(base) / reference if base is not None else None
+    source = local if local is not None and local.exists() else Path(reference)
+    try:
+        policy = load_trained_policy(source)
+    except (FileNotFoundError, OSError) as err:
+        raise UserInputError(
+            f"teacher {str(reference)!r}: not a model zip, a folder of them or a packaged name ({err})"
+        ) from None
+
+    def teacher(engine: VibroBotEngine) -> Any:
+        width = engine.obs_layout.size
+        if width not in tuple(policy.obs_sizes):
+            raise UserInputError(
+                f"teacher {str(reference)!r} reads observations of width {tuple(policy.obs_sizes)}, "
+                f"the student's env gives {width}"
+            )
+        # the observation options, validated (defaults filled in), compared but for the
+        # privileged part, which a deployable teacher never reads
+        wanted = make_config({"observation": (policy.env_overrides or {}).get("observation") or {}})
+        wanted, given = dict(wanted["observation"]), dict(engine.config["observation"])
+        keys = (set(wanted) | set(given)) - {"privileged"}
+        differ = sorted(k for k in keys if wanted.get(k) != given.get(k))
+        if differ:
+            raise UserInputError(
+                f"teacher {str(reference)!r} was trained with another observation option than the "
+                f"student's env ({', '.join(differ)} differ: {[wanted.get(k) for k in differ]} against "
+                f"{[given.get(k) for k in differ]})"
+            )
+        return policy
+
+    return teacher
+
+
+def teacher_of(name: str, base: str | Path | None = None) -> Callable[[VibroBotEngine], Any]:
+    """The teacher a DAgger file names: one of :data:`TEACHERS`, else :func:`policy_teacher`."""
+    return TEACHERS[name] if name in TEACHERS else policy_teacher(name, base)
 
 
 @dataclass(frozen=True)
@@ -559,12 +620,17 @@ class DaggerFile:
     settings: DaggerSettings
     source: str
 
+    def teacher_factory(self) -> Callable[[VibroBotEngine], Any]:
+        """The teacher (:func:`teacher_of`, a trained policy relative to the file's folder)."""
+        return teacher_of(self.teacher, Path(self.source).parent)
+
 
 def load_dagger_file(path: str | Path, env_id: str = "vibrobot_env/VibroBot-v1") -> DaggerFile:
     """Read a DAgger file: a file path or the name of one shipped in ``configs/dagger/``
     (``vibrobot_memory``, ``vibrobot_history``).  Its entry for ``env_id`` has ``student``
     (an rl-zoo hyperparameter file, relative to the DAgger file's folder or a packaged PPO
-    name), ``teacher`` (a name of :data:`TEACHERS`) and the fields of
+    name), ``teacher`` (a name of :data:`TEACHERS`, or a trained policy: :func:`policy_teacher`,
+    relative to the DAgger file's folder) and the fields of
     :class:`DaggerSettings`; an unknown key is an error naming it."""
     path = find_file(path, CONFIGS_PACKAGE, "dagger")
     data = read_yaml(path, "DAgger file")
@@ -580,11 +646,18 @@ def load_dagger_file(path: str | Path, env_id: str = "vibrobot_env/VibroBot-v1")
         )
     if "student" not in entry:
         raise UserInputError(f"DAgger file {str(path)!r}: no 'student' (the rl-zoo file of the student)")
-    teacher = entry.pop("teacher", "oracle")
+    teacher = str(entry.pop("teacher", "oracle"))
     if teacher not in TEACHERS:
-        raise UserInputError(
-            f"DAgger file {str(path)!r}: unknown teacher {teacher!r}; known: {sorted(TEACHERS)}"
-        )
+        local = Path(path).parent / teacher
+        if not local.exists() and not Path(teacher).exists():
+            try:
+                load_trained_policy(teacher)  # a packaged model or ensemble by name
+            except (UserInputError, FileNotFoundError, OSError):
+                raise UserInputError(
+                    f"DAgger file {str(path)!r}: unknown teacher {teacher!r}; known: "
+                    f"{sorted(TEACHERS)}, or a trained policy: a model zip, a folder of them or a "
+                    "packaged name"
+                ) from None
     student_ref = str(entry.pop("student"))
     local = Path(path).parent / student_ref
     student = load_hyperparams(local if local.is_file() else student_ref, env_id=env_id, algo="ppo")
