@@ -61,6 +61,8 @@ LABELS = {
     "switched_ensemble3": "ensemble of 3 history students, then the feedback controller, amplitude guard",
     "ensemble4": "ensemble of 4 DAgger history students (the mean of their actions)",
     "switched_ensemble4": "ensemble of 4 history students, then the feedback controller, amplitude guard",
+    "distilled": "one history student distilled from the packaged ensemble of 4 (DAgger)",
+    "switched_distilled": "the distilled student, then the feedback controller, amplitude guard",
 }
 #: Joins the run folders of an ensemble in a run's name.
 ENSEMBLE_JOIN = "+"
