@@ -24,6 +24,8 @@ SWITCHED_ENSEMBLE3 = ROOT / "docs" / "rl_study" / "switched_ensemble3"
 ENSEMBLE4 = ROOT / "docs" / "rl_study" / "ensemble4"
 SWITCHED_ENSEMBLE4 = ROOT / "docs" / "rl_study" / "switched_ensemble4"
 PRIVILEGED = ROOT / "docs" / "rl_study" / "privileged_asymmetric"
+DISTILLED = ROOT / "docs" / "rl_study" / "distil_study"
+SWITCHED_DISTILLED = ROOT / "docs" / "rl_study" / "switched_distilled"
 
 
 def _script(name: str = "dagger_study"):
@@ -48,6 +50,8 @@ def _learners(report: dict) -> dict[str, list[str]]:
         ("ensemble4-study", ENSEMBLE4),
         ("switched-ensemble4-study", SWITCHED_ENSEMBLE4),
         ("privileged-study", PRIVILEGED),
+        ("distilled-study", DISTILLED),
+        ("switched-distilled-study", SWITCHED_DISTILLED),
     ],
 )
 def test_docs_table_is_the_committed_study(block, folder):
@@ -69,6 +73,8 @@ def test_docs_table_is_the_committed_study(block, folder):
         ENSEMBLE4,
         SWITCHED_ENSEMBLE4,
         PRIVILEGED,
+        DISTILLED,
+        SWITCHED_DISTILLED,
     ],
 )
 def test_committed_study_follows_from_the_committed_results(folder):
@@ -87,7 +93,7 @@ def test_committed_study_follows_from_the_committed_results(folder):
     assert all((ROOT / r / "best_model.zip").is_file() for r in runs)
 
 
-@pytest.mark.parametrize("folder", [DAGGER, ENSEMBLE3, ENSEMBLE4])
+@pytest.mark.parametrize("folder", [DAGGER, ENSEMBLE3, ENSEMBLE4, DISTILLED])
 def test_committed_results_are_a_fresh_run(folder):
     pytest.importorskip("torch")
     from agents.benchmarking.benchmark import compare_results
@@ -101,7 +107,9 @@ def test_committed_results_are_a_fresh_run(folder):
     assert compare_results(fresh, committed, tolerant=learned) == []
 
 
-@pytest.mark.parametrize("folder", [SWITCHED, SWITCHED_AGE, SWITCHED_ENSEMBLE3, SWITCHED_ENSEMBLE4])
+@pytest.mark.parametrize(
+    "folder", [SWITCHED, SWITCHED_AGE, SWITCHED_ENSEMBLE3, SWITCHED_ENSEMBLE4, SWITCHED_DISTILLED]
+)
 def test_committed_switched_results_are_a_fresh_run(folder):
     """The first student switched with the feedback controller at the selected
     transient_steps, handover and amplitude guard, run again (the other runs are the same

@@ -252,3 +252,36 @@ def test_bad_bumpless_values_are_refused(bad):
 def test_bumpless_needs_the_exact_map_feedforward():
     with pytest.raises(UserInputError, match="exact-map feedforward"):
         SwitchedPolicy(Marker(), 3, base=FeedbackController(feedforward="averaged"), bumpless=True)
+
+
+def test_the_distilled_rows_use_the_committed_selection_and_student():
+    """The distilled rows: the distilled study's selection (tuning scenarios); the packaged
+    student is that study's run with the lowest tuning error there, byte for byte its run
+    folder's selected student, whose teacher is the packaged ensemble."""
+    import json
+
+    from agents.benchmarking.registry import packaged_models, standard_policies
+    from agents.rl.policy import SB3Policy
+    from agents.rl.switched import SELECTED_DISTILLED
+
+    provenance = json.loads((ROOT / "agents" / "pretrained" / "distilled.json").read_text())
+    study = ROOT / provenance["selected"]["study"]
+    selection = json.loads((study / "selection.json").read_text())
+    assert {k: selection[k] for k in SELECTED_DISTILLED} == SELECTED_DISTILLED
+    report = json.loads((study / "study.json").read_text())
+    (runs,) = [entry["runs"] for entry in report["learners"].values()]
+    handover = "bumpless" if selection["bumpless"] else "plain"
+    errors = selection["tuning_error"][handover][str(selection["transient_steps"])]
+    assert len(errors) == len(runs) and provenance["selected"]["run"] == int(np.argmin(errors))
+    folder = ROOT / runs[provenance["selected"]["run"]]
+    assert str(folder.relative_to(ROOT)) == provenance["selected"]["folder"]
+    packaged = ROOT / "agents" / "pretrained" / "distilled.zip"
+    assert packaged.read_bytes() == (folder / "best_model.zip").read_bytes()
+    assert json.loads((folder / "dagger_settings.json").read_text())["teacher"] == "dagger_ensemble"
+    rows = standard_policies(include=["distilled", "switched_distilled"], models=packaged_models())
+    assert isinstance(rows["distilled"], SB3Policy) and rows["distilled"].path == str(packaged)
+    switched = rows["switched_distilled"]
+    assert isinstance(switched, SwitchedPolicy) and switched.student.path == str(packaged)
+    assert switched.transient_steps == SELECTED_DISTILLED["transient_steps"]
+    assert switched.bumpless == SELECTED_DISTILLED["bumpless"]
+    assert switched.amplitude_guard == SELECTED_DISTILLED["amplitude_guard"]

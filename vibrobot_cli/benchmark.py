@@ -72,10 +72,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         default=[],
         metavar="NAME=MODEL.zip",
         help="the model of a trained row (ppo, ppo_memory, sac, ppo_residual, ppo_large, "
-        "ppo_memory_large, dagger; switched: the DAgger student it switches with the feedback "
+        "ppo_memory_large, dagger, distilled; switched: the DAgger student it switches with the feedback "
         "controller; switched_ensemble: a folder of students, averaged, switched the same way; "
+        "distilled: one student distilled from that ensemble; switched_distilled: it, switched; "
         "default: agents/pretrained/NAME.zip, switched: dagger.zip, switched_ensemble: the "
-        "folder dagger_ensemble)",
+        "folder dagger_ensemble, switched_distilled: distilled.zip)",
     )
     p.add_argument(
         "--agent",

@@ -29,6 +29,7 @@ from agents.rl.ensemble import load_trained_policy
 from agents.rl.switched import (
     SELECTED_AMPLITUDE_GUARD,
     SELECTED_BUMPLESS,
+    SELECTED_DISTILLED,
     SELECTED_ENSEMBLE,
     SELECTED_TRANSIENT_STEPS,
     SwitchedPolicy,
@@ -58,6 +59,8 @@ TRAINED_NAMES = (
     "dagger",
     "switched",
     "switched_ensemble",
+    "distilled",
+    "switched_distilled",
 )
 #: The model-predictive rows: minutes, not seconds, on the suite (``vibrobot benchmark --no-mpc``).
 PREDICTIVE_NAMES = ("averaged_mpc", "corrected_mpc", "oracle")
@@ -75,8 +78,13 @@ POLICY_NAMES = (
 )
 #: Trained rows whose packaged model is not ``<name>.zip``: the switched row runs the DAgger
 #: student (:class:`agents.rl.switched.SwitchedPolicy` around it), the switched ensemble the
-#: folder of its students (:class:`agents.rl.ensemble.EnsemblePolicy`, the same switch).
-PACKAGED_MODEL_OF = {"switched": "dagger.zip", "switched_ensemble": "dagger_ensemble"}
+#: folder of its students (:class:`agents.rl.ensemble.EnsemblePolicy`, the same switch), the
+#: switched distilled row the student distilled from that ensemble (``distilled.zip``).
+PACKAGED_MODEL_OF = {
+    "switched": "dagger.zip",
+    "switched_ensemble": "dagger_ensemble",
+    "switched_distilled": "distilled.zip",
+}
 #: The trained rows that switch their model with the feedback controller, and their settings
 #: (each chosen on the tuning scenarios by scripts/switched_student.py).
 SWITCHED_SELECTIONS = {
@@ -86,6 +94,7 @@ SWITCHED_SELECTIONS = {
         "amplitude_guard": SELECTED_AMPLITUDE_GUARD,
     },
     "switched_ensemble": SELECTED_ENSEMBLE,
+    "switched_distilled": SELECTED_DISTILLED,
 }
 #: The policies that need no trained model.
 BASELINE_NAMES = tuple(n for n in POLICY_NAMES if n not in TRAINED_NAMES)
@@ -135,6 +144,8 @@ def _makers(models: dict[str, Any], seed: int, quick_mpc: bool) -> dict[str, Cal
         "dagger": None,
         "switched": None,
         "switched_ensemble": None,
+        "distilled": None,
+        "switched_distilled": None,
         "random": lambda: RandomPolicy(seed),
         "constant": lambda: ConstantPolicy(),
         "averaged_mpc": lambda: AveragedMPCController(

@@ -80,6 +80,8 @@ DISPLAY_NAMES = {
     "dagger": "DAgger student of the oracle, history 4 (selected run)",
     "switched": "DAgger student, then FeedbackController (selected run)",
     "switched_ensemble": "4 DAgger students averaged, then FeedbackController (selected run)",
+    "distilled": "one student distilled from the 4 averaged (selected run)",
+    "switched_distilled": "the distilled student, then FeedbackController (selected run)",
     "corrected": "CorrectedAveragedController",
     "averaged_mpc": "AveragedMPCController",
     "corrected_mpc": "CorrectedMPCController",

@@ -62,6 +62,7 @@ __all__ = [
     "JUMP",
     "SELECTED_AMPLITUDE_GUARD",
     "SELECTED_BUMPLESS",
+    "SELECTED_DISTILLED",
     "SELECTED_ENSEMBLE",
     "SELECTED_TRANSIENT_STEPS",
     "SwitchedPolicy",
@@ -80,6 +81,10 @@ SELECTED_AMPLITUDE_GUARD = 3.2331943181336125
 #: :class:`agents.rl.ensemble.EnsemblePolicy`): the same script's choice for the ensembles of
 #: the study (docs/rl_study/switched_ensemble4/selection.json; tests/test_switched.py).
 SELECTED_ENSEMBLE = {"transient_steps": 20, "bumpless": True, "amplitude_guard": SELECTED_AMPLITUDE_GUARD}
+#: The benchmark's ``switched_distilled`` row (one student distilled from the packaged
+#: ensemble): the same script's choice for the distilled students
+#: (docs/rl_study/switched_distilled/selection.json; tests/test_switched.py).
+SELECTED_DISTILLED = {"transient_steps": 20, "bumpless": True, "amplitude_guard": SELECTED_AMPLITUDE_GUARD}
 #: The smallest change of the target (units of v_top, from one interval to the next) that
 #: counts as a jump.
 JUMP = 0.2
