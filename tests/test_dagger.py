@@ -382,3 +382,21 @@ def test_the_packaged_distillation_file_names_the_packaged_ensemble():
     assert spec.teacher == "dagger_ensemble" and spec.settings.episodes == 256
     teacher = spec.teacher_factory()(training_engine(spec.student.env_config, 1, 0, 0))
     assert isinstance(teacher, EnsemblePolicy) and len(teacher.members) == 4
+
+
+def test_a_teacher_of_another_observation_option_of_the_same_width_is_refused():
+    """The packaged PPO + integral model (gain 0.1) against a student's env whose integral
+    has gain 0.2: both give 9 values, the option differs, and the error names it."""
+    from agents.rl.dagger import policy_teacher
+
+    teacher = policy_teacher("ppo_memory")
+    same = VibroBotEngine(
+        1, {"observation": {"error_integral": {"enabled": True, "gain": 0.1, "limit": 1.0}}}
+    )
+    assert teacher(same) is not None
+    other = VibroBotEngine(
+        1, {"observation": {"error_integral": {"enabled": True, "gain": 0.2, "limit": 1.0}}}
+    )
+    assert other.obs_layout.size == same.obs_layout.size
+    with pytest.raises(UserInputError, match="error_integral differ"):
+        teacher(other)

@@ -96,6 +96,7 @@ __all__ = [
     "load_dagger_file",
     "policy_teacher",
     "step_live",
+    "teacher_of",
     "training_engine",
     "validation_error",
 ]
