@@ -63,6 +63,7 @@ LABELS = {
     "switched_ensemble4": "ensemble of 4 history students, then the feedback controller, amplitude guard",
     "distilled": "one history student distilled from the packaged ensemble of 4 (DAgger)",
     "switched_distilled": "the distilled student, then the feedback controller, amplitude guard",
+    "ppo_memory_terminal20": "PPO with memory, terminal penalty 20",
 }
 #: Joins the run folders of an ensemble in a run's name.
 ENSEMBLE_JOIN = "+"

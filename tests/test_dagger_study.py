@@ -26,6 +26,7 @@ SWITCHED_ENSEMBLE4 = ROOT / "docs" / "rl_study" / "switched_ensemble4"
 PRIVILEGED = ROOT / "docs" / "rl_study" / "privileged_asymmetric"
 DISTILLED = ROOT / "docs" / "rl_study" / "distil_study"
 SWITCHED_DISTILLED = ROOT / "docs" / "rl_study" / "switched_distilled"
+TERMINAL_PENALTY = ROOT / "docs" / "rl_study" / "terminal_penalty" / "study"
 
 
 def _script(name: str = "dagger_study"):
@@ -52,6 +53,7 @@ def _learners(report: dict) -> dict[str, list[str]]:
         ("privileged-study", PRIVILEGED),
         ("distilled-study", DISTILLED),
         ("switched-distilled-study", SWITCHED_DISTILLED),
+        ("terminal-penalty-study", TERMINAL_PENALTY),
     ],
 )
 def test_docs_table_is_the_committed_study(block, folder):
@@ -75,6 +77,7 @@ def test_docs_table_is_the_committed_study(block, folder):
         PRIVILEGED,
         DISTILLED,
         SWITCHED_DISTILLED,
+        TERMINAL_PENALTY,
     ],
 )
 def test_committed_study_follows_from_the_committed_results(folder):
@@ -93,7 +96,7 @@ def test_committed_study_follows_from_the_committed_results(folder):
     assert all((ROOT / r / "best_model.zip").is_file() for r in runs)
 
 
-@pytest.mark.parametrize("folder", [DAGGER, ENSEMBLE3, ENSEMBLE4, DISTILLED])
+@pytest.mark.parametrize("folder", [DAGGER, ENSEMBLE3, ENSEMBLE4, DISTILLED, TERMINAL_PENALTY])
 def test_committed_results_are_a_fresh_run(folder):
     pytest.importorskip("torch")
     from agents.benchmarking.benchmark import compare_results

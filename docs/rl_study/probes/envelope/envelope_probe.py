@@ -13,7 +13,7 @@ passes the guard, then the feedback controller until a target jump below it).
     PYTHONPATH=. python docs/rl_study/probes/envelope/envelope_probe.py --episodes 512
 
 writes ``results.json`` beside this file (docs/rl_study.md, "How often the learned policies
-reach the envelope").
+reach the envelope").  ``--models A B ...`` runs only those (no guard) into ``--out``.
 """
 
 from __future__ import annotations
@@ -94,8 +94,18 @@ def run(policy, config: dict, n: int) -> dict:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--episodes", type=int, default=512)
+    parser.add_argument("--models", nargs="+", help="only these (paths from the root; + joins an ensemble)")
+    parser.add_argument("--out", default=str(HERE / "results.json"))
     args = parser.parse_args()
     n = args.episodes
+    if args.models:  # these policies only, no guard
+        found = {spec: run(load(spec), training_config(load(spec)), n) for spec in args.models}
+        for spec, result in found.items():
+            print(f"{spec}: {result}", flush=True)
+        Path(args.out).write_text(
+            json.dumps({"episodes": n, "eval_seed": EVAL_SEED, "policies": found}, indent=1) + "\n"
+        )
+        return
     results: dict = {"episodes": n, "eval_seed": EVAL_SEED, "policies": {}, "guarded": {}}
     first = load(GUARDED[0])
     plain = {k: v for k, v in training_config(first).items() if k != "observation"}
@@ -112,7 +122,7 @@ def main() -> None:
             guarded = SwitchedPolicy(policy, 10**6, bumpless=True, amplitude_guard=guard)
             results["guarded"][f"{spec} @ {guard:.4f}"] = run(guarded, training_config(policy), n)
             print(f"{spec} guard {guard:.3f}: {results['guarded'][f'{spec} @ {guard:.4f}']}", flush=True)
-    (HERE / "results.json").write_text(json.dumps(results, indent=1) + "\n")
+    Path(args.out).write_text(json.dumps(results, indent=1) + "\n")
 
 
 if __name__ == "__main__":
