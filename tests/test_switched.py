@@ -177,6 +177,21 @@ def test_the_benchmark_row_uses_the_committed_selection():
     assert row["switched"].amplitude_guard == SELECTED_AMPLITUDE_GUARD
 
 
+def _selected_study_runs(study, selected: dict, run: int) -> list[str]:
+    """A switched study's runs, after checking that ``selected`` is its selection on the tuning
+    scenarios and that ``run`` is its run with the lowest tuning error at that selection."""
+    import json
+
+    selection = json.loads((study / "selection.json").read_text())
+    assert {k: selection[k] for k in selected} == selected
+    report = json.loads((study / "study.json").read_text())
+    (runs,) = [entry["runs"] for entry in report["learners"].values()]
+    handover = "bumpless" if selection["bumpless"] else "plain"
+    errors = selection["tuning_error"][handover][str(selection["transient_steps"])]
+    assert len(errors) == len(runs) and run == int(np.argmin(errors))
+    return runs
+
+
 def test_the_ensemble_row_uses_the_committed_selection_and_ensemble():
     """The switched_ensemble row: the ensemble study's selection (tuning scenarios), and the
     packaged ensemble is that study's run with the lowest tuning error there, member for
@@ -189,15 +204,7 @@ def test_the_ensemble_row_uses_the_committed_selection_and_ensemble():
 
     folder = ROOT / "agents" / "pretrained" / "dagger_ensemble"
     provenance = json.loads((folder / "provenance.json").read_text())
-    study = ROOT / provenance["study"]
-    selection = json.loads((study / "selection.json").read_text())
-    assert {k: selection[k] for k in SELECTED_ENSEMBLE} == SELECTED_ENSEMBLE
-    report = json.loads((study / "study.json").read_text())
-    (runs,) = [entry["runs"] for entry in report["learners"].values()]
-    handover = "bumpless" if selection["bumpless"] else "plain"
-    errors = selection["tuning_error"][handover][str(selection["transient_steps"])]
-    assert len(errors) == len(runs)
-    assert provenance["run"] == int(np.argmin(errors))
+    runs = _selected_study_runs(ROOT / provenance["study"], SELECTED_ENSEMBLE, provenance["run"])
     members = [f"{run}/best_model.zip" for run in runs[provenance["run"]].split("+")]
     assert provenance["members"] == members
     zips = sorted(folder.glob("*.zip"))
@@ -266,13 +273,7 @@ def test_the_distilled_rows_use_the_committed_selection_and_student():
 
     provenance = json.loads((ROOT / "agents" / "pretrained" / "distilled.json").read_text())
     study = ROOT / provenance["selected"]["study"]
-    selection = json.loads((study / "selection.json").read_text())
-    assert {k: selection[k] for k in SELECTED_DISTILLED} == SELECTED_DISTILLED
-    report = json.loads((study / "study.json").read_text())
-    (runs,) = [entry["runs"] for entry in report["learners"].values()]
-    handover = "bumpless" if selection["bumpless"] else "plain"
-    errors = selection["tuning_error"][handover][str(selection["transient_steps"])]
-    assert len(errors) == len(runs) and provenance["selected"]["run"] == int(np.argmin(errors))
+    runs = _selected_study_runs(study, SELECTED_DISTILLED, provenance["selected"]["run"])
     folder = ROOT / runs[provenance["selected"]["run"]]
     assert str(folder.relative_to(ROOT)) == provenance["selected"]["folder"]
     packaged = ROOT / "agents" / "pretrained" / "distilled.zip"
