@@ -628,11 +628,11 @@ class DaggerFile:
 
 def load_dagger_file(path: str | Path, env_id: str = "vibrobot_env/VibroBot-v1") -> DaggerFile:
     """Read a DAgger file: a file path or the name of one shipped in ``configs/dagger/``
-    (``vibrobot_memory``, ``vibrobot_history``).  Its entry for ``env_id`` has ``student``
-    (an rl-zoo hyperparameter file, relative to the DAgger file's folder or a packaged PPO
-    name), ``teacher`` (a name of :data:`TEACHERS`, or a trained policy: :func:`policy_teacher`,
-    relative to the DAgger file's folder) and the fields of
-    :class:`DaggerSettings`; an unknown key is an error naming it."""
+    (``vibrobot_memory``, ``vibrobot_history``, ``vibrobot_history_distil``, ...).  Its entry
+    for ``env_id`` has ``student`` (an rl-zoo hyperparameter file, relative to the DAgger
+    file's folder or a packaged PPO name), ``teacher`` (a name of :data:`TEACHERS`, or a
+    trained policy: :func:`policy_teacher`, relative to the DAgger file's folder) and the
+    fields of :class:`DaggerSettings`; an unknown key is an error naming it."""
     path = find_file(path, CONFIGS_PACKAGE, "dagger")
     data = read_yaml(path, "DAgger file")
     if not isinstance(data, dict) or not isinstance(data.get(env_id), dict):
