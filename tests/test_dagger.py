@@ -380,7 +380,7 @@ def test_the_packaged_distillation_file_names_the_packaged_ensemble():
 
     spec = load_dagger_file("vibrobot_history_distil")
     assert spec.teacher == "dagger_ensemble" and spec.settings.episodes == 256
-    teacher = spec.teacher_factory()(training_engine(spec.student.env_config, 1, 0, 0))
+    teacher = spec.make_teacher(training_engine(spec.student.env_config, 1, 0, 0))
     assert isinstance(teacher, EnsemblePolicy) and len(teacher.members) == 4
 
 

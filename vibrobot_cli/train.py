@@ -153,7 +153,7 @@ def run_dagger(args: argparse.Namespace) -> int:
         spec.student,
         args.out,
         spec.settings,
-        teacher=spec.teacher_factory(),
+        teacher=spec.make_teacher,
         teacher_name=spec.teacher,
         seed=args.seed,
         n_eval_episodes=args.eval_episodes,

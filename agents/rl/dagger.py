@@ -49,7 +49,7 @@ import csv
 import json
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -620,10 +620,8 @@ class DaggerFile:
     teacher: str
     settings: DaggerSettings
     source: str
-
-    def teacher_factory(self) -> Callable[[VibroBotEngine], Any]:
-        """The teacher (:func:`teacher_of`, a trained policy relative to the file's folder)."""
-        return teacher_of(self.teacher, Path(self.source).parent)
+    #: The teacher the file names, resolved once when the file is read (:func:`teacher_of`).
+    make_teacher: Callable[[VibroBotEngine], Any] = field(compare=False, repr=False)
 
 
 def load_dagger_file(path: str | Path, env_id: str = "vibrobot_env/VibroBot-v1") -> DaggerFile:
@@ -648,17 +646,13 @@ def load_dagger_file(path: str | Path, env_id: str = "vibrobot_env/VibroBot-v1")
     if "student" not in entry:
         raise UserInputError(f"DAgger file {str(path)!r}: no 'student' (the rl-zoo file of the student)")
     teacher = str(entry.pop("teacher", "oracle"))
-    if teacher not in TEACHERS:
-        local = Path(path).parent / teacher
-        if not local.exists() and not Path(teacher).exists():
-            try:
-                load_trained_policy(teacher)  # a packaged model or ensemble by name
-            except (UserInputError, FileNotFoundError, OSError):
-                raise UserInputError(
-                    f"DAgger file {str(path)!r}: unknown teacher {teacher!r}; known: "
-                    f"{sorted(TEACHERS)}, or a trained policy: a model zip, a folder of them or a "
-                    "packaged name"
-                ) from None
+    try:
+        make_teacher = teacher_of(teacher, Path(path).parent)
+    except UserInputError as err:
+        raise UserInputError(
+            f"DAgger file {str(path)!r}: unknown teacher {teacher!r}; known: {sorted(TEACHERS)}, "
+            f"or a trained policy: a model zip, a folder of them or a packaged name ({err})"
+        ) from None
     student_ref = str(entry.pop("student"))
     local = Path(path).parent / student_ref
     student = load_hyperparams(local if local.is_file() else student_ref, env_id=env_id, algo="ppo")
@@ -666,4 +660,4 @@ def load_dagger_file(path: str | Path, env_id: str = "vibrobot_env/VibroBot-v1")
         settings = DaggerSettings(**entry)
     except UserInputError as err:
         raise UserInputError(f"DAgger file {str(path)!r}: {err}") from None
-    return DaggerFile(student, teacher, settings, str(path))
+    return DaggerFile(student, teacher, settings, str(path), make_teacher)

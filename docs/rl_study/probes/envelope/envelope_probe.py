@@ -99,7 +99,10 @@ def main() -> None:
     args = parser.parse_args()
     n = args.episodes
     if args.models:  # these policies only, no guard
-        found = {spec: run(load(spec), training_config(load(spec)), n) for spec in args.models}
+        found = {
+            spec: run(policy, training_config(policy), n)
+            for spec, policy in ((m, load(m)) for m in args.models)
+        }
         for spec, result in found.items():
             print(f"{spec}: {result}", flush=True)
         Path(args.out).write_text(
